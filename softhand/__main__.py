@@ -1,0 +1,5 @@
+import sys
+
+from softhand.cli import main
+
+sys.exit(main())

@@ -1,0 +1,54 @@
+"""The ``softhand`` command line.
+
+Each subcommand group lives in its own module under :mod:`softhand.commands` and exposes
+``register(subparsers)``; the parser sets ``func`` on the namespace, which returns the exit code.
+Errors meant for the user carry an ``exit_code`` attribute (every package's exception base does):
+they are printed as one clear line instead of a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+from softhand import __version__
+
+#: Subcommand modules, in the order ``softhand --help`` lists them.
+COMMAND_MODULES: tuple[str, ...] = ("softhand.commands.workspace",)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="softhand",
+        description="Instrument software for water-hydraulic soft robotic hands.",
+    )
+    parser.add_argument("--version", action="version", version=f"softhand {__version__}")
+    subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in COMMAND_MODULES:
+        importlib.import_module(name).register(subparsers)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 0
+    try:
+        return int(args.func(args) or 0)
+    except KeyboardInterrupt:
+        print("softhand: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:
+        code = getattr(exc, "exit_code", None)
+        if code is None:
+            raise
+        print(f"softhand: error: {exc}", file=sys.stderr)
+        return int(code)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
