@@ -1,0 +1,178 @@
+"""``softhand sim``: the simulated rig in its own process.
+
+Starts the plant, a Modbus TCP server with the rig's register map, optionally RTU over TCP, RTU on a
+pty pair and the valve board on a pty, the control channel and the simulated camera; prints one
+``name: address`` line per endpoint, then ``ready``; runs until SIGTERM or SIGINT, then vents and closes.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import signal
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, TextIO
+
+from hal.config import RigConfig
+from hal.sim.board import BoardServer
+from hal.sim.control import ControlServer
+from hal.sim.device import SimRigDevice
+from hal.sim.faults import FaultBoard
+from hal.sim.modbus_server import PtyPair, start_rtu_pty, start_tcp
+
+#: How often the plant is advanced and the watchdog checked when no request arrives.
+TICK_S = 0.005
+
+
+@dataclass
+class SimOptions:
+    host: str = "127.0.0.1"
+    port: int = 5020
+    rtu_pty: bool = False
+    rtu_tcp_port: int | None = None
+    board_pty: bool = False
+    control_port: int = 0
+    seed: int = 0
+    camera: bool = True
+    camera_port: int = 8081
+    fps: float = 30.0
+
+
+class SimApp:
+    """The running simulated rig. ``endpoints`` maps endpoint names to addresses once started."""
+
+    def __init__(self, config: RigConfig, options: SimOptions, out: TextIO = sys.stdout) -> None:
+        self.config = config
+        self.options = options
+        self.out = out
+        self.faults = FaultBoard()
+        self.device = SimRigDevice(config, seed=options.seed, faults=self.faults)
+        self.endpoints: dict[str, str] = {}
+        self.camera: Any = None
+        self._servers: list[Any] = []
+        self._ptys: list[PtyPair] = []
+        self._board: BoardServer | None = None
+        self._control = ControlServer(self)
+        self._stop = asyncio.Event()
+        self._camera_fault: str | None = None
+
+    # -- what the camera and the control channel see ---------------------------------------------------
+    def pose(self) -> tuple[int, Any]:
+        """``(t_ns, HandConfig)`` of the latest true state; safe to call from the camera's thread."""
+        state = self.device.latest()
+        return state.t_ns, state.hand_config()
+
+    def faults_changed(self) -> None:
+        """Forward camera faults to the camera, if one runs."""
+        name = None
+        if self.faults.peek("camera_frozen"):
+            name = "frozen"
+        elif self.faults.peek("camera_corrupt"):
+            name = "corrupt"
+        if name != self._camera_fault:
+            self._camera_fault = name
+            if self.camera is not None:
+                self.camera.set_fault(name)
+
+    # -- lifecycle --------------------------------------------------------------------------------------
+    def announce(self, name: str, address: str) -> None:
+        self.endpoints[name] = address
+        print(f"{name}: {address}", file=self.out, flush=True)
+
+    async def run(self) -> int:
+        loop = asyncio.get_running_loop()
+        for sig in (signal.SIGTERM, signal.SIGINT):
+            loop.add_signal_handler(sig, self._stop.set)
+        opts = self.options
+        try:
+            await self._start(loop, opts)
+            print("ready", file=self.out, flush=True)
+            ticker = asyncio.create_task(self._tick())
+            await self._stop.wait()
+            ticker.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await ticker
+        finally:
+            await self._shutdown(loop)
+        return 0
+
+    async def _start(self, loop: asyncio.AbstractEventLoop, opts: SimOptions) -> None:
+        server, port = await start_tcp(self.device, opts.host, opts.port, "socket")
+        self._servers.append(server)
+        self.announce("modbus-tcp", f"{opts.host}:{port}")
+        if opts.rtu_tcp_port is not None:
+            server, port = await start_tcp(self.device, opts.host, opts.rtu_tcp_port, "rtu")
+            self._servers.append(server)
+            self.announce("modbus-rtu-tcp", f"{opts.host}:{port}")
+        if opts.rtu_pty:
+            server, pair = await start_rtu_pty(self.device)
+            self._servers.append(server)
+            self._ptys.append(pair)
+            self.announce("modbus-rtu", pair.client_path)
+        if opts.board_pty:
+            self._board = BoardServer(self.device)
+            self._board.start(loop)
+            self.announce("serial-board", self._board.path)
+        port = await self._control.start(opts.host, opts.control_port)
+        self.announce("control", f"{opts.host}:{port}")
+        if opts.camera:
+            self._start_camera(opts)
+
+    def _start_camera(self, opts: SimOptions) -> None:
+        try:
+            from vision.sim_camera import SimCamera
+        except ImportError as exc:
+            print(f"camera: unavailable ({exc})", file=self.out, flush=True)
+            return
+        self.camera = SimCamera(
+            pose_source=self.pose,
+            calib=None,
+            fps=opts.fps,
+            host=opts.host,
+            port=opts.camera_port,
+            seed=opts.seed,
+        )
+        url = self.camera.start()
+        self.announce("camera", str(url))
+        if self._camera_fault is not None:
+            self.camera.set_fault(self._camera_fault)
+
+    async def _tick(self) -> None:
+        """Keep the plant, its ground truth and the watchdog current between requests."""
+        while True:
+            self.device.sync()
+            await asyncio.sleep(TICK_S)
+
+    async def _shutdown(self, loop: asyncio.AbstractEventLoop) -> None:
+        self.device.sync()
+        self.device.set_vent(True)  # leave the hand vented, whatever the clients did
+        if self.camera is not None:
+            with contextlib.suppress(Exception):
+                self.camera.stop()
+        await self._control.close()
+        for server in self._servers:
+            with contextlib.suppress(Exception):
+                await server.shutdown()
+        if self._board is not None:
+            self._board.close()
+        for pair in self._ptys:
+            pair.close(loop)
+        print("stopped: vented", file=self.out, flush=True)
+
+
+def run_sim(config: RigConfig, options: SimOptions, out: TextIO = sys.stdout) -> int:
+    """Run until SIGTERM/SIGINT; returns the exit code."""
+    return asyncio.run(SimApp(config, options, out).run())
+
+
+def wait_until(predicate: Callable[[], bool], timeout_s: float, poll_s: float = 0.005) -> bool:
+    """Poll ``predicate`` until true or the deadline passes (tests and the benchmark use it)."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(poll_s)
+    return bool(predicate())

@@ -1,0 +1,123 @@
+"""The simulated valve board: the line protocol of ``docs/serial-protocol.md`` on a pseudo-terminal.
+
+Clients open :attr:`BoardServer.path` with pyserial, as they would ``/dev/ttyUSB0``.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import os
+import tty
+
+import numpy as np
+
+from hal.board_protocol import MAX_LINE, frame, parse
+from hal.errors import BadReply
+from hal.sim.device import SimRigDevice
+from kinematics.names import CHANNELS
+
+
+class BoardServer:
+    """Answers one line per request line; garbage gets ``ERR 1`` (bad checksum) and is counted."""
+
+    def __init__(self, device: SimRigDevice) -> None:
+        self.device = device
+        self.master, self.slave = os.openpty()
+        tty.setraw(self.slave)
+        os.set_blocking(self.master, False)
+        self.path = os.ttyname(self.slave)
+        self._buf = b""
+        self.lines = 0
+        self.rejected = 0
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._tasks: set[asyncio.Task] = set()
+
+    def start(self, loop: asyncio.AbstractEventLoop) -> None:
+        self._loop = loop
+        loop.add_reader(self.master, self._readable)
+
+    def close(self) -> None:
+        if self._loop is not None:
+            self._loop.remove_reader(self.master)
+        for fd in (self.master, self.slave):
+            with contextlib.suppress(OSError):
+                os.close(fd)
+
+    def _readable(self) -> None:
+        try:
+            data = os.read(self.master, 4096)
+        except (BlockingIOError, OSError):
+            return
+        self._buf += data
+        while b"\n" in self._buf:
+            line, self._buf = self._buf.split(b"\n", 1)
+            self.lines += 1
+            reply = self.handle(line)
+            if reply is not None and self._loop is not None:
+                task = self._loop.create_task(self._send(reply))
+                self._tasks.add(task)
+                task.add_done_callback(self._tasks.discard)
+        if len(self._buf) > MAX_LINE:
+            self._buf = b""
+            self.rejected += 1
+
+    async def _send(self, reply: bytes) -> None:
+        faults = self.device.faults
+        if faults.take("no_reply"):
+            return
+        if fault := faults.take("late_reply"):
+            await asyncio.sleep(float(fault.params["delay_s"]))
+        if faults.take("truncated_frame"):
+            reply = reply[: len(reply) // 2]
+        elif faults.take("corrupt_frame"):
+            reply = reply[:-4] + b"ZZ" + reply[-2:] if len(reply) > 4 else b"garbage\n"
+        with contextlib.suppress(OSError):
+            os.write(self.master, reply)
+
+    def handle(self, line: bytes) -> bytes | None:
+        """The reply to one request line (without its line end)."""
+        try:
+            seq, words = parse(line)
+        except BadReply:
+            self.rejected += 1
+            return frame(0, "ERR", 1, "bad-line")
+        dev = self.device
+        dev.sync()
+        if fault := dev.faults.take("exception_reply"):
+            return frame(seq, "ERR", 4, f"device-failure-{fault.params['code']}")
+        cmd, args = words[0], words[1:]
+        try:
+            if cmd == "PING" and not args:
+                return frame(seq, "PONG", "softhand-sim-board", 1)
+            if cmd == "READ" and not args:
+                values = " ".join(f"{v:.1f}" for v in dev.plant.measured)
+                return frame(seq, "P", dev.plant.t_ns // 1_000_000, values, dev.status_word())
+            if cmd == "SET" and len(args) == len(CHANNELS):
+                dev.set_setpoints(np.array([_num(a) for a in args]))
+            elif cmd == "SET1" and len(args) == 2 and args[0] in CHANNELS:
+                dev.set_setpoint(CHANNELS.index(args[0]), _num(args[1]))
+            elif cmd == "VENT" and args in (["0"], ["1"]):
+                dev.set_vent(args == ["1"])
+            elif cmd == "PUMP" and args in (["0"], ["1"]):
+                dev.set_pump(args == ["1"])
+            elif cmd == "WDOG" and len(args) == 1 and args[0].isdigit() and int(args[0]) <= 65535:
+                dev.set_watchdog(int(args[0]))
+            elif cmd == "CLEAR" and not args:
+                dev.clear_trip()
+            elif cmd == "TRIG" and not args:
+                dev.pulse_trigger()
+            elif cmd in ("PING", "READ", "SET", "SET1", "VENT", "PUMP", "WDOG", "CLEAR", "TRIG"):
+                return frame(seq, "ERR", 3, "bad-arguments")
+            else:
+                return frame(seq, "ERR", 2, "unknown-command")
+        except ValueError:
+            return frame(seq, "ERR", 3, "bad-number")
+        return frame(seq, "OK")
+
+
+def _num(text: str) -> float:
+    value = float(text)
+    if not np.isfinite(value):
+        raise ValueError(text)
+    return value

@@ -1,0 +1,225 @@
+"""The simulated I/O module: the plant behind the rig's register map, with the device watchdog.
+
+:class:`SimRigDevice` is what every endpoint of ``softhand sim`` talks to (the Modbus servers through
+their ``action`` hook, the valve board through its line protocol) and what the in-process twin wraps.
+It is not thread-safe by itself; the servers call it from one asyncio loop, the twin under a lock.
+
+The watchdog: ``watchdog.register`` (holding) holds the timeout in ms (0 = off, the power-on state).
+Every valid write (a holding register or a coil) feeds it. When no valid write arrives within the
+timeout every channel vents and the ``watchdog_tripped`` status bit latches until a 1 is written to
+``watchdog.clear_coil``; clearing leaves the setpoints at 0 kPa, so nothing jumps back to where it was.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from hal.codec import decode, encode
+from hal.config import RigConfig
+from hal.sim.faults import FaultBoard
+from hal.sim.plant import Plant, PlantParams, TrueState
+from kinematics.names import CHANNELS
+
+
+class SimRigDevice:
+    """Plant + register map + watchdog. ``clock`` returns monotonic ns (injectable for unit tests)."""
+
+    def __init__(
+        self,
+        config: RigConfig,
+        seed: int = 0,
+        clock: Callable[[], int] = time.monotonic_ns,
+        faults: FaultBoard | None = None,
+    ) -> None:
+        self.config = config
+        self.clock = clock
+        self.faults = faults or FaultBoard()
+        self.plant = Plant(
+            PlantParams.from_dict(config.sim, f"{config.path}: [sim]"), seed=seed, t0_ns=clock()
+        )
+        self.watchdog_ms = 0
+        self.tripped = False
+        self.trips = 0
+        self.trip_ns: int | None = None
+        self.last_write_ns = clock()
+        self.vent_coil = False
+        self.trigger_pulses = 0
+        self.writes = 0
+        self._holding: dict[int, int] = {}
+        self._coils: dict[int, bool] = {}
+        self._sp_addr = {}
+        for i, c in enumerate(config.channels):
+            if c.setpoint_register is not None:
+                for k in range(c.width):
+                    self._sp_addr[c.setpoint_register + k] = i
+                    self._holding[c.setpoint_register + k] = 0
+        self._latest = self.plant.state()
+
+    # -- time ---------------------------------------------------------------------------------------
+    def sync(self) -> TrueState:
+        """Advance the plant to now, apply faults and the watchdog; returns the true state."""
+        now = self.clock()
+        p = self.plant
+        p.stuck[:] = False
+        p.leak[:] = False
+        for f in self.faults.peek("stuck_sensor"):
+            p.stuck[CHANNELS.index(f.params["channel"])] = True
+        for f in self.faults.peek("leak"):
+            p.leak[CHANNELS.index(f.params["channel"])] = True
+        p.pump_failed = bool(self.faults.peek("pump_failure"))
+        if self.watchdog_ms and not self.tripped and now - self.last_write_ns > self.watchdog_ms * 1_000_000:
+            # the trip happened at the deadline, not when we noticed it
+            deadline = self.last_write_ns + self.watchdog_ms * 1_000_000
+            p.advance_to(max(deadline, p.t_ns))
+            self._trip(deadline)
+        p.advance_to(now)
+        self._latest = p.state()
+        return self._latest
+
+    def latest(self) -> TrueState:
+        """The last true state computed (thread-safe to read: a fresh immutable object each sync)."""
+        return self._latest
+
+    def _trip(self, t_ns: int) -> None:
+        self.tripped = True
+        self.trips += 1
+        self.trip_ns = t_ns
+        self.plant.vent(True)
+
+    def _fed(self) -> None:
+        self.last_write_ns = self.clock()
+        self.writes += 1
+
+    # -- physical-level operations (the valve board and the twin use these) --------------------------
+    def set_setpoints(self, kpa: np.ndarray) -> None:
+        prm = self.plant.p
+        self.plant.setpoint[:] = np.clip(np.asarray(kpa, dtype=float), prm.suction_kpa, prm.supply_kpa)
+        if self.tripped or self.vent_coil:
+            self.plant.setpoint[:] = 0.0
+        self._fed()
+
+    def set_setpoint(self, channel: int, kpa: float) -> None:
+        values = self.plant.setpoint.copy()
+        values[channel] = kpa
+        self.set_setpoints(values)
+
+    def set_vent(self, on: bool) -> None:
+        self.vent_coil = bool(on)
+        self.plant.vent(self.vent_coil or self.tripped)
+        self._fed()
+
+    def set_pump(self, on: bool) -> None:
+        self.plant.pump_on = bool(on)
+        self._fed()
+
+    def set_watchdog(self, ms: int) -> None:
+        self.watchdog_ms = int(ms)
+        self._fed()
+
+    def clear_trip(self) -> None:
+        if self.tripped:
+            self.tripped = False
+            self.plant.setpoint[:] = 0.0
+            self.plant.vent(self.vent_coil)
+        self._fed()
+
+    def pulse_trigger(self) -> None:
+        self.trigger_pulses += 1
+        self._fed()
+
+    def status_word(self) -> int:
+        s = self.config.status
+        word = 0
+        if self.tripped:
+            word |= 1 << s.watchdog_tripped
+        if bool(self.plant.relief_open.any()):
+            word |= 1 << s.relief_open
+        if self.plant.pump_on and not self.plant.pump_failed:
+            word |= 1 << s.pump_on
+        return word
+
+    # -- register-level operations (the Modbus servers use these) -----------------------------------
+    def input_words(self) -> dict[int, int]:
+        """Every declared input register's current word."""
+        out: dict[int, int] = {}
+        measured = self.plant.measured
+        for i, c in enumerate(self.config.channels):
+            if c.pressure_register is None:
+                continue
+            raw_lo, raw_hi = _clip_range(c)
+            value = float(np.clip(measured[i], raw_lo, raw_hi))
+            for k, w in enumerate(encode(value, c.data_type, c.scale, c.offset, c.word_order)):
+                out[c.pressure_register + k] = w
+        if self.config.status.register is not None:
+            out[self.config.status.register] = self.status_word()
+        return out
+
+    def write_holding(self, address: int, values: list[int]) -> bool:
+        """A write of holding registers from ``address``; False if it touches no declared register."""
+        touched = set()
+        known = False
+        for k, word in enumerate(values):
+            addr = address + k
+            if addr == self.config.watchdog.register:
+                self.watchdog_ms = int(word)
+                known = True
+            if addr in self._sp_addr:
+                self._holding[addr] = int(word)
+                touched.add(self._sp_addr[addr])
+                known = True
+        if not known:
+            return False
+        if touched:
+            kpa = (
+                self.plant.setpoint.copy()
+                if not (self.tripped or self.vent_coil)
+                else np.zeros(len(CHANNELS))
+            )
+            for i in touched:
+                c = self.config.channels[i]
+                words = [self._holding[c.setpoint_register + k] for k in range(c.width)]
+                kpa[i] = decode(words, c.data_type, c.scale, c.offset, c.word_order)
+            self.set_setpoints(kpa)
+        else:
+            self._fed()
+        return True
+
+    def write_coils(self, address: int, values: list[bool]) -> None:
+        cfg = self.config
+        for k, value in enumerate(values):
+            addr = address + k
+            self._coils[addr] = bool(value)
+            if addr == cfg.pump_coil:
+                self.set_pump(bool(value))
+            elif addr == cfg.vent_coil:
+                self.set_vent(bool(value))
+            elif addr == cfg.watchdog.clear_coil and value:
+                self.clear_trip()
+            elif cfg.trigger is not None and addr == cfg.trigger.coil and value:
+                self.pulse_trigger()
+        self._fed()
+
+    def counters(self) -> dict[str, Any]:
+        return {
+            "watchdog_ms": self.watchdog_ms,
+            "tripped": self.tripped,
+            "trips": self.trips,
+            "trip_ns": self.trip_ns,
+            "last_write_ns": self.last_write_ns,
+            "writes": self.writes,
+            "vent_coil": self.vent_coil,
+            "trigger_pulses": self.trigger_pulses,
+            "status_word": self.status_word(),
+        }
+
+
+def _clip_range(c) -> tuple[float, float]:
+    from hal.codec import raw_range
+
+    lo, hi = raw_range(c.data_type)
+    a, b = lo * c.scale + c.offset, hi * c.scale + c.offset
+    return (min(a, b), max(a, b))
