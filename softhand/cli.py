@@ -16,7 +16,11 @@ from collections.abc import Sequence
 from softhand import __version__
 
 #: Subcommand modules, in the order ``softhand --help`` lists them.
-COMMAND_MODULES: tuple[str, ...] = ("softhand.commands.workspace", "softhand.commands.sim")
+COMMAND_MODULES: tuple[str, ...] = (
+    "softhand.commands.workspace",
+    "softhand.commands.sim",
+    "softhand.commands.analyze",
+)
 
 
 def build_parser() -> argparse.ArgumentParser:

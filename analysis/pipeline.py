@@ -1,0 +1,227 @@
+"""The whole analysis of one run: read → smooth → loops, contributions, correlation, efficacy → report.
+
+:func:`analyze_run` is the one entry point (the CLI's ``softhand analyze`` and the controller's demo call it).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from analysis.config import AnalysisConfig, load_config
+from analysis.contributions import shares, shares_by_stage
+from analysis.correlation import Alignment, Correlation, align, pearson, resample, sliding_pearson
+from analysis.errors import AnalysisError
+from analysis.human import HUMAN_FINGERS, ROBOT_TO_HUMAN, HumanSequence, load_human
+from analysis.indexes import GraspEfficacy, grasp_efficacy, human_specs, index_values
+from analysis.pressure_angle import ChannelLoop, analyse_channel
+from analysis.runfolder import RunData, Stage, read_run, stage_labels
+from analysis.smoothing import Smoothed, smooth
+from kinematics.names import CHANNELS, FINGERS, PALM
+
+MATCHED: tuple[str, ...] = ("F1", "F2", "F3", "F4", "F5")
+
+
+@dataclass
+class HumanAnalysis:
+    seq: HumanSequence
+    bending: dict[str, Smoothed]
+    alignment: Alignment
+    labels: np.ndarray  # (M,) robot stage of each human frame, via the alignment
+    shares: dict[str, float]
+    shares_by_stage: dict[str, dict[str, float]]
+    tau: np.ndarray  # (P,) the common normalised axis
+    robot_resampled: dict[str, np.ndarray]  # F1..F6 → (P,)
+    human_resampled: dict[str, np.ndarray]  # thumb..little → (P,)
+    matrix: dict[str, dict[str, Correlation]]  # robot finger → human finger → r
+    sliding_tau: np.ndarray
+    sliding: dict[str, np.ndarray]  # matched robot finger → (S,) r
+    efficacy: GraspEfficacy | None
+    robot_common: GraspEfficacy | None  # the soft hand on the same indexes, s = 0, for the comparison
+    dropped_indexes: list[str]
+
+
+@dataclass
+class AnalysisResult:
+    """Everything the report shows; ``out_dir`` holds the report, ``metrics`` is what metrics.json holds."""
+
+    run: RunData
+    config: AnalysisConfig
+    out_dir: Path
+    stages: list[Stage]
+    labels: np.ndarray
+    s: np.ndarray
+    smoothed: dict[str, Smoothed]  # F1..F6 theta, P1..P3 phi
+    smoothed_phi: dict[str, Smoothed]  # F1..F6 phi
+    loops: dict[str, ChannelLoop]
+    shares: dict[str, float]
+    shares_matched: dict[str, float]
+    shares_by_stage: dict[str, dict[str, float]]
+    shares_matched_by_stage: dict[str, dict[str, float]]
+    efficacy: GraspEfficacy
+    human: HumanAnalysis | None
+    metrics: dict[str, Any] = field(default_factory=dict)
+    files: dict[str, Path] = field(default_factory=dict)
+
+    @property
+    def report_md(self) -> Path:
+        return self.out_dir / "report.md"
+
+    @property
+    def report_html(self) -> Path:
+        return self.out_dir / "report.html"
+
+
+def _smooth(values: np.ndarray, cfg: AnalysisConfig) -> Smoothed:
+    s = cfg.smoothing
+    return smooth(values, s.window_frames, s.polyorder, s.bridge_max_frames)
+
+
+def _human_analysis(
+    run: RunData,
+    result_stages: list[Stage],
+    smoothed: dict[str, Smoothed],
+    robot_x: np.ndarray,
+    seq: HumanSequence,
+    cfg: AnalysisConfig,
+) -> HumanAnalysis:
+    bending_raw = seq.bending_deg(cfg.human.include_base_joint)
+    bending = {f: _smooth(v, cfg) for f, v in bending_raw.items()}
+    robot_span = (float(run.time_s[0]), float(run.time_s[-1]))
+    human_span = (float(seq.time_s[0]), float(seq.time_s[-1]))
+    alignment = align(result_stages, robot_span, seq.stages(cfg.stages.initial), human_span)
+    # Each human frame belongs to the robot stage at the same normalised time.
+    labels = stage_labels(alignment.robot_time(alignment.human_tau(seq.time_s)), result_stages)
+    human_angles = {f: bending[f].values for f in HUMAN_FINGERS}
+    stage_names = [st.name for st in result_stages]
+    tau = np.linspace(0.0, 1.0, cfg.correlation.points)
+    dt_r = float(np.median(np.diff(run.time_s)))
+    dt_h = float(np.median(np.diff(seq.time_s)))
+    gap_r = (cfg.smoothing.bridge_max_frames + 1.5) * dt_r
+    gap_h = (cfg.smoothing.bridge_max_frames + 1.5) * dt_h
+    robot_rs = {
+        f: resample(run.time_s, smoothed[f].values, alignment.robot_time(tau), gap_r) for f in FINGERS
+    }
+    human_rs = {
+        h: resample(seq.time_s, human_angles[h], alignment.human_time(tau), gap_h) for h in HUMAN_FINGERS
+    }
+    matrix = {f: {h: pearson(robot_rs[f], human_rs[h]) for h in HUMAN_FINGERS} for f in FINGERS}
+    window = max(3, round(cfg.correlation.window_fraction * tau.size))
+    sliding: dict[str, np.ndarray] = {}
+    centres = np.zeros(0)
+    for f in MATCHED:
+        centres, r = sliding_pearson(robot_rs[f], human_rs[ROBOT_TO_HUMAN[f]], window)  # type: ignore[index]
+        sliding[f] = r
+    sliding_tau = np.interp(centres, np.arange(tau.size), tau)
+    specs, dropped = human_specs(cfg.efficacy.indexes)
+    efficacy = robot_common = None
+    if specs:
+        x = index_values(specs, human_angles, seq.tips_mm())
+        for k, spec in enumerate(specs):
+            if spec.kind == "distance":
+                x[:, k] = _smooth(x[:, k], cfg).values
+        efficacy = grasp_efficacy(specs, x, np.zeros(seq.n_frames))
+        keep = [i for i, spec in enumerate(cfg.efficacy.indexes) if spec.name not in dropped]
+        common = [cfg.efficacy.indexes[i] for i in keep]
+        robot_common = grasp_efficacy(common, robot_x[:, keep], np.zeros(run.n_frames))
+    return HumanAnalysis(
+        seq=seq,
+        bending=bending,
+        alignment=alignment,
+        labels=labels,
+        shares=shares({f: human_angles[f] for f in HUMAN_FINGERS}),
+        shares_by_stage=shares_by_stage(human_angles, labels, stage_names),
+        tau=tau,
+        robot_resampled=robot_rs,
+        human_resampled=human_rs,
+        matrix=matrix,
+        sliding_tau=sliding_tau,
+        sliding=sliding,
+        efficacy=efficacy,
+        robot_common=robot_common,
+        dropped_indexes=dropped,
+    )
+
+
+def compute(run: RunData, cfg: AnalysisConfig, human: HumanSequence | None, out_dir: Path) -> AnalysisResult:
+    """All figures of the analysis, without writing anything."""
+    if run.n_frames < 3:
+        raise AnalysisError(f"{run.path}: only {run.n_frames} frame(s); the analysis needs at least 3")
+    smoothed = {f: _smooth(run.theta_deg[f], cfg) for f in FINGERS}
+    smoothed.update({p: _smooth(run.phi_deg[p], cfg) for p in PALM})
+    smoothed_phi = {f: _smooth(run.phi_deg[f], cfg) for f in FINGERS}
+    loops = {}
+    for c in CHANNELS:
+        angle = smoothed[c].values
+        loops[c] = analyse_channel(
+            c,
+            run.time_s,
+            run.pressure_kpa[c],
+            run.setpoint_kpa[c],
+            angle,
+            cfg.pressure_angle,
+            cfg.smoothing.window_frames,
+        )
+    stages = run.stages(cfg.stages.initial)
+    labels = stage_labels(run.time_s, stages)
+    s = np.isin(labels, list(cfg.stages.bidirectional)).astype(float)
+    angles = {f: smoothed[f].values for f in FINGERS}
+    matched = {f: angles[f] for f in MATCHED}
+    names = [st.name for st in stages]
+    x = index_values(cfg.efficacy.indexes, angles, run.tips_mm)
+    for k, spec in enumerate(cfg.efficacy.indexes):
+        if spec.kind == "distance":
+            x[:, k] = _smooth(x[:, k], cfg).values
+    efficacy = grasp_efficacy(cfg.efficacy.indexes, x, s)
+    result = AnalysisResult(
+        run=run,
+        config=cfg,
+        out_dir=out_dir,
+        stages=stages,
+        labels=labels,
+        s=s,
+        smoothed=smoothed,
+        smoothed_phi=smoothed_phi,
+        loops=loops,
+        shares=shares(angles),
+        shares_matched=shares(matched),
+        shares_by_stage=shares_by_stage(angles, labels, names),
+        shares_matched_by_stage=shares_by_stage(matched, labels, names),
+        efficacy=efficacy,
+        human=_human_analysis(run, stages, smoothed, x, human, cfg) if human is not None else None,
+    )
+    return result
+
+
+def analyze_run(
+    run_dir: str | Path,
+    human: str | Path | HumanSequence | None = None,
+    config: str | Path | AnalysisConfig | None = None,
+    out_dir: str | Path | None = None,
+    rerun: bool = True,
+) -> AnalysisResult:
+    """Analyse the run folder ``run_dir`` and write the report.
+
+    ``human``: a keypoint file (CSV/JSON/.npy), a :class:`HumanSequence` (e.g. from
+    :func:`analysis.human.generate_human_grasp`) or None (no human comparison). ``config``: a TOML path, an
+    :class:`AnalysisConfig` or None (defaults). ``out_dir``: default ``run_dir/analysis``. With ``rerun`` the
+    analysis series are written to ``run_dir/analysis.rrd`` under the run's recording id. Returns the result,
+    whose ``out_dir`` holds ``report.md``, ``report.html``, ``metrics.json`` and the PNG plots.
+    """
+    from analysis.report import write_report
+    from analysis.rerun_log import write_analysis_rrd
+
+    cfg = config if isinstance(config, AnalysisConfig) else load_config(config)
+    run = read_run(run_dir)
+    if human is not None and not isinstance(human, HumanSequence):
+        human = load_human(human, units=cfg.human.units, fps=cfg.human.fps)
+    out = Path(out_dir) if out_dir is not None else run.path / "analysis"
+    out.mkdir(parents=True, exist_ok=True)
+    result = compute(run, cfg, human, out)
+    write_report(result)
+    if rerun:
+        result.files["rrd"] = write_analysis_rrd(result)
+    return result

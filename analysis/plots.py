@@ -1,0 +1,221 @@
+"""The report's PNG plots (matplotlib, Agg backend: no display needed)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+
+from analysis.human import HUMAN_FINGERS, ROBOT_TO_HUMAN
+from kinematics.names import CHANNELS, FINGER_LABELS, FINGERS, PALM
+
+if TYPE_CHECKING:
+    from analysis.pipeline import AnalysisResult
+
+COLOURS = dict(zip(CHANNELS, plt.get_cmap("tab10").colors, strict=False))
+HUMAN_COLOURS = {h: COLOURS[f] for f, h in ROBOT_TO_HUMAN.items() if h is not None}
+
+
+def _stage_marks(ax, result: AnalysisResult, tau: bool = False) -> None:
+    """Dashed lines at each stage start, the stage name above; bidirectional stages shaded."""
+    t0, t1 = result.run.time_s[0], result.run.time_s[-1]
+    for st in result.stages:
+        a, b = st.start_s, st.end_s
+        if tau:
+            a, b = (a - t0) / (t1 - t0), (b - t0) / (t1 - t0)
+        if st.name in result.config.stages.bidirectional:
+            ax.axvspan(a, b, color="0.9", zorder=0)
+        ax.axvline(a, color="0.4", ls="--", lw=0.8)
+        ax.text(a, 1.0, f" {st.name}", transform=ax.get_xaxis_transform(), fontsize=7, va="bottom", ha="left")
+
+
+def _save(fig, path: Path) -> Path:
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_angles(result: AnalysisResult, path: Path) -> Path:
+    t = result.run.time_s
+    fig, axes = plt.subplots(3, 1, figsize=(10, 9), sharex=True)
+    series = [
+        (axes[0], FINGERS, result.run.theta_deg, result.smoothed, "finger bending θ (deg)"),
+        (
+            axes[1],
+            FINGERS,
+            {f: result.run.phi_deg[f] for f in FINGERS},
+            result.smoothed_phi,
+            "finger deflection φ (deg)",
+        ),
+        (axes[2], PALM, {p: result.run.phi_deg[p] for p in PALM}, result.smoothed, "palm bending φ_P (deg)"),
+    ]
+    for ax, names, raw, smooth, label in series:
+        for n in names:
+            ax.plot(t, raw[n], ".", ms=2, color=COLOURS[n], alpha=0.35)
+            ax.plot(t, smooth[n].values, "-", lw=1.4, color=COLOURS[n], label=f"{n} {FINGER_LABELS[n]}")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+        ax.legend(loc="upper left", fontsize=7, ncol=3)
+        _stage_marks(ax, result)
+    w = result.config.smoothing
+    axes[-1].set_xlabel("time since trial start (s)")
+    fig.suptitle(
+        f"Angles over time: dots measured, lines Savitzky–Golay (order {w.polyorder}, window "
+        f"{w.window_frames} frames)"
+    )
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_loops(result: AnalysisResult, path: Path) -> Path:
+    fig, axes = plt.subplots(3, 3, figsize=(11, 10))
+    for ax, c in zip(axes.ravel(), CHANNELS, strict=True):
+        loop = result.loops[c]
+        p = result.run.pressure_kpa[c]
+        a = result.smoothed[c].values
+        hold = ~(loop.loading_mask | loop.unloading_mask)
+        ax.plot(p[hold], a[hold], ".", ms=2, color="0.7", label="hold")
+        ax.plot(p[loop.loading_mask], a[loop.loading_mask], ".", ms=3, color="tab:red", label="loading")
+        ax.plot(
+            p[loop.unloading_mask], a[loop.unloading_mask], ".", ms=3, color="tab:blue", label="unloading"
+        )
+        for fit, colour in ((loop.loading, "darkred"), (loop.unloading, "navy")):
+            if fit is not None:
+                g = np.linspace(*fit.pressure_range_kpa, 50)
+                ax.plot(g, fit(g), "-", color=colour, lw=1.2)
+        r2 = [
+            f"{fit.r2:.3f}" if fit is not None and np.isfinite(fit.r2) else "n/a"
+            for fit in (loop.loading, loop.unloading)
+        ]
+        h = f"{loop.hysteresis_max_deg:.1f}°" if np.isfinite(loop.hysteresis_max_deg) else "n/a"
+        ax.set_title(f"{c} {FINGER_LABELS[c]}: R² {r2[0]}/{r2[1]}, hyst. {h}", fontsize=8)
+        ax.set_xlabel("pressure (kPa)", fontsize=8)
+        ax.set_ylabel("θ (deg)" if c in FINGERS else "φ_P (deg)", fontsize=8)
+        ax.grid(alpha=0.3)
+        ax.tick_params(labelsize=7)
+    axes[0, 0].legend(fontsize=7)
+    fig.suptitle(
+        "Pressure–angle loops per channel (red loading, blue unloading; lines: fitted model per branch)"
+    )
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_contributions(result: AnalysisResult, path: Path) -> Path:
+    groups = ["trial"] + [st.name for st in result.stages]
+    human = result.human
+    fig, axes = plt.subplots(1, len(groups), figsize=(2.6 * len(groups) + 1, 4), sharey=True)
+    axes = np.atleast_1d(axes)
+    names = list(ROBOT_TO_HUMAN)[:5]
+    x = np.arange(len(names))
+    for ax, g in zip(axes, groups, strict=True):
+        robot = result.shares_matched if g == "trial" else result.shares_matched_by_stage[g]
+        ax.bar(x - 0.2, [robot[f] for f in names], 0.4, color="tab:orange", label="soft hand")
+        if human is not None:
+            hs = human.shares if g == "trial" else human.shares_by_stage[g]
+            ax.bar(x + 0.2, [hs[ROBOT_TO_HUMAN[f]] for f in names], 0.4, color="tab:gray", label="human hand")
+        ax.set_xticks(x, [f"{f}\n{ROBOT_TO_HUMAN[f]}" for f in names], fontsize=7)
+        ax.set_title(g, fontsize=9)
+        ax.grid(axis="y", alpha=0.3)
+    axes[0].set_ylabel("share of total bending")
+    axes[0].legend(fontsize=7)
+    title = "Finger contributions to the total bending, soft vs human hand, per stage"
+    fig.suptitle(title + ("" if human is not None else " (no human data)") + " — F6 has no human counterpart")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_correlation(result: AnalysisResult, path: Path) -> Path:
+    human = result.human
+    assert human is not None
+    fig, (ax0, ax1) = plt.subplots(1, 2, figsize=(12, 4.8), gridspec_kw={"width_ratios": [1, 1.6]})
+    m = np.array([[human.matrix[f][h].r for h in HUMAN_FINGERS] for f in FINGERS])
+    im = ax0.imshow(m, vmin=-1, vmax=1, cmap="RdBu_r")
+    for i in range(m.shape[0]):
+        for j in range(m.shape[1]):
+            ax0.text(
+                j,
+                i,
+                "n/a" if not np.isfinite(m[i, j]) else f"{m[i, j]:.2f}",
+                ha="center",
+                va="center",
+                fontsize=7,
+            )
+    ax0.set_xticks(range(5), [f"HF {h}" for h in HUMAN_FINGERS], rotation=30, fontsize=7)
+    ax0.set_yticks(range(6), [f"SF {f} {FINGER_LABELS[f]}" for f in FINGERS], fontsize=7)
+    ax0.set_title("Pearson r, whole trial (soft finger × human finger)", fontsize=9)
+    fig.colorbar(im, ax=ax0, fraction=0.046)
+    for f, r in human.sliding.items():
+        ax1.plot(human.sliding_tau, r, color=COLOURS[f], label=f"SF {f} – HF {ROBOT_TO_HUMAN[f]}")
+    _stage_marks(ax1, result, tau=True)
+    ax1.set_ylim(-1.05, 1.05)
+    ax1.set_xlim(0, 1)
+    ax1.set_xlabel("normalised time τ (window centre)")
+    ax1.set_ylabel("sliding-window Pearson r")
+    frac = result.config.correlation.window_fraction
+    ax1.set_title(
+        f"Dynamic correlation of matched fingers (window {frac:.0%} of the trial)", fontsize=9, pad=14
+    )
+    ax1.grid(alpha=0.3)
+    ax1.legend(fontsize=7, loc="lower left")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_efficacy(result: AnalysisResult, path: Path) -> Path:
+    eff = result.efficacy
+    t = result.run.time_s
+    human = result.human
+    rows = 2 if human is not None and human.efficacy is not None else 1
+    fig, axes = plt.subplots(rows, 1, figsize=(10, 3.6 * rows), squeeze=False)
+    ax = axes[0, 0]
+    ax.plot(t, eff.Q_S, color="tab:blue", lw=3, alpha=0.6, label="Q_S single-direction")
+    ax.plot(t, eff.Q_B, color="tab:green", lw=3, alpha=0.6, label="Q_B bidirectional (extra)")
+    ax.plot(t, eff.Q, color="black", lw=1.2, label="Q = Q_S + Q_B")
+    _stage_marks(ax, result)
+    ax.set_xlabel("time since trial start (s)")
+    ax.set_ylabel("efficacy coefficient")
+    ax.set_title(
+        "Soft hand: grasp efficacy coefficients Q_S, Q_B and Q over the trial (shaded: bidirectional "
+        "status, s = 1)",
+        fontsize=9,
+        pad=14,
+    )
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="upper left")
+    if rows == 2:
+        ax = axes[1, 0]
+        al = human.alignment
+        ax.plot(al.robot_tau(t), human.robot_common.Q_S, color="tab:orange", label="soft hand Q_S")
+        ax.plot(al.human_tau(human.seq.time_s), human.efficacy.Q_S, color="black", label="human hand Q_S")
+        _stage_marks(ax, result, tau=True)
+        ax.set_xlim(0, 1)
+        ax.set_xlabel("normalised time τ")
+        ax.set_ylabel("Q_S")
+        ax.set_title(
+            "Q_S on the indexes both hands have (s = 0 throughout), soft vs human hand, normalised time",
+            fontsize=9,
+            pad=14,
+        )
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="upper left")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def write_plots(result: AnalysisResult) -> dict[str, Path]:
+    out = result.out_dir
+    files = {
+        "angles": plot_angles(result, out / "angles.png"),
+        "pressure_angle": plot_loops(result, out / "pressure_angle.png"),
+        "contributions": plot_contributions(result, out / "contributions.png"),
+        "efficacy": plot_efficacy(result, out / "efficacy.png"),
+    }
+    if result.human is not None:
+        files["correlation"] = plot_correlation(result, out / "correlation.png")
+    return files

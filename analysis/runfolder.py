@@ -1,0 +1,295 @@
+"""Reading a run folder written by the controller's Recorder (DESIGN.md "Files").
+
+``frames.csv`` (one row per camera frame) is required; ``events.csv``, ``samples.csv`` and ``summary.json``
+are read when present. An empty cell is "no value" and becomes NaN; a finger whose ``{F}_ok`` is 0 has no
+values in that frame even if cells are filled (the reconstruction said not to trust them). Frame numbers that
+are missing from the table (dropped frames) are inserted as failed frames so that the frame axis is even;
+their time is interpolated between neighbours and their failure reads ``missing row``.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from analysis.errors import AnalysisError
+from kinematics.names import CHANNELS, FINGERS, PALM
+
+EVENT_KINDS = ("state", "step", "mark", "fault", "info")
+
+
+def frame_columns() -> list[str]:
+    """The columns of ``frames.csv``, in the contract's order."""
+    cols = ["frame", "time_s", "ok", "failure"]
+    for c in CHANNELS:
+        cols += [f"{c}_pressure_kpa", f"{c}_setpoint_kpa"]
+    for f in FINGERS:
+        cols += [
+            f"{f}_theta_deg",
+            f"{f}_phi_deg",
+            f"{f}_tip_x_mm",
+            f"{f}_tip_y_mm",
+            f"{f}_tip_z_mm",
+            f"{f}_ok",
+        ]
+    cols += [f"{p}_phi_deg" for p in PALM]
+    return cols
+
+
+@dataclass(frozen=True)
+class Event:
+    time_s: float
+    kind: str
+    name: str
+    detail: str
+
+
+@dataclass(frozen=True)
+class Stage:
+    """A stage of the trial: from its mark (or the first frame) to the next mark (or the last frame), s."""
+
+    name: str
+    start_s: float
+    end_s: float
+
+
+@dataclass
+class RunData:
+    """One run's tables as arrays over N frames (rows sorted by frame, missing frames inserted).
+
+    ``pressure_kpa`` / ``setpoint_kpa`` per channel (N,); ``theta_deg`` per finger (N,); ``phi_deg`` per
+    finger and palm actuator (N,); ``tips_mm`` per finger (N, 3) hand frame; ``finger_ok`` per finger (N,)
+    bool.
+    """
+
+    path: Path
+    frame: np.ndarray
+    time_s: np.ndarray
+    ok: np.ndarray
+    failure: list[str]
+    pressure_kpa: dict[str, np.ndarray]
+    setpoint_kpa: dict[str, np.ndarray]
+    theta_deg: dict[str, np.ndarray]
+    phi_deg: dict[str, np.ndarray]
+    tips_mm: dict[str, np.ndarray]
+    finger_ok: dict[str, np.ndarray]
+    events: list[Event] = field(default_factory=list)
+    summary: dict[str, Any] = field(default_factory=dict)
+    samples: dict[str, np.ndarray] | None = None
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.frame.size)
+
+    @property
+    def marks(self) -> list[Event]:
+        return sorted((e for e in self.events if e.kind == "mark"), key=lambda e: e.time_s)
+
+    def stages(self, initial: str = "rest") -> list[Stage]:
+        """Stages from the marks; the part before the first mark is named ``initial`` (dropped if empty)."""
+        if not self.n_frames:
+            return []
+        t0, t1 = float(np.nanmin(self.time_s)), float(np.nanmax(self.time_s))
+        return stages_from_marks([(e.time_s, e.name) for e in self.marks], t0, t1, initial)
+
+
+def stages_from_marks(marks: list[tuple[float, str]], t0: float, t1: float, initial: str) -> list[Stage]:
+    """Stages for marks ``(time_s, name)`` over the span ``t0..t1``: each mark starts a stage."""
+    marks = sorted((t, n) for t, n in marks if t0 <= t <= t1)
+    starts = [(t0, initial), *marks]
+    out = []
+    for k, (t, name) in enumerate(starts):
+        end = starts[k + 1][0] if k + 1 < len(starts) else t1
+        if end > t:
+            out.append(Stage(name, t, end))
+    return out
+
+
+def stage_labels(time_s: np.ndarray, stages: list[Stage]) -> np.ndarray:
+    """The stage name (N,) of each time; times outside every stage get ``""``."""
+    labels = np.full(time_s.shape, "", dtype=object)
+    for k, st in enumerate(stages):
+        last = k == len(stages) - 1
+        inside = (time_s >= st.start_s) & ((time_s <= st.end_s) if last else (time_s < st.end_s))
+        labels[inside] = st.name
+    return labels
+
+
+def _float(cell: str, where: str) -> float:
+    cell = cell.strip()
+    if cell == "":
+        return math.nan
+    try:
+        return float(cell)
+    except ValueError:
+        raise AnalysisError(
+            f"{where}: {cell!r} is not a number (leave the cell empty for no value)"
+        ) from None
+
+
+def _flag(cell: str, where: str) -> bool:
+    value = cell.strip().lower()
+    if value in ("1", "true"):
+        return True
+    if value in ("0", "false", ""):
+        return False
+    raise AnalysisError(f"{where}: {cell!r} is not a flag; use 1/0 or true/false")
+
+
+def _read_csv(path: Path, required: list[str]) -> tuple[list[str], list[dict[str, str]]]:
+    try:
+        with path.open(newline="", encoding="utf-8") as fh:
+            reader = csv.DictReader(fh)
+            header = list(reader.fieldnames or [])
+            missing = [c for c in required if c not in header]
+            if missing:
+                shown = ", ".join(missing[:8]) + (f" and {len(missing) - 8} more" if len(missing) > 8 else "")
+                raise AnalysisError(
+                    f"{path}: missing column(s) {shown}; see DESIGN.md 'Files' for the contract"
+                )
+            rows = list(reader)
+    except FileNotFoundError:
+        raise AnalysisError(f"{path} does not exist; is this a softhand run folder?") from None
+    except UnicodeDecodeError as exc:
+        raise AnalysisError(f"{path}: not a UTF-8 text table ({exc})") from None
+    return header, rows
+
+
+def read_frames(path: Path) -> dict[str, Any]:
+    """The raw columns of a ``frames.csv`` as arrays, rows sorted by frame and missing frames inserted."""
+    _, rows = _read_csv(path, frame_columns())
+    if not rows:
+        raise AnalysisError(f"{path}: has no frames; nothing to analyse")
+    data: dict[str, list[Any]] = {c: [] for c in frame_columns()}
+    for n, row in enumerate(rows, start=2):
+        where = f"{path} line {n}"
+        for c in frame_columns():
+            cell = row.get(c) or ""
+            if c == "failure":
+                data[c].append(cell)
+            elif c == "ok" or c.endswith("_ok"):
+                data[c].append(_flag(cell, f"{where}, column {c}"))
+            else:
+                data[c].append(_float(cell, f"{where}, column {c}"))
+    frame = np.asarray(data["frame"], dtype=float)
+    if not np.all(np.isfinite(frame)) or np.any(frame != np.round(frame)):
+        raise AnalysisError(f"{path}: column frame must hold an integer in every row")
+    order = np.argsort(frame, kind="stable")
+    frame = frame[order].astype(np.int64)
+    if np.any(np.diff(frame) == 0):
+        dup = int(frame[np.flatnonzero(np.diff(frame) == 0)[0]])
+        raise AnalysisError(f"{path}: frame {dup} appears twice; each camera frame has one row")
+    full = np.arange(frame[0], frame[-1] + 1)
+    pos = np.searchsorted(full, frame)
+    out: dict[str, Any] = {"frame": full}
+    for c, values in data.items():
+        if c == "frame":
+            continue
+        sorted_values = [values[i] for i in order]
+        if c == "failure":
+            col = ["missing row"] * full.size
+            for p, v in zip(pos, sorted_values, strict=True):
+                col[p] = v
+        elif c == "ok" or c.endswith("_ok"):
+            col = np.zeros(full.size, dtype=bool)
+            col[pos] = sorted_values
+        else:
+            col = np.full(full.size, np.nan)
+            col[pos] = sorted_values
+        out[c] = col
+    t = out["time_s"]
+    known = np.isfinite(t)
+    if known.sum() < 1:
+        raise AnalysisError(f"{path}: column time_s is empty in every row")
+    if known.sum() >= 2:
+        out["time_s"] = np.interp(full, full[known], t[known])
+    else:
+        out["time_s"] = np.where(known, t, t[known][0])
+    return out
+
+
+def read_events(path: Path) -> list[Event]:
+    if not path.exists():
+        return []
+    _, rows = _read_csv(path, ["time_s", "kind", "name", "detail"])
+    events = []
+    for n, row in enumerate(rows, start=2):
+        kind = (row["kind"] or "").strip()
+        if kind not in EVENT_KINDS:
+            raise AnalysisError(f"{path} line {n}: kind {kind!r} is not one of {', '.join(EVENT_KINDS)}")
+        t = _float(row["time_s"] or "", f"{path} line {n}, column time_s")
+        if math.isnan(t):
+            raise AnalysisError(f"{path} line {n}: an event needs a time_s")
+        events.append(Event(t, kind, (row["name"] or "").strip(), row["detail"] or ""))
+    return events
+
+
+def read_samples(path: Path) -> dict[str, np.ndarray] | None:
+    if not path.exists():
+        return None
+    required = ["cycle", "time_s", "state"]
+    for c in CHANNELS:
+        required += [f"{c}_setpoint_kpa", f"{c}_pressure_kpa", f"{c}_output"]
+    _, rows = _read_csv(path, required)
+    out: dict[str, np.ndarray] = {}
+    for c in required:
+        if c == "state":
+            out[c] = np.asarray([r[c] for r in rows], dtype=object)
+        else:
+            out[c] = np.asarray(
+                [_float(r[c] or "", f"{path} line {n}, column {c}") for n, r in enumerate(rows, start=2)]
+            )
+    return out
+
+
+def read_run(path: str | Path) -> RunData:
+    """Read the run folder at ``path`` (frames.csv required; events, samples and summary when present)."""
+    path = Path(path)
+    if not path.is_dir():
+        raise AnalysisError(f"run folder {path} does not exist or is not a folder")
+    cols = read_frames(path / "frames.csv")
+    finger_ok = {f: cols[f"{f}_ok"] for f in FINGERS}
+
+    def masked(f: str, key: str) -> np.ndarray:
+        return np.where(finger_ok[f], cols[key], np.nan)
+
+    summary: dict[str, Any] = {}
+    summary_path = path / "summary.json"
+    if summary_path.exists():
+        try:
+            summary = json.loads(summary_path.read_text(encoding="utf-8"))
+        except json.JSONDecodeError as exc:
+            raise AnalysisError(f"{summary_path}: not valid JSON ({exc})") from None
+        if not isinstance(summary, dict):
+            raise AnalysisError(f"{summary_path}: expected a JSON object at the top level")
+    phi = {f: masked(f, f"{f}_phi_deg") for f in FINGERS}
+    phi.update({p: cols[f"{p}_phi_deg"] for p in PALM})
+    return RunData(
+        path=path,
+        frame=cols["frame"],
+        time_s=cols["time_s"],
+        ok=cols["ok"],
+        failure=cols["failure"],
+        pressure_kpa={c: cols[f"{c}_pressure_kpa"] for c in CHANNELS},
+        setpoint_kpa={c: cols[f"{c}_setpoint_kpa"] for c in CHANNELS},
+        theta_deg={f: masked(f, f"{f}_theta_deg") for f in FINGERS},
+        phi_deg=phi,
+        tips_mm={
+            f: np.where(
+                finger_ok[f][:, None],
+                np.column_stack([cols[f"{f}_tip_{a}_mm"] for a in "xyz"]),
+                np.nan,
+            )
+            for f in FINGERS
+        },
+        finger_ok=finger_ok,
+        events=read_events(path / "events.csv"),
+        summary=summary,
+        samples=read_samples(path / "samples.csv"),
+    )

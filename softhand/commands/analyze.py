@@ -1,0 +1,49 @@
+"""``softhand analyze RUN [--human FILE] [--config FILE] [--out DIR]``: the paper's evaluation of one run."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "analyze",
+        help="analyse a run folder: pressure–angle loops, contributions, human correlation, efficacy, report",
+        description=(
+            "Analyse a run folder written by the controller (frames.csv, events.csv, summary.json, "
+            "trial.rrd) and "
+            "write report.md, report.html, metrics.json and PNG plots; the analysis series go to "
+            "RUN/analysis.rrd "
+            "under the run's recording id, so `rerun RUN/trial.rrd RUN/analysis.rrd` shows them together."
+        ),
+    )
+    p.add_argument("run", type=Path, metavar="RUN", help="the run folder")
+    p.add_argument(
+        "--human", type=Path, metavar="FILE", help="human 21-keypoint sequence (.csv, .json or .npy)"
+    )
+    p.add_argument(
+        "--config", type=Path, metavar="FILE", help="analysis config TOML (default: built-in defaults)"
+    )
+    p.add_argument("--out", type=Path, metavar="DIR", help="report folder (default: RUN/analysis)")
+    p.add_argument("--no-rerun", action="store_true", help="do not write RUN/analysis.rrd")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from analysis.pipeline import analyze_run
+
+    result = analyze_run(
+        args.run, human=args.human, config=args.config, out_dir=args.out, rerun=not args.no_rerun
+    )
+    m = result.metrics
+    print(f"analysed {m['run']['frames']} frames ({m['run']['frames_failed']} failed) of {args.run}")
+    eff = m["efficacy"]["robot"]["Q"]
+    if eff["max"] is not None:
+        print(f"efficacy Q: max {eff['max']:.3f}, final {eff['final']:.3f}")
+    print(f"report: {result.report_html}")
+    print(f"        {result.report_md}")
+    print(f"metrics: {result.out_dir / 'metrics.json'}")
+    if "rrd" in result.files:
+        print(f"rerun: {result.files['rrd']} (view with the run's trial.rrd)")
+    return 0
