@@ -258,9 +258,10 @@ class ModbusLink:
             return value
         self.stats.record_failed(attempts)
         self._drop()
+        tail = f"; {detail}" if detail and kind == "bad_frame" else ""
         raise LinkLost(
             f"{t.describe()}: no valid reply to {what} in {attempts} attempt(s) "
-            f"of {t.timeout_s * 1e3:.0f} ms (last: {kind}{'; ' + detail if detail and kind == 'bad_frame' else ''}); "
+            f"of {t.timeout_s * 1e3:.0f} ms (last: {kind}{tail}); "
             "the device watchdog will vent the rig; reconnecting with backoff",
             kind,
         )
