@@ -84,7 +84,9 @@ class FingerGeometry:
         return np.radians(np.array([palm.range_deg, self.phi_range_deg, self.theta_range_deg], dtype=float))
 
 
-def _tilted(angle_deg: float, outward: float) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+def _tilted(
+    angle_deg: float, outward: float
+) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
     """Axis and bending direction of a thumb tilted ``angle_deg`` from +z toward ``outward``·y."""
     a = math.radians(angle_deg)
     axis = (0.0, outward * math.sin(a), math.cos(a))
@@ -107,7 +109,12 @@ def _default_fingers() -> tuple[FingerGeometry, ...]:
     # is why arching the palm moves the fingertips along z while bending a finger does not.
     long = [
         FingerGeometry(name, "P2", Mount((-12.0, y, 0.0)), length, (-60.0, 110.0), (-15.0, 15.0))
-        for name, y, length in (("F1", 27.0, 70.0), ("F2", 9.0, 76.0), ("F3", -9.0, 70.0), ("F4", -27.0, 60.0))
+        for name, y, length in (
+            ("F1", 27.0, 70.0),
+            ("F2", 9.0, 76.0),
+            ("F3", -9.0, 70.0),
+            ("F4", -27.0, 60.0),
+        )
     ]
     thumbs = [
         FingerGeometry("F5", "P1", Mount(), 55.0, (-30.0, 100.0), (-20.0, 20.0), radius_mm=7.5),
@@ -148,12 +155,14 @@ class HandGeometry:
             for key, (lo, hi) in (("theta_range_deg", f.theta_range_deg), ("phi_range_deg", f.phi_range_deg)):
                 if not lo <= hi:
                     raise KinematicsError(f"finger {f.name}: {key} = [{lo}, {hi}] is out of order")
-                if not -180.0 < lo and hi < 180.0:
+                if not lo > -180.0 and hi < 180.0:
                     raise KinematicsError(f"finger {f.name}: {key} = [{lo}, {hi}] must lie within ±180°")
         for p in self.palm:
             lo, hi = p.range_deg
             if not p.length_mm > 0:
-                raise KinematicsError(f"palm actuator {p.name}: length_mm must be positive, got {p.length_mm}")
+                raise KinematicsError(
+                    f"palm actuator {p.name}: length_mm must be positive, got {p.length_mm}"
+                )
             if not lo <= hi:
                 raise KinematicsError(f"palm actuator {p.name}: range_deg = [{lo}, {hi}] is out of order")
             p.mount.rotation()  # raises on a degenerate mount
@@ -207,7 +216,10 @@ class HandGeometry:
             i = FINGERS.index(name)
             fingers[i] = _override(fingers[i], over, f"{where}: [fingers.{name}]")
         body = _override(base.body, _table(data, "body", where), f"{where}: [body]")
-        return cls(tuple(palm), tuple(fingers), body)
+        try:
+            return cls(tuple(palm), tuple(fingers), body)
+        except KinematicsError as exc:
+            raise KinematicsError(f"{where}: {exc}") from None
 
 
 def _strip_name(d: dict[str, Any]) -> dict[str, Any]:
@@ -236,7 +248,9 @@ def _override(obj: Any, over: Any, where: str) -> Any:
             changes[key] = _override(current, value, f"{where}.{key}")
         elif isinstance(current, tuple):
             if not (isinstance(value, list | tuple) and len(value) == len(current)):
-                raise KinematicsError(f"{where}: {key} must be a list of {len(current)} numbers, got {value!r}")
+                raise KinematicsError(
+                    f"{where}: {key} must be a list of {len(current)} numbers, got {value!r}"
+                )
             changes[key] = tuple(_number(v, f"{where}: {key}") for v in value)
         elif isinstance(current, float):
             changes[key] = _number(value, f"{where}: {key}")

@@ -22,7 +22,7 @@ from kinematics.errors import KinematicsError
 from kinematics.geometry import HandGeometry
 from kinematics.names import FINGERS, PALM
 from kinematics.pcc import segment_centreline, segment_rotation, segment_transform, segment_translation
-from kinematics.slope import line_angle
+from kinematics.slope import SLOPE_SAMPLES, line_angle
 
 
 @dataclass(frozen=True)
@@ -128,9 +128,12 @@ class HandModel:
         centre = np.einsum("fij,fnj->fni", base[:, :3, :3], local) + base[:, None, :3, 3]
         palm_local = segment_centreline(config.palm, 0.0, self.palm_lengths, samples)
         palm_centre = (
-            np.einsum("pij,pnj->pni", self.palm_mounts[:, :3, :3], palm_local) + self.palm_mounts[:, None, :3, 3]
+            np.einsum("pij,pnj->pni", self.palm_mounts[:, :3, :3], palm_local)
+            + self.palm_mounts[:, None, :3, 3]
         )
-        slopes = line_angle(centre[4:, :, 1:3])
+        thumbs = segment_centreline(config.theta[4:], config.phi[4:], self.finger_lengths[4:], SLOPE_SAMPLES)
+        thumbs = np.einsum("fij,fnj->fni", base[4:, :3, :3], thumbs) + base[4:, None, :3, 3]
+        slopes = line_angle(thumbs[..., 1:3])
         return HandPose(
             config=config,
             tips=tip[:, :3, 3],
@@ -169,7 +172,7 @@ class HandModel:
         local = segment_centreline(params[:, 2], params[:, 1], self.finger_lengths[i], samples)
         return np.einsum("bij,bnj->bni", base[:, :3, :3], local) + base[:, None, :3, 3]
 
-    def finger_slopes(self, finger: int | str, params: ArrayLike, samples: int = 16) -> np.ndarray:
+    def finger_slopes(self, finger: int | str, params: ArrayLike, samples: int = SLOPE_SAMPLES) -> np.ndarray:
         """Slope angles α (B,) rad of one finger's centreline projected onto the y–z plane."""
         return line_angle(self.finger_centrelines(finger, params, samples)[..., 1:3])
 

@@ -11,6 +11,10 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
+#: Points along a centreline for its slope: one definition for the database, the refinement and
+#: the renderer's ground truth, so that all three measure the same α.
+SLOPE_SAMPLES = 16
+
 
 def line_angle(points: ArrayLike) -> np.ndarray:
     """Slope angle (rad, in (-π/2, π/2]) of the total-least-squares line through points (..., n, 2).

@@ -1,0 +1,463 @@
+"""From measured fingertips back to the hand's angles: the paper's workspace mapping, then a refinement.
+
+Two stages, per finger:
+
+1. **Database lookup** (the paper's strategy, on a spatial index instead of a linear scan):
+   F1–F4 take the grid point whose fingertip is nearest the measured one (scipy KD-tree). F5/F6 take the
+   grid points whose tip lies within ``thumb_radius_mm`` of the target in the y–z plane and, of those, the
+   one whose centreline slope α is closest to the measured one. Where the tip's pointing direction is
+   measured too, any finger takes the nearest point in position and direction together, which is better
+   conditioned than either of the paper's criteria (see below).
+2. **Refinement** below the grid's resolution: ``scipy.optimize.least_squares`` from the database hits,
+   one problem per palm actuator (the fingers it carries share its angle), within the joint ranges.
+   The residual weighs the tip position (mm), the tip direction (rad × ``direction_scale_mm``) and the
+   thumb slope (rad × ``slope_scale_mm``).
+
+Why the direction matters: a near-straight finger's tip moves, to first order, only across the finger,
+so palm arching and finger bending both move it mostly along x. The tip position alone pins them down
+poorly; the direction of the tip (from the finger's side boundaries in two views) separates them.
+A straight finger's deflection φ_F is undefined (it bends in no plane): at θ_F = 0 no measurement
+can recover it, and the refinement leaves it where the database put it.
+
+A target that no configuration reaches gets ``quality = "unreachable"`` and ``ok = False`` with the
+distance in its reason, never a silent nearest guess.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import least_squares
+from scipy.spatial import KDTree
+
+from kinematics.model import HandConfig, HandModel
+from kinematics.names import FINGERS, PALM, THUMBS
+from kinematics.slope import SLOPE_SAMPLES, line_angle_diff
+from kinematics.workspace import WorkspaceDatabase
+
+
+@dataclass(frozen=True)
+class FingerObservation:
+    """What the vision measured of one finger, in the hand frame.
+
+    ``tip_mm`` (3,) fingertip position; ``direction`` (3,) unit pointing direction of the tip, or None;
+    ``slope_rad`` the slope angle α of the centreline in the y–z plane (thumbs), or None.
+    """
+
+    tip_mm: np.ndarray | None = None
+    direction: np.ndarray | None = None
+    slope_rad: float | None = None
+
+
+@dataclass(frozen=True)
+class FingerFit:
+    """The mapped angles of one finger (rad; NaN when not ``ok``) and how well they explain the measurement.
+
+    ``residual_mm`` is the distance between the measured tip and the fitted tip; ``quality`` is
+    ``"good"``, ``"poor"`` (within ``max_residual_mm`` but above ``good_residual_mm``), ``"unreachable"``
+    or ``"missing"`` (nothing measured). ``db_params`` (3,) are the database hit (φ_P, φ_F, θ_F).
+    """
+
+    name: str
+    ok: bool
+    theta: float
+    phi: float
+    palm: float
+    tip_mm: np.ndarray
+    residual_mm: float
+    quality: str
+    reason: str = ""
+    db_params: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
+    db_index: int = -1
+
+
+@dataclass(frozen=True)
+class HandFit:
+    """The whole hand: ``config`` (NaN where unknown), per-finger fits, which palm angles are known,
+    and the time spent per stage in ms."""
+
+    config: HandConfig
+    fingers: dict[str, FingerFit]
+    palm_ok: np.ndarray
+    timings_ms: dict[str, float]
+
+    @property
+    def ok(self) -> bool:
+        return all(f.ok for f in self.fingers.values())
+
+
+class HandMapper:
+    """Maps fingertip observations to a hand configuration for one model and its workspace database."""
+
+    _NEIGHBOURS = 6
+
+    def __init__(
+        self,
+        model: HandModel,
+        database: WorkspaceDatabase,
+        *,
+        refine: bool = True,
+        direction_scale_mm: float = 60.0,
+        slope_scale_mm: float = 30.0,
+        thumb_radius_mm: float | None = None,
+        good_residual_mm: float = 1.0,
+        max_residual_mm: float = 4.0,
+    ) -> None:
+        if not database.matches(model, database.points):
+            raise ValueError("the workspace database was built for another hand geometry; rebuild it")
+        self.model = model
+        self.database = database
+        self.refine = refine
+        self.direction_scale_mm = float(direction_scale_mm)
+        self.slope_scale_mm = float(slope_scale_mm)
+        self.good_residual_mm = float(good_residual_mm)
+        self.max_residual_mm = float(max_residual_mm)
+        self._tip_trees: dict[str, KDTree] = {}
+        self._pose_trees: dict[str, KDTree] = {}
+        self._yz_trees: dict[str, KDTree] = {}
+        self._thumb_radius = thumb_radius_mm
+
+    # -- stage 1: the database -------------------------------------------------------------------
+
+    def tip_tree(self, finger: str) -> KDTree:
+        if finger not in self._tip_trees:
+            self._tip_trees[finger] = KDTree(self.database[finger].tips)
+        return self._tip_trees[finger]
+
+    def pose_tree(self, finger: str) -> KDTree:
+        if finger not in self._pose_trees:
+            t = self.database[finger]
+            self._pose_trees[finger] = KDTree(np.hstack([t.tips, t.directions * self.direction_scale_mm]))
+        return self._pose_trees[finger]
+
+    def yz_tree(self, finger: str) -> KDTree:
+        if finger not in self._yz_trees:
+            self._yz_trees[finger] = KDTree(self.database[finger].tips[:, 1:3])
+        return self._yz_trees[finger]
+
+    def thumb_radius_mm(self, finger: str) -> float:
+        """The y–z search radius for a thumb: given, or 0.15 of the database's typical tip spacing.
+
+        Small, because the slope angle that picks among the candidates barely sees the palm angle:
+        the tighter the circle, the more the y–z position decides (about 1 mm at 4000 points).
+        """
+        if self._thumb_radius is not None:
+            return self._thumb_radius
+        t = self.database[finger]
+        i = self.model._finger_index(finger)
+        reach = self.model.finger_lengths[i] + self.model.palm_lengths[self.model.palm_index[i]]
+        return float(0.15 * reach * np.max(t.grid.step))
+
+    def lookup(self, finger: str, obs: FingerObservation) -> int:
+        """The index of the database point picked for ``obs`` (stage 1 only).
+
+        With the tip's direction measured, the nearest point in position and direction (any finger);
+        else, for a thumb with its slope, the paper's y–z circle and closest slope; else the nearest tip.
+        """
+        return self._search(finger, obs)[0]
+
+    def _search(self, finger: str, obs: FingerObservation) -> tuple[int, np.ndarray]:
+        """The database hit and the refinement's starting point (3,) rad.
+
+        With a direction, the start is the inverse-square-distance mean of the hit's nearest neighbours,
+        which lies well inside the grid cell; a closer start saves least-squares iterations.
+        """
+        tip = np.asarray(obs.tip_mm, dtype=float)
+        table = self.database[finger]
+        if obs.direction is not None:
+            d = np.asarray(obs.direction, dtype=float)
+            dist, near = self.pose_tree(finger).query(
+                np.hstack([tip, d * self.direction_scale_mm]), k=self._NEIGHBOURS
+            )
+            if dist[0] < 1e-9:
+                return int(near[0]), table.params[near[0]]
+            w = 1.0 / (dist * dist)
+            return int(near[0]), (w @ table.params[near]) / w.sum()
+        if finger in THUMBS and obs.slope_rad is not None:
+            near = self.yz_tree(finger).query_ball_point(
+                tip[1:3], self.thumb_radius_mm(finger), return_sorted=False
+            )
+            if not near:
+                _, near = self.yz_tree(finger).query(tip[1:3], k=min(16, len(table)))
+                near = np.atleast_1d(near)
+            near = np.asarray(near)
+            # Slope first, as the paper does; the 3D distance (< 1e4 mm) breaks ties of slope within 0.5°.
+            dslope = np.abs(line_angle_diff(table.slopes[near], obs.slope_rad))
+            dist = np.linalg.norm(table.tips[near] - tip, axis=1)
+            key = np.round(dslope / math.radians(0.5)) * 1e4 + np.minimum(dist, 9999.0)
+            index = int(near[np.argmin(key)])
+            return index, table.params[index]
+        _, index = self.tip_tree(finger).query(tip)
+        return int(index), table.params[index]
+
+    # -- the whole hand --------------------------------------------------------------------------
+
+    def map_hand(self, observations: Mapping[str, FingerObservation]) -> HandFit:
+        """Map the observed fingers (any subset of F1..F6) to a configuration and per-finger fits."""
+        t0 = time.perf_counter()
+        hits: dict[str, int] = {}
+        starts: dict[str, np.ndarray] = {}
+        for name in FINGERS:
+            obs = observations.get(name)
+            if obs is not None and obs.tip_mm is not None and np.all(np.isfinite(obs.tip_mm)):
+                hits[name], starts[name] = self._search(name, obs)
+        t1 = time.perf_counter()
+        fits: dict[str, FingerFit] = {}
+        active = [f for f in FINGERS if f in hits]
+        while active:
+            db = np.array([self.database[f].params[hits[f]] for f in active])  # (k, 3)
+            if self.refine:
+                start = np.array([starts[f] for f in active])
+                fitted, tips = _HandProblem(self, active, observations).solve(start)
+            else:
+                fitted = db
+                tips = np.array([self.database[f].tips[hits[f]] for f in active])
+            measured = np.array([np.asarray(observations[f].tip_mm, float) for f in active])
+            residuals = np.linalg.norm(tips - measured, axis=1)
+            worst = int(np.argmax(residuals))
+            if residuals[worst] <= self.max_residual_mm:
+                for k, name in enumerate(active):
+                    quality = "good" if residuals[k] <= self.good_residual_mm else "poor"
+                    fits[name] = FingerFit(
+                        name,
+                        True,
+                        float(fitted[k, 2]),
+                        float(fitted[k, 1]),
+                        float(fitted[k, 0]),
+                        tips[k],
+                        float(residuals[k]),
+                        quality,
+                        "",
+                        self.database[name].params[hits[name]],
+                        hits[name],
+                    )
+                break
+            # A finger the hand cannot reach must not drag the palm angle it shares: drop it, refit the rest.
+            name = active.pop(worst)
+            fits[name] = FingerFit(
+                name,
+                False,
+                math.nan,
+                math.nan,
+                math.nan,
+                tips[worst],
+                float(residuals[worst]),
+                "unreachable",
+                f"the nearest reachable tip is {residuals[worst]:.1f} mm from the measured one "
+                f"(limit {self.max_residual_mm:.1f} mm)",
+                self.database[name].params[hits[name]],
+                hits[name],
+            )
+        t2 = time.perf_counter()
+        for name in FINGERS:
+            if name not in fits:
+                fits[name] = FingerFit(
+                    name,
+                    False,
+                    math.nan,
+                    math.nan,
+                    math.nan,
+                    np.full(3, np.nan),
+                    math.nan,
+                    "missing",
+                    "no fingertip measured",
+                )
+        palm = np.full(3, np.nan)
+        for j, pname in enumerate(PALM):
+            carried = [fits[f].palm for f in self.model.geometry.fingers_on(pname) if fits[f].ok]
+            if carried:
+                palm[j] = float(np.median(carried))
+        config = HandConfig(
+            palm,
+            np.array([fits[f].phi for f in FINGERS]),
+            np.array([fits[f].theta for f in FINGERS]),
+        )
+        timings = {"lookup_ms": (t1 - t0) * 1e3, "refine_ms": (t2 - t1) * 1e3}
+        return HandFit(config, fits, np.isfinite(palm), timings)
+
+
+def _sin_over(x: np.ndarray, sin_x: np.ndarray) -> np.ndarray:
+    """sin(x)/x, exactly 1 at x = 0."""
+    zero = x == 0.0
+    return sin_x / (x + zero) + zero
+
+
+def _one_minus_cos_over(x: np.ndarray) -> np.ndarray:
+    """(1 − cos x)/x, exactly 0 at x = 0, without the cancellation of 1 − cos x for small x."""
+    half = np.sin(0.5 * x)
+    return 2.0 * half * half / (x + (x == 0.0))
+
+
+class _ArcScatter:
+    """The centred scatter sums (Σu², Σw², Σuw) of a unit-length arc's ``SLOPE_SAMPLES`` centreline
+    points in its own bending plane (u across, w along the straight axis), tabulated against θ.
+
+    Linear interpolation on this grid (π/16384 apart) is within about 1e-8 of the sums themselves.
+    """
+
+    def __init__(self, n: int = 32769) -> None:
+        self.theta = np.linspace(-np.pi, np.pi, n)
+        frac = np.linspace(0.0, 1.0, SLOPE_SAMPLES)
+        tf = self.theta[:, None] * frac
+        u = frac * _one_minus_cos_over(tf)
+        w = frac * _sin_over(tf, np.sin(tf))
+        u -= u.mean(axis=1, keepdims=True)
+        w -= w.mean(axis=1, keepdims=True)
+        self.suu, self.sww, self.suw = (u * u).sum(1), (w * w).sum(1), (u * w).sum(1)
+
+
+_ARC = _ArcScatter()
+
+
+class _HandProblem:
+    """The least-squares problem of all observed fingers at once.
+
+    Unknowns ``x`` = [φ_P of each palm actuator that carries an observed finger, then φ_F, θ_F of each
+    observed finger] (rad). The fingers of one palm actuator share its angle, which is what ties, say, the
+    four long fingers' arching together. Forward kinematics is written out for a batch of parameter
+    vectors, so the finite-difference Jacobian costs one vectorised evaluation.
+    """
+
+    _STEP = 1e-7
+    _REUSE_RAD = 0.005
+
+    def __init__(self, mapper: HandMapper, fingers: list[str], observations: Mapping[str, FingerObservation]):
+        m = mapper.model
+        idx = np.array([FINGERS.index(f) for f in fingers])
+        palms = sorted({int(m.palm_index[i]) for i in idx})
+        self.n_palm = len(palms)
+        self.palm_of = np.array([palms.index(int(m.palm_index[i])) for i in idx])  # (k,) into active palms
+        self.palm_col = self.palm_of  # column of x holding each finger's palm angle
+        pm = m.palm_mounts[m.palm_index[idx]]  # (k, 4, 4): each finger's palm actuator
+        self.palm_r, self.palm_t, self.palm_len = (
+            pm[:, :3, :3],
+            pm[:, :3, 3],
+            m.palm_lengths[m.palm_index[idx]],
+        )
+        fm = m.finger_mounts[idx]
+        self.mount_r, self.mount_t, self.lengths = fm[:, :3, :3], fm[:, :3, 3], m.finger_lengths[idx]
+        self.mount_x, self.mount_y, self.mount_z = (
+            self.mount_r[..., 0],
+            self.mount_r[..., 1],
+            self.mount_r[..., 2],
+        )
+        self.target = np.array([np.asarray(observations[f].tip_mm, float) for f in fingers])  # (k, 3)
+        dirs = [observations[f].direction for f in fingers]
+        self.dir_mask = np.array([d is not None for d in dirs])
+        self.dir_target = np.array([np.asarray(d, float) for d in dirs if d is not None]).reshape(-1, 3)
+        slopes = [observations[f].slope_rad if f in THUMBS else None for f in fingers]
+        self.slope_k = np.array([k for k, s in enumerate(slopes) if s is not None], dtype=int)
+        self.slope_target = np.array([s for s in slopes if s is not None], dtype=float)
+        self.dir_scale = mapper.direction_scale_mm
+        self.slope_scale = mapper.slope_scale_mm
+        bounds = m.finger_bounds[idx]  # (k, 3, 2)
+        palm_bounds = np.array([bounds[list(self.palm_of).index(a), 0] for a in range(self.n_palm)])
+        self.lo = np.concatenate([palm_bounds[:, 0], bounds[:, 1:, 0].ravel()])
+        self.hi = np.concatenate([palm_bounds[:, 1], bounds[:, 1:, 1].ravel()])
+
+    def residuals_batch(self, xs: np.ndarray) -> np.ndarray:
+        """Residual vectors (B, R) for parameter vectors (B, n).
+
+        Written out component by component rather than with 4×4 products: the problem is tiny, so the
+        cost is the number of numpy calls, and this is what the < 2 ms per hand budget buys.
+        """
+        b = len(xs)
+        a = xs[:, self.palm_col]  # (B, k) palm angle of each finger's actuator
+        phi, theta = xs[:, self.n_palm :: 2], xs[:, self.n_palm + 1 :: 2]  # (B, k)
+        ca, sa, ct, st, cp, sp = np.cos(a), np.sin(a), np.cos(theta), np.sin(theta), np.cos(phi), np.sin(phi)
+        # Finger tip in its base frame, then in the palm actuator's tip frame (mount), then bent by Ry(a).
+        u = self.lengths * _one_minus_cos_over(theta)
+        w = self.lengths * _sin_over(theta, st)
+        v = self.mount_t + (cp * u)[..., None] * self.mount_x + (sp * u)[..., None] * self.mount_y
+        v = v + w[..., None] * self.mount_z  # (B, k, 3)
+        pa_x = self.palm_len * _one_minus_cos_over(a)
+        pa_z = self.palm_len * _sin_over(a, sa)
+        bent = np.empty((b, len(self.lengths), 3, 1))
+        bent[..., 0, 0] = pa_x + ca * v[..., 0] + sa * v[..., 2]
+        bent[..., 1, 0] = v[..., 1]
+        bent[..., 2, 0] = pa_z - sa * v[..., 0] + ca * v[..., 2]
+        tips = (self.palm_r @ bent)[..., 0] + self.palm_t  # (B, k, 3)
+        parts = [(tips - self.target).reshape(b, -1)]
+        if self.dir_mask.any() or len(self.slope_k):
+            # Rotation from a finger's own frame to the hand frame: R_P · Ry(a) · R_M · Rz(phi).
+            ry = np.zeros((b, len(self.lengths), 3, 3))
+            ry[..., 0, 0], ry[..., 0, 2], ry[..., 1, 1], ry[..., 2, 0], ry[..., 2, 2] = ca, sa, 1.0, -sa, ca
+            rot = self.palm_r @ ry @ self.mount_r  # (B, k, 3, 3)
+        if self.dir_mask.any():
+            local_d = np.empty((b, len(self.lengths), 3, 1))
+            local_d[..., 0, 0], local_d[..., 1, 0], local_d[..., 2, 0] = st * cp, st * sp, ct
+            dirs = (rot[:, self.dir_mask] @ local_d[:, self.dir_mask])[..., 0]
+            parts.append(((dirs - self.dir_target) * self.dir_scale).reshape(b, -1))
+        if len(self.slope_k):
+            ks = self.slope_k
+            # The line fit only needs the scatter of the projected centreline: the planar arc's 2×2
+            # scatter in its bending plane (a function of θ alone, times L², tabulated once), turned into
+            # the hand frame and projected onto y–z.
+            th = theta[:, ks]
+            l2 = self.lengths[ks] ** 2
+            suu = np.interp(th, _ARC.theta, _ARC.suu) * l2
+            sww = np.interp(th, _ARC.theta, _ARC.sww) * l2
+            suw = np.interp(th, _ARC.theta, _ARC.suw) * l2
+            cps, sps = cp[:, ks], sp[:, ks]
+            # Local points are (cos φ · u, sin φ · u, w): their 3×3 scatter from the 2×2 one.
+            c3 = np.empty((b, len(ks), 3, 3))
+            c3[..., 0, 0], c3[..., 1, 1], c3[..., 2, 2] = cps * cps * suu, sps * sps * suu, sww
+            c3[..., 0, 1] = c3[..., 1, 0] = cps * sps * suu
+            c3[..., 0, 2] = c3[..., 2, 0] = cps * suw
+            c3[..., 1, 2] = c3[..., 2, 1] = sps * suw
+            g = rot[:, ks, 1:3, :]  # (B, s, 2, 3): hand y and z rows
+            s2 = g @ c3 @ np.swapaxes(g, -1, -2)
+            slope = 0.5 * np.arctan2(2.0 * s2[..., 0, 1], s2[..., 0, 0] - s2[..., 1, 1])
+            parts.append(line_angle_diff(slope, self.slope_target) * self.slope_scale)
+        return np.concatenate(parts, axis=1)
+
+    def solve(self, db: np.ndarray) -> np.ndarray:
+        """Refined parameters (k, 3) (φ_P, φ_F, θ_F) and tips (k, 3) mm, from the database hits ``db`` (k, 3)."""
+        # Start each palm angle at the mean of its fingers' database hits (np.median costs more than
+        # a whole residual on arrays this small).
+        palm0 = np.bincount(self.palm_of, db[:, 0], self.n_palm) / np.bincount(
+            self.palm_of, None, self.n_palm
+        )
+        x0 = np.clip(np.concatenate([palm0, db[:, 1:].ravel()]), self.lo, self.hi)
+        eye = np.eye(len(x0)) * self._STEP
+
+        last: list[np.ndarray] = [np.full_like(x0, np.nan), np.empty(0)]
+
+        def fun(x: np.ndarray) -> np.ndarray:
+            last[0], last[1] = x, self.residuals_batch(x[None])[0]
+            return last[1]
+
+        held: list[np.ndarray] = []  # [x where the Jacobian was taken, the Jacobian]
+
+        def jac(x: np.ndarray) -> np.ndarray:
+            # Near the point where it was last taken, the Jacobian barely changes; reusing it there makes
+            # the last iterations chord steps that cost one residual each and still end on the exact
+            # minimum (the residual itself is exact). Far from it, it is taken again.
+            if held and np.max(np.abs(x - held[0])) < self._REUSE_RAD:
+                return held[1]
+            # least_squares asks for the Jacobian where it last evaluated the residual: reuse that too.
+            r0 = last[1] if np.array_equal(x, last[0]) else self.residuals_batch(x[None])[0]
+            j = ((self.residuals_batch(x + eye) - r0) / self._STEP).T
+            held[:] = [x.copy(), j]
+            return j
+
+        # Levenberg–Marquardt (MINPACK) first: it is the lighter of scipy's methods for a problem this
+        # small. Its steps are unbounded, so a solution outside the joint ranges is solved again with the
+        # bounded trust-region method, which then ends on the limit the target pushes against.
+        tol = dict(xtol=1e-9, ftol=1e-9, gtol=1e-9)
+        x = least_squares(fun, x0, jac=jac, method="lm", x_scale="jac", max_nfev=60, **tol).x
+        if np.any(x < self.lo) or np.any(x > self.hi):
+            x = least_squares(
+                fun, x0, jac=jac, bounds=(self.lo, self.hi), method="trf", x_scale="jac", max_nfev=60, **tol
+            ).x
+        out = np.empty((len(db), 3))
+        out[:, 0] = x[: self.n_palm][self.palm_of]
+        out[:, 1:] = x[self.n_palm :].reshape(-1, 2)
+        if not np.array_equal(x, last[0]):
+            fun(x)
+        k = len(self.lengths)
+        return out, last[1][: 3 * k].reshape(k, 3) + self.target
