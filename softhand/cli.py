@@ -20,6 +20,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "softhand.commands.workspace",
     "softhand.commands.sim",
     "softhand.commands.analyze",
+    "softhand.commands.vision",
 )
 
 

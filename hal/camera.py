@@ -1,0 +1,253 @@
+"""Camera sources, all through OpenCV: a device index, a video file, a folder of images, an HTTP/RTSP URL.
+
+Every frame is stamped with ``time.monotonic_ns()`` the moment it arrives (the controller's one clock).
+Live sources (a device, a URL) are read in a background thread that keeps only the newest frames, so a
+slow consumer sees the latest picture and a camera that hangs inside OpenCV never blocks the caller:
+:meth:`CameraSource.read` raises :class:`CameraStalled` when no frame arrives within its timeout and
+:class:`CameraEnded` when the source is finished (a file's end, a closed stream).
+
+A frame that cannot be decoded (an unreadable image in a folder) is still delivered, with
+``image = None`` and the reason in ``problem``, so the pipeline can log it and go on.
+"""
+
+from __future__ import annotations
+
+import collections
+import threading
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Protocol
+
+import cv2
+import numpy as np
+
+from hal.errors import HalError
+
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
+URL_SCHEMES = ("http://", "https://", "rtsp://", "rtsps://")
+
+
+class CameraError(HalError):
+    """A camera source that cannot be opened or read; the message names the source and what to check."""
+
+
+class CameraStalled(CameraError):
+    """No frame arrived within the timeout: the camera hangs, the stream stopped or the link is slow."""
+
+
+class CameraEnded(CameraError):
+    """The source has no more frames (end of a video file or folder, a stream that closed)."""
+
+
+@dataclass(frozen=True)
+class Frame:
+    """One camera frame: ``index`` counts the source's frames from 0, ``time_ns`` is ``time.monotonic_ns()``
+    at arrival, ``image`` (H, W, 3) uint8 BGR or None (``problem`` says why); ``name`` the file, if any."""
+
+    index: int
+    time_ns: int
+    image: np.ndarray | None
+    problem: str = ""
+    name: str = ""
+
+
+class FrameSource(Protocol):
+    """The camera role: frames one after the other, each timestamped; closing releases the device."""
+
+    description: str
+
+    def read(self, timeout_s: float | None = None) -> Frame: ...
+
+    def close(self) -> None: ...
+
+
+class CameraSource:
+    """Common iteration and context handling; subclasses implement :meth:`read` and :meth:`close`."""
+
+    description = "camera"
+    live = False
+    #: frame count when known (files and folders), else None
+    length: int | None = None
+
+    def read(self, timeout_s: float | None = None) -> Frame:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def close(self) -> None:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def __iter__(self) -> Iterator[Frame]:
+        while True:
+            try:
+                yield self.read()
+            except CameraEnded:
+                return
+
+    def __enter__(self) -> CameraSource:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+class ImageFolderSource(CameraSource):
+    """The images of a folder in name order (png, jpg, bmp, tif)."""
+
+    def __init__(self, folder: str | Path) -> None:
+        self.folder = Path(folder)
+        self.files = sorted(p for p in self.folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+        if not self.files:
+            raise CameraError(f"{self.folder}: no images ({', '.join(IMAGE_SUFFIXES)}) in this folder")
+        self.description = f"image folder {self.folder} ({len(self.files)} images)"
+        self.length = len(self.files)
+        self._next = 0
+
+    def read(self, timeout_s: float | None = None) -> Frame:
+        if self._next >= len(self.files):
+            raise CameraEnded(f"{self.folder}: all {len(self.files)} images read")
+        path = self.files[self._next]
+        index = self._next
+        self._next += 1
+        image = cv2.imread(str(path), cv2.IMREAD_COLOR)
+        stamp = time.monotonic_ns()
+        if image is None:
+            return Frame(
+                index, stamp, None, f"{path.name}: not a readable image (truncated or corrupt?)", path.name
+            )
+        return Frame(index, stamp, image, "", path.name)
+
+    def close(self) -> None:
+        self._next = len(self.files)
+
+
+class VideoFileSource(CameraSource):
+    """A video file, read frame by frame through OpenCV's FFmpeg backend."""
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        if not self.path.is_file():
+            raise CameraError(f"{self.path}: no such video file")
+        self.cap = cv2.VideoCapture(str(self.path), cv2.CAP_FFMPEG)
+        if not self.cap.isOpened():
+            raise CameraError(
+                f"{self.path}: OpenCV cannot open this video (unsupported codec or not a video)"
+            )
+        n = int(self.cap.get(cv2.CAP_PROP_FRAME_COUNT))
+        self.length = n if n > 0 else None
+        self.fps = float(self.cap.get(cv2.CAP_PROP_FPS)) or None
+        self.description = f"video file {self.path}"
+        self._index = 0
+
+    def read(self, timeout_s: float | None = None) -> Frame:
+        ok, image = self.cap.read()
+        if not ok:
+            raise CameraEnded(f"{self.path}: end of video after {self._index} frames")
+        frame = Frame(self._index, time.monotonic_ns(), image)
+        self._index += 1
+        return frame
+
+    def close(self) -> None:
+        self.cap.release()
+
+
+class LiveSource(CameraSource):
+    """A device index or a stream URL, read in a background thread that keeps the newest ``buffer`` frames.
+
+    ``timeout_s`` is how long :meth:`read` waits for a frame before raising :class:`CameraStalled`;
+    ``dropped`` counts frames overwritten before anyone read them.
+    """
+
+    live = True
+
+    def __init__(
+        self, target: int | str, timeout_s: float = 2.0, buffer: int = 2, open_timeout_s: float = 10.0
+    ):
+        self.target = target
+        self.timeout_s = float(timeout_s)
+        self.description = f"camera device {target}" if isinstance(target, int) else f"camera stream {target}"
+        params = [
+            cv2.CAP_PROP_OPEN_TIMEOUT_MSEC,
+            int(open_timeout_s * 1000),
+            cv2.CAP_PROP_READ_TIMEOUT_MSEC,
+            int(max(self.timeout_s, 0.5) * 1000),
+        ]
+        api = cv2.CAP_FFMPEG if isinstance(target, str) else cv2.CAP_ANY
+        self.cap = cv2.VideoCapture(target, api, params)
+        if not self.cap.isOpened():
+            raise CameraError(
+                f"{self.description}: cannot open it through OpenCV (is the camera connected / the URL serving?)"
+            )
+        self._frames: collections.deque[Frame] = collections.deque(maxlen=max(1, buffer))
+        self._cond = threading.Condition()
+        self._closed = threading.Event()
+        self._ended = ""
+        self._count = 0
+        self.dropped = 0
+        self._thread = threading.Thread(target=self._run, daemon=True, name="camera-reader")
+        self._thread.start()
+
+    def _run(self) -> None:
+        while not self._closed.is_set():
+            ok = self.cap.grab()
+            stamp = time.monotonic_ns()
+            if self._closed.is_set():
+                break
+            image = None
+            if ok:
+                ok, image = self.cap.retrieve()
+            if not ok or image is None:
+                with self._cond:
+                    self._ended = (
+                        f"{self.description}: the stream stopped delivering frames after {self._count}"
+                    )
+                    self._cond.notify_all()
+                break
+            with self._cond:
+                if len(self._frames) == self._frames.maxlen:
+                    self.dropped += 1
+                self._frames.append(Frame(self._count, stamp, image))
+                self._count += 1
+                self._cond.notify_all()
+
+    def read(self, timeout_s: float | None = None) -> Frame:
+        timeout = self.timeout_s if timeout_s is None else float(timeout_s)
+        deadline = time.monotonic() + timeout
+        with self._cond:
+            while not self._frames:
+                if self._ended:
+                    raise CameraEnded(self._ended)
+                if self._closed.is_set():
+                    raise CameraEnded(f"{self.description}: closed")
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    raise CameraStalled(
+                        f"{self.description}: no frame for {timeout:.1f} s (camera hung or stream stalled)"
+                    )
+                self._cond.wait(left)
+            return self._frames.popleft()
+
+    def close(self) -> None:
+        self._closed.set()
+        with self._cond:
+            self._cond.notify_all()
+        self._thread.join(timeout=max(3.0, self.timeout_s + 1.0))
+        self.cap.release()
+
+
+def open_source(spec: int | str | Path, timeout_s: float = 2.0) -> CameraSource:
+    """Open a camera source from its description: an int (or digits) is a device index, an http(s)/rtsp
+    URL a stream, a folder a folder of images, a file a video. ``timeout_s`` applies to live sources."""
+    if isinstance(spec, int) or (isinstance(spec, str) and spec.isdigit()):
+        return LiveSource(int(spec), timeout_s)
+    text = str(spec)
+    if text.lower().startswith(URL_SCHEMES):
+        return LiveSource(text, timeout_s)
+    path = Path(text)
+    if path.is_dir():
+        return ImageFolderSource(path)
+    if path.is_file():
+        return VideoFileSource(path)
+    raise CameraError(
+        f"camera source {text!r}: not a device index, an http/rtsp URL, a folder of images or a video file"
+    )

@@ -1,0 +1,316 @@
+"""``softhand reconstruct`` (the paper's offline workflow) and ``softhand eval-vision`` (measured accuracy)."""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from kinematics import FINGERS, PALM, HandModel
+from kinematics.names import CHANNELS
+from softhand.store import load_workspace
+
+RECONSTRUCTED = (
+    "A frame counts as reconstructed when all six fingers are: the fingertip found in at least two views "
+    "that agree within 2.5 mm, and the workspace mapping explaining it within its residual limit "
+    "(4 mm); the palm angles then follow from the fingers they carry. Angle errors are taken over the "
+    "fingers that were reconstructed."
+)
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "reconstruct",
+        help="reconstruct the hand's pose from a video file or a folder of images",
+        description=(
+            "Reconstruct every frame of SOURCE (a video file or a folder of images) with the rig's "
+            "calibration; write frames.csv (DESIGN.md's columns) and trial.rrd (rerun) into --out. "
+            + RECONSTRUCTED
+        ),
+    )
+    p.add_argument("source", help="video file or folder of images")
+    p.add_argument("--calib", required=True, type=Path, help="the rig's calib.toml")
+    p.add_argument(
+        "--out", type=Path, default=Path("reconstruction"), help="output folder (default ./reconstruction)"
+    )
+    p.add_argument(
+        "--fps", type=float, default=None, help="frame rate for time_s (default: the video's, else 30)"
+    )
+    p.add_argument(
+        "--image-every", type=int, default=1, help="log every n-th frame's image to rerun (0: none)"
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_reconstruct)
+
+    e = subparsers.add_parser(
+        "eval-vision",
+        help="render random reachable poses, reconstruct them and report the accuracy",
+        description=(
+            "Render N random reachable poses (HandModel.random_config) with the simulated rig's renderer "
+            "(default realism: sensor noise, slight blur, lighting variation), reconstruct each and compare "
+            "with the truth. " + RECONSTRUCTED
+        ),
+    )
+    e.add_argument("--frames", type=int, default=200, help="number of poses (default 200)")
+    e.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    e.add_argument("--occlusion", action="store_true", help="a bottle in the grasp occludes the hand")
+    e.add_argument(
+        "--noise", action="store_true", help="a murky tank: strong noise, blur, turbidity, bubbles"
+    )
+    e.add_argument("--calib", type=Path, default=None, help="calibration to render and reconstruct with")
+    e.add_argument("--detector", default="colour", choices=["colour"], help="detector (default colour)")
+    e.add_argument("--json", action="store_true", help="print one JSON object")
+    e.set_defaults(func=_eval)
+
+
+# -- reconstruct ----------------------------------------------------------------------------------
+
+
+def frame_columns() -> list[str]:
+    """The columns of ``frames.csv`` in DESIGN.md's order."""
+    cols = ["frame", "time_s", "ok", "failure"]
+    for c in CHANNELS:
+        cols += [f"{c}_pressure_kpa", f"{c}_setpoint_kpa"]
+    for f in FINGERS:
+        cols += [
+            f"{f}_theta_deg",
+            f"{f}_phi_deg",
+            f"{f}_tip_x_mm",
+            f"{f}_tip_y_mm",
+            f"{f}_tip_z_mm",
+            f"{f}_ok",
+        ]
+    cols += [f"{p}_phi_deg" for p in PALM]
+    return cols
+
+
+def frame_row(index: int, time_s: float | None, result: Any) -> dict[str, Any]:
+    """One ``frames.csv`` row; pressures and setpoints are unknown offline, so empty."""
+
+    def num(v: float, nd: int = 3) -> str:
+        return "" if v is None or not math.isfinite(v) else f"{v:.{nd}f}"
+
+    row: dict[str, Any] = {c: "" for c in frame_columns()}
+    row["frame"] = index
+    row["time_s"] = num(time_s if time_s is not None else math.nan, 4)
+    row["ok"] = 1 if result.ok else 0
+    row["failure"] = result.failure
+    for _i, f in enumerate(FINGERS):
+        fr = result.fingers[f]
+        row[f"{f}_ok"] = 1 if fr.ok else 0
+        if fr.ok:
+            row[f"{f}_theta_deg"] = num(math.degrees(fr.theta))
+            row[f"{f}_phi_deg"] = num(math.degrees(fr.phi))
+        for k, axis in enumerate("xyz"):
+            row[f"{f}_tip_{axis}_mm"] = num(float(fr.tip_mm[k]))
+    for j, p in enumerate(PALM):
+        if result.palm_ok[j]:
+            row[f"{p}_phi_deg"] = num(math.degrees(float(result.config.palm[j])))
+    return row
+
+
+def _reconstruct(args: argparse.Namespace) -> int:
+    from hal.camera import CameraEnded, open_source
+    from vision.calib import load_calib
+    from vision.reconstruct import Reconstructor
+    from vision.rerun_log import ReconstructionLogger, open_recording
+
+    calib = load_calib(args.calib)
+    source = Path(args.source)
+    if not source.exists():
+        print(f"softhand: error: {source}: no such video file or folder", file=sys.stderr)
+        return 2
+    src = open_source(source)
+    model = HandModel()
+    database, _, _ = load_workspace(model)
+    recon = Reconstructor(calib, model, database)
+    out: Path = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    fps = args.fps or getattr(src, "fps", None) or 30.0
+    rec = open_recording(out / "trial.rrd")
+    logger = ReconstructionLogger(rec, calib, model, image_every=args.image_every)
+    total = src.length
+    n = n_ok = 0
+    started = time.perf_counter()
+    with (out / "frames.csv").open("w", newline="", encoding="utf-8") as fh:
+        writer = csv.DictWriter(fh, fieldnames=frame_columns())
+        writer.writeheader()
+        try:
+            while True:
+                try:
+                    frame = src.read()
+                except CameraEnded:
+                    break
+                result = recon.reconstruct(frame.image, frame.index)
+                if frame.problem:
+                    result.failure = frame.problem
+                t_s = frame.index / fps
+                writer.writerow(frame_row(frame.index, t_s, result))
+                logger.log(frame.index, t_s, frame.image, result)
+                n += 1
+                n_ok += int(result.ok)
+                if not args.quiet:
+                    _progress(n, total, n_ok, time.perf_counter() - started)
+        finally:
+            src.close()
+            rec.flush()
+            rec.disconnect()
+    if not args.quiet:
+        print(file=sys.stderr)
+    rate = n_ok / n if n else 0.0
+    print(f"{n} frames, {n_ok} reconstructed ({100 * rate:.1f} %): {out / 'frames.csv'}, {out / 'trial.rrd'}")
+    return 0 if n else 1
+
+
+def _progress(done: int, total: int | None, ok: int, seconds: float) -> None:
+    rate = done / seconds if seconds > 0 else 0.0
+    if total:
+        width = 30
+        filled = int(width * done / total)
+        bar = "#" * filled + "." * (width - filled)
+        text = f"\r[{bar}] {done}/{total} frames, {ok} ok, {rate:.1f} fps"
+    else:
+        text = f"\r{done} frames, {ok} ok, {rate:.1f} fps"
+    print(text, end="", file=sys.stderr, flush=True)
+
+
+# -- eval-vision ----------------------------------------------------------------------------------
+
+
+def _stats(values: list[float]) -> dict[str, float | None]:
+    a = np.asarray([v for v in values if math.isfinite(v)], float)
+    if a.size == 0:
+        return {"median": None, "p95": None, "max": None, "n": 0}
+    return {
+        "median": float(np.median(a)),
+        "p95": float(np.percentile(a, 95)),
+        "max": float(a.max()),
+        "n": int(a.size),
+    }
+
+
+def evaluate(
+    frames: int,
+    seed: int = 0,
+    occlusion: bool = False,
+    noise: bool = False,
+    calib_path: Path | None = None,
+) -> dict[str, Any]:
+    """Render ``frames`` random poses, reconstruct them and return the accuracy figures (degrees, mm)."""
+    from kinematics.slope import line_angle_diff
+    from vision.calib import load_calib, sim_calib
+    from vision.reconstruct import Reconstructor
+    from vision.render import Bottle, Realism, Renderer
+
+    calib = load_calib(calib_path) if calib_path else sim_calib()
+    model = HandModel()
+    database, _, _ = load_workspace(model)
+    renderer = Renderer(calib, model, Realism.noisy() if noise else Realism(), seed=seed)
+    recon = Reconstructor(calib, model, database)
+    rng = np.random.default_rng(seed)
+    theta_err: dict[str, list[float]] = {f: [] for f in FINGERS}
+    phi_err: dict[str, list[float]] = {f: [] for f in FINGERS}
+    tip_err: dict[str, list[float]] = {f: [] for f in FINGERS}
+    slope_err: dict[str, list[float]] = {f: [] for f in FINGERS[4:]}
+    finger_ok = {f: 0 for f in FINGERS}
+    palm_err: dict[str, list[float]] = {p: [] for p in PALM}
+    reasons: dict[str, int] = {}
+    timings: dict[str, list[float]] = {}
+    n_ok = 0
+    started = time.perf_counter()
+    for k in range(frames):
+        config = model.random_config(rng)
+        bottle = Bottle.random(rng) if occlusion else None
+        truth = renderer.render(config, bottle=bottle, frame_index=k)
+        result = recon.reconstruct(truth.image, k)
+        n_ok += int(result.ok)
+        if not result.ok:
+            key = result.failure.split(":", 1)[-1].split("(")[0].strip()[:70] if result.failure else "unknown"
+            reasons[key] = reasons.get(key, 0) + 1
+        for name, ms in result.timings_ms.items():
+            timings.setdefault(name, []).append(ms)
+        for i, f in enumerate(FINGERS):
+            fr = result.fingers[f]
+            if np.all(np.isfinite(fr.tip_mm)):
+                tip_err[f].append(float(np.linalg.norm(fr.tip_mm - truth.pose.tips[i])))
+            if fr.ok:
+                finger_ok[f] += 1
+                theta_err[f].append(abs(math.degrees(fr.theta - config.theta[i])))
+                phi_err[f].append(abs(math.degrees(fr.phi - config.phi[i])))
+            if f in slope_err and fr.slope_rad is not None:
+                d = float(line_angle_diff(fr.slope_rad, truth.pose.thumb_slopes[i - 4]))
+                slope_err[f].append(abs(math.degrees(d)))
+        for j, p in enumerate(PALM):
+            if result.palm_ok[j]:
+                palm_err[p].append(abs(math.degrees(result.config.palm[j] - config.palm[j])))
+    seconds = time.perf_counter() - started
+    all_theta = [v for f in FINGERS for v in theta_err[f]]
+    return {
+        "frames": frames,
+        "seed": seed,
+        "occlusion": occlusion,
+        "noise": noise,
+        "detector": "colour",
+        "reconstruction_rate": n_ok / frames if frames else 0.0,
+        "definition": RECONSTRUCTED,
+        "bending_error_deg": _stats(all_theta),
+        "deflection_error_deg": _stats([v for f in FINGERS for v in phi_err[f]]),
+        "palm_error_deg": _stats([v for p in PALM for v in palm_err[p]]),
+        "tip_error_mm": _stats([v for f in FINGERS for v in tip_err[f]]),
+        "thumb_slope_error_deg": _stats([v for f in slope_err for v in slope_err[f]]),
+        "per_finger": {
+            f: {
+                "ok_rate": finger_ok[f] / frames if frames else 0.0,
+                "bending_error_deg": _stats(theta_err[f]),
+                "deflection_error_deg": _stats(phi_err[f]),
+                "tip_error_mm": _stats(tip_err[f]),
+            }
+            for f in FINGERS
+        },
+        "per_palm": {p: _stats(palm_err[p]) for p in PALM},
+        "failures": dict(sorted(reasons.items(), key=lambda kv: -kv[1])),
+        "timings_ms": {k: float(np.mean(v)) for k, v in timings.items()},
+        "seconds": seconds,
+    }
+
+
+def _fmt(s: dict[str, Any], unit: str) -> str:
+    if s["median"] is None:
+        return "n/a"
+    return f"median {s['median']:.2f} {unit}, p95 {s['p95']:.2f} {unit}"
+
+
+def _eval(args: argparse.Namespace) -> int:
+    if args.frames <= 0:
+        print("softhand: error: --frames must be positive", file=sys.stderr)
+        return 2
+    report = evaluate(args.frames, args.seed, args.occlusion, args.noise, args.calib)
+    if args.json:
+        print(json.dumps(report, indent=2))
+        return 0
+    cond = ", ".join([c for c, on in (("occlusion", args.occlusion), ("noise", args.noise)) if on]) or "clean"
+    print(
+        f"eval-vision: {report['frames']} frames ({cond}), seed {report['seed']}, {report['seconds']:.1f} s"
+    )
+    print(f"  reconstruction rate  {100 * report['reconstruction_rate']:.1f} %")
+    print(f"  bending angle θ      {_fmt(report['bending_error_deg'], '°')}")
+    print(f"  deflection angle φ   {_fmt(report['deflection_error_deg'], '°')}")
+    print(f"  palm angles          {_fmt(report['palm_error_deg'], '°')}")
+    print(f"  fingertip            {_fmt(report['tip_error_mm'], 'mm')}")
+    print(f"  thumb slope α        {_fmt(report['thumb_slope_error_deg'], '°')}")
+    for f, s in report["per_finger"].items():
+        print(
+            f"  {f}: ok {100 * s['ok_rate']:.1f} %, θ {_fmt(s['bending_error_deg'], '°')}, tip {_fmt(s['tip_error_mm'], 'mm')}"
+        )
+    if report["failures"]:
+        print("  failures: " + "; ".join(f"{v}× {k}" for k, v in list(report["failures"].items())[:5]))
+    t = report["timings_ms"]
+    print("  time per frame: " + ", ".join(f"{k.removesuffix('_ms')} {v:.1f} ms" for k, v in t.items()))
+    return 0

@@ -1,0 +1,232 @@
+"""Finger side boundaries → the finger's centreline near its tip, its pointing direction and the thumbs' slope.
+
+The body mask of a view (:mod:`vision.detect`) holds the finger silhouettes; their side boundaries are
+its edges. A finger is followed from its tip ball outward with circles of growing radius ρ around the
+tip: where a circle crosses the finger it cuts an arc of the mask whose angular middle lies on the
+centreline (a tube is symmetric about its axis). The arcs give centreline points at chord length ρ, and
+the width of each arc is checked against the finger's diameter, so a crossing that merges with another
+finger is noticed rather than followed.
+
+* Tip direction: on a constant-curvature finger the chord from the tip to a point at chord length ρ turns
+  away from the tip tangent by asin(κρ/2) ≈ κρ/2, so the chord angle is extrapolated linearly to ρ = 0.
+  Views give 2D directions; :func:`combine_directions` intersects their planes into one 3D unit vector.
+* Thumb slope α (the paper's skeleton method): the traced corridor of the thumb's mask in the left/right
+  view is thinned (``skimage.morphology.skeletonize``), the tip centre added, and ``cv2.fitLine`` gives
+  the line; α is its angle in the hand's y–z plane from +y toward +z (:mod:`kinematics.slope`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from skimage.morphology import skeletonize
+
+from kinematics.slope import wrap_line_angle
+from vision.calib import ViewCalib
+
+
+@dataclass(frozen=True)
+class Trace:
+    """Centreline points of a finger traced from its tip in one view (flipped-view pixels).
+
+    ``rho`` (K,) chord lengths from the tip (px), ``angle`` (K,) the direction from the tip to each
+    point (rad, image axes), ``points`` (K, 2); ``merged`` (K,) where the arc was wider than a finger.
+    """
+
+    tip: np.ndarray
+    rho: np.ndarray
+    angle: np.ndarray
+    points: np.ndarray
+    merged: np.ndarray
+
+
+def trace_finger(
+    body: np.ndarray,
+    tip_uv: np.ndarray,
+    start_px: float,
+    finger_radius_px: float,
+    max_px: float,
+    step_px: float = 3.0,
+    prior_angle: float | None = None,
+    max_turn: float = 0.6,
+) -> Trace | None:
+    """Follow a finger from ``tip_uv`` (2,) in a body mask (h, w) bool; None when no body leaves the tip."""
+    h, w = body.shape
+    rhos, angles, merged = [], [], []
+    prev = prior_angle
+    limit = 1.6  # the first arc may leave the tip well away from the prior (a bent finger)
+    rho = start_px
+    while rho <= max_px:
+        m = max(48, int(2 * np.pi * rho))
+        phi = np.linspace(-np.pi, np.pi, m, endpoint=False)
+        xs = np.rint(tip_uv[0] + rho * np.cos(phi)).astype(int)
+        ys = np.rint(tip_uv[1] + rho * np.sin(phi)).astype(int)
+        inside = (xs >= 0) & (xs < w) & (ys >= 0) & (ys < h)
+        on = np.zeros(m, bool)
+        on[inside] = body[ys[inside], xs[inside]]
+        runs = _circular_runs(on)
+        if not runs:
+            break
+        expect = 2.0 * np.arcsin(min(1.0, finger_radius_px / rho))
+        best, best_key = None, np.inf
+        for a, b in runs:
+            width = (b - a) * 2 * np.pi / m
+            centre = phi[a % m] + 0.5 * width - np.pi / m
+            if prev is None:
+                key = abs(width - expect)
+            else:
+                turn = abs(_wrap(centre - prev))
+                if turn > limit:
+                    continue
+                key = turn + 0.3 * abs(width - expect)
+            if key < best_key:
+                best, best_key = (centre, width), key
+        if best is None:
+            break
+        centre, width = best
+        rhos.append(rho)
+        angles.append(centre)
+        # wider: merged with another finger; narrower: partly hidden. Either biases the arc's middle.
+        merged.append(width > 1.4 * expect + 0.1 or width < 0.75 * expect)
+        prev = centre
+        limit = max_turn
+        rho += step_px
+    if not rhos:
+        return None
+    ang = np.unwrap(np.array(angles))
+    rho_a = np.array(rhos)
+    pts = tip_uv[None, :] + rho_a[:, None] * np.stack([np.cos(ang), np.sin(ang)], -1)
+    return Trace(np.asarray(tip_uv, float), rho_a, ang, pts, np.array(merged))
+
+
+def tip_direction_2d(trace: Trace, max_rho_px: float, min_points: int = 3) -> tuple[np.ndarray, float] | None:
+    """The tip's pointing direction (2,) unit in image axes from a trace, and a weight (0..1); or None."""
+    keep = (trace.rho <= max_rho_px) & ~trace.merged
+    # stop at the first merged arc: past it the trace may be on another finger
+    if trace.merged.any():
+        first = int(np.argmax(trace.merged))
+        keep[first:] = False
+    if keep.sum() < min_points:
+        return None
+    r, a = trace.rho[keep], trace.angle[keep]
+    coef = np.polyfit(r, a, 1)
+    fit = np.polyval(coef, r)
+    rms = float(np.sqrt(np.mean((fit - a) ** 2)))
+    psi0 = coef[1]  # the chord angle extrapolated to the tip: the tangent, pointing into the body
+    weight = float(min(1.0, keep.sum() / 6.0) * np.exp(-rms / 0.05))
+    return -np.array([np.cos(psi0), np.sin(psi0)]), weight
+
+
+def direction_in_hand(view: ViewCalib, d2: np.ndarray) -> np.ndarray:
+    """A view's 2D image direction (2,) as a hand-frame vector (3,) in the view's plane."""
+    return d2[0] * view.u_vec + d2[1] * view.v_vec
+
+
+def combine_directions(items: list[tuple[ViewCalib, np.ndarray, float]]) -> tuple[np.ndarray, float] | None:
+    """One 3D unit direction from 2D directions [(view, d2 (2,), weight)] seen in at least two planes.
+
+    Each view constrains the direction to the plane through its viewing axis and its measured image
+    direction; the least-squares intersection is the smallest eigenvector. Views are reweighted by how
+    long the direction looks in them (a finger pointing at a camera shows it no direction). Returns the
+    direction and a conditioning figure (0..1, the gap between the two smallest eigenvalues).
+    """
+    if len(items) < 2:
+        return None
+    normals, signs, base_w = [], [], []
+    for view, d2, w in items:
+        e = direction_in_hand(view, d2)
+        n = -d2[1] * view.u_vec + d2[0] * view.v_vec
+        normals.append(n)
+        signs.append(e)
+        base_w.append(w)
+    normals_a = np.array(normals)
+    signs_a = np.array(signs)
+    looks = np.array([v.look for v, _, _ in items])
+    base = np.array(base_w)
+    keep = np.ones(len(items), bool)
+    d = None
+    for _ in range(4):
+        w = base * keep
+        for _ in range(2):
+            m = (normals_a * w[:, None]).T @ normals_a
+            d = np.linalg.eigh(m)[1][:, 0]
+            if float(np.sum(w * (signs_a @ d))) < 0:
+                d = -d
+            shown = 1.0 - (looks @ d) ** 2  # squared length of the direction's projection in each view
+            w = base * keep * shown
+        if np.count_nonzero(w > 0.05) < 2:
+            return None
+        # a view whose direction the others contradict (a trace that strayed) is dropped, once per round
+        err = np.abs(normals_a @ d) / np.sqrt(np.maximum(shown, 1e-6))
+        err[~keep | (shown < 0.05)] = 0.0
+        worst = int(np.argmax(err))
+        if err[worst] < np.radians(4.0):
+            break
+        keep[worst] = False
+    else:
+        return None
+    assert d is not None
+    w = base * keep * (1.0 - (looks @ d) ** 2)
+    if np.count_nonzero(w > 0.05) < 2:
+        return None
+    vals = np.linalg.eigvalsh((normals_a * w[:, None]).T @ normals_a)
+    cond = float((vals[1] - vals[0]) / max(vals[2], 1e-12))
+    return d, cond
+
+
+def thumb_slope(
+    body: np.ndarray,
+    view: ViewCalib,
+    trace: Trace,
+    finger_radius_px: float,
+) -> tuple[float, int] | None:
+    """The slope angle α (rad) of a thumb's centreline in the hand's y–z plane, from a view that shows
+    y–z, and the number of skeleton points used; None when too little of the thumb is seen.
+    """
+    keep = ~trace.merged
+    if trace.merged.any():
+        keep[int(np.argmax(trace.merged)) :] = False
+    pts = trace.points[keep]
+    if len(pts) < 4:
+        return None
+    h, w = body.shape
+    r = int(np.ceil(finger_radius_px * 1.3))
+    lo = np.maximum(np.floor(pts.min(axis=0)) - r - 2, 0).astype(int)
+    hi = np.minimum(np.ceil(pts.max(axis=0)) + r + 3, [w, h]).astype(int)
+    corridor = np.zeros((hi[1] - lo[1], hi[0] - lo[0]), np.uint8)
+    poly = np.round(pts - lo).astype(np.int32).reshape(-1, 1, 2)
+    cv2.polylines(corridor, [poly], False, 1, 2 * r)
+    corridor &= body[lo[1] : hi[1], lo[0] : hi[0]].astype(np.uint8)
+    skel = skeletonize(corridor.astype(bool))
+    ys, xs = np.nonzero(skel)
+    if len(xs) < 5:
+        return None
+    sk = np.stack([xs, ys], -1).astype(np.float32) + lo.astype(np.float32)
+    # the ball hides the last stretch of the centreline: fill it in from the tip to the trace's start
+    n_fill = max(2, int(trace.rho[0]))
+    fill = trace.tip[None, :] + np.linspace(0.0, 1.0, n_fill)[:, None] * (pts[0] - trace.tip)[None, :]
+    allpts = np.vstack([sk, fill.astype(np.float32)])
+    vx, vy, _, _ = cv2.fitLine(allpts, cv2.DIST_L2, 0, 0.01, 0.01).ravel()
+    e = direction_in_hand(view, np.array([vx, vy], float))
+    return float(wrap_line_angle(np.arctan2(e[2], e[1]))), len(xs)
+
+
+def _circular_runs(on: np.ndarray) -> list[tuple[int, int]]:
+    """Runs [a, b) of True in a circular boolean array (b may exceed len for a run through the end)."""
+    m = len(on)
+    if not on.any():
+        return []
+    if on.all():
+        return [(0, m)]
+    start = int(np.argmin(on))  # begin at a False so no run is cut
+    rolled = np.roll(on, -start)
+    d = np.diff(np.concatenate([[0], rolled.astype(np.int8), [0]]))
+    a = np.flatnonzero(d == 1)
+    b = np.flatnonzero(d == -1)
+    return [(int(x + start), int(y + start)) for x, y in zip(a, b, strict=True)]
+
+
+def _wrap(a: float) -> float:
+    return float((a + np.pi) % (2 * np.pi) - np.pi)

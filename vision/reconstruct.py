@@ -1,0 +1,341 @@
+"""The per-frame pipeline: composite frame → detections → 3D fingertips, directions, thumb slopes → angles.
+
+Stages (timed per frame, ms): ``check`` (size, black, saturated, truncated), ``detect`` (the
+:class:`~vision.detect.Detector`), ``transmit`` (labelled 3D tips, :mod:`vision.transmit`), ``boundary``
+(tip directions and thumb slopes from the side boundaries, :mod:`vision.boundary`), ``mapping`` (the
+workspace mapping and refinement of :mod:`kinematics.mapping`).
+
+A frame is **reconstructed** (``Reconstruction.ok``) when all six fingers are: a finger is ok when its tip
+was found in at least two views whose measurements agree within ``max_disagreement_mm`` and the mapping
+explains it within the mapper's residual limit (``max_residual_mm``); the three palm angles then follow.
+Anything less is a failure with its reason, per finger and for the frame; the pipeline never raises on a
+bad frame.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from kinematics.mapping import FingerObservation, HandFit, HandMapper
+from kinematics.model import HandConfig, HandModel
+from kinematics.names import FINGERS, PALM, THUMBS
+from kinematics.workspace import WorkspaceDatabase
+from vision.boundary import combine_directions, thumb_slope, tip_direction_2d, trace_finger
+from vision.calib import Calibration, ViewCalib
+from vision.detect import ColourDetector, Detections, Detector
+from vision.errors import VisionError
+from vision.transmit import Tip3D, TipPrior, Transmitter
+
+
+@dataclass(frozen=True)
+class FingerResult:
+    """One finger of one frame. Angles in rad (NaN when not ok); ``tip_mm`` (3,) the measured tip,
+    ``fit_tip_mm`` (3,) the mapped one; ``direction`` (3,) unit or None; ``slope_rad`` (thumbs) or None;
+    ``confidence`` 0..1; ``views`` that saw the tip; ``reason`` empty when ok."""
+
+    name: str
+    ok: bool
+    theta: float
+    phi: float
+    tip_mm: np.ndarray
+    fit_tip_mm: np.ndarray
+    direction: np.ndarray | None
+    slope_rad: float | None
+    residual_mm: float
+    disagreement_mm: float
+    confidence: float
+    views: tuple[str, ...]
+    reason: str = ""
+
+
+@dataclass
+class Reconstruction:
+    """The pose of one frame: ``config`` (NaN where unknown), per-finger results, ``palm_ok`` (3,),
+    ``timings_ms`` per stage, and ``failure`` (empty when ``ok``)."""
+
+    frame: int | None
+    ok: bool
+    failure: str
+    config: HandConfig
+    fingers: dict[str, FingerResult]
+    palm_ok: np.ndarray
+    timings_ms: dict[str, float] = field(default_factory=dict)
+    detections: Detections | None = None
+    tips: dict[str, Tip3D] = field(default_factory=dict)
+
+    @property
+    def tips_mm(self) -> np.ndarray:
+        """Measured fingertips (6, 3) mm, NaN where not found."""
+        return np.array([self.fingers[f].tip_mm for f in FINGERS])
+
+
+def _nan_config() -> HandConfig:
+    return HandConfig(np.full(3, np.nan), np.full(6, np.nan), np.full(6, np.nan))
+
+
+class Reconstructor:
+    """Reconstructs hand poses from composite frames of one calibration.
+
+    ``database`` is the workspace database of ``model`` (built here when not given; pass the stored one,
+    ``softhand.store.load_workspace``, to save the build time). ``direction_scale_mm`` weighs the measured
+    tip directions in the mapping (mm of tip error per rad): image directions are good to a few degrees,
+    tips to a tenth of a millimetre, so directions only settle what the tips leave open.
+    """
+
+    def __init__(
+        self,
+        calib: Calibration,
+        model: HandModel | None = None,
+        database: WorkspaceDatabase | None = None,
+        detector: Detector | None = None,
+        mapper: HandMapper | None = None,
+        max_disagreement_mm: float = 2.5,
+        use_directions: bool = True,
+        use_slopes: bool = True,
+        direction_scale_mm: float = 5.0,
+    ) -> None:
+        self.calib = calib
+        self.model = model or HandModel()
+        if mapper is None:
+            database = database or WorkspaceDatabase.build(self.model)
+            mapper = HandMapper(self.model, database, direction_scale_mm=direction_scale_mm)
+        self.mapper = mapper
+        self.detector: Detector = detector or ColourDetector()
+        self.transmitter = Transmitter(calib, TipPrior(self.model))
+        self.max_disagreement_mm = max_disagreement_mm
+        self.use_directions = use_directions
+        self.use_slopes = use_slopes
+        rest = self.model.forward(HandConfig.zeros())
+        self._rest_bases = rest.bases
+        self._thumb_views = {f: self._thumb_view(f) for f in THUMBS}
+
+    # -- the pipeline ---------------------------------------------------------------------------
+
+    def reconstruct(self, frame: np.ndarray | None, index: int | None = None) -> Reconstruction:
+        """Reconstruct one frame (H, W, 3) uint8 BGR; a frame that cannot be used gives ``ok = False``."""
+        timings: dict[str, float] = {}
+        t0 = time.perf_counter()
+        problem = self.check_frame(frame)
+        timings["check_ms"] = (time.perf_counter() - t0) * 1e3
+        if problem:
+            return self._failed(index, problem, timings)
+        assert frame is not None
+        t = time.perf_counter()
+        det = self.detector.detect(frame, self.calib)
+        timings["detect_ms"] = (time.perf_counter() - t) * 1e3
+        t = time.perf_counter()
+        tips = self.transmitter.transmit(det)
+        timings["transmit_ms"] = (time.perf_counter() - t) * 1e3
+        t = time.perf_counter()
+        obs: dict[str, FingerObservation] = {}
+        extras: dict[str, tuple[np.ndarray | None, float | None]] = {}
+        for f, tip in tips.items():
+            direction = self._direction(f, tip, det) if self.use_directions else None
+            slope = self._slope(f, tip, det) if (self.use_slopes and f in THUMBS) else None
+            extras[f] = (direction, slope)
+            obs[f] = FingerObservation(tip.position, direction, slope)
+        timings["boundary_ms"] = (time.perf_counter() - t) * 1e3
+        t = time.perf_counter()
+        fit = self.mapper.map_hand(obs)
+        timings["mapping_ms"] = (time.perf_counter() - t) * 1e3
+        result = self._assemble(index, fit, tips, extras, det, timings)
+        timings["total_ms"] = sum(v for k, v in timings.items() if k != "total_ms")
+        return result
+
+    def check_frame(self, frame: np.ndarray | None) -> str:
+        """Why a frame cannot be used (empty when it can): missing, wrong size, black, saturated, truncated."""
+        if frame is None:
+            return "no image (unreadable or empty frame)"
+        try:
+            self.calib.check_frame(frame)
+        except VisionError as exc:
+            return str(exc)
+        small = frame[::8, ::8]
+        mean = float(small.mean())
+        if mean < 12.0:
+            return f"black frame (mean level {mean:.0f} of 255): camera covered, lights off or no signal"
+        if mean > 240.0:
+            return f"saturated frame (mean level {mean:.0f} of 255): exposure too high"
+        # a truncated JPEG decodes with its missing rows filled by one flat colour
+        rows = small.reshape(small.shape[0], -1)
+        flat = rows.std(axis=1) < 0.5
+        tail = int(np.argmin(flat[::-1])) if not flat.all() else len(flat)
+        if tail * 8 >= 0.1 * frame.shape[0]:
+            return f"truncated frame: the last {tail * 8} rows hold no image data"
+        return ""
+
+    # -- per finger ------------------------------------------------------------------------------
+
+    def _direction(self, f: str, tip: Tip3D, det: Detections) -> np.ndarray | None:
+        i = FINGERS.index(f)
+        r_f = self.model.geometry.fingers[i].radius_mm
+        items: list[tuple[ViewCalib, np.ndarray, float]] = []
+        for name in tip.views:
+            vd = det.views.get(name)
+            if vd is None or vd.body is None:
+                continue
+            view = self.calib.views[name]
+            uv = view.project(tip.position)
+            prior = view.project(self._rest_bases[i]) - uv
+            tr = trace_finger(
+                vd.body,
+                uv,
+                start_px=(self.calib.marker_radius_mm + 1.0) / view.mm_per_px,
+                finger_radius_px=r_f / view.mm_per_px,
+                max_px=(self.calib.marker_radius_mm + 16.0) / view.mm_per_px,
+                step_px=max(2.0, 2.0 / view.mm_per_px),
+                prior_angle=float(np.arctan2(prior[1], prior[0])),
+            )
+            if tr is None:
+                continue
+            d2 = tip_direction_2d(tr, max_rho_px=(self.calib.marker_radius_mm + 16.0) / view.mm_per_px)
+            if d2 is not None:
+                items.append((view, d2[0], d2[1]))
+        got = combine_directions(items)
+        if got is None or got[1] < 0.02:
+            return None
+        return got[0]
+
+    def _slope(self, f: str, tip: Tip3D, det: Detections) -> float | None:
+        name = self._thumb_views.get(f)
+        if name is None or name not in tip.views:
+            return None
+        vd = det.views.get(name)
+        if vd is None or vd.body is None:
+            return None
+        view = self.calib.views[name]
+        i = FINGERS.index(f)
+        g = self.model.geometry.fingers[i]
+        uv = view.project(tip.position)
+        prior = view.project(self._rest_bases[i]) - uv
+        tr = trace_finger(
+            vd.body,
+            uv,
+            start_px=(self.calib.marker_radius_mm + 1.0) / view.mm_per_px,
+            finger_radius_px=g.radius_mm / view.mm_per_px,
+            max_px=(g.length_mm + 5.0) / view.mm_per_px,
+            step_px=max(2.0, 2.0 / view.mm_per_px),
+            prior_angle=float(np.arctan2(prior[1], prior[0])),
+        )
+        if tr is None:
+            return None
+        got = thumb_slope(vd.body, view, tr, g.radius_mm / view.mm_per_px)
+        if got is None or got[1] < 0.4 * g.length_mm / view.mm_per_px:
+            return None
+        return got[0]
+
+    def _thumb_view(self, f: str) -> str | None:
+        """The y–z view in which thumb ``f`` is nearest the camera (F5 from the grasp side, F6 from the back)."""
+        side = 1.0 if self._rest_bases[FINGERS.index(f)][0] > 0 else -1.0
+        for name, view in self.calib.views.items():
+            axes = {view.u_axis[1], view.v_axis[1]}
+            if axes == {"y", "z"} and float(view.look[0]) * side < 0:
+                return name
+        return None
+
+    # -- results ---------------------------------------------------------------------------------
+
+    def _assemble(
+        self,
+        index: int | None,
+        fit: HandFit,
+        tips: dict[str, Tip3D],
+        extras: dict[str, tuple[np.ndarray | None, float | None]],
+        det: Detections,
+        timings: dict[str, float],
+    ) -> Reconstruction:
+        fingers: dict[str, FingerResult] = {}
+        theta = np.full(6, np.nan)
+        phi = np.full(6, np.nan)
+        for i, f in enumerate(FINGERS):
+            ff = fit.fingers.get(f)
+            tip = tips.get(f)
+            direction, slope = extras.get(f, (None, None))
+            if tip is None:
+                fingers[f] = FingerResult(
+                    f,
+                    False,
+                    math.nan,
+                    math.nan,
+                    np.full(3, np.nan),
+                    np.full(3, np.nan),
+                    None,
+                    None,
+                    math.nan,
+                    math.nan,
+                    0.0,
+                    (),
+                    "fingertip not found in two views that agree",
+                )
+                continue
+            ok = bool(ff is not None and ff.ok)
+            reason = "" if ok else (ff.reason if ff is not None else "not mapped")
+            if ok and tip.disagreement_mm > self.max_disagreement_mm:
+                ok, reason = False, f"views disagree by {tip.disagreement_mm:.1f} mm on the tip"
+            residual = ff.residual_mm if ff is not None else math.nan
+            conf = 0.0
+            if ok:
+                conf = float(
+                    min(1.0, len(tip.views) / 3.0)
+                    * math.exp(-tip.disagreement_mm / 2.0)
+                    * math.exp(-residual / 2.0)
+                    * (1.0 if direction is not None else 0.7)
+                )
+                theta[i], phi[i] = ff.theta, ff.phi  # type: ignore[union-attr]
+            fingers[f] = FingerResult(
+                f,
+                ok,
+                theta[i],
+                phi[i],
+                tip.position,
+                ff.tip_mm if ff is not None else np.full(3, np.nan),
+                direction,
+                slope,
+                residual,
+                tip.disagreement_mm,
+                conf,
+                tuple(tip.views),
+                reason,
+            )
+        palm = np.array(fit.config.palm, dtype=float)
+        palm_ok = np.isfinite(palm)
+        for j, p in enumerate(PALM):
+            carried = self.model.geometry.fingers_on(p)
+            if carried and not all(fingers[f].ok for f in carried):
+                pass  # the palm angle stands on the fingers that are ok
+            if not palm_ok[j]:
+                palm[j] = np.nan
+        bad = [f for f in FINGERS if not fingers[f].ok]
+        failure = "; ".join(f"{f}: {fingers[f].reason}" for f in bad)
+        ok = not bad and bool(palm_ok.all())
+        if not bad and not ok:
+            failure = "palm angles not determined"
+        return Reconstruction(
+            index, ok, failure, HandConfig(palm, phi, theta), fingers, palm_ok, timings, det, tips
+        )
+
+    def _failed(self, index: int | None, reason: str, timings: dict[str, float]) -> Reconstruction:
+        fingers = {
+            f: FingerResult(
+                f,
+                False,
+                math.nan,
+                math.nan,
+                np.full(3, np.nan),
+                np.full(3, np.nan),
+                None,
+                None,
+                math.nan,
+                math.nan,
+                0.0,
+                (),
+                reason,
+            )
+            for f in FINGERS
+        }
+        timings["total_ms"] = sum(timings.values())
+        return Reconstruction(index, False, reason, _nan_config(), fingers, np.zeros(3, bool), timings)

@@ -1,0 +1,407 @@
+"""A renderer of the one-camera-seven-mirror composite frame, from a hand pose and any calib.toml.
+
+Every view of the :class:`~vision.calib.Calibration` is drawn as an orthographic projection of the hand
+(finger bodies as shaded tubes along the centrelines, orange fingertip balls, the palm, optionally a
+translucent bottle with an opaque label), painted far to near along the view's viewing direction, then
+mirrored into its region of the composite frame. Realism (:class:`Realism`: sensor noise, blur, lighting
+and colour shifts per mirror path, turbidity, bubbles) is applied on top. Drawing uses OpenCV primitives
+with sub-pixel coordinates (``shift``), so a 1280×960 frame takes a few milliseconds on one core.
+
+The result carries the ground truth: the configuration and pose, the fingertip pixels per view (composite
+frame), whether each tip ball is visible, and (on request) a label image per view from which finger masks
+are read.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from kinematics.model import HandConfig, HandModel, HandPose
+from kinematics.names import FINGERS
+from vision.calib import Calibration, ViewCalib
+from vision.framecode import draw_frame_code
+
+_SHIFT = 4
+_ONE = 1 << _SHIFT
+
+#: Label values in the per-view label images of :class:`RenderResult`.
+LABEL_BACKGROUND = 0
+LABEL_FINGER = 1  # + finger index (1..6): finger body
+LABEL_MARKER = 11  # + finger index (11..16): fingertip ball
+LABEL_PALM = 20
+LABEL_BOTTLE = 21
+LABEL_BOTTLE_LABEL = 22
+
+_WATER_BGR = np.array([118.0, 104.0, 52.0])  # blue-green tank water
+_RIG_BGR = (38, 38, 40)
+
+
+@dataclass(frozen=True)
+class Realism:
+    """Camera and tank effects. Units: grey levels (0..255) for noise and shifts, pixels for blur."""
+
+    noise_sigma: float = 2.5
+    blur_sigma: float = 0.6
+    lighting: float = 0.06  # ± relative gain per view and colour channel
+    colour_shift: float = 5.0  # ± offset per view and channel, grey levels
+    turbidity: float = 0.0  # 0..1: haze toward the water colour
+    bubbles: int = 0  # bubbles per frame
+
+    @classmethod
+    def none(cls) -> Realism:
+        """A perfect drawing: no noise, blur or lighting variation."""
+        return cls(0.0, 0.0, 0.0, 0.0, 0.0, 0)
+
+    @classmethod
+    def noisy(cls) -> Realism:
+        """A murky tank: strong noise, more blur, lighting swings, turbidity and bubbles."""
+        return cls(
+            noise_sigma=7.0, blur_sigma=1.0, lighting=0.15, colour_shift=12.0, turbidity=0.25, bubbles=20
+        )
+
+
+@dataclass(frozen=True)
+class Bottle:
+    """A standing bottle (the paper's grasped object): a vertical cylinder, mm in the hand frame.
+
+    Its wall is translucent (``alpha``), its label band ``label_z_mm`` (z0, z1) opaque.
+    """
+
+    centre_mm: tuple[float, float] = (62.0, 0.0)
+    radius_mm: float = 24.0
+    z_range_mm: tuple[float, float] = (20.0, 210.0)
+    label_z_mm: tuple[float, float] = (95.0, 125.0)
+    alpha: float = 0.35
+
+    @classmethod
+    def random(cls, rng: np.random.Generator) -> Bottle:
+        z0 = float(rng.uniform(80.0, 140.0))
+        return cls(
+            centre_mm=(float(rng.uniform(55.0, 75.0)), float(rng.uniform(-20.0, 20.0))),
+            radius_mm=float(rng.uniform(20.0, 28.0)),
+            label_z_mm=(z0, z0 + float(rng.uniform(15.0, 30.0))),
+        )
+
+
+@dataclass
+class RenderResult:
+    """A rendered composite frame and its ground truth.
+
+    ``image`` (H, W, 3) uint8 BGR; ``tips_px[view]`` (6, 2) the fingertip centres in composite pixels;
+    ``tips_visible[view]`` (6,) bool, the tip ball at least half visible, and ``labels[view]`` (h, w) uint8
+    in flipped-view pixels (see ``LABEL_*``): both only when rendered with ``labels=True``.
+    """
+
+    image: np.ndarray
+    config: HandConfig
+    pose: HandPose
+    tips_px: dict[str, np.ndarray]
+    tips_visible: dict[str, np.ndarray]
+    labels: dict[str, np.ndarray] = field(default_factory=dict)
+    bottle: Bottle | None = None
+
+    def finger_mask(self, view: str, finger: str) -> np.ndarray:
+        """The visible pixels (h, w) bool of one finger (body and ball) in a view, flipped-view pixels."""
+        i = FINGERS.index(finger)
+        lab = self.labels[view]
+        return (lab == LABEL_FINGER + i) | (lab == LABEL_MARKER + i)
+
+
+class Renderer:
+    """Draws composite frames for one calibration and hand model. ``seed`` drives the realism."""
+
+    def __init__(
+        self,
+        calib: Calibration,
+        model: HandModel | None = None,
+        realism: Realism | None = None,
+        seed: int = 0,
+        samples: int = 16,
+    ) -> None:
+        self.calib = calib
+        self.model = model or HandModel()
+        self.realism = realism if realism is not None else Realism()
+        self.rng = np.random.default_rng(seed)
+        self.samples = samples
+        self._background = self._make_background()
+        self._noise_bank: np.ndarray | None = None
+        self._noise_sigma = 0.0
+        fr = self.calib.fingertip_rgb
+        self._orange = np.array([fr[2], fr[1], fr[0]], dtype=float)
+        br = self.calib.body_rgb
+        self._body = np.array([br[2], br[1], br[0]], dtype=float)
+
+    # -- public ---------------------------------------------------------------------------------
+
+    def render(
+        self,
+        config: HandConfig,
+        bottle: Bottle | None = None,
+        frame_index: int | None = None,
+        labels: bool = False,
+        realism: Realism | None = None,
+    ) -> RenderResult:
+        """Render one configuration. ``frame_index`` is written into the frame-code strip when given."""
+        pose = self.model.forward(config, self.samples)
+        img = self._background.copy()
+        real = realism if realism is not None else self.realism
+        tips_px: dict[str, np.ndarray] = {}
+        visible: dict[str, np.ndarray] = {}
+        label_images: dict[str, np.ndarray] = {}
+        for name, view in self.calib.views.items():
+            x, y, w, h = view.region
+            # draw straight into the mirrored region (points mirrored), labels in flipped-view pixels
+            canvas = img[y : y + h, x : x + w]
+            lab = np.zeros((h, w), np.uint8) if labels else None
+            self._view = view
+            self._draw_view(canvas, lab, view, pose, bottle)
+            uv = view.project(pose.tips)
+            tips_px[name] = view.to_composite(uv)
+            if lab is not None:
+                visible[name] = self._tip_visibility(lab, uv, view)
+                label_images[name] = lab
+        img = self._apply_realism(img, real)
+        if frame_index is not None and self.calib.frame_code is not None:
+            draw_frame_code(img, self.calib.frame_code, frame_index)
+        return RenderResult(img, config, pose, tips_px, visible, label_images, bottle)
+
+    # -- drawing --------------------------------------------------------------------------------
+
+    def _make_background(self) -> np.ndarray:
+        c = self.calib
+        img = np.full((c.height, c.width, 3), _RIG_BGR, np.uint8)
+        rng = np.random.default_rng(12345)
+        for view in c.views.values():
+            x, y, w, h = view.region
+            # water darker with depth, faint tiles of the tank wall behind
+            rows = np.linspace(1.08, 0.86, h)[:, None, None]
+            tile = np.ones((h, w, 1))
+            step = max(8, round(25.0 / view.mm_per_px))
+            tile[::step] = 0.93
+            tile[:, ::step] = 0.93
+            bg = _WATER_BGR[None, None, :] * rows * tile
+            bg += rng.normal(0.0, 1.5, (h, w, 1))
+            img[y : y + h, x : x + w] = np.clip(bg, 0, 255).astype(np.uint8)
+            cv2.rectangle(img, (x, y), (x + w - 1, y + h - 1), (70, 70, 74), 2)
+        return img
+
+    def _draw_view(
+        self,
+        canvas: np.ndarray,
+        lab: np.ndarray | None,
+        view: ViewCalib,
+        pose: HandPose,
+        bottle: Bottle | None,
+    ) -> None:
+        items: list[tuple[float, str, int]] = []
+        for i in range(len(FINGERS)):
+            items.append((float(view.depth(pose.centrelines[i]).mean()), "finger", i))
+        for j in range(pose.palm_centrelines.shape[0]):
+            items.append((float(view.depth(pose.palm_centrelines[j]).mean()), "palm_act", j))
+        items.append((float(view.depth(np.zeros(3))), "palm_body", 0))
+        if bottle is not None:
+            cx, cy = bottle.centre_mm
+            zc = 0.5 * (bottle.z_range_mm[0] + bottle.z_range_mm[1])
+            items.append((float(view.depth(np.array([cx, cy, zc]))), "bottle", 0))
+        items.sort(key=lambda t: -t[0])  # far first
+        for _, kind, i in items:
+            if kind == "finger":
+                self._draw_finger(canvas, lab, view, pose, i)
+            elif kind == "palm_act":
+                pts = view.project(pose.palm_centrelines[i])
+                self._tube(canvas, lab, pts, 10.0 / view.mm_per_px, self._body * 0.85, LABEL_PALM)
+            elif kind == "palm_body":
+                self._draw_palm_body(canvas, lab, view)
+            elif kind == "bottle" and bottle is not None:
+                self._draw_bottle(canvas, lab, view, bottle)
+
+    def _c(self, pts: np.ndarray) -> np.ndarray:
+        """Fixed-point canvas coordinates of flipped-view pixels (..., 2) of the view being drawn."""
+        view = self._view
+        xy = view.to_composite(pts) - np.array(view.region[:2], dtype=float)
+        return np.round(xy * _ONE).astype(np.int32)
+
+    def _tube(
+        self,
+        canvas: np.ndarray,
+        lab: np.ndarray | None,
+        pts: np.ndarray,
+        radius_px: float,
+        colour: np.ndarray,
+        label: int,
+    ) -> None:
+        """A shaded tube of radius ``radius_px`` along view points (n, 2): dark rim, lit core, highlight."""
+        p = self._c(pts).reshape(-1, 1, 2)
+        t = max(1, round(2 * radius_px))
+        # only the rim is antialiased: it is the side boundary detectors see; inner shading is blurred anyway
+        for frac, gain, kind in (
+            (1.0, 0.62, cv2.LINE_AA),
+            (0.72, 0.85, cv2.LINE_8),
+            (0.34, 1.05, cv2.LINE_8),
+        ):
+            th = max(1, round(t * frac))
+            col = tuple(float(min(255.0, c * gain)) for c in colour)
+            cv2.polylines(canvas, [p], False, col, th, kind, _SHIFT)
+        if lab is not None:
+            pl = np.round(pts * _ONE).astype(np.int32).reshape(-1, 1, 2)
+            cv2.polylines(lab, [pl], False, label, t, cv2.LINE_8, _SHIFT)
+
+    def _ball(
+        self, canvas: np.ndarray, lab: np.ndarray | None, centre: np.ndarray, r: float, label: int
+    ) -> None:
+        c = tuple(int(v) for v in self._c(centre))
+        ri = round(r * _ONE)
+        o = self._orange
+        cv2.circle(canvas, c, ri, tuple(float(v) * 0.78 for v in o), -1, cv2.LINE_AA, _SHIFT)
+        c2 = (c[0] - ri // 8, c[1] - ri // 8)
+        cv2.circle(canvas, c2, int(ri * 0.72), tuple(float(v) for v in o), -1, cv2.LINE_AA, _SHIFT)
+        hi = np.minimum(255.0, o * 1.0 + np.array([60.0, 50.0, 0.0]))
+        c3 = (c[0] - ri // 3, c[1] - ri // 3)
+        cv2.circle(canvas, c3, int(ri * 0.22), tuple(float(v) for v in hi), -1, cv2.LINE_AA, _SHIFT)
+        if lab is not None:
+            cl = tuple(int(v) for v in np.round(centre * _ONE))
+            cv2.circle(lab, cl, ri, label, -1, cv2.LINE_8, _SHIFT)
+
+    def _draw_finger(
+        self, canvas: np.ndarray, lab: np.ndarray | None, view: ViewCalib, pose: HandPose, i: int
+    ) -> None:
+        geom = self.model.geometry.fingers[i]
+        r_px = geom.radius_mm / view.mm_per_px
+        line = pose.centrelines[i]
+        pts = view.project(line)
+        # a dark collar where the finger meets its palm actuator (the fitting), then the body
+        self._tube(canvas, lab, pts[:2], r_px * 1.15, np.array([60.0, 60.0, 66.0]), LABEL_PALM)
+        self._tube(canvas, lab, pts[1:], r_px, self._body, LABEL_FINGER + i)
+        tip = pose.tips[i]
+        self._ball(canvas, lab, pts[-1], self.calib.marker_radius_mm / view.mm_per_px, LABEL_MARKER + i)
+        # the part of the body nearer to the camera than the ball covers it
+        d = view.depth(line)
+        near = d < view.depth(tip) - self.calib.marker_radius_mm
+        if near[:-1].any():
+            idx = np.flatnonzero(near)
+            lo = max(1, int(idx.min()) - 1)
+            self._tube(canvas, lab, pts[lo : int(idx.max()) + 1], r_px, self._body, LABEL_FINGER + i)
+
+    def _draw_palm_body(self, canvas: np.ndarray, lab: np.ndarray | None, view: ViewCalib) -> None:
+        b = self.model.geometry.body
+        hx, hy = b.thickness_mm / 2, b.width_mm / 2
+        corners = np.array(
+            [[sx * hx, sy * hy, z] for sx in (-1, 1) for sy in (-1, 1) for z in (0.0, b.height_mm)]
+        )
+        pts = view.project(corners).astype(np.float32)
+        hull = cv2.convexHull(pts).reshape(-1, 2).astype(float)
+        cv2.fillConvexPoly(
+            canvas, self._c(hull), tuple(float(c) * 0.7 for c in self._body), cv2.LINE_AA, _SHIFT
+        )
+        if lab is not None:
+            cv2.fillConvexPoly(lab, np.round(hull * _ONE).astype(np.int32), LABEL_PALM, cv2.LINE_8, _SHIFT)
+
+    def _draw_bottle(
+        self, canvas: np.ndarray, lab: np.ndarray | None, view: ViewCalib, bottle: Bottle
+    ) -> None:
+        cx, cy = bottle.centre_mm
+        z0, z1 = bottle.z_range_mm
+        axis = np.array([0.0, 0.0, 1.0])
+        r = bottle.radius_mm
+        tint = np.array([150.0, 140.0, 120.0])
+
+        def outline(za: float, zb: float) -> np.ndarray:
+            if abs(float(view.look @ axis)) > 0.7:  # seen along its axis: a disk
+                ang = np.linspace(0, 2 * np.pi, 48, endpoint=False)
+                ring = np.stack([cx + r * np.cos(ang), cy + r * np.sin(ang), np.full_like(ang, zb)], -1)
+                return view.project(ring)
+            side = np.cross(view.look, axis)
+            side /= np.linalg.norm(side)
+            c0 = np.array([cx, cy, za])
+            c1 = np.array([cx, cy, zb])
+            quad = np.array([c0 - r * side, c1 - r * side, c1 + r * side, c0 + r * side])
+            return view.project(quad)
+
+        poly = outline(z0, z1)
+        pts = self._c(poly)
+        overlay = canvas.copy()
+        cv2.fillPoly(overlay, [pts], tuple(float(c) for c in tint), cv2.LINE_AA, _SHIFT)
+        cv2.polylines(overlay, [pts], True, (220.0, 220.0, 210.0), 2, cv2.LINE_AA, _SHIFT)
+        cv2.addWeighted(overlay, bottle.alpha, canvas, 1.0 - bottle.alpha, 0.0, dst=canvas)
+        if lab is not None:
+            cv2.fillPoly(lab, [np.round(poly * _ONE).astype(np.int32)], LABEL_BOTTLE, cv2.LINE_8, _SHIFT)
+        if abs(float(view.look @ axis)) <= 0.7:
+            band = outline(*bottle.label_z_mm)
+            cv2.fillPoly(canvas, [self._c(band)], (170.0, 90.0, 40.0), cv2.LINE_AA, _SHIFT)  # an opaque label
+            if lab is not None:
+                bl = np.round(band * _ONE).astype(np.int32)
+                cv2.fillPoly(lab, [bl], LABEL_BOTTLE_LABEL, cv2.LINE_8, _SHIFT)
+
+    def _tip_visibility(self, lab: np.ndarray | None, uv: np.ndarray, view: ViewCalib) -> np.ndarray:
+        out = np.zeros(len(FINGERS), bool)
+        if lab is None:
+            return out
+        h, w = lab.shape
+        r = self.calib.marker_radius_mm / view.mm_per_px
+        for i, (u, v) in enumerate(uv):
+            x0, x1 = int(max(0, np.floor(u - r))), int(min(w, np.ceil(u + r) + 1))
+            y0, y1 = int(max(0, np.floor(v - r))), int(min(h, np.ceil(v + r) + 1))
+            if x1 <= x0 or y1 <= y0:
+                continue
+            seen = int(np.count_nonzero(lab[y0:y1, x0:x1] == LABEL_MARKER + i))
+            out[i] = seen >= 0.5 * np.pi * r * r
+        return out
+
+    # -- realism --------------------------------------------------------------------------------
+
+    def _apply_realism(self, img: np.ndarray, real: Realism) -> np.ndarray:
+        rng = self.rng
+        if real.bubbles:
+            for _ in range(real.bubbles):
+                view = list(self.calib.views.values())[int(rng.integers(len(self.calib.views)))]
+                x, y, w, h = view.region
+                c = (int(x + rng.uniform(0, w)), int(y + rng.uniform(0, h)))
+                rad = int(rng.uniform(2, 7))
+                cv2.circle(img, c, rad, (235, 235, 225), 1, cv2.LINE_AA)
+                cv2.circle(img, (c[0] - rad // 3, c[1] - rad // 3), max(1, rad // 3), (250, 250, 245), -1)
+        if real.lighting or real.colour_shift:
+            for view in self.calib.views.values():
+                x, y, w, h = view.region
+                gain = (
+                    1.0
+                    + rng.uniform(-real.lighting, real.lighting)
+                    + rng.uniform(-0.02, 0.02, 3) * (real.lighting > 0)
+                )
+                off = rng.uniform(-real.colour_shift, real.colour_shift, 3)
+                m = np.zeros((3, 4))
+                m[:, :3] = np.diag(gain)
+                m[:, 3] = off
+                roi = img[y : y + h, x : x + w]
+                roi[:] = cv2.transform(roi, m)
+        if real.turbidity > 0:
+            haze = np.empty_like(img)
+            haze[:] = _WATER_BGR.astype(np.uint8)
+            cv2.addWeighted(img, 1.0 - real.turbidity, haze, real.turbidity, 0.0, dst=img)
+        if real.blur_sigma > 0:
+            img = cv2.GaussianBlur(img, (0, 0), real.blur_sigma)
+        if real.noise_sigma > 0:
+            pos, neg = self._noise(img.shape, real.noise_sigma)
+            cv2.add(img, pos, dst=img)
+            cv2.subtract(img, neg, dst=img)
+        return img
+
+    def _noise(self, shape: tuple[int, ...], sigma: float) -> tuple[np.ndarray, np.ndarray]:
+        """Windows of a pre-drawn noise field, split in its positive and negative parts (uint8), so that
+        two saturating adds apply it: fresh-looking Gaussian noise per frame at little cost."""
+        pad = 64
+        h, w, c = shape
+        if (
+            self._noise_bank is None
+            or self._noise_bank.shape[1:3] != (h + pad, w + pad)
+            or self._noise_sigma != sigma
+        ):
+            bank = np.empty((h + pad, w + pad, c), np.int16)
+            cv2.randn(bank, 0.0, sigma)
+            self._noise_bank = np.stack([np.clip(bank, 0, 255), np.clip(-bank, 0, 255)]).astype(np.uint8)
+            self._noise_sigma = sigma
+        dy, dx = (int(v) for v in self.rng.integers(0, pad, 2))
+        win = self._noise_bank[:, dy : dy + h, dx : dx + w]
+        return win[0], win[1]

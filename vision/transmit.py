@@ -1,0 +1,193 @@
+"""Coordinate transmission: per-view fingertip detections → labelled 3D fingertips in the hand frame.
+
+Every view measures two hand axes of a tip (its ``u_axis`` and ``v_axis``, scaled by ``mm_per_px``), the
+paper's pixel/length calibration. Two views whose axes share exactly one axis and together cover x, y, z
+give a 3D candidate wherever a detection in one agrees with a detection in the other on the shared axis.
+A candidate is then checked against every view: the views holding a detection at its projection support
+it, and its position is the mean, per axis, of all supporting views. The spread of those values on each
+axis (the views' disagreement on their shared axes) is kept as the tip's quality figure.
+
+Labels F1..F6 come from the hand's geometry: each candidate is scored against each finger's reachable
+tip set (a KD-tree over the finger's workspace), with the fingers' order across the palm (y) breaking
+ties where workspaces overlap, and one optimal assignment (Hungarian) picks the labels.
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+from scipy.spatial import KDTree
+
+from kinematics.model import HandModel
+from kinematics.names import FINGERS
+from vision.calib import Calibration, ViewCalib
+from vision.detect import Detections
+
+_AXIS = {"x": 0, "y": 1, "z": 2}
+
+
+def view_axes(view: ViewCalib) -> tuple[tuple[int, float], tuple[int, float]]:
+    """(axis index, sign) of the view's u and v axes."""
+    return (
+        (_AXIS[view.u_axis[1]], 1.0 if view.u_axis[0] == "+" else -1.0),
+        (_AXIS[view.v_axis[1]], 1.0 if view.v_axis[0] == "+" else -1.0),
+    )
+
+
+def measured_axes(view: ViewCalib, uv: np.ndarray) -> dict[int, float]:
+    """The hand coordinates (mm) a view pixel (2,) measures, by axis index."""
+    ab = view.to_hand(uv)
+    (iu, su), (iv, sv) = view_axes(view)
+    return {iu: su * float(ab[0]), iv: sv * float(ab[1])}
+
+
+@dataclass(frozen=True)
+class Tip3D:
+    """A labelled fingertip: ``position`` (3,) mm hand frame; ``views`` that support it with their
+    detection index; ``disagreement_mm`` the largest spread between views on any axis; ``axes_seen`` how
+    many views measured each axis (3,)."""
+
+    finger: str
+    position: np.ndarray
+    views: dict[str, int]
+    disagreement_mm: float
+    axes_seen: np.ndarray
+
+
+class TipPrior:
+    """Each finger's reachable fingertip set, sampled on a grid of its (φ_P, φ_F, θ_F), as a KD-tree."""
+
+    def __init__(self, model: HandModel, per_axis: tuple[int, int, int] = (14, 9, 30)) -> None:
+        self.model = model
+        self.trees: dict[str, KDTree] = {}
+        self.y_ref: dict[str, float] = {}
+        for i, f in enumerate(FINGERS):
+            b = model.finger_bounds[i]
+            axes = [np.linspace(lo, hi, n) for (lo, hi), n in zip(b, per_axis, strict=True)]
+            grid = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
+            tips, _ = model.finger_tips(f, grid)
+            self.trees[f] = KDTree(tips)
+            self.y_ref[f] = float(np.median(tips[:, 1]))
+
+    def distance(self, finger: str, points: np.ndarray) -> np.ndarray:
+        d, _ = self.trees[finger].query(np.atleast_2d(points))
+        return np.asarray(d)
+
+
+class Transmitter:
+    """Combines the views' tip detections into labelled 3D tips for one calibration and hand."""
+
+    def __init__(
+        self,
+        calib: Calibration,
+        prior: TipPrior,
+        pair_tol_mm: float = 2.5,
+        support_tol_mm: float = 2.0,
+        reach_tol_mm: float = 6.0,
+    ) -> None:
+        self.calib = calib
+        self.prior = prior
+        self.pair_tol = pair_tol_mm
+        self.support_tol = support_tol_mm
+        self.reach_tol = reach_tol_mm
+        names = list(calib.views)
+        self.pairs: list[tuple[str, str, int]] = []
+        for a, b in itertools.combinations(names, 2):
+            ax_a = {i for i, _ in view_axes(calib.views[a])}
+            ax_b = {i for i, _ in view_axes(calib.views[b])}
+            if len(ax_a & ax_b) == 1 and len(ax_a | ax_b) == 3:
+                self.pairs.append((a, b, next(iter(ax_a & ax_b))))
+
+    def transmit(self, det: Detections) -> dict[str, Tip3D]:
+        """Labelled 3D tips, for the fingers found (a finger absent from the result was not found)."""
+        meas: dict[str, list[dict[int, float]]] = {
+            name: [measured_axes(self.calib.views[name], t.uv) for t in vd.tips]
+            for name, vd in det.views.items()
+        }
+        cands: list[np.ndarray] = []
+        for a, b, shared in self.pairs:
+            for ma in meas.get(a, []):
+                for mb in meas.get(b, []):
+                    if abs(ma[shared] - mb[shared]) < self.pair_tol:
+                        p = np.zeros(3)
+                        for i in range(3):
+                            vals = [m[i] for m in (ma, mb) if i in m]
+                            p[i] = float(np.mean(vals))
+                        cands.append(p)
+        if not cands:
+            return {}
+        # merge duplicates (the same tip found through several view pairs)
+        pts = np.array(cands)
+        merged: list[np.ndarray] = []
+        used = np.zeros(len(pts), bool)
+        for k in range(len(pts)):
+            if used[k]:
+                continue
+            close = np.linalg.norm(pts - pts[k], axis=1) < 4.0
+            close &= ~used
+            used |= close
+            merged.append(pts[close].mean(axis=0))
+        supported = [self._support(p, meas) for p in merged]
+        supported = [s for s in supported if len(s[1]) >= 2]
+        if not supported:
+            return {}
+        # A detection explains one tip best: a candidate made of another tip's detections (a ghost of a
+        # wrong pairing) owns few of the detections it touches.
+        best: dict[tuple[str, int], int] = {}
+        for j, (_, views, spread, _) in enumerate(supported):
+            for key in views.items():
+                k = best.get(key)
+                if k is None or (len(views), -spread) > (len(supported[k][1]), -supported[k][2]):
+                    best[key] = j
+        owned = [sum(best[key] == j for key in s[1].items()) for j, s in enumerate(supported)]
+        n_c = len(supported)
+        cost = np.full((len(FINGERS), n_c + len(FINGERS)), 1e6)
+        n_views = len(self.calib.views)
+        for j, (p, views, spread, _) in enumerate(supported):
+            for i, f in enumerate(FINGERS):
+                d = float(self.prior.distance(f, p)[0])
+                if d > self.reach_tol:
+                    continue
+                cost[i, j] = (
+                    d
+                    + 0.15 * abs(p[1] - self.prior.y_ref[f])
+                    + 2.0 * (n_views - len(views))
+                    + 4.0 * (len(views) - owned[j])
+                    + spread
+                )
+        for i in range(len(FINGERS)):
+            cost[i, n_c + i] = 60.0  # "not found"
+        rows, cols = linear_sum_assignment(cost)
+        out: dict[str, Tip3D] = {}
+        for i, j in zip(rows, cols, strict=True):
+            if j >= n_c or cost[i, j] >= 1e6:
+                continue
+            p, views, spread, seen = supported[j]
+            out[FINGERS[i]] = Tip3D(FINGERS[i], p, views, spread, seen)
+        return out
+
+    def _support(
+        self, p: np.ndarray, meas: dict[str, list[dict[int, float]]]
+    ) -> tuple[np.ndarray, dict[str, int], float, np.ndarray]:
+        for _ in range(2):
+            views: dict[str, int] = {}
+            values: list[list[float]] = [[], [], []]
+            for name, ms in meas.items():
+                best, best_d = -1, self.support_tol
+                for k, m in enumerate(ms):
+                    d = max(abs(m[i] - p[i]) for i in m)
+                    if d < best_d:
+                        best, best_d = k, d
+                if best >= 0:
+                    views[name] = best
+                    for i, v in ms[best].items():
+                        values[i].append(v)
+            if not views:
+                return p, {}, np.inf, np.zeros(3, int)
+            p = np.array([np.mean(v) if v else p[i] for i, v in enumerate(values)])
+        spread = max((max(v) - min(v)) for v in values if v)
+        seen = np.array([len(v) for v in values])
+        return p, views, float(spread), seen
