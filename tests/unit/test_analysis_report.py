@@ -1,0 +1,129 @@
+"""The whole analysis on a synthetic run: report files, metrics without NaN, analysis.rrd read back by rerun."""
+
+from __future__ import annotations
+
+import base64
+import json
+import re
+
+import numpy as np
+import pytest
+from rerun.chunk import RrdReader
+
+from analysis.human import generate_human_grasp
+from analysis.pipeline import analyze_run
+from analysis.synthetic import write_synthetic_run
+
+PNG = b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.fixture(scope="module")
+def result(tmp_path_factory):
+    run = write_synthetic_run(tmp_path_factory.mktemp("run") / "run", seed=4)
+    return analyze_run(run, human=generate_human_grasp(seed=4))
+
+
+def _no_nan(text):
+    def bad(token):
+        raise AssertionError(f"metrics.json holds {token}")
+
+    return json.loads(text, parse_constant=bad)
+
+
+def test_report_files(result):
+    out = result.out_dir
+    for name in ("angles", "pressure_angle", "contributions", "correlation", "efficacy"):
+        data = (out / f"{name}.png").read_bytes()
+        assert data.startswith(PNG) and len(data) > 20_000, name
+    md = (out / "report.md").read_text()
+    for name in re.findall(r"!\[[^\]]*\]\(([^)]+)\)", md):
+        assert (out / name).exists()
+    assert "F6, the vice thumb, has no human counterpart" in md
+    assert re.search(r"\bnan\b", md.lower()) is None
+
+
+def test_html_is_self_contained(result):
+    html = result.report_html.read_text()
+    images = re.findall(r'src="data:image/png;base64,([^"]+)"', html)
+    assert len(images) == 5
+    assert all(base64.b64decode(i).startswith(PNG) for i in images)
+    assert 'src="http' not in html and '.png"' not in html
+    assert re.search(r">\s*nan\s*<", html.lower()) is None
+
+
+def test_metrics(result):
+    m = _no_nan((result.out_dir / "metrics.json").read_text())
+    assert m["run"]["frames"] == 220
+    assert [s["name"] for s in m["stages"]] == ["rest", "grasp", "hold", "bidirectional", "release"]
+    assert [s["s"] for s in m["stages"]] == [0, 0, 0, 1, 1]
+    f1 = m["pressure_angle"]["F1"]
+    assert f1["loading"]["r2"] > 0.95 and f1["unloading"]["r2"] > 0.95
+    # The plant's play operator alone opens the loop by 2 × 6 kPa × 1.5 °/kPa = 18°; the bending lag adds to it.
+    assert 15.0 < f1["hysteresis_mean_deg"] < 40.0
+    # Pressure lag 0.25 s plus bending lag 0.1 s, and the play operator's dead band on reversal.
+    assert 0.25 <= f1["lag_s"] <= 1.0
+    shares = m["contributions"]["robot_all_fingers"]["trial"]
+    assert sum(shares.values()) == pytest.approx(1.0)
+    assert m["contributions"]["human"]["trial"]["index"] > 0
+    r = m["correlation"]["pearson_r"]
+    assert r["F1"]["index"] > 0.8 and r["F5"]["thumb"] > 0.8
+    eff = m["efficacy"]
+    assert eff["robot"]["Q"]["max"] > 0.5
+    assert eff["robot"]["frames_without_Q"] > 0  # the synthetic occlusion
+    assert set(eff["indexes_without_human_counterpart"]) == {"F6_bending", "F6_F3_distance", "F6_F4_distance"}
+    assert eff["human"]["Q_B"]["max"] == pytest.approx(0.0)  # a human is in single-direction status
+
+
+def test_efficacy_follows_the_stages(result):
+    eff, labels = result.efficacy, result.labels
+    q_b = eff.Q_B
+    assert np.nanmax(np.abs(q_b[labels == "grasp"])) == pytest.approx(0.0)
+    assert np.nanmax(q_b[labels == "bidirectional"]) > 0.1
+    q_s = eff.Q_S
+    assert np.nanmean(q_s[labels == "hold"]) > np.nanmean(q_s[labels == "rest"]) + 0.3
+
+
+def _series(reader, entity):
+    t, v, f = [], [], []
+    for chunk in reader.stream():
+        if chunk.entity_path == entity:
+            rb = chunk.to_record_batch()
+            t += [x.value / 1e9 for x in rb.column("time")]
+            v += [x[0] for x in rb.column("Scalars:scalars").to_pylist()]
+            if "frame" in rb.schema.names:
+                f += rb.column("frame").to_pylist()
+    return np.array(t), np.array(v), np.array(f)
+
+
+def test_analysis_rrd_merges_with_the_trial_recording(result):
+    run = result.run
+    trial = RrdReader(run.path / "trial.rrd").recordings()[0]
+    reader = RrdReader(run.path / "analysis.rrd")
+    entry = reader.recordings()[0]
+    assert entry.recording_id == run.summary["recording_id"] == trial.recording_id
+    assert entry.application_id == trial.application_id
+    entities = {c.entity_path for c in reader.stream()}
+    assert {
+        "/analysis/efficacy/Q",
+        "/analysis/smoothed/F1/theta_deg",
+        "/analysis/human/index/bending_deg",
+    } <= entities
+    assert "/analysis/correlation/sliding/F1" in entities and "/analysis/report" in entities
+    t, v, f = _series(reader, "/analysis/efficacy/Q")
+    ok = np.isfinite(result.efficacy.Q)
+    assert v.size == ok.sum()
+    order = np.argsort(f)
+    np.testing.assert_allclose(v[order], result.efficacy.Q[ok])
+    np.testing.assert_allclose(t[order], run.time_s[ok], atol=1e-9)
+    np.testing.assert_array_equal(f[order], run.frame[ok])
+
+
+def test_without_human(tmp_path):
+    run = write_synthetic_run(tmp_path / "run", seed=1, duration_s=6.0, rrd=False)
+    res = analyze_run(run, out_dir=tmp_path / "out")
+    assert not (tmp_path / "out" / "correlation.png").exists()
+    assert "No human-hand sequence was given" in res.report_md.read_text()
+    m = _no_nan((tmp_path / "out" / "metrics.json").read_text())
+    assert "correlation" not in m and "human" not in m["efficacy"]
+    entry = RrdReader(run / "analysis.rrd").recordings()[0]
+    assert entry.recording_id == m["run"]["recording_id"]
