@@ -113,7 +113,7 @@ def test_mbpoll_reads_inputs_and_writes_a_setpoint(sim_rig: SimRig) -> None:
 @pytest.mark.timeout(60)
 def test_server_killed_is_reported_fast_and_the_link_reconnects_with_backoff() -> None:
     sim = SimRig().start()
-    host, port = sim.address()
+    _, port = sim.address()
     config = sim.rig_config()
     rig = hal.open_rig(config)
     try:
@@ -177,7 +177,7 @@ while True:
 
 @pytest.mark.timeout(60)
 def test_controller_killed_the_sim_vents_within_its_watchdog_time(sim_rig: SimRig, tmp_path) -> None:
-    host, port = sim_rig.address()
+    _, port = sim_rig.address()
     script = tmp_path / "controller.py"
     script.write_text(CONTROLLER)
     import sys
