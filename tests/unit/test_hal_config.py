@@ -133,16 +133,9 @@ def _dump(data: dict) -> str:
         return "{" + ", ".join(f"{scalar(k)} = {scalar(x)}" for k, x in v.items()) + "}"
 
     def table(d: dict, name: str) -> None:
-        plain = {
-            k: v
-            for k, v in d.items()
-            if not (
-                isinstance(v, dict)
-                and v
-                and all(isinstance(x, dict) for x in v.values())
-                or (isinstance(v, dict) and name == "")
-            )
-        }
+        # top-level dicts and the channel tables are [tables]; any other dict is an inline table
+        as_table = name in ("", "channels")
+        plain = {k: v for k, v in d.items() if not (as_table and isinstance(v, dict))}
         subs = {k: v for k, v in d.items() if k not in plain}
         if name:
             lines.append(f"[{name}]")
