@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from analysis.config import AnalysisConfig, load_config
+from analysis.config import AnalysisConfig, IndexSpec, load_config
 from analysis.contributions import shares, shares_by_stage
 from analysis.correlation import Alignment, Correlation, align, pearson, resample, sliding_pearson
 from analysis.errors import AnalysisError
@@ -62,7 +62,9 @@ class AnalysisResult:
     shares_by_stage: dict[str, dict[str, float]]
     shares_matched_by_stage: dict[str, dict[str, float]]
     efficacy: GraspEfficacy
+    indexes_without_value: list[str]
     human: HumanAnalysis | None
+    rerun_text: str = ""
     metrics: dict[str, Any] = field(default_factory=dict)
     files: dict[str, Path] = field(default_factory=dict)
 
@@ -84,6 +86,7 @@ def _human_analysis(
     run: RunData,
     result_stages: list[Stage],
     smoothed: dict[str, Smoothed],
+    robot_specs: list[IndexSpec],
     robot_x: np.ndarray,
     seq: HumanSequence,
     cfg: AnalysisConfig,
@@ -116,7 +119,7 @@ def _human_analysis(
         centres, r = sliding_pearson(robot_rs[f], human_rs[ROBOT_TO_HUMAN[f]], window)  # type: ignore[index]
         sliding[f] = r
     sliding_tau = np.interp(centres, np.arange(tau.size), tau)
-    specs, dropped = human_specs(cfg.efficacy.indexes)
+    specs, dropped = human_specs(robot_specs)
     efficacy = robot_common = None
     if specs:
         x = index_values(specs, human_angles, seq.tips_mm())
@@ -124,8 +127,8 @@ def _human_analysis(
             if spec.kind == "distance":
                 x[:, k] = _smooth(x[:, k], cfg).values
         efficacy = grasp_efficacy(specs, x, np.zeros(seq.n_frames))
-        keep = [i for i, spec in enumerate(cfg.efficacy.indexes) if spec.name not in dropped]
-        common = [cfg.efficacy.indexes[i] for i in keep]
+        keep = [i for i, spec in enumerate(robot_specs) if spec.name not in dropped]
+        common = [robot_specs[i] for i in keep]
         robot_common = grasp_efficacy(common, robot_x[:, keep], np.zeros(run.n_frames))
     return HumanAnalysis(
         seq=seq,
@@ -175,7 +178,18 @@ def compute(run: RunData, cfg: AnalysisConfig, human: HumanSequence | None, out_
     for k, spec in enumerate(cfg.efficacy.indexes):
         if spec.kind == "distance":
             x[:, k] = _smooth(x[:, k], cfg).values
-    efficacy = grasp_efficacy(cfg.efficacy.indexes, x, s)
+    # An index without a value in any frame (a finger never reconstructed) would leave every frame without Q;
+    # it is left out instead, the weights renormalised over the rest, and the report lists it.
+    has_value = np.isfinite(x).any(axis=0)
+    specs = [spec for spec, ok in zip(cfg.efficacy.indexes, has_value, strict=True) if ok]
+    no_value = [spec.name for spec, ok in zip(cfg.efficacy.indexes, has_value, strict=True) if not ok]
+    if not specs:
+        raise AnalysisError(
+            f"{run.path}: no efficacy index has a value in any frame (no finger was reconstructed); "
+            "check frames.csv or the reconstruction"
+        )
+    x = x[:, has_value]
+    efficacy = grasp_efficacy(specs, x, s)
     result = AnalysisResult(
         run=run,
         config=cfg,
@@ -191,7 +205,8 @@ def compute(run: RunData, cfg: AnalysisConfig, human: HumanSequence | None, out_
         shares_by_stage=shares_by_stage(angles, labels, names),
         shares_matched_by_stage=shares_by_stage(matched, labels, names),
         efficacy=efficacy,
-        human=_human_analysis(run, stages, smoothed, x, human, cfg) if human is not None else None,
+        indexes_without_value=no_value,
+        human=_human_analysis(run, stages, smoothed, specs, x, human, cfg) if human is not None else None,
     )
     return result
 
@@ -212,7 +227,7 @@ def analyze_run(
     whose ``out_dir`` holds ``report.md``, ``report.html``, ``metrics.json`` and the PNG plots.
     """
     from analysis.report import write_report
-    from analysis.rerun_log import write_analysis_rrd
+    from analysis.rerun_log import recording_identity, write_analysis_rrd
 
     cfg = config if isinstance(config, AnalysisConfig) else load_config(config)
     run = read_run(run_dir)
@@ -221,6 +236,13 @@ def analyze_run(
     out = Path(out_dir) if out_dir is not None else run.path / "analysis"
     out.mkdir(parents=True, exist_ok=True)
     result = compute(run, cfg, human, out)
+    if rerun:
+        app_id, rec_id, note = recording_identity(run.path, run.summary)
+        result.rerun_text = (
+            f"The analysis series are logged to `{run.path / 'analysis.rrd'}` (application id `{app_id}`, "
+            f"recording id `{rec_id}`); `rerun trial.rrd analysis.rrd` in the run folder shows them with the "
+            f"recording.{' ' + note + '.' if note else ''}"
+        )
     write_report(result)
     if rerun:
         result.files["rrd"] = write_analysis_rrd(result)

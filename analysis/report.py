@@ -126,6 +126,7 @@ def build_metrics(result: AnalysisResult) -> dict[str, Any]:
                 for i in result.config.efficacy.indexes
             ],
             "robot": _efficacy_metrics(result.efficacy),
+            "indexes_without_value": result.indexes_without_value,
         },
         "correspondence": {f: ROBOT_TO_HUMAN[f] for f in FINGERS},
     }
@@ -186,6 +187,8 @@ def _blocks(result: AnalysisResult, metrics: dict[str, Any], plots: dict[str, Pa
             f"(reconstruction rate {run['reconstruction_rate']:.1%}).",
         )
     )
+    if result.rerun_text:
+        b.append(("p", result.rerun_text))
     b.append(("h2", "Stages"))
     b.append(
         (
@@ -364,20 +367,25 @@ def _blocks(result: AnalysisResult, metrics: dict[str, Any], plots: dict[str, Pa
                     i.group,
                     f"{i.worst:g} {i.unit}",
                     f"{i.best:g} {i.unit}",
-                    _fmt(metrics["efficacy"]["robot"]["weights"][i.name]),
+                    _fmt(metrics["efficacy"]["robot"]["weights"].get(i.name, math.nan)),
                 ]
                 for i in cfg.efficacy.indexes
             ],
         )
     )
     rows = []
-    for who in ("robot", "robot_common_indexes", "human"):
+    labels = {
+        "robot": "soft hand",
+        "robot_common_indexes": "soft hand, common indexes",
+        "human": "human hand",
+    }
+    for who in labels:
         e = metrics["efficacy"].get(who)
         if e:
             for q in ("Q_S", "Q_B", "Q"):
                 rows.append(
                     [
-                        who.replace("_", " "),
+                        labels[who],
                         q,
                         _fmt(e[q]["mean"]),
                         _fmt(e[q]["max"]),
@@ -392,6 +400,14 @@ def _blocks(result: AnalysisResult, metrics: dict[str, Any], plots: dict[str, Pa
                 "p",
                 "Frames without Q lack a value for at least one index (a failed frame in a long hole); they "
                 "are gaps in the plot, not zeros.",
+            )
+        )
+    if result.indexes_without_value:
+        b.append(
+            (
+                "p",
+                "Left out because they have no value in any frame (their finger was never reconstructed; the "
+                "weights are renormalised over the rest): " + ", ".join(result.indexes_without_value) + ".",
             )
         )
     dropped = metrics["efficacy"].get("indexes_without_human_counterpart")

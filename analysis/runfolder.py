@@ -207,6 +207,14 @@ def read_frames(path: Path) -> dict[str, Any]:
     known = np.isfinite(t)
     if known.sum() < 1:
         raise AnalysisError(f"{path}: column time_s is empty in every row")
+    steps = np.diff(t[known])
+    if np.any(steps <= 0):
+        k = int(np.flatnonzero(steps <= 0)[0])
+        a, b = full[known][k], full[known][k + 1]
+        raise AnalysisError(
+            f"{path}: time_s must increase with frame, but frame {b} has time_s {t[known][k + 1]} after frame {a} "
+            f"with {t[known][k]}; the recorder's clock or frame numbering is wrong"
+        )
     if known.sum() >= 2:
         out["time_s"] = np.interp(full, full[known], t[known])
     else:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import base64
+import csv
 import json
 import re
 
@@ -127,3 +128,26 @@ def test_without_human(tmp_path):
     assert "correlation" not in m and "human" not in m["efficacy"]
     entry = RrdReader(run / "analysis.rrd").recordings()[0]
     assert entry.recording_id == m["run"]["recording_id"]
+
+
+def test_finger_never_reconstructed(tmp_path):
+    run = write_synthetic_run(tmp_path / "run", seed=2, duration_s=6.0, rrd=False)
+    with (run / "frames.csv").open(newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    for r in rows:
+        for key in ("theta_deg", "phi_deg", "tip_x_mm", "tip_y_mm", "tip_z_mm"):
+            r[f"F6_{key}"] = ""
+        r["F6_ok"] = "0"
+    with (run / "frames.csv").open("w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    res = analyze_run(run, human=generate_human_grasp(seed=2), rerun=False)
+    m = _no_nan(res.files["metrics"].read_text())
+    assert m["efficacy"]["indexes_without_value"] == ["F6_bending", "F6_F3_distance", "F6_F4_distance"]
+    assert m["efficacy"]["robot"]["Q"]["frames_with_value"] > 100
+    assert sum(m["efficacy"]["robot"]["weights"].values()) == pytest.approx(1.0)
+    assert m["pressure_angle"]["F6"]["loading"] is None and m["pressure_angle"]["F6"]["notes"]
+    assert m["correlation"]["pearson_r"]["F6"]["thumb"] is None
+    assert "no value in any frame" in res.report_md.read_text()
+    assert not (run / "analysis.rrd").exists()

@@ -123,3 +123,9 @@ def test_stages_from_marks_and_labels():
     ]
     labels = stage_labels(np.array([0.0, 0.99, 1.0, 4.0, 5.0]), stages)
     assert labels.tolist() == ["rest", "rest", "grasp", "release", "release"]
+
+
+def test_time_must_increase(tmp_path):
+    write_frames(tmp_path, [row(0, 0.0), row(1, 0.1), row(2, 0.1)])
+    with pytest.raises(AnalysisError, match="time_s must increase with frame, but frame 2"):
+        read_run(tmp_path)
