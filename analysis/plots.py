@@ -109,7 +109,7 @@ def plot_loops(result: AnalysisResult, path: Path) -> Path:
 def plot_contributions(result: AnalysisResult, path: Path) -> Path:
     groups = ["trial"] + [st.name for st in result.stages]
     human = result.human
-    fig, axes = plt.subplots(1, len(groups), figsize=(2.6 * len(groups) + 1, 4), sharey=True)
+    fig, axes = plt.subplots(1, len(groups), figsize=(max(9.0, 2.6 * len(groups) + 1), 4.4), sharey=True)
     axes = np.atleast_1d(axes)
     names = list(ROBOT_TO_HUMAN)[:5]
     x = np.arange(len(names))
@@ -125,7 +125,13 @@ def plot_contributions(result: AnalysisResult, path: Path) -> Path:
     axes[0].set_ylabel("share of total bending")
     axes[0].legend(fontsize=7)
     title = "Finger contributions to the total bending, soft vs human hand, per stage"
-    fig.suptitle(title + ("" if human is not None else " (no human data)") + " — F6 has no human counterpart")
+    fig.suptitle(
+        title
+        + ("" if human is not None else " (no human data)")
+        + "\nF1–F5 compared; F6 (vice thumb) has no "
+        "human counterpart",
+        fontsize=11,
+    )
     fig.tight_layout()
     return _save(fig, path)
 

@@ -17,8 +17,6 @@ import numpy as np
 import rerun as rr
 from rerun.chunk import RrdReader
 
-from analysis.errors import AnalysisError
-
 if TYPE_CHECKING:
     from analysis.pipeline import AnalysisResult
 
@@ -33,8 +31,11 @@ def recording_identity(run_dir: Path, summary: dict) -> tuple[str, str, str]:
     if trial.exists():
         try:
             entries = RrdReader(trial).recordings()
-        except Exception as exc:  # rerun raises its own error types for unreadable files
-            raise AnalysisError(f"{trial}: rerun cannot read it ({exc}); is the recording complete?") from exc
+        except Exception as exc:  # rerun raises its own error types; the report must not depend on them
+            entries = []
+            unreadable = f"rerun cannot read {trial} ({exc}); ids taken from summary.json"
+        else:
+            unreadable = ""
         if entries:
             e = entries[0]
             note = ""
@@ -44,8 +45,10 @@ def recording_identity(run_dir: Path, summary: dict) -> tuple[str, str, str]:
                     "used trial.rrd's"
                 )
             return e.application_id, e.recording_id, note
+    else:
+        unreadable = "no trial.rrd; ids taken from summary.json"
     if rec_id:
-        return app_id, str(rec_id), "" if trial.exists() else "no trial.rrd; ids from summary.json"
+        return app_id, str(rec_id), unreadable
     return app_id, str(uuid.uuid4()), "no recording id in summary.json: analysis.rrd has its own recording"
 
 
