@@ -3,7 +3,8 @@
 Entry points (imported lazily, so ``import analysis`` stays cheap for the controller):
 
 * :func:`analysis.pipeline.analyze_run` — analyse a run folder and write the report;
-* :func:`analysis.human.generate_human_grasp`, :func:`analysis.human.save_human`,
+* :func:`analysis.human.generate_human_for_run`, :func:`analysis.human.generate_human_grasp`,
+  :func:`analysis.human.save_human`,
   :func:`analysis.human.load_human` — human-hand keypoint sequences;
 * :mod:`analysis.efficacy` — the efficacy coefficients (paper Eqs. 3–7).
 """
@@ -16,6 +17,7 @@ _EXPORTS = {
     "analyze_run": "analysis.pipeline",
     "AnalysisResult": "analysis.pipeline",
     "generate_human_grasp": "analysis.human",
+    "generate_human_for_run": "analysis.human",
     "save_human": "analysis.human",
     "load_human": "analysis.human",
     "HumanSequence": "analysis.human",

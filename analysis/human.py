@@ -384,3 +384,16 @@ def generate_human_grasp(
     for st in stages:
         labels[time >= st.start_s] = st.name
     return HumanSequence(keypoints, time - t0, labels, source=f"generated (seed {seed})")
+
+
+def generate_human_for_run(
+    run_dir: str | Path, fps: float = 30.0, seed: int = 0, noise_mm: float = 1.0, initial: str = "rest"
+) -> HumanSequence:
+    """A generated human grasp that follows the stage marks of the run folder ``run_dir`` (events.csv), for
+    demos: the same stages over the same durations, labelled so that the analysis aligns them."""
+    from analysis.runfolder import read_run
+
+    stages = read_run(run_dir).stages(initial)
+    if not stages:
+        raise AnalysisError(f"{run_dir}: the run has no frames to take stages from")
+    return generate_human_grasp(stages, fps=fps, seed=seed, noise_mm=noise_mm)

@@ -23,6 +23,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--human", type=Path, metavar="FILE", help="human 21-keypoint sequence (.csv, .json or .npy)"
     )
     p.add_argument(
+        "--generate-human",
+        action="store_true",
+        help="generate a plausible human grasp following the run's stage marks, save it as "
+        "RUN/human_generated.csv and compare with it (for demos; not with --human)",
+    )
+    p.add_argument(
         "--config", type=Path, metavar="FILE", help="analysis config TOML (default: built-in defaults)"
     )
     p.add_argument("--out", type=Path, metavar="DIR", help="report folder (default: RUN/analysis)")
@@ -31,11 +37,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from analysis.errors import AnalysisError
+    from analysis.human import generate_human_for_run, save_human
     from analysis.pipeline import analyze_run
 
-    result = analyze_run(
-        args.run, human=args.human, config=args.config, out_dir=args.out, rerun=not args.no_rerun
-    )
+    human = args.human
+    if args.generate_human:
+        if human is not None:
+            raise AnalysisError("give either --human FILE or --generate-human, not both")
+        human = save_human(generate_human_for_run(args.run), Path(args.run) / "human_generated.csv")
+        print(f"generated human grasp: {human}")
+    result = analyze_run(args.run, human=human, config=args.config, out_dir=args.out, rerun=not args.no_rerun)
     m = result.metrics
     print(f"analysed {m['run']['frames']} frames ({m['run']['frames_failed']} failed) of {args.run}")
     eff = m["efficacy"]["robot"]["Q"]

@@ -82,3 +82,17 @@ def test_bad_inputs_are_one_line_errors(tmp_path):
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and "(frames, 21, 3)" in lines[0] and "Traceback" not in proc.stderr
     assert not (run / "analysis").exists() or not (run / "analysis" / "report.md").exists()
+
+
+@pytest.mark.timeout(90)
+def test_generated_human_follows_the_run(tmp_path):
+    run = write_synthetic_run(tmp_path / "run", seed=9, duration_s=9.0, rrd=False)
+    proc = softhand("analyze", run, "--generate-human", "--no-rerun")
+    assert proc.returncode == 0, proc.stderr
+    assert (run / "human_generated.csv").exists()
+    metrics = json.loads((run / "analysis" / "metrics.json").read_text())
+    assert metrics["human"]["source"] == "human_generated.csv"
+    assert metrics["correlation"]["aligned_stages"] == ["grasp", "hold", "bidirectional", "release"]
+    assert not (run / "analysis.rrd").exists()
+    both = softhand("analyze", run, "--generate-human", "--human", HUMAN)
+    assert both.returncode == 2 and "not both" in both.stderr

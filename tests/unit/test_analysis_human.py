@@ -195,3 +195,14 @@ def test_generator_is_plausible_and_deterministic():
     assert bend["index"][held].max() == pytest.approx(140.0, abs=0.5)
     # Resting flexion: 12° + 6° = 18°.
     assert bend["index"][0] == pytest.approx(18.0, abs=0.5)
+
+
+def test_generated_human_for_a_run_has_its_stages(tmp_path):
+    from analysis.human import generate_human_for_run
+    from analysis.synthetic import write_synthetic_run
+
+    run = write_synthetic_run(tmp_path / "run", duration_s=9.0, rrd=False)
+    seq = generate_human_for_run(run, fps=20.0)
+    stages = seq.stages()
+    assert [s.name for s in stages] == ["rest", "grasp", "hold", "bidirectional", "release"]
+    assert stages[1].start_s == pytest.approx(1.0) and stages[-1].start_s == pytest.approx(8.0)
