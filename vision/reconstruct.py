@@ -83,7 +83,9 @@ class Reconstructor:
     ``database`` is the workspace database of ``model`` (built here when not given; pass the stored one,
     ``softhand.store.load_workspace``, to save the build time). ``direction_scale_mm`` weighs the measured
     tip directions in the mapping (mm of tip error per rad): image directions are good to a few degrees,
-    tips to a tenth of a millimetre, so directions only settle what the tips leave open.
+    tips to a tenth of a millimetre, so directions only settle what the tips leave open;
+    ``slope_scale_mm`` likewise for the thumbs' skeleton slope (a few degrees off where the thumb is
+    partly hidden).
     """
 
     def __init__(
@@ -97,12 +99,15 @@ class Reconstructor:
         use_directions: bool = True,
         use_slopes: bool = True,
         direction_scale_mm: float = 5.0,
+        slope_scale_mm: float = 3.0,
     ) -> None:
         self.calib = calib
         self.model = model or HandModel()
         if mapper is None:
             database = database or WorkspaceDatabase.build(self.model)
-            mapper = HandMapper(self.model, database, direction_scale_mm=direction_scale_mm)
+            mapper = HandMapper(
+                self.model, database, direction_scale_mm=direction_scale_mm, slope_scale_mm=slope_scale_mm
+            )
         self.mapper = mapper
         self.detector: Detector = detector or ColourDetector()
         self.transmitter = Transmitter(calib, TipPrior(self.model))

@@ -131,7 +131,7 @@ class Transmitter:
             used |= close
             merged.append(pts[close].mean(axis=0))
         supported = [self._support(p, meas) for p in merged]
-        supported = [s for s in supported if len(s[1]) >= 2]
+        supported = [s for s in supported if len(s[1]) >= 2 and (s[3] > 0).all()]
         if not supported:
             return {}
         # A detection explains one tip best: a candidate made of another tip's detections (a ghost of a
@@ -172,9 +172,9 @@ class Transmitter:
     def _support(
         self, p: np.ndarray, meas: dict[str, list[dict[int, float]]]
     ) -> tuple[np.ndarray, dict[str, int], float, np.ndarray]:
+        views: dict[str, int] = {}
         for _ in range(2):
-            views: dict[str, int] = {}
-            values: list[list[float]] = [[], [], []]
+            views = {}
             for name, ms in meas.items():
                 best, best_d = -1, self.support_tol
                 for k, m in enumerate(ms):
@@ -183,11 +183,27 @@ class Transmitter:
                         best, best_d = k, d
                 if best >= 0:
                     views[name] = best
-                    for i, v in ms[best].items():
-                        values[i].append(v)
             if not views:
                 return p, {}, np.inf, np.zeros(3, int)
-            p = np.array([np.mean(v) if v else p[i] for i, v in enumerate(values)])
-        spread = max((max(v) - min(v)) for v in values if v)
-        seen = np.array([len(v) for v in values])
+            p, spread, seen = self._combine(views, meas, p)
+        # a ball partly hidden in one view pulls its centre: drop the view that disagrees most
+        while spread > 0.5 * self.support_tol and len(views) > 2:
+            med = p
+            worst = max(views, key=lambda n: max(abs(v - med[i]) for i, v in meas[n][views[n]].items()))
+            rest = {n: k for n, k in views.items() if n != worst}
+            q, s2, seen2 = self._combine(rest, meas, p)
+            if (seen2 == 0).any() or s2 >= spread:
+                break
+            views, p, spread, seen = rest, q, s2, seen2
         return p, views, float(spread), seen
+
+    def _combine(
+        self, views: dict[str, int], meas: dict[str, list[dict[int, float]]], fallback: np.ndarray
+    ) -> tuple[np.ndarray, float, np.ndarray]:
+        values: list[list[float]] = [[], [], []]
+        for name, k in views.items():
+            for i, v in meas[name][k].items():
+                values[i].append(v)
+        p = np.array([np.median(v) if v else fallback[i] for i, v in enumerate(values)])
+        spread = max((max(v) - min(v)) for v in values if v)
+        return p, float(spread), np.array([len(v) for v in values])

@@ -1,0 +1,68 @@
+"""Reconstruction time per 1280×960 composite frame, by stage and in total, on one core.
+
+Frames are rendered beforehand (the default realism: noise, slight blur, lighting variation) from random
+reachable poses, so only the pipeline is timed. ``cv2.setNumThreads(1)`` keeps OpenCV on one core, as
+the target is stated for. Target: under 10 ms per frame for the colour pipeline (well ahead of a 30 fps
+camera, 33 ms). The renderer's own cost (what the simulated camera spends per frame, JPEG included) is
+printed beside it against the 33 ms a 30 fps stream allows.
+"""
+
+from __future__ import annotations
+
+import time
+
+import cv2
+import numpy as np
+
+from kinematics.model import HandModel
+from kinematics.workspace import WorkspaceDatabase
+from vision.calib import sim_calib
+from vision.reconstruct import Reconstructor
+from vision.render import Renderer
+
+FRAMES = 60
+TARGET_MS = 10.0
+
+
+def run() -> list[str]:
+    cv2.setNumThreads(1)
+    calib = sim_calib()
+    model = HandModel()
+    renderer = Renderer(calib, model, seed=1)
+    rng = np.random.default_rng(0)
+    configs = [model.random_config(rng) for _ in range(FRAMES)]
+    t0 = time.perf_counter()
+    images = [renderer.render(c, frame_index=k).image for k, c in enumerate(configs)]
+    render_ms = (time.perf_counter() - t0) * 1e3 / FRAMES
+    t0 = time.perf_counter()
+    for img in images:
+        cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, 90])
+    jpeg_ms = (time.perf_counter() - t0) * 1e3 / FRAMES
+    recon = Reconstructor(calib, model, WorkspaceDatabase.build(model))
+    recon.reconstruct(images[0])  # warm caches (KD-trees)
+    stages: dict[str, list[float]] = {}
+    wall = []
+    for img in images:
+        t = time.perf_counter()
+        out = recon.reconstruct(img)
+        wall.append((time.perf_counter() - t) * 1e3)
+        for k, v in out.timings_ms.items():
+            stages.setdefault(k, []).append(v)
+    lines = [f"frames: {FRAMES} of {calib.width}×{calib.height}, one OpenCV thread"]
+    for k, v in stages.items():
+        if k != "total_ms":
+            lines.append(
+                f"  {k.removesuffix('_ms'):<10} mean {np.mean(v):6.2f} ms  p95 {np.percentile(v, 95):6.2f} ms"
+            )
+    total = float(np.mean(wall))
+    lines.append(
+        f"reconstruct total: mean {total:.2f} ms, p95 {np.percentile(wall, 95):.2f} ms per frame "
+        f"({1000.0 / total:.0f} fps); target < {TARGET_MS:.0f} ms: {'met' if total < TARGET_MS else 'NOT met'} "
+        f"({total / TARGET_MS:.2f}× the target)"
+    )
+    cam = render_ms + jpeg_ms
+    lines.append(
+        f"simulated camera: render {render_ms:.2f} ms + JPEG {jpeg_ms:.2f} ms = {cam:.2f} ms per frame; "
+        f"30 fps needs < 33.3 ms: {'met' if cam < 33.3 else 'NOT met'}"
+    )
+    return lines

@@ -1,0 +1,144 @@
+"""``softhand reconstruct`` in its own process on a folder of images and on a video file:
+frames.csv with DESIGN.md's columns, bad frames named, and a rerun recording read back with rerun's reader."""
+
+from __future__ import annotations
+
+import csv
+import subprocess
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+from rerun.chunk import RrdReader
+
+from analysis.runfolder import frame_columns as analysis_columns
+from kinematics.model import HandModel
+from kinematics.names import FINGERS
+from softhand.commands.vision import frame_columns
+from vision.calib import default_calib_path, sim_calib
+from vision.render import Renderer
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _frames(n: int, seed: int = 5):
+    model = HandModel()
+    renderer = Renderer(sim_calib(), model, seed=seed)
+    rng = np.random.default_rng(seed)
+    out = []
+    for k in range(n):
+        cfg = model.random_config(rng, margin=0.15)
+        out.append((cfg, renderer.render(cfg, frame_index=k).image))
+    return out
+
+
+def _run(source: Path, out: Path, env_cache: Path) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "softhand",
+            "reconstruct",
+            str(source),
+            "--calib",
+            str(default_calib_path()),
+            "--out",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=120,
+        env={"SOFTHAND_CACHE": str(env_cache), "PATH": "/usr/bin:/bin"},
+    )
+
+
+def _read_rows(path: Path) -> tuple[list[str], list[dict[str, str]]]:
+    with path.open(newline="", encoding="utf-8") as fh:
+        reader = csv.DictReader(fh)
+        return list(reader.fieldnames or []), list(reader)
+
+
+def test_columns_are_the_contract():
+    assert frame_columns() == analysis_columns()
+
+
+@pytest.mark.timeout(120)
+def test_reconstruct_a_folder_of_images(tmp_path):
+    folder = tmp_path / "images"
+    folder.mkdir()
+    frames = _frames(5)
+    for k, (_, img) in enumerate(frames):
+        cv2.imwrite(str(folder / f"frame_{k:03d}.png"), img)
+    (folder / "frame_005.png").write_bytes(b"\x89PNG\r\n\x1a\n not really")  # a damaged file
+    cv2.imwrite(str(folder / "frame_006.png"), np.zeros((960, 1280, 3), np.uint8))  # lights off
+    cv2.imwrite(str(folder / "frame_007.png"), np.zeros((480, 640, 3), np.uint8) + 90)  # another camera
+    out = tmp_path / "run"
+    proc = _run(folder, out, tmp_path / "cache")
+    assert proc.returncode == 0, proc.stderr
+    assert "8 frames" in proc.stdout
+    cols, rows = _read_rows(out / "frames.csv")
+    assert cols == analysis_columns()
+    assert [int(r["frame"]) for r in rows] == list(range(8))
+    for (cfg, _), row in zip(frames, rows[:5], strict=True):
+        assert row["failure"] == "" and row["ok"] == "1", row["failure"]
+        got = [float(row[f"{f}_theta_deg"]) for f in FINGERS]
+        assert got == pytest.approx(np.degrees(cfg.theta), abs=3.0)
+        assert row["F1_pressure_kpa"] == "" and row["P3_setpoint_kpa"] == ""  # unknown offline: empty
+    assert "not a readable image" in rows[5]["failure"]
+    assert "black frame" in rows[6]["failure"]
+    assert "640×480" in rows[7]["failure"]
+    for row in rows[5:]:
+        assert row["ok"] == "0" and row["F1_theta_deg"] == "" and row["F1_tip_x_mm"] == ""
+
+    reader = RrdReader(out / "trial.rrd")
+    assert reader.recordings()
+    entities = {c.entity_path for c in reader.stream()}
+    for e in (
+        "/camera/image",
+        "/camera/tips",
+        "/hand/pose/tips",
+        "/hand/pose/fingers",
+        "/hand/F1/theta_deg",
+        "/hand/P2/phi_deg",
+        "/hand/frame",
+    ):
+        assert e in entities, (e, sorted(entities))
+    assert reader.blueprints()
+    thetas = []
+    for chunk in reader.stream():
+        if chunk.entity_path == "/hand/F2/theta_deg":
+            rb = chunk.to_record_batch()
+            thetas += [x[0] for x in rb.column("Scalars:scalars").to_pylist()]
+    assert thetas == pytest.approx([float(r["F2_theta_deg"]) for r in rows[:5]], abs=1e-3)
+
+
+@pytest.mark.timeout(120)
+def test_reconstruct_a_video_file(tmp_path):
+    video = tmp_path / "trial.avi"
+    frames = _frames(4, seed=9)
+    writer = cv2.VideoWriter(str(video), cv2.VideoWriter.fourcc(*"MJPG"), 25.0, (1280, 960))
+    assert writer.isOpened()
+    for _, img in frames:
+        writer.write(img)
+    writer.release()
+    out = tmp_path / "run"
+    proc = _run(video, out, tmp_path / "cache")
+    assert proc.returncode == 0, proc.stderr
+    _, rows = _read_rows(out / "frames.csv")
+    assert len(rows) == 4
+    assert [float(r["time_s"]) for r in rows] == pytest.approx([0.0, 0.04, 0.08, 0.12])
+    ok = [r for r in rows if r["ok"] == "1"]
+    assert len(ok) >= 3
+    for (cfg, _), row in zip(frames, rows, strict=True):
+        if row["ok"] == "1":
+            assert float(row["F3_theta_deg"]) == pytest.approx(np.degrees(cfg.theta[2]), abs=3.0)
+
+
+def test_a_missing_source_is_one_clear_line(tmp_path):
+    proc = _run(tmp_path / "nothing.avi", tmp_path / "run", tmp_path / "cache")
+    assert proc.returncode == 2
+    assert "no such video file or folder" in proc.stderr
+    assert "Traceback" not in proc.stderr

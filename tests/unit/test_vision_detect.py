@@ -1,0 +1,59 @@
+"""Colour detection: sub-pixel tip centres, overlapping balls split, one Detector interface."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from kinematics.model import HandModel
+from vision.calib import sim_calib
+from vision.detect import ColourDetector, Detector, find_disks, fit_disk
+from vision.render import Renderer
+
+
+def test_colour_detector_is_a_detector():
+    assert isinstance(ColourDetector(), Detector)
+
+
+def test_tip_centres_are_sub_pixel_on_rendered_frames():
+    c = sim_calib()
+    r = Renderer(c, seed=4)
+    det = ColourDetector()
+    rng = np.random.default_rng(11)
+    errors, missed = [], 0
+    for _ in range(4):
+        res = r.render(HandModel().random_config(rng), labels=True)
+        d = det.detect(res.image, c)
+        for name, view in c.views.items():
+            got = np.array([t.uv for t in d.views[name].tips]).reshape(-1, 2)
+            truth = view.from_composite(res.tips_px[name])[res.tips_visible[name]]
+            for p in truth:
+                dist = np.hypot(*(got - p).T) if len(got) else np.array([np.inf])
+                if dist.min() < 3.0:
+                    errors.append(dist.min())
+                else:
+                    missed += 1  # a ball more than half hidden may leave too little circle to fit
+            assert d.views[name].body is not None and d.views[name].body.shape == view.size[::-1]
+    assert missed <= 0.05 * (len(errors) + missed)
+    assert np.median(errors) < 0.3
+
+
+def test_two_overlapping_balls_are_split():
+    mask = np.zeros((120, 160), np.uint8)
+    cv2.circle(mask, (60, 60), 20, 255, -1)
+    cv2.circle(mask, (88, 66), 20, 255, -1)
+    found = sorted(find_disks(mask, 20.5), key=lambda t: t[0][0])
+    assert len(found) == 2
+    assert found[0][0] == pytest.approx([60, 60], abs=0.6)
+    assert found[1][0] == pytest.approx([88, 66], abs=0.6)
+
+
+def test_fit_disk_ignores_an_occluder():
+    ang = np.linspace(0, 2 * np.pi, 200, endpoint=False)
+    pts = np.stack([50 + 15 * np.cos(ang), 40 + 15 * np.sin(ang)], -1)
+    keep = pts[:, 0] < 58  # a finger in front cuts the right part off with a straight edge
+    edge = np.stack([np.full(30, 58.0), np.linspace(28, 52, 30)], -1)
+    c, support = fit_disk(np.vstack([pts[keep], edge]), 15.0, np.array([47.0, 40.0]))
+    assert c == pytest.approx([50, 40], abs=0.2)
+    assert 0.5 < support < 0.9

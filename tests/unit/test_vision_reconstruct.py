@@ -1,0 +1,126 @@
+"""Round trips (render a pose, reconstruct it, get it back) and bad frames that fail with a reason."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from kinematics.model import HandConfig, HandModel
+from kinematics.names import FINGERS
+from kinematics.slope import line_angle_diff
+from kinematics.workspace import WorkspaceDatabase
+from vision.boundary import combine_directions
+from vision.calib import sim_calib
+from vision.reconstruct import Reconstructor
+from vision.render import Renderer
+
+
+@pytest.fixture(scope="module")
+def setup():
+    calib = sim_calib()
+    model = HandModel()
+    recon = Reconstructor(calib, model, WorkspaceDatabase.build(model))
+    return calib, model, recon, Renderer(calib, model, seed=7)
+
+
+def test_round_trip_gets_the_pose_back(setup):
+    _, model, recon, renderer = setup
+    rng = np.random.default_rng(21)
+    theta_err, tip_err, ok = [], [], 0
+    for k in range(12):
+        cfg = model.random_config(rng)
+        truth = renderer.render(cfg, frame_index=k)
+        out = recon.reconstruct(truth.image, k)
+        ok += out.ok
+        for i, f in enumerate(FINGERS):
+            fr = out.fingers[f]
+            if fr.ok:
+                theta_err.append(abs(np.degrees(fr.theta - cfg.theta[i])))
+                tip_err.append(np.linalg.norm(fr.tip_mm - truth.pose.tips[i]))
+        assert set(out.timings_ms) >= {"detect_ms", "transmit_ms", "boundary_ms", "mapping_ms", "total_ms"}
+    assert ok >= 10
+    assert np.median(theta_err) < 1.5
+    assert np.median(tip_err) < 0.3
+
+
+def test_a_gentle_pose_is_recovered_finger_by_finger(setup):
+    _, _, recon, renderer = setup
+    cfg = HandConfig.from_degrees(palm=(10, 8, 12), phi=(3, -2, 4, -3, 5, -5), theta=(35, 45, 30, 40, 35, 40))
+    out = recon.reconstruct(renderer.render(cfg).image)
+    assert out.ok, out.failure
+    assert np.degrees(out.config.theta) == pytest.approx(np.degrees(cfg.theta), abs=2.0)
+    assert np.degrees(out.config.palm) == pytest.approx(np.degrees(cfg.palm), abs=2.0)
+    truth = renderer.model.forward(cfg)
+    for i, f in enumerate(FINGERS[4:]):
+        fr = out.fingers[f]
+        assert fr.slope_rad is not None
+        # the skeleton slope is a few degrees off where a long finger crosses the thumb in its view
+        assert abs(np.degrees(line_angle_diff(fr.slope_rad, truth.thumb_slopes[i]))) < 6.0
+    for f in FINGERS:
+        assert out.fingers[f].confidence > 0.2
+        assert len(out.fingers[f].views) >= 2
+
+
+def _truncated(img: np.ndarray) -> np.ndarray:
+    """What FFmpeg's MJPEG decoder makes of a JPEG cut short: the missing rows in one flat grey."""
+    out = img.copy()
+    out[600:] = 128
+    return out
+
+
+def test_bad_frames_fail_with_a_reason_and_the_pipeline_goes_on(setup):
+    _calib, _model, recon, renderer = setup
+    good = renderer.render(HandConfig.from_degrees(theta=(30,) * 6)).image
+    cases = {
+        "black": np.zeros_like(good),
+        "saturated": np.full_like(good, 255),
+        "1280×960": cv2.resize(good, (640, 480)),
+        "truncated": _truncated(good),
+        "no image": None,
+    }
+    ok, buf = cv2.imencode(".jpg", good)
+    assert ok
+    cut = cv2.imdecode(np.frombuffer(buf.tobytes()[:1000], np.uint8), cv2.IMREAD_COLOR)
+    if cut is not None:  # libjpeg may or may not decode a stub; either way the frame must fail
+        cases["truncated "] = cut
+    for word, frame in cases.items():
+        out = recon.reconstruct(frame)
+        assert not out.ok
+        assert word.strip() in out.failure or (word.endswith(" ") and out.failure), (word, out.failure)
+        assert all(not fr.ok and fr.reason for fr in out.fingers.values())
+        assert np.isnan(out.config.theta).all()
+    assert recon.reconstruct(good).ok
+
+
+def test_a_finger_hidden_everywhere_is_reported_missing(setup):
+    calib, _, recon, renderer = setup
+    res = renderer.render(HandConfig.from_degrees(theta=(30,) * 6), labels=True)
+    img = res.image.copy()
+    for name, view in calib.views.items():
+        x, y = np.round(res.tips_px[name][2]).astype(int)
+        r = int(np.ceil(calib.marker_radius_mm / view.mm_per_px)) + 3
+        cv2.circle(img, (x, y), r, (110, 100, 50), -1)  # paint F3's ball over with water
+    out = recon.reconstruct(img)
+    assert not out.ok
+    assert not out.fingers["F3"].ok and "not found" in out.fingers["F3"].reason
+    assert "F3" in out.failure
+    assert out.fingers["F1"].ok
+
+
+def test_combine_directions_intersects_view_planes():
+    calib = sim_calib()
+    d = np.array([0.3, -0.2, 0.93])
+    d /= np.linalg.norm(d)
+    items = []
+    for name in ("front", "left", "top"):
+        v = calib.views[name]
+        d2 = np.array([d @ v.u_vec, d @ v.v_vec])
+        items.append((v, d2 / np.linalg.norm(d2), 1.0))
+    got, cond = combine_directions(items)
+    assert got == pytest.approx(d, abs=1e-9)
+    assert cond > 0.1
+    # one straying view is outvoted
+    bad = [*items, (calib.views["back"], np.array([1.0, 0.0]), 1.0)]
+    got, _ = combine_directions(bad)
+    assert np.degrees(np.arccos(np.clip(got @ d, -1, 1))) < 1.0

@@ -1,0 +1,95 @@
+"""The renderer: ground truth that matches the picture, any calibration, the frame-index code."""
+
+from __future__ import annotations
+
+import tomllib
+
+import numpy as np
+import pytest
+
+from kinematics.model import HandConfig, HandModel
+from kinematics.names import FINGERS
+from vision.calib import Calibration, default_calib_path, sim_calib
+from vision.framecode import draw_frame_code, read_frame_code
+from vision.render import LABEL_MARKER, Bottle, Realism, Renderer
+
+
+def _orange(img: np.ndarray, xy: np.ndarray, radius: float = 6.0) -> bool:
+    """Most of a small disk around ``xy`` is marker orange."""
+    x, y = (round(v) for v in xy)
+    r = int(radius)
+    patch = img[y - r : y + r + 1, x - r : x + r + 1].reshape(-1, 3).astype(int)
+    b, g, red = patch.T
+    return bool(np.mean((red > 150) & (g > 60) & (g < 210) & (b < 110)) > 0.3)
+
+
+def test_visible_tips_are_drawn_where_the_truth_says():
+    c = sim_calib()
+    r = Renderer(c, realism=Realism.none())
+    res = r.render(HandConfig.from_degrees(theta=(20, 30, 40, 50, 30, 30)), labels=True)
+    assert res.image.shape == (960, 1280, 3)
+    for name in c.views:
+        for i in range(6):
+            if res.tips_visible[name][i]:
+                assert _orange(res.image, res.tips_px[name][i]), (name, FINGERS[i])
+    # the top view sees every tip of a slightly bent hand
+    assert res.tips_visible["top"].all()
+    assert res.finger_mask("top", "F1").any()
+
+
+def test_default_rendering_is_not_a_perfect_drawing():
+    c = sim_calib()
+    cfg = HandConfig.zeros()
+    clean = Renderer(c, realism=Realism.none()).render(cfg).image.astype(int)
+    a = Renderer(c, seed=1).render(cfg).image.astype(int)
+    b = Renderer(c, seed=2).render(cfg).image.astype(int)
+    assert np.abs(a - clean).mean() > 1.0  # noise, blur and lighting are on by default
+    assert np.abs(a - b).mean() > 1.0
+
+
+def test_another_calibration_renders_alike():
+    data = tomllib.loads(default_calib_path().read_text())
+    data["views"]["left"]["flip"] = "vertical"
+    data["views"]["left"]["mm_per_px"] = 0.6
+    data["views"]["left"]["origin_px"] = [170.0, 330.0]
+    c = Calibration.from_dict(data)
+    res = Renderer(c, realism=Realism.none()).render(HandConfig.zeros(), labels=True)
+    view = c.views["left"]
+    expect = view.to_composite(view.project(res.pose.tips))
+    assert res.tips_px["left"] == pytest.approx(expect)
+    for i in range(6):
+        if res.tips_visible["left"][i]:
+            assert _orange(res.image, expect[i])
+            uv = np.round(view.project(res.pose.tips[i])).astype(int)
+            assert res.labels["left"][uv[1], uv[0]] == LABEL_MARKER + i
+
+
+def test_bottle_hides_part_of_the_hand():
+    c = sim_calib()
+    r = Renderer(c, realism=Realism.none())
+    cfg = HandConfig.from_degrees(theta=(60, 60, 60, 60, 20, 20))
+    free = r.render(cfg, labels=True)
+    hidden = r.render(cfg, bottle=Bottle(label_z_mm=(100.0, 180.0)), labels=True)
+    seen_free = sum(int(v.sum()) for v in free.tips_visible.values())
+    seen_hidden = sum(int(v.sum()) for v in hidden.tips_visible.values())
+    assert seen_hidden < seen_free
+
+
+def test_frame_code_round_trip_and_damage():
+    c = sim_calib()
+    img = np.full((960, 1280, 3), 90, np.uint8)
+    for index in (0, 1, 4321, 2**24 - 1):
+        draw_frame_code(img, c.frame_code, index)
+        assert read_frame_code(img, c.frame_code) == index
+    img[880:930, 1000:1100] = 255 - img[880:930, 1000:1100]
+    assert read_frame_code(img, c.frame_code) is None
+    assert read_frame_code(np.zeros((960, 1280, 3), np.uint8), c.frame_code) is None
+
+
+def test_realism_options_change_the_picture():
+    c = sim_calib()
+    cfg = HandModel().random_config(np.random.default_rng(3))
+    base = Renderer(c, seed=5).render(cfg).image.astype(float)
+    murky = Renderer(c, seed=5, realism=Realism.noisy()).render(cfg).image.astype(float)
+    assert murky.std() != pytest.approx(base.std(), rel=1e-3)
+    assert np.abs(murky - base).mean() > 3.0
