@@ -65,6 +65,7 @@ class AnalysisResult:
     indexes_without_value: list[str]
     human: HumanAnalysis | None
     rerun_text: str = ""
+    recording_id: str | None = None  # the id analysis.rrd was written under (None without rerun)
     metrics: dict[str, Any] = field(default_factory=dict)
     files: dict[str, Path] = field(default_factory=dict)
 
@@ -238,6 +239,7 @@ def analyze_run(
     result = compute(run, cfg, human, out)
     if rerun:
         app_id, rec_id, note = recording_identity(run.path, run.summary)
+        result.recording_id = rec_id
         result.rerun_text = (
             f"The analysis series are logged to `{run.path / 'analysis.rrd'}` (application id `{app_id}`, "
             f"recording id `{rec_id}`); `rerun trial.rrd analysis.rrd` in the run folder shows them with the "

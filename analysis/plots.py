@@ -66,7 +66,8 @@ def plot_angles(result: AnalysisResult, path: Path) -> Path:
     axes[-1].set_xlabel("time since trial start (s)")
     fig.suptitle(
         f"Angles over time: dots measured, lines Savitzky–Golay (order {w.polyorder}, window "
-        f"{w.window_frames} frames)"
+        f"{w.window_frames} frames); shaded: bidirectional status (s = 1)",
+        fontsize=11,
     )
     fig.tight_layout()
     return _save(fig, path)

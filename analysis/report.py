@@ -81,7 +81,7 @@ def build_metrics(result: AnalysisResult) -> dict[str, Any]:
         "run": {
             "path": str(run.path),
             "trial": (run.summary.get("trial") or {}).get("name"),
-            "recording_id": run.summary.get("recording_id"),
+            "recording_id": run.summary.get("recording_id") or result.recording_id,
             "frames": run.n_frames,
             "frames_failed": failed,
             "reconstruction_rate": 1.0 - failed / run.n_frames,

@@ -70,6 +70,8 @@ def write_analysis_rrd(result: AnalysisResult, path: Path | None = None) -> Path
     run = result.run
     path = path or run.path / "analysis.rrd"
     app_id, rec_id, note = recording_identity(run.path, run.summary)
+    if result.recording_id is not None:
+        rec_id = result.recording_id  # the id the report names
     rec = rr.RecordingStream(app_id, recording_id=rec_id)
     rec.save(path)
     t, fr = run.time_s, run.frame
