@@ -7,6 +7,8 @@ import struct
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import numpy as np
+
 from hal.errors import BadReply, HalError
 
 #: Modbus limits per request (the PDU is at most 253 bytes).
@@ -108,3 +110,49 @@ def plan_batches(spans: Sequence[Span], max_count: int) -> list[Batch]:
         end = current[-1].start + current[-1].count
         out.append(Batch(start, end - start, tuple(current)))
     return out
+
+
+class ChannelCodec:
+    """Encodes and decodes all channels at once, with a fast path when every channel is one 16-bit word.
+
+    ``channels`` are :class:`hal.config.Channel` objects, in the order of the value arrays. Plain Python
+    beats numpy on nine numbers, and this runs twice per control cycle.
+    """
+
+    def __init__(self, channels: Sequence) -> None:
+        self.channels = tuple(channels)
+        self.simple = all(c.data_type in ("int16", "uint16") for c in self.channels)
+        self._params = [(c.scale, c.offset, c.data_type == "int16") for c in self.channels]
+
+    def encode(self, values: np.ndarray) -> list[list[int]]:
+        """Words per channel for ``values`` (physical units)."""
+        if self.simple:
+            out = []
+            for v, (scale, offset, signed) in zip(values.tolist(), self._params, strict=True):
+                raw = round((v - offset) / scale)
+                if not (-32768 <= raw <= 32767 if signed else 0 <= raw <= 65535):
+                    break
+                out.append([raw & 0xFFFF])
+            else:
+                return out
+        return [
+            encode(float(v), c.data_type, c.scale, c.offset, c.word_order)
+            for v, c in zip(values, self.channels, strict=True)
+        ]
+
+    def decode(self, words: Sequence[Sequence[int]]) -> np.ndarray:
+        """Physical values (len(channels),) from words per channel."""
+        if self.simple:
+            out = []
+            for w, (scale, offset, signed) in zip(words, self._params, strict=True):
+                (r,) = w
+                if not 0 <= r <= 0xFFFF:
+                    raise BadReply(f"register value {r} is not a 16-bit word")
+                out.append((r - 0x10000 if signed and r >= 0x8000 else r) * scale + offset)
+            return np.array(out)
+        return np.array(
+            [
+                decode(w, c.data_type, c.scale, c.offset, c.word_order)
+                for w, c in zip(words, self.channels, strict=True)
+            ]
+        )

@@ -10,8 +10,11 @@ from __future__ import annotations
 import math
 import tomllib
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from hal.errors import RigConfigError
 from kinematics.names import CHANNELS
@@ -157,6 +160,11 @@ class RigConfig:
     @property
     def max_slew_kpa_s(self) -> list[float]:
         return [c.max_slew_kpa_s for c in self.channels]
+
+    @cached_property
+    def limit_arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(p_min, p_max)``, each (9,) kPa, for checks at control rate."""
+        return np.array(self.p_min_kpa), np.array(self.p_max_kpa)
 
 
 # --------------------------------------------------------------------------------------------------

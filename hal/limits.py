@@ -13,6 +13,9 @@ from kinematics.names import CHANNELS
 def check_setpoints(config: RigConfig, kpa: np.ndarray) -> np.ndarray:
     """``kpa`` as a float array (9,) in CHANNELS order, or :class:`HalError` naming the channel."""
     values = np.asarray(kpa, dtype=float)
+    lo, hi = config.limit_arrays
+    if values.shape == lo.shape and bool(np.all((values >= lo) & (values <= hi))):
+        return values  # the common case, checked at once (NaN fails both comparisons)
     if values.shape != (len(CHANNELS),):
         raise HalError(
             f"setpoints must have shape ({len(CHANNELS)},) in order {', '.join(CHANNELS)}, got {values.shape}"

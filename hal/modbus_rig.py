@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from hal.codec import MAX_READ_REGISTERS, MAX_WRITE_REGISTERS, Span, decode, encode, plan_batches
+from hal.codec import MAX_READ_REGISTERS, MAX_WRITE_REGISTERS, ChannelCodec, Span, plan_batches
 from hal.config import RigConfig
 from hal.errors import HalError
 from hal.limits import check_setpoints
@@ -64,6 +64,7 @@ class ModbusRig:
             [Span(c.setpoint_register, c.width, i) for i, c in enumerate(config.channels)],
             MAX_WRITE_REGISTERS,
         )
+        self._codec = ChannelCodec(config.channels)
         self.link.on_connect.append(self._arm_now)
         self.trigger = (
             ModbusTrigger(self.link, config.trigger.coil, config.trigger.pulse_ms) if config.trigger else None
@@ -96,24 +97,23 @@ class ModbusRig:
         return self.link.call(self._read_now)
 
     def _read_now(self) -> PressureSample:
-        out = np.empty(len(CHANNELS))
+        words: list[list[int]] = [[] for _ in CHANNELS]
         t0 = time.monotonic_ns()
         for batch in self._reads:
             regs = self.link.read_input_now(batch.start, batch.count)
             for span in batch.spans:
-                ch = self.config.channels[span.key]
-                words = regs[span.start - batch.start : span.start - batch.start + span.count]
-                out[span.key] = decode(words, ch.data_type, ch.scale, ch.offset, ch.word_order)
+                words[span.key] = regs[span.start - batch.start : span.start - batch.start + span.count]
         t1 = time.monotonic_ns()
-        return PressureSample((t0 + t1) // 2, out)
+        return PressureSample((t0 + t1) // 2, self._codec.decode(words))
 
     def write_setpoints(self, kpa: np.ndarray) -> None:
-        values = check_setpoints(self.config, kpa)
-        words = [
-            encode(float(v), c.data_type, c.scale, c.offset, c.word_order)
-            for v, c in zip(values, self.config.channels, strict=True)
-        ]
+        words = self._codec.encode(check_setpoints(self.config, kpa))
         self.link.call(lambda: self._write_now(words))
+
+    def exchange(self, kpa: np.ndarray) -> PressureSample:
+        """One control cycle in one call on the link's thread: write the setpoints, then read pressures."""
+        words = self._codec.encode(check_setpoints(self.config, kpa))
+        return self.link.call(lambda: (self._write_now(words), self._read_now())[1])
 
     def _write_now(self, words: list[list[int]]) -> None:
         for batch in self._writes:

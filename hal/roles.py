@@ -48,6 +48,13 @@ class PressureSetpoints(Protocol):
 
 
 @runtime_checkable
+class ControlCycle(Protocol):
+    def exchange(self, kpa: np.ndarray) -> PressureSample:
+        """Write the nine setpoints, then read the nine pressures, as one call on the link's thread."""
+        ...
+
+
+@runtime_checkable
 class Pump(Protocol):
     def set_pump(self, on: bool) -> None: ...
 
@@ -91,7 +98,9 @@ class LinkStatistics(Protocol):
 
 
 @runtime_checkable
-class Rig(PressureInputs, PressureSetpoints, Pump, Vent, DeviceWatchdog, LinkStatistics, Protocol):
+class Rig(
+    PressureInputs, PressureSetpoints, ControlCycle, Pump, Vent, DeviceWatchdog, LinkStatistics, Protocol
+):
     """Everything a connected rig offers; ``trigger`` is a :class:`DigitalOutput` or ``None``."""
 
     @property

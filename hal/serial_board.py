@@ -253,6 +253,16 @@ class BoardRig:
         values = check_setpoints(self.config, kpa)
         _ok(self.link.request("SET", *(f"{v:.1f}" for v in values)), "SET")
 
+    def exchange(self, kpa: np.ndarray) -> PressureSample:
+        """SET, then READ, as one call on the port's thread."""
+        values = check_setpoints(self.config, kpa)
+
+        def cycle() -> PressureSample:
+            _ok(self.link.request_now("SET", *(f"{v:.1f}" for v in values)), "SET")
+            return self.read_pressures()
+
+        return self.link.call(cycle)
+
     def set_pump(self, on: bool) -> None:
         _ok(self.link.request("PUMP", int(bool(on))), "PUMP")
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import bisect
 import threading
 import time
 from collections import Counter, deque
@@ -111,10 +112,7 @@ class LinkStats:
 
 
 def _bin(ms: float) -> int:
-    for i, edge in enumerate(LATENCY_EDGES_MS):
-        if ms <= edge:
-            return i
-    return len(LATENCY_EDGES_MS)
+    return bisect.bisect_left(LATENCY_EDGES_MS, ms)
 
 
 class Backoff:

@@ -94,6 +94,15 @@ class SimulatedRig:
         values = check_setpoints(self.config, kpa)
         self._op(lambda: self.device.set_setpoints(values))
 
+    def exchange(self, kpa: np.ndarray) -> PressureSample:
+        values = check_setpoints(self.config, kpa)
+
+        def cycle() -> PressureSample:
+            self.device.set_setpoints(values)
+            return PressureSample(self.device.plant.t_ns, self.device.plant.measured.copy())
+
+        return self._op(cycle)
+
     def set_pump(self, on: bool) -> None:
         self._op(lambda: self.device.set_pump(on))
 
