@@ -1,10 +1,9 @@
 """HAL control-cycle rate against a bare pymodbus client, and RTU against its wire-time limit.
 
 One control cycle = read the nine pressures + write the nine setpoints: ``rig.exchange(setpoints)`` (the
-control-cycle call), and for comparison ``read_pressures()`` + ``write_setpoints()`` as two calls. All talk
-Modbus TCP to
-the same ``softhand sim`` in another process, in alternating blocks so drift on a shared machine hits
-both alike. Target: the HAL keeps at least 80 % of the bare rate. For RTU the wire-time limit of the
+control-cycle call), and for comparison ``read_pressures()`` + ``write_setpoints()`` as two calls. All
+talk Modbus TCP to the same ``softhand sim`` in another process, in alternating blocks so drift on a
+shared machine hits all alike. Target: the HAL keeps at least 80 % of the bare rate. For RTU the wire-time limit of the
 same cycle at 115200 baud (bytes × 11 bits / baud plus a 1.75 ms inter-frame gap per frame) is printed
 beside what the HAL reaches over the pty (which has no baud-rate limit of its own).
 """
