@@ -5,8 +5,9 @@ measured pressure's rate of change (the pressure smoothed by Savitzky–Golay fi
 flip the direction): *loading* where it rises faster than ``min_rate_kpa_s``, *unloading* where it falls
 faster; holds belong to neither. Each branch gets a least-squares polynomial θ(p) with its R². The hysteresis
 width is the gap |θ_load(p) − θ_unload(p)| between the two fits over the pressure range both branches cover
-(max and mean). The lag is the shift of the bending behind the command (setpoint) that maximises their Pearson
-correlation, computed over the frames where both have values.
+(max and mean) and, model-free, the largest gap between the branches' mean angles in pressure bins. The lag
+is the shift of the bending behind the command (setpoint) that maximises their Pearson correlation, computed
+over the frames where both have values.
 """
 
 from __future__ import annotations
@@ -41,6 +42,7 @@ class ChannelLoop:
     unloading: BranchFit | None
     hysteresis_max_deg: float
     hysteresis_mean_deg: float
+    hysteresis_binned_deg: float
     lag_s: float
     lag_correlation: float
     loading_mask: np.ndarray
@@ -79,6 +81,33 @@ def hysteresis_width(load: BranchFit, unload: BranchFit, points: int = 101) -> t
     grid = np.linspace(lo, hi, points)
     gap = np.abs(load(grid) - unload(grid))
     return float(gap.max()), float(gap.mean())
+
+
+def binned_hysteresis(
+    p_load: np.ndarray, a_load: np.ndarray, p_unload: np.ndarray, a_unload: np.ndarray, bins: int = 10
+) -> float:
+    """Model-free hysteresis width (deg): the largest |mean θ_unload − mean θ_load| over ``bins`` equal
+    pressure bins spanning the range both branches cover, using bins with at least two samples of each;
+    NaN if no bin qualifies."""
+    ok_l = np.isfinite(p_load) & np.isfinite(a_load)
+    ok_u = np.isfinite(p_unload) & np.isfinite(a_unload)
+    if ok_l.sum() < 2 or ok_u.sum() < 2:
+        return float("nan")
+    pl, al, pu, au = p_load[ok_l], a_load[ok_l], p_unload[ok_u], a_unload[ok_u]
+    lo, hi = max(pl.min(), pu.min()), min(pl.max(), pu.max())
+    if not hi > lo:
+        return float("nan")
+    edges = np.linspace(lo, hi, bins + 1)
+    il = np.clip(np.searchsorted(edges, pl, side="right") - 1, 0, bins - 1)
+    iu = np.clip(np.searchsorted(edges, pu, side="right") - 1, 0, bins - 1)
+    inside_l = (pl >= lo) & (pl <= hi)
+    inside_u = (pu >= lo) & (pu <= hi)
+    gaps = []
+    for k in range(bins):
+        ml, mu = inside_l & (il == k), inside_u & (iu == k)
+        if ml.sum() >= 2 and mu.sum() >= 2:
+            gaps.append(abs(au[mu].mean() - al[ml].mean()))
+    return float(max(gaps)) if gaps else float("nan")
 
 
 def masked_pearson(a: np.ndarray, b: np.ndarray) -> float:
@@ -140,7 +169,10 @@ def analyse_channel(
         h_max, h_mean = hysteresis_width(load, unload)
         if not np.isfinite(h_max):
             notes.append("branches cover no common pressure range: no hysteresis width")
+    binned = binned_hysteresis(
+        pressure_kpa[loading], angle_deg[loading], pressure_kpa[unloading], angle_deg[unloading]
+    )
     lag, r = command_lag(time_s, setpoint_kpa, angle_deg, config.max_lag_s)
     if not np.isfinite(lag):
         notes.append("command or angle constant or missing: no lag")
-    return ChannelLoop(channel, load, unload, h_max, h_mean, lag, r, loading, unloading, tuple(notes))
+    return ChannelLoop(channel, load, unload, h_max, h_mean, binned, lag, r, loading, unloading, tuple(notes))

@@ -136,6 +136,7 @@ def build_metrics(result: AnalysisResult) -> dict[str, Any]:
             "unloading": _fit(loop.unloading),
             "hysteresis_max_deg": loop.hysteresis_max_deg,
             "hysteresis_mean_deg": loop.hysteresis_mean_deg,
+            "hysteresis_binned_deg": loop.hysteresis_binned_deg,
             "lag_s": loop.lag_s,
             "lag_correlation": loop.lag_correlation,
             "notes": list(loop.notes),
@@ -236,10 +237,9 @@ def _blocks(result: AnalysisResult, metrics: dict[str, Any], plots: dict[str, Pa
             f"Per channel the (smoothed) angle against the measured pressure, split by the pressure's rate: "
             f"loading where it rises faster than {pa.min_rate_kpa_s} kPa/s, unloading where it falls faster. "
             f"Model per branch: polynomial of degree {pa.degree}. Hysteresis: the gap between the two fits "
-            "over "
-            "their common pressure range. Lag: shift of the angle behind the setpoint that maximises "
-            "Pearson r "
-            f"(searched within ±{pa.max_lag_s} s).",
+            "over their common pressure range (max and mean), and model-free the largest gap between the "
+            "branches' mean angles in ten pressure bins. Lag: shift of the angle behind the setpoint that "
+            f"maximises Pearson r (searched within ±{pa.max_lag_s} s).",
         )
     )
     rows = []
@@ -253,6 +253,7 @@ def _blocks(result: AnalysisResult, metrics: dict[str, Any], plots: dict[str, Pa
                 r2[1],
                 _fmt(m["hysteresis_max_deg"], ".2f"),
                 _fmt(m["hysteresis_mean_deg"], ".2f"),
+                _fmt(m["hysteresis_binned_deg"], ".2f"),
                 _fmt(m["lag_s"], ".2f"),
                 _fmt(m["lag_correlation"]),
                 "; ".join(m["notes"]),
@@ -267,6 +268,7 @@ def _blocks(result: AnalysisResult, metrics: dict[str, Any], plots: dict[str, Pa
                 "R² unloading",
                 "hysteresis max (deg)",
                 "hysteresis mean (deg)",
+                "hysteresis binned (deg)",
                 "lag (s)",
                 "r at lag",
                 "notes",

@@ -6,7 +6,14 @@ import numpy as np
 import pytest
 
 from analysis.config import PressureAngleConfig
-from analysis.pressure_angle import BranchFit, analyse_channel, command_lag, fit_branch, hysteresis_width
+from analysis.pressure_angle import (
+    BranchFit,
+    analyse_channel,
+    binned_hysteresis,
+    command_lag,
+    fit_branch,
+    hysteresis_width,
+)
 
 
 def test_linear_fit_r2_worked_example():
@@ -73,5 +80,17 @@ def test_play_operator_loop():
     assert np.mean(loop.unloading_mask[~rising]) > 0.95
     # The flat reversal sections bias the linear fits a little; the width is within 20 % of 10°.
     assert loop.hysteresis_mean_deg == pytest.approx(10.0, rel=0.2)
+    # Binned means see the branches directly.
+    assert loop.hysteresis_binned_deg == pytest.approx(10.0, rel=0.1)
     assert loop.loading.r2 > 0.98 and loop.unloading.r2 > 0.98
     assert loop.notes == ()
+
+
+def test_binned_hysteresis_worked_example():
+    # Loading θ = p, unloading θ = p + 4 on 0..10 kPa, sampled densely: every bin's gap is 4°.
+    p = np.linspace(0, 10, 101)
+    assert binned_hysteresis(p, p, p, p + 4.0) == pytest.approx(4.0)
+    # A gap that grows to 6° at the top: the largest bin (9..10 kPa) has mean gap 0.6·9.5 = 5.7°.
+    assert binned_hysteresis(p, p, p, 1.6 * p) == pytest.approx(0.6 * 9.5, abs=0.05)
+    # No common pressure range: undefined.
+    assert np.isnan(binned_hysteresis(p, p, p + 20.0, p))
