@@ -7,6 +7,10 @@ Entry points (imported lazily, so ``import analysis`` stays cheap for the contro
   :func:`analysis.human.save_human`,
   :func:`analysis.human.load_human` — human-hand keypoint sequences;
 * :mod:`analysis.efficacy` — the efficacy coefficients (paper Eqs. 3–7).
+
+Units: unlike the rest of the project this package keeps angles in degrees (positions in mm, pressures in
+kPa), the units of the run tables and the report, because the paper's efficacy weights (Eq. 5) add up the
+ranges of bending angles and fingertip distances: in radians the distances would outweigh the angles ~60:1.
 """
 
 from __future__ import annotations

@@ -24,6 +24,8 @@ Documented behaviour at the edges (the paper is silent on them):
   ``x^(h) < x^(s)``; Eq. 3 handles it as written. For the weights the paper's signed differences would turn
   negative, so :func:`index_weights` uses the magnitude ``|x^(h) − x^(s)|``, which is the paper's formula
   whenever every index increases toward its satisfactory value.
+* **Units.** Eq. 5 adds ranges of different indexes, so the weights depend on their units; the analysis
+  passes bending angles in degrees and distances in mm, as the paper does.
 * **Zero ranges.** ``x^(h) == x^(s)`` has no coefficient: :class:`AnalysisError` naming the index.
 * **NaN.** A NaN input (a frame without a value) gives NaN for that element of ``q``, and NaN for that frame's
   ``Q`` (a product with a missing factor is unknown). Callers report such frames explicitly (the report counts
