@@ -10,7 +10,8 @@ Entry points (imported lazily, so ``import analysis`` stays cheap for the contro
 
 Units: unlike the rest of the project this package keeps angles in degrees (positions in mm, pressures in
 kPa), the units of the run tables and the report, because the paper's efficacy weights (Eq. 5) add up the
-ranges of bending angles and fingertip distances: in radians the distances would outweigh the angles some thirty times over.
+ranges of bending angles and fingertip distances: in radians the distances would outweigh the angles
+some thirty times over.
 """
 
 from __future__ import annotations

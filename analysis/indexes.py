@@ -50,7 +50,8 @@ def human_specs(specs: Sequence[IndexSpec]) -> tuple[list[IndexSpec], list[str]]
         if any(n is None for n in names):
             dropped.append(spec.name)
         else:
-            out.append(IndexSpec(spec.name, spec.kind, tuple(names), spec.group, spec.worst, spec.best))  # type: ignore[arg-type]
+            human = tuple(str(n) for n in names)
+            out.append(IndexSpec(spec.name, spec.kind, human, spec.group, spec.worst, spec.best))
     return out, dropped
 
 

@@ -212,7 +212,8 @@ def read_frames(path: Path) -> dict[str, Any]:
         k = int(np.flatnonzero(steps <= 0)[0])
         a, b = full[known][k], full[known][k + 1]
         raise AnalysisError(
-            f"{path}: time_s must increase with frame, but frame {b} has time_s {t[known][k + 1]} after frame {a} "
+            f"{path}: time_s must increase with frame, but frame {b} has time_s {t[known][k + 1]} "
+            f"after frame {a} "
             f"with {t[known][k]}; the recorder's clock or frame numbering is wrong"
         )
     if known.sum() >= 2:
