@@ -16,6 +16,7 @@ def test_frame_and_parse_round_trip() -> None:
     assert parse(line) == (7, ["SET", "10.0", "-5.5"])
     body = b"7 SET 10.0 -5.5"
     assert line == body + b"*%02X\n" % checksum(body)
+    assert frame(7, "SET1", "F1", "50.0") == b"7 SET1 F1 50.0*08\n"  # the example in docs/serial-protocol.md
 
 
 @pytest.mark.parametrize(
