@@ -1,0 +1,152 @@
+"""What the live view shows, folded from the runner's events: pure Python, no Textual, no I/O.
+
+:class:`LiveModel` takes events (``controller.events``) one at a time and keeps the latest values, a short
+history per channel, the figures of the link and the camera, and the log lines. The app drains the
+runner's queue into it on a timer and then redraws from it, so a burst of events costs one redraw.
+Events are told apart by their class name, so the model works with the controller's dataclasses and with
+any object of the same shape.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from kinematics.names import CHANNELS, FINGERS
+from tui.contract import IDLE, state_name
+
+#: Samples of history per channel (the runner decimates to ~20 Hz: about 10 s).
+HISTORY = 200
+
+
+@dataclass(frozen=True)
+class LogLine:
+    """One line of the event log: ``t_s`` (s since the trial or loop start), level and text."""
+
+    t_s: float
+    level: str  # "info" | "warning" | "error" | "step" | "mark" | "state"
+    text: str
+
+
+@dataclass
+class LiveModel:
+    """The state of the rig as last reported. Arrays are (9,) in CHANNELS order, kPa; θ (6,) degrees."""
+
+    state: str = IDLE
+    reason: str = ""
+    fault_reason: str = ""
+    step: str = ""
+    t_s: float = 0.0
+    cycle: int = 0
+    setpoints_kpa: np.ndarray = field(default_factory=lambda: np.full(len(CHANNELS), np.nan))
+    pressures_kpa: np.ndarray = field(default_factory=lambda: np.full(len(CHANNELS), np.nan))
+    outputs: np.ndarray = field(default_factory=lambda: np.full(len(CHANNELS), np.nan))
+    history: dict[str, deque[float]] = field(
+        default_factory=lambda: {c: deque(maxlen=HISTORY) for c in CHANNELS}
+    )
+    theta_deg: np.ndarray = field(default_factory=lambda: np.full(len(FINGERS), np.nan))
+    frames: int = 0
+    frames_ok: int = 0
+    last_failure: str = ""
+    latency_ms: float = math.nan
+    stats: dict[str, Any] = field(default_factory=dict)
+    log: deque[LogLine] = field(default_factory=lambda: deque(maxlen=500))
+    #: log lines not yet shown (the app moves them into its RichLog)
+    pending_log: list[LogLine] = field(default_factory=list)
+    events: int = 0
+    #: bumps whenever anything visible changed, so the app redraws only then
+    version: int = 0
+
+    # -- folding events ---------------------------------------------------------------------------------
+    def apply(self, event: Any) -> None:
+        """Fold one event into the model (unknown kinds go to the log as they are)."""
+        handler = getattr(self, f"_on_{type(event).__name__}", None)
+        self.events += 1
+        self.version += 1
+        if handler is None:
+            self._log(getattr(event, "t_s", self.t_s), "info", repr(event))
+            return
+        handler(event)
+
+    def _on_StateChanged(self, ev: Any) -> None:
+        self.state = state_name(ev.state)
+        self.reason = ev.reason or ""
+        if self.state == "FAULT":
+            self.fault_reason = ev.reason or self.fault_reason
+        else:
+            self.fault_reason = ""
+        if self.state not in ("RUNNING", "PAUSED"):
+            self.step = ""
+        text = f"{state_name(ev.previous)} → {self.state}" + (f": {ev.reason}" if ev.reason else "")
+        self._log(ev.t_s, "error" if self.state == "FAULT" else "state", text)
+
+    def _on_StepStarted(self, ev: Any) -> None:
+        self.step = f"step {ev.index + 1} {ev.kind}" + (f": {ev.description}" if ev.description else "")
+        self._log(ev.t_s, "step", self.step)
+
+    def _on_Mark(self, ev: Any) -> None:
+        self._log(ev.t_s, "mark", f"mark {ev.name}")
+
+    def _on_Sample(self, ev: Any) -> None:
+        self.t_s = float(ev.t_s)
+        self.cycle = int(ev.cycle)
+        self.setpoints_kpa = np.asarray(ev.setpoints_kpa, dtype=float)
+        self.pressures_kpa = np.asarray(ev.pressures_kpa, dtype=float)
+        self.outputs = np.asarray(ev.outputs, dtype=float)
+        for name, kpa in zip(CHANNELS, self.pressures_kpa, strict=True):
+            self.history[name].append(float(kpa))
+
+    def _on_Fault(self, ev: Any) -> None:
+        self.fault_reason = ev.reason
+        where = f" on {ev.channel}" if getattr(ev, "channel", None) else ""
+        self._log(ev.t_s, "error", f"FAULT{where}: {ev.reason}")
+
+    def _on_FrameResult(self, ev: Any) -> None:
+        self.frames += 1
+        self.latency_ms = float(ev.latency_ms)
+        if ev.ok:
+            self.frames_ok += 1
+            self.last_failure = ""
+        else:
+            self.last_failure = ev.failure
+        theta = np.asarray(ev.theta_deg, dtype=float)
+        # keep the last known angle of a finger the frame could not see, so the figures do not flicker
+        self.theta_deg = np.where(np.isnan(theta), self.theta_deg, theta)
+
+    def _on_Stats(self, ev: Any) -> None:
+        self.stats = dict(ev.stats)
+
+    def _on_Log(self, ev: Any) -> None:
+        self._log(ev.t_s, str(ev.level).lower(), ev.message)
+
+    def _log(self, t_s: float, level: str, text: str) -> None:
+        line = LogLine(float(t_s), level, text)
+        self.log.append(line)
+        self.pending_log.append(line)
+
+    def take_log(self) -> list[LogLine]:
+        """The log lines added since the last call."""
+        lines, self.pending_log = self.pending_log, []
+        return lines
+
+    # -- figures ----------------------------------------------------------------------------------------
+    @property
+    def link(self) -> dict[str, Any]:
+        return dict(self.stats.get("link") or {})
+
+    def link_errors(self) -> int:
+        """Failed attempts on the link, every kind together."""
+        errors = self.link.get("errors") or {}
+        return int(sum(errors.values()))
+
+    def reconstruction_rate(self) -> float:
+        """Fraction of camera frames that gave a pose (the runner's count if it has one)."""
+        frames = self.stats.get("frames")
+        done = self.stats.get("reconstructed")
+        if frames:
+            return float(done or 0) / float(frames)
+        return self.frames_ok / self.frames if self.frames else math.nan

@@ -1,0 +1,1 @@
+"""The TUI's screens: the live view, the trial picker and the dialogs."""
