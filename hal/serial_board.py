@@ -138,6 +138,7 @@ class BoardLink:
             attempts += 1
             self._seq = (self._seq + 1) % 256
             seq = self._seq
+            kind = "timeout"
             try:
                 self._port.write(frame(seq, *words))
                 deadline = time.monotonic() + t.timeout_s
@@ -158,7 +159,13 @@ class BoardLink:
                         continue
                     break
             except TimeoutError:
-                if kind != "bad_frame":
+                if self._buf:
+                    # part of a line and then silence: a truncated reply; drop it so it cannot glue
+                    # itself to the next one
+                    kind = "bad_frame"
+                    self.stats.record_error(kind, f"{words[0]}: truncated reply {self._buf[:40]!r}")
+                    self._buf = b""
+                elif kind != "bad_frame":
                     self.stats.record_error("timeout", f"{words[0]}: no reply in {t.timeout_s * 1e3:.0f} ms")
                 continue
             except BadReply as exc:

@@ -169,13 +169,41 @@ def test_control_channel_rejects_bad_requests_with_a_reason(sim: SimRig) -> None
     assert abs(truth["t_ns"] - time.monotonic_ns()) < 1e9, "truth is stamped on the shared monotonic clock"
 
 
-@pytest.mark.timeout(30)
-def test_sim_with_camera_announces_it_or_says_why_not() -> None:
-    with SimRig(camera=True, camera_port=0, fps=5) as s:
+@pytest.mark.timeout(60)
+def test_sim_camera_renders_the_plant_truth_and_takes_faults_through_the_control_channel() -> None:
+    import json
+    import urllib.request
+
+    with SimRig(camera=True, camera_port=0, fps=10) as s:
         camera_lines = [ln for ln in s.lines if ln.startswith("camera: ")]
         assert len(camera_lines) == 1, s.lines
-        line = camera_lines[0]
-        assert line.startswith("camera: http://") or line.startswith("camera: unavailable ("), line
-        if "camera" in s.endpoints:
+        if "camera" not in s.endpoints:
+            pytest.skip(f"the simulated camera is not available here: {camera_lines[0]}")
+        url = s.endpoints["camera"]
+        assert url.startswith("http://127.0.0.1:") and url.endswith("/stream.mjpg")
+        base = url.rsplit("/", 1)[0]
+        rig = _open(s, "modbus-tcp")
+        try:
+            target = np.zeros(9)
+            target[0] = 120.0
+            assert wait_until(lambda: (rig.write_setpoints(target), s.truth()["theta_deg"][0] > 60)[1], 5.0)
+
+            def camera_truth() -> dict:
+                with urllib.request.urlopen(f"{base}/truth/latest", timeout=5) as r:
+                    return json.loads(r.read())
+
+            # the camera renders the plant's pose: its ground truth follows the plant's
+            assert wait_until(
+                lambda: (rig.write_setpoints(target), camera_truth()["angles_deg"]["F1_theta_deg"] > 60)[1],
+                5.0,
+            )
+            with urllib.request.urlopen(f"{base}/frame.jpg", timeout=5) as r:
+                assert r.read(2) == b"\xff\xd8"
+            # camera faults go through the control channel to the camera: frozen stops new frames
             s.control.fault("camera_frozen")
+            frozen_at = camera_truth()["frame"]
+            assert not wait_until(lambda: camera_truth()["frame"] > frozen_at + 1, 0.6, poll_s=0.05)
             s.control.clear("camera_frozen")
+            assert wait_until(lambda: camera_truth()["frame"] > frozen_at + 1, 3.0, poll_s=0.05)
+        finally:
+            rig.close()
