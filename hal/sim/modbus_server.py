@@ -22,6 +22,7 @@ from pymodbus.framer import FramerType
 from pymodbus.server import ModbusSerialServer, ModbusTcpServer
 from pymodbus.simulator import DataType, SimData, SimDevice
 
+from hal.errors import HalError
 from hal.sim.device import SimRigDevice
 
 logging.getLogger("pymodbus.logging").setLevel(logging.CRITICAL)
@@ -112,7 +113,12 @@ async def start_tcp(
         address=(host, port),
         trace_packet=reply_tamper(device, framing),
     )
-    await server.serve_forever(background=True)
+    try:
+        await server.serve_forever(background=True)
+    except RuntimeError:
+        raise HalError(
+            f"cannot serve Modbus on {host}:{port} (is the port in use? --port 0 picks a free one)"
+        ) from None
     bound = server.transport.sockets[0].getsockname()[1]  # type: ignore[union-attr]
     return server, int(bound)
 
