@@ -41,6 +41,7 @@ class HumanAnalysis:
     sliding: dict[str, np.ndarray]  # matched robot finger → (S,) r
     efficacy: GraspEfficacy | None
     robot_common: GraspEfficacy | None  # the soft hand on the same indexes, s = 0, for the comparison
+    efficacy_by_kind: dict[str, GraspEfficacy]  # "bending" / "distance" indexes alone (the paper's Fig. a, b)
     dropped_indexes: list[str]
 
 
@@ -62,6 +63,7 @@ class AnalysisResult:
     shares_by_stage: dict[str, dict[str, float]]
     shares_matched_by_stage: dict[str, dict[str, float]]
     efficacy: GraspEfficacy
+    efficacy_by_kind: dict[str, GraspEfficacy]  # "bending" / "distance" indexes alone (the paper's Fig. a, b)
     indexes_without_value: list[str]
     human: HumanAnalysis | None
     rerun_text: str = ""
@@ -131,6 +133,13 @@ def _human_analysis(
         keep = [i for i, spec in enumerate(robot_specs) if spec.name not in dropped]
         common = [robot_specs[i] for i in keep]
         robot_common = grasp_efficacy(common, robot_x[:, keep], np.zeros(run.n_frames))
+    by_kind = {}
+    for kind in ("bending", "distance"):
+        cols = [k for k, spec in enumerate(specs) if spec.kind == kind]
+        if cols and efficacy is not None:
+            by_kind[kind] = grasp_efficacy(
+                [specs[k] for k in cols], efficacy.x[:, cols], np.zeros(seq.n_frames)
+            )
     return HumanAnalysis(
         seq=seq,
         bending=bending,
@@ -146,6 +155,7 @@ def _human_analysis(
         sliding=sliding,
         efficacy=efficacy,
         robot_common=robot_common,
+        efficacy_by_kind=by_kind,
         dropped_indexes=dropped,
     )
 
@@ -191,6 +201,11 @@ def compute(run: RunData, cfg: AnalysisConfig, human: HumanSequence | None, out_
         )
     x = x[:, has_value]
     efficacy = grasp_efficacy(specs, x, s)
+    by_kind = {}
+    for kind in ("bending", "distance"):
+        cols = [k for k, spec in enumerate(specs) if spec.kind == kind]
+        if cols:
+            by_kind[kind] = grasp_efficacy([specs[k] for k in cols], x[:, cols], s)
     result = AnalysisResult(
         run=run,
         config=cfg,
@@ -206,6 +221,7 @@ def compute(run: RunData, cfg: AnalysisConfig, human: HumanSequence | None, out_
         shares_by_stage=shares_by_stage(angles, labels, names),
         shares_matched_by_stage=shares_by_stage(matched, labels, names),
         efficacy=efficacy,
+        efficacy_by_kind=by_kind,
         indexes_without_value=no_value,
         human=_human_analysis(run, stages, smoothed, specs, x, human, cfg) if human is not None else None,
     )

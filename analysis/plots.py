@@ -174,41 +174,49 @@ def plot_correlation(result: AnalysisResult, path: Path) -> Path:
     return _save(fig, path)
 
 
+def _efficacy_lines(ax, x, eff, prefix: str = "") -> None:
+    ax.plot(x, eff.Q_S, color="tab:blue", lw=3, alpha=0.6, label=f"{prefix}Q_S single-direction")
+    ax.plot(x, eff.Q_B, color="tab:green", lw=3, alpha=0.6, label=f"{prefix}Q_B bidirectional (extra)")
+    ax.plot(x, eff.Q, color="tab:red", lw=1.2, label=f"{prefix}Q = Q_S + Q_B")
+
+
 def plot_efficacy(result: AnalysisResult, path: Path) -> Path:
-    eff = result.efficacy
     t = result.run.time_s
     human = result.human
-    rows = 2 if human is not None and human.efficacy is not None else 1
-    fig, axes = plt.subplots(rows, 1, figsize=(10, 3.6 * rows), squeeze=False)
+    kinds = [k for k in ("bending", "distance") if k in result.efficacy_by_kind]
+    rows = 1 + len(kinds)
+    fig, axes = plt.subplots(rows, 1, figsize=(10, 3.4 * rows), squeeze=False)
     ax = axes[0, 0]
-    ax.plot(t, eff.Q_S, color="tab:blue", lw=3, alpha=0.6, label="Q_S single-direction")
-    ax.plot(t, eff.Q_B, color="tab:green", lw=3, alpha=0.6, label="Q_B bidirectional (extra)")
-    ax.plot(t, eff.Q, color="black", lw=1.2, label="Q = Q_S + Q_B")
+    _efficacy_lines(ax, t, result.efficacy)
     _stage_marks(ax, result)
     ax.set_xlabel("time since trial start (s)")
     ax.set_ylabel("efficacy coefficient")
     ax.set_title(
-        "Soft hand: grasp efficacy coefficients Q_S, Q_B and Q over the trial (shaded: bidirectional "
-        "status, s = 1)",
+        "Soft hand, all indexes: Q_S, Q_B and Q over the trial (shaded: bidirectional status, s = 1)",
         fontsize=9,
         pad=14,
     )
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, loc="upper left")
-    if rows == 2:
-        ax = axes[1, 0]
-        al = human.alignment
-        ax.plot(al.robot_tau(t), human.robot_common.Q_S, color="tab:orange", label="soft hand Q_S")
-        ax.plot(al.human_tau(human.seq.time_s), human.efficacy.Q_S, color="black", label="human hand Q_S")
+    names = {"bending": "bending-angle indexes", "distance": "thumb-to-fingertip distance indexes"}
+    for row, kind in enumerate(kinds, start=1):
+        ax = axes[row, 0]
+        t0, t1 = t[0], t[-1]
+        tau = human.alignment.robot_tau(t) if human is not None else (t - t0) / (t1 - t0)
+        _efficacy_lines(ax, tau, result.efficacy_by_kind[kind], "soft ")
+        if human is not None and kind in human.efficacy_by_kind:
+            ax.plot(
+                human.alignment.human_tau(human.seq.time_s),
+                human.efficacy_by_kind[kind].Q,
+                color="black",
+                lw=1.4,
+                label="human Q (single-direction status)",
+            )
         _stage_marks(ax, result, tau=True)
         ax.set_xlim(0, 1)
         ax.set_xlabel("normalised time τ")
-        ax.set_ylabel("Q_S")
-        ax.set_title(
-            "Q_S on the indexes both hands have (s = 0 throughout), soft vs human hand, normalised time",
-            fontsize=9,
-            pad=14,
-        )
+        ax.set_ylabel("efficacy coefficient")
+        ax.set_title(f"{names[kind].capitalize()}: soft vs human hand on normalised time", fontsize=9, pad=14)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc="upper left")
     fig.tight_layout()

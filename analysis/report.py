@@ -127,6 +127,7 @@ def build_metrics(result: AnalysisResult) -> dict[str, Any]:
             ],
             "robot": _efficacy_metrics(result.efficacy),
             "indexes_without_value": result.indexes_without_value,
+            "robot_by_kind": {k: _efficacy_metrics(e) for k, e in result.efficacy_by_kind.items()},
         },
         "correspondence": {f: ROBOT_TO_HUMAN[f] for f in FINGERS},
     }
@@ -159,6 +160,9 @@ def build_metrics(result: AnalysisResult) -> dict[str, Any]:
             metrics["efficacy"]["human"] = _efficacy_metrics(h.efficacy)
             metrics["efficacy"]["robot_common_indexes"] = _efficacy_metrics(h.robot_common)
             metrics["efficacy"]["indexes_without_human_counterpart"] = h.dropped_indexes
+            metrics["efficacy"]["human_by_kind"] = {
+                k: _efficacy_metrics(e) for k, e in h.efficacy_by_kind.items()
+            }
     return _clean(metrics)
 
 
@@ -415,7 +419,14 @@ def _blocks(result: AnalysisResult, metrics: dict[str, Any], plots: dict[str, Pa
     dropped = metrics["efficacy"].get("indexes_without_human_counterpart")
     if dropped:
         b.append(("p", "Left out for the human hand (no counterpart of F6): " + ", ".join(dropped) + "."))
-    b.append(("img", plots["efficacy"], "Q_S, Q_B and Q over the trial"))
+    b.append(
+        (
+            "p",
+            "The plot's lower panels evaluate the bending-angle and the distance indexes separately, as the "
+            "paper's Fig. (a) and (b) do, soft and human hand on the normalised time axis.",
+        )
+    )
+    b.append(("img", plots["efficacy"], "Q_S, Q_B and Q over the trial; bending and distance indexes apart"))
     return b
 
 

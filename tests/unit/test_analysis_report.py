@@ -73,6 +73,13 @@ def test_metrics(result):
     assert eff["robot"]["frames_without_Q"] > 0  # the synthetic occlusion
     assert set(eff["indexes_without_human_counterpart"]) == {"F6_bending", "F6_F3_distance", "F6_F4_distance"}
     assert eff["human"]["Q_B"]["max"] == pytest.approx(0.0)  # a human is in single-direction status
+    assert set(eff["robot_by_kind"]) == {"bending", "distance"} == set(eff["human_by_kind"])
+    assert eff["robot_by_kind"]["distance"]["weights"].keys() == {
+        "F5_F1_distance",
+        "F5_F2_distance",
+        "F6_F3_distance",
+        "F6_F4_distance",
+    }
 
 
 def test_efficacy_follows_the_stages(result):
