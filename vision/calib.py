@@ -10,7 +10,8 @@ columns right, rows down, viewing direction into the scene), which is what depth
 
 Extensions beyond DESIGN.md's keys (all optional): ``[markers] marker_radius_mm``, ``body_rgb``;
 ``[frame_code] region = [x, y, w, h]`` and ``bits``, the strip where the simulated camera draws the
-frame index. Pixel coordinates are continuous with pixel centres at integers.
+frame index; ``[detector]``, which detector runs (kept in ``extra``, read by :mod:`vision.learned.select`).
+Pixel coordinates are continuous with pixel centres at integers.
 """
 
 from __future__ import annotations
@@ -204,6 +205,7 @@ class Calibration:
             radius,
             code,
             where,
+            {"detector": data["detector"]} if "detector" in data else {},  # checked by vision.learned.select
         )
 
     def check_frame(self, frame: np.ndarray, where: str = "frame") -> None:
