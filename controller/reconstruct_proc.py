@@ -1,0 +1,100 @@
+"""The Reconstructor in its own process, so the control loop never competes with it for the GIL.
+
+:class:`ProcessReconstructor` has the :meth:`reconstruct` of :class:`vision.reconstruct.Reconstructor`:
+the frame goes to a child process over a pipe (raw bytes), the :class:`~vision.reconstruct.Reconstruction`
+comes back pickled. The calling thread blocks in the pipe (GIL released) while the child works, so only
+the camera's own thread and this one wait for the reconstruction; the control loop keeps its schedule.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import multiprocessing as mp
+import threading
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from controller.errors import ControllerError
+
+
+def _serve(conn: Any, calib_path: str, points: int) -> None:
+    from kinematics import HandModel
+    from softhand.store import load_workspace
+    from vision.calib import load_calib
+    from vision.reconstruct import Reconstructor
+
+    try:
+        calib = load_calib(calib_path)
+        model = HandModel()
+        database, _, _ = load_workspace(model, points)
+        reconstructor = Reconstructor(calib, model, database)
+    except Exception as exc:  # reported to the parent, which raises it as a ControllerError
+        conn.send(("error", f"{type(exc).__name__}: {exc}"))
+        return
+    conn.send(("ready", None))
+    while True:
+        try:
+            header = conn.recv()
+        except (EOFError, OSError):
+            return
+        if header is None:
+            return
+        index, shape, dtype = header
+        data = conn.recv_bytes()
+        image = np.frombuffer(data, dtype=dtype).reshape(shape)
+        try:
+            result = reconstructor.reconstruct(image, index)
+            conn.send(("ok", result))
+        except Exception as exc:  # the pipeline should not raise; if it does, say so for this frame
+            conn.send(("error", f"{type(exc).__name__}: {exc}"))
+
+
+class ProcessReconstructor:
+    """A Reconstructor for ``calib_path`` running in a child process; :meth:`close` stops it."""
+
+    def __init__(self, calib_path: str | Path, points: int = 4000, start_timeout_s: float = 120.0) -> None:
+        from vision.calib import load_calib
+
+        self.calib = load_calib(calib_path)  # fails here, in the caller, for a bad calib.toml
+        ctx = mp.get_context("spawn")
+        self._conn, child = ctx.Pipe()
+        self._proc = ctx.Process(
+            target=_serve, args=(child, str(calib_path), points), name="softhand-reconstruct", daemon=True
+        )
+        self._proc.start()
+        child.close()
+        self._lock = threading.Lock()
+        if not self._conn.poll(start_timeout_s):
+            self.close()
+            raise ControllerError(f"the reconstruction process did not start within {start_timeout_s:g} s")
+        kind, detail = self._conn.recv()
+        if kind != "ready":
+            self.close()
+            raise ControllerError(f"the reconstruction process failed to start: {detail}")
+
+    def reconstruct(self, image: np.ndarray, index: int | None = None) -> Any:
+        image = np.ascontiguousarray(image)
+        with self._lock:
+            self._conn.send((index, image.shape, image.dtype.str))
+            self._conn.send_bytes(image.reshape(-1).view(np.uint8).data)
+            kind, value = self._conn.recv()
+        if kind != "ok":
+            raise ControllerError(f"reconstruction of frame {index} failed in the child process: {value}")
+        return value
+
+    def close(self) -> None:
+        with contextlib.suppress(OSError, ValueError):
+            self._conn.send(None)
+        self._proc.join(5.0)
+        if self._proc.is_alive():
+            self._proc.terminate()
+            self._proc.join(5.0)
+        self._conn.close()
+
+    def __enter__(self) -> ProcessReconstructor:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

@@ -1,0 +1,98 @@
+"""The planned setpoint profile of a trial on a rig (``--dry-run``): per channel, kPa over time.
+
+Instant sets are drawn as the runner will execute them: at the channel's slew limit. A wait is planned at
+its timeout (the longest it can take) and flagged, so the total is an upper bound when the trial waits.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from controller.program import compile_program
+from controller.trial import Trial
+from kinematics.names import CHANNELS
+
+
+@dataclass
+class Timeline:
+    """``times_s`` (T,) breakpoints, ``kpa`` (T, 9) setpoints in CHANNELS order (linear in between),
+    ``total_s``; ``marks`` (t_s, name); ``steps`` (start_s, end_s, label, description); ``waits`` counts
+    wait steps (each planned at its timeout)."""
+
+    times_s: np.ndarray
+    kpa: np.ndarray
+    total_s: float
+    marks: list[tuple[float, str]] = field(default_factory=list)
+    steps: list[tuple[float, float, str, str]] = field(default_factory=list)
+    waits: int = 0
+
+    def at(self, t_s: float) -> np.ndarray:
+        """Setpoints (9,) kPa at ``t_s``."""
+        return np.array([np.interp(t_s, self.times_s, self.kpa[:, i]) for i in range(len(CHANNELS))])
+
+
+def plan_timeline(trial: Trial, rig: Any) -> Timeline:
+    """The profile ``trial`` commands on ``rig`` (a :class:`hal.RigConfig`), after validating it."""
+    trial.validate(rig)
+    slew = np.array(rig.max_slew_kpa_s, dtype=float)
+    t = 0.0
+    current = np.zeros(len(CHANNELS))
+    times = [0.0]
+    rows = [current.copy()]
+    marks: list[tuple[float, str]] = []
+    steps: list[tuple[float, float, str, str]] = []
+    waits = 0
+    for action in compile_program(trial):
+        start = t
+        step = action.step
+        if action.kind in ("set", "ramp"):
+            target = current.copy()
+            for name, kpa in step.pressures_kpa.items():
+                target[CHANNELS.index(name)] = kpa
+            need = float(np.max(np.abs(target - current) / slew))
+            t += max(action.duration_s, need)
+            current = target
+            times.append(t)
+            rows.append(current.copy())
+        elif action.kind == "hold":
+            t += action.duration_s
+            times.append(t)
+            rows.append(current.copy())
+        elif action.kind == "wait":
+            waits += 1
+            t += step.timeout_s
+            times.append(t)
+            rows.append(current.copy())
+        elif action.kind == "mark":
+            marks.append((t, step.name))
+        steps.append((start, t, step.label, action.describe()))
+    return Timeline(np.array(times), np.array(rows), t, marks, steps, waits)
+
+
+def format_timeline(timeline: Timeline, trial: Trial) -> str:
+    """A plain-text plan: the steps with their times, then each used channel's breakpoints."""
+    lines = [f"trial: {trial.name} ({trial.path})"]
+    total = f"{timeline.total_s:.2f} s"
+    if timeline.waits:
+        total += f" at most ({timeline.waits} wait step(s) planned at their timeout)"
+    lines.append(f"total duration: {total}")
+    lines.append("steps:")
+    for start, end, label, text in timeline.steps:
+        lines.append(f"  {start:7.2f} – {end:7.2f} s  step {label:<6} {text}")
+    lines.append("setpoints per channel (time s → kPa):")
+    for i, c in enumerate(CHANNELS):
+        col = timeline.kpa[:, i]
+        if not np.any(col):
+            lines.append(f"  {c}: 0 throughout")
+            continue
+        keep = [0] + [
+            k
+            for k in range(1, len(col))
+            if col[k] != col[k - 1] or (k + 1 < len(col) and col[k + 1] != col[k])
+        ]
+        pts = "  ".join(f"{timeline.times_s[k]:.2f}→{col[k]:g}" for k in keep)
+        lines.append(f"  {c}: {pts}")
+    return "\n".join(lines)

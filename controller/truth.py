@@ -1,0 +1,87 @@
+"""Ground truth from the simulated camera, and the online reconstruction's error against it.
+
+The simulated camera (:mod:`vision.sim_camera`) draws each frame's index in the frame-code strip and
+serves that frame's true pose at ``GET /truth/<index>``. Frames are matched by that code, so the
+comparison does not depend on which frames the controller received or dropped.
+"""
+
+from __future__ import annotations
+
+import json
+import urllib.error
+import urllib.request
+from typing import Any
+
+import numpy as np
+
+from controller.online import FrameOutcome
+from kinematics.names import FINGERS
+
+
+def truth_base(camera_url: str) -> str | None:
+    """``http://HOST:PORT`` of a simulated camera's stream URL, or None for any other source."""
+    if not camera_url.startswith("http://") or not camera_url.endswith("/stream.mjpg"):
+        return None
+    return camera_url[: -len("/stream.mjpg")]
+
+
+def fetch_truth(base: str, codes: list[int], timeout_s: float = 2.0) -> dict[int, dict[str, Any]]:
+    """The truth of each frame code still kept by the camera (missing codes are left out)."""
+    out: dict[int, dict[str, Any]] = {}
+    for code in sorted(set(codes)):
+        try:
+            with urllib.request.urlopen(f"{base}/truth/{code}", timeout=timeout_s) as resp:
+                out[code] = json.loads(resp.read())
+        except (urllib.error.URLError, OSError, ValueError):
+            continue
+    return out
+
+
+def compare(outcomes: list[FrameOutcome], truth: dict[int, dict[str, Any]]) -> dict[str, Any]:
+    """Bending (θ) and deflection (φ) errors, degrees, over the fingers each frame reconstructed.
+
+    Returns ``frames_compared``, ``bending_error_deg`` {median, p95, max, n}, ``deflection_error_deg``
+    and ``bending_error_by_finger_deg`` {F: median}.
+    """
+    theta_err: list[np.ndarray] = []
+    phi_err: list[np.ndarray] = []
+    compared = 0
+    for o in outcomes:
+        t = truth.get(o.code) if o.code is not None else None
+        if t is None or not o.ok:
+            continue
+        angles = t["angles_deg"]
+        true_theta = np.array([angles[f"{f}_theta_deg"] for f in FINGERS])
+        true_phi = np.array([angles[f"{f}_phi_deg"] for f in FINGERS])
+        theta_err.append(np.abs(o.theta_deg - true_theta))
+        phi_err.append(np.abs(o.phi_deg - true_phi))
+        compared += 1
+
+    def stats(rows: list[np.ndarray]) -> dict[str, Any]:
+        if not rows:
+            return {"median": None, "p95": None, "max": None, "n": 0}
+        e = np.concatenate(rows)
+        e = e[np.isfinite(e)]
+        if not e.size:
+            return {"median": None, "p95": None, "max": None, "n": 0}
+        return {
+            "median": float(np.median(e)),
+            "p95": float(np.percentile(e, 95)),
+            "max": float(e.max()),
+            "n": int(e.size),
+        }
+
+    by_finger: dict[str, float | None] = {}
+    if theta_err:
+        m = np.vstack(theta_err)
+        for i, f in enumerate(FINGERS):
+            col = m[:, i][np.isfinite(m[:, i])]
+            by_finger[f] = float(np.median(col)) if col.size else None
+    return {
+        "source": "simulated camera /truth, matched by frame-index code",
+        "frames_with_truth": sum(1 for o in outcomes if o.code is not None and o.code in truth),
+        "frames_compared": compared,
+        "bending_error_deg": stats(theta_err),
+        "deflection_error_deg": stats(phi_err),
+        "bending_error_by_finger_deg": by_finger,
+    }

@@ -1,0 +1,436 @@
+"""``softhand run TRIAL`` (a scripted trial on a rig, or on the simulated rig with ``--sim``) and
+``softhand replay RUN`` (open a run's recording in the rerun viewer).
+
+The trial is read and checked against the rig file before anything connects, so a bad trial exits 2 with
+the file, line and step and no device sees a write. Ctrl-C once pauses at the next step boundary (Enter
+resumes); twice vents and aborts. Every way out ends with the rig vented.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import selectors
+import signal
+import subprocess
+import sys
+import threading
+import time
+from contextlib import ExitStack
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[2]
+DEFAULT_RIG = ROOT / "examples" / "rigs" / "sim.toml"
+DEFAULT_CALIB = ROOT / "examples" / "calib" / "sim.toml"
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "run",
+        help="run a scripted grasp trial (on a rig, or on the simulated rig with --sim)",
+        description=(
+            "Run TRIAL (a trial.toml) on the rig: safety interlocks in the control loop, the camera's frames "
+            "paired with the pressures and reconstructed online, everything recorded to a run folder "
+            "(trial.rrd, samples.csv, frames.csv, events.csv, summary.json). Ctrl-C once pauses at the next "
+            "step boundary, twice vents and aborts."
+        ),
+    )
+    p.add_argument("trial", type=Path, metavar="TRIAL", help="the trial.toml")
+    p.add_argument("--rig", type=Path, default=DEFAULT_RIG, help="rig.toml (default examples/rigs/sim.toml)")
+    p.add_argument(
+        "--sim", action="store_true", help="start the simulated rig in its own process, stop it after"
+    )
+    p.add_argument("--out", type=Path, default=Path("runs"), help="folder for run folders (default ./runs)")
+    p.add_argument("--no-vision", action="store_true", help="no camera, no online reconstruction")
+    p.add_argument("--dry-run", action="store_true", help="print the planned timeline per channel and exit")
+    p.add_argument(
+        "--rate", type=float, default=None, help="control-loop rate, Hz (default: trial, rig, 100)"
+    )
+    p.add_argument(
+        "--fps", type=float, default=30.0, help="simulated camera frame rate with --sim (default 30)"
+    )
+    p.add_argument("--camera", default=None, help="camera source (default: the rig file's [camera])")
+    p.add_argument(
+        "--calib", type=Path, default=None, help="calib.toml (default: the rig file's, else the sim's)"
+    )
+    p.add_argument(
+        "--trigger", action="store_true", help="pulse the rig's trigger output once per frame (--fps)"
+    )
+    p.add_argument("--json", action="store_true", help="print the run's summary as one JSON object")
+    p.set_defaults(func=run)
+
+    r = subparsers.add_parser(
+        "replay",
+        help="open a run folder's recording in the rerun viewer",
+        description="Open RUN/trial.rrd (with RUN/analysis.rrd when present) in the rerun viewer.",
+    )
+    r.add_argument("run_dir", type=Path, metavar="RUN", help="a run folder (or a .rrd file)")
+    r.add_argument(
+        "--web", action="store_true", help="serve the web viewer instead of opening the native one"
+    )
+    r.add_argument("--print", dest="print_only", action="store_true", help="only print the viewer command")
+    r.set_defaults(func=replay)
+
+
+# --------------------------------------------------------------------------------------------------
+# The simulated rig in its own process
+
+
+class SimProcess:
+    """``softhand sim`` in a subprocess on free ports; ``endpoints`` as it prints them."""
+
+    def __init__(self, rig: Path, fps: float = 30.0, camera: bool = True, seed: int = 0) -> None:
+        self.args = [sys.executable, "-m", "softhand", "sim", "--rig", str(rig), "--port", "0"]
+        self.args += ["--seed", str(seed), "--control-port", "0"]
+        self.args += ["--camera-port", "0", "--fps", str(fps)] if camera else ["--no-camera"]
+        self.proc: subprocess.Popen[bytes] | None = None
+        self.endpoints: dict[str, str] = {}
+        self.lines: list[str] = []
+        self._drain: threading.Thread | None = None
+
+    def start(self, timeout_s: float = 30.0) -> SimProcess:
+        from controller.errors import ControllerError
+
+        env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+        self.proc = subprocess.Popen(
+            self.args, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env
+        )
+        assert self.proc.stdout is not None
+        fd = self.proc.stdout.fileno()
+        deadline = time.monotonic() + timeout_s
+        buf = b""
+        with selectors.DefaultSelector() as sel:
+            sel.register(fd, selectors.EVENT_READ)
+            while "ready" not in self.lines:
+                if time.monotonic() > deadline:
+                    self.stop()
+                    raise ControllerError(
+                        f"softhand sim did not become ready in {timeout_s:g} s: {self.lines}"
+                    )
+                if not sel.select(timeout=0.1):
+                    continue
+                chunk = os.read(fd, 4096)
+                if not chunk:
+                    raise ControllerError(f"softhand sim exited with {self.proc.wait()}: {self.lines}")
+                buf += chunk
+                while b"\n" in buf and "ready" not in self.lines:
+                    raw, buf = buf.split(b"\n", 1)
+                    line = raw.decode(errors="replace")
+                    self.lines.append(line)
+                    name, sep, address = line.partition(": ")
+                    if sep and not address.startswith("unavailable"):
+                        self.endpoints[name] = address
+        self._drain = threading.Thread(target=self._drain_stdout, daemon=True)
+        self._drain.start()
+        return self
+
+    def _drain_stdout(self) -> None:
+        assert self.proc is not None and self.proc.stdout is not None
+        for raw in iter(self.proc.stdout.readline, b""):
+            self.lines.append(raw.decode(errors="replace").rstrip("\n"))
+
+    def stop(self) -> None:
+        if self.proc is None:
+            return
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+            try:
+                self.proc.wait(10)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        if self._drain is not None:
+            self._drain.join(5)
+        if self.proc.stdout:
+            self.proc.stdout.close()
+
+    def rig_config(self, config: Any) -> Any:
+        import hal
+
+        host, _, port = self.endpoints["modbus-tcp"].rpartition(":")
+        return hal.with_transport(config, kind="modbus-tcp", host=host, port=int(port))
+
+
+# --------------------------------------------------------------------------------------------------
+# One trial, start to end (shared by run and demo)
+
+
+def build_reconstructor(calib_path: Path | None):
+    from kinematics import HandModel
+    from softhand.store import load_workspace
+    from vision.calib import load_calib
+    from vision.reconstruct import Reconstructor
+
+    calib = load_calib(calib_path or DEFAULT_CALIB)
+    model = HandModel()
+    database, _, _ = load_workspace(model)
+    return Reconstructor(calib, model, database)
+
+
+def execute_trial(
+    trial_path: Path,
+    rig_path: Path,
+    *,
+    sim: bool,
+    out: Path,
+    vision: bool = True,
+    rate_hz: float | None = None,
+    fps: float = 30.0,
+    camera_source: str | None = None,
+    calib_path: Path | None = None,
+    trigger: bool = False,
+    progress: bool = True,
+    interactive: bool = True,
+) -> dict[str, Any]:
+    """Check, connect, run, record; returns the run's summary (``run_dir`` added). Raises the packages'
+    errors (exit code 2) for bad input before anything is written to a device."""
+    import hal
+    from controller import TrialRunner, load_trial
+    from controller.truth import compare, fetch_truth, truth_base
+
+    config = hal.load_rig(rig_path)
+    trial = load_trial(trial_path, config)  # refuses a bad trial before anything connects
+    with ExitStack() as stack:
+        simproc = None
+        if sim:
+            simproc = SimProcess(rig_path, fps=fps, camera=vision).start()
+            stack.callback(simproc.stop)
+            config = simproc.rig_config(config)
+        reconstructor = None
+        camera = None
+        truth = None
+        if vision:
+            source = camera_source or (simproc.endpoints.get("camera") if simproc else None)
+            if source is None and config.camera is not None:
+                source = config.camera.source
+            if source is not None:
+                calib = calib_path or (config.camera.calib if config.camera and config.camera.calib else None)
+                from controller.reconstruct_proc import ProcessReconstructor
+
+                reconstructor = ProcessReconstructor(calib or DEFAULT_CALIB)
+                stack.callback(reconstructor.close)
+                from hal.camera import open_source
+
+                camera = open_source(source, timeout_s=2.0)
+                stack.callback(camera.close)
+                base = truth_base(str(source)) if simproc else None
+                if base is not None:
+
+                    def truth(outcomes: list, base: str = base) -> dict[str, Any]:
+                        codes = [o.code for o in outcomes if o.code is not None]
+                        return compare(outcomes, fetch_truth(base, codes))
+
+        rig = hal.open_rig(config)
+        stack.callback(rig.close)
+        runner = TrialRunner(
+            rig,
+            config,
+            trial,
+            rate_hz=rate_hz,
+            camera=camera,
+            reconstructor=reconstructor,
+            out_dir=out,
+            truth=truth,
+            trigger_fps=fps if trigger else None,
+        )
+        stack.callback(runner.close)
+        runner.start_loop()
+        with _interrupts(runner, interactive):
+            run_dir = runner.start()
+            if progress:
+                print(f"running {trial.name} → {run_dir}", file=sys.stderr, flush=True)
+            _wait(runner, progress)
+        runner.close()
+        summary = dict(runner.summary or {})
+        summary["run_dir"] = str(run_dir)
+        return summary
+
+
+def _wait(runner: Any, progress: bool) -> None:
+    from controller import events as ev
+
+    q = runner.subscribe(maxsize=200)
+    try:
+        while not runner.wait(0.5):
+            if not progress:
+                continue
+            last = None
+            while not q.empty():
+                e = q.get_nowait()
+                if isinstance(e, ev.Mark | ev.Fault | ev.StateChanged):
+                    print(f"  {e.t_s:7.2f} s  {_describe(e)}", file=sys.stderr, flush=True)
+                elif isinstance(e, ev.Stats):
+                    last = e
+            if last is not None:
+                s = last.stats
+                print(
+                    f"  {last.t_s:7.2f} s  {s['cycle_rate_hz']:.0f} Hz, frames {s['frames']} "
+                    f"({s['reconstructed']} reconstructed, {s['dropped_frames']} dropped)",
+                    file=sys.stderr,
+                    flush=True,
+                )
+    finally:
+        runner.unsubscribe(q)
+
+
+def _describe(e: Any) -> str:
+    from controller import events as ev
+
+    if isinstance(e, ev.Mark):
+        return f"stage {e.name}"
+    if isinstance(e, ev.Fault):
+        return f"FAULT: {e.reason}"
+    return f"state {e.state.value}" + (f" ({e.reason})" if e.reason else "")
+
+
+class _interrupts:
+    """Ctrl-C once: pause at the next step boundary (Enter resumes); twice: vent and abort."""
+
+    def __init__(self, runner: Any, interactive: bool) -> None:
+        self.runner = runner
+        self.interactive = interactive
+        self.count = 0
+        self.previous: Any = None
+
+    def __enter__(self) -> _interrupts:
+        if threading.current_thread() is threading.main_thread():
+            self.previous = signal.signal(signal.SIGINT, self._handler)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self.previous is not None:
+            signal.signal(signal.SIGINT, self.previous)
+
+    def _handler(self, signum: int, frame: Any) -> None:
+        self.count += 1
+        if self.count == 1:
+            print(
+                "\nCtrl-C: pausing at the next step boundary (Enter resumes, Ctrl-C again vents and aborts)",
+                file=sys.stderr,
+                flush=True,
+            )
+            threading.Thread(target=self._pause, daemon=True).start()
+        else:
+            print("\nCtrl-C again: venting and aborting", file=sys.stderr, flush=True)
+            threading.Thread(target=self.runner.abort, args=("aborted by Ctrl-C",), daemon=True).start()
+
+    def _pause(self) -> None:
+        self.runner.pause()
+        if self.interactive and sys.stdin is not None and sys.stdin.isatty():
+            sys.stdin.readline()
+            if self.count == 1:
+                self.count = 0
+                self.runner.resume()
+                print("resumed", file=sys.stderr, flush=True)
+
+
+# --------------------------------------------------------------------------------------------------
+# Handlers
+
+
+def run(args: argparse.Namespace) -> int:
+    import hal
+    from controller import format_timeline, load_trial, plan_timeline
+
+    if args.dry_run:
+        config = hal.load_rig(args.rig)
+        trial = load_trial(args.trial, config)
+        timeline = plan_timeline(trial, config)
+        if args.json:
+            print(
+                json.dumps(
+                    {
+                        "trial": trial.name,
+                        "total_s": timeline.total_s,
+                        "waits": timeline.waits,
+                        "marks": timeline.marks,
+                        "times_s": timeline.times_s.tolist(),
+                        "setpoints_kpa": {c: timeline.kpa[:, i].tolist() for i, c in enumerate(_channels())},
+                    },
+                    indent=2,
+                )
+            )
+        else:
+            print(format_timeline(timeline, trial))
+        return 0
+    summary = execute_trial(
+        args.trial,
+        args.rig,
+        sim=args.sim,
+        out=args.out,
+        vision=not args.no_vision,
+        rate_hz=args.rate,
+        fps=args.fps,
+        camera_source=args.camera,
+        calib_path=args.calib,
+        trigger=args.trigger,
+        progress=not args.json,
+    )
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        print_summary(summary)
+    return {"done": 0, "aborted": 130}.get(summary.get("final_state", ""), 3)
+
+
+def _channels() -> tuple[str, ...]:
+    from kinematics.names import CHANNELS
+
+    return CHANNELS
+
+
+def print_summary(s: dict[str, Any]) -> None:
+    counts = s.get("counts", {})
+    print(f"run folder: {s['run_dir']}")
+    print(
+        f"final state: {s.get('final_state')}" + (f" ({s['fault_reason']})" if s.get("fault_reason") else "")
+    )
+    print(
+        f"duration: {s.get('duration_s', 0):.2f} s, samples {counts.get('samples')}, frames {counts.get('frames')}"
+    )
+    rate = s.get("reconstruction_rate")
+    if rate is not None:
+        print(f"reconstruction rate: {rate:.1%} of frames")
+    cam = s.get("camera") or {}
+    if cam:
+        lat = cam.get("latency_ms", {})
+        med = lat.get("median")
+        print(
+            f"camera: {cam.get('frames')} frames ({cam.get('fps') or 0:.1f} fps), dropped {cam.get('dropped_frames')}"
+            + (f", frame-to-pose latency median {med:.0f} ms" if med is not None else "")
+        )
+    loop = s.get("loop") or {}
+    if loop.get("within_1ms") is not None:
+        print(
+            f"control loop: {s.get('rate_hz'):.0f} Hz, {loop['within_1ms']:.1%} of cycles within 1 ms, "
+            f"p99 lateness {loop['lateness_p99_ms']:.2f} ms"
+        )
+    gt = s.get("ground_truth") or {}
+    be = gt.get("bending_error_deg") or {}
+    if be.get("median") is not None:
+        print(
+            f"bending error vs simulator truth ({gt.get('frames_compared')} frames): "
+            f"median {be['median']:.2f}°, p95 {be['p95']:.2f}°"
+        )
+    faults = s.get("faults") or []
+    print(f"faults: {len(faults)}" + "".join(f"\n  {f['time_s']:.3f} s {f['reason']}" for f in faults))
+
+
+def replay(args: argparse.Namespace) -> int:
+    from controller.errors import ControllerError
+
+    path = args.run_dir
+    files = [path] if path.suffix == ".rrd" else [path / "trial.rrd", path / "analysis.rrd"]
+    files = [f for f in files if f.exists()]
+    if not files:
+        raise ControllerError(f"{path}: no trial.rrd here; give a run folder written by `softhand run`")
+    exe = Path(sys.executable).with_name("rerun")
+    cmd = [str(exe) if exe.exists() else "rerun", *map(str, files)]
+    if args.web:
+        cmd.append("--serve-web")
+    print(" ".join(cmd))
+    if args.print_only:
+        return 0
+    return subprocess.call(cmd)
