@@ -18,6 +18,8 @@ from softhand import __version__
 #: Subcommand modules, in the order ``softhand --help`` lists them.
 COMMAND_MODULES: tuple[str, ...] = (
     "softhand.commands.workspace",
+    "softhand.commands.run",
+    "softhand.commands.demo",
     "softhand.commands.sim",
     "softhand.commands.analyze",
     "softhand.commands.vision",
