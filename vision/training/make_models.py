@@ -1,0 +1,173 @@
+"""``make models``: render the training set, train both models, export them to ONNX with model cards.
+
+    python -m vision.training.make_models [--frames 600] [--size 128] [--tip-epochs 8] [--seg-epochs 5]
+
+Writes ``vision/models/fingertips.onnx``, ``vision/models/boundary.onnx`` and a model card (``.md``)
+beside each. PyTorch runs on one thread (the rig's machines, and CI, are small); the whole run takes
+about a quarter of an hour on one core.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import sys
+import time
+from pathlib import Path
+
+import torch
+
+from kinematics.names import FINGERS
+from vision.training import dataset
+from vision.training.nets import BoundaryUNet, TipNet
+from vision.training.train import (
+    TIP_SIGMA,
+    export_onnx,
+    seg_metrics,
+    tip_metrics,
+    train_tipnet,
+    train_unet,
+)
+
+MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
+
+
+def _card(title: str, body: list[str]) -> str:
+    return "\n".join([f"# {title}", "", *body, ""])
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(
+        prog="python -m vision.training.make_models", description=__doc__.split("\n")[0]
+    )
+    ap.add_argument("--frames", type=int, default=600, help="rendered frames (5 view crops each)")
+    ap.add_argument("--size", type=int, default=128, help="model input size S (views are resized to S×S)")
+    ap.add_argument("--tip-epochs", type=int, default=8)
+    ap.add_argument("--seg-epochs", type=int, default=5)
+    ap.add_argument("--seed", type=int, default=dataset.TRAIN_SEED)
+    ap.add_argument("--out", type=Path, default=MODELS_DIR)
+    args = ap.parse_args(argv)
+    torch.set_num_threads(1)
+    torch.set_num_interop_threads(1)
+    args.out.mkdir(parents=True, exist_ok=True)
+    command = "python -m vision.training.make_models " + " ".join(argv if argv is not None else sys.argv[1:])
+
+    t0 = time.perf_counter()
+    print(f"rendering {args.frames} frames (seed {args.seed}) ...", flush=True)
+    data = dataset.build(args.frames, args.size, args.seed, progress=True)
+    train, val = dataset.split(data)
+    t_data = time.perf_counter() - t0
+    print(f"  {len(train)} training crops, {len(val)} held-out crops ({t_data:.0f} s)", flush=True)
+    env = f"torch {torch.__version__}, 1 thread, {platform.machine()}"
+    data_line = (
+        f"- Data: {len(data)} view crops from {args.frames} frames rendered by `vision.render.Renderer` "
+        f"(simulated rig, `examples/calib/sim.toml`), poses `HandModel.random_config`, a random bottle in "
+        f"half of the frames, seed {args.seed} (evaluation uses other seeds); per-crop domain randomisation "
+        "(`vision.training.augment`: random backgrounds, bubbles, lighting gain and colour cast, turbidity, "
+        f"gamma, blur, sensor noise). Split by frame: {len(train)} training, {len(val)} held-out crops."
+    )
+
+    tip = TipNet()
+    print("training the fingertip keypoint net ...", flush=True)
+    tlog = train_tipnet(tip, train, args.tip_epochs, args.seed)
+    tm = tip_metrics(tip, val)
+    print(f"  held-out: {json.dumps(tm)}", flush=True)
+    tip_meta = {
+        "softhand.kind": "fingertips",
+        "softhand.input_size": str(args.size),
+        "softhand.stride": "4",
+        "softhand.channels": "heat_F1,heat_F2,heat_F3,heat_F4,heat_F5,heat_F6,offset_x,offset_y",
+        "softhand.preprocess": "view crop (mirror undone), INTER_AREA resize to SxS, RGB, /255",
+    }
+    tip_path = args.out / "fingertips.onnx"
+    export_onnx(tip, str(tip_path), args.size, tip_meta)
+    n_tip = sum(p.numel() for p in tip.parameters())
+
+    seg = BoundaryUNet()
+    print("training the boundary U-Net ...", flush=True)
+    slog = train_unet(seg, train, args.seg_epochs, args.seed)
+    sm = seg_metrics(seg, val)
+    print(f"  held-out: {json.dumps(sm)}", flush=True)
+    seg_meta = {
+        "softhand.kind": "boundary",
+        "softhand.input_size": str(args.size),
+        "softhand.classes": "background,F1,F2,F3,F4,F5,F6,palm",
+        "softhand.channels": "class logits 0..7 (softmax), ball logit 8 (sigmoid)",
+        "softhand.preprocess": "view crop (mirror undone), INTER_AREA resize to SxS, RGB, /255",
+    }
+    seg_path = args.out / "boundary.onnx"
+    export_onnx(seg, str(seg_path), args.size, seg_meta)
+    n_seg = sum(p.numel() for p in seg.parameters())
+    total = time.perf_counter() - t0
+
+    common = [
+        data_line,
+        f"- Training: PyTorch CPU ({env}); data {t_data:.0f} s, whole run {total / 60:.1f} min.",
+        f"- Made by: `{command}` (or `make models`).",
+        "- Runtime: `vision.learned.detector.LearnedDetector` (onnxruntime, 1 intra-op and 1 inter-op thread).",
+    ]
+    (args.out / "fingertips.md").write_text(
+        _card(
+            "fingertips.onnx — fingertip keypoint network",
+            [
+                "Six labelled fingertip keypoints per view (F1..F6), as heatmaps at stride 4 with a sub-cell "
+                "offset field (CenterNet-style).",
+                "",
+                f"- Input `image` (N, 3, {args.size}, {args.size}) float32, RGB 0..1: one mirror view, its flip "
+                "undone, area-resized (`vision.learned.preprocess`).",
+                f"- Output `output` (N, 8, {args.size // 4}, {args.size // 4}): channels 0..5 heatmap logits "
+                "of F1..F6, 6..7 offset (x, y) of the tip centre from the cell centre, in cells.",
+                f"- Size: {n_tip} parameters, {tip_path.stat().st_size / 1e6:.2f} MB.",
+                f"- Epochs: {args.tip_epochs} (batch 16, AdamW, one-cycle lr 3e-3), focal loss on Gaussian "
+                f"targets (σ = {TIP_SIGMA} cell) + L1 offsets; {tlog.seconds:.0f} s; "
+                f"final loss {tlog.losses[-1]:.4f}.",
+                *common,
+                "",
+                "## Held-out metrics (model resolution)",
+                "",
+                f"- recall of visible tips (peak ≥ 0.3 within 1.5 cells): {tm['recall']:.3f}",
+                f"- false detections per crop: {tm['false_per_crop']:.3f}",
+                f"- median keypoint error: {tm['median_error_cells']:.3f} cells "
+                f"(one cell ≈ {4 * 424 / args.size:.1f} view pixels ≈ {4 * 424 / args.size * 0.48:.1f} mm "
+                "in the top view; the detector refines centres on the ball mask of boundary.onnx).",
+                "",
+                "Accuracy in 3D: `softhand eval-vision --detector learned [--hard]`.",
+            ],
+        )
+    )
+    (args.out / "boundary.md").write_text(
+        _card(
+            "boundary.onnx — finger-boundary U-Net",
+            [
+                "Per-pixel finger segmentation of one view: which finger (F1..F6) or the palm each pixel "
+                "shows, and whether it is a fingertip ball. The fingers' side boundaries are the edges of "
+                "their masks.",
+                "",
+                f"- Input `image` (N, 3, {args.size}, {args.size}) float32, RGB 0..1 (as fingertips.onnx).",
+                f"- Output `output` (N, 9, {args.size}, {args.size}): channels 0..7 logits of background, "
+                "F1..F6, palm (softmax); channel 8 the fingertip-ball logit (sigmoid).",
+                "- Targets: the renderer's labels as seen through the bottle's translucent wall "
+                "(`vision.learned.truth`), area-resized.",
+                f"- Size: {n_seg} parameters, {seg_path.stat().st_size / 1e6:.2f} MB.",
+                f"- Epochs: {args.seg_epochs} (batch 16, AdamW, one-cycle lr 3e-3), weighted cross-entropy + "
+                f"ball BCE; {slog.seconds:.0f} s; final loss {slog.losses[-1]:.4f}.",
+                *common,
+                "",
+                "## Held-out metrics (model resolution)",
+                "",
+                *[f"- IoU {f}: {sm[f'iou_{f}']:.3f}" for f in FINGERS],
+                f"- IoU of the fingertip balls: {sm['iou_ball']:.3f}",
+                "",
+                "Full-resolution IoU per finger: `softhand eval-vision --detector learned [--hard]`.",
+            ],
+        )
+    )
+    meta = {"tips": tm, "boundary": sm, "seconds": total, "crops": len(data), "frames": args.frames}
+    (args.out / "training.json").write_text(json.dumps(meta, indent=2) + "\n")
+    print(f"done in {total / 60:.1f} min: {tip_path}, {seg_path}", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
