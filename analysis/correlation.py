@@ -120,9 +120,22 @@ def pearson(a: np.ndarray, b: np.ndarray) -> Correlation:
     return Correlation(float(res.statistic), float(res.pvalue), n)
 
 
-def sliding_pearson(a: np.ndarray, b: np.ndarray, window: int) -> tuple[np.ndarray, np.ndarray]:
-    """(centre index (M,), r (M,)) of Pearson r over each run of ``window`` consecutive samples of a and b."""
+def sliding_pearson(
+    a: np.ndarray, b: np.ndarray, window: int, min_valid: int | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """(centre index (M,), r (M,)) of Pearson r over each run of ``window`` consecutive samples of a and b.
+
+    A window with fewer than ``min_valid`` (default: half the window, at least 3) samples where both have a
+    value gets NaN: a correlation of a handful of points is noise, not a finding.
+    """
     window = max(3, min(int(window), a.size))
+    need = max(3, window // 2) if min_valid is None else max(3, int(min_valid))
+    both = np.isfinite(a) & np.isfinite(b)
     centres = np.arange(a.size - window + 1) + (window - 1) / 2.0
-    r = np.array([pearson(a[i : i + window], b[i : i + window]).r for i in range(a.size - window + 1)])
+    r = np.array(
+        [
+            pearson(a[i : i + window], b[i : i + window]).r if both[i : i + window].sum() >= need else np.nan
+            for i in range(a.size - window + 1)
+        ]
+    )
     return centres, r

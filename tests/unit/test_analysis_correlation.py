@@ -89,3 +89,17 @@ def test_resample_keeps_long_holes_empty():
     out = resample(t, y, q, max_gap_s=5.0)
     assert out[1] == pytest.approx(10.0)  # linear between (3, 6) and (7, 14)
     assert math.isnan(resample(t, y, np.array([-1.0]), 2.0)[0])
+
+
+def test_sliding_pearson_needs_half_a_window_of_values(pair):
+    a, b = pair
+    a = a.copy()
+    a[20:27] = np.nan
+    _, r = sliding_pearson(a, b, 10)
+    # Start 17: samples 17..26, of which 20..26 are missing → 3 valid < 5: NaN.
+    assert np.isnan(r[17])
+    # Start 12: samples 12..21, 20 and 21 missing → 8 valid: Pearson of those 8.
+    keep = [i for i in range(12, 22) if i not in (20, 21)]
+    assert r[12] == pytest.approx(pearsonr(a[keep], b[keep]).statistic, rel=1e-12)
+    _, r = sliding_pearson(a, b, 10, min_valid=3)
+    assert np.isfinite(r[17])
