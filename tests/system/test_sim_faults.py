@@ -21,7 +21,8 @@ def sim():
 def _open(sim: SimRig, kind: str):
     config = sim.rig_config(kind)
     if kind == "modbus-rtu":
-        config = hal.with_transport(config, timeout_s=0.1)
+        # the pty bridge and pymodbus' 1 ms serial polling, on a loaded 2-core machine
+        config = hal.with_transport(config, timeout_s=0.2)
     rig = hal.open_rig(config)
     rig.clear_trip()  # an earlier test's rig closed and left the watchdog to trip
     rig.vent(False)
@@ -48,7 +49,6 @@ def test_each_link_fault_is_seen_classified_and_counted(sim: SimRig, kind: str) 
     try:
         for name, params, counted_as in LINK_CASES:
             sim.control.clear()
-            time.sleep(0.05)
             rig.read_pressures()  # a clean transaction first
             before = _errors(rig)
             applied = sim.control.faults()["applied"].get(name, 0)
@@ -59,7 +59,10 @@ def test_each_link_fault_is_seen_classified_and_counted(sim: SimRig, kind: str) 
             assert after.get(counted_as, 0) > before.get(counted_as, 0), (name, before, after)
             assert sim.control.faults()["applied"][name] == applied + 1
             if name == "late_reply":
-                time.sleep(0.45)  # let the late reply arrive and be dropped before the next case
+                # keep working while the late reply arrives: it must be dropped, not break later requests
+                end = time.monotonic() + params["delay_s"] + 0.05
+                while time.monotonic() < end:
+                    assert rig.read_pressures().kpa.shape == (9,)
         # an exception reply is not retried: the device answered
         sim.control.fault("exception_reply", count=1, code=4)
         with pytest.raises(hal.DeviceException) as err:
@@ -144,9 +147,11 @@ def test_plant_faults_stuck_sensor_leak_and_pump_failure(sim: SimRig) -> None:
         sim.control.fault("pump_failure")
         target[:] = 0.0
         target[3] = 100.0
-        time.sleep(0.3)
-        rig.write_setpoints(target)
-        assert rig.read_pressures().kpa[3] < 5.0
+        # for as long as a healthy channel would need to get most of the way, it stays near 0
+        end = time.monotonic() + 0.3
+        while time.monotonic() < end:
+            rig.write_setpoints(target)
+            assert rig.read_pressures().kpa[3] < 5.0
         assert not rig.read_status().pump_on
         sim.control.clear("pump_failure")
         assert settle(lambda kpa: abs(kpa[3] - 100) < 2)

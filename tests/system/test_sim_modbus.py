@@ -69,7 +69,7 @@ def test_rtu_on_a_pty_rtu_over_tcp_and_the_valve_board(kind: str) -> None:
     ) as sim:
         config = sim.rig_config(kind)
         if kind == "modbus-rtu":
-            config = hal.with_transport(config, timeout_s=0.1)  # the pty bridge and serial polling add ms
+            config = hal.with_transport(config, timeout_s=0.2)  # the pty bridge and serial polling add ms
         rig = hal.open_rig(config)
         try:
             rig.vent(False)
@@ -208,9 +208,10 @@ def test_controller_killed_the_sim_vents_within_its_watchdog_time(sim_rig: SimRi
     try:
         assert rig.read_status().watchdog_tripped
         rig.vent(False)
-        rig.write_setpoints(np.full(len(CHANNELS), 50.0))
-        time.sleep(0.2)  # give a wrongly unlatched valve time to fill
-        assert rig.read_pressures().kpa[0] < 5.0
+        end = time.monotonic() + 0.2  # long enough for a wrongly unlatched valve to fill
+        while time.monotonic() < end:
+            rig.write_setpoints(np.full(len(CHANNELS), 50.0))
+            assert rig.read_pressures().kpa[0] < 5.0
         rig.clear_trip()
         assert not rig.read_status().watchdog_tripped
         _settle(rig, np.full(len(CHANNELS), 50.0))
