@@ -86,6 +86,12 @@ def build_metrics(result: AnalysisResult) -> dict[str, Any]:
             "frames_failed": failed,
             "reconstruction_rate": 1.0 - failed / run.n_frames,
             "duration_s": float(run.time_s[-1] - run.time_s[0]),
+            "final_state": run.summary.get("final_state"),
+            "faults": [
+                {"time_s": e.time_s, "source": e.name, "detail": e.detail}
+                for e in run.events
+                if e.kind == "fault"
+            ],
         },
         "config": asdict(result.config),
         "smoothing": {
@@ -192,6 +198,12 @@ def _blocks(result: AnalysisResult, metrics: dict[str, Any], plots: dict[str, Pa
             f"(reconstruction rate {run['reconstruction_rate']:.1%}).",
         )
     )
+    if run["faults"]:
+        listed = "; ".join(f"{f['time_s']:.2f} s {f['source']}: {f['detail']}" for f in run["faults"])
+        state = f" The run ended in state `{run['final_state']}`." if run["final_state"] else ""
+        b.append(
+            ("p", f"**Faults during the run:** {listed}.{state} Frames after a fault show the vented hand.")
+        )
     if result.rerun_text:
         b.append(("p", result.rerun_text))
     b.append(("h2", "Stages"))

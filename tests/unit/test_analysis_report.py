@@ -55,6 +55,7 @@ def test_html_is_self_contained(result):
 def test_metrics(result):
     m = _no_nan((result.out_dir / "metrics.json").read_text())
     assert m["run"]["frames"] == 220
+    assert m["run"]["faults"] == []
     assert [s["name"] for s in m["stages"]] == ["rest", "grasp", "hold", "bidirectional", "release"]
     assert [s["s"] for s in m["stages"]] == [0, 0, 0, 1, 1]
     f1 = m["pressure_angle"]["F1"]
@@ -149,6 +150,8 @@ def test_finger_never_reconstructed(tmp_path):
         writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
         writer.writeheader()
         writer.writerows(rows)
+    with (run / "events.csv").open("a", newline="") as fh:
+        csv.writer(fh).writerow(["5.5", "fault", "runner", "control loop stalled for 292 ms; vented"])
     res = analyze_run(run, human=generate_human_grasp(seed=2), rerun=False)
     m = _no_nan(res.files["metrics"].read_text())
     assert m["efficacy"]["indexes_without_value"] == ["F6_bending", "F6_F3_distance", "F6_F4_distance"]
@@ -157,4 +160,8 @@ def test_finger_never_reconstructed(tmp_path):
     assert m["pressure_angle"]["F6"]["loading"] is None and m["pressure_angle"]["F6"]["notes"]
     assert m["correlation"]["pearson_r"]["F6"]["thumb"] is None
     assert "no value in any frame" in res.report_md.read_text()
+    assert m["run"]["faults"] == [
+        {"time_s": 5.5, "source": "runner", "detail": "control loop stalled for 292 ms; vented"}
+    ]
+    assert "Faults during the run:** 5.50 s runner: control loop stalled" in res.report_md.read_text()
     assert not (run / "analysis.rrd").exists()
