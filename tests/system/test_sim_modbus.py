@@ -56,6 +56,15 @@ def test_pressures_rise_and_settle_with_the_plant_dynamics(sim_rig: SimRig) -> N
         assert stats["transactions"] >= 2 * len(seen)
         assert stats["latency_ms"]["p50"] > 0
         assert rig.read_status().pump_on
+        # one call per control cycle: write, then read
+        sample = rig.exchange(STEP)
+        assert sample.kpa.shape == (9,) and np.all(np.abs(sample.kpa - STEP) < 2.0)
+        # the camera trigger: a pulse on coil 3 that drops by itself
+        assert rig.trigger is not None
+        rig.trigger.pulse()
+        assert wait_until(lambda: sim_rig.control.device()["trigger_pulses"] == 1, 2.0)
+        coil = rig.config.trigger.coil
+        assert wait_until(lambda: rig.link.read_coils(coil, 1) == [False], 2.0)
     finally:
         rig.close()
     assert wait_until(lambda: sim_rig.truth()["vented"], 2.0), "close() vents"
