@@ -9,7 +9,8 @@ Files (:func:`load_human`):
 * CSV: one row per frame; columns ``{point}_x_mm``, ``{point}_y_mm``, ``{point}_z_mm`` (or ``_m`` for metres)
   for the 21 :data:`KEYPOINT_NAMES` (``pinky`` is accepted for ``little``); optional ``time_s`` and ``stage``.
 * JSON: ``{"keypoints": [[[x, y, z] × 21] × N], "time_s": [...], "stage": [...], "units": "mm" | "m"}``
-  (``time_s``, ``stage`` and ``units`` optional).
+  (``time_s``, ``stage`` and ``units`` optional), or a list of per-frame objects
+  ``[{"keypoints": [[x, y, z] × 21], "time_s": t, "stage": name}, …]``.
 * NumPy ``.npy``: an array (N, 21, 3) or (N, 63).
 
 Without ``time_s`` frames are spaced at the config's ``fps``; without ``units`` the config's units apply.
@@ -212,8 +213,20 @@ def _load_json(path: Path, units: str) -> tuple[np.ndarray, np.ndarray | None, n
         data = json.loads(path.read_text(encoding="utf-8"))
     except json.JSONDecodeError as exc:
         raise AnalysisError(f"{path}: not valid JSON ({exc})") from None
+    if isinstance(data, list) and data and all(isinstance(f, dict) and "keypoints" in f for f in data):
+        # One object per frame, as per-frame exporters write them.
+        frames = data
+        data = {"keypoints": [f["keypoints"] for f in frames]}
+        if all("time_s" in f for f in frames):
+            data["time_s"] = [f["time_s"] for f in frames]
+        if all("stage" in f for f in frames):
+            data["stage"] = [f["stage"] for f in frames]
+        units = str(frames[0].get("units", units))
     if not isinstance(data, dict) or "keypoints" not in data:
-        raise AnalysisError(f'{path}: expected an object with "keypoints" (frames × 21 × [x, y, z])')
+        raise AnalysisError(
+            f'{path}: expected an object with "keypoints" (frames × 21 × [x, y, z]) or a list of per-frame '
+            'objects each with "keypoints" (21 × [x, y, z])'
+        )
     try:
         keypoints = np.asarray(data["keypoints"], dtype=float)
     except (TypeError, ValueError):

@@ -206,3 +206,18 @@ def test_generated_human_for_a_run_has_its_stages(tmp_path):
     stages = seq.stages()
     assert [s.name for s in stages] == ["rest", "grasp", "hold", "bidirectional", "release"]
     assert stages[1].start_s == pytest.approx(1.0) and stages[-1].start_s == pytest.approx(8.0)
+
+
+def test_json_list_of_frames(tmp_path):
+    seq = generate_human_grasp(fps=10.0, seed=2)
+    frames = [
+        {"time_s": float(t), "stage": str(st), "keypoints": kp.tolist()}
+        for t, st, kp in zip(seq.time_s, seq.stage, seq.keypoints, strict=True)
+    ]
+    (tmp_path / "frames.json").write_text(json.dumps(frames))
+    back = load_human(tmp_path / "frames.json")
+    np.testing.assert_allclose(back.keypoints, seq.keypoints)
+    assert [s.name for s in back.stages()] == [s.name for s in seq.stages()]
+    (tmp_path / "bad.json").write_text(json.dumps([{"kp": []}]))
+    with pytest.raises(AnalysisError, match="list of per-frame"):
+        load_human(tmp_path / "bad.json")
