@@ -100,9 +100,12 @@ class RunData:
 
 
 def stages_from_marks(marks: list[tuple[float, str]], t0: float, t1: float, initial: str) -> list[Stage]:
-    """Stages for marks ``(time_s, name)`` over the span ``t0..t1``: each mark starts a stage."""
-    marks = sorted((t, n) for t, n in marks if t0 <= t <= t1)
-    starts = [(t0, initial), *marks]
+    """Stages for marks ``(time_s, name)`` over the span ``t0..t1``: each mark starts a stage. The stage in
+    progress at ``t0`` is named by the last mark at or before ``t0`` (``initial`` when there is none)."""
+    ordered = sorted(marks)
+    before = [n for t, n in ordered if t <= t0]
+    marks = [(t, n) for t, n in ordered if t0 < t <= t1]
+    starts = [(t0, before[-1] if before else initial), *marks]
     out = []
     for k, (t, name) in enumerate(starts):
         end = starts[k + 1][0] if k + 1 < len(starts) else t1

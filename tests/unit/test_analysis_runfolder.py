@@ -129,3 +129,8 @@ def test_time_must_increase(tmp_path):
     write_frames(tmp_path, [row(0, 0.0), row(1, 0.1), row(2, 0.1)])
     with pytest.raises(AnalysisError, match="time_s must increase with frame, but frame 2"):
         read_run(tmp_path)
+
+
+def test_mark_before_the_first_frame_names_the_first_stage():
+    stages = stages_from_marks([(0.0, "approach"), (1.0, "grasp")], 0.02, 3.0, "rest")
+    assert [(s.name, s.start_s) for s in stages] == [("approach", 0.02), ("grasp", 1.0)]
