@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from hal.codec import raw_range
 from hal.errors import RigConfigError
 from kinematics.names import CHANNELS
 
@@ -404,8 +405,6 @@ class _Parser:
         return tuple(out)
 
     def check_representable(self, c: Channel, where: str) -> None:
-        from hal.codec import raw_range
-
         lo_raw, hi_raw = raw_range(c.data_type)
         ends = sorted((lo_raw * c.scale + c.offset, hi_raw * c.scale + c.offset))
         if c.p_min_kpa < ends[0] or c.p_max_kpa > ends[1]:

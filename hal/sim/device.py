@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from hal.codec import decode, encode
+from hal.codec import decode, encode, raw_range
 from hal.config import RigConfig
 from hal.sim.faults import FaultBoard
 from hal.sim.plant import Plant, PlantParams, TrueState
@@ -218,8 +218,6 @@ class SimRigDevice:
 
 
 def _clip_range(c) -> tuple[float, float]:
-    from hal.codec import raw_range
-
     lo, hi = raw_range(c.data_type)
     a, b = lo * c.scale + c.offset, hi * c.scale + c.offset
     return (min(a, b), max(a, b))
