@@ -24,7 +24,7 @@ from hal.sim.faults import FaultBoard
 from hal.sim.modbus_server import PtyPair, start_rtu_pty, start_tcp
 
 #: How often the plant is advanced and the watchdog checked when no request arrives.
-TICK_S = 0.005
+TICK_S = 0.01
 
 
 @dataclass

@@ -56,7 +56,7 @@ class PlantParams:
     hysteresis_deg: float = 2.5
     bend_tau_s: float = 0.03
     phi_coupling_deg_per_kpa: float = 0.02
-    max_step_s: float = 0.001
+    max_step_s: float = 0.002
     leak_fault_per_s: float = 3.0
 
     @classmethod
