@@ -24,6 +24,7 @@ from __future__ import annotations
 import collections
 import contextlib
 import csv
+import io
 import json
 import math
 import platform
@@ -168,17 +169,17 @@ class Recorder:
     # -- lifecycle --------------------------------------------------------------------------------
     def open(self) -> Recorder:
         self.run_dir.mkdir(parents=True, exist_ok=True)
+        # unbuffered binary files: each flush is one write() of whole rows, so a crash (even SIGKILL)
+        # leaves complete rows up to the last flush, never half a line
         self._files = {
-            "samples": (self.run_dir / "samples.csv").open("w", newline="", encoding="utf-8"),
-            "frames": (self.run_dir / "frames.csv").open("w", newline="", encoding="utf-8"),
-            "events": (self.run_dir / "events.csv").open("w", newline="", encoding="utf-8"),
+            k: (self.run_dir / f"{k}.csv").open("wb", buffering=0) for k in ("samples", "frames", "events")
         }
-        self._writers = {k: csv.writer(f, lineterminator="\n") for k, f in self._files.items()}
+        self._buffers = {k: io.StringIO() for k in self._files}
+        self._writers = {k: csv.writer(b, lineterminator="\n") for k, b in self._buffers.items()}
         self._writers["samples"].writerow(sample_columns())
         self._writers["frames"].writerow(frame_columns())
         self._writers["events"].writerow(["time_s", "kind", "name", "detail"])
-        for f in self._files.values():
-            f.flush()
+        self._flush_files()
         if self.trial is not None and getattr(self.trial, "text", ""):
             (self.run_dir / "trial.toml").write_text(self.trial.text, encoding="utf-8")
         if self._rrd:
@@ -249,12 +250,21 @@ class Recorder:
             self._write_events(events)
             for record in frames:
                 self._write_frame(record)
-            for f in self._files.values():
-                f.flush()
+            self._flush_files()
             if self.rec is not None:
                 # hand the batch to rerun's file sink now (non-blocking), so a crash loses one interval
                 self.rec.flush(timeout_sec=0.0)
             self.counts.flushes += 1
+
+    def _flush_files(self) -> None:
+        for k, buf in self._buffers.items():
+            text = buf.getvalue()
+            if text:
+                view = memoryview(text.encode("utf-8"))
+                while view:
+                    view = view[self._files[k].write(view) :]
+                buf.seek(0)
+                buf.truncate()
 
     def _write_samples(self, samples: list) -> None:
         if not samples:

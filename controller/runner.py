@@ -25,6 +25,7 @@ import math
 import re
 import threading
 import time
+import traceback
 from collections.abc import Callable
 from concurrent.futures import Future
 from pathlib import Path
@@ -164,6 +165,11 @@ class TrialRunner:
     @property
     def state(self) -> RunnerState:
         return self._state
+
+    @property
+    def t0_ns(self) -> int:
+        """``time.monotonic_ns()`` at the current (or last) trial's start: ``time_s`` zero."""
+        return self._t0_ns
 
     @property
     def trial(self) -> Trial | None:
@@ -372,7 +378,7 @@ class TrialRunner:
     def wait(self, timeout_s: float | None = None, states: tuple[RunnerState, ...] = FINISHED_STATES) -> bool:
         """Block the caller until the runner is in one of ``states`` and the run folder is written."""
         deadline = None if timeout_s is None else time.monotonic() + timeout_s
-        while not (self._state in states and self._finished.is_set()):
+        while not (self._state in states and (self._state not in FINISHED_STATES or self._finished.is_set())):
             if deadline is not None and time.monotonic() >= deadline:
                 return False
             self._ticker.wait(0.02)
@@ -449,11 +455,13 @@ class TrialRunner:
                     missed = (after - next_ns) // period_ns
                     self._overruns += int(missed)
                     next_ns += missed * period_ns
-        except BaseException as exc:  # the loop must never die leaving pressure in the hand
+        except Exception as exc:  # the loop must never die leaving pressure in the hand
             self._vent_direct()
             with self._lock:
                 self._enter_fault(Trip(f"control loop crashed: {type(exc).__name__}: {exc}"))
-            raise
+                self._log("error", "".join(traceback.format_exception(exc)))
+                if self._recorder is not None and self._finisher is None:
+                    self._start_finisher()
         finally:
             self._vent_direct()
 

@@ -247,8 +247,10 @@ def parse_trial(text: str, path: str | Path = "<trial.toml>", rig: Any = None) -
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        line = getattr(exc, "lineno", None)
-        msg = getattr(exc, "msg", str(exc))
+        # Python 3.11's TOMLDecodeError carries the position only in its text
+        m = re.search(r"\(at line (\d+), column \d+\)", str(exc))
+        line = int(m.group(1)) if m else None
+        msg = str(exc)
         raise TrialError(f"not valid TOML: {msg}", str(path), line) from None
     trial = _Parser(path, text, data).trial()
     if rig is not None:

@@ -18,11 +18,17 @@ from controller.online import FrameOutcome
 from kinematics.names import FINGERS
 
 
-def truth_base(camera_url: str) -> str | None:
-    """``http://HOST:PORT`` of a simulated camera's stream URL, or None for any other source."""
+def truth_base(camera_url: str, timeout_s: float = 2.0) -> str | None:
+    """``http://HOST:PORT`` of a simulated camera (one that serves ``/truth/latest``), else None."""
     if not camera_url.startswith("http://") or not camera_url.endswith("/stream.mjpg"):
         return None
-    return camera_url[: -len("/stream.mjpg")]
+    base = camera_url[: -len("/stream.mjpg")]
+    try:
+        with urllib.request.urlopen(f"{base}/truth/latest", timeout=timeout_s) as resp:
+            json.loads(resp.read())
+    except (urllib.error.URLError, OSError, ValueError):
+        return None
+    return base
 
 
 def fetch_truth(base: str, codes: list[int], timeout_s: float = 2.0) -> dict[int, dict[str, Any]]:

@@ -1,60 +1,124 @@
-"""``softhand demo``: the main job on the simulated rig.
+"""``softhand demo``: the main job on the simulated rig, end to end.
 
-Until the controller exists this builds (or reuses) the workspace database and shows what it holds,
-then maps one random hand pose to show the reconstruction's kinematic core at work.
+Starts ``softhand sim`` in its own process (Modbus TCP, camera over HTTP), runs the bidirectional grasp
+(``examples/trials/bidirectional_grasp.toml``) with the camera's frames reconstructed online, records the
+run folder, compares the online reconstruction with the simulator's ground truth, then analyses the run
+(pressure–angle loops, contributions, correlation with a generated human grasp, efficacy) and prints where
+the report is.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import time
+import sys
+from pathlib import Path
+from typing import Any
 
-import numpy as np
+from softhand.commands.run import DEFAULT_RIG, ROOT, execute_trial, print_summary
 
-from kinematics import FINGERS, HandModel
-from kinematics.mapping import FingerObservation, HandMapper
-from softhand.commands.workspace import _describe, _print
-from softhand.store import load_workspace
+DEFAULT_TRIAL = ROOT / "examples" / "trials" / "bidirectional_grasp.toml"
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    p = subparsers.add_parser("demo", help="run the main job on the simulated rig")
-    p.add_argument("--points", type=int, default=4000, help="workspace points per finger")
-    p.add_argument("--seed", type=int, default=0)
+    p = subparsers.add_parser(
+        "demo",
+        help="the bidirectional grasp on the simulated rig, reconstructed online, recorded and analysed",
+        description=(
+            "Start the simulated rig in its own process, run the bidirectional grasp with online "
+            "reconstruction from the simulated camera, record the run folder, report duration, samples, "
+            "frames, reconstruction rate, bending-angle error against the simulator's ground truth and "
+            "faults, then analyse the run (report.html)."
+        ),
+    )
+    p.add_argument(
+        "--trial", type=Path, default=DEFAULT_TRIAL, help="trial.toml (default: the bidirectional grasp)"
+    )
+    p.add_argument("--rig", type=Path, default=DEFAULT_RIG, help="rig.toml the simulator serves")
+    p.add_argument(
+        "--out", type=Path, default=Path("runs"), help="folder for the run folder (default ./runs)"
+    )
+    p.add_argument("--fps", type=float, default=30.0, help="camera frame rate (default 30)")
+    p.add_argument("--rate", type=float, default=None, help="control-loop rate, Hz (default 100)")
+    p.add_argument("--no-analysis", action="store_true", help="skip the analysis report")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run)
 
 
-def run(args: argparse.Namespace) -> int:
-    model = HandModel()
-    database, path, built = load_workspace(model, args.points)
-    info = _describe(database, path)
-    config = model.random_config(np.random.default_rng(args.seed), margin=0.05)
-    pose = model.forward(config)
-    obs = {
-        f: FingerObservation(
-            pose.tips[i], pose.tip_directions[i], float(pose.thumb_slopes[i - 4]) if i >= 4 else None
-        )
-        for i, f in enumerate(FINGERS)
+def demo_figures(summary: dict[str, Any]) -> dict[str, Any]:
+    """The demo's headline figures from a run summary."""
+    counts = summary.get("counts", {})
+    gt = summary.get("ground_truth") or {}
+    bending = gt.get("bending_error_deg") or {}
+    cam = summary.get("camera") or {}
+    loop = summary.get("loop") or {}
+    return {
+        "run_dir": summary["run_dir"],
+        "final_state": summary.get("final_state"),
+        "duration_s": summary.get("duration_s"),
+        "samples": counts.get("samples"),
+        "frames": counts.get("frames"),
+        "reconstructed": counts.get("reconstructed"),
+        "reconstruction_rate": summary.get("reconstruction_rate"),
+        "dropped_frames": cam.get("dropped_frames"),
+        "fps": cam.get("fps"),
+        "frame_to_pose_latency_ms": cam.get("latency_ms"),
+        "bending_error_deg": {
+            "median": bending.get("median"),
+            "p95": bending.get("p95"),
+            "n": bending.get("n"),
+        },
+        "frames_compared": gt.get("frames_compared"),
+        "control_loop": {
+            "rate_hz": summary.get("rate_hz"),
+            "within_1ms": loop.get("within_1ms"),
+            "lateness_p99_ms": loop.get("lateness_p99_ms"),
+        },
+        "faults": summary.get("faults", []),
     }
-    mapper = HandMapper(model, database)
-    mapper.map_hand(obs)  # builds the spatial indexes, outside the timing
-    start = time.perf_counter()
-    fit = mapper.map_hand(obs)
-    ms = (time.perf_counter() - start) * 1e3
-    errors = np.degrees(np.abs(fit.config.theta - config.theta))
+
+
+def analyse(run_dir: Path) -> dict[str, Any]:
+    """Analyse the run with a generated human grasp over the run's own stages; returns where the report is."""
+    from analysis.human import generate_human_grasp
+    from analysis.pipeline import analyze_run
+    from analysis.runfolder import read_run
+
+    run = read_run(run_dir)
+    human = generate_human_grasp(stages=run.stages(), fps=30.0, seed=0)
+    result = analyze_run(run_dir, human=human)
+    return {
+        "report_html": str(result.report_html),
+        "report_md": str(result.report_md),
+        "out_dir": str(result.out_dir),
+    }
+
+
+def run(args: argparse.Namespace) -> int:
+    summary = execute_trial(
+        args.trial,
+        args.rig,
+        sim=True,
+        out=args.out,
+        vision=True,
+        rate_hz=args.rate,
+        fps=args.fps,
+        progress=not args.json,
+        interactive=False,
+    )
+    figures = demo_figures(summary)
+    if not args.no_analysis and summary.get("counts", {}).get("frames"):
+        try:
+            figures["analysis"] = analyse(Path(summary["run_dir"]))
+        except Exception as exc:  # the analysis errors carry exit codes; the run itself is still good
+            if getattr(exc, "exit_code", None) is None:
+                raise
+            figures["analysis"] = {"error": str(exc)}
     if args.json:
-        info.update(built=built, mapping_ms=ms, bending_error_deg=float(errors.max()))
-        print(json.dumps(info, indent=2))
-        return 0
-    print(f"workspace database: {path} ({'built' if built else 'up to date'})")
-    _print(info)
-    print(f"\none random pose mapped back from its fingertips in {ms:.2f} ms:")
-    for i, f in enumerate(FINGERS):
-        ff = fit.fingers[f]
-        print(
-            f"  {f}: θ true {np.degrees(config.theta[i]):7.2f}°  mapped {np.degrees(ff.theta):7.2f}°  "
-            f"residual {ff.residual_mm:.4f} mm  ({ff.quality})"
-        )
-    return 0
+        print(json.dumps(figures, indent=2))
+    else:
+        print_summary(summary)
+        a = figures.get("analysis")
+        if a:
+            print(f"analysis report: {a.get('report_html', a.get('error'))}", file=sys.stdout)
+    return 0 if summary.get("final_state") == "done" else 3

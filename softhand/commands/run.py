@@ -215,7 +215,7 @@ def execute_trial(
 
                 camera = open_source(source, timeout_s=2.0)
                 stack.callback(camera.close)
-                base = truth_base(str(source)) if simproc else None
+                base = truth_base(str(source))
                 if base is not None:
 
                     def truth(outcomes: list, base: str = base) -> dict[str, Any]:
