@@ -7,6 +7,7 @@ a NaN never reaches either file.
 from __future__ import annotations
 
 import base64
+import csv
 import html
 import json
 import math
@@ -439,6 +440,15 @@ def _blocks(result: AnalysisResult, metrics: dict[str, Any], plots: dict[str, Pa
         )
     )
     b.append(("img", plots["efficacy"], "Q_S, Q_B and Q over the trial; bending and distance indexes apart"))
+    b.append(
+        (
+            "p",
+            "The numbers behind the plots: `series.csv` (per frame: stage, s, smoothed angles, index values x, "
+            "single coefficients q, Q_S, Q_B, Q)"
+            + (", `correlation.csv` (sliding-window r per matched pair)" if result.human is not None else "")
+            + " and `metrics.json`; an empty cell has no value.",
+        )
+    )
     return b
 
 
@@ -504,10 +514,52 @@ def _html(blocks: list[tuple], title: str) -> str:
     return "\n".join(parts)
 
 
+def _cell(v: float) -> str:
+    return f"{v:.6g}" if math.isfinite(v) else ""
+
+
+def write_series(result: AnalysisResult) -> dict[str, Path]:
+    """The numbers behind the plots as CSV (empty cell = no value): ``series.csv`` one row per frame, and
+    with human data ``correlation.csv`` one row per sliding-window centre."""
+    out = result.out_dir
+    run, eff = result.run, result.efficacy
+    header = ["frame", "time_s", "stage", "s"]
+    cols: list[np.ndarray] = []
+    for name, sm in result.smoothed.items():
+        header.append(f"{name}_{'theta' if name.startswith('F') else 'phi'}_smoothed_deg")
+        cols.append(sm.values)
+    for k, name in enumerate(eff.names):
+        spec = next(i for i in result.config.efficacy.indexes if i.name == name)
+        header += [f"{name}_{spec.unit}", f"{name}_q"]
+        cols += [eff.x[:, k], eff.q[:, k]]
+    header += ["Q_S", "Q_B", "Q", "Q_total_eq4"]
+    cols += [eff.Q_S, eff.Q_B, eff.Q, eff.Q_total]
+    files = {"series": out / "series.csv"}
+    with files["series"].open("w", newline="", encoding="utf-8") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(header)
+        for i in range(run.n_frames):
+            row = [str(run.frame[i]), f"{run.time_s[i]:.6f}", result.labels[i], str(int(result.s[i]))]
+            writer.writerow(row + [_cell(c[i]) for c in cols])
+    h = result.human
+    if h is not None:
+        files["correlation"] = out / "correlation.csv"
+        robot_t = h.alignment.robot_time(h.sliding_tau)
+        with files["correlation"].open("w", newline="", encoding="utf-8") as fh:
+            writer = csv.writer(fh)
+            writer.writerow(["tau", "robot_time_s"] + [f"{f}_{ROBOT_TO_HUMAN[f]}_r" for f in h.sliding])
+            for i, tau in enumerate(h.sliding_tau):
+                writer.writerow(
+                    [f"{tau:.6f}", f"{robot_t[i]:.6f}"] + [_cell(r[i]) for r in h.sliding.values()]
+                )
+    return files
+
+
 def write_report(result: AnalysisResult) -> dict[str, Path]:
     """Write the plots, metrics.json, report.md and report.html into ``result.out_dir``."""
     out = result.out_dir
     plots = write_plots(result)
+    result.files.update(write_series(result))
     metrics = build_metrics(result)
     result.metrics = metrics
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2, allow_nan=False), encoding="utf-8")

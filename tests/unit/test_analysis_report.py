@@ -165,3 +165,18 @@ def test_finger_never_reconstructed(tmp_path):
     ]
     assert "Faults during the run:** 5.50 s runner: control loop stalled" in res.report_md.read_text()
     assert not (run / "analysis.rrd").exists()
+
+
+def test_series_tables(result):
+    with (result.out_dir / "series.csv").open(newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == result.run.n_frames
+    q = np.array([float(r["Q"]) if r["Q"] else np.nan for r in rows])
+    np.testing.assert_allclose(q, result.efficacy.Q, rtol=1e-5, equal_nan=True)
+    assert {r["stage"] for r in rows} == {"rest", "grasp", "hold", "bidirectional", "release"}
+    assert {r["s"] for r in rows if r["stage"] == "bidirectional"} == {"1"}
+    assert "F5_F1_distance_mm" in rows[0] and "F1_theta_smoothed_deg" in rows[0]
+    with (result.out_dir / "correlation.csv").open(newline="") as fh:
+        corr = list(csv.DictReader(fh))
+    assert len(corr) == result.human.sliding_tau.size
+    assert float(corr[0]["F1_index_r"]) == pytest.approx(result.human.sliding["F1"][0], rel=1e-5)
