@@ -147,7 +147,9 @@ def test_server_killed_is_reported_fast_and_the_link_reconnects_with_backoff() -
         attempts = rig.link_stats()["reconnect_times_ns"]
         assert failures > 2 * len(attempts), "no reconnect storm: most calls do not touch the network"
         gaps = np.diff(attempts) / 1e9
-        assert len(gaps) >= 2 and np.all(gaps[1:] >= gaps[:-1] * 1.5), gaps
+        # the k-th gap waits at least the backoff delay then in force: initial · 2^(k+1), capped
+        expected = np.minimum(t.backoff_initial_s * 2.0 ** (np.arange(len(gaps)) + 1), t.backoff_max_s)
+        assert len(gaps) >= 2 and np.all(gaps >= expected * 0.95), (gaps, expected)
         # the server comes back on the same port: the link reconnects by itself
         sim2 = SimRig(port=port).start()
         try:
