@@ -5,8 +5,8 @@ exactly as it runs the colour detector. Per frame, all views go through each mod
 
 1. every view is cut from the frame with its mirror undone and area-resized to the models' input
    (:mod:`vision.learned.preprocess`, the same code training used);
-2. fingertips.onnx gives six labelled heatmaps at stride 4 with sub-cell offsets: a finger's peak above
-   ``threshold`` is its tip in that view;
+2. fingertips.onnx gives six labelled heatmaps at stride 4 with sub-cell offsets: every local peak of
+   the strongest channel above ``threshold`` is a tip in that view (its channel names the finger);
 3. boundary.onnx gives per pixel the finger (F1..F6), palm or background, and whether it is a fingertip
    ball. Its probabilities are resized to the view's full resolution: the finger classes (minus the
    balls) are the body mask whose edges are the side boundaries; the ball mask refines each keypoint to
@@ -72,7 +72,7 @@ class LearnedDetector:
         self,
         tips_model: str | Path = TIPS_MODEL,
         boundary_model: str | Path = BOUNDARY_MODEL,
-        threshold: float = 0.3,
+        threshold: float = 0.2,
         finger_labels: bool = False,
     ) -> None:
         self.tips = OnnxModel(tips_model)
@@ -154,21 +154,26 @@ class LearnedDetector:
         view_wh: tuple[int, int],
         radius: float,
     ) -> list[TipDetection]:
-        """Keypoints of one view: heat (6, G, G) probabilities, offset (2, G, G) cells, ball (h, w) uint8."""
+        """Keypoints of one view: heat (6, G, G) probabilities, offset (2, G, G) cells, ball (h, w) uint8.
+
+        Tips are the local maxima (3×3) of the strongest finger channel above ``threshold``: the model
+        finds balls far more reliably than it names them, and the transmitter names them by geometry.
+        """
         g = heat.shape[-1]
-        flat = heat.reshape(6, -1)
-        peaks = flat.argmax(axis=1)
-        order = np.argsort(-flat[np.arange(6), peaks])
+        strongest = heat.max(axis=0)
+        peaks = (strongest >= cv2.dilate(strongest, np.ones((3, 3), np.uint8))) & (
+            strongest >= self.threshold
+        )
+        ys, xs = np.nonzero(peaks)
+        order = np.argsort(-strongest[ys, xs])
         contours = None
         out: list[TipDetection] = []
-        for i in order:
-            score = float(flat[i, peaks[i]])
-            if score < self.threshold:
-                continue
-            cy, cx = divmod(int(peaks[i]), g)
+        for j in order:
+            cy, cx = int(ys[j]), int(xs[j])
+            score = float(strongest[cy, cx])
             q = np.array([cx + offset[0, cy, cx], cy + offset[1, cy, cx]])
             uv = grid_to_view(q, view_wh, (g, g))
-            # one ball, one tip: a second finger's peak on a ball already taken is a confusion
+            # one ball, one tip: a weaker peak on a ball already taken is the same ball
             if any(np.hypot(*(uv - t.uv)) < 0.8 * radius for t in out):
                 continue
             if contours is None:
@@ -181,7 +186,8 @@ class LearnedDetector:
                     uv = c
                 else:
                     support = 0.0
-            out.append(LabelledTip(uv, support, float(np.pi * radius * radius), FINGERS[i], score))
+            finger = FINGERS[int(np.argmax(heat[:, cy, cx]))]
+            out.append(LabelledTip(uv, support, float(np.pi * radius * radius), finger, score))
         return out
 
     def _finger_labels(self, logits: np.ndarray, view_wh: tuple[int, int]) -> np.ndarray:

@@ -6,7 +6,7 @@ A ``calib.toml`` may carry a ``[detector]`` table (an extension of DESIGN.md's f
     kind = "learned"                      # "colour" (default) or "learned"
     tips_model = "models/fingertips.onnx" # optional, relative to the calib file; default: the shipped model
     boundary_model = "models/boundary.onnx"
-    threshold = 0.3                       # optional: heatmap peak a fingertip needs
+    threshold = 0.2                       # optional: heatmap peak a fingertip needs
 
 Without the table the colour detector runs, as before.
 """

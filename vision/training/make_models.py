@@ -126,8 +126,11 @@ def main(argv: list[str] | None = None) -> int:
                 "",
                 "## Held-out metrics (model resolution)",
                 "",
-                f"- recall of visible tips (peak ≥ 0.3 within 1.5 cells): {tm['recall']:.3f}",
+                f"- recall of visible tips (a local peak ≥ 0.2 of the strongest channel within 1.5 cells): "
+                f"{tm['recall']:.3f}",
                 f"- false detections per crop: {tm['false_per_crop']:.3f}",
+                f"- share of found tips whose strongest channel names the right finger: {tm['named_right']:.3f} "
+                "(the detector does not rely on it: the transmitter labels tips by the hand's geometry)",
                 f"- median keypoint error: {tm['median_error_cells']:.3f} cells "
                 f"(one cell ≈ {4 * 424 / args.size:.1f} view pixels ≈ {4 * 424 / args.size * 0.48:.1f} mm "
                 "in the top view; the detector refines centres on the ball mask of boundary.onnx).",

@@ -173,38 +173,41 @@ def seg_metrics(net: nn.Module, data: CropSet) -> dict[str, float]:
     return out
 
 
-def tip_metrics(net: nn.Module, data: CropSet, threshold: float = 0.3) -> dict[str, float]:
-    """Held-out recall, false detections per crop and median error (grid cells) of the keypoints."""
+def tip_metrics(net: nn.Module, data: CropSet, threshold: float = 0.2) -> dict[str, float]:
+    """Held-out keypoint figures as the detector reads the heatmaps (local maxima of the strongest
+    channel above ``threshold``): recall of visible tips within 1.5 cells, false peaks per crop (a peak
+    on a ball hidden to less than half is not false), median error (cells), share named right."""
     y = predict(net, data.images)
     heat = 1.0 / (1.0 + np.exp(-y[:, :6]))
-    grid = heat.shape[-1]
-    found = missed = false = 0
+    strongest = heat.max(axis=1)
+    found = missed = false = named = 0
     errs: list[float] = []
     for k in range(len(data)):
+        h = strongest[k]
+        peak = (h >= F.max_pool2d(torch.from_numpy(h)[None], 3, 1, 1)[0].numpy()) & (h >= threshold)
+        ys, xs = np.nonzero(peak)
+        pts = np.stack([xs + y[k, 6, ys, xs], ys + y[k, 7, ys, xs]], -1)
+        used = np.zeros(len(pts), bool)
         for i in range(6):
-            h = heat[k, i]
-            j = int(np.argmax(h))
-            cy, cx = divmod(j, grid)
-            peak = h[cy, cx] >= threshold
             qx, qy, vis = data.tips[k, i]
-            if vis >= 0.5:
-                if peak:
-                    px, py = cx + y[k, 6, cy, cx], cy + y[k, 7, cy, cx]
-                    e = float(np.hypot(px - qx, py - qy))
-                    if e < 1.5:
-                        found += 1
-                        errs.append(e)
-                    else:
-                        missed += 1
-                        false += 1
-                else:
-                    missed += 1
-            elif peak:
-                false += 1
+            d = np.hypot(pts[:, 0] - qx, pts[:, 1] - qy) if len(pts) else np.zeros(0)
+            if vis < 0.5:
+                used |= d < 1.5
+                continue
+            j = int(np.argmin(d)) if len(d) else -1
+            if j >= 0 and d[j] < 1.5:
+                found += 1
+                used[j] = True
+                errs.append(float(d[j]))
+                named += int(np.argmax(heat[k, :, ys[j], xs[j]]) == i)
+            else:
+                missed += 1
+        false += int((~used).sum())
     return {
         "recall": found / max(1, found + missed),
         "false_per_crop": false / max(1, len(data)),
         "median_error_cells": float(np.median(errs)) if errs else float("nan"),
+        "named_right": named / max(1, found),
     }
 
 
