@@ -14,8 +14,8 @@ The ``sim_rig`` fixture in tests/system/conftest.py yields a started one (RTU an
 
 from __future__ import annotations
 
-from hal.sim.process import ENDPOINT_NAMES, SIM_TOML, SimProcess
+from hal.sim.process import ENDPOINT_NAMES, ROOT, SIM_TOML, SimProcess
 
 SimRig = SimProcess
 
-__all__ = ["ENDPOINT_NAMES", "SIM_TOML", "SimRig"]
+__all__ = ["ENDPOINT_NAMES", "ROOT", "SIM_TOML", "SimRig"]
