@@ -54,7 +54,7 @@ class SimApp:
         self.camera: Any = None
         self._servers: list[Any] = []
         self._ptys: list[PtyPair] = []
-        self._board: BoardServer | None = None
+        self.board: BoardServer | None = None
         self._control = ControlServer(self)
         self._stop = asyncio.Event()
         self._camera_fault: str | None = None
@@ -113,9 +113,9 @@ class SimApp:
             self._ptys.append(pair)
             self.announce("modbus-rtu", pair.client_path)
         if opts.board_pty:
-            self._board = BoardServer(self.device)
-            self._board.start(loop)
-            self.announce("serial-board", self._board.path)
+            self.board = BoardServer(self.device)
+            self.board.start(loop)
+            self.announce("serial-board", self.board.path)
         port = await self._control.start(opts.host, opts.control_port)
         self.announce("control", f"{opts.host}:{port}")
         if opts.camera:
@@ -156,8 +156,8 @@ class SimApp:
         for server in self._servers:
             with contextlib.suppress(Exception):
                 await server.shutdown()
-        if self._board is not None:
-            self._board.close()
+        if self.board is not None:
+            self.board.close()
         for pair in self._ptys:
             pair.close(loop)
         print("stopped: vented", file=self.out, flush=True)

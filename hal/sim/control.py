@@ -78,7 +78,11 @@ class ControlServer:
             return {"truth": app.device.sync().to_dict()}
         if cmd == "device":
             app.device.sync()
-            return {"device": app.device.counters()}
+            counters = app.device.counters()
+            if app.board is not None:
+                counters["board_lines"] = app.board.lines
+                counters["board_rejected"] = app.board.rejected
+            return {"device": counters}
         if cmd == "endpoints":
             return {"endpoints": dict(app.endpoints)}
         raise HalError(

@@ -212,3 +212,21 @@ def test_sim_camera_renders_the_plant_truth_and_takes_faults_through_the_control
             assert wait_until(lambda: camera_truth()["frame"] > frozen_at + 1, 3.0, poll_s=0.05)
         finally:
             rig.close()
+
+
+@pytest.mark.timeout(30)
+def test_the_board_rejects_and_counts_garbage_lines(sim: SimRig) -> None:
+    import serial
+
+    from hal.board_protocol import frame, parse
+
+    with serial.serial_for_url(sim.endpoints["serial-board"], baudrate=115200, timeout=1.0) as port:
+        before = sim.control.device()["board_rejected"]
+        port.write(b"\x00\xffnot a command\n")
+        seq, words = parse(port.readline())
+        assert (seq, words[:2]) == (0, ["ERR", "1"])
+        port.write(frame(9, "FLY"))
+        assert parse(port.readline()) == (9, ["ERR", "2", "unknown-command"])
+        port.write(frame(10, "PING"))
+        assert parse(port.readline())[1][0] == "PONG"
+        assert sim.control.device()["board_rejected"] == before + 1
