@@ -1,0 +1,103 @@
+"""End to end: ``softhand run`` in its own process against ``softhand sim`` in another, a whole short
+bidirectional trial at 30 fps with online reconstruction; the recording read back with rerun's reader."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from analysis.runfolder import read_run, read_samples
+from kinematics.names import CHANNELS, FINGERS
+from tests.system.runhelp import SHORT_BIDIRECTIONAL, rig_file, rrd_contents, softhand
+from tests.system.simrig import SimRig
+
+
+@pytest.fixture(scope="module")
+def e2e(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("e2e")
+    with SimRig(camera=True, fps=30.0) as sim:
+        rig = rig_file(sim, folder)
+        trial = folder / "trial.toml"
+        trial.write_text(SHORT_BIDIRECTIONAL, encoding="utf-8")
+        proc = softhand("run", str(trial), "--rig", str(rig), "--out", str(folder / "runs"), "--json")
+        out, err = proc.communicate(timeout=150)
+        assert proc.returncode == 0, err[-3000:]
+        summary = json.loads(out)
+        device = sim.control.device()
+    return Path(summary["run_dir"]), summary, device
+
+
+@pytest.mark.timeout(200)
+def test_trial_completes_and_ends_vented(e2e):
+    _, summary, device = e2e
+    assert summary["final_state"] == "done" and summary["faults"] == []
+    assert summary["duration_s"] == pytest.approx(5.0, abs=0.5)
+    assert device["vent_coil"] is True  # the run ended vented
+    cam = summary["camera"]
+    assert cam["frames"] >= 0.5 * 30 * summary["duration_s"]  # a loaded machine may deliver fewer
+    assert cam["frames"] == summary["counts"]["frames"]
+    assert summary["counts"]["reconstructed"] > 0
+    assert cam["dropped_frames"] + summary["counts"]["reconstructed"] <= cam["frames"]
+
+
+@pytest.mark.timeout(200)
+def test_recording_reads_back_with_rerun(e2e):
+    run_dir, summary, _ = e2e
+    rows, timelines, frame_rows = rrd_contents(run_dir / "trial.rrd")
+    assert {"time", "cycle", "frame"} <= timelines
+    for c in CHANNELS:
+        assert rows[f"/rig/pressure_kpa/{c}"] == summary["counts"]["samples"]
+        assert rows[f"/rig/setpoint_kpa/{c}"] == summary["counts"]["samples"]
+    assert frame_rows["/vision/ok"] == summary["counts"]["frames"]
+    assert rows["/camera/image"] > 0 and rows["/hand/pose/tips"] > 0 and rows["/hand/pose/fingers"] > 0
+    assert rows["/hand/frame"] == 1 and rows["/runner/state"] >= 2 and rows["/runner/steps"] > 0
+    assert rows["/hand/F1/theta_deg"] > 0
+
+
+@pytest.mark.timeout(200)
+def test_tables_are_complete(e2e):
+    run_dir, summary, _ = e2e
+    samples = read_samples(run_dir / "samples.csv")
+    assert len(samples["cycle"]) == summary["counts"]["samples"]
+    np.testing.assert_array_equal(samples["cycle"], np.arange(len(samples["cycle"])))
+    assert samples["F3_setpoint_kpa"].min() == pytest.approx(-45.0)
+    assert samples["F1_pressure_kpa"].max() > 100.0  # the plant followed over the wire
+    run = read_run(run_dir)
+    assert run.n_frames >= summary["counts"]["frames"]
+    assert [m.name for m in run.marks] == ["rest", "grasp", "hold", "bidirectional", "release"]
+    ok = run.ok.astype(bool)
+    assert np.isfinite(run.theta_deg["F1"][ok]).all()
+    # frames carry the pressures of the moment they arrived: during the grasp F1's measured pressure rises
+    assert np.nanmax(run.pressure_kpa["F1"]) > 80.0
+    assert set(summary) >= {
+        "trial",
+        "rig",
+        "versions",
+        "counts",
+        "reconstruction_rate",
+        "faults",
+        "recording_id",
+    }
+    assert summary["ground_truth"]["frames_compared"] == summary["counts"]["reconstructed"]
+
+
+@pytest.mark.timeout(200)
+def test_online_reconstruction_median_bending_error_within_target(e2e):
+    _, summary, _ = e2e
+    gt = summary["ground_truth"]
+    assert gt["frames_compared"] >= 10
+    assert len(gt["bending_error_by_finger_deg"]) == len(FINGERS)
+    assert gt["bending_error_deg"]["median"] <= 1.0, gt["bending_error_deg"]
+
+
+@pytest.mark.timeout(200)
+@pytest.mark.xfail(
+    strict=False,
+    reason="vision/ (work in progress) is not yet at its p95 target: offline eval-vision shows p95 ≈ 5 deg",
+)
+def test_online_reconstruction_p95_bending_error_within_target(e2e):
+    _, summary, _ = e2e
+    assert summary["ground_truth"]["bending_error_deg"]["p95"] <= 3.0, summary["ground_truth"]
