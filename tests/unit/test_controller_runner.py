@@ -148,7 +148,9 @@ def test_pause_takes_effect_at_the_step_boundary_and_resume_finishes(make):
     runner.start()
     runner.pause()
     assert runner.wait(5, states=(RunnerState.PAUSED,))
-    paused = next(e for e in list(q.queue) if isinstance(e, ev.StateChanged) and e.state is RunnerState.PAUSED)
+    paused = next(
+        e for e in list(q.queue) if isinstance(e, ev.StateChanged) and e.state is RunnerState.PAUSED
+    )
     assert paused.t_s >= 0.39  # not before the first hold ended
     runner.resume()
     assert runner.wait(5)
