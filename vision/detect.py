@@ -161,19 +161,50 @@ def find_disks(
         pts = contour.reshape(-1, 2).astype(float)
         if area <= 1.25 * full and w <= 2.3 * radius and h <= 2.3 * radius:
             seeds = [np.array([mom["m10"] / area, mom["m01"] / area])]
+            merged = False
         else:
+            # several balls in one blob: circles of the known radius (Hough) and distance-transform peaks
             blob = np.zeros((h + 4, w + 4), np.uint8)
-            cv2.drawContours(blob, [contour - np.array([x - 2, y - 2])], -1, 1, -1)
-            seeds = [p + np.array([x - 2, y - 2], float) for p in _dt_seeds(blob, radius)]
+            cv2.drawContours(blob, [contour - np.array([x - 2, y - 2])], -1, 255, -1)
+            seeds = _dt_seeds(blob, radius) + _hough_seeds(blob, radius)
+            seeds = [p + np.array([x - 2, y - 2], float) for p in seeds]
+            merged = True
+        fits: list[tuple[np.ndarray, float]] = []
         for seed in seeds:
             c, support = fit_disk(pts, radius - 0.5, seed)
-            if support >= min_support:
-                out.append((c, support, float(area) / max(1, len(seeds))))
+            if support < (min_support + 0.1 if merged else min_support):
+                continue
+            dup = [k for k, (c2, _) in enumerate(fits) if np.hypot(*(c - c2)) < 0.5 * radius]
+            if dup:
+                k = dup[0]
+                if support > fits[k][1]:
+                    fits[k] = (c, support)
+                continue
+            fits.append((c, support))
+        for c, support in fits:
+            out.append((c, support, float(area) / len(fits)))
     return out
 
 
+def _hough_seeds(blob: np.ndarray, radius: float) -> list[np.ndarray]:
+    smooth = cv2.GaussianBlur(blob, (5, 5), 1.0)
+    found = cv2.HoughCircles(
+        smooth,
+        cv2.HOUGH_GRADIENT,
+        dp=1,
+        minDist=0.6 * radius,
+        param1=100,
+        param2=8,
+        minRadius=max(1, int(radius - 2)),
+        maxRadius=int(radius + 2),
+    )
+    if found is None:
+        return []
+    return [np.array(c[:2], float) for c in found[0, :8]]
+
+
 def _dt_seeds(blob: np.ndarray, radius: float) -> list[np.ndarray]:
-    dt = cv2.distanceTransform(blob, cv2.DIST_L2, 5)
+    dt = cv2.distanceTransform((blob > 0).astype(np.uint8), cv2.DIST_L2, 5)
     peaks = (dt >= cv2.dilate(dt, np.ones((5, 5), np.uint8))) & (dt >= 0.45 * radius)
     ys, xs = np.nonzero(peaks)
     order = np.argsort(-dt[ys, xs])

@@ -110,7 +110,8 @@ class Reconstructor:
             )
         self.mapper = mapper
         self.detector: Detector = detector or ColourDetector()
-        self.transmitter = Transmitter(calib, TipPrior(self.model))
+        self.prior = TipPrior(self.model)
+        self.transmitter = Transmitter(calib, self.prior)
         self.max_disagreement_mm = max_disagreement_mm
         self.use_directions = use_directions
         self.use_slopes = use_slopes
@@ -134,6 +135,8 @@ class Reconstructor:
         timings["detect_ms"] = (time.perf_counter() - t) * 1e3
         t = time.perf_counter()
         tips = self.transmitter.transmit(det)
+        if self.use_directions:
+            tips = self._resolve_labels(tips, det)
         timings["transmit_ms"] = (time.perf_counter() - t) * 1e3
         t = time.perf_counter()
         obs: dict[str, FingerObservation] = {}
@@ -174,6 +177,31 @@ class Reconstructor:
         return ""
 
     # -- per finger ------------------------------------------------------------------------------
+
+    def _resolve_labels(self, tips: dict[str, Tip3D], det: Detections) -> dict[str, Tip3D]:
+        """Where a finger is missing and a neighbour's tip lies in its workspace too, the tip may be the
+        missing finger's (its own neighbour hidden): the tip's direction decides which finger can hold it."""
+        missing = [f for f in FINGERS if f not in tips]
+        for f in missing:
+            best: tuple[float, str] | None = None
+            for g, tip in tips.items():
+                if (g in THUMBS) != (f in THUMBS):
+                    continue
+                if float(self.prior.distance(f, tip.position)[0]) > self.transmitter.reach_tol:
+                    continue
+                d_f = self._direction(f, tip, det)
+                d_g = self._direction(g, tip, det)
+                if d_f is None or d_g is None:
+                    continue
+                s_f = self.prior.pose_distance(f, tip.position, d_f)
+                s_g = self.prior.pose_distance(g, tip.position, d_g)
+                if s_f + 1.0 < s_g and (best is None or s_g - s_f > best[0]):
+                    best = (s_g - s_f, g)
+            if best is not None:
+                g = best[1]
+                tip = tips.pop(g)
+                tips[f] = Tip3D(f, tip.position, tip.views, tip.disagreement_mm, tip.axes_seen)
+        return tips
 
     def _direction(self, f: str, tip: Tip3D, det: Detections) -> np.ndarray | None:
         i = FINGERS.index(f)

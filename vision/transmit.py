@@ -58,23 +58,35 @@ class Tip3D:
 
 
 class TipPrior:
-    """Each finger's reachable fingertip set, sampled on a grid of its (φ_P, φ_F, θ_F), as a KD-tree."""
+    """Each finger's reachable fingertips (and tip directions), sampled on a grid of its (φ_P, φ_F, θ_F),
+    as KD-trees: how far a measured tip (mm), or tip and direction, is from what the finger can do."""
 
-    def __init__(self, model: HandModel, per_axis: tuple[int, int, int] = (14, 9, 30)) -> None:
+    #: mm per rad of direction in :meth:`pose_distance`
+    DIRECTION_MM = 30.0
+
+    def __init__(self, model: HandModel, per_axis: tuple[int, int, int] = (24, 15, 50)) -> None:
         self.model = model
         self.trees: dict[str, KDTree] = {}
+        self.pose_trees: dict[str, KDTree] = {}
         self.y_ref: dict[str, float] = {}
         for i, f in enumerate(FINGERS):
             b = model.finger_bounds[i]
             axes = [np.linspace(lo, hi, n) for (lo, hi), n in zip(b, per_axis, strict=True)]
             grid = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
-            tips, _ = model.finger_tips(f, grid)
+            tips, dirs = model.finger_tips(f, grid)
             self.trees[f] = KDTree(tips)
+            self.pose_trees[f] = KDTree(np.hstack([tips, dirs * self.DIRECTION_MM]))
             self.y_ref[f] = float(np.median(tips[:, 1]))
 
     def distance(self, finger: str, points: np.ndarray) -> np.ndarray:
+        """Distances (N,) mm from tips (N, 3) to the finger's reachable tips."""
         d, _ = self.trees[finger].query(np.atleast_2d(points))
         return np.asarray(d)
+
+    def pose_distance(self, finger: str, tip: np.ndarray, direction: np.ndarray) -> float:
+        """Distance of a tip (3,) with its unit direction (3,) from the finger's reachable (tip, direction)."""
+        d, _ = self.pose_trees[finger].query(np.hstack([tip, direction * self.DIRECTION_MM]))
+        return float(d)
 
 
 class Transmitter:
@@ -86,7 +98,7 @@ class Transmitter:
         prior: TipPrior,
         pair_tol_mm: float = 2.5,
         support_tol_mm: float = 2.0,
-        reach_tol_mm: float = 6.0,
+        reach_tol_mm: float = 3.5,
     ) -> None:
         self.calib = calib
         self.prior = prior
@@ -126,12 +138,19 @@ class Transmitter:
         for k in range(len(pts)):
             if used[k]:
                 continue
-            close = np.linalg.norm(pts - pts[k], axis=1) < 4.0
+            close = np.linalg.norm(pts - pts[k], axis=1) < 1.0  # keep distinct pairings apart
             close &= ~used
             used |= close
             merged.append(pts[close].mean(axis=0))
         supported = [self._support(p, meas) for p in merged]
         supported = [s for s in supported if len(s[1]) >= 2 and (s[3] > 0).all()]
+        # pairings that settled on the same views are one candidate
+        unique: dict[tuple[tuple[str, int], ...], tuple[np.ndarray, dict[str, int], float, np.ndarray]] = {}
+        for s_ in supported:
+            key = tuple(sorted(s_[1].items()))
+            if key not in unique or s_[2] < unique[key][2]:
+                unique[key] = s_
+        supported = list(unique.values())
         if not supported:
             return {}
         # A detection explains one tip best: a candidate made of another tip's detections (a ghost of a
@@ -143,6 +162,7 @@ class Transmitter:
                 if k is None or (len(views), -spread) > (len(supported[k][1]), -supported[k][2]):
                     best[key] = j
         owned = [sum(best[key] == j for key in s[1].items()) for j, s in enumerate(supported)]
+        against = [self._contradicted(s[0], s[1], det) for s in supported]
         n_c = len(supported)
         cost = np.full((len(FINGERS), n_c + len(FINGERS)), 1e6)
         n_views = len(self.calib.views)
@@ -156,6 +176,7 @@ class Transmitter:
                     + 0.15 * abs(p[1] - self.prior.y_ref[f])
                     + 2.0 * (n_views - len(views))
                     + 4.0 * (len(views) - owned[j])
+                    + 3.0 * against[j]
                     + spread
                 )
         for i in range(len(FINGERS)):
@@ -168,6 +189,23 @@ class Transmitter:
             p, views, spread, seen = supported[j]
             out[FINGERS[i]] = Tip3D(FINGERS[i], p, views, spread, seen)
         return out
+
+    def _contradicted(self, p: np.ndarray, views: dict[str, int], det: Detections) -> int:
+        """How many views without a detection of ``p`` show open water where it would be: nothing there
+        to hide a tip, so no tip there either (the negative evidence that exposes ghosts)."""
+        n = 0
+        for name, vd in det.views.items():
+            if name in views or vd.body is None or vd.marker is None:
+                continue
+            u, v = np.rint(self.calib.views[name].project(p)).astype(int)
+            h, w = vd.body.shape
+            if not (2 <= u < w - 2 and 2 <= v < h - 2):
+                continue
+            if not (
+                vd.body[v - 2 : v + 3, u - 2 : u + 3].any() or vd.marker[v - 2 : v + 3, u - 2 : u + 3].any()
+            ):
+                n += 1
+        return n
 
     def _support(
         self, p: np.ndarray, meas: dict[str, list[dict[int, float]]]
