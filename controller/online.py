@@ -123,6 +123,7 @@ class OnlineReconstruction:
                 record.failure = "dropped: the trial ended before it was reconstructed"
                 record.image = None
                 self.stats.dropped += 1
+                self._pair(record)
                 recorder.frame(record)
 
     # -- threads ---------------------------------------------------------------------------------
@@ -149,12 +150,12 @@ class OnlineReconstruction:
                 continue
             if self._first_index is None:
                 self._first_index = frame.index
-            sp, p = self.history.at(frame.time_ns)
+            nan = np.full(self.history.channels, np.nan)
             record = FrameRecord(
                 frame=frame.index - self._first_index,
                 time_s=(frame.time_ns - self._t0_ns) / 1e9,
-                setpoints_kpa=sp,
-                pressures_kpa=p,
+                setpoints_kpa=nan,
+                pressures_kpa=nan.copy(),
                 image=frame.image,
                 failure=frame.problem,
                 code=self._code(frame.image),
@@ -171,7 +172,14 @@ class OnlineReconstruction:
                 self.stats.dropped += 1
                 dropped.failure = "dropped: reconstruction busy (frame queue full)"
                 dropped.image = None
+                self._pair(dropped)
                 recorder.frame(dropped)
+
+    def _pair(self, record: FrameRecord) -> None:
+        """The commanded and measured pressures at the frame's arrival. Done when the frame is written,
+        not when it arrives, so the cycles after it are in the history and it is interpolated, not
+        extrapolated."""
+        record.setpoints_kpa, record.pressures_kpa = self.history.at(record.arrival_ns)
 
     def _code(self, image: np.ndarray | None) -> int | None:
         code = getattr(self.calib, "frame_code", None)
@@ -226,6 +234,7 @@ class OnlineReconstruction:
                     phi[i] = math.degrees(fr.phi)
             palm = np.where(rec.palm_ok, np.degrees(rec.config.palm), np.nan)
         outcome = FrameOutcome(record.frame, record.code, ok, theta, phi, palm, record.latency_ms)
+        self._pair(record)
         if rec is not None:
             self.stats.reconstructed += int(ok)
             self.stats.latencies_ms.append(record.latency_ms)

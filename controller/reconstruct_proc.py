@@ -1,4 +1,5 @@
-"""The Reconstructor in its own process, so the control loop never competes with it for the GIL.
+"""The Reconstructor in its own, lower-priority process, so the control loop never competes with it for the
+GIL and the scheduler serves the loop first (``nice``).
 
 :class:`ProcessReconstructor` has the :meth:`reconstruct` of :class:`vision.reconstruct.Reconstructor`:
 the frame goes to a child process over a pipe (raw bytes), the :class:`~vision.reconstruct.Reconstruction`
@@ -19,7 +20,12 @@ import numpy as np
 from controller.errors import ControllerError
 
 
-def _serve(conn: Any, calib_path: str, points: int) -> None:
+def _serve(conn: Any, calib_path: str, points: int, nice: int) -> None:
+    import os
+
+    # best effort: the control loop and the rig come first; a slow reconstruction only drops frames
+    with contextlib.suppress(OSError):
+        os.nice(nice)
     from kinematics import HandModel
     from softhand.store import load_workspace
     from vision.calib import load_calib
@@ -54,14 +60,19 @@ def _serve(conn: Any, calib_path: str, points: int) -> None:
 class ProcessReconstructor:
     """A Reconstructor for ``calib_path`` running in a child process; :meth:`close` stops it."""
 
-    def __init__(self, calib_path: str | Path, points: int = 4000, start_timeout_s: float = 120.0) -> None:
+    def __init__(
+        self, calib_path: str | Path, points: int = 4000, start_timeout_s: float = 120.0, nice: int = 5
+    ) -> None:
         from vision.calib import load_calib
 
         self.calib = load_calib(calib_path)  # fails here, in the caller, for a bad calib.toml
         ctx = mp.get_context("spawn")
         self._conn, child = ctx.Pipe()
         self._proc = ctx.Process(
-            target=_serve, args=(child, str(calib_path), points), name="softhand-reconstruct", daemon=True
+            target=_serve,
+            args=(child, str(calib_path), points, nice),
+            name="softhand-reconstruct",
+            daemon=True,
         )
         self._proc.start()
         child.close()

@@ -23,6 +23,7 @@ import collections
 import contextlib
 import math
 import re
+import sys
 import threading
 import time
 import traceback
@@ -227,6 +228,10 @@ class TrialRunner:
         self._watchdog.start()
         if self.camera is not None:
             from controller.online import OnlineReconstruction
+
+            # the camera and recorder threads hold the GIL in short bursts; a short switch interval lets
+            # the loop thread take it within ~0.5 ms of waking instead of the default 5 ms
+            sys.setswitchinterval(min(sys.getswitchinterval(), 0.0005))
 
             self._online = OnlineReconstruction(
                 self.camera, self.reconstructor, self.history, self._frame_done, self.calib, self.frame_queue

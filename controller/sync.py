@@ -36,6 +36,10 @@ class SampleHistory:
             self._p[k] = pressures
             self._count += 1
 
+    @property
+    def channels(self) -> int:
+        return self._sp.shape[1]
+
     def clear(self) -> None:
         with self._lock:
             self._count = 0

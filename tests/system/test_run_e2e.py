@@ -70,8 +70,13 @@ def test_tables_are_complete(e2e):
     assert [m.name for m in run.marks] == ["rest", "grasp", "hold", "bidirectional", "release"]
     ok = run.ok.astype(bool)
     assert np.isfinite(run.theta_deg["F1"][ok]).all()
-    # frames carry the pressures of the moment they arrived: during the grasp F1's measured pressure rises
+    # frames carry the pressures of the moment they arrived, interpolated between the cycles around it
     assert np.nanmax(run.pressure_kpa["F1"]) > 80.0
+    for c in ("F1", "F3", "F6"):
+        have = np.isfinite(run.setpoint_kpa[c])  # rows read_run inserted for frames the camera skipped are NaN
+        assert have.sum() >= 0.9 * summary["counts"]["frames"]
+        expected = np.interp(run.time_s[have], samples["time_s"], samples[f"{c}_setpoint_kpa"])
+        np.testing.assert_allclose(run.setpoint_kpa[c][have], expected, atol=0.05)
     assert set(summary) >= {
         "trial",
         "rig",

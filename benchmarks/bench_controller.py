@@ -1,0 +1,102 @@
+"""Control-loop timing over Modbus TCP to ``softhand sim`` in another process, and online reconstruction.
+
+1. At 100 Hz and 200 Hz (no camera): the share of control cycles that start within 1 ms of their
+   schedule, the p99 lateness, the achieved cycle rate and the skipped (overrun) cycles, over a 5 s trial.
+2. At 100 Hz with the simulated camera at 30 fps and reconstruction on (in its child process): frame-to-pose
+   latency (frame arrival → reconstruction done), dropped frames, reconstructed share, and the loop's timing
+   while all that runs. The machine is shared: figures are what this run saw, printed with the load average.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+import hal
+from controller import TrialRunner, parse_trial
+from hal.sim.process import ROOT, SimProcess
+
+TRIAL = """\
+[trial]
+name = "bench"
+[[steps]]
+kind = "repeat"
+count = {count}
+  [[steps.steps]]
+  kind = "ramp"
+  pressures_kpa = {{ F1 = 80, F2 = 80, F3 = -30, F4 = -30, F5 = 60, F6 = 60, P1 = 20, P2 = 20, P3 = 20 }}
+  duration_s = 0.5
+  [[steps.steps]]
+  kind = "ramp"
+  pressures_kpa = {{ F1 = 0, F2 = 0, F3 = 0, F4 = 0, F5 = 0, F6 = 0, P1 = 0, P2 = 0, P3 = 0 }}
+  duration_s = 0.5
+"""
+
+
+def _loop_line(label: str, s: dict) -> str:
+    return (
+        f"{label}: {s['within_1ms']:.1%} of cycles within 1 ms of schedule, p99 lateness "
+        f"{s['lateness_p99_ms']:.2f} ms, {s['cycle_rate_hz']:.1f} Hz achieved, {s['overruns']} skipped cycles "
+        f"of {s['cycles'] + s['overruns']}"
+    )
+
+
+def _run(rate: float, seconds: int, camera: bool, out: Path) -> tuple[dict, dict | None]:
+    trial = parse_trial(TRIAL.format(count=max(1, seconds)), "bench.toml")
+    with SimProcess(camera=camera, fps=30.0, startup_timeout_s=60.0) as sim:
+        config = sim.rig_config()
+        rig = hal.open_rig(config)
+        cam = recon = None
+        try:
+            if camera:
+                from controller.reconstruct_proc import ProcessReconstructor
+                from hal.camera import open_source
+
+                recon = ProcessReconstructor(ROOT / "examples" / "calib" / "sim.toml")
+                cam = open_source(sim.endpoints["camera"])
+            runner = TrialRunner(
+                rig,
+                config,
+                trial,
+                rate_hz=rate,
+                camera=cam,
+                reconstructor=recon,
+                out_dir=out if camera else None,
+            )
+            try:
+                runner.start()
+                runner.wait(seconds + 60)
+                stats = runner.stats()
+            finally:
+                runner.close()
+            return stats, runner.summary
+        finally:
+            if cam is not None:
+                cam.close()
+            if recon is not None:
+                recon.close()
+            rig.close()
+
+
+def run() -> list[str]:
+    lines = [f"load average at start: {os.getloadavg()[0]:.2f} (2 cores shared)"]
+    for rate in (100.0, 200.0):
+        stats, _ = _run(rate, 5, camera=False, out=Path("."))
+        lines.append(_loop_line(f"{rate:.0f} Hz, Modbus TCP, no camera", stats))
+    with tempfile.TemporaryDirectory() as tmp:
+        stats, summary = _run(100.0, 8, camera=True, out=Path(tmp))
+    cam = summary["camera"]
+    lat = cam["latency_ms"]
+    lines.append(_loop_line("100 Hz with camera 30 fps + online reconstruction", stats))
+    lines.append(
+        f"camera: {cam['frames']} frames in {summary['duration_s']:.1f} s ({cam['fps']:.1f} fps received), "
+        f"{cam['reconstructed']} reconstructed, {cam['dropped_frames']} dropped "
+        f"({cam['dropped_frames'] / max(cam['frames'], 1):.1%})"
+    )
+    lines.append(f"frame-to-pose latency: median {lat['median']:.0f} ms, p95 {lat['p95']:.0f} ms")
+    gt = (summary.get("ground_truth") or {}).get("bending_error_deg") or {}
+    if gt.get("median") is not None:
+        lines.append(f"online bending error vs truth: median {gt['median']:.2f} deg, p95 {gt['p95']:.2f} deg")
+    lines.append(f"load average at end: {os.getloadavg()[0]:.2f}")
+    return lines

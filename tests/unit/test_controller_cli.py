@@ -1,0 +1,49 @@
+"""``softhand run --dry-run`` and ``softhand replay --print`` in-process (no device, no viewer)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from softhand.cli import main
+
+ROOT = Path(__file__).resolve().parents[2]
+BIDIR = ROOT / "examples" / "trials" / "bidirectional_grasp.toml"
+
+
+def test_dry_run_prints_the_timeline(capsys):
+    assert main(["run", str(BIDIR), "--dry-run"]) == 0
+    out = capsys.readouterr().out
+    assert "total duration: 9.70 s at most (1 wait step(s) planned at their timeout)" in out
+    assert "F3: 0.00→0  5.30→0  6.80→-45" in out
+
+
+def test_dry_run_json(capsys):
+    assert main(["run", str(BIDIR), "--dry-run", "--json"]) == 0
+    plan = json.loads(capsys.readouterr().out)
+    assert plan["total_s"] == pytest.approx(9.7)
+    assert [m[1] for m in plan["marks"]] == ["rest", "grasp", "hold", "bidirectional", "release"]
+    assert min(plan["setpoints_kpa"]["F4"]) == -45
+
+
+def test_bad_trial_is_one_line_exit_2(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[trial]\nname = "x"\n[[steps]]\nkind = "hold"\nduration_s = -3\n')
+    assert main(["run", str(bad), "--dry-run"]) == 2
+    err = capsys.readouterr().err
+    assert (
+        err == f"softhand: error: {bad}:5: step 1 (hold): duration_s = -3 s is negative; durations are >= 0\n"
+    )
+
+
+def test_replay_names_the_viewer_command(tmp_path, capsys):
+    run = tmp_path / "run"
+    run.mkdir()
+    assert main(["replay", str(run), "--print"]) == 2  # no recording there
+    assert "no trial.rrd" in capsys.readouterr().err
+    (run / "trial.rrd").write_bytes(b"")
+    assert main(["replay", str(run), "--print", "--web"]) == 0
+    out = capsys.readouterr().out
+    assert out.strip().endswith(f"{run / 'trial.rrd'} --serve-web")
