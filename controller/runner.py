@@ -710,6 +710,10 @@ class TrialRunner:
                         "frames": s.frames,
                         "reconstructed": s.reconstructed,
                         "dropped_frames": s.dropped,
+                        "attempted": s.frames - s.dropped,
+                        "success_rate": s.reconstructed / (s.frames - s.dropped)
+                        if s.frames > s.dropped
+                        else None,
                         "stalls": s.stalls,
                         "errors": s.errors[:5],
                         "fps": s.frames / t_end if t_end > 0 else None,

@@ -73,7 +73,9 @@ def test_tables_are_complete(e2e):
     # frames carry the pressures of the moment they arrived, interpolated between the cycles around it
     assert np.nanmax(run.pressure_kpa["F1"]) > 80.0
     for c in ("F1", "F3", "F6"):
-        have = np.isfinite(run.setpoint_kpa[c])  # rows read_run inserted for frames the camera skipped are NaN
+        have = np.isfinite(
+            run.setpoint_kpa[c]
+        )  # rows read_run inserted for frames the camera skipped are NaN
         assert have.sum() >= 0.9 * summary["counts"]["frames"]
         expected = np.interp(run.time_s[have], samples["time_s"], samples[f"{c}_setpoint_kpa"])
         np.testing.assert_allclose(run.setpoint_kpa[c][have], expected, atol=0.05)
@@ -90,19 +92,11 @@ def test_tables_are_complete(e2e):
 
 
 @pytest.mark.timeout(200)
-def test_online_reconstruction_median_bending_error_within_target(e2e):
+def test_online_reconstruction_accuracy_against_ground_truth(e2e):
     _, summary, _ = e2e
     gt = summary["ground_truth"]
     assert gt["frames_compared"] >= 10
     assert len(gt["bending_error_by_finger_deg"]) == len(FINGERS)
+    # the vision targets on clean frames (frames matched to the camera's truth by their frame-index code)
     assert gt["bending_error_deg"]["median"] <= 1.0, gt["bending_error_deg"]
-
-
-@pytest.mark.timeout(200)
-@pytest.mark.xfail(
-    strict=False,
-    reason="vision/ (work in progress) is not yet at its p95 target: offline eval-vision shows p95 ≈ 5 deg",
-)
-def test_online_reconstruction_p95_bending_error_within_target(e2e):
-    _, summary, _ = e2e
-    assert summary["ground_truth"]["bending_error_deg"]["p95"] <= 3.0, summary["ground_truth"]
+    assert gt["bending_error_deg"]["p95"] <= 3.0, gt["bending_error_deg"]
