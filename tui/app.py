@@ -352,10 +352,10 @@ class SoftHandApp(App[int]):
 
     @work(thread=True, exclusive=True, group="close", exit_on_error=False)
     def _close_and_exit(self) -> None:
-        self._close_connection()
+        self.close_rig()
         self.call_from_thread(self.exit, 0)
 
-    def _close_connection(self) -> None:
+    def close_rig(self) -> None:
         """Abort a running trial, stop the runner (it vents) and close the rig; once, from any thread."""
         if self._rig_closed.is_set():
             return
@@ -372,4 +372,4 @@ class SoftHandApp(App[int]):
 
     def on_unmount(self) -> None:
         # however the app ends (an exception, a test that just stops), the rig is vented and closed
-        self._close_connection()
+        self.close_rig()

@@ -1,13 +1,12 @@
 """A scripted stand-in for the controller's runner, for unit and snapshot tests of single TUI widgets.
 
-It keeps the runner's state machine (RUNNER_API.md) and emits events of the same shape, but runs no loop
-and touches no device: the numbers are whatever the test pushes, so screenshots are the same every time.
+It keeps the runner's state machine (RUNNER_API.md) and emits the controller's own events, but runs no
+loop and touches no device: the numbers are whatever the test pushes, so screenshots are the same every time.
 The proof that the TUI drives a real rig is tests/system/test_tui_pilot.py.
 """
 
 from __future__ import annotations
 
-import enum
 import queue
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -15,70 +14,19 @@ from typing import Any
 
 import numpy as np
 
+from controller.events import (  # the real event types: only the runner is scripted
+    Fault,
+    FrameResult,
+    Log,
+    Mark,
+    RunnerState,
+    Sample,
+    StateChanged,
+    Stats,
+    StepStarted,
+)
 
-class RunnerState(enum.Enum):
-    IDLE = "idle"
-    ARMED = "armed"
-    RUNNING = "running"
-    PAUSED = "paused"
-    DONE = "done"
-    ABORTED = "aborted"
-    FAULT = "fault"
-
-
-@dataclass(frozen=True)
-class StateChanged:
-    t_s: float
-    state: RunnerState
-    previous: RunnerState
-    reason: str
-
-
-@dataclass(frozen=True)
-class StepStarted:
-    t_s: float
-    index: int
-    kind: str
-    description: str
-
-
-@dataclass(frozen=True)
-class Sample:
-    t_s: float
-    cycle: int
-    setpoints_kpa: np.ndarray
-    pressures_kpa: np.ndarray
-    outputs: np.ndarray
-
-
-@dataclass(frozen=True)
-class Fault:
-    t_s: float
-    reason: str
-    channel: str | None
-
-
-@dataclass(frozen=True)
-class FrameResult:
-    t_s: float
-    frame: int
-    ok: bool
-    theta_deg: np.ndarray
-    failure: str
-    latency_ms: float
-
-
-@dataclass(frozen=True)
-class Stats:
-    t_s: float
-    stats: dict
-
-
-@dataclass(frozen=True)
-class Log:
-    t_s: float
-    level: str
-    message: str
+__all__ = ["FrameResult", "Log", "Mark", "Stats", "StepStarted"]
 
 
 @dataclass

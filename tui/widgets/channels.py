@@ -1,81 +1,66 @@
-"""A row per channel F1..F6, P1..P3: setpoint, measured pressure, valve output, limits, a gauge and a trace."""
+"""A row per channel F1..F6, P1..P3: setpoint, measured pressure, valve output, limits, a gauge and a trace.
+
+The whole table is one widget that renders one Rich table (Textual's Bar and Sparkline renderables in
+its cells): at 20 redraws a second, dozens of small widgets would cost more than the rest of the UI.
+"""
 
 from __future__ import annotations
 
 import math
 from collections.abc import Sequence
 
+import numpy as np
+from rich.color import Color
+from rich.table import Table
 from rich.text import Text
-from textual.app import ComposeResult
-from textual.containers import Grid
-from textual.reactive import reactive
 from textual.renderables.bar import Bar
+from textual.renderables.sparkline import Sparkline
 from textual.widget import Widget
-from textual.widgets import Label, Sparkline, Static
 
 from kinematics.names import CHANNELS
 
-COLUMNS = ("ch", "set kPa", "meas kPa", "valve", "limits kPa", "pressure within limits", "last 10 s")
-#: Within this fraction of a limit's distance from zero a reading is shown as near the limit.
+COLUMNS = ("ch", "set kPa", "meas kPa", "valve", "limits kPa", "gauge (0 → measured)", "last 10 s")
+#: Widths of the fixed columns; the gauge and the trace share the rest.
+FIXED = (3, 8, 8, 6, 11)
+#: A reading within this fraction of its limit (on its side of zero) is drawn as near the limit.
 NEAR_LIMIT = 0.9
+#: The trace's colour (the height already shows the value; one style per row keeps redraws cheap).
+TRACE_LOW = TRACE_HIGH = Color.parse("#e9c46a")  # one colour: fewer distinct styles to draw
 
 
 def fmt(value: float, spec: str = "7.1f") -> str:
     """A number for the table, ``—`` when unknown (NaN)."""
-    return "—".rjust(len(format(0.0, spec))) if value is None or math.isnan(value) else format(value, spec)
+    return "—" if value is None or math.isnan(value) else format(value, spec)
 
 
-class PressureGauge(Widget):
-    """A bar across ``[p_min, p_max]`` kPa, lit from 0 to the measured pressure (left of 0 is suction)."""
+def gauge(kpa: float, p_min: float, p_max: float, width: int) -> Bar:
+    """A bar across ``[p_min, p_max]`` kPa lit from 0 to ``kpa`` (left of 0 is suction)."""
+    if math.isnan(kpa):
+        return Bar((0, 0), width=width)
+    span = p_max - p_min
 
-    DEFAULT_CSS = "PressureGauge { height: 1; }"
-    kpa: reactive[float] = reactive(math.nan)
+    def pos(value: float) -> float:
+        return (min(max(value, p_min), p_max) - p_min) / span * width
 
-    def __init__(self, p_min: float, p_max: float, **kwargs) -> None:
-        super().__init__(**kwargs)
-        self.p_min, self.p_max = float(p_min), float(p_max)
-
-    def render(self) -> Bar:
-        width = max(self.size.width, 1)
-        span = self.p_max - self.p_min
-        pos = lambda kpa: (min(max(kpa, self.p_min), self.p_max) - self.p_min) / span * width  # noqa: E731
-        if math.isnan(self.kpa):
-            return Bar((0, 0), width=width)
-        zero, here = pos(0.0), pos(self.kpa)
-        limit = self.p_max if self.kpa >= 0 else self.p_min
-        near = limit != 0 and self.kpa / limit >= NEAR_LIMIT
-        style = "bold red" if near else ("dodger_blue1" if self.kpa < 0 else "green3")
-        return Bar((min(zero, here), max(zero, here)), highlight_style=style, width=width)
+    zero, here = pos(0.0), pos(kpa)
+    limit = p_max if kpa >= 0 else p_min
+    near = limit != 0 and kpa / limit >= NEAR_LIMIT
+    style = "bold red" if near else ("dodger_blue1" if kpa < 0 else "green3")
+    return Bar((min(zero, here), max(zero, here)), highlight_style=style, width=width)
 
 
 class ChannelTable(Widget):
-    """The nine channels. :meth:`show` takes the latest values; widgets redraw only where text changed."""
+    """The nine channels. :meth:`show` takes the latest values and redraws once."""
+
+    DEFAULT_CSS = "ChannelTable { height: 11; }"
 
     def __init__(self, limits: dict[str, tuple[float, float]], **kwargs) -> None:
         """``limits``: channel name → (p_min_kpa, p_max_kpa)."""
         super().__init__(**kwargs)
         self.limits = limits
-        self._cells: dict[tuple[str, str], Static] = {}
-        self._text: dict[tuple[str, str], str] = {}
-        self._gauges: dict[str, PressureGauge] = {}
-        self._traces: dict[str, Sparkline] = {}
-
-    def compose(self) -> ComposeResult:
-        with Grid(id="channel-grid"):
-            for title in COLUMNS:
-                yield Label(title, classes="column-title")
-            for name in CHANNELS:
-                lo, hi = self.limits[name]
-                yield Label(name, classes="channel-name")
-                for key in ("set", "meas", "out"):
-                    cell = Static(fmt(math.nan), classes=f"cell {key}")
-                    self._cells[(name, key)] = cell
-                    yield cell
-                yield Label(f"{lo:6.0f} … {hi:4.0f}", classes="cell limits")
-                self._gauges[name] = PressureGauge(lo, hi, id=f"gauge-{name}")
-                self._traces[name] = Sparkline([], id=f"trace-{name}", classes="trace")
-                yield self._gauges[name]
-                yield self._traces[name]
+        nan = np.full(len(CHANNELS), np.nan)
+        self.setpoints, self.pressures, self.outputs = nan, nan.copy(), nan.copy()
+        self.history: dict[str, list[float]] = {c: [] for c in CHANNELS}
 
     def show(
         self,
@@ -84,20 +69,31 @@ class ChannelTable(Widget):
         outputs: Sequence[float],
         history: dict[str, Sequence[float]],
     ) -> None:
+        """Latest values, (9,) kPa (outputs in the valve's units), and each channel's recent pressures."""
+        self.setpoints = np.asarray(setpoints, dtype=float)
+        self.pressures = np.asarray(pressures, dtype=float)
+        self.outputs = np.asarray(outputs, dtype=float)
+        self.history = {c: list(history.get(c, ())) for c in CHANNELS}
+        self.refresh()
+
+    def render(self) -> Table:
+        free = max(self.size.width - sum(FIXED) - 2 * len(COLUMNS), 10)
+        trace_w = min(free // 2, 30)
+        bar_w = free - trace_w
+        table = Table(box=None, padding=(0, 1), show_edge=False, header_style="bold dim", expand=False)
+        for title, width in zip(COLUMNS, (*FIXED, bar_w, trace_w), strict=True):
+            table.add_column(title, width=width, no_wrap=True, justify="left" if width == 3 else "right")
         for i, name in enumerate(CHANNELS):
-            for key, value, spec in (
-                ("set", setpoints[i], "7.1f"),
-                ("meas", pressures[i], "7.1f"),
-                ("out", outputs[i], "+6.2f"),
-            ):
-                text = fmt(float(value), spec)
-                if self._text.get((name, key)) != text:
-                    self._text[(name, key)] = text
-                    self._cells[(name, key)].update(Text(text))
-            kpa = float(pressures[i])
-            gauge = self._gauges[name]
-            if not (kpa == gauge.kpa or (math.isnan(kpa) and math.isnan(gauge.kpa))):
-                gauge.kpa = kpa
-            data = list(history.get(name, ()))
-            if data != (self._traces[name].data or []):
-                self._traces[name].data = data
+            lo, hi = self.limits[name]
+            data = self.history[name]
+            trace = Sparkline(data, width=trace_w, min_color=TRACE_LOW, max_color=TRACE_HIGH)
+            table.add_row(
+                Text(name, style="bold"),
+                fmt(self.setpoints[i]),
+                fmt(self.pressures[i]),
+                fmt(self.outputs[i], "+.2f"),
+                f"{lo:.0f} … {hi:.0f}",
+                gauge(float(self.pressures[i]), lo, hi, bar_w),
+                trace if data else Text(""),
+            )
+        return table

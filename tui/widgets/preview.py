@@ -22,6 +22,7 @@ class ProfilePreview(Widget):
                 yield Label("", id=f"range-{name}", classes="plan-range")
 
     def show(self, entry: TrialEntry | None) -> None:
+        self.display = entry is not None and entry.timeline is not None
         for name in CHANNELS:
             data = entry.profile(name) if entry is not None else []
             self.query_one(f"#plan-{name}", Sparkline).data = data
