@@ -293,6 +293,7 @@ def test_frames_are_paired_with_pressures_and_fit_the_analysis_contract(make, tm
         cv2.imwrite(str(folder / f"{k:03d}.png"), renderer.render(HandConfig.zeros(), frame_index=k).image)
     camera = ImageFolderSource(folder)
     runner, _rig = make(camera=camera, calib=sim_calib(), frame_queue=10)
+    q = runner.subscribe()
     runner.load(
         trial(
             '[[steps]]\nkind = "set"\npressures_kpa = { F1 = 20 }\n[[steps]]\nkind = "hold"\nduration_s = 0.6\n'
@@ -304,6 +305,80 @@ def test_frames_are_paired_with_pressures_and_fit_the_analysis_contract(make, tm
     assert run.n_frames == 6
     assert np.all(~run.ok)  # recorded without reconstruction, and says so
     assert set(run.failure) == {"reconstruction off"}
+    results = [e for e in list(q.queue) if isinstance(e, ev.FrameResult)]
+    assert sorted(e.frame for e in results) == list(range(6)) and not any(e.ok for e in results)
     # each frame got the pressures of the cycles around its arrival
     assert np.all(np.isfinite(run.pressure_kpa["F1"])) and np.all(np.isfinite(run.setpoint_kpa["F1"]))
     camera.close()
+
+
+class StallingRig(CountingRig):
+    """Reads hang for ``stall_s`` from read number ``stall_at`` on (a driver stuck in a call)."""
+
+    def __init__(self, stall_at: int, stall_s: float):
+        super().__init__()
+        self.stall_at, self.stall_s = stall_at, stall_s
+        import threading
+
+        self.released = threading.Event()
+
+    def read_pressures(self):
+        if self.reads + 1 == self.stall_at:
+            self.reads += 1
+            self.calls.append("read-stalled")
+            self.released.wait(self.stall_s)  # the stuck driver call being simulated
+            return self.twin.read_pressures()
+        return super().read_pressures()
+
+
+def test_loop_watchdog_vents_a_stuck_loop_from_outside(make):
+    rig = StallingRig(stall_at=30, stall_s=1.5)
+    runner, _ = make(rig, loop_watchdog_s=0.2)
+    runner.load(SHORT)
+    runner.start()
+    assert runner.wait(10)
+    assert runner.state is RunnerState.FAULT and "control loop stalled" in runner.fault_reason
+    k = rig.calls.index("read-stalled")
+    assert rig.calls[k + 1] == "vent"  # from the watchdog thread, while the loop was still stuck
+
+
+def test_sensor_timeout_trips_when_reads_keep_failing(make):
+    from hal.errors import BadReply
+
+    class Garbled(CountingRig):
+        def read_pressures(self):
+            if self.reads >= 20:
+                self.reads += 1
+                self.calls.append("read-garbled")
+                raise BadReply("reply makes no sense (test)")
+            return super().read_pressures()
+
+    config = dataclasses.replace(RIG, sensor_timeout_s=0.2)
+    rig = Garbled()
+    runner = TrialRunner(rig, config, SHORT, out_dir=None, loop_watchdog_s=2.0)
+    try:
+        runner.start()
+        assert runner.wait(10)
+        assert runner.state is RunnerState.FAULT and runner.fault_reason.startswith("sensor timeout")
+        garbled = rig.calls.count("read-garbled")
+        assert 15 <= garbled <= 25  # ~0.2 s of failed reads at 100 Hz before the trip
+    finally:
+        runner.close()
+
+
+def test_pid_trial_reaches_its_setpoint_on_the_twin(make):
+    runner, _ = make()
+    t = parse_trial(
+        '[trial]\nname = "pid"\n[control]\nmode = "pid"\n[control.pid]\nkp = 0.3\nki = 2.0\n'
+        '[[steps]]\nkind = "set"\npressures_kpa = { F2 = 50 }\nramp_s = 0.2\n[[steps]]\nkind = "hold"\nduration_s = 0.8\n',
+        "pid.toml",
+        RIG,
+    )
+    runner.load(t)
+    run_dir = runner.start()
+    assert runner.wait(10) and runner.state is RunnerState.DONE
+    samples = read_samples(run_dir / "samples.csv")
+    tail = slice(-20, None)
+    assert np.mean(samples["F2_pressure_kpa"][tail]) == pytest.approx(50.0, abs=2.0)
+    # the PID's output is not the setpoint: it corrects for the plant's leak
+    assert np.any(np.abs(samples["F2_output"] - samples["F2_setpoint_kpa"]) > 0.1)
