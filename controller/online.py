@@ -85,6 +85,7 @@ class OnlineReconstruction:
         self._threads: list[threading.Thread] = []
         self._idle = threading.Event()
         self._idle.set()
+        self._active = threading.Event()
 
     # -- lifecycle --------------------------------------------------------------------------------
     def start(self) -> None:
@@ -95,6 +96,7 @@ class OnlineReconstruction:
 
     def stop(self) -> None:
         self._stop.set()
+        self._active.set()
         with self._cond:
             self._cond.notify_all()
         for t in self._threads:
@@ -110,9 +112,11 @@ class OnlineReconstruction:
             self._first_index = None
             self._t0_ns = t0_ns
             self._recorder = recorder
+        self._active.set()
 
     def deactivate(self, timeout_s: float = 5.0) -> None:
         """Stop taking frames; wait (bounded) for the frame in work, and record the queued ones as dropped."""
+        self._active.clear()
         with self._cond:
             recorder, self._recorder = self._recorder, None
             pending = list(self._queue)
@@ -131,6 +135,8 @@ class OnlineReconstruction:
         from hal.camera import CameraEnded, CameraStalled
 
         while not self._stop.is_set():
+            if not self._active.wait(0.2):
+                continue  # between trials: leave a file source unread, a live one keeps only its newest
             try:
                 frame = self.camera.read(timeout_s=self.read_timeout_s)
             except CameraStalled as exc:
@@ -146,8 +152,8 @@ class OnlineReconstruction:
                 time.sleep(0.05)
                 continue
             recorder = self._recorder
-            if recorder is None:
-                continue
+            if recorder is None or frame.time_ns < self._t0_ns:
+                continue  # taken before the trial started (a live source's buffered frame)
             if self._first_index is None:
                 self._first_index = frame.index
             nan = np.full(self.history.channels, np.nan)
