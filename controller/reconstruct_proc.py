@@ -52,6 +52,11 @@ def _serve(conn: Any, calib_path: str, points: int, nice: int) -> None:
         image = np.frombuffer(data, dtype=dtype).reshape(shape)
         try:
             result = reconstructor.reconstruct(image, index)
+            if result.detections is not None:
+                # the per-view masks are for the detector; leaving them out keeps the reply small
+                for vd in result.detections.views.values():
+                    vd.body = None
+                    vd.marker = None
             conn.send(("ok", result))
         except Exception as exc:  # the pipeline should not raise; if it does, say so for this frame
             conn.send(("error", f"{type(exc).__name__}: {exc}"))

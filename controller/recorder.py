@@ -15,7 +15,8 @@ Tables (DESIGN.md "Files"; empty cell = no value):
 Recording (rerun-sdk 0.41): timelines ``time`` (duration since trial start), ``cycle`` and ``frame``;
 ``rig/setpoint_kpa/{C}``, ``rig/pressure_kpa/{C}``, ``rig/output_kpa/{C}`` scalars; ``runner/state``,
 ``runner/steps``, ``runner/faults`` text logs and ``runner/state_code``; the camera, detections, 3D hand and
-angles through :class:`vision.rerun_log.ReconstructionLogger`, plus ``vision/residual_mm/{F}``;
+angles through :class:`vision.rerun_log.ReconstructionLogger`, plus ``camera/views/{view}/region`` (static) and
+``camera/views/{view}/tips`` (detections per view), ``vision/residual_mm/{F}`` and ``vision/latency_ms``;
 a default blueprint (:func:`blueprint`).
 """
 
@@ -190,6 +191,14 @@ class Recorder:
 
             log_hand_frame(rec)
             if self.calib is not None:
+                for name, view in self.calib.views.items():  # where each mirror view lies in the frame
+                    x, y, w, h = view.region
+                    rec.log(
+                        f"camera/views/{name}/region",
+                        rr.Boxes2D(array=[x, y, w, h], array_format=rr.Box2DFormat.XYWH, labels=[name]),
+                        static=True,
+                    )
+            if self.calib is not None:
                 from vision.rerun_log import ReconstructionLogger
 
                 self._frame_logger = ReconstructionLogger(rec, self.calib, image_every=self.image_every)
@@ -349,6 +358,7 @@ class Recorder:
         if self.rec is not None and rec is not None and self._frame_logger is not None:
             self.rec.reset_time()
             self._frame_logger.log(r.frame, r.time_s, r.image, rec)
+            self._log_views(rec)
             for f in FINGERS:
                 fr = rec.fingers.get(f)
                 if fr is not None and fr.ok and math.isfinite(fr.residual_mm):
@@ -362,6 +372,21 @@ class Recorder:
             self.rec.log("vision/ok", rr.Scalars(0.0))
             if failure:
                 self.rec.log("vision/failure", rr.TextLog(failure, level="WARN"))
+
+    def _log_views(self, rec: Any) -> None:
+        """Detections per view: each view's tips (composite pixels) under ``camera/views/{view}/tips``."""
+        det = rec.detections
+        if det is None or self.rec is None:
+            return
+        for name, vd in det.views.items():
+            view = self.calib.views.get(name)
+            if view is None:
+                continue
+            pts = [view.to_composite(t.uv) for t in vd.tips]
+            if pts:
+                self.rec.log(f"camera/views/{name}/tips", rr.Points2D(np.array(pts), radii=4.0))
+            else:
+                self.rec.log(f"camera/views/{name}/tips", rr.Clear(recursive=False))
 
     # -- summary -------------------------------------------------------------------------------------
     def write_summary(self, complete: bool) -> None:
