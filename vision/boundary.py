@@ -230,3 +230,169 @@ def _circular_runs(on: np.ndarray) -> list[tuple[int, int]]:
 
 def _wrap(a: float) -> float:
     return float((a + np.pi) % (2 * np.pi) - np.pi)
+
+
+@dataclass(frozen=True)
+class LocalAxis:
+    """The finger's axis near its tip in one view: ``direction`` (2,) unit, image axes, pointing out of
+    the tip; ``exit_angle`` (rad) where the body leaves the ball; ``weight`` 0..1; ``reach_px`` how far
+    from the tip the body was followed."""
+
+    direction: np.ndarray
+    exit_angle: float
+    weight: float
+    reach_px: float
+
+
+def local_axis(
+    body: np.ndarray,
+    tip_uv: np.ndarray,
+    start_px: float,
+    stop_px: float,
+    finger_radius_px: float,
+    prior_angle: float | None = None,
+    band_px: float = 2.0,
+) -> LocalAxis | None:
+    """The finger's pointing direction at its tip from the body mask (h, w) bool around ``tip_uv`` (2,).
+
+    Vectorised over the body pixels of the annulus ``start_px``..``stop_px`` around the tip: bands of
+    ``band_px`` give the angular middle of the finger's crossing (the centreline at chord length ρ), the
+    band means are fitted linearly in ρ and extrapolated to ρ = 0 (the tangent, see the module's notes).
+    A band whose pixel count does not fit one finger (merged with another, partly hidden) ends the fit.
+    """
+    h, w = body.shape
+    u, v = float(tip_uv[0]), float(tip_uv[1])
+    rad = int(np.ceil(stop_px)) + 1
+    ui, vi = round(u), round(v)
+    x0, x1, y0, y1 = max(0, ui - rad), min(w, ui + rad + 1), max(0, vi - rad), min(h, vi + rad + 1)
+    if x1 <= x0 or y1 <= y0:
+        return None
+    ys, xs = np.nonzero(body[y0:y1, x0:x1])
+    if len(xs) < 10:
+        return None
+    dx = xs + (x0 - u)
+    dy = ys + (y0 - v)
+    rho = np.hypot(dx, dy)
+    keep = (rho >= start_px) & (rho < stop_px)
+    if keep.sum() < 10:
+        return None
+    dx, dy, rho = dx[keep], dy[keep], rho[keep]
+    ang = np.arctan2(dy, dx)
+    # where the body leaves the ball: the angular sector of the first bands nearest the prior
+    first = rho < start_px + 3 * band_px
+    if first.sum() < 5:
+        return None
+    nb = 72
+    hist = np.bincount(((ang[first] + np.pi) / (2 * np.pi) * nb).astype(int) % nb, minlength=nb) > 0
+    runs = _circular_runs(hist)
+    best, best_key = None, np.inf
+    for a, b in runs:
+        centre = -np.pi + (a + b) * np.pi / nb
+        width = (b - a) * 2 * np.pi / nb
+        key = abs(_wrap(centre - prior_angle)) if prior_angle is not None else -width
+        if prior_angle is not None and key > 1.6:
+            continue
+        if key < best_key:
+            best, best_key = centre, key
+    if best is None:
+        return None
+    exit_angle = float(best)
+    band = np.minimum(((rho - start_px) / band_px).astype(int), int((stop_px - start_px) / band_px))
+    n_bands = int(band.max()) + 1
+    centres = start_px + (np.arange(n_bands) + 0.5) * band_px
+    half = np.arcsin(np.minimum(1.0, finger_radius_px / centres))
+    expect = 2.0 * finger_radius_px * band_px  # pixels of one finger crossing a band
+    predicted = np.full(n_bands, exit_angle)
+    slack = 0.45
+    good = np.zeros(n_bands, bool)
+    means = np.zeros(n_bands)
+    cnt = np.zeros(n_bands)
+    coef = np.zeros(2)
+    for _ in range(2):
+        off = _wrap_arr(ang - predicted[band])
+        inside = np.abs(off) < half[band] + slack
+        b_in = band[inside]
+        cnt = np.bincount(b_in, minlength=n_bands).astype(float)
+        # the angular middle of each band's crossing: the centreline at chord length ρ
+        means = predicted + np.bincount(b_in, weights=off[inside], minlength=n_bands) / np.maximum(cnt, 1)
+        ok = (cnt > 0.6 * expect) & (cnt < 1.45 * expect)
+        good = np.cumprod(ok).astype(bool)  # stop at the first band that is not one clean finger
+        if good.sum() < 3:
+            return None
+        coef = np.polyfit(centres[good], means[good], 1, w=np.sqrt(cnt[good]))
+        predicted = np.polyval(coef, centres)
+        slack = 0.15
+    fit = np.polyval(coef, centres[good])
+    rms = float(np.sqrt(np.mean((fit - means[good]) ** 2)))
+    psi0 = float(coef[1])  # the chord angle extrapolated to the tip: the tangent, into the body
+    weight = float(min(1.0, good.sum() / 5.0) * np.exp(-rms / 0.03))
+    return LocalAxis(-np.array([np.cos(psi0), np.sin(psi0)]), exit_angle, weight, float(centres[good][-1]))
+
+
+def thumb_component(
+    body: np.ndarray,
+    tip_uv: np.ndarray,
+    exit_angle: float,
+    start_px: float,
+    finger_radius_px: float,
+    length_px: float,
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """The thumb's silhouette in a y–z view: the body component leaving the tip ball at ``exit_angle``.
+
+    The dark collar at its base cuts the thumb off the palm actuator, so the component is the thumb alone
+    unless a long finger crosses it (its area then exceeds one thumb's and None is returned). Returns the
+    component mask (crop) and the crop's offset (2,) px.
+    """
+    h, w = body.shape
+    reach = int(np.ceil(length_px + 2 * finger_radius_px))
+    u, v = float(tip_uv[0]), float(tip_uv[1])
+    x0, x1 = max(0, int(u) - reach), min(w, int(u) + reach + 1)
+    y0, y1 = max(0, int(v) - reach), min(h, int(v) + reach + 1)
+    crop = np.ascontiguousarray(body[y0:y1, x0:x1]).astype(np.uint8)
+    _n, lab = cv2.connectedComponents(crop, connectivity=8)
+    seed_r = start_px + 2.0
+    sx = round(u + seed_r * np.cos(exit_angle)) - x0
+    sy = round(v + seed_r * np.sin(exit_angle)) - y0
+    if not (0 <= sx < crop.shape[1] and 0 <= sy < crop.shape[0]):
+        return None
+    k = int(lab[sy, sx])
+    if k == 0:
+        return None
+    comp = lab == k
+    area = float(comp.sum())
+    if area > 1.5 * 2 * finger_radius_px * length_px:
+        return None
+    return comp, np.array([x0, y0], float)
+
+
+def thumb_slope_from_component(
+    comp: np.ndarray,
+    offset: np.ndarray,
+    view: ViewCalib,
+    tip_uv: np.ndarray,
+    start_px: float,
+    min_px: float,
+) -> tuple[float, int] | None:
+    """Slope α (rad) from a thumb's component in a y–z view (the paper's method): its skeleton
+    (``skimage.morphology.skeletonize``), the stretch the ball hides filled in from the tip, one
+    total-least-squares line (``cv2.fitLine``); with the number of skeleton points used.
+
+    The visible centreline ends short of the base (the collar hides it), so on a strongly bent thumb
+    this line turns a few degrees away from the full centreline's that the slope database holds.
+    """
+    skel = skeletonize(comp)
+    ys, xs = np.nonzero(skel)
+    if len(xs) < max(5, min_px):
+        return None
+    sk = np.stack([xs, ys], -1).astype(np.float32) + offset.astype(np.float32)
+    tip = np.asarray(tip_uv, np.float32)
+    near = sk[np.argmin(np.hypot(sk[:, 0] - tip[0], sk[:, 1] - tip[1]))]
+    n_fill = max(2, int(start_px))
+    fill = tip[None, :] + np.linspace(0.0, 1.0, n_fill, dtype=np.float32)[:, None] * (near - tip)[None, :]
+    vx, vy, _, _ = cv2.fitLine(np.vstack([sk, fill]), cv2.DIST_L2, 0, 0.01, 0.01).ravel()
+    e = direction_in_hand(view, np.array([vx, vy], float))
+    return float(wrap_line_angle(np.arctan2(e[2], e[1]))), len(xs)
+
+
+def _wrap_arr(a: np.ndarray) -> np.ndarray:
+    return (a + np.pi) % (2 * np.pi) - np.pi

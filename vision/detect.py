@@ -170,6 +170,15 @@ def find_disks(
             seeds = [p + np.array([x - 2, y - 2], float) for p in seeds]
             merged = True
         fits: list[tuple[np.ndarray, float]] = []
+        if (
+            not merged
+            and abs(area - full) < 0.06 * full
+            and abs(w - 2 * radius) < 2.5
+            and abs(h - 2 * radius) < 2.5
+        ):
+            # a whole ball: its centroid is the centre already, no fit needed
+            out.append((seeds[0], 1.0, float(area)))
+            continue
         for seed in seeds:
             c, support = fit_disk(pts, radius - 0.5, seed)
             if support < (min_support + 0.1 if merged else min_support):

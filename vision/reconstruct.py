@@ -24,7 +24,15 @@ from kinematics.mapping import FingerObservation, HandFit, HandMapper
 from kinematics.model import HandConfig, HandModel
 from kinematics.names import FINGERS, PALM, THUMBS
 from kinematics.workspace import WorkspaceDatabase
-from vision.boundary import combine_directions, thumb_slope, tip_direction_2d, trace_finger
+from vision.boundary import (
+    LocalAxis,
+    combine_directions,
+    local_axis,
+    thumb_component,
+    thumb_slope,
+    thumb_slope_from_component,
+    trace_finger,
+)
 from vision.calib import Calibration, ViewCalib
 from vision.detect import ColourDetector, Detections, Detector
 from vision.errors import VisionError
@@ -118,6 +126,10 @@ class Reconstructor:
         rest = self.model.forward(HandConfig.zeros())
         self._rest_bases = rest.bases
         self._thumb_views = {f: self._thumb_view(f) for f in THUMBS}
+        self._axis_cache: dict[object, object] = {}
+        #: "trace" follows the thumb from its tip and thins that corridor; "component" thins the thumb's
+        #: connected body component (faster, about half a degree less accurate on these frames)
+        self.slope_method = "trace"
 
     # -- the pipeline ---------------------------------------------------------------------------
 
@@ -203,31 +215,52 @@ class Reconstructor:
                 tips[f] = Tip3D(f, tip.position, tip.views, tip.disagreement_mm, tip.axes_seen)
         return tips
 
-    def _direction(self, f: str, tip: Tip3D, det: Detections) -> np.ndarray | None:
+    def _axis(self, f: str, tip: Tip3D, det: Detections, name: str) -> LocalAxis | None:
+        key = (f, name, tuple(np.round(tip.position, 3)))
+        cache = self._axis_cache
+        if cache.get("frame") is not det:
+            cache.clear()
+            cache["frame"] = det
+        if key not in cache:
+            cache[key] = self._axis_uncached(f, tip, det, name)
+        return cache[key]  # type: ignore[return-value]
+
+    def _axis_uncached(self, f: str, tip: Tip3D, det: Detections, name: str) -> LocalAxis | None:
+        vd = det.views.get(name)
+        if vd is None or vd.body is None:
+            return None
+        view = self.calib.views[name]
         i = FINGERS.index(f)
-        r_f = self.model.geometry.fingers[i].radius_mm
-        items: list[tuple[ViewCalib, np.ndarray, float]] = []
-        for name in tip.views:
-            vd = det.views.get(name)
-            if vd is None or vd.body is None:
-                continue
+        uv = view.project(tip.position)
+        prior = view.project(self._rest_bases[i]) - uv
+        return local_axis(
+            vd.body,
+            uv,
+            start_px=(self.calib.marker_radius_mm + 1.0) / view.mm_per_px,
+            stop_px=(self.calib.marker_radius_mm + 14.0) / view.mm_per_px,
+            finger_radius_px=self.model.geometry.fingers[i].radius_mm / view.mm_per_px,
+            prior_angle=float(np.arctan2(prior[1], prior[0])),
+            band_px=max(1.5, 1.0 / view.mm_per_px),
+        )
+
+    def _direction_views(self, tip: Tip3D, det: Detections) -> list[str]:
+        """One view per image plane (x–y, x–z, y–z): the one that sees the tip's ball most completely.
+        Two views of the same plane (front and back) measure the same projection."""
+        best: dict[frozenset[str], tuple[float, str]] = {}
+        for name, k in tip.views.items():
             view = self.calib.views[name]
-            uv = view.project(tip.position)
-            prior = view.project(self._rest_bases[i]) - uv
-            tr = trace_finger(
-                vd.body,
-                uv,
-                start_px=(self.calib.marker_radius_mm + 1.0) / view.mm_per_px,
-                finger_radius_px=r_f / view.mm_per_px,
-                max_px=(self.calib.marker_radius_mm + 16.0) / view.mm_per_px,
-                step_px=max(2.0, 2.0 / view.mm_per_px),
-                prior_angle=float(np.arctan2(prior[1], prior[0])),
-            )
-            if tr is None:
-                continue
-            d2 = tip_direction_2d(tr, max_rho_px=(self.calib.marker_radius_mm + 16.0) / view.mm_per_px)
-            if d2 is not None:
-                items.append((view, d2[0], d2[1]))
+            plane = frozenset((view.u_axis[1], view.v_axis[1]))
+            support = det.views[name].tips[k].support
+            if plane not in best or support > best[plane][0]:
+                best[plane] = (support, name)
+        return [name for _, name in best.values()]
+
+    def _direction(self, f: str, tip: Tip3D, det: Detections) -> np.ndarray | None:
+        items: list[tuple[ViewCalib, np.ndarray, float]] = []
+        for name in self._direction_views(tip, det):
+            axis = self._axis(f, tip, det, name)
+            if axis is not None and axis.weight > 0.05:
+                items.append((self.calib.views[name], axis.direction, axis.weight))
         got = combine_directions(items)
         if got is None or got[1] < 0.02:
             return None
@@ -244,20 +277,30 @@ class Reconstructor:
         i = FINGERS.index(f)
         g = self.model.geometry.fingers[i]
         uv = view.project(tip.position)
+        start = (self.calib.marker_radius_mm + 1.0) / view.mm_per_px
+        r_px = g.radius_mm / view.mm_per_px
+        length_px = g.length_mm / view.mm_per_px
+        axis = self._axis(f, tip, det, name)
+        if axis is not None and self.slope_method == "component":
+            comp = thumb_component(vd.body, uv, axis.exit_angle, start, r_px, length_px)
+            if comp is not None:
+                got = thumb_slope_from_component(comp[0], comp[1], view, uv, start, 0.4 * length_px)
+                return None if got is None else got[0]
+        # the thumb touches another finger in this view: follow it from the tip instead
         prior = view.project(self._rest_bases[i]) - uv
         tr = trace_finger(
             vd.body,
             uv,
-            start_px=(self.calib.marker_radius_mm + 1.0) / view.mm_per_px,
-            finger_radius_px=g.radius_mm / view.mm_per_px,
-            max_px=(g.length_mm + 5.0) / view.mm_per_px,
+            start_px=start,
+            finger_radius_px=r_px,
+            max_px=length_px + 5.0 / view.mm_per_px,
             step_px=max(2.0, 2.0 / view.mm_per_px),
             prior_angle=float(np.arctan2(prior[1], prior[0])),
         )
         if tr is None:
             return None
-        got = thumb_slope(vd.body, view, tr, g.radius_mm / view.mm_per_px)
-        if got is None or got[1] < 0.4 * g.length_mm / view.mm_per_px:
+        got = thumb_slope(vd.body, view, tr, r_px)
+        if got is None or got[1] < 0.4 * length_px:
             return None
         return got[0]
 

@@ -15,6 +15,7 @@ are read.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import cv2
 import numpy as np
@@ -108,6 +109,21 @@ class RenderResult:
         i = FINGERS.index(finger)
         lab = self.labels[view]
         return (lab == LABEL_FINGER + i) | (lab == LABEL_MARKER + i)
+
+
+def _fill_tube(img: np.ndarray, xy: np.ndarray, r: float, colour: Any, line: int) -> None:
+    """Fill the silhouette of a tube of radius ``r`` px along points ``xy`` (n, 2), sub-pixel exact."""
+    d = np.gradient(xy, axis=0) if len(xy) > 1 else np.array([[0.0, 1.0]])
+    norm = np.hypot(d[:, 0], d[:, 1])
+    good = norm > 1e-6
+    ri = round(r * _ONE)
+    if good.sum() >= 2:
+        n = np.stack([-d[good, 1], d[good, 0]], -1) / norm[good, None]
+        c = xy[good]
+        poly = np.vstack([c + r * n, (c - r * n)[::-1]])
+        cv2.fillPoly(img, [np.round(poly * _ONE).astype(np.int32)], colour, line, _SHIFT)
+    for q in np.round(xy * _ONE).astype(np.int32):
+        cv2.circle(img, (int(q[0]), int(q[1])), ri, colour, -1, line, _SHIFT)
 
 
 class Renderer:
@@ -233,21 +249,23 @@ class Renderer:
         colour: np.ndarray,
         label: int,
     ) -> None:
-        """A shaded tube of radius ``radius_px`` along view points (n, 2): dark rim, lit core, highlight."""
-        p = self._c(pts).reshape(-1, 1, 2)
+        """A shaded tube of radius ``radius_px`` along view points (n, 2): dark rim, lit core, highlight.
+
+        The rim, which is the side boundary detectors see, is drawn sub-pixel exact: the silhouette of a
+        tube in an orthographic view is the projected centreline widened by the radius, so it is filled
+        as that outline polygon plus a disk at every centreline point (the caps, and any fold where the
+        projection bends sharply). OpenCV's thick polylines round their width to whole pixels.
+        """
+        xy = self._view.to_composite(pts) - np.array(self._view.region[:2], dtype=float)
+        rim = tuple(float(min(255.0, c * 0.62)) for c in colour)
+        _fill_tube(canvas, xy, radius_px, rim, cv2.LINE_AA)
+        p = np.round(xy * _ONE).astype(np.int32).reshape(-1, 1, 2)
         t = max(1, round(2 * radius_px))
-        # only the rim is antialiased: it is the side boundary detectors see; inner shading is blurred anyway
-        for frac, gain, kind in (
-            (1.0, 0.62, cv2.LINE_AA),
-            (0.72, 0.85, cv2.LINE_8),
-            (0.34, 1.05, cv2.LINE_8),
-        ):
-            th = max(1, round(t * frac))
+        for frac, gain in ((0.72, 0.85), (0.34, 1.05)):
             col = tuple(float(min(255.0, c * gain)) for c in colour)
-            cv2.polylines(canvas, [p], False, col, th, kind, _SHIFT)
+            cv2.polylines(canvas, [p], False, col, max(1, round(t * frac)), cv2.LINE_8, _SHIFT)
         if lab is not None:
-            pl = np.round(pts * _ONE).astype(np.int32).reshape(-1, 1, 2)
-            cv2.polylines(lab, [pl], False, label, t, cv2.LINE_8, _SHIFT)
+            _fill_tube(lab, np.asarray(pts, float), radius_px, label, cv2.LINE_8)
 
     def _ball(
         self, canvas: np.ndarray, lab: np.ndarray | None, centre: np.ndarray, r: float, label: int

@@ -15,6 +15,7 @@ ties where workspaces overlap, and one optimal assignment (Hungarian) picks the 
 from __future__ import annotations
 
 import itertools
+import statistics
 from dataclasses import dataclass
 
 import numpy as np
@@ -124,11 +125,9 @@ class Transmitter:
             for ma in meas.get(a, []):
                 for mb in meas.get(b, []):
                     if abs(ma[shared] - mb[shared]) < self.pair_tol:
-                        p = np.zeros(3)
-                        for i in range(3):
-                            vals = [m[i] for m in (ma, mb) if i in m]
-                            p[i] = float(np.mean(vals))
-                        cands.append(p)
+                        both = {**ma, **mb}
+                        both[shared] = 0.5 * (ma[shared] + mb[shared])
+                        cands.append(np.array([both[0], both[1], both[2]]))
         if not cands:
             return {}
         # merge duplicates (the same tip found through several view pairs)
@@ -166,9 +165,11 @@ class Transmitter:
         n_c = len(supported)
         cost = np.full((len(FINGERS), n_c + len(FINGERS)), 1e6)
         n_views = len(self.calib.views)
+        positions = np.array([s_[0] for s_ in supported])
+        reach = np.stack([self.prior.distance(f, positions) for f in FINGERS])  # (6, n_c) mm
         for j, (p, views, spread, _) in enumerate(supported):
             for i, f in enumerate(FINGERS):
-                d = float(self.prior.distance(f, p)[0])
+                d = float(reach[i, j])
                 if d > self.reach_tol:
                     continue
                 cost[i, j] = (
@@ -242,6 +243,6 @@ class Transmitter:
         for name, k in views.items():
             for i, v in meas[name][k].items():
                 values[i].append(v)
-        p = np.array([np.median(v) if v else fallback[i] for i, v in enumerate(values)])
+        p = np.array([statistics.median(v) if v else fallback[i] for i, v in enumerate(values)])
         spread = max((max(v) - min(v)) for v in values if v)
         return p, float(spread), np.array([len(v) for v in values])

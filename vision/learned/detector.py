@@ -11,7 +11,9 @@ exactly as it runs the colour detector. Per frame, all views go through each mod
    ball. Its probabilities are resized to the view's full resolution: the finger classes (minus the
    balls) are the body mask whose edges are the side boundaries; the ball mask refines each keypoint to
    sub-pixel precision with the same fixed-radius circle fit the colour detector uses
-   (:func:`vision.detect.fit_disk`), which holds when part of the ball is hidden.
+   (:func:`vision.detect.fit_disk`), which holds when part of the ball is hidden. First the frame's own
+   colours around the keypoint are split into ball and surroundings at full resolution
+   (:mod:`vision.learned.refine`); where that split is not clean, the model's ball mask is fitted.
 
 Tips come out as :class:`LabelledTip` (a :class:`~vision.detect.TipDetection` that also names its finger);
 the transmitter still labels them by geometry, the model's label is kept for inspection.
@@ -30,6 +32,7 @@ from kinematics.names import FINGERS
 from vision.calib import Calibration
 from vision.detect import Detections, TipDetection, ViewDetections, fit_disk
 from vision.learned.preprocess import frame_batch, grid_to_view, sigmoid
+from vision.learned.refine import refine_tip
 from vision.learned.runtime import ModelError, OnnxModel
 
 MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
@@ -63,7 +66,8 @@ class LearnedDetector:
     """Fingertips and finger boundaries from the two shipped ONNX models (or others of the same layout).
 
     ``threshold`` is the heatmap peak (0..1) a tip needs; ``finger_labels`` also returns the per-finger
-    masks at full resolution (for scoring; costs a few ms per frame).
+    masks at full resolution (for scoring; costs a few ms per frame); ``refine`` refines each tip centre
+    at full resolution (:mod:`vision.learned.refine`).
     """
 
     name = "learned"
@@ -74,11 +78,13 @@ class LearnedDetector:
         boundary_model: str | Path = BOUNDARY_MODEL,
         threshold: float = 0.2,
         finger_labels: bool = False,
+        refine: bool = True,
     ) -> None:
         self.tips = OnnxModel(tips_model)
         self.boundary = OnnxModel(boundary_model)
         self.threshold = threshold
         self.finger_labels = finger_labels
+        self.refine = refine
         self.size = self._check_models()
         self.grid = self.size // 4
 
@@ -134,7 +140,7 @@ class LearnedDetector:
             body = cv2.resize(p_finger[k], (w, h), interpolation=cv2.INTER_LINEAR) > 0.5
             body &= ball == 0
             radius = calib.marker_radius_mm / view.mm_per_px
-            tips = self._tips(heat[k], heat_out[k, 6:8], ball, (w, h), radius)
+            tips = self._tips(heat[k], heat_out[k, 6:8], ball, view.crop(frame), radius)
             fingers = self._finger_labels(logits[k], (w, h)) if self.finger_labels else None
             views[name] = LearnedViewDetections(name, tips, body, ball > 0, fingers)
         t4 = time.perf_counter()
@@ -151,15 +157,17 @@ class LearnedDetector:
         heat: np.ndarray,
         offset: np.ndarray,
         ball: np.ndarray,
-        view_wh: tuple[int, int],
+        crop: np.ndarray,
         radius: float,
     ) -> list[TipDetection]:
-        """Keypoints of one view: heat (6, G, G) probabilities, offset (2, G, G) cells, ball (h, w) uint8.
+        """Keypoints of one view: heat (6, G, G) probabilities, offset (2, G, G) cells, ball (h, w) uint8,
+        crop (h, w, 3) the view itself (flipped-view pixels).
 
         Tips are the local maxima (3×3) of the strongest finger channel above ``threshold``: the model
         finds balls far more reliably than it names them, and the transmitter names them by geometry.
         """
         g = heat.shape[-1]
+        view_wh = (ball.shape[1], ball.shape[0])
         strongest = heat.max(axis=0)
         peaks = (strongest >= cv2.dilate(strongest, np.ones((3, 3), np.uint8))) & (
             strongest >= self.threshold
@@ -176,16 +184,20 @@ class LearnedDetector:
             # one ball, one tip: a weaker peak on a ball already taken is the same ball
             if any(np.hypot(*(uv - t.uv)) < 0.8 * radius for t in out):
                 continue
-            if contours is None:
-                cs, _ = cv2.findContours(ball, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-                contours = np.vstack([c.reshape(-1, 2) for c in cs]).astype(float) if cs else np.zeros((0, 2))
             support = 0.0
-            if len(contours):
-                c, support = fit_disk(contours, radius - 0.5, uv)
-                if support >= 0.25 and np.all(np.isfinite(c)) and np.hypot(*(c - uv)) < 0.6 * radius:
-                    uv = c
-                else:
-                    support = 0.0
+            fine = refine_tip(crop, ball, uv, radius) if self.refine else None
+            if fine is not None and fine[1] >= 0.3 and np.hypot(*(fine[0] - uv)) < 0.5 * radius:
+                uv, support = fine
+            else:  # no clean colour split around it (a crowded or washed-out ball): fit the model's mask
+                if contours is None:
+                    cs, _ = cv2.findContours(ball, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+                    contours = (
+                        np.vstack([c.reshape(-1, 2) for c in cs]).astype(float) if cs else np.zeros((0, 2))
+                    )
+                if len(contours):
+                    c, sup = fit_disk(contours, radius - 0.5, uv)
+                    if sup >= 0.25 and np.all(np.isfinite(c)) and np.hypot(*(c - uv)) < 0.6 * radius:
+                        uv, support = c, sup
             finger = FINGERS[int(np.argmax(heat[:, cy, cx]))]
             out.append(LabelledTip(uv, support, float(np.pi * radius * radius), finger, score))
         return out

@@ -1,6 +1,7 @@
 """``make models``: render the training set, train both models, export them to ONNX with model cards.
 
-    python -m vision.training.make_models [--frames 600] [--size 128] [--tip-epochs 8] [--seg-epochs 5]
+    python -m vision.training.make_models [--frames 560] [--size 128] [--tip-epochs 8] [--seg-epochs 6]
+                                          [--only tips|boundary]
 
 Writes ``vision/models/fingertips.onnx``, ``vision/models/boundary.onnx`` and a model card (``.md``)
 beside each. PyTorch runs on one thread (the rig's machines, and CI, are small); the whole run takes
@@ -41,10 +42,11 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
         prog="python -m vision.training.make_models", description=__doc__.split("\n")[0]
     )
-    ap.add_argument("--frames", type=int, default=600, help="rendered frames (5 view crops each)")
+    ap.add_argument("--frames", type=int, default=560, help="rendered frames (5 view crops each)")
     ap.add_argument("--size", type=int, default=128, help="model input size S (views are resized to S×S)")
     ap.add_argument("--tip-epochs", type=int, default=8)
-    ap.add_argument("--seg-epochs", type=int, default=5)
+    ap.add_argument("--seg-epochs", type=int, default=6)
+    ap.add_argument("--only", choices=["tips", "boundary"], default=None, help="make one of the two models")
     ap.add_argument("--seed", type=int, default=dataset.TRAIN_SEED)
     ap.add_argument("--out", type=Path, default=MODELS_DIR)
     args = ap.parse_args(argv)
@@ -68,6 +70,28 @@ def main(argv: list[str] | None = None) -> int:
         f"gamma, blur, sensor noise). Split by frame: {len(train)} training, {len(val)} held-out crops."
     )
 
+    common = [
+        data_line,
+        f"- Training: PyTorch CPU ({env}); rendering the data set took {t_data:.0f} s.",
+        f"- Made by: `{command}` (or `make models`).",
+        "- Runtime: `vision.learned.detector.LearnedDetector` (onnxruntime, 1 intra-op and 1 inter-op thread).",
+    ]
+    meta_path = args.out / "training.json"
+    meta = json.loads(meta_path.read_text()) if meta_path.is_file() else {}
+    meta.update({"frames": args.frames, "crops": len(data), "data_seconds": t_data, "command": command})
+    if args.only in (None, "tips"):
+        meta["tips"] = _make_tips(args, train, val, common)
+    if args.only in (None, "boundary"):
+        meta["boundary"] = _make_boundary(args, train, val, common)
+    meta["seconds"] = time.perf_counter() - t0
+    meta_path.write_text(json.dumps(meta, indent=2) + "\n")
+    print(f"done in {meta['seconds'] / 60:.1f} min", flush=True)
+    return 0
+
+
+def _make_tips(
+    args: argparse.Namespace, train: dataset.CropSet, val: dataset.CropSet, common: list[str]
+) -> dict:
     tip = TipNet()
     print("training the fingertip keypoint net ...", flush=True)
     tlog = train_tipnet(tip, train, args.tip_epochs, args.seed)
@@ -84,29 +108,6 @@ def main(argv: list[str] | None = None) -> int:
     export_onnx(tip, str(tip_path), args.size, tip_meta)
     n_tip = sum(p.numel() for p in tip.parameters())
 
-    seg = BoundaryUNet()
-    print("training the boundary U-Net ...", flush=True)
-    slog = train_unet(seg, train, args.seg_epochs, args.seed)
-    sm = seg_metrics(seg, val)
-    print(f"  held-out: {json.dumps(sm)}", flush=True)
-    seg_meta = {
-        "softhand.kind": "boundary",
-        "softhand.input_size": str(args.size),
-        "softhand.classes": "background,F1,F2,F3,F4,F5,F6,palm",
-        "softhand.channels": "class logits 0..7 (softmax), ball logit 8 (sigmoid)",
-        "softhand.preprocess": "view crop (mirror undone), INTER_AREA resize to SxS, RGB, /255",
-    }
-    seg_path = args.out / "boundary.onnx"
-    export_onnx(seg, str(seg_path), args.size, seg_meta)
-    n_seg = sum(p.numel() for p in seg.parameters())
-    total = time.perf_counter() - t0
-
-    common = [
-        data_line,
-        f"- Training: PyTorch CPU ({env}); data {t_data:.0f} s, whole run {total / 60:.1f} min.",
-        f"- Made by: `{command}` (or `make models`).",
-        "- Runtime: `vision.learned.detector.LearnedDetector` (onnxruntime, 1 intra-op and 1 inter-op thread).",
-    ]
     (args.out / "fingertips.md").write_text(
         _card(
             "fingertips.onnx — fingertip keypoint network",
@@ -139,6 +140,28 @@ def main(argv: list[str] | None = None) -> int:
             ],
         )
     )
+    return {**tm, "seconds": tlog.seconds, "epochs": args.tip_epochs}
+
+
+def _make_boundary(
+    args: argparse.Namespace, train: dataset.CropSet, val: dataset.CropSet, common: list[str]
+) -> dict:
+    seg = BoundaryUNet()
+    print("training the boundary U-Net ...", flush=True)
+    slog = train_unet(seg, train, args.seg_epochs, args.seed)
+    sm = seg_metrics(seg, val)
+    print(f"  held-out: {json.dumps(sm)}", flush=True)
+    seg_meta = {
+        "softhand.kind": "boundary",
+        "softhand.input_size": str(args.size),
+        "softhand.classes": "background,F1,F2,F3,F4,F5,F6,palm",
+        "softhand.channels": "class logits 0..7 (softmax), ball logit 8 (sigmoid)",
+        "softhand.preprocess": "view crop (mirror undone), INTER_AREA resize to SxS, RGB, /255",
+    }
+    seg_path = args.out / "boundary.onnx"
+    export_onnx(seg, str(seg_path), args.size, seg_meta)
+    n_seg = sum(p.numel() for p in seg.parameters())
+
     (args.out / "boundary.md").write_text(
         _card(
             "boundary.onnx — finger-boundary U-Net",
@@ -166,10 +189,7 @@ def main(argv: list[str] | None = None) -> int:
             ],
         )
     )
-    meta = {"tips": tm, "boundary": sm, "seconds": total, "crops": len(data), "frames": args.frames}
-    (args.out / "training.json").write_text(json.dumps(meta, indent=2) + "\n")
-    print(f"done in {total / 60:.1f} min: {tip_path}, {seg_path}", flush=True)
-    return 0
+    return {**sm, "seconds": slog.seconds, "epochs": args.seg_epochs}
 
 
 if __name__ == "__main__":

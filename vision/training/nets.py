@@ -6,7 +6,7 @@ and are fully convolutional, so ``S`` is fixed only by the export.
 * :class:`TipNet` — keypoint heatmaps: ``(N, 8, S/4, S/4)``; channels 0..5 the heatmap logits of the
   fingertips F1..F6 (one labelled point each), channels 6..7 the sub-cell offset (x, y) of a tip centre
   from its cell's centre, in cells.
-* :class:`BoundaryUNet` — a small U-Net: ``(N, 9, S, S)``; channels 0..7 logits of the classes
+* :class:`BoundaryUNet` — a small U-Net (to S/16): ``(N, 9, S, S)``; channels 0..7 logits of the classes
   background, F1..F6 (finger body and its tip ball), palm (softmax over them), channel 8 the logit of
   "fingertip ball" (sigmoid, overlapping the finger classes). The side boundaries of the fingers are the
   edges of the finger classes.
@@ -49,7 +49,8 @@ class TipNet(nn.Module):
 
 
 class BoundaryUNet(nn.Module):
-    """A small U-Net (encoder to S/8, skip connections, bilinear-free nearest upsampling)."""
+    """A small U-Net: encoder to S/16 (the context that tells one finger from its neighbour), skip
+    connections, nearest upsampling."""
 
     def __init__(self, width: int = 8) -> None:
         super().__init__()
@@ -58,6 +59,8 @@ class BoundaryUNet(nn.Module):
         self.e1 = nn.Sequential(_cbr(w, 2 * w, stride=2), _cbr(2 * w, 2 * w))  # S/2
         self.e2 = nn.Sequential(_cbr(2 * w, 4 * w, stride=2), _cbr(4 * w, 4 * w))  # S/4
         self.e3 = nn.Sequential(_cbr(4 * w, 4 * w, stride=2), _cbr(4 * w, 4 * w))  # S/8
+        self.e4 = nn.Sequential(_cbr(4 * w, 8 * w, stride=2), _cbr(8 * w, 8 * w))  # S/16
+        self.d3 = nn.Sequential(_cbr(12 * w, 4 * w, k=1), _cbr(4 * w, 4 * w))
         self.d2 = nn.Sequential(_cbr(8 * w, 4 * w, k=1), _cbr(4 * w, 4 * w))
         self.d1 = nn.Sequential(_cbr(6 * w, 2 * w, k=1), _cbr(2 * w, 2 * w))
         self.d0 = nn.Sequential(_cbr(3 * w, w, k=1), _cbr(w, w))
@@ -68,7 +71,9 @@ class BoundaryUNet(nn.Module):
         x1 = self.e1(x0)
         x2 = self.e2(x1)
         x3 = self.e3(x2)
-        y = self.d2(torch.cat([x2, F.interpolate(x3, scale_factor=2.0, mode="nearest")], 1))
+        x4 = self.e4(x3)
+        y = self.d3(torch.cat([x3, F.interpolate(x4, scale_factor=2.0, mode="nearest")], 1))
+        y = self.d2(torch.cat([x2, F.interpolate(y, scale_factor=2.0, mode="nearest")], 1))
         y = self.d1(torch.cat([x1, F.interpolate(y, scale_factor=2.0, mode="nearest")], 1))
         y = self.d0(torch.cat([x0, F.interpolate(y, scale_factor=2.0, mode="nearest")], 1))
         return self.head(y)
