@@ -93,6 +93,13 @@ def test_reconstruct_a_folder_of_images(tmp_path):
     for row in rows[5:]:
         assert row["ok"] == "0" and row["F1_theta_deg"] == "" and row["F1_tip_x_mm"] == ""
 
+    verify = subprocess.run(
+        [str(Path(sys.executable).with_name("rerun")), "rrd", "verify", str(out / "trial.rrd")],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert verify.returncode == 0, verify.stderr
     reader = RrdReader(out / "trial.rrd")
     assert reader.recordings()
     entities = {c.entity_path for c in reader.stream()}

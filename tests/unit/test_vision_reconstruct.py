@@ -124,3 +124,22 @@ def test_combine_directions_intersects_view_planes():
     bad = [*items, (calib.views["back"], np.array([1.0, 0.0]), 1.0)]
     got, _ = combine_directions(bad)
     assert np.degrees(np.arccos(np.clip(got @ d, -1, 1))) < 1.0
+
+
+def test_another_mirror_layout_reconstructs_alike():
+    import tomllib
+
+    from vision.calib import Calibration, default_calib_path
+
+    data = tomllib.loads(default_calib_path().read_text())
+    data["views"]["top"]["flip"] = "vertical"
+    data["views"]["front"]["flip"] = "none"
+    data["views"]["left"]["mm_per_px"] = 0.55
+    data["views"]["left"]["origin_px"] = [190.0, 370.0]
+    calib = Calibration.from_dict(data, "other rig")
+    model = HandModel()
+    recon = Reconstructor(calib, model, WorkspaceDatabase.build(model))
+    cfg = HandConfig.from_degrees(palm=(5, 10, 5), theta=(40, 50, 35, 45, 30, 35))
+    out = recon.reconstruct(Renderer(calib, model, seed=3).render(cfg).image)
+    assert out.ok, out.failure
+    assert np.degrees(out.config.theta) == pytest.approx(np.degrees(cfg.theta), abs=2.0)
