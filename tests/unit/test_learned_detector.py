@@ -1,0 +1,175 @@
+"""The shipped ONNX models through onnxruntime on rendered frames: what they find, against the truth."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from kinematics import FINGERS, HandModel
+from softhand.store import load_workspace
+from vision.calib import Calibration, sim_calib
+from vision.detect import ColourDetector, Detector
+from vision.errors import VisionError
+from vision.learned.conditions import HARD_REALISM
+from vision.learned.detector import BOUNDARY_MODEL, TIPS_MODEL, LearnedDetector, LearnedViewDetections
+from vision.learned.truth import seen_labels
+from vision.reconstruct import Reconstructor
+from vision.render import LABEL_FINGER, LABEL_MARKER, Bottle, Realism, Renderer
+
+pytestmark = pytest.mark.timeout(120)
+
+
+@pytest.fixture(scope="module")
+def calib() -> Calibration:
+    return sim_calib()
+
+
+@pytest.fixture(scope="module")
+def detector() -> LearnedDetector:
+    return LearnedDetector(finger_labels=True)
+
+
+def _frames(calib: Calibration, realism: Realism, n: int, seed: int, bottle: bool):
+    model = HandModel()
+    renderer = Renderer(calib, model, realism, seed=seed)
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(n):
+        b = Bottle.random(rng) if bottle else None
+        out.append(renderer.render(model.random_config(rng), bottle=b, labels=True))
+    return renderer, out
+
+
+def _tip_scores(calib, detector, renderer, frames, tol_px: float):
+    found = total = false = 0
+    errs = []
+    for truth in frames:
+        det = detector.detect(truth.image, calib)
+        _, visible = seen_labels(renderer, truth)
+        for name, view in calib.views.items():
+            uv_true = view.from_composite(truth.tips_px[name])
+            tips = det.views[name].tips
+            got = np.array([t.uv for t in tips]) if tips else np.zeros((0, 2))
+            used = np.zeros(len(got), bool)
+            for i in np.flatnonzero(visible[name]):
+                total += 1
+                if len(got):
+                    d = np.hypot(*(got - uv_true[i]).T)
+                    j = int(np.argmin(d))
+                    if d[j] < tol_px:
+                        found += 1
+                        used[j] = True
+                        errs.append(float(d[j]))
+            false += int((~used).sum())
+    return found / total, false / (len(frames) * len(calib.views)), float(np.median(errs))
+
+
+def test_shipped_models_are_in_the_package() -> None:
+    for p in (TIPS_MODEL, BOUNDARY_MODEL):
+        assert p.is_file() and p.stat().st_size > 10_000
+        assert p.with_suffix(".md").is_file()  # its model card
+
+
+def test_learned_detector_is_a_detector(detector: LearnedDetector) -> None:
+    assert isinstance(detector, Detector)
+    assert detector.size % 4 == 0
+
+
+def test_tips_found_on_clean_frames(calib: Calibration, detector: LearnedDetector) -> None:
+    renderer, frames = _frames(calib, Realism(), 3, seed=101, bottle=False)
+    recall, false, median_px = _tip_scores(calib, detector, renderer, frames, tol_px=4.0)
+    assert recall >= 0.9
+    assert false <= 0.5
+    assert median_px < 1.0  # sub-pixel after the ball-mask refinement (a pixel is ~0.45 mm)
+
+
+def test_tips_found_under_hard_conditions(calib: Calibration, detector: LearnedDetector) -> None:
+    renderer, frames = _frames(calib, HARD_REALISM, 3, seed=202, bottle=True)
+    recall, false, median_px = _tip_scores(calib, detector, renderer, frames, tol_px=4.0)
+    assert recall >= 0.8
+    assert false <= 1.0
+    assert median_px < 1.5
+
+
+def test_finger_masks_match_the_truth(calib: Calibration, detector: LearnedDetector) -> None:
+    renderer, frames = _frames(calib, HARD_REALISM, 2, seed=303, bottle=True)
+    inter = np.zeros(6)
+    union = np.zeros(6)
+    body_i = body_u = 0
+    for truth in frames:
+        det = detector.detect(truth.image, calib)
+        labels, _ = seen_labels(renderer, truth)
+        for name in calib.views:
+            vd = det.views[name]
+            assert isinstance(vd, LearnedViewDetections)
+            assert vd.body is not None and vd.body.shape == labels[name].shape
+            lab = labels[name]
+            t_body = (lab >= LABEL_FINGER) & (lab < LABEL_FINGER + 6)  # the bodies, balls excluded
+            body_i += np.count_nonzero(t_body & vd.body)
+            body_u += np.count_nonzero(t_body | vd.body)
+            for i, f in enumerate(FINGERS):
+                t = (labels[name] == LABEL_FINGER + i) | (labels[name] == LABEL_MARKER + i)
+                p = vd.finger_mask(f)
+                inter[i] += np.count_nonzero(t & p)
+                union[i] += np.count_nonzero(t | p)
+    assert body_i / body_u > 0.8  # the body mask the side boundaries are traced on
+    iou = inter / np.maximum(union, 1)
+    assert iou.min() > 0.6, iou
+
+
+def test_reconstruction_with_the_learned_detector(calib: Calibration, detector: LearnedDetector) -> None:
+    model = HandModel()
+    database, _, _ = load_workspace(model)
+    recon = Reconstructor(calib, model, database, detector=detector)
+    _, frames = _frames(calib, HARD_REALISM, 4, seed=404, bottle=True)
+    ok = 0
+    errs = []
+    for truth in frames:
+        res = recon.reconstruct(truth.image)
+        ok += int(res.ok)
+        for i, f in enumerate(FINGERS):
+            if res.fingers[f].ok:
+                errs.append(abs(math.degrees(res.fingers[f].theta - truth.config.theta[i])))
+        assert "tips_model_ms" in res.detections.timings_ms
+    assert ok >= 3
+    assert np.median(errs) < 2.0
+
+
+def _calib_with(calib_dict_extra: dict, tmp_path: Path) -> Calibration:
+    import tomllib
+
+    from vision.calib import default_calib_path
+
+    data = tomllib.loads(default_calib_path().read_text())
+    data.update(calib_dict_extra)
+    return Calibration.from_dict(data, str(tmp_path / "calib.toml"))
+
+
+def test_the_calibration_chooses_the_detector(tmp_path: Path) -> None:
+    from vision.learned.select import detector_from_calib
+
+    assert isinstance(detector_from_calib(sim_calib()), ColourDetector)
+    assert isinstance(
+        detector_from_calib(_calib_with({"detector": {"kind": "colour"}}, tmp_path)), ColourDetector
+    )
+    learned = detector_from_calib(
+        _calib_with(
+            {"detector": {"kind": "learned", "tips_model": str(TIPS_MODEL), "threshold": 0.4}}, tmp_path
+        )
+    )
+    assert isinstance(learned, LearnedDetector) and learned.threshold == 0.4
+    with pytest.raises(
+        VisionError, match=r"calib.toml: \[detector\]: kind = 'cnn' must be one of colour, learned"
+    ):
+        detector_from_calib(_calib_with({"detector": {"kind": "cnn"}}, tmp_path))
+    with pytest.raises(VisionError, match=r"\[detector\]: threshold must be a number between 0 and 1"):
+        detector_from_calib(_calib_with({"detector": {"kind": "learned", "threshold": 3}}, tmp_path))
+    with pytest.raises(VisionError, match=r"unknown key\(s\) model"):
+        detector_from_calib(_calib_with({"detector": {"kind": "learned", "model": "x.onnx"}}, tmp_path))
+    with pytest.raises(VisionError, match=r"missing.onnx: ONNX model not found"):
+        detector_from_calib(
+            _calib_with({"detector": {"kind": "learned", "tips_model": "missing.onnx"}}, tmp_path)
+        )
