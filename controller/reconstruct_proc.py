@@ -22,6 +22,11 @@ from controller.errors import ControllerError
 
 def _serve(conn: Any, calib_path: str, points: int, nice: int) -> None:
     import os
+    import signal
+
+    # the operator's Ctrl-C is for the controller (pause, then abort); this process ends when the
+    # parent closes the pipe
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
     # best effort: the control loop and the rig come first; a slow reconstruction only drops frames
     with contextlib.suppress(OSError):

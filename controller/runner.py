@@ -242,6 +242,7 @@ class TrialRunner:
         """IDLE/DONE/ABORTED → ARMED; the trial is validated against the rig (raises :class:`TrialError`)."""
         trial.validate(self.config)
         program = compile_program(trial)
+        self._finished.wait(30.0)  # the previous run folder is closing; let it finish first
 
         def do() -> None:
             if self._state not in (
@@ -342,6 +343,8 @@ class TrialRunner:
 
     def clear_fault(self) -> bool:
         """FAULT → IDLE if the cause is gone (link up, pressures back within limits); returns whether it did."""
+
+        self._finished.wait(30.0)
 
         def do() -> bool:
             if self._state is not RunnerState.FAULT:

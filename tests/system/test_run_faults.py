@@ -243,3 +243,43 @@ def test_bad_trial_files_exit_2_and_never_write_to_the_device(idle_sim, text):
 def test_threads_left_behind_are_daemons():
     # the runner's threads must never keep a crashed CLI alive
     assert all(t.daemon for t in threading.enumerate() if t.name.startswith("controller-"))
+
+
+@pytest.mark.timeout(90)
+def test_terminal_ctrl_c_reaches_only_the_controller_not_the_sim_or_the_reconstruction(tmp_path):
+    """A terminal's Ctrl-C goes to the whole foreground process group: with --sim the simulated rig and the
+    reconstruction process must survive the first one (pause), and the second must abort, not fault."""
+    import os
+
+    trial = tmp_path / "trial.toml"
+    trial.write_text(
+        '[trial]\nname = "terminal ctrl-c"\n[[steps]]\nkind = "set"\npressures_kpa = { F2 = 40 }\n'
+        '[[steps]]\nkind = "hold"\nduration_s = 1.0\n[[steps]]\nkind = "hold"\nduration_s = 20\n',
+        encoding="utf-8",
+    )
+    out = tmp_path / "runs"
+    proc = softhand("run", str(trial), "--sim", "--fps", "10", "--out", str(out), start_new_session=True)
+    try:
+        run_dir = wait_for(lambda: next(out.glob("*"), None), 60)
+        assert run_dir is not None
+        assert wait_for(lambda: csv_rows(run_dir / "frames.csv") > 2, 60)
+        os.killpg(proc.pid, signal.SIGINT)  # what the terminal does
+        assert wait_for(
+            lambda: any(
+                e.kind == "state" and e.name == "paused" for e in read_events(run_dir / "events.csv")
+            ),
+            10,
+        )
+        frames = csv_rows(run_dir / "frames.csv")
+        assert wait_for(
+            lambda: csv_rows(run_dir / "frames.csv") > frames + 3, 10
+        )  # camera and vision live on
+        os.killpg(proc.pid, signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.communicate()
+    assert proc.returncode == 130, err
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert summary["final_state"] == "aborted" and summary["faults"] == [], summary["faults"]
