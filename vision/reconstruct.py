@@ -34,8 +34,9 @@ from vision.boundary import (
     trace_finger,
 )
 from vision.calib import Calibration, ViewCalib
-from vision.detect import ColourDetector, Detections, Detector
+from vision.detect import Detections, Detector
 from vision.errors import VisionError
+from vision.learned.select import detector_from_calib
 from vision.transmit import Tip3D, TipPrior, Transmitter
 
 
@@ -117,7 +118,8 @@ class Reconstructor:
                 self.model, database, direction_scale_mm=direction_scale_mm, slope_scale_mm=slope_scale_mm
             )
         self.mapper = mapper
-        self.detector: Detector = detector or ColourDetector()
+        # without one given, the calibration's [detector] table chooses (the colour detector by default)
+        self.detector: Detector = detector or detector_from_calib(calib)
         self.prior = TipPrior(self.model)
         self.transmitter = Transmitter(calib, self.prior)
         self.max_disagreement_mm = max_disagreement_mm
@@ -127,9 +129,9 @@ class Reconstructor:
         self._rest_bases = rest.bases
         self._thumb_views = {f: self._thumb_view(f) for f in THUMBS}
         self._axis_cache: dict[object, object] = {}
-        #: "trace" follows the thumb from its tip and thins that corridor; "component" thins the thumb's
-        #: connected body component (faster, about half a degree less accurate on these frames)
-        self.slope_method = "trace"
+        #: "component" thins the thumb's connected body component; "trace" follows the thumb from its tip
+        #: and thins that corridor (slower; α half a degree better, the thumbs' θ no better on eval frames)
+        self.slope_method = "component"
 
     # -- the pipeline ---------------------------------------------------------------------------
 

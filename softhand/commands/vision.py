@@ -65,7 +65,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--noise", action="store_true", help="a murky tank: strong noise, blur, turbidity, bubbles"
     )
     e.add_argument("--calib", type=Path, default=None, help="calibration to render and reconstruct with")
-    e.add_argument("--detector", default="colour", choices=["colour"], help="detector (default colour)")
+    e.add_argument(
+        "--detector",
+        default="colour",
+        choices=["colour", "learned"],
+        help="detector (default colour); learned (ONNX models) is printed beside colour on the same frames",
+    )
+    e.add_argument(
+        "--hard",
+        action="store_true",
+        help="hard conditions: a bottle occluding every frame in a turbid, badly lit tank with colour casts "
+        "and bubbles (vision.learned.conditions)",
+    )
     e.add_argument("--json", action="store_true", help="print one JSON object")
     e.set_defaults(func=_eval)
 
@@ -119,6 +130,7 @@ def frame_row(index: int, time_s: float | None, result: Any) -> dict[str, Any]:
 def _reconstruct(args: argparse.Namespace) -> int:
     from hal.camera import CameraEnded, open_source
     from vision.calib import load_calib
+    from vision.learned.select import detector_from_calib
     from vision.reconstruct import Reconstructor
     from vision.rerun_log import ReconstructionLogger, open_recording
 
@@ -130,7 +142,7 @@ def _reconstruct(args: argparse.Namespace) -> int:
     src = open_source(source)
     model = HandModel()
     database, _, _ = load_workspace(model)
-    recon = Reconstructor(calib, model, database)
+    recon = Reconstructor(calib, model, database, detector=detector_from_calib(calib))
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
     fps = args.fps or getattr(src, "fps", None) or 30.0
@@ -202,18 +214,32 @@ def evaluate(
     occlusion: bool = False,
     noise: bool = False,
     calib_path: Path | None = None,
+    detector: str = "colour",
+    hard: bool = False,
 ) -> dict[str, Any]:
-    """Render ``frames`` random poses, reconstruct them and return the accuracy figures (degrees, mm)."""
+    """Render ``frames`` random poses, reconstruct them and return the accuracy figures (degrees, mm).
+
+    The frames depend only on ``seed`` and the conditions, so two detectors evaluated with the same
+    arguments see the same frames. ``hard`` implies ``occlusion`` (vision.learned.conditions).
+    """
     from kinematics.slope import line_angle_diff
     from vision.calib import load_calib, sim_calib
+    from vision.learned.conditions import HARD_REALISM
+    from vision.learned.scoring import MaskScorer
+    from vision.learned.select import make_detector
     from vision.reconstruct import Reconstructor
     from vision.render import Bottle, Realism, Renderer
 
     calib = load_calib(calib_path) if calib_path else sim_calib()
     model = HandModel()
     database, _, _ = load_workspace(model)
-    renderer = Renderer(calib, model, Realism.noisy() if noise else Realism(), seed=seed)
-    recon = Reconstructor(calib, model, database)
+    occlusion = occlusion or hard
+    realism = HARD_REALISM if hard else (Realism.noisy() if noise else Realism())
+    renderer = Renderer(calib, model, realism, seed=seed)
+    learned = detector == "learned"
+    det = make_detector(detector, finger_labels=True) if learned else make_detector(detector)
+    recon = Reconstructor(calib, model, database, detector=det)
+    scorer = MaskScorer(renderer) if learned else None
     rng = np.random.default_rng(seed)
     theta_err: dict[str, list[float]] = {f: [] for f in FINGERS}
     phi_err: dict[str, list[float]] = {f: [] for f in FINGERS}
@@ -228,8 +254,10 @@ def evaluate(
     for k in range(frames):
         config = model.random_config(rng)
         bottle = Bottle.random(rng) if occlusion else None
-        truth = renderer.render(config, bottle=bottle, frame_index=k)
+        truth = renderer.render(config, bottle=bottle, frame_index=k, labels=learned)
         result = recon.reconstruct(truth.image, k)
+        if scorer is not None:
+            scorer.add(truth, result.detections)
         n_ok += int(result.ok)
         if not result.ok:
             key = result.failure.split(":", 1)[-1].split("(")[0].strip()[:70] if result.failure else "unknown"
@@ -257,7 +285,8 @@ def evaluate(
         "seed": seed,
         "occlusion": occlusion,
         "noise": noise,
-        "detector": "colour",
+        "hard": hard,
+        "detector": detector,
         "reconstruction_rate": n_ok / frames if frames else 0.0,
         "definition": RECONSTRUCTED,
         "bending_error_deg": _stats(all_theta),
@@ -275,6 +304,7 @@ def evaluate(
             for f in FINGERS
         },
         "per_palm": {p: _stats(palm_err[p]) for p in PALM},
+        "segmentation_iou": scorer.report() if scorer is not None else None,
         "failures": dict(sorted(reasons.items(), key=lambda kv: -kv[1])),
         "timings_ms": {k: float(np.mean(v)) for k, v in timings.items()},
         "seconds": seconds,
@@ -291,11 +321,20 @@ def _eval(args: argparse.Namespace) -> int:
     if args.frames <= 0:
         print("softhand: error: --frames must be positive", file=sys.stderr)
         return 2
-    report = evaluate(args.frames, args.seed, args.occlusion, args.noise, args.calib)
+    report = evaluate(
+        args.frames, args.seed, args.occlusion, args.noise, args.calib, args.detector, args.hard
+    )
+    if args.detector != "colour":  # the colour detector on the same frames, for comparison
+        base = evaluate(args.frames, args.seed, args.occlusion, args.noise, args.calib, "colour", args.hard)
+        report["baseline"] = base
     if args.json:
         print(json.dumps(report, indent=2))
         return 0
-    cond = ", ".join([c for c, on in (("occlusion", args.occlusion), ("noise", args.noise)) if on]) or "clean"
+    flags = (("hard", args.hard), ("occlusion", args.occlusion and not args.hard), ("noise", args.noise))
+    cond = ", ".join([c for c, on in flags if on]) or "clean"
+    if "baseline" in report:
+        _side_by_side(report["baseline"], report, cond)
+        return 0
     print(
         f"eval-vision: {report['frames']} frames ({cond}), seed {report['seed']}, {report['seconds']:.1f} s"
     )
@@ -314,3 +353,49 @@ def _eval(args: argparse.Namespace) -> int:
     t = report["timings_ms"]
     print("  time per frame: " + ", ".join(f"{k.removesuffix('_ms')} {v:.1f} ms" for k, v in t.items()))
     return 0
+
+
+def _side_by_side(a: dict[str, Any], b: dict[str, Any], cond: str) -> None:
+    """Two reports of the same frames in two columns (a: the colour detector, b: the other one)."""
+    w = 34
+    print(
+        f"eval-vision: {b['frames']} frames ({cond}), seed {b['seed']}, {a['seconds'] + b['seconds']:.1f} s"
+    )
+    print(f"  {'':22}{a['detector']:<{w}}{b['detector']}")
+
+    def row(label: str, fa: str, fb: str) -> None:
+        print(f"  {label:22}{fa:<{w}}{fb}")
+
+    row(
+        "reconstruction rate",
+        f"{100 * a['reconstruction_rate']:.1f} %",
+        f"{100 * b['reconstruction_rate']:.1f} %",
+    )
+    for key, label, unit in (
+        ("bending_error_deg", "bending angle θ", "°"),
+        ("deflection_error_deg", "deflection angle φ", "°"),
+        ("palm_error_deg", "palm angles", "°"),
+        ("tip_error_mm", "fingertip", "mm"),
+        ("thumb_slope_error_deg", "thumb slope α", "°"),
+    ):
+        row(label, _fmt(a[key], unit), _fmt(b[key], unit))
+    for f in a["per_finger"]:
+        sa, sb = a["per_finger"][f], b["per_finger"][f]
+        row(
+            f"{f} ok, θ median",
+            f"{100 * sa['ok_rate']:.1f} %, {_fmt(sa['bending_error_deg'], '°').split(',')[0]}",
+            f"{100 * sb['ok_rate']:.1f} %, {_fmt(sb['bending_error_deg'], '°').split(',')[0]}",
+        )
+    iou = b.get("segmentation_iou")
+    if iou:
+        vals = ", ".join(f"{k} {v:.3f}" if v is not None else f"{k} n/a" for k, v in iou.items())
+        print(f"  finger-mask IoU ({b['detector']}, full resolution, held-out frames): {vals}")
+    for r in (a, b):
+        if r["failures"]:
+            top = "; ".join(f"{v}× {k}" for k, v in list(r["failures"].items())[:3])
+            print(f"  {r['detector']} failures: {top}")
+        t = r["timings_ms"]
+        print(
+            f"  {r['detector']} time per frame: "
+            + ", ".join(f"{k.removesuffix('_ms')} {v:.1f} ms" for k, v in t.items())
+        )
