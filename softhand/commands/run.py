@@ -34,7 +34,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "Run TRIAL (a trial.toml) on the rig: safety interlocks in the control loop, the camera's frames "
             "paired with the pressures and reconstructed online, everything recorded to a run folder "
             "(trial.rrd, samples.csv, frames.csv, events.csv, summary.json). Ctrl-C once pauses at the next "
-            "step boundary, twice vents and aborts."
+            "step boundary, twice vents and aborts. Exit code 0 when the trial completes, 2 for bad input "
+            "(nothing moved), 3 on a FAULT, 130 when aborted."
         ),
     )
     p.add_argument("trial", type=Path, metavar="TRIAL", help="the trial.toml")
@@ -294,7 +295,8 @@ def _describe(e: Any) -> str:
 
 
 class _interrupts:
-    """Ctrl-C once: pause at the next step boundary (Enter resumes); twice: vent and abort."""
+    """Ctrl-C once: pause at the next step boundary (Enter resumes); twice: vent and abort. SIGTERM: vent and
+    abort at once."""
 
     def __init__(self, runner: Any, interactive: bool) -> None:
         self.runner = runner
@@ -305,11 +307,17 @@ class _interrupts:
     def __enter__(self) -> _interrupts:
         if threading.current_thread() is threading.main_thread():
             self.previous = signal.signal(signal.SIGINT, self._handler)
+            self.previous_term = signal.signal(signal.SIGTERM, self._terminate)
         return self
 
     def __exit__(self, *exc: object) -> None:
         if self.previous is not None:
             signal.signal(signal.SIGINT, self.previous)
+            signal.signal(signal.SIGTERM, self.previous_term)
+
+    def _terminate(self, signum: int, frame: Any) -> None:
+        print("\nSIGTERM: venting and aborting", file=sys.stderr, flush=True)
+        threading.Thread(target=self.runner.abort, args=("aborted by SIGTERM",), daemon=True).start()
 
     def _handler(self, signum: int, frame: Any) -> None:
         self.count += 1

@@ -283,3 +283,26 @@ def test_terminal_ctrl_c_reaches_only_the_controller_not_the_sim_or_the_reconstr
     assert proc.returncode == 130, err
     summary = json.loads((run_dir / "summary.json").read_text())
     assert summary["final_state"] == "aborted" and summary["faults"] == [], summary["faults"]
+
+
+@pytest.mark.timeout(60)
+def test_sigterm_vents_and_aborts(tmp_path):
+    trial = tmp_path / "trial.toml"
+    trial.write_text(HOLD_F1.format(kpa=50, hold=20), encoding="utf-8")
+    with SimRig() as sim:
+        rig = rig_file(sim, tmp_path)
+        out = tmp_path / "runs"
+        proc = softhand("run", str(trial), "--rig", str(rig), "--out", str(out), "--no-vision")
+        try:
+            run_dir = wait_for(lambda: next(out.glob("*"), None), 30)
+            assert wait_for(lambda: sim.truth()["pressure_kpa"][0] > 40, 30)
+            proc.send_signal(signal.SIGTERM)
+            _, err = proc.communicate(timeout=30)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.communicate()
+        assert proc.returncode == 130, err
+        assert sim.control.device()["vent_coil"] is True
+        assert not sim.control.device()["tripped"]  # vented by the controller, not left to the watchdog
+    assert json.loads((run_dir / "summary.json").read_text())["final_state"] == "aborted"
