@@ -4,7 +4,10 @@
    schedule, the p99 lateness, the achieved cycle rate and the skipped (overrun) cycles, over a 5 s trial.
 2. At 100 Hz with the simulated camera at 30 fps and reconstruction on (in its child process): frame-to-pose
    latency (frame arrival → reconstruction done), dropped frames, reconstructed share, and the loop's timing
-   while all that runs. The machine is shared: figures are what this run saw, printed with the load average.
+   while all that runs. The Modbus transaction latency is printed beside the loop figures: the simulated
+   camera renders inside the sim's process, so with the camera on the sim answers more slowly, and that,
+   not the controller, sets most of the lateness. The machine is shared: figures are what this run saw,
+   printed with the load average.
 """
 
 from __future__ import annotations
@@ -35,10 +38,12 @@ count = {count}
 
 
 def _loop_line(label: str, s: dict) -> str:
+    lat = s["link"].get("latency_ms", {})
     return (
         f"{label}: {s['within_1ms']:.1%} of cycles within 1 ms of schedule, p99 lateness "
         f"{s['lateness_p99_ms']:.2f} ms, {s['cycle_rate_hz']:.1f} Hz achieved, {s['overruns']} skipped cycles "
-        f"of {s['cycles'] + s['overruns']}"
+        f"of {s['cycles'] + s['overruns']}; Modbus transaction p50 {lat.get('p50', float('nan')):.2f} ms, "
+        f"p99 {lat.get('p99', float('nan')):.2f} ms"
     )
 
 
