@@ -5,6 +5,10 @@ GIL and the scheduler serves the loop first (``nice``).
 the frame goes to a child process over a pipe (raw bytes), the :class:`~vision.reconstruct.Reconstruction`
 comes back pickled. The calling thread blocks in the pipe (GIL released) while the child works, so only
 the camera's own thread and this one wait for the reconstruction; the control loop keeps its schedule.
+
+The child is started with multiprocessing's ``spawn``: a script that makes one must guard its entry point
+with ``if __name__ == "__main__":`` (the ``softhand`` command does). It ignores SIGINT: the operator's
+Ctrl-C is the controller's to handle, and the child ends when the pipe closes.
 """
 
 from __future__ import annotations

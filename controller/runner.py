@@ -159,6 +159,7 @@ class TrialRunner:
         self._cycle_times: collections.deque[int] = collections.deque(maxlen=200)
         self._faults: list[dict[str, Any]] = []
         self._link_errors = 0
+        self._log_times: dict[str, int] = {}
         if trial is not None:
             self.load(trial)
 
@@ -496,7 +497,7 @@ class TrialRunner:
             p = None
             self._last_read_ok = False
             self._link_errors += 1
-            self._log("info", f"pressure read failed: {exc}")
+            self._log_limited("read", f"pressure read failed: {exc}")
         if p is not None:
             self._last_p = p
         # 3. interlocks
@@ -541,7 +542,7 @@ class TrialRunner:
                 try:
                     trigger.pulse()
                 except HalError as exc:
-                    self._log("info", f"trigger pulse failed: {exc}")
+                    self._log_limited("trigger", f"trigger pulse failed: {exc}")
         # 7. record
         self.history.append(now, self._cmd.copy(), measured.copy())
         if self._recorder is not None and (running or self._state in FINISHED_STATES):
@@ -771,7 +772,7 @@ class TrialRunner:
             self._vent_ok = True
         except HalError as exc:
             self._vent_ok = False
-            self._log("info", f"vent command failed ({exc}); the device watchdog vents the rig")
+            self._log_limited("vent", f"vent command failed ({exc}); the device watchdog vents the rig")
 
     def _vent_direct(self) -> None:
         try:
@@ -839,6 +840,14 @@ class TrialRunner:
         self.bus.publish(ev.Log(t_s, level, message))
         if self._recorder is not None and level in ("info", "warning"):
             self._recorder.event(t_s, "info", "log", message)
+
+    def _log_limited(self, key: str, message: str, every_s: float = 1.0) -> None:
+        """Log a repeating problem (a failing read every cycle) at most once per ``every_s``."""
+        now = self._clock_now()
+        last = self._log_times.get(key)
+        if last is None or now - last >= every_s * 1e9:
+            self._log_times[key] = now
+            self._log("info", message)
 
     def _frame_done(self, record: FrameRecord, outcome: Any) -> None:
         """From the reconstruction worker: keep the angles for wait conditions, publish the result."""
