@@ -1,6 +1,7 @@
 """Reconstruction time per 1280×960 composite frame, by stage and in total, on one core.
 
-Frames are rendered beforehand (the default realism: noise, slight blur, lighting variation) from random
+Wall time and the thread's CPU time are both printed: on a shared machine the wall time includes
+waiting for a core. Frames are rendered beforehand (the default realism: noise, slight blur, lighting variation) from random
 reachable poses, so only the pipeline is timed. ``cv2.setNumThreads(1)`` keeps OpenCV on one core, as
 the target is stated for. Target: under 10 ms per frame for the colour pipeline (well ahead of a 30 fps
 camera, 33 ms). The renderer's own cost (what the simulated camera spends per frame, JPEG included) is
@@ -41,10 +42,12 @@ def run() -> list[str]:
     recon = Reconstructor(calib, model, WorkspaceDatabase.build(model))
     recon.reconstruct(images[0])  # warm caches (KD-trees)
     stages: dict[str, list[float]] = {}
-    wall = []
+    wall, cpu = [], []
     for img in images:
         t = time.perf_counter()
+        c = time.thread_time()
         out = recon.reconstruct(img)
+        cpu.append((time.thread_time() - c) * 1e3)
         wall.append((time.perf_counter() - t) * 1e3)
         for k, v in out.timings_ms.items():
             stages.setdefault(k, []).append(v)
@@ -59,6 +62,10 @@ def run() -> list[str]:
         f"reconstruct total: mean {total:.2f} ms, p95 {np.percentile(wall, 95):.2f} ms per frame "
         f"({1000.0 / total:.0f} fps); target < {TARGET_MS:.0f} ms: {'met' if total < TARGET_MS else 'NOT met'} "
         f"({total / TARGET_MS:.2f}× the target)"
+    )
+    lines.append(
+        f"reconstruct CPU time of the pipeline's thread: mean {np.mean(cpu):.2f} ms per frame "
+        "(what the frame costs when the machine is shared; wall time above includes waiting for a core)"
     )
     cam = render_ms + jpeg_ms
     lines.append(

@@ -303,12 +303,12 @@ def local_axis(
     half = np.arcsin(np.minimum(1.0, finger_radius_px / centres))
     expect = 2.0 * finger_radius_px * band_px  # pixels of one finger crossing a band
     predicted = np.full(n_bands, exit_angle)
-    slack = 0.45
     good = np.zeros(n_bands, bool)
     means = np.zeros(n_bands)
     cnt = np.zeros(n_bands)
-    coef = np.zeros(2)
-    for _ in range(2):
+    coef = (0.0, exit_angle)
+    # narrowing windows: the last one holds this finger's crossing only, not a neighbour's a few mm away
+    for slack in (0.3, 0.12, 0.05):
         off = _wrap_arr(ang - predicted[band])
         inside = np.abs(off) < half[band] + slack
         b_in = band[inside]
@@ -319,10 +319,9 @@ def local_axis(
         good = np.cumprod(ok).astype(bool)  # stop at the first band that is not one clean finger
         if good.sum() < 3:
             return None
-        coef = np.polyfit(centres[good], means[good], 1, w=np.sqrt(cnt[good]))
-        predicted = np.polyval(coef, centres)
-        slack = 0.15
-    fit = np.polyval(coef, centres[good])
+        coef = _line_fit(centres[good], means[good], np.sqrt(cnt[good]))
+        predicted = coef[0] * centres + coef[1]
+    fit = coef[0] * centres[good] + coef[1]
     rms = float(np.sqrt(np.mean((fit - means[good]) ** 2)))
     psi0 = float(coef[1])  # the chord angle extrapolated to the tip: the tangent, into the body
     weight = float(min(1.0, good.sum() / 5.0) * np.exp(-rms / 0.03))
@@ -392,6 +391,16 @@ def thumb_slope_from_component(
     vx, vy, _, _ = cv2.fitLine(np.vstack([sk, fill]), cv2.DIST_L2, 0, 0.01, 0.01).ravel()
     e = direction_in_hand(view, np.array([vx, vy], float))
     return float(wrap_line_angle(np.arctan2(e[2], e[1]))), len(xs)
+
+
+def _line_fit(x: np.ndarray, y: np.ndarray, w: np.ndarray) -> tuple[float, float]:
+    """Weighted least-squares line y = a x + b (closed form: np.polyfit's SVD is slow at this size)."""
+    sw = w.sum()
+    mx, my = (w @ x) / sw, (w @ y) / sw
+    dx = x - mx
+    sxx = w @ (dx * dx)
+    a = float((w @ (dx * (y - my))) / sxx) if sxx > 1e-12 else 0.0
+    return a, float(my - a * mx)
 
 
 def _wrap_arr(a: np.ndarray) -> np.ndarray:

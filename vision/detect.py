@@ -108,7 +108,6 @@ class ColourDetector:
                     np.array([0, 0, self.t.body_v_min], np.uint8),
                     np.array([179, self.t.body_s_max, 255], np.uint8),
                 )
-                body = cv2.morphologyEx(body, cv2.MORPH_OPEN, kernel)
             b_ = time.perf_counter()
             radius = calib.marker_radius_mm / view.mm_per_px
             tips = [TipDetection(_to_view(view, c), s, area) for c, s, area in find_disks(marker, radius)]
@@ -227,41 +226,44 @@ def _dt_seeds(blob: np.ndarray, radius: float) -> list[np.ndarray]:
     return seeds
 
 
-def fit_disk(points: np.ndarray, radius: float, seed: np.ndarray, iters: int = 6) -> tuple[np.ndarray, float]:
+def fit_disk(points: np.ndarray, radius: float, seed: np.ndarray, iters: int = 5) -> tuple[np.ndarray, float]:
     """Robust centre (2,) of a circle of fixed ``radius`` through contour ``points`` (N, 2), from ``seed``.
 
     Gauss–Newton on ``Σ w (|p − c| − r)²`` with Tukey weights (1.5 px), so contour stretches that belong
     to an occluder or a neighbouring ball are ignored. Returns the centre and the perimeter share supported.
     """
     c = np.asarray(seed, float).copy()
-    scale = 1.5
-    near = points[np.abs(np.hypot(*(points - c).T) - radius) < max(4.0, 0.6 * radius)]
+    d = points - c
+    near = points[np.abs(np.sqrt(np.einsum("ij,ij->i", d, d)) - radius) < max(4.0, 0.6 * radius)]
     if len(near) < 5:
         return c, 0.0
+    if len(near) > 120:  # the fit needs the shape, not every contour pixel
+        near = near[:: int(np.ceil(len(near) / 120))]
+    band = 4.5  # 3 × the 1.5 px Tukey scale
     for _ in range(iters):
         d = near - c
-        dist = np.hypot(d[:, 0], d[:, 1])
-        dist = np.maximum(dist, 1e-6)
+        dist = np.maximum(np.sqrt(np.einsum("ij,ij->i", d, d)), 1e-6)
         res = dist - radius
-        w = np.where(np.abs(res) < 3 * scale, (1 - (res / (3 * scale)) ** 2) ** 2, 0.0)
+        u = res / band
+        w = np.where(np.abs(u) < 1.0, (1.0 - u * u) ** 2, 0.0)
         if w.sum() < 5:
             break
-        jac = -d / dist[:, None]  # d res / d c
-        jw = jac * w[:, None]
-        a = jw.T @ jac
-        g = jw.T @ res
-        det = a[0, 0] * a[1, 1] - a[0, 1] * a[1, 0]
+        j = d / dist[:, None]  # −∂res/∂c
+        jw = j * w[:, None]
+        a00, a01, a11 = jw[:, 0] @ j[:, 0], jw[:, 0] @ j[:, 1], jw[:, 1] @ j[:, 1]
+        g0, g1 = jw[:, 0] @ res, jw[:, 1] @ res
+        det = a00 * a11 - a01 * a01
         if abs(det) < 1e-9:
             break
-        step = -np.array([a[1, 1] * g[0] - a[0, 1] * g[1], a[0, 0] * g[1] - a[1, 0] * g[0]]) / det
+        step = np.array([a11 * g0 - a01 * g1, a00 * g1 - a01 * g0]) / det
         c = c + step
-        if np.hypot(*step) < 1e-3:
+        if step[0] * step[0] + step[1] * step[1] < 1e-4:
             break
-    dist = np.hypot(*(near - c).T)
-    inl = near[np.abs(dist - radius) < 1.0]
+    d = near - c
+    dist = np.sqrt(np.einsum("ij,ij->i", d, d))
+    inl = d[np.abs(dist - radius) < 1.0]
     if len(inl) == 0:
         return c, 0.0
-    # perimeter share: angular coverage of inliers in 64 bins
-    ang = np.arctan2(inl[:, 1] - c[1], inl[:, 0] - c[0])
-    bins = np.unique(np.floor((ang + np.pi) / (2 * np.pi) * 64).astype(int) % 64)
-    return c, float(len(bins)) / 64.0
+    # perimeter share: angular coverage of the inliers in 64 bins
+    bins = (np.arctan2(inl[:, 1], inl[:, 0]) + np.pi) * (64 / (2 * np.pi))
+    return c, float(np.count_nonzero(np.bincount(bins.astype(int) % 64, minlength=64))) / 64.0

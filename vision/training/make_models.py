@@ -17,14 +17,17 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import torch
 
 from kinematics.names import FINGERS
+from vision.learned.preprocess import to_input
 from vision.training import dataset
 from vision.training.nets import BoundaryUNet, TipNet
 from vision.training.train import (
     TIP_SIGMA,
     export_onnx,
+    predict,
     seg_metrics,
     tip_metrics,
     train_tipnet,
@@ -46,7 +49,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--size", type=int, default=128, help="model input size S (views are resized to S×S)")
     ap.add_argument("--tip-epochs", type=int, default=8)
     ap.add_argument("--seg-epochs", type=int, default=6)
-    ap.add_argument("--only", choices=["tips", "boundary"], default=None, help="make one of the two models")
+    ap.add_argument(
+        "--only",
+        choices=["tips", "boundary", "tips-card"],
+        default=None,
+        help="make one of the two models (tips-card: re-score the shipped fingertips.onnx, rewrite its card)",
+    )
     ap.add_argument("--seed", type=int, default=dataset.TRAIN_SEED)
     ap.add_argument("--out", type=Path, default=MODELS_DIR)
     args = ap.parse_args(argv)
@@ -79,7 +87,7 @@ def main(argv: list[str] | None = None) -> int:
     meta_path = args.out / "training.json"
     meta = json.loads(meta_path.read_text()) if meta_path.is_file() else {}
     meta.update({"frames": args.frames, "crops": len(data), "data_seconds": t_data, "command": command})
-    if args.only in (None, "tips"):
+    if args.only in (None, "tips", "tips-card"):
         meta["tips"] = _make_tips(args, train, val, common)
     if args.only in (None, "boundary"):
         meta["boundary"] = _make_boundary(args, train, val, common)
@@ -92,10 +100,25 @@ def main(argv: list[str] | None = None) -> int:
 def _make_tips(
     args: argparse.Namespace, train: dataset.CropSet, val: dataset.CropSet, common: list[str]
 ) -> dict:
+    tip_path = args.out / "fingertips.onnx"
+    card = args.out / "fingertips.md"
+    if args.only == "tips-card":  # re-score the shipped model through onnxruntime; keep how it was trained
+        from vision.learned.runtime import OnnxModel
+
+        model = OnnxModel(tip_path)
+        outputs = np.concatenate(
+            [model.run({"image": to_input(val.images[i : i + 32])})[0] for i in range(0, len(val), 32)]
+        )
+        tm = tip_metrics(outputs, val)
+        print(f"  held-out: {json.dumps(tm)}", flush=True)
+        old = card.read_text().splitlines() if card.is_file() else []
+        kept = [ln for ln in old if ln.startswith(("- Size:", "- Epochs:"))]
+        _tips_card(args, card, tm, kept or ["- Size, epochs: not recorded."], common)
+        return tm
     tip = TipNet()
     print("training the fingertip keypoint net ...", flush=True)
     tlog = train_tipnet(tip, train, args.tip_epochs, args.seed)
-    tm = tip_metrics(tip, val)
+    tm = tip_metrics(predict(tip, val.images), val)
     print(f"  held-out: {json.dumps(tm)}", flush=True)
     tip_meta = {
         "softhand.kind": "fingertips",
@@ -104,11 +127,22 @@ def _make_tips(
         "softhand.channels": "heat_F1,heat_F2,heat_F3,heat_F4,heat_F5,heat_F6,offset_x,offset_y",
         "softhand.preprocess": "view crop (mirror undone), INTER_AREA resize to SxS, RGB, /255",
     }
-    tip_path = args.out / "fingertips.onnx"
     export_onnx(tip, str(tip_path), args.size, tip_meta)
     n_tip = sum(p.numel() for p in tip.parameters())
+    trained = [
+        f"- Size: {n_tip} parameters, {tip_path.stat().st_size / 1e6:.2f} MB.",
+        f"- Epochs: {args.tip_epochs} (batch 16, AdamW, one-cycle lr 3e-3), focal loss on Gaussian "
+        f"targets (σ = {TIP_SIGMA} cell) + L1 offsets; {tlog.seconds:.0f} s; "
+        f"final loss {tlog.losses[-1]:.4f}.",
+    ]
+    _tips_card(args, card, tm, trained, common)
+    return {**tm, "seconds": tlog.seconds, "epochs": args.tip_epochs}
 
-    (args.out / "fingertips.md").write_text(
+
+def _tips_card(
+    args: argparse.Namespace, card: Path, tm: dict[str, float], trained: list[str], common: list[str]
+) -> None:
+    card.write_text(
         _card(
             "fingertips.onnx — fingertip keypoint network",
             [
@@ -119,10 +153,7 @@ def _make_tips(
                 "undone, area-resized (`vision.learned.preprocess`).",
                 f"- Output `output` (N, 8, {args.size // 4}, {args.size // 4}): channels 0..5 heatmap logits "
                 "of F1..F6, 6..7 offset (x, y) of the tip centre from the cell centre, in cells.",
-                f"- Size: {n_tip} parameters, {tip_path.stat().st_size / 1e6:.2f} MB.",
-                f"- Epochs: {args.tip_epochs} (batch 16, AdamW, one-cycle lr 3e-3), focal loss on Gaussian "
-                f"targets (σ = {TIP_SIGMA} cell) + L1 offsets; {tlog.seconds:.0f} s; "
-                f"final loss {tlog.losses[-1]:.4f}.",
+                *trained,
                 *common,
                 "",
                 "## Held-out metrics (model resolution)",
@@ -134,13 +165,12 @@ def _make_tips(
                 "(the detector does not rely on it: the transmitter labels tips by the hand's geometry)",
                 f"- median keypoint error: {tm['median_error_cells']:.3f} cells "
                 f"(one cell ≈ {4 * 424 / args.size:.1f} view pixels ≈ {4 * 424 / args.size * 0.48:.1f} mm "
-                "in the top view; the detector refines centres on the ball mask of boundary.onnx).",
+                "in the top view; the detector refines each centre at full resolution).",
                 "",
                 "Accuracy in 3D: `softhand eval-vision --detector learned [--hard]`.",
             ],
         )
     )
-    return {**tm, "seconds": tlog.seconds, "epochs": args.tip_epochs}
 
 
 def _make_boundary(

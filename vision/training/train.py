@@ -173,11 +173,11 @@ def seg_metrics(net: nn.Module, data: CropSet) -> dict[str, float]:
     return out
 
 
-def tip_metrics(net: nn.Module, data: CropSet, threshold: float = 0.2) -> dict[str, float]:
+def tip_metrics(y: np.ndarray, data: CropSet, threshold: float = 0.2) -> dict[str, float]:
     """Held-out keypoint figures as the detector reads the heatmaps (local maxima of the strongest
     channel above ``threshold``): recall of visible tips within 1.5 cells, false peaks per crop (a peak
-    on a ball hidden to less than half is not false), median error (cells), share named right."""
-    y = predict(net, data.images)
+    on a ball hidden to less than half is not false), median error (cells), share named right.
+    ``y`` (n, 8, G, G) the model's outputs on ``data``."""
     heat = 1.0 / (1.0 + np.exp(-y[:, :6]))
     strongest = heat.max(axis=1)
     found = missed = false = named = 0
