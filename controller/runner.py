@@ -441,6 +441,7 @@ class TrialRunner:
     def _loop(self) -> None:
         period_ns = int(1e9 / self.rate_hz)
         next_ns = self.clock()
+        previous: int | None = None
         try:
             self._vent()
             while not self._stop.is_set():
@@ -454,9 +455,13 @@ class TrialRunner:
                     self._lateness_ns.append(lateness)
                     if abs(lateness) > 1_000_000:
                         self._late += 1
+                # the real interval, so slew limits and the PID's integral follow the clock after a late
+                # cycle; capped so one stall cannot allow a large step
+                dt = min(now - previous, 2 * period_ns) / 1e9 if previous is not None else period_ns / 1e9
+                previous = now
                 self._cycle_times.append(now)
                 with self._lock:
-                    self._cycle_once(now, period_ns / 1e9)
+                    self._cycle_once(now, dt)
                 self._watchdog.kick()
                 next_ns += period_ns
                 after = self.clock()
