@@ -21,6 +21,7 @@ from typing import Any, ClassVar
 from textual import work
 from textual.app import App
 from textual.binding import Binding, BindingType
+from textual.css.query import NoMatches
 from textual.message import Message
 
 from kinematics.names import CHANNELS
@@ -232,7 +233,10 @@ class SoftHandApp(App[int]):
                 if isinstance(screen, LiveScreen):
                     self.model.pending_log[:0] = log_lines
                 continue
-            show(self.model, banner, log_lines if isinstance(screen, LiveScreen) else [])
+            try:
+                show(self.model, banner, log_lines if isinstance(screen, LiveScreen) else [])
+            except NoMatches:  # the screen is being taken down (the app is leaving)
+                self._shown_key = None
         if banner[0] != self._shown_state:
             self._shown_state = banner[0]
             self.refresh_bindings()
@@ -253,7 +257,6 @@ class SoftHandApp(App[int]):
             "abort": state in (ARMED, RUNNING, PAUSED),
             "clear_fault": state == FAULT,
             "manual": state == IDLE,
-            "rerun": self.connection is not None and self.connection.runner.run_dir is not None,
         }
         return True if allowed.get(action, True) else None
 

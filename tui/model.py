@@ -98,7 +98,8 @@ class LiveModel:
         self.pressures_kpa = np.asarray(ev.pressures_kpa, dtype=float)
         self.outputs = np.asarray(ev.outputs, dtype=float)
         for name, kpa in zip(CHANNELS, self.pressures_kpa, strict=True):
-            self.history[name].append(float(kpa))
+            if math.isfinite(kpa):  # a failed read is a gap, not a point
+                self.history[name].append(float(kpa))
 
     def _on_Fault(self, ev: Any) -> None:
         self.fault_reason = ev.reason

@@ -15,7 +15,7 @@ import pytest
 from kinematics.names import CHANNELS
 from softhand.commands.tui import make_factory
 from tests.system.simrig import SimRig
-from tests.system.tui_helpers import screen_text, until, write_trials
+from tests.system.tui_helpers import LOOP_WATCHDOG_S, screen_text, tolerant, until, write_trials
 from tui.app import SoftHandApp
 from tui.screens.dialogs import ConfirmQuit, ManualDialog
 from tui.screens.picker import PickerScreen
@@ -34,15 +34,14 @@ async def test_pick_start_pause_resume_estop_clear_manual_rerun_quit(tmp_path: P
     # a viewer that only writes down what it was asked to open (the real one needs a display)
     viewer = [sys.executable, "-c", f"import sys; open({str(opened)!r}, 'w').write(sys.argv[1])"]
     with SimRig() as sim:
-        config = sim.rig_config()
-        # the machine is shared: a generous loop watchdog keeps a busy moment from faulting this test
+        config = tolerant(sim.rig_config())
         factory = make_factory(
             config,
             camera_source=None,
             reconstructor=None,
             out_dir=tmp_path / "runs",
             rate_hz=100.0,
-            loop_watchdog_s=2.0,
+            loop_watchdog_s=LOOP_WATCHDOG_S,
         )
         app = SoftHandApp(config, factory, trials, viewer=viewer)
         async with app.run_test(size=(150, 48)) as pilot:
@@ -122,19 +121,19 @@ async def test_pick_start_pause_resume_estop_clear_manual_rerun_quit(tmp_path: P
 async def test_quit_during_a_trial_asks_then_aborts_and_vents(tmp_path: Path) -> None:
     trials = write_trials(tmp_path / "trials")
     with SimRig() as sim:
-        config = sim.rig_config()
+        config = tolerant(sim.rig_config())
         factory = make_factory(
             config,
             camera_source=None,
             reconstructor=None,
             out_dir=tmp_path / "runs",
             rate_hz=100.0,
-            loop_watchdog_s=2.0,
+            loop_watchdog_s=LOOP_WATCHDOG_S,
         )
         app = SoftHandApp(config, factory, trials)
         async with app.run_test(size=(150, 48)) as pilot:
             await until(pilot, lambda: isinstance(app.screen, PickerScreen) and app.model.state == "IDLE")
-            await pilot.press("enter")
+            await pilot.press("down", "down", "enter")  # the long hold
             await until(pilot, lambda: app.model.state == "ARMED")
             await pilot.press("s")
             await until(pilot, lambda: app.model.pressures_kpa[F1] > 30, what="the trial to pressurise F1")

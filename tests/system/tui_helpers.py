@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 from textual.pilot import Pilot
 
@@ -38,6 +40,21 @@ ramp_s = 0.5
 """
 )
 
+#: A grasp that holds for a minute: for tests that must find a trial still running.
+LONG_TRIAL = """\
+[trial]
+name = "long hold"
+
+[[steps]]
+kind = "set"
+pressures_kpa = { F1 = 60, F2 = 60 }
+ramp_s = 0.5
+
+[[steps]]
+kind = "hold"
+duration_s = 60.0
+"""
+
 #: A trial that would leave F1's limits (p_max 150 kPa on the simulated rig): shown with its error.
 BROKEN_TRIAL = """\
 [trial]
@@ -50,10 +67,22 @@ ramp_s = 1.0
 """
 
 
+#: The runner's loop watchdog for these tests, s. The machine is shared: a busy moment can stall a thread
+#: for a few hundred ms, which is not what a TUI test is about.
+LOOP_WATCHDOG_S = 2.0
+
+
+def tolerant(config: Any) -> Any:
+    """``config`` with the device watchdog above :data:`LOOP_WATCHDOG_S`, so a stall that the runner
+    tolerates cannot trip the device behind its back (the safety tests of hal/controller test both)."""
+    return dataclasses.replace(config, watchdog=dataclasses.replace(config.watchdog, timeout_ms=3000))
+
+
 def write_trials(folder: Path) -> Path:
     folder.mkdir(parents=True, exist_ok=True)
     (folder / "a_short_grasp.toml").write_text(SHORT_TRIAL)
     (folder / "b_too_much.toml").write_text(BROKEN_TRIAL)
+    (folder / "c_long_hold.toml").write_text(LONG_TRIAL)
     return folder
 
 

@@ -14,6 +14,13 @@ from textual.widgets import Button, Input, Label, Select
 from kinematics.names import CHANNELS
 
 
+class PressureInput(Input):
+    """A number input that leaves the space bar to the app: space is the e-stop, even while typing."""
+
+    def check_consume_key(self, key: str, character: str | None) -> bool:
+        return key != "space" and super().check_consume_key(key, character)
+
+
 class ConfirmQuit(ModalScreen[bool]):
     """Asks before leaving while a trial runs; leaving aborts the trial and vents the rig."""
 
@@ -62,7 +69,9 @@ class ManualDialog(ModalScreen[tuple[str, float] | None]):
             yield Select(
                 [(c, c) for c in CHANNELS], value=self.channel, allow_blank=False, id="manual-channel"
             )
-            yield Input(placeholder="kPa", type="number", id="manual-kpa", validators=[self._validator()])
+            yield PressureInput(
+                placeholder="kPa", type="number", id="manual-kpa", validators=[self._validator()]
+            )
             yield Label(self._hint(), id="manual-hint")
             with Horizontal(classes="buttons"):
                 yield Button("Set (enter)", variant="warning", id="set")
