@@ -64,7 +64,7 @@ class OnlineReconstruction:
         history: SampleHistory,
         on_result: Callable[[FrameRecord, FrameOutcome], None],
         calib: Any = None,
-        queue_size: int = 2,
+        queue_size: int = 1,
         read_timeout_s: float = 1.0,
     ) -> None:
         self.camera = camera

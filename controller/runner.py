@@ -88,7 +88,7 @@ class TrialRunner:
         trigger_fps: float | None = None,
         truth: Callable[[list], dict[str, Any]] | None = None,
         image_every: int = 1,
-        frame_queue: int = 2,
+        frame_queue: int = 1,
         flush_interval_s: float = 0.2,
     ) -> None:
         self.rig = rig
