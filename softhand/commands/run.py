@@ -190,6 +190,7 @@ def execute_trial(
     camera_source: str | None = None,
     calib_path: Path | None = None,
     trigger: bool = False,
+    image_every: int = 1,
     progress: bool = True,
     interactive: bool = True,
 ) -> dict[str, Any]:
@@ -243,6 +244,7 @@ def execute_trial(
             out_dir=out,
             truth=truth,
             trigger_fps=fps if trigger else None,
+            image_every=image_every,
         )
         stack.callback(runner.close)
         runner.start_loop()
@@ -382,6 +384,7 @@ def run(args: argparse.Namespace) -> int:
         camera_source=args.camera,
         calib_path=args.calib,
         trigger=args.trigger,
+        image_every=args.image_every,
         progress=not args.json,
     )
     if args.json:
