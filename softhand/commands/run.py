@@ -59,6 +59,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--trigger", action="store_true", help="pulse the rig's trigger output once per frame (--fps)"
     )
+    p.add_argument(
+        "--image-every",
+        type=int,
+        default=1,
+        help="log every n-th camera image to trial.rrd (0: none; default 1)",
+    )
     p.add_argument("--json", action="store_true", help="print the run's summary as one JSON object")
     p.set_defaults(func=run)
 
