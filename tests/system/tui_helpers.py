@@ -27,7 +27,7 @@ kind = "set"
 pressures_kpa = { F1 = 80, F2 = 80, F3 = 80, F4 = 80, P1 = 20 }
 ramp_s = 0.6
 """
-    + "".join('\n[[steps]]\nkind = "hold"\nduration_s = 0.4\n' for _ in range(8))
+    + "".join('\n[[steps]]\nkind = "hold"\nduration_s = 0.4\n' for _ in range(30))
     + """
 [[steps]]
 kind = "mark"
