@@ -3,8 +3,9 @@
 Every frame is stamped with ``time.monotonic_ns()`` the moment it arrives (the controller's one clock).
 Live sources (a device, a URL) are read in a background thread that keeps only the newest frames, so a
 slow consumer sees the latest picture and a camera that hangs inside OpenCV never blocks the caller:
-:meth:`CameraSource.read` raises :class:`CameraStalled` when no frame arrives within its timeout and
-:class:`CameraEnded` when the source is finished (a file's end, a closed stream).
+:meth:`CameraSource.read` raises :class:`CameraStalled` when no frame arrives within its timeout (the
+reader keeps reconnecting a stream that hung or closed, and the message says so) and
+:class:`CameraEnded` when a file or folder is finished or the source was closed.
 
 A frame that cannot be decoded (an unreadable image in a folder) is still delivered, with
 ``image = None`` and the reason in ``problem``, so the pipeline can log it and go on.
@@ -155,7 +156,8 @@ class LiveSource(CameraSource):
     """A device index or a stream URL, read in a background thread that keeps the newest ``buffer`` frames.
 
     ``timeout_s`` is how long :meth:`read` waits for a frame before raising :class:`CameraStalled`;
-    ``dropped`` counts frames overwritten before anyone read them.
+    ``dropped`` counts frames overwritten before anyone read them, ``reconnects`` how often the stream
+    was opened again after it stopped.
     """
 
     live = True
@@ -172,8 +174,9 @@ class LiveSource(CameraSource):
             cv2.CAP_PROP_READ_TIMEOUT_MSEC,
             int(max(self.timeout_s, 0.5) * 1000),
         ]
-        api = cv2.CAP_FFMPEG if isinstance(target, str) else cv2.CAP_ANY
-        self.cap = cv2.VideoCapture(target, api, params)
+        self._api = cv2.CAP_FFMPEG if isinstance(target, str) else cv2.CAP_ANY
+        self._params = params
+        self.cap = self._open()
         if not self.cap.isOpened():
             raise CameraError(
                 f"{self.description}: cannot open it through OpenCV (is the camera connected / the URL serving?)"
@@ -181,32 +184,47 @@ class LiveSource(CameraSource):
         self._frames: collections.deque[Frame] = collections.deque(maxlen=max(1, buffer))
         self._cond = threading.Condition()
         self._closed = threading.Event()
-        self._ended = ""
+        self._problem = ""
         self._count = 0
         self.dropped = 0
+        self.reconnects = 0
         self._thread = threading.Thread(target=self._run, daemon=True, name="camera-reader")
         self._thread.start()
 
+    def _open(self) -> cv2.VideoCapture:
+        return cv2.VideoCapture(self.target, self._api, self._params)
+
     def _run(self) -> None:
+        cap = self.cap
         while not self._closed.is_set():
-            ok = self.cap.grab()
+            ok = cap.grab()
             stamp = time.monotonic_ns()
             if self._closed.is_set():
                 break
-            image = None
-            if ok:
-                ok, image = self.cap.retrieve()
-            if not ok or image is None:
+            if not ok:
+                # a hung or closed stream: say so to readers and keep trying to get it back
                 with self._cond:
-                    self._ended = (
-                        f"{self.description}: the stream stopped delivering frames after {self._count}"
-                    )
+                    self._problem = "the stream stopped delivering frames; reconnecting"
                     self._cond.notify_all()
-                break
+                cap.release()
+                if self._closed.wait(0.2):
+                    break
+                cap = self._open()
+                self.cap = cap
+                self.reconnects += 1
+                continue
+            ok, image = cap.retrieve()
+            frame = Frame(
+                self._count,
+                stamp,
+                image if ok else None,
+                "" if ok else "frame could not be decoded (corrupt)",
+            )
             with self._cond:
+                self._problem = ""
                 if len(self._frames) == self._frames.maxlen:
                     self.dropped += 1
-                self._frames.append(Frame(self._count, stamp, image))
+                self._frames.append(frame)
                 self._count += 1
                 self._cond.notify_all()
 
@@ -215,15 +233,12 @@ class LiveSource(CameraSource):
         deadline = time.monotonic() + timeout
         with self._cond:
             while not self._frames:
-                if self._ended:
-                    raise CameraEnded(self._ended)
                 if self._closed.is_set():
                     raise CameraEnded(f"{self.description}: closed")
                 left = deadline - time.monotonic()
                 if left <= 0:
-                    raise CameraStalled(
-                        f"{self.description}: no frame for {timeout:.1f} s (camera hung or stream stalled)"
-                    )
+                    why = self._problem or "camera hung or stream stalled"
+                    raise CameraStalled(f"{self.description}: no frame for {timeout:.1f} s ({why})")
                 self._cond.wait(left)
             return self._frames.popleft()
 

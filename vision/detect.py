@@ -165,7 +165,10 @@ def find_disks(
             # several balls in one blob: circles of the known radius (Hough) and distance-transform peaks
             blob = np.zeros((h + 4, w + 4), np.uint8)
             cv2.drawContours(blob, [contour - np.array([x - 2, y - 2])], -1, 255, -1)
-            seeds = _dt_seeds(blob, radius) + _hough_seeds(blob, radius)
+            seeds = []
+            for p in _hough_seeds(blob, radius) + _dt_seeds(blob, radius):
+                if all(np.hypot(*(p - q)) > 0.4 * radius for q in seeds):  # one fit per ball, not per seed
+                    seeds.append(p)
             seeds = [p + np.array([x - 2, y - 2], float) for p in seeds]
             merged = True
         fits: list[tuple[np.ndarray, float]] = []

@@ -144,6 +144,12 @@ class Reconstructor:
         if problem:
             return self._failed(index, problem, timings)
         assert frame is not None
+        try:
+            return self._reconstruct(frame, index, timings)
+        except Exception as exc:  # one odd frame must not end a run of thousands; its reason is kept
+            return self._failed(index, f"reconstruction error ({type(exc).__name__}: {exc})", timings)
+
+    def _reconstruct(self, frame: np.ndarray, index: int | None, timings: dict[str, float]) -> Reconstruction:
         t = time.perf_counter()
         det = self.detector.detect(frame, self.calib)
         timings["detect_ms"] = (time.perf_counter() - t) * 1e3

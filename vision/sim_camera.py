@@ -18,6 +18,7 @@ as a hung camera does); ``"corrupt"`` — each part carries a damaged JPEG (trun
 from __future__ import annotations
 
 import json
+import sys
 import threading
 import time
 from collections import OrderedDict
@@ -75,6 +76,7 @@ class SimCamera:
         self._threads: list[threading.Thread] = []
         self._rng = np.random.default_rng(seed + 1)
         self.url = ""
+        self._reported = False
 
     # -- lifecycle ---------------------------------------------------------------------------------
 
@@ -144,7 +146,14 @@ class SimCamera:
                 next_t = time.monotonic() + period
             if self._fault == "frozen":
                 continue
-            self._render_one()
+            try:
+                self._render_one()
+            except Exception as exc:  # a pose source that fails must not silently end the stream
+                if not self._reported:
+                    print(
+                        f"simulated camera: frame not rendered: {type(exc).__name__}: {exc}", file=sys.stderr
+                    )
+                    self._reported = True
 
     def _render_one(self) -> None:
         pose_time_ns, config = self.pose_source()

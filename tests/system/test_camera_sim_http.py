@@ -115,3 +115,17 @@ def test_corrupt_frames_fail_reconstruction_with_a_reason(camera):
         assert len(failures) == 3, failures
         assert all(failures)
         _command(proc, "fault none")
+
+
+@pytest.mark.timeout(60)
+def test_a_camera_that_goes_away_is_reported_not_hung_on(camera):
+    proc, url = camera
+    with open_source(url, timeout_s=2.0) as src:
+        assert src.read().image is not None
+        proc.kill()
+        proc.wait(timeout=10)
+        started = time.monotonic()
+        with pytest.raises(CameraStalled, match=r"no frame for 2\.0 s"):
+            while time.monotonic() - started < 20.0:
+                src.read()
+        assert time.monotonic() - started < 20.0
