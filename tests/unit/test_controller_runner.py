@@ -11,7 +11,7 @@ from rerun.chunk import RrdReader
 
 import hal
 from analysis.runfolder import read_events, read_run, read_samples
-from controller import ControllerError, RunnerState, TrialRunner, parse_trial
+from controller import ControllerError, RunnerState, TrialError, TrialRunner, parse_trial
 from controller import events as ev
 from hal.errors import LinkLost
 from hal.sim.twin import SimulatedRig
@@ -267,8 +267,6 @@ def test_a_trial_beyond_the_rigs_limits_is_refused_by_load(make):
     )
     runner2 = TrialRunner(rig, tight, out_dir=None)
     try:
-        from controller import TrialError
-
         with pytest.raises(TrialError, match="outside the rig's limits"):
             runner2.load(SHORT)
         assert runner2.state is RunnerState.IDLE
@@ -280,23 +278,18 @@ def test_frames_are_paired_with_pressures_and_fit_the_analysis_contract(make, tm
     import cv2
 
     from hal.camera import ImageFolderSource
-    from kinematics import HandModel
     from vision.calib import sim_calib
-    from vision.render import Renderer
 
     folder = tmp_path / "frames"
     folder.mkdir()
-    renderer = Renderer(sim_calib(), HandModel())
-    from kinematics.model import HandConfig
-
-    for k in range(6):
-        cv2.imwrite(str(folder / f"{k:03d}.png"), renderer.render(HandConfig.zeros(), frame_index=k).image)
+    for k in range(6):  # small images: this is about pairing and the tables, not the picture
+        cv2.imwrite(str(folder / f"{k:03d}.png"), np.full((48, 64, 3), 40 * k, np.uint8))
     camera = ImageFolderSource(folder)
     runner, _rig = make(camera=camera, calib=sim_calib(), frame_queue=10)
     q = runner.subscribe()
     runner.load(
         trial(
-            '[[steps]]\nkind = "set"\npressures_kpa = { F1 = 20 }\n[[steps]]\nkind = "hold"\nduration_s = 0.6\n'
+            '[[steps]]\nkind = "set"\npressures_kpa = { F1 = 20 }\n[[steps]]\nkind = "hold"\nduration_s = 1.0\n'
         )
     )
     run_dir = runner.start()
@@ -382,3 +375,11 @@ def test_pid_trial_reaches_its_setpoint_on_the_twin(make):
     assert np.mean(samples["F2_pressure_kpa"][tail]) == pytest.approx(50.0, abs=2.0)
     # the PID's output is not the setpoint: it corrects for the plant's leak
     assert np.any(np.abs(samples["F2_output"] - samples["F2_setpoint_kpa"]) > 0.1)
+
+
+def test_a_wait_on_an_angle_needs_online_reconstruction(make):
+    runner, _ = make()
+    t = trial('[[steps]]\nkind = "wait"\nuntil = "F3_theta_deg <= -20"\ntimeout_s = 2\n')
+    with pytest.raises(TrialError, match=r"unit.toml:5: step 1 \(wait\): waits on F3_theta_deg"):
+        runner.load(t)
+    assert runner.state is RunnerState.IDLE
