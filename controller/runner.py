@@ -243,16 +243,7 @@ class TrialRunner:
         """IDLE/DONE/ABORTED → ARMED; the trial is validated against the rig (raises :class:`TrialError`)."""
         trial.validate(self.config)
         program = compile_program(trial)
-        if self.camera is None or self.reconstructor is None:
-            for step in trial.walk():
-                if step.condition is not None and not step.condition.signal.endswith("_pressure_kpa"):
-                    raise TrialError(
-                        f"waits on {step.condition.signal}, a reconstructed angle, but this run has no online "
-                        "reconstruction (no camera or --no-vision); wait on a pressure or run with vision",
-                        str(trial.path),
-                        step.key_lines.get("until", step.line),
-                        f"{step.label} ({step.kind})",
-                    )
+        trial.check_waits(online=self.camera is not None and self.reconstructor is not None)
         self._finished.wait(30.0)  # the previous run folder is closing; let it finish first
 
         def do() -> None:

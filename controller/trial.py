@@ -182,6 +182,21 @@ class Trial:
         visit(self.steps)
         return out
 
+    def check_waits(self, online: bool) -> Trial:
+        """Without online reconstruction (``online`` False) a wait on an angle could never be met: refuse it."""
+        if online:
+            return self
+        for step in self.walk():
+            if step.condition is not None and not step.condition.signal.endswith("_pressure_kpa"):
+                raise TrialError(
+                    f"waits on {step.condition.signal}, a reconstructed angle, but this run has no online "
+                    "reconstruction (no camera, or --no-vision); wait on a pressure or run with vision",
+                    str(self.path),
+                    step.key_lines.get("until", step.line),
+                    f"{step.label} ({step.kind})",
+                )
+        return self
+
     def validate(self, rig: Any) -> Trial:
         """Check every pressure against ``rig`` (a :class:`hal.RigConfig`) limits and every ramp against its
         slew limit; raises :class:`TrialError` naming the line and step. Returns ``self``."""

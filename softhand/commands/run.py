@@ -208,6 +208,8 @@ def execute_trial(
 
     config = hal.load_rig(rig_path)
     trial = load_trial(trial_path, config)  # refuses a bad trial before anything connects
+    has_camera = camera_source is not None or sim or config.camera is not None
+    trial.check_waits(online=vision and has_camera)
     with ExitStack() as stack:
         simproc = None
         if sim:

@@ -47,3 +47,18 @@ def test_replay_names_the_viewer_command(tmp_path, capsys):
     assert main(["replay", str(run), "--print", "--web"]) == 0
     out = capsys.readouterr().out
     assert out.strip().endswith(f"{run / 'trial.rrd'} --serve-web")
+
+
+def test_angle_wait_without_vision_is_refused_before_connecting(tmp_path, capsys, monkeypatch):
+    import hal
+
+    def no_connect(*a, **k):
+        raise AssertionError("connected to a rig for a trial that cannot run")
+
+    monkeypatch.setattr(hal, "open_rig", no_connect)
+    t = tmp_path / "angle.toml"
+    t.write_text(
+        '[trial]\nname = "x"\n[[steps]]\nkind = "wait"\nuntil = "F4_theta_deg <= -10"\ntimeout_s = 1\n'
+    )
+    assert main(["run", str(t), "--no-vision"]) == 2
+    assert f"{t}:5: step 1 (wait): waits on F4_theta_deg" in capsys.readouterr().err
