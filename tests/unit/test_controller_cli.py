@@ -62,3 +62,33 @@ def test_angle_wait_without_vision_is_refused_before_connecting(tmp_path, capsys
     )
     assert main(["run", str(t), "--no-vision"]) == 2
     assert f"{t}:5: step 1 (wait): waits on F4_theta_deg" in capsys.readouterr().err
+
+
+def test_demo_figures_carry_the_promised_keys_and_analysis_runs(tmp_path):
+    from analysis.synthetic import write_synthetic_run
+    from softhand.commands.demo import analyse, demo_figures
+
+    run = write_synthetic_run(tmp_path / "run", duration_s=6.0, fps=10.0, rrd=False)
+    summary = json.loads((run / "summary.json").read_text()) if (run / "summary.json").exists() else {}
+    summary.update(
+        run_dir=str(run),
+        duration_s=6.0,
+        counts={"samples": 600, "frames": 60, "reconstructed": 57},
+        reconstruction_rate=0.95,
+        ground_truth={"bending_error_deg": {"median": 0.5, "p95": 2.0, "n": 300}, "frames_compared": 57},
+        faults=[],
+    )
+    figures = demo_figures(summary)
+    for key in (
+        "run_dir",
+        "duration_s",
+        "samples",
+        "frames",
+        "reconstruction_rate",
+        "bending_error_deg",
+        "faults",
+    ):
+        assert key in figures
+    assert figures["bending_error_deg"]["median"] == 0.5 and figures["bending_error_deg"]["p95"] == 2.0
+    report = analyse(run)
+    assert Path(report["report_html"]).exists()
