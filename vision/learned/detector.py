@@ -137,6 +137,7 @@ class LearnedDetector:
             view = calib.views[name]
             w, h = view.size
             ball = (cv2.resize(p_ball[k], (w, h), interpolation=cv2.INTER_LINEAR) > 0.5).astype(np.uint8)
+            # the tubes' dark, shaded rims defeat a colour split: the model's half-way contour is the edge
             body = cv2.resize(p_finger[k], (w, h), interpolation=cv2.INTER_LINEAR) > 0.5
             body &= ball == 0
             radius = calib.marker_radius_mm / view.mm_per_px
