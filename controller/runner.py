@@ -494,7 +494,7 @@ class TrialRunner:
             sample = self.rig.read_pressures()
             p = np.asarray(sample.kpa, dtype=float)
             self._last_read_ok = True
-        except LinkLost as exc:
+        except (LinkLost, OSError) as exc:  # OSError: a socket error the driver did not classify
             p = None
             self._last_read_ok = False
             self._link_errors += 1
@@ -536,7 +536,7 @@ class TrialRunner:
         else:
             try:
                 self.rig.write_setpoints(outputs)
-            except LinkLost as exc:
+            except (LinkLost, OSError) as exc:
                 self._link_errors += 1
                 self._trip(Trip(f"link lost: {exc}"))
             except HalError as exc:
@@ -547,7 +547,7 @@ class TrialRunner:
             if trigger is not None:
                 try:
                     trigger.pulse()
-                except HalError as exc:
+                except (HalError, OSError) as exc:
                     self._log_limited("trigger", f"trigger pulse failed: {exc}")
         # 7. record
         self.history.append(now, self._cmd.copy(), measured.copy())
@@ -675,12 +675,12 @@ class TrialRunner:
             if status.watchdog_tripped:
                 self.rig.clear_trip()
                 self._log("info", "cleared a latched device-watchdog trip before starting")
-        except HalError:
+        except (HalError, OSError):
             pass  # rigs without a status register
         self._release_vent()
         try:
             self.rig.set_pump(True)
-        except HalError as exc:
+        except (HalError, OSError) as exc:
             self._log("info", f"pump not switched on: {exc}")
         if self._online is not None and recorder is not None:
             self._online.activate(recorder, self._t0_ns)
@@ -776,7 +776,7 @@ class TrialRunner:
         try:
             self.rig.vent(True)
             self._vent_ok = True
-        except HalError as exc:
+        except (HalError, OSError) as exc:
             self._vent_ok = False
             self._log_limited("vent", f"vent command failed ({exc}); the device watchdog vents the rig")
 
@@ -793,7 +793,7 @@ class TrialRunner:
         try:
             self.rig.vent(False)
             self._vent_ok = False
-        except HalError as exc:
+        except (HalError, OSError) as exc:
             raise ControllerError(f"cannot release the vent: {exc}") from exc
 
     def _hold_vented(self) -> None:
@@ -805,7 +805,7 @@ class TrialRunner:
             return
         try:
             self.rig.feed_watchdog()
-        except HalError:
+        except (HalError, OSError):
             self._vent_ok = False
 
     def _loop_stalled(self, seconds: float) -> None:

@@ -68,6 +68,9 @@ class CountingRig:
         if self.reads >= self.faults.get("lose_link_at", 1 << 60):
             self.calls.append("read-lost")
             raise LinkLost("link gone (test)", "connection")
+        if self.reads >= self.faults.get("reset_at", 1 << 60):
+            self.calls.append("read-reset")
+            raise ConnectionResetError(104, "Connection reset by peer")
         if self.reads >= self.faults.get("bad_read_at", 1 << 60):
             kpa = s.kpa.copy()
             kpa[0] = 190.0
@@ -383,3 +386,16 @@ def test_a_wait_on_an_angle_needs_online_reconstruction(make):
     with pytest.raises(TrialError, match=r"unit.toml:5: step 1 \(wait\): waits on F3_theta_deg"):
         runner.load(t)
     assert runner.state is RunnerState.IDLE
+
+
+def test_an_unclassified_socket_error_is_a_lost_link_and_the_loop_lives_on(make):
+    runner, rig = make(CountingRig(reset_at=20))
+    runner.load(SHORT)
+    runner.start()
+    assert runner.wait(5)
+    assert runner.state is RunnerState.FAULT and runner.fault_reason.startswith("link lost")
+    k = rig.calls.index("read-reset")
+    assert rig.calls[k + 1] == "vent"
+    cycles = runner.stats()["loop_cycles"]
+    assert runner.wait(0.2, states=(RunnerState.IDLE,)) is False
+    assert runner.stats()["loop_cycles"] > cycles  # still cycling (reading, trying to vent), not crashed
