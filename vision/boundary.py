@@ -270,8 +270,9 @@ def local_axis(
     ys, xs = np.nonzero(body[y0:y1, x0:x1])
     if len(xs) < 10:
         return None
-    dx = xs + (x0 - u)
-    dy = ys + (y0 - v)
+    # float32: a tenth of a pixel is all the precision the angles need, at half the cost
+    dx = xs.astype(np.float32) + np.float32(x0 - u)
+    dy = ys.astype(np.float32) + np.float32(y0 - v)
     rho = np.hypot(dx, dy)
     keep = (rho >= start_px) & (rho < stop_px)
     if keep.sum() < 10:
@@ -348,20 +349,20 @@ def thumb_component(
     x0, x1 = max(0, int(u) - reach), min(w, int(u) + reach + 1)
     y0, y1 = max(0, int(v) - reach), min(h, int(v) + reach + 1)
     crop = np.ascontiguousarray(body[y0:y1, x0:x1]).astype(np.uint8)
-    _n, lab = cv2.connectedComponents(crop, connectivity=8)
     seed_r = start_px + 2.0
     sx = round(u + seed_r * np.cos(exit_angle)) - x0
     sy = round(v + seed_r * np.sin(exit_angle)) - y0
-    if not (0 <= sx < crop.shape[1] and 0 <= sy < crop.shape[0]):
+    if not (0 <= sx < crop.shape[1] and 0 <= sy < crop.shape[0]) or not crop[sy, sx]:
         return None
-    k = int(lab[sy, sx])
-    if k == 0:
-        return None
-    comp = lab == k
-    area = float(comp.sum())
+    # flood the component from the seed; its bounding box is all the thinning has to look at
+    mask = np.zeros((crop.shape[0] + 2, crop.shape[1] + 2), np.uint8)
+    flags = 8 | cv2.FLOODFILL_MASK_ONLY | (1 << 8)
+    area, _, _, (bx, by, bw, bh) = cv2.floodFill(crop, mask, (int(sx), int(sy)), 1, 0, 0, flags)
     if area > 1.5 * 2 * finger_radius_px * length_px:
         return None
-    return comp, np.array([x0, y0], float)
+    # one pixel of background around it, so the thinning sees the component's own outline at the edges
+    comp = mask[by : by + bh + 2, bx : bx + bw + 2].astype(bool)
+    return comp, np.array([x0 + bx - 1, y0 + by - 1], float)
 
 
 def thumb_slope_from_component(

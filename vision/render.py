@@ -416,8 +416,9 @@ class Renderer:
             or self._noise_bank.shape[1:3] != (h + pad, w + pad)
             or self._noise_sigma != sigma
         ):
-            bank = np.empty((h + pad, w + pad, c), np.int16)
-            cv2.randn(bank, 0.0, sigma)
+            # from the renderer's own generator (cv2.randn draws from OpenCV's process-wide one), so a
+            # seed gives the same frames whatever else ran before
+            bank = np.rint(self.rng.standard_normal((h + pad, w + pad, c), dtype=np.float32) * sigma)
             self._noise_bank = np.stack([np.clip(bank, 0, 255), np.clip(-bank, 0, 255)]).astype(np.uint8)
             self._noise_sigma = sigma
         dy, dx = (int(v) for v in self.rng.integers(0, pad, 2))
