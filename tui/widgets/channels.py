@@ -1,7 +1,8 @@
 """A row per channel F1..F6, P1..P3: setpoint, measured pressure, valve output, limits, a gauge and a trace.
 
-The whole table is one widget that renders one Rich table (Textual's Bar and Sparkline renderables in
-its cells): at 20 redraws a second, dozens of small widgets would cost more than the rest of the UI.
+The whole table is one widget that renders one Text, a line per channel, with the gauge and the trace
+drawn as characters: at 20 redraws a second, dozens of small widgets (or a rich Table of Textual's Bar and
+Sparkline renderables) cost more than the rest of the UI together.
 """
 
 from __future__ import annotations
@@ -10,11 +11,7 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
-from rich.color import Color
-from rich.table import Table
 from rich.text import Text
-from textual.renderables.bar import Bar
-from textual.renderables.sparkline import Sparkline
 from textual.widget import Widget
 
 from kinematics.names import CHANNELS
@@ -24,8 +21,8 @@ COLUMNS = ("ch", "set kPa", "meas kPa", "valve", "limits kPa", "gauge (0 → mea
 FIXED = (3, 8, 8, 6, 11)
 #: A reading within this fraction of its limit (on its side of zero) is drawn as near the limit.
 NEAR_LIMIT = 0.9
-#: The trace's colour (the height already shows the value; one style per row keeps redraws cheap).
-TRACE_LOW = TRACE_HIGH = Color.parse("#e9c46a")  # one colour: fewer distinct styles to draw
+#: The trace's colour (its height already shows the value).
+TRACE_STYLE = "#e9c46a"
 
 
 def fmt(value: float, spec: str = "7.1f") -> str:
@@ -33,26 +30,44 @@ def fmt(value: float, spec: str = "7.1f") -> str:
     return "—" if value is None or math.isnan(value) else format(value, spec)
 
 
-def gauge(kpa: float, p_min: float, p_max: float, width: int) -> Bar:
-    """A bar across ``[p_min, p_max]`` kPa lit from 0 to ``kpa`` (left of 0 is suction)."""
+BARS = "▁▂▃▄▅▆▇█"
+
+
+def gauge(kpa: float, p_min: float, p_max: float, width: int) -> Text:
+    """A bar across ``[p_min, p_max]`` kPa lit from 0 to ``kpa`` (left of 0 is suction), as Textual's
+    ``Bar`` draws it but in whole cells, so a row is a few spans rather than a renderable per cell."""
+    text = Text("━" * width, style="grey37")
     if math.isnan(kpa):
-        return Bar((0, 0), width=width)
+        return text
     span = p_max - p_min
 
-    def pos(value: float) -> float:
-        return (min(max(value, p_min), p_max) - p_min) / span * width
+    def pos(value: float) -> int:
+        return round((min(max(value, p_min), p_max) - p_min) / span * width)
 
-    zero, here = pos(0.0), pos(kpa)
+    lo, hi = sorted((pos(0.0), pos(kpa)))
     limit = p_max if kpa >= 0 else p_min
     near = limit != 0 and kpa / limit >= NEAR_LIMIT
     style = "bold red" if near else ("dodger_blue1" if kpa < 0 else "green3")
-    return Bar((min(zero, here), max(zero, here)), highlight_style=style, width=width)
+    text.stylize(style, lo, max(hi, lo + 1))
+    return text
+
+
+def trace(values: Sequence[float], width: int) -> str:
+    """A sparkline of ``values`` in ``width`` cells: each cell the largest value of its share, scaled
+    between the smallest and the largest value (as Textual's Sparkline does)."""
+    data = np.asarray(values, dtype=float)
+    if data.size == 0:
+        return ""
+    buckets = [b.max() for b in np.array_split(data, min(width, data.size)) if b.size]
+    lo, hi = float(data.min()), float(data.max())
+    extent = hi - lo or 1.0
+    return "".join(BARS[min(int((v - lo) / extent * (len(BARS) - 1)), len(BARS) - 1)] for v in buckets)
 
 
 class ChannelTable(Widget):
     """The nine channels. :meth:`show` takes the latest values and redraws once."""
 
-    DEFAULT_CSS = "ChannelTable { height: 11; }"
+    DEFAULT_CSS = "ChannelTable { height: 10; }"
 
     def __init__(self, limits: dict[str, tuple[float, float]], **kwargs) -> None:
         """``limits``: channel name → (p_min_kpa, p_max_kpa)."""
@@ -76,24 +91,27 @@ class ChannelTable(Widget):
         self.history = {c: list(history.get(c, ())) for c in CHANNELS}
         self.refresh()
 
-    def render(self) -> Table:
-        free = max(self.size.width - sum(FIXED) - 2 * len(COLUMNS), 10)
+    def render(self) -> Text:
+        # one Text, a line per row: far cheaper to draw 20 times a second than a rich Table
+        free = max(self.size.width - sum(FIXED) - len(COLUMNS), 10)
         trace_w = min(free // 2, 30)
-        bar_w = free - trace_w
-        table = Table(box=None, padding=(0, 1), show_edge=False, header_style="bold dim", expand=False)
-        for title, width in zip(COLUMNS, (*FIXED, bar_w, trace_w), strict=True):
-            table.add_column(title, width=width, no_wrap=True, justify="left" if width == 3 else "right")
+        bar_w = free - trace_w - 1
+        widths = (*FIXED, bar_w, trace_w)
+        out = Text(no_wrap=True, overflow="crop")
+        for title, width in zip(COLUMNS, widths, strict=True):
+            out.append(title[:width].ljust(width) if width == 3 else title[:width].rjust(width), "bold dim")
+            out.append(" ")
         for i, name in enumerate(CHANNELS):
             lo, hi = self.limits[name]
-            data = self.history[name]
-            trace = Sparkline(data, width=trace_w, min_color=TRACE_LOW, max_color=TRACE_HIGH)
-            table.add_row(
-                Text(name, style="bold"),
-                fmt(self.setpoints[i]),
-                fmt(self.pressures[i]),
-                fmt(self.outputs[i], "+.2f"),
-                f"{lo:.0f} … {hi:.0f}",
-                gauge(float(self.pressures[i]), lo, hi, bar_w),
-                trace if data else Text(""),
-            )
-        return table
+            out.append("\n")
+            out.append(name.ljust(FIXED[0]), "bold")
+            for value, spec, width in (
+                (self.setpoints[i], "7.1f", FIXED[1]),
+                (self.pressures[i], "7.1f", FIXED[2]),
+                (self.outputs[i], "+.2f", FIXED[3]),
+            ):
+                out.append(" " + fmt(value, spec).rjust(width))
+            out.append(" " + f"{lo:.0f} … {hi:.0f}".rjust(FIXED[4]) + "  ")
+            out.append_text(gauge(float(self.pressures[i]), lo, hi, bar_w))
+            out.append(" " + trace(self.history[name], trace_w).rjust(trace_w), TRACE_STYLE)
+        return out

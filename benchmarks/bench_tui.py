@@ -1,0 +1,148 @@
+"""The TUI's redraw rate while a 100 Hz trial with 30 fps online reconstruction runs.
+
+The app runs headless (Textual's pilot) on the real runner, connected over Modbus TCP to ``softhand sim``
+in another process, with the simulated camera at 30 fps and the reconstruction in its child process, as
+``softhand tui --sim`` runs them. The trial is picked and started with keys. Measured while it runs:
+
+- redraws of the channel table per second (each is a full repaint of the live figures) and the timer
+  ticks that drain the runner's events (target: at least 10 redraws a second, issue 7);
+- the longest gap between two redraws;
+- the round trip of a key press (sent until the app has handled it), a few times during the trial;
+- the control loop and the camera meanwhile (cycle rate, late cycles, fps, reconstructed, dropped).
+
+The machine is shared: the figures are what this run saw, printed with the load average.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import os
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+TRIAL = """\
+[trial]
+name = "bench grasp"
+[[steps]]
+kind = "repeat"
+count = {count}
+  [[steps.steps]]
+  kind = "ramp"
+  pressures_kpa = {{ F1 = 80, F2 = 80, F3 = -30, F4 = -30, F5 = 60, F6 = 60, P1 = 20, P2 = 20, P3 = 20 }}
+  duration_s = 0.5
+  [[steps.steps]]
+  kind = "ramp"
+  pressures_kpa = {{ F1 = 0, F2 = 0, F3 = 0, F4 = 0, F5 = 0, F6 = 0, P1 = 0, P2 = 0, P3 = 0 }}
+  duration_s = 0.5
+"""
+SECONDS = 10
+
+
+async def _drive(app, seconds: float) -> dict:
+    """Pick and start the trial with keys, then watch for ``seconds``; returns the figures."""
+    from tui.screens.picker import PickerScreen
+
+    async with app.run_test(size=(150, 48)) as pilot:
+        deadline = time.monotonic() + 120
+        while not (isinstance(app.screen, PickerScreen) and app.model.state == "IDLE"):
+            assert time.monotonic() < deadline, f"the app did not connect: {app.connect_error}"
+            await pilot.pause(0.1)
+        await pilot.press("enter")
+        while app.model.state != "ARMED":
+            assert time.monotonic() < deadline, f"not armed: {app.model.state} {app.model.fault_reason}"
+            await pilot.pause(0.05)
+        await pilot.press("s")
+        while app.model.state != "RUNNING":
+            assert time.monotonic() < deadline, (
+                f"the trial did not start: {app.model.state} {app.model.fault_reason}"
+            )
+            await pilot.pause(0.05)
+        await pilot.pause(1.0)  # past the start-up of the camera pipeline
+        renders_before, ticks_before, t0 = len(RENDERS), app.ticks, time.monotonic()
+        keys: list[float] = []
+        while time.monotonic() - t0 < seconds and app.model.state == "RUNNING":
+            k0 = time.monotonic()
+            await pilot.press("x")  # bound to nothing: the round trip through the app's queues
+            keys.append(time.monotonic() - k0)
+            await pilot.pause(0.5)
+        elapsed = time.monotonic() - t0
+        window = [t for t in RENDERS[renders_before:] if t <= t0 + elapsed]
+        stats = app.connection.runner.stats()
+        state = app.model.state
+        await pilot.press("a")
+    gaps = np.diff(window) if len(window) > 1 else np.array([elapsed])
+    return {
+        "elapsed": elapsed,
+        "renders": len(window),
+        "ticks": app.ticks - ticks_before,
+        "max_gap": float(gaps.max()),
+        "keys": np.array(keys),
+        "stats": stats,
+        "state": state,
+    }
+
+
+RENDERS: list[float] = []
+
+
+def run() -> list[str]:
+    from controller.reconstruct_proc import ProcessReconstructor
+    from hal.sim.process import ROOT, SimProcess
+    from softhand.commands.tui import make_factory
+    from tui.app import SoftHandApp
+    from tui.widgets.channels import ChannelTable
+
+    lines = [f"load average at start: {os.getloadavg()[0]:.2f} (2 cores shared)"]
+    original = ChannelTable.render
+
+    def counted(self):
+        RENDERS.append(time.monotonic())
+        return original(self)
+
+    ChannelTable.render = counted
+    try:
+        with (
+            tempfile.TemporaryDirectory() as tmp,
+            SimProcess(camera=True, fps=30.0, startup_timeout_s=60) as sim,
+        ):
+            trials = Path(tmp) / "trials"
+            trials.mkdir()
+            (trials / "bench.toml").write_text(TRIAL.format(count=SECONDS + 4))
+            config = sim.rig_config()
+            # made before the app runs, as softhand tui does (multiprocessing cannot start under Textual)
+            recon = ProcessReconstructor(ROOT / "examples" / "calib" / "sim.toml")
+            try:
+                factory = make_factory(
+                    config,
+                    camera_source=sim.endpoints["camera"],
+                    reconstructor=recon,
+                    out_dir=Path(tmp) / "runs",
+                    rate_hz=100.0,
+                )
+                app = SoftHandApp(config, factory, trials)
+                r = asyncio.run(_drive(app, SECONDS))
+                app.close_rig()
+            finally:
+                recon.close()
+    finally:
+        ChannelTable.render = original
+    s, keys = r["stats"], r["keys"]
+    lines.append(
+        f"redraws of the live view: {r['renders'] / r['elapsed']:.1f} /s over {r['elapsed']:.1f} s "
+        f"(target >= 10 /s), event-drain ticks {r['ticks'] / r['elapsed']:.1f} /s (timer {SoftHandApp.DRAIN_HZ:g} Hz)"
+    )
+    lines.append(f"longest gap between redraws: {r['max_gap'] * 1e3:.0f} ms")
+    if keys.size:
+        lines.append(
+            f"key round trip: median {np.median(keys) * 1e3:.0f} ms, max {keys.max() * 1e3:.0f} ms ({keys.size} keys)"
+        )
+    lines.append(
+        f"meanwhile the runner ({r['state']}): {s['cycle_rate_hz']:.1f} Hz of {s['rate_hz']:g}, "
+        f"{s['late_cycles']} late and {s['overruns']} skipped cycles of {s['cycles']}; camera {s['fps']:.1f} fps, "
+        f"{s['frames']} frames, {s['reconstructed']} reconstructed, {s['dropped_frames']} dropped"
+    )
+    lines.append(f"load average at end: {os.getloadavg()[0]:.2f}")
+    return lines
