@@ -173,3 +173,12 @@ def test_the_calibration_chooses_the_detector(tmp_path: Path) -> None:
         detector_from_calib(
             _calib_with({"detector": {"kind": "learned", "tips_model": "missing.onnx"}}, tmp_path)
         )
+
+
+def test_the_reconstructor_runs_the_detector_its_calibration_names(tmp_path: Path) -> None:
+    model = HandModel()
+    database, _, _ = load_workspace(model)
+    calib = _calib_with({"detector": {"kind": "learned"}}, tmp_path)
+    recon = Reconstructor(calib, model, database)
+    assert isinstance(recon.detector, LearnedDetector)
+    assert isinstance(Reconstructor(sim_calib(), model, database).detector, ColourDetector)
