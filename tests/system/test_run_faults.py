@@ -306,3 +306,44 @@ def test_sigterm_vents_and_aborts(tmp_path):
         assert sim.control.device()["vent_coil"] is True
         assert not sim.control.device()["tripped"]  # vented by the controller, not left to the watchdog
     assert json.loads((run_dir / "summary.json").read_text())["final_state"] == "aborted"
+
+
+@pytest.mark.timeout(60)
+def test_sim_hung_mid_trial_faults_within_100_ms_and_its_watchdog_vents(tmp_path):
+    """SIGSTOP: the rig stops answering without closing the connection (a hung I/O module). With a link
+    timeout of 25 ms and 2 retries the controller calls it lost within 75 ms; when the module runs again
+    its own watchdog has expired and it vents, whatever reaches it first."""
+    sim = SimRig().start()
+    try:
+        config = sim.rig_config(timeout_s=0.025, retries=2)
+        rig = hal.open_rig(config)
+        runner = TrialRunner(
+            rig, config, parse_trial(HOLD_F1.format(kpa=60, hold=8), "t.toml"), out_dir=tmp_path
+        )
+        try:
+            runner.start()
+            assert wait_for(lambda: sim.truth()["pressure_kpa"][0] > 50, 10)
+            t_stop = time.monotonic_ns()
+            sim.proc.send_signal(signal.SIGSTOP)
+            try:
+                assert runner.wait(5)
+            finally:
+                # the fault lasts until the device watchdog's deadline (500 ms after its last write) has passed
+                wait_for(lambda: time.monotonic_ns() - t_stop > 600_000_000, 2)
+                sim.proc.send_signal(signal.SIGCONT)
+            assert runner.state is RunnerState.FAULT and runner.fault_reason.startswith("link lost")
+            latency_ms = (runner.t0_ns + runner.summary["faults"][0]["time_s"] * 1e9 - t_stop) / 1e6
+            assert -1e3 / runner.rate_hz <= latency_ms < 100, latency_ms
+            assert wait_for(lambda: sim.control.device()["tripped"], 5)
+            device = sim.control.device()
+            assert (device["trip_ns"] - device["last_write_ns"]) / 1e6 == pytest.approx(
+                device["watchdog_ms"], abs=20
+            )
+            assert wait_for(lambda: sim.truth()["pressure_kpa"][0] < 5, 3)
+        finally:
+            runner.close()
+            rig.close()
+    finally:
+        if sim.proc is not None and sim.proc.poll() is None:
+            sim.proc.send_signal(signal.SIGCONT)
+        sim.stop()
