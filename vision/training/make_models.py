@@ -97,6 +97,12 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
+def common_command(common: list[str]) -> str:
+    """The command quoted in the "- Made by:" line of ``common``."""
+    line = next(ln for ln in common if ln.startswith("- Made by:"))
+    return line.split("`")[1]
+
+
 def _make_tips(
     args: argparse.Namespace, train: dataset.CropSet, val: dataset.CropSet, common: list[str]
 ) -> dict:
@@ -112,9 +118,12 @@ def _make_tips(
         tm = tip_metrics(outputs, val)
         print(f"  held-out: {json.dumps(tm)}", flush=True)
         old = card.read_text().splitlines() if card.is_file() else []
-        kept = [ln for ln in old if ln.startswith(("- Size:", "- Epochs:"))]
-        _tips_card(args, card, tm, kept or ["- Size, epochs: not recorded."], common)
-        return tm
+        kept = [ln for ln in old if ln.startswith(("- Size:", "- Epochs:", "- Made by:"))]
+        rescored = [ln for ln in common if not ln.startswith("- Made by:")] + [
+            f"- Held-out metrics re-scored through onnxruntime by: `{common_command(common)}`."
+        ]
+        _tips_card(args, card, tm, kept or ["- Size, epochs: not recorded."], rescored)
+        return {**tm, "rescored_by": common_command(common)}
     tip = TipNet()
     print("training the fingertip keypoint net ...", flush=True)
     tlog = train_tipnet(tip, train, args.tip_epochs, args.seed)
@@ -136,7 +145,7 @@ def _make_tips(
         f"final loss {tlog.losses[-1]:.4f}.",
     ]
     _tips_card(args, card, tm, trained, common)
-    return {**tm, "seconds": tlog.seconds, "epochs": args.tip_epochs}
+    return {**tm, "seconds": tlog.seconds, "epochs": args.tip_epochs, "command": common_command(common)}
 
 
 def _tips_card(
@@ -219,7 +228,7 @@ def _make_boundary(
             ],
         )
     )
-    return {**sm, "seconds": slog.seconds, "epochs": args.seg_epochs}
+    return {**sm, "seconds": slog.seconds, "epochs": args.seg_epochs, "command": common_command(common)}
 
 
 if __name__ == "__main__":
