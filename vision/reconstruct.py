@@ -163,6 +163,8 @@ class Reconstructor:
         extras: dict[str, tuple[np.ndarray | None, float | None]] = {}
         for f, tip in tips.items():
             direction = self._direction(f, tip, det) if self.use_directions else None
+            if direction is not None and not self._plausible(f, tip.position, direction):
+                direction = None  # a trace that followed another finger: worse than no direction
             slope = self._slope(f, tip, det) if (self.use_slopes and f in THUMBS) else None
             extras[f] = (direction, slope)
             obs[f] = FingerObservation(tip.position, direction, slope)
@@ -250,6 +252,14 @@ class Reconstructor:
             prior_angle=float(np.arctan2(prior[1], prior[0])),
             band_px=max(1.5, 1.0 / view.mm_per_px),
         )
+
+    def _plausible(self, f: str, tip: np.ndarray, direction: np.ndarray, max_deg: float = 25.0) -> bool:
+        """Whether the finger can point its tip that way at that place (within ``max_deg``): the distance
+        in (tip, direction) to its workspace, less what the tip alone accounts for."""
+        d_tip = float(self.prior.distance(f, tip)[0])
+        d_pose = self.prior.pose_distance(f, tip, direction)
+        off_rad = np.sqrt(max(d_pose**2 - d_tip**2, 0.0)) / self.prior.DIRECTION_MM
+        return bool(off_rad < np.radians(max_deg))
 
     def _direction_views(self, tip: Tip3D, det: Detections) -> list[str]:
         """One view per image plane (x–y, x–z, y–z): the one that sees the tip's ball most completely.

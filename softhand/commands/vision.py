@@ -290,6 +290,12 @@ def evaluate(
         "reconstruction_rate": n_ok / frames if frames else 0.0,
         "definition": RECONSTRUCTED,
         "bending_error_deg": _stats(all_theta),
+        # fingers reported ok whose bending is still off by more than 5°: confident and wrong
+        "bending_outliers": {
+            "over_deg": 5.0,
+            "count": sum(v > 5.0 for v in all_theta),
+            "share": (sum(v > 5.0 for v in all_theta) / len(all_theta)) if all_theta else None,
+        },
         "deflection_error_deg": _stats([v for f in FINGERS for v in phi_err[f]]),
         "palm_error_deg": _stats([v for p in PALM for v in palm_err[p]]),
         "tip_error_mm": _stats([v for f in FINGERS for v in tip_err[f]]),
@@ -340,6 +346,10 @@ def _eval(args: argparse.Namespace) -> int:
     )
     print(f"  reconstruction rate  {100 * report['reconstruction_rate']:.1f} %")
     print(f"  bending angle θ      {_fmt(report['bending_error_deg'], '°')}")
+    out = report["bending_outliers"]
+    print(
+        f"  ok fingers off > 5°  {out['count']} ({100 * (out['share'] or 0.0):.2f} % of the fingers reconstructed)"
+    )
     print(f"  deflection angle φ   {_fmt(report['deflection_error_deg'], '°')}")
     print(f"  palm angles          {_fmt(report['palm_error_deg'], '°')}")
     print(f"  fingertip            {_fmt(report['tip_error_mm'], 'mm')}")
