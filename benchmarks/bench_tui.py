@@ -7,7 +7,9 @@ in another process, with the simulated camera at 30 fps and the reconstruction i
 - redraws of the channel table per second (each is a full repaint of the live figures) and the timer
   ticks that drain the runner's events (target: at least 10 redraws a second, issue 7);
 - the longest gap between two redraws;
-- the round trip of a key press (sent until the app has handled it), a few times during the trial;
+- the round trip of a call handed to the UI thread from another thread (``call_from_thread``), five times
+  a second: how long the runner's side waits for the UI (a pilot key press is no measure: the pilot waits
+  for the whole process to go idle);
 - the control loop and the camera meanwhile (cycle rate, late cycles, fps, reconstructed, dropped).
 
 The machine is shared: the figures are what this run saw, printed with the load average.
@@ -18,6 +20,7 @@ from __future__ import annotations
 import asyncio
 import os
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -48,38 +51,65 @@ async def _drive(app, seconds: float) -> dict:
     async with app.run_test(size=(150, 48)) as pilot:
         deadline = time.monotonic() + 120
         while not (isinstance(app.screen, PickerScreen) and app.model.state == "IDLE"):
-            assert time.monotonic() < deadline, f"the app did not connect: {app.connect_error}"
+            assert time.monotonic() < deadline, f"not ready: {app.connect_error or app.model.fault_reason}"
+            if app.model.state == "FAULT":  # a busy machine can stall the loop at start-up: clear and go on
+                await pilot.press("c")
             await pilot.pause(0.1)
-        await pilot.press("enter")
-        while app.model.state != "ARMED":
-            assert time.monotonic() < deadline, f"not armed: {app.model.state} {app.model.fault_reason}"
-            await pilot.pause(0.05)
-        await pilot.press("s")
-        while app.model.state != "RUNNING":
-            assert time.monotonic() < deadline, (
-                f"the trial did not start: {app.model.state} {app.model.fault_reason}"
-            )
-            await pilot.pause(0.05)
+        for _attempt in range(3):  # a stall on a busy machine faults the loop: clear, load again, start
+            if app.model.state == "FAULT":
+                await pilot.press("c")
+                while app.model.state != "IDLE":
+                    assert time.monotonic() < deadline, f"cannot clear: {app.model.fault_reason}"
+                    await pilot.pause(0.05)
+            if app.model.state != "ARMED":
+                if not isinstance(app.screen, PickerScreen):
+                    await pilot.press("t")
+                    while not isinstance(app.screen, PickerScreen):
+                        await pilot.pause(0.05)
+                await pilot.press("enter")
+            while app.model.state not in ("ARMED", "FAULT"):
+                assert time.monotonic() < deadline, f"not armed: {app.model.state}"
+                await pilot.pause(0.05)
+            if app.model.state == "ARMED":
+                await pilot.press("s")
+            while app.model.state not in ("RUNNING", "FAULT"):
+                assert time.monotonic() < deadline, f"not started: {app.model.state}"
+                await pilot.pause(0.05)
+            if app.model.state == "RUNNING":
+                break
+        assert app.model.state == "RUNNING", f"the trial did not start: {app.model.fault_reason}"
         await pilot.pause(1.0)  # past the start-up of the camera pipeline
         renders_before, ticks_before, t0 = len(RENDERS), app.ticks, time.monotonic()
-        keys: list[float] = []
+        trips: list[float] = []
+        stop = threading.Event()
+
+        def probe() -> None:
+            # what the runner's side sees: a call handed to the UI thread, until it has run there
+            while not stop.wait(0.2):
+                k0 = time.monotonic()
+                app.call_from_thread(lambda: None)
+                trips.append(time.monotonic() - k0)
+
+        prober = threading.Thread(target=probe, daemon=True)
+        prober.start()
         while time.monotonic() - t0 < seconds and app.model.state == "RUNNING":
-            k0 = time.monotonic()
-            await pilot.press("x")  # bound to nothing: the round trip through the app's queues
-            keys.append(time.monotonic() - k0)
-            await pilot.pause(0.5)
+            await pilot.pause(0.1)
+        stop.set()
         elapsed = time.monotonic() - t0
         window = [t for t in RENDERS[renders_before:] if t <= t0 + elapsed]
         stats = app.connection.runner.stats()
         state = app.model.state
+        if state == "FAULT":
+            state += f": {app.model.fault_reason}"
         await pilot.press("a")
+    prober.join(5)
     gaps = np.diff(window) if len(window) > 1 else np.array([elapsed])
     return {
         "elapsed": elapsed,
         "renders": len(window),
         "ticks": app.ticks - ticks_before,
         "max_gap": float(gaps.max()),
-        "keys": np.array(keys),
+        "trips": np.array(trips),
         "stats": stats,
         "state": state,
     }
@@ -129,15 +159,16 @@ def run() -> list[str]:
                 recon.close()
     finally:
         ChannelTable.render = original
-    s, keys = r["stats"], r["keys"]
+    s, trips = r["stats"], r["trips"]
     lines.append(
         f"redraws of the live view: {r['renders'] / r['elapsed']:.1f} /s over {r['elapsed']:.1f} s "
         f"(target >= 10 /s), event-drain ticks {r['ticks'] / r['elapsed']:.1f} /s (timer {SoftHandApp.DRAIN_HZ:g} Hz)"
     )
     lines.append(f"longest gap between redraws: {r['max_gap'] * 1e3:.0f} ms")
-    if keys.size:
+    if trips.size:
         lines.append(
-            f"key round trip: median {np.median(keys) * 1e3:.0f} ms, max {keys.max() * 1e3:.0f} ms ({keys.size} keys)"
+            f"UI thread round trip from another thread (call_from_thread): median {np.median(trips) * 1e3:.1f} ms, "
+            f"p95 {np.percentile(trips, 95) * 1e3:.1f} ms, max {trips.max() * 1e3:.0f} ms ({trips.size} calls)"
         )
     lines.append(
         f"meanwhile the runner ({r['state']}): {s['cycle_rate_hz']:.1f} Hz of {s['rate_hz']:g}, "

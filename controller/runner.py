@@ -290,7 +290,8 @@ class TrialRunner:
 
         def do() -> None:
             if self._state is not RunnerState.ARMED:
-                raise ControllerError(f"cannot start in state {self._state.value}")
+                why = f" ({self.fault_reason})" if self._state is RunnerState.FAULT else ""
+                raise ControllerError(f"cannot start in state {self._state.value}{why}")
             self._begin_trial(trial, recorder, run_dir)
 
         try:
@@ -760,7 +761,9 @@ class TrialRunner:
         if self._state is RunnerState.FAULT:
             return
         self.fault_reason = trip.reason
-        t_s = self._now_s()
+        # the moment it was detected (and the vent sent), not the start of the cycle that saw it: a read
+        # that waited out the link's timeout shows its wait here
+        t_s = self._now_s(real=True)
         self._faults.append({"time_s": t_s, "reason": trip.reason, "channel": trip.channel})
         self.bus.publish(ev.Fault(t_s, trip.reason, trip.channel))
         if self._recorder is not None:
@@ -822,8 +825,8 @@ class TrialRunner:
             return self._cycle_now
         return self.clock()
 
-    def _now_s(self) -> float:
-        now = self._clock_now()
+    def _now_s(self, real: bool = False) -> float:
+        now = self.clock() if real else self._clock_now()
         if self._state in (RunnerState.RUNNING, RunnerState.PAUSED) or self._recorder is not None:
             return (now - self._t0_ns) / 1e9
         return (now - self._loop_t0_ns) / 1e9

@@ -182,8 +182,7 @@ def test_sim_camera_renders_the_plant_truth_and_takes_faults_through_the_control
     with SimRig(camera=True, camera_port=0, fps=10) as s:
         camera_lines = [ln for ln in s.lines if ln.startswith("camera: ")]
         assert len(camera_lines) == 1, s.lines
-        if "camera" not in s.endpoints:
-            pytest.skip(f"the simulated camera is not available here: {camera_lines[0]}")
+        assert "camera" in s.endpoints, f"the simulated camera did not start: {camera_lines[0]}"
         url = s.endpoints["camera"]
         assert url.startswith("http://127.0.0.1:") and url.endswith("/stream.mjpg")
         base = url.rsplit("/", 1)[0]
