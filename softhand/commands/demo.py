@@ -61,6 +61,8 @@ def demo_figures(summary: dict[str, Any]) -> dict[str, Any]:
         "reconstructed": counts.get("reconstructed"),
         "reconstruction_rate": summary.get("reconstruction_rate"),
         "dropped_frames": cam.get("dropped_frames"),
+        # of the frames the reconstruction took (the others were dropped, counted above)
+        "reconstruction_rate_attempted": cam.get("success_rate"),
         "fps": cam.get("fps"),
         "frame_to_pose_latency_ms": cam.get("latency_ms"),
         "bending_error_deg": {

@@ -426,6 +426,11 @@ def print_summary(s: dict[str, Any]) -> None:
         med = lat.get("median")
         print(
             f"camera: {cam.get('frames')} frames ({cam.get('fps') or 0:.1f} fps), dropped {cam.get('dropped_frames')}"
+            + (
+                f", {cam['success_rate']:.1%} of the others reconstructed"
+                if cam.get("success_rate") is not None
+                else ""
+            )
             + (f", frame-to-pose latency median {med:.0f} ms" if med is not None else "")
         )
     loop = s.get("loop") or {}

@@ -108,10 +108,11 @@ def test_online_reconstruction_median_bending_error_within_target(e2e):
 
 
 @pytest.mark.timeout(200)
-@pytest.mark.xfail(
-    strict=False,
-    reason="vision/ sits at the edge of its p95 target on a moving hand: 2.4-3.4 deg over repeated runs",
-)
-def test_online_reconstruction_p95_bending_error_within_target(e2e):
+def test_online_reconstruction_p95_bending_error_and_rate_within_target(e2e):
     _, summary, _ = e2e
     assert summary["ground_truth"]["bending_error_deg"]["p95"] <= 3.0, summary["ground_truth"]
+    # the vision target's rate (>= 99 % on clean frames), of the frames the reconstruction took; the
+    # frames it could not keep up with are dropped and counted, not failures
+    cam = summary["camera"]
+    assert cam["attempted"] == cam["frames"] - cam["dropped_frames"] >= 10
+    assert cam["success_rate"] >= 0.99, (cam, summary["ground_truth"].get("failures"))
