@@ -19,27 +19,9 @@ from typing import Any
 import numpy as np
 
 from analysis.errors import AnalysisError
-from kinematics.names import CHANNELS, FINGERS, PALM
+from kinematics.names import CHANNELS, FINGERS, PALM, frame_columns
 
 EVENT_KINDS = ("state", "step", "mark", "fault", "info")
-
-
-def frame_columns() -> list[str]:
-    """The columns of ``frames.csv``, in the contract's order."""
-    cols = ["frame", "time_s", "ok", "failure"]
-    for c in CHANNELS:
-        cols += [f"{c}_pressure_kpa", f"{c}_setpoint_kpa"]
-    for f in FINGERS:
-        cols += [
-            f"{f}_theta_deg",
-            f"{f}_phi_deg",
-            f"{f}_tip_x_mm",
-            f"{f}_tip_y_mm",
-            f"{f}_tip_z_mm",
-            f"{f}_ok",
-        ]
-    cols += [f"{p}_phi_deg" for p in PALM]
-    return cols
 
 
 @dataclass(frozen=True)

@@ -41,7 +41,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from controller.events import RunnerState
-from kinematics.names import CHANNELS, FINGERS, PALM
+from kinematics.names import CHANNELS, FINGERS, PALM, frame_columns
 
 APPLICATION_ID = "softhand"
 EVENT_KINDS = ("state", "step", "mark", "fault", "info")
@@ -52,23 +52,6 @@ def sample_columns() -> list[str]:
     cols = ["cycle", "time_s", "state"]
     for c in CHANNELS:
         cols += [f"{c}_setpoint_kpa", f"{c}_pressure_kpa", f"{c}_output"]
-    return cols
-
-
-def frame_columns() -> list[str]:
-    cols = ["frame", "time_s", "ok", "failure"]
-    for c in CHANNELS:
-        cols += [f"{c}_pressure_kpa", f"{c}_setpoint_kpa"]
-    for f in FINGERS:
-        cols += [
-            f"{f}_theta_deg",
-            f"{f}_phi_deg",
-            f"{f}_tip_x_mm",
-            f"{f}_tip_y_mm",
-            f"{f}_tip_z_mm",
-            f"{f}_ok",
-        ]
-    cols += [f"{p}_phi_deg" for p in PALM]
     return cols
 
 

@@ -24,3 +24,22 @@ FINGER_LABELS: dict[str, str] = {
     "P2": "palm 2",
     "P3": "palm 3",
 }
+
+
+def frame_columns() -> list[str]:
+    """The columns of ``frames.csv`` in DESIGN.md's order: the contract between the controller, the
+    offline reconstruction and the analysis (pressures and setpoints in kPa, angles in degrees, tips in mm)."""
+    cols = ["frame", "time_s", "ok", "failure"]
+    for c in CHANNELS:
+        cols += [f"{c}_pressure_kpa", f"{c}_setpoint_kpa"]
+    for f in FINGERS:
+        cols += [
+            f"{f}_theta_deg",
+            f"{f}_phi_deg",
+            f"{f}_tip_x_mm",
+            f"{f}_tip_y_mm",
+            f"{f}_tip_z_mm",
+            f"{f}_ok",
+        ]
+    cols += [f"{p}_phi_deg" for p in PALM]
+    return cols

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from kinematics import FINGERS, PALM, HandModel
-from kinematics.names import CHANNELS
+from kinematics.names import frame_columns
 from softhand.store import load_workspace
 
 RECONSTRUCTED = (
@@ -82,24 +82,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 # -- reconstruct ----------------------------------------------------------------------------------
-
-
-def frame_columns() -> list[str]:
-    """The columns of ``frames.csv`` in DESIGN.md's order."""
-    cols = ["frame", "time_s", "ok", "failure"]
-    for c in CHANNELS:
-        cols += [f"{c}_pressure_kpa", f"{c}_setpoint_kpa"]
-    for f in FINGERS:
-        cols += [
-            f"{f}_theta_deg",
-            f"{f}_phi_deg",
-            f"{f}_tip_x_mm",
-            f"{f}_tip_y_mm",
-            f"{f}_tip_z_mm",
-            f"{f}_ok",
-        ]
-    cols += [f"{p}_phi_deg" for p in PALM]
-    return cols
 
 
 def frame_row(index: int, time_s: float | None, result: Any) -> dict[str, Any]:
