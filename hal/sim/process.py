@@ -24,6 +24,7 @@ from typing import Any
 
 import hal
 from hal.config import RigConfig
+from hal.errors import HalError
 from hal.sim.control import SimControl
 
 ROOT = Path(__file__).resolve().parents[2]  # the checkout: softhand runs from here
@@ -48,6 +49,7 @@ class SimProcess:
         seed: int = 0,
         extra: list[str] | None = None,
         startup_timeout_s: float = 20.0,
+        new_session: bool = False,
     ) -> None:
         self.rig_path = Path(rig)
         self.args = [sys.executable, "-m", "softhand", "sim", "--rig", str(rig), "--port", str(port)]
@@ -64,6 +66,9 @@ class SimProcess:
             self.args.append("--no-camera")
         self.args += extra or []
         self.startup_timeout_s = startup_timeout_s
+        # its own session: the operator's Ctrl-C (sent to the terminal's whole foreground process group)
+        # then reaches only the controller, whose first Ctrl-C must pause the trial, not stop the rig
+        self.new_session = new_session
         self.proc: subprocess.Popen[bytes] | None = None
         self._drain: threading.Thread | None = None
         self.endpoints: dict[str, str] = {}
@@ -74,7 +79,12 @@ class SimProcess:
     def start(self) -> SimProcess:
         env = {**os.environ, "PYTHONUNBUFFERED": "1"}
         self.proc = subprocess.Popen(
-            self.args, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env
+            self.args,
+            cwd=ROOT,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            env=env,
+            start_new_session=self.new_session,
         )
         assert self.proc.stdout is not None
         fd = self.proc.stdout.fileno()
@@ -85,12 +95,14 @@ class SimProcess:
             while "ready" not in self.lines:
                 if time.monotonic() > deadline:
                     self.stop()
-                    raise RuntimeError(f"softhand sim did not become ready: {self.lines}")
+                    raise HalError(
+                        f"softhand sim did not become ready in {self.startup_timeout_s:g} s: {self.lines}"
+                    )
                 if not sel.select(timeout=0.1):
                     continue
                 chunk = os.read(fd, 4096)
                 if not chunk:
-                    raise RuntimeError(f"softhand sim exited with {self.proc.wait()}: {self.lines}")
+                    raise HalError(f"softhand sim exited with {self.proc.wait()}: {self.lines}")
                 buf += chunk
                 while b"\n" in buf and "ready" not in self.lines:
                     raw, buf = buf.split(b"\n", 1)

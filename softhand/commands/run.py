@@ -10,13 +10,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import selectors
 import signal
 import subprocess
 import sys
 import threading
-import time
 from contextlib import ExitStack
 from pathlib import Path
 from typing import Any
@@ -82,93 +79,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 # --------------------------------------------------------------------------------------------------
-# The simulated rig in its own process
-
-
-class SimProcess:
-    """``softhand sim`` in a subprocess on free ports, in its own session so the operator's Ctrl-C (sent to
-    the whole foreground process group) reaches only the controller: a first Ctrl-C must pause the trial,
-    not stop the rig. ``endpoints`` as it prints them. (hal.sim.process.SimProcess, which the tests use,
-    shares the terminal's process group.)"""
-
-    def __init__(self, rig: Path, fps: float = 30.0, camera: bool = True, seed: int = 0) -> None:
-        self.args = [sys.executable, "-m", "softhand", "sim", "--rig", str(rig), "--port", "0"]
-        self.args += ["--seed", str(seed), "--control-port", "0"]
-        self.args += ["--camera-port", "0", "--fps", str(fps)] if camera else ["--no-camera"]
-        self.proc: subprocess.Popen[bytes] | None = None
-        self.endpoints: dict[str, str] = {}
-        self.lines: list[str] = []
-        self._drain: threading.Thread | None = None
-
-    def start(self, timeout_s: float = 30.0) -> SimProcess:
-        from controller.errors import ControllerError
-
-        env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-        self.proc = subprocess.Popen(
-            self.args,
-            cwd=ROOT,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.STDOUT,
-            env=env,
-            start_new_session=True,
-        )
-        assert self.proc.stdout is not None
-        fd = self.proc.stdout.fileno()
-        deadline = time.monotonic() + timeout_s
-        buf = b""
-        with selectors.DefaultSelector() as sel:
-            sel.register(fd, selectors.EVENT_READ)
-            while "ready" not in self.lines:
-                if time.monotonic() > deadline:
-                    self.stop()
-                    raise ControllerError(
-                        f"softhand sim did not become ready in {timeout_s:g} s: {self.lines}"
-                    )
-                if not sel.select(timeout=0.1):
-                    continue
-                chunk = os.read(fd, 4096)
-                if not chunk:
-                    raise ControllerError(f"softhand sim exited with {self.proc.wait()}: {self.lines}")
-                buf += chunk
-                while b"\n" in buf and "ready" not in self.lines:
-                    raw, buf = buf.split(b"\n", 1)
-                    line = raw.decode(errors="replace")
-                    self.lines.append(line)
-                    name, sep, address = line.partition(": ")
-                    if sep and not address.startswith("unavailable"):
-                        self.endpoints[name] = address
-        self._drain = threading.Thread(target=self._drain_stdout, daemon=True)
-        self._drain.start()
-        return self
-
-    def _drain_stdout(self) -> None:
-        assert self.proc is not None and self.proc.stdout is not None
-        for raw in iter(self.proc.stdout.readline, b""):
-            self.lines.append(raw.decode(errors="replace").rstrip("\n"))
-
-    def stop(self) -> None:
-        if self.proc is None:
-            return
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGTERM)
-            try:
-                self.proc.wait(10)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
-        if self._drain is not None:
-            self._drain.join(5)
-        if self.proc.stdout:
-            self.proc.stdout.close()
-
-    def rig_config(self, config: Any) -> Any:
-        import hal
-
-        host, _, port = self.endpoints["modbus-tcp"].rpartition(":")
-        return hal.with_transport(config, kind="modbus-tcp", host=host, port=int(port))
-
-
-# --------------------------------------------------------------------------------------------------
 # One trial, start to end (shared by run and demo)
 
 
@@ -213,9 +123,15 @@ def execute_trial(
     with ExitStack() as stack:
         simproc = None
         if sim:
-            simproc = SimProcess(rig_path, fps=fps, camera=vision).start()
+            from hal.sim.process import SimProcess
+
+            simproc = SimProcess(
+                rig=rig_path, camera=vision, fps=fps, startup_timeout_s=30.0, new_session=True
+            )
             stack.callback(simproc.stop)
-            config = simproc.rig_config(config)
+            simproc.start()
+            host, port = simproc.address()
+            config = hal.with_transport(config, kind="modbus-tcp", host=host, port=port)
         reconstructor = None
         camera = None
         truth = None
