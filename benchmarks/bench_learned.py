@@ -1,14 +1,20 @@
 """Learned detectors' speed: per 1280×960 frame on one core, by stage, and the whole reconstruction.
 
 Target (issue "Learned detectors"): the learned detection under 25 ms per frame on one core
-(onnxruntime with 1 intra-op and 1 inter-op thread). Frames are rendered under the hard conditions
-(bottle, murky tank), so the post-processing sees what it sees in use.
+(onnxruntime with 1 intra-op and 1 inter-op thread, ``cv2.setNumThreads(1)``). Frames are rendered
+under the hard conditions (bottle, murky tank), so the post-processing sees what it sees in use; the
+detector runs as the reconstruction runs it (no per-finger label images, which only scoring reads).
+
+Wall time and the thread's CPU time are both printed: on a shared machine the wall time includes
+waiting for a core, so the target is judged on both (CPU time: what a frame costs on a core of its
+own; wall time: what it took here).
 """
 
 from __future__ import annotations
 
 import time
 
+import cv2
 import numpy as np
 
 from kinematics import HandModel
@@ -24,7 +30,12 @@ FRAMES = 60
 TARGET_MS = 25.0
 
 
+def _verdict(ms: float) -> str:
+    return f"{ms / TARGET_MS:.2f}× the {TARGET_MS:.0f} ms target ({'met' if ms < TARGET_MS else 'NOT met'})"
+
+
 def run() -> list[str]:
+    cv2.setNumThreads(1)
     calib = sim_calib()
     model = HandModel()
     renderer = Renderer(calib, model, HARD_REALISM, seed=11)
@@ -34,42 +45,46 @@ def run() -> list[str]:
     ]
     learned = LearnedDetector()
     colour = ColourDetector()
-    lines = []
-    per: dict[str, np.ndarray] = {}
+    lines = [f"frames: {FRAMES} of {calib.width}×{calib.height} (hard conditions), one thread"]
+    wall: dict[str, np.ndarray] = {}
+    cpu: dict[str, np.ndarray] = {}
     for det in (colour, learned):
         det.detect(frames[0], calib)  # warm-up
-        times = np.empty(FRAMES)
+        w, c = np.empty(FRAMES), np.empty(FRAMES)
         stages: dict[str, list[float]] = {}
         for k, f in enumerate(frames):
             t = time.perf_counter()
+            t_cpu = time.thread_time()
             d = det.detect(f, calib)
-            times[k] = (time.perf_counter() - t) * 1e3
+            c[k] = (time.thread_time() - t_cpu) * 1e3
+            w[k] = (time.perf_counter() - t) * 1e3
             for s, ms in d.timings_ms.items():
                 stages.setdefault(s, []).append(ms)
-        per[det.name] = times
+        wall[det.name], cpu[det.name] = w, c
         lines.append(
-            f"{det.name} detection: median {np.median(times):.1f} ms, p95 {np.percentile(times, 95):.1f} ms "
-            f"per frame ({1e3 / np.median(times):.0f} frames/s on one core)"
+            f"{det.name} detection: wall median {np.median(w):.1f} ms, p95 {np.percentile(w, 95):.1f} ms; "
+            f"CPU median {np.median(c):.1f} ms, p95 {np.percentile(c, 95):.1f} ms per frame"
         )
         lines.append(
-            "  by stage: "
+            "  by stage (wall, median): "
             + ", ".join(f"{s.removesuffix('_ms')} {np.median(v):.1f} ms" for s, v in stages.items())
         )
-    med = float(np.median(per["learned"]))
-    lines.append(
-        f"learned detection / target ({TARGET_MS:.0f} ms): {med / TARGET_MS:.2f} "
-        f"({'within' if med <= TARGET_MS else 'over'} target); learned / colour: "
-        f"{med / float(np.median(per['colour'])):.2f}"
-    )
+    med_cpu, med_wall = float(np.median(cpu["learned"])), float(np.median(wall["learned"]))
+    lines.append(f"learned detection, CPU time: {med_cpu:.1f} ms = {_verdict(med_cpu)}")
+    lines.append(f"learned detection, wall time: {med_wall:.1f} ms = {_verdict(med_wall)}")
+    lines.append(f"learned / colour detection (CPU): {med_cpu / float(np.median(cpu['colour'])):.2f}")
     database, _, _ = load_workspace(model)
     recon = Reconstructor(calib, model, database, detector=learned)
     recon.reconstruct(frames[0])
-    totals = []
+    totals, totals_cpu = [], []
     for f in frames:
         t = time.perf_counter()
+        t_cpu = time.thread_time()
         recon.reconstruct(f)
+        totals_cpu.append((time.thread_time() - t_cpu) * 1e3)
         totals.append((time.perf_counter() - t) * 1e3)
     lines.append(
-        f"whole reconstruction with the learned detector: median {np.median(totals):.1f} ms per frame"
+        f"whole reconstruction with the learned detector: wall median {np.median(totals):.1f} ms, "
+        f"CPU median {np.median(totals_cpu):.1f} ms per frame"
     )
     return lines

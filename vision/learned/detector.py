@@ -22,7 +22,7 @@ the transmitter still labels them by geometry, the model's label is kept for ins
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import cv2
@@ -30,9 +30,9 @@ import numpy as np
 
 from kinematics.names import FINGERS
 from vision.calib import Calibration
-from vision.detect import Detections, TipDetection, ViewDetections, fit_disk
+from vision.detect import Detections, TipDetection, ViewDetections
 from vision.learned.preprocess import frame_batch, grid_to_view, sigmoid
-from vision.learned.refine import refine_tip
+from vision.learned.refine import fit_disks, refine_tips
 from vision.learned.runtime import ModelError, OnnxModel
 
 MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
@@ -51,23 +51,46 @@ class LabelledTip(TipDetection):
 
 @dataclass
 class LearnedViewDetections(ViewDetections):
-    """A view's detections plus, on request, ``fingers`` (h, w) uint8: 0 none, 1..6 the finger F1..F6
-    seen at each flipped-view pixel (the finger masks the segmentation IoU is scored on)."""
+    """A view's detections plus, on request, the per-finger label image ``fingers`` (h, w) uint8: 0 none,
+    1..6 the finger F1..F6 seen at each flipped-view pixel (the finger masks the segmentation IoU is
+    scored on). It is made from ``class_logits`` (8, R, R), the boundary model's class logits of the
+    view, when first read: scoring needs it, reconstruction does not, so it is not part of the
+    detection's cost."""
 
-    fingers: np.ndarray | None = None
+    class_logits: np.ndarray | None = None
+    _fingers: np.ndarray | None = field(default=None, repr=False)
+
+    @property
+    def fingers(self) -> np.ndarray | None:
+        if self._fingers is None and self.class_logits is not None and self.body is not None:
+            self._fingers = finger_labels(self.class_logits, (self.body.shape[1], self.body.shape[0]))
+        return self._fingers
 
     def finger_mask(self, finger: str) -> np.ndarray:
-        if self.fingers is None:
+        labels = self.fingers
+        if labels is None:
             raise ModelError("finger masks were not computed: make the detector with finger_labels=True")
-        return self.fingers == 1 + FINGERS.index(finger)
+        return labels == 1 + FINGERS.index(finger)
+
+
+def finger_labels(logits: np.ndarray, view_wh: tuple[int, int]) -> np.ndarray:
+    """Per-pixel finger (h, w) uint8 (0 none, 1..6) from class logits (8, R, R), at view resolution: the
+    class of the largest bilinearly interpolated logit."""
+    w, h = view_wh
+    up = cv2.resize(np.ascontiguousarray(logits.transpose(1, 2, 0)), (w, h), interpolation=cv2.INTER_LINEAR)
+    cls = np.argmax(up, axis=2).astype(np.uint8)
+    cls[cls > len(FINGERS)] = 0  # palm
+    return cls
 
 
 class LearnedDetector:
     """Fingertips and finger boundaries from the two shipped ONNX models (or others of the same layout).
 
-    ``threshold`` is the heatmap peak (0..1) a tip needs; ``finger_labels`` also returns the per-finger
-    masks at full resolution (for scoring; costs a few ms per frame); ``refine`` refines each tip centre
-    at full resolution (:mod:`vision.learned.refine`).
+    ``threshold`` is the heatmap peak (0..1) a tip needs; ``finger_labels`` keeps each view's class
+    logits so its per-finger masks can be read (:class:`LearnedViewDetections`, for scoring; made only
+    when read); ``refine`` refines each tip centre at full resolution (:mod:`vision.learned.refine`).
+    The boundary model may give its logits at the input's resolution S or coarser (S/2 in the shipped
+    model): they are read bilinearly interpolated to the view's resolution either way.
     """
 
     name = "learned"
@@ -85,10 +108,10 @@ class LearnedDetector:
         self.threshold = threshold
         self.finger_labels = finger_labels
         self.refine = refine
-        self.size = self._check_models()
+        self.size, self.seg_size = self._check_models()
         self.grid = self.size // 4
 
-    def _check_models(self) -> int:
+    def _check_models(self) -> tuple[int, int]:
         for m in (self.tips, self.boundary):
             m.expect_io(1, 1, "a softhand model (input 'image', output 'output')")
             m.expect_shape(m.inputs[0], ("N", 3, "S", "S"), "a batch of RGB view crops")
@@ -109,13 +132,12 @@ class LearnedDetector:
         self.tips.check_output(
             0, self.tips.run({self.tips.inputs[0].name: probe})[0], (1, 8, g, g), "6 heatmaps + 2 offsets"
         )
+        seg = self.boundary.run({self.boundary.inputs[0].name: probe})[0]
+        r = seg.shape[-1] if seg.ndim == 4 and seg.shape[-1] > 0 and size % seg.shape[-1] == 0 else size
         self.boundary.check_output(
-            0,
-            self.boundary.run({self.boundary.inputs[0].name: probe})[0],
-            (1, N_CLASSES + 1, size, size),
-            "8 class logits + 1 ball logit",
+            0, seg, (1, N_CLASSES + 1, r, r), f"8 class logits + 1 ball logit at S or S/k (S = {size})"
         )
-        return size
+        return size, r
 
     def detect(self, frame: np.ndarray, calib: Calibration) -> Detections:
         t0 = time.perf_counter()
@@ -125,25 +147,28 @@ class LearnedDetector:
         t2 = time.perf_counter()
         seg_out = self.boundary.run({self.boundary.inputs[0].name: batch})[0]
         t3 = time.perf_counter()
-        heat = sigmoid(heat_out[:, :6])
-        # P(finger) = Σ softmax over F1..F6; computed as 1 − P(background) − P(palm) without the full softmax
+        # P(finger) = Σ softmax over F1..F6; computed as Σ exp over F1..F6 / Σ exp over all classes
         logits = seg_out[:, :N_CLASSES]
-        m = logits.max(axis=1, keepdims=True)
-        e = np.exp(logits - m)
-        p_finger = e[:, 1:7].sum(axis=1) / e.sum(axis=1)
-        p_ball = sigmoid(seg_out[:, N_CLASSES])
-        views: dict[str, ViewDetections] = {}
+        e = np.exp(logits - logits.max(axis=1, keepdims=True))
+        p = np.empty((len(names), self.seg_size, self.seg_size, 2), np.float32)
+        p[..., 0] = e[:, 1:7].sum(axis=1) / e.sum(axis=1)
+        p[..., 1] = sigmoid(seg_out[:, N_CLASSES])
+        crops, balls, bodies, radii = [], [], [], []
         for k, name in enumerate(names):
             view = calib.views[name]
-            w, h = view.size
-            ball = (cv2.resize(p_ball[k], (w, h), interpolation=cv2.INTER_LINEAR) > 0.5).astype(np.uint8)
-            # the tubes' dark, shaded rims defeat a colour split: the model's half-way contour is the edge
-            body = cv2.resize(p_finger[k], (w, h), interpolation=cv2.INTER_LINEAR) > 0.5
-            body &= ball == 0
-            radius = calib.marker_radius_mm / view.mm_per_px
-            tips = self._tips(heat[k], heat_out[k, 6:8], ball, view.crop(frame), radius)
-            fingers = self._finger_labels(logits[k], (w, h)) if self.finger_labels else None
-            views[name] = LearnedViewDetections(name, tips, body, ball > 0, fingers)
+            # both probabilities to the view's resolution in one bilinear resize; the model's half-way
+            # contour is the edge (the tubes' dark, shaded rims defeat a colour split there)
+            up = cv2.resize(p[k], view.size, interpolation=cv2.INTER_LINEAR)
+            ball = (up[..., 1] > 0.5).astype(np.uint8)
+            bodies.append((up[..., 0] > 0.5) & (ball == 0))
+            balls.append(ball)
+            crops.append(view.crop(frame))
+            radii.append(calib.marker_radius_mm / view.mm_per_px)
+        tips = self._tips(heat_out, balls, crops, np.array(radii), [calib.views[n].size for n in names])
+        views: dict[str, ViewDetections] = {}
+        for k, name in enumerate(names):
+            cl = logits[k] if self.finger_labels else None
+            views[name] = LearnedViewDetections(name, tips[k], bodies[k], balls[k] > 0, cl)
         t4 = time.perf_counter()
         timings = {
             "preprocess_ms": (t1 - t0) * 1e3,
@@ -155,58 +180,70 @@ class LearnedDetector:
 
     def _tips(
         self,
-        heat: np.ndarray,
-        offset: np.ndarray,
-        ball: np.ndarray,
-        crop: np.ndarray,
-        radius: float,
-    ) -> list[TipDetection]:
-        """Keypoints of one view: heat (6, G, G) probabilities, offset (2, G, G) cells, ball (h, w) uint8,
-        crop (h, w, 3) the view itself (flipped-view pixels).
+        heat_out: np.ndarray,
+        balls: list[np.ndarray],
+        crops: list[np.ndarray],
+        radii: np.ndarray,
+        sizes: list[tuple[int, int]],
+    ) -> list[list[TipDetection]]:
+        """Keypoints of every view: ``heat_out`` (V, 8, G, G) the tips model's output (heat logits and
+        offsets), per view its ball mask (h, w) uint8 and crop (h, w, 3) (flipped-view pixels), ball
+        radius (px) and size (w, h).
 
         Tips are the local maxima (3×3) of the strongest finger channel above ``threshold``: the model
         finds balls far more reliably than it names them, and the transmitter names them by geometry.
+        All peaks of the frame are refined at once (:func:`~vision.learned.refine.refine_tips`); where
+        a refinement is not clean (a crowded or washed-out ball) the model's own ball mask is fitted.
         """
-        g = heat.shape[-1]
-        view_wh = (ball.shape[1], ball.shape[0])
-        strongest = heat.max(axis=0)
-        peaks = (strongest >= cv2.dilate(strongest, np.ones((3, 3), np.uint8))) & (
-            strongest >= self.threshold
-        )
-        ys, xs = np.nonzero(peaks)
-        order = np.argsort(-strongest[ys, xs])
-        contours = None
-        out: list[TipDetection] = []
-        for j in order:
-            cy, cx = int(ys[j]), int(xs[j])
-            score = float(strongest[cy, cx])
-            q = np.array([cx + offset[0, cy, cx], cy + offset[1, cy, cx]])
-            uv = grid_to_view(q, view_wh, (g, g))
+        g = heat_out.shape[-1]
+        strongest = heat_out[:, :6].max(axis=1)  # logits: the sigmoid keeps the order of the peaks
+        floor = np.log(self.threshold / (1.0 - self.threshold))
+        cand_view, cand_cell, cand_uv = [], [], []
+        for k in range(len(balls)):
+            s = strongest[k]
+            peaks = (s >= cv2.dilate(s, np.ones((3, 3), np.uint8))) & (s >= floor)
+            ys, xs = np.nonzero(peaks)
+            order = np.argsort(-s[ys, xs], kind="stable")
+            for j in order:
+                cy, cx = int(ys[j]), int(xs[j])
+                q = np.array([cx + heat_out[k, 6, cy, cx], cy + heat_out[k, 7, cy, cx]])
+                cand_view.append(k)
+                cand_cell.append((cy, cx))
+                cand_uv.append(grid_to_view(q, sizes[k], (g, g)))
+        n = len(cand_uv)
+        view_of = np.array(cand_view, int)
+        uv = np.array(cand_uv, float).reshape(n, 2)
+        r = radii[view_of] if n else np.zeros(0)
+        final = uv.copy()
+        support = np.zeros(n)
+        if self.refine and n:
+            fine, sup, ok = refine_tips(crops, balls, view_of, uv, r)
+            ok &= (sup >= 0.3) & (np.hypot(*(fine - uv).T) < 0.5 * r)
+            final[ok], support[ok] = fine[ok], sup[ok]
+        else:
+            ok = np.zeros(n, bool)
+        # the rest: fit the model's ball mask around the keypoint
+        rest = np.flatnonzero(~ok)
+        if len(rest):
+            outline: dict[int, np.ndarray] = {}
+            for k in set(view_of[rest].tolist()):
+                cs, _ = cv2.findContours(balls[k], cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+                outline[k] = (
+                    np.vstack([c.reshape(-1, 2) for c in cs]).astype(float) if cs else np.zeros((0, 2))
+                )
+            c, sup = fit_disks([outline[k] for k in view_of[rest]], r[rest] - 0.5, uv[rest])
+            good = (
+                (sup >= 0.25) & np.all(np.isfinite(c), axis=1) & (np.hypot(*(c - uv[rest]).T) < 0.6 * r[rest])
+            )
+            final[rest[good]], support[rest[good]] = c[good], sup[good]
+        out: list[list[TipDetection]] = [[] for _ in balls]
+        for j in range(n):
+            k = view_of[j]
             # one ball, one tip: a weaker peak on a ball already taken is the same ball
-            if any(np.hypot(*(uv - t.uv)) < 0.8 * radius for t in out):
+            if any(np.hypot(*(uv[j] - t.uv)) < 0.8 * r[j] for t in out[k]):
                 continue
-            support = 0.0
-            fine = refine_tip(crop, ball, uv, radius) if self.refine else None
-            if fine is not None and fine[1] >= 0.3 and np.hypot(*(fine[0] - uv)) < 0.5 * radius:
-                uv, support = fine
-            else:  # no clean colour split around it (a crowded or washed-out ball): fit the model's mask
-                if contours is None:
-                    cs, _ = cv2.findContours(ball, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-                    contours = (
-                        np.vstack([c.reshape(-1, 2) for c in cs]).astype(float) if cs else np.zeros((0, 2))
-                    )
-                if len(contours):
-                    c, sup = fit_disk(contours, radius - 0.5, uv)
-                    if sup >= 0.25 and np.all(np.isfinite(c)) and np.hypot(*(c - uv)) < 0.6 * radius:
-                        uv, support = c, sup
-            finger = FINGERS[int(np.argmax(heat[:, cy, cx]))]
-            out.append(LabelledTip(uv, support, float(np.pi * radius * radius), finger, score))
+            cy, cx = cand_cell[j]
+            score = float(sigmoid(strongest[k, cy, cx]))
+            finger = FINGERS[int(np.argmax(heat_out[k, :6, cy, cx]))]
+            out[k].append(LabelledTip(final[j], float(support[j]), float(np.pi * r[j] * r[j]), finger, score))
         return out
-
-    def _finger_labels(self, logits: np.ndarray, view_wh: tuple[int, int]) -> np.ndarray:
-        """Per-pixel finger (h, w) uint8 (0 none, 1..6) from class logits (8, S, S), at view resolution."""
-        w, h = view_wh
-        up = np.stack([cv2.resize(c, (w, h), interpolation=cv2.INTER_LINEAR) for c in logits])
-        cls = np.argmax(up, axis=0).astype(np.uint8)
-        cls[cls > len(FINGERS)] = 0  # palm
-        return cls

@@ -38,12 +38,28 @@ def view_tensor(crop: np.ndarray, size: int) -> np.ndarray:
 
 
 def frame_batch(frame: np.ndarray, calib: Calibration, size: int) -> tuple[list[str], np.ndarray]:
-    """Every view of a composite frame (H, W, 3) uint8 BGR as one batch (n_views, 3, size, size) float32."""
+    """Every view of a composite frame (H, W, 3) uint8 BGR as one batch (n_views, 3, size, size) float32.
+
+    The same values as :func:`view_tensor` of each view's crop, made faster: each view region is
+    area-resized where it lies in the frame (no copy of the flipped crop) and the mirror is undone on the
+    small image (area averaging commutes with a flip), then all views are converted in one step.
+    """
     names = list(calib.views)
-    batch = np.empty((len(names), 3, size, size), np.float32)
+    small = np.empty((len(names), size, size, 3), np.uint8)
     for k, name in enumerate(names):
-        batch[k] = view_tensor(calib.views[name].crop(frame), size)
-    return names, batch
+        view = calib.views[name]
+        x, y, w, h = view.region
+        s = cv2.resize(frame[y : y + h, x : x + w], (size, size), interpolation=cv2.INTER_AREA)
+        code = _FLIP_CODES.get(view.flip)
+        if code is None:
+            small[k] = s
+        else:
+            cv2.flip(s, code, dst=small[k])
+    return names, to_input(small)
+
+
+#: cv2.flip codes of the calibration's mirror flips (none: no flip)
+_FLIP_CODES = {"horizontal": 1, "vertical": 0, "both": -1}
 
 
 def view_to_grid(xy: np.ndarray, view_wh: tuple[int, int], grid_wh: tuple[int, int]) -> np.ndarray:
