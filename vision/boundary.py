@@ -17,6 +17,7 @@ finger is noticed rather than followed.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import cv2
@@ -213,19 +214,26 @@ def thumb_slope(
     return float(wrap_line_angle(np.arctan2(e[2], e[1]))), len(xs)
 
 
-def _circular_runs(on: np.ndarray) -> list[tuple[int, int]]:
-    """Runs [a, b) of True in a circular boolean array (b may exceed len for a run through the end)."""
+def _run_bounds(on: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Runs [a, b) of True in a circular boolean array (m,) as arrays of starts and ends (an end may
+    exceed m for a run through the end)."""
     m = len(on)
     if not on.any():
-        return []
+        return np.zeros(0, np.intp), np.zeros(0, np.intp)
     if on.all():
-        return [(0, m)]
+        return np.zeros(1, np.intp), np.full(1, m, np.intp)
     start = int(np.argmin(on))  # begin at a False so no run is cut
-    rolled = np.roll(on, -start)
-    d = np.diff(np.concatenate([[0], rolled.astype(np.int8), [0]]))
-    a = np.flatnonzero(d == 1)
-    b = np.flatnonzero(d == -1)
-    return [(int(x + start), int(y + start)) for x, y in zip(a, b, strict=True)]
+    rolled = np.concatenate((on[start:], on[:start]))
+    edges = np.flatnonzero(rolled[1:] != rolled[:-1]) + (start + 1)  # alternately a run's start and end
+    if len(edges) % 2:
+        edges = np.append(edges, start + m)  # the last run reaches the end of the rolled array
+    return edges[0::2], edges[1::2]
+
+
+def _circular_runs(on: np.ndarray) -> list[tuple[int, int]]:
+    """Runs [a, b) of True in a circular boolean array (b may exceed len for a run through the end)."""
+    a, b = _run_bounds(on)
+    return list(zip(a.tolist(), b.tolist(), strict=True))
 
 
 def _wrap(a: float) -> float:
@@ -242,6 +250,18 @@ class LocalAxis:
     exit_angle: float
     weight: float
     reach_px: float
+
+
+@functools.lru_cache(maxsize=64)
+def _annulus(rad: int, lo: float, hi: float, stride: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Integer offsets (ox, oy) (N,) float32 of the pixels that may fall in the annulus lo..hi (px) around
+    a sub-pixel centre within half a pixel of the origin, and their flat offsets (N,) in rows of ``stride``.
+    Computed once per annulus: the per-call work is one gather from the mask."""
+    oy, ox = np.mgrid[-rad : rad + 1, -rad : rad + 1]
+    r = np.hypot(ox, oy)
+    sel = (r >= lo - 0.75) & (r < hi + 0.75)  # a centre off by (½, ½) moves a pixel by at most 0.71 px
+    ox, oy = ox[sel], oy[sel]
+    return ox.astype(np.float32), oy.astype(np.float32), (oy * stride + ox).astype(np.intp)
 
 
 def local_axis(
@@ -264,69 +284,76 @@ def local_axis(
     u, v = float(tip_uv[0]), float(tip_uv[1])
     rad = int(np.ceil(stop_px)) + 1
     ui, vi = round(u), round(v)
-    x0, x1, y0, y1 = max(0, ui - rad), min(w, ui + rad + 1), max(0, vi - rad), min(h, vi + rad + 1)
-    if x1 <= x0 or y1 <= y0:
-        return None
-    ys, xs = np.nonzero(body[y0:y1, x0:x1])
-    if len(xs) < 10:
-        return None
+    ox, oy, flat = _annulus(rad, start_px, stop_px, w)
+    if rad <= ui < w - rad and rad <= vi < h - rad and body.flags.c_contiguous:
+        # the whole annulus inside the view: one gather from the flat mask
+        on = body.reshape(-1).take(flat + (vi * w + ui))
+    else:
+        xs, ys = ox.astype(np.intp) + ui, oy.astype(np.intp) + vi
+        on = (xs >= 0) & (xs < w) & (ys >= 0) & (ys < h)
+        on[on] = body[ys[on], xs[on]]
     # float32: a tenth of a pixel is all the precision the angles need, at half the cost
-    dx = xs.astype(np.float32) + np.float32(x0 - u)
-    dy = ys.astype(np.float32) + np.float32(y0 - v)
-    rho = np.hypot(dx, dy)
+    dx = ox[on] - np.float32(u - ui)
+    dy = oy[on] - np.float32(v - vi)
+    rho = np.sqrt(dx * dx + dy * dy)  # np.hypot is four times slower
     keep = (rho >= start_px) & (rho < stop_px)
-    if keep.sum() < 10:
+    if np.count_nonzero(keep) < 10:
         return None
     dx, dy, rho = dx[keep], dy[keep], rho[keep]
     ang = np.arctan2(dy, dx)
     # where the body leaves the ball: the angular sector of the first bands nearest the prior
     first = rho < start_px + 3 * band_px
-    if first.sum() < 5:
+    if np.count_nonzero(first) < 5:
         return None
     nb = 72
-    hist = np.bincount(((ang[first] + np.pi) / (2 * np.pi) * nb).astype(int) % nb, minlength=nb) > 0
-    runs = _circular_runs(hist)
-    best, best_key = None, np.inf
-    for a, b in runs:
-        centre = -np.pi + (a + b) * np.pi / nb
-        width = (b - a) * 2 * np.pi / nb
-        key = abs(_wrap(centre - prior_angle)) if prior_angle is not None else -width
-        if prior_angle is not None and key > 1.6:
-            continue
-        if key < best_key:
-            best, best_key = centre, key
-    if best is None:
+    hist = np.bincount(((ang[first] + np.pi) * (nb / (2 * np.pi))).astype(int) % nb, minlength=nb) > 0
+    a, b = _run_bounds(hist)
+    if len(a) == 0:
         return None
-    exit_angle = float(best)
-    band = np.minimum(((rho - start_px) / band_px).astype(int), int((stop_px - start_px) / band_px))
+    centre = -np.pi + (a + b) * (np.pi / nb)
+    if prior_angle is None:
+        exit_angle = float(centre[np.argmax(b - a)])  # the widest run
+    else:
+        key = np.abs(_wrap_arr(centre - prior_angle))
+        k = int(np.argmin(key))
+        if key[k] > 1.6:
+            return None
+        exit_angle = float(centre[k])
+    n_max = int((stop_px - start_px) / band_px)
+    band = np.minimum(((rho - start_px) / band_px).astype(np.intp), n_max)
     n_bands = int(band.max()) + 1
     centres = start_px + (np.arange(n_bands) + 0.5) * band_px
     half = np.arcsin(np.minimum(1.0, finger_radius_px / centres))
     expect = 2.0 * finger_radius_px * band_px  # pixels of one finger crossing a band
-    predicted = np.full(n_bands, exit_angle)
-    good = np.zeros(n_bands, bool)
+    # angles from the exit direction, wrapped once: the windows below stay within ±π of it (checked)
+    rel = ang - np.float32(exit_angle)
+    rel -= np.float32(2 * np.pi) * np.rint(rel * np.float32(0.5 / np.pi))
+    predicted = np.zeros(n_bands)  # the window's middle per band, from the exit direction
+    n_good = 0
     means = np.zeros(n_bands)
     cnt = np.zeros(n_bands)
-    coef = (0.0, exit_angle)
+    coef = (0.0, 0.0)
     # narrowing windows: the last one holds this finger's crossing only, not a neighbour's a few mm away
     for slack in (0.3, 0.12, 0.05):
-        off = _wrap_arr(ang - predicted[band])
-        inside = np.abs(off) < half[band] + slack
-        b_in = band[inside]
-        cnt = np.bincount(b_in, minlength=n_bands).astype(float)
+        off = rel - predicted.astype(np.float32).take(band)
+        reach = half + slack
+        if float(np.max(np.abs(predicted) + reach)) > np.pi:
+            off = _wrap_arr(off)  # a window reaching round past ±π (not seen on real fingers)
+        inside = (np.abs(off) < reach.astype(np.float32).take(band)).astype(np.float32)
+        cnt = np.bincount(band, weights=inside, minlength=n_bands)
         # the angular middle of each band's crossing: the centreline at chord length ρ
-        means = predicted + np.bincount(b_in, weights=off[inside], minlength=n_bands) / np.maximum(cnt, 1)
+        means = predicted + np.bincount(band, weights=off * inside, minlength=n_bands) / np.maximum(cnt, 1)
         ok = (cnt > 0.6 * expect) & (cnt < 1.45 * expect)
-        good = np.cumprod(ok).astype(bool)  # stop at the first band that is not one clean finger
-        if good.sum() < 3:
+        n_good = int(np.argmin(ok)) if not ok.all() else n_bands  # stop at the first band that is not clean
+        if n_good < 3:
             return None
-        coef = _line_fit(centres[good], means[good], np.sqrt(cnt[good]))
+        coef = _line_fit(centres[:n_good], means[:n_good], np.sqrt(cnt[:n_good]))
         predicted = coef[0] * centres + coef[1]
-    fit = coef[0] * centres[good] + coef[1]
-    rms = float(np.sqrt(np.mean((fit - means[good]) ** 2)))
-    psi0 = float(coef[1])  # the chord angle extrapolated to the tip: the tangent, into the body
-    weight = float(min(1.0, good.sum() / 5.0) * np.exp(-rms / 0.03))
-    return LocalAxis(-np.array([np.cos(psi0), np.sin(psi0)]), exit_angle, weight, float(centres[good][-1]))
+    fit = coef[0] * centres[:n_good] + coef[1]
+    rms = float(np.sqrt(np.mean((fit - means[:n_good]) ** 2)))
+    psi0 = float(coef[1]) + exit_angle  # the chord angle extrapolated to the tip: the tangent, into the body
+    weight = float(min(1.0, n_good / 5.0) * np.exp(-rms / 0.03))
+    return LocalAxis(-np.array([np.cos(psi0), np.sin(psi0)]), exit_angle, weight, float(centres[n_good - 1]))
 
 
 def thumb_component(

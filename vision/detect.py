@@ -81,46 +81,76 @@ class ColourDetector:
     def __init__(self, thresholds: ColourThresholds | None = None, body_masks: bool = True) -> None:
         self.t = thresholds or ColourThresholds()
         self.body_masks = body_masks
+        self._ranges: dict[tuple[int, ...], tuple[np.ndarray, np.ndarray]] = {}
 
     def detect(self, frame: np.ndarray, calib: Calibration) -> Detections:
         t0 = time.perf_counter()
-        hsv = cv2.cvtColor(frame, cv2.COLOR_BGR2HSV)
-        r, g, b = calib.fingertip_rgb
-        hue = int(cv2.cvtColor(np.uint8([[[b, g, r]]]), cv2.COLOR_BGR2HSV)[0, 0, 0])
-        lo = np.array(
-            [max(0, hue - self.t.hue_tolerance), self.t.marker_s_min, self.t.marker_v_min], np.uint8
-        )
-        hi = np.array([min(179, hue + self.t.hue_tolerance), 255, 255], np.uint8)
-        t1 = time.perf_counter()
-        views: dict[str, ViewDetections] = {}
+        lo, hi = self._marker_range(calib)
+        body_lo = np.array([0, 0, self.t.body_v_min], np.uint8)
+        body_hi = np.array([179, self.t.body_s_max, 255], np.uint8)
         kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (3, 3))
-        t_mask = t_tips = 0.0
+        views: dict[str, ViewDetections] = {}
+        cands: dict[str, DiskCandidates] = {}
+        t_colour = 0.0
         for name, view in calib.views.items():
             a = time.perf_counter()
             x, y, w, h = view.region
-            roi = hsv[y : y + h, x : x + w]
-            marker = cv2.inRange(roi, lo, hi)
-            marker = cv2.morphologyEx(marker, cv2.MORPH_OPEN, kernel)
+            # only the views' pixels are converted (the frame between and around them is never looked at)
+            roi = cv2.cvtColor(frame[y : y + h, x : x + w], cv2.COLOR_BGR2HSV)
+            t_colour += time.perf_counter() - a
+            marker = cv2.morphologyEx(cv2.inRange(roi, lo, hi), cv2.MORPH_OPEN, kernel)
             body = None
             if self.body_masks:
-                body = cv2.inRange(
-                    roi,
-                    np.array([0, 0, self.t.body_v_min], np.uint8),
-                    np.array([179, self.t.body_s_max, 255], np.uint8),
-                )
-            b_ = time.perf_counter()
-            radius = calib.marker_radius_mm / view.mm_per_px
-            tips = [TipDetection(_to_view(view, c), s, area) for c, s, area in find_disks(marker, radius)]
-            t_tips += time.perf_counter() - b_
-            t_mask += b_ - a
-            views[name] = ViewDetections(
-                name,
-                tips,
-                None if body is None else _unflip(view, body > 0),
-                _unflip(view, marker > 0),
-            )
-        timings = {"colour_ms": (t1 - t0) * 1e3, "masks_ms": t_mask * 1e3, "tips_ms": t_tips * 1e3}
+                # flipped into view pixels as one contiguous array: the boundary stage reads it by offsets
+                body = _flip(view, cv2.inRange(roi, body_lo, body_hi)) > 0
+            cands[name] = disk_candidates(marker, calib.marker_radius_mm / view.mm_per_px)
+            views[name] = ViewDetections(name, [], body, _unflip(view, marker > 0))
+        t1 = time.perf_counter()
+        # the tip fits of all views at once (fixed-radius fits batch well; radii differ per view)
+        by_radius: dict[float, list[str]] = {}
+        for name, c in cands.items():
+            by_radius.setdefault(c.radius, []).append(name)
+        for radius, names in by_radius.items():
+            pts: list[np.ndarray] = []
+            seeds: list[np.ndarray] = []
+            for name in names:
+                p, s = cands[name].fit_inputs()
+                pts += p
+                seeds += s
+            centres, supports = fit_disks(pts, radius - 0.5, np.array(seeds).reshape(-1, 2))
+            k = 0
+            for name in names:
+                n = cands[name].n_seeds
+                view = calib.views[name]
+                disks = finish_disks(cands[name], centres[k : k + n], supports[k : k + n])
+                views[name].tips = [TipDetection(_to_view(view, c), s, area) for c, s, area in disks]
+                k += n
+        t2 = time.perf_counter()
+        timings = {
+            "colour_ms": t_colour * 1e3,
+            "masks_ms": (t1 - t0 - t_colour) * 1e3,
+            "tips_ms": (t2 - t1) * 1e3,
+        }
         return Detections(views, timings)
+
+    def _marker_range(self, calib: Calibration) -> tuple[np.ndarray, np.ndarray]:
+        """The HSV range (lo, hi) (3,) uint8 of the calibration's fingertip colour."""
+        key = tuple(calib.fingertip_rgb)
+        if key not in self._ranges:
+            r, g, b = key
+            hue = int(cv2.cvtColor(np.uint8([[[b, g, r]]]), cv2.COLOR_BGR2HSV)[0, 0, 0])
+            tol = self.t.hue_tolerance
+            self._ranges[key] = (
+                np.array([max(0, hue - tol), self.t.marker_s_min, self.t.marker_v_min], np.uint8),
+                np.array([min(179, hue + tol), 255, 255], np.uint8),
+            )
+        return self._ranges[key]
+
+
+def _flip(view: ViewCalib, mask: np.ndarray) -> np.ndarray:
+    """A region mask (h, w) turned into flipped-view pixels as a new contiguous array."""
+    code = {"horizontal": 1, "vertical": 0, "both": -1}.get(view.flip)
+    return mask if code is None else cv2.flip(mask, code)
 
 
 def _unflip(view: ViewCalib, mask: np.ndarray) -> np.ndarray:
@@ -137,6 +167,26 @@ def _to_view(view: ViewCalib, region_xy: np.ndarray) -> np.ndarray:
     return view.from_composite(np.asarray(region_xy, float) + np.array([x, y], float))
 
 
+@dataclass
+class DiskCandidates:
+    """The blobs of one mask before their fits (:func:`disk_candidates`): ``order`` per kept blob either
+    its finished disk (a whole ball) or its index into ``blobs``; ``blobs`` (contour points (N, 2), area,
+    several balls?, seeds [(2,)])."""
+
+    radius: float
+    order: list[tuple[np.ndarray, float, float] | int]
+    blobs: list[tuple[np.ndarray, float, bool, list[np.ndarray]]]
+
+    def fit_inputs(self) -> tuple[list[np.ndarray], list[np.ndarray]]:
+        """One (contour points, seed) per seed, in order, for :func:`fit_disks`."""
+        pts = [b[0] for b in self.blobs for _ in b[3]]
+        return pts, [s for b in self.blobs for s in b[3]]
+
+    @property
+    def n_seeds(self) -> int:
+        return sum(len(b[3]) for b in self.blobs)
+
+
 def find_disks(
     mask: np.ndarray, radius: float, min_support: float = 0.25
 ) -> list[tuple[np.ndarray, float, float]]:
@@ -146,9 +196,17 @@ def find_disks(
     give two seeds), then each centre is refined by a robust fixed-radius fit to the blob's contour.
     ``support`` is the share of the circle's perimeter that the contour follows.
     """
+    cands = disk_candidates(mask, radius)
+    pts, seeds = cands.fit_inputs()
+    centres, supports = fit_disks(pts, radius - 0.5, np.array(seeds).reshape(-1, 2))
+    return finish_disks(cands, centres, supports, min_support)
+
+
+def disk_candidates(mask: np.ndarray, radius: float) -> DiskCandidates:
+    """The first half of :func:`find_disks`: blobs, the whole balls among them, seeds for the rest."""
     contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-    out: list[tuple[np.ndarray, float, float]] = []
     full = np.pi * radius * radius
+    out = DiskCandidates(radius, [], [])
     for contour in contours:
         if len(contour) < 8:
             continue
@@ -157,43 +215,59 @@ def find_disks(
         if area < 0.12 * full:
             continue
         x, y, w, h = cv2.boundingRect(contour)
-        pts = contour.reshape(-1, 2).astype(float)
         if area <= 1.25 * full and w <= 2.3 * radius and h <= 2.3 * radius:
-            seeds = [np.array([mom["m10"] / area, mom["m01"] / area])]
-            merged = False
-        else:
-            # several balls in one blob: circles of the known radius (Hough) and distance-transform peaks
-            blob = np.zeros((h + 4, w + 4), np.uint8)
-            cv2.drawContours(blob, [contour - np.array([x - 2, y - 2])], -1, 255, -1)
-            seeds = []
-            for p in _hough_seeds(blob, radius) + _dt_seeds(blob, radius):
-                if all(np.hypot(*(p - q)) > 0.4 * radius for q in seeds):  # one fit per ball, not per seed
-                    seeds.append(p)
-            seeds = [p + np.array([x - 2, y - 2], float) for p in seeds]
-            merged = True
-        fits: list[tuple[np.ndarray, float]] = []
-        if (
-            not merged
-            and abs(area - full) < 0.06 * full
-            and abs(w - 2 * radius) < 2.5
-            and abs(h - 2 * radius) < 2.5
-        ):
-            # a whole ball: its centroid is the centre already, no fit needed
-            out.append((seeds[0], 1.0, float(area)))
+            seed = np.array([mom["m10"] / area, mom["m01"] / area])
+            if abs(area - full) < 0.06 * full and abs(w - 2 * radius) < 2.5 and abs(h - 2 * radius) < 2.5:
+                # a whole ball: its centroid is the centre already, no fit needed
+                out.order.append((seed, 1.0, float(area)))
+                continue
+            out.order.append(len(out.blobs))
+            out.blobs.append((contour.reshape(-1, 2).astype(float), float(area), False, [seed]))
             continue
-        for seed in seeds:
-            c, support = fit_disk(pts, radius - 0.5, seed)
+        # several balls in one blob: circles of the known radius (Hough) and distance-transform peaks
+        blob = np.zeros((h + 4, w + 4), np.uint8)
+        cv2.drawContours(blob, [contour - np.array([x - 2, y - 2])], -1, 255, -1)
+        seeds: list[np.ndarray] = []
+        for p in _hough_seeds(blob, radius) + _dt_seeds(blob, radius):
+            if all(np.hypot(*(p - q)) > 0.4 * radius for q in seeds):  # one fit per ball, not per seed
+                seeds.append(p)
+        shift = np.array([x - 2, y - 2], float)
+        out.order.append(len(out.blobs))
+        out.blobs.append(
+            (contour.reshape(-1, 2).astype(float), float(area), True, [p + shift for p in seeds])
+        )
+    return out
+
+
+def finish_disks(
+    cands: DiskCandidates, centres: np.ndarray, supports: np.ndarray, min_support: float = 0.25
+) -> list[tuple[np.ndarray, float, float]]:
+    """The second half of :func:`find_disks`: the fitted seeds (``centres`` (S, 2), ``supports`` (S,), in
+    the order of :meth:`DiskCandidates.fit_inputs`) kept, one per ball, in the blobs' order."""
+    found: list[list[tuple[np.ndarray, float, float]]] = []
+    k = 0
+    for _, area, merged, seeds in cands.blobs:
+        fits: list[tuple[np.ndarray, float]] = []
+        for c, support in zip(
+            centres[k : k + len(seeds)], supports[k : k + len(seeds)].tolist(), strict=True
+        ):
             if support < (min_support + 0.1 if merged else min_support):
                 continue
-            dup = [k for k, (c2, _) in enumerate(fits) if np.hypot(*(c - c2)) < 0.5 * radius]
+            dup = [j for j, (c2, _) in enumerate(fits) if np.hypot(*(c - c2)) < 0.5 * cands.radius]
             if dup:
-                k = dup[0]
-                if support > fits[k][1]:
-                    fits[k] = (c, support)
+                j = dup[0]
+                if support > fits[j][1]:
+                    fits[j] = (c, support)
                 continue
             fits.append((c, support))
-        for c, support in fits:
-            out.append((c, support, float(area) / len(fits)))
+        k += len(seeds)
+        found.append([(c, support, area / len(fits)) for c, support in fits])
+    out: list[tuple[np.ndarray, float, float]] = []
+    for o in cands.order:
+        if isinstance(o, int):
+            out.extend(found[o])
+        else:
+            out.append(o)
     return out
 
 
@@ -235,38 +309,66 @@ def fit_disk(points: np.ndarray, radius: float, seed: np.ndarray, iters: int = 5
     Gauss–Newton on ``Σ w (|p − c| − r)²`` with Tukey weights (1.5 px), so contour stretches that belong
     to an occluder or a neighbouring ball are ignored. Returns the centre and the perimeter share supported.
     """
-    c = np.asarray(seed, float).copy()
-    d = points - c
-    near = points[np.abs(np.sqrt(np.einsum("ij,ij->i", d, d)) - radius) < max(4.0, 0.6 * radius)]
-    if len(near) < 5:
-        return c, 0.0
-    if len(near) > 120:  # the fit needs the shape, not every contour pixel
-        near = near[:: int(np.ceil(len(near) / 120))]
+    c, support = fit_disks([points], radius, np.asarray(seed, float).reshape(1, 2), iters)
+    return c[0], float(support[0])
+
+
+def fit_disks(
+    points: list[np.ndarray], radius: float, seeds: np.ndarray, iters: int = 5
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`fit_disk` for many seeds at once: seed ``k`` of ``seeds`` (S, 2) is fitted to the contour
+    ``points[k]`` (N_k, 2). Returns the centres (S, 2) and the perimeter shares supported (S,).
+
+    The point sets are padded into one (S, N) array (padding weighted zero) and every Gauss–Newton
+    iteration updates all seeds together: the arrays are small, so the cost is the number of numpy
+    calls, and a frame's fits take a few dozen instead of a few dozen per seed.
+    """
+    s = len(seeds)
+    c = np.array(seeds, float).reshape(s, 2)
+    if s == 0:
+        return c, np.zeros(0)
+    sizes = np.array([len(p) for p in points])
+    n = max(int(sizes.max()), 1)
+    px = np.zeros((s, n))
+    py = np.zeros((s, n))
+    for k, p in enumerate(points):
+        px[k, : len(p)], py[k, : len(p)] = p[:, 0], p[:, 1]
+    valid = np.arange(n) < sizes[:, None]
+    dx, dy = px - c[:, :1], py - c[:, 1:]
+    near = valid & (np.abs(np.sqrt(dx * dx + dy * dy) - radius) < max(4.0, 0.6 * radius))
+    count = near.sum(axis=1)
+    # the fit needs the shape, not every contour pixel: every k-th near point, at most about 120
+    every = np.maximum(np.ceil(count / 120.0), 1.0).astype(int)
+    every[count <= 120] = 1
+    rank = np.cumsum(near, axis=1) - 1
+    weight0 = (near & (rank % every[:, None] == 0)).astype(float)
+    fitted = count >= 5  # a seed with fewer points near its circle keeps its place and support 0
+    active = fitted.copy()
     band = 4.5  # 3 × the 1.5 px Tukey scale
     for _ in range(iters):
-        d = near - c
-        dist = np.maximum(np.sqrt(np.einsum("ij,ij->i", d, d)), 1e-6)
+        if not active.any():
+            break
+        dx, dy = px - c[:, :1], py - c[:, 1:]
+        dist = np.maximum(np.sqrt(dx * dx + dy * dy), 1e-6)
         res = dist - radius
-        u = res / band
-        w = np.where(np.abs(u) < 1.0, (1.0 - u * u) ** 2, 0.0)
-        if w.sum() < 5:
-            break
-        j = d / dist[:, None]  # −∂res/∂c
-        jw = j * w[:, None]
-        a00, a01, a11 = jw[:, 0] @ j[:, 0], jw[:, 0] @ j[:, 1], jw[:, 1] @ j[:, 1]
-        g0, g1 = jw[:, 0] @ res, jw[:, 1] @ res
+        u2 = (res * (1.0 / band)) ** 2
+        w = np.maximum(1.0 - u2, 0.0) ** 2 * weight0
+        active &= w.sum(axis=1) >= 5
+        jx, jy = dx / dist, dy / dist  # −∂res/∂c
+        wx, wy = w * jx, w * jy
+        a00, a01, a11 = (wx * jx).sum(1), (wx * jy).sum(1), (wy * jy).sum(1)
+        g0, g1 = (wx * res).sum(1), (wy * res).sum(1)
         det = a00 * a11 - a01 * a01
-        if abs(det) < 1e-9:
-            break
-        step = np.array([a11 * g0 - a01 * g1, a00 * g1 - a01 * g0]) / det
-        c = c + step
-        if step[0] * step[0] + step[1] * step[1] < 1e-4:
-            break
-    d = near - c
-    dist = np.sqrt(np.einsum("ij,ij->i", d, d))
-    inl = d[np.abs(dist - radius) < 1.0]
-    if len(inl) == 0:
-        return c, 0.0
+        active &= np.abs(det) >= 1e-9
+        det = np.where(active, det, 1.0)
+        sx, sy = (a11 * g0 - a01 * g1) / det * active, (a00 * g1 - a01 * g0) / det * active
+        c[:, 0] += sx
+        c[:, 1] += sy
+        active &= sx * sx + sy * sy >= 1e-4
+    dx, dy = px - c[:, :1], py - c[:, 1:]
+    inl = (np.abs(np.sqrt(dx * dx + dy * dy) - radius) < 1.0) & (weight0 > 0) & fitted[:, None]
     # perimeter share: angular coverage of the inliers in 64 bins
-    bins = (np.arctan2(inl[:, 1], inl[:, 0]) + np.pi) * (64 / (2 * np.pi))
-    return c, float(np.count_nonzero(np.bincount(bins.astype(int) % 64, minlength=64))) / 64.0
+    bins = ((np.arctan2(dy[inl], dx[inl]) + np.pi) * (64 / (2 * np.pi))).astype(int) % 64
+    hit = np.zeros((s, 64), bool)
+    hit[np.nonzero(inl)[0], bins] = True
+    return c, hit.sum(axis=1) / 64.0

@@ -70,6 +70,7 @@ class TipPrior:
         self.trees: dict[str, KDTree] = {}
         self.pose_trees: dict[str, KDTree] = {}
         self.y_ref: dict[str, float] = {}
+        labelled = []
         for i, f in enumerate(FINGERS):
             b = model.finger_bounds[i]
             axes = [np.linspace(lo, hi, n) for (lo, hi), n in zip(b, per_axis, strict=True)]
@@ -78,16 +79,58 @@ class TipPrior:
             self.trees[f] = KDTree(tips)
             self.pose_trees[f] = KDTree(np.hstack([tips, dirs * self.DIRECTION_MM]))
             self.y_ref[f] = float(np.median(tips[:, 1]))
+            labelled.append(np.hstack([tips, np.full((len(tips), 1), i * self._LABEL_MM)]))
+        # all fingers in one tree, told apart by a fourth coordinate far larger than any hand distance:
+        # the nearest point to (p, i · label) is finger i's, so one query serves every finger at once
+        self._all = KDTree(np.vstack(labelled))
+
+    #: the fourth coordinate's step between fingers in the joint tree (mm)
+    _LABEL_MM = 1e4
 
     def distance(self, finger: str, points: np.ndarray) -> np.ndarray:
         """Distances (N,) mm from tips (N, 3) to the finger's reachable tips."""
         d, _ = self.trees[finger].query(np.atleast_2d(points))
         return np.asarray(d)
 
+    def distances(self, points: np.ndarray, max_mm: float = np.inf) -> np.ndarray:
+        """Distances (6, N) mm from tips (N, 3) to each finger's reachable tips (F1..F6), in one query;
+        ``inf`` where farther than ``max_mm`` (a bound makes the search of far points cheap)."""
+        p = np.atleast_2d(np.asarray(points, float))
+        n = len(p)
+        q = np.empty((len(FINGERS) * n, 4))
+        q[:, :3] = np.tile(p, (len(FINGERS), 1))
+        q[:, 3] = np.repeat(np.arange(len(FINGERS)) * self._LABEL_MM, n)
+        d, _ = self._all.query(q, distance_upper_bound=max_mm)
+        return np.asarray(d).reshape(len(FINGERS), n)
+
     def pose_distance(self, finger: str, tip: np.ndarray, direction: np.ndarray) -> float:
         """Distance of a tip (3,) with its unit direction (3,) from the finger's reachable (tip, direction)."""
         d, _ = self.pose_trees[finger].query(np.hstack([tip, direction * self.DIRECTION_MM]))
         return float(d)
+
+
+class _Measurements:
+    """A frame's per-view measurements as arrays: ``full[view]`` (n, 3) mm with NaN on the axis the view
+    does not see; ``axes`` (N, 2) and ``values`` (N, 2) of all detections stacked view by view, and
+    ``segments`` [(view, start, stop)] of the views that hold any."""
+
+    def __init__(self, meas: dict[str, list[dict[int, float]]]) -> None:
+        self.full: dict[str, np.ndarray] = {}
+        axes: list[list[int]] = []
+        values: list[list[float]] = []
+        self.segments: list[tuple[str, int, int]] = []
+        for name, ms in meas.items():
+            arr = np.full((len(ms), 3), np.nan)
+            for k, m in enumerate(ms):
+                for i, v in m.items():
+                    arr[k, i] = v
+            self.full[name] = arr
+            if ms:
+                self.segments.append((name, len(axes), len(axes) + len(ms)))
+                axes += [list(m) for m in ms]
+                values += [list(m.values()) for m in ms]
+        self.axes = np.array(axes, dtype=np.intp).reshape(-1, 2)
+        self.values = np.array(values, dtype=float).reshape(-1, 2)
 
 
 class Transmitter:
@@ -120,28 +163,32 @@ class Transmitter:
             name: [measured_axes(self.calib.views[name], t.uv) for t in vd.tips]
             for name, vd in det.views.items()
         }
+        table = _Measurements(meas)
         cands: list[np.ndarray] = []
         for a, b, shared in self.pairs:
-            for ma in meas.get(a, []):
-                for mb in meas.get(b, []):
-                    if abs(ma[shared] - mb[shared]) < self.pair_tol:
-                        both = {**ma, **mb}
-                        both[shared] = 0.5 * (ma[shared] + mb[shared])
-                        cands.append(np.array([both[0], both[1], both[2]]))
+            ma, mb = table.full.get(a), table.full.get(b)
+            if ma is None or mb is None:
+                continue
+            # every detection of one view against every one of the other, on the axis they share
+            ia, ib = np.nonzero(np.abs(ma[:, None, shared] - mb[None, :, shared]) < self.pair_tol)
+            if len(ia):
+                both = np.where(np.isnan(ma[ia]), mb[ib], ma[ia])
+                both[:, shared] = 0.5 * (ma[ia, shared] + mb[ib, shared])
+                cands.extend(both)
         if not cands:
             return {}
         # merge duplicates (the same tip found through several view pairs)
         pts = np.array(cands)
+        near = np.linalg.norm(pts[:, None] - pts[None], axis=2) < 1.0  # keep distinct pairings apart
         merged: list[np.ndarray] = []
         used = np.zeros(len(pts), bool)
         for k in range(len(pts)):
             if used[k]:
                 continue
-            close = np.linalg.norm(pts - pts[k], axis=1) < 1.0  # keep distinct pairings apart
-            close &= ~used
+            close = near[k] & ~used
             used |= close
             merged.append(pts[close].mean(axis=0))
-        supported = [self._support(p, meas) for p in merged]
+        supported = [self._support(p, meas, table) for p in merged]
         supported = [s for s in supported if len(s[1]) >= 2 and (s[3] > 0).all()]
         # pairings that settled on the same views are one candidate
         unique: dict[tuple[tuple[str, int], ...], tuple[np.ndarray, dict[str, int], float, np.ndarray]] = {}
@@ -166,7 +213,8 @@ class Transmitter:
         cost = np.full((len(FINGERS), n_c + len(FINGERS)), 1e6)
         n_views = len(self.calib.views)
         positions = np.array([s_[0] for s_ in supported])
-        reach = np.stack([self.prior.distance(f, positions) for f in FINGERS])  # (6, n_c) mm
+        # (6, n_c) mm, inf beyond the tolerance (the bound keeps the search of far ghosts cheap)
+        reach = self.prior.distances(positions, max_mm=float(np.nextafter(self.reach_tol, np.inf)))
         for j, (p, views, spread, _) in enumerate(supported):
             for i, f in enumerate(FINGERS):
                 d = float(reach[i, j])
@@ -209,19 +257,17 @@ class Transmitter:
         return n
 
     def _support(
-        self, p: np.ndarray, meas: dict[str, list[dict[int, float]]]
+        self, p: np.ndarray, meas: dict[str, list[dict[int, float]]], table: _Measurements
     ) -> tuple[np.ndarray, dict[str, int], float, np.ndarray]:
         views: dict[str, int] = {}
         for _ in range(2):
             views = {}
-            for name, ms in meas.items():
-                best, best_d = -1, self.support_tol
-                for k, m in enumerate(ms):
-                    d = max(abs(m[i] - p[i]) for i in m)
-                    if d < best_d:
-                        best, best_d = k, d
-                if best >= 0:
-                    views[name] = best
+            # each detection's largest difference from p on the axes it measures; per view the closest
+            dev = np.abs(table.values - p[table.axes]).max(axis=1)
+            for name, start, stop in table.segments:
+                k = int(np.argmin(dev[start:stop]))
+                if dev[start + k] < self.support_tol:
+                    views[name] = k
             if not views:
                 return p, {}, np.inf, np.zeros(3, int)
             p, spread, seen = self._combine(views, meas, p)
