@@ -5,7 +5,9 @@ Every view of the :class:`~vision.calib.Calibration` is drawn as an orthographic
 translucent bottle with an opaque label), painted far to near along the view's viewing direction, then
 mirrored into its region of the composite frame. Realism (:class:`Realism`: sensor noise, blur, lighting
 and colour shifts per mirror path, turbidity, bubbles) is applied on top. Drawing uses OpenCV primitives
-with sub-pixel coordinates (``shift``), so a 1280×960 frame takes a few milliseconds on one core.
+with sub-pixel coordinates (``shift``); what does not change between frames (background, per-view
+mappings, colours) is prepared once per renderer, and a tube's silhouette takes only the disks it needs
+(:func:`_tube_shape`), so a 1280×960 frame renders well inside a 30 fps camera's 33 ms on one core.
 
 The result carries the ground truth: the configuration and pose, the fingertip pixels per view (composite
 frame), whether each tip ball is visible, and (on request) a label image per view from which finger masks
@@ -112,7 +114,11 @@ class RenderResult:
 
 
 def _fill_tube(img: np.ndarray, xy: np.ndarray, r: float, colour: Any, line: int) -> None:
-    """Fill the silhouette of a tube of radius ``r`` px along points ``xy`` (n, 2), sub-pixel exact."""
+    """Fill the silhouette of a tube of radius ``r`` px along points ``xy`` (n, 2), sub-pixel exact.
+
+    The outline polygon plus a disk at every point: what label images are drawn with (``LINE_8``),
+    so that their pixels do not depend on the shortcuts :func:`_tube_shape` takes for the picture.
+    """
     d = np.gradient(xy, axis=0) if len(xy) > 1 else np.array([[0.0, 1.0]])
     norm = np.hypot(d[:, 0], d[:, 1])
     good = norm > 1e-6
@@ -124,6 +130,117 @@ def _fill_tube(img: np.ndarray, xy: np.ndarray, r: float, colour: Any, line: int
         cv2.fillPoly(img, [np.round(poly * _ONE).astype(np.int32)], colour, line, _SHIFT)
     for q in np.round(xy * _ONE).astype(np.int32):
         cv2.circle(img, (int(q[0]), int(q[1])), ri, colour, -1, line, _SHIFT)
+
+
+#: A disk left out of a tube's silhouette may stick out of the outline polygon by at most this (px).
+_DISK_TOLERANCE_PX = 0.05
+#: Above this total turning (rad) of a projected centreline its outline may overlap itself (a hairpin,
+#: a fold where the bending plane is seen edge on); fillPoly's even-odd rule would leave holes there.
+_MAX_TURN_RAD = np.radians(150.0)
+
+
+def _tube_shape(xy: np.ndarray, r: float) -> tuple[np.ndarray | None, np.ndarray, np.ndarray]:
+    """The silhouette of a tube of radius ``r`` px along points ``xy`` (n, 2), as OpenCV draws it.
+
+    Returns the outline polygon (m, 2) (or None), the centres (k, 2) of the disks it needs and the
+    points (n, 2), all fixed point (``_SHIFT``) int32. The silhouette is the outline (the centreline
+    offset by ±r along its normals) plus disks: at the ends (the caps), and where the outline alone
+    falls short: a sharp turn between neighbouring normals, where a disk sticks out of the polygon's
+    chord by about r·Δ²/8 (kept when that exceeds ``_DISK_TOLERANCE_PX``), a curvature radius below
+    1.5 r, where the inner offset folds, or a turning so large that the outline may overlap itself
+    (every disk then, as the labels have). Elsewhere a disk lies inside the polygon (to well under
+    0.1 px): drawing one there anyway (about 900 per frame) used to be most of the renderer's time.
+    What it did add was OpenCV's anti-aliased edges counted twice where disk and outline touch, so the
+    picture's rim now lies 0.03-0.1 px further in on average, closer to the true silhouette.
+    """
+    q = np.round(xy * _ONE).astype(np.int32)
+    n = len(xy)
+    if n < 2:
+        return None, q, q
+    d = np.empty_like(xy)
+    d[1:-1] = 0.5 * (xy[2:] - xy[:-2])  # np.gradient's central differences, one-sided at the ends
+    d[0] = xy[1] - xy[0]
+    d[-1] = xy[-1] - xy[-2]
+    norm = np.hypot(d[:, 0], d[:, 1])
+    good = norm > 1e-6
+    gi = np.flatnonzero(good)
+    if len(gi) < 2:
+        return None, q, q
+    dg, ng = d[gi], norm[gi, None]
+    nrm = np.stack([-dg[:, 1], dg[:, 0]], -1) / ng
+    c = xy[gi]
+    poly = np.vstack([c + r * nrm, (c - r * nrm)[::-1]])
+    poly_q = np.round(poly * _ONE).astype(np.int32)
+    t = dg / ng
+    ang = np.arccos(np.clip(np.einsum("ij,ij->i", t[1:], t[:-1]), -1.0, 1.0))  # (len(gi) - 1,) rad
+    if ang.sum() > _MAX_TURN_RAD:
+        return poly_q, q, q
+    seg = np.hypot(*(c[1:] - c[:-1]).T)
+    sharp = (ang > np.sqrt(8.0 * _DISK_TOLERANCE_PX / r)) | (seg < 1.5 * r * ang)
+    keep = ~good
+    keep[0] = keep[-1] = True
+    keep[gi[:-1][sharp]] = True
+    keep[gi[1:][sharp]] = True
+    return poly_q, q[keep], q
+
+
+_Shape = tuple[np.ndarray | None, np.ndarray, np.ndarray]
+
+
+def _tube_shapes(xy: np.ndarray, r: np.ndarray) -> list[_Shape]:
+    """:func:`_tube_shape` of k tubes at once: points ``xy`` (k, n, 2) with n ≥ 2, radii ``r`` (k,) px.
+
+    The same arithmetic, vectorised over the tubes of a view (a frame draws some eighty); a tube with
+    coincident neighbouring points (seen end on) goes through :func:`_tube_shape`.
+    """
+    q = np.round(xy * _ONE).astype(np.int32)
+    d = np.empty_like(xy)
+    d[:, 1:-1] = 0.5 * (xy[:, 2:] - xy[:, :-2])
+    d[:, 0] = xy[:, 1] - xy[:, 0]
+    d[:, -1] = xy[:, -1] - xy[:, -2]
+    norm = np.hypot(d[..., 0], d[..., 1])  # (k, n)
+    good = (norm > 1e-6).all(axis=1)
+    t = d / np.where(norm > 1e-6, norm, 1.0)[..., None]
+    off = r[:, None, None] * np.stack([-t[..., 1], t[..., 0]], -1)
+    poly_q = np.round(np.concatenate([xy + off, (xy - off)[:, ::-1]], axis=1) * _ONE).astype(np.int32)
+    ang = np.arccos(np.clip(np.einsum("knj,knj->kn", t[:, 1:], t[:, :-1]), -1.0, 1.0))  # (k, n - 1)
+    step = np.diff(xy, axis=1)
+    seg = np.hypot(step[..., 0], step[..., 1])
+    sharp = (ang > np.sqrt(8.0 * _DISK_TOLERANCE_PX / r)[:, None]) | (seg < 1.5 * r[:, None] * ang)
+    keep = np.zeros(q.shape[:2], bool)
+    keep[:, [0, -1]] = True
+    keep[:, :-1] |= sharp
+    keep[:, 1:] |= sharp
+    keep[ang.sum(axis=1) > _MAX_TURN_RAD] = True
+    return [
+        (poly_q[i], q[i][keep[i]], q[i]) if good[i] else _tube_shape(xy[i], float(r[i]))
+        for i in range(len(xy))
+    ]
+
+
+class _ViewMap:
+    """How one view's flipped-view pixels (u, v) land on its canvas (its region of the composite frame):
+    ``x = sx·u + bx``, ``y = sy·v + by`` (the mirror applied again), precomputed per renderer."""
+
+    def __init__(self, view: ViewCalib) -> None:
+        _, _, w, h = view.region
+        hor = view.flip in ("horizontal", "both")
+        ver = view.flip in ("vertical", "both")
+        self.scale = np.array([-1.0 if hor else 1.0, -1.0 if ver else 1.0])
+        self.shift = np.array([w - 1.0 if hor else 0.0, h - 1.0 if ver else 0.0])
+
+    def canvas(self, uv: np.ndarray) -> np.ndarray:
+        """Canvas pixels (..., 2) of flipped-view pixels (..., 2)."""
+        return uv * self.scale + self.shift
+
+
+class _Paint:
+    """The three BGR tones of a shaded tube of one colour: dark rim, body, lit core."""
+
+    def __init__(self, colour: np.ndarray) -> None:
+        self.rim = tuple(float(min(255.0, c * 0.62)) for c in colour)
+        self.body = tuple(float(min(255.0, c * 0.85)) for c in colour)
+        self.core = tuple(float(min(255.0, c * 1.05)) for c in colour)
 
 
 class Renderer:
@@ -149,6 +266,19 @@ class Renderer:
         self._orange = np.array([fr[2], fr[1], fr[0]], dtype=float)
         br = self.calib.body_rgb
         self._body = np.array([br[2], br[1], br[0]], dtype=float)
+        # everything per view or per colour that does not change from frame to frame
+        self._maps = {name: _ViewMap(view) for name, view in calib.views.items()}
+        self._paint_body = _Paint(self._body)
+        self._paint_collar = _Paint(np.array([60.0, 60.0, 66.0]))
+        self._paint_palm = _Paint(self._body * 0.85)
+        o = self._orange
+        self._ball_tones = (
+            tuple(float(v) * 0.78 for v in o),
+            tuple(float(v) for v in o),
+            tuple(float(v) for v in np.minimum(255.0, o * 1.0 + np.array([60.0, 50.0, 0.0]))),
+        )
+        self._palm_tone = tuple(float(c) * 0.7 for c in self._body)
+        self._finger_radii = np.array([g.radius_mm for g in self.model.geometry.fingers])  # (6,) mm
 
     # -- public ---------------------------------------------------------------------------------
 
@@ -173,6 +303,7 @@ class Renderer:
             canvas = img[y : y + h, x : x + w]
             lab = np.zeros((h, w), np.uint8) if labels else None
             self._view = view
+            self._map = self._maps[name]
             self._draw_view(canvas, lab, view, pose, bottle)
             uv = view.project(pose.tips)
             tips_px[name] = view.to_composite(uv)
@@ -212,23 +343,35 @@ class Renderer:
         pose: HandPose,
         bottle: Bottle | None,
     ) -> None:
+        # every centreline of the pose projected at once: (6, n, 2) and (3, n, 2) flipped-view pixels
+        fingers_uv = view.project(pose.centrelines)
+        palm_uv = view.project(pose.palm_centrelines)
+        fingers_depth = view.depth(pose.centrelines)  # (6, n) mm
         items: list[tuple[float, str, int]] = []
-        for i in range(len(FINGERS)):
-            items.append((float(view.depth(pose.centrelines[i]).mean()), "finger", i))
-        for j in range(pose.palm_centrelines.shape[0]):
-            items.append((float(view.depth(pose.palm_centrelines[j]).mean()), "palm_act", j))
+        for i, d in enumerate(fingers_depth.mean(axis=1)):
+            items.append((float(d), "finger", i))
+        for j, d in enumerate(view.depth(pose.palm_centrelines).mean(axis=1)):
+            items.append((float(d), "palm_act", j))
         items.append((float(view.depth(np.zeros(3))), "palm_body", 0))
         if bottle is not None:
             cx, cy = bottle.centre_mm
             zc = 0.5 * (bottle.z_range_mm[0] + bottle.z_range_mm[1])
             items.append((float(view.depth(np.array([cx, cy, zc]))), "bottle", 0))
         items.sort(key=lambda t: -t[0])  # far first
+        # the outlines of every fixed tube of the view at once (the collar, the body, the palm actuators)
+        m = self._map
+        fingers_xy = m.canvas(fingers_uv)
+        r_px = self._finger_radii / view.mm_per_px
+        collars = _tube_shapes(fingers_xy[:, :2], r_px * 1.15)
+        bodies = _tube_shapes(fingers_xy[:, 1:], r_px)
+        r_palm = 10.0 / view.mm_per_px
+        palms = _tube_shapes(m.canvas(palm_uv), np.full(len(palm_uv), r_palm))
         for _, kind, i in items:
             if kind == "finger":
-                self._draw_finger(canvas, lab, view, pose, i)
+                shapes = (collars[i], bodies[i])
+                self._draw_finger(canvas, lab, view, pose, i, fingers_uv[i], fingers_depth[i], shapes)
             elif kind == "palm_act":
-                pts = view.project(pose.palm_centrelines[i])
-                self._tube(canvas, lab, pts, 10.0 / view.mm_per_px, self._body * 0.85, LABEL_PALM)
+                self._tube(canvas, lab, palm_uv[i], r_palm, self._paint_palm, LABEL_PALM, palms[i])
             elif kind == "palm_body":
                 self._draw_palm_body(canvas, lab, view)
             elif kind == "bottle" and bottle is not None:
@@ -236,9 +379,7 @@ class Renderer:
 
     def _c(self, pts: np.ndarray) -> np.ndarray:
         """Fixed-point canvas coordinates of flipped-view pixels (..., 2) of the view being drawn."""
-        view = self._view
-        xy = view.to_composite(pts) - np.array(view.region[:2], dtype=float)
-        return np.round(xy * _ONE).astype(np.int32)
+        return np.round(self._map.canvas(pts) * _ONE).astype(np.int32)
 
     def _tube(
         self,
@@ -246,62 +387,73 @@ class Renderer:
         lab: np.ndarray | None,
         pts: np.ndarray,
         radius_px: float,
-        colour: np.ndarray,
+        paint: _Paint,
         label: int,
+        shape: _Shape | None = None,
     ) -> None:
         """A shaded tube of radius ``radius_px`` along view points (n, 2): dark rim, lit core, highlight.
 
         The rim, which is the side boundary detectors see, is drawn sub-pixel exact: the silhouette of a
         tube in an orthographic view is the projected centreline widened by the radius, so it is filled
-        as that outline polygon plus a disk at every centreline point (the caps, and any fold where the
-        projection bends sharply). OpenCV's thick polylines round their width to whole pixels.
+        as that outline polygon plus disks (the caps, and where the projection bends sharply; see
+        :func:`_tube_shape`; ``shape`` when already worked out). OpenCV's thick polylines round their
+        width to whole pixels.
         """
-        xy = self._view.to_composite(pts) - np.array(self._view.region[:2], dtype=float)
-        rim = tuple(float(min(255.0, c * 0.62)) for c in colour)
-        _fill_tube(canvas, xy, radius_px, rim, cv2.LINE_AA)
-        p = np.round(xy * _ONE).astype(np.int32).reshape(-1, 1, 2)
+        if len(pts) == 0:
+            return
+        poly, disks, p = shape if shape is not None else _tube_shape(self._map.canvas(pts), radius_px)
+        if poly is not None:
+            cv2.fillPoly(canvas, [poly], paint.rim, cv2.LINE_AA, _SHIFT)
+        ri = round(radius_px * _ONE)
+        for qx, qy in disks.tolist():
+            cv2.circle(canvas, (qx, qy), ri, paint.rim, -1, cv2.LINE_AA, _SHIFT)
         t = max(1, round(2 * radius_px))
-        for frac, gain in ((0.72, 0.85), (0.34, 1.05)):
-            col = tuple(float(min(255.0, c * gain)) for c in colour)
-            cv2.polylines(canvas, [p], False, col, max(1, round(t * frac)), cv2.LINE_8, _SHIFT)
+        line = p.reshape(-1, 1, 2)
+        cv2.polylines(canvas, [line], False, paint.body, max(1, round(t * 0.72)), cv2.LINE_8, _SHIFT)
+        cv2.polylines(canvas, [line], False, paint.core, max(1, round(t * 0.34)), cv2.LINE_8, _SHIFT)
         if lab is not None:
             _fill_tube(lab, np.asarray(pts, float), radius_px, label, cv2.LINE_8)
 
     def _ball(
         self, canvas: np.ndarray, lab: np.ndarray | None, centre: np.ndarray, r: float, label: int
     ) -> None:
-        c = tuple(int(v) for v in self._c(centre))
+        cx, cy = self._c(centre).tolist()
         ri = round(r * _ONE)
-        o = self._orange
-        cv2.circle(canvas, c, ri, tuple(float(v) * 0.78 for v in o), -1, cv2.LINE_AA, _SHIFT)
-        c2 = (c[0] - ri // 8, c[1] - ri // 8)
-        cv2.circle(canvas, c2, int(ri * 0.72), tuple(float(v) for v in o), -1, cv2.LINE_AA, _SHIFT)
-        hi = np.minimum(255.0, o * 1.0 + np.array([60.0, 50.0, 0.0]))
-        c3 = (c[0] - ri // 3, c[1] - ri // 3)
-        cv2.circle(canvas, c3, int(ri * 0.22), tuple(float(v) for v in hi), -1, cv2.LINE_AA, _SHIFT)
+        dark, lit, high = self._ball_tones
+        cv2.circle(canvas, (cx, cy), ri, dark, -1, cv2.LINE_AA, _SHIFT)
+        c2 = (cx - ri // 8, cy - ri // 8)
+        cv2.circle(canvas, c2, int(ri * 0.72), lit, -1, cv2.LINE_AA, _SHIFT)
+        c3 = (cx - ri // 3, cy - ri // 3)
+        cv2.circle(canvas, c3, int(ri * 0.22), high, -1, cv2.LINE_AA, _SHIFT)
         if lab is not None:
             cl = tuple(int(v) for v in np.round(centre * _ONE))
             cv2.circle(lab, cl, ri, label, -1, cv2.LINE_8, _SHIFT)
 
     def _draw_finger(
-        self, canvas: np.ndarray, lab: np.ndarray | None, view: ViewCalib, pose: HandPose, i: int
+        self,
+        canvas: np.ndarray,
+        lab: np.ndarray | None,
+        view: ViewCalib,
+        pose: HandPose,
+        i: int,
+        pts: np.ndarray,
+        d: np.ndarray,
+        shapes: tuple[_Shape, _Shape],
     ) -> None:
-        geom = self.model.geometry.fingers[i]
-        r_px = geom.radius_mm / view.mm_per_px
-        line = pose.centrelines[i]
-        pts = view.project(line)
+        """Finger ``i`` from its centreline in view pixels ``pts`` (n, 2), depths ``d`` (n,) mm and the
+        outlines of its collar and body."""
+        r_px = float(self._finger_radii[i]) / view.mm_per_px
         # a dark collar where the finger meets its palm actuator (the fitting), then the body
-        self._tube(canvas, lab, pts[:2], r_px * 1.15, np.array([60.0, 60.0, 66.0]), LABEL_PALM)
-        self._tube(canvas, lab, pts[1:], r_px, self._body, LABEL_FINGER + i)
+        self._tube(canvas, lab, pts[:2], r_px * 1.15, self._paint_collar, LABEL_PALM, shapes[0])
+        self._tube(canvas, lab, pts[1:], r_px, self._paint_body, LABEL_FINGER + i, shapes[1])
         tip = pose.tips[i]
         self._ball(canvas, lab, pts[-1], self.calib.marker_radius_mm / view.mm_per_px, LABEL_MARKER + i)
         # the part of the body nearer to the camera than the ball covers it
-        d = view.depth(line)
         near = d < view.depth(tip) - self.calib.marker_radius_mm
         if near[:-1].any():
             idx = np.flatnonzero(near)
             lo = max(1, int(idx.min()) - 1)
-            self._tube(canvas, lab, pts[lo : int(idx.max()) + 1], r_px, self._body, LABEL_FINGER + i)
+            self._tube(canvas, lab, pts[lo : int(idx.max()) + 1], r_px, self._paint_body, LABEL_FINGER + i)
 
     def _draw_palm_body(self, canvas: np.ndarray, lab: np.ndarray | None, view: ViewCalib) -> None:
         b = self.model.geometry.body
@@ -311,9 +463,7 @@ class Renderer:
         )
         pts = view.project(corners).astype(np.float32)
         hull = cv2.convexHull(pts).reshape(-1, 2).astype(float)
-        cv2.fillConvexPoly(
-            canvas, self._c(hull), tuple(float(c) * 0.7 for c in self._body), cv2.LINE_AA, _SHIFT
-        )
+        cv2.fillConvexPoly(canvas, self._c(hull), self._palm_tone, cv2.LINE_AA, _SHIFT)
         if lab is not None:
             cv2.fillConvexPoly(lab, np.round(hull * _ONE).astype(np.int32), LABEL_PALM, cv2.LINE_8, _SHIFT)
 
@@ -399,7 +549,10 @@ class Renderer:
             haze[:] = _WATER_BGR.astype(np.uint8)
             cv2.addWeighted(img, 1.0 - real.turbidity, haze, real.turbidity, 0.0, dst=img)
         if real.blur_sigma > 0:
-            img = cv2.GaussianBlur(img, (0, 0), real.blur_sigma)
+            # the kernel cut at 2σ (OpenCV's own choice for uint8 is 3σ): the taps left out weigh under
+            # 0.3 % at σ = 0.6 and change no pixel by more than one grey level, for a third less time
+            k = 2 * max(1, round(2.0 * real.blur_sigma)) + 1
+            img = cv2.GaussianBlur(img, (k, k), real.blur_sigma)
         if real.noise_sigma > 0:
             pos, neg = self._noise(img.shape, real.noise_sigma)
             cv2.add(img, pos, dst=img)

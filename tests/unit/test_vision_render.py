@@ -93,3 +93,45 @@ def test_realism_options_change_the_picture():
     murky = Renderer(c, seed=5, realism=Realism.noisy()).render(cfg).image.astype(float)
     assert murky.std() != pytest.approx(base.std(), rel=1e-3)
     assert np.abs(murky - base).mean() > 3.0
+
+
+def _arc(n: int, bend_rad: float, radius_px: float, squash: float = 1.0) -> np.ndarray:
+    """Points (n, 2) along a circular arc turning by ``bend_rad``, its y squashed (a foreshortened view)."""
+    a = np.linspace(0.0, bend_rad, n)
+    xy = np.stack([radius_px * np.sin(a), radius_px * (1.0 - np.cos(a)) * squash], -1)
+    return xy + 60.0
+
+
+@pytest.mark.parametrize(
+    "xy",
+    [
+        _arc(15, 1e-9, 1e9),  # straight
+        _arc(15, 1.2, 120.0),  # a bent finger seen square on
+        _arc(15, 1.7, 95.0, squash=0.15),  # seen nearly along its bending plane: a tight turn
+        _arc(60, 2.0, 10.0),  # finely sampled but curving tighter than the radius: the inner side folds
+        _arc(40, 3.0, 60.0, squash=0.2),  # a hairpin: the outline overlaps itself
+        np.repeat([[80.0, 80.0]], 15, axis=0),  # seen end on: every point in one place
+    ],
+    ids=["straight", "bent", "foreshortened", "tight", "hairpin", "end-on"],
+)
+def test_tube_outline_shortcut_fills_the_same_pixels(xy):
+    import cv2
+
+    from vision.render import _fill_tube, _tube_shape, _tube_shapes
+
+    r = 14.6
+    full = np.zeros((260, 260), np.uint8)
+    _fill_tube(full, xy, r, 255, cv2.LINE_8)
+    poly, disks, points = _tube_shape(xy, r)
+    fast = np.zeros_like(full)
+    if poly is not None:
+        cv2.fillPoly(fast, [poly], 255, cv2.LINE_8, 4)
+    for q in disks.tolist():
+        cv2.circle(fast, tuple(q), round(r * 16), 255, -1, cv2.LINE_8, 4)
+    assert len(disks) <= len(points)
+    # the same silhouette but for a few pixels on its rim (no holes where the outline folds)
+    assert np.count_nonzero(full != fast) <= 0.005 * np.count_nonzero(full)
+    assert np.count_nonzero(fast[full > 0] == 0) <= 0.005 * np.count_nonzero(full)
+    batched = _tube_shapes(xy[None], np.array([r]))[0]
+    for a, b in zip(batched, (poly, disks, points), strict=True):
+        assert (a is None and b is None) or np.array_equal(a, b)
