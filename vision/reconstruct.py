@@ -18,6 +18,7 @@ import math
 import time
 from dataclasses import dataclass, field
 
+import cv2
 import numpy as np
 
 from kinematics.mapping import FingerObservation, HandFit, HandMapper
@@ -161,10 +162,19 @@ class Reconstructor:
         t = time.perf_counter()
         obs: dict[str, FingerObservation] = {}
         extras: dict[str, tuple[np.ndarray | None, float | None]] = {}
+        directions = {
+            f: self._direction(f, tip, det) if self.use_directions else None for f, tip in tips.items()
+        }
+        seen = [f for f, d in directions.items() if d is not None]
+        if seen:
+            plausible = self._plausible_many(
+                seen, np.array([tips[f].position for f in seen]), np.array([directions[f] for f in seen])
+            )
+            for f, good in zip(seen, plausible, strict=True):
+                if not good:
+                    directions[f] = None  # a trace that followed another finger: worse than no direction
         for f, tip in tips.items():
-            direction = self._direction(f, tip, det) if self.use_directions else None
-            if direction is not None and not self._plausible(f, tip.position, direction):
-                direction = None  # a trace that followed another finger: worse than no direction
+            direction = directions[f]
             slope = self._slope(f, tip, det) if (self.use_slopes and f in THUMBS) else None
             extras[f] = (direction, slope)
             obs[f] = FingerObservation(tip.position, direction, slope)
@@ -184,7 +194,12 @@ class Reconstructor:
             self.calib.check_frame(frame)
         except VisionError as exc:
             return str(exc)
-        small = frame[::8, ::8]
+        h, w = frame.shape[:2]
+        # every eighth pixel each way, copied out by OpenCV (numpy on the strided view costs twice as much)
+        if h % 8 == 0 and w % 8 == 0:
+            small = cv2.resize(frame, (w // 8, h // 8), interpolation=cv2.INTER_NEAREST)
+        else:
+            small = np.ascontiguousarray(frame[::8, ::8])
         mean = float(small.mean())
         if mean < 12.0:
             return f"black frame (mean level {mean:.0f} of 255): camera covered, lights off or no signal"
@@ -260,6 +275,16 @@ class Reconstructor:
         d_pose = self.prior.pose_distance(f, tip, direction)
         off_rad = np.sqrt(max(d_pose**2 - d_tip**2, 0.0)) / self.prior.DIRECTION_MM
         return bool(off_rad < np.radians(max_deg))
+
+    def _plausible_many(
+        self, fingers: list[str], tips: np.ndarray, directions: np.ndarray, max_deg: float = 25.0
+    ) -> np.ndarray:
+        """:meth:`_plausible` (K,) bool for fingers with their tips (K, 3) and directions (K, 3), with one
+        KD query for the tips and one for the poses."""
+        d_tip = self.prior.finger_distances(fingers, tips)
+        d_pose = self.prior.pose_distances(fingers, tips, directions)
+        off_rad = np.sqrt(np.maximum(d_pose**2 - d_tip**2, 0.0)) / self.prior.DIRECTION_MM
+        return off_rad < np.radians(max_deg)
 
     def _direction_views(self, tip: Tip3D, det: Detections) -> list[str]:
         """One view per image plane (x–y, x–z, y–z): the one that sees the tip's ball most completely.

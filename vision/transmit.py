@@ -70,7 +70,7 @@ class TipPrior:
         self.trees: dict[str, KDTree] = {}
         self.pose_trees: dict[str, KDTree] = {}
         self.y_ref: dict[str, float] = {}
-        labelled = []
+        labelled, labelled_pose = [], []
         for i, f in enumerate(FINGERS):
             b = model.finger_bounds[i]
             axes = [np.linspace(lo, hi, n) for (lo, hi), n in zip(b, per_axis, strict=True)]
@@ -79,10 +79,13 @@ class TipPrior:
             self.trees[f] = KDTree(tips)
             self.pose_trees[f] = KDTree(np.hstack([tips, dirs * self.DIRECTION_MM]))
             self.y_ref[f] = float(np.median(tips[:, 1]))
-            labelled.append(np.hstack([tips, np.full((len(tips), 1), i * self._LABEL_MM)]))
-        # all fingers in one tree, told apart by a fourth coordinate far larger than any hand distance:
+            label = np.full((len(tips), 1), i * self._LABEL_MM)
+            labelled.append(np.hstack([tips, label]))
+            labelled_pose.append(np.hstack([tips, dirs * self.DIRECTION_MM, label]))
+        # all fingers in one tree, told apart by a last coordinate far larger than any hand distance:
         # the nearest point to (p, i · label) is finger i's, so one query serves every finger at once
         self._all = KDTree(np.vstack(labelled))
+        self._all_pose = KDTree(np.vstack(labelled_pose))
 
     #: the fourth coordinate's step between fingers in the joint tree (mm)
     _LABEL_MM = 1e4
@@ -102,6 +105,24 @@ class TipPrior:
         q[:, 3] = np.repeat(np.arange(len(FINGERS)) * self._LABEL_MM, n)
         d, _ = self._all.query(q, distance_upper_bound=max_mm)
         return np.asarray(d).reshape(len(FINGERS), n)
+
+    def finger_distances(self, fingers: list[str], tips: np.ndarray) -> np.ndarray:
+        """Distances (K,) mm of tips (K, 3), each from its own finger's reachable tips, in one query."""
+        q = np.empty((len(fingers), 4))
+        q[:, :3] = tips
+        q[:, 3] = [FINGERS.index(f) * self._LABEL_MM for f in fingers]
+        d, _ = self._all.query(q)
+        return np.asarray(d)
+
+    def pose_distances(self, fingers: list[str], tips: np.ndarray, directions: np.ndarray) -> np.ndarray:
+        """:meth:`pose_distance` (K,) of tips (K, 3) with unit directions (K, 3), each for its own finger,
+        in one query."""
+        q = np.empty((len(fingers), 7))
+        q[:, :3] = tips
+        q[:, 3:6] = np.asarray(directions) * self.DIRECTION_MM
+        q[:, 6] = [FINGERS.index(f) * self._LABEL_MM for f in fingers]
+        d, _ = self._all_pose.query(q)
+        return np.asarray(d)
 
     def pose_distance(self, finger: str, tip: np.ndarray, direction: np.ndarray) -> float:
         """Distance of a tip (3,) with its unit direction (3,) from the finger's reachable (tip, direction)."""
