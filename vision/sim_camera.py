@@ -2,7 +2,8 @@
 
 ``SimCamera(pose_source, calib, fps, host, port, seed)`` renders ``pose_source()`` (``(t_ns, HandConfig)``,
 the plant's latest true state) at ``fps`` in its own thread, with the frame index drawn in the frame-code
-strip (so a reader can recover each frame's capture time), and serves:
+strip (so a reader can recover each frame's capture time), JPEG-encodes each frame once for all clients,
+and serves:
 
 * ``GET /stream.mjpg``: ``multipart/x-mixed-replace`` JPEG parts, one per rendered frame (what
   OpenCV's FFmpeg backend opens);
@@ -10,6 +11,11 @@ strip (so a reader can recover each frame's capture time), and serves:
 * ``GET /truth/<frame>`` (or ``/truth/latest``): the ground truth of a frame as JSON: ``frame``,
   ``time_ns`` (capture, ``time.monotonic_ns``), ``pose_time_ns``, ``angles_deg`` (``F1_theta_deg``…),
   ``tips_mm`` (F1..F6 → [x, y, z]); kept for the last ``truth_frames`` frames (404 after that).
+
+It renders only while someone looks: a client on the stream, or any request in the last ``idle_s``
+seconds. An idle camera costs no CPU (the simulated rig runs it beside its Modbus server, on a machine
+the controller's reconstruction shares); the first request after an idle spell waits for a fresh frame
+rather than getting a stale one, so frame indexes stay consecutive but their capture times jump.
 
 Faults (:meth:`SimCamera.set_fault`): ``"frozen"`` — no new frames are sent (the connection stays open,
 as a hung camera does); ``"corrupt"`` — each part carries a damaged JPEG (truncated, bytes flipped).
@@ -53,6 +59,7 @@ class SimCamera:
         jpeg_quality: int = 90,
         truth_frames: int = 900,
         model: HandModel | None = None,
+        idle_s: float = 2.0,
     ) -> None:
         if not fps > 0:
             raise VisionError(f"camera fps must be positive, got {fps}")
@@ -77,6 +84,10 @@ class SimCamera:
         self._rng = np.random.default_rng(seed + 1)
         self.url = ""
         self._reported = False
+        self.idle_s = float(idle_s)
+        self._clients = 0  # stream clients connected
+        self._wanted_until = 0.0  # time.monotonic() until which a request keeps the camera rendering
+        self._wake = threading.Event()  # set by a request, wakes an idle render loop
 
     # -- lifecycle ---------------------------------------------------------------------------------
 
@@ -104,6 +115,7 @@ class SimCamera:
     def stop(self) -> None:
         """Stop rendering and serving, and wait for the threads."""
         self._stop.set()
+        self._wake.set()
         with self._cond:
             self._cond.notify_all()
         if self._server is not None:
@@ -132,12 +144,45 @@ class SimCamera:
         with self._cond:
             return self._truth.get(frame)
 
+    # -- demand ------------------------------------------------------------------------------------
+
+    @property
+    def wanted(self) -> bool:
+        """Whether the camera renders: a stream client is connected or a request came within ``idle_s``."""
+        return self._clients > 0 or time.monotonic() < self._wanted_until
+
+    def want(self) -> bool:
+        """Note a request: keep rendering for ``idle_s`` more. True when the camera was idle (its latest
+        frame may be old: wait for the next one with :meth:`wait_frame`)."""
+        idle = not self.wanted
+        self._wanted_until = time.monotonic() + self.idle_s
+        self._wake.set()
+        return idle
+
+    def _attach(self) -> bool:
+        """A stream client arrives; True when the camera was idle (see :meth:`want`)."""
+        idle = self.want()
+        with self._cond:
+            self._clients += 1
+        return idle
+
+    def _detach(self) -> None:
+        with self._cond:
+            self._clients -= 1
+        self.want()  # linger ``idle_s``: a client that reconnects finds the stream running
+
     # -- rendering ---------------------------------------------------------------------------------
 
     def _render_loop(self) -> None:
         period = 1.0 / self.fps
         next_t = time.monotonic() + period
         while not self._stop.is_set():
+            if not self.wanted:
+                self._wake.clear()
+                if not self.wanted:  # checked again after clearing: a request in between sets it
+                    self._wake.wait(self.idle_s)
+                    next_t = time.monotonic()  # woken by a request: a frame now
+                    continue
             delay = next_t - time.monotonic()
             if delay > 0 and self._stop.wait(delay):
                 break
@@ -212,14 +257,19 @@ class _Handler(BaseHTTPRequestHandler):
         path = self.path.split("?", 1)[0]
         if path == "/stream.mjpg":
             self._stream()
-        elif path == "/frame.jpg":
-            got = self.cam.wait_frame(-1, 1.0)
+            return
+        # an idle camera's latest frame is old: a snapshot or the latest truth waits for a fresh one
+        after = self.cam.frame_index if self.cam.want() else -1
+        if path == "/frame.jpg":
+            got = self.cam.wait_frame(after, 1.0) or self.cam.wait_frame(-1, 0.0)  # frozen: the last one
             if got is None:
                 self._send(503, "text/plain", b"no frame yet\n")
             else:
                 self._send(200, "image/jpeg", got[1])
         elif path.startswith("/truth/"):
             key = path[len("/truth/") :]
+            if key == "latest" and after >= 0:
+                self.cam.wait_frame(after, 1.0)
             frame = self.cam.frame_index if key == "latest" else (int(key) if key.isdigit() else None)
             truth = self.cam.truth(frame) if frame is not None else None
             if truth is None:
@@ -243,7 +293,8 @@ class _Handler(BaseHTTPRequestHandler):
         self.send_header("Content-Type", f"multipart/x-mixed-replace; boundary={BOUNDARY}")
         self.send_header("Cache-Control", "no-cache")
         self.end_headers()
-        last = self.cam.frame_index - 1
+        # the latest frame at once, unless the camera was idle and it is old: then the next one
+        last = self.cam.frame_index - (0 if self.cam._attach() else 1)
         try:
             while True:
                 got = self.cam.wait_frame(last, 0.5)
@@ -257,3 +308,5 @@ class _Handler(BaseHTTPRequestHandler):
                 self.wfile.flush()
         except (BrokenPipeError, ConnectionResetError):
             return
+        finally:
+            self.cam._detach()
