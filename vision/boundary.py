@@ -43,6 +43,37 @@ class Trace:
     merged: np.ndarray
 
 
+@functools.lru_cache(maxsize=32)
+def _rings(start_px: float, max_px: float, step_px: float) -> tuple | None:
+    """The circles :func:`trace_finger` samples, computed once per (start, end, step): radii, samples per
+    circle, where each circle begins in the stacked samples, the samples' angles and offsets (px)."""
+    radii: list[float] = []
+    rho = start_px
+    while rho <= max_px:
+        radii.append(rho)
+        rho += step_px
+    if not radii:
+        return None
+    sizes = [max(48, int(2 * np.pi * r)) for r in radii]
+    phi_all = np.concatenate([np.linspace(-np.pi, np.pi, m, endpoint=False) for m in sizes])
+    rho_all = np.repeat(np.array(radii), sizes)
+    bounds = np.cumsum([0, *sizes])
+    ring_start = np.zeros(len(phi_all), bool)
+    ring_start[bounds[:-1]] = True
+    ring_end = np.zeros(len(phi_all), bool)
+    ring_end[bounds[1:] - 1] = True
+    return (
+        radii,
+        sizes,
+        bounds,
+        phi_all,
+        rho_all * np.cos(phi_all),
+        rho_all * np.sin(phi_all),
+        ring_start,
+        ring_end,
+    )
+
+
 def trace_finger(
     body: np.ndarray,
     tip_uv: np.ndarray,
@@ -55,26 +86,48 @@ def trace_finger(
 ) -> Trace | None:
     """Follow a finger from ``tip_uv`` (2,) in a body mask (h, w) bool; None when no body leaves the tip."""
     h, w = body.shape
+    rings = _rings(float(start_px), float(max_px), float(step_px))
+    if rings is None:
+        return None
+    radii, sizes, bounds, phi_all, dx_all, dy_all, ring_start, ring_end = rings
+    # every circle sampled, and its runs of body found, at once: choosing the arc is the only sequential
+    # part, and it runs on short lists
+    xs = np.rint(tip_uv[0] + dx_all).astype(int)
+    ys = np.rint(tip_uv[1] + dy_all).astype(int)
+    inside = (xs >= 0) & (xs < w) & (ys >= 0) & (ys < h)
+    on = np.zeros(len(xs), bool)
+    on[inside] = body[ys[inside], xs[inside]]
+    before = np.concatenate([[False], on[:-1]])
+    after = np.concatenate([on[1:], [False]])
+    starts = np.flatnonzero(on & (ring_start | ~before)).tolist()  # linear runs [a, b) within each circle
+    ends = (np.flatnonzero(on & (ring_end | ~after)) + 1).tolist()
+    first_run = np.searchsorted(starts, bounds).tolist()
     rhos, angles, merged = [], [], []
     prev = prior_angle
     limit = 1.6  # the first arc may leave the tip well away from the prior (a bent finger)
-    rho = start_px
-    while rho <= max_px:
-        m = max(48, int(2 * np.pi * rho))
-        phi = np.linspace(-np.pi, np.pi, m, endpoint=False)
-        xs = np.rint(tip_uv[0] + rho * np.cos(phi)).astype(int)
-        ys = np.rint(tip_uv[1] + rho * np.sin(phi)).astype(int)
-        inside = (xs >= 0) & (xs < w) & (ys >= 0) & (ys < h)
-        on = np.zeros(m, bool)
-        on[inside] = body[ys[inside], xs[inside]]
-        runs = _circular_runs(on)
+    for k, rho in enumerate(radii):
+        m, base = sizes[k], int(bounds[k])
+        runs = [
+            (a - base, b - base)
+            for a, b in zip(
+                starts[first_run[k] : first_run[k + 1]], ends[first_run[k] : first_run[k + 1]], strict=True
+            )
+        ]
         if not runs:
             break
+        if runs[0][0] == 0 and runs[0][1] != m:
+            # circular order from the first gap, as _circular_runs gives them: a run through the circle's
+            # start comes last, joined to the run that ends the circle
+            head = runs.pop(0)
+            if runs and runs[-1][1] == m:
+                runs[-1] = (runs[-1][0], m + head[1])
+            else:
+                runs.append((m, m + head[1]))
         expect = 2.0 * np.arcsin(min(1.0, finger_radius_px / rho))
         best, best_key = None, np.inf
         for a, b in runs:
             width = (b - a) * 2 * np.pi / m
-            centre = phi[a % m] + 0.5 * width - np.pi / m
+            centre = float(phi_all[base + a % m]) + 0.5 * width - np.pi / m
             if prev is None:
                 key = abs(width - expect)
             else:
@@ -93,7 +146,6 @@ def trace_finger(
         merged.append(width > 1.4 * expect + 0.1 or width < 0.75 * expect)
         prev = centre
         limit = max_turn
-        rho += step_px
     if not rhos:
         return None
     ang = np.unwrap(np.array(angles))
