@@ -95,14 +95,23 @@ class ColourDetector:
         for name, view in calib.views.items():
             a = time.perf_counter()
             x, y, w, h = view.region
-            # only the views' pixels are converted (the frame between and around them is never looked at)
-            roi = cv2.cvtColor(frame[y : y + h, x : x + w], cv2.COLOR_BGR2HSV)
-            t_colour += time.perf_counter() - a
-            marker = cv2.morphologyEx(cv2.inRange(roi, lo, hi), cv2.MORPH_OPEN, kernel)
+            region = frame[y : y + h, x : x + w]
+            marker = np.zeros((h, w), np.uint8)
+            body_u8 = np.zeros((h, w), np.uint8)
+            # only the part of the view that holds the hand is converted and thresholded at full
+            # resolution (a third to a half of it): the rest is water, black in both masks
+            box = self._content_box(region, lo, hi)
+            if box is not None:
+                x0, y0, x1, y1 = box
+                roi = cv2.cvtColor(region[y0:y1, x0:x1], cv2.COLOR_BGR2HSV)
+                t_colour += time.perf_counter() - a
+                marker[y0:y1, x0:x1] = cv2.morphologyEx(cv2.inRange(roi, lo, hi), cv2.MORPH_OPEN, kernel)
+                if self.body_masks:
+                    body_u8[y0:y1, x0:x1] = cv2.inRange(roi, body_lo, body_hi)
             body = None
             if self.body_masks:
                 # flipped into view pixels as one contiguous array: the boundary stage reads it by offsets
-                body = _flip(view, cv2.inRange(roi, body_lo, body_hi)) > 0
+                body = _flip(view, body_u8) > 0
             cands[name] = disk_candidates(marker, calib.marker_radius_mm / view.mm_per_px)
             views[name] = ViewDetections(name, [], body, _unflip(view, marker > 0))
         t1 = time.perf_counter()
@@ -132,6 +141,43 @@ class ColourDetector:
             "tips_ms": (t2 - t1) * 1e3,
         }
         return Detections(views, timings)
+
+    #: sampling step (px) of the coarse pass that finds the hand in a view, and the margin (px) kept
+    #: around what it finds: a region it can miss is under a step wide, a part of the hand it finds is
+    #: within a step of a sample that shows it
+    BOX_STEP = 4
+    BOX_MARGIN = 8
+
+    def _content_box(
+        self, region: np.ndarray, lo: np.ndarray, hi: np.ndarray
+    ) -> tuple[int, int, int, int] | None:
+        """The box (x0, y0, x1, y1) of a view region (h, w, 3) BGR that holds every ball and body pixel,
+        from every ``BOX_STEP``-th pixel thresholded a little wider than the masks; None when empty."""
+        h, w = region.shape[:2]
+        step = self.BOX_STEP
+        sw, sh = max(1, w // step), max(1, h // step)
+        small = cv2.cvtColor(cv2.resize(region, (sw, sh), interpolation=cv2.INTER_NEAREST), cv2.COLOR_BGR2HSV)
+        t = self.t
+        wide_lo = np.array(
+            [max(0, int(lo[0]) - 4), max(0, int(lo[1]) - 20), max(0, int(lo[2]) - 20)], np.uint8
+        )
+        wide_hi = np.array([min(179, int(hi[0]) + 4), 255, 255], np.uint8)
+        found = cv2.inRange(small, wide_lo, wide_hi) | cv2.inRange(
+            small,
+            np.array([0, 0, max(0, t.body_v_min - 20)], np.uint8),
+            np.array([179, min(255, t.body_s_max + 20), 255], np.uint8),
+        )
+        pts = cv2.findNonZero(found)
+        if pts is None:
+            return None
+        bx, by, bw, bh = cv2.boundingRect(pts)
+        fx, fy = w / sw, h / sh  # the nearest-neighbour sampling's step each way (px)
+        m = self.BOX_MARGIN
+        x0 = max(0, int(bx * fx) - m - step)
+        y0 = max(0, int(by * fy) - m - step)
+        x1 = min(w, int(np.ceil((bx + bw) * fx)) + m + step)
+        y1 = min(h, int(np.ceil((by + bh) * fy)) + m + step)
+        return x0, y0, x1, y1
 
     def _marker_range(self, calib: Calibration) -> tuple[np.ndarray, np.ndarray]:
         """The HSV range (lo, hi) (3,) uint8 of the calibration's fingertip colour."""
