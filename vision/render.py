@@ -132,14 +132,22 @@ def _fill_tube(img: np.ndarray, xy: np.ndarray, r: float, colour: Any, line: int
         cv2.circle(img, (int(q[0]), int(q[1])), ri, colour, -1, line, _SHIFT)
 
 
+_Shape = tuple[np.ndarray | None, np.ndarray, np.ndarray]
+
 #: A disk left out of a tube's silhouette may stick out of the outline polygon by at most this (px).
 _DISK_TOLERANCE_PX = 0.05
 #: Above this total turning (rad) of a projected centreline its outline may overlap itself (a hairpin,
 #: a fold where the bending plane is seen edge on); fillPoly's even-odd rule would leave holes there.
 _MAX_TURN_RAD = np.radians(150.0)
+#: How much wider (px) the outline is drawn when disks are left out. A disk at every centreline point,
+#: each with its own anti-aliased edge touching the outline's (OpenCV's coverage counted twice there),
+#: made the rim 0.14 px wider on average than the outline alone: the summed coverage per pixel of
+#: perimeter over the tubes of random poses in the simulated rig's views. Widening the outline by as
+#: much keeps the rim where the colour detector and the learned models have seen it.
+_RIM_WIDENING_PX = 0.14
 
 
-def _tube_shape(xy: np.ndarray, r: float) -> tuple[np.ndarray | None, np.ndarray, np.ndarray]:
+def _tube_shape(xy: np.ndarray, r: float) -> _Shape:
     """The silhouette of a tube of radius ``r`` px along points ``xy`` (n, 2), as OpenCV draws it.
 
     Returns the outline polygon (m, 2) (or None), the centres (k, 2) of the disks it needs and the
@@ -150,60 +158,30 @@ def _tube_shape(xy: np.ndarray, r: float) -> tuple[np.ndarray | None, np.ndarray
     1.5 r, where the inner offset folds, or a turning so large that the outline may overlap itself
     (every disk then, as the labels have). Elsewhere a disk lies inside the polygon (to well under
     0.1 px): drawing one there anyway (about 900 per frame) used to be most of the renderer's time.
-    What it did add was OpenCV's anti-aliased edges counted twice where disk and outline touch, so the
-    picture's rim now lies 0.03-0.1 px further in on average, closer to the true silhouette.
+    Where disks are left out the outline is widened by ``_RIM_WIDENING_PX`` to make up for what their
+    anti-aliased edges added.
     """
-    q = np.round(xy * _ONE).astype(np.int32)
-    n = len(xy)
-    if n < 2:
+    if len(xy) < 2:
+        q = np.round(xy * _ONE).astype(np.int32)
         return None, q, q
-    d = np.empty_like(xy)
-    d[1:-1] = 0.5 * (xy[2:] - xy[:-2])  # np.gradient's central differences, one-sided at the ends
-    d[0] = xy[1] - xy[0]
-    d[-1] = xy[-1] - xy[-2]
-    norm = np.hypot(d[:, 0], d[:, 1])
-    good = norm > 1e-6
-    gi = np.flatnonzero(good)
-    if len(gi) < 2:
-        return None, q, q
-    dg, ng = d[gi], norm[gi, None]
-    nrm = np.stack([-dg[:, 1], dg[:, 0]], -1) / ng
-    c = xy[gi]
-    poly = np.vstack([c + r * nrm, (c - r * nrm)[::-1]])
-    poly_q = np.round(poly * _ONE).astype(np.int32)
-    t = dg / ng
-    ang = np.arccos(np.clip(np.einsum("ij,ij->i", t[1:], t[:-1]), -1.0, 1.0))  # (len(gi) - 1,) rad
-    if ang.sum() > _MAX_TURN_RAD:
-        return poly_q, q, q
-    seg = np.hypot(*(c[1:] - c[:-1]).T)
-    sharp = (ang > np.sqrt(8.0 * _DISK_TOLERANCE_PX / r)) | (seg < 1.5 * r * ang)
-    keep = ~good
-    keep[0] = keep[-1] = True
-    keep[gi[:-1][sharp]] = True
-    keep[gi[1:][sharp]] = True
-    return poly_q, q[keep], q
-
-
-_Shape = tuple[np.ndarray | None, np.ndarray, np.ndarray]
+    return _tube_shapes(xy[None], np.array([float(r)]))[0]
 
 
 def _tube_shapes(xy: np.ndarray, r: np.ndarray) -> list[_Shape]:
     """:func:`_tube_shape` of k tubes at once: points ``xy`` (k, n, 2) with n ≥ 2, radii ``r`` (k,) px.
 
-    The same arithmetic, vectorised over the tubes of a view (a frame draws some eighty); a tube with
-    coincident neighbouring points (seen end on) goes through :func:`_tube_shape`.
+    Vectorised over tubes (numpy's cost is per call: a frame draws some eighty tubes); a tube with
+    coincident neighbouring points (seen end on) goes through :func:`_masked_tube_shape`.
     """
     q = np.round(xy * _ONE).astype(np.int32)
     d = np.empty_like(xy)
-    d[:, 1:-1] = 0.5 * (xy[:, 2:] - xy[:, :-2])
+    d[:, 1:-1] = 0.5 * (xy[:, 2:] - xy[:, :-2])  # np.gradient's central differences, one-sided at the ends
     d[:, 0] = xy[:, 1] - xy[:, 0]
     d[:, -1] = xy[:, -1] - xy[:, -2]
     norm = np.hypot(d[..., 0], d[..., 1])  # (k, n)
     good = (norm > 1e-6).all(axis=1)
-    t = d / np.where(norm > 1e-6, norm, 1.0)[..., None]
-    off = r[:, None, None] * np.stack([-t[..., 1], t[..., 0]], -1)
-    poly_q = np.round(np.concatenate([xy + off, (xy - off)[:, ::-1]], axis=1) * _ONE).astype(np.int32)
-    ang = np.arccos(np.clip(np.einsum("knj,knj->kn", t[:, 1:], t[:, :-1]), -1.0, 1.0))  # (k, n - 1)
+    t = d / np.where(norm > 1e-6, norm, 1.0)[..., None]  # unit tangents
+    ang = np.arccos(np.clip(np.einsum("knj,knj->kn", t[:, 1:], t[:, :-1]), -1.0, 1.0))  # (k, n - 1) rad
     step = np.diff(xy, axis=1)
     seg = np.hypot(step[..., 0], step[..., 1])
     sharp = (ang > np.sqrt(8.0 * _DISK_TOLERANCE_PX / r)[:, None]) | (seg < 1.5 * r[:, None] * ang)
@@ -212,10 +190,28 @@ def _tube_shapes(xy: np.ndarray, r: np.ndarray) -> list[_Shape]:
     keep[:, :-1] |= sharp
     keep[:, 1:] |= sharp
     keep[ang.sum(axis=1) > _MAX_TURN_RAD] = True
+    r_out = r + _RIM_WIDENING_PX * ~keep.all(axis=1)
+    off = r_out[:, None, None] * np.stack([-t[..., 1], t[..., 0]], -1)
+    poly_q = np.round(np.concatenate([xy + off, (xy - off)[:, ::-1]], axis=1) * _ONE).astype(np.int32)
     return [
-        (poly_q[i], q[i][keep[i]], q[i]) if good[i] else _tube_shape(xy[i], float(r[i]))
+        (poly_q[i], q[i][keep[i]], q[i]) if good[i] else _masked_tube_shape(xy[i], float(r[i]))
         for i in range(len(xy))
     ]
+
+
+def _masked_tube_shape(xy: np.ndarray, r: float) -> _Shape:
+    """:func:`_tube_shape` of a tube with coincident neighbouring points: the outline of the others, and
+    every disk (such a tube is seen end on, or nearly: short and rare)."""
+    q = np.round(xy * _ONE).astype(np.int32)
+    d = np.gradient(xy, axis=0)
+    norm = np.hypot(d[:, 0], d[:, 1])
+    good = norm > 1e-6
+    if good.sum() < 2:
+        return None, q, q
+    n = np.stack([-d[good, 1], d[good, 0]], -1) / norm[good, None]
+    c = xy[good]
+    poly = np.vstack([c + r * n, (c - r * n)[::-1]])
+    return np.round(poly * _ONE).astype(np.int32), q, q
 
 
 class _ViewMap:
@@ -232,6 +228,18 @@ class _ViewMap:
     def canvas(self, uv: np.ndarray) -> np.ndarray:
         """Canvas pixels (..., 2) of flipped-view pixels (..., 2)."""
         return uv * self.scale + self.shift
+
+
+@dataclass(frozen=True)
+class _ViewTubes:
+    """One view's share of :meth:`Renderer._tubes`: centrelines (6, n, 2) and (3, n, 2) in view pixels,
+    and the outlines of the fingers' collars and bodies and of the palm actuators."""
+
+    fingers_uv: np.ndarray
+    palm_uv: np.ndarray
+    collars: list[_Shape]
+    bodies: list[_Shape]
+    palms: list[_Shape]
 
 
 class _Paint:
@@ -297,6 +305,7 @@ class Renderer:
         tips_px: dict[str, np.ndarray] = {}
         visible: dict[str, np.ndarray] = {}
         label_images: dict[str, np.ndarray] = {}
+        tubes = self._tubes(pose)
         for name, view in self.calib.views.items():
             x, y, w, h = view.region
             # draw straight into the mirrored region (points mirrored), labels in flipped-view pixels
@@ -304,7 +313,7 @@ class Renderer:
             lab = np.zeros((h, w), np.uint8) if labels else None
             self._view = view
             self._map = self._maps[name]
-            self._draw_view(canvas, lab, view, pose, bottle)
+            self._draw_view(canvas, lab, view, pose, bottle, tubes[name])
             uv = view.project(pose.tips)
             tips_px[name] = view.to_composite(uv)
             if lab is not None:
@@ -335,6 +344,33 @@ class Renderer:
             cv2.rectangle(img, (x, y), (x + w - 1, y + h - 1), (70, 70, 74), 2)
         return img
 
+    def _tubes(self, pose: HandPose) -> dict[str, _ViewTubes]:
+        """Per view: the pose's centrelines in view pixels, and the outlines of every tube that does not
+        depend on the drawing order (collars, finger bodies, palm actuators), worked out for all views
+        at once (numpy's cost is per call, not per tube)."""
+        views = list(self.calib.views.values())
+        fingers_uv = [v.project(pose.centrelines) for v in views]  # (6, n, 2) each
+        palm_uv = [v.project(pose.palm_centrelines) for v in views]  # (3, n, 2) each
+        fxy = np.stack([self._maps[v.name].canvas(uv) for v, uv in zip(views, fingers_uv, strict=True)])
+        pxy = np.stack([self._maps[v.name].canvas(uv) for v, uv in zip(views, palm_uv, strict=True)])
+        nv, nf, n, _ = fxy.shape
+        npalm = pxy.shape[1]
+        mm = np.array([v.mm_per_px for v in views])  # (V,)
+        r = self._finger_radii[None, :] / mm[:, None]  # (V, 6) px
+        collars = _tube_shapes(fxy[:, :, :2].reshape(nv * nf, 2, 2), (r * 1.15).ravel())
+        bodies = _tube_shapes(fxy[:, :, 1:].reshape(nv * nf, n - 1, 2), r.ravel())
+        palms = _tube_shapes(pxy.reshape(nv * npalm, -1, 2), np.repeat(10.0 / mm, npalm))
+        return {
+            v.name: _ViewTubes(
+                fingers_uv[k],
+                palm_uv[k],
+                collars[k * nf : (k + 1) * nf],
+                bodies[k * nf : (k + 1) * nf],
+                palms[k * npalm : (k + 1) * npalm],
+            )
+            for k, v in enumerate(views)
+        }
+
     def _draw_view(
         self,
         canvas: np.ndarray,
@@ -342,10 +378,8 @@ class Renderer:
         view: ViewCalib,
         pose: HandPose,
         bottle: Bottle | None,
+        tubes: _ViewTubes,
     ) -> None:
-        # every centreline of the pose projected at once: (6, n, 2) and (3, n, 2) flipped-view pixels
-        fingers_uv = view.project(pose.centrelines)
-        palm_uv = view.project(pose.palm_centrelines)
         fingers_depth = view.depth(pose.centrelines)  # (6, n) mm
         items: list[tuple[float, str, int]] = []
         for i, d in enumerate(fingers_depth.mean(axis=1)):
@@ -358,20 +392,14 @@ class Renderer:
             zc = 0.5 * (bottle.z_range_mm[0] + bottle.z_range_mm[1])
             items.append((float(view.depth(np.array([cx, cy, zc]))), "bottle", 0))
         items.sort(key=lambda t: -t[0])  # far first
-        # the outlines of every fixed tube of the view at once (the collar, the body, the palm actuators)
-        m = self._map
-        fingers_xy = m.canvas(fingers_uv)
-        r_px = self._finger_radii / view.mm_per_px
-        collars = _tube_shapes(fingers_xy[:, :2], r_px * 1.15)
-        bodies = _tube_shapes(fingers_xy[:, 1:], r_px)
         r_palm = 10.0 / view.mm_per_px
-        palms = _tube_shapes(m.canvas(palm_uv), np.full(len(palm_uv), r_palm))
         for _, kind, i in items:
             if kind == "finger":
-                shapes = (collars[i], bodies[i])
-                self._draw_finger(canvas, lab, view, pose, i, fingers_uv[i], fingers_depth[i], shapes)
+                shapes = (tubes.collars[i], tubes.bodies[i])
+                self._draw_finger(canvas, lab, view, pose, i, tubes.fingers_uv[i], fingers_depth[i], shapes)
             elif kind == "palm_act":
-                self._tube(canvas, lab, palm_uv[i], r_palm, self._paint_palm, LABEL_PALM, palms[i])
+                palm = tubes.palms[i]
+                self._tube(canvas, lab, tubes.palm_uv[i], r_palm, self._paint_palm, LABEL_PALM, palm)
             elif kind == "palm_body":
                 self._draw_palm_body(canvas, lab, view)
             elif kind == "bottle" and bottle is not None:

@@ -108,7 +108,7 @@ def _arc(n: int, bend_rad: float, radius_px: float, squash: float = 1.0) -> np.n
         _arc(15, 1e-9, 1e9),  # straight
         _arc(15, 1.2, 120.0),  # a bent finger seen square on
         _arc(15, 1.7, 95.0, squash=0.15),  # seen nearly along its bending plane: a tight turn
-        _arc(60, 2.0, 10.0),  # finely sampled but curving tighter than the radius: the inner side folds
+        _arc(38, 2.38, 7.26),  # finely sampled but curving tighter than the radius: the inner side folds
         _arc(40, 3.0, 60.0, squash=0.2),  # a hairpin: the outline overlaps itself
         np.repeat([[80.0, 80.0]], 15, axis=0),  # seen end on: every point in one place
     ],
@@ -117,7 +117,7 @@ def _arc(n: int, bend_rad: float, radius_px: float, squash: float = 1.0) -> np.n
 def test_tube_outline_shortcut_fills_the_same_pixels(xy):
     import cv2
 
-    from vision.render import _fill_tube, _tube_shape, _tube_shapes
+    from vision.render import _RIM_WIDENING_PX, _fill_tube, _tube_shape, _tube_shapes
 
     r = 14.6
     full = np.zeros((260, 260), np.uint8)
@@ -129,9 +129,13 @@ def test_tube_outline_shortcut_fills_the_same_pixels(xy):
     for q in disks.tolist():
         cv2.circle(fast, tuple(q), round(r * 16), 255, -1, cv2.LINE_8, 4)
     assert len(disks) <= len(points)
-    # the same silhouette but for a few pixels on its rim (no holes where the outline folds)
-    assert np.count_nonzero(full != fast) <= 0.005 * np.count_nonzero(full)
-    assert np.count_nonzero(fast[full > 0] == 0) <= 0.005 * np.count_nonzero(full)
-    batched = _tube_shapes(xy[None], np.array([r]))[0]
+    # every pixel of the full silhouette but a few on its rim: no holes where the outline folds
+    area = np.count_nonzero(full)
+    assert np.count_nonzero(fast[full > 0] == 0) <= 0.005 * area
+    # and beyond it at most the band the outline is widened by, along both sides
+    length = float(np.hypot(*np.diff(xy, axis=0).T).sum())
+    assert np.count_nonzero(full[fast > 0] == 0) <= 2 * length * (_RIM_WIDENING_PX + 0.05) + 0.005 * area
+    # worked out beside another tube, it comes out the same
+    batched = _tube_shapes(np.stack([xy[::-1] * 0.5, xy]), np.array([2.0 * r, r]))[1]
     for a, b in zip(batched, (poly, disks, points), strict=True):
         assert (a is None and b is None) or np.array_equal(a, b)
