@@ -116,8 +116,8 @@ def trace_finger(
         if not runs:
             break
         if runs[0][0] == 0 and runs[0][1] != m:
-            # circular order from the first gap, as _circular_runs gives them: a run through the circle's
-            # start comes last, joined to the run that ends the circle
+            # circular order from the first gap: a run through the circle's start comes last, joined to
+            # the run that ends the circle
             head = runs.pop(0)
             if runs and runs[-1][1] == m:
                 runs[-1] = (runs[-1][0], m + head[1])
@@ -266,28 +266,6 @@ def thumb_slope(
     return float(wrap_line_angle(np.arctan2(e[2], e[1]))), len(xs)
 
 
-def _run_bounds(on: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Runs [a, b) of True in a circular boolean array (m,) as arrays of starts and ends (an end may
-    exceed m for a run through the end)."""
-    m = len(on)
-    if not on.any():
-        return np.zeros(0, np.intp), np.zeros(0, np.intp)
-    if on.all():
-        return np.zeros(1, np.intp), np.full(1, m, np.intp)
-    start = int(np.argmin(on))  # begin at a False so no run is cut
-    rolled = np.concatenate((on[start:], on[:start]))
-    edges = np.flatnonzero(rolled[1:] != rolled[:-1]) + (start + 1)  # alternately a run's start and end
-    if len(edges) % 2:
-        edges = np.append(edges, start + m)  # the last run reaches the end of the rolled array
-    return edges[0::2], edges[1::2]
-
-
-def _circular_runs(on: np.ndarray) -> list[tuple[int, int]]:
-    """Runs [a, b) of True in a circular boolean array (b may exceed len for a run through the end)."""
-    a, b = _run_bounds(on)
-    return list(zip(a.tolist(), b.tolist(), strict=True))
-
-
 def _wrap(a: float) -> float:
     return float((a + np.pi) % (2 * np.pi) - np.pi)
 
@@ -316,6 +294,19 @@ def _annulus(rad: int, lo: float, hi: float, stride: int) -> tuple[np.ndarray, n
     return ox.astype(np.float32), oy.astype(np.float32), (oy * stride + ox).astype(np.intp)
 
 
+@dataclass(frozen=True)
+class AxisRequest:
+    """The arguments of one :func:`local_axis` call (see there), for :func:`local_axes`."""
+
+    body: np.ndarray
+    tip_uv: np.ndarray
+    start_px: float
+    stop_px: float
+    finger_radius_px: float
+    prior_angle: float | None = None
+    band_px: float = 2.0
+
+
 def local_axis(
     body: np.ndarray,
     tip_uv: np.ndarray,
@@ -332,80 +323,156 @@ def local_axis(
     band means are fitted linearly in ρ and extrapolated to ρ = 0 (the tangent, see the module's notes).
     A band whose pixel count does not fit one finger (merged with another, partly hidden) ends the fit.
     """
-    h, w = body.shape
-    u, v = float(tip_uv[0]), float(tip_uv[1])
-    rad = int(np.ceil(stop_px)) + 1
-    ui, vi = round(u), round(v)
-    ox, oy, flat = _annulus(rad, start_px, stop_px, w)
-    if rad <= ui < w - rad and rad <= vi < h - rad and body.flags.c_contiguous:
-        # the whole annulus inside the view: one gather from the flat mask
-        on = body.reshape(-1).take(flat + (vi * w + ui))
-    else:
-        xs, ys = ox.astype(np.intp) + ui, oy.astype(np.intp) + vi
-        on = (xs >= 0) & (xs < w) & (ys >= 0) & (ys < h)
-        on[on] = body[ys[on], xs[on]]
-    # float32: a tenth of a pixel is all the precision the angles need, at half the cost
-    dx = ox[on] - np.float32(u - ui)
-    dy = oy[on] - np.float32(v - vi)
+    req = AxisRequest(body, tip_uv, start_px, stop_px, finger_radius_px, prior_angle, band_px)
+    return local_axes([req])[0]
+
+
+def local_axes(requests: list[AxisRequest]) -> list[LocalAxis | None]:
+    """:func:`local_axis` for many tips and views at once, each exactly as alone.
+
+    The pixels of all annuli are stacked, so each step is one numpy call for the whole frame (a frame asks
+    for about 18 axes of a few thousand pixels each: per-call overhead, not arithmetic, was the cost).
+    """
+    n_req = len(requests)
+    out: list[LocalAxis | None] = [None] * n_req
+    if n_req == 0:
+        return out
+    # -- the body pixels of every annulus, stacked; ``seg`` says whose
+    parts_x, parts_y, sizes = [], [], []
+    for r in requests:
+        body = r.body
+        h, w = body.shape
+        u, v = float(r.tip_uv[0]), float(r.tip_uv[1])
+        rad = int(np.ceil(r.stop_px)) + 1
+        ui, vi = round(u), round(v)
+        ox, oy, flat = _annulus(rad, r.start_px, r.stop_px, w)
+        if rad <= ui < w - rad and rad <= vi < h - rad and body.flags.c_contiguous:
+            # the whole annulus inside the view: one gather from the flat mask
+            on = body.reshape(-1).take(flat + (vi * w + ui))
+        else:
+            xs, ys = ox.astype(np.intp) + ui, oy.astype(np.intp) + vi
+            on = (xs >= 0) & (xs < w) & (ys >= 0) & (ys < h)
+            on[on] = body[ys[on], xs[on]]
+        # float32: a tenth of a pixel is all the precision the angles need, at half the cost
+        parts_x.append(ox[on] - np.float32(u - ui))
+        parts_y.append(oy[on] - np.float32(v - vi))
+        sizes.append(len(parts_x[-1]))
+    dx, dy = np.concatenate(parts_x), np.concatenate(parts_y)
+    seg = np.repeat(np.arange(n_req), sizes)
+    start64 = np.array([r.start_px for r in requests])
+    start = start64.astype(np.float32)
+    stop = np.array([r.stop_px for r in requests], np.float32)
+    band_w = np.array([r.band_px for r in requests])
+    radius = np.array([r.finger_radius_px for r in requests])
     rho = np.sqrt(dx * dx + dy * dy)  # np.hypot is four times slower
-    keep = (rho >= start_px) & (rho < stop_px)
-    if np.count_nonzero(keep) < 10:
-        return None
-    dx, dy, rho = dx[keep], dy[keep], rho[keep]
+    keep = (rho >= start[seg]) & (rho < stop[seg])
+    dx, dy, rho, seg = dx[keep], dy[keep], rho[keep], seg[keep]
+    alive = np.bincount(seg, minlength=n_req) >= 10
     ang = np.arctan2(dy, dx)
-    # where the body leaves the ball: the angular sector of the first bands nearest the prior
-    first = rho < start_px + 3 * band_px
-    if np.count_nonzero(first) < 5:
-        return None
+    # -- where the body leaves the ball: the angular sector of the first bands nearest the prior
+    first = rho < (start64 + 3 * band_w).astype(np.float32)[seg]
+    alive &= np.bincount(seg[first], minlength=n_req) >= 5
     nb = 72
-    hist = np.bincount(((ang[first] + np.pi) * (nb / (2 * np.pi))).astype(int) % nb, minlength=nb) > 0
-    a, b = _run_bounds(hist)
-    if len(a) == 0:
-        return None
-    centre = -np.pi + (a + b) * (np.pi / nb)
-    if prior_angle is None:
-        exit_angle = float(centre[np.argmax(b - a)])  # the widest run
-    else:
-        key = np.abs(_wrap_arr(centre - prior_angle))
-        k = int(np.argmin(key))
-        if key[k] > 1.6:
-            return None
-        exit_angle = float(centre[k])
-    n_max = int((stop_px - start_px) / band_px)
-    band = np.minimum(((rho - start_px) / band_px).astype(np.intp), n_max)
-    n_bands = int(band.max()) + 1
-    centres = start_px + (np.arange(n_bands) + 0.5) * band_px
-    half = np.arcsin(np.minimum(1.0, finger_radius_px / centres))
-    expect = 2.0 * finger_radius_px * band_px  # pixels of one finger crossing a band
+    bins = ((ang[first] + np.pi) * (nb / (2 * np.pi))).astype(np.intp) % nb
+    hist = np.bincount(seg[first] * nb + bins, minlength=n_req * nb).reshape(n_req, nb) > 0
+    exit_angle = np.full(n_req, np.nan)
+    prior = np.array([np.nan if r.prior_angle is None else r.prior_angle for r in requests])
+    rows, a, b = _run_bounds_2d(hist)
+    if len(rows):
+        centre = -np.pi + (a + b) * (np.pi / nb)
+        # with a prior the run nearest it (within 1.6 rad), without one the widest; first of equals
+        key = np.where(np.isnan(prior[rows]), -(b - a).astype(float), np.abs(_wrap_arr(centre - prior[rows])))
+        key[~np.isnan(prior[rows]) & (key > 1.6)] = np.inf
+        order = np.lexsort((key, rows))
+        lead = order[np.r_[True, rows[order][1:] != rows[order][:-1]]]
+        good_key = np.isfinite(key[lead])
+        exit_angle[rows[lead[good_key]]] = centre[lead[good_key]]
+    alive &= np.isfinite(exit_angle)
+    # -- narrowing windows around the band means, every annulus at once
+    n_max = np.array([int((r.stop_px - r.start_px) / r.band_px) for r in requests])
+    n_b = int(n_max.max()) + 1
+    band = np.minimum(((rho - start[seg]) / band_w.astype(np.float32)[seg]).astype(np.intp), n_max[seg])
+    gband = seg * n_b + band
+    j = np.arange(n_b)
+    centres = start64[:, None] + (j + 0.5) * band_w[:, None]  # (R, B)
+    real = j <= n_max[:, None]  # bands an annulus has
+    half = np.arcsin(np.minimum(1.0, radius[:, None] / centres))
+    expect = (2.0 * radius * band_w)[:, None]  # pixels of one finger crossing a band
+    ex = np.where(alive, exit_angle, 0.0)
     # angles from the exit direction, wrapped once: the windows below stay within ±π of it (checked)
-    rel = ang - np.float32(exit_angle)
+    rel = ang - ex.astype(np.float32)[seg]
     rel -= np.float32(2 * np.pi) * np.rint(rel * np.float32(0.5 / np.pi))
-    predicted = np.zeros(n_bands)  # the window's middle per band, from the exit direction
-    n_good = 0
-    means = np.zeros(n_bands)
-    cnt = np.zeros(n_bands)
-    coef = (0.0, 0.0)
-    # narrowing windows: the last one holds this finger's crossing only, not a neighbour's a few mm away
+    predicted = np.zeros((n_req, n_b))  # each window's middle, from the exit direction
+    coef = np.zeros((n_req, 2))
+    n_good = np.zeros(n_req, np.intp)
+    means = cnt = predicted
     for slack in (0.3, 0.12, 0.05):
-        off = rel - predicted.astype(np.float32).take(band)
+        off = rel - predicted.astype(np.float32).reshape(-1).take(gband)
         reach = half + slack
-        if float(np.max(np.abs(predicted) + reach)) > np.pi:
+        if float(np.max((np.abs(predicted) + reach)[real & alive[:, None]], initial=0.0)) > np.pi:
             off = _wrap_arr(off)  # a window reaching round past ±π (not seen on real fingers)
-        inside = (np.abs(off) < reach.astype(np.float32).take(band)).astype(np.float32)
-        cnt = np.bincount(band, weights=inside, minlength=n_bands)
+        inside = (np.abs(off) < reach.astype(np.float32).reshape(-1).take(gband)).astype(np.float32)
+        cnt = np.bincount(gband, weights=inside, minlength=n_req * n_b).reshape(n_req, n_b)
         # the angular middle of each band's crossing: the centreline at chord length ρ
-        means = predicted + np.bincount(band, weights=off * inside, minlength=n_bands) / np.maximum(cnt, 1)
-        ok = (cnt > 0.6 * expect) & (cnt < 1.45 * expect)
-        n_good = int(np.argmin(ok)) if not ok.all() else n_bands  # stop at the first band that is not clean
-        if n_good < 3:
-            return None
-        coef = _line_fit(centres[:n_good], means[:n_good], np.sqrt(cnt[:n_good]))
-        predicted = coef[0] * centres + coef[1]
-    fit = coef[0] * centres[:n_good] + coef[1]
-    rms = float(np.sqrt(np.mean((fit - means[:n_good]) ** 2)))
-    psi0 = float(coef[1]) + exit_angle  # the chord angle extrapolated to the tip: the tangent, into the body
-    weight = float(min(1.0, n_good / 5.0) * np.exp(-rms / 0.03))
-    return LocalAxis(-np.array([np.cos(psi0), np.sin(psi0)]), exit_angle, weight, float(centres[n_good - 1]))
+        sums = np.bincount(gband, weights=off * inside, minlength=n_req * n_b).reshape(n_req, n_b)
+        means = predicted + sums / np.maximum(cnt, 1)
+        ok = (cnt > 0.6 * expect) & (cnt < 1.45 * expect) & real
+        # stop at the first band that is not one clean finger (the padding band past the last is not)
+        n_good = np.argmin(np.concatenate([ok, np.zeros((n_req, 1), bool)], axis=1), axis=1)
+        alive &= n_good >= 3
+        if not alive.any():
+            return out
+        wts = np.sqrt(cnt) * (j < n_good[:, None])
+        coef = _line_fits(centres, means, wts)
+        predicted = coef[:, :1] * centres + coef[:, 1:]
+    for k in np.flatnonzero(alive):
+        ng = int(n_good[k])
+        fit = coef[k, 0] * centres[k, :ng] + coef[k, 1]
+        rms = float(np.sqrt(np.mean((fit - means[k, :ng]) ** 2)))
+        psi0 = float(coef[k, 1]) + float(
+            exit_angle[k]
+        )  # the chord angle at the tip: the tangent, into the body
+        weight = float(min(1.0, ng / 5.0) * np.exp(-rms / 0.03))
+        out[k] = LocalAxis(
+            -np.array([np.cos(psi0), np.sin(psi0)]), float(exit_angle[k]), weight, float(centres[k, ng - 1])
+        )
+    return out
+
+
+def _run_bounds_2d(on: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The runs [start, end) of True in each row of ``on`` (R, m), each row read as a circle: (row, start,
+    end) (K,) of every run, rows in order and each row's runs in order from its first False (an end may
+    exceed m for a run through the row's end; a row all True is the one run (0, m))."""
+    m = on.shape[1]
+    full = on.all(axis=1)
+    some = on.any(axis=1) & ~full
+    rows_full = np.flatnonzero(full)
+    r_idx = np.flatnonzero(some)
+    if len(r_idx) == 0:
+        return rows_full, np.zeros(len(rows_full), np.intp), np.full(len(rows_full), m, np.intp)
+    first_false = np.argmin(on[r_idx], axis=1)  # begin at a False so no run is cut
+    cols = (first_false[:, None] + np.arange(m)) % m
+    rolled = on[r_idx[:, None], cols]
+    padded = np.concatenate([rolled, np.zeros((len(r_idx), 1), bool)], axis=1)
+    rs, starts = np.nonzero(padded[:, 1:] & ~padded[:, :-1])
+    _, ends = np.nonzero(~padded[:, 1:] & padded[:, :-1])
+    rows = np.concatenate([r_idx[rs], rows_full])
+    a = np.concatenate([starts + 1 + first_false[rs], np.zeros(len(rows_full), np.intp)])
+    b = np.concatenate([ends + 1 + first_false[rs], np.full(len(rows_full), m, np.intp)])
+    order = np.argsort(rows, kind="stable")
+    return rows[order], a[order], b[order]
+
+
+def _line_fits(x: np.ndarray, y: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """Weighted least-squares lines y = a x + b per row of (R, B) arrays: (R, 2) [a, b] (rows of zero
+    weight give zeros)."""
+    sw = w.sum(axis=1)
+    safe = np.where(sw > 0, sw, 1.0)
+    mx, my = (w * x).sum(axis=1) / safe, (w * y).sum(axis=1) / safe
+    dx = x - mx[:, None]
+    sxx = (w * dx * dx).sum(axis=1)
+    a = np.where(sxx > 1e-12, (w * dx * (y - my[:, None])).sum(axis=1) / np.where(sxx > 1e-12, sxx, 1.0), 0.0)
+    return np.stack([a, my - a * mx], axis=1)
 
 
 def thumb_component(

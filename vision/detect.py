@@ -132,7 +132,9 @@ class ColourDetector:
                 n = cands[name].n_seeds
                 view = calib.views[name]
                 disks = finish_disks(cands[name], centres[k : k + n], supports[k : k + n])
-                views[name].tips = [TipDetection(_to_view(view, c), s, area) for c, s, area in disks]
+                if disks:
+                    uv = _to_view(view, np.array([c for c, _, _ in disks]))  # (n, 2), one conversion per view
+                    views[name].tips = [TipDetection(uv[j], s, area) for j, (_, s, area) in enumerate(disks)]
                 k += n
         t2 = time.perf_counter()
         timings = {

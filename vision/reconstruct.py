@@ -26,9 +26,10 @@ from kinematics.model import HandConfig, HandModel
 from kinematics.names import FINGERS, PALM, THUMBS
 from kinematics.workspace import WorkspaceDatabase
 from vision.boundary import (
+    AxisRequest,
     LocalAxis,
     combine_directions,
-    local_axis,
+    local_axes,
     thumb_component,
     thumb_slope,
     thumb_slope_from_component,
@@ -162,6 +163,7 @@ class Reconstructor:
         t = time.perf_counter()
         obs: dict[str, FingerObservation] = {}
         extras: dict[str, tuple[np.ndarray | None, float | None]] = {}
+        self._prefetch_axes(tips, det)
         directions = {
             f: self._direction(f, tip, det) if self.use_directions else None for f, tip in tips.items()
         }
@@ -251,6 +253,10 @@ class Reconstructor:
         return cache[key]  # type: ignore[return-value]
 
     def _axis_uncached(self, f: str, tip: Tip3D, det: Detections, name: str) -> LocalAxis | None:
+        req = self._axis_request(f, tip, det, name)
+        return None if req is None else local_axes([req])[0]
+
+    def _axis_request(self, f: str, tip: Tip3D, det: Detections, name: str) -> AxisRequest | None:
         vd = det.views.get(name)
         if vd is None or vd.body is None:
             return None
@@ -258,7 +264,7 @@ class Reconstructor:
         i = FINGERS.index(f)
         uv = view.project(tip.position)
         prior = view.project(self._rest_bases[i]) - uv
-        return local_axis(
+        return AxisRequest(
             vd.body,
             uv,
             start_px=(self.calib.marker_radius_mm + 1.0) / view.mm_per_px,
@@ -267,6 +273,34 @@ class Reconstructor:
             prior_angle=float(np.arctan2(prior[1], prior[0])),
             band_px=max(1.5, 1.0 / view.mm_per_px),
         )
+
+    def _prefetch_axes(self, tips: dict[str, Tip3D], det: Detections) -> None:
+        """The local axes the boundary stage will ask for (each tip in its direction views, each thumb in
+        its slope view), measured in one :func:`~vision.boundary.local_axes` batch into the cache."""
+        wanted: list[tuple[str, Tip3D, str]] = []
+        for f, tip in tips.items():
+            names = self._direction_views(tip, det) if self.use_directions else []
+            thumb_view = self._thumb_views.get(f)
+            if self.use_slopes and thumb_view is not None and thumb_view in tip.views:
+                names = [*names, thumb_view]
+            wanted += [(f, tip, name) for name in dict.fromkeys(names)]
+        cache = self._axis_cache
+        if cache.get("frame") is not det:
+            cache.clear()
+            cache["frame"] = det
+        keys, reqs = [], []
+        for f, tip, name in wanted:
+            key = (f, name, tuple(np.round(tip.position, 3)))
+            if key in cache:
+                continue
+            req = self._axis_request(f, tip, det, name)
+            if req is None:
+                cache[key] = None
+            else:
+                keys.append(key)
+                reqs.append(req)
+        for key, axis in zip(keys, local_axes(reqs), strict=True):
+            cache[key] = axis
 
     def _plausible(self, f: str, tip: np.ndarray, direction: np.ndarray, max_deg: float = 25.0) -> bool:
         """Whether the finger can point its tip that way at that place (within ``max_deg``): the distance
