@@ -5,7 +5,9 @@ waiting for a core. Frames are rendered beforehand (the default realism: noise, 
 reachable poses, so only the pipeline is timed. ``cv2.setNumThreads(1)`` keeps OpenCV on one core, as
 the target is stated for. Target: under 10 ms per frame for the colour pipeline (well ahead of a 30 fps
 camera, 33 ms). The renderer's own cost (what the simulated camera spends per frame, JPEG included) is
-printed beside it against the 33 ms a 30 fps stream allows.
+printed beside it against the 33 ms a 30 fps stream allows. The pipeline then runs the frames
+``PASSES`` times more and each frame's least CPU time is printed too: what a frame costs when no other
+process interferes, the figure to compare between versions on a shared machine.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from vision.reconstruct import Reconstructor
 from vision.render import Renderer
 
 FRAMES = 60
+PASSES = 5
 TARGET_MS = 10.0
 
 
@@ -51,6 +54,18 @@ def run() -> list[str]:
         wall.append((time.perf_counter() - t) * 1e3)
         for k, v in out.timings_ms.items():
             stages.setdefault(k, []).append(v)
+    # On a shared machine another process can take the core (and its caches) in the middle of any frame;
+    # the least CPU time each frame took over a few passes is the figure that interference cannot inflate.
+    # Stages are timed by the wall clock, so each stage of each frame takes its least over the passes too.
+    best = np.array(cpu)
+    best_stages = {k: np.array(v) for k, v in stages.items()}
+    for _ in range(PASSES - 1):
+        for i, img in enumerate(images):
+            c = time.thread_time()
+            out = recon.reconstruct(img)
+            best[i] = min(best[i], (time.thread_time() - c) * 1e3)
+            for k, v in out.timings_ms.items():
+                best_stages[k][i] = min(best_stages[k][i], v)
     lines = [f"frames: {FRAMES} of {calib.width}×{calib.height}, one OpenCV thread"]
     for k, v in stages.items():
         if k != "total_ms":
@@ -66,6 +81,13 @@ def run() -> list[str]:
     lines.append(
         f"reconstruct CPU time of the pipeline's thread: mean {np.mean(cpu):.2f} ms per frame "
         "(what the frame costs when the machine is shared; wall time above includes waiting for a core)"
+    )
+    lines.append(
+        f"reconstruct CPU time, each frame's least of {PASSES} passes: mean {best.mean():.2f} ms per frame "
+        f"(target < {TARGET_MS:.0f} ms: {'met' if best.mean() < TARGET_MS else 'NOT met'}); by stage (least wall): "
+        + ", ".join(
+            f"{k.removesuffix('_ms')} {v.mean():.2f}" for k, v in best_stages.items() if k != "total_ms"
+        )
     )
     cam = render_ms + jpeg_ms
     lines.append(
