@@ -31,7 +31,8 @@ def test_fit_disks_is_fit_disk_for_many_circles() -> None:
         points.append(_arc(rng, c, r, n, rng.uniform(0.2, 1.0)) if k % 7 else np.zeros((0, 2)))
         radii.append(r)
         seeds.append(c + rng.normal(0, 2.0, 2))
-    centres, support = fit_disks(points, np.array(radii), np.array(seeds))
+    ids = np.repeat(np.arange(len(points)), [len(p) for p in points])
+    centres, support = fit_disks(np.concatenate(points), ids, len(points), np.array(radii), np.array(seeds))
     for p, r, s, c, sup in zip(points, radii, seeds, centres, support, strict=True):
         want_c, want_sup = fit_disk(p, r, s) if len(p) else (s, 0.0)
         np.testing.assert_allclose(c, want_c, atol=1e-9)

@@ -150,17 +150,17 @@ class LearnedDetector:
         # P(finger) = Σ softmax over F1..F6; computed as Σ exp over F1..F6 / Σ exp over all classes
         logits = seg_out[:, :N_CLASSES]
         e = np.exp(logits - logits.max(axis=1, keepdims=True))
-        p = np.empty((len(names), self.seg_size, self.seg_size, 2), np.float32)
-        p[..., 0] = e[:, 1:7].sum(axis=1) / e.sum(axis=1)
-        p[..., 1] = sigmoid(seg_out[:, N_CLASSES])
+        p_finger = np.ascontiguousarray(e[:, 1:7].sum(axis=1) / e.sum(axis=1), dtype=np.float32)
+        p_ball = np.ascontiguousarray(sigmoid(seg_out[:, N_CLASSES]), dtype=np.float32)
         crops, balls, bodies, radii = [], [], [], []
         for k, name in enumerate(names):
             view = calib.views[name]
-            # both probabilities to the view's resolution in one bilinear resize; the model's half-way
-            # contour is the edge (the tubes' dark, shaded rims defeat a colour split there)
-            up = cv2.resize(p[k], view.size, interpolation=cv2.INTER_LINEAR)
-            ball = (up[..., 1] > 0.5).astype(np.uint8)
-            bodies.append((up[..., 0] > 0.5) & (ball == 0))
+            # the probabilities to the view's resolution, bilinear (one plane at a time: OpenCV's
+            # single-channel path is several times faster); the model's half-way contour is the edge
+            # (the tubes' dark, shaded rims defeat a colour split there)
+            ball = (cv2.resize(p_ball[k], view.size, interpolation=cv2.INTER_LINEAR) > 0.5).view(np.uint8)
+            body = cv2.resize(p_finger[k], view.size, interpolation=cv2.INTER_LINEAR) > 0.5
+            bodies.append(body & (ball == 0))  # the balls are not body
             balls.append(ball)
             crops.append(view.crop(frame))
             radii.append(calib.marker_radius_mm / view.mm_per_px)
@@ -228,10 +228,10 @@ class LearnedDetector:
             outline: dict[int, np.ndarray] = {}
             for k in set(view_of[rest].tolist()):
                 cs, _ = cv2.findContours(balls[k], cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-                outline[k] = (
-                    np.vstack([c.reshape(-1, 2) for c in cs]).astype(float) if cs else np.zeros((0, 2))
-                )
-            c, sup = fit_disks([outline[k] for k in view_of[rest]], r[rest] - 0.5, uv[rest])
+                outline[k] = np.vstack([c.reshape(-1, 2) for c in cs]) if cs else np.zeros((0, 2), int)
+            pts = [outline[k] for k in view_of[rest]]
+            ids = np.repeat(np.arange(len(rest)), [len(p) for p in pts])
+            c, sup = fit_disks(np.concatenate(pts), ids, len(rest), r[rest] - 0.5, uv[rest])
             good = (
                 (sup >= 0.25) & np.all(np.isfinite(c), axis=1) & (np.hypot(*(c - uv[rest]).T) < 0.6 * r[rest])
             )

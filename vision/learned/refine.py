@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
+from numpy.lib.stride_tricks import sliding_window_view
 
 #: The Tukey band (px) and angular bins of :func:`vision.detect.fit_disk`, which :func:`fit_disks` mirrors.
 _BAND = 4.5
@@ -28,35 +29,42 @@ _MAX_POINTS = 120
 
 
 def fit_disks(
-    points: list[np.ndarray], radius: np.ndarray, seeds: np.ndarray, iters: int = 5
+    points: np.ndarray,
+    ids: np.ndarray,
+    n: int,
+    radius: np.ndarray,
+    seeds: np.ndarray,
+    iters: int = 5,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`vision.detect.fit_disk` for many circles at once: the same robust fixed-radius fit.
+    """:func:`vision.detect.fit_disk` for ``n`` circles at once: the same robust fixed-radius fit.
 
-    ``points`` one contour (n_t, 2) per circle, ``radius`` (T,) px, ``seeds`` (T, 2). Returns centres
-    (T, 2) and the perimeter share supported (T,) 0..1 (the seed and 0 where fewer than 5 points lie
-    near the seed's circle).
+    ``points`` (N, 2) the contour points of all circles, ``ids`` (N,) the circle each belongs to (in
+    contour order within a circle), ``radius`` (n,) px, ``seeds`` (n, 2). Returns centres (n, 2) and the
+    perimeter share supported (n,) 0..1 (the seed and 0 where fewer than 5 points lie near the seed's
+    circle).
     """
-    t_n = len(points)
-    radius = np.broadcast_to(np.asarray(radius, float), (t_n,))
-    seeds = np.array(seeds, float).reshape(t_n, 2)
-    px = np.zeros((t_n, _MAX_POINTS))
-    py = np.zeros((t_n, _MAX_POINTS))
-    valid = np.zeros((t_n, _MAX_POINTS), bool)
-    for t, p in enumerate(points):
-        if len(p) < 5:
-            continue
-        d = p - seeds[t]
-        near = p[np.abs(np.sqrt(np.einsum("ij,ij->i", d, d)) - radius[t]) < max(4.0, 0.6 * radius[t])]
-        if len(near) < 5:
-            continue
-        if len(near) > _MAX_POINTS:  # the fit needs the shape, not every contour pixel
-            near = near[:: int(np.ceil(len(near) / _MAX_POINTS))]
-        px[t, : len(near)] = near[:, 0]
-        py[t, : len(near)] = near[:, 1]
-        valid[t, : len(near)] = True
-    fitted = valid.any(axis=1)
+    radius = np.broadcast_to(np.asarray(radius, float), (n,))
+    seeds = np.array(seeds, float).reshape(n, 2)
+    points = np.asarray(points, float).reshape(-1, 2)
+    ids = np.asarray(ids, int)
+    d = points - seeds[ids]
+    r_of = radius[ids]
+    near = np.abs(np.sqrt(np.einsum("ij,ij->i", d, d)) - r_of) < np.maximum(4.0, 0.6 * r_of)
+    order = np.argsort(ids[near], kind="stable")
+    pts, pid = points[near][order], ids[near][order]
+    counts = np.bincount(pid, minlength=n)
+    rank = np.arange(len(pid)) - (np.cumsum(counts) - counts)[pid]
+    # the fit needs the shape, not every contour pixel: every k-th point, at most 120
+    stride = np.maximum(1, np.ceil(counts / _MAX_POINTS)).astype(int)[pid]
+    keep = (rank % stride == 0) & (counts[pid] >= 5)
+    pts, pid, rank = pts[keep], pid[keep], rank[keep] // stride[keep]
+    px = np.zeros((n, _MAX_POINTS))
+    py = np.zeros((n, _MAX_POINTS))
+    valid = np.zeros((n, _MAX_POINTS), bool)
+    px[pid, rank], py[pid, rank], valid[pid, rank] = pts[:, 0], pts[:, 1], True
+    fitted = counts >= 5
     active = fitted.copy()
-    cx, cy = seeds[:, :1].copy(), seeds[:, 1:].copy()  # (T, 1)
+    cx, cy = seeds[:, :1].copy(), seeds[:, 1:].copy()  # (n, 1)
     r = radius[:, None]
     for _ in range(iters):
         if not active.any():
@@ -84,7 +92,7 @@ def fit_disks(
     inl = valid & (np.abs(np.sqrt(dx * dx + dy * dy) - r) < 1.0)
     # perimeter share: angular coverage of the inliers in 64 bins
     bins = ((np.arctan2(dy, dx) + np.pi) * (_BINS / (2 * np.pi))).astype(int) % _BINS
-    covered = np.zeros((t_n, _BINS), bool)
+    covered = np.zeros((n, _BINS), bool)
     ti, pi = np.nonzero(inl)
     covered[ti, bins[ti, pi]] = True
     support = np.where(fitted, covered.sum(axis=1) / _BINS, 0.0)
@@ -140,6 +148,64 @@ def _two_means(pts: np.ndarray, weight: np.ndarray, iters: int = 10) -> np.ndarr
     return np.stack([a, b], axis=1)
 
 
+def _windows(
+    crops: list[np.ndarray], balls: list[np.ndarray], view_of: np.ndarray, origin: np.ndarray, side: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Square windows (T, 3, side, side) uint8 of the crops, (T, side, side) bool of the ball masks, and
+    (T, side, side) bool which window pixels lie in the view, at ``origin`` (T, 2) view pixels (x, y)."""
+    t_n = len(origin)
+    win = np.zeros((t_n, 3, side, side), np.uint8)
+    mask = np.zeros((t_n, side, side), bool)
+    valid = np.zeros((t_n, side, side), bool)
+    ox, oy = origin[:, 0], origin[:, 1]
+    for k in set(view_of.tolist()):
+        crop, ball = crops[k], balls[k]
+        h, w = ball.shape
+        mine = view_of == k
+        inside = mine & (ox >= 0) & (oy >= 0) & (ox + side <= w) & (oy + side <= h)
+        if inside.any():  # one gather per view for the windows that lie in it whole
+            idx = np.flatnonzero(inside)
+            win[idx] = sliding_window_view(crop, (side, side), axis=(0, 1))[oy[idx], ox[idx]]
+            mask[idx] = sliding_window_view(ball, (side, side))[oy[idx], ox[idx]] > 0
+            valid[idx] = True
+        for t in np.flatnonzero(mine & ~inside):  # at the view's edge: the part that is in it
+            x0, x1 = max(0, ox[t]), min(w, ox[t] + side)
+            y0, y1 = max(0, oy[t]), min(h, oy[t] + side)
+            if x1 <= x0 or y1 <= y0:
+                continue
+            sy, sx = slice(y0 - oy[t], y1 - oy[t]), slice(x0 - ox[t], x1 - ox[t])
+            win[t, :, sy, sx] = np.moveaxis(crop[y0:y1, x0:x1], -1, 0)
+            mask[t, sy, sx] = ball[y0:y1, x0:x1] > 0
+            valid[t, sy, sx] = True
+    return win, mask, valid
+
+
+def _contours(local: np.ndarray, origin: np.ndarray, min_len: int = 8) -> tuple[np.ndarray, np.ndarray]:
+    """Outer contours of every window's mask ``local`` (T, side, side) uint8 of at least ``min_len``
+    points, in view pixels: points (N, 2) and the window each belongs to (N,).
+
+    One cv2.findContours over the windows stacked with a blank row between them: a contour cannot
+    cross the gap, and findContours treats the image edge as blank too, so each window's contours are
+    the ones it has alone.
+    """
+    t_n, side, _ = local.shape
+    stack = np.zeros((t_n, side + 1, side), np.uint8)
+    stack[:, :side] = local
+    cs, _ = cv2.findContours(stack.reshape(-1, side), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    pts, ids = [], []
+    for c in cs:
+        if len(c) < min_len:
+            continue
+        c = c.reshape(-1, 2)
+        t = int(c[0, 1]) // (side + 1)
+        pts.append(c - np.array([0, t * (side + 1)]) + origin[t])
+        ids.append(np.full(len(c), t))
+    if not pts:
+        return np.zeros((0, 2)), np.zeros(0, int)
+    order = np.argsort(np.concatenate(ids), kind="stable")
+    return np.vstack(pts).astype(float)[order], np.concatenate(ids)[order]
+
+
 def refine_tips(
     crops: list[np.ndarray],
     balls: list[np.ndarray],
@@ -159,35 +225,20 @@ def refine_tips(
     t_n = len(uv)
     uv = np.asarray(uv, float).reshape(t_n, 2)
     radius = np.broadcast_to(np.asarray(radius, float), (t_n,))
-    ok = np.ones(t_n, bool)
+    view_of = np.asarray(view_of, int)
     if t_n == 0:
-        return uv.copy(), np.zeros(0), ok
+        return uv.copy(), np.zeros(0), np.ones(0, bool)
     reach = int(np.ceil(1.6 * radius.max())) + 2
     side = 2 * reach + 1
-    win8 = np.zeros((t_n, side, side, 3), np.uint8)
-    mask = np.zeros((t_n, side, side), bool)
-    valid = np.zeros((t_n, side, side), bool)
-    origin = np.zeros((t_n, 2), int)  # window pixel (0, 0) in view pixels (x, y)
-    for t in range(t_n):
-        crop, ball = crops[view_of[t]], balls[view_of[t]]
-        h, w = ball.shape
-        ox, oy = int(uv[t, 0]) - reach, int(uv[t, 1]) - reach
-        origin[t] = ox, oy
-        x0, x1 = max(0, ox), min(w, ox + side)
-        y0, y1 = max(0, oy), min(h, oy + side)
-        if x1 - x0 < 8 or y1 - y0 < 8:
-            ok[t] = False
-            continue
-        sy, sx = slice(y0 - oy, y1 - oy), slice(x0 - ox, x1 - ox)
-        win8[t, sy, sx] = crop[y0:y1, x0:x1]
-        mask[t, sy, sx] = ball[y0:y1, x0:x1] > 0
-        valid[t, sy, sx] = True
-    win = win8.astype(np.float32)
+    origin = uv.astype(int) - reach  # window pixel (0, 0) in view pixels (x, y)
+    win8, mask, valid = _windows(crops, balls, view_of, origin, side)
+    span = valid.any(axis=1).sum(axis=1), valid.any(axis=2).sum(axis=1)  # columns, rows in the view
+    ok = (span[0] >= 8) & (span[1] >= 8)
     steps = np.arange(side, dtype=float)
-    dx = origin[:, :1] + steps[None] - uv[:, :1]  # (T, side)
-    dy = origin[:, 1:] + steps[None] - uv[:, 1:]
+    dx = (origin[:, :1] + steps[None] - uv[:, :1]).astype(np.float32)  # (T, side)
+    dy = (origin[:, 1:] + steps[None] - uv[:, 1:]).astype(np.float32)
     d2 = dy[:, :, None] ** 2 + dx[:, None, :] ** 2
-    r2 = (radius * radius)[:, None, None]
+    r2 = (radius * radius).astype(np.float32)[:, None, None]
     inner = mask & valid & (d2 < 0.36 * r2)
     outer = ~mask & valid & (d2 > 1.5625 * r2) & (d2 < 2.56 * r2)
     n_in = inner.sum(axis=(1, 2))
@@ -196,47 +247,49 @@ def refine_tips(
     inner &= ok[:, None, None]
     outer &= ok[:, None, None]
     ti, yi, xi = np.nonzero(inner)
-    mu_in = _segment_median(win[ti, yi, xi].astype(float), ti, t_n)
+    mu_in = _segment_median(win8[ti, :, yi, xi].astype(float), ti, t_n)
     # the surroundings hold two colours as a rule (water and the finger's own body): a pixel on the ball's
     # edge is a blend of the ball and whichever of them it borders, so it is placed on that line
     outs = np.zeros((t_n, 2, 3))
     two = ok & (n_out >= 24)
     if two.any():  # clustered on every other pixel of the ring: the colours need no more
-        sub = win[two, ::2, ::2].reshape(int(two.sum()), -1, 3).transpose(0, 2, 1)
-        outs[two] = _two_means(sub, outer[two, ::2, ::2].reshape(len(sub), -1).astype(np.float32))
+        sub = win8[two][:, :, ::2, ::2].reshape(int(two.sum()), 3, -1)
+        seg, pos = np.nonzero(outer[two][:, ::2, ::2].reshape(len(sub), -1))
+        counts = np.bincount(seg, minlength=len(sub))
+        rank = np.arange(len(seg)) - (np.cumsum(counts) - counts)[seg]
+        pts = np.zeros((len(sub), 3, max(1, int(counts.max()))), np.float32)
+        weight = np.zeros((len(sub), pts.shape[2]), np.float32)
+        pts[seg, :, rank] = sub[seg, :, pos]
+        weight[seg, rank] = 1.0
+        outs[two] = _two_means(pts, weight)
     axes = mu_in[:, None] - outs
     norms = np.einsum("tkc,tkc->tk", axes, axes)
     low = ok & (~two | (np.sqrt(norms.min(axis=1)) < min_contrast))
     if low.any():  # a thin ring, or a weak contrast with one of its colours: the ring's median colour
         to, yo, xo = np.nonzero(outer & low[:, None, None])
-        outs[low] = _segment_median(win[to, yo, xo].astype(float), to, t_n)[low, None]
+        outs[low] = _segment_median(win8[to, :, yo, xo].astype(float), to, t_n)[low, None]
     axes = mu_in[:, None] - outs
     norms = np.einsum("tkc,tkc->tk", axes, axes)
     ok &= np.sqrt(norms[:, 0]) >= min_contrast
     norms = np.where(norms > 0, norms, 1.0)
-    # per pixel and line k (surrounding colour k → ball colour): its place on the line, alpha, and the
-    # squared distance off the line, |x − out_k|² − alpha² |axis_k|², of which |x|² is common to both
-    # lines and drops out of the choice
-    proj = np.concatenate([axes, outs], axis=1).astype(np.float32)  # (T, 4, 3)
-    dots = np.matmul(proj, win.reshape(t_n, -1, 3).transpose(0, 2, 1))  # (T, 4, side²)
-    out_axis = np.einsum("tkc,tkc->tk", outs, axes).astype(np.float32)[:, :, None]
-    out_sq = np.einsum("tkc,tkc->tk", outs, outs).astype(np.float32)[:, :, None]
-    n32 = norms.astype(np.float32)[:, :, None]
-    alpha = (dots[:, :2] - out_axis) / n32
-    cost = out_sq - 2.0 * dots[:, 2:] - alpha * alpha * n32
+    # per pixel x and line k (surrounding colour k → ball colour): its place on the line, alpha_k, and
+    # the squared distance off the line, |x − out_k|² − alpha_k² |axis_k|², of which |x|² is common to
+    # both lines and drops out of the choice. Both are affine in x: one product with [x, 1] gives
+    # alpha_k and c_k = |out_k|² − 2 out_k·x.
+    affine = np.zeros((t_n, 4, 4))
+    affine[:, :2, :3] = axes / norms[..., None]
+    affine[:, :2, 3] = -np.einsum("tkc,tkc->tk", outs, axes) / norms
+    affine[:, 2:, :3] = -2.0 * outs
+    affine[:, 2:, 3] = np.einsum("tkc,tkc->tk", outs, outs)
+    x1 = np.ones((t_n, 4, side * side), np.float32)
+    x1[:, :3] = win8.reshape(t_n, 3, -1)
+    lin = np.matmul(affine.astype(np.float32), x1)  # (T, 4, side²): alpha_0, alpha_1, c_0, c_1
+    alpha = lin[:, :2]
+    cost = lin[:, 2:] - norms.astype(np.float32)[:, :, None] * (alpha * alpha)
     s = np.where(cost[:, 1] < cost[:, 0], alpha[:, 1], alpha[:, 0])
-    local = ((s > 0.5).reshape(t_n, side, side) & valid).astype(np.uint8)
-    contours: list[np.ndarray] = []
-    for t in range(t_n):
-        pts = np.zeros((0, 2))
-        if ok[t]:
-            cs, _ = cv2.findContours(local[t], cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-            kept = [c.reshape(-1, 2) for c in cs if len(c) >= 8]
-            if kept:
-                pts = np.vstack(kept).astype(float) + origin[t]
-            else:
-                ok[t] = False
-        contours.append(pts)
-    centres, support = fit_disks(contours, radius - 0.5, uv)
+    local = ((s > 0.5).reshape(t_n, side, side) & valid & ok[:, None, None]).astype(np.uint8)
+    points, ids = _contours(local, origin)
+    ok &= np.bincount(ids, minlength=t_n) > 0
+    centres, support = fit_disks(points, ids, t_n, radius - 0.5, uv)
     ok &= np.all(np.isfinite(centres), axis=1)
     return centres, support, ok
