@@ -112,7 +112,9 @@ class ColourDetector:
             if self.body_masks:
                 # flipped into view pixels as one contiguous array: the boundary stage reads it by offsets
                 body = _flip(view, body_u8) > 0
-            cands[name] = disk_candidates(marker, calib.marker_radius_mm / view.mm_per_px)
+            cands[name] = disk_candidates(
+                marker, calib.marker_radius_mm / view.mm_per_px, box or (0, 0, 1, 1)
+            )
             views[name] = ViewDetections(name, [], body, _unflip(view, marker > 0))
         t1 = time.perf_counter()
         # the tip fits of all views at once (fixed-radius fits batch well; radii differ per view)
@@ -250,9 +252,18 @@ def find_disks(
     return finish_disks(cands, centres, supports, min_support)
 
 
-def disk_candidates(mask: np.ndarray, radius: float) -> DiskCandidates:
-    """The first half of :func:`find_disks`: blobs, the whole balls among them, seeds for the rest."""
-    contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+def disk_candidates(
+    mask: np.ndarray, radius: float, box: tuple[int, int, int, int] | None = None
+) -> DiskCandidates:
+    """The first half of :func:`find_disks`: blobs, the whole balls among them, seeds for the rest.
+    ``box`` (x0, y0, x1, y1), when given, holds every pixel of the mask that is set."""
+    if box is None:
+        contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    else:  # the same contours, traced in the box only
+        x0, y0, x1, y1 = box
+        contours, _ = cv2.findContours(
+            mask[y0:y1, x0:x1], cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE, offset=(x0, y0)
+        )
     full = np.pi * radius * radius
     out = DiskCandidates(radius, [], [])
     for contour in contours:
@@ -389,7 +400,15 @@ def fit_disks(
     every = np.maximum(np.ceil(count / 120.0), 1.0).astype(int)
     every[count <= 120] = 1
     rank = np.cumsum(near, axis=1) - 1
-    weight0 = (near & (rank % every[:, None] == 0)).astype(float)
+    chosen = near & (rank % every[:, None] == 0)
+    # only the chosen points take part from here: packed to the left, the arrays shrink to ~120 columns
+    rr, cc = np.nonzero(chosen)
+    pos = (np.cumsum(chosen, axis=1) - 1)[rr, cc]
+    n = max(int(pos.max()) + 1, 1) if len(pos) else 1
+    px2, py2 = np.zeros((s, n)), np.zeros((s, n))
+    weight0 = np.zeros((s, n))
+    px2[rr, pos], py2[rr, pos], weight0[rr, pos] = px[rr, cc], py[rr, cc], 1.0
+    px, py = px2, py2
     fitted = count >= 5  # a seed with fewer points near its circle keeps its place and support 0
     active = fitted.copy()
     band = 4.5  # 3 × the 1.5 px Tukey scale
