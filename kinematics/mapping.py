@@ -94,6 +94,8 @@ class HandMapper:
     """Maps fingertip observations to a hand configuration for one model and its workspace database."""
 
     _NEIGHBOURS = 6
+    #: the last coordinate's step between fingers in the joint pose tree (mm)
+    _LABEL_MM = 1e5
 
     def __init__(
         self,
@@ -120,6 +122,7 @@ class HandMapper:
         self._pose_trees: dict[str, KDTree] = {}
         self._yz_trees: dict[str, KDTree] = {}
         self._thumb_radius = thumb_radius_mm
+        self._joint_pose: tuple[KDTree, dict[str, int]] | None = None
 
     # -- stage 1: the database -------------------------------------------------------------------
 
@@ -194,6 +197,41 @@ class HandMapper:
         _, index = self.tip_tree(finger).query(tip)
         return int(index), table.params[index]
 
+    def _search_posed(
+        self, fingers: list[str], observations: Mapping[str, FingerObservation]
+    ) -> list[tuple[int, np.ndarray]]:
+        """:meth:`_search` of fingers whose direction is measured, with one query of a tree that holds
+        every finger's (tip, direction), told apart by a last coordinate far beyond any pose distance
+        (so each query point's neighbours are its own finger's, at the same distances)."""
+        if self._joint_pose is None:
+            parts, offsets = [], {}
+            n = 0
+            for i, f in enumerate(FINGERS):
+                t = self.database[f]
+                label = np.full((len(t.tips), 1), i * self._LABEL_MM)
+                parts.append(np.hstack([t.tips, t.directions * self.direction_scale_mm, label]))
+                offsets[f] = n
+                n += len(t.tips)
+            self._joint_pose = (KDTree(np.vstack(parts)), offsets)
+        tree, offsets = self._joint_pose
+        q = np.empty((len(fingers), 7))
+        for k, f in enumerate(fingers):
+            obs = observations[f]
+            q[k, :3] = np.asarray(obs.tip_mm, dtype=float)
+            q[k, 3:6] = np.asarray(obs.direction, dtype=float) * self.direction_scale_mm
+            q[k, 6] = FINGERS.index(f) * self._LABEL_MM
+        dists, nears = tree.query(q, k=self._NEIGHBOURS)
+        out = []
+        for f, dist, near in zip(fingers, dists, nears, strict=True):
+            table = self.database[f]
+            near = near - offsets[f]
+            if dist[0] < 1e-9:
+                out.append((int(near[0]), table.params[near[0]]))
+                continue
+            w = 1.0 / (dist * dist)
+            out.append((int(near[0]), (w @ table.params[near]) / w.sum()))
+        return out
+
     # -- the whole hand --------------------------------------------------------------------------
 
     def map_hand(self, observations: Mapping[str, FingerObservation]) -> HandFit:
@@ -201,10 +239,20 @@ class HandMapper:
         t0 = time.perf_counter()
         hits: dict[str, int] = {}
         starts: dict[str, np.ndarray] = {}
-        for name in FINGERS:
-            obs = observations.get(name)
-            if obs is not None and obs.tip_mm is not None and np.all(np.isfinite(obs.tip_mm)):
-                hits[name], starts[name] = self._search(name, obs)
+        seen = [
+            name
+            for name in FINGERS
+            if (obs := observations.get(name)) is not None
+            and obs.tip_mm is not None
+            and np.all(np.isfinite(obs.tip_mm))
+        ]
+        posed = [name for name in seen if observations[name].direction is not None]
+        if len(posed) > 1:  # every finger with a direction in one query
+            for name, got in zip(posed, self._search_posed(posed, observations), strict=True):
+                hits[name], starts[name] = got
+        for name in seen:
+            if name not in hits:
+                hits[name], starts[name] = self._search(name, observations[name])
         t1 = time.perf_counter()
         fits: dict[str, FingerFit] = {}
         active = [f for f in FINGERS if f in hits]

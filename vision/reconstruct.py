@@ -131,6 +131,7 @@ class Reconstructor:
         self._rest_bases = rest.bases
         self._thumb_views = {f: self._thumb_view(f) for f in THUMBS}
         self._axis_cache: dict[object, object] = {}
+        self._rest_px: dict[tuple[int, str], np.ndarray] = {}
         #: "component" thins the thumb's connected body component; "trace" follows the thumb from its tip
         #: and thins that corridor (slower; α half a degree better, the thumbs' θ no better on eval frames)
         self.slope_method = "component"
@@ -263,7 +264,10 @@ class Reconstructor:
         view = self.calib.views[name]
         i = FINGERS.index(f)
         uv = view.project(tip.position)
-        prior = view.project(self._rest_bases[i]) - uv
+        base = self._rest_px.get((i, name))
+        if base is None:  # the finger's rest base in this view: fixed, so projected once
+            base = self._rest_px[(i, name)] = view.project(self._rest_bases[i])
+        prior = base - uv
         return AxisRequest(
             vd.body,
             uv,
