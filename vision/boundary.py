@@ -187,17 +187,13 @@ def combine_directions(items: list[tuple[ViewCalib, np.ndarray, float]]) -> tupl
     """
     if len(items) < 2:
         return None
-    normals, signs, base_w = [], [], []
-    for view, d2, w in items:
-        e = direction_in_hand(view, d2)
-        n = -d2[1] * view.u_vec + d2[0] * view.v_vec
-        normals.append(n)
-        signs.append(e)
-        base_w.append(w)
-    normals_a = np.array(normals)
-    signs_a = np.array(signs)
+    d2s = np.array([d2 for _, d2, _ in items], float)  # (k, 2)
+    u_vecs = np.array([v.u_vec for v, _, _ in items])
+    v_vecs = np.array([v.v_vec for v, _, _ in items])
+    signs_a = d2s[:, :1] * u_vecs + d2s[:, 1:] * v_vecs  # direction_in_hand of each
+    normals_a = -d2s[:, 1:] * u_vecs + d2s[:, :1] * v_vecs
     looks = np.array([v.look for v, _, _ in items])
-    base = np.array(base_w)
+    base = np.array([w for _, _, w in items], float)
     keep = np.ones(len(items), bool)
     d = None
     for _ in range(4):

@@ -171,6 +171,7 @@ class Transmitter:
         self.support_tol = support_tol_mm
         self.reach_tol = reach_tol_mm
         names = list(calib.views)
+        self._axes = {name: view_axes(view) for name, view in calib.views.items()}
         self.pairs: list[tuple[str, str, int]] = []
         for a, b in itertools.combinations(names, 2):
             ax_a = {i for i, _ in view_axes(calib.views[a])}
@@ -180,10 +181,15 @@ class Transmitter:
 
     def transmit(self, det: Detections) -> dict[str, Tip3D]:
         """Labelled 3D tips, for the fingers found (a finger absent from the result was not found)."""
-        meas: dict[str, list[dict[int, float]]] = {
-            name: [measured_axes(self.calib.views[name], t.uv) for t in vd.tips]
-            for name, vd in det.views.items()
-        }
+        meas: dict[str, list[dict[int, float]]] = {}
+        for name, vd in det.views.items():
+            meas[name] = []
+            if vd.tips:
+                # measured_axes of every tip of the view in one conversion
+                view = self.calib.views[name]
+                ab = view.to_hand(np.array([t.uv for t in vd.tips], float)).tolist()
+                (iu, su), (iv, sv) = self._axes[name]
+                meas[name] = [{iu: su * a, iv: sv * b} for a, b in ab]
         table = _Measurements(meas)
         cands: list[np.ndarray] = []
         for a, b, shared in self.pairs:
