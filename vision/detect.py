@@ -117,27 +117,24 @@ class ColourDetector:
             )
             views[name] = ViewDetections(name, [], body, _unflip(view, marker > 0))
         t1 = time.perf_counter()
-        # the tip fits of all views at once (fixed-radius fits batch well; radii differ per view)
-        by_radius: dict[float, list[str]] = {}
+        # the tip fits of all views at once, each seed with its view's radius
+        pts: list[np.ndarray] = []
+        seeds: list[np.ndarray] = []
+        radii: list[float] = []
+        for c in cands.values():
+            p, sd = c.fit_inputs()
+            pts += p
+            seeds += sd
+            radii += [c.radius - 0.5] * len(sd)
+        centres, supports = fit_disks(pts, np.array(radii), np.array(seeds).reshape(-1, 2))
+        k = 0
         for name, c in cands.items():
-            by_radius.setdefault(c.radius, []).append(name)
-        for radius, names in by_radius.items():
-            pts: list[np.ndarray] = []
-            seeds: list[np.ndarray] = []
-            for name in names:
-                p, s = cands[name].fit_inputs()
-                pts += p
-                seeds += s
-            centres, supports = fit_disks(pts, radius - 0.5, np.array(seeds).reshape(-1, 2))
-            k = 0
-            for name in names:
-                n = cands[name].n_seeds
-                view = calib.views[name]
-                disks = finish_disks(cands[name], centres[k : k + n], supports[k : k + n])
-                if disks:
-                    uv = _to_view(view, np.array([c for c, _, _ in disks]))  # (n, 2), one conversion per view
-                    views[name].tips = [TipDetection(uv[j], s, area) for j, (_, s, area) in enumerate(disks)]
-                k += n
+            n = c.n_seeds
+            disks = finish_disks(c, centres[k : k + n], supports[k : k + n])
+            if disks:
+                uv = _to_view(calib.views[name], np.array([d[0] for d in disks]))  # (n, 2), one conversion
+                views[name].tips = [TipDetection(uv[j], sp, area) for j, (_, sp, area) in enumerate(disks)]
+            k += n
         t2 = time.perf_counter()
         timings = {
             "colour_ms": t_colour * 1e3,
@@ -373,10 +370,11 @@ def fit_disk(points: np.ndarray, radius: float, seed: np.ndarray, iters: int = 5
 
 
 def fit_disks(
-    points: list[np.ndarray], radius: float, seeds: np.ndarray, iters: int = 5
+    points: list[np.ndarray], radius: float | np.ndarray, seeds: np.ndarray, iters: int = 5
 ) -> tuple[np.ndarray, np.ndarray]:
     """:func:`fit_disk` for many seeds at once: seed ``k`` of ``seeds`` (S, 2) is fitted to the contour
-    ``points[k]`` (N_k, 2). Returns the centres (S, 2) and the perimeter shares supported (S,).
+    ``points[k]`` (N_k, 2) with a circle of ``radius`` (px; one for all, or (S,) one per seed). Returns
+    the centres (S, 2) and the perimeter shares supported (S,).
 
     The point sets are padded into one (S, N) array (padding weighted zero) and every Gauss–Newton
     iteration updates all seeds together: the arrays are small, so the cost is the number of numpy
@@ -386,6 +384,7 @@ def fit_disks(
     c = np.array(seeds, float).reshape(s, 2)
     if s == 0:
         return c, np.zeros(0)
+    radius = np.broadcast_to(np.asarray(radius, float), (s,))[:, None]  # (S, 1)
     sizes = np.array([len(p) for p in points])
     n = max(int(sizes.max()), 1)
     px = np.zeros((s, n))
@@ -394,7 +393,7 @@ def fit_disks(
         px[k, : len(p)], py[k, : len(p)] = p[:, 0], p[:, 1]
     valid = np.arange(n) < sizes[:, None]
     dx, dy = px - c[:, :1], py - c[:, 1:]
-    near = valid & (np.abs(np.sqrt(dx * dx + dy * dy) - radius) < max(4.0, 0.6 * radius))
+    near = valid & (np.abs(np.sqrt(dx * dx + dy * dy) - radius) < np.maximum(4.0, 0.6 * radius))
     count = near.sum(axis=1)
     # the fit needs the shape, not every contour pixel: every k-th near point, at most about 120
     every = np.maximum(np.ceil(count / 120.0), 1.0).astype(int)
