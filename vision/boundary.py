@@ -361,16 +361,20 @@ def local_axes(requests: list[AxisRequest]) -> list[LocalAxis | None]:
     band_w = np.array([r.band_px for r in requests])
     radius = np.array([r.finger_radius_px for r in requests])
     rho = np.sqrt(dx * dx + dy * dy)  # np.hypot is four times slower
-    keep = (rho >= start[seg]) & (rho < stop[seg])
+    # per-pixel copies of per-annulus values by np.repeat (the pixels are in annulus order): cheaper
+    # than gathering them through ``seg``
+    keep = (rho >= np.repeat(start, sizes)) & (rho < np.repeat(stop, sizes))
     dx, dy, rho, seg = dx[keep], dy[keep], rho[keep], seg[keep]
-    alive = np.bincount(seg, minlength=n_req) >= 10
+    counts = np.diff(np.searchsorted(seg, np.arange(n_req + 1)))
+    alive = counts >= 10
     ang = np.arctan2(dy, dx)
     # -- where the body leaves the ball: the angular sector of the first bands nearest the prior
-    first = rho < (start64 + 3 * band_w).astype(np.float32)[seg]
-    alive &= np.bincount(seg[first], minlength=n_req) >= 5
+    first = rho < np.repeat((start64 + 3 * band_w).astype(np.float32), counts)
+    seg_first = seg[first]
+    alive &= np.diff(np.searchsorted(seg_first, np.arange(n_req + 1))) >= 5
     nb = 72
     bins = ((ang[first] + np.pi) * (nb / (2 * np.pi))).astype(np.intp) % nb
-    hist = np.bincount(seg[first] * nb + bins, minlength=n_req * nb).reshape(n_req, nb) > 0
+    hist = np.bincount(seg_first * nb + bins, minlength=n_req * nb).reshape(n_req, nb) > 0
     exit_angle = np.full(n_req, np.nan)
     prior = np.array([np.nan if r.prior_angle is None else r.prior_angle for r in requests])
     rows, a, b = _run_bounds_2d(hist)
@@ -387,7 +391,10 @@ def local_axes(requests: list[AxisRequest]) -> list[LocalAxis | None]:
     # -- narrowing windows around the band means, every annulus at once
     n_max = np.array([int((r.stop_px - r.start_px) / r.band_px) for r in requests])
     n_b = int(n_max.max()) + 1
-    band = np.minimum(((rho - start[seg]) / band_w.astype(np.float32)[seg]).astype(np.intp), n_max[seg])
+    band = np.minimum(
+        ((rho - np.repeat(start, counts)) / np.repeat(band_w.astype(np.float32), counts)).astype(np.intp),
+        np.repeat(n_max, counts),
+    )
     gband = seg * n_b + band
     j = np.arange(n_b)
     centres = start64[:, None] + (j + 0.5) * band_w[:, None]  # (R, B)
@@ -396,7 +403,7 @@ def local_axes(requests: list[AxisRequest]) -> list[LocalAxis | None]:
     expect = (2.0 * radius * band_w)[:, None]  # pixels of one finger crossing a band
     ex = np.where(alive, exit_angle, 0.0)
     # angles from the exit direction, wrapped once: the windows below stay within ±π of it (checked)
-    rel = ang - ex.astype(np.float32)[seg]
+    rel = ang - np.repeat(ex.astype(np.float32), counts)
     rel -= np.float32(2 * np.pi) * np.rint(rel * np.float32(0.5 / np.pi))
     predicted = np.zeros((n_req, n_b))  # each window's middle, from the exit direction
     coef = np.zeros((n_req, 2))
@@ -407,7 +414,8 @@ def local_axes(requests: list[AxisRequest]) -> list[LocalAxis | None]:
         reach = half + slack
         if float(np.max((np.abs(predicted) + reach)[real & alive[:, None]], initial=0.0)) > np.pi:
             off = _wrap_arr(off)  # a window reaching round past ±π (not seen on real fingers)
-        inside = (np.abs(off) < reach.astype(np.float32).reshape(-1).take(gband)).astype(np.float32)
+        # float64 weights: bincount sums in float64 and would convert float32 ones first
+        inside = (np.abs(off) < reach.astype(np.float32).reshape(-1).take(gband)).astype(np.float64)
         cnt = np.bincount(gband, weights=inside, minlength=n_req * n_b).reshape(n_req, n_b)
         # the angular middle of each band's crossing: the centreline at chord length ρ
         sums = np.bincount(gband, weights=off * inside, minlength=n_req * n_b).reshape(n_req, n_b)
@@ -421,17 +429,17 @@ def local_axes(requests: list[AxisRequest]) -> list[LocalAxis | None]:
         wts = np.sqrt(cnt) * (j < n_good[:, None])
         coef = _line_fits(centres, means, wts)
         predicted = coef[:, :1] * centres + coef[:, 1:]
-    for k in np.flatnonzero(alive):
-        ng = int(n_good[k])
-        fit = coef[k, 0] * centres[k, :ng] + coef[k, 1]
-        rms = float(np.sqrt(np.mean((fit - means[k, :ng]) ** 2)))
-        psi0 = float(coef[k, 1]) + float(
-            exit_angle[k]
-        )  # the chord angle at the tip: the tangent, into the body
-        weight = float(min(1.0, ng / 5.0) * np.exp(-rms / 0.03))
-        out[k] = LocalAxis(
-            -np.array([np.cos(psi0), np.sin(psi0)]), float(exit_angle[k]), weight, float(centres[k, ng - 1])
-        )
+    used = j < n_good[:, None]
+    sq = np.where(used, (coef[:, :1] * centres + coef[:, 1:] - means) ** 2, 0.0)
+    rms = np.sqrt(sq.sum(axis=1) / np.maximum(n_good, 1))
+    psi0 = coef[:, 1] + np.where(
+        alive, exit_angle, 0.0
+    )  # the chord angle at the tip: the tangent, into the body
+    weight = np.minimum(1.0, n_good / 5.0) * np.exp(-rms / 0.03)
+    reach_px = centres[np.arange(n_req), np.maximum(n_good - 1, 0)]
+    for k in np.flatnonzero(alive).tolist():
+        direction = -np.array([np.cos(psi0[k]), np.sin(psi0[k])])
+        out[k] = LocalAxis(direction, float(exit_angle[k]), float(weight[k]), float(reach_px[k]))
     return out
 
 
