@@ -185,44 +185,76 @@ def combine_directions(items: list[tuple[ViewCalib, np.ndarray, float]]) -> tupl
     long the direction looks in them (a finger pointing at a camera shows it no direction). Returns the
     direction and a conditioning figure (0..1, the gap between the two smallest eigenvalues).
     """
-    if len(items) < 2:
-        return None
-    d2s = np.array([d2 for _, d2, _ in items], float)  # (k, 2)
-    u_vecs = np.array([v.u_vec for v, _, _ in items])
-    v_vecs = np.array([v.v_vec for v, _, _ in items])
-    signs_a = d2s[:, :1] * u_vecs + d2s[:, 1:] * v_vecs  # direction_in_hand of each
-    normals_a = -d2s[:, 1:] * u_vecs + d2s[:, :1] * v_vecs
-    looks = np.array([v.look for v, _, _ in items])
-    base = np.array([w for _, _, w in items], float)
-    keep = np.ones(len(items), bool)
-    d = None
+    return combine_directions_many([items])[0]
+
+
+def combine_directions_many(
+    groups: list[list[tuple[ViewCalib, np.ndarray, float]]],
+) -> list[tuple[np.ndarray, float] | None]:
+    """:func:`combine_directions` of several fingers at once (each group one finger's views): the groups
+    are padded to the same number of views (padding weighs nothing) and go through the rounds together,
+    so each step is one numpy call (and one batched eigen-decomposition) for the whole hand."""
+    out: list[tuple[np.ndarray, float] | None] = [None] * len(groups)
+    idx = [g for g, items in enumerate(groups) if len(items) >= 2]
+    if not idx:
+        return out
+    n_g, n_k = len(idx), max(len(groups[g]) for g in idx)
+    d2s = np.zeros((n_g, n_k, 2))
+    u_vecs, v_vecs, looks = np.zeros((n_g, n_k, 3)), np.zeros((n_g, n_k, 3)), np.zeros((n_g, n_k, 3))
+    base = np.zeros((n_g, n_k))
+    for r, g in enumerate(idx):
+        for k, (view, d2, w) in enumerate(groups[g]):
+            d2s[r, k], u_vecs[r, k], v_vecs[r, k], looks[r, k], base[r, k] = (
+                d2,
+                view.u_vec,
+                view.v_vec,
+                view.look,
+                w,
+            )
+    signs_a = d2s[..., :1] * u_vecs + d2s[..., 1:] * v_vecs  # direction_in_hand of each view
+    normals_a = -d2s[..., 1:] * u_vecs + d2s[..., :1] * v_vecs
+    keep = np.arange(n_k) < np.array([len(groups[g]) for g in idx])[:, None]  # (padding is not kept)
+    active = np.ones(n_g, bool)  # still in its rounds
+    done = np.zeros(n_g, bool)  # its views agree: d is its direction
+    d_done = np.zeros((n_g, 3))
+
+    def direction(w: np.ndarray) -> np.ndarray:
+        m = np.swapaxes(normals_a * w[..., None], 1, 2) @ normals_a  # (G, 3, 3)
+        d = np.linalg.eigh(m)[1][..., 0]  # the smallest eigenvector of each
+        flip = np.einsum("gk,gk->g", w, np.einsum("gki,gi->gk", signs_a, d)) < 0
+        return np.where(flip[:, None], -d, d)
+
     for _ in range(4):
         w = base * keep
         for _ in range(2):
-            m = (normals_a * w[:, None]).T @ normals_a
-            d = np.linalg.eigh(m)[1][:, 0]
-            if float(np.sum(w * (signs_a @ d))) < 0:
-                d = -d
-            shown = 1.0 - (looks @ d) ** 2  # squared length of the direction's projection in each view
+            d = direction(w)
+            shown = (
+                1.0 - np.einsum("gki,gi->gk", looks, d) ** 2
+            )  # the direction's squared length in each view
             w = base * keep * shown
-        if np.count_nonzero(w > 0.05) < 2:
-            return None
+        failed = active & (np.count_nonzero(w > 0.05, axis=1) < 2)
+        active &= ~failed
         # a view whose direction the others contradict (a trace that strayed) is dropped, once per round
-        err = np.abs(normals_a @ d) / np.sqrt(np.maximum(shown, 1e-6))
+        err = np.abs(np.einsum("gki,gi->gk", normals_a, d)) / np.sqrt(np.maximum(shown, 1e-6))
         err[~keep | (shown < 0.05)] = 0.0
-        worst = int(np.argmax(err))
-        if err[worst] < np.radians(4.0):
+        worst = np.argmax(err, axis=1)
+        agree = active & (err[np.arange(n_g), worst] < np.radians(4.0))
+        d_done[agree] = d[agree]
+        done |= agree
+        active &= ~agree
+        keep[np.flatnonzero(active), worst[active]] = False
+        if not active.any():
             break
-        keep[worst] = False
-    else:
-        return None
-    assert d is not None
-    w = base * keep * (1.0 - (looks @ d) ** 2)
-    if np.count_nonzero(w > 0.05) < 2:
-        return None
-    vals = np.linalg.eigvalsh((normals_a * w[:, None]).T @ normals_a)
-    cond = float((vals[1] - vals[0]) / max(vals[2], 1e-12))
-    return d, cond
+    if not done.any():
+        return out
+    d = d_done
+    w = base * keep * (1.0 - np.einsum("gki,gi->gk", looks, d) ** 2)
+    done &= np.count_nonzero(w > 0.05, axis=1) >= 2
+    vals = np.linalg.eigvalsh(np.swapaxes(normals_a * w[..., None], 1, 2) @ normals_a)
+    cond = (vals[:, 1] - vals[:, 0]) / np.maximum(vals[:, 2], 1e-12)
+    for r in np.flatnonzero(done).tolist():
+        out[idx[r]] = (d[r].copy(), float(cond[r]))
+    return out
 
 
 def thumb_slope(

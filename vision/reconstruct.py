@@ -28,7 +28,7 @@ from kinematics.workspace import WorkspaceDatabase
 from vision.boundary import (
     AxisRequest,
     LocalAxis,
-    combine_directions,
+    combine_directions_many,
     local_axes,
     thumb_component,
     thumb_slope,
@@ -165,9 +165,7 @@ class Reconstructor:
         obs: dict[str, FingerObservation] = {}
         extras: dict[str, tuple[np.ndarray | None, float | None]] = {}
         self._prefetch_axes(tips, det)
-        directions = {
-            f: self._direction(f, tip, det) if self.use_directions else None for f, tip in tips.items()
-        }
+        directions = self._directions(tips, det) if self.use_directions else dict.fromkeys(tips)
         seen = [f for f, d in directions.items() if d is not None]
         if seen:
             plausible = self._plausible_many(
@@ -337,15 +335,23 @@ class Reconstructor:
         return [name for _, name in best.values()]
 
     def _direction(self, f: str, tip: Tip3D, det: Detections) -> np.ndarray | None:
-        items: list[tuple[ViewCalib, np.ndarray, float]] = []
-        for name in self._direction_views(tip, det):
-            axis = self._axis(f, tip, det, name)
-            if axis is not None and axis.weight > 0.05:
-                items.append((self.calib.views[name], axis.direction, axis.weight))
-        got = combine_directions(items)
-        if got is None or got[1] < 0.02:
-            return None
-        return got[0]
+        return self._directions({f: tip}, det)[f]
+
+    def _directions(self, tips: dict[str, Tip3D], det: Detections) -> dict[str, np.ndarray | None]:
+        """Each tip's 3D direction (3,) unit, or None: its views' local axes combined (all fingers in one
+        :func:`~vision.boundary.combine_directions_many`)."""
+        groups: list[list[tuple[ViewCalib, np.ndarray, float]]] = []
+        for f, tip in tips.items():
+            items: list[tuple[ViewCalib, np.ndarray, float]] = []
+            for name in self._direction_views(tip, det):
+                axis = self._axis(f, tip, det, name)
+                if axis is not None and axis.weight > 0.05:
+                    items.append((self.calib.views[name], axis.direction, axis.weight))
+            groups.append(items)
+        out: dict[str, np.ndarray | None] = {}
+        for f, got in zip(tips, combine_directions_many(groups), strict=True):
+            out[f] = None if got is None or got[1] < 0.02 else got[0]
+        return out
 
     def _slope(self, f: str, tip: Tip3D, det: Detections) -> float | None:
         name = self._thumb_views.get(f)
