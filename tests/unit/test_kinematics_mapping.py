@@ -163,3 +163,26 @@ def test_mapper_refuses_a_database_of_another_geometry():
     other = HandModel(HandGeometry.from_dict({"fingers": {"F1": {"length_mm": 80.0}}}))
     with pytest.raises(ValueError, match="another hand geometry"):
         HandMapper(other, DATABASE)
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seeds)
+def test_the_joint_lookup_of_all_fingers_is_each_fingers_own(seed):
+    """map_hand looks all fingers with a direction up in one query; it picks what lookup() picks alone."""
+    rng = np.random.default_rng(seed)
+    obs = observe(MODEL.random_config(rng))
+    # off the database's points, so the neighbours' weighting matters too
+    obs = {
+        f: FingerObservation(o.tip_mm + rng.normal(0, 1.0, 3), o.direction, o.slope_rad)
+        for f, o in obs.items()
+    }
+    mapper = HandMapper(MODEL, DATABASE, refine=False)
+    fit = mapper.map_hand(obs)
+    for f in FINGERS:
+        index, start = mapper._search(f, obs[f])
+        assert fit.fingers[f].db_index == index == mapper.lookup(f, obs[f])
+    together = mapper._search_posed(list(FINGERS), obs)
+    for f, (index, start) in zip(FINGERS, together, strict=True):
+        alone = mapper._search(f, obs[f])
+        assert index == alone[0]
+        np.testing.assert_allclose(start, alone[1], rtol=0, atol=1e-12)

@@ -8,7 +8,7 @@ import pytest
 
 from kinematics.model import HandModel
 from vision.calib import sim_calib
-from vision.detect import ColourDetector, Detector, find_disks, fit_disk
+from vision.detect import ColourDetector, Detector, find_disks, fit_disk, fit_disks
 from vision.render import Renderer
 
 
@@ -57,3 +57,39 @@ def test_fit_disk_ignores_an_occluder():
     c, support = fit_disk(np.vstack([pts[keep], edge]), 15.0, np.array([47.0, 40.0]))
     assert c == pytest.approx([50, 40], abs=0.2)
     assert 0.5 < support < 0.9
+
+
+def test_batched_tip_fits_equal_one_by_one():
+    rng = np.random.default_rng(3)
+    points, seeds, radii = [], [], []
+    for k in range(7):
+        r = rng.uniform(10, 20)
+        ang = np.sort(rng.uniform(0, 2 * np.pi, rng.integers(20, 300)))
+        c = rng.uniform(30, 70, 2)
+        pts = c + r * np.stack([np.cos(ang), np.sin(ang)], -1) + rng.normal(0, 0.3, (len(ang), 2))
+        points.append(pts)
+        seeds.append(c + rng.normal(0, 2, 2) if k else c + 40)  # the first seed has no circle near it
+        radii.append(r)
+    centres, supports = fit_disks(points, np.array(radii), np.array(seeds))
+    for k in range(len(points)):
+        c, s = fit_disk(points[k], radii[k], seeds[k])
+        assert centres[k] == pytest.approx(c, abs=1e-9)
+        assert supports[k] == pytest.approx(s, abs=1e-12)
+    assert supports[0] == 0.0
+
+
+def test_colour_masks_of_the_hand_box_equal_the_whole_view():
+    c = sim_calib()
+    frame = Renderer(c, seed=5).render(HandModel().random_config(np.random.default_rng(2))).image
+    det = ColourDetector()
+    got = det.detect(frame, c)
+    lo, hi = det._marker_range(c)
+    t = det.t
+    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (3, 3))
+    for name, view in c.views.items():
+        hsv = cv2.cvtColor(view.crop(frame), cv2.COLOR_BGR2HSV)  # the whole view, mirror undone
+        body = cv2.inRange(hsv, np.array([0, 0, t.body_v_min]), np.array([179, t.body_s_max, 255])) > 0
+        marker = cv2.morphologyEx(cv2.inRange(hsv, lo, hi), cv2.MORPH_OPEN, kernel) > 0
+        assert body.any() and marker.any()
+        assert np.array_equal(got.views[name].body, body)
+        assert np.array_equal(got.views[name].marker, marker)

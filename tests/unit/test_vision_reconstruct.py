@@ -10,7 +10,7 @@ from kinematics.model import HandConfig, HandModel
 from kinematics.names import FINGERS
 from kinematics.slope import line_angle_diff
 from kinematics.workspace import WorkspaceDatabase
-from vision.boundary import combine_directions
+from vision.boundary import AxisRequest, combine_directions, combine_directions_many, local_axes
 from vision.calib import sim_calib
 from vision.reconstruct import Reconstructor
 from vision.render import Renderer
@@ -145,3 +145,76 @@ def test_another_mirror_layout_reconstructs_alike():
     out = recon.reconstruct(Renderer(calib, model, seed=3).render(cfg).image)
     assert out.ok, out.failure
     assert np.degrees(out.config.theta) == pytest.approx(np.degrees(cfg.theta), abs=2.0)
+
+
+def test_batched_local_axes_and_directions_equal_one_at_a_time(setup):
+    calib, model, recon, renderer = setup
+    cfg = model.random_config(np.random.default_rng(5))
+    frame = renderer.render(cfg).image
+    det = recon.detector.detect(frame, calib)
+    tips = recon.transmitter.transmit(det)
+    assert len(tips) >= 4
+    reqs = [
+        r
+        for f, tip in tips.items()
+        for name in tip.views
+        if (r := recon._axis_request(f, tip, det, name)) is not None
+    ]
+    # one near a view's edge (the annulus leaves the view) and one on water (no body: no axis)
+    body = reqs[0].body
+    reqs.append(AxisRequest(body, np.array([3.0, 5.0]), reqs[0].start_px, reqs[0].stop_px, 7.0, 0.5, 2.0))
+    reqs.append(AxisRequest(np.zeros_like(body), reqs[0].tip_uv, reqs[0].start_px, reqs[0].stop_px, 7.0))
+    together = local_axes(reqs)
+    assert sum(a is not None for a in together) >= len(tips)
+    assert together[-1] is None
+    for req, got in zip(reqs, together, strict=True):
+        alone = local_axes([req])[0]
+        assert (alone is None) == (got is None)
+        if got is not None:
+            assert got.direction == pytest.approx(alone.direction, abs=1e-12)
+            assert (got.exit_angle, got.weight, got.reach_px) == pytest.approx(
+                (alone.exit_angle, alone.weight, alone.reach_px), abs=1e-12
+            )
+    groups = [
+        [
+            (calib.views[n], a.direction, a.weight)
+            for n in tip.views
+            if (a := recon._axis(f, tip, det, n)) is not None
+        ]
+        for f, tip in tips.items()
+    ]
+    groups += [groups[0][:1], []]  # too few views: no direction
+    many = combine_directions_many(groups)
+    assert many[-1] is None and many[-2] is None
+    for items, got in zip(groups, many, strict=True):
+        alone = combine_directions(items)
+        assert (alone is None) == (got is None)
+        if got is not None:
+            assert got[0] == pytest.approx(alone[0], abs=1e-12)
+            assert got[1] == pytest.approx(alone[1], abs=1e-12)
+
+
+def test_the_joint_prior_trees_answer_as_each_fingers_own(setup):
+    _, model, recon, _ = setup
+    prior = recon.prior
+    rng = np.random.default_rng(8)
+    pts = model.forward(model.random_config(rng)).tips + rng.normal(0, 3.0, (6, 3))
+    pts = np.vstack([pts, pts + 40.0])  # some far from every workspace
+    each = np.stack([prior.distance(f, pts) for f in FINGERS])
+    np.testing.assert_allclose(prior.distances(pts), each, rtol=0, atol=1e-9)
+    bounded = prior.distances(pts, max_mm=3.5)
+    near = each < 3.5
+    np.testing.assert_allclose(bounded[near], each[near], rtol=0, atol=1e-9)
+    assert np.isinf(bounded[~near]).all()
+    dirs = rng.normal(size=(len(pts), 3))
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    fingers = [FINGERS[k % 6] for k in range(len(pts))]
+    np.testing.assert_allclose(
+        prior.finger_distances(fingers, pts), [each[k % 6, k] for k in range(len(pts))], rtol=0, atol=1e-9
+    )
+    np.testing.assert_allclose(
+        prior.pose_distances(fingers, pts, dirs),
+        [prior.pose_distance(f, p, d) for f, p, d in zip(fingers, pts, dirs, strict=True)],
+        rtol=0,
+        atol=1e-9,
+    )
