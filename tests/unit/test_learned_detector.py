@@ -182,3 +182,23 @@ def test_the_reconstructor_runs_the_detector_its_calibration_names(tmp_path: Pat
     recon = Reconstructor(calib, model, database)
     assert isinstance(recon.detector, LearnedDetector)
     assert isinstance(Reconstructor(sim_calib(), model, database).detector, ColourDetector)
+
+
+def test_fitted_balls_are_cut_out_of_the_body_as_disks() -> None:
+    import cv2
+
+    from vision.detect import TipDetection
+
+    blob = np.zeros((100, 120), np.uint8)
+    cv2.circle(blob, (50, 50), 20, 1, -1)  # the model's ball: a few pixels too big
+    cv2.circle(blob, (100, 20), 8, 1, -1)  # a ball with no fitted tip stays as the model saw it
+    fitted = [
+        TipDetection(np.array([50.25, 49.5]), 0.8, 0.0),
+        TipDetection(np.array([100.0, 20.0]), 0.0, 0.0),
+    ]
+    out = LearnedDetector._markers(blob, fitted, 15.0)
+    yy, xx = np.mgrid[0:100, 0:120]
+    d = np.hypot(xx - 50.25, yy - 49.5)
+    assert out[d < 14.0].all() and not out[(d > 16.0) & (d < 30.0)].any()
+    assert out[20, 100] == 1 and out[20, 106] == 1
+    assert blob[50, 68] == 1  # the input is left alone

@@ -7,13 +7,16 @@ exactly as it runs the colour detector. Per frame, all views go through each mod
    (:mod:`vision.learned.preprocess`, the same code training used);
 2. fingertips.onnx gives six labelled heatmaps at stride 4 with sub-cell offsets: every local peak of
    the strongest channel above ``threshold`` is a tip in that view (its channel names the finger);
-3. boundary.onnx gives per pixel the finger (F1..F6), palm or background, and whether it is a fingertip
-   ball. Its probabilities are resized to the view's full resolution: the finger classes (minus the
-   balls) are the body mask whose edges are the side boundaries; the ball mask refines each keypoint to
-   sub-pixel precision with the same fixed-radius circle fit the colour detector uses
-   (:func:`vision.detect.fit_disk`), which holds when part of the ball is hidden. First the frame's own
-   colours around the keypoint are split into ball and surroundings at full resolution
-   (:mod:`vision.learned.refine`); where that split is not clean, the model's ball mask is fitted.
+3. boundary.onnx gives per pixel (at S/2 in the shipped model, read bilinearly) the finger (F1..F6),
+   palm or background, and whether it is a fingertip ball. Its probabilities are resized to the view's
+   full resolution: the finger classes minus the balls are the body mask whose edges are the side
+   boundaries; the ball mask refines each keypoint to sub-pixel precision with the same fixed-radius
+   circle fit the colour detector uses (:func:`vision.detect.fit_disk`), which holds when part of the
+   ball is hidden. First the frame's own colours around the keypoint are split into ball and
+   surroundings at full resolution (:mod:`vision.learned.refine`, all tips of the frame in one batch);
+   where that split is not clean, the model's ball mask is fitted. Each fitted ball is then cut out of
+   the body as its disk (centre, marker radius) rather than as the model's blob, whose edge wanders
+   where the ball meets its finger, just where the finger's local axis is measured.
 
 Tips come out as :class:`LabelledTip` (a :class:`~vision.detect.TipDetection` that also names its finger);
 the transmitter still labels them by geometry, the model's label is kept for inspection.
@@ -102,12 +105,14 @@ class LearnedDetector:
         threshold: float = 0.2,
         finger_labels: bool = False,
         refine: bool = True,
+        exact_balls: bool = True,
     ) -> None:
         self.tips = OnnxModel(tips_model)
         self.boundary = OnnxModel(boundary_model)
         self.threshold = threshold
         self.finger_labels = finger_labels
         self.refine = refine
+        self.exact_balls = exact_balls
         self.size, self.seg_size = self._check_models()
         self.grid = self.size // 4
 
@@ -152,23 +157,25 @@ class LearnedDetector:
         e = np.exp(logits - logits.max(axis=1, keepdims=True))
         p_finger = np.ascontiguousarray(e[:, 1:7].sum(axis=1) / e.sum(axis=1), dtype=np.float32)
         p_ball = np.ascontiguousarray(sigmoid(seg_out[:, N_CLASSES]), dtype=np.float32)
-        crops, balls, bodies, radii = [], [], [], []
+        crops, balls, fingers, radii = [], [], [], []
         for k, name in enumerate(names):
             view = calib.views[name]
             # the probabilities to the view's resolution, bilinear (one plane at a time: OpenCV's
             # single-channel path is several times faster); the model's half-way contour is the edge
             # (the tubes' dark, shaded rims defeat a colour split there)
-            ball = (cv2.resize(p_ball[k], view.size, interpolation=cv2.INTER_LINEAR) > 0.5).view(np.uint8)
-            body = cv2.resize(p_finger[k], view.size, interpolation=cv2.INTER_LINEAR) > 0.5
-            bodies.append(body & (ball == 0))  # the balls are not body
-            balls.append(ball)
+            balls.append(
+                (cv2.resize(p_ball[k], view.size, interpolation=cv2.INTER_LINEAR) > 0.5).view(np.uint8)
+            )
+            fingers.append(cv2.resize(p_finger[k], view.size, interpolation=cv2.INTER_LINEAR) > 0.5)
             crops.append(view.crop(frame))
             radii.append(calib.marker_radius_mm / view.mm_per_px)
         tips = self._tips(heat_out, balls, crops, np.array(radii), [calib.views[n].size for n in names])
         views: dict[str, ViewDetections] = {}
         for k, name in enumerate(names):
+            marker = self._markers(balls[k], tips[k], radii[k]) if self.exact_balls else balls[k]
+            body = fingers[k] & (marker == 0)  # the balls are not body
             cl = logits[k] if self.finger_labels else None
-            views[name] = LearnedViewDetections(name, tips[k], bodies[k], balls[k] > 0, cl)
+            views[name] = LearnedViewDetections(name, tips[k], body, marker > 0, cl)
         t4 = time.perf_counter()
         timings = {
             "preprocess_ms": (t1 - t0) * 1e3,
@@ -177,6 +184,24 @@ class LearnedDetector:
             "postprocess_ms": (t4 - t3) * 1e3,
         }
         return Detections(views, timings)
+
+    @staticmethod
+    def _markers(ball: np.ndarray, tips: list[TipDetection], radius: float) -> np.ndarray:
+        """The view's ball mask (h, w) uint8 with each fitted tip's ball drawn as its disk (centre and
+        marker radius) instead of the model's blob around it: the model's ball edge wanders by a pixel
+        or two where the ball meets its finger, which is where the finger's local axis starts."""
+        fitted = [t for t in tips if t.support > 0]
+        if not fitted:
+            return ball
+        out = ball.copy()
+        shift = 4  # cv2 drawing with 1/16 px centres
+        for t in fitted:
+            c = tuple(round(v * (1 << shift)) for v in t.uv)
+            cv2.circle(out, c, round(1.6 * radius * (1 << shift)), 0, -1, cv2.LINE_8, shift)
+        for t in fitted:
+            c = tuple(round(v * (1 << shift)) for v in t.uv)
+            cv2.circle(out, c, round(radius * (1 << shift)), 1, -1, cv2.LINE_8, shift)
+        return out
 
     def _tips(
         self,

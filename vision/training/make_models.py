@@ -1,7 +1,8 @@
 """``make models``: render the training set, train both models, export them to ONNX with model cards.
 
-    python -m vision.training.make_models [--frames 560] [--size 128] [--tip-epochs 8] [--seg-epochs 6]
-                                          [--only tips|boundary]
+    python -m vision.training.make_models [--frames 560] [--size 128] [--tip-epochs 8] [--seg-epochs 8]
+                                          [--seg-stride 2] [--seg-head shuffle|bilinear]
+                                          [--only tips|boundary|tips-card] [--out DIR]
 
 Writes ``vision/models/fingertips.onnx``, ``vision/models/boundary.onnx`` and a model card (``.md``)
 beside each. PyTorch runs on one thread (the rig's machines, and CI, are small); the whole run takes
@@ -48,7 +49,21 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--frames", type=int, default=560, help="rendered frames (5 view crops each)")
     ap.add_argument("--size", type=int, default=128, help="model input size S (views are resized to S×S)")
     ap.add_argument("--tip-epochs", type=int, default=8)
-    ap.add_argument("--seg-epochs", type=int, default=6)
+    ap.add_argument("--seg-epochs", type=int, default=8)
+    ap.add_argument(
+        "--seg-stride",
+        type=int,
+        choices=[1, 2],
+        default=2,
+        help="stride of the boundary U-Net's last level (2: no full-resolution convolutions; half the run time)",
+    )
+    ap.add_argument(
+        "--seg-head",
+        choices=["shuffle", "bilinear"],
+        default="bilinear",
+        help="at stride 2: the S/2 logits read bilinearly (shipped), or sub-pixel logits by depth-to-space "
+        "(output S × S; tried: no better at the fingertips, a fifth slower)",
+    )
     ap.add_argument(
         "--only",
         choices=["tips", "boundary", "tips-card"],
@@ -185,7 +200,8 @@ def _tips_card(
 def _make_boundary(
     args: argparse.Namespace, train: dataset.CropSet, val: dataset.CropSet, common: list[str]
 ) -> dict:
-    seg = BoundaryUNet()
+    seg = BoundaryUNet(stride=args.seg_stride, shuffle=args.seg_head == "shuffle")
+    coarse = args.seg_stride > 1 and args.seg_head == "bilinear"
     print("training the boundary U-Net ...", flush=True)
     slog = train_unet(seg, train, args.seg_epochs, args.seed)
     sm = seg_metrics(seg, val)
@@ -195,11 +211,13 @@ def _make_boundary(
         "softhand.input_size": str(args.size),
         "softhand.classes": "background,F1,F2,F3,F4,F5,F6,palm",
         "softhand.channels": "class logits 0..7 (softmax), ball logit 8 (sigmoid)",
+        "softhand.output_stride": str(args.seg_stride if coarse else 1),
         "softhand.preprocess": "view crop (mirror undone), INTER_AREA resize to SxS, RGB, /255",
     }
     seg_path = args.out / "boundary.onnx"
     export_onnx(seg, str(seg_path), args.size, seg_meta)
     n_seg = sum(p.numel() for p in seg.parameters())
+    out = args.size // args.seg_stride if coarse else args.size
 
     (args.out / "boundary.md").write_text(
         _card(
@@ -210,8 +228,27 @@ def _make_boundary(
                 "their masks.",
                 "",
                 f"- Input `image` (N, 3, {args.size}, {args.size}) float32, RGB 0..1 (as fingertips.onnx).",
-                f"- Output `output` (N, 9, {args.size}, {args.size}): channels 0..7 logits of background, "
-                "F1..F6, palm (softmax); channel 8 the fingertip-ball logit (sigmoid).",
+                f"- Output `output` (N, 9, {out}, {out}): channels 0..7 logits of background, "
+                "F1..F6, palm (softmax); channel 8 the fingertip-ball logit (sigmoid)"
+                + (
+                    f"; at S/{args.seg_stride}: the detector (and the training loss) reads the logits "
+                    "bilinearly interpolated to the view's resolution."
+                    if coarse
+                    else "."
+                ),
+                "- Layers: encoder to S/16, skip connections, nearest upsampling"
+                + (
+                    "; no full-resolution level: the input goes into a stride-2 convolution, and the head "
+                    "gives each S/2 cell the logits of its 2 × 2 pixels (1×1 convolution, depth-to-space)."
+                    if args.seg_stride > 1 and not coarse
+                    else (
+                        "; no full-resolution level: the input goes into a stride-2 convolution and the "
+                        "head sits at S/2 (half the run time of a full-resolution U-Net on a CPU; "
+                        "`benchmarks/bench_learned.py`)."
+                        if coarse
+                        else "; full-resolution first and last levels."
+                    )
+                ),
                 "- Targets: the renderer's labels as seen through the bottle's translucent wall "
                 "(`vision.learned.truth`), area-resized.",
                 f"- Size: {n_seg} parameters, {seg_path.stat().st_size / 1e6:.2f} MB.",
@@ -219,7 +256,7 @@ def _make_boundary(
                 f"ball BCE; {slog.seconds:.0f} s; final loss {slog.losses[-1]:.4f}.",
                 *common,
                 "",
-                "## Held-out metrics (model resolution)",
+                "## Held-out metrics (at the model's input resolution, S × S)",
                 "",
                 *[f"- IoU {f}: {sm[f'iou_{f}']:.3f}" for f in FINGERS],
                 f"- IoU of the fingertip balls: {sm['iou_ball']:.3f}",

@@ -14,6 +14,7 @@ from torch.nn import functional as F
 from kinematics.names import FINGERS
 from vision.learned.preprocess import to_input
 from vision.training.dataset import N_CLASSES, CropSet
+from vision.training.nets import upsample_logits
 
 #: Gaussian radius of a keypoint target, grid cells.
 TIP_SIGMA = 1.0
@@ -132,7 +133,7 @@ def train_unet(
             x = torch.from_numpy(to_input(data.images[idx]))
             cls = torch.from_numpy(data.classes[idx].astype(np.int64))
             mk = torch.from_numpy(data.marker[idx].astype(np.float32) / 255.0)
-            y = net(x)
+            y = upsample_logits(net(x), cls.shape[-1])  # a stride-2 output is scored as the detector reads it
             loss = F.cross_entropy(y[:, :N_CLASSES], cls, weight=weight)
             loss = loss + F.binary_cross_entropy_with_logits(
                 y[:, N_CLASSES], mk, pos_weight=torch.tensor(3.0)
@@ -161,8 +162,10 @@ def predict(net: nn.Module, images: np.ndarray, batch: int = 32) -> np.ndarray:
 
 
 def seg_metrics(net: nn.Module, data: CropSet) -> dict[str, float]:
-    """Held-out IoU per finger class and of the ball channel, at the model's resolution."""
-    y = predict(net, data.images)
+    """Held-out IoU per finger class and of the ball channel, at the model's input resolution (a stride-2
+    output bilinearly upsampled, as the detector reads it)."""
+    size = data.images.shape[1]
+    y = upsample_logits(torch.from_numpy(predict(net, data.images)), size).numpy()
     pred = np.argmax(y[:, :N_CLASSES], axis=1)
     out: dict[str, float] = {}
     for i, f in enumerate(FINGERS):
