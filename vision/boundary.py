@@ -464,9 +464,8 @@ def local_axes(requests: list[AxisRequest]) -> list[LocalAxis | None]:
     used = j < n_good[:, None]
     sq = np.where(used, (coef[:, :1] * centres + coef[:, 1:] - means) ** 2, 0.0)
     rms = np.sqrt(sq.sum(axis=1) / np.maximum(n_good, 1))
-    psi0 = coef[:, 1] + np.where(
-        alive, exit_angle, 0.0
-    )  # the chord angle at the tip: the tangent, into the body
+    # the chord angle extrapolated to the tip: the tangent, pointing into the body
+    psi0 = coef[:, 1] + np.where(alive, exit_angle, 0.0)
     weight = np.minimum(1.0, n_good / 5.0) * np.exp(-rms / 0.03)
     reach_px = centres[np.arange(n_req), np.maximum(n_good - 1, 0)]
     for k in np.flatnonzero(alive).tolist():
