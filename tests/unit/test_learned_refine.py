@@ -6,38 +6,9 @@ import cv2
 import numpy as np
 import pytest
 
-from vision.detect import fit_disk
-from vision.learned.refine import fit_disks, refine_tips
+from vision.learned.refine import refine_tips
 
 pytestmark = pytest.mark.timeout(30)
-
-
-def _arc(rng: np.random.Generator, centre: np.ndarray, radius: float, n: int, share: float) -> np.ndarray:
-    """Contour-like points: an arc of ``share`` of the circle, pixel noise, and a few stray points."""
-    start = rng.uniform(0, 2 * np.pi)
-    a = start + np.linspace(0, 2 * np.pi * share, n)
-    pts = centre + radius * np.stack([np.cos(a), np.sin(a)], 1) + rng.normal(0, 0.3, (n, 2))
-    stray = centre + rng.uniform(-2 * radius, 2 * radius, (n // 10, 2))
-    return np.vstack([pts, stray])
-
-
-def test_fit_disks_is_fit_disk_for_many_circles() -> None:
-    rng = np.random.default_rng(3)
-    points, radii, seeds = [], [], []
-    for k in range(40):
-        r = rng.uniform(6, 20)
-        c = rng.uniform(30, 200, 2)
-        n = int(rng.integers(3, 400))  # some too short to fit, some above the 120-point subsampling
-        points.append(_arc(rng, c, r, n, rng.uniform(0.2, 1.0)) if k % 7 else np.zeros((0, 2)))
-        radii.append(r)
-        seeds.append(c + rng.normal(0, 2.0, 2))
-    ids = np.repeat(np.arange(len(points)), [len(p) for p in points])
-    centres, support = fit_disks(np.concatenate(points), ids, len(points), np.array(radii), np.array(seeds))
-    for p, r, s, c, sup in zip(points, radii, seeds, centres, support, strict=True):
-        want_c, want_sup = fit_disk(p, r, s) if len(p) else (s, 0.0)
-        np.testing.assert_allclose(c, want_c, atol=1e-9)
-        assert sup == pytest.approx(want_sup)
-    assert (support > 0.5).sum() >= 10 and (support == 0).sum() >= 5  # both kinds were exercised
 
 
 def _ball_scene(centre: tuple[float, float], radius: float, ball_bgr, water_bgr, body_bgr, size=(160, 140)):

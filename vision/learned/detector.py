@@ -33,9 +33,9 @@ import numpy as np
 
 from kinematics.names import FINGERS
 from vision.calib import Calibration
-from vision.detect import Detections, TipDetection, ViewDetections
+from vision.detect import Detections, TipDetection, ViewDetections, fit_disks
 from vision.learned.preprocess import frame_batch, grid_to_view, sigmoid
-from vision.learned.refine import fit_disks, refine_tips
+from vision.learned.refine import refine_tips
 from vision.learned.runtime import ModelError, OnnxModel
 
 MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
@@ -254,9 +254,7 @@ class LearnedDetector:
             for k in set(view_of[rest].tolist()):
                 cs, _ = cv2.findContours(balls[k], cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
                 outline[k] = np.vstack([c.reshape(-1, 2) for c in cs]) if cs else np.zeros((0, 2), int)
-            pts = [outline[k] for k in view_of[rest]]
-            ids = np.repeat(np.arange(len(rest)), [len(p) for p in pts])
-            c, sup = fit_disks(np.concatenate(pts), ids, len(rest), r[rest] - 0.5, uv[rest])
+            c, sup = fit_disks([outline[k] for k in view_of[rest]], r[rest] - 0.5, uv[rest])
             good = (
                 (sup >= 0.25) & np.all(np.isfinite(c), axis=1) & (np.hypot(*(c - uv[rest]).T) < 0.6 * r[rest])
             )

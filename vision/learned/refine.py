@@ -12,8 +12,8 @@ fixed HSV thresholds fail.
 
 All tips of a frame are refined together (:func:`refine_tips`): their windows are stacked into one
 array, so the per-tip work is a handful of array operations shared by the ~30 tips of a frame instead
-of ~60 small numpy calls per tip (which cost more than the arithmetic). :func:`fit_disks` is the same
-batching of :func:`vision.detect.fit_disk`.
+of ~60 small numpy calls per tip (which cost more than the arithmetic); the circles are fitted together
+by :func:`vision.detect.fit_disks`.
 """
 
 from __future__ import annotations
@@ -22,81 +22,7 @@ import cv2
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 
-#: The Tukey band (px) and angular bins of :func:`vision.detect.fit_disk`, which :func:`fit_disks` mirrors.
-_BAND = 4.5
-_BINS = 64
-_MAX_POINTS = 120
-
-
-def fit_disks(
-    points: np.ndarray,
-    ids: np.ndarray,
-    n: int,
-    radius: np.ndarray,
-    seeds: np.ndarray,
-    iters: int = 5,
-) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`vision.detect.fit_disk` for ``n`` circles at once: the same robust fixed-radius fit.
-
-    ``points`` (N, 2) the contour points of all circles, ``ids`` (N,) the circle each belongs to (in
-    contour order within a circle), ``radius`` (n,) px, ``seeds`` (n, 2). Returns centres (n, 2) and the
-    perimeter share supported (n,) 0..1 (the seed and 0 where fewer than 5 points lie near the seed's
-    circle).
-    """
-    radius = np.broadcast_to(np.asarray(radius, float), (n,))
-    seeds = np.array(seeds, float).reshape(n, 2)
-    points = np.asarray(points, float).reshape(-1, 2)
-    ids = np.asarray(ids, int)
-    d = points - seeds[ids]
-    r_of = radius[ids]
-    near = np.abs(np.sqrt(np.einsum("ij,ij->i", d, d)) - r_of) < np.maximum(4.0, 0.6 * r_of)
-    order = np.argsort(ids[near], kind="stable")
-    pts, pid = points[near][order], ids[near][order]
-    counts = np.bincount(pid, minlength=n)
-    rank = np.arange(len(pid)) - (np.cumsum(counts) - counts)[pid]
-    # the fit needs the shape, not every contour pixel: every k-th point, at most 120
-    stride = np.maximum(1, np.ceil(counts / _MAX_POINTS)).astype(int)[pid]
-    keep = (rank % stride == 0) & (counts[pid] >= 5)
-    pts, pid, rank = pts[keep], pid[keep], rank[keep] // stride[keep]
-    px = np.zeros((n, _MAX_POINTS))
-    py = np.zeros((n, _MAX_POINTS))
-    valid = np.zeros((n, _MAX_POINTS), bool)
-    px[pid, rank], py[pid, rank], valid[pid, rank] = pts[:, 0], pts[:, 1], True
-    fitted = counts >= 5
-    active = fitted.copy()
-    cx, cy = seeds[:, :1].copy(), seeds[:, 1:].copy()  # (n, 1)
-    r = radius[:, None]
-    for _ in range(iters):
-        if not active.any():
-            break
-        dx, dy = px - cx, py - cy
-        dist = np.maximum(np.sqrt(dx * dx + dy * dy), 1e-6)
-        res = dist - r
-        u = res / _BAND
-        w = np.where((np.abs(u) < 1.0) & valid, (1.0 - u * u) ** 2, 0.0)
-        active &= w.sum(axis=1) >= 5
-        jx, jy = dx / dist, dy / dist  # −∂res/∂c
-        a00 = (w * jx * jx).sum(axis=1)
-        a01 = (w * jx * jy).sum(axis=1)
-        a11 = (w * jy * jy).sum(axis=1)
-        g0 = (w * jx * res).sum(axis=1)
-        g1 = (w * jy * res).sum(axis=1)
-        det = a00 * a11 - a01 * a01
-        active &= np.abs(det) >= 1e-9
-        safe = np.where(active, det, 1.0)
-        sx = np.where(active, (a11 * g0 - a01 * g1) / safe, 0.0)
-        sy = np.where(active, (a00 * g1 - a01 * g0) / safe, 0.0)
-        cx, cy = cx + sx[:, None], cy + sy[:, None]
-        active &= sx * sx + sy * sy >= 1e-4
-    dx, dy = px - cx, py - cy
-    inl = valid & (np.abs(np.sqrt(dx * dx + dy * dy) - r) < 1.0)
-    # perimeter share: angular coverage of the inliers in 64 bins
-    bins = ((np.arctan2(dy, dx) + np.pi) * (_BINS / (2 * np.pi))).astype(int) % _BINS
-    covered = np.zeros((n, _BINS), bool)
-    ti, pi = np.nonzero(inl)
-    covered[ti, bins[ti, pi]] = True
-    support = np.where(fitted, covered.sum(axis=1) / _BINS, 0.0)
-    return np.concatenate([cx, cy], axis=1), support
+from vision.detect import fit_disks
 
 
 def _segment_median(values: np.ndarray, ids: np.ndarray, n: int) -> np.ndarray:
@@ -289,7 +215,8 @@ def refine_tips(
     s = np.where(cost[:, 1] < cost[:, 0], alpha[:, 1], alpha[:, 0])
     local = ((s > 0.5).reshape(t_n, side, side) & valid & ok[:, None, None]).astype(np.uint8)
     points, ids = _contours(local, origin)
-    ok &= np.bincount(ids, minlength=t_n) > 0
-    centres, support = fit_disks(points, ids, t_n, radius - 0.5, uv)
+    counts = np.bincount(ids, minlength=t_n)
+    ok &= counts > 0
+    centres, support = fit_disks(np.split(points, np.cumsum(counts)[:-1]), radius - 0.5, uv)
     ok &= np.all(np.isfinite(centres), axis=1)
     return centres, support, ok
