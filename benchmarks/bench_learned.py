@@ -6,8 +6,10 @@ under the hard conditions (bottle, murky tank), so the post-processing sees what
 detector runs as the reconstruction runs it (no per-finger label images, which only scoring reads).
 
 Wall time and the thread's CPU time are both printed: on a shared machine the wall time includes
-waiting for a core, so the target is judged on both (CPU time: what a frame costs on a core of its
-own; wall time: what it took here).
+waiting for a core, and even the CPU time grows when another process shares the core's caches (or its
+hyperthread). So every frame is detected in ``PASSES`` passes and its least CPU time and least wall
+time are kept, the figures another process cannot inflate; the target is judged on both (CPU time:
+what a frame costs on a core of its own; wall time: what it took here).
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ from vision.reconstruct import Reconstructor
 from vision.render import Bottle, Renderer
 
 FRAMES = 60
+PASSES = 3
 TARGET_MS = 25.0
 
 
@@ -50,23 +53,26 @@ def run() -> list[str]:
     cpu: dict[str, np.ndarray] = {}
     for det in (colour, learned):
         det.detect(frames[0], calib)  # warm-up
-        w, c = np.empty(FRAMES), np.empty(FRAMES)
-        stages: dict[str, list[float]] = {}
-        for k, f in enumerate(frames):
-            t = time.perf_counter()
-            t_cpu = time.thread_time()
-            d = det.detect(f, calib)
-            c[k] = (time.thread_time() - t_cpu) * 1e3
-            w[k] = (time.perf_counter() - t) * 1e3
-            for s, ms in d.timings_ms.items():
-                stages.setdefault(s, []).append(ms)
+        w, c = np.full(FRAMES, np.inf), np.full(FRAMES, np.inf)
+        stages: dict[str, np.ndarray] = {}
+        for _ in range(PASSES):
+            for k, f in enumerate(frames):
+                t = time.perf_counter()
+                t_cpu = time.thread_time()
+                d = det.detect(f, calib)
+                c[k] = min(c[k], (time.thread_time() - t_cpu) * 1e3)
+                w[k] = min(w[k], (time.perf_counter() - t) * 1e3)
+                for s, ms in d.timings_ms.items():
+                    least = stages.setdefault(s, np.full(FRAMES, np.inf))
+                    least[k] = min(least[k], ms)
         wall[det.name], cpu[det.name] = w, c
         lines.append(
             f"{det.name} detection: wall median {np.median(w):.1f} ms, p95 {np.percentile(w, 95):.1f} ms; "
-            f"CPU median {np.median(c):.1f} ms, p95 {np.percentile(c, 95):.1f} ms per frame"
+            f"CPU median {np.median(c):.1f} ms, p95 {np.percentile(c, 95):.1f} ms per frame "
+            f"(least of {PASSES} passes)"
         )
         lines.append(
-            "  by stage (wall, median): "
+            "  by stage (wall, median of the least): "
             + ", ".join(f"{s.removesuffix('_ms')} {np.median(v):.1f} ms" for s, v in stages.items())
         )
     med_cpu, med_wall = float(np.median(cpu["learned"])), float(np.median(wall["learned"]))
@@ -76,15 +82,16 @@ def run() -> list[str]:
     database, _, _ = load_workspace(model)
     recon = Reconstructor(calib, model, database, detector=learned)
     recon.reconstruct(frames[0])
-    totals, totals_cpu = [], []
-    for f in frames:
-        t = time.perf_counter()
-        t_cpu = time.thread_time()
-        recon.reconstruct(f)
-        totals_cpu.append((time.thread_time() - t_cpu) * 1e3)
-        totals.append((time.perf_counter() - t) * 1e3)
+    totals, totals_cpu = np.full(FRAMES, np.inf), np.full(FRAMES, np.inf)
+    for _ in range(PASSES):
+        for k, f in enumerate(frames):
+            t = time.perf_counter()
+            t_cpu = time.thread_time()
+            recon.reconstruct(f)
+            totals_cpu[k] = min(totals_cpu[k], (time.thread_time() - t_cpu) * 1e3)
+            totals[k] = min(totals[k], (time.perf_counter() - t) * 1e3)
     lines.append(
         f"whole reconstruction with the learned detector: wall median {np.median(totals):.1f} ms, "
-        f"CPU median {np.median(totals_cpu):.1f} ms per frame"
+        f"CPU median {np.median(totals_cpu):.1f} ms per frame (least of {PASSES} passes)"
     )
     return lines
