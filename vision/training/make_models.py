@@ -262,6 +262,17 @@ def _make_boundary(
                 f"- IoU of the fingertip balls: {sm['iou_ball']:.3f}",
                 "",
                 "Full-resolution IoU per finger: `softhand eval-vision --detector learned [--hard]`.",
+                *(
+                    [
+                        "",
+                        "Known limitation: at S/2 the finger masks' sides are coarser than a "
+                        "full-resolution U-Net's; the thumbs' tip directions suffer most (their bending "
+                        "error's tail about doubles against the full-resolution model of 2026-12; per "
+                        "finger: `softhand eval-vision --detector learned --hard`).",
+                    ]
+                    if coarse
+                    else []
+                ),
             ],
         )
     )
