@@ -89,9 +89,10 @@ def _windows(
         h, w = ball.shape
         mine = view_of == k
         inside = mine & (ox >= 0) & (oy >= 0) & (ox + side <= w) & (oy + side <= h)
-        if inside.any():  # one gather per view for the windows that lie in it whole
+        if inside.any():  # the windows that lie in it whole: the masks in one gather per view
             idx = np.flatnonzero(inside)
-            win[idx] = sliding_window_view(crop, (side, side), axis=(0, 1))[oy[idx], ox[idx]]
+            for t in idx:  # (slices beat a gather of the colour windows: it would reorder channels)
+                win[t] = np.moveaxis(crop[oy[t] : oy[t] + side, ox[t] : ox[t] + side], -1, 0)
             mask[idx] = sliding_window_view(ball, (side, side))[oy[idx], ox[idx]] > 0
             valid[idx] = True
         for t in np.flatnonzero(mine & ~inside):  # at the view's edge: the part that is in it
