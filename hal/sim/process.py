@@ -49,7 +49,7 @@ class SimProcess:
         seed: int = 0,
         extra: list[str] | None = None,
         startup_timeout_s: float = 20.0,
-        new_session: bool = False,
+        own_process_group: bool = False,
     ) -> None:
         self.rig_path = Path(rig)
         self.args = [sys.executable, "-m", "softhand", "sim", "--rig", str(rig), "--port", str(port)]
@@ -66,9 +66,12 @@ class SimProcess:
             self.args.append("--no-camera")
         self.args += extra or []
         self.startup_timeout_s = startup_timeout_s
-        # its own session: the operator's Ctrl-C (sent to the terminal's whole foreground process group)
-        # then reaches only the controller, whose first Ctrl-C must pause the trial, not stop the rig
-        self.new_session = new_session
+        # its own process group: the operator's Ctrl-C (sent to the terminal's foreground process group)
+        # then reaches only the controller, whose first Ctrl-C must pause the trial, not stop the rig.
+        # Not its own session: Linux schedules each session as one group (autogroup), and a sim alone in
+        # its group waits behind the controller's busy group for the CPU: Modbus replies then miss a
+        # 50 ms timeout several times a trial on two cores (seen in `softhand demo`).
+        self.own_process_group = own_process_group
         self.proc: subprocess.Popen[bytes] | None = None
         self._drain: threading.Thread | None = None
         self.endpoints: dict[str, str] = {}
@@ -84,7 +87,7 @@ class SimProcess:
             stdout=subprocess.PIPE,
             stderr=subprocess.STDOUT,
             env=env,
-            start_new_session=self.new_session,
+            process_group=0 if self.own_process_group else None,
         )
         assert self.proc.stdout is not None
         fd = self.proc.stdout.fileno()

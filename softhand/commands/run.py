@@ -126,7 +126,7 @@ def execute_trial(
             from hal.sim.process import SimProcess
 
             simproc = SimProcess(
-                rig=rig_path, camera=vision, fps=fps, startup_timeout_s=30.0, new_session=True
+                rig=rig_path, camera=vision, fps=fps, startup_timeout_s=30.0, own_process_group=True
             )
             stack.callback(simproc.stop)
             simproc.start()
