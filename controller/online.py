@@ -24,6 +24,10 @@ from controller.recorder import FrameRecord
 from controller.sync import SampleHistory
 from kinematics.names import FINGERS, PALM
 
+#: How long a frame that arrived after the latest control cycle waits for the next one before it is
+#: paired with the latest (s): longer than a late cycle on a busy machine, short beside a lost link.
+PAIR_WAIT_S = 0.2
+
 
 @dataclass
 class FrameOutcome:
@@ -184,7 +188,10 @@ class OnlineReconstruction:
     def _pair(self, record: FrameRecord) -> None:
         """The commanded and measured pressures at the frame's arrival. Done when the frame is written,
         not when it arrives, so the cycles after it are in the history and it is interpolated, not
-        extrapolated."""
+        extrapolated. A frame that arrived after the last cycle (a loop running late on a busy machine)
+        waits, bounded, for the next one: holding the last sample instead would be off by a ramp's slope
+        times the gap."""
+        self.history.wait_covered(record.arrival_ns, PAIR_WAIT_S)
         record.setpoints_kpa, record.pressures_kpa = self.history.at(record.arrival_ns)
 
     def _code(self, image: np.ndarray | None) -> int | None:

@@ -9,6 +9,7 @@ the two cycles around it. A frame older than the history or newer than the last 
 from __future__ import annotations
 
 import threading
+import time
 
 import numpy as np
 
@@ -27,6 +28,7 @@ class SampleHistory:
         self._p = np.zeros((capacity, n))
         self._count = 0
         self._lock = threading.Lock()
+        self._grown = threading.Condition(self._lock)  # notified by every append
 
     def append(self, t_ns: int, setpoints: np.ndarray, pressures: np.ndarray) -> None:
         with self._lock:
@@ -35,6 +37,20 @@ class SampleHistory:
             self._sp[k] = setpoints
             self._p[k] = pressures
             self._count += 1
+            self._grown.notify_all()
+
+    def wait_covered(self, t_ns: int, timeout_s: float) -> bool:
+        """Wait (at most ``timeout_s``) until a sample at or after ``t_ns`` is in the history, so that
+        :meth:`at` interpolates there instead of holding the last sample; True when it is. For the
+        threads beside the control loop (a frame that arrived between two cycles), never the loop."""
+        deadline = time.monotonic() + timeout_s
+        with self._lock:
+            while self._count == 0 or self._t[(self._count - 1) % self.capacity] < t_ns:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    return False
+                self._grown.wait(left)
+            return True
 
     @property
     def channels(self) -> int:

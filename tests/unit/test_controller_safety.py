@@ -106,6 +106,29 @@ def test_history_interpolates_at_the_frame_time():
     np.testing.assert_allclose(h.at(200_000_000)[0], 19.0)
 
 
+def test_a_frame_after_the_last_cycle_waits_for_the_next_and_is_interpolated():
+    import threading
+
+    h = SampleHistory(capacity=8)
+    h.append(0, np.zeros(9), np.zeros(9))
+    h.append(10_000_000, np.full(9, 1.0), np.full(9, 1.0))
+    assert h.wait_covered(10_000_000, 0.0)  # already covered: no wait
+    assert not h.wait_covered(15_000_000, 0.0)  # the next cycle has not come
+    started = threading.Event()
+
+    def next_cycle() -> None:  # the control loop's next cycle, from another thread
+        started.wait(5)
+        h.append(40_000_000, np.full(9, 4.0), np.full(9, 4.0))  # a late one: 30 ms after the last
+
+    t = threading.Thread(target=next_cycle)
+    t.start()
+    started.set()
+    assert h.wait_covered(25_000_000, 5.0)
+    # it returned once the late cycle was in: interpolated across the gap, not held at 1.0
+    np.testing.assert_allclose(h.at(25_000_000)[0], 2.5)
+    t.join(5)
+
+
 @pytest.mark.parametrize("fn", [np.inf, -np.inf])
 def test_nonfinite_reading_is_not_valid(fn):
     s = SafetyMonitor(RIG, sensor_timeout_s=0.1)
