@@ -202,3 +202,21 @@ def test_fitted_balls_are_cut_out_of_the_body_as_disks() -> None:
     assert out[d < 14.0].all() and not out[(d > 16.0) & (d < 30.0)].any()
     assert out[20, 100] == 1 and out[20, 106] == 1
     assert blob[50, 68] == 1  # the input is left alone
+
+
+def test_a_ball_overlapping_a_found_one_is_found_from_the_mask() -> None:
+    import cv2
+
+    r = 16.0
+    ball = np.zeros((120, 140), np.uint8)
+    cv2.circle(ball, (50, 60), round(r), 1, -1)
+    cv2.circle(ball, (62, 66), round(r), 1, -1)  # 13.4 px away: one heatmap peak for both
+    cv2.circle(ball, (120, 20), 3, 1, -1)  # a speck: not a ball
+    coarse = cv2.resize(ball, (35, 30), interpolation=cv2.INTER_AREA) >= 0.5  # the model's cells: 4 px
+    peak = np.array([[50.0, 60.0]])
+    seeds = LearnedDetector._missed_balls(coarse[None], [ball], [peak], [(140, 120)], np.array([r]))
+    assert len(seeds) == 1 and len(seeds[0]) == 1
+    assert np.hypot(*(seeds[0][0] - (62.0, 66.0))) < 1.5
+    both = np.array([[50.0, 60.0], [62.0, 66.0]])
+    again = LearnedDetector._missed_balls(coarse[None], [ball], [both], [(140, 120)], np.array([r]))
+    assert len(again[0]) == 0

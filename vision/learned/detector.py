@@ -6,10 +6,13 @@ exactly as it runs the colour detector. Per frame, all views go through each mod
 1. every view is cut from the frame with its mirror undone and area-resized to the models' input
    (:mod:`vision.learned.preprocess`, the same code training used);
 2. fingertips.onnx gives six labelled heatmaps at stride 4 with sub-cell offsets: every local peak of
-   the strongest channel above ``threshold`` is a tip in that view (its channel names the finger);
+   the strongest channel above ``threshold`` is a tip in that view (its channel names the finger).
+   Two balls that overlap in a view make one peak (a cell is about a ball radius); the part of the
+   ball mask that no peak explains seeds one more tip each (:meth:`LearnedDetector._missed_balls`);
 3. boundary.onnx gives per pixel (at S/2 in the shipped model, read bilinearly) the finger (F1..F6),
-   palm or background, and whether it is a fingertip ball. Its probabilities are resized to the view's
-   full resolution: the finger classes minus the balls are the body mask whose edges are the side
+   palm or background, and whether it is a fingertip ball. Its logits (finger against the rest, ball)
+   are resized to the view's full resolution, where a logit's zero crossing falls between coarse cells
+   as the edge does: the finger classes minus the balls are the body mask whose edges are the side
    boundaries; the ball mask refines each keypoint to sub-pixel precision with the same fixed-radius
    circle fit the colour detector uses (:func:`vision.detect.fit_disk`), which holds when part of the
    ball is hidden. First the frame's own colours around the keypoint are split into ball and
@@ -106,6 +109,7 @@ class LearnedDetector:
         finger_labels: bool = False,
         refine: bool = True,
         exact_balls: bool = True,
+        missed_balls: bool = True,
     ) -> None:
         self.tips = OnnxModel(tips_model)
         self.boundary = OnnxModel(boundary_model)
@@ -113,6 +117,7 @@ class LearnedDetector:
         self.finger_labels = finger_labels
         self.refine = refine
         self.exact_balls = exact_balls
+        self.missed_balls = missed_balls
         self.size, self.seg_size = self._check_models()
         self.grid = self.size // 4
 
@@ -152,24 +157,32 @@ class LearnedDetector:
         t2 = time.perf_counter()
         seg_out = self.boundary.run({self.boundary.inputs[0].name: batch})[0]
         t3 = time.perf_counter()
-        # P(finger) = Σ softmax over F1..F6; computed as Σ exp over F1..F6 / Σ exp over all classes
+        # the finger-vs-rest logit, log Σ exp over F1..F6 − log Σ exp over background and palm, and the
+        # ball logit are what is interpolated: across an edge a logit runs about linearly with the
+        # distance, so its zero crossing between two coarse cells lands where the edge is; a
+        # probability saturates within a cell, and its 0.5 crossing snaps to the middle between cells
         logits = seg_out[:, :N_CLASSES]
         e = np.exp(logits - logits.max(axis=1, keepdims=True))
-        p_finger = np.ascontiguousarray(e[:, 1:7].sum(axis=1) / e.sum(axis=1), dtype=np.float32)
-        p_ball = np.ascontiguousarray(sigmoid(seg_out[:, N_CLASSES]), dtype=np.float32)
+        lo_finger = np.ascontiguousarray(
+            np.log(e[:, 1:7].sum(axis=1)) - np.log(e[:, 0] + e[:, 7]), dtype=np.float32
+        )
+        lo_ball = np.ascontiguousarray(seg_out[:, N_CLASSES], dtype=np.float32)
         crops, balls, fingers, radii = [], [], [], []
         for k, name in enumerate(names):
             view = calib.views[name]
-            # the probabilities to the view's resolution, bilinear (one plane at a time: OpenCV's
+            # the logits to the view's resolution, bilinear (one plane at a time: OpenCV's
             # single-channel path is several times faster); the model's half-way contour is the edge
             # (the tubes' dark, shaded rims defeat a colour split there)
             balls.append(
-                (cv2.resize(p_ball[k], view.size, interpolation=cv2.INTER_LINEAR) > 0.5).view(np.uint8)
+                (cv2.resize(lo_ball[k], view.size, interpolation=cv2.INTER_LINEAR) > 0.0).view(np.uint8)
             )
-            fingers.append(cv2.resize(p_finger[k], view.size, interpolation=cv2.INTER_LINEAR) > 0.5)
+            fingers.append(cv2.resize(lo_finger[k], view.size, interpolation=cv2.INTER_LINEAR) > 0.0)
             crops.append(view.crop(frame))
             radii.append(calib.marker_radius_mm / view.mm_per_px)
-        tips = self._tips(heat_out, balls, crops, np.array(radii), [calib.views[n].size for n in names])
+        coarse = lo_ball > 0.0 if self.missed_balls else None
+        tips = self._tips(
+            heat_out, balls, crops, np.array(radii), [calib.views[n].size for n in names], coarse
+        )
         views: dict[str, ViewDetections] = {}
         for k, name in enumerate(names):
             marker = self._markers(balls[k], tips[k], radii[k]) if self.exact_balls else balls[k]
@@ -184,6 +197,67 @@ class LearnedDetector:
             "postprocess_ms": (t4 - t3) * 1e3,
         }
         return Detections(views, timings)
+
+    @staticmethod
+    def _missed_balls(
+        coarse: np.ndarray,
+        balls: list[np.ndarray],
+        tips_uv: list[np.ndarray],
+        sizes: list[tuple[int, int]],
+        radii: np.ndarray,
+    ) -> list[np.ndarray]:
+        """Per view, seeds (M, 2) view pixels of the balls that no keypoint explains: two balls that
+        overlap in a view make one heatmap peak (the keypoints are at stride 4, about a ball radius
+        apart), but the ball mask shows both. ``coarse`` (V, R, R) bool the model's ball masks at its
+        own resolution; per view ``balls`` (h, w) uint8 at the view's, ``tips_uv`` (T, 2) the keypoints,
+        ``sizes`` (w, h) and ``radii`` the ball's radius (px).
+
+        What is left of the coarse mask once a disk around every keypoint is cut out (a few thousand
+        cells: no full-resolution pass), where it is a large part of a disk, seeds a fixed-radius fit
+        to the full-resolution mask's outline near it (all seeds of the frame in one fit).
+        """
+        r_y, r_x = coarse.shape[1:]
+        found_view, seeds, pts = [], [], []
+        for k, ball in enumerate(balls):
+            radius = radii[k]
+            sx, sy = sizes[k][0] / r_x, sizes[k][1] / r_y
+            rest = coarse[k]
+            if len(tips_uv[k]):
+                # cell centres in view pixels, as the bilinear resize places them
+                xs = (np.arange(r_x) + 0.5) * sx - 0.5
+                ys = (np.arange(r_y) + 0.5) * sy - 0.5
+                t = tips_uv[k]
+                d2 = (xs[None, None, :] - t[:, :1, None]) ** 2 + (ys[None, :, None] - t[:, 1:, None]) ** 2
+                rest = rest & (d2.min(axis=0) > (radius + 3.0) ** 2)  # keypoints: good to a pixel or two
+            if not rest.any():
+                continue
+            _, _, stats, cents = cv2.connectedComponentsWithStats(rest.view(np.uint8), connectivity=8)
+            big = np.flatnonzero(stats[1:, cv2.CC_STAT_AREA] * sx * sy >= 0.3 * np.pi * radius * radius) + 1
+            h, w = ball.shape
+            reach = int(np.ceil(2.5 * radius))
+            for x, y in (cents[big] + 0.5) * (sx, sy) - 0.5:  # the mask's outline near it, in a window
+                x0, y0 = max(0, int(x) - reach), max(0, int(y) - reach)
+                x1, y1 = min(w, int(x) + reach + 1), min(h, int(y) + reach + 1)
+                cs, _ = cv2.findContours(
+                    np.ascontiguousarray(ball[y0:y1, x0:x1]),
+                    cv2.RETR_EXTERNAL,
+                    cv2.CHAIN_APPROX_NONE,
+                    offset=(x0, y0),
+                )
+                if cs:
+                    found_view.append(k)
+                    seeds.append((x, y))
+                    pts.append(np.vstack([c.reshape(-1, 2) for c in cs]).astype(float))
+        out = [np.zeros((0, 2)) for _ in balls]
+        if not seeds:
+            return out
+        view_of = np.array(found_view)
+        seed = np.array(seeds, float)
+        c, sup = fit_disks(pts, radii[view_of] - 0.5, seed)
+        good = (sup >= 0.25) & np.all(np.isfinite(c), axis=1) & (np.hypot(*(c - seed).T) < radii[view_of])
+        for k in set(view_of[good].tolist()):
+            out[k] = c[good & (view_of == k)]
+        return out
 
     @staticmethod
     def _markers(ball: np.ndarray, tips: list[TipDetection], radius: float) -> np.ndarray:
@@ -210,6 +284,7 @@ class LearnedDetector:
         crops: list[np.ndarray],
         radii: np.ndarray,
         sizes: list[tuple[int, int]],
+        coarse_balls: np.ndarray | None = None,
     ) -> list[list[TipDetection]]:
         """Keypoints of every view: ``heat_out`` (V, 8, G, G) the tips model's output (heat logits and
         offsets), per view its ball mask (h, w) uint8 and crop (h, w, 3) (flipped-view pixels), ball
@@ -234,6 +309,12 @@ class LearnedDetector:
             cand_view += [k] * len(ys)
             cand_cell += list(zip(ys.tolist(), xs.tolist(), strict=True))
             cand_uv.append(grid_to_view(q, sizes[k], (g, g)))
+        if coarse_balls is not None:
+            peaks_uv = [np.zeros((0, 2)) if len(q) == 0 else q.reshape(-1, 2) for q in cand_uv]
+            for k, seeds in enumerate(self._missed_balls(coarse_balls, balls, peaks_uv, sizes, radii)):
+                cand_view += [k] * len(seeds)
+                cand_cell += [None] * len(seeds)
+                cand_uv.append(seeds)
         n = len(cand_view)
         view_of = np.array(cand_view, int)
         uv = np.concatenate(cand_uv).reshape(n, 2)
@@ -261,10 +342,19 @@ class LearnedDetector:
         out: list[list[TipDetection]] = [[] for _ in balls]
         for j in range(n):
             k = view_of[j]
+            cell = cand_cell[j]
+            if cell is None:
+                # a ball the peaks missed: only where refined cleanly (the model's mask alone puts a
+                # partly hidden ball a pixel or two off) and not a ball already taken
+                if ok[j] and all(np.hypot(*(final[j] - t.uv)) >= 0.5 * r[j] for t in out[k]):
+                    out[k].append(
+                        LabelledTip(final[j], float(support[j]), float(np.pi * r[j] * r[j]), "", 0.0)
+                    )
+                continue
             # one ball, one tip: a weaker peak on a ball already taken is the same ball
             if any(np.hypot(*(uv[j] - t.uv)) < 0.8 * r[j] for t in out[k]):
                 continue
-            cy, cx = cand_cell[j]
+            cy, cx = cell
             score = float(sigmoid(strongest[k, cy, cx]))
             finger = FINGERS[int(np.argmax(heat_out[k, :6, cy, cx]))]
             out[k].append(LabelledTip(final[j], float(support[j]), float(np.pi * r[j] * r[j]), finger, score))
