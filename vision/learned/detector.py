@@ -213,7 +213,7 @@ class LearnedDetector:
         ``sizes`` (w, h) and ``radii`` the ball's radius (px).
 
         What is left of the coarse mask once a disk around every keypoint is cut out (a few thousand
-        cells: no full-resolution pass), where it is a large part of a disk, seeds a fixed-radius fit
+        cells: no full-resolution pass), where it is a fifth of a disk or more, seeds a fixed-radius fit
         to the full-resolution mask's outline near it (all seeds of the frame in one fit).
         """
         r_y, r_x = coarse.shape[1:]
@@ -232,7 +232,7 @@ class LearnedDetector:
             if not rest.any():
                 continue
             _, _, stats, cents = cv2.connectedComponentsWithStats(rest.view(np.uint8), connectivity=8)
-            big = np.flatnonzero(stats[1:, cv2.CC_STAT_AREA] * sx * sy >= 0.3 * np.pi * radius * radius) + 1
+            big = np.flatnonzero(stats[1:, cv2.CC_STAT_AREA] * sx * sy >= 0.2 * np.pi * radius * radius) + 1
             h, w = ball.shape
             reach = int(np.ceil(2.5 * radius))
             for x, y in (cents[big] + 0.5) * (sx, sy) - 0.5:  # the mask's outline near it, in a window
