@@ -90,6 +90,15 @@ class HandFit:
         return all(f.ok for f in self.fingers.values())
 
 
+def _weighted_start(params: np.ndarray, dist: np.ndarray, near: np.ndarray) -> tuple[int, np.ndarray]:
+    """The hit (nearest of ``near``) and the refinement's start (3,) rad: the inverse-square-distance mean
+    of the neighbours' parameters ``params[near]``, or the hit's own where it is met exactly."""
+    if dist[0] < 1e-9:
+        return int(near[0]), params[near[0]]
+    w = 1.0 / (dist * dist)
+    return int(near[0]), (w @ params[near]) / w.sum()
+
+
 class HandMapper:
     """Maps fingertip observations to a hand configuration for one model and its workspace database."""
 
@@ -133,9 +142,13 @@ class HandMapper:
 
     def pose_tree(self, finger: str) -> KDTree:
         if finger not in self._pose_trees:
-            t = self.database[finger]
-            self._pose_trees[finger] = KDTree(np.hstack([t.tips, t.directions * self.direction_scale_mm]))
+            self._pose_trees[finger] = KDTree(self._pose_points(finger))
         return self._pose_trees[finger]
+
+    def _pose_points(self, finger: str) -> np.ndarray:
+        """The database's (tip mm, direction × direction_scale_mm) points (n, 6) of one finger."""
+        t = self.database[finger]
+        return np.hstack([t.tips, t.directions * self.direction_scale_mm])
 
     def yz_tree(self, finger: str) -> KDTree:
         if finger not in self._yz_trees:
@@ -176,10 +189,7 @@ class HandMapper:
             dist, near = self.pose_tree(finger).query(
                 np.hstack([tip, d * self.direction_scale_mm]), k=self._NEIGHBOURS
             )
-            if dist[0] < 1e-9:
-                return int(near[0]), table.params[near[0]]
-            w = 1.0 / (dist * dist)
-            return int(near[0]), (w @ table.params[near]) / w.sum()
+            return _weighted_start(table.params, dist, near)
         if finger in THUMBS and obs.slope_rad is not None:
             near = self.yz_tree(finger).query_ball_point(
                 tip[1:3], self.thumb_radius_mm(finger), return_sorted=False
@@ -207,11 +217,10 @@ class HandMapper:
             parts, offsets = [], {}
             n = 0
             for i, f in enumerate(FINGERS):
-                t = self.database[f]
-                label = np.full((len(t.tips), 1), i * self._LABEL_MM)
-                parts.append(np.hstack([t.tips, t.directions * self.direction_scale_mm, label]))
+                points = self._pose_points(f)
+                parts.append(np.hstack([points, np.full((len(points), 1), i * self._LABEL_MM)]))
                 offsets[f] = n
-                n += len(t.tips)
+                n += len(points)
             self._joint_pose = (KDTree(np.vstack(parts)), offsets)
         tree, offsets = self._joint_pose
         q = np.empty((len(fingers), 7))
@@ -221,16 +230,10 @@ class HandMapper:
             q[k, 3:6] = np.asarray(obs.direction, dtype=float) * self.direction_scale_mm
             q[k, 6] = FINGERS.index(f) * self._LABEL_MM
         dists, nears = tree.query(q, k=self._NEIGHBOURS)
-        out = []
-        for f, dist, near in zip(fingers, dists, nears, strict=True):
-            table = self.database[f]
-            near = near - offsets[f]
-            if dist[0] < 1e-9:
-                out.append((int(near[0]), table.params[near[0]]))
-                continue
-            w = 1.0 / (dist * dist)
-            out.append((int(near[0]), (w @ table.params[near]) / w.sum()))
-        return out
+        return [
+            _weighted_start(self.database[f].params, dist, near - offsets[f])
+            for f, dist, near in zip(fingers, dists, nears, strict=True)
+        ]
 
     # -- the whole hand --------------------------------------------------------------------------
 
