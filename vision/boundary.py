@@ -154,24 +154,6 @@ def trace_finger(
     return Trace(np.asarray(tip_uv, float), rho_a, ang, pts, np.array(merged))
 
 
-def tip_direction_2d(trace: Trace, max_rho_px: float, min_points: int = 3) -> tuple[np.ndarray, float] | None:
-    """The tip's pointing direction (2,) unit in image axes from a trace, and a weight (0..1); or None."""
-    keep = (trace.rho <= max_rho_px) & ~trace.merged
-    # stop at the first merged arc: past it the trace may be on another finger
-    if trace.merged.any():
-        first = int(np.argmax(trace.merged))
-        keep[first:] = False
-    if keep.sum() < min_points:
-        return None
-    r, a = trace.rho[keep], trace.angle[keep]
-    coef = np.polyfit(r, a, 1)
-    fit = np.polyval(coef, r)
-    rms = float(np.sqrt(np.mean((fit - a) ** 2)))
-    psi0 = coef[1]  # the chord angle extrapolated to the tip: the tangent, pointing into the body
-    weight = float(min(1.0, keep.sum() / 6.0) * np.exp(-rms / 0.05))
-    return -np.array([np.cos(psi0), np.sin(psi0)]), weight
-
-
 def direction_in_hand(view: ViewCalib, d2: np.ndarray) -> np.ndarray:
     """A view's 2D image direction (2,) as a hand-frame vector (3,) in the view's plane."""
     return d2[0] * view.u_vec + d2[1] * view.v_vec
