@@ -304,19 +304,12 @@ class Reconstructor:
         for key, axis in zip(keys, local_axes(reqs), strict=True):
             cache[key] = axis
 
-    def _plausible(self, f: str, tip: np.ndarray, direction: np.ndarray, max_deg: float = 25.0) -> bool:
-        """Whether the finger can point its tip that way at that place (within ``max_deg``): the distance
-        in (tip, direction) to its workspace, less what the tip alone accounts for."""
-        d_tip = float(self.prior.distance(f, tip)[0])
-        d_pose = self.prior.pose_distance(f, tip, direction)
-        off_rad = np.sqrt(max(d_pose**2 - d_tip**2, 0.0)) / self.prior.DIRECTION_MM
-        return bool(off_rad < np.radians(max_deg))
-
     def _plausible_many(
         self, fingers: list[str], tips: np.ndarray, directions: np.ndarray, max_deg: float = 25.0
     ) -> np.ndarray:
-        """:meth:`_plausible` (K,) bool for fingers with their tips (K, 3) and directions (K, 3), with one
-        KD query for the tips and one for the poses."""
+        """Whether each finger can point its tip that way at that place (within ``max_deg``), (K,) bool for
+        tips (K, 3) and directions (K, 3): the distance in (tip, direction) to its workspace, less what the
+        tip alone accounts for; one KD query for the tips and one for the poses."""
         d_tip = self.prior.finger_distances(fingers, tips)
         d_pose = self.prior.pose_distances(fingers, tips, directions)
         off_rad = np.sqrt(np.maximum(d_pose**2 - d_tip**2, 0.0)) / self.prior.DIRECTION_MM
