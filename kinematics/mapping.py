@@ -34,6 +34,7 @@ import numpy as np
 from scipy.optimize import least_squares
 from scipy.spatial import KDTree
 
+from kinematics.kernels import hand_residuals
 from kinematics.model import HandConfig, HandModel
 from kinematics.names import FINGERS, PALM, THUMBS
 from kinematics.slope import SLOPE_SAMPLES, line_angle_diff
@@ -369,8 +370,8 @@ class _HandProblem:
 
     Unknowns ``x`` = [φ_P of each palm actuator that carries an observed finger, then φ_F, θ_F of each
     observed finger] (rad). The fingers of one palm actuator share its angle, which is what ties, say, the
-    four long fingers' arching together. Forward kinematics is written out for a batch of parameter
-    vectors, so the finite-difference Jacobian costs one vectorised evaluation.
+    four long fingers' arching together. The residual takes a batch of parameter vectors, so the
+    finite-difference Jacobian costs one evaluation.
     """
 
     _STEP = 1e-7
@@ -384,24 +385,25 @@ class _HandProblem:
         self.palm_of = np.array([palms.index(int(m.palm_index[i])) for i in idx])  # (k,) into active palms
         self.palm_col = self.palm_of  # column of x holding each finger's palm angle
         pm = m.palm_mounts[m.palm_index[idx]]  # (k, 4, 4): each finger's palm actuator
-        self.palm_r, self.palm_t, self.palm_len = (
-            pm[:, :3, :3],
-            pm[:, :3, 3],
-            m.palm_lengths[m.palm_index[idx]],
-        )
         fm = m.finger_mounts[idx]
-        self.mount_r, self.mount_t, self.lengths = fm[:, :3, :3], fm[:, :3, 3], m.finger_lengths[idx]
-        self.mount_x, self.mount_y, self.mount_z = (
-            self.mount_r[..., 0],
-            self.mount_r[..., 1],
-            self.mount_r[..., 2],
+        # C-ordered float copies: the compiled residual takes one array layout
+        c = np.ascontiguousarray
+        self.palm_r, self.palm_t, self.palm_len = (
+            c(pm[:, :3, :3]),
+            c(pm[:, :3, 3]),
+            c(m.palm_lengths[m.palm_index[idx]]),
+        )
+        self.mount_r, self.mount_t, self.lengths = (
+            c(fm[:, :3, :3]),
+            c(fm[:, :3, 3]),
+            c(m.finger_lengths[idx], float),
         )
         self.target = np.array([np.asarray(observations[f].tip_mm, float) for f in fingers])  # (k, 3)
         dirs = [observations[f].direction for f in fingers]
-        self.dir_mask = np.array([d is not None for d in dirs])
+        self.dir_fingers = np.array([k for k, d in enumerate(dirs) if d is not None], dtype=np.intp)
         self.dir_target = np.array([np.asarray(d, float) for d in dirs if d is not None]).reshape(-1, 3)
         slopes = [observations[f].slope_rad if f in THUMBS else None for f in fingers]
-        self.slope_k = np.array([k for k, s in enumerate(slopes) if s is not None], dtype=int)
+        self.slope_k = np.array([k for k, s in enumerate(slopes) if s is not None], dtype=np.intp)
         self.slope_target = np.array([s for s in slopes if s is not None], dtype=float)
         self.dir_scale = mapper.direction_scale_mm
         self.slope_scale = mapper.slope_scale_mm
@@ -411,60 +413,32 @@ class _HandProblem:
         self.hi = np.concatenate([palm_bounds[:, 1], bounds[:, 1:, 1].ravel()])
 
     def residuals_batch(self, xs: np.ndarray) -> np.ndarray:
-        """Residual vectors (B, R) for parameter vectors (B, n).
-
-        Written out component by component rather than with 4×4 products: the problem is tiny, so the
-        cost is the number of numpy calls, and this is what the < 2 ms per hand budget buys.
-        """
-        b = len(xs)
-        a = xs[:, self.palm_col]  # (B, k) palm angle of each finger's actuator
-        phi, theta = xs[:, self.n_palm :: 2], xs[:, self.n_palm + 1 :: 2]  # (B, k)
-        ca, sa, ct, st, cp, sp = np.cos(a), np.sin(a), np.cos(theta), np.sin(theta), np.cos(phi), np.sin(phi)
-        # Finger tip in its base frame, then in the palm actuator's tip frame (mount), then bent by Ry(a).
-        u = self.lengths * _one_minus_cos_over(theta)
-        w = self.lengths * _sin_over(theta, st)
-        v = self.mount_t + (cp * u)[..., None] * self.mount_x + (sp * u)[..., None] * self.mount_y
-        v = v + w[..., None] * self.mount_z  # (B, k, 3)
-        pa_x = self.palm_len * _one_minus_cos_over(a)
-        pa_z = self.palm_len * _sin_over(a, sa)
-        bent = np.empty((b, len(self.lengths), 3, 1))
-        bent[..., 0, 0] = pa_x + ca * v[..., 0] + sa * v[..., 2]
-        bent[..., 1, 0] = v[..., 1]
-        bent[..., 2, 0] = pa_z - sa * v[..., 0] + ca * v[..., 2]
-        tips = (self.palm_r @ bent)[..., 0] + self.palm_t  # (B, k, 3)
-        parts = [(tips - self.target).reshape(b, -1)]
-        if self.dir_mask.any() or len(self.slope_k):
-            # Rotation from a finger's own frame to the hand frame: R_P · Ry(a) · R_M · Rz(phi).
-            ry = np.zeros((b, len(self.lengths), 3, 3))
-            ry[..., 0, 0], ry[..., 0, 2], ry[..., 1, 1], ry[..., 2, 0], ry[..., 2, 2] = ca, sa, 1.0, -sa, ca
-            rot = self.palm_r @ ry @ self.mount_r  # (B, k, 3, 3)
-        if self.dir_mask.any():
-            local_d = np.empty((b, len(self.lengths), 3, 1))
-            local_d[..., 0, 0], local_d[..., 1, 0], local_d[..., 2, 0] = st * cp, st * sp, ct
-            dirs = (rot[:, self.dir_mask] @ local_d[:, self.dir_mask])[..., 0]
-            parts.append(((dirs - self.dir_target) * self.dir_scale).reshape(b, -1))
-        if len(self.slope_k):
-            ks = self.slope_k
-            # The line fit only needs the scatter of the projected centreline: the planar arc's 2×2
-            # scatter in its bending plane (a function of θ alone, times L², tabulated once), turned into
-            # the hand frame and projected onto y–z.
-            th = theta[:, ks]
-            l2 = self.lengths[ks] ** 2
-            suu = np.interp(th, _ARC.theta, _ARC.suu) * l2
-            sww = np.interp(th, _ARC.theta, _ARC.sww) * l2
-            suw = np.interp(th, _ARC.theta, _ARC.suw) * l2
-            cps, sps = cp[:, ks], sp[:, ks]
-            # Local points are (cos φ · u, sin φ · u, w): their 3×3 scatter from the 2×2 one.
-            c3 = np.empty((b, len(ks), 3, 3))
-            c3[..., 0, 0], c3[..., 1, 1], c3[..., 2, 2] = cps * cps * suu, sps * sps * suu, sww
-            c3[..., 0, 1] = c3[..., 1, 0] = cps * sps * suu
-            c3[..., 0, 2] = c3[..., 2, 0] = cps * suw
-            c3[..., 1, 2] = c3[..., 2, 1] = sps * suw
-            g = rot[:, ks, 1:3, :]  # (B, s, 2, 3): hand y and z rows
-            s2 = g @ c3 @ np.swapaxes(g, -1, -2)
-            slope = 0.5 * np.arctan2(2.0 * s2[..., 0, 1], s2[..., 0, 0] - s2[..., 1, 1])
-            parts.append(line_angle_diff(slope, self.slope_target) * self.slope_scale)
-        return np.concatenate(parts, axis=1)
+        """Residual vectors (B, R) for parameter vectors (B, n): tips − targets (mm), then the measured
+        directions' differences × ``direction_scale_mm``, then the thumbs' slope differences ×
+        ``slope_scale_mm``. Compiled (:func:`kinematics.kernels.hand_residuals`): the problem is tiny, so
+        as numpy array calls its cost was the number of calls, a dozen evaluations per frame."""
+        return hand_residuals(
+            np.ascontiguousarray(xs, dtype=float),
+            self.n_palm,
+            self.palm_col,
+            self.lengths,
+            self.mount_t,
+            self.mount_r,
+            self.palm_r,
+            self.palm_t,
+            self.palm_len,
+            self.target,
+            self.dir_fingers,
+            self.dir_target,
+            self.dir_scale,
+            self.slope_k,
+            self.slope_target,
+            self.slope_scale,
+            _ARC.theta,
+            _ARC.suu,
+            _ARC.sww,
+            _ARC.suw,
+        )
 
     def solve(self, db: np.ndarray) -> np.ndarray:
         """Refined parameters (k, 3) (φ_P, φ_F, θ_F) and tips (k, 3) mm, from the database hits ``db`` (k, 3)."""

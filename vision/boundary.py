@@ -18,6 +18,7 @@ finger is noticed rather than followed.
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import dataclass
 
 import cv2
@@ -26,6 +27,7 @@ from skimage.morphology import skeletonize
 
 from kinematics.slope import wrap_line_angle
 from vision.calib import ViewCalib
+from vision.kernels import local_axis_kernel
 
 
 @dataclass(frozen=True)
@@ -292,18 +294,6 @@ class LocalAxis:
     reach_px: float
 
 
-@functools.lru_cache(maxsize=64)
-def _annulus(rad: int, lo: float, hi: float, stride: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Integer offsets (ox, oy) (N,) float32 of the pixels that may fall in the annulus lo..hi (px) around
-    a sub-pixel centre within half a pixel of the origin, and their flat offsets (N,) in rows of ``stride``.
-    Computed once per annulus: the per-call work is one gather from the mask."""
-    oy, ox = np.mgrid[-rad : rad + 1, -rad : rad + 1]
-    r = np.hypot(ox, oy)
-    sel = (r >= lo - 0.75) & (r < hi + 0.75)  # a centre off by (½, ½) moves a pixel by at most 0.71 px
-    ox, oy = ox[sel], oy[sel]
-    return ox.astype(np.float32), oy.astype(np.float32), (oy * stride + ox).astype(np.intp)
-
-
 @dataclass(frozen=True)
 class AxisRequest:
     """The arguments of one :func:`local_axis` call (see there), for :func:`local_axes`."""
@@ -328,7 +318,7 @@ def local_axis(
 ) -> LocalAxis | None:
     """The finger's pointing direction at its tip from the body mask (h, w) bool around ``tip_uv`` (2,).
 
-    Vectorised over the body pixels of the annulus ``start_px``..``stop_px`` around the tip: bands of
+    Over the body pixels of the annulus ``start_px``..``stop_px`` around the tip: bands of
     ``band_px`` give the angular middle of the finger's crossing (the centreline at chord length ρ), the
     band means are fitted linearly in ρ and extrapolated to ρ = 0 (the tangent, see the module's notes).
     A band whose pixel count does not fit one finger (merged with another, partly hidden) ends the fit.
@@ -340,156 +330,33 @@ def local_axis(
 def local_axes(requests: list[AxisRequest]) -> list[LocalAxis | None]:
     """:func:`local_axis` for many tips and views at once, each exactly as alone.
 
-    The pixels of all annuli are stacked, so each step is one numpy call for the whole frame (a frame asks
-    for about 18 axes of a few thousand pixels each: per-call overhead, not arithmetic, was the cost).
+    Each request is one call of the compiled loop over its annulus's pixels
+    (:func:`vision.kernels.local_axis_kernel`): a frame asks for about 18 axes of a few thousand
+    pixels each, which as numpy array calls cost a fifth of the frame's budget.
     """
-    n_req = len(requests)
-    out: list[LocalAxis | None] = [None] * n_req
-    if n_req == 0:
-        return out
-    # -- the body pixels of every annulus, stacked; ``seg`` says whose
-    parts_x, parts_y, sizes = [], [], []
+    out: list[LocalAxis | None] = []
+    contiguous: dict[int, np.ndarray] = {}  # one C-ordered copy per mask (the kernel's layout), if needed
     for r in requests:
-        body = r.body
-        h, w = body.shape
-        u, v = float(r.tip_uv[0]), float(r.tip_uv[1])
-        rad = int(np.ceil(r.stop_px)) + 1
-        ui, vi = round(u), round(v)
-        ox, oy, flat = _annulus(rad, r.start_px, r.stop_px, w)
-        if rad <= ui < w - rad and rad <= vi < h - rad and body.flags.c_contiguous:
-            # the whole annulus inside the view: one gather from the flat mask
-            on = body.reshape(-1).take(flat + (vi * w + ui))
-        else:
-            xs, ys = ox.astype(np.intp) + ui, oy.astype(np.intp) + vi
-            on = (xs >= 0) & (xs < w) & (ys >= 0) & (ys < h)
-            on[on] = body[ys[on], xs[on]]
-        # float32: a tenth of a pixel is all the precision the angles need, at half the cost
-        parts_x.append(ox[on] - np.float32(u - ui))
-        parts_y.append(oy[on] - np.float32(v - vi))
-        sizes.append(len(parts_x[-1]))
-    dx, dy = np.concatenate(parts_x), np.concatenate(parts_y)
-    seg = np.repeat(np.arange(n_req), sizes)
-    start64 = np.array([r.start_px for r in requests])
-    start = start64.astype(np.float32)
-    stop = np.array([r.stop_px for r in requests], np.float32)
-    band_w = np.array([r.band_px for r in requests])
-    radius = np.array([r.finger_radius_px for r in requests])
-    rho = np.sqrt(dx * dx + dy * dy)  # np.hypot is four times slower
-    # per-pixel copies of per-annulus values by np.repeat (the pixels are in annulus order): cheaper
-    # than gathering them through ``seg``
-    keep = (rho >= np.repeat(start, sizes)) & (rho < np.repeat(stop, sizes))
-    dx, dy, rho, seg = dx[keep], dy[keep], rho[keep], seg[keep]
-    counts = np.diff(np.searchsorted(seg, np.arange(n_req + 1)))
-    alive = counts >= 10
-    ang = np.arctan2(dy, dx)
-    # -- where the body leaves the ball: the angular sector of the first bands nearest the prior
-    first = rho < np.repeat((start64 + 3 * band_w).astype(np.float32), counts)
-    seg_first = seg[first]
-    alive &= np.diff(np.searchsorted(seg_first, np.arange(n_req + 1))) >= 5
-    nb = 72
-    bins = ((ang[first] + np.pi) * (nb / (2 * np.pi))).astype(np.intp) % nb
-    hist = np.bincount(seg_first * nb + bins, minlength=n_req * nb).reshape(n_req, nb) > 0
-    exit_angle = np.full(n_req, np.nan)
-    prior = np.array([np.nan if r.prior_angle is None else r.prior_angle for r in requests])
-    rows, a, b = _run_bounds_2d(hist)
-    if len(rows):
-        centre = -np.pi + (a + b) * (np.pi / nb)
-        # with a prior the run nearest it (within 1.6 rad), without one the widest; first of equals
-        key = np.where(np.isnan(prior[rows]), -(b - a).astype(float), np.abs(_wrap_arr(centre - prior[rows])))
-        key[~np.isnan(prior[rows]) & (key > 1.6)] = np.inf
-        order = np.lexsort((key, rows))
-        lead = order[np.r_[True, rows[order][1:] != rows[order][:-1]]]
-        good_key = np.isfinite(key[lead])
-        exit_angle[rows[lead[good_key]]] = centre[lead[good_key]]
-    alive &= np.isfinite(exit_angle)
-    # -- narrowing windows around the band means, every annulus at once
-    n_max = np.array([int((r.stop_px - r.start_px) / r.band_px) for r in requests])
-    n_b = int(n_max.max()) + 1
-    band = np.minimum(
-        ((rho - np.repeat(start, counts)) / np.repeat(band_w.astype(np.float32), counts)).astype(np.intp),
-        np.repeat(n_max, counts),
-    )
-    gband = seg * n_b + band
-    j = np.arange(n_b)
-    centres = start64[:, None] + (j + 0.5) * band_w[:, None]  # (R, B)
-    real = j <= n_max[:, None]  # bands an annulus has
-    half = np.arcsin(np.minimum(1.0, radius[:, None] / centres))
-    expect = (2.0 * radius * band_w)[:, None]  # pixels of one finger crossing a band
-    ex = np.where(alive, exit_angle, 0.0)
-    # angles from the exit direction, wrapped once: the windows below stay within ±π of it (checked)
-    rel = ang - np.repeat(ex.astype(np.float32), counts)
-    rel -= np.float32(2 * np.pi) * np.rint(rel * np.float32(0.5 / np.pi))
-    predicted = np.zeros((n_req, n_b))  # each window's middle, from the exit direction
-    coef = np.zeros((n_req, 2))
-    n_good = np.zeros(n_req, np.intp)
-    means = cnt = predicted
-    for slack in (0.3, 0.12, 0.05):
-        off = rel - predicted.astype(np.float32).reshape(-1).take(gband)
-        reach = half + slack
-        if float(np.max((np.abs(predicted) + reach)[real & alive[:, None]], initial=0.0)) > np.pi:
-            off = _wrap_arr(off)  # a window reaching round past ±π (not seen on real fingers)
-        # float64 weights: bincount sums in float64 and would convert float32 ones first
-        inside = (np.abs(off) < reach.astype(np.float32).reshape(-1).take(gband)).astype(np.float64)
-        cnt = np.bincount(gband, weights=inside, minlength=n_req * n_b).reshape(n_req, n_b)
-        # the angular middle of each band's crossing: the centreline at chord length ρ
-        sums = np.bincount(gband, weights=off * inside, minlength=n_req * n_b).reshape(n_req, n_b)
-        means = predicted + sums / np.maximum(cnt, 1)
-        ok = (cnt > 0.6 * expect) & (cnt < 1.45 * expect) & real
-        # stop at the first band that is not one clean finger (the padding band past the last is not)
-        n_good = np.argmin(np.concatenate([ok, np.zeros((n_req, 1), bool)], axis=1), axis=1)
-        alive &= n_good >= 3
-        if not alive.any():
-            return out
-        wts = np.sqrt(cnt) * (j < n_good[:, None])
-        coef = _line_fits(centres, means, wts)
-        predicted = coef[:, :1] * centres + coef[:, 1:]
-    used = j < n_good[:, None]
-    sq = np.where(used, (coef[:, :1] * centres + coef[:, 1:] - means) ** 2, 0.0)
-    rms = np.sqrt(sq.sum(axis=1) / np.maximum(n_good, 1))
-    # the chord angle extrapolated to the tip: the tangent, pointing into the body
-    psi0 = coef[:, 1] + np.where(alive, exit_angle, 0.0)
-    weight = np.minimum(1.0, n_good / 5.0) * np.exp(-rms / 0.03)
-    reach_px = centres[np.arange(n_req), np.maximum(n_good - 1, 0)]
-    for k in np.flatnonzero(alive).tolist():
-        direction = -np.array([np.cos(psi0[k]), np.sin(psi0[k])])
-        out[k] = LocalAxis(direction, float(exit_angle[k]), float(weight[k]), float(reach_px[k]))
+        body = contiguous.get(id(r.body))
+        if body is None:
+            body = contiguous[id(r.body)] = np.ascontiguousarray(r.body, dtype=np.bool_)
+        found, psi0, exit_angle, weight, reach = local_axis_kernel(
+            body,
+            float(r.tip_uv[0]),
+            float(r.tip_uv[1]),
+            float(r.start_px),
+            float(r.stop_px),
+            float(r.finger_radius_px),
+            math.nan if r.prior_angle is None else float(r.prior_angle),
+            float(r.band_px),
+        )
+        if not found:
+            out.append(None)
+            continue
+        # the chord angle extrapolated to the tip is the tangent pointing into the body; the axis points out
+        direction = -np.array([math.cos(psi0), math.sin(psi0)])
+        out.append(LocalAxis(direction, exit_angle, weight, reach))
     return out
-
-
-def _run_bounds_2d(on: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The runs [start, end) of True in each row of ``on`` (R, m), each row read as a circle: (row, start,
-    end) (K,) of every run, rows in order and each row's runs in order from its first False (an end may
-    exceed m for a run through the row's end; a row all True is the one run (0, m))."""
-    m = on.shape[1]
-    full = on.all(axis=1)
-    some = on.any(axis=1) & ~full
-    rows_full = np.flatnonzero(full)
-    r_idx = np.flatnonzero(some)
-    if len(r_idx) == 0:
-        return rows_full, np.zeros(len(rows_full), np.intp), np.full(len(rows_full), m, np.intp)
-    first_false = np.argmin(on[r_idx], axis=1)  # begin at a False so no run is cut
-    cols = (first_false[:, None] + np.arange(m)) % m
-    rolled = on[r_idx[:, None], cols]
-    padded = np.concatenate([rolled, np.zeros((len(r_idx), 1), bool)], axis=1)
-    rs, starts = np.nonzero(padded[:, 1:] & ~padded[:, :-1])
-    _, ends = np.nonzero(~padded[:, 1:] & padded[:, :-1])
-    rows = np.concatenate([r_idx[rs], rows_full])
-    a = np.concatenate([starts + 1 + first_false[rs], np.zeros(len(rows_full), np.intp)])
-    b = np.concatenate([ends + 1 + first_false[rs], np.full(len(rows_full), m, np.intp)])
-    order = np.argsort(rows, kind="stable")
-    return rows[order], a[order], b[order]
-
-
-def _line_fits(x: np.ndarray, y: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """Weighted least-squares lines y = a x + b per row of (R, B) arrays: (R, 2) [a, b] (rows of zero
-    weight give zeros)."""
-    sw = w.sum(axis=1)
-    safe = np.where(sw > 0, sw, 1.0)
-    mx, my = (w * x).sum(axis=1) / safe, (w * y).sum(axis=1) / safe
-    dx = x - mx[:, None]
-    sxx = (w * dx * dx).sum(axis=1)
-    a = np.where(sxx > 1e-12, (w * dx * (y - my[:, None])).sum(axis=1) / np.where(sxx > 1e-12, sxx, 1.0), 0.0)
-    return np.stack([a, my - a * mx], axis=1)
 
 
 def thumb_component(
@@ -555,17 +422,3 @@ def thumb_slope_from_component(
     vx, vy, _, _ = cv2.fitLine(np.vstack([sk, fill]), cv2.DIST_L2, 0, 0.01, 0.01).ravel()
     e = direction_in_hand(view, np.array([vx, vy], float))
     return float(wrap_line_angle(np.arctan2(e[2], e[1]))), len(xs)
-
-
-def _line_fit(x: np.ndarray, y: np.ndarray, w: np.ndarray) -> tuple[float, float]:
-    """Weighted least-squares line y = a x + b (closed form: np.polyfit's SVD is slow at this size)."""
-    sw = w.sum()
-    mx, my = (w @ x) / sw, (w @ y) / sw
-    dx = x - mx
-    sxx = w @ (dx * dx)
-    a = float((w @ (dx * (y - my))) / sxx) if sxx > 1e-12 else 0.0
-    return a, float(my - a * mx)
-
-
-def _wrap_arr(a: np.ndarray) -> np.ndarray:
-    return (a + np.pi) % (2 * np.pi) - np.pi

@@ -22,6 +22,7 @@ import cv2
 import numpy as np
 
 from vision.calib import Calibration, ViewCalib
+from vision.kernels import fit_disks_kernel
 
 
 @dataclass(frozen=True)
@@ -376,65 +377,22 @@ def fit_disks(
     ``points[k]`` (N_k, 2) with a circle of ``radius`` (px; one for all, or (S,) one per seed). Returns
     the centres (S, 2) and the perimeter shares supported (S,).
 
-    The point sets are padded into one (S, N) array (padding weighted zero) and every Gauss–Newton
-    iteration updates all seeds together: the arrays are small, so the cost is the number of numpy
-    calls, and a frame's fits take a few dozen instead of a few dozen per seed.
+    Per seed: the contour points within max(4, 0.6 r) px of the seed's circle take part (every k-th of
+    them, at most about 120: the fit needs the shape, not every pixel); Gauss–Newton steps with Tukey
+    weights (scale 1.5 px) until a step is under 0.01 px; a seed with fewer than 5 such points keeps its
+    place and support 0. The support is the share of 64 angular bins holding a point within 1 px of the
+    fitted circle. The loops run compiled (:func:`vision.kernels.fit_disks_kernel`).
     """
     s = len(seeds)
     c = np.array(seeds, float).reshape(s, 2)
     if s == 0:
         return c, np.zeros(0)
-    radius = np.broadcast_to(np.asarray(radius, float), (s,))[:, None]  # (S, 1)
-    sizes = np.array([len(p) for p in points])
-    n = max(int(sizes.max()), 1)
-    px = np.zeros((s, n))
-    py = np.zeros((s, n))
-    for k, p in enumerate(points):
-        px[k, : len(p)], py[k, : len(p)] = p[:, 0], p[:, 1]
-    valid = np.arange(n) < sizes[:, None]
-    dx, dy = px - c[:, :1], py - c[:, 1:]
-    near = valid & (np.abs(np.sqrt(dx * dx + dy * dy) - radius) < np.maximum(4.0, 0.6 * radius))
-    count = near.sum(axis=1)
-    # the fit needs the shape, not every contour pixel: every k-th near point, at most about 120
-    every = np.maximum(np.ceil(count / 120.0), 1.0).astype(int)
-    every[count <= 120] = 1
-    rank = np.cumsum(near, axis=1) - 1
-    chosen = near & (rank % every[:, None] == 0)
-    # only the chosen points take part from here: packed to the left, the arrays shrink to ~120 columns
-    rr, cc = np.nonzero(chosen)
-    pos = (np.cumsum(chosen, axis=1) - 1)[rr, cc]
-    n = max(int(pos.max()) + 1, 1) if len(pos) else 1
-    px2, py2 = np.zeros((s, n)), np.zeros((s, n))
-    weight0 = np.zeros((s, n))
-    px2[rr, pos], py2[rr, pos], weight0[rr, pos] = px[rr, cc], py[rr, cc], 1.0
-    px, py = px2, py2
-    fitted = count >= 5  # a seed with fewer points near its circle keeps its place and support 0
-    active = fitted.copy()
-    band = 4.5  # 3 × the 1.5 px Tukey scale
-    for _ in range(iters):
-        if not active.any():
-            break
-        dx, dy = px - c[:, :1], py - c[:, 1:]
-        dist = np.maximum(np.sqrt(dx * dx + dy * dy), 1e-6)
-        res = dist - radius
-        u2 = (res * (1.0 / band)) ** 2
-        w = np.maximum(1.0 - u2, 0.0) ** 2 * weight0
-        active &= w.sum(axis=1) >= 5
-        jx, jy = dx / dist, dy / dist  # −∂res/∂c
-        wx, wy = w * jx, w * jy
-        a00, a01, a11 = (wx * jx).sum(1), (wx * jy).sum(1), (wy * jy).sum(1)
-        g0, g1 = (wx * res).sum(1), (wy * res).sum(1)
-        det = a00 * a11 - a01 * a01
-        active &= np.abs(det) >= 1e-9
-        det = np.where(active, det, 1.0)
-        sx, sy = (a11 * g0 - a01 * g1) / det * active, (a00 * g1 - a01 * g0) / det * active
-        c[:, 0] += sx
-        c[:, 1] += sy
-        active &= sx * sx + sy * sy >= 1e-4
-    dx, dy = px - c[:, :1], py - c[:, 1:]
-    inl = (np.abs(np.sqrt(dx * dx + dy * dy) - radius) < 1.0) & (weight0 > 0) & fitted[:, None]
-    # perimeter share: angular coverage of the inliers in 64 bins
-    bins = ((np.arctan2(dy[inl], dx[inl]) + np.pi) * (64 / (2 * np.pi))).astype(int) % 64
-    hit = np.zeros((s, 64), bool)
-    hit[np.nonzero(inl)[0], bins] = True
-    return c, hit.sum(axis=1) / 64.0
+    radii = np.array(np.broadcast_to(np.asarray(radius, float), (s,)))
+    bounds = np.zeros(s + 1, np.intp)
+    np.cumsum([len(p) for p in points], out=bounds[1:])
+    stacked = (
+        np.concatenate([np.asarray(p, float).reshape(-1, 2) for p in points])
+        if bounds[-1]
+        else np.zeros((0, 2))
+    )
+    return fit_disks_kernel(stacked, bounds, radii, c, iters)

@@ -21,10 +21,12 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
+from kinematics import kernels as kinematics_kernels
 from kinematics.mapping import FingerObservation, HandFit, HandMapper
 from kinematics.model import HandConfig, HandModel
 from kinematics.names import FINGERS, PALM, THUMBS
 from kinematics.workspace import WorkspaceDatabase
+from vision import kernels as vision_kernels
 from vision.boundary import (
     AxisRequest,
     LocalAxis,
@@ -130,6 +132,9 @@ class Reconstructor:
         rest = self.model.forward(HandConfig.zeros())
         self._rest_bases = rest.bases
         self._thumb_views = {f: self._thumb_view(f) for f in THUMBS}
+        # the compiled loops are loaded (or, once after an install, compiled) now, not on the first frame
+        vision_kernels.warm_up()
+        kinematics_kernels.warm_up()
         self._axis_cache: dict[object, object] = {}
         self._rest_px: dict[tuple[int, str], np.ndarray] = {}
         #: "component" thins the thumb's connected body component; "trace" follows the thumb from its tip

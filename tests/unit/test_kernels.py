@@ -1,0 +1,144 @@
+"""The compiled loops (vision.kernels, kinematics.kernels) against independent references: a drawn
+finger of known tangent, a drawn ball of known centre, and the hand model's own forward kinematics."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.spatial import KDTree
+
+from kinematics import FINGERS, HandModel
+from kinematics.mapping import FingerObservation, HandMapper, _HandProblem
+from kinematics.slope import line_angle_diff
+from kinematics.workspace import WorkspaceDatabase
+from vision.boundary import local_axis
+from vision.detect import fit_disks
+
+MODEL = HandModel()
+
+
+def finger_mask(tip, psi, kappa, radius, length=80.0, shape=(200, 220), ball=True):
+    """A (h, w) bool mask of a tube of ``radius`` px around a circular arc leaving ``tip`` (2,) px with
+    tangent angle ``psi`` (rad, image axes, into the body) and curvature ``kappa`` (1/px); the tip ball
+    (radius 1.5 × the tube's) drawn on top."""
+    s = np.linspace(0.0, length, 2000)
+    t = np.array([math.cos(psi), math.sin(psi)])
+    n = np.array([-t[1], t[0]])
+    if kappa == 0.0:
+        along, across = s, np.zeros_like(s)
+    else:
+        along, across = np.sin(kappa * s) / kappa, (1.0 - np.cos(kappa * s)) / kappa
+    line = np.asarray(tip)[None, :] + along[:, None] * t + across[:, None] * n
+    ys, xs = np.mgrid[: shape[0], : shape[1]]
+    pix = np.stack([xs.ravel(), ys.ravel()], 1).astype(float)
+    # distance of each pixel centre to the centreline, sampled every 0.04 px
+    d, _ = KDTree(line).query(pix)
+    mask = (d <= radius).reshape(shape)
+    if ball:
+        mask |= (np.hypot(xs - tip[0], ys - tip[1]) <= 1.5 * radius).reshape(shape)
+    return mask
+
+
+@pytest.mark.parametrize(
+    ("psi_deg", "kappa"), [(0.0, 0.0), (37.0, 0.0), (-120.0, 0.004), (160.0, -0.006), (75.0, 0.008)]
+)
+def test_local_axis_finds_the_tangent_of_a_drawn_finger(psi_deg, kappa):
+    tip = np.array([110.3, 100.6])
+    psi = math.radians(psi_deg)
+    body = finger_mask(tip, psi, kappa, radius=6.0)
+    axis = local_axis(body, tip, start_px=12.0, stop_px=34.0, finger_radius_px=6.0)
+    assert axis is not None
+    # the axis points out of the tip: against the tangent into the body
+    expected = -np.array([math.cos(psi), math.sin(psi)])
+    err = math.degrees(math.acos(np.clip(axis.direction @ expected, -1.0, 1.0)))
+    # the pixel grid biases a band's middle by up to ~0.1 px, which the extrapolation to ρ = 0 magnifies
+    assert err < 1.5, err
+    assert axis.weight > 0.5
+    assert abs(math.degrees(line_angle_diff(axis.exit_angle, psi))) < 10.0
+
+
+def test_local_axis_takes_the_finger_nearest_the_prior():
+    """Two fingers leave the tip region; the prior picks which is followed, and nothing is found when
+    the body leaves nowhere near it."""
+    tip = np.array([110.0, 100.0])
+    body = finger_mask(tip, 0.0, 0.0, 6.0) | finger_mask(tip, math.radians(150.0), 0.0, 6.0, ball=False)
+    for prior in (0.0, math.radians(150.0)):
+        axis = local_axis(body, tip, 12.0, 34.0, 6.0, prior_angle=prior)
+        assert axis is not None
+        assert abs(math.degrees(line_angle_diff(axis.exit_angle, prior))) < 10.0
+    assert local_axis(body, tip, 12.0, 34.0, 6.0, prior_angle=math.radians(-100.0)) is None
+
+
+def test_local_axis_of_an_empty_or_blob_mask_is_none():
+    tip = np.array([50.0, 50.0])
+    assert local_axis(np.zeros((100, 100), bool), tip, 12.0, 34.0, 6.0) is None
+    # a body far wider than one finger fails the band-width check in every band
+    assert local_axis(np.ones((100, 100), bool), tip, 12.0, 34.0, 6.0) is None
+
+
+def test_local_axis_near_the_view_edge_uses_the_pixels_inside():
+    """A tip near the edge: the annulus is cut by the view's border, the finger inside still counts."""
+    tip = np.array([5.0, 60.0])
+    body = finger_mask(tip, 0.0, 0.0, 6.0, shape=(120, 120))
+    axis = local_axis(body, tip, 12.0, 34.0, 6.0)
+    assert axis is not None
+    assert axis.direction[0] < -0.999
+
+
+def test_fit_disks_recovers_a_partly_hidden_ball():
+    rng = np.random.default_rng(3)
+    centre = np.array([40.37, 31.81])
+    ang = np.linspace(-math.pi, math.pi, 400, endpoint=False)
+    ring = centre + 12.0 * np.stack([np.cos(ang), np.sin(ang)], 1)
+    # a third of the outline belongs to an occluder, a straight edge through the ball
+    hidden = (ang > 0.3) & (ang < 2.4)
+    occluder = np.stack([np.linspace(30, 50, 60), np.full(60, centre[1] + 6.0)], 1)
+    points = np.vstack([ring[~hidden] + rng.normal(0, 0.2, (int((~hidden).sum()), 2)), occluder])
+    seeds = centre + np.array([[2.5, -2.0], [-30.0, 0.0]])  # the second seed is nowhere near
+    centres, support = fit_disks([points, points], 12.0, seeds)
+    assert np.linalg.norm(centres[0] - centre) < 0.15
+    assert 0.55 < support[0] < 0.8
+    assert support[1] == 0.0 and np.array_equal(centres[1], seeds[1])
+
+
+def test_hand_residual_is_the_model_forward_kinematics():
+    """At the true angles the residual vanishes; elsewhere its tip part is the model's own tip minus the
+    target, its direction and slope parts the model's direction and slope differences."""
+    database = WorkspaceDatabase.build(MODEL, 500)
+    mapper = HandMapper(MODEL, database)
+    rng = np.random.default_rng(8)
+    config = MODEL.random_config(rng)
+    pose = MODEL.forward(config)
+    obs = {
+        f: FingerObservation(
+            pose.tips[i], pose.tip_directions[i], float(pose.thumb_slopes[i - 4]) if i >= 4 else None
+        )
+        for i, f in enumerate(FINGERS)
+    }
+    problem = _HandProblem(mapper, list(FINGERS), obs)
+    params = np.array([config.finger_params(i, MODEL.palm_index[i]) for i in range(6)])  # (6, 3)
+    palm_x = [params[list(problem.palm_of).index(a), 0] for a in range(problem.n_palm)]
+    x_true = np.concatenate([palm_x, params[:, 1:].ravel()])
+    at_truth = problem.residuals_batch(x_true[None])[0]
+    assert np.abs(at_truth[:36]).max() < 1e-9
+    assert np.abs(at_truth[36:]).max() < 1e-6  # the slopes' tabulated scatter
+    x_off = x_true + rng.normal(0.0, 0.05, x_true.shape)
+    res = problem.residuals_batch(np.stack([x_true, x_off]))[1]
+    for k, f in enumerate(FINGERS):
+        p = np.array(
+            [x_off[problem.palm_of[k]], x_off[problem.n_palm + 2 * k], x_off[problem.n_palm + 2 * k + 1]]
+        )
+        tip, d = MODEL.finger_tips(f, p)
+        np.testing.assert_allclose(res[3 * k : 3 * k + 3], tip[0] - pose.tips[k], atol=1e-9)
+        np.testing.assert_allclose(
+            res[18 + 3 * k : 21 + 3 * k],
+            (d[0] - pose.tip_directions[k]) * mapper.direction_scale_mm,
+            atol=1e-9,
+        )
+        if k >= 4:
+            slope = MODEL.finger_slopes(f, p)[0]
+            want = line_angle_diff(slope, pose.thumb_slopes[k - 4]) * mapper.slope_scale_mm
+            # the residual's slope comes from the arc's tabulated scatter (1e-8 of the sums)
+            assert abs(res[36 + k - 4] - want) < 1e-5

@@ -1,0 +1,287 @@
+"""Compiled inner loops of the per-frame pipeline (numba, cached on disk after the first compilation).
+
+Two steps of the colour pipeline walk thousands of pixels or contour points per frame with a little
+arithmetic each: a finger's local axis over the body pixels of an annulus around its tip
+(:func:`vision.boundary.local_axes`) and the robust fixed-radius circle fits of the tip balls
+(:func:`vision.detect.fit_disks`). The colour thresholds stay OpenCV's: ``cvtColor`` + ``inRange`` are
+vectorised, and a fused compiled loop doing the same (bit-exact HSV) took 580 µs where they take 240 µs
+on a 100k-pixel view. Written with numpy they cost a few dozen array calls per step, which
+was most of the frame's budget; compiled they are loops over the pixels themselves. Each kernel is the
+exact algorithm of the function that calls it (documented there); this module holds only the loops.
+
+``cache=True`` keeps the machine code beside this file (``__pycache__``), so only the first process
+after an install pays the compilation (a few seconds); :func:`warm_up` lets a long-running process pay it
+before its first frame. ``nogil=True``: the online reconstruction runs beside the control loop's threads.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+_TWO_PI = 2.0 * math.pi
+#: angular bins of the exit-direction histogram (:func:`local_axis_kernel`)
+EXIT_BINS = 72
+#: the narrowing windows' slack (rad) around the band's expected half-width, one pass each
+SLACKS = (0.3, 0.12, 0.05)
+
+
+@njit(cache=True, nogil=True)
+def _wrap(a: float) -> float:
+    """An angle (rad) into [−π, π)."""
+    return (a + math.pi) % _TWO_PI - math.pi
+
+
+@njit(cache=True, nogil=True)
+def local_axis_kernel(
+    body: np.ndarray,
+    u: float,
+    v: float,
+    start: float,
+    stop: float,
+    radius: float,
+    prior: float,
+    band: float,
+) -> tuple[bool, float, float, float, float]:
+    """One finger's local axis from a body mask (h, w) bool around the tip (u, v) (flipped-view px).
+
+    ``prior`` is NaN when there is none. Returns (found, ψ₀ the chord angle extrapolated to the tip
+    (rad, image axes, pointing into the body), the exit angle (rad), weight 0..1, reach (px)).
+    The algorithm is :func:`vision.boundary.local_axis`'s, step by step.
+    """
+    h, w = body.shape
+    rad = math.ceil(stop) + 1
+    ui, vi = int(np.rint(u)), int(np.rint(v))
+    fu, fv = u - ui, v - vi
+    # -- the body pixels of the annulus: offsets from the tip, angle, chord length
+    side = 2 * rad + 1
+    angs = np.empty(side * side)
+    rhos = np.empty(side * side)
+    n = 0
+    n_first = 0
+    first_limit = start + 3.0 * band
+    hist = np.zeros(EXIT_BINS, np.bool_)
+    for oy in range(-rad, rad + 1):
+        y = vi + oy
+        if y < 0 or y >= h:
+            continue
+        dy = oy - fv
+        # only the row's stretches that can lie in the annulus (a pixel of margin; ρ is tested below)
+        outer = math.sqrt(max(stop * stop - dy * dy, 0.0)) + 1.0
+        inner = math.sqrt(start * start - dy * dy) - 1.0 if start * start > dy * dy else -1.0
+        x_lo, x_hi = max(ui + math.floor(fu - outer), 0), min(ui + math.ceil(fu + outer), w - 1)
+        hole_lo, hole_hi = ui + math.ceil(fu - inner), ui + math.floor(fu + inner)
+        for x in range(x_lo, x_hi + 1):
+            if hole_lo <= x <= hole_hi:
+                continue
+            if not body[y, x]:
+                continue
+            dx = x - ui - fu
+            rho = math.sqrt(dx * dx + dy * dy)
+            if rho < start or rho >= stop:
+                continue
+            ang = math.atan2(dy, dx)
+            angs[n] = ang
+            rhos[n] = rho
+            n += 1
+            if rho < first_limit:
+                n_first += 1
+                hist[int((ang + math.pi) * (EXIT_BINS / _TWO_PI)) % EXIT_BINS] = True
+    if n < 10 or n_first < 5:
+        return False, 0.0, 0.0, 0.0, 0.0
+    # -- where the body leaves the ball: the run of the first bands' histogram nearest the prior (within
+    # 1.6 rad), or the widest without one; runs read round the circle from its first empty bin
+    ff = -1
+    for i in range(EXIT_BINS):
+        if not hist[i]:
+            ff = i
+            break
+    best_key = math.inf
+    exit_angle = math.nan
+    if ff < 0:  # every bin set: the one run (0, m)
+        centre = -math.pi + EXIT_BINS * (math.pi / EXIT_BINS)
+        key = -float(EXIT_BINS) if math.isnan(prior) else abs(_wrap(centre - prior))
+        if math.isnan(prior) or key <= 1.6:
+            exit_angle = centre
+    else:
+        i = 0
+        while i < EXIT_BINS:
+            if not hist[(ff + i) % EXIT_BINS]:
+                i += 1
+                continue
+            a = i
+            while i < EXIT_BINS and hist[(ff + i) % EXIT_BINS]:
+                i += 1
+            lo, hi = a + ff, i + ff
+            centre = -math.pi + (lo + hi) * (math.pi / EXIT_BINS)
+            if math.isnan(prior):
+                key = -float(hi - lo)
+            else:
+                key = abs(_wrap(centre - prior))
+                if key > 1.6:
+                    continue
+            if key < best_key:
+                best_key = key
+                exit_angle = centre
+    if math.isnan(exit_angle):
+        return False, 0.0, 0.0, 0.0, 0.0
+    # -- narrowing windows around the band means: the angular middle of each band's crossing
+    n_max = int((stop - start) / band)
+    nb = n_max + 1
+    centres = np.empty(nb)
+    half = np.empty(nb)
+    for j in range(nb):
+        centres[j] = start + (j + 0.5) * band
+        half[j] = math.asin(min(1.0, radius / centres[j]))
+    expect = 2.0 * radius * band  # pixels of one finger crossing a band
+    bands = np.empty(n, np.intp)
+    rel = np.empty(n)
+    for k in range(n):
+        bands[k] = min(int((rhos[k] - start) / band), n_max)
+        r = angs[k] - exit_angle
+        rel[k] = r - _TWO_PI * np.rint(r / _TWO_PI)
+    predicted = np.zeros(nb)
+    cnt = np.zeros(nb)
+    sums = np.zeros(nb)
+    means = np.zeros(nb)
+    a_fit, b_fit = 0.0, 0.0
+    n_good = 0
+    for slack in SLACKS:
+        wrap = False
+        for j in range(nb):
+            if abs(predicted[j]) + half[j] + slack > math.pi:
+                wrap = True  # a window reaching round past ±π (not seen on real fingers)
+        cnt[:] = 0.0
+        sums[:] = 0.0
+        for k in range(n):
+            j = bands[k]
+            off = rel[k] - predicted[j]
+            if wrap:
+                off = _wrap(off)
+            if abs(off) < half[j] + slack:
+                cnt[j] += 1.0
+                sums[j] += off
+        n_good = nb
+        for j in range(nb):
+            means[j] = predicted[j] + sums[j] / max(cnt[j], 1.0)
+            if n_good == nb and not (0.6 * expect < cnt[j] < 1.45 * expect):
+                n_good = j  # the first band that is not one clean finger ends the fit
+        if n_good < 3:
+            return False, 0.0, 0.0, 0.0, 0.0
+        # weighted line of the band means against ρ
+        sw = sx = sy = 0.0
+        for j in range(n_good):
+            wt = math.sqrt(cnt[j])
+            sw += wt
+            sx += wt * centres[j]
+            sy += wt * means[j]
+        mx, my = sx / sw, sy / sw
+        sxx = sxy = 0.0
+        for j in range(n_good):
+            wt = math.sqrt(cnt[j])
+            dxj = centres[j] - mx
+            sxx += wt * dxj * dxj
+            sxy += wt * dxj * (means[j] - my)
+        a_fit = sxy / sxx if sxx > 1e-12 else 0.0
+        b_fit = my - a_fit * mx
+        for j in range(nb):
+            predicted[j] = a_fit * centres[j] + b_fit
+    sq = 0.0
+    for j in range(n_good):
+        d = a_fit * centres[j] + b_fit - means[j]
+        sq += d * d
+    rms = math.sqrt(sq / max(n_good, 1))
+    weight = min(1.0, n_good / 5.0) * math.exp(-rms / 0.03)
+    return True, b_fit + exit_angle, exit_angle, weight, centres[max(n_good - 1, 0)]
+
+
+@njit(cache=True, nogil=True)
+def fit_disks_kernel(
+    points: np.ndarray,
+    bounds: np.ndarray,
+    radii: np.ndarray,
+    seeds: np.ndarray,
+    iters: int,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Fixed-radius robust circle fits: seed ``k`` of ``seeds`` (S, 2) to the contour points
+    ``points[bounds[k]:bounds[k + 1]]`` ((N, 2) float, px) with radius ``radii[k]`` (px). Returns the
+    centres (S, 2) and the perimeter shares supported (S,). The algorithm is
+    :func:`vision.detect.fit_disks`'s, step by step."""
+    s = len(seeds)
+    centres = seeds.copy()
+    support = np.zeros(s)
+    band = 4.5  # 3 × the 1.5 px Tukey scale
+    for k in range(s):
+        r = radii[k]
+        cx, cy = centres[k, 0], centres[k, 1]
+        p0, p1 = bounds[k], bounds[k + 1]
+        # the points near the seed's circle; the fit needs the shape, not every contour pixel: every
+        # e-th of them, at most about 120
+        near_tol = max(4.0, 0.6 * r)
+        near = np.zeros(p1 - p0, np.bool_)
+        count = 0
+        for i in range(p0, p1):
+            dx, dy = points[i, 0] - cx, points[i, 1] - cy
+            if abs(math.sqrt(dx * dx + dy * dy) - r) < near_tol:
+                near[i - p0] = True
+                count += 1
+        if count < 5:  # too few points near its circle: the seed keeps its place and support 0
+            continue
+        every = 1 if count <= 120 else math.ceil(count / 120.0)
+        chosen = np.empty(count, np.intp)
+        m = 0
+        rank = 0
+        for i in range(p1 - p0):
+            if near[i]:
+                if rank % every == 0:
+                    chosen[m] = p0 + i
+                    m += 1
+                rank += 1
+        for _ in range(iters):
+            a00 = a01 = a11 = g0 = g1 = wsum = 0.0
+            for q in range(m):
+                i = chosen[q]
+                dx, dy = points[i, 0] - cx, points[i, 1] - cy
+                dist = max(math.sqrt(dx * dx + dy * dy), 1e-6)
+                res = dist - r
+                u2 = (res / band) ** 2
+                wt = max(1.0 - u2, 0.0) ** 2
+                wsum += wt
+                jx, jy = dx / dist, dy / dist
+                a00 += wt * jx * jx
+                a01 += wt * jx * jy
+                a11 += wt * jy * jy
+                g0 += wt * jx * res
+                g1 += wt * jy * res
+            if wsum < 5.0:
+                break
+            det = a00 * a11 - a01 * a01
+            if abs(det) < 1e-9:
+                break
+            sx, sy = (a11 * g0 - a01 * g1) / det, (a00 * g1 - a01 * g0) / det
+            cx += sx
+            cy += sy
+            if sx * sx + sy * sy < 1e-4:
+                break
+        centres[k, 0], centres[k, 1] = cx, cy
+        # perimeter share: angular coverage of the inliers in 64 bins
+        hit = np.zeros(64, np.bool_)
+        for q in range(m):
+            i = chosen[q]
+            dx, dy = points[i, 0] - cx, points[i, 1] - cy
+            if abs(math.sqrt(dx * dx + dy * dy) - r) < 1.0:
+                hit[int((math.atan2(dy, dx) + math.pi) * (64 / _TWO_PI)) % 64] = True
+        support[k] = hit.sum() / 64.0
+    return centres, support
+
+
+def warm_up() -> None:
+    """Compile (or load from the cache) every kernel now, on a tiny input, instead of on the first frame."""
+    body = np.zeros((64, 64), np.bool_)
+    body[30:34, 32:] = True
+    local_axis_kernel(body, 32.0, 32.0, 4.0, 20.0, 2.0, math.nan, 2.0)
+    t = np.linspace(0.0, _TWO_PI, 40, endpoint=False)
+    pts = np.stack([10.0 + 5.0 * np.cos(t), 10.0 + 5.0 * np.sin(t)], axis=1)
+    fit_disks_kernel(pts, np.array([0, 40]), np.array([5.0]), np.array([[10.5, 9.5]]), 5)
