@@ -31,7 +31,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.optimize import least_squares
+from scipy.optimize import least_squares, leastsq
 from scipy.spatial import KDTree
 
 from kinematics.kernels import hand_residuals
@@ -470,11 +470,13 @@ class _HandProblem:
             held[:] = [x.copy(), j]
             return j
 
-        # Levenberg–Marquardt (MINPACK) first: it is the lighter of scipy's methods for a problem this
-        # small. Its steps are unbounded, so a solution outside the joint ranges is solved again with the
-        # bounded trust-region method, which then ends on the limit the target pushes against.
+        # Levenberg–Marquardt (MINPACK's lmder) first: the lightest of scipy's methods for a problem this
+        # small, called through ``leastsq``, which hands MINPACK our functions as they are (the same
+        # iterations as ``least_squares(method="lm")``, whose wrapping cost ~0.5 ms a frame more). Its steps
+        # are unbounded, so a solution outside the joint ranges is solved again with the bounded
+        # trust-region method, which then ends on the limit the target pushes against.
         tol = dict(xtol=1e-9, ftol=1e-9, gtol=1e-9)
-        x = least_squares(fun, x0, jac=jac, method="lm", x_scale="jac", max_nfev=60, **tol).x
+        x = leastsq(fun, x0, Dfun=jac, full_output=True, maxfev=60, **tol)[0]
         if np.any(x < self.lo) or np.any(x > self.hi):
             x = least_squares(
                 fun, x0, jac=jac, bounds=(self.lo, self.hi), method="trf", x_scale="jac", max_nfev=60, **tol

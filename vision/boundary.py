@@ -27,7 +27,7 @@ from skimage.morphology import skeletonize
 
 from kinematics.slope import wrap_line_angle
 from vision.calib import ViewCalib
-from vision.kernels import local_axis_kernel
+from vision.kernels import local_axis_kernel, trace_kernel
 
 
 @dataclass(frozen=True)
@@ -46,34 +46,26 @@ class Trace:
 
 
 @functools.lru_cache(maxsize=32)
-def _rings(start_px: float, max_px: float, step_px: float) -> tuple | None:
-    """The circles :func:`trace_finger` samples, computed once per (start, end, step): radii, samples per
-    circle, where each circle begins in the stacked samples, the samples' angles and offsets (px)."""
+def _rings(
+    start_px: float, max_px: float, step_px: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The circles :func:`trace_finger` samples, computed once per (start, end, step): radii (K,), where
+    each circle begins in the stacked samples (K + 1,), and the samples' offsets x, y (N,) px (at least 48
+    per circle, about one per pixel of circumference, from angle −π)."""
     radii: list[float] = []
     rho = start_px
     while rho <= max_px:
         radii.append(rho)
         rho += step_px
-    if not radii:
-        return None
     sizes = [max(48, int(2 * np.pi * r)) for r in radii]
-    phi_all = np.concatenate([np.linspace(-np.pi, np.pi, m, endpoint=False) for m in sizes])
+    phi = (
+        np.concatenate([np.linspace(-np.pi, np.pi, m, endpoint=False) for m in sizes])
+        if radii
+        else np.zeros(0)
+    )
     rho_all = np.repeat(np.array(radii), sizes)
     bounds = np.cumsum([0, *sizes])
-    ring_start = np.zeros(len(phi_all), bool)
-    ring_start[bounds[:-1]] = True
-    ring_end = np.zeros(len(phi_all), bool)
-    ring_end[bounds[1:] - 1] = True
-    return (
-        radii,
-        sizes,
-        bounds,
-        phi_all,
-        rho_all * np.cos(phi_all),
-        rho_all * np.sin(phi_all),
-        ring_start,
-        ring_end,
-    )
+    return np.array(radii), bounds, rho_all * np.cos(phi), rho_all * np.sin(phi)
 
 
 def trace_finger(
@@ -86,74 +78,35 @@ def trace_finger(
     prior_angle: float | None = None,
     max_turn: float = 0.6,
 ) -> Trace | None:
-    """Follow a finger from ``tip_uv`` (2,) in a body mask (h, w) bool; None when no body leaves the tip."""
-    h, w = body.shape
-    rings = _rings(float(start_px), float(max_px), float(step_px))
-    if rings is None:
+    """Follow a finger from ``tip_uv`` (2,) in a body mask (h, w) bool; None when no body leaves the tip.
+
+    Circles of radius ``start_px``, ``start_px + step_px``, … up to ``max_px`` are sampled (:func:`_rings`);
+    on each, of the runs of body pixels the arc nearest
+    the previous arc's direction (within 1.6 rad of ``prior_angle`` on the first circle, ``max_turn``
+    after) and closest to one finger's angular width is taken; without a prior, the arc closest to one
+    finger's width. The first circle without such an arc ends the trace. Runs compiled
+    (:func:`vision.kernels.trace_kernel`).
+    """
+    radii, bounds, offset_x, offset_y = _rings(float(start_px), float(max_px), float(step_px))
+    if len(radii) == 0:
         return None
-    radii, sizes, bounds, phi_all, dx_all, dy_all, ring_start, ring_end = rings
-    # every circle sampled, and its runs of body found, at once: choosing the arc is the only sequential
-    # part, and it runs on short lists
-    xs = np.rint(tip_uv[0] + dx_all).astype(int)
-    ys = np.rint(tip_uv[1] + dy_all).astype(int)
-    inside = (xs >= 0) & (xs < w) & (ys >= 0) & (ys < h)
-    on = np.zeros(len(xs), bool)
-    on[inside] = body[ys[inside], xs[inside]]
-    before = np.concatenate([[False], on[:-1]])
-    after = np.concatenate([on[1:], [False]])
-    starts = np.flatnonzero(on & (ring_start | ~before)).tolist()  # linear runs [a, b) within each circle
-    ends = (np.flatnonzero(on & (ring_end | ~after)) + 1).tolist()
-    first_run = np.searchsorted(starts, bounds).tolist()
-    rhos, angles, merged = [], [], []
-    prev = prior_angle
-    limit = 1.6  # the first arc may leave the tip well away from the prior (a bent finger)
-    for k, rho in enumerate(radii):
-        m, base = sizes[k], int(bounds[k])
-        runs = [
-            (a - base, b - base)
-            for a, b in zip(
-                starts[first_run[k] : first_run[k + 1]], ends[first_run[k] : first_run[k + 1]], strict=True
-            )
-        ]
-        if not runs:
-            break
-        if runs[0][0] == 0 and runs[0][1] != m:
-            # circular order from the first gap: a run through the circle's start comes last, joined to
-            # the run that ends the circle
-            head = runs.pop(0)
-            if runs and runs[-1][1] == m:
-                runs[-1] = (runs[-1][0], m + head[1])
-            else:
-                runs.append((m, m + head[1]))
-        expect = 2.0 * np.arcsin(min(1.0, finger_radius_px / rho))
-        best, best_key = None, np.inf
-        for a, b in runs:
-            width = (b - a) * 2 * np.pi / m
-            centre = float(phi_all[base + a % m]) + 0.5 * width - np.pi / m
-            if prev is None:
-                key = abs(width - expect)
-            else:
-                turn = abs(_wrap(centre - prev))
-                if turn > limit:
-                    continue
-                key = turn + 0.3 * abs(width - expect)
-            if key < best_key:
-                best, best_key = (centre, width), key
-        if best is None:
-            break
-        centre, width = best
-        rhos.append(rho)
-        angles.append(centre)
-        # wider: merged with another finger; narrower: partly hidden. Either biases the arc's middle.
-        merged.append(width > 1.4 * expect + 0.1 or width < 0.75 * expect)
-        prev = centre
-        limit = max_turn
-    if not rhos:
+    rho_a, angles, merged = trace_kernel(
+        np.ascontiguousarray(body, dtype=np.bool_),
+        float(tip_uv[0]),
+        float(tip_uv[1]),
+        radii,
+        bounds,
+        offset_x,
+        offset_y,
+        float(finger_radius_px),
+        math.nan if prior_angle is None else float(prior_angle),
+        float(max_turn),
+    )
+    if len(rho_a) == 0:
         return None
-    ang = np.unwrap(np.array(angles))
-    rho_a = np.array(rhos)
+    ang = np.unwrap(angles)
     pts = tip_uv[None, :] + rho_a[:, None] * np.stack([np.cos(ang), np.sin(ang)], -1)
-    return Trace(np.asarray(tip_uv, float), rho_a, ang, pts, np.array(merged))
+    return Trace(np.asarray(tip_uv, float), rho_a, ang, pts, merged)
 
 
 def direction_in_hand(view: ViewCalib, d2: np.ndarray) -> np.ndarray:

@@ -1,8 +1,9 @@
 """Compiled inner loops of the per-frame pipeline (numba, cached on disk after the first compilation).
 
-Two steps of the colour pipeline walk thousands of pixels or contour points per frame with a little
+Three steps of the colour pipeline walk thousands of pixels or contour points per frame with a little
 arithmetic each: a finger's local axis over the body pixels of an annulus around its tip
-(:func:`vision.boundary.local_axes`) and the robust fixed-radius circle fits of the tip balls
+(:func:`vision.boundary.local_axes`), a thumb followed from its tip through circles of growing radius
+(:func:`vision.boundary.trace_finger`) and the robust fixed-radius circle fits of the tip balls
 (:func:`vision.detect.fit_disks`). The colour thresholds stay OpenCV's: ``cvtColor`` + ``inRange`` are
 vectorised, and a fused compiled loop doing the same (bit-exact HSV) took 580 µs where they take 240 µs
 on a 100k-pixel view. Written with numpy they cost a few dozen array calls per step, which
@@ -277,11 +278,105 @@ def fit_disks_kernel(
     return centres, support
 
 
+@njit(cache=True, nogil=True)
+def trace_kernel(
+    body: np.ndarray,
+    u: float,
+    v: float,
+    radii: np.ndarray,
+    bounds: np.ndarray,
+    offset_x: np.ndarray,
+    offset_y: np.ndarray,
+    finger_radius: float,
+    prior: float,
+    max_turn: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A finger followed from its tip (u, v) through circles of ``radii`` (K,) px in a body mask (h, w)
+    bool; ``prior`` NaN when there is none. Circle ``k``'s samples are ``offset_x``, ``offset_y``
+    [``bounds[k]``:``bounds[k + 1]``] (px from the tip, at angles −π + j·2π/m, m samples). Returns the
+    chord lengths (n,) px, the arc middles' angles (n,) rad (not unwrapped) and whether each arc was
+    wider or narrower than one finger (n,) bool, for the circles before the first that shows no
+    acceptable arc. The algorithm is :func:`vision.boundary.trace_finger`'s, step by step."""
+    h, w = body.shape
+    n_r = len(radii)
+    out_rho = np.empty(n_r)
+    out_ang = np.empty(n_r)
+    out_merged = np.zeros(n_r, np.bool_)
+    prev = prior
+    limit = 1.6  # the first arc may leave the tip well away from the prior (a bent finger)
+    n = 0
+    for k in range(n_r):
+        rho = radii[k]
+        base = bounds[k]
+        m = bounds[k + 1] - base
+        step = _TWO_PI / m
+        on = np.zeros(m, np.bool_)
+        for j in range(m):
+            x = int(np.rint(u + offset_x[base + j]))
+            y = int(np.rint(v + offset_y[base + j]))
+            if 0 <= x < w and 0 <= y < h:
+                on[j] = body[y, x]
+        # the circle's runs of body [a, b), in circular order from its first gap: a run through the
+        # circle's start comes last, joined to the run that ends the circle (its end may exceed m)
+        run_a = np.empty(m + 1, np.intp)
+        run_b = np.empty(m + 1, np.intp)
+        n_runs = 0
+        j = 0
+        while j < m:
+            if not on[j]:
+                j += 1
+                continue
+            a = j
+            while j < m and on[j]:
+                j += 1
+            run_a[n_runs], run_b[n_runs] = a, j
+            n_runs += 1
+        if n_runs == 0:
+            break
+        first = 0
+        if run_a[0] == 0 and run_b[0] != m:
+            head_b = run_b[0]
+            first = 1
+            if n_runs > 1 and run_b[n_runs - 1] == m:
+                run_b[n_runs - 1] = m + head_b
+            else:
+                run_a[n_runs], run_b[n_runs] = m, m + head_b
+                n_runs += 1
+        expect = 2.0 * math.asin(min(1.0, finger_radius / rho))
+        best_key = math.inf
+        best_centre, best_width = 0.0, 0.0
+        for r in range(first, n_runs):
+            a, b = run_a[r], run_b[r]
+            width = (b - a) * _TWO_PI / m
+            centre = (-math.pi + (a % m) * step) + 0.5 * width - math.pi / m
+            if math.isnan(prev):
+                key = abs(width - expect)
+            else:
+                turn = abs(_wrap(centre - prev))
+                if turn > limit:
+                    continue
+                key = turn + 0.3 * abs(width - expect)
+            if key < best_key:
+                best_key, best_centre, best_width = key, centre, width
+        if best_key == math.inf:
+            break
+        out_rho[n], out_ang[n] = rho, best_centre
+        # wider: merged with another finger; narrower: partly hidden. Either biases the arc's middle.
+        out_merged[n] = best_width > 1.4 * expect + 0.1 or best_width < 0.75 * expect
+        n += 1
+        prev = best_centre
+        limit = max_turn
+    return out_rho[:n], out_ang[:n], out_merged[:n]
+
+
 def warm_up() -> None:
     """Compile (or load from the cache) every kernel now, on a tiny input, instead of on the first frame."""
     body = np.zeros((64, 64), np.bool_)
     body[30:34, 32:] = True
     local_axis_kernel(body, 32.0, 32.0, 4.0, 20.0, 2.0, math.nan, 2.0)
+    radii, bounds = np.array([4.0]), np.array([0, 48])
+    phi = np.linspace(-math.pi, math.pi, 48, endpoint=False)
+    trace_kernel(body, 32.0, 32.0, radii, bounds, 4.0 * np.cos(phi), 4.0 * np.sin(phi), 2.0, math.nan, 0.6)
     t = np.linspace(0.0, _TWO_PI, 40, endpoint=False)
     pts = np.stack([10.0 + 5.0 * np.cos(t), 10.0 + 5.0 * np.sin(t)], axis=1)
     fit_disks_kernel(pts, np.array([0, 40]), np.array([5.0]), np.array([[10.5, 9.5]]), 5)

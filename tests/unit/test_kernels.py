@@ -13,7 +13,7 @@ from kinematics import FINGERS, HandModel
 from kinematics.mapping import FingerObservation, HandMapper, _HandProblem
 from kinematics.slope import line_angle_diff
 from kinematics.workspace import WorkspaceDatabase
-from vision.boundary import local_axis
+from vision.boundary import local_axis, trace_finger
 from vision.detect import fit_disks
 
 MODEL = HandModel()
@@ -142,3 +142,20 @@ def test_hand_residual_is_the_model_forward_kinematics():
             want = line_angle_diff(slope, pose.thumb_slopes[k - 4]) * mapper.slope_scale_mm
             # the residual's slope comes from the arc's tabulated scatter (1e-8 of the sums)
             assert abs(res[36 + k - 4] - want) < 1e-5
+
+
+def test_trace_finger_follows_a_drawn_curved_finger():
+    """The arcs' middles lie on the drawn centreline, and a second finger crossing it marks the crossing."""
+    tip = np.array([60.4, 100.2])
+    psi, kappa, radius = math.radians(10.0), 0.01, 6.0
+    body = finger_mask(tip, psi, kappa, radius, length=120.0)
+    tr = trace_finger(body, tip, start_px=12.0, finger_radius_px=radius, max_px=100.0, prior_angle=psi)
+    assert tr is not None and len(tr.rho) >= 25
+    # the chord to the centreline point at chord length ρ turns by asin(κρ/2) from the tangent
+    expected = psi + np.arcsin(kappa * tr.rho / 2.0)
+    assert np.abs(np.degrees(tr.angle - expected)).max() < 2.0
+    assert not tr.merged.any()
+    crossing = finger_mask(np.array([120.0, 40.0]), math.radians(90.0), 0.0, radius, length=140.0, ball=False)
+    tr2 = trace_finger(body | crossing, tip, 12.0, radius, 100.0, prior_angle=psi)
+    assert tr2 is not None and tr2.merged.any()
+    assert trace_finger(np.zeros_like(body), tip, 12.0, radius, 100.0) is None
