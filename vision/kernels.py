@@ -369,6 +369,94 @@ def trace_kernel(
     return out_rho[:n], out_ang[:n], out_merged[:n]
 
 
+@njit(cache=True, nogil=True)
+def _combine(
+    chosen: np.ndarray, seg_start: np.ndarray, axes: np.ndarray, values: np.ndarray, fallback: np.ndarray
+) -> tuple[np.ndarray, float, np.ndarray]:
+    """The position (3,) mm of the detections ``chosen`` (S,) (index within each view's segment, −1 for
+    none): per axis the median of the values measured on it (``fallback`` where none is), the largest
+    spread (max − min) on any axis, and how many views measured each axis (3,)."""
+    per_axis = np.empty((3, len(chosen)))
+    seen = np.zeros(3, np.intp)
+    for s in range(len(chosen)):
+        if chosen[s] < 0:
+            continue
+        d = seg_start[s] + chosen[s]
+        for c in range(2):
+            i = axes[d, c]
+            per_axis[i, seen[i]] = values[d, c]
+            seen[i] += 1
+    p = fallback.copy()
+    spread = -math.inf
+    for i in range(3):
+        if seen[i]:
+            vals = per_axis[i, : seen[i]]
+            p[i] = np.median(vals)
+            spread = max(spread, vals.max() - vals.min())
+    return p, spread, seen
+
+
+@njit(cache=True, nogil=True)
+def support_kernel(
+    p: np.ndarray,
+    values: np.ndarray,
+    axes: np.ndarray,
+    seg_start: np.ndarray,
+    seg_stop: np.ndarray,
+    tol: float,
+) -> tuple[np.ndarray, np.ndarray, float, np.ndarray]:
+    """The views that support a 3D candidate ``p`` (3,) mm and its position from them.
+
+    The frame's detections are stacked view by view: detection ``d`` measures the hand axes
+    ``axes[d]`` (2,) with ``values[d]`` (2,) mm, view ``s`` holds ``seg_start[s]:seg_stop[s]``. Twice: in
+    each view the detection closest to ``p`` (largest difference on its axes) supports it if within
+    ``tol`` mm, and ``p`` becomes their per-axis median. Then, while the views disagree by more than
+    ``tol``/2 on an axis and more than two support it, the view farthest from ``p`` is dropped if that
+    lowers the spread and leaves every axis measured (a ball partly hidden in one view pulls its centre).
+    Returns (position (3,), chosen (S,) index within each view's segment or −1, spread mm (inf when no
+    view supports it), axes seen (3,)); :meth:`vision.transmit.Transmitter._support` step by step."""
+    n_s = len(seg_start)
+    chosen = np.full(n_s, -1, np.intp)
+    spread = math.inf
+    seen = np.zeros(3, np.intp)
+    for _ in range(2):
+        chosen[:] = -1
+        any_view = False
+        for s in range(n_s):
+            best, best_k = math.inf, -1
+            for d in range(seg_start[s], seg_stop[s]):
+                dev = max(abs(values[d, 0] - p[axes[d, 0]]), abs(values[d, 1] - p[axes[d, 1]]))
+                if dev < best:
+                    best, best_k = dev, d - seg_start[s]
+            if best < tol:
+                chosen[s] = best_k
+                any_view = True
+        if not any_view:
+            return p, chosen, math.inf, np.zeros(3, np.intp)
+        p, spread, seen = _combine(chosen, seg_start, axes, values, p)
+    n_views = 0
+    for s in range(n_s):
+        if chosen[s] >= 0:
+            n_views += 1
+    while spread > 0.5 * tol and n_views > 2:
+        worst, worst_dev = -1, -1.0
+        for s in range(n_s):
+            if chosen[s] < 0:
+                continue
+            d = seg_start[s] + chosen[s]
+            dev = max(abs(values[d, 0] - p[axes[d, 0]]), abs(values[d, 1] - p[axes[d, 1]]))
+            if dev > worst_dev:  # the first of equals, as max() over the views in order
+                worst, worst_dev = s, dev
+        rest = chosen.copy()
+        rest[worst] = -1
+        q, s2, seen2 = _combine(rest, seg_start, axes, values, p)
+        if seen2.min() == 0 or s2 >= spread:
+            break
+        chosen, p, spread, seen = rest, q, s2, seen2
+        n_views -= 1
+    return p, chosen, spread, seen
+
+
 def warm_up() -> None:
     """Compile (or load from the cache) every kernel now, on a tiny input, instead of on the first frame."""
     body = np.zeros((64, 64), np.bool_)
@@ -380,3 +468,7 @@ def warm_up() -> None:
     t = np.linspace(0.0, _TWO_PI, 40, endpoint=False)
     pts = np.stack([10.0 + 5.0 * np.cos(t), 10.0 + 5.0 * np.sin(t)], axis=1)
     fit_disks_kernel(pts, np.array([0, 40]), np.array([5.0]), np.array([[10.5, 9.5]]), 5)
+    axes = np.array([[0, 1], [0, 2], [1, 2]], np.intp)
+    values = np.array([[1.0, 2.0], [1.1, 3.0], [2.1, 2.9]])
+    starts, stops = np.array([0, 1, 2], np.intp), np.array([1, 2, 3], np.intp)
+    support_kernel(np.array([1.0, 2.0, 3.0]), values, axes, starts, stops, 2.0)

@@ -15,7 +15,6 @@ ties where workspaces overlap, and one optimal assignment (Hungarian) picks the 
 from __future__ import annotations
 
 import itertools
-import statistics
 from dataclasses import dataclass
 
 import numpy as np
@@ -26,6 +25,7 @@ from kinematics.model import HandModel
 from kinematics.names import FINGERS
 from vision.calib import Calibration, ViewCalib
 from vision.detect import Detections
+from vision.kernels import support_kernel
 
 _AXIS = {"x": 0, "y": 1, "z": 2}
 
@@ -152,6 +152,8 @@ class _Measurements:
                 values += [list(m.values()) for m in ms]
         self.axes = np.array(axes, dtype=np.intp).reshape(-1, 2)
         self.values = np.array(values, dtype=float).reshape(-1, 2)
+        self.seg_start = np.array([a for _, a, _ in self.segments], dtype=np.intp)
+        self.seg_stop = np.array([b for _, _, b in self.segments], dtype=np.intp)
 
 
 class Transmitter:
@@ -286,36 +288,15 @@ class Transmitter:
     def _support(
         self, p: np.ndarray, meas: dict[str, list[dict[int, float]]], table: _Measurements
     ) -> tuple[np.ndarray, dict[str, int], float, np.ndarray]:
-        views: dict[str, int] = {}
-        for _ in range(2):
-            views = {}
-            # each detection's largest difference from p on the axes it measures; per view the closest
-            dev = np.abs(table.values - p[table.axes]).max(axis=1)
-            for name, start, stop in table.segments:
-                k = int(np.argmin(dev[start:stop]))
-                if dev[start + k] < self.support_tol:
-                    views[name] = k
-            if not views:
-                return p, {}, np.inf, np.zeros(3, int)
-            p, spread, seen = self._combine(views, meas, p)
-        # a ball partly hidden in one view pulls its centre: drop the view that disagrees most
-        while spread > 0.5 * self.support_tol and len(views) > 2:
-            med = p
-            worst = max(views, key=lambda n: max(abs(v - med[i]) for i, v in meas[n][views[n]].items()))
-            rest = {n: k for n, k in views.items() if n != worst}
-            q, s2, seen2 = self._combine(rest, meas, p)
-            if (seen2 == 0).any() or s2 >= spread:
-                break
-            views, p, spread, seen = rest, q, s2, seen2
-        return p, views, float(spread), seen
-
-    def _combine(
-        self, views: dict[str, int], meas: dict[str, list[dict[int, float]]], fallback: np.ndarray
-    ) -> tuple[np.ndarray, float, np.ndarray]:
-        values: list[list[float]] = [[], [], []]
-        for name, k in views.items():
-            for i, v in meas[name][k].items():
-                values[i].append(v)
-        p = np.array([statistics.median(v) if v else fallback[i] for i, v in enumerate(values)])
-        spread = max((max(v) - min(v)) for v in values if v)
-        return p, float(spread), np.array([len(v) for v in values])
+        """The views supporting candidate ``p`` (3,) mm and its position from them: in each view the
+        detection closest to it within ``support_tol`` (twice, ``p`` re-centred on their per-axis
+        median), then the view that disagrees most dropped while that lowers the spread (a ball partly
+        hidden in one view pulls its centre). Returns (position, {view: detection}, spread mm, axes
+        seen (3,)). Compiled: :func:`vision.kernels.support_kernel`."""
+        q, chosen, spread, seen = support_kernel(
+            np.asarray(p, float), table.values, table.axes, table.seg_start, table.seg_stop, self.support_tol
+        )
+        views = {
+            name: int(k) for (name, _, _), k in zip(table.segments, chosen.tolist(), strict=True) if k >= 0
+        }
+        return q, views, float(spread), seen
