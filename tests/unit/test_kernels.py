@@ -15,6 +15,7 @@ from kinematics.slope import line_angle_diff
 from kinematics.workspace import WorkspaceDatabase
 from vision.boundary import local_axis, trace_finger
 from vision.detect import fit_disks
+from vision.transmit import Transmitter, _Measurements
 
 MODEL = HandModel()
 
@@ -159,3 +160,24 @@ def test_trace_finger_follows_a_drawn_curved_finger():
     tr2 = trace_finger(body | crossing, tip, 12.0, radius, 100.0, prior_angle=psi)
     assert tr2 is not None and tr2.merged.any()
     assert trace_finger(np.zeros_like(body), tip, 12.0, radius, 100.0) is None
+
+
+def test_a_candidates_support_drops_the_view_that_disagrees():
+    """Four views see a tip; one of them (a ball partly hidden there) is 1.5 mm off on x: within the
+    support tolerance, but dropping it removes the spread, so it is dropped. A far candidate has none."""
+    meas = {
+        "top": [{0: 10.0, 1: 20.0}, {0: 50.0, 1: 60.0}],
+        "front": [{0: 10.0, 2: 30.0}],
+        "left": [{1: 20.0, 2: 30.0}],
+        "back": [{0: 11.5, 2: 30.0}],
+        "right": [],
+    }
+    table = _Measurements(meas)
+    tx = Transmitter.__new__(Transmitter)  # only the tolerance is needed by _support
+    tx.support_tol = 2.0
+    p, views, spread, seen = tx._support(np.array([10.4, 20.3, 29.8]), meas, table)
+    assert views == {"top": 0, "front": 0, "left": 0}
+    np.testing.assert_allclose(p, [10.0, 20.0, 30.0])
+    assert spread == 0.0 and seen.tolist() == [2, 2, 2]
+    _, views, spread, _ = tx._support(np.array([90.0, 90.0, 90.0]), meas, table)
+    assert views == {} and spread == math.inf
