@@ -98,7 +98,8 @@ class ColourDetector:
             x, y, w, h = view.region
             region = frame[y : y + h, x : x + w]
             marker = np.zeros((h, w), np.uint8)
-            body_u8 = np.zeros((h, w), np.uint8)
+            # the body mask in flipped-view pixels, one contiguous array: the boundary stage reads it by offsets
+            body = np.zeros((h, w), np.bool_) if self.body_masks else None
             # only the part of the view that holds the hand is converted and thresholded at full
             # resolution (a third to a half of it): the rest is water, black in both masks
             box = self._content_box(region, lo, hi)
@@ -107,12 +108,11 @@ class ColourDetector:
                 roi = cv2.cvtColor(region[y0:y1, x0:x1], cv2.COLOR_BGR2HSV)
                 t_colour += time.perf_counter() - a
                 marker[y0:y1, x0:x1] = cv2.morphologyEx(cv2.inRange(roi, lo, hi), cv2.MORPH_OPEN, kernel)
-                if self.body_masks:
-                    body_u8[y0:y1, x0:x1] = cv2.inRange(roi, body_lo, body_hi)
-            body = None
-            if self.body_masks:
-                # flipped into view pixels as one contiguous array: the boundary stage reads it by offsets
-                body = _flip(view, body_u8) > 0
+                if body is not None:
+                    # the box's part only, flipped, into the box's place in the flipped view
+                    fx0, fx1 = (w - x1, w - x0) if view.flip in ("horizontal", "both") else (x0, x1)
+                    fy0, fy1 = (h - y1, h - y0) if view.flip in ("vertical", "both") else (y0, y1)
+                    np.greater(_flip(view, cv2.inRange(roi, body_lo, body_hi)), 0, out=body[fy0:fy1, fx0:fx1])
             cands[name] = disk_candidates(
                 marker, calib.marker_radius_mm / view.mm_per_px, box or (0, 0, 1, 1)
             )
@@ -169,10 +169,9 @@ class ColourDetector:
             np.array([0, 0, max(0, t.body_v_min - 20)], np.uint8),
             np.array([179, min(255, t.body_s_max + 20), 255], np.uint8),
         )
-        pts = cv2.findNonZero(found)
-        if pts is None:
+        bx, by, bw, bh = cv2.boundingRect(found)  # of the mask's set pixels; empty: zero size
+        if bw == 0:
             return None
-        bx, by, bw, bh = cv2.boundingRect(pts)
         fx, fy = w / sw, h / sh  # the nearest-neighbour sampling's step each way (px)
         m = self.BOX_MARGIN
         x0 = max(0, int(bx * fx) - m - step)
@@ -346,7 +345,7 @@ def _hough_seeds(blob: np.ndarray, radius: float) -> list[np.ndarray]:
 
 
 def _dt_seeds(blob: np.ndarray, radius: float) -> list[np.ndarray]:
-    dt = cv2.distanceTransform((blob > 0).astype(np.uint8), cv2.DIST_L2, 5)
+    dt = cv2.distanceTransform(blob, cv2.DIST_L2, 5)  # the blob is 0/255: non-zero is foreground
     peaks = (dt >= cv2.dilate(dt, np.ones((5, 5), np.uint8))) & (dt >= 0.45 * radius)
     ys, xs = np.nonzero(peaks)
     order = np.argsort(-dt[ys, xs])
