@@ -27,7 +27,7 @@ from skimage.morphology import skeletonize
 
 from kinematics.slope import wrap_line_angle
 from vision.calib import ViewCalib
-from vision.kernels import local_axis_kernel, trace_kernel
+from vision.kernels import annulus_pixels, local_axis_kernel, trace_kernel
 
 
 @dataclass(frozen=True)
@@ -283,20 +283,32 @@ def local_axis(
 def local_axes(requests: list[AxisRequest]) -> list[LocalAxis | None]:
     """:func:`local_axis` for many tips and views at once, each exactly as alone.
 
-    Each request is one call of the compiled loop over its annulus's pixels
-    (:func:`vision.kernels.local_axis_kernel`): a frame asks for about 18 axes of a few thousand
-    pixels each, which as numpy array calls cost a fifth of the frame's budget.
+    The body pixels of every annulus are gathered by a compiled loop (:func:`vision.kernels.annulus_pixels`),
+    their angles taken in one ``np.arctan2`` over all of them (vectorised: a tenth of what atan2 costs
+    pixel by pixel), and each request's fit is a compiled loop again (:func:`vision.kernels.local_axis_kernel`).
     """
-    out: list[LocalAxis | None] = []
+    if not requests:
+        return []
+    room = [(2 * math.ceil(r.stop_px) + 3) ** 2 for r in requests]
+    dx, dy, rho = np.empty(sum(room)), np.empty(sum(room)), np.empty(sum(room))
     contiguous: dict[int, np.ndarray] = {}  # one C-ordered copy per mask (the kernel's layout), if needed
+    bounds = [0]  # request k's pixels are bounds[k]:bounds[k + 1], packed one after the other
     for r in requests:
         body = contiguous.get(id(r.body))
         if body is None:
             body = contiguous[id(r.body)] = np.ascontiguousarray(r.body, dtype=np.bool_)
+        at = bounds[-1]
+        n = annulus_pixels(
+            body, float(r.tip_uv[0]), float(r.tip_uv[1]), float(r.start_px), float(r.stop_px), dx, dy, rho, at
+        )
+        bounds.append(at + n)
+    ang = np.arctan2(dy[: bounds[-1]], dx[: bounds[-1]])
+    out: list[LocalAxis | None] = []
+    for k, r in enumerate(requests):
+        a, b = bounds[k], bounds[k + 1]
         found, psi0, exit_angle, weight, reach = local_axis_kernel(
-            body,
-            float(r.tip_uv[0]),
-            float(r.tip_uv[1]),
+            ang[a:b],
+            rho[a:b],
             float(r.start_px),
             float(r.stop_px),
             float(r.finger_radius_px),

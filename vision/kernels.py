@@ -36,34 +36,26 @@ def _wrap(a: float) -> float:
 
 
 @njit(cache=True, nogil=True)
-def local_axis_kernel(
+def annulus_pixels(
     body: np.ndarray,
     u: float,
     v: float,
     start: float,
     stop: float,
-    radius: float,
-    prior: float,
-    band: float,
-) -> tuple[bool, float, float, float, float]:
-    """One finger's local axis from a body mask (h, w) bool around the tip (u, v) (flipped-view px).
-
-    ``prior`` is NaN when there is none. Returns (found, ψ₀ the chord angle extrapolated to the tip
-    (rad, image axes, pointing into the body), the exit angle (rad), weight 0..1, reach (px)).
-    The algorithm is :func:`vision.boundary.local_axis`'s, step by step.
-    """
+    out_dx: np.ndarray,
+    out_dy: np.ndarray,
+    out_rho: np.ndarray,
+    at: int,
+) -> int:
+    """The body pixels of a mask (h, w) bool whose centres lie ``start`` ≤ ρ < ``stop`` px from the tip
+    (u, v): their offsets from the tip and ρ written to ``out_dx``, ``out_dy``, ``out_rho`` from index
+    ``at`` on (room for (2⌈stop⌉ + 3)² is needed); returns how many. Row by row, each row only where it
+    can cross the annulus."""
     h, w = body.shape
     rad = math.ceil(stop) + 1
     ui, vi = int(np.rint(u)), int(np.rint(v))
     fu, fv = u - ui, v - vi
-    # -- the body pixels of the annulus: offsets from the tip, angle, chord length
-    side = 2 * rad + 1
-    angs = np.empty(side * side)
-    rhos = np.empty(side * side)
-    n = 0
-    n_first = 0
-    first_limit = start + 3.0 * band
-    hist = np.zeros(EXIT_BINS, np.bool_)
+    n = at
     for oy in range(-rad, rad + 1):
         y = vi + oy
         if y < 0 or y >= h:
@@ -75,21 +67,41 @@ def local_axis_kernel(
         x_lo, x_hi = max(ui + math.floor(fu - outer), 0), min(ui + math.ceil(fu + outer), w - 1)
         hole_lo, hole_hi = ui + math.ceil(fu - inner), ui + math.floor(fu + inner)
         for x in range(x_lo, x_hi + 1):
-            if hole_lo <= x <= hole_hi:
-                continue
-            if not body[y, x]:
+            if hole_lo <= x <= hole_hi or not body[y, x]:
                 continue
             dx = x - ui - fu
             rho = math.sqrt(dx * dx + dy * dy)
-            if rho < start or rho >= stop:
-                continue
-            ang = math.atan2(dy, dx)
-            angs[n] = ang
-            rhos[n] = rho
-            n += 1
-            if rho < first_limit:
-                n_first += 1
-                hist[int((ang + math.pi) * (EXIT_BINS / _TWO_PI)) % EXIT_BINS] = True
+            if start <= rho < stop:
+                out_dx[n], out_dy[n], out_rho[n] = dx, dy, rho
+                n += 1
+    return n - at
+
+
+@njit(cache=True, nogil=True)
+def local_axis_kernel(
+    angs: np.ndarray,
+    rhos: np.ndarray,
+    start: float,
+    stop: float,
+    radius: float,
+    prior: float,
+    band: float,
+) -> tuple[bool, float, float, float, float]:
+    """One finger's local axis from the body pixels of the annulus around its tip: their angles (N,)
+    rad (image axes, from the tip) and chord lengths (N,) px (:func:`annulus_pixels`).
+
+    ``prior`` is NaN when there is none. Returns (found, ψ₀ the chord angle extrapolated to the tip
+    (rad, image axes, pointing into the body), the exit angle (rad), weight 0..1, reach (px)).
+    The algorithm is :func:`vision.boundary.local_axis`'s, step by step.
+    """
+    n = len(angs)
+    n_first = 0
+    first_limit = start + 3.0 * band
+    hist = np.zeros(EXIT_BINS, np.bool_)
+    for k in range(n):
+        if rhos[k] < first_limit:
+            n_first += 1
+            hist[int((angs[k] + math.pi) * (EXIT_BINS / _TWO_PI)) % EXIT_BINS] = True
     if n < 10 or n_first < 5:
         return False, 0.0, 0.0, 0.0, 0.0
     # -- where the body leaves the ball: the run of the first bands' histogram nearest the prior (within
@@ -461,7 +473,9 @@ def warm_up() -> None:
     """Compile (or load from the cache) every kernel now, on a tiny input, instead of on the first frame."""
     body = np.zeros((64, 64), np.bool_)
     body[30:34, 32:] = True
-    local_axis_kernel(body, 32.0, 32.0, 4.0, 20.0, 2.0, math.nan, 2.0)
+    out = np.empty(2000), np.empty(2000), np.empty(2000)
+    n = annulus_pixels(body, 32.0, 32.0, 4.0, 20.0, *out, 0)
+    local_axis_kernel(np.arctan2(out[1][:n], out[0][:n]), out[2][:n], 4.0, 20.0, 2.0, math.nan, 2.0)
     radii, bounds = np.array([4.0]), np.array([0, 48])
     phi = np.linspace(-math.pi, math.pi, 48, endpoint=False)
     trace_kernel(body, 32.0, 32.0, radii, bounds, 4.0 * np.cos(phi), 4.0 * np.sin(phi), 2.0, math.nan, 0.6)
