@@ -27,7 +27,7 @@ from skimage.morphology import skeletonize
 
 from kinematics.slope import wrap_line_angle
 from vision.calib import ViewCalib
-from vision.kernels import annulus_pixels, local_axis_kernel, trace_kernel
+from vision.kernels import annulus_pixels, directions_kernel, local_axis_kernel, trace_kernel
 
 
 @dataclass(frozen=True)
@@ -128,69 +128,30 @@ def combine_directions(items: list[tuple[ViewCalib, np.ndarray, float]]) -> tupl
 def combine_directions_many(
     groups: list[list[tuple[ViewCalib, np.ndarray, float]]],
 ) -> list[tuple[np.ndarray, float] | None]:
-    """:func:`combine_directions` of several fingers at once (each group one finger's views): the groups
-    are padded to the same number of views (padding weighs nothing) and go through the rounds together,
-    so each step is one numpy call (and one batched eigen-decomposition) for the whole hand."""
+    """:func:`combine_directions` of several fingers at once (each group one finger's views).
+
+    Per finger, up to four rounds: the direction is the smallest eigenvector of the views' weighted plane
+    normals (twice, each view reweighted by how long the direction looks in it); with fewer than two views
+    still weighing over 0.05 there is none; when every view agrees within 4° it is the answer, else the
+    view that disagrees most is dropped. Compiled: :func:`vision.kernels.directions_kernel`.
+    """
     out: list[tuple[np.ndarray, float] | None] = [None] * len(groups)
     idx = [g for g, items in enumerate(groups) if len(items) >= 2]
     if not idx:
         return out
-    n_g, n_k = len(idx), max(len(groups[g]) for g in idx)
-    d2s = np.zeros((n_g, n_k, 2))
-    u_vecs, v_vecs, looks = np.zeros((n_g, n_k, 3)), np.zeros((n_g, n_k, 3)), np.zeros((n_g, n_k, 3))
-    base = np.zeros((n_g, n_k))
-    for r, g in enumerate(idx):
-        for k, (view, d2, w) in enumerate(groups[g]):
-            d2s[r, k], u_vecs[r, k], v_vecs[r, k], looks[r, k], base[r, k] = (
-                d2,
-                view.u_vec,
-                view.v_vec,
-                view.look,
-                w,
-            )
-    signs_a = d2s[..., :1] * u_vecs + d2s[..., 1:] * v_vecs  # direction_in_hand of each view
-    normals_a = -d2s[..., 1:] * u_vecs + d2s[..., :1] * v_vecs
-    keep = np.arange(n_k) < np.array([len(groups[g]) for g in idx])[:, None]  # (padding is not kept)
-    active = np.ones(n_g, bool)  # still in its rounds
-    done = np.zeros(n_g, bool)  # its views agree: d is its direction
-    d_done = np.zeros((n_g, 3))
-
-    def direction(w: np.ndarray) -> np.ndarray:
-        m = np.swapaxes(normals_a * w[..., None], 1, 2) @ normals_a  # (G, 3, 3)
-        d = np.linalg.eigh(m)[1][..., 0]  # the smallest eigenvector of each
-        flip = np.einsum("gk,gk->g", w, np.einsum("gki,gi->gk", signs_a, d)) < 0
-        return np.where(flip[:, None], -d, d)
-
-    for _ in range(4):
-        w = base * keep
-        for _ in range(2):
-            d = direction(w)
-            shown = (
-                1.0 - np.einsum("gki,gi->gk", looks, d) ** 2
-            )  # the direction's squared length in each view
-            w = base * keep * shown
-        failed = active & (np.count_nonzero(w > 0.05, axis=1) < 2)
-        active &= ~failed
-        # a view whose direction the others contradict (a trace that strayed) is dropped, once per round
-        err = np.abs(np.einsum("gki,gi->gk", normals_a, d)) / np.sqrt(np.maximum(shown, 1e-6))
-        err[~keep | (shown < 0.05)] = 0.0
-        worst = np.argmax(err, axis=1)
-        agree = active & (err[np.arange(n_g), worst] < np.radians(4.0))
-        d_done[agree] = d[agree]
-        done |= agree
-        active &= ~agree
-        keep[np.flatnonzero(active), worst[active]] = False
-        if not active.any():
-            break
-    if not done.any():
-        return out
-    d = d_done
-    w = base * keep * (1.0 - np.einsum("gki,gi->gk", looks, d) ** 2)
-    done &= np.count_nonzero(w > 0.05, axis=1) >= 2
-    vals = np.linalg.eigvalsh(np.swapaxes(normals_a * w[..., None], 1, 2) @ normals_a)
-    cond = (vals[:, 1] - vals[:, 0]) / np.maximum(vals[:, 2], 1e-12)
-    for r in np.flatnonzero(done).tolist():
-        out[idx[r]] = (d[r].copy(), float(cond[r]))
+    items = [item for g in idx for item in groups[g]]
+    bounds = np.cumsum([0] + [len(groups[g]) for g in idx])
+    d, ok, cond = directions_kernel(
+        np.array([d2 for _, d2, _ in items], float).reshape(-1, 2),
+        np.array([view.u_vec for view, _, _ in items]),
+        np.array([view.v_vec for view, _, _ in items]),
+        np.array([view.look for view, _, _ in items]),
+        np.array([w for _, _, w in items], float),
+        bounds,
+        math.radians(4.0),
+    )
+    for r in np.flatnonzero(ok).tolist():
+        out[idx[r]] = (d[r], float(cond[r]))
     return out
 
 

@@ -469,6 +469,99 @@ def support_kernel(
     return p, chosen, spread, seen
 
 
+@njit(cache=True, nogil=True)
+def _plane_direction(normals: np.ndarray, signs: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """The unit direction (3,) closest to lying in every weighted view plane (normals (K, 3), weights
+    (K,)): the smallest eigenvector of Σ w n nᵀ, signed to agree with the views' measured directions."""
+    m = np.zeros((3, 3))
+    for k in range(len(w)):
+        for i in range(3):
+            for j in range(3):
+                m[i, j] += w[k] * normals[k, i] * normals[k, j]
+    d = np.linalg.eigh(m)[1][:, 0].copy()
+    agree = 0.0
+    for k in range(len(w)):
+        agree += w[k] * (signs[k, 0] * d[0] + signs[k, 1] * d[1] + signs[k, 2] * d[2])
+    return -d if agree < 0 else d
+
+
+@njit(cache=True, nogil=True)
+def directions_kernel(
+    d2: np.ndarray,
+    u_vecs: np.ndarray,
+    v_vecs: np.ndarray,
+    looks: np.ndarray,
+    base: np.ndarray,
+    bounds: np.ndarray,
+    max_err: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """3D directions from 2D ones: group ``g`` (a finger) has the views ``bounds[g]:bounds[g + 1]`` with
+    their image direction ``d2`` (N, 2), axes ``u_vecs``, ``v_vecs`` and viewing direction ``looks``
+    (N, 3) in the hand frame and weight ``base`` (N,). Returns each group's direction (G, 3), whether it
+    has one (G,) bool and its conditioning (G,); :func:`vision.boundary.combine_directions_many`'s rounds
+    step by step."""
+    n_g = len(bounds) - 1
+    out_d = np.zeros((n_g, 3))
+    out_ok = np.zeros(n_g, np.bool_)
+    out_cond = np.zeros(n_g)
+    for g in range(n_g):
+        a, b = bounds[g], bounds[g + 1]
+        k_n = b - a
+        signs = np.empty((k_n, 3))
+        normals = np.empty((k_n, 3))
+        for k in range(k_n):
+            p, q = d2[a + k, 0], d2[a + k, 1]
+            for i in range(3):
+                signs[k, i] = p * u_vecs[a + k, i] + q * v_vecs[a + k, i]  # the direction in the hand frame
+                normals[k, i] = -q * u_vecs[a + k, i] + p * v_vecs[a + k, i]  # the view plane's normal
+        keep = np.ones(k_n, np.bool_)
+        w = np.empty(k_n)
+        shown = np.empty(k_n)
+        done = False
+        d = np.zeros(3)
+        for _ in range(4):
+            for k in range(k_n):
+                w[k] = base[a + k] if keep[k] else 0.0
+            for _ in range(2):
+                d = _plane_direction(normals, signs, w)
+                for k in range(k_n):
+                    lk = looks[a + k, 0] * d[0] + looks[a + k, 1] * d[1] + looks[a + k, 2] * d[2]
+                    shown[k] = 1.0 - lk * lk  # the direction's squared length in view k
+                    w[k] = (base[a + k] if keep[k] else 0.0) * shown[k]
+            if np.count_nonzero(w > 0.05) < 2:
+                break
+            # a view whose direction the others contradict (a trace that strayed) is dropped, once per round
+            worst, worst_err = 0, -1.0
+            for k in range(k_n):
+                e = 0.0
+                if keep[k] and shown[k] >= 0.05:
+                    nd = normals[k, 0] * d[0] + normals[k, 1] * d[1] + normals[k, 2] * d[2]
+                    e = abs(nd) / math.sqrt(max(shown[k], 1e-6))
+                if e > worst_err:
+                    worst, worst_err = k, e
+            if worst_err < max_err:
+                done = True
+                break
+            keep[worst] = False
+        if not done:
+            continue
+        for k in range(k_n):
+            lk = looks[a + k, 0] * d[0] + looks[a + k, 1] * d[1] + looks[a + k, 2] * d[2]
+            w[k] = (base[a + k] if keep[k] else 0.0) * (1.0 - lk * lk)
+        if np.count_nonzero(w > 0.05) < 2:
+            continue
+        m = np.zeros((3, 3))
+        for k in range(k_n):
+            for i in range(3):
+                for j in range(3):
+                    m[i, j] += w[k] * normals[k, i] * normals[k, j]
+        vals = np.linalg.eigvalsh(m)
+        out_d[g] = d
+        out_ok[g] = True
+        out_cond[g] = (vals[1] - vals[0]) / max(vals[2], 1e-12)
+    return out_d, out_ok, out_cond
+
+
 def warm_up() -> None:
     """Compile (or load from the cache) every kernel now, on a tiny input, instead of on the first frame."""
     body = np.zeros((64, 64), np.bool_)
@@ -486,3 +579,6 @@ def warm_up() -> None:
     values = np.array([[1.0, 2.0], [1.1, 3.0], [2.1, 2.9]])
     starts, stops = np.array([0, 1, 2], np.intp), np.array([1, 2, 3], np.intp)
     support_kernel(np.array([1.0, 2.0, 3.0]), values, axes, starts, stops, 2.0)
+    eye = np.eye(3)
+    d2 = np.array([[1.0, 0.0], [0.0, 1.0], [0.6, 0.8]])
+    directions_kernel(d2, eye[[0, 0, 1]], eye[[1, 2, 2]], eye[[2, 1, 0]], np.ones(3), np.array([0, 3]), 0.07)
