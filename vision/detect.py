@@ -102,19 +102,25 @@ class ColourDetector:
             body = np.zeros((h, w), np.bool_) if self.body_masks else None
             # only the part of the view that holds the hand is converted and thresholded at full
             # resolution (a third to a half of it): the rest is water, black in both masks
-            box = self._content_box(region, lo, hi)
+            box, mbox = self._content_boxes(region, lo, hi)
             if box is not None:
                 x0, y0, x1, y1 = box
                 roi = cv2.cvtColor(region[y0:y1, x0:x1], cv2.COLOR_BGR2HSV)
                 t_colour += time.perf_counter() - a
-                marker[y0:y1, x0:x1] = cv2.morphologyEx(cv2.inRange(roi, lo, hi), cv2.MORPH_OPEN, kernel)
+                if mbox is not None:
+                    # the balls are a small part of the hand: their mask only where the coarse pass saw them
+                    mx0, my0, mx1, my1 = mbox
+                    balls = roi[my0 - y0 : my1 - y0, mx0 - x0 : mx1 - x0]
+                    marker[my0:my1, mx0:mx1] = cv2.morphologyEx(
+                        cv2.inRange(balls, lo, hi), cv2.MORPH_OPEN, kernel
+                    )
                 if body is not None:
                     # the box's part only, flipped, into the box's place in the flipped view
                     fx0, fx1 = (w - x1, w - x0) if view.flip in ("horizontal", "both") else (x0, x1)
                     fy0, fy1 = (h - y1, h - y0) if view.flip in ("vertical", "both") else (y0, y1)
                     np.greater(_flip(view, cv2.inRange(roi, body_lo, body_hi)), 0, out=body[fy0:fy1, fx0:fx1])
             cands[name] = disk_candidates(
-                marker, calib.marker_radius_mm / view.mm_per_px, box or (0, 0, 1, 1)
+                marker, calib.marker_radius_mm / view.mm_per_px, mbox or (0, 0, 1, 1)
             )
             views[name] = ViewDetections(name, [], body, _unflip(view, marker > 0))
         t1 = time.perf_counter()
@@ -150,11 +156,12 @@ class ColourDetector:
     BOX_STEP = 4
     BOX_MARGIN = 8
 
-    def _content_box(
+    def _content_boxes(
         self, region: np.ndarray, lo: np.ndarray, hi: np.ndarray
-    ) -> tuple[int, int, int, int] | None:
-        """The box (x0, y0, x1, y1) of a view region (h, w, 3) BGR that holds every ball and body pixel,
-        from every ``BOX_STEP``-th pixel thresholded a little wider than the masks; None when empty."""
+    ) -> tuple[tuple[int, int, int, int] | None, tuple[int, int, int, int] | None]:
+        """The boxes (x0, y0, x1, y1) of a view region (h, w, 3) BGR that hold every ball and body pixel,
+        and every ball pixel, from every ``BOX_STEP``-th pixel thresholded a little wider than the masks;
+        None where empty. The second lies within the first."""
         h, w = region.shape[:2]
         step = self.BOX_STEP
         sw, sh = max(1, w // step), max(1, h // step)
@@ -164,21 +171,26 @@ class ColourDetector:
             [max(0, int(lo[0]) - 4), max(0, int(lo[1]) - 20), max(0, int(lo[2]) - 20)], np.uint8
         )
         wide_hi = np.array([min(179, int(hi[0]) + 4), 255, 255], np.uint8)
-        found = cv2.inRange(small, wide_lo, wide_hi) | cv2.inRange(
+        balls = cv2.inRange(small, wide_lo, wide_hi)
+        found = balls | cv2.inRange(
             small,
             np.array([0, 0, max(0, t.body_v_min - 20)], np.uint8),
             np.array([179, min(255, t.body_s_max + 20), 255], np.uint8),
         )
-        bx, by, bw, bh = cv2.boundingRect(found)  # of the mask's set pixels; empty: zero size
-        if bw == 0:
-            return None
         fx, fy = w / sw, h / sh  # the nearest-neighbour sampling's step each way (px)
         m = self.BOX_MARGIN
-        x0 = max(0, int(bx * fx) - m - step)
-        y0 = max(0, int(by * fy) - m - step)
-        x1 = min(w, int(np.ceil((bx + bw) * fx)) + m + step)
-        y1 = min(h, int(np.ceil((by + bh) * fy)) + m + step)
-        return x0, y0, x1, y1
+
+        def box_of(mask: np.ndarray) -> tuple[int, int, int, int] | None:
+            bx, by, bw, bh = cv2.boundingRect(mask)  # of the mask's set pixels; empty: zero size
+            if bw == 0:
+                return None
+            x0 = max(0, int(bx * fx) - m - step)
+            y0 = max(0, int(by * fy) - m - step)
+            x1 = min(w, int(np.ceil((bx + bw) * fx)) + m + step)
+            y1 = min(h, int(np.ceil((by + bh) * fy)) + m + step)
+            return x0, y0, x1, y1
+
+        return box_of(found), box_of(balls)
 
     def _marker_range(self, calib: Calibration) -> tuple[np.ndarray, np.ndarray]:
         """The HSV range (lo, hi) (3,) uint8 of the calibration's fingertip colour."""
