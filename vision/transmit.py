@@ -237,7 +237,7 @@ class Transmitter:
                 if k is None or (len(views), -spread) > (len(supported[k][1]), -supported[k][2]):
                     best[key] = j
         owned = [sum(best[key] == j for key in s[1].items()) for j, s in enumerate(supported)]
-        against = [self._contradicted(s[0], s[1], det) for s in supported]
+        against = self._contradicted([s[0] for s in supported], [s[1] for s in supported], det)
         n_c = len(supported)
         cost = np.full((len(FINGERS), n_c + len(FINGERS)), 1e6)
         n_views = len(self.calib.views)
@@ -268,22 +268,30 @@ class Transmitter:
             out[FINGERS[i]] = Tip3D(FINGERS[i], p, views, spread, seen)
         return out
 
-    def _contradicted(self, p: np.ndarray, views: dict[str, int], det: Detections) -> int:
-        """How many views without a detection of ``p`` show open water where it would be: nothing there
-        to hide a tip, so no tip there either (the negative evidence that exposes ghosts)."""
-        n = 0
+    def _contradicted(
+        self, points: list[np.ndarray], supports: list[dict[str, int]], det: Detections
+    ) -> list[int]:
+        """For each candidate (3,) mm of ``points``, how many views without a detection of it (not in its
+        ``supports``) show open water where it would be: nothing there to hide a tip, so no tip there
+        either (the negative evidence that exposes ghosts). Each view projects all candidates at once."""
+        counts = [0] * len(points)
+        if not points:
+            return counts
+        pts = np.array(points)
         for name, vd in det.views.items():
-            if name in views or vd.body is None or vd.marker is None:
+            if vd.body is None or vd.marker is None:
                 continue
-            u, v = np.rint(self.calib.views[name].project(p)).astype(int)
+            uvs = np.rint(self.calib.views[name].project(pts)).astype(int).tolist()
             h, w = vd.body.shape
-            if not (2 <= u < w - 2 and 2 <= v < h - 2):
-                continue
-            if not (
-                vd.body[v - 2 : v + 3, u - 2 : u + 3].any() or vd.marker[v - 2 : v + 3, u - 2 : u + 3].any()
-            ):
-                n += 1
-        return n
+            for j, (u, v) in enumerate(uvs):
+                if name in supports[j] or not (2 <= u < w - 2 and 2 <= v < h - 2):
+                    continue
+                if not (
+                    vd.body[v - 2 : v + 3, u - 2 : u + 3].any()
+                    or vd.marker[v - 2 : v + 3, u - 2 : u + 3].any()
+                ):
+                    counts[j] += 1
+        return counts
 
     def _support(
         self, p: np.ndarray, meas: dict[str, list[dict[int, float]]], table: _Measurements
