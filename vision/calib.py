@@ -62,12 +62,15 @@ class ViewCalib:
     def size(self) -> tuple[int, int]:
         return self.region[2], self.region[3]
 
+    @cached_property
+    def _uv_axes(self) -> tuple[np.ndarray, np.ndarray]:
+        """The view's axes as columns (3, 2) and its origin (2,) px, for :meth:`project`."""
+        return np.stack([self.u_vec, self.v_vec], axis=1), np.asarray(self.origin_px, dtype=float)
+
     def project(self, points: np.ndarray) -> np.ndarray:
         """View pixels (..., 2) (flipped view, continuous) of hand points (..., 3) mm."""
-        p = np.asarray(points, dtype=float)
-        u = self.origin_px[0] + (p @ self.u_vec) / self.mm_per_px
-        v = self.origin_px[1] + (p @ self.v_vec) / self.mm_per_px
-        return np.stack([u, v], axis=-1)
+        axes, origin = self._uv_axes
+        return origin + (np.asarray(points, dtype=float) @ axes) / self.mm_per_px
 
     def depth(self, points: np.ndarray) -> np.ndarray:
         """Distance along the viewing direction (...,) mm: larger is farther from the camera."""
