@@ -136,7 +136,9 @@ class Reconstructor:
         vision_kernels.warm_up()
         kinematics_kernels.warm_up()
         self._axis_cache: dict[object, object] = {}
-        self._rest_px: dict[tuple[int, str], np.ndarray] = {}
+        # per (finger, view): its rest base projected (2,) px and the local axis annulus (start, stop, finger
+        # radius, band) px
+        self._rest_px: dict[tuple[str, str], tuple[np.ndarray, float, float, float, float]] = {}
         #: "component" thins the thumb's connected body component; "trace" follows the thumb from its tip
         #: and thins that corridor (slower; α half a degree better, the thumbs' θ no better on eval frames)
         self.slope_method = "component"
@@ -247,7 +249,7 @@ class Reconstructor:
         return tips
 
     def _axis(self, f: str, tip: Tip3D, det: Detections, name: str) -> LocalAxis | None:
-        key = (f, name, tuple(np.round(tip.position, 3)))
+        key = (f, name, *tip.position.tolist())  # the same tip, as measured this frame
         cache = self._axis_cache
         if cache.get("frame") is not det:
             cache.clear()
@@ -265,20 +267,26 @@ class Reconstructor:
         if vd is None or vd.body is None:
             return None
         view = self.calib.views[name]
-        i = FINGERS.index(f)
         uv = view.project(tip.position)
-        base = self._rest_px.get((i, name))
-        if base is None:  # the finger's rest base in this view: fixed, so projected once
-            base = self._rest_px[(i, name)] = view.project(self._rest_bases[i])
-        prior = base - uv
+        fixed = self._rest_px.get((f, name))
+        if fixed is None:  # the finger's rest base in this view and the annulus's sizes: fixed, so once
+            i = FINGERS.index(f)
+            fixed = self._rest_px[(f, name)] = (
+                view.project(self._rest_bases[i]),
+                (self.calib.marker_radius_mm + 1.0) / view.mm_per_px,
+                (self.calib.marker_radius_mm + 14.0) / view.mm_per_px,
+                self.model.geometry.fingers[i].radius_mm / view.mm_per_px,
+                max(1.5, 1.0 / view.mm_per_px),
+            )
+        base, start_px, stop_px, radius_px, band_px = fixed
         return AxisRequest(
             vd.body,
             uv,
-            start_px=(self.calib.marker_radius_mm + 1.0) / view.mm_per_px,
-            stop_px=(self.calib.marker_radius_mm + 14.0) / view.mm_per_px,
-            finger_radius_px=self.model.geometry.fingers[i].radius_mm / view.mm_per_px,
-            prior_angle=float(np.arctan2(prior[1], prior[0])),
-            band_px=max(1.5, 1.0 / view.mm_per_px),
+            start_px=start_px,
+            stop_px=stop_px,
+            finger_radius_px=radius_px,
+            prior_angle=math.atan2(base[1] - uv[1], base[0] - uv[0]),
+            band_px=band_px,
         )
 
     def _prefetch_axes(self, tips: dict[str, Tip3D], det: Detections) -> None:
@@ -297,7 +305,7 @@ class Reconstructor:
             cache["frame"] = det
         keys, reqs = [], []
         for f, tip, name in wanted:
-            key = (f, name, tuple(np.round(tip.position, 3)))
+            key = (f, name, *tip.position.tolist())  # the same tip, as measured this frame
             if key in cache:
                 continue
             req = self._axis_request(f, tip, det, name)
