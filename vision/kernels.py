@@ -1,14 +1,21 @@
 """Compiled inner loops of the per-frame pipeline (numba, cached on disk after the first compilation).
 
-Three steps of the colour pipeline walk thousands of pixels or contour points per frame with a little
-arithmetic each: a finger's local axis over the body pixels of an annulus around its tip
-(:func:`vision.boundary.local_axes`), a thumb followed from its tip through circles of growing radius
-(:func:`vision.boundary.trace_finger`) and the robust fixed-radius circle fits of the tip balls
-(:func:`vision.detect.fit_disks`). The colour thresholds stay OpenCV's: ``cvtColor`` + ``inRange`` are
-vectorised, and a fused compiled loop doing the same (bit-exact HSV) took 580 µs where they take 240 µs
-on a 100k-pixel view. Written with numpy they cost a few dozen array calls per step, which
-was most of the frame's budget; compiled they are loops over the pixels themselves. Each kernel is the
-exact algorithm of the function that calls it (documented there); this module holds only the loops.
+Several steps of the colour pipeline walk thousands of pixels, contour points or detections per frame
+with a little arithmetic each; written with numpy they were a few dozen array calls per step, which was
+most of the frame's budget, and here they are loops over the items themselves:
+
+* the body pixels of the annulus around a tip and the finger's local axis from them
+  (:func:`vision.boundary.local_axes`; the pixels' angles are one vectorised ``np.arctan2`` between the
+  two, ten times cheaper than atan2 pixel by pixel),
+* a thumb followed from its tip through circles of growing radius (:func:`vision.boundary.trace_finger`),
+* the robust fixed-radius circle fits of the tip balls (:func:`vision.detect.fit_disks`),
+* a 3D candidate's supporting views (:meth:`vision.transmit.Transmitter._support`),
+* the intersection of the views' planes into a 3D direction (:func:`vision.boundary.combine_directions_many`).
+
+Each kernel is the algorithm of the function that calls it (documented there), step by step; the results
+are the numpy versions' to rounding (checked on hundreds of frames when they were written). What OpenCV
+does stays OpenCV's: ``cvtColor`` + ``inRange`` are vectorised, and a fused compiled loop doing the same
+(bit-exact HSV) took 580 µs where they take 240 µs on a 100k-pixel view.
 
 ``cache=True`` keeps the machine code beside this file (``__pycache__``), so only the first process
 after an install pays the compilation (a few seconds); :func:`warm_up` lets a long-running process pay it
