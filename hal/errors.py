@@ -49,4 +49,4 @@ class BadReply(LinkError):
 
 
 #: How link errors are classified in the statistics.
-ERROR_KINDS: tuple[str, ...] = ("timeout", "bad_frame", "exception", "connection")
+ERROR_KINDS: tuple[str, ...] = ("timeout", "bad_frame", "exception", "connection", "stale")

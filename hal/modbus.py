@@ -4,14 +4,25 @@ A :class:`ModbusLink` owns one pymodbus client on its own thread (:class:`hal.ow
 It sets short explicit timeouts, retries a failed attempt itself (pymodbus' own retries are off, so
 every attempt is seen and classified), and reconnects with capped exponential backoff. Every attempt
 lands in :class:`hal.stats.LinkStats`: a timeout (nothing came back), a bad frame (bytes came back but
-no valid reply: bad CRC, truncated, wrong length), an exception reply (with its code), or a
-connection failure.
+no valid reply: bad CRC, truncated, wrong length), an exception reply (with its code), a
+connection failure, or (RTU framing) a stale reply dropped.
+
+RTU frames carry no transaction id, so a reply that comes after its timeout would be read as the answer
+to the next request, and every reply after it would be one request late. On RTU links (serial, or RTU
+over TCP) the link therefore waits out a failed attempt: it discards what arrives until the line has
+been quiet for a few character times (at most one timeout), before every request it drops any bytes
+already waiting, and a reply that came with more bytes behind it (perhaps a late answer followed by the
+real one) is asked for again. Each counts as ``stale``. What remains: a late reply that comes in the
+moment between that check and the real reply is taken for it once (the real one is dropped before the
+next request, so nothing stays shifted). Modbus TCP needs none of this: pymodbus matches the MBAP
+transaction id.
 """
 
 from __future__ import annotations
 
 import contextlib
 import logging
+import select
 import time
 from collections.abc import Callable
 from typing import Any
@@ -46,7 +57,14 @@ class ModbusLink:
         self._backoff = Backoff(transport.backoff_initial_s, transport.backoff_max_s)
         self._client: ModbusTcpClient | ModbusSerialClient | None = None
         self._rx = False
+        self._rx_len = 0  # bytes received during the current attempt
         self._ever_connected = False
+        # RTU framing has no transaction id: late replies must be drained, not parsed (module notes)
+        self._rtu = transport.kind in ("modbus-rtu", "modbus-rtu-tcp")
+        self._resync = False  # an attempt failed on an RTU link: wait its late reply out first
+        # 3.5 character times of 11 bits at the line's rate (the RTU inter-frame gap), at least 2 ms
+        baud = transport.baud if transport.kind == "modbus-rtu" else 0
+        self._quiet_s = max(0.002, 3.5 * 11 / baud) if baud else 0.002
         self._owner = OwnerThread(f"hal-link {transport.describe()}")
         if _PYMODBUS_LOG.level == logging.NOTSET:
             _PYMODBUS_LOG.setLevel(logging.CRITICAL)
@@ -140,6 +158,7 @@ class ModbusLink:
     def _trace(self, sending: bool, data: bytes) -> bytes:
         if not sending and data:
             self._rx = True
+            self._rx_len = max(self._rx_len, len(data))  # pymodbus passes all it has received so far
         return data
 
     def _make_client(self) -> ModbusTcpClient | ModbusSerialClient:
@@ -205,8 +224,39 @@ class ModbusLink:
         if self._client is not None:
             self._client.close()
             self._client = None
+        self._resync = False  # a new connection has no late reply in flight (a reopened port's bytes are
+        # still dropped before the first request)
         self._backoff.failed()
         self.stats.record_state("down")
+
+    def _drop_stale(self, client: ModbusTcpClient | ModbusSerialClient, wait: bool) -> None:
+        """Discard the bytes waiting on an RTU link; with ``wait`` (an attempt just failed), also what
+        arrives until the line has been quiet for ``_quiet_s`` (at most one timeout): the late reply."""
+        sock = getattr(client, "socket", None)
+        if sock is None:
+            return
+        start = time.perf_counter()
+        hard = start + self.transport.timeout_s  # never more than one timeout here, even on a noisy line
+        first = start + (self.transport.timeout_s if wait else 0.0)  # how long a late reply may take to begin
+        dropped = 0
+        while (now := time.perf_counter()) < hard:
+            # until bytes come, wait for a late reply to begin; once they flow, for the gap after it
+            timeout = min(self._quiet_s, hard - now) if dropped else max(0.0, first - now)
+            try:
+                ready, _, _ = select.select([sock], [], [], timeout)
+            except (OSError, ValueError):  # closed under us: the next request reports it
+                return
+            if not ready:
+                break
+            try:
+                data = sock.read(sock.in_waiting or 1) if hasattr(sock, "in_waiting") else sock.recv(4096)
+            except OSError:
+                break
+            if not data:
+                break
+            dropped += len(data)
+        if dropped:
+            self.stats.record_error("stale", f"dropped {dropped} late byte(s) before the next request")
 
     def transact(self, what: str, op: Callable[[Any], Any], check: Callable[[Any], Any]) -> Any:
         """One request with retries and classification; owner thread only. ``op(client)`` sends it,
@@ -219,6 +269,10 @@ class ModbusLink:
         while attempts <= t.retries:
             attempts += 1
             self._rx = False
+            self._rx_len = 0
+            if self._rtu:
+                self._drop_stale(client, wait=self._resync)
+                self._resync = True  # until this attempt has succeeded
             try:
                 reply = op(client)
             except ConnectionException as exc:
@@ -254,11 +308,22 @@ class ModbusLink:
                 kind, detail = "bad_frame", str(exc)
                 self.stats.record_error(kind, f"{what}: {exc}")
                 continue
+            # an RTU frame (address, function, data, CRC) that came with more bytes behind it may be a
+            # late answer to an earlier request with the real one following: asked again
+            extra = self._rx_len - (4 + len(reply.encode())) if self._rtu else 0
+            if extra > 0:
+                kind, detail = (
+                    "stale",
+                    f"{extra} byte(s) came with the reply, which may answer an earlier request",
+                )
+                self.stats.record_error(kind, f"{what}: {detail}")
+                continue
             self.stats.record_ok(time.perf_counter() - start, attempts)
+            self._resync = False
             return value
         self.stats.record_failed(attempts)
         self._drop()
-        tail = f"; {detail}" if detail and kind == "bad_frame" else ""
+        tail = f"; {detail}" if detail and kind in ("bad_frame", "stale") else ""
         raise LinkLost(
             f"{t.describe()}: no valid reply to {what} in {attempts} attempt(s) "
             f"of {t.timeout_s * 1e3:.0f} ms (last: {kind}{tail}); "

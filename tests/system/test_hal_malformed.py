@@ -4,10 +4,13 @@ A raw TCP server (a thread in this process, speaking bytes, not pymodbus) answer
 whatever Hypothesis draws: random bytes, frames with a wrong length, byte count, protocol id or CRC,
 truncated frames, exception replies, silence. Whatever arrives, the link either returns nine 16-bit
 registers or raises a :class:`hal.LinkError`; it never crashes, and every transaction is counted.
+A slow device's late RTU replies (well-formed, but answers to an earlier request) are never taken for
+the answer to a later one.
 """
 
 from __future__ import annotations
 
+import contextlib
 import socket
 import struct
 import threading
@@ -19,7 +22,7 @@ from hypothesis import strategies as st
 from pymodbus.framer.rtu import FramerRTU
 
 from hal.config import Transport
-from hal.errors import LinkError
+from hal.errors import ERROR_KINDS, LinkError
 from hal.modbus import ModbusLink
 
 
@@ -169,7 +172,77 @@ def test_malformed_replies_are_rejected_and_counted_never_crash(framing: str) ->
         stats = link.stats.snapshot()
         assert len(outcomes) >= 2, outcomes  # Hypothesis reached both rejection and acceptance paths
         assert sum(stats["errors"].values()) > 0
-        assert set(stats["errors"]) <= {"timeout", "bad_frame", "exception", "connection"}
+        assert set(stats["errors"]) <= set(ERROR_KINDS)
+    finally:
+        link.close()
+        server.close()
+
+
+class CountingServer(RawServer):
+    """RTU over TCP, a slow device: request ``n`` (from 1) is answered with nine registers holding ``n``.
+    Request 1 is answered ``late_s`` late. Request 4 is answered only when request 5 comes, just ahead
+    of reply 5 (a device catching up). Reply 8 is sent twice (a stray copy behind the real one)."""
+
+    def __init__(self, late_s: float) -> None:
+        super().__init__("rtu")
+        self.count = 0
+        self.late_s = late_s
+        self.reply = self._answer
+
+    @staticmethod
+    def _frame(n: int) -> bytes:
+        return _rtu(bytes([4, 18]) + n.to_bytes(2, "big") * 9)
+
+    def _answer(self, req: bytes) -> bytes:
+        self.count += 1
+        n = self.count
+        if n == 1:
+            conn = self._conn
+
+            def send_late() -> None:
+                with contextlib.suppress(OSError):
+                    conn.sendall(self._frame(1))
+
+            threading.Timer(self.late_s, send_late).start()
+            return b""
+        if n == 4:
+            return b""
+        if n == 5:
+            return self._frame(4) + self._frame(5)
+        if n == 8:
+            return self._frame(8) + self._frame(8)
+        return self._frame(n)
+
+    def _serve(self, conn: socket.socket) -> None:
+        self._conn = conn
+        super()._serve(conn)
+
+
+@pytest.mark.timeout(60)
+def test_a_late_rtu_reply_is_never_taken_for_a_later_requests_answer() -> None:
+    """RTU frames carry no transaction id. A late reply that comes while the link waits out a failed
+    attempt, one that comes just ahead of the retry's answer, and a stray copy behind an answer: every
+    read still returns the answer to its own last request, and the late bytes are counted as stale."""
+    timeout = 0.1
+    server = CountingServer(late_s=1.5 * timeout)  # in the timeout the link waits after a failed attempt
+    transport = Transport(
+        kind="modbus-rtu-tcp",
+        host="127.0.0.1",
+        port=server.port,
+        timeout_s=timeout,
+        retries=2,
+        backoff_initial_s=1e-4,
+        backoff_max_s=1e-4,
+    )
+    link = ModbusLink(transport)
+    try:
+        got = []
+        for _ in range(8):
+            regs = link.read_input_registers(0, 9)
+            assert regs == [server.count] * 9, (got, regs[0], server.count)  # the answer to its own request
+            got.append(regs[0])
+        assert got[:3] == [2, 3, 6]  # 1 waited out, 4 (ahead of 5) and so 5 asked again
+        assert link.stats.snapshot()["errors"].get("stale", 0) >= 3
     finally:
         link.close()
         server.close()
