@@ -6,7 +6,7 @@ import cv2
 import numpy as np
 import pytest
 
-from vision.learned.refine import refine_tips
+from vision.learned.refine import _split_kernel, refine_tips
 
 pytestmark = pytest.mark.timeout(30)
 
@@ -56,3 +56,71 @@ def test_refine_tips_refuses_a_ball_without_contrast() -> None:
     # and a tip at the very corner of the view has no window to work in
     _, _, ok = refine_tips([img], [mask], np.zeros(1, int), np.array([[-25.0, -25.0]]), np.array([r]))
     assert not ok[0]
+
+
+def _shaded_ball_scene(centre, radius, finger_side: int, size=(160, 140)):
+    """A view with the renderer's ball: darker toward its outline (its lit middle 0.72 radii, off
+    centre), on water, a bright finger leaving it to the right (``finger_side`` +1) or the left (−1)."""
+    w, h = size
+    s = 16
+    orange = np.array([0.0, 140.0, 255.0])
+    big = np.zeros((h * s, w * s, 3), np.uint8)
+    big[:] = (118, 104, 52)
+    cx, cy = ((c + 0.5) * s for c in centre)
+    r = radius * s
+    x_end = w * s if finger_side > 0 else 0
+    cv2.rectangle(
+        big,
+        (int(min(cx, x_end)), int(cy - 0.8 * r)),
+        (int(max(cx, x_end)), int(cy + 0.8 * r)),
+        (165, 174, 174),
+        -1,
+    )
+    cv2.circle(big, (int(cx), int(cy)), int(r), tuple(0.78 * orange), -1)
+    cv2.circle(big, (int(cx - r / 8), int(cy - r / 8)), int(0.72 * r), tuple(orange), -1)
+    img = cv2.resize(big, (w, h), interpolation=cv2.INTER_AREA)
+    yy, xx = np.mgrid[0:h, 0:w]
+    return img, (np.hypot(xx - centre[0], yy - centre[1]) < radius).astype(np.uint8)
+
+
+def test_refine_tips_centre_does_not_move_with_the_side_its_finger_leaves() -> None:
+    # split against the lit middle, the edge sat deeper in the ball on the water's side than on the
+    # finger's, so every centre moved ~0.06 px toward its finger
+    r = 16.7
+    truths = np.array([(60.3, 70.6), (75.8, 64.25), (70.0, 60.9), (64.45, 68.1)])
+    shift = {}
+    for side in (1, -1):
+        scenes = [_shaded_ball_scene(c, r, side) for c in truths]
+        centres, _, ok = refine_tips(
+            [s[0] for s in scenes],
+            [s[1] for s in scenes],
+            np.arange(4),
+            truths + np.array([0.8, -0.6]),
+            np.full(4, r),
+        )
+        assert ok.all()
+        shift[side] = float(np.mean(centres[:, 0] - truths[:, 0]))
+    assert abs(shift[1] - shift[-1]) < 0.03
+
+
+def test_split_kernel_is_the_matrix_product_it_replaced() -> None:
+    rng = np.random.default_rng(3)
+    t_n, side = 5, 9
+    win8 = rng.integers(0, 256, (t_n, 3, side, side), dtype=np.uint8)
+    affine = rng.normal(0.0, 0.01, (t_n, 4, 4)).astype(np.float32)
+    affine[:, :2, 3] = 0.5 + rng.normal(0.0, 0.5, (t_n, 2))
+    norms = rng.uniform(100.0, 5000.0, (t_n, 2)).astype(np.float32)
+    valid = rng.random((t_n, side, side)) > 0.2
+    ok = np.array([True, True, False, True, True])
+    x1 = np.ones((t_n, 4, side * side), np.float32)
+    x1[:, :3] = win8.reshape(t_n, 3, -1)
+    lin = np.matmul(affine, x1)
+    alpha = lin[:, :2]
+    cost = lin[:, 2:] - norms[:, :, None] * (alpha * alpha)
+    s = np.where(cost[:, 1] < cost[:, 0], alpha[:, 1], alpha[:, 0]).reshape(t_n, side, side)
+    want = (s > 0.5) & valid & ok[:, None, None]
+    got = _split_kernel(win8, affine, norms, valid, ok).astype(bool)
+    assert 0.2 < want.mean() < 0.8  # both sides of the split are exercised
+    # float32 in another order: only a pixel on the half-way point itself may come out either way
+    differ = got != want
+    assert np.all(np.abs(s[differ] - 0.5) < 1e-5)

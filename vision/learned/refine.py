@@ -3,8 +3,8 @@
 The models see each view at about a third of its resolution, so a ball's centre from their masks is good
 to a few tenths of a pixel of the full view, not the hundredths the colour detector reaches on a clean
 frame. Around each tip the models found, the ball's own colour and its surroundings' colour are read
-from the frame itself (inside and just outside the model's ball mask; the outside as its two main
-colours, water and the finger's body), every pixel of a small window is placed on the line between the
+from the frame itself (inside the model's ball mask near its outline, and just outside it; the outside
+as its two main colours, water and the finger's body), every pixel of a small window is placed on the line between the
 ball's colour and the surrounding colour that explains it best, and the half-way contour is fitted with
 the fixed-radius circle fit of :func:`vision.detect.fit_disk`. Because both colours come from the
 frame, a colour cast, turbidity or a lighting drift moves them together and the split still holds, where
@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
+from numba import njit
 from numpy.lib.stride_tricks import sliding_window_view
 
 from vision.detect import fit_disks
@@ -72,6 +73,47 @@ def _two_means(pts: np.ndarray, weight: np.ndarray, iters: int = 10) -> np.ndarr
         if moved < 1.0:
             break
     return np.stack([a, b], axis=1)
+
+
+@njit(cache=True, nogil=True)
+def _split_kernel(
+    win8: np.ndarray, affine: np.ndarray, norms: np.ndarray, valid: np.ndarray, ok: np.ndarray
+) -> np.ndarray:
+    """Each window pixel's side of the two-colour split, (T, side, side) uint8 1 where ball: per window
+    ``affine`` (T, 4, 4) float32 maps [x, 1] (x a pixel's colour) to (alpha_0, alpha_1, c_0, c_1),
+    ``norms`` (T, 2) float32 the lines' squared lengths; the line of least cost c_k − norms_k alpha_k²
+    gives the pixel's alpha, ball where it exceeds one half (and the pixel is ``valid``, its window
+    ``ok``). In float32, as one matrix product over [x, 1] did it."""
+    t_n, _, side, _ = win8.shape
+    out = np.zeros((t_n, side, side), np.uint8)
+    for t in range(t_n):
+        if not ok[t]:
+            continue
+        m = affine[t]
+        n0, n1 = norms[t, 0], norms[t, 1]
+        for y in range(side):
+            for x in range(side):
+                if not valid[t, y, x]:
+                    continue
+                b = np.float32(win8[t, 0, y, x])
+                g = np.float32(win8[t, 1, y, x])
+                r = np.float32(win8[t, 2, y, x])
+                a0 = m[0, 0] * b + m[0, 1] * g + m[0, 2] * r + m[0, 3]
+                a1 = m[1, 0] * b + m[1, 1] * g + m[1, 2] * r + m[1, 3]
+                c0 = m[2, 0] * b + m[2, 1] * g + m[2, 2] * r + m[2, 3] - n0 * (a0 * a0)
+                c1 = m[3, 0] * b + m[3, 1] * g + m[3, 2] * r + m[3, 3] - n1 * (a1 * a1)
+                s = a1 if c1 < c0 else a0
+                if s > 0.5:
+                    out[t, y, x] = 1
+    return out
+
+
+def warm_up() -> None:
+    """Compile (or load from the disk cache) the kernel now instead of on the first frame."""
+    one = np.ones((1, 4, 4), np.float32)
+    _split_kernel(
+        np.zeros((1, 3, 2, 2), np.uint8), one, one[:, 0, :2], np.ones((1, 2, 2), bool), np.ones(1, bool)
+    )
 
 
 def _windows(
@@ -166,7 +208,11 @@ def refine_tips(
     dy = (origin[:, 1:] + steps[None] - uv[:, 1:]).astype(np.float32)
     d2 = dy[:, :, None] ** 2 + dx[:, None, :] ** 2
     r2 = (radius * radius).astype(np.float32)[:, None, None]
-    inner = mask & valid & (d2 < 0.36 * r2)
+    # the ball's colour where it meets its surroundings: a ball is shaded darker toward its outline, and
+    # a split against its lit middle put the edge deeper into the ball where the surroundings are dark
+    # (water) than where they are bright (the finger), pulling every centre toward its finger by
+    # ~0.1 px; the ring from 0.6 to 0.9 radii (around the keypoint, inside the model's ball mask)
+    inner = mask & valid & (d2 >= 0.36 * r2) & (d2 < 0.81 * r2)
     outer = ~mask & valid & (d2 > 1.5625 * r2) & (d2 < 2.56 * r2)
     n_in = inner.sum(axis=(1, 2))
     n_out = outer.sum(axis=(1, 2))
@@ -208,13 +254,7 @@ def refine_tips(
     affine[:, :2, 3] = -np.einsum("tkc,tkc->tk", outs, axes) / norms
     affine[:, 2:, :3] = -2.0 * outs
     affine[:, 2:, 3] = np.einsum("tkc,tkc->tk", outs, outs)
-    x1 = np.ones((t_n, 4, side * side), np.float32)
-    x1[:, :3] = win8.reshape(t_n, 3, -1)
-    lin = np.matmul(affine.astype(np.float32), x1)  # (T, 4, side²): alpha_0, alpha_1, c_0, c_1
-    alpha = lin[:, :2]
-    cost = lin[:, 2:] - norms.astype(np.float32)[:, :, None] * (alpha * alpha)
-    s = np.where(cost[:, 1] < cost[:, 0], alpha[:, 1], alpha[:, 0])
-    local = ((s > 0.5).reshape(t_n, side, side) & valid & ok[:, None, None]).astype(np.uint8)
+    local = _split_kernel(win8, affine.astype(np.float32), norms.astype(np.float32), valid, ok)
     points, ids = _contours(local, origin)
     counts = np.bincount(ids, minlength=t_n)
     ok &= counts > 0
