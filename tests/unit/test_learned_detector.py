@@ -120,6 +120,24 @@ def test_finger_masks_match_the_truth(calib: Calibration, detector: LearnedDetec
     assert iou.min() > 0.6, iou
 
 
+def test_snapped_thumb_sides_move_toward_the_truth(calib: Calibration, detector: LearnedDetector) -> None:
+    # the pixels the snapping changes, on clean frames: most of them now agree with the drawn fingers
+    unsnapped = LearnedDetector(snap_px=0)
+    _, frames = _frames(calib, Realism(), 3, seed=5, bottle=False)
+    changed = agree = 0
+    for truth in frames:
+        snapped_det, model_det = detector.detect(truth.image, calib), unsnapped.detect(truth.image, calib)
+        for name in calib.views:
+            lab = truth.labels[name]
+            t_body = (lab >= LABEL_FINGER) & (lab < LABEL_FINGER + 6)
+            snapped, model = snapped_det.views[name].body, model_det.views[name].body
+            moved = snapped != model
+            changed += np.count_nonzero(moved)
+            agree += np.count_nonzero((snapped == t_body) & moved)
+    assert changed > 300  # the sides did move
+    assert agree > 0.75 * changed
+
+
 def test_reconstruction_with_the_learned_detector(calib: Calibration, detector: LearnedDetector) -> None:
     model = HandModel()
     database, _, _ = load_workspace(model)

@@ -19,7 +19,10 @@ exactly as it runs the colour detector. Per frame, all views go through each mod
    surroundings at full resolution (:mod:`vision.learned.refine`, all tips of the frame in one batch);
    where that split is not clean, the model's ball mask is fitted. Each fitted ball is then cut out of
    the body as its disk (centre, marker radius) rather than as the model's blob, whose edge wanders
-   where the ball meets its finger, just where the finger's local axis is measured.
+   where the ball meets its finger, just where the finger's local axis is measured;
+4. the thumbs' sides (where the model's coarse classes say F5 or F6) are snapped to the frame's own
+   pixels within ``snap_px`` of the model's edges (:mod:`vision.learned.sides`): the model's S/2 sides
+   put the thumbs' tip directions and slopes off by more than the colour detector's.
 
 Tips come out as :class:`LabelledTip` (a :class:`~vision.detect.TipDetection` that also names its finger);
 the transmitter still labels them by geometry, the model's label is kept for inspection.
@@ -39,7 +42,10 @@ from vision.calib import Calibration
 from vision.detect import Detections, TipDetection, ViewDetections, fit_disks
 from vision.learned.preprocess import frame_batch, grid_to_view, sigmoid
 from vision.learned.refine import refine_tips
+from vision.learned.refine import warm_up as warm_up_refine
 from vision.learned.runtime import ModelError, OnnxModel
+from vision.learned.sides import snap_sides
+from vision.learned.sides import warm_up as warm_up_sides
 
 MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
 TIPS_MODEL = MODELS_DIR / "fingertips.onnx"
@@ -94,7 +100,9 @@ class LearnedDetector:
 
     ``threshold`` is the heatmap peak (0..1) a tip needs; ``finger_labels`` keeps each view's class
     logits so its per-finger masks can be read (:class:`LearnedViewDetections`, for scoring; made only
-    when read); ``refine`` refines each tip centre at full resolution (:mod:`vision.learned.refine`).
+    when read); ``refine`` refines each tip centre at full resolution (:mod:`vision.learned.refine`);
+    ``snap_px`` (px, 0: off) how far from the model's edges the thumbs' sides may move when snapped to
+    the frame's colours (:mod:`vision.learned.sides`).
     The boundary model may give its logits at the input's resolution S or coarser (S/2 in the shipped
     model): they are read bilinearly interpolated to the view's resolution either way.
     """
@@ -110,6 +118,7 @@ class LearnedDetector:
         refine: bool = True,
         exact_balls: bool = True,
         missed_balls: bool = True,
+        snap_px: int = 3,
     ) -> None:
         self.tips = OnnxModel(tips_model)
         self.boundary = OnnxModel(boundary_model)
@@ -118,8 +127,11 @@ class LearnedDetector:
         self.refine = refine
         self.exact_balls = exact_balls
         self.missed_balls = missed_balls
+        self.snap_px = snap_px
         self.size, self.seg_size = self._check_models()
         self.grid = self.size // 4
+        warm_up_refine()  # the compiled loops, now rather than on the first frame
+        warm_up_sides()
 
     def _check_models(self) -> tuple[int, int]:
         for m in (self.tips, self.boundary):
@@ -180,15 +192,26 @@ class LearnedDetector:
             crops.append(view.crop(frame))
             radii.append(calib.marker_radius_mm / view.mm_per_px)
         coarse = lo_ball > 0.0 if self.missed_balls else None
+        if self.snap_px:
+            # the model's coarse cells: its palm (where the finger mask must not grow), and its thumbs
+            # and the cells around them (where the finger mask's sides are snapped)
+            palm = (logits[:, 7] > logits[:, 0]) & (lo_finger < 0)
+            cls = np.argmax(logits, axis=1)
+            thumbs = ((cls == 1 + FINGERS.index("F5")) | (cls == 1 + FINGERS.index("F6"))).view(np.uint8)
+            near = [cv2.dilate(t, np.ones((3, 3), np.uint8)).view(bool) for t in thumbs]
         tips = self._tips(
             heat_out, balls, crops, np.array(radii), [calib.views[n].size for n in names], coarse
         )
         views: dict[str, ViewDetections] = {}
         for k, name in enumerate(names):
             marker = self._markers(balls[k], tips[k], radii[k]) if self.exact_balls else balls[k]
-            body = fingers[k] & (marker == 0)  # the balls are not body
+            ball = marker > 0
+            finger = fingers[k]
+            if self.snap_px:
+                finger = snap_sides(finger, crops[k], palm[k], near[k], ball, self.snap_px)
+            body = finger & ~ball  # the balls are not body
             cl = logits[k] if self.finger_labels else None
-            views[name] = LearnedViewDetections(name, tips[k], body, marker > 0, cl)
+            views[name] = LearnedViewDetections(name, tips[k], body, ball, cl)
         t4 = time.perf_counter()
         timings = {
             "preprocess_ms": (t1 - t0) * 1e3,
