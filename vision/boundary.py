@@ -80,12 +80,11 @@ def trace_finger(
 ) -> Trace | None:
     """Follow a finger from ``tip_uv`` (2,) in a body mask (h, w) bool; None when no body leaves the tip.
 
-    Circles of radius ``start_px``, ``start_px + step_px``, … up to ``max_px`` are sampled (:func:`_rings`);
-    on each, of the runs of body pixels the arc nearest
-    the previous arc's direction (within 1.6 rad of ``prior_angle`` on the first circle, ``max_turn``
-    after) and closest to one finger's angular width is taken; without a prior, the arc closest to one
-    finger's width. The first circle without such an arc ends the trace. Runs compiled
-    (:func:`vision.kernels.trace_kernel`).
+    Circles of radius ``start_px``, ``start_px + step_px``, … up to ``max_px`` are sampled (:func:`_rings`).
+    On each, of its runs of body pixels, the arc nearest the previous arc's direction (within 1.6 rad of
+    ``prior_angle`` on the first circle, ``max_turn`` after) and closest to one finger's angular width is
+    taken; without a prior, the arc closest to one finger's width. The first circle without such an arc
+    ends the trace. Runs compiled (:func:`vision.kernels.trace_kernel`).
     """
     radii, bounds, offset_x, offset_y = _rings(float(start_px), float(max_px), float(step_px))
     if len(radii) == 0:
