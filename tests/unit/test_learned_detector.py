@@ -238,3 +238,26 @@ def test_a_ball_overlapping_a_found_one_is_found_from_the_mask() -> None:
     both = np.array([[50.0, 60.0], [62.0, 66.0]])
     again = LearnedDetector._missed_balls(coarse[None], [ball], [both], [(140, 120)], np.array([r]))
     assert len(again[0]) == 0
+
+
+def test_balls_overlapping_by_more_than_half_a_radius_are_seeded_from_the_blob() -> None:
+    import cv2
+
+    r = 16.0
+    ball = np.zeros((120, 140), np.uint8)
+    cv2.circle(ball, (50, 60), round(r), 1, -1)
+    cv2.circle(ball, (60, 68), round(r), 1, -1)  # 12.8 px away: one blob of 1.5 balls' area, one peak
+    coarse = cv2.resize(ball, (35, 30), interpolation=cv2.INTER_AREA) >= 0.5
+    peak = np.array([[50.0, 60.0]])
+    seeds = LearnedDetector._merged_balls(coarse, ball, r, [peak, np.zeros((0, 2))])
+    assert len(seeds) >= 1
+    assert np.hypot(*(seeds - (60.0, 68.0)).T).min() < 3.0  # a seed the fit starts from, near the ball
+    assert np.hypot(*(seeds - (50.0, 60.0)).T).min() >= 8.0  # and none on the ball already found
+    # a blob with a seed for each of its balls needs none
+    both = np.array([[50.0, 60.0], [60.0, 68.0]])
+    assert len(LearnedDetector._merged_balls(coarse, ball, r, [both])) == 0
+    # nor does a single ball
+    one = np.zeros_like(ball)
+    cv2.circle(one, (50, 60), round(r), 1, -1)
+    c1 = cv2.resize(one, (35, 30), interpolation=cv2.INTER_AREA) >= 0.5
+    assert len(LearnedDetector._merged_balls(c1, one, r, [np.zeros((0, 2))])) == 0

@@ -8,7 +8,10 @@ exactly as it runs the colour detector. Per frame, all views go through each mod
 2. fingertips.onnx gives six labelled heatmaps at stride 4 with sub-cell offsets: every local peak of
    the strongest channel above ``threshold`` is a tip in that view (its channel names the finger).
    Two balls that overlap in a view make one peak (a cell is about a ball radius); the part of the
-   ball mask that no peak explains seeds one more tip each (:meth:`LearnedDetector._missed_balls`);
+   ball mask that no peak explains seeds one more tip each (:meth:`LearnedDetector._missed_balls`),
+   and a blob of the mask with fewer seeds than balls by its area is seeded as the colour detector
+   seeds its merged blobs (:meth:`LearnedDetector._merged_balls`: balls overlapping by more than half
+   a radius, which leave too little beside the peak);
 3. boundary.onnx gives per pixel (at S/2 in the shipped model, read bilinearly) the finger (F1..F6),
    palm or background, and whether it is a fingertip ball. Its logits (finger against the rest, ball)
    are resized to the view's full resolution, where a logit's zero crossing falls between coarse cells
@@ -39,7 +42,7 @@ import numpy as np
 
 from kinematics.names import FINGERS
 from vision.calib import Calibration
-from vision.detect import Detections, TipDetection, ViewDetections, fit_disks
+from vision.detect import Detections, TipDetection, ViewDetections, disk_candidates, fit_disks
 from vision.learned.preprocess import frame_batch, grid_to_view, sigmoid
 from vision.learned.refine import refine_tips
 from vision.learned.refine import warm_up as warm_up_refine
@@ -283,6 +286,50 @@ class LearnedDetector:
         return out
 
     @staticmethod
+    def _merged_balls(
+        coarse: np.ndarray, ball: np.ndarray, radius: float, taken: list[np.ndarray]
+    ) -> np.ndarray:
+        """Seeds (M, 2) view pixels for the balls that overlap so much that neither the heatmap peaks
+        nor what they leave of the ball mask tell them apart: ``coarse`` (R, R) bool the model's ball
+        mask at its own resolution, ``ball`` (h, w) uint8 at the view's, ``radius`` the ball's (px),
+        ``taken`` the seeds found already ((T, 2) arrays). A blob of the coarse mask larger than one ball
+        that holds fewer of those seeds than it has balls by its area is seeded at full resolution, in
+        its box, as the colour detector seeds its merged blobs (:func:`vision.detect.disk_candidates`:
+        circles of the known radius and distance-transform peaks).
+        """
+        h, w = ball.shape
+        r_y, r_x = coarse.shape
+        sx, sy = w / r_x, h / r_y
+        full = np.pi * radius * radius
+        n_lab, labels, stats, _ = cv2.connectedComponentsWithStats(coarse.view(np.uint8), connectivity=8)
+        big = np.flatnonzero(stats[1:, cv2.CC_STAT_AREA] * sx * sy > 1.25 * full) + 1
+        if len(big) == 0:
+            return np.zeros((0, 2))
+        have = np.concatenate([np.reshape(t, (-1, 2)) for t in taken])
+        inside = np.zeros(n_lab, int)
+        if len(have):
+            cx = np.clip(((have[:, 0] + 0.5) / sx).astype(int), 0, r_x - 1)
+            cy = np.clip(((have[:, 1] + 0.5) / sy).astype(int), 0, r_y - 1)
+            inside = np.bincount(labels[cy, cx], minlength=n_lab)
+        out = []
+        for b in big.tolist():
+            # two balls half a radius apart cover 1.55 balls' area: round(area / 0.85 balls) of them
+            if inside[b] >= round(stats[b, cv2.CC_STAT_AREA] * sx * sy / (0.85 * full)):
+                continue
+            x, y, bw, bh = stats[b, :4].tolist()
+            box = (
+                max(0, int(x * sx) - 3),
+                max(0, int(y * sy) - 3),
+                min(w, int(np.ceil((x + bw) * sx)) + 3),
+                min(h, int(np.ceil((y + bh) * sy)) + 3),
+            )
+            for _, _, merged, ps in disk_candidates(ball, radius, box).blobs:
+                for p in ps if merged else []:
+                    if len(have) == 0 or np.hypot(*(have - p).T).min() >= 0.5 * radius:
+                        out.append(p)
+        return np.array(out, float).reshape(-1, 2)
+
+    @staticmethod
     def _markers(ball: np.ndarray, tips: list[TipDetection], radius: float) -> np.ndarray:
         """The view's ball mask (h, w) uint8 with each fitted tip's ball drawn as its disk (centre and
         marker radius) instead of the model's blob around it: the model's ball edge wanders by a pixel
@@ -334,7 +381,11 @@ class LearnedDetector:
             cand_uv.append(grid_to_view(q, sizes[k], (g, g)))
         if coarse_balls is not None:
             peaks_uv = [np.zeros((0, 2)) if len(q) == 0 else q.reshape(-1, 2) for q in cand_uv]
-            for k, seeds in enumerate(self._missed_balls(coarse_balls, balls, peaks_uv, sizes, radii)):
+            missed = self._missed_balls(coarse_balls, balls, peaks_uv, sizes, radii)
+            for k, seeds in enumerate(missed):
+                seeds = np.concatenate(
+                    [seeds, self._merged_balls(coarse_balls[k], balls[k], radii[k], [peaks_uv[k], seeds])]
+                )
                 cand_view += [k] * len(seeds)
                 cand_cell += [None] * len(seeds)
                 cand_uv.append(seeds)
