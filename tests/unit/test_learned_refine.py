@@ -124,3 +124,29 @@ def test_split_kernel_is_the_matrix_product_it_replaced() -> None:
     # float32 in another order: only a pixel on the half-way point itself may come out either way
     differ = got != want
     assert np.all(np.abs(s[differ] - 0.5) < 1e-5)
+
+
+def test_windows_are_the_views_pixels_at_their_origins() -> None:
+    from vision.learned.refine import _windows
+
+    rng = np.random.default_rng(1)
+    frame = rng.integers(0, 256, (300, 400, 3), dtype=np.uint8)
+    # views as the detector reads them: slices of the frame, some flipped (negative strides)
+    crops = [frame[:120, :150], frame[100:220, 200:350][::-1, ::-1], frame[50:170, 10:140][:, ::-1]]
+    balls = [rng.integers(0, 2, c.shape[:2], dtype=np.uint8) for c in crops]
+    view_of = rng.integers(0, 3, 40)
+    origin = np.stack([rng.integers(-40, 150, 40), rng.integers(-40, 120, 40)], 1)  # some past the edges
+    side = 17
+    win, mask, valid = _windows(crops, balls, view_of, origin, side)
+    for t in range(40):
+        crop, ball = crops[view_of[t]], balls[view_of[t]]
+        pad = 200  # wider than any window reaches past the view
+        big = np.zeros((crop.shape[0] + 2 * pad, crop.shape[1] + 2 * pad, 3), np.uint8)
+        big[pad:-pad, pad:-pad] = crop
+        bm = np.zeros(big.shape[:2], np.int16)
+        bm[pad:-pad, pad:-pad] = ball
+        bm[:pad] = bm[-pad:] = bm[:, :pad] = bm[:, -pad:] = -1  # outside the view
+        x, y = origin[t] + pad
+        np.testing.assert_array_equal(win[t], np.moveaxis(big[y : y + side, x : x + side], -1, 0))
+        np.testing.assert_array_equal(mask[t], bm[y : y + side, x : x + side] > 0)
+        np.testing.assert_array_equal(valid[t], bm[y : y + side, x : x + side] >= 0)

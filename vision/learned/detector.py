@@ -199,8 +199,10 @@ class LearnedDetector:
             # the model's coarse cells: its palm (where the finger mask must not grow), and its thumbs
             # and the cells around them (where the finger mask's sides are snapped)
             palm = (logits[:, 7] > logits[:, 0]) & (lo_finger < 0)
-            cls = np.argmax(logits, axis=1)
-            thumbs = ((cls == 1 + FINGERS.index("F5")) | (cls == 1 + FINGERS.index("F6"))).view(np.uint8)
+            # a cell's class is the one whose exp(logit − max) is 1 (np.argmax over the classes costs
+            # twenty times as much)
+            f5, f6 = 1 + FINGERS.index("F5"), 1 + FINGERS.index("F6")
+            thumbs = ((e[:, f5] == 1.0) | (e[:, f6] == 1.0)).view(np.uint8)
             near = [cv2.dilate(t, np.ones((3, 3), np.uint8)).view(bool) for t in thumbs]
         tips = self._tips(
             heat_out, balls, crops, np.array(radii), [calib.views[n].size for n in names], coarse
@@ -293,8 +295,8 @@ class LearnedDetector:
         nor what they leave of the ball mask tell them apart: ``coarse`` (R, R) bool the model's ball
         mask at its own resolution, ``ball`` (h, w) uint8 at the view's, ``radius`` the ball's (px),
         ``taken`` the seeds found already ((T, 2) arrays). A blob of the coarse mask larger than one ball
-        that holds fewer of those seeds than it has balls by its area is seeded at full resolution, in
-        its box, as the colour detector seeds its merged blobs (:func:`vision.detect.disk_candidates`:
+        that holds fewer of those seeds than it may have balls by its area is seeded at full
+        resolution, in its box, as the colour detector seeds its merged blobs (:func:`vision.detect.disk_candidates`:
         circles of the known radius and distance-transform peaks).
         """
         h, w = ball.shape
@@ -313,9 +315,6 @@ class LearnedDetector:
             inside = np.bincount(labels[cy, cx], minlength=n_lab)
         out = []
         for b in big.tolist():
-            # two balls half a radius apart cover 1.55 balls' area: round(area / 0.85 balls) of them
-            if inside[b] >= round(stats[b, cv2.CC_STAT_AREA] * sx * sy / (0.85 * full)):
-                continue
             x, y, bw, bh = stats[b, :4].tolist()
             box = (
                 max(0, int(x * sx) - 3),
@@ -323,6 +322,12 @@ class LearnedDetector:
                 min(w, int(np.ceil((x + bw) * sx)) + 3),
                 min(h, int(np.ceil((y + bh) * sy)) + 3),
             )
+            # the blob's area at full resolution (its coarse cells overstate a ball's by a third): two
+            # balls 0.6 radii apart or more cover 1.38 balls or more, two that only touch 2; a blob
+            # with less than 1.3 balls' area for each seed it holds has a seed for each ball
+            area = np.count_nonzero(ball[box[1] : box[3], box[0] : box[2]]) / full
+            if area <= 1.25 or area < 1.3 * inside[b]:
+                continue
             for _, _, merged, ps in disk_candidates(ball, radius, box).blobs:
                 for p in ps if merged else []:
                     if len(have) == 0 or np.hypot(*(have - p).T).min() >= 0.5 * radius:

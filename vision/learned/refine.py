@@ -21,7 +21,6 @@ from __future__ import annotations
 import cv2
 import numpy as np
 from numba import njit
-from numpy.lib.stride_tricks import sliding_window_view
 
 from vision.detect import fit_disks
 
@@ -110,42 +109,56 @@ def _split_kernel(
 
 def warm_up() -> None:
     """Compile (or load from the disk cache) the kernel now instead of on the first frame."""
+    _windows(
+        [np.zeros((4, 4, 3), np.uint8)[::-1]],
+        [np.zeros((4, 4), np.uint8)],
+        np.zeros(1, int),
+        np.zeros((1, 2), int),
+        3,
+    )
     one = np.ones((1, 4, 4), np.float32)
     _split_kernel(
         np.zeros((1, 3, 2, 2), np.uint8), one, one[:, 0, :2], np.ones((1, 2, 2), bool), np.ones(1, bool)
     )
 
 
+@njit(cache=True, nogil=True)
+def _window_kernel(
+    crop: np.ndarray,
+    ball: np.ndarray,
+    tips: np.ndarray,
+    origin: np.ndarray,
+    win: np.ndarray,
+    mask: np.ndarray,
+    valid: np.ndarray,
+) -> None:
+    """Fill the windows ``tips`` (n,) of one view: ``win`` (T, 3, side, side), ``mask`` and ``valid``
+    (T, side, side) from its ``crop`` (h, w, 3) uint8 and ``ball`` (h, w) uint8 at ``origin`` (T, 2)."""
+    h, w = ball.shape
+    side = win.shape[2]
+    for t in tips:
+        ox, oy = origin[t, 0], origin[t, 1]
+        for y in range(max(0, -oy), min(side, h - oy)):
+            for x in range(max(0, -ox), min(side, w - ox)):
+                for c in range(3):
+                    win[t, c, y, x] = crop[oy + y, ox + x, c]
+                mask[t, y, x] = ball[oy + y, ox + x] > 0
+                valid[t, y, x] = True
+
+
 def _windows(
     crops: list[np.ndarray], balls: list[np.ndarray], view_of: np.ndarray, origin: np.ndarray, side: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Square windows (T, 3, side, side) uint8 of the crops, (T, side, side) bool of the ball masks, and
-    (T, side, side) bool which window pixels lie in the view, at ``origin`` (T, 2) view pixels (x, y)."""
+    (T, side, side) bool which window pixels lie in the view, at ``origin`` (T, 2) view pixels (x, y);
+    outside the view, zeros. One compiled copy per view (a flipped view of the frame is read as it is)."""
     t_n = len(origin)
     win = np.zeros((t_n, 3, side, side), np.uint8)
     mask = np.zeros((t_n, side, side), bool)
     valid = np.zeros((t_n, side, side), bool)
-    ox, oy = origin[:, 0], origin[:, 1]
+    origin = np.ascontiguousarray(origin, dtype=np.int64)
     for k in set(view_of.tolist()):
-        crop, ball = crops[k], balls[k]
-        h, w = ball.shape
-        mine = view_of == k
-        inside = mine & (ox >= 0) & (oy >= 0) & (ox + side <= w) & (oy + side <= h)
-        if inside.any():  # the windows that lie in it whole: the masks in one gather per view
-            idx = np.flatnonzero(inside)
-            for t in idx:  # (slices beat a gather of the colour windows: it would reorder channels)
-                win[t] = np.moveaxis(crop[oy[t] : oy[t] + side, ox[t] : ox[t] + side], -1, 0)
-            mask[idx] = sliding_window_view(ball, (side, side))[oy[idx], ox[idx]] > 0
-            valid[idx] = True
-        for t in np.flatnonzero(mine & ~inside):  # at the view's edge: the part that is in it
-            x0, x1 = max(0, ox[t]), min(w, ox[t] + side)
-            y0, y1 = max(0, oy[t]), min(h, oy[t] + side)
-            if x1 <= x0 or y1 <= y0:
-                continue
-            sy, sx = slice(y0 - oy[t], y1 - oy[t]), slice(x0 - ox[t], x1 - ox[t])
-            win[t, :, sy, sx] = np.moveaxis(crop[y0:y1, x0:x1], -1, 0)
-            mask[t, sy, sx] = ball[y0:y1, x0:x1] > 0
-            valid[t, sy, sx] = True
+        _window_kernel(crops[k], balls[k], np.flatnonzero(view_of == k), origin, win, mask, valid)
     return win, mask, valid
 
 

@@ -42,42 +42,45 @@ def _snap_kernel(
     near: np.ndarray,
     cell_x: np.ndarray,
     cell_y: np.ndarray,
+    start_x: np.ndarray,
+    start_y: np.ndarray,
     min_contrast: float,
 ) -> int:
     """Snap ``mask`` (h, w) bool in place over ``band`` (bh, bw) uint8, whose pixel (0, 0) is the view's
     (x0, y0); ``crop`` (h, w, 3) uint8, ``keep_out`` (h, w) bool pixels out of the statistics, ``palm``
     and ``near`` (R, R) bool coarse cells (the model's palm; where to snap), ``cell_x`` (w,) and
-    ``cell_y`` (h,) each pixel's coarse cell. Returns the number of pixels changed, −1 where there was
+    ``cell_y`` (h,) each pixel's coarse cell, ``start_x`` and ``start_y`` (R + 1,) each cell's first
+    pixel (``band`` covers every cell of ``near``). Returns the number of pixels changed, −1 where there was
     nothing to snap or the colours lack contrast (the mask unchanged)."""
-    bh, bw = band.shape
     r_y, r_x = palm.shape
     s_in = np.zeros(3)
     s_out = np.zeros(3)
     n_in = 0
     n_out = 0
-    todo = np.empty((bh * bw, 2), np.int32)  # the band's pixels to snap, found in the first pass
+    todo = np.empty((band.size, 2), np.int32)  # the band's pixels to snap, found in the first pass
     n = 0
-    for yy in range(bh):
-        y = y0 + yy
-        for xx in range(bw):
-            if band[yy, xx] == 0:
+    # the pixels of the cells to snap, cell by cell (a view's box of them is five times as many)
+    for cy in range(r_y):
+        for cx in range(r_x):
+            if not near[cy, cx]:
                 continue
-            x = x0 + xx
-            if not near[cell_y[y], cell_x[x]]:
-                continue
-            todo[n, 0] = y
-            todo[n, 1] = x
-            n += 1
-            if keep_out[y, x]:
-                continue
-            if mask[y, x]:
-                n_in += 1
-                for c in range(3):
-                    s_in[c] += crop[y, x, c]
-            else:
-                n_out += 1
-                for c in range(3):
-                    s_out[c] += crop[y, x, c]
+            for y in range(start_y[cy], start_y[cy + 1]):
+                for x in range(start_x[cx], start_x[cx + 1]):
+                    if band[y - y0, x - x0] == 0:
+                        continue
+                    todo[n, 0] = y
+                    todo[n, 1] = x
+                    n += 1
+                    if keep_out[y, x]:
+                        continue
+                    if mask[y, x]:
+                        n_in += 1
+                        for c in range(3):
+                            s_in[c] += crop[y, x, c]
+                    else:
+                        n_out += 1
+                        for c in range(3):
+                            s_out[c] += crop[y, x, c]
     if n_in == 0 or n_out == 0:
         return -1
     axis = s_in / n_in - s_out / n_out
@@ -141,9 +144,13 @@ def snap_sides(
     band = cv2.morphologyEx(
         out.view(np.uint8)[y0:y1, x0:x1], cv2.MORPH_GRADIENT, k, borderType=cv2.BORDER_REPLICATE
     )
-    cell_x = np.minimum(np.arange(ww) * r_x // ww, r_x - 1)
-    cell_y = np.minimum(np.arange(hh) * r_y // hh, r_y - 1)
-    _snap_kernel(out, band, x0, y0, crop, keep_out, palm, near, cell_x, cell_y, float(min_contrast))
+    cell_x = np.arange(ww) * r_x // ww
+    cell_y = np.arange(hh) * r_y // hh
+    start_x = -(-np.arange(r_x + 1) * ww // r_x)  # the first pixel x with x * r_x // ww == i
+    start_y = -(-np.arange(r_y + 1) * hh // r_y)
+    _snap_kernel(
+        out, band, x0, y0, crop, keep_out, palm, near, cell_x, cell_y, start_x, start_y, float(min_contrast)
+    )
     return out
 
 
