@@ -43,7 +43,7 @@ def hand_residuals(
     target: np.ndarray,
     dir_fingers: np.ndarray,
     dir_target: np.ndarray,
-    dir_scale: float,
+    dir_scale: np.ndarray,
     slope_fingers: np.ndarray,
     slope_target: np.ndarray,
     slope_scale: float,
@@ -58,7 +58,7 @@ def hand_residuals(
     n_palm + 2f, n_palm + 2f + 1; ``lengths`` (k,) mm, ``mount_t`` (k, 3) mm and ``mount_r`` (k, 3, 3) the
     finger's mount in its palm actuator's tip frame, ``palm_r`` (k, 3, 3), ``palm_t`` (k, 3), ``palm_len``
     (k,) the actuator's mount in the hand frame and length. Residuals: tip − ``target`` (k, 3) mm; for the
-    fingers ``dir_fingers`` (d,) (direction − ``dir_target`` (d, 3)) · ``dir_scale``; for the thumbs
+    fingers ``dir_fingers`` (d,) (direction − ``dir_target`` (d, 3)) · ``dir_scale`` (d,); for the thumbs
     ``slope_fingers`` (s,) the slope difference to ``slope_target`` (s,) rad · ``slope_scale``, the slope
     from the arc's scatter tabulated against θ (``arc_*``, per unit length², see ``_ArcScatter``).
     """
@@ -121,7 +121,7 @@ def hand_residuals(
             ld0, ld1, ld2 = st * math.cos(phi), st * math.sin(phi), math.cos(theta)
             for c in range(3):
                 dc = rot[f, c, 0] * ld0 + rot[f, c, 1] * ld1 + rot[f, c, 2] * ld2
-                out[i, col + 3 * j + c] = (dc - dir_target[j, c]) * dir_scale
+                out[i, col + 3 * j + c] = (dc - dir_target[j, c]) * dir_scale[j]
         col += 3 * d_n
         for j in range(s_n):
             f = slope_fingers[j]
@@ -155,6 +155,6 @@ def warm_up() -> None:
     one, eye = np.ones(1), np.eye(3)[None]
     hand_residuals(
         np.zeros((1, 3)), 1, np.zeros(1, np.intp), one, np.zeros((1, 3)), eye, eye.copy(), np.zeros((1, 3)),
-        one.copy(), np.zeros((1, 3)), np.zeros(1, np.intp), np.zeros((1, 3)), 1.0, np.zeros(1, np.intp),
+        one.copy(), np.zeros((1, 3)), np.zeros(1, np.intp), np.zeros((1, 3)), np.ones(1), np.zeros(1, np.intp),
         np.zeros(1), 1.0, np.linspace(-1.0, 1.0, 3), np.zeros(3), np.zeros(3), np.zeros(3),
     )  # fmt: skip

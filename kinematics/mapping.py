@@ -114,6 +114,7 @@ class HandMapper:
         *,
         refine: bool = True,
         direction_scale_mm: float = 60.0,
+        refine_direction_scale_mm: Mapping[str, float] | None = None,
         slope_scale_mm: float = 30.0,
         thumb_radius_mm: float | None = None,
         good_residual_mm: float = 1.0,
@@ -125,6 +126,9 @@ class HandMapper:
         self.database = database
         self.refine = refine
         self.direction_scale_mm = float(direction_scale_mm)
+        # the refinement's weight of each finger's measured direction (mm per unit of direction), where
+        # it differs from the lookup's ``direction_scale_mm``
+        self.refine_direction_scale_mm = {f: float(v) for f, v in (refine_direction_scale_mm or {}).items()}
         self.slope_scale_mm = float(slope_scale_mm)
         self.good_residual_mm = float(good_residual_mm)
         self.max_residual_mm = float(max_residual_mm)
@@ -405,7 +409,13 @@ class _HandProblem:
         slopes = [observations[f].slope_rad if f in THUMBS else None for f in fingers]
         self.slope_k = np.array([k for k, s in enumerate(slopes) if s is not None], dtype=np.intp)
         self.slope_target = np.array([s for s in slopes if s is not None], dtype=float)
-        self.dir_scale = mapper.direction_scale_mm
+        self.dir_scale = np.array(
+            [
+                mapper.refine_direction_scale_mm.get(fingers[k], mapper.direction_scale_mm)
+                for k in self.dir_fingers
+            ],
+            dtype=float,
+        )
         self.slope_scale = mapper.slope_scale_mm
         bounds = m.finger_bounds[idx]  # (k, 3, 2)
         palm_bounds = np.array([bounds[list(self.palm_of).index(a), 0] for a in range(self.n_palm)])

@@ -94,11 +94,16 @@ class Reconstructor:
     """Reconstructs hand poses from composite frames of one calibration.
 
     ``database`` is the workspace database of ``model`` (built here when not given; pass the stored one,
-    ``softhand.store.load_workspace``, to save the build time). ``direction_scale_mm`` weighs the measured
-    tip directions in the mapping (mm of tip error per rad): image directions are good to a few degrees,
-    tips to a tenth of a millimetre, so directions only settle what the tips leave open;
-    ``slope_scale_mm`` likewise for the thumbs' skeleton slope (a few degrees off where the thumb is
-    partly hidden).
+    ``softhand.store.load_workspace``, to save the build time). The measured tip directions weigh in the
+    mapping as mm of tip error per rad: ``direction_scale_mm`` in the database lookup, which picks the
+    pose the refinement starts from (the position alone leaves θ/φ ambiguities of many grid steps), and
+    ``long_direction_scale_mm`` / ``thumb_direction_scale_mm`` in the refinement itself. Image
+    directions are good to a few degrees, tips to a twentieth of a millimetre, so once the start is in
+    the right basin the tips decide: with 5 mm the directions' errors were most of the bending error
+    (``eval-vision --frames 500``, colour: median 0.375° and p95 2.30° with 5 mm; 0.156° and 1.50° with
+    1 mm for F1–F4 and 2 mm for the thumbs, whose y–z positions pin them less; chosen on other frames,
+    seed 7). ``slope_scale_mm`` likewise for the thumbs' skeleton slope (a few degrees off where the thumb
+    is partly hidden; 1 mm, from 3).
     """
 
     def __init__(
@@ -112,14 +117,23 @@ class Reconstructor:
         use_directions: bool = True,
         use_slopes: bool = True,
         direction_scale_mm: float = 5.0,
-        slope_scale_mm: float = 3.0,
+        slope_scale_mm: float = 1.0,
+        long_direction_scale_mm: float = 1.0,
+        thumb_direction_scale_mm: float = 2.0,
     ) -> None:
         self.calib = calib
         self.model = model or HandModel()
         if mapper is None:
             database = database or WorkspaceDatabase.build(self.model)
+            refine = {
+                f: thumb_direction_scale_mm if f in THUMBS else long_direction_scale_mm for f in FINGERS
+            }
             mapper = HandMapper(
-                self.model, database, direction_scale_mm=direction_scale_mm, slope_scale_mm=slope_scale_mm
+                self.model,
+                database,
+                direction_scale_mm=direction_scale_mm,
+                refine_direction_scale_mm=refine,
+                slope_scale_mm=slope_scale_mm,
             )
         self.mapper = mapper
         # without one given, the calibration's [detector] table chooses (the colour detector by default)

@@ -106,9 +106,10 @@ def test_fit_disks_recovers_a_partly_hidden_ball():
 
 def test_hand_residual_is_the_model_forward_kinematics():
     """At the true angles the residual vanishes; elsewhere its tip part is the model's own tip minus the
-    target, its direction and slope parts the model's direction and slope differences."""
+    target, its direction and slope parts the model's direction and slope differences, each finger's
+    direction weighed by its own scale."""
     database = WorkspaceDatabase.build(MODEL, 500)
-    mapper = HandMapper(MODEL, database)
+    mapper = HandMapper(MODEL, database, refine_direction_scale_mm={"F2": 7.0})  # F2's direction weighs 7 mm
     rng = np.random.default_rng(8)
     config = MODEL.random_config(rng)
     pose = MODEL.forward(config)
@@ -133,10 +134,9 @@ def test_hand_residual_is_the_model_forward_kinematics():
         )
         tip, d = MODEL.finger_tips(f, p)
         np.testing.assert_allclose(res[3 * k : 3 * k + 3], tip[0] - pose.tips[k], atol=1e-9)
+        scale = 7.0 if f == "F2" else mapper.direction_scale_mm
         np.testing.assert_allclose(
-            res[18 + 3 * k : 21 + 3 * k],
-            (d[0] - pose.tip_directions[k]) * mapper.direction_scale_mm,
-            atol=1e-9,
+            res[18 + 3 * k : 21 + 3 * k], (d[0] - pose.tip_directions[k]) * scale, atol=1e-9
         )
         if k >= 4:
             slope = MODEL.finger_slopes(f, p)[0]
