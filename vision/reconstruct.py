@@ -227,10 +227,12 @@ class Reconstructor:
             return f"black frame (mean level {mean:.0f} of 255): camera covered, lights off or no signal"
         if mean > 240.0:
             return f"saturated frame (mean level {mean:.0f} of 255): exposure too high"
-        # a truncated JPEG decodes with its missing rows filled by one flat colour
+        # a truncated JPEG decodes with its missing rows filled by one flat colour: count the flat rows
+        # from the bottom (a whole frame's are not looked at past its last row)
         rows = small.reshape(small.shape[0], -1)
-        flat = rows.std(axis=1) < 0.5
-        tail = int(np.argmin(flat[::-1])) if not flat.all() else len(flat)
+        tail = 0
+        while tail < len(rows) and rows[len(rows) - 1 - tail].std() < 0.5:
+            tail += 1
         if tail * 8 >= 0.1 * frame.shape[0]:
             return f"truncated frame: the last {tail * 8} rows hold no image data"
         return ""
