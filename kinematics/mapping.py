@@ -8,10 +8,12 @@ Two stages, per finger:
    one whose centreline slope α is closest to the measured one. Where the tip's pointing direction is
    measured too, any finger takes the nearest point in position and direction together, which is better
    conditioned than either of the paper's criteria (see below).
-2. **Refinement** below the grid's resolution: ``scipy.optimize.least_squares`` from the database hits,
-   one problem per palm actuator (the fingers it carries share its angle), within the joint ranges.
-   The residual weighs the tip position (mm), the tip direction (rad × ``direction_scale_mm``) and the
-   thumb slope (rad × ``slope_scale_mm``).
+2. **Refinement** below the grid's resolution: Levenberg–Marquardt (MINPACK through
+   ``scipy.optimize.leastsq``; ``least_squares``' bounded trust-region method where that leaves the joint
+   ranges) from the database hits, all observed fingers in one problem (the fingers of a palm actuator
+   share its angle). The residual weighs the tip position (mm), the tip direction (rad ×
+   ``direction_scale_mm``, or the finger's own ``refine_direction_scale_mm``) and the thumb slope (rad ×
+   ``slope_scale_mm``); the residual is compiled (:mod:`kinematics.kernels`).
 
 Why the direction matters: a near-straight finger's tip moves, to first order, only across the finger,
 so palm arching and finger bending both move it mostly along x. The tip position alone pins them down
