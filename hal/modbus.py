@@ -294,6 +294,7 @@ class ModbusLink:
                 self.stats.record_error(kind, f"{what}: {exc}")
                 continue
             if reply.isError():
+                self._resync = False  # an exception reply is a whole answer: nothing late to wait for
                 code = int(getattr(reply, "exception_code", 0))
                 self.stats.record_error("exception", f"{what}: exception code {code}", code=code)
                 self.stats.record_failed(attempts)
