@@ -191,10 +191,6 @@ def thumb_slope(
     return float(wrap_line_angle(np.arctan2(e[2], e[1]))), len(xs)
 
 
-def _wrap(a: float) -> float:
-    return float((a + np.pi) % (2 * np.pi) - np.pi)
-
-
 @dataclass(frozen=True)
 class LocalAxis:
     """The finger's axis near its tip in one view: ``direction`` (2,) unit, image axes, pointing out of

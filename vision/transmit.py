@@ -217,7 +217,7 @@ class Transmitter:
             close = near[k] & ~used
             used |= close
             merged.append(pts[close].mean(axis=0))
-        supported = [self._support(p, meas, table) for p in merged]
+        supported = [self._support(p, table) for p in merged]
         supported = [s for s in supported if len(s[1]) >= 2 and (s[3] > 0).all()]
         # pairings that settled on the same views are one candidate
         unique: dict[tuple[tuple[str, int], ...], tuple[np.ndarray, dict[str, int], float, np.ndarray]] = {}
@@ -294,7 +294,7 @@ class Transmitter:
         return counts
 
     def _support(
-        self, p: np.ndarray, meas: dict[str, list[dict[int, float]]], table: _Measurements
+        self, p: np.ndarray, table: _Measurements
     ) -> tuple[np.ndarray, dict[str, int], float, np.ndarray]:
         """The views supporting candidate ``p`` (3,) mm and its position from them: in each view the
         detection closest to it within ``support_tol`` (twice, ``p`` re-centred on their per-axis

@@ -175,9 +175,9 @@ def test_a_candidates_support_drops_the_view_that_disagrees():
     table = _Measurements(meas)
     tx = Transmitter.__new__(Transmitter)  # only the tolerance is needed by _support
     tx.support_tol = 2.0
-    p, views, spread, seen = tx._support(np.array([10.4, 20.3, 29.8]), meas, table)
+    p, views, spread, seen = tx._support(np.array([10.4, 20.3, 29.8]), table)
     assert views == {"top": 0, "front": 0, "left": 0}
     np.testing.assert_allclose(p, [10.0, 20.0, 30.0])
     assert spread == 0.0 and seen.tolist() == [2, 2, 2]
-    _, views, spread, _ = tx._support(np.array([90.0, 90.0, 90.0]), meas, table)
+    _, views, spread, _ = tx._support(np.array([90.0, 90.0, 90.0]), table)
     assert views == {} and spread == math.inf
