@@ -56,8 +56,7 @@ class ModbusLink:
         self.on_connect: list[Callable[[], None]] = []
         self._backoff = Backoff(transport.backoff_initial_s, transport.backoff_max_s)
         self._client: ModbusTcpClient | ModbusSerialClient | None = None
-        self._rx = False
-        self._rx_len = 0  # bytes received during the current attempt
+        self._rx_len = 0  # bytes received during the current attempt (any: a bad frame, not a timeout)
         self._ever_connected = False
         # RTU framing has no transaction id: late replies must be drained, not parsed (module notes)
         self._rtu = transport.kind in ("modbus-rtu", "modbus-rtu-tcp")
@@ -157,7 +156,6 @@ class ModbusLink:
     # -- the machinery (owner thread only) ----------------------------------------------------------
     def _trace(self, sending: bool, data: bytes) -> bytes:
         if not sending and data:
-            self._rx = True
             self._rx_len = max(self._rx_len, len(data))  # pymodbus passes all it has received so far
         return data
 
@@ -268,7 +266,6 @@ class ModbusLink:
         kind, detail = "timeout", ""
         while attempts <= t.retries:
             attempts += 1
-            self._rx = False
             self._rx_len = 0
             if self._rtu:
                 self._drop_stale(client, wait=self._resync)
@@ -284,7 +281,7 @@ class ModbusLink:
                     "connection",
                 ) from None
             except ModbusIOException as exc:
-                kind = "bad_frame" if self._rx else "timeout"
+                kind = "bad_frame" if self._rx_len else "timeout"
                 detail = str(exc)
                 self.stats.record_error(kind, f"{what}: {kind}")
                 continue
