@@ -39,6 +39,7 @@ from scipy.spatial import KDTree
 from kinematics.kernels import hand_residuals
 from kinematics.model import HandConfig, HandModel
 from kinematics.names import FINGERS, PALM, THUMBS
+from kinematics.pcc import arc_offset
 from kinematics.slope import SLOPE_SAMPLES, line_angle_diff
 from kinematics.workspace import WorkspaceDatabase
 
@@ -338,18 +339,6 @@ class HandMapper:
         return HandFit(config, fits, np.isfinite(palm), timings)
 
 
-def _sin_over(x: np.ndarray, sin_x: np.ndarray) -> np.ndarray:
-    """sin(x)/x, exactly 1 at x = 0."""
-    zero = x == 0.0
-    return sin_x / (x + zero) + zero
-
-
-def _one_minus_cos_over(x: np.ndarray) -> np.ndarray:
-    """(1 − cos x)/x, exactly 0 at x = 0, without the cancellation of 1 − cos x for small x."""
-    half = np.sin(0.5 * x)
-    return 2.0 * half * half / (x + (x == 0.0))
-
-
 class _ArcScatter:
     """The centred scatter sums (Σu², Σw², Σuw) of a unit-length arc's ``SLOPE_SAMPLES`` centreline
     points in its own bending plane (u across, w along the straight axis), tabulated against θ.
@@ -360,9 +349,9 @@ class _ArcScatter:
     def __init__(self, n: int = 32769) -> None:
         self.theta = np.linspace(-np.pi, np.pi, n)
         frac = np.linspace(0.0, 1.0, SLOPE_SAMPLES)
-        tf = self.theta[:, None] * frac
-        u = frac * _one_minus_cos_over(tf)
-        w = frac * _sin_over(tf, np.sin(tf))
+        # the point at arc length s of a unit arc bent by θ: the tip of a segment of length s bent by θ·s
+        p = arc_offset(self.theta[:, None] * frac, frac)  # (n, SLOPE_SAMPLES, 3)
+        u, w = p[..., 0], p[..., 2]
         u -= u.mean(axis=1, keepdims=True)
         w -= w.mean(axis=1, keepdims=True)
         self.suu, self.sww, self.suw = (u * u).sum(1), (w * w).sum(1), (u * w).sum(1)
