@@ -150,3 +150,44 @@ def test_windows_are_the_views_pixels_at_their_origins() -> None:
         np.testing.assert_array_equal(win[t], np.moveaxis(big[y : y + side, x : x + side], -1, 0))
         np.testing.assert_array_equal(mask[t], bm[y : y + side, x : x + side] > 0)
         np.testing.assert_array_equal(valid[t], bm[y : y + side, x : x + side] >= 0)
+
+
+def _half_hidden_ball_scene(centre, radius, size=(160, 140)):
+    """A view with a ball whose lower half a finger passing in front of it hides (the finger drawn after
+    the ball); the ball's visible pixels (h, w) uint8 as the model's mask."""
+    w, h = size
+    s = 16
+    big = np.zeros((h * s, w * s, 3), np.uint8)
+    big[:] = (118, 104, 52)
+    cx, cy = ((c + 0.5) * s for c in centre)
+    r = radius * s
+    cv2.circle(big, (int(cx), int(cy)), int(r), (40, 120, 240), -1)
+    # the finger in front: a band across the ball from a fifth of a radius above its centre down
+    cv2.rectangle(big, (0, int(cy - 0.2 * r)), (w * s, int(cy + 1.3 * r)), (200, 200, 200), -1)
+    img = cv2.resize(big, (w, h), interpolation=cv2.INTER_AREA)
+    yy, xx = np.mgrid[0:h, 0:w]
+    seen = (np.hypot(xx - centre[0], yy - centre[1]) < radius) & (yy < centre[1] - 0.2 * radius)
+    return img, seen.astype(np.uint8)
+
+
+def test_refine_tips_finds_a_half_hidden_balls_centre_from_its_visible_parts_middle() -> None:
+    # the keypoint of a half-hidden ball sits in the middle of what is seen, ~0.55 radii above the
+    # centre: the fixed-radius fit from there alone wanders off along the cap with little support
+    r = 16.7
+    truths = np.array([(60.3, 70.6), (95.8, 64.25), (70.0, 60.9)])
+    scenes = [_half_hidden_ball_scene(c, r) for c in truths]
+    seen_middle = []
+    for _, seen in scenes:
+        ys, xs = np.nonzero(seen)
+        seen_middle.append((xs.mean(), ys.mean()))
+    keypoints = np.array(seen_middle)
+    assert (np.hypot(*(keypoints - truths).T) > 0.45 * r).all()
+    args = ([s[0] for s in scenes], [s[1] for s in scenes], np.arange(3), keypoints, np.full(3, r))
+    centres, support, ok = refine_tips(*args)
+    assert ok.all()
+    np.testing.assert_allclose(centres, truths, atol=0.3)
+    assert (support >= 0.3).all()
+    # without the re-seeding, the fits end far off the centres
+    plain, plain_support, _ = refine_tips(*args, retry_below=0.0)
+    assert (np.hypot(*(plain - truths).T) > 3.0).all()
+    assert (plain_support < 0.3).all()

@@ -21,8 +21,9 @@ exactly as it runs the colour detector. Per frame, all views go through each mod
    ball is hidden. First the frame's own colours around the keypoint are split into ball and
    surroundings at full resolution (:mod:`vision.learned.refine`, all tips of the frame in one batch);
    where that split is not clean, the model's ball mask is fitted. Each fitted ball is then cut out of
-   the body as its disk (centre, marker radius) rather than as the model's blob, whose edge wanders
-   where the ball meets its finger, just where the finger's local axis is measured;
+   the body as its disk (centre, marker radius, and one pixel around it) rather than as the model's
+   blob, whose edge wanders where the ball meets its finger, just where the finger's local axis is
+   measured;
 4. the thumbs' sides (where the model's coarse classes say F5 or F6) are snapped to the frame's own
    pixels within ``snap_px`` of the model's edges (:mod:`vision.learned.sides`): the model's S/2 sides
    put the thumbs' tip directions and slopes off by more than the colour detector's.
@@ -54,6 +55,7 @@ MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
 TIPS_MODEL = MODELS_DIR / "fingertips.onnx"
 BOUNDARY_MODEL = MODELS_DIR / "boundary.onnx"
 N_CLASSES = 8  # background, F1..F6, palm
+_AROUND = np.ones((3, 3), np.uint8)
 
 
 @dataclass(frozen=True)
@@ -214,7 +216,11 @@ class LearnedDetector:
             finger = fingers[k]
             if self.snap_px:
                 finger = snap_sides(finger, crops[k], palm[k], near[k], ball, self.snap_px)
-            body = finger & ~ball  # the balls are not body
+            # the balls are not body, nor the pixel around them: the model counts a ball's blurred edge
+            # as its finger, a ring that joins a thumb's silhouette round its ball, and the slope's
+            # skeleton then loops round it (thumb slope error median 3.3° → 2.9°, `softhand
+            # eval-vision --detector learned`)
+            body = finger & ~cv2.dilate(marker, _AROUND).view(bool)
             cl = logits[k] if self.finger_labels else None
             views[name] = LearnedViewDetections(name, tips[k], body, ball, cl)
         t4 = time.perf_counter()
@@ -402,7 +408,9 @@ class LearnedDetector:
         support = np.zeros(n)
         if self.refine and n:
             fine, sup, ok = refine_tips(crops, balls, view_of, uv, r)
-            ok &= (sup >= 0.3) & (np.hypot(*(fine - uv).T) < 0.5 * r)
+            # within a radius: a ball half hidden has its keypoint up to ~0.6 radii off its centre
+            # (refine_tips re-seeds the fit around it); a neighbouring ball lies farther
+            ok &= (sup >= 0.3) & (np.hypot(*(fine - uv).T) < r)
             final[ok], support[ok] = fine[ok], sup[ok]
         else:
             ok = np.zeros(n, bool)
@@ -431,7 +439,10 @@ class LearnedDetector:
                     )
                 continue
             # one ball, one tip: a weaker peak on a ball already taken is the same ball
-            if any(np.hypot(*(uv[j] - t.uv)) < 0.8 * r[j] for t in out[k]):
+            if any(
+                np.hypot(*(uv[j] - t.uv)) < 0.8 * r[j] or np.hypot(*(final[j] - t.uv)) < 0.5 * r[j]
+                for t in out[k]
+            ):
                 continue
             cy, cx = cell
             score = float(sigmoid(strongest[k, cy, cx]))

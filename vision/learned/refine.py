@@ -8,7 +8,9 @@ as its two main colours, water and the finger's body), every pixel of a small wi
 ball's colour and the surrounding colour that explains it best, and the half-way contour is fitted with
 the fixed-radius circle fit of :func:`vision.detect.fit_disk`. Because both colours come from the
 frame, a colour cast, turbidity or a lighting drift moves them together and the split still holds, where
-fixed HSV thresholds fail.
+fixed HSV thresholds fail. The fit is local: where it finds little of the circle (a ball half hidden
+behind a finger, whose keypoint marks the middle of its visible part), it is tried again from six
+seeds around the keypoint on the same outline, which costs no second pass over the pixels.
 
 All tips of a frame are refined together (:func:`refine_tips`): their windows are stacked into one
 array, so the per-tip work is a handful of array operations shared by the ~30 tips of a frame instead
@@ -188,6 +190,9 @@ def _contours(local: np.ndarray, origin: np.ndarray, min_len: int = 8) -> tuple[
     return np.vstack(pts).astype(float)[order], np.concatenate(ids)[order]
 
 
+_HEXAGON = np.stack([np.cos(np.arange(6) * np.pi / 3), np.sin(np.arange(6) * np.pi / 3)], axis=1)  # (6, 2)
+
+
 def refine_tips(
     crops: list[np.ndarray],
     balls: list[np.ndarray],
@@ -195,6 +200,7 @@ def refine_tips(
     uv: np.ndarray,
     radius: np.ndarray,
     min_contrast: float = 12.0,
+    retry_below: float = 0.3,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Sub-pixel ball centres near the model's tips, all tips of a frame at once.
 
@@ -203,6 +209,9 @@ def refine_tips(
     coarse centre, ``radius`` (T,) the ball's radius in px. Returns centres (T, 2), contour support
     (T,) 0..1 and ``ok`` (T,) bool: False where the window has too little colour contrast between ball
     and surroundings (``min_contrast`` grey levels), lies mostly outside the view, or shows no contour.
+    A fit with support under ``retry_below`` (0: never) is tried again from six seeds half a radius
+    around the coarse centre, and the best supported of the seven kept: the centre may then lie up to
+    about 0.6 radii from the coarse one (a half-hidden ball).
     """
     t_n = len(uv)
     uv = np.asarray(uv, float).reshape(t_n, 2)
@@ -224,8 +233,10 @@ def refine_tips(
     # the ball's colour where it meets its surroundings: a ball is shaded darker toward its outline, and
     # a split against its lit middle put the edge deeper into the ball where the surroundings are dark
     # (water) than where they are bright (the finger), pulling every centre toward its finger by
-    # ~0.1 px; the ring from 0.6 to 0.9 radii (around the keypoint, inside the model's ball mask)
-    inner = mask & valid & (d2 >= 0.36 * r2) & (d2 < 0.81 * r2)
+    # ~0.1 px; the ring from 0.75 to 0.92 radii (around the keypoint, inside the model's ball mask) is
+    # the shade an edge pixel blends with (a ring from 0.6 radii still held some of the lit middle:
+    # the tips' median error 0.060 mm against 0.054 now, `softhand eval-vision --detector learned`)
+    inner = mask & valid & (d2 >= 0.5625 * r2) & (d2 < 0.8464 * r2)
     outer = ~mask & valid & (d2 > 1.5625 * r2) & (d2 < 2.56 * r2)
     n_in = inner.sum(axis=(1, 2))
     n_out = outer.sum(axis=(1, 2))
@@ -271,6 +282,23 @@ def refine_tips(
     points, ids = _contours(local, origin)
     counts = np.bincount(ids, minlength=t_n)
     ok &= counts > 0
-    centres, support = fit_disks(np.split(points, np.cumsum(counts)[:-1]), radius - 0.5, uv)
+    per_tip = np.split(points, np.cumsum(counts)[:-1])
+    centres, support = fit_disks(per_tip, radius - 0.5, uv)
+    # the fit is local, and a ball its finger or a neighbour half hides has its visible part's middle
+    # (where a keypoint lands) up to ~0.6 radii from its centre: where the fit from the keypoint finds
+    # little of the circle, it is tried again on the same outline from six points half a radius
+    # around the keypoint, and the best supported fit kept
+    weak = np.flatnonzero(ok & (counts > 0) & ~(support >= retry_below))
+    if len(weak) and retry_below > 0:
+        ring = 0.5 * radius[weak, None, None] * _HEXAGON[None]  # (W, 6, 2)
+        seeds = (uv[weak, None, :] + ring).reshape(-1, 2)
+        owner = np.repeat(weak, len(_HEXAGON))
+        c6, s6 = fit_disks([per_tip[t] for t in owner.tolist()], radius[owner] - 0.5, seeds)
+        s6 = np.where(np.all(np.isfinite(c6), axis=1), s6, -1.0).reshape(len(weak), -1)
+        best = np.argmax(s6, axis=1)
+        better = s6[np.arange(len(weak)), best] > np.nan_to_num(support[weak], nan=-1.0)
+        take = weak[better]
+        centres[take] = c6.reshape(len(weak), -1, 2)[better, best[better]]
+        support[take] = s6[better, best[better]]
     ok &= np.all(np.isfinite(centres), axis=1)
     return centres, support, ok
