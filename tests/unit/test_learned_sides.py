@@ -76,16 +76,13 @@ def test_snap_sides_moves_no_edge_further_than_the_band() -> None:
     np.testing.assert_array_equal(got, _mask(44, 70))
 
 
-def test_snap_sides_never_grows_into_the_palm_but_may_shrink_there() -> None:
+def test_snap_sides_never_grows_next_to_the_palm_but_may_shrink_there() -> None:
     img = _finger(40.3, 70.6)
-    palm = _cells(slice(9, 16))  # the model's palm cells: x ≥ 67.5 px
+    palm = _cells(slice(10, 16))  # the model's palm cells: x ≥ 75 px, the cells beside them from 67.5 px
     got = snap_sides(_mask(43, 68), img, palm, ~_cells(), NO_BALLS, band_px=3)
-    np.testing.assert_array_equal(got, _mask(41, 68))  # the right side may not grow into the palm
+    np.testing.assert_array_equal(got, _mask(41, 68))  # the right side may not grow toward the palm
     got = snap_sides(_mask(43, 72), img, palm, ~_cells(), NO_BALLS, band_px=3)
     np.testing.assert_array_equal(got, _mask(41, 70))  # but gives up the water it took
-    # a cell short of the palm (x ≥ 75 px) the side grows to its edge: a thumb's base up to its collar
-    got = snap_sides(_mask(43, 68), img, _cells(slice(10, 16)), ~_cells(), NO_BALLS, band_px=3)
-    np.testing.assert_array_equal(got, _mask(41, 70))
 
 
 def test_snap_sides_only_where_asked() -> None:

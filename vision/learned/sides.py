@@ -11,11 +11,9 @@ water along its edge, so the half-way point is where the edge is, at the view's 
 
 Away from the model's edges its decision stands: a bubble, the bottle or a colour cast can move a side
 by ``band_px`` at most, and where the two colours barely differ (``min_contrast``) the model's edges are
-kept. In the palm's cells (its class in the model's coarse output) the mask may lose pixels but not
-gain any: the palm's actuators are grey tubes that a two-colour split takes for finger (the dark collar
-between a finger and its actuator is split correctly, so a thumb's base may grow up to its collar; with
-the cells around the palm's closed as well, the thumbs' bases stayed short and the slopes measured on
-them were off by 2.9° (median) rather than 2.6°, ``softhand eval-vision --detector learned``). Only the pixels near the coarse
+kept. Next to the palm (its class in the model's coarse output, or a cell around it) the mask may lose
+pixels but not gain any: the palm's actuators are grey tubes that a two-colour split takes for finger
+(the dark collar between a finger and its actuator is split correctly). Only the pixels near the coarse
 cells the caller names are snapped (the detector names the thumbs': on the long fingers the model's
 sides measured as well as snapped ones, ``softhand eval-vision --detector learned``), and the colours are
 read from those pixels alone.
@@ -50,8 +48,8 @@ def _snap_kernel(
 ) -> int:
     """Snap ``mask`` (h, w) bool in place over ``band`` (bh, bw) uint8, whose pixel (0, 0) is the view's
     (x0, y0); ``crop`` (h, w, 3) uint8, ``keep_out`` (h, w) bool pixels out of the statistics, ``palm``
-    and ``near`` (R, R) bool coarse cells (the model's palm, where the mask may not grow; where to
-    snap), ``cell_x`` (w,) and ``cell_y`` (h,) each pixel's coarse cell, ``start_x`` and ``start_y`` (R + 1,) each cell's first
+    and ``near`` (R, R) bool coarse cells (the model's palm; where to snap), ``cell_x`` (w,) and
+    ``cell_y`` (h,) each pixel's coarse cell, ``start_x`` and ``start_y`` (R + 1,) each cell's first
     pixel (``band`` covers every cell of ``near``). Returns the number of pixels changed, −1 where there was
     nothing to snap or the colours lack contrast (the mask unchanged)."""
     r_y, r_x = palm.shape
@@ -98,8 +96,13 @@ def _snap_kernel(
         alpha = crop[y, x, 0] * a[0] + crop[y, x, 1] * a[1] + crop[y, x, 2] * a[2] + off
         new = alpha > 0.5
         old = mask[y, x]
-        if new and not old and palm[cell_y[y], cell_x[x]]:
-            new = False  # no growth into the palm's cells
+        if new and not old:
+            # no growth next to the palm: in its cells or the eight around each
+            cy, cx = cell_y[y], cell_x[x]
+            for j in range(max(0, cy - 1), min(r_y, cy + 2)):
+                for i in range(max(0, cx - 1), min(r_x, cx + 2)):
+                    if palm[j, i]:
+                        new = False
         if new != old:
             mask[y, x] = new
             changed += 1
