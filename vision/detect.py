@@ -9,7 +9,10 @@ only has to return the same structure.
 Tip centres are sub-pixel: each ball's silhouette is a disk of known radius (orthographic views, ball of
 ``marker_radius_mm``), so its centre is fitted to the blob's contour with a robust fixed-radius circle
 fit. That keeps the centre right when another finger or a bubble hides part of the ball, and it splits
-two balls that overlap in a view (distance-transform peaks seed one fit each).
+two balls that overlap in a view (distance-transform peaks seed one fit each). The circle is the one
+the frame's whole balls show (:func:`outline_offset`): blur and anti-aliasing put the outlines a little
+outside the calibrated radius, and a partly hidden ball fitted with too small a circle has its centre
+pulled toward what is seen of it.
 """
 
 from __future__ import annotations
@@ -133,7 +136,17 @@ class ColourDetector:
             pts += p
             seeds += sd
             radii += [c.radius - 0.5] * len(sd)
-        centres, supports = fit_disks(pts, np.array(radii), np.array(seeds).reshape(-1, 2))
+        fit_r = np.array(radii)
+        centres, supports = fit_disks(pts, fit_r, np.array(seeds).reshape(-1, 2))
+        # the whole balls of the frame (taken at their centroids) tell where its outlines really lie:
+        # their outline's area is a circle's of the outline's radius (see outline_offset)
+        whole = [
+            np.sqrt(o[2] / np.pi) - (c.radius - 0.5)
+            for c in cands.values()
+            for o in c.order
+            if not isinstance(o, int)
+        ]
+        refit_partial(pts, centres, supports, fit_r, median_offset(whole))
         k = 0
         for name, c in cands.items():
             n = c.n_seeds
@@ -407,3 +420,82 @@ def fit_disks(
         else np.zeros((0, 2))
     )
     return fit_disks_kernel(stacked, bounds, radii, c, iters)
+
+
+def outline_offset(
+    points: list[np.ndarray],
+    centres: np.ndarray,
+    radius: np.ndarray,
+    support: np.ndarray,
+    min_support: float = 0.9,
+    min_balls: int = 3,
+    limit_px: float = 1.5,
+) -> float:
+    """How far (px) this frame's ball outlines lie outside the circles they were fitted with: the median,
+    over the fits that found most of their circle (``support`` ≥ ``min_support``: whole balls), of the
+    mean distance from the centre of the outline points within 1.5 px of the circle, minus its
+    ``radius``; 0 with fewer than ``min_balls`` such fits. ``points`` (N_k, 2), ``centres`` (S, 2),
+    ``radius`` and ``support`` (S,) as :func:`fit_disks` took and gave them; clipped to ±``limit_px``.
+
+    A ball's outline sits where its mask's threshold meets the image's blur and the drawing's
+    anti-aliasing, not at the calibration's radius less half a pixel: on the simulated rig it lies
+    0.6 px further out, and a half-hidden ball fitted with too small a circle has its centre pulled
+    toward its visible part. The centre of a whole ball does not depend on the radius it is fitted
+    with, so the whole balls of the frame measure the outline's radius for the partial ones.
+    """
+    whole = np.flatnonzero(np.asarray(support) >= min_support)
+    if len(whole) < min_balls:
+        return 0.0
+    # all the whole balls' outline points at once: each point's distance from its own ball's centre
+    sizes = np.array([len(points[k]) for k in whole.tolist()])
+    if sizes.sum() == 0:
+        return 0.0
+    p = np.concatenate([np.asarray(points[k], float).reshape(-1, 2) for k in whole.tolist()])
+    owner = np.repeat(np.arange(len(whole)), sizes)
+    rad = np.asarray(radius, float)[whole][owner]
+    d = np.hypot(*(p - centres[whole][owner]).T)
+    near = np.abs(d - rad) < 1.5
+    n_near = np.bincount(owner, weights=near, minlength=len(whole))
+    mean = np.bincount(owner, weights=np.where(near, d - rad, 0.0), minlength=len(whole)) / np.maximum(
+        n_near, 1
+    )
+    offsets = mean[n_near >= 8].tolist()
+    return median_offset(offsets, min_balls, limit_px)
+
+
+def median_offset(offsets: list[float], min_balls: int = 3, limit_px: float = 1.5) -> float:
+    """The median of the whole balls' outline offsets (px), clipped to ±``limit_px``; 0 with fewer than
+    ``min_balls`` of them (too few to trust: the calibration's radius less half a pixel stands)."""
+    if len(offsets) < min_balls:
+        return 0.0
+    return float(np.clip(np.median(offsets), -limit_px, limit_px))
+
+
+def refit_partial(
+    points: list[np.ndarray],
+    centres: np.ndarray,
+    support: np.ndarray,
+    radius: np.ndarray,
+    offset: float,
+    whole_support: float = 0.9,
+    max_drop: float = 0.05,
+) -> None:
+    """Fit the partly seen balls again with their circle ``offset`` px larger (the outline's radius the
+    whole balls show, :func:`outline_offset`), in place: ``centres`` (S, 2) and ``support`` (S,) from
+    :func:`fit_disks` over ``points`` with ``radius`` (S,). A new fit is kept only where its support is
+    no more than ``max_drop`` below the old one's and it stayed within half a radius: in a blob of
+    several balls, or where a ball's outline meets its occluder, a larger circle can slip onto the
+    neighbour or lose its arc, and a ball found is worth more than a few hundredths of a pixel.
+    """
+    if not offset:
+        return
+    part = np.flatnonzero((support < whole_support) & np.all(np.isfinite(centres), axis=1))
+    if len(part) == 0:
+        return
+    c2, s2 = fit_disks([points[j] for j in part.tolist()], radius[part] + offset, centres[part])
+    keep = (
+        (s2 >= support[part] - max_drop)
+        & np.all(np.isfinite(c2), axis=1)
+        & (np.hypot(*(c2 - centres[part]).T) < 0.5 * radius[part])
+    )
+    centres[part[keep]], support[part[keep]] = c2[keep], s2[keep]

@@ -191,3 +191,57 @@ def test_refine_tips_finds_a_half_hidden_balls_centre_from_its_visible_parts_mid
     plain, plain_support, _ = refine_tips(*args, retry_below=0.0)
     assert (np.hypot(*(plain - truths).T) > 3.0).all()
     assert (plain_support < 0.3).all()
+
+
+def test_refine_tips_fits_half_hidden_balls_with_the_radius_the_whole_balls_show() -> None:
+    # the balls look 0.6 px larger than the calibration says (blur, anti-aliasing): fitted with the
+    # calibration's circle, a half-hidden ball's centre is pulled toward its visible cap
+    r, seen_r = 16.7, 17.3
+    whole = [(60.3, 70.6), (95.8, 64.25), (40.0, 30.9)]
+    hidden = [(70.0, 60.9), (64.45, 68.1)]
+    scenes = [_ball_scene(c, seen_r, (40, 120, 240), (150, 110, 60), (200, 200, 200)) for c in whole]
+    scenes += [_half_hidden_ball_scene(c, seen_r) for c in hidden]
+
+    def errors(batch: list, truths: list) -> np.ndarray:
+        coarse = np.array(truths) + np.array([0.8, 0.8])
+        got, _, ok = refine_tips(
+            [s[0] for s in batch],
+            [s[1] for s in batch],
+            np.arange(len(batch)),
+            coarse,
+            np.full(len(batch), r),
+        )
+        assert ok.all()
+        return np.hypot(*(got - np.array(truths)).T)
+
+    # with whole balls in the frame, their outlines measure the radius the hidden ones are fitted with
+    assert (errors(scenes, whole + hidden) < 0.2).all()
+    # alone, the hidden balls keep the calibration's radius and their centres are off
+    assert (errors(scenes[3:], hidden) > 0.4).all()
+
+
+def test_histogram_median_is_numpys() -> None:
+    from vision.learned.refine import _hist_median
+
+    rng = np.random.default_rng(5)
+    for n in (1, 2, 3, 10, 11, 200, 201):
+        v = rng.integers(0, 256, n)
+        assert _hist_median(np.bincount(v, minlength=256), n) == np.median(v)
+    assert _hist_median(np.zeros(256, np.int64), 0) == 0.0
+
+
+def test_three_surrounding_colours_are_found_apart() -> None:
+    from vision.learned.refine import _k_means
+
+    rng = np.random.default_rng(2)
+    colours = np.array([(118.0, 104.0, 52.0), (165.0, 174.0, 174.0), (121.0, 127.0, 127.0)])
+    counts = (60, 30, 12)  # water, the finger's body, its thin rim
+    px = np.concatenate([c + rng.normal(0, 2.0, (n, 3)) for c, n in zip(colours, counts, strict=True)])
+    pts = np.zeros((2, 3, 120), np.float32)
+    weight = np.zeros((2, 120), np.float32)
+    pts[0, :, : len(px)] = px.T
+    weight[0, : len(px)] = 1.0
+    got = _k_means(pts, weight, 3)
+    for c in colours:  # each colour has a cluster within a few grey levels
+        assert np.abs(got[0] - c).max(axis=1).min() < 4.0
+    assert np.all(got[1] == 0.0)  # an empty window has no clusters

@@ -8,7 +8,15 @@ import pytest
 
 from kinematics.model import HandModel
 from vision.calib import sim_calib
-from vision.detect import ColourDetector, Detector, find_disks, fit_disk, fit_disks
+from vision.detect import (
+    ColourDetector,
+    Detector,
+    find_disks,
+    fit_disk,
+    fit_disks,
+    median_offset,
+    outline_offset,
+)
 from vision.render import Renderer
 
 
@@ -93,3 +101,24 @@ def test_colour_masks_of_the_hand_box_equal_the_whole_view():
         assert body.any() and marker.any()
         assert np.array_equal(got.views[name].body, body)
         assert np.array_equal(got.views[name].marker, marker)
+
+
+def _outline(centre: tuple[float, float], radius: float) -> np.ndarray:
+    """The outline points (N, 2) of a disk mask drawn 16× finer and area-averaged, thresholded at half."""
+    s = 16
+    big = np.zeros((100 * s, 100 * s), np.uint8)
+    cv2.circle(big, (int((centre[0] + 0.5) * s), int((centre[1] + 0.5) * s)), int(radius * s), 255, -1)
+    mask = (cv2.resize(big, (100, 100), interpolation=cv2.INTER_AREA) > 127).astype(np.uint8)
+    cs, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    return np.vstack([c.reshape(-1, 2) for c in cs]).astype(float)
+
+
+def test_outline_offset_is_how_far_whole_balls_outlines_lie_outside_the_fit_circle():
+    centres = np.array([(40.3, 50.6), (55.8, 44.25), (50.0, 60.9), (47.2, 52.3)])
+    points = [_outline(tuple(c), 17.3) for c in centres]  # seen 0.6 px larger than the 16.7 px calibrated
+    fit_r = np.full(4, 16.7 - 0.5)
+    assert outline_offset(points, centres, fit_r, np.ones(4)) == pytest.approx(0.6, abs=0.1)
+    # partial fits do not count, and two whole balls are too few to go by
+    assert outline_offset(points, centres, fit_r, np.array([1.0, 1.0, 0.5, 0.4])) == 0.0
+    assert median_offset([0.6, 0.7]) == 0.0
+    assert median_offset([0.6, 0.7, 5.0, 4.0]) == 1.5  # clipped

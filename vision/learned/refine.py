@@ -1,21 +1,25 @@
-"""Full-resolution refinement of learned fingertips: a local two-colour split, then the fixed-radius fit.
+"""Full-resolution refinement of learned fingertips: a local colour split, then the fixed-radius fit.
 
 The models see each view at about a third of its resolution, so a ball's centre from their masks is good
 to a few tenths of a pixel of the full view, not the hundredths the colour detector reaches on a clean
-frame. Around each tip the models found, the ball's own colour and its surroundings' colour are read
+frame. Around each tip the models found, the ball's own colour and its surroundings' colours are read
 from the frame itself (inside the model's ball mask near its outline, and just outside it; the outside
-as its two main colours, water and the finger's body), every pixel of a small window is placed on the line between the
-ball's colour and the surrounding colour that explains it best, and the half-way contour is fitted with
-the fixed-radius circle fit of :func:`vision.detect.fit_disk`. Because both colours come from the
-frame, a colour cast, turbidity or a lighting drift moves them together and the split still holds, where
-fixed HSV thresholds fail. The fit is local: where it finds little of the circle (a ball half hidden
-behind a finger, whose keypoint marks the middle of its visible part), it is tried again from six
-seeds around the keypoint on the same outline, which costs no second pass over the pixels.
+as its three main colours: water, the finger's body and its darker rim), every pixel of a small window
+is placed on the line between the ball's colour and the surrounding colour that explains it best, and
+the half-way contour is fitted with the fixed-radius circle fit of :func:`vision.detect.fit_disk`.
+Because all the colours come from the frame, a colour cast, turbidity or a lighting drift moves them
+together and the split still holds, where fixed HSV thresholds fail.
+
+The circle's radius is the one the frame's whole balls show (:func:`vision.detect.outline_offset`), and a
+whole ball's centre is its outline's centroid. The fit is local: where it finds little of the circle (a
+ball half hidden behind a finger, whose keypoint marks the middle of its visible part), it is tried
+again from six seeds around the keypoint on the same outline, which costs no second pass over the
+pixels.
 
 All tips of a frame are refined together (:func:`refine_tips`): their windows are stacked into one
-array, so the per-tip work is a handful of array operations shared by the ~30 tips of a frame instead
-of ~60 small numpy calls per tip (which cost more than the arithmetic); the circles are fitted together
-by :func:`vision.detect.fit_disks`.
+array and the per-pixel loops are compiled (numba, cached on disk; :func:`warm_up`), so the per-tip
+work is a handful of array operations shared by the ~30 tips of a frame; the circles are fitted
+together by :func:`vision.detect.fit_disks`.
 """
 
 from __future__ import annotations
@@ -24,74 +28,184 @@ import cv2
 import numpy as np
 from numba import njit
 
-from vision.detect import fit_disks
+from vision.detect import fit_disks, outline_offset, refit_partial
 
 
-def _segment_median(values: np.ndarray, ids: np.ndarray, n: int) -> np.ndarray:
-    """Per-segment median (n, C) of ``values`` (N, C) grey levels 0..255, ``ids`` (N,) sorted segment of
-    each row (as np.median: the mean of the two middle values of an even count). Empty segments: 0."""
-    counts = np.bincount(ids, minlength=n)
-    if len(values) == 0:
-        return np.zeros((n, values.shape[1]))
-    # one sort per channel orders by segment, then by value: the key keeps the segment in its high part
-    keys = np.sort(ids[:, None] * 512.0 + values, axis=0)
-    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
-    nz = counts > 0
-    lo = (starts + (counts - 1) // 2)[nz]
-    hi = (starts + counts // 2)[nz]
-    out = np.zeros((n, values.shape[1]))
-    base = np.arange(n)[nz, None] * 512.0
-    out[nz] = 0.5 * (keys[lo] + keys[hi]) - base
+@njit(cache=True, nogil=True)
+def _hist_median(hist: np.ndarray, n: int) -> float:
+    """The median of ``n`` grey levels from their counts ``hist`` (256,), as np.median takes it (the mean
+    of the two middle values of an even count); 0 when ``n`` is 0."""
+    if n == 0:
+        return 0.0
+    lo_rank, hi_rank = (n - 1) // 2, n // 2
+    seen = 0
+    lo = -1
+    for v in range(256):
+        seen += hist[v]
+        if lo < 0 and seen > lo_rank:
+            lo = v
+        if seen > hi_rank:
+            return 0.5 * (lo + v)
+    return float(lo)
+
+
+@njit(cache=True, nogil=True)
+def _ring_kernel(
+    win8: np.ndarray,
+    mask: np.ndarray,
+    valid: np.ndarray,
+    origin: np.ndarray,
+    uv: np.ndarray,
+    radius: np.ndarray,
+    ok: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The colour statistics of each window's rings around its coarse centre ``uv`` (T, 2): the inner
+    ring 0.75..0.92 ``radius`` (T,) float32 inside the model's ball ``mask``, the outer 1.25..1.6 radii
+    outside it (``valid`` pixels of windows ``ok``; ``win8`` (T, 3, side, side) at ``origin`` (T, 2)).
+    Returns their pixel counts (T,) each, per-channel medians (T, 3) each (as np.median; 0 where
+    empty), and the outer ring's pixels at even window rows and columns (T, 3, P) float32 with a 0/1
+    ``weight`` (T, P) (P the most any window has), for the clustering. Distances in float32."""
+    t_n, _, side, _ = win8.shape
+    n_in = np.zeros(t_n, np.int64)
+    n_out = np.zeros(t_n, np.int64)
+    mu_in = np.zeros((t_n, 3))
+    mu_out = np.zeros((t_n, 3))
+    half = (side + 1) // 2
+    pts = np.zeros((t_n, 3, half * half), np.float32)
+    weight = np.zeros((t_n, half * half), np.float32)
+    hist_in = np.zeros((3, 256), np.int64)  # grey-level counts: medians without sorting
+    hist_out = np.zeros((3, 256), np.int64)
+    most = 1
+    for t in range(t_n):
+        if not ok[t]:
+            continue
+        r2 = radius[t] * radius[t]
+        lo_in, hi_in = np.float32(0.5625) * r2, np.float32(0.8464) * r2
+        lo_out, hi_out = np.float32(1.5625) * r2, np.float32(2.56) * r2
+        hist_in[:] = 0
+        hist_out[:] = 0
+        a, b, m = 0, 0, 0
+        for y in range(side):
+            dy = np.float32(origin[t, 1] + y - uv[t, 1])
+            for x in range(side):
+                if not valid[t, y, x]:
+                    continue
+                dx = np.float32(origin[t, 0] + x - uv[t, 0])
+                d2 = dy * dy + dx * dx
+                if mask[t, y, x]:
+                    if lo_in <= d2 < hi_in:
+                        for c in range(3):
+                            hist_in[c, win8[t, c, y, x]] += 1
+                        a += 1
+                elif lo_out < d2 < hi_out:
+                    for c in range(3):
+                        hist_out[c, win8[t, c, y, x]] += 1
+                    b += 1
+                    if y % 2 == 0 and x % 2 == 0:
+                        for c in range(3):
+                            pts[t, c, m] = win8[t, c, y, x]
+                        weight[t, m] = 1.0
+                        m += 1
+        n_in[t], n_out[t] = a, b
+        most = max(most, m)
+        for c in range(3):
+            mu_in[t, c] = _hist_median(hist_in[c], a)
+            mu_out[t, c] = _hist_median(hist_out[c], b)
+    return n_in, n_out, mu_in, mu_out, pts[:, :, :most].copy(), weight[:, :most].copy()
+
+
+@njit(cache=True, nogil=True)
+def _k_means(pts: np.ndarray, weight: np.ndarray, k: int, iters: int = 10) -> np.ndarray:
+    """``k`` colour clusters (T, k, 3) of each window's weighted pixels ``pts`` (T, 3, P), ``weight``
+    (T, P) 0/1, by Lloyd's k-means from a farthest-point start (the first centre the pixel farthest from
+    the mean, each next the one farthest from those chosen; deterministic), stopping when no centre
+    moves by a grey level. Compiled: a window holds a few dozen pixels, and numpy's per-call overhead
+    cost ten times the arithmetic."""
+    t_n, _, p_n = pts.shape
+    out = np.zeros((t_n, k, 3))
+    near = np.zeros(p_n, np.int64)
+    for t in range(t_n):
+        n = 0.0
+        mean = np.zeros(3)
+        for p in range(p_n):
+            if weight[t, p] > 0:
+                n += 1.0
+                for ch in range(3):
+                    mean[ch] += pts[t, ch, p]
+        if n == 0:
+            continue
+        mean /= n
+        c = np.zeros((k, 3))
+        dmin = np.full(p_n, np.inf)
+        ref = mean.copy()
+        for j in range(k):
+            best, best_p = -1.0, 0
+            for p in range(p_n):
+                if weight[t, p] <= 0:
+                    continue
+                d = 0.0
+                for ch in range(3):
+                    e = pts[t, ch, p] - ref[ch]
+                    d += e * e
+                if j == 0:
+                    dd = d
+                else:
+                    dd = min(dmin[p], d)
+                    dmin[p] = dd
+                if dd > best:
+                    best, best_p = dd, p
+            for ch in range(3):
+                c[j, ch] = pts[t, ch, best_p]
+            ref = c[j].copy()
+            if j == 0:
+                dmin[:] = np.inf
+        for _ in range(iters):
+            for p in range(p_n):
+                best, best_j = np.inf, 0
+                for j in range(k):
+                    d = 0.0
+                    for ch in range(3):
+                        e = pts[t, ch, p] - c[j, ch]
+                        d += e * e
+                    if d < best:
+                        best, best_j = d, j
+                near[p] = best_j
+            sums = np.zeros((k, 3))
+            counts = np.zeros(k)
+            for p in range(p_n):
+                if weight[t, p] > 0:
+                    counts[near[p]] += 1.0
+                    for ch in range(3):
+                        sums[near[p], ch] += pts[t, ch, p]
+            moved = 0.0
+            for j in range(k):
+                if counts[j] > 0:
+                    for ch in range(3):
+                        v = sums[j, ch] / counts[j]
+                        moved = max(moved, abs(v - c[j, ch]))
+                        c[j, ch] = v
+            if moved < 1.0:
+                break
+        out[t] = c
     return out
-
-
-def _two_means(pts: np.ndarray, weight: np.ndarray, iters: int = 10) -> np.ndarray:
-    """Two colour clusters (T, 2, 3) of each window's weighted pixels ``pts`` (T, 3, P), ``weight``
-    (T, P) 0/1, by Lloyd's k-means from a farthest-point start (deterministic), stopping when no centre
-    moves by a grey level."""
-    rows = np.arange(len(pts))
-    n = np.maximum(weight.sum(axis=1), 1.0)[:, None]
-    total = np.matmul(pts, weight[:, :, None])[..., 0]  # (T, 3)
-
-    def farthest(ref: np.ndarray) -> np.ndarray:
-        d = pts - ref[:, :, None]
-        dd = np.where(weight > 0, (d * d).sum(axis=1), -1.0)
-        return pts[rows, :, np.argmax(dd, axis=1)]
-
-    a = farthest(total / n)
-    b = farthest(a)
-    for _ in range(iters):
-        # nearer to b than to a  ⇔  x·(b − a) > (|b|² − |a|²) / 2
-        side = np.matmul((b - a)[:, None, :], pts)[:, 0]
-        half = 0.5 * ((b * b).sum(axis=1) - (a * a).sum(axis=1))
-        wb = weight * (side > half[:, None])
-        nb = wb.sum(axis=1)[:, None]
-        sb = np.matmul(pts, wb[:, :, None])[..., 0]
-        new_b = np.where(nb > 0, sb / np.maximum(nb, 1.0), b)
-        new_a = np.where(n - nb > 0, (total - sb) / np.maximum(n - nb, 1.0), a)
-        moved = max(np.abs(new_a - a).max(), np.abs(new_b - b).max())
-        a, b = new_a, new_b
-        if moved < 1.0:
-            break
-    return np.stack([a, b], axis=1)
 
 
 @njit(cache=True, nogil=True)
 def _split_kernel(
     win8: np.ndarray, affine: np.ndarray, norms: np.ndarray, valid: np.ndarray, ok: np.ndarray
 ) -> np.ndarray:
-    """Each window pixel's side of the two-colour split, (T, side, side) uint8 1 where ball: per window
-    ``affine`` (T, 4, 4) float32 maps [x, 1] (x a pixel's colour) to (alpha_0, alpha_1, c_0, c_1),
-    ``norms`` (T, 2) float32 the lines' squared lengths; the line of least cost c_k − norms_k alpha_k²
-    gives the pixel's alpha, ball where it exceeds one half (and the pixel is ``valid``, its window
-    ``ok``). In float32, as one matrix product over [x, 1] did it."""
+    """Each window pixel's side of the colour split, (T, side, side) uint8 1 where ball: per window
+    ``affine`` (T, 2K, 4) float32 maps [x, 1] (x a pixel's colour) to (alpha_0..alpha_K−1, c_0..c_K−1)
+    for its K lines, ``norms`` (T, K) float32 the lines' squared lengths; the line of least cost
+    c_k − norms_k alpha_k² gives the pixel's alpha, ball where it exceeds one half (and the pixel is
+    ``valid``, its window ``ok``). In float32, as one matrix product over [x, 1] did it."""
     t_n, _, side, _ = win8.shape
+    n_k = norms.shape[1]
     out = np.zeros((t_n, side, side), np.uint8)
     for t in range(t_n):
         if not ok[t]:
             continue
         m = affine[t]
-        n0, n1 = norms[t, 0], norms[t, 1]
         for y in range(side):
             for x in range(side):
                 if not valid[t, y, x]:
@@ -99,11 +213,14 @@ def _split_kernel(
                 b = np.float32(win8[t, 0, y, x])
                 g = np.float32(win8[t, 1, y, x])
                 r = np.float32(win8[t, 2, y, x])
-                a0 = m[0, 0] * b + m[0, 1] * g + m[0, 2] * r + m[0, 3]
-                a1 = m[1, 0] * b + m[1, 1] * g + m[1, 2] * r + m[1, 3]
-                c0 = m[2, 0] * b + m[2, 1] * g + m[2, 2] * r + m[2, 3] - n0 * (a0 * a0)
-                c1 = m[3, 0] * b + m[3, 1] * g + m[3, 2] * r + m[3, 3] - n1 * (a1 * a1)
-                s = a1 if c1 < c0 else a0
+                best_c = np.float32(np.inf)
+                s = np.float32(0.0)
+                for k in range(n_k):
+                    a = m[k, 0] * b + m[k, 1] * g + m[k, 2] * r + m[k, 3]
+                    j = n_k + k
+                    c = m[j, 0] * b + m[j, 1] * g + m[j, 2] * r + m[j, 3] - norms[t, k] * (a * a)
+                    if c < best_c:
+                        best_c, s = c, a
                 if s > 0.5:
                     out[t, y, x] = 1
     return out
@@ -122,6 +239,12 @@ def warm_up() -> None:
     _split_kernel(
         np.zeros((1, 3, 2, 2), np.uint8), one, one[:, 0, :2], np.ones((1, 2, 2), bool), np.ones(1, bool)
     )
+    # the rest of the path, on a small ball in water
+    crop = np.full((48, 48, 3), (120, 100, 50), np.uint8)
+    ball = np.zeros((48, 48), np.uint8)
+    cv2.circle(crop, (24, 24), 8, (40, 120, 240), -1)
+    cv2.circle(ball, (24, 24), 8, 1, -1)
+    refine_tips([crop[::-1]], [ball], np.zeros(1, int), np.array([[24.5, 23.5]]), np.array([8.0]))
 
 
 @njit(cache=True, nogil=True)
@@ -164,9 +287,13 @@ def _windows(
     return win, mask, valid
 
 
-def _contours(local: np.ndarray, origin: np.ndarray, min_len: int = 8) -> tuple[np.ndarray, np.ndarray]:
+def _contours(
+    local: np.ndarray, origin: np.ndarray, min_len: int = 8, whole_len: int = 0
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Outer contours of every window's mask ``local`` (T, side, side) uint8 of at least ``min_len``
-    points, in view pixels: points (N, 2) and the window each belongs to (N,).
+    points, in view pixels: points (N, 2) and the window each belongs to (N,); and per window its
+    largest contour's area (px²), centroid x, y (view px) and box width, height (px) (T, 5), NaN where
+    the window has none.
 
     One cv2.findContours over the windows stacked with a blank row between them: a contour cannot
     cross the gap, and findContours treats the image edge as blank too, so each window's contours are
@@ -177,19 +304,26 @@ def _contours(local: np.ndarray, origin: np.ndarray, min_len: int = 8) -> tuple[
     stack[:, :side] = local
     cs, _ = cv2.findContours(stack.reshape(-1, side), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     pts, ids = [], []
+    largest = np.full((t_n, 5), np.nan)
     for c in cs:
         if len(c) < min_len:
             continue
-        c = c.reshape(-1, 2)
-        t = int(c[0, 1]) // (side + 1)
-        pts.append(c - np.array([0, t * (side + 1)]) + origin[t])
+        t = int(c[0, 0, 1]) // (side + 1)
+        shift = np.array([0, t * (side + 1)]) - origin[t]
+        m = cv2.moments(c) if len(c) >= whole_len else None
+        if m is not None and m["m00"] > 0 and not m["m00"] <= largest[t, 0]:
+            _, _, bw, bh = cv2.boundingRect(c)
+            cx, cy = m["m10"] / m["m00"] - shift[0], m["m01"] / m["m00"] - shift[1]
+            largest[t] = (m["m00"], cx, cy, bw, bh)
+        pts.append(c.reshape(-1, 2) - shift)
         ids.append(np.full(len(c), t))
     if not pts:
-        return np.zeros((0, 2)), np.zeros(0, int)
+        return np.zeros((0, 2)), np.zeros(0, int), largest
     order = np.argsort(np.concatenate(ids), kind="stable")
-    return np.vstack(pts).astype(float)[order], np.concatenate(ids)[order]
+    return np.vstack(pts).astype(float)[order], np.concatenate(ids)[order], largest
 
 
+_N_SURROUNDINGS = 3  # colours around a ball: water, the finger's body, its rim
 _HEXAGON = np.stack([np.cos(np.arange(6) * np.pi / 3), np.sin(np.arange(6) * np.pi / 3)], axis=1)  # (6, 2)
 
 
@@ -225,65 +359,54 @@ def refine_tips(
     win8, mask, valid = _windows(crops, balls, view_of, origin, side)
     span = valid.any(axis=1).sum(axis=1), valid.any(axis=2).sum(axis=1)  # columns, rows in the view
     ok = (span[0] >= 8) & (span[1] >= 8)
-    steps = np.arange(side, dtype=float)
-    dx = (origin[:, :1] + steps[None] - uv[:, :1]).astype(np.float32)  # (T, side)
-    dy = (origin[:, 1:] + steps[None] - uv[:, 1:]).astype(np.float32)
-    d2 = dy[:, :, None] ** 2 + dx[:, None, :] ** 2
-    r2 = (radius * radius).astype(np.float32)[:, None, None]
     # the ball's colour where it meets its surroundings: a ball is shaded darker toward its outline, and
     # a split against its lit middle put the edge deeper into the ball where the surroundings are dark
     # (water) than where they are bright (the finger), pulling every centre toward its finger by
     # ~0.1 px; the ring from 0.75 to 0.92 radii (around the keypoint, inside the model's ball mask) is
     # the shade an edge pixel blends with (a ring from 0.6 radii still held some of the lit middle:
-    # the tips' median error 0.060 mm against 0.054 now, `softhand eval-vision --detector learned`)
-    inner = mask & valid & (d2 >= 0.5625 * r2) & (d2 < 0.8464 * r2)
-    outer = ~mask & valid & (d2 > 1.5625 * r2) & (d2 < 2.56 * r2)
-    n_in = inner.sum(axis=(1, 2))
-    n_out = outer.sum(axis=(1, 2))
+    # the tips' median error 0.060 mm against 0.054 now, `softhand eval-vision --detector learned`).
+    # The surroundings: the ring from 1.25 to 1.6 radii outside the model's ball mask.
+    n_in, n_out, mu_in, mu_out, pts, weight = _ring_kernel(
+        win8, mask, valid, origin, uv, radius.astype(np.float32), ok
+    )
     ok &= (n_in >= 6) & (n_out >= 12)
-    inner &= ok[:, None, None]
-    outer &= ok[:, None, None]
-    ti, yi, xi = np.nonzero(inner)
-    mu_in = _segment_median(win8[ti, :, yi, xi].astype(float), ti, t_n)
-    # the surroundings hold two colours as a rule (water and the finger's own body): a pixel on the ball's
-    # edge is a blend of the ball and whichever of them it borders, so it is placed on that line
-    outs = np.zeros((t_n, 2, 3))
+    # the surroundings hold three colours as a rule (water, the finger's body and its darker rim): a
+    # pixel on the ball's edge is a blend of the ball and whichever of them it borders, so it is placed
+    # on that line (with two, water and body, the rim's blends fell short of the split and the tips
+    # were 0.047 mm off in 3D (median) rather than 0.039, `softhand eval-vision --detector learned`)
     two = ok & (n_out >= 24)
-    if two.any():  # clustered on every other pixel of the ring: the colours need no more
-        sub = win8[two][:, :, ::2, ::2].reshape(int(two.sum()), 3, -1)
-        seg, pos = np.nonzero(outer[two][:, ::2, ::2].reshape(len(sub), -1))
-        counts = np.bincount(seg, minlength=len(sub))
-        rank = np.arange(len(seg)) - (np.cumsum(counts) - counts)[seg]
-        pts = np.zeros((len(sub), 3, max(1, int(counts.max()))), np.float32)
-        weight = np.zeros((len(sub), pts.shape[2]), np.float32)
-        pts[seg, :, rank] = sub[seg, :, pos]
-        weight[seg, rank] = 1.0
-        outs[two] = _two_means(pts, weight)
+    outs = _k_means(pts, weight, _N_SURROUNDINGS)  # of every other pixel of the ring: enough for colours
     axes = mu_in[:, None] - outs
     norms = np.einsum("tkc,tkc->tk", axes, axes)
     low = ok & (~two | (np.sqrt(norms.min(axis=1)) < min_contrast))
-    if low.any():  # a thin ring, or a weak contrast with one of its colours: the ring's median colour
-        to, yo, xo = np.nonzero(outer & low[:, None, None])
-        outs[low] = _segment_median(win8[to, :, yo, xo].astype(float), to, t_n)[low, None]
+    outs[low] = mu_out[low, None]  # a thin ring, or a weak contrast with one of its colours: its median
     axes = mu_in[:, None] - outs
     norms = np.einsum("tkc,tkc->tk", axes, axes)
     ok &= np.sqrt(norms[:, 0]) >= min_contrast
     norms = np.where(norms > 0, norms, 1.0)
     # per pixel x and line k (surrounding colour k → ball colour): its place on the line, alpha_k, and
     # the squared distance off the line, |x − out_k|² − alpha_k² |axis_k|², of which |x|² is common to
-    # both lines and drops out of the choice. Both are affine in x: one product with [x, 1] gives
+    # all lines and drops out of the choice. Both are affine in x: one product with [x, 1] gives
     # alpha_k and c_k = |out_k|² − 2 out_k·x.
-    affine = np.zeros((t_n, 4, 4))
-    affine[:, :2, :3] = axes / norms[..., None]
-    affine[:, :2, 3] = -np.einsum("tkc,tkc->tk", outs, axes) / norms
-    affine[:, 2:, :3] = -2.0 * outs
-    affine[:, 2:, 3] = np.einsum("tkc,tkc->tk", outs, outs)
+    n_k = _N_SURROUNDINGS
+    affine = np.zeros((t_n, 2 * n_k, 4))
+    affine[:, :n_k, :3] = axes / norms[..., None]
+    affine[:, :n_k, 3] = -np.einsum("tkc,tkc->tk", outs, axes) / norms
+    affine[:, n_k:, :3] = -2.0 * outs
+    affine[:, n_k:, 3] = np.einsum("tkc,tkc->tk", outs, outs)
     local = _split_kernel(win8, affine.astype(np.float32), norms.astype(np.float32), valid, ok)
-    points, ids = _contours(local, origin)
+    # a whole ball's outline has about 5.6 points per radius pixel (8-connected steps round a circle)
+    points, ids, largest = _contours(local, origin, whole_len=int(4.5 * radius.min()))
     counts = np.bincount(ids, minlength=t_n)
     ok &= counts > 0
     per_tip = np.split(points, np.cumsum(counts)[:-1])
-    centres, support = fit_disks(per_tip, radius - 0.5, uv)
+    fit_r = radius - 0.5  # a mask's outline runs through its edge pixels' centres, half a pixel in
+    centres, support = fit_disks(per_tip, fit_r, uv)
+    # the whole balls of the frame tell where its outlines really lie (outline_offset): the partial
+    # ones are fitted again with that radius
+    off = outline_offset(per_tip, centres, fit_r, np.where(ok, support, 0.0))
+    refit_partial(per_tip, centres, support, fit_r, off)
+    fit_r = fit_r + off
     # the fit is local, and a ball its finger or a neighbour half hides has its visible part's middle
     # (where a keypoint lands) up to ~0.6 radii from its centre: where the fit from the keypoint finds
     # little of the circle, it is tried again on the same outline from six points half a radius
@@ -293,12 +416,25 @@ def refine_tips(
         ring = 0.5 * radius[weak, None, None] * _HEXAGON[None]  # (W, 6, 2)
         seeds = (uv[weak, None, :] + ring).reshape(-1, 2)
         owner = np.repeat(weak, len(_HEXAGON))
-        c6, s6 = fit_disks([per_tip[t] for t in owner.tolist()], radius[owner] - 0.5, seeds)
+        c6, s6 = fit_disks([per_tip[t] for t in owner.tolist()], fit_r[owner], seeds)
         s6 = np.where(np.all(np.isfinite(c6), axis=1), s6, -1.0).reshape(len(weak), -1)
         best = np.argmax(s6, axis=1)
         better = s6[np.arange(len(weak)), best] > np.nan_to_num(support[weak], nan=-1.0)
         take = weak[better]
         centres[take] = c6.reshape(len(weak), -1, 2)[better, best[better]]
         support[take] = s6[better, best[better]]
+    # a whole ball is its outline's centroid, as the colour detector takes it: a circle fitted to the
+    # outline's pixel steps wanders by a few hundredths of a pixel more (tips' median error in 3D
+    # 0.048 → 0.047 mm over three seeds, `softhand eval-vision --detector learned`)
+    area, cx, cy, bw, bh = largest.T
+    full = np.pi * fit_r * fit_r
+    whole = (
+        ok
+        & (np.abs(area - full) < 0.06 * full)
+        & (np.abs(bw - 2 * fit_r) < 2.5)
+        & (np.abs(bh - 2 * fit_r) < 2.5)
+        & (np.hypot(cx - centres[:, 0], cy - centres[:, 1]) < 1.0)
+    )
+    centres[whole] = np.stack([cx[whole], cy[whole]], axis=1)
     ok &= np.all(np.isfinite(centres), axis=1)
     return centres, support, ok
