@@ -439,8 +439,8 @@ def outline_offset(
 
     A ball's outline sits where its mask's threshold meets the image's blur and the drawing's
     anti-aliasing, not at the calibration's radius less half a pixel: on the simulated rig it lies
-    0.6 px further out, and a half-hidden ball fitted with too small a circle has its centre pulled
-    toward its visible part. The centre of a whole ball does not depend on the radius it is fitted
+    0.7 px (the learned detector's outlines) to 0.8 px (the colour detector's) further out, and a
+    half-hidden ball fitted with too small a circle has its centre pulled toward its visible part. The centre of a whole ball does not depend on the radius it is fitted
     with, so the whole balls of the frame measure the outline's radius for the partial ones.
     """
     whole = np.flatnonzero(np.asarray(support) >= min_support)

@@ -291,9 +291,9 @@ def _contours(
     local: np.ndarray, origin: np.ndarray, min_len: int = 8, whole_len: int = 0
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Outer contours of every window's mask ``local`` (T, side, side) uint8 of at least ``min_len``
-    points, in view pixels: points (N, 2) and the window each belongs to (N,); and per window its
-    largest contour's area (px²), centroid x, y (view px) and box width, height (px) (T, 5), NaN where
-    the window has none.
+    points, in view pixels: points (N, 2) and the window each belongs to (N,); and per window the
+    area (px²), centroid x, y (view px) and box width, height (px) (T, 5) of its largest contour of
+    ``whole_len`` points or more (shorter ones cannot be a whole ball's), NaN where it has none.
 
     One cv2.findContours over the windows stacked with a blank row between them: a contour cannot
     cross the gap, and findContours treats the image edge as blank too, so each window's contours are
@@ -363,8 +363,9 @@ def refine_tips(
     # a split against its lit middle put the edge deeper into the ball where the surroundings are dark
     # (water) than where they are bright (the finger), pulling every centre toward its finger by
     # ~0.1 px; the ring from 0.75 to 0.92 radii (around the keypoint, inside the model's ball mask) is
-    # the shade an edge pixel blends with (a ring from 0.6 radii still held some of the lit middle:
-    # the tips' median error 0.060 mm against 0.054 now, `softhand eval-vision --detector learned`).
+    # the shade an edge pixel blends with (a ring from 0.6 radii still held some of the lit middle: the
+    # tips' median error was 0.060 mm with it and 0.054 without, `softhand eval-vision --detector
+    # learned`).
     # The surroundings: the ring from 1.25 to 1.6 radii outside the model's ball mask.
     n_in, n_out, mu_in, mu_out, pts, weight = _ring_kernel(
         win8, mask, valid, origin, uv, radius.astype(np.float32), ok
