@@ -274,6 +274,23 @@ def find_disks(
     return finish_disks(cands, centres, supports, min_support)
 
 
+def looks_whole(
+    area: float | np.ndarray,
+    width: float | np.ndarray,
+    height: float | np.ndarray,
+    radius: float | np.ndarray,
+) -> bool | np.ndarray:
+    """Whether an outline of ``area`` (px², the polygon through its pixels' centres) and box ``width`` ×
+    ``height`` (px) is a whole ball's of ``radius`` (px): its area within 6 % of the circle's and its
+    box within 2.5 px of the diameter. Elementwise on arrays (NaN: False)."""
+    full = np.pi * radius * radius
+    return (
+        (np.abs(area - full) < 0.06 * full)
+        & (np.abs(width - 2 * radius) < 2.5)
+        & (np.abs(height - 2 * radius) < 2.5)
+    )
+
+
 def disk_candidates(
     mask: np.ndarray, radius: float, box: tuple[int, int, int, int] | None = None
 ) -> DiskCandidates:
@@ -298,7 +315,7 @@ def disk_candidates(
         x, y, w, h = cv2.boundingRect(contour)
         if area <= 1.25 * full and w <= 2.3 * radius and h <= 2.3 * radius:
             seed = np.array([mom["m10"] / area, mom["m01"] / area])
-            if abs(area - full) < 0.06 * full and abs(w - 2 * radius) < 2.5 and abs(h - 2 * radius) < 2.5:
+            if looks_whole(area, w, h, radius):
                 # a whole ball: its centroid is the centre already, no fit needed
                 out.order.append((seed, 1.0, float(area)))
                 continue

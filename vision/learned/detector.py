@@ -55,7 +55,7 @@ MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
 TIPS_MODEL = MODELS_DIR / "fingertips.onnx"
 BOUNDARY_MODEL = MODELS_DIR / "boundary.onnx"
 N_CLASSES = 8  # background, F1..F6, palm
-_AROUND = np.ones((3, 3), np.uint8)
+_AROUND = np.ones((3, 3), np.uint8)  # a pixel's (or a cell's) eight neighbours
 
 
 @dataclass(frozen=True)
@@ -205,7 +205,7 @@ class LearnedDetector:
             # twenty times as much)
             f5, f6 = 1 + FINGERS.index("F5"), 1 + FINGERS.index("F6")
             thumbs = ((e[:, f5] == 1.0) | (e[:, f6] == 1.0)).view(np.uint8)
-            near = [cv2.dilate(t, np.ones((3, 3), np.uint8)).view(bool) for t in thumbs]
+            near = [cv2.dilate(t, _AROUND).view(bool) for t in thumbs]
         tips = self._tips(
             heat_out, balls, crops, np.array(radii), [calib.views[n].size for n in names], coarse
         )

@@ -28,7 +28,7 @@ import cv2
 import numpy as np
 from numba import njit
 
-from vision.detect import fit_disks, outline_offset, refit_partial
+from vision.detect import fit_disks, looks_whole, outline_offset, refit_partial
 
 
 @njit(cache=True, nogil=True)
@@ -375,11 +375,11 @@ def refine_tips(
     # pixel on the ball's edge is a blend of the ball and whichever of them it borders, so it is placed
     # on that line (with two, water and body, the rim's blends fell short of the split and the tips
     # were 0.047 mm off in 3D (median) rather than 0.039, `softhand eval-vision --detector learned`)
-    two = ok & (n_out >= 24)
+    clustered = ok & (n_out >= 24)
     outs = _k_means(pts, weight, _N_SURROUNDINGS)  # of every other pixel of the ring: enough for colours
     axes = mu_in[:, None] - outs
     norms = np.einsum("tkc,tkc->tk", axes, axes)
-    low = ok & (~two | (np.sqrt(norms.min(axis=1)) < min_contrast))
+    low = ok & (~clustered | (np.sqrt(norms.min(axis=1)) < min_contrast))
     outs[low] = mu_out[low, None]  # a thin ring, or a weak contrast with one of its colours: its median
     axes = mu_in[:, None] - outs
     norms = np.einsum("tkc,tkc->tk", axes, axes)
@@ -428,14 +428,7 @@ def refine_tips(
     # outline's pixel steps wanders by a few hundredths of a pixel more (tips' median error in 3D
     # 0.048 → 0.047 mm over three seeds, `softhand eval-vision --detector learned`)
     area, cx, cy, bw, bh = largest.T
-    full = np.pi * fit_r * fit_r
-    whole = (
-        ok
-        & (np.abs(area - full) < 0.06 * full)
-        & (np.abs(bw - 2 * fit_r) < 2.5)
-        & (np.abs(bh - 2 * fit_r) < 2.5)
-        & (np.hypot(cx - centres[:, 0], cy - centres[:, 1]) < 1.0)
-    )
+    whole = ok & looks_whole(area, bw, bh, fit_r) & (np.hypot(cx - centres[:, 0], cy - centres[:, 1]) < 1.0)
     centres[whole] = np.stack([cx[whole], cy[whole]], axis=1)
     ok &= np.all(np.isfinite(centres), axis=1)
     return centres, support, ok
