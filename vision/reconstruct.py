@@ -90,6 +90,12 @@ def _nan_config() -> HandConfig:
     return HandConfig(np.full(3, np.nan), np.full(6, np.nan), np.full(6, np.nan))
 
 
+def _axis_key(f: str, tip: Tip3D, name: str) -> tuple:
+    """The local-axis cache's key of finger ``f``'s tip in view ``name``: the same tip, as measured this
+    frame (the cache is cleared for every frame's detections)."""
+    return (f, name, *tip.position.tolist())
+
+
 class Reconstructor:
     """Reconstructs hand poses from composite frames of one calibration.
 
@@ -265,7 +271,7 @@ class Reconstructor:
         return tips
 
     def _axis(self, f: str, tip: Tip3D, det: Detections, name: str) -> LocalAxis | None:
-        key = (f, name, *tip.position.tolist())  # the same tip, as measured this frame
+        key = _axis_key(f, tip, name)
         cache = self._axis_cache
         if cache.get("frame") is not det:
             cache.clear()
@@ -321,7 +327,7 @@ class Reconstructor:
             cache["frame"] = det
         keys, reqs = [], []
         for f, tip, name in wanted:
-            key = (f, name, *tip.position.tolist())  # the same tip, as measured this frame
+            key = _axis_key(f, tip, name)
             if key in cache:
                 continue
             req = self._axis_request(f, tip, det, name)
