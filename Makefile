@@ -33,7 +33,7 @@ bench: $(STAMP)
 
 models: $(STAMP)
 	$(BIN)/python -m pip install --quiet -e '.[dev,train]'
-	$(BIN)/python -m vision.training.make_models
+	$(BIN)/python -m training.make_models
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache .ruff_cache

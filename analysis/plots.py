@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import matplotlib
 
@@ -12,10 +11,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from analysis.human import HUMAN_FINGERS, ROBOT_TO_HUMAN
+from analysis.result import AnalysisResult
 from kinematics.names import CHANNELS, FINGER_LABELS, FINGERS, PALM
-
-if TYPE_CHECKING:
-    from analysis.pipeline import AnalysisResult
 
 COLOURS = dict(zip(CHANNELS, plt.get_cmap("tab10").colors, strict=False))
 HUMAN_COLOURS = {h: COLOURS[f] for f, h in ROBOT_TO_HUMAN.items() if h is not None}

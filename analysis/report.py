@@ -13,17 +13,15 @@ import json
 import math
 from dataclasses import asdict
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from analysis.human import HUMAN_FINGERS, ROBOT_TO_HUMAN
+from analysis.indexes import GraspEfficacy
 from analysis.plots import write_plots
+from analysis.result import AnalysisResult
 from kinematics.names import CHANNELS, FINGER_LABELS, FINGERS
-
-if TYPE_CHECKING:
-    from analysis.indexes import GraspEfficacy
-    from analysis.pipeline import AnalysisResult
 
 
 def _num(v: Any, digits: int = 4) -> float | None:

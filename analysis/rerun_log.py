@@ -11,14 +11,12 @@ from __future__ import annotations
 
 import uuid
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 import rerun as rr
 from rerun.chunk import RrdReader
 
-if TYPE_CHECKING:
-    from analysis.pipeline import AnalysisResult
+from analysis.result import AnalysisResult
 
 DEFAULT_APPLICATION_ID = "softhand"
 

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import hal
 from controller import TrialRunner, parse_trial
-from hal.sim.process import ROOT, SimProcess
+from sim.process import ROOT, SimProcess
 
 TRIAL = """\
 [trial]

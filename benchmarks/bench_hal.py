@@ -16,7 +16,7 @@ import numpy as np
 from pymodbus.client import ModbusTcpClient
 
 import hal
-from hal.sim.process import SimProcess
+from sim.process import SimProcess
 
 BLOCK = 25  # cycles per block; blocks of the three clients alternate
 REPEATS = 80

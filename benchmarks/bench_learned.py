@@ -19,14 +19,14 @@ import time
 import cv2
 import numpy as np
 
+from evaluation.conditions import HARD_REALISM
 from kinematics import HandModel
-from softhand.store import load_workspace
+from sim.render import Bottle, Renderer
 from vision.calib import sim_calib
 from vision.detect import ColourDetector
-from vision.learned.conditions import HARD_REALISM
 from vision.learned.detector import LearnedDetector
 from vision.reconstruct import Reconstructor
-from vision.render import Bottle, Renderer
+from vision.store import load_workspace
 
 FRAMES = 60
 PASSES = 3

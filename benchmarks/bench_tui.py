@@ -120,7 +120,7 @@ RENDERS: list[float] = []
 
 def run() -> list[str]:
     from controller.reconstruct_proc import ProcessReconstructor
-    from hal.sim.process import ROOT, SimProcess
+    from sim.process import ROOT, SimProcess
     from softhand.commands.tui import make_factory
     from tui.app import SoftHandApp
     from tui.widgets.channels import ChannelTable

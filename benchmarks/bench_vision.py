@@ -19,9 +19,9 @@ import numpy as np
 
 from kinematics.model import HandModel
 from kinematics.workspace import WorkspaceDatabase
+from sim.render import Renderer
 from vision.calib import sim_calib
 from vision.reconstruct import Reconstructor
-from vision.render import Renderer
 
 FRAMES = 60
 PASSES = 5

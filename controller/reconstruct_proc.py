@@ -36,9 +36,9 @@ def _serve(conn: Any, calib_path: str, points: int, nice: int) -> None:
     with contextlib.suppress(OSError):
         os.nice(nice)
     from kinematics import HandModel
-    from softhand.store import load_workspace
     from vision.calib import load_calib
     from vision.reconstruct import Reconstructor
+    from vision.store import load_workspace
 
     try:
         calib = load_calib(calib_path)

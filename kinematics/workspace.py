@@ -8,7 +8,7 @@ the slope angle α of the centreline in the y–z plane (the left/right views).
 
 The database is plain arrays (:meth:`WorkspaceDatabase.to_arrays` / :meth:`from_arrays`), with the
 geometry fingerprint and the requested size, so a stored copy can tell when it is stale. Reading and
-writing files is the application's job (``softhand.store``).
+writing files is the application's job (``vision.store``).
 """
 
 from __future__ import annotations

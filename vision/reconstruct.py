@@ -100,7 +100,7 @@ class Reconstructor:
     """Reconstructs hand poses from composite frames of one calibration.
 
     ``database`` is the workspace database of ``model`` (built here when not given; pass the stored one,
-    ``softhand.store.load_workspace``, to save the build time). The measured tip directions weigh in the
+    ``vision.store.load_workspace``, to save the build time). The measured tip directions weigh in the
     mapping as mm of tip error per rad: ``direction_scale_mm`` in the database lookup, which picks the
     pose the refinement starts from (the position alone leaves θ/φ ambiguities of many grid steps), and
     ``long_direction_scale_mm`` / ``thumb_direction_scale_mm`` in the refinement itself. Image

@@ -84,9 +84,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def build_reconstructor(calib_path: Path | None):
     from kinematics import HandModel
-    from softhand.store import load_workspace
     from vision.calib import load_calib
     from vision.reconstruct import Reconstructor
+    from vision.store import load_workspace
 
     calib = load_calib(calib_path or DEFAULT_CALIB)
     model = HandModel()
@@ -114,7 +114,7 @@ def execute_trial(
     errors (exit code 2) for bad input before anything is written to a device."""
     import hal
     from controller import TrialRunner, load_trial
-    from controller.truth import compare, fetch_truth, truth_base
+    from evaluation.rig_truth import compare, fetch_truth, truth_base
 
     config = hal.load_rig(rig_path)
     trial = load_trial(trial_path, config)  # refuses a bad trial before anything connects
@@ -123,7 +123,7 @@ def execute_trial(
     with ExitStack() as stack:
         simproc = None
         if sim:
-            from hal.sim.process import SimProcess
+            from sim.process import SimProcess
 
             simproc = SimProcess(
                 rig=rig_path, camera=vision, fps=fps, startup_timeout_s=30.0, own_process_group=True

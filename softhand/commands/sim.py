@@ -40,7 +40,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from hal.config import load_rig
-    from hal.sim.app import SimOptions, run_sim
+    from sim.app import SimOptions, run_sim
 
     config = load_rig(args.rig)
     options = SimOptions(

@@ -5,7 +5,7 @@
 
 The rig, the camera and the reconstruction are opened in a worker thread once the screen is up (the
 banner says CONNECTING); quitting aborts a running trial, vents the rig and closes everything, the
-simulator process last. The simulator process (:class:`hal.sim.process.SimProcess`) and the
+simulator process last. The simulator process (:class:`sim.process.SimProcess`) and the
 reconstruction process are the ones ``softhand run`` uses.
 """
 
@@ -100,7 +100,7 @@ def run(args: argparse.Namespace) -> int:
     sim = None
     vision = not args.no_vision
     if args.sim:
-        from hal.sim.process import SimProcess
+        from sim.process import SimProcess
 
         sim = SimProcess(rig=args.sim_rig, camera=vision, fps=args.fps, startup_timeout_s=30.0).start()
         config = sim.rig_config()  # the sim's rig file, pointed at the port it chose

@@ -11,18 +11,10 @@ import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
+from evaluation.vision_eval import RECONSTRUCTED, evaluate
 from kinematics import FINGERS, PALM, HandModel
 from kinematics.names import frame_columns
-from softhand.store import load_workspace
-
-RECONSTRUCTED = (
-    "A frame counts as reconstructed when all six fingers are: the fingertip found in at least two views "
-    "that agree within 2.5 mm, and the workspace mapping explaining it within its residual limit "
-    "(4 mm); the palm angles then follow from the fingers they carry. Angle errors are taken over the "
-    "fingers that were reconstructed."
-)
+from vision.store import load_workspace
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -75,7 +67,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--hard",
         action="store_true",
         help="hard conditions: a bottle occluding every frame in a turbid, badly lit tank with colour casts "
-        "and bubbles (vision.learned.conditions)",
+        "and bubbles (evaluation.conditions)",
     )
     e.add_argument("--json", action="store_true", help="print one JSON object")
     e.set_defaults(func=_eval)
@@ -176,127 +168,6 @@ def _progress(done: int, total: int | None, ok: int, seconds: float) -> None:
 
 
 # -- eval-vision ----------------------------------------------------------------------------------
-
-
-def _stats(values: list[float]) -> dict[str, float | None]:
-    a = np.asarray([v for v in values if math.isfinite(v)], float)
-    if a.size == 0:
-        return {"median": None, "p95": None, "max": None, "n": 0}
-    return {
-        "median": float(np.median(a)),
-        "p95": float(np.percentile(a, 95)),
-        "max": float(a.max()),
-        "n": int(a.size),
-    }
-
-
-def evaluate(
-    frames: int,
-    seed: int = 0,
-    occlusion: bool = False,
-    noise: bool = False,
-    calib_path: Path | None = None,
-    detector: str = "colour",
-    hard: bool = False,
-) -> dict[str, Any]:
-    """Render ``frames`` random poses, reconstruct them and return the accuracy figures (degrees, mm).
-
-    The frames depend only on ``seed`` and the conditions, so two detectors evaluated with the same
-    arguments see the same frames. ``hard`` implies ``occlusion`` (vision.learned.conditions).
-    """
-    from kinematics.slope import line_angle_diff
-    from vision.calib import load_calib, sim_calib
-    from vision.learned.conditions import HARD_REALISM
-    from vision.learned.scoring import MaskScorer
-    from vision.learned.select import make_detector
-    from vision.reconstruct import Reconstructor
-    from vision.render import Bottle, Realism, Renderer
-
-    calib = load_calib(calib_path) if calib_path else sim_calib()
-    model = HandModel()
-    database, _, _ = load_workspace(model)
-    occlusion = occlusion or hard
-    realism = HARD_REALISM if hard else (Realism.noisy() if noise else Realism())
-    renderer = Renderer(calib, model, realism, seed=seed)
-    learned = detector == "learned"
-    det = make_detector(detector, finger_labels=True) if learned else make_detector(detector)
-    recon = Reconstructor(calib, model, database, detector=det)
-    scorer = MaskScorer(renderer) if learned else None
-    rng = np.random.default_rng(seed)
-    theta_err: dict[str, list[float]] = {f: [] for f in FINGERS}
-    phi_err: dict[str, list[float]] = {f: [] for f in FINGERS}
-    tip_err: dict[str, list[float]] = {f: [] for f in FINGERS}
-    slope_err: dict[str, list[float]] = {f: [] for f in FINGERS[4:]}
-    finger_ok = {f: 0 for f in FINGERS}
-    palm_err: dict[str, list[float]] = {p: [] for p in PALM}
-    reasons: dict[str, int] = {}
-    timings: dict[str, list[float]] = {}
-    n_ok = 0
-    started = time.perf_counter()
-    for k in range(frames):
-        config = model.random_config(rng)
-        bottle = Bottle.random(rng) if occlusion else None
-        truth = renderer.render(config, bottle=bottle, frame_index=k, labels=learned)
-        result = recon.reconstruct(truth.image, k)
-        if scorer is not None:
-            scorer.add(truth, result.detections)
-        n_ok += int(result.ok)
-        if not result.ok:
-            key = result.failure.split(":", 1)[-1].split("(")[0].strip()[:70] if result.failure else "unknown"
-            reasons[key] = reasons.get(key, 0) + 1
-        for name, ms in result.timings_ms.items():
-            timings.setdefault(name, []).append(ms)
-        for i, f in enumerate(FINGERS):
-            fr = result.fingers[f]
-            if np.all(np.isfinite(fr.tip_mm)):
-                tip_err[f].append(float(np.linalg.norm(fr.tip_mm - truth.pose.tips[i])))
-            if fr.ok:
-                finger_ok[f] += 1
-                theta_err[f].append(abs(math.degrees(fr.theta - config.theta[i])))
-                phi_err[f].append(abs(math.degrees(fr.phi - config.phi[i])))
-            if f in slope_err and fr.slope_rad is not None:
-                d = float(line_angle_diff(fr.slope_rad, truth.pose.thumb_slopes[i - 4]))
-                slope_err[f].append(abs(math.degrees(d)))
-        for j, p in enumerate(PALM):
-            if result.palm_ok[j]:
-                palm_err[p].append(abs(math.degrees(result.config.palm[j] - config.palm[j])))
-    seconds = time.perf_counter() - started
-    all_theta = [v for f in FINGERS for v in theta_err[f]]
-    return {
-        "frames": frames,
-        "seed": seed,
-        "occlusion": occlusion,
-        "noise": noise,
-        "hard": hard,
-        "detector": detector,
-        "reconstruction_rate": n_ok / frames if frames else 0.0,
-        "definition": RECONSTRUCTED,
-        "bending_error_deg": _stats(all_theta),
-        # fingers reported ok whose bending is still off by more than 5°: confident and wrong
-        "bending_outliers": {
-            "over_deg": 5.0,
-            "count": sum(v > 5.0 for v in all_theta),
-            "share": (sum(v > 5.0 for v in all_theta) / len(all_theta)) if all_theta else None,
-        },
-        "deflection_error_deg": _stats([v for f in FINGERS for v in phi_err[f]]),
-        "palm_error_deg": _stats([v for p in PALM for v in palm_err[p]]),
-        "tip_error_mm": _stats([v for f in FINGERS for v in tip_err[f]]),
-        "thumb_slope_error_deg": _stats([v for f in slope_err for v in slope_err[f]]),
-        "per_finger": {
-            f: {
-                "ok_rate": finger_ok[f] / frames if frames else 0.0,
-                "bending_error_deg": _stats(theta_err[f]),
-                "deflection_error_deg": _stats(phi_err[f]),
-                "tip_error_mm": _stats(tip_err[f]),
-            }
-            for f in FINGERS
-        },
-        "per_palm": {p: _stats(palm_err[p]) for p in PALM},
-        "segmentation_iou": scorer.report() if scorer is not None else None,
-        "failures": dict(sorted(reasons.items(), key=lambda kv: -kv[1])),
-        "timings_ms": {k: float(np.mean(v)) for k, v in timings.items()},
-        "seconds": seconds,
-    }
 
 
 def _fmt(s: dict[str, Any], unit: str) -> str:

@@ -11,7 +11,7 @@ import numpy as np
 
 from kinematics import FINGERS, HandModel
 from kinematics.workspace import DEFAULT_POINTS
-from softhand.store import load_geometry, load_workspace, read_workspace, workspace_path
+from vision.store import load_geometry, load_workspace, read_workspace, workspace_path
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

@@ -12,7 +12,7 @@ import time
 import numpy as np
 
 from kinematics.model import HandConfig
-from vision.sim_camera import SimCamera
+from sim.camera import SimCamera
 
 T0 = time.monotonic_ns()
 

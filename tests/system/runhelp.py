@@ -13,7 +13,7 @@ from pathlib import Path
 
 from rerun.chunk import RrdReader
 
-from hal.sim.process import ROOT
+from sim.process import ROOT
 from tests.system.simrig import SIM_TOML, SimRig
 
 SHORT_BIDIRECTIONAL = """\

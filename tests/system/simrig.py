@@ -1,9 +1,9 @@
-"""``softhand sim`` in a subprocess for system tests (see :mod:`hal.sim.process`).
+"""``softhand sim`` in a subprocess for system tests (see :mod:`sim.process`).
 
     from tests.system.simrig import SimRig
     with SimRig(rtu_pty=True, board_pty=True) as sim:
         rig = hal.open_rig(sim.rig_config())        # pointed at this sim's Modbus TCP port
-        sim.control.fault("no_reply", count=1)      # hal.sim.control.SimControl
+        sim.control.fault("no_reply", count=1)      # sim.control.SimControl
         sim.truth()                                 # the plant's ground truth
 
 ``SimRig(port=0, rtu_pty=..., rtu_tcp=..., board_pty=..., camera=..., camera_port=0, fps=30, seed=0)``;
@@ -14,7 +14,7 @@ The ``sim_rig`` fixture in tests/system/conftest.py yields a started one (RTU an
 
 from __future__ import annotations
 
-from hal.sim.process import ENDPOINT_NAMES, ROOT, SIM_TOML, SimProcess
+from sim.process import ENDPOINT_NAMES, ROOT, SIM_TOML, SimProcess
 
 SimRig = SimProcess
 

@@ -35,8 +35,8 @@ def _rows(path: Path) -> list[dict[str, str]]:
 
 @pytest.mark.timeout(180)
 def test_reconstructed_run_is_analysed(tmp_path):
+    from sim.render import Renderer
     from vision.calib import load_calib
-    from vision.render import Renderer
 
     truth = write_synthetic_run(tmp_path / "truth", seed=5, fps=4.0, failures=False, rrd=False)
     rows = _rows(truth / "frames.csv")

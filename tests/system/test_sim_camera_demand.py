@@ -9,9 +9,9 @@ from collections.abc import Iterator
 
 import pytest
 
-from hal.sim.app import wait_until
 from kinematics.model import HandConfig
-from vision.sim_camera import BOUNDARY, SimCamera
+from sim.app import wait_until
+from sim.camera import BOUNDARY, SimCamera
 
 IDLE_S = 0.3
 

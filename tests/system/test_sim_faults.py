@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import hal
-from hal.sim.app import wait_until
+from sim.app import wait_until
 from tests.system.simrig import SimRig
 
 

@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 import hal
-from hal.sim.app import wait_until
 from kinematics.names import CHANNELS
+from sim.app import wait_until
 from tests.system.simrig import SimRig
 
 STEP = np.array([80.0, 120.0, -40.0, 30.0, 60.0, -20.0, 20.0, 100.0, -50.0])

@@ -14,7 +14,7 @@ from analysis.runfolder import read_events, read_run, read_samples
 from controller import ControllerError, RunnerState, TrialError, TrialRunner, parse_trial
 from controller import events as ev
 from hal.errors import LinkLost
-from hal.sim.twin import SimulatedRig
+from sim.twin import SimulatedRig
 
 # A generous sensor timeout and loop watchdog: the test machine is shared and can stall a thread for a
 # few hundred ms; the interlocks themselves are tested with injected faults below and in test_safety.

@@ -8,9 +8,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from hal.errors import RigConfigError
-from hal.sim.plant import Plant, PlantParams
 from kinematics.geometry import HandGeometry
 from kinematics.names import FINGERS
+from sim.plant import Plant, PlantParams
 
 MS = 1_000_000
 

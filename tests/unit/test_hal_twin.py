@@ -9,7 +9,7 @@ import pytest
 
 import hal
 from hal import roles
-from hal.sim.twin import ManualClock, SimulatedRig
+from sim.twin import ManualClock, SimulatedRig
 
 SIM = Path(__file__).resolve().parents[2] / "examples" / "rigs" / "sim.toml"
 

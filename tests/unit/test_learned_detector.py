@@ -8,16 +8,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from evaluation.conditions import HARD_REALISM
+from evaluation.truth import seen_labels
 from kinematics import FINGERS, HandModel
-from softhand.store import load_workspace
+from sim.render import LABEL_FINGER, LABEL_MARKER, Bottle, Realism, Renderer
 from vision.calib import Calibration, sim_calib
 from vision.detect import ColourDetector, Detector
 from vision.errors import VisionError
-from vision.learned.conditions import HARD_REALISM
 from vision.learned.detector import BOUNDARY_MODEL, TIPS_MODEL, LearnedDetector, LearnedViewDetections
-from vision.learned.truth import seen_labels
 from vision.reconstruct import Reconstructor
-from vision.render import LABEL_FINGER, LABEL_MARKER, Bottle, Realism, Renderer
+from vision.store import load_workspace
 
 pytestmark = pytest.mark.timeout(120)
 

@@ -6,7 +6,8 @@ import argparse
 
 import pytest
 
-from softhand.commands.vision import _eval, evaluate
+from evaluation.vision_eval import evaluate
+from softhand.commands.vision import _eval
 
 pytestmark = pytest.mark.timeout(120)
 

@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from evaluation.truth import seen_labels
 from kinematics import HandModel
+from sim.render import LABEL_BOTTLE, Bottle, Realism, Renderer
+from training.dataset import N_CLASSES, build, class_map, downscale_classes, split
 from vision.calib import sim_calib
 from vision.learned.preprocess import frame_batch, grid_to_view, to_input, view_to_grid
-from vision.learned.truth import seen_labels
-from vision.render import LABEL_BOTTLE, Bottle, Realism, Renderer
-from vision.training.dataset import N_CLASSES, build, class_map, downscale_classes, split
 
 
 def test_grid_maps_round_trip_and_keep_axes_apart() -> None:

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from kinematics import HandModel
-from softhand.store import StoreError, load_geometry, load_workspace, read_workspace, save_workspace
+from vision.store import StoreError, load_geometry, load_workspace, read_workspace, save_workspace
 
 
 def test_workspace_is_cached_and_rebuilt_when_stale(tmp_path):

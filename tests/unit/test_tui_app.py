@@ -16,8 +16,8 @@ from textual.widgets import Select
 
 import hal
 from controller import TrialRunner
-from hal.sim.twin import SimulatedRig
 from kinematics.names import CHANNELS
+from sim.twin import SimulatedRig
 from tests.system.tui_helpers import LOOP_WATCHDOG_S, screen_text, tolerant, until, write_trials
 from tests.unit.tui_fakes import FakeConnection
 from tui.app import SoftHandApp

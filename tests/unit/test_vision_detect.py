@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from kinematics.model import HandModel
+from sim.render import Renderer
 from vision.calib import sim_calib
 from vision.detect import (
     ColourDetector,
@@ -17,7 +18,6 @@ from vision.detect import (
     median_offset,
     outline_offset,
 )
-from vision.render import Renderer
 
 
 def test_colour_detector_is_a_detector():

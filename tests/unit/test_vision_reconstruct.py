@@ -10,10 +10,10 @@ from kinematics.model import HandConfig, HandModel
 from kinematics.names import FINGERS
 from kinematics.slope import line_angle_diff
 from kinematics.workspace import WorkspaceDatabase
+from sim.render import Renderer
 from vision.boundary import AxisRequest, combine_directions, combine_directions_many, local_axes
 from vision.calib import sim_calib
 from vision.reconstruct import Reconstructor
-from vision.render import Renderer
 
 
 @pytest.fixture(scope="module")

@@ -9,9 +9,9 @@ import pytest
 
 from kinematics.model import HandConfig, HandModel
 from kinematics.names import FINGERS
+from sim.render import LABEL_MARKER, Bottle, Realism, Renderer
 from vision.calib import Calibration, default_calib_path, sim_calib
 from vision.framecode import draw_frame_code, read_frame_code
-from vision.render import LABEL_MARKER, Bottle, Realism, Renderer
 
 
 def _orange(img: np.ndarray, xy: np.ndarray, radius: float = 6.0) -> bool:
@@ -117,7 +117,7 @@ def _arc(n: int, bend_rad: float, radius_px: float, squash: float = 1.0) -> np.n
 def test_tube_outline_shortcut_fills_the_same_pixels(xy):
     import cv2
 
-    from vision.render import _RIM_WIDENING_PX, _fill_tube, _tube_shape, _tube_shapes
+    from sim.render import _RIM_WIDENING_PX, _fill_tube, _tube_shape, _tube_shapes
 
     r = 14.6
     full = np.zeros((260, 260), np.uint8)

@@ -1,6 +1,6 @@
 """Pre-processing of view crops for the learned models, and the coordinate maps between a view and a model.
 
-Training (:mod:`vision.training`) and the runtime (:mod:`vision.learned.detector`) both call these
+Training (:mod:`training`) and the runtime (:mod:`vision.learned.detector`) both call these
 functions, so what a model sees at run time is what it was trained on.
 
 A model input is a batch ``(N, 3, S, S)`` float32: each view cut from the composite frame with its mirror

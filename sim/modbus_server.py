@@ -23,7 +23,7 @@ from pymodbus.server import ModbusSerialServer, ModbusTcpServer
 from pymodbus.simulator import DataType, SimData, SimDevice
 
 from hal.errors import HalError
-from hal.sim.device import SimRigDevice
+from sim.device import SimRigDevice
 
 logging.getLogger("pymodbus.logging").setLevel(logging.CRITICAL)
 

@@ -37,9 +37,9 @@ import numpy as np
 
 from kinematics.model import HandConfig, HandModel
 from kinematics.names import FINGERS
+from sim.render import Renderer
 from vision.calib import Calibration, sim_calib
 from vision.errors import VisionError
-from vision.render import Renderer
 
 FAULTS = ("frozen", "corrupt")
 BOUNDARY = "softhandframe"

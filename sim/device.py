@@ -20,9 +20,9 @@ import numpy as np
 
 from hal.codec import decode, encode, raw_range
 from hal.config import RigConfig
-from hal.sim.faults import FaultBoard
-from hal.sim.plant import Plant, PlantParams, TrueState
 from kinematics.names import CHANNELS
+from sim.faults import FaultBoard
+from sim.plant import Plant, PlantParams, TrueState
 
 
 class SimRigDevice:

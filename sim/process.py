@@ -4,7 +4,7 @@ For tests and benchmarks in any package (``tests/system/simrig.py`` re-exports i
 
     with SimProcess(rtu_pty=True) as sim:
         rig = hal.open_rig(sim.rig_config())       # a RigConfig pointing at this sim's Modbus TCP port
-        sim.control.fault("no_reply", count=1)     # hal.sim.control.SimControl
+        sim.control.fault("no_reply", count=1)     # sim.control.SimControl
         sim.truth()                                # the plant's true state
 
 The ``sim_rig`` fixture (tests/system/conftest.py) gives a started one without camera.
@@ -25,9 +25,9 @@ from typing import Any
 import hal
 from hal.config import RigConfig
 from hal.errors import HalError
-from hal.sim.control import SimControl
+from sim.control import SimControl
 
-ROOT = Path(__file__).resolve().parents[2]  # the checkout: softhand runs from here
+ROOT = Path(__file__).resolve().parents[1]  # the checkout: softhand runs from here
 SIM_TOML = ROOT / "examples" / "rigs" / "sim.toml"
 ENDPOINT_NAMES = ("modbus-tcp", "modbus-rtu-tcp", "modbus-rtu", "serial-board", "control", "camera")
 

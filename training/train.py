@@ -12,9 +12,9 @@ from torch import nn
 from torch.nn import functional as F
 
 from kinematics.names import FINGERS
+from training.dataset import N_CLASSES, CropSet
+from training.nets import upsample_logits
 from vision.learned.preprocess import to_input
-from vision.training.dataset import N_CLASSES, CropSet
-from vision.training.nets import upsample_logits
 
 #: Gaussian radius of a keypoint target, grid cells.
 TIP_SIGMA = 1.0

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from kinematics.names import FINGERS
-from vision.render import LABEL_BOTTLE_LABEL, LABEL_MARKER, Realism, Renderer, RenderResult
+from sim.render import LABEL_BOTTLE_LABEL, LABEL_MARKER, Realism, Renderer, RenderResult
 
 
 def seen_labels(

@@ -17,11 +17,11 @@ from dataclasses import dataclass
 from typing import Any, TextIO
 
 from hal.config import RigConfig
-from hal.sim.board import BoardServer
-from hal.sim.control import ControlServer
-from hal.sim.device import SimRigDevice
-from hal.sim.faults import FaultBoard
-from hal.sim.modbus_server import PtyPair, start_rtu_pty, start_tcp
+from sim.board import BoardServer
+from sim.control import ControlServer
+from sim.device import SimRigDevice
+from sim.faults import FaultBoard
+from sim.modbus_server import PtyPair, start_rtu_pty, start_tcp
 
 #: How often the plant is advanced and the watchdog checked when no request arrives.
 TICK_S = 0.01
@@ -123,7 +123,7 @@ class SimApp:
 
     def _start_camera(self, opts: SimOptions) -> None:
         try:
-            from vision.sim_camera import SimCamera
+            from sim.camera import SimCamera
         except ImportError as exc:
             print(f"camera: unavailable ({exc})", file=self.out, flush=True)
             return

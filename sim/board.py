@@ -14,8 +14,8 @@ import numpy as np
 
 from hal.board_protocol import MAX_LINE, frame, parse
 from hal.errors import BadReply
-from hal.sim.device import SimRigDevice
 from kinematics.names import CHANNELS
+from sim.device import SimRigDevice
 
 
 class BoardServer:

@@ -3,14 +3,14 @@
 Poses are drawn as ``softhand eval-vision`` draws them (``HandModel.random_config``, a bottle in half of
 the frames), but from their own seed stream (:data:`TRAIN_SEED`), so evaluation frames are never training
 frames. Each frame is rendered clean with labels, then every view crop gets its own domain randomisation
-(:func:`vision.training.augment.augment`). The last ``val_share`` of the frames is held out.
+(:func:`training.augment.augment`). The last ``val_share`` of the frames is held out.
 
 Per crop (S = model input size, G = S / 4 the keypoint grid):
 
 * ``images`` (S, S, 3) uint8 BGR, as :func:`vision.learned.preprocess.resize_view` makes them;
 * ``classes`` (S, S) uint8: 0 background (and bottle), 1..6 finger F1..F6 (body and its ball), 7 palm,
   the class covering most of each model pixel, as seen through the bottle's wall
-  (:mod:`vision.learned.truth`);
+  (:mod:`evaluation.truth`);
 * ``marker`` (S, S) uint8: the share (0..255) of each model pixel covered by a fingertip ball;
 * ``tips`` (6, 3) float32: grid coordinates (x, y) of each fingertip centre and 1 where its ball is at
   least half visible in the view (0: no target).
@@ -23,13 +23,13 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from evaluation.truth import seen_labels
 from kinematics.model import HandModel
 from kinematics.names import FINGERS
+from sim.render import LABEL_FINGER, LABEL_MARKER, LABEL_PALM, Bottle, Realism, Renderer
+from training.augment import augment
 from vision.calib import Calibration, sim_calib
 from vision.learned.preprocess import resize_view, view_to_grid
-from vision.learned.truth import seen_labels
-from vision.render import LABEL_FINGER, LABEL_MARKER, LABEL_PALM, Bottle, Realism, Renderer
-from vision.training.augment import augment
 
 TRAIN_SEED = 20261212
 N_CLASSES = 8  # background, F1..F6, palm

@@ -1,6 +1,6 @@
 """Domain randomisation of rendered view crops: what a real tank does to the picture, drawn wide.
 
-The renderer's own realism (:class:`vision.render.Realism`) covers one range of each effect; training
+The renderer's own realism (:class:`sim.render.Realism`) covers one range of each effect; training
 draws every effect from a wider range, per crop, and adds what the renderer lacks (other backgrounds,
 colour casts beyond a gain, gamma), so that the models do not learn one tank. The order follows a
 camera: scene (background, bubbles) → water (colour cast, turbidity) → optics (blur) → sensor (noise).
@@ -11,7 +11,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from vision.render import LABEL_BACKGROUND
+from sim.render import LABEL_BACKGROUND
 
 _WATER_BGR = np.array([118.0, 104.0, 52.0])
 

@@ -20,11 +20,11 @@ from hal.config import RigConfig
 from hal.errors import HalError
 from hal.limits import check_setpoints
 from hal.roles import PressureSample, RigStatus
-from hal.sim.device import SimRigDevice
-from hal.sim.faults import FaultBoard
-from hal.sim.plant import TrueState
 from hal.stats import LinkStats
 from kinematics.model import HandConfig
+from sim.device import SimRigDevice
+from sim.faults import FaultBoard
+from sim.plant import TrueState
 
 
 class ManualClock:

@@ -1,6 +1,6 @@
 """``make models``: render the training set, train both models, export them to ONNX with model cards.
 
-    python -m vision.training.make_models [--frames 560] [--size 128] [--tip-epochs 8] [--seg-epochs 8]
+    python -m training.make_models [--frames 560] [--size 128] [--tip-epochs 8] [--seg-epochs 8]
                                           [--seg-stride 2] [--seg-head shuffle|bilinear]
                                           [--only tips|boundary|tips-card] [--out DIR]
 
@@ -22,10 +22,9 @@ import numpy as np
 import torch
 
 from kinematics.names import FINGERS
-from vision.learned.preprocess import to_input
-from vision.training import dataset
-from vision.training.nets import BoundaryUNet, TipNet
-from vision.training.train import (
+from training import dataset
+from training.nets import BoundaryUNet, TipNet
+from training.train import (
     TIP_SIGMA,
     export_onnx,
     predict,
@@ -34,8 +33,9 @@ from vision.training.train import (
     train_tipnet,
     train_unet,
 )
+from vision.learned.preprocess import to_input
 
-MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
+MODELS_DIR = Path(__file__).resolve().parent.parent / "vision" / "models"
 
 
 def _card(title: str, body: list[str]) -> str:
@@ -43,9 +43,7 @@ def _card(title: str, body: list[str]) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(
-        prog="python -m vision.training.make_models", description=__doc__.split("\n")[0]
-    )
+    ap = argparse.ArgumentParser(prog="python -m training.make_models", description=__doc__.split("\n")[0])
     ap.add_argument("--frames", type=int, default=560, help="rendered frames (5 view crops each)")
     ap.add_argument("--size", type=int, default=128, help="model input size S (views are resized to S×S)")
     ap.add_argument("--tip-epochs", type=int, default=8)
@@ -76,7 +74,7 @@ def main(argv: list[str] | None = None) -> int:
     torch.set_num_threads(1)
     torch.set_num_interop_threads(1)
     args.out.mkdir(parents=True, exist_ok=True)
-    command = "python -m vision.training.make_models " + " ".join(argv if argv is not None else sys.argv[1:])
+    command = "python -m training.make_models " + " ".join(argv if argv is not None else sys.argv[1:])
 
     t0 = time.perf_counter()
     print(f"rendering {args.frames} frames (seed {args.seed}) ...", flush=True)
@@ -86,10 +84,10 @@ def main(argv: list[str] | None = None) -> int:
     print(f"  {len(train)} training crops, {len(val)} held-out crops ({t_data:.0f} s)", flush=True)
     env = f"torch {torch.__version__}, 1 thread, {platform.machine()}"
     data_line = (
-        f"- Data: {len(data)} view crops from {args.frames} frames rendered by `vision.render.Renderer` "
+        f"- Data: {len(data)} view crops from {args.frames} frames rendered by `sim.render.Renderer` "
         f"(simulated rig, `examples/calib/sim.toml`), poses `HandModel.random_config`, a random bottle in "
         f"half of the frames, seed {args.seed} (evaluation uses other seeds); per-crop domain randomisation "
-        "(`vision.training.augment`: random backgrounds, bubbles, lighting gain and colour cast, turbidity, "
+        "(`training.augment`: random backgrounds, bubbles, lighting gain and colour cast, turbidity, "
         f"gamma, blur, sensor noise). Split by frame: {len(train)} training, {len(val)} held-out crops."
     )
 
@@ -250,7 +248,7 @@ def _make_boundary(
                     )
                 ),
                 "- Targets: the renderer's labels as seen through the bottle's translucent wall "
-                "(`vision.learned.truth`), area-resized.",
+                "(`evaluation.truth`), area-resized.",
                 f"- Size: {n_seg} parameters, {seg_path.stat().st_size / 1e6:.2f} MB.",
                 f"- Epochs: {args.seg_epochs} (batch 16, AdamW, one-cycle lr 3e-3), weighted cross-entropy + "
                 f"ball BCE; {slog.seconds:.0f} s; final loss {slog.losses[-1]:.4f}.",

@@ -4,16 +4,16 @@ from __future__ import annotations
 
 import numpy as np
 
+from evaluation.truth import seen_labels
 from kinematics.names import FINGERS
+from sim.render import LABEL_FINGER, LABEL_MARKER, Renderer, RenderResult
 from vision.detect import Detections
-from vision.learned.truth import seen_labels
-from vision.render import LABEL_FINGER, LABEL_MARKER, Renderer, RenderResult
 
 
 class MaskScorer:
     """Accumulates intersection and union of each finger's mask (body and ball) over frames and views.
 
-    Truth is what a camera sees (:func:`vision.learned.truth.seen_labels`: through the bottle's wall, not
+    Truth is what a camera sees (:func:`evaluation.truth.seen_labels`: through the bottle's wall, not
     through its label), at the view's full resolution; the prediction is the detector's per-finger label
     image (``LearnedViewDetections.fingers``). A finger absent from both in a view adds nothing.
     """

@@ -1,6 +1,6 @@
 """Ground truth from the simulated camera, and the online reconstruction's error against it.
 
-The simulated camera (:mod:`vision.sim_camera`) draws each frame's index in the frame-code strip and
+The simulated camera (:mod:`sim.camera`) draws each frame's index in the frame-code strip and
 serves that frame's true pose at ``GET /truth/<index>``. Frames are matched by that code, so the
 comparison does not depend on which frames the controller received or dropped.
 """

@@ -5,10 +5,10 @@ Requests (``docs/hal.md`` lists them with examples):
 
 - ``{"cmd": "ping"}``
 - ``{"cmd": "fault", "name": "no_reply", "count": 3}``, with ``delay_s``, ``code`` or ``channel`` as the
-  fault takes them (:mod:`hal.sim.faults`)
+  fault takes them (:mod:`sim.faults`)
 - ``{"cmd": "clear", "name": "leak"}`` (without ``name``: every fault)
 - ``{"cmd": "faults"}``: active faults and how often each has acted
-- ``{"cmd": "truth"}``: the plant's true state (:class:`hal.sim.plant.TrueState`) now
+- ``{"cmd": "truth"}``: the plant's true state (:class:`sim.plant.TrueState`) now
 - ``{"cmd": "device"}``: watchdog, trips, trigger pulses, status word
 - ``{"cmd": "endpoints"}``
 
@@ -26,7 +26,7 @@ from hal.errors import HalError
 
 
 class ControlServer:
-    """Serves the control channel for a running :class:`hal.sim.app.SimApp`."""
+    """Serves the control channel for a running :class:`sim.app.SimApp`."""
 
     def __init__(self, app: Any) -> None:
         self.app = app

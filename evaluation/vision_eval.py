@@ -1,0 +1,164 @@
+"""``softhand eval-vision``'s harness: render random reachable poses, reconstruct them, score against the truth.
+
+Errors are absolute, in degrees (angles) and millimetres (fingertips, hand frame). The frames depend only on
+the seed and the conditions, so two detectors evaluated with the same arguments see the same frames.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from evaluation.conditions import HARD_REALISM
+from evaluation.scoring import MaskScorer
+from kinematics import FINGERS, PALM, HandModel
+from kinematics.slope import line_angle_diff
+from sim.render import Bottle, Realism, Renderer
+from vision.calib import load_calib, sim_calib
+from vision.learned.select import make_detector
+from vision.reconstruct import Reconstructor
+from vision.store import load_workspace
+
+RECONSTRUCTED = (
+    "A frame counts as reconstructed when all six fingers are: the fingertip found in at least two views "
+    "that agree within 2.5 mm, and the workspace mapping explaining it within its residual limit "
+    "(4 mm); the palm angles then follow from the fingers they carry. Angle errors are taken over the "
+    "fingers that were reconstructed."
+)
+
+OUTLIER_DEG = 5.0  # a finger reported ok whose bending is off by more than this: confident and wrong
+
+
+def stats(values: list[float]) -> dict[str, float | None]:
+    """Median, 95th percentile, maximum and count of the finite ``values``; ``None`` where there are none."""
+    a = np.asarray([v for v in values if math.isfinite(v)], float)
+    if a.size == 0:
+        return {"median": None, "p95": None, "max": None, "n": 0}
+    return {
+        "median": float(np.median(a)),
+        "p95": float(np.percentile(a, 95)),
+        "max": float(a.max()),
+        "n": int(a.size),
+    }
+
+
+@dataclass
+class _Errors:
+    """The absolute errors gathered over the frames, per finger (degrees, mm) and per palm actuator."""
+
+    theta: dict[str, list[float]] = field(default_factory=lambda: {f: [] for f in FINGERS})
+    phi: dict[str, list[float]] = field(default_factory=lambda: {f: [] for f in FINGERS})
+    tip: dict[str, list[float]] = field(default_factory=lambda: {f: [] for f in FINGERS})
+    slope: dict[str, list[float]] = field(default_factory=lambda: {f: [] for f in FINGERS[4:]})
+    palm: dict[str, list[float]] = field(default_factory=lambda: {p: [] for p in PALM})
+    finger_ok: dict[str, int] = field(default_factory=lambda: {f: 0 for f in FINGERS})
+    reasons: dict[str, int] = field(default_factory=dict)
+    timings: dict[str, list[float]] = field(default_factory=dict)
+    n_ok: int = 0
+
+    def add(self, result: Any, config: Any, pose: Any) -> None:
+        """One reconstructed frame against its true configuration and pose."""
+        self.n_ok += int(result.ok)
+        if not result.ok:
+            key = result.failure.split(":", 1)[-1].split("(")[0].strip()[:70] if result.failure else "unknown"
+            self.reasons[key] = self.reasons.get(key, 0) + 1
+        for name, ms in result.timings_ms.items():
+            self.timings.setdefault(name, []).append(ms)
+        for i, f in enumerate(FINGERS):
+            fr = result.fingers[f]
+            if np.all(np.isfinite(fr.tip_mm)):
+                self.tip[f].append(float(np.linalg.norm(fr.tip_mm - pose.tips[i])))
+            if fr.ok:
+                self.finger_ok[f] += 1
+                self.theta[f].append(abs(math.degrees(fr.theta - config.theta[i])))
+                self.phi[f].append(abs(math.degrees(fr.phi - config.phi[i])))
+            if f in self.slope and fr.slope_rad is not None:
+                d = float(line_angle_diff(fr.slope_rad, pose.thumb_slopes[i - 4]))
+                self.slope[f].append(abs(math.degrees(d)))
+        for j, p in enumerate(PALM):
+            if result.palm_ok[j]:
+                self.palm[p].append(abs(math.degrees(result.config.palm[j] - config.palm[j])))
+
+    def report(self, frames: int) -> dict[str, Any]:
+        """The figures of ``eval-vision --json`` (without the run's conditions)."""
+        all_theta = [v for f in FINGERS for v in self.theta[f]]
+        outliers = sum(v > OUTLIER_DEG for v in all_theta)
+        return {
+            "reconstruction_rate": self.n_ok / frames if frames else 0.0,
+            "definition": RECONSTRUCTED,
+            "bending_error_deg": stats(all_theta),
+            "bending_outliers": {
+                "over_deg": OUTLIER_DEG,
+                "count": outliers,
+                "share": (outliers / len(all_theta)) if all_theta else None,
+            },
+            "deflection_error_deg": stats([v for f in FINGERS for v in self.phi[f]]),
+            "palm_error_deg": stats([v for p in PALM for v in self.palm[p]]),
+            "tip_error_mm": stats([v for f in FINGERS for v in self.tip[f]]),
+            "thumb_slope_error_deg": stats([v for f in self.slope for v in self.slope[f]]),
+            "per_finger": {
+                f: {
+                    "ok_rate": self.finger_ok[f] / frames if frames else 0.0,
+                    "bending_error_deg": stats(self.theta[f]),
+                    "deflection_error_deg": stats(self.phi[f]),
+                    "tip_error_mm": stats(self.tip[f]),
+                }
+                for f in FINGERS
+            },
+            "per_palm": {p: stats(self.palm[p]) for p in PALM},
+            "failures": dict(sorted(self.reasons.items(), key=lambda kv: -kv[1])),
+            "timings_ms": {k: float(np.mean(v)) for k, v in self.timings.items()},
+        }
+
+
+def evaluate(
+    frames: int,
+    seed: int = 0,
+    occlusion: bool = False,
+    noise: bool = False,
+    calib_path: Path | None = None,
+    detector: str = "colour",
+    hard: bool = False,
+) -> dict[str, Any]:
+    """Render ``frames`` random poses, reconstruct them and return the accuracy figures (degrees, mm).
+
+    ``hard`` implies ``occlusion`` (:mod:`evaluation.conditions`).
+    """
+    calib = load_calib(calib_path) if calib_path else sim_calib()
+    model = HandModel()
+    database, _, _ = load_workspace(model)
+    occlusion = occlusion or hard
+    realism = HARD_REALISM if hard else (Realism.noisy() if noise else Realism())
+    renderer = Renderer(calib, model, realism, seed=seed)
+    learned = detector == "learned"
+    det = make_detector(detector, finger_labels=True) if learned else make_detector(detector)
+    recon = Reconstructor(calib, model, database, detector=det)
+    scorer = MaskScorer(renderer) if learned else None
+    rng = np.random.default_rng(seed)
+    errors = _Errors()
+    started = time.perf_counter()
+    for k in range(frames):
+        config = model.random_config(rng)
+        bottle = Bottle.random(rng) if occlusion else None
+        truth = renderer.render(config, bottle=bottle, frame_index=k, labels=learned)
+        result = recon.reconstruct(truth.image, k)
+        if scorer is not None:
+            scorer.add(truth, result.detections)
+        errors.add(result, config, truth.pose)
+    seconds = time.perf_counter() - started
+    return {
+        "frames": frames,
+        "seed": seed,
+        "occlusion": occlusion,
+        "noise": noise,
+        "hard": hard,
+        "detector": detector,
+        **errors.report(frames),
+        "segmentation_iou": scorer.report() if scorer is not None else None,
+        "seconds": seconds,
+    }
