@@ -4,31 +4,43 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test unit system bench lint models clean
+.PHONY: demo test unit system bench lint models clean warm-up
+
+WARM := $(VENV)/.warm
+# the compiled loops: numba caches them beside their source and recompiles when a source changes
+KERNELS := kinematics/kernels.py vision/kernels.py vision/learned/refine.py vision/learned/sides.py
 
 $(STAMP): pyproject.toml
+	@echo "softhand: installing into $(VENV) (a few minutes the first time)"
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 
-demo: $(STAMP)
+# compile the per-frame loops and build the workspace database before any trial can need them
+$(WARM): $(STAMP) $(KERNELS)
+	$(BIN)/softhand warm-up
+	touch $(WARM)
+
+warm-up: $(WARM)
+
+demo: $(WARM)
 	$(BIN)/softhand demo
 
-test: $(STAMP) lint
+test: $(WARM) lint
 	$(BIN)/python -m pytest -q
 
 unit: $(STAMP)
 	$(BIN)/python -m pytest -q tests/unit
 
-system: $(STAMP)
+system: $(WARM)
 	$(BIN)/python -m pytest -q tests/system
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 
-bench: $(STAMP)
+bench: $(WARM)
 	$(BIN)/python -m benchmarks
 
 models: $(STAMP)
