@@ -29,6 +29,7 @@ from tui.commands import CommandThread
 from tui.contract import (
     ACTIVE_STATES,
     ARMED,
+    ENDED_STATES,
     FAULT,
     IDLE,
     PAUSED,
@@ -76,9 +77,9 @@ class SoftHandApp(App[int]):
     BINDINGS: ClassVar[list[BindingType]] = [
         Binding("space", "estop", "E-STOP", priority=True, key_display="space"),
         Binding("s", "start", "Start"),
-        Binding("p", "pause", "Pause/Resume"),
+        Binding("p", "pause", "Pause"),
         Binding("a", "abort", "Abort"),
-        Binding("c", "clear_fault", "Clear fault"),
+        Binding("c", "clear_fault", "Clear"),
         Binding("m", "manual", "Manual"),
         Binding("t", "trials", "Trials"),
         Binding("r", "rerun", "Rerun"),
@@ -212,6 +213,9 @@ class SoftHandApp(App[int]):
             parts.append(m.step)
         if m.state in ACTIVE_STATES:
             parts.append(f"t = {m.t_s:.1f} s")
+        run_dir = getattr(self.connection.runner, "run_dir", None)
+        if run_dir is not None and (m.state in ENDED_STATES or (m.state == FAULT and m.fault_ended_trial)):
+            parts.append(f"run saved in {run_dir}")
         if self._leaving:
             parts.append("venting and closing …")
         return m.state, reason, " · ".join(parts)
@@ -252,7 +256,8 @@ class SoftHandApp(App[int]):
         """Keys that make no sense in the current state are shown dimmed in the footer."""
         state = self.model.state if self.connection is not None else ""
         allowed = {
-            "start": state == ARMED,
+            # after a trial, s stays live to say what to do instead of doing nothing
+            "start": state in (ARMED, *ENDED_STATES),
             "pause": state in ACTIVE_STATES,
             "abort": state in (ARMED, RUNNING, PAUSED),
             "clear_fault": state == FAULT,
@@ -268,8 +273,13 @@ class SoftHandApp(App[int]):
         self.notify("E-STOP: venting every channel", severity="error")
 
     def action_start(self) -> None:
-        if (runner := self._runner("start")) is not None:
-            self.commands.submit("start", runner.start)
+        if (runner := self._runner("start")) is None:
+            return
+        if self.model.state in ENDED_STATES:
+            where = f" (its run is in {runner.run_dir})" if runner.run_dir else ""
+            self.notify(f"the trial has ended{where}: pick a trial with t, then s to start it", timeout=8)
+            return
+        self.commands.submit("start", runner.start)
 
     def action_pause(self) -> None:
         if (runner := self._runner("pause")) is None:

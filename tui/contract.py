@@ -24,6 +24,8 @@ IDLE, ARMED, RUNNING, PAUSED, DONE, ABORTED, FAULT = (
 )
 #: States in which a trial is under way: quitting asks first, starting another is refused.
 ACTIVE_STATES = frozenset({RUNNING, PAUSED})
+#: States in which a trial has ended and its run folder is complete.
+ENDED_STATES = frozenset({DONE, ABORTED})
 
 
 class RunnerLike(Protocol):

@@ -58,6 +58,8 @@ class LiveModel:
     #: log lines not yet shown (the app moves them into its RichLog)
     pending_log: list[LogLine] = field(default_factory=list)
     events: int = 0
+    #: the latched fault (if any) ended a trial, so that trial's run folder is the latest one
+    fault_ended_trial: bool = False
     #: bumps whenever anything visible changed, so the app redraws only then
     version: int = 0
 
@@ -73,7 +75,10 @@ class LiveModel:
         handler(event)
 
     def _on_StateChanged(self, ev: Any) -> None:
+        previous = state_name(ev.previous)
         self.state = state_name(ev.state)
+        if self.state == "FAULT":
+            self.fault_ended_trial = previous in ("RUNNING", "PAUSED")
         self.reason = ev.reason or ""
         if self.state == "FAULT":
             self.fault_reason = ev.reason or self.fault_reason
@@ -81,12 +86,13 @@ class LiveModel:
             self.fault_reason = ""
         if self.state not in ("RUNNING", "PAUSED"):
             self.step = ""
-        text = f"{state_name(ev.previous)} → {self.state}" + (f": {ev.reason}" if ev.reason else "")
+        text = f"{previous} → {self.state}" + (f": {ev.reason}" if ev.reason else "")
         self._log(ev.t_s, "error" if self.state == "FAULT" else "state", text)
 
     def _on_StepStarted(self, ev: Any) -> None:
         self.step = f"step {ev.index + 1} {ev.kind}" + (f": {ev.description}" if ev.description else "")
-        self._log(ev.t_s, "step", self.step)
+        if ev.kind != "mark":  # a mark step is logged by its Mark event, once
+            self._log(ev.t_s, "step", self.step)
 
     def _on_Mark(self, ev: Any) -> None:
         self._log(ev.t_s, "mark", f"mark {ev.name}")

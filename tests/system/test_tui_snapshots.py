@@ -1,4 +1,5 @@
-"""Snapshots of the main screens (pytest-textual-snapshot): the trial picker, the live view, the FAULT banner.
+"""Snapshots of the main screens (pytest-textual-snapshot) at 100 and 160 columns: the trial picker, the live
+view, the FAULT banner and the finished screen.
 
 The data come from the scripted runner of tests/unit/tui_fakes.py, so every run draws the same screen;
 the real runner and rig are exercised in test_tui_pilot.py. Update after a deliberate change of the
@@ -10,6 +11,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 import hal
 from tests.system.tui_helpers import until
@@ -28,7 +30,8 @@ from tui.app import SoftHandApp
 from tui.trials import load_entry
 
 ROOT = Path(__file__).resolve().parents[2]
-SIZE = (140, 42)
+#: the narrowest terminal the layout is made for, and a wide one
+SIZES = pytest.mark.parametrize("size", [(100, 40), (160, 44)], ids=["100cols", "160cols"])
 
 
 def broken(path: Path) -> FakeTrial:
@@ -89,7 +92,8 @@ async def run_a_trial(pilot, connection: FakeConnection) -> None:
     await pilot.pause(0.2)
 
 
-def test_picker_snapshot(snap_compare) -> None:
+@SIZES
+def test_picker_snapshot(snap_compare, size) -> None:
     app, _ = make_app()
 
     async def ready(pilot) -> None:
@@ -97,10 +101,11 @@ def test_picker_snapshot(snap_compare) -> None:
         app.clear_notifications()
         await pilot.pause(0.2)
 
-    assert snap_compare(app, terminal_size=SIZE, run_before=ready)
+    assert snap_compare(app, terminal_size=size, run_before=ready)
 
 
-def test_picker_shows_a_broken_trial_in_place_snapshot(snap_compare) -> None:
+@SIZES
+def test_picker_shows_a_broken_trial_in_place_snapshot(snap_compare, size) -> None:
     app, _ = make_app()
 
     async def ready(pilot) -> None:
@@ -108,19 +113,21 @@ def test_picker_shows_a_broken_trial_in_place_snapshot(snap_compare) -> None:
         await pilot.press("down", "enter")  # enter on a broken trial: refused, with a notification
         await pilot.pause(0.2)
 
-    assert snap_compare(app, terminal_size=SIZE, run_before=ready)
+    assert snap_compare(app, terminal_size=size, run_before=ready)
 
 
-def test_live_view_running_snapshot(snap_compare) -> None:
+@SIZES
+def test_live_view_running_snapshot(snap_compare, size) -> None:
     app, connection = make_app()
 
     async def ready(pilot) -> None:
         await run_a_trial(pilot, connection)
 
-    assert snap_compare(app, terminal_size=SIZE, run_before=ready)
+    assert snap_compare(app, terminal_size=size, run_before=ready)
 
 
-def test_fault_banner_snapshot(snap_compare) -> None:
+@SIZES
+def test_fault_banner_snapshot(snap_compare, size) -> None:
     app, connection = make_app()
 
     async def ready(pilot) -> None:
@@ -130,4 +137,18 @@ def test_fault_banner_snapshot(snap_compare) -> None:
         app.clear_notifications()
         await pilot.pause(0.2)
 
-    assert snap_compare(app, terminal_size=SIZE, run_before=ready)
+    assert snap_compare(app, terminal_size=size, run_before=ready)
+
+
+@SIZES
+def test_finished_screen_snapshot(snap_compare, size) -> None:
+    app, connection = make_app()
+
+    async def ready(pilot) -> None:
+        await run_a_trial(pilot, connection)
+        connection.runner.finish(Path("runs/20261217-061500-power-grasp"))
+        await until(pilot, lambda: app.model.state == "DONE", what="DONE")
+        app.clear_notifications()
+        await pilot.pause(0.2)
+
+    assert snap_compare(app, terminal_size=size, run_before=ready)

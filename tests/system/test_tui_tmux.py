@@ -100,3 +100,33 @@ def test_softhand_tui_sim_in_tmux(tmp_path: Path) -> None:
     assert len(run_dirs) == 1, "the started trial left one run folder"
     assert (run_dirs[0] / "events.csv").is_file()
     assert "operator e-stop" in (run_dirs[0] / "events.csv").read_text()
+
+
+@pytest.mark.timeout(90)
+def test_the_finished_screen_says_where_the_run_went(tmp_path: Path) -> None:
+    """At 100 columns: a trial runs to its end, the banner names its run folder, every key stays listed."""
+    trials = write_trials(tmp_path / "trials")
+    runs = tmp_path / "runs"
+    softhand = Path(sys.executable).with_name("softhand")
+    command = (
+        f"cd {ROOT} && env -u COLUMNS -u LINES TERM=xterm-256color {softhand} tui --sim --no-vision --trials {trials} --out {runs}; "
+        "sleep 30"
+    )
+    term = Terminal(command, width=100, height=40)
+    try:
+        term.wait_for("pick a trial (t)", 30.0)
+        term.keys("Enter")
+        term.wait_for("press s to start")
+        term.keys("s")
+        screen = term.wait_for("run saved in", 30.0)
+        assert "DONE" in screen
+        run_dirs = [p for p in runs.iterdir() if p.is_dir()]
+        assert len(run_dirs) == 1
+        # the banner may fold a long path over its width: compare without the line breaks
+        assert run_dirs[0].name in screen.replace("\n", "").replace("┃", "").replace(" ", "")
+        assert "q Quit" in screen and "t Trials" in screen, "the footer keeps every key at 100 columns"
+        term.keys("s")
+        term.wait_for("the trial has ended")
+        term.keys("q")
+    finally:
+        term.close()

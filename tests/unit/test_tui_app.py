@@ -143,3 +143,23 @@ async def test_a_fault_that_does_not_clear_says_so_and_quit_while_running_asks(t
         await pilot.press("y")
         await until(pilot, lambda: connection.closed, 5.0, "closing")
     assert connection.runner.names()[-2:] == ["abort", "close"], "a running trial is aborted, then closed"
+
+
+@pytest.mark.timeout(30)
+async def test_start_after_a_finished_trial_says_what_to_do(tmp_path: Path) -> None:
+    connection = FakeConnection()
+    app = SoftHandApp(rig_config(), lambda: connection, tmp_path, open_picker=False)
+    async with app.run_test(size=(100, 40)) as pilot:
+        await until(pilot, lambda: app.connection is not None)
+        connection.runner.load(type("Trial", (), {"name": "grasp"})())
+        connection.runner.start()
+        connection.runner.finish(tmp_path / "runs" / "20261217-grasp")
+        await until(pilot, lambda: app.model.state == "DONE", what="DONE")
+        assert "run saved in" in screen_text(app) and "20261217-grasp" in screen_text(app)
+        await pilot.press("s")
+        await until(
+            pilot,
+            lambda: any("the trial has ended" in n.message for n in app._notifications),
+            what="the notification",
+        )
+        assert connection.runner.names().count("start") == 1, "s after DONE starts nothing"

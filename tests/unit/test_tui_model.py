@@ -73,3 +73,19 @@ def test_marks_logs_and_unknown_events_reach_the_log() -> None:
     ]
     assert len(lines) == 3
     assert math.isnan(LiveModel().reconstruction_rate())
+
+
+def test_a_mark_step_is_logged_once() -> None:
+    m = LiveModel()
+    m.apply(StepStarted(0.5, 2, "mark", "mark grasp"))
+    m.apply(Mark(0.5, "grasp"))
+    assert [line.text for line in m.take_log()] == ["mark grasp"]
+
+
+def test_a_fault_remembers_whether_it_ended_a_trial() -> None:
+    m = LiveModel()
+    m.apply(StateChanged(0.0, RunnerState.FAULT, RunnerState.IDLE, "operator e-stop"))
+    assert not m.fault_ended_trial, "an e-stop while idle leaves no run folder of its own"
+    m.apply(StateChanged(1.0, RunnerState.IDLE, RunnerState.FAULT, "fault cleared"))
+    m.apply(StateChanged(2.0, RunnerState.FAULT, RunnerState.RUNNING, "F1 over-pressure"))
+    assert m.fault_ended_trial

@@ -75,6 +75,11 @@ class FakeRunner:
         self.calls.append(("start", None))
         self._go(RunnerState.RUNNING)
 
+    def finish(self, run_dir: Path) -> None:
+        """The trial ran to its end and left ``run_dir`` (what the real runner does by itself)."""
+        self.run_dir = run_dir
+        self._go(RunnerState.DONE, "trial complete")
+
     def pause(self) -> None:
         self.calls.append(("pause", None))
         self._go(RunnerState.PAUSED, "operator pause")

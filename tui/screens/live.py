@@ -31,7 +31,7 @@ class LiveScreen(Screen[None]):
                 yield LinkPanel(id="link", classes="panel")
                 yield VisionPanel(id="vision", classes="panel")
         yield RichLog(id="log", max_lines=500, wrap=False, markup=False)
-        yield Footer()
+        yield Footer(show_command_palette=False)  # ctrl+p still opens it; the keys need the room
 
     def on_mount(self) -> None:
         self.query_one("#link").border_title = "control loop · link"

@@ -25,7 +25,7 @@ class PickerScreen(Screen[TrialEntry | None]):
 
     BINDINGS: ClassVar[list[BindingType]] = [
         Binding("enter", "choose", "Load trial", priority=False),
-        Binding("escape", "back", "Live view"),
+        Binding("escape", "back", "Back"),
     ]
 
     def __init__(self, entries: list[TrialEntry], folder: str) -> None:
@@ -43,7 +43,7 @@ class PickerScreen(Screen[TrialEntry | None]):
                 yield Static(id="trial-info")
                 yield Static(id="trial-error")
                 yield ProfilePreview(id="preview")
-        yield Footer()
+        yield Footer(show_command_palette=False)  # ctrl+p still opens it; the keys need the room
 
     def on_mount(self) -> None:
         trial_list = self.query_one(OptionList)
@@ -57,7 +57,9 @@ class PickerScreen(Screen[TrialEntry | None]):
 
     @staticmethod
     def _label(entry: TrialEntry) -> Text:
-        text = Text("✗ " if not entry.ok else "  ", style="bold red")
+        # only the marker is red: a whole red line read as "invalid" for every trial
+        text = Text()
+        text.append("✗ " if not entry.ok else "  ", style="bold red")
         text.append(entry.path.name)
         if entry.duration_s is not None:
             text.append(f"  {entry.duration_s:.1f} s", style="dim")

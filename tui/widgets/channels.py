@@ -19,10 +19,18 @@ from kinematics.names import CHANNELS
 COLUMNS = ("ch", "set kPa", "meas kPa", "valve", "limits kPa", "gauge (0 → measured)", "last 10 s")
 #: Widths of the fixed columns; the gauge and the trace share the rest.
 FIXED = (3, 8, 8, 6, 11)
+#: Below this many cells for the gauge and the trace together, the limits column gives its room to them
+#: (the limits are in the trial picker and the manual dialog too).
+MIN_FREE = 30
 #: A reading within this fraction of its limit (on its side of zero) is drawn as near the limit.
 NEAR_LIMIT = 0.9
 #: The trace's colour (its height already shows the value).
 TRACE_STYLE = "#e9c46a"
+#: The smallest range a trace is scaled to, kPa: sensor noise of a few tenths of a kPa stays a flat line
+#: instead of filling the whole height.
+MIN_TRACE_SPAN_KPA = 5.0
+#: The gauge's glyphs: the lit part is drawn heavier near a limit, so it reads without colour too.
+LIT, LIT_NEAR_LIMIT = "━", "█"
 
 
 def fmt(value: float, spec: str = "7.1f") -> str:
@@ -45,22 +53,26 @@ def gauge(kpa: float, p_min: float, p_max: float, width: int) -> Text:
         return round((min(max(value, p_min), p_max) - p_min) / span * width)
 
     lo, hi = sorted((pos(0.0), pos(kpa)))
+    hi = min(max(hi, lo + 1), width)
     limit = p_max if kpa >= 0 else p_min
     near = limit != 0 and kpa / limit >= NEAR_LIMIT
     style = "bold red" if near else ("dodger_blue1" if kpa < 0 else "green3")
-    text.stylize(style, lo, max(hi, lo + 1))
+    if near:
+        text = Text(LIT * lo + LIT_NEAR_LIMIT * (hi - lo) + LIT * (width - hi), style="grey37")
+    text.stylize(style, lo, hi)
     return text
 
 
-def trace(values: Sequence[float], width: int) -> str:
+def trace(values: Sequence[float], width: int, min_span: float = MIN_TRACE_SPAN_KPA) -> str:
     """A sparkline of ``values`` in ``width`` cells: each cell the largest value of its share, scaled
-    between the smallest and the largest value (as Textual's Sparkline does)."""
+    between the smallest and the largest value (as Textual's Sparkline does), over at least ``min_span``
+    (kPa) so that noise does not look like a signal."""
     data = np.asarray(values, dtype=float)
     if data.size == 0:
         return ""
     buckets = [b.max() for b in np.array_split(data, min(width, data.size)) if b.size]
     lo, hi = float(data.min()), float(data.max())
-    extent = hi - lo or 1.0
+    extent = max(hi - lo, min_span) or 1.0
     return "".join(BARS[min(int((v - lo) / extent * (len(BARS) - 1)), len(BARS) - 1)] for v in buckets)
 
 
@@ -94,12 +106,18 @@ class ChannelTable(Widget):
     def render(self) -> Text:
         # one Text, a line per row: far cheaper to draw 20 times a second than a rich Table
         free = max(self.size.width - sum(FIXED) - len(COLUMNS), 10)
+        with_limits = free >= MIN_FREE
+        if not with_limits:
+            free += FIXED[4] + 1
         trace_w = min(free // 2, 30)
         bar_w = free - trace_w - 1
-        widths = (*FIXED, bar_w, trace_w)
+        columns = [(t, w) for t, w in zip(COLUMNS, (*FIXED, bar_w, trace_w), strict=True)]
+        if not with_limits:
+            del columns[4]
         out = Text(no_wrap=True, overflow="crop")
-        for title, width in zip(COLUMNS, widths, strict=True):
-            out.append(title[:width].ljust(width) if width == 3 else title[:width].rjust(width), "bold dim")
+        for title, width in columns:
+            title = title if len(title) <= width else title.split(" (")[0][:width]
+            out.append(title.ljust(width) if width == 3 else title.rjust(width), "bold dim")
             out.append(" ")
         for i, name in enumerate(CHANNELS):
             lo, hi = self.limits[name]
@@ -111,7 +129,7 @@ class ChannelTable(Widget):
                 (self.outputs[i], "+.2f", FIXED[3]),
             ):
                 out.append(" " + fmt(value, spec).rjust(width))
-            out.append(" " + f"{lo:.0f} … {hi:.0f}".rjust(FIXED[4]) + "  ")
+            out.append(" " + f"{lo:.0f} … {hi:.0f}".rjust(FIXED[4]) + "  " if with_limits else "  ")
             out.append_text(gauge(float(self.pressures[i]), lo, hi, bar_w))
             out.append(" " + trace(self.history[name], trace_w).rjust(trace_w), TRACE_STYLE)
         return out

@@ -12,6 +12,17 @@ from textual.widgets import Static
 from kinematics.names import FINGERS
 from tui.model import LiveModel
 
+#: Width of the label column: fixed, so the values do not move when one of them gains a digit.
+LABEL_WIDTH = 14
+#: Longest error text shown; it wraps over as many lines as it needs, up to this.
+MAX_MESSAGE = 240
+
+
+def _message(text: Any, style: str) -> Text:
+    """An error or failure message, whole (up to :data:`MAX_MESSAGE`), wrapped inside the panel."""
+    text = str(text)
+    return Text(text if len(text) <= MAX_MESSAGE else text[: MAX_MESSAGE - 1] + "…", style=style)
+
 
 def _num(value: Any, spec: str) -> str:
     if value is None:
@@ -35,9 +46,10 @@ class _Figures(Static):
             return
         relayout = len(key) != len(self._rows)
         self._rows = key
-        table = Table.grid(padding=(0, 1))
-        table.add_column(style="bold", no_wrap=True)
-        table.add_column(justify="right", no_wrap=True)
+        # the whole panel's width, the labels in a fixed column: values stay put as they change
+        table = Table.grid(padding=(0, 1), expand=True)
+        table.add_column(style="bold", no_wrap=True, width=LABEL_WIDTH)
+        table.add_column(justify="right", ratio=1, overflow="fold")
         for label, value in rows:
             table.add_row(label, value)
         self.update(table, layout=relayout)
@@ -58,9 +70,9 @@ class LinkPanel(_Figures):
         rows.append(("link errors", Text(str(errors), style="bold red" if errors else "")))
         rows.append(("retries", _num(link.get("retries"), ".0f")))
         lat = link.get("latency_ms") or {}
-        rows.append(("latency p50/p99", f"{_num(lat.get('p50'), '.1f')}/{_num(lat.get('p99'), '.1f')} ms"))
+        rows.append(("latency p50/99", f"{_num(lat.get('p50'), '.1f')}/{_num(lat.get('p99'), '.1f')} ms"))
         if link.get("last_error"):
-            rows.append(("last error", Text(str(link["last_error"])[:40], style="red")))
+            rows.append(("last error", _message(link["last_error"], "red")))
         self._put(rows)
 
 
@@ -78,8 +90,8 @@ class VisionPanel(_Figures):
         rows.append(("dropped", Text(_num(dropped, ".0f"), style="bold yellow" if dropped else "")))
         rows.append(("latency", f"{_num(model.latency_ms, '.0f')} ms"))
         angles = [f"{f} {_num(t, '+5.1f')}" for f, t in zip(FINGERS, model.theta_deg, strict=True)]
-        rows.append(("θ deg", "  ".join(angles[:3])))
-        rows.append(("", "  ".join(angles[3:])))
+        rows.append(("θ deg", " ".join(angles[:3])))
+        rows.append(("", " ".join(angles[3:])))
         if model.last_failure:
-            rows.append(("last failure", Text(model.last_failure[:40], style="yellow")))
+            rows.append(("last failure", _message(model.last_failure, "yellow")))
         self._put(rows)

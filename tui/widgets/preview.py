@@ -30,6 +30,6 @@ class ProfilePreview(Widget):
             if not data:
                 label.update("")
             elif min(data) == max(data):
-                label.update(f"{data[0]:6.1f} kPa")
+                label.update(f"{data[0] + 0.0:6.1f} kPa")  # + 0.0: no "-0.0"
             else:
-                label.update(f"{min(data):6.1f} … {max(data):6.1f} kPa")
+                label.update(f"{min(data) + 0.0:6.1f} … {max(data) + 0.0:6.1f} kPa")
