@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -124,10 +125,12 @@ def evaluate(
     calib_path: Path | None = None,
     detector: str = "colour",
     hard: bool = False,
+    on_frame: Callable[[int], None] | None = None,
 ) -> dict[str, Any]:
     """Render ``frames`` random poses, reconstruct them and return the accuracy figures (degrees, mm).
 
-    ``hard`` implies ``occlusion`` (:mod:`evaluation.conditions`).
+    ``hard`` implies ``occlusion`` (:mod:`evaluation.conditions`); ``on_frame(k)`` is called after each
+    frame (a progress bar).
     """
     calib = load_calib(calib_path) if calib_path else sim_calib()
     model = HandModel()
@@ -150,6 +153,8 @@ def evaluate(
         if scorer is not None:
             scorer.add(truth, result.detections)
         errors.add(result, config, truth.pose)
+        if on_frame is not None:
+            on_frame(k)
     seconds = time.perf_counter() - started
     return {
         "frames": frames,

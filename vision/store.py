@@ -76,8 +76,14 @@ def read_workspace(path: Path) -> WorkspaceDatabase:
         raise StoreError(
             f"{path}: no workspace database here; build one with `softhand workspace build`"
         ) from exc
-    except (OSError, ValueError, KinematicsError) as exc:
-        raise StoreError(f"{path}: cannot read the workspace database ({exc}); rebuild it") from exc
+    except KinematicsError as exc:
+        raise StoreError(f"{path}: cannot use the workspace database ({exc}); rebuild it") from exc
+    except (OSError, ValueError, EOFError) as exc:
+        # numpy's own text (e.g. its allow_pickle advice) would send the user the wrong way
+        raise StoreError(
+            f"{path}: cannot read the workspace database (damaged, or another kind of file); "
+            "rebuild it with `softhand workspace build --force`"
+        ) from exc
 
 
 def load_workspace(

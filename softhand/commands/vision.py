@@ -14,6 +14,7 @@ from typing import Any
 from evaluation.vision_eval import RECONSTRUCTED, evaluate
 from kinematics import FINGERS, PALM, HandModel
 from kinematics.names import frame_columns
+from softhand.progress import frame_progress
 from vision.store import load_workspace
 
 
@@ -180,12 +181,25 @@ def _eval(args: argparse.Namespace) -> int:
     if args.frames <= 0:
         print("softhand: error: --frames must be positive", file=sys.stderr)
         return 2
-    report = evaluate(
-        args.frames, args.seed, args.occlusion, args.noise, args.calib, args.detector, args.hard
-    )
+    detectors = [args.detector] + (["colour"] if args.detector != "colour" else [])
+    reports = {}
+    # progress on a terminal only (stderr): --json output and logs stay clean
+    with frame_progress() as progress:
+        for name in detectors:
+            task = progress.add_task(f"{name} detector", total=args.frames)
+            reports[name] = evaluate(
+                args.frames,
+                args.seed,
+                args.occlusion,
+                args.noise,
+                args.calib,
+                name,
+                args.hard,
+                on_frame=lambda _k, task=task: progress.advance(task),
+            )
+    report = reports[args.detector]
     if args.detector != "colour":  # the colour detector on the same frames, for comparison
-        base = evaluate(args.frames, args.seed, args.occlusion, args.noise, args.calib, "colour", args.hard)
-        report["baseline"] = base
+        report["baseline"] = reports["colour"]
     if args.json:
         print(json.dumps(report, indent=2))
         return 0

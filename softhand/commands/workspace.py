@@ -11,7 +11,7 @@ import numpy as np
 
 from kinematics import FINGERS, HandModel
 from kinematics.workspace import DEFAULT_POINTS
-from vision.store import load_geometry, load_workspace, read_workspace, workspace_path
+from vision.store import StoreError, load_geometry, load_workspace, read_workspace, workspace_path
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -62,9 +62,23 @@ def _build(args: argparse.Namespace) -> int:
     return 0
 
 
+def _build_command(args: argparse.Namespace) -> str:
+    """The ``workspace build`` that makes the database ``workspace info`` was asked about."""
+    words = ["softhand workspace build"]
+    if args.points != DEFAULT_POINTS:
+        words.append(f"--points {args.points}")
+    if args.geometry:
+        words.append(f"--geometry {args.geometry}")
+    if args.path:
+        words.append(f"--out {args.path}")
+    return " ".join(words)
+
+
 def _info(args: argparse.Namespace) -> int:
     model = HandModel(load_geometry(args.geometry))
     path = args.path or workspace_path(model.geometry, args.points)
+    if not path.exists():
+        raise StoreError(f"{path}: no workspace database here; build it with `{_build_command(args)}`")
     database = read_workspace(path)
     info = _describe(database, path)
     info["matches_geometry"] = database.matches(model, args.points)
@@ -73,7 +87,7 @@ def _info(args: argparse.Namespace) -> int:
     else:
         _print(info)
         if not info["matches_geometry"]:
-            print("note: built for another geometry or size; `softhand workspace build` rebuilds it")
+            print(f"note: built for another geometry or size; `{_build_command(args)} --force` rebuilds it")
     return 0
 
 
