@@ -1,4 +1,4 @@
-"""Reading a run folder written by the controller's Recorder (DESIGN.md "Files").
+"""Reading a run folder written by the controller's Recorder (docs/run-folder.md).
 
 ``frames.csv`` (one row per camera frame) is required; ``events.csv``, ``samples.csv`` and ``summary.json``
 are read when present. An empty cell is "no value" and becomes NaN; a finger whose ``{F}_ok`` is 0 has no
@@ -136,7 +136,7 @@ def _read_csv(path: Path, required: list[str]) -> tuple[list[str], list[dict[str
             if missing:
                 shown = ", ".join(missing[:8]) + (f" and {len(missing) - 8} more" if len(missing) > 8 else "")
                 raise AnalysisError(
-                    f"{path}: missing column(s) {shown}; see DESIGN.md 'Files' for the contract"
+                    f"{path}: missing column(s) {shown}; see docs/run-folder.md for the columns"
                 )
             rows = list(reader)
     except FileNotFoundError:

@@ -1,5 +1,5 @@
 """softhand's controller: scripted grasp trials, safety interlocks, frame–pressure sync, online
-reconstruction and recording. The API the TUI builds on is described in ``notes/RUNNER_API.md``.
+reconstruction and recording. The API the TUI builds on is described in ``docs/controller.md``.
 
     trial = load_trial("examples/trials/bidirectional_grasp.toml", rig_config)
     runner = TrialRunner(rig, rig_config, trial, camera=camera, reconstructor=reconstructor)

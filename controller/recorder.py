@@ -5,7 +5,7 @@ The control loop and the reconstruction worker only enqueue (:meth:`Recorder.sam
 both, so a crash (even SIGKILL) loses at most the last interval. ``summary.json`` is written when the
 folder opens (``"complete": false``) and rewritten when it closes.
 
-Tables (DESIGN.md "Files"; empty cell = no value):
+Tables (docs/run-folder.md; empty cell = no value):
 
 - ``samples.csv``: ``cycle, time_s, state``, then ``{C}_setpoint_kpa, {C}_pressure_kpa, {C}_output`` per channel;
 - ``frames.csv``: ``frame, time_s, ok, failure``, ``{C}_pressure_kpa, {C}_setpoint_kpa``, per finger

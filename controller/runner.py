@@ -61,7 +61,7 @@ def _slug(text: str) -> str:
 
 
 class TrialRunner:
-    """Runs trials on a connected rig. See ``notes/RUNNER_API.md`` (and the module docstring).
+    """Runs trials on a connected rig. See ``docs/controller.md`` (and the module docstring).
 
     ``rig``: a :class:`hal.Rig`; ``rig_config``: its :class:`hal.RigConfig`. ``camera``: a
     :class:`hal.camera.FrameSource` (or None); ``reconstructor``: a :class:`vision.reconstruct.Reconstructor`

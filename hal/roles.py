@@ -25,7 +25,7 @@ class PressureSample:
 
 @dataclass(frozen=True)
 class RigStatus:
-    """The device's status bits (DESIGN.md register map, input register 100 on the simulated rig)."""
+    """The device's status bits (docs/files/rig.md: input register 100 on the simulated rig)."""
 
     watchdog_tripped: bool
     relief_open: bool

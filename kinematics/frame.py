@@ -7,7 +7,7 @@
 * Right-handed: ``x × y = z``.
 
 All lengths are millimetres and all angles radians inside the code. Views of the mirror rig
-(DESIGN.md, calib.toml) name which of these axes their image axes show:
+(calib.toml, docs/files/calib.md) name which of these axes their image axes show:
 
 * ``top`` looks down ``-z`` onto the x–y plane (all fingertips seen from above);
 * ``left`` looks at the grasp side (along ``-x``) and shows the y–z plane, with the main thumb F5;

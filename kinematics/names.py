@@ -27,7 +27,7 @@ FINGER_LABELS: dict[str, str] = {
 
 
 def frame_columns() -> list[str]:
-    """The columns of ``frames.csv`` in DESIGN.md's order: the contract between the controller, the
+    """The columns of ``frames.csv`` in docs/run-folder.md's order: the contract between the controller, the
     offline reconstruction and the analysis (pressures and setpoints in kPa, angles in degrees, tips in mm)."""
     cols = ["frame", "time_s", "ok", "failure"]
     for c in CHANNELS:

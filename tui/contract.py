@@ -1,4 +1,4 @@
-"""What the TUI needs from the controller: the runner's face (controller/RUNNER_API) as a Protocol.
+"""What the TUI needs from the controller: the runner's face (docs/controller.md) as a Protocol.
 
 The app is written against :class:`RunnerLike` only, so unit tests can hand it a small fake and the
 system tests the real :class:`controller.TrialRunner` on a rig in another process. The app never calls a
@@ -27,7 +27,7 @@ ACTIVE_STATES = frozenset({RUNNING, PAUSED})
 
 
 class RunnerLike(Protocol):
-    """The part of ``controller.TrialRunner`` the TUI uses (names and meaning as in RUNNER_API.md)."""
+    """The part of ``controller.TrialRunner`` the TUI uses (names and meaning: docs/controller.md)."""
 
     @property
     def state(self) -> Any: ...  # a RunnerState; the TUI reads its ``.name``

@@ -1,6 +1,6 @@
 """The rig's optical calibration (``calib.toml``): where each mirror view sits in the composite frame.
 
-Each view is an orthographic projection of the hand frame (DESIGN.md): after undoing its mirror ``flip``,
+Each view is an orthographic projection of the hand frame (docs/files/calib.md): after undoing its ``flip``,
 a view pixel ``(u, v)`` of a hand point ``P`` (mm) is::
 
     u = u0 + (P · u_axis) / mm_per_px,   v = v0 + (P · v_axis) / mm_per_px
@@ -8,7 +8,7 @@ a view pixel ``(u, v)`` of a hand point ``P`` (mm) is::
 with ``(u0, v0) = origin_px``. The camera of a view looks along ``u_axis × v_axis`` (an unmirrored image:
 columns right, rows down, viewing direction into the scene), which is what depth ordering uses.
 
-Extensions beyond DESIGN.md's keys (all optional): ``[markers] marker_radius_mm``, ``body_rgb``;
+Optional keys beyond the views (docs/files/calib.md): ``[markers] marker_radius_mm``, ``body_rgb``;
 ``[frame_code] region = [x, y, w, h]`` and ``bits``, the strip where the simulated camera draws the
 frame index; ``[detector]``, which detector runs (kept in ``extra``, read by :mod:`vision.learned.select`).
 Pixel coordinates are continuous with pixel centres at integers.

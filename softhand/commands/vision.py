@@ -23,7 +23,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="reconstruct the hand's pose from a video file or a folder of images",
         description=(
             "Reconstruct every frame of SOURCE (a video file or a folder of images) with the rig's "
-            "calibration; write frames.csv (DESIGN.md's columns) and trial.rrd (rerun) into --out. "
+            "calibration; write frames.csv (docs/run-folder.md) and trial.rrd (rerun) into --out. "
             + RECONSTRUCTED
         ),
     )

@@ -1,5 +1,5 @@
 """``softhand reconstruct`` in its own process on a folder of images and on a video file:
-frames.csv with DESIGN.md's columns, bad frames named, and a rerun recording read back with rerun's reader."""
+frames.csv with docs/run-folder.md's columns, bad frames named, a recording read back by rerun's reader."""
 
 from __future__ import annotations
 

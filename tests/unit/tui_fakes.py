@@ -1,6 +1,6 @@
 """A scripted stand-in for the controller's runner, for unit and snapshot tests of single TUI widgets.
 
-It keeps the runner's state machine (RUNNER_API.md) and emits the controller's own events, but runs no
+It keeps the runner's state machine (docs/controller.md) and emits the controller's own events, but runs no
 loop and touches no device: the numbers are whatever the test pushes, so screenshots are the same every time.
 The proof that the TUI drives a real rig is tests/system/test_tui_pilot.py.
 """
@@ -44,7 +44,7 @@ class FakeTrial:
 
 
 class FakeRunner:
-    """Records every call in :attr:`calls`; state changes follow RUNNER_API.md."""
+    """Records every call in :attr:`calls`; state changes follow docs/controller.md."""
 
     def __init__(self) -> None:
         self.state = RunnerState.IDLE

@@ -1,6 +1,6 @@
 """Which detector runs: by name, or as a rig's calibration says.
 
-A ``calib.toml`` may carry a ``[detector]`` table (an extension of DESIGN.md's format)::
+A ``calib.toml`` may carry a ``[detector]`` table (docs/files/calib.md)::
 
     [detector]
     kind = "learned"                      # "colour" (default) or "learned"
