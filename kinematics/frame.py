@@ -28,8 +28,3 @@ AXES: dict[str, np.ndarray] = {
     "+z": np.array([0.0, 0.0, 1.0]),
     "-z": np.array([0.0, 0.0, -1.0]),
 }
-
-
-def axis_vector(name: str) -> np.ndarray:
-    """The unit vector (3,) of a signed axis name such as ``"+y"``; raises ``KeyError`` otherwise."""
-    return AXES[name].copy()

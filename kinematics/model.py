@@ -115,11 +115,6 @@ class HandModel:
         carried = self.palm_transforms(palm)[..., self.palm_index, :, :]
         return carried @ self.finger_mounts
 
-    def tip_transforms(self, palm: ArrayLike, phi: ArrayLike, theta: ArrayLike) -> np.ndarray:
-        """Tip frames (..., 6, 4, 4) for palm (..., 3), phi (..., 6) and theta (..., 6) rad."""
-        base = self.finger_base_transforms(palm)
-        return base @ segment_transform(theta, phi, self.finger_lengths)
-
     def forward(self, config: HandConfig, samples: int = 16) -> HandPose:
         """The hand's pose for one configuration, with centrelines of ``samples`` points."""
         base = self.finger_base_transforms(config.palm)  # (6, 4, 4)

@@ -103,12 +103,6 @@ def segment_centreline(theta: ArrayLike, phi: ArrayLike, length: ArrayLike, n: i
     return segment_translation(theta * frac, phi, length * frac)
 
 
-def rot_x(angle: float) -> np.ndarray:
-    """Rotation matrix (3, 3) about x by ``angle`` rad."""
-    c, s = np.cos(angle), np.sin(angle)
-    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
-
-
 def rot_y(angle: float) -> np.ndarray:
     """Rotation matrix (3, 3) about y by ``angle`` rad."""
     c, s = np.cos(angle), np.sin(angle)

@@ -311,7 +311,6 @@ class Renderer:
             # draw straight into the mirrored region (points mirrored), labels in flipped-view pixels
             canvas = img[y : y + h, x : x + w]
             lab = np.zeros((h, w), np.uint8) if labels else None
-            self._view = view
             self._map = self._maps[name]
             self._draw_view(canvas, lab, view, pose, bottle, tubes[name])
             uv = view.project(pose.tips)

@@ -32,17 +32,12 @@ def to_input(small: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(chw, dtype=np.float32) * np.float32(1.0 / 255.0)
 
 
-def view_tensor(crop: np.ndarray, size: int) -> np.ndarray:
-    """One view crop (h, w, 3) uint8 BGR → (3, size, size) float32 RGB in 0..1."""
-    return to_input(resize_view(crop, size))
-
-
 def frame_batch(frame: np.ndarray, calib: Calibration, size: int) -> tuple[list[str], np.ndarray]:
     """Every view of a composite frame (H, W, 3) uint8 BGR as one batch (n_views, 3, size, size) float32.
 
-    The same values as :func:`view_tensor` of each view's crop, made faster: each view region is
-    area-resized where it lies in the frame (no copy of the flipped crop) and the mirror is undone on the
-    small image (area averaging commutes with a flip), then all views are converted in one step.
+    The same values as :func:`to_input` of :func:`resize_view` of each view's crop, made faster: each view
+    region is area-resized where it lies in the frame (no copy of the flipped crop) and the mirror is undone
+    on the small image (area averaging commutes with a flip), then all views are converted in one step.
     """
     names = list(calib.views)
     small = np.empty((len(names), size, size, 3), np.uint8)
@@ -80,8 +75,3 @@ def grid_to_view(q: np.ndarray, view_wh: tuple[int, int], grid_wh: tuple[int, in
 
 def sigmoid(x: np.ndarray) -> np.ndarray:
     return 0.5 * (1.0 + np.tanh(0.5 * x))  # overflow-free
-
-
-def softmax(x: np.ndarray, axis: int = 0) -> np.ndarray:
-    e = np.exp(x - x.max(axis=axis, keepdims=True))
-    return e / e.sum(axis=axis, keepdims=True)
