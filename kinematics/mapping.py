@@ -248,6 +248,40 @@ class HandMapper:
     def map_hand(self, observations: Mapping[str, FingerObservation]) -> HandFit:
         """Map the observed fingers (any subset of F1..F6) to a configuration and per-finger fits."""
         t0 = time.perf_counter()
+        hits, starts = self._lookup_all(observations)
+        t1 = time.perf_counter()
+        fits = self._fit_reachable(hits, starts, observations)
+        t2 = time.perf_counter()
+        for name in FINGERS:
+            if name not in fits:
+                fits[name] = FingerFit(
+                    name,
+                    False,
+                    math.nan,
+                    math.nan,
+                    math.nan,
+                    np.full(3, np.nan),
+                    math.nan,
+                    "missing",
+                    "no fingertip measured",
+                )
+        palm = np.full(3, np.nan)
+        for j, pname in enumerate(PALM):
+            carried = [fits[f].palm for f in self.model.geometry.fingers_on(pname) if fits[f].ok]
+            if carried:
+                palm[j] = float(np.median(carried))
+        config = HandConfig(
+            palm,
+            np.array([fits[f].phi for f in FINGERS]),
+            np.array([fits[f].theta for f in FINGERS]),
+        )
+        timings = {"lookup_ms": (t1 - t0) * 1e3, "refine_ms": (t2 - t1) * 1e3}
+        return HandFit(config, fits, np.isfinite(palm), timings)
+
+    def _lookup_all(
+        self, observations: Mapping[str, FingerObservation]
+    ) -> tuple[dict[str, int], dict[str, np.ndarray]]:
+        """The database hit (an index) and the refinement's start (3,) of every finger with a finite tip."""
         hits: dict[str, int] = {}
         starts: dict[str, np.ndarray] = {}
         seen = [
@@ -264,7 +298,15 @@ class HandMapper:
         for name in seen:
             if name not in hits:
                 hits[name], starts[name] = self._search(name, observations[name])
-        t1 = time.perf_counter()
+        return hits, starts
+
+    def _fit_reachable(
+        self,
+        hits: dict[str, int],
+        starts: dict[str, np.ndarray],
+        observations: Mapping[str, FingerObservation],
+    ) -> dict[str, FingerFit]:
+        """Fit the looked-up fingers together; drop the worst one while it is beyond ``max_residual_mm``."""
         fits: dict[str, FingerFit] = {}
         active = [f for f in FINGERS if f in hits]
         while active:
@@ -311,32 +353,7 @@ class HandMapper:
                 self.database[name].params[hits[name]],
                 hits[name],
             )
-        t2 = time.perf_counter()
-        for name in FINGERS:
-            if name not in fits:
-                fits[name] = FingerFit(
-                    name,
-                    False,
-                    math.nan,
-                    math.nan,
-                    math.nan,
-                    np.full(3, np.nan),
-                    math.nan,
-                    "missing",
-                    "no fingertip measured",
-                )
-        palm = np.full(3, np.nan)
-        for j, pname in enumerate(PALM):
-            carried = [fits[f].palm for f in self.model.geometry.fingers_on(pname) if fits[f].ok]
-            if carried:
-                palm[j] = float(np.median(carried))
-        config = HandConfig(
-            palm,
-            np.array([fits[f].phi for f in FINGERS]),
-            np.array([fits[f].theta for f in FINGERS]),
-        )
-        timings = {"lookup_ms": (t1 - t0) * 1e3, "refine_ms": (t2 - t1) * 1e3}
-        return HandFit(config, fits, np.isfinite(palm), timings)
+        return fits
 
 
 class _ArcScatter:
