@@ -7,7 +7,7 @@
 * Right-handed: ``x × y = z``.
 
 All lengths are millimetres and all angles radians inside the code. Views of the mirror rig
-(DESIGN.md, calib.toml) name which of these axes their image axes show:
+(calib.toml, docs/files/calib.md) name which of these axes their image axes show:
 
 * ``top`` looks down ``-z`` onto the x–y plane (all fingertips seen from above);
 * ``left`` looks at the grasp side (along ``-x``) and shows the y–z plane, with the main thumb F5;
@@ -28,8 +28,3 @@ AXES: dict[str, np.ndarray] = {
     "+z": np.array([0.0, 0.0, 1.0]),
     "-z": np.array([0.0, 0.0, -1.0]),
 }
-
-
-def axis_vector(name: str) -> np.ndarray:
-    """The unit vector (3,) of a signed axis name such as ``"+y"``; raises ``KeyError`` otherwise."""
-    return AXES[name].copy()
