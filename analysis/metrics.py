@@ -1,0 +1,207 @@
+"""What metrics.json holds: the analysis's figures as plain JSON (NaN and inf as ``null``, numpy as Python).
+
+Angles in degrees, times in seconds, pressures in kPa, as in the run tables (see :mod:`analysis`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict
+from typing import Any
+
+import numpy as np
+
+from analysis.human import HUMAN_FINGERS, ROBOT_TO_HUMAN
+from analysis.indexes import GraspEfficacy
+from analysis.pressure_angle import BranchFit, ChannelLoop
+from analysis.result import AnalysisResult, HumanAnalysis
+from kinematics.names import FINGERS
+
+
+def _num(v: Any, digits: int = 4) -> float | None:
+    """``v`` rounded to ``digits``, or None where it is not finite."""
+    v = float(v)
+    return round(v, digits) if math.isfinite(v) else None
+
+
+def _clean(obj: Any) -> Any:
+    """JSON-ready copy: NaN/inf → None, numpy → Python, tuples → lists."""
+    if isinstance(obj, dict):
+        return {str(k): _clean(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_clean(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return [_clean(v) for v in obj.tolist()]
+    if isinstance(obj, bool | np.bool_):
+        return bool(obj)
+    if isinstance(obj, int | np.integer):
+        return int(obj)
+    if isinstance(obj, float | np.floating):
+        return _num(obj, 6)
+    return obj
+
+
+def _series_stats(values: np.ndarray) -> dict[str, Any]:
+    """Mean, max and last value of a (N,) series over its finite frames, and how many those are."""
+    ok = np.isfinite(values)
+    if not ok.any():
+        return {"mean": None, "max": None, "final": None, "frames_with_value": 0}
+    return {
+        "mean": float(np.mean(values[ok])),
+        "max": float(np.max(values[ok])),
+        "final": float(values[ok][-1]),
+        "frames_with_value": int(ok.sum()),
+    }
+
+
+def _efficacy_metrics(eff: GraspEfficacy) -> dict[str, Any]:
+    return {
+        "Q_S": _series_stats(eff.Q_S),
+        "Q_B": _series_stats(eff.Q_B),
+        "Q": _series_stats(eff.Q),
+        "Q_total_eq4": _series_stats(eff.Q_total),
+        "frames_without_Q": eff.missing,
+        "weights": dict(zip(eff.names, eff.w.tolist(), strict=True)),
+    }
+
+
+def _fit(fit: BranchFit | None) -> dict[str, Any] | None:
+    if fit is None:
+        return None
+    return {
+        "coefficients_highest_power_first": fit.coefficients.tolist(),
+        "r2": fit.r2,
+        "points": fit.n_points,
+        "pressure_range_kpa": list(fit.pressure_range_kpa),
+    }
+
+
+def _run_metrics(result: AnalysisResult) -> dict[str, Any]:
+    """The run itself: where it is, how many frames, how many failed, its faults."""
+    run = result.run
+    failed = int(np.sum(~run.ok))
+    return {
+        "path": str(run.path),
+        "trial": (run.summary.get("trial") or {}).get("name"),
+        "recording_id": run.summary.get("recording_id") or result.recording_id,
+        "frames": run.n_frames,
+        "frames_failed": failed,
+        "reconstruction_rate": 1.0 - failed / run.n_frames,
+        "duration_s": float(run.time_s[-1] - run.time_s[0]),
+        "final_state": run.summary.get("final_state"),
+        "faults": [
+            {"time_s": e.time_s, "source": e.name, "detail": e.detail}
+            for e in run.events
+            if e.kind == "fault"
+        ],
+    }
+
+
+def _smoothing_metrics(result: AnalysisResult) -> dict[str, Any]:
+    """Per smoothed series: its segments, the frames bridged and the frames left without a value."""
+    return {
+        name: {
+            "segments": len(sm.segments),
+            "bridged_frames": int(sm.bridged.sum()),
+            "frames_without_value": int(np.sum(~np.isfinite(sm.values))),
+        }
+        for name, sm in result.smoothed.items()
+    }
+
+
+def _stage_metrics(result: AnalysisResult) -> list[dict[str, Any]]:
+    """The stages with their times (s) and status s (1 bidirectional)."""
+    return [
+        {
+            "name": st.name,
+            "start_s": st.start_s,
+            "end_s": st.end_s,
+            "s": int(st.name in result.config.stages.bidirectional),
+        }
+        for st in result.stages
+    ]
+
+
+def _loop_metrics(loop: ChannelLoop) -> dict[str, Any]:
+    """One channel's pressure–angle loop: the two fits, hysteresis (deg) and lag (s)."""
+    return {
+        "loading": _fit(loop.loading),
+        "unloading": _fit(loop.unloading),
+        "hysteresis_max_deg": loop.hysteresis_max_deg,
+        "hysteresis_mean_deg": loop.hysteresis_mean_deg,
+        "hysteresis_binned_deg": loop.hysteresis_binned_deg,
+        "lag_s": loop.lag_s,
+        "lag_correlation": loop.lag_correlation,
+        "notes": list(loop.notes),
+    }
+
+
+def _robot_efficacy_metrics(result: AnalysisResult) -> dict[str, Any]:
+    """The efficacy indexes as configured and the soft hand's coefficients, overall and by kind."""
+    return {
+        "indexes": [
+            {
+                "name": i.name,
+                "kind": i.kind,
+                "fingers": i.fingers,
+                "group": i.group,
+                f"worst_{i.unit}": i.worst,
+                f"best_{i.unit}": i.best,
+            }
+            for i in result.config.efficacy.indexes
+        ],
+        "robot": _efficacy_metrics(result.efficacy),
+        "indexes_without_value": result.indexes_without_value,
+        "robot_by_kind": {k: _efficacy_metrics(e) for k, e in result.efficacy_by_kind.items()},
+    }
+
+
+def _correlation_metrics(h: HumanAnalysis) -> dict[str, Any]:
+    """Pearson r and p (robot finger → human finger), their notes and the sliding-window r's stats."""
+    return {
+        "alignment": h.alignment.note,
+        "aligned_stages": list(h.alignment.aligned_stages),
+        "pearson_r": {f: {hf: h.matrix[f][hf].r for hf in HUMAN_FINGERS} for f in FINGERS},
+        "p_value": {f: {hf: h.matrix[f][hf].p_value for hf in HUMAN_FINGERS} for f in FINGERS},
+        "notes": {
+            f: {hf: h.matrix[f][hf].note for hf in HUMAN_FINGERS if h.matrix[f][hf].note} for f in FINGERS
+        },
+        "sliding": {f: _series_stats(r) for f, r in h.sliding.items()},
+    }
+
+
+def _add_human(metrics: dict[str, Any], h: HumanAnalysis) -> None:
+    """Add the human hand's figures to ``metrics`` in place: its shares, correlation and efficacy."""
+    metrics["human"] = {"source": h.seq.source, "frames": h.seq.n_frames}
+    metrics["contributions"]["human"] = {"trial": h.shares, "by_stage": h.shares_by_stage}
+    metrics["correlation"] = _correlation_metrics(h)
+    if h.efficacy is not None and h.robot_common is not None:
+        metrics["efficacy"]["human"] = _efficacy_metrics(h.efficacy)
+        metrics["efficacy"]["robot_common_indexes"] = _efficacy_metrics(h.robot_common)
+        metrics["efficacy"]["indexes_without_human_counterpart"] = h.dropped_indexes
+        metrics["efficacy"]["human_by_kind"] = {
+            k: _efficacy_metrics(e) for k, e in h.efficacy_by_kind.items()
+        }
+
+
+def build_metrics(result: AnalysisResult) -> dict[str, Any]:
+    """What metrics.json holds, JSON-ready (see :func:`_clean`)."""
+    metrics: dict[str, Any] = {
+        "run": _run_metrics(result),
+        "config": asdict(result.config),
+        "smoothing": _smoothing_metrics(result),
+        "stages": _stage_metrics(result),
+        "pressure_angle": {c: _loop_metrics(loop) for c, loop in result.loops.items()},
+        "contributions": {
+            "robot_all_fingers": {"trial": result.shares, "by_stage": result.shares_by_stage},
+            "robot_matched_fingers": {
+                "trial": result.shares_matched,
+                "by_stage": result.shares_matched_by_stage,
+            },
+        },
+        "efficacy": _robot_efficacy_metrics(result),
+        "correspondence": {f: ROBOT_TO_HUMAN[f] for f in FINGERS},
+    }
+    if result.human is not None:
+        _add_human(metrics, result.human)
+    return _clean(metrics)
