@@ -146,11 +146,14 @@ def _read_csv(path: Path, required: list[str]) -> tuple[list[str], list[dict[str
     return header, rows
 
 
-def read_frames(path: Path) -> dict[str, Any]:
-    """The raw columns of a ``frames.csv`` as arrays, rows sorted by frame and missing frames inserted."""
-    _, rows = _read_csv(path, frame_columns())
-    if not rows:
-        raise AnalysisError(f"{path}: has no frames; nothing to analyse")
+def _is_flag(column: str) -> bool:
+    """Whether a frames.csv column holds a 1/0 flag (``ok``, ``{F}_ok``)."""
+    return column == "ok" or column.endswith("_ok")
+
+
+def _parse_rows(path: Path, rows: list[dict[str, str]]) -> dict[str, list[Any]]:
+    """frames.csv's cells by column, in file order: ``failure`` as text, the flags as bool, the rest as
+    float (NaN for an empty cell)."""
     data: dict[str, list[Any]] = {c: [] for c in frame_columns()}
     for n, row in enumerate(rows, start=2):
         where = f"{path} line {n}"
@@ -158,11 +161,17 @@ def read_frames(path: Path) -> dict[str, Any]:
             cell = row.get(c) or ""
             if c == "failure":
                 data[c].append(cell)
-            elif c == "ok" or c.endswith("_ok"):
+            elif _is_flag(c):
                 data[c].append(_flag(cell, f"{where}, column {c}"))
             else:
                 data[c].append(_float(cell, f"{where}, column {c}"))
-    frame = np.asarray(data["frame"], dtype=float)
+    return data
+
+
+def _frame_order(path: Path, frames: list[float]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """From the frame numbers in file order: the order that sorts the rows, the full frame axis
+    ``first..last`` (M,) with the missing frames, and each sorted row's position on it."""
+    frame = np.asarray(frames, dtype=float)
     if not np.all(np.isfinite(frame)) or np.any(frame != np.round(frame)):
         raise AnalysisError(f"{path}: column frame must hold an integer in every row")
     order = np.argsort(frame, kind="stable")
@@ -171,24 +180,26 @@ def read_frames(path: Path) -> dict[str, Any]:
         dup = int(frame[np.flatnonzero(np.diff(frame) == 0)[0]])
         raise AnalysisError(f"{path}: frame {dup} appears twice; each camera frame has one row")
     full = np.arange(frame[0], frame[-1] + 1)
-    pos = np.searchsorted(full, frame)
-    out: dict[str, Any] = {"frame": full}
-    for c, values in data.items():
-        if c == "frame":
-            continue
-        sorted_values = [values[i] for i in order]
-        if c == "failure":
-            col = ["missing row"] * full.size
-            for p, v in zip(pos, sorted_values, strict=True):
-                col[p] = v
-        elif c == "ok" or c.endswith("_ok"):
-            col = np.zeros(full.size, dtype=bool)
-            col[pos] = sorted_values
-        else:
-            col = np.full(full.size, np.nan)
-            col[pos] = sorted_values
-        out[c] = col
-    t = out["time_s"]
+    return order, full, np.searchsorted(full, frame)
+
+
+def _spread(column: str, values: list[Any], order: np.ndarray, size: int, pos: np.ndarray) -> Any:
+    """One column sorted onto the full frame axis (``size`` frames); a missing frame's cell reads
+    ``missing row`` (failure), False (flags) or NaN."""
+    sorted_values = [values[i] for i in order]
+    if column == "failure":
+        col = ["missing row"] * size
+        for p, v in zip(pos, sorted_values, strict=True):
+            col[p] = v
+        return col
+    col = np.zeros(size, dtype=bool) if _is_flag(column) else np.full(size, np.nan)
+    col[pos] = sorted_values
+    return col
+
+
+def _even_time(path: Path, t: np.ndarray, full: np.ndarray) -> np.ndarray:
+    """time_s (M,) s with the missing frames' times interpolated between their neighbours; it must
+    increase with the frame."""
     known = np.isfinite(t)
     if known.sum() < 1:
         raise AnalysisError(f"{path}: column time_s is empty in every row")
@@ -202,9 +213,22 @@ def read_frames(path: Path) -> dict[str, Any]:
             f"with {t[known][k]}; the recorder's clock or frame numbering is wrong"
         )
     if known.sum() >= 2:
-        out["time_s"] = np.interp(full, full[known], t[known])
-    else:
-        out["time_s"] = np.where(known, t, t[known][0])
+        return np.interp(full, full[known], t[known])
+    return np.where(known, t, t[known][0])
+
+
+def read_frames(path: Path) -> dict[str, Any]:
+    """The raw columns of a ``frames.csv`` as arrays, rows sorted by frame and missing frames inserted."""
+    _, rows = _read_csv(path, frame_columns())
+    if not rows:
+        raise AnalysisError(f"{path}: has no frames; nothing to analyse")
+    data = _parse_rows(path, rows)
+    order, full, pos = _frame_order(path, data["frame"])
+    out: dict[str, Any] = {"frame": full}
+    for c, values in data.items():
+        if c != "frame":
+            out[c] = _spread(c, values, order, full.size, pos)
+    out["time_s"] = _even_time(path, out["time_s"], full)
     return out
 
 
