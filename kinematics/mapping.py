@@ -248,6 +248,27 @@ class HandMapper:
     def map_hand(self, observations: Mapping[str, FingerObservation]) -> HandFit:
         """Map the observed fingers (any subset of F1..F6) to a configuration and per-finger fits."""
         t0 = time.perf_counter()
+        hits, starts = self._lookup_hand(observations)
+        t1 = time.perf_counter()
+        fits = self._fit_reachable(hits, starts, observations)
+        t2 = time.perf_counter()
+        for name in FINGERS:
+            if name not in fits:
+                fits[name] = _missing_fit(name)
+        palm = self._palm_angles(fits)
+        config = HandConfig(
+            palm,
+            np.array([fits[f].phi for f in FINGERS]),
+            np.array([fits[f].theta for f in FINGERS]),
+        )
+        timings = {"lookup_ms": (t1 - t0) * 1e3, "refine_ms": (t2 - t1) * 1e3}
+        return HandFit(config, fits, np.isfinite(palm), timings)
+
+    def _lookup_hand(
+        self, observations: Mapping[str, FingerObservation]
+    ) -> tuple[dict[str, int], dict[str, np.ndarray]]:
+        """The database hit of every finger with a finite measured tip: its row index, and the (3,)
+        (φ_P, φ_F, θ_F) rad the refinement starts from. Fingers with a direction share one query."""
         hits: dict[str, int] = {}
         starts: dict[str, np.ndarray] = {}
         seen = [
@@ -264,79 +285,107 @@ class HandMapper:
         for name in seen:
             if name not in hits:
                 hits[name], starts[name] = self._search(name, observations[name])
-        t1 = time.perf_counter()
+        return hits, starts
+
+    def _solve_hand(
+        self,
+        active: list[str],
+        hits: dict[str, int],
+        starts: dict[str, np.ndarray],
+        observations: Mapping[str, FingerObservation],
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The (k, 3) (φ_P, φ_F, θ_F) rad of the ``active`` fingers and their (k, 3) mm tips in the hand
+        frame: refined together (they share the palm angles), or the database hits as they are."""
+        if self.refine:
+            start = np.array([starts[f] for f in active])
+            return _HandProblem(self, active, observations).solve(start)
+        fitted = np.array([self.database[f].params[hits[f]] for f in active])  # (k, 3)
+        tips = np.array([self.database[f].tips[hits[f]] for f in active])
+        return fitted, tips
+
+    def _fit_reachable(
+        self,
+        hits: dict[str, int],
+        starts: dict[str, np.ndarray],
+        observations: Mapping[str, FingerObservation],
+    ) -> dict[str, FingerFit]:
+        """The fits of the looked-up fingers: solved together, the worst dropped as unreachable while its
+        residual exceeds ``max_residual_mm``, the rest refitted without it."""
         fits: dict[str, FingerFit] = {}
         active = [f for f in FINGERS if f in hits]
         while active:
-            db = np.array([self.database[f].params[hits[f]] for f in active])  # (k, 3)
-            if self.refine:
-                start = np.array([starts[f] for f in active])
-                fitted, tips = _HandProblem(self, active, observations).solve(start)
-            else:
-                fitted = db
-                tips = np.array([self.database[f].tips[hits[f]] for f in active])
+            fitted, tips = self._solve_hand(active, hits, starts, observations)
             measured = np.array([np.asarray(observations[f].tip_mm, float) for f in active])
             residuals = np.linalg.norm(tips - measured, axis=1)
             worst = int(np.argmax(residuals))
             if residuals[worst] <= self.max_residual_mm:
                 for k, name in enumerate(active):
-                    quality = "good" if residuals[k] <= self.good_residual_mm else "poor"
-                    fits[name] = FingerFit(
-                        name,
-                        True,
-                        float(fitted[k, 2]),
-                        float(fitted[k, 1]),
-                        float(fitted[k, 0]),
-                        tips[k],
-                        float(residuals[k]),
-                        quality,
-                        "",
-                        self.database[name].params[hits[name]],
-                        hits[name],
-                    )
+                    fits[name] = self._reached_fit(name, hits[name], fitted[k], tips[k], float(residuals[k]))
                 break
             # A finger the hand cannot reach must not drag the palm angle it shares: drop it, refit the rest.
             name = active.pop(worst)
-            fits[name] = FingerFit(
-                name,
-                False,
-                math.nan,
-                math.nan,
-                math.nan,
-                tips[worst],
-                float(residuals[worst]),
-                "unreachable",
-                f"the nearest reachable tip is {residuals[worst]:.1f} mm from the measured one "
-                f"(limit {self.max_residual_mm:.1f} mm)",
-                self.database[name].params[hits[name]],
-                hits[name],
-            )
-        t2 = time.perf_counter()
-        for name in FINGERS:
-            if name not in fits:
-                fits[name] = FingerFit(
-                    name,
-                    False,
-                    math.nan,
-                    math.nan,
-                    math.nan,
-                    np.full(3, np.nan),
-                    math.nan,
-                    "missing",
-                    "no fingertip measured",
-                )
+            fits[name] = self._unreachable_fit(name, hits[name], tips[worst], float(residuals[worst]))
+        return fits
+
+    def _reached_fit(
+        self, name: str, hit: int, fitted: np.ndarray, tip: np.ndarray, residual: float
+    ) -> FingerFit:
+        """The fit of a reached finger from its (3,) (φ_P, φ_F, θ_F) rad, its (3,) mm tip and residual (mm)."""
+        quality = "good" if residual <= self.good_residual_mm else "poor"
+        return FingerFit(
+            name,
+            True,
+            float(fitted[2]),
+            float(fitted[1]),
+            float(fitted[0]),
+            tip,
+            residual,
+            quality,
+            "",
+            self.database[name].params[hit],
+            hit,
+        )
+
+    def _unreachable_fit(self, name: str, hit: int, tip: np.ndarray, residual: float) -> FingerFit:
+        """The fit of a finger whose nearest reachable (3,) mm tip is ``residual`` mm off: no angles."""
+        return FingerFit(
+            name,
+            False,
+            math.nan,
+            math.nan,
+            math.nan,
+            tip,
+            residual,
+            "unreachable",
+            f"the nearest reachable tip is {residual:.1f} mm from the measured one "
+            f"(limit {self.max_residual_mm:.1f} mm)",
+            self.database[name].params[hit],
+            hit,
+        )
+
+    def _palm_angles(self, fits: dict[str, FingerFit]) -> np.ndarray:
+        """(3,) rad each palm actuator's angle: the median over the reached fingers it carries (NaN if none)."""
         palm = np.full(3, np.nan)
         for j, pname in enumerate(PALM):
             carried = [fits[f].palm for f in self.model.geometry.fingers_on(pname) if fits[f].ok]
             if carried:
                 palm[j] = float(np.median(carried))
-        config = HandConfig(
-            palm,
-            np.array([fits[f].phi for f in FINGERS]),
-            np.array([fits[f].theta for f in FINGERS]),
-        )
-        timings = {"lookup_ms": (t1 - t0) * 1e3, "refine_ms": (t2 - t1) * 1e3}
-        return HandFit(config, fits, np.isfinite(palm), timings)
+        return palm
+
+
+def _missing_fit(name: str) -> FingerFit:
+    """The fit of a finger without a measured tip."""
+    return FingerFit(
+        name,
+        False,
+        math.nan,
+        math.nan,
+        math.nan,
+        np.full(3, np.nan),
+        math.nan,
+        "missing",
+        "no fingertip measured",
+    )
 
 
 class _ArcScatter:
