@@ -376,20 +376,8 @@ class LearnedDetector:
         All peaks of the frame are refined at once (:func:`~vision.learned.refine.refine_tips`); where
         a refinement is not clean (a crowded or washed-out ball) the model's own ball mask is fitted.
         """
-        g = heat_out.shape[-1]
         strongest = heat_out[:, :6].max(axis=1)  # logits: the sigmoid keeps the order of the peaks
-        floor = np.log(self.threshold / (1.0 - self.threshold))
-        cand_view, cand_cell, cand_uv = [], [], []
-        for k in range(len(balls)):
-            s = strongest[k]
-            peaks = (s >= cv2.dilate(s, np.ones((3, 3), np.uint8))) & (s >= floor)
-            ys, xs = np.nonzero(peaks)
-            order = np.argsort(-s[ys, xs], kind="stable")
-            ys, xs = ys[order], xs[order]
-            q = np.stack([xs + heat_out[k, 6, ys, xs], ys + heat_out[k, 7, ys, xs]], axis=-1)
-            cand_view += [k] * len(ys)
-            cand_cell += list(zip(ys.tolist(), xs.tolist(), strict=True))
-            cand_uv.append(grid_to_view(q, sizes[k], (g, g)))
+        cand_view, cand_cell, cand_uv = self._peaks(heat_out, strongest, len(balls), sizes)
         if coarse_balls is not None:
             peaks_uv = [np.zeros((0, 2)) if len(q) == 0 else q.reshape(-1, 2) for q in cand_uv]
             missed = self._missed_balls(coarse_balls, balls, peaks_uv, sizes, radii)
@@ -404,30 +392,74 @@ class LearnedDetector:
         view_of = np.array(cand_view, int)
         uv = np.concatenate(cand_uv).reshape(n, 2)
         r = radii[view_of] if n else np.zeros(0)
+        final, support, ok = self._refined(crops, balls, view_of, uv, r)
+        _fit_ball_masks(balls, view_of, uv, r, final, support, ~ok)
+        return self._one_tip_per_ball(
+            len(balls), heat_out, strongest, view_of, cand_cell, uv, r, final, support, ok
+        )
+
+    def _peaks(
+        self, heat_out: np.ndarray, strongest: np.ndarray, views: int, sizes: list[tuple[int, int]]
+    ) -> tuple[list[int], list[tuple[int, int] | None], list[np.ndarray]]:
+        """The model's peaks, strongest first in each view: per peak its view and (row, col) heat cell, and
+        per view the peaks' (n, 2) keypoints (px, flipped view) with the model's sub-cell offsets."""
+        g = heat_out.shape[-1]
+        floor = np.log(self.threshold / (1.0 - self.threshold))
+        cand_view: list[int] = []
+        cand_cell: list[tuple[int, int] | None] = []
+        cand_uv: list[np.ndarray] = []
+        for k in range(views):
+            s = strongest[k]
+            peaks = (s >= cv2.dilate(s, np.ones((3, 3), np.uint8))) & (s >= floor)
+            ys, xs = np.nonzero(peaks)
+            order = np.argsort(-s[ys, xs], kind="stable")
+            ys, xs = ys[order], xs[order]
+            q = np.stack([xs + heat_out[k, 6, ys, xs], ys + heat_out[k, 7, ys, xs]], axis=-1)
+            cand_view += [k] * len(ys)
+            cand_cell += list(zip(ys.tolist(), xs.tolist(), strict=True))
+            cand_uv.append(grid_to_view(q, sizes[k], (g, g)))
+        return cand_view, cand_cell, cand_uv
+
+    def _refined(
+        self,
+        crops: list[np.ndarray],
+        balls: list[np.ndarray],
+        view_of: np.ndarray,
+        uv: np.ndarray,
+        r: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The (n, 2) keypoints ``uv`` (px) refined on the pixels: the refined centres where the fit is clean
+        (the keypoints elsewhere), their (n,) support, and (n,) which are clean."""
+        n = len(view_of)
         final = uv.copy()
         support = np.zeros(n)
-        if self.refine and n:
-            fine, sup, ok = refine_tips(crops, balls, view_of, uv, r)
-            # within a radius: a ball half hidden has its keypoint up to ~0.6 radii off its centre
-            # (refine_tips re-seeds the fit around it); a neighbouring ball lies farther
-            ok &= (sup >= 0.3) & (np.hypot(*(fine - uv).T) < r)
-            final[ok], support[ok] = fine[ok], sup[ok]
-        else:
-            ok = np.zeros(n, bool)
-        # the rest: fit the model's ball mask around the keypoint
-        rest = np.flatnonzero(~ok)
-        if len(rest):
-            outline: dict[int, np.ndarray] = {}
-            for k in set(view_of[rest].tolist()):
-                cs, _ = cv2.findContours(balls[k], cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-                outline[k] = np.vstack([c.reshape(-1, 2) for c in cs]) if cs else np.zeros((0, 2), int)
-            c, sup = fit_disks([outline[k] for k in view_of[rest]], r[rest] - 0.5, uv[rest])
-            good = (
-                (sup >= 0.25) & np.all(np.isfinite(c), axis=1) & (np.hypot(*(c - uv[rest]).T) < 0.6 * r[rest])
-            )
-            final[rest[good]], support[rest[good]] = c[good], sup[good]
-        out: list[list[TipDetection]] = [[] for _ in balls]
-        for j in range(n):
+        if not (self.refine and n):
+            return final, support, np.zeros(n, bool)
+        fine, sup, ok = refine_tips(crops, balls, view_of, uv, r)
+        # within a radius: a ball half hidden has its keypoint up to ~0.6 radii off its centre
+        # (refine_tips re-seeds the fit around it); a neighbouring ball lies farther
+        ok &= (sup >= 0.3) & (np.hypot(*(fine - uv).T) < r)
+        final[ok], support[ok] = fine[ok], sup[ok]
+        return final, support, ok
+
+    @staticmethod
+    def _one_tip_per_ball(
+        views: int,
+        heat_out: np.ndarray,
+        strongest: np.ndarray,
+        view_of: np.ndarray,
+        cand_cell: list[tuple[int, int] | None],
+        uv: np.ndarray,
+        r: np.ndarray,
+        final: np.ndarray,
+        support: np.ndarray,
+        ok: np.ndarray,
+    ) -> list[list[TipDetection]]:
+        """Per view the tips, candidates in order (the model's peaks strongest first, then the balls it
+        missed), a candidate left out where it lies on a ball already taken. A peak is named by its
+        strongest finger channel, with that channel's probability as score."""
+        out: list[list[TipDetection]] = [[] for _ in range(views)]
+        for j in range(len(view_of)):
             k = view_of[j]
             cell = cand_cell[j]
             if cell is None:
@@ -449,3 +481,27 @@ class LearnedDetector:
             finger = FINGERS[int(np.argmax(heat_out[k, :6, cy, cx]))]
             out[k].append(LabelledTip(final[j], float(support[j]), float(np.pi * r[j] * r[j]), finger, score))
         return out
+
+
+def _fit_ball_masks(
+    balls: list[np.ndarray],
+    view_of: np.ndarray,
+    uv: np.ndarray,
+    r: np.ndarray,
+    final: np.ndarray,
+    support: np.ndarray,
+    todo: np.ndarray,
+) -> None:
+    """For the candidates ``todo`` (n,) bool, fit a disk of radius ``r`` - 0.5 px to the model's ball mask
+    outline around each keypoint ``uv`` (n, 2) px; where the fit is good, write its centre into ``final``
+    (n, 2) and its support into ``support`` (n,) in place."""
+    rest = np.flatnonzero(todo)
+    if not len(rest):
+        return
+    outline: dict[int, np.ndarray] = {}
+    for k in set(view_of[rest].tolist()):
+        cs, _ = cv2.findContours(balls[k], cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+        outline[k] = np.vstack([c.reshape(-1, 2) for c in cs]) if cs else np.zeros((0, 2), int)
+    c, sup = fit_disks([outline[k] for k in view_of[rest]], r[rest] - 0.5, uv[rest])
+    good = (sup >= 0.25) & np.all(np.isfinite(c), axis=1) & (np.hypot(*(c - uv[rest]).T) < 0.6 * r[rest])
+    final[rest[good]], support[rest[good]] = c[good], sup[good]
