@@ -183,6 +183,27 @@ class Transmitter:
 
     def transmit(self, det: Detections) -> dict[str, Tip3D]:
         """Labelled 3D tips, for the fingers found (a finger absent from the result was not found)."""
+        table = self._measurements(det)
+        cands = self._pair_candidates(table)
+        if not cands:
+            return {}
+        supported = self._supported(_merge_duplicates(np.array(cands)), table)
+        if not supported:
+            return {}
+        against = self._contradicted([s[0] for s in supported], [s[1] for s in supported], det)
+        cost = self._cost(supported, _owned(supported), against)
+        rows, cols = linear_sum_assignment(cost)
+        out: dict[str, Tip3D] = {}
+        n_c = len(supported)
+        for i, j in zip(rows, cols, strict=True):
+            if j >= n_c or cost[i, j] >= 1e6:
+                continue
+            p, views, spread, seen = supported[j]
+            out[FINGERS[i]] = Tip3D(FINGERS[i], p, views, spread, seen)
+        return out
+
+    def _measurements(self, det: Detections) -> _Measurements:
+        """Every view's tip detections as the hand-frame coordinates (mm) on the two axes the view sees."""
         meas: dict[str, list[dict[int, float]]] = {}
         for name, vd in det.views.items():
             meas[name] = []
@@ -192,7 +213,11 @@ class Transmitter:
                 ab = view.to_hand(np.array([t.uv for t in vd.tips], float)).tolist()
                 (iu, su), (iv, sv) = self._axes[name]
                 meas[name] = [{iu: su * a, iv: sv * b} for a, b in ab]
-        table = _Measurements(meas)
+        return _Measurements(meas)
+
+    def _pair_candidates(self, table: _Measurements) -> list[np.ndarray]:
+        """Candidate tips (3,) mm hand frame: every detection of a view paired with every one of another
+        view that agrees with it within ``pair_tol`` on the axis the two share."""
         cands: list[np.ndarray] = []
         for a, b, shared in self.pairs:
             ma, mb = table.full.get(a), table.full.get(b)
@@ -204,19 +229,13 @@ class Transmitter:
                 both = np.where(np.isnan(ma[ia]), mb[ib], ma[ia])
                 both[:, shared] = 0.5 * (ma[ia, shared] + mb[ib, shared])
                 cands.extend(both)
-        if not cands:
-            return {}
-        # merge duplicates (the same tip found through several view pairs)
-        pts = np.array(cands)
-        near = np.linalg.norm(pts[:, None] - pts[None], axis=2) < 1.0  # keep distinct pairings apart
-        merged: list[np.ndarray] = []
-        used = np.zeros(len(pts), bool)
-        for k in range(len(pts)):
-            if used[k]:
-                continue
-            close = near[k] & ~used
-            used |= close
-            merged.append(pts[close].mean(axis=0))
+        return cands
+
+    def _supported(
+        self, merged: list[np.ndarray], table: _Measurements
+    ) -> list[tuple[np.ndarray, dict[str, int], float, np.ndarray]]:
+        """The candidates that two views or more support on every axis (:meth:`_support`), one for each
+        set of supporting detections (the one of least spread)."""
         supported = [self._support(p, table) for p in merged]
         supported = [s for s in supported if len(s[1]) >= 2 and (s[3] > 0).all()]
         # pairings that settled on the same views are one candidate
@@ -225,19 +244,16 @@ class Transmitter:
             key = tuple(sorted(s_[1].items()))
             if key not in unique or s_[2] < unique[key][2]:
                 unique[key] = s_
-        supported = list(unique.values())
-        if not supported:
-            return {}
-        # A detection explains one tip best: a candidate made of another tip's detections (a ghost of a
-        # wrong pairing) owns few of the detections it touches.
-        best: dict[tuple[str, int], int] = {}
-        for j, (_, views, spread, _) in enumerate(supported):
-            for key in views.items():
-                k = best.get(key)
-                if k is None or (len(views), -spread) > (len(supported[k][1]), -supported[k][2]):
-                    best[key] = j
-        owned = [sum(best[key] == j for key in s[1].items()) for j, s in enumerate(supported)]
-        against = self._contradicted([s[0] for s in supported], [s[1] for s in supported], det)
+        return list(unique.values())
+
+    def _cost(
+        self,
+        supported: list[tuple[np.ndarray, dict[str, int], float, np.ndarray]],
+        owned: list[int],
+        against: list[int],
+    ) -> np.ndarray:
+        """The assignment cost (6, n_c + 6) of finger i to candidate j (mm and penalties; 1e6 beyond the
+        prior's reach), the last six columns "not found" at 60."""
         n_c = len(supported)
         cost = np.full((len(FINGERS), n_c + len(FINGERS)), 1e6)
         n_views = len(self.calib.views)
@@ -259,14 +275,7 @@ class Transmitter:
                 )
         for i in range(len(FINGERS)):
             cost[i, n_c + i] = 60.0  # "not found"
-        rows, cols = linear_sum_assignment(cost)
-        out: dict[str, Tip3D] = {}
-        for i, j in zip(rows, cols, strict=True):
-            if j >= n_c or cost[i, j] >= 1e6:
-                continue
-            p, views, spread, seen = supported[j]
-            out[FINGERS[i]] = Tip3D(FINGERS[i], p, views, spread, seen)
-        return out
+        return cost
 
     def _contradicted(
         self, points: list[np.ndarray], supports: list[dict[str, int]], det: Detections
@@ -308,3 +317,31 @@ class Transmitter:
             name: int(k) for (name, _, _), k in zip(table.segments, chosen.tolist(), strict=True) if k >= 0
         }
         return q, views, float(spread), seen
+
+
+def _merge_duplicates(pts: np.ndarray) -> list[np.ndarray]:
+    """Candidates (n, 3) mm with the duplicates (the same tip found through several view pairs, within
+    1 mm) merged into their mean, in order of first appearance."""
+    near = np.linalg.norm(pts[:, None] - pts[None], axis=2) < 1.0  # keep distinct pairings apart
+    merged: list[np.ndarray] = []
+    used = np.zeros(len(pts), bool)
+    for k in range(len(pts)):
+        if used[k]:
+            continue
+        close = near[k] & ~used
+        used |= close
+        merged.append(pts[close].mean(axis=0))
+    return merged
+
+
+def _owned(supported: list[tuple[np.ndarray, dict[str, int], float, np.ndarray]]) -> list[int]:
+    """Per candidate, how many of its detections it explains best (most views, then least spread)."""
+    # A detection explains one tip best: a candidate made of another tip's detections (a ghost of a
+    # wrong pairing) owns few of the detections it touches.
+    best: dict[tuple[str, int], int] = {}
+    for j, (_, views, spread, _) in enumerate(supported):
+        for key in views.items():
+            k = best.get(key)
+            if k is None or (len(views), -spread) > (len(supported[k][1]), -supported[k][2]):
+                best[key] = j
+    return [sum(best[key] == j for key in s[1].items()) for j, s in enumerate(supported)]

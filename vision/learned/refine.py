@@ -327,6 +327,130 @@ _N_SURROUNDINGS = 3  # colours around a ball: water, the finger's body, its rim
 _HEXAGON = np.stack([np.cos(np.arange(6) * np.pi / 3), np.sin(np.arange(6) * np.pi / 3)], axis=1)  # (6, 2)
 
 
+def _surroundings(
+    win8: np.ndarray,
+    mask: np.ndarray,
+    valid: np.ndarray,
+    origin: np.ndarray,
+    uv: np.ndarray,
+    radius: np.ndarray,
+    ok: np.ndarray,
+    min_contrast: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per window (T of them) the ball's colour ``mu_in`` (T, 3) and its surroundings' colours ``outs``
+    (T, K, 3), K = ``_N_SURROUNDINGS``; ``ok`` (T,) bool is narrowed in place to the windows with rings
+    enough and a contrast of ``min_contrast`` grey levels or more between the ball and its first
+    surrounding colour."""
+    # the ball's colour where it meets its surroundings: a ball is shaded darker toward its outline, and
+    # a split against its lit middle put the edge deeper into the ball where the surroundings are dark
+    # (water) than where they are bright (the finger), pulling every centre toward its finger by
+    # ~0.1 px; the ring from 0.75 to 0.92 radii (around the keypoint, inside the model's ball mask) is
+    # the shade an edge pixel blends with (a ring from 0.6 radii still held some of the lit middle: the
+    # tips' median error was 0.060 mm with it and 0.054 without, `softhand eval-vision --detector
+    # learned`).
+    # The surroundings: the ring from 1.25 to 1.6 radii outside the model's ball mask.
+    n_in, n_out, mu_in, mu_out, pts, weight = _ring_kernel(
+        win8, mask, valid, origin, uv, radius.astype(np.float32), ok
+    )
+    ok &= (n_in >= 6) & (n_out >= 12)
+    # the surroundings hold three colours as a rule (water, the finger's body and its darker rim): a
+    # pixel on the ball's edge is a blend of the ball and whichever of them it borders, so it is placed
+    # on that line (with two, water and body, the rim's blends fell short of the split and the tips
+    # were 0.047 mm off in 3D (median) rather than 0.039, `softhand eval-vision --detector learned`)
+    clustered = ok & (n_out >= 24)
+    outs = _k_means(pts, weight, _N_SURROUNDINGS)  # of every other pixel of the ring: enough for colours
+    axes = mu_in[:, None] - outs
+    norms = np.einsum("tkc,tkc->tk", axes, axes)
+    low = ok & (~clustered | (np.sqrt(norms.min(axis=1)) < min_contrast))
+    outs[low] = mu_out[low, None]  # a thin ring, or a weak contrast with one of its colours: its median
+    axes = mu_in[:, None] - outs
+    ok &= np.sqrt(np.einsum("tkc,tkc->tk", axes, axes)[:, 0]) >= min_contrast
+    return mu_in, outs, ok
+
+
+def _split_lines(mu_in: np.ndarray, outs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The lines from each surrounding colour ``outs`` (T, K, 3) to the ball's ``mu_in`` (T, 3), as the
+    affine maps (T, 2K, 4) the split kernel applies to [x, 1], and their squared lengths (T, K) (1 where
+    a line has none)."""
+    axes = mu_in[:, None] - outs
+    norms = np.einsum("tkc,tkc->tk", axes, axes)
+    norms = np.where(norms > 0, norms, 1.0)
+    # per pixel x and line k (surrounding colour k → ball colour): its place on the line, alpha_k, and
+    # the squared distance off the line, |x − out_k|² − alpha_k² |axis_k|², of which |x|² is common to
+    # all lines and drops out of the choice. Both are affine in x: one product with [x, 1] gives
+    # alpha_k and c_k = |out_k|² − 2 out_k·x.
+    n_k = outs.shape[1]
+    affine = np.zeros((len(outs), 2 * n_k, 4))
+    affine[:, :n_k, :3] = axes / norms[..., None]
+    affine[:, :n_k, 3] = -np.einsum("tkc,tkc->tk", outs, axes) / norms
+    affine[:, n_k:, :3] = -2.0 * outs
+    affine[:, n_k:, 3] = np.einsum("tkc,tkc->tk", outs, outs)
+    return affine, norms
+
+
+def _retry_weak(
+    per_tip: list[np.ndarray],
+    centres: np.ndarray,
+    support: np.ndarray,
+    fit_r: np.ndarray,
+    uv: np.ndarray,
+    radius: np.ndarray,
+    weak: np.ndarray,
+) -> None:
+    """Fit the tips ``weak`` (W,) indices again from six seeds half a radius around their keypoints
+    ``uv`` (T, 2) px, on the same outlines ``per_tip``, and keep the best supported fit in ``centres``
+    (T, 2) and ``support`` (T,) in place where it beats the first one."""
+    ring = 0.5 * radius[weak, None, None] * _HEXAGON[None]  # (W, 6, 2)
+    seeds = (uv[weak, None, :] + ring).reshape(-1, 2)
+    owner = np.repeat(weak, len(_HEXAGON))
+    c6, s6 = fit_disks([per_tip[t] for t in owner.tolist()], fit_r[owner], seeds)
+    s6 = np.where(np.all(np.isfinite(c6), axis=1), s6, -1.0).reshape(len(weak), -1)
+    best = np.argmax(s6, axis=1)
+    better = s6[np.arange(len(weak)), best] > np.nan_to_num(support[weak], nan=-1.0)
+    take = weak[better]
+    centres[take] = c6.reshape(len(weak), -1, 2)[better, best[better]]
+    support[take] = s6[better, best[better]]
+
+
+def _fit_outlines(
+    local: np.ndarray,
+    origin: np.ndarray,
+    uv: np.ndarray,
+    radius: np.ndarray,
+    ok: np.ndarray,
+    retry_below: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Circles fitted to the split windows' outlines ``local`` (T, side, side) uint8: centres (T, 2) view
+    px and support (T,); ``ok`` (T,) is narrowed in place to the windows with an outline."""
+    t_n = len(uv)
+    # a whole ball's outline has about 5.6 points per radius pixel (8-connected steps round a circle)
+    points, ids, largest = _contours(local, origin, whole_len=int(4.5 * radius.min()))
+    counts = np.bincount(ids, minlength=t_n)
+    ok &= counts > 0
+    per_tip = np.split(points, np.cumsum(counts)[:-1])
+    fit_r = radius - 0.5  # a mask's outline runs through its edge pixels' centres, half a pixel in
+    centres, support = fit_disks(per_tip, fit_r, uv)
+    # the whole balls of the frame tell where its outlines really lie (outline_offset): the partial
+    # ones are fitted again with that radius
+    off = outline_offset(per_tip, centres, fit_r, np.where(ok, support, 0.0))
+    refit_partial(per_tip, centres, support, fit_r, off)
+    fit_r = fit_r + off
+    # the fit is local, and a ball its finger or a neighbour half hides has its visible part's middle
+    # (where a keypoint lands) up to ~0.6 radii from its centre: where the fit from the keypoint finds
+    # little of the circle, it is tried again on the same outline from six points half a radius
+    # around the keypoint, and the best supported fit kept
+    weak = np.flatnonzero(ok & (counts > 0) & ~(support >= retry_below))
+    if len(weak) and retry_below > 0:
+        _retry_weak(per_tip, centres, support, fit_r, uv, radius, weak)
+    # a whole ball is its outline's centroid, as the colour detector takes it: a circle fitted to the
+    # outline's pixel steps wanders by a few hundredths of a pixel more (tips' median error in 3D
+    # 0.048 → 0.047 mm over three seeds, `softhand eval-vision --detector learned`)
+    area, cx, cy, bw, bh = largest.T
+    whole = ok & looks_whole(area, bw, bh, fit_r) & (np.hypot(cx - centres[:, 0], cy - centres[:, 1]) < 1.0)
+    centres[whole] = np.stack([cx[whole], cy[whole]], axis=1)
+    return centres, support
+
+
 def refine_tips(
     crops: list[np.ndarray],
     balls: list[np.ndarray],
@@ -359,76 +483,9 @@ def refine_tips(
     win8, mask, valid = _windows(crops, balls, view_of, origin, side)
     span = valid.any(axis=1).sum(axis=1), valid.any(axis=2).sum(axis=1)  # columns, rows in the view
     ok = (span[0] >= 8) & (span[1] >= 8)
-    # the ball's colour where it meets its surroundings: a ball is shaded darker toward its outline, and
-    # a split against its lit middle put the edge deeper into the ball where the surroundings are dark
-    # (water) than where they are bright (the finger), pulling every centre toward its finger by
-    # ~0.1 px; the ring from 0.75 to 0.92 radii (around the keypoint, inside the model's ball mask) is
-    # the shade an edge pixel blends with (a ring from 0.6 radii still held some of the lit middle: the
-    # tips' median error was 0.060 mm with it and 0.054 without, `softhand eval-vision --detector
-    # learned`).
-    # The surroundings: the ring from 1.25 to 1.6 radii outside the model's ball mask.
-    n_in, n_out, mu_in, mu_out, pts, weight = _ring_kernel(
-        win8, mask, valid, origin, uv, radius.astype(np.float32), ok
-    )
-    ok &= (n_in >= 6) & (n_out >= 12)
-    # the surroundings hold three colours as a rule (water, the finger's body and its darker rim): a
-    # pixel on the ball's edge is a blend of the ball and whichever of them it borders, so it is placed
-    # on that line (with two, water and body, the rim's blends fell short of the split and the tips
-    # were 0.047 mm off in 3D (median) rather than 0.039, `softhand eval-vision --detector learned`)
-    clustered = ok & (n_out >= 24)
-    outs = _k_means(pts, weight, _N_SURROUNDINGS)  # of every other pixel of the ring: enough for colours
-    axes = mu_in[:, None] - outs
-    norms = np.einsum("tkc,tkc->tk", axes, axes)
-    low = ok & (~clustered | (np.sqrt(norms.min(axis=1)) < min_contrast))
-    outs[low] = mu_out[low, None]  # a thin ring, or a weak contrast with one of its colours: its median
-    axes = mu_in[:, None] - outs
-    norms = np.einsum("tkc,tkc->tk", axes, axes)
-    ok &= np.sqrt(norms[:, 0]) >= min_contrast
-    norms = np.where(norms > 0, norms, 1.0)
-    # per pixel x and line k (surrounding colour k → ball colour): its place on the line, alpha_k, and
-    # the squared distance off the line, |x − out_k|² − alpha_k² |axis_k|², of which |x|² is common to
-    # all lines and drops out of the choice. Both are affine in x: one product with [x, 1] gives
-    # alpha_k and c_k = |out_k|² − 2 out_k·x.
-    n_k = _N_SURROUNDINGS
-    affine = np.zeros((t_n, 2 * n_k, 4))
-    affine[:, :n_k, :3] = axes / norms[..., None]
-    affine[:, :n_k, 3] = -np.einsum("tkc,tkc->tk", outs, axes) / norms
-    affine[:, n_k:, :3] = -2.0 * outs
-    affine[:, n_k:, 3] = np.einsum("tkc,tkc->tk", outs, outs)
+    mu_in, outs, ok = _surroundings(win8, mask, valid, origin, uv, radius, ok, min_contrast)
+    affine, norms = _split_lines(mu_in, outs)
     local = _split_kernel(win8, affine.astype(np.float32), norms.astype(np.float32), valid, ok)
-    # a whole ball's outline has about 5.6 points per radius pixel (8-connected steps round a circle)
-    points, ids, largest = _contours(local, origin, whole_len=int(4.5 * radius.min()))
-    counts = np.bincount(ids, minlength=t_n)
-    ok &= counts > 0
-    per_tip = np.split(points, np.cumsum(counts)[:-1])
-    fit_r = radius - 0.5  # a mask's outline runs through its edge pixels' centres, half a pixel in
-    centres, support = fit_disks(per_tip, fit_r, uv)
-    # the whole balls of the frame tell where its outlines really lie (outline_offset): the partial
-    # ones are fitted again with that radius
-    off = outline_offset(per_tip, centres, fit_r, np.where(ok, support, 0.0))
-    refit_partial(per_tip, centres, support, fit_r, off)
-    fit_r = fit_r + off
-    # the fit is local, and a ball its finger or a neighbour half hides has its visible part's middle
-    # (where a keypoint lands) up to ~0.6 radii from its centre: where the fit from the keypoint finds
-    # little of the circle, it is tried again on the same outline from six points half a radius
-    # around the keypoint, and the best supported fit kept
-    weak = np.flatnonzero(ok & (counts > 0) & ~(support >= retry_below))
-    if len(weak) and retry_below > 0:
-        ring = 0.5 * radius[weak, None, None] * _HEXAGON[None]  # (W, 6, 2)
-        seeds = (uv[weak, None, :] + ring).reshape(-1, 2)
-        owner = np.repeat(weak, len(_HEXAGON))
-        c6, s6 = fit_disks([per_tip[t] for t in owner.tolist()], fit_r[owner], seeds)
-        s6 = np.where(np.all(np.isfinite(c6), axis=1), s6, -1.0).reshape(len(weak), -1)
-        best = np.argmax(s6, axis=1)
-        better = s6[np.arange(len(weak)), best] > np.nan_to_num(support[weak], nan=-1.0)
-        take = weak[better]
-        centres[take] = c6.reshape(len(weak), -1, 2)[better, best[better]]
-        support[take] = s6[better, best[better]]
-    # a whole ball is its outline's centroid, as the colour detector takes it: a circle fitted to the
-    # outline's pixel steps wanders by a few hundredths of a pixel more (tips' median error in 3D
-    # 0.048 → 0.047 mm over three seeds, `softhand eval-vision --detector learned`)
-    area, cx, cy, bw, bh = largest.T
-    whole = ok & looks_whole(area, bw, bh, fit_r) & (np.hypot(cx - centres[:, 0], cy - centres[:, 1]) < 1.0)
-    centres[whole] = np.stack([cx[whole], cy[whole]], axis=1)
+    centres, support = _fit_outlines(local, origin, uv, radius, ok, retry_below)
     ok &= np.all(np.isfinite(centres), axis=1)
     return centres, support, ok
