@@ -26,6 +26,13 @@ from pathlib import Path
 
 import numpy as np
 
+from controller.reconstruct_proc import ProcessReconstructor
+from sim.process import ROOT, SimProcess
+from softhand.commands.tui import make_factory
+from tui.app import SoftHandApp
+from tui.screens.picker import PickerScreen
+from tui.widgets.channels import ChannelTable
+
 TRIAL = """\
 [trial]
 name = "bench grasp"
@@ -44,74 +51,99 @@ count = {count}
 SECONDS = 10
 
 
+async def _wait_ready(app, pilot, deadline: float) -> None:
+    """Until the picker shows and the rig is idle (a fault at start-up cleared)."""
+    while not (isinstance(app.screen, PickerScreen) and app.model.state == "IDLE"):
+        assert time.monotonic() < deadline, f"not ready: {app.connect_error or app.model.fault_reason}"
+        if app.model.state == "FAULT":  # a busy machine can stall the loop at start-up: clear and go on
+            await pilot.press("c")
+        await pilot.pause(0.1)
+
+
+async def _until(app, pilot, states: tuple[str, ...], deadline: float, what: str) -> None:
+    """Until the rig is in one of ``states``, checked every 50 ms."""
+    while app.model.state not in states:
+        assert time.monotonic() < deadline, f"{what}: {app.model.state}"
+        await pilot.pause(0.05)
+
+
+async def _try_start(app, pilot, deadline: float) -> None:
+    """One attempt to run the trial: clear a fault, load the trial from the picker, arm it and start it."""
+    if app.model.state == "FAULT":
+        await pilot.press("c")
+        while app.model.state != "IDLE":
+            assert time.monotonic() < deadline, f"cannot clear: {app.model.fault_reason}"
+            await pilot.pause(0.05)
+    if app.model.state != "ARMED":
+        if not isinstance(app.screen, PickerScreen):
+            await pilot.press("t")
+            while not isinstance(app.screen, PickerScreen):
+                await pilot.pause(0.05)
+        await pilot.press("enter")
+    await _until(app, pilot, ("ARMED", "FAULT"), deadline, "not armed")
+    if app.model.state == "ARMED":
+        await pilot.press("s")
+    await _until(app, pilot, ("RUNNING", "FAULT"), deadline, "not started")
+
+
+async def _watch(app, pilot, seconds: float) -> dict:
+    """Watch the running trial for ``seconds``: the redraws (monotonic s), drain ticks and the UI thread's
+    round trips (s) in that window, the runner's stats and the state at its end."""
+    renders_before, ticks_before, t0 = len(RENDERS), app.ticks, time.monotonic()
+    trips: list[float] = []
+    stop = threading.Event()
+
+    def probe() -> None:
+        # what the runner's side sees: a call handed to the UI thread, until it has run there
+        while not stop.wait(0.2):
+            k0 = time.monotonic()
+            app.call_from_thread(lambda: None)
+            trips.append(time.monotonic() - k0)
+
+    prober = threading.Thread(target=probe, daemon=True)
+    prober.start()
+    while time.monotonic() - t0 < seconds and app.model.state == "RUNNING":
+        await pilot.pause(0.1)
+    stop.set()
+    elapsed = time.monotonic() - t0
+    state = app.model.state
+    if state == "FAULT":
+        state += f": {app.model.fault_reason}"
+    return {
+        "elapsed": elapsed,
+        "window": [t for t in RENDERS[renders_before:] if t <= t0 + elapsed],
+        "ticks": app.ticks - ticks_before,
+        "trips": trips,
+        "prober": prober,
+        "stats": app.connection.runner.stats(),
+        "state": state,
+    }
+
+
 async def _drive(app, seconds: float) -> dict:
     """Pick and start the trial with keys, then watch for ``seconds``; returns the figures."""
-    from tui.screens.picker import PickerScreen
-
     async with app.run_test(size=(150, 48)) as pilot:
         deadline = time.monotonic() + 120
-        while not (isinstance(app.screen, PickerScreen) and app.model.state == "IDLE"):
-            assert time.monotonic() < deadline, f"not ready: {app.connect_error or app.model.fault_reason}"
-            if app.model.state == "FAULT":  # a busy machine can stall the loop at start-up: clear and go on
-                await pilot.press("c")
-            await pilot.pause(0.1)
+        await _wait_ready(app, pilot, deadline)
         for _attempt in range(3):  # a stall on a busy machine faults the loop: clear, load again, start
-            if app.model.state == "FAULT":
-                await pilot.press("c")
-                while app.model.state != "IDLE":
-                    assert time.monotonic() < deadline, f"cannot clear: {app.model.fault_reason}"
-                    await pilot.pause(0.05)
-            if app.model.state != "ARMED":
-                if not isinstance(app.screen, PickerScreen):
-                    await pilot.press("t")
-                    while not isinstance(app.screen, PickerScreen):
-                        await pilot.pause(0.05)
-                await pilot.press("enter")
-            while app.model.state not in ("ARMED", "FAULT"):
-                assert time.monotonic() < deadline, f"not armed: {app.model.state}"
-                await pilot.pause(0.05)
-            if app.model.state == "ARMED":
-                await pilot.press("s")
-            while app.model.state not in ("RUNNING", "FAULT"):
-                assert time.monotonic() < deadline, f"not started: {app.model.state}"
-                await pilot.pause(0.05)
+            await _try_start(app, pilot, deadline)
             if app.model.state == "RUNNING":
                 break
         assert app.model.state == "RUNNING", f"the trial did not start: {app.model.fault_reason}"
         await pilot.pause(1.0)  # past the start-up of the camera pipeline
-        renders_before, ticks_before, t0 = len(RENDERS), app.ticks, time.monotonic()
-        trips: list[float] = []
-        stop = threading.Event()
-
-        def probe() -> None:
-            # what the runner's side sees: a call handed to the UI thread, until it has run there
-            while not stop.wait(0.2):
-                k0 = time.monotonic()
-                app.call_from_thread(lambda: None)
-                trips.append(time.monotonic() - k0)
-
-        prober = threading.Thread(target=probe, daemon=True)
-        prober.start()
-        while time.monotonic() - t0 < seconds and app.model.state == "RUNNING":
-            await pilot.pause(0.1)
-        stop.set()
-        elapsed = time.monotonic() - t0
-        window = [t for t in RENDERS[renders_before:] if t <= t0 + elapsed]
-        stats = app.connection.runner.stats()
-        state = app.model.state
-        if state == "FAULT":
-            state += f": {app.model.fault_reason}"
+        seen = await _watch(app, pilot, seconds)
         await pilot.press("a")
-    prober.join(5)
+    seen["prober"].join(5)
+    window, elapsed = seen["window"], seen["elapsed"]
     gaps = np.diff(window) if len(window) > 1 else np.array([elapsed])
     return {
         "elapsed": elapsed,
         "renders": len(window),
-        "ticks": app.ticks - ticks_before,
+        "ticks": seen["ticks"],
         "max_gap": float(gaps.max()),
-        "trips": np.array(trips),
-        "stats": stats,
-        "state": state,
+        "trips": np.array(seen["trips"]),
+        "stats": seen["stats"],
+        "state": seen["state"],
     }
 
 
@@ -119,12 +151,6 @@ RENDERS: list[float] = []
 
 
 def run() -> list[str]:
-    from controller.reconstruct_proc import ProcessReconstructor
-    from sim.process import ROOT, SimProcess
-    from softhand.commands.tui import make_factory
-    from tui.app import SoftHandApp
-    from tui.widgets.channels import ChannelTable
-
     lines = [f"load average at start: {os.getloadavg()[0]:.2f} (2 cores shared)"]
     original = ChannelTable.render
 
