@@ -15,7 +15,6 @@ from analysis.result import AnalysisResult
 from kinematics.names import CHANNELS, FINGER_LABELS, FINGERS, PALM
 
 COLOURS = dict(zip(CHANNELS, plt.get_cmap("tab10").colors, strict=False))
-HUMAN_COLOURS = {h: COLOURS[f] for f, h in ROBOT_TO_HUMAN.items() if h is not None}
 
 
 def _stage_marks(ax, result: AnalysisResult, tau: bool = False) -> None:
