@@ -54,25 +54,29 @@ def _lines(node: ast.AST) -> int:
     return node.end_lineno - first + 1
 
 
-def _violations(path: Path) -> list[str]:
-    """What in one file breaks a limit, one line each: ``file:line name: what``."""
-    source = path.read_text(encoding="utf-8")
-    tree = ast.parse(source, filename=str(path))
-    where = path.relative_to(ROOT)
+def _kernel_lines(tree: ast.Module) -> set[int]:
+    """The lines of the numba-compiled functions, and so of anything defined inside them."""
+    lines: set[int] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef) and _is_kernel(node):
+            lines.update(range(node.lineno, node.end_lineno + 1))
+    return lines
+
+
+def _violations(source: str, where: str) -> list[str]:
+    """What in the source of one file (``where``) breaks a limit, one line each: ``file:line name: what``."""
+    tree = ast.parse(source, filename=where)
+    kernels = _kernel_lines(tree)
     found: list[str] = []
-    kernels: set[int] = set()
     for node in ast.walk(tree):
         if isinstance(node, ast.ClassDef) and _lines(node) > MAX_CLASS_LINES:
             found.append(f"{where}:{node.lineno} class {node.name}: {_lines(node)} lines > {MAX_CLASS_LINES}")
-        elif isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
-            if _is_kernel(node):
-                # the kernel and anything defined inside it
-                kernels.update(range(node.lineno, node.end_lineno + 1))
-            elif _lines(node) > MAX_FUNCTION_LINES:
-                found.append(
-                    f"{where}:{node.lineno} {node.name}: {_lines(node)} lines > {MAX_FUNCTION_LINES}"
-                )
-    found = [f for f in found if int(f.split(":")[1].split()[0]) not in kernels]
+        elif (
+            isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef)
+            and node.lineno not in kernels
+            and _lines(node) > MAX_FUNCTION_LINES
+        ):
+            found.append(f"{where}:{node.lineno} {node.name}: {_lines(node)} lines > {MAX_FUNCTION_LINES}")
     for block in _blocks(cc_visit(source)):
         if block.lineno not in kernels and block.complexity > MAX_COMPLEXITY:
             found.append(
@@ -82,17 +86,17 @@ def _violations(path: Path) -> list[str]:
 
 
 def _blocks(blocks: list) -> list:
-    """radon's functions and methods, closures and nested classes' methods included (classes themselves left out:
-    radon scores a class by its methods' mean, and the methods are checked one by one)."""
-    out = []
+    """radon's functions and methods, once each, closures and nested classes' methods included (classes
+    themselves left out: radon scores a class by its methods' mean, and the methods are checked one by one;
+    ``cc_visit`` lists a class's methods both on their own and under the class)."""
+    out: dict[tuple[int, str], object] = {}
     for block in blocks:
         if hasattr(block, "methods"):  # a class
-            out.extend(_blocks(block.methods))
-            out.extend(_blocks(block.inner_classes))
+            members = _blocks(block.methods) + _blocks(block.inner_classes)
         else:
-            out.append(block)
-            out.extend(_blocks(block.closures))
-    return out
+            members = [block, *_blocks(block.closures)]
+        out.update({(m.lineno, m.fullname): m for m in members})
+    return list(out.values())
 
 
 def test_the_files_are_found() -> None:
@@ -108,7 +112,14 @@ def test_a_numba_kernel_is_recognised() -> None:
     assert [_is_kernel(node) for node in tree.body] == [True, True, False]
 
 
+def test_a_long_branching_function_is_reported_and_a_kernel_is_not() -> None:
+    branches = "".join(f"    if x == {i}:\n        return {i}\n" for i in range(45))
+    source = f"def slow(x):\n{branches}\n@njit(cache=True)\ndef fast(x):\n{branches}"
+    found = _violations(source, "m.py")
+    assert found == ["m.py:1 slow: 91 lines > 80", "m.py:1 slow: complexity 46 > 20"]
+
+
 @pytest.mark.parametrize("path", _files(), ids=lambda p: str(p.relative_to(ROOT)))
 def test_no_class_function_or_branching_over_the_limits(path: Path) -> None:
-    found = _violations(path)
+    found = _violations(path.read_text(encoding="utf-8"), str(path.relative_to(ROOT)))
     assert not found, "split these along what they do (named helpers with one job each):\n" + "\n".join(found)
