@@ -237,8 +237,10 @@ def analyze_run(
     ``human``: a keypoint file (CSV/JSON/.npy), a :class:`HumanSequence` (e.g. from
     :func:`analysis.human.generate_human_grasp`) or None (no human comparison). ``config``: a TOML path, an
     :class:`AnalysisConfig` or None (defaults). ``out_dir``: default ``run_dir/analysis``. With ``rerun`` the
-    analysis series are written to ``run_dir/analysis.rrd`` under the run's recording id. Returns the result,
-    whose ``out_dir`` holds ``report.md``, ``report.html``, ``metrics.json`` and the PNG plots.
+    analysis series are written under the run's recording id to ``run_dir/analysis.rrd``, or to
+    ``out_dir/analysis.rrd`` when ``out_dir`` is given (an analysis elsewhere leaves the run folder as it is).
+    Returns the result, whose ``out_dir`` holds ``report.md``, ``report.html``, ``metrics.json`` and the PNG
+    plots.
     """
     from analysis.report import write_report  # matplotlib loads only when a report is written
     from analysis.rerun_log import recording_identity, write_analysis_rrd  # and rerun only then
@@ -250,15 +252,16 @@ def analyze_run(
     out = Path(out_dir) if out_dir is not None else run.path / "analysis"
     out.mkdir(parents=True, exist_ok=True)
     result = compute(run, cfg, human, out)
+    rrd = (Path(out_dir) if out_dir is not None else run.path) / "analysis.rrd"
     if rerun:
         app_id, rec_id, note = recording_identity(run.path, run.summary)
         result.recording_id = rec_id
         result.rerun_text = (
-            f"The analysis series are logged to `{run.path / 'analysis.rrd'}` (application id `{app_id}`, "
-            f"recording id `{rec_id}`); `rerun trial.rrd analysis.rrd` in the run folder shows them with the "
+            f"The analysis series are logged to `{rrd}` (application id `{app_id}`, recording id "
+            f"`{rec_id}`); `rerun {run.path / 'trial.rrd'} {rrd}` shows them with the "
             f"recording.{' ' + note + '.' if note else ''}"
         )
     write_report(result)
     if rerun:
-        result.files["rrd"] = write_analysis_rrd(result)
+        result.files["rrd"] = write_analysis_rrd(result, rrd)
     return result

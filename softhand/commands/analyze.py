@@ -14,7 +14,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "Analyse a run folder written by the controller (frames.csv, events.csv, summary.json, "
             "trial.rrd) and "
             "write report.md, report.html, metrics.json and PNG plots; the analysis series go to "
-            "RUN/analysis.rrd "
+            "RUN/analysis.rrd (DIR/analysis.rrd with --out, leaving the run folder as it is) "
             "under the run's recording id, so `rerun RUN/trial.rrd RUN/analysis.rrd` shows them together."
         ),
     )
@@ -32,7 +32,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--config", type=Path, metavar="FILE", help="analysis config TOML (default: built-in defaults)"
     )
     p.add_argument("--out", type=Path, metavar="DIR", help="report folder (default: RUN/analysis)")
-    p.add_argument("--no-rerun", action="store_true", help="do not write RUN/analysis.rrd")
+    p.add_argument("--no-rerun", action="store_true", help="do not write analysis.rrd")
     p.set_defaults(func=run)
 
 

@@ -54,12 +54,14 @@ def test_analyze_a_run_with_human_data(tmp_path):
     assert metrics["correlation"]["aligned_stages"] == ["grasp", "hold", "bidirectional", "release"]
     assert metrics["correlation"]["pearson_r"]["F2"]["middle"] > 0.8
     summary = json.loads((run / "summary.json").read_text())
-    entry = RrdReader(run / "analysis.rrd").recordings()[0]
+    # with --out the whole analysis goes there: the run folder is left as it was
+    assert not (run / "analysis.rrd").exists()
+    entry = RrdReader(out / "analysis.rrd").recordings()[0]
     assert entry.recording_id == summary["recording_id"]
     rerun_cli = shutil.which("rerun", path=str(Path(sys.executable).parent))
     if rerun_cli:
         verify = subprocess.run(
-            [rerun_cli, "rrd", "verify", str(run / "analysis.rrd")],
+            [rerun_cli, "rrd", "verify", str(out / "analysis.rrd")],
             capture_output=True,
             text=True,
             timeout=60,

@@ -134,8 +134,9 @@ def test_without_human(tmp_path):
     assert "No human-hand sequence was given" in res.report_md.read_text()
     m = _no_nan((tmp_path / "out" / "metrics.json").read_text())
     assert "correlation" not in m and "human" not in m["efficacy"]
-    entry = RrdReader(run / "analysis.rrd").recordings()[0]
+    entry = RrdReader(tmp_path / "out" / "analysis.rrd").recordings()[0]  # beside the report it belongs to
     assert entry.recording_id == m["run"]["recording_id"]
+    assert not (run / "analysis.rrd").exists(), "an analysis written elsewhere leaves the run folder as it is"
 
 
 def test_finger_never_reconstructed(tmp_path):
