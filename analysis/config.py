@@ -13,13 +13,13 @@ fingers bend outward (θ < 0, suction).
 
 from __future__ import annotations
 
-import tomllib
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from analysis.config_schema import AnalysisFile, BendingIndex, DistanceIndex, cross, index_name
 from analysis.errors import AnalysisError
-from kinematics.names import FINGERS
+from checked import FileProblems, parse_toml, read_text, validate
 
 
 @dataclass(frozen=True)
@@ -127,6 +127,8 @@ class EfficacyConfig:
 
 @dataclass(frozen=True)
 class AnalysisConfig:
+    """The whole config; built checked by :func:`config_from_dict` (its defaults are valid)."""
+
     smoothing: SmoothingConfig = field(default_factory=SmoothingConfig)
     pressure_angle: PressureAngleConfig = field(default_factory=PressureAngleConfig)
     human: HumanConfig = field(default_factory=HumanConfig)
@@ -134,153 +136,48 @@ class AnalysisConfig:
     stages: StagesConfig = field(default_factory=StagesConfig)
     efficacy: EfficacyConfig = field(default_factory=EfficacyConfig)
 
-    def __post_init__(self) -> None:
-        s = self.smoothing
-        if s.window_frames < 1 or s.window_frames % 2 == 0:
-            raise AnalysisError(
-                f"[smoothing] window_frames must be a positive odd number, got {s.window_frames}"
-            )
-        if not 0 <= s.polyorder < s.window_frames:
-            raise AnalysisError(
-                f"[smoothing] polyorder must be ≥ 0 and below window_frames ({s.window_frames}), got "
-                f"{s.polyorder}"
-            )
-        if s.bridge_max_frames < 0:
-            raise AnalysisError(f"[smoothing] bridge_max_frames must be ≥ 0, got {s.bridge_max_frames}")
-        p = self.pressure_angle
-        if not 0 <= p.degree <= 5:
-            raise AnalysisError(f"[pressure_angle] degree must be 0..5, got {p.degree}")
-        if p.max_lag_s < 0 or p.min_rate_kpa_s < 0:
-            raise AnalysisError("[pressure_angle] max_lag_s and min_rate_kpa_s must be ≥ 0")
-        if self.human.units not in ("mm", "m"):
-            raise AnalysisError(f'[human] units must be "mm" or "m", got {self.human.units!r}')
-        if not self.human.fps > 0:
-            raise AnalysisError(f"[human] fps must be positive, got {self.human.fps}")
-        c = self.correlation
-        if c.points < 10:
-            raise AnalysisError(f"[correlation] points must be ≥ 10, got {c.points}")
-        if not 0 < c.window_fraction <= 1:
-            raise AnalysisError(f"[correlation] window_fraction must be in (0, 1], got {c.window_fraction}")
-        names = [i.name for i in self.efficacy.indexes]
-        if len(set(names)) != len(names):
-            raise AnalysisError(f"[[efficacy.index]] names must be unique, got {names}")
-        if not self.efficacy.indexes:
-            raise AnalysisError("[[efficacy.index]]: at least one index is needed")
-        for i in self.efficacy.indexes:
-            where = f"[[efficacy.index]] {i.name!r}"
-            if i.kind not in ("bending", "distance"):
-                raise AnalysisError(f'{where}: kind must be "bending" or "distance", got {i.kind!r}')
-            if i.group not in ("front", "reverse"):
-                raise AnalysisError(f'{where}: group must be "front" or "reverse", got {i.group!r}')
-            need = 1 if i.kind == "bending" else 2
-            if len(i.fingers) != need or any(f not in FINGERS for f in i.fingers):
-                raise AnalysisError(
-                    f"{where}: needs {need} finger(s) out of {', '.join(FINGERS)}, got {i.fingers}"
-                )
-            if i.worst == i.best:
-                raise AnalysisError(
-                    f"{where}: worst and best are equal ({i.worst}); a zero range has no coefficient"
-                )
 
-
-_SECTIONS: dict[str, type] = {
-    "smoothing": SmoothingConfig,
-    "pressure_angle": PressureAngleConfig,
-    "human": HumanConfig,
-    "correlation": CorrelationConfig,
-    "stages": StagesConfig,
-}
-
-
-def _section(cls: type, table: Any, where: str) -> Any:
-    if not isinstance(table, dict):
-        raise AnalysisError(f"{where}: expected a table")
-    known = {f.name: f for f in fields(cls)}
-    unknown = sorted(set(table) - set(known))
-    if unknown:
-        raise AnalysisError(f"{where}: unknown key(s) {', '.join(unknown)}; known: {', '.join(known)}")
-    values: dict[str, Any] = {}
-    default = cls()
-    for key, value in table.items():
-        want = type(getattr(default, key))
-        if want is tuple:
-            if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
-                raise AnalysisError(f"{where}.{key}: expected a list of names, got {value!r}")
-            value = tuple(value)
-        elif want is float and isinstance(value, int) and not isinstance(value, bool):
-            value = float(value)
-        elif not isinstance(value, want) or (want is int and isinstance(value, bool)):
-            raise AnalysisError(f"{where}.{key}: expected {want.__name__}, got {value!r}")
-        values[key] = value
-    return cls(**values)
-
-
-def _index(table: Any, n: int, where: str) -> IndexSpec:
-    where = f"{where}: [[efficacy.index]] #{n + 1}"
-    if not isinstance(table, dict):
-        raise AnalysisError(f"{where}: expected a table")
-    kind = table.get("kind")
-    unit = {"bending": "deg", "distance": "mm"}.get(kind)  # type: ignore[arg-type]
-    if unit is None:
-        raise AnalysisError(f'{where}: kind must be "bending" or "distance", got {kind!r}')
-    finger_key = "finger" if kind == "bending" else "fingers"
-    allowed = {"name", "kind", "group", finger_key, f"worst_{unit}", f"best_{unit}"}
-    unknown = sorted(set(table) - allowed)
-    missing = sorted(allowed - set(table) - {"name"})
-    if unknown or missing:
-        problems = []
-        if unknown:
-            problems.append("unknown key(s) " + ", ".join(unknown))
-        if missing:
-            problems.append("missing key(s) " + ", ".join(missing))
-        raise AnalysisError(
-            f"{where}: {'; '.join(problems)} (a {kind} index has {', '.join(sorted(allowed))})"
-        )
-    fingers = table[finger_key]
-    fingers = (fingers,) if isinstance(fingers, str) else tuple(fingers)
+def config_from_dict(
+    data: dict[str, Any], where: str = "analysis config", text: str | None = None
+) -> AnalysisConfig:
+    """An :class:`AnalysisConfig` from a parsed TOML table (parsed from ``text`` when given, so errors name
+    lines); unknown keys and bad values raise :class:`AnalysisError`, naming every one."""
     try:
-        worst = float(table[f"worst_{unit}"])
-        best = float(table[f"best_{unit}"])
-    except (TypeError, ValueError) as exc:
-        raise AnalysisError(f"{where}: worst_{unit} and best_{unit} must be numbers") from exc
-    name = table.get("name") or (
-        f"{fingers[0]}_bending" if kind == "bending" else "_".join(fingers) + "_distance"
+        f = validate(AnalysisFile, data, where, text, cross=cross)
+    except FileProblems as exc:
+        raise AnalysisError(str(exc)) from None
+    efficacy = EfficacyConfig()
+    if f.efficacy is not None:
+        efficacy = EfficacyConfig(tuple(_index(i) for i in f.efficacy.index))
+    return AnalysisConfig(
+        smoothing=SmoothingConfig(**f.smoothing.model_dump()),
+        pressure_angle=PressureAngleConfig(**f.pressure_angle.model_dump()),
+        human=HumanConfig(**f.human.model_dump()),
+        correlation=CorrelationConfig(**f.correlation.model_dump()),
+        stages=StagesConfig(tuple(f.stages.bidirectional), f.stages.initial),
+        efficacy=efficacy,
     )
-    return IndexSpec(str(name), kind, fingers, str(table["group"]), worst, best)
 
 
-def config_from_dict(data: dict[str, Any], where: str = "analysis config") -> AnalysisConfig:
-    """An :class:`AnalysisConfig` from a parsed TOML table; unknown keys and bad values raise, naming them."""
-    unknown = sorted(set(data) - set(_SECTIONS) - {"efficacy"})
-    if unknown:
-        raise AnalysisError(
-            f"{where}: unknown section(s) {', '.join(unknown)}; known: {', '.join([*_SECTIONS, 'efficacy'])}"
-        )
-    kwargs: dict[str, Any] = {
-        k: _section(cls, data[k], f"{where}: [{k}]") for k, cls in _SECTIONS.items() if k in data
-    }
-    if "efficacy" in data:
-        eff = data["efficacy"]
-        if not isinstance(eff, dict) or set(eff) - {"index"}:
-            raise AnalysisError(f"{where}: [efficacy] holds only [[efficacy.index]] tables")
-        kwargs["efficacy"] = EfficacyConfig(
-            tuple(_index(t, n, where) for n, t in enumerate(eff.get("index", [])))
-        )
-    try:
-        return AnalysisConfig(**kwargs)
-    except AnalysisError as exc:
-        raise AnalysisError(f"{where}: {exc}") from None
+def _index(i: BendingIndex | DistanceIndex) -> IndexSpec:
+    if isinstance(i, BendingIndex):
+        return IndexSpec(index_name(i), "bending", (i.finger,), i.group, i.worst_deg, i.best_deg)
+    return IndexSpec(index_name(i), "distance", tuple(i.fingers), i.group, i.worst_mm, i.best_mm)
 
 
 def load_config(path: str | Path | None) -> AnalysisConfig:
-    """The analysis config in ``path`` (TOML), or the defaults when ``path`` is None."""
+    """The analysis config in ``path`` (TOML, read through the guarded path), or the defaults when ``path``
+    is None."""
     if path is None:
         return AnalysisConfig()
     path = Path(path)
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
+        text = read_text(path, "analysis config (TOML)")
+        data = parse_toml(text, str(path))
     except FileNotFoundError:
         raise AnalysisError(f"analysis config {path} does not exist; pass an existing TOML file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise AnalysisError(f"analysis config {path}: not valid TOML: {exc}") from None
-    return config_from_dict(data, str(path))
+    except OSError as exc:
+        raise AnalysisError(f"analysis config {path}: cannot read it ({exc.strerror})") from None
+    except FileProblems as exc:
+        raise AnalysisError(str(exc)) from None
+    return config_from_dict(data, str(path), text)

@@ -22,14 +22,17 @@ fails).
 from __future__ import annotations
 
 import csv
+import io
 import json
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from analysis.errors import AnalysisError
 from analysis.runfolder import Stage
+from checked import FileProblems, read_text
 
 HUMAN_FINGERS: tuple[str, ...] = ("thumb", "index", "middle", "ring", "little")
 _JOINTS = {
@@ -177,11 +180,35 @@ def _scale(units: str, where: str) -> float:
     return 1000.0 if units == "m" else 1.0
 
 
-def _load_csv(path: Path) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None, str]:
-    with path.open(newline="", encoding="utf-8") as fh:
-        reader = csv.DictReader(fh)
+def _read_csv(path: Path) -> tuple[list[str], list[dict[str, str]]]:
+    """Header and rows of a CSV through the guarded read ("pinky" read as "little"); a binary file, a
+    field over the csv module's limit or a broken quote is an :class:`AnalysisError` naming the line."""
+    try:
+        text = read_text(path, "human-hand CSV")
+    except FileProblems as exc:
+        raise AnalysisError(str(exc)) from None
+    reader = csv.DictReader(io.StringIO(text, newline=""))
+    try:
         header = [h.replace("pinky", "little") for h in (reader.fieldnames or [])]
         rows = [{k.replace("pinky", "little"): v for k, v in r.items() if k is not None} for r in reader]
+    except csv.Error as exc:
+        raise AnalysisError(f"{path} line {reader.line_num}: not a readable CSV row ({exc})") from None
+    return header, rows
+
+
+def _cell(row: dict[str, str], column: str, path: Path, line: int) -> float:
+    cell = row.get(column)
+    cell = cell.strip() if isinstance(cell, str) else ""
+    if not cell:
+        return np.nan
+    try:
+        return float(cell)
+    except ValueError:
+        raise AnalysisError(f"{path} line {line}, column {column}: {cell[:40]!r} is not a number") from None
+
+
+def _load_csv(path: Path) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None, str]:
+    header, rows = _read_csv(path)
     units = "m" if "wrist_x_m" in header else "mm"
     cols = [f"{name}_{axis}_{units}" for name in KEYPOINT_NAMES for axis in "xyz"]
     missing = [c for c in cols if c not in header]
@@ -190,29 +217,33 @@ def _load_csv(path: Path) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | N
             f"{path}: missing keypoint column(s) {', '.join(missing[:6])}{' …' if len(missing) > 6 else ''}; "
             "a human CSV has {point}_x_mm/_y_mm/_z_mm columns for the 21 points " + ", ".join(KEYPOINT_NAMES)
         )
-    values = np.empty((len(rows), 63))
-    for n, row in enumerate(rows):
-        for k, c in enumerate(cols):
-            cell = (row.get(c) or "").strip()
-            try:
-                values[n, k] = float(cell) if cell else np.nan
-            except ValueError:
-                raise AnalysisError(f"{path} line {n + 2}, column {c}: {cell!r} is not a number") from None
+    values = np.array([[_cell(row, c, path, n + 2) for c in cols] for n, row in enumerate(rows)]).reshape(
+        -1, 63
+    )
     time = None
     if "time_s" in header:
-        try:
-            time = np.array([float(r["time_s"]) for r in rows])
-        except ValueError:
-            raise AnalysisError(f"{path}: column time_s must hold a number in every row") from None
+        time = np.array([_cell(row, "time_s", path, n + 2) for n, row in enumerate(rows)])
+        if not np.all(np.isfinite(time)):
+            raise AnalysisError(f"{path}: column time_s must hold a number in every row")
     stage = np.array([r["stage"] for r in rows], dtype=object) if "stage" in header else None
     return values, time, stage, units
 
 
-def _load_json(path: Path, units: str) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None, str]:
+def _read_json(path: Path) -> Any:
+    """The JSON document in ``path`` through the guarded read; bad bytes, syntax or nesting are an
+    :class:`AnalysisError`."""
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
+        return json.loads(read_text(path, "human-hand JSON"))
+    except FileProblems as exc:
+        raise AnalysisError(str(exc)) from None
     except json.JSONDecodeError as exc:
         raise AnalysisError(f"{path}: not valid JSON ({exc})") from None
+    except RecursionError:
+        raise AnalysisError(f"{path}: arrays nested too deeply; expected frames × 21 × [x, y, z]") from None
+
+
+def _load_json(path: Path, units: str) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None, str]:
+    data = _read_json(path)
     if isinstance(data, list) and data and all(isinstance(f, dict) and "keypoints" in f for f in data):
         # One object per frame, as per-frame exporters write them.
         frames = data

@@ -14,7 +14,8 @@ from controller.events import RunnerState
 from controller.recorder import Recorder
 from controller.runner import TrialRunner
 from controller.timeline import Timeline, format_timeline, plan_timeline
-from controller.trial import Trial, load_trial, parse_trial
+from controller.trial import Trial
+from controller.trial_file import load_trial, parse_trial
 
 __all__ = [
     "ControllerError",

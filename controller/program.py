@@ -7,51 +7,43 @@ an action: that is where a pause takes effect.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from pathlib import Path
 
-from controller.trial import Step, Trial
+from controller.errors import TrialError
+from controller.trial import Action, Step, Trial
+
+__all__ = ["MAX_ACTIONS", "Action", "compile_program", "unroll"]
 
 #: Upper bound on the unrolled program, so a repeat of repeats cannot exhaust memory.
 MAX_ACTIONS = 200_000
 
 
-@dataclass(frozen=True)
-class Action:
-    """``kind`` as the step's; ``duration_s`` the ramp or hold time (0 for an instant set or a mark)."""
-
-    index: int
-    kind: str
-    step: Step
-    duration_s: float
-    iteration: tuple[int, ...] = ()
-
-    def describe(self) -> str:
-        text = self.step.describe()
-        if self.iteration:
-            text += " [" + ".".join(str(i + 1) for i in self.iteration) + "]"
-        return text
-
-
 def compile_program(trial: Trial) -> list[Action]:
-    """The actions of ``trial`` in execution order."""
-    from controller.errors import TrialError
+    """The actions of ``trial`` in execution order: the program the parser compiled once (a trial read by
+    :func:`controller.trial_file.parse_trial` carries it), or compiled now for a trial built by hand."""
+    return list(trial.program) if trial.program else list(unroll(trial.steps, trial.path))
 
+
+def unroll(steps: tuple[Step, ...], path: str | Path) -> tuple[Action, ...]:
+    """``steps`` flattened into actions, repeats unrolled; refuses a program over :data:`MAX_ACTIONS`."""
     out: list[Action] = []
-
-    def emit(steps: tuple[Step, ...], iteration: tuple[int, ...]) -> None:
-        for step in steps:
-            if step.kind == "repeat":
-                for k in range(step.count):
-                    emit(step.steps, (*iteration, k))
-                continue
-            if len(out) >= MAX_ACTIONS:
-                raise TrialError(
-                    f"the trial unrolls to more than {MAX_ACTIONS} steps; lower the repeat counts",
-                    str(trial.path),
-                    step.line,
-                    f"{step.label} ({step.kind})",
-                )
-            out.append(Action(len(out), step.kind, step, step.duration_s, iteration))
-
-    emit(trial.steps, ())
-    return out
+    # an explicit stack, not recursion: (steps, next index, iteration counters)
+    stack: list[tuple[tuple[Step, ...], int, tuple[int, ...]]] = [(steps, 0, ())]
+    while stack:
+        seq, i, iteration = stack.pop()
+        if i >= len(seq):
+            continue
+        step = seq[i]
+        stack.append((seq, i + 1, iteration))
+        if step.kind == "repeat":
+            stack.extend((step.steps, 0, (*iteration, k)) for k in reversed(range(step.count)))
+            continue
+        if len(out) >= MAX_ACTIONS:
+            raise TrialError(
+                f"the trial unrolls to more than {MAX_ACTIONS} steps; lower the repeat counts",
+                str(path),
+                step.line,
+                f"{step.label} ({step.kind})",
+            )
+        out.append(Action(len(out), step.kind, step, step.duration_s, iteration))
+    return tuple(out)

@@ -16,8 +16,6 @@ Pixel coordinates are continuous with pixel centres at integers.
 
 from __future__ import annotations
 
-import math
-import tomllib
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -25,12 +23,10 @@ from typing import Any
 
 import numpy as np
 
+from checked import FileProblems, parse_toml, read_text
 from kinematics.frame import AXES
+from vision.calib_file import check_calib
 from vision.errors import VisionError
-
-#: The five views of the one-camera-seven-mirror rig.
-VIEWS: tuple[str, ...] = ("top", "front", "back", "left", "right")
-FLIPS: tuple[str, ...] = ("none", "horizontal", "vertical", "both")
 
 
 @dataclass(frozen=True)
@@ -139,74 +135,30 @@ class Calibration:
     extra: dict[str, Any] = field(default_factory=dict)
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any], where: str = "calib") -> Calibration:
-        """Parse and check a calib table; every error names ``where`` and the key."""
-        image = _table(data, "image", where)
-        width = _int(image, "width", f"{where}: [image]")
-        height = _int(image, "height", f"{where}: [image]")
-        views_t = _table(data, "views", where)
-        if not views_t:
-            raise VisionError(f"{where}: [views] is empty; give at least one of {', '.join(VIEWS)}")
-        views: dict[str, ViewCalib] = {}
-        for name, t in views_t.items():
-            w = f"{where}: [views.{name}]"
-            if name not in VIEWS:
-                raise VisionError(f"{w}: unknown view (expected one of {', '.join(VIEWS)})")
-            if not isinstance(t, dict):
-                raise VisionError(f"{w} must be a table")
-            region = _ints(t, "region", 4, w)
-            flip = t.get("flip", "none")
-            if flip not in FLIPS:
-                raise VisionError(f"{w}: flip = {flip!r} must be one of {', '.join(FLIPS)}")
-            u_axis, v_axis = t.get("u_axis"), t.get("v_axis")
-            for key, ax in (("u_axis", u_axis), ("v_axis", v_axis)):
-                if ax not in AXES:
-                    raise VisionError(f"{w}: {key} = {ax!r} must be one of {', '.join(AXES)}")
-            if abs(float(AXES[u_axis] @ AXES[v_axis])) > 0.5:
-                raise VisionError(f"{w}: u_axis {u_axis} and v_axis {v_axis} must be different hand axes")
-            mm = _float(t, "mm_per_px", w)
-            if mm <= 0:
-                raise VisionError(f"{w}: mm_per_px must be positive, got {mm}")
-            origin = _floats(t, "origin_px", 2, w)
-            x, y, rw, rh = region
-            if rw <= 0 or rh <= 0 or x < 0 or y < 0 or x + rw > width or y + rh > height:
-                raise VisionError(
-                    f"{w}: region {list(region)} does not fit the {width}×{height} frame of [image]"
-                )
-            views[name] = ViewCalib(name, region, flip, u_axis, v_axis, mm, (origin[0], origin[1]))
-        markers = data.get("markers", {})
-        if not isinstance(markers, dict):
-            raise VisionError(f"{where}: [markers] must be a table")
-        rgb = (
-            tuple(_ints(markers, "fingertip_rgb", 3, f"{where}: [markers]"))
-            if "fingertip_rgb" in markers
-            else None
-        )
-        body = tuple(_ints(markers, "body_rgb", 3, f"{where}: [markers]")) if "body_rgb" in markers else None
-        radius = (
-            _float(markers, "marker_radius_mm", f"{where}: [markers]")
-            if "marker_radius_mm" in markers
-            else 8.0
-        )
-        code = None
-        if "frame_code" in data:
-            ft = _table(data, "frame_code", where)
-            region = _ints(ft, "region", 4, f"{where}: [frame_code]")
-            bits = _int(ft, "bits", f"{where}: [frame_code]") if "bits" in ft else 32
-            x, y, rw, rh = region
-            if x < 0 or y < 0 or x + rw > width or y + rh > height or rw < bits + 2 or rh < 2:
-                raise VisionError(
-                    f"{where}: [frame_code] region {list(region)} does not fit the frame or its bits"
-                )
-            code = FrameCode(region, bits)
+    def from_dict(cls, data: dict[str, Any], where: str = "calib", text: str | None = None) -> Calibration:
+        """Parse and check a calib table (parsed from ``text`` when given, so errors name lines); raises
+        :class:`VisionError` naming ``where``, the line and the key of every problem."""
+        try:
+            c = check_calib(data, where, text)
+        except FileProblems as exc:
+            raise VisionError(str(exc)) from None
+        views = {
+            name: ViewCalib(
+                name, tuple(v.region), v.flip, v.u_axis, v.v_axis, v.mm_per_px, tuple(v.origin_px)
+            )
+            for name, v in c.views
+            if v is not None
+        }
+        code = c.frame_code
+        m = c.markers
         return cls(
-            width,
-            height,
-            views,
-            rgb or (255, 140, 0),  # type: ignore[arg-type]
-            body or (200, 200, 190),  # type: ignore[arg-type]
-            radius,
-            code,
+            c.image.width,
+            c.image.height,
+            views,  # type: ignore[arg-type]
+            tuple(m.fingertip_rgb),  # type: ignore[arg-type]
+            tuple(m.body_rgb),  # type: ignore[arg-type]
+            m.marker_radius_mm,
+            None if code is None else FrameCode(tuple(code.region), code.bits),  # type: ignore[arg-type]
             where,
             {"detector": data["detector"]} if "detector" in data else {},  # checked by vision.learned.select
         )
@@ -226,15 +178,21 @@ class Calibration:
 
 
 def load_calib(path: str | Path) -> Calibration:
-    """Read a ``calib.toml``; errors name the file and key."""
+    """Read a ``calib.toml`` through the guarded path (size, binary, encoding, nesting); errors name the file,
+    line and key."""
     path = Path(path)
     try:
-        data = tomllib.loads(path.read_text())
+        text = read_text(path, "calibration (calib.toml)")
+        data = parse_toml(text, str(path))
     except FileNotFoundError:
         raise VisionError(f"{path}: calibration file not found") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise VisionError(f"{path}: not valid TOML: {exc}") from None
-    return Calibration.from_dict(data, str(path))
+    except OSError as exc:
+        raise VisionError(
+            f"{path}: cannot read the calibration file ({exc.strerror}); check the path"
+        ) from None
+    except FileProblems as exc:
+        raise VisionError(str(exc)) from None
+    return Calibration.from_dict(data, str(path), text)
 
 
 def default_calib_path() -> Path:
@@ -244,44 +202,3 @@ def default_calib_path() -> Path:
 
 def sim_calib() -> Calibration:
     return load_calib(default_calib_path())
-
-
-def _table(data: dict[str, Any], key: str, where: str) -> dict[str, Any]:
-    if key not in data:
-        raise VisionError(f"{where}: missing table [{key}]")
-    value = data[key]
-    if not isinstance(value, dict):
-        raise VisionError(f"{where}: [{key}] must be a table")
-    return value
-
-
-def _int(t: dict[str, Any], key: str, where: str) -> int:
-    v = t.get(key)
-    if isinstance(v, bool) or not isinstance(v, int):
-        raise VisionError(f"{where}: {key} must be an integer, got {v!r}")
-    return v
-
-
-def _float(t: dict[str, Any], key: str, where: str) -> float:
-    v = t.get(key)
-    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-        raise VisionError(f"{where}: {key} must be a finite number, got {v!r}")
-    return float(v)
-
-
-def _ints(t: dict[str, Any], key: str, n: int, where: str) -> tuple[int, ...]:
-    v = t.get(key)
-    if (
-        not isinstance(v, list)
-        or len(v) != n
-        or not all(isinstance(a, int) and not isinstance(a, bool) for a in v)
-    ):
-        raise VisionError(f"{where}: {key} must be a list of {n} integers, got {v!r}")
-    return tuple(v)
-
-
-def _floats(t: dict[str, Any], key: str, n: int, where: str) -> tuple[float, ...]:
-    v = t.get(key)
-    if not isinstance(v, list) or len(v) != n or not all(isinstance(a, int | float) for a in v):
-        raise VisionError(f"{where}: {key} must be a list of {n} numbers, got {v!r}")
-    return tuple(float(a) for a in v)

@@ -20,16 +20,19 @@ ROOT = Path(__file__).resolve().parents[2]
 # package -> the packages of ours it may import. Lower layers first; a package never imports one above it.
 ALLOWED: dict[str, set[str]] = {
     "kinematics": set(),
-    "hal": {"kinematics"},
-    "vision": {"kinematics"},
-    "analysis": {"kinematics"},
-    "controller": {"hal", "vision", "analysis", "kinematics"},
+    # the guarded read and checks of every file a user gives: no I/O in kinematics, so a package of its own
+    "checked": set(),
+    "hal": {"checked", "kinematics"},
+    "vision": {"checked", "kinematics"},
+    "analysis": {"checked", "kinematics"},
+    "controller": {"checked", "hal", "vision", "analysis", "kinematics"},
     # the simulated rig: hal's codecs and vision's camera model, and nothing of the product above them
-    "sim": {"hal", "vision", "kinematics"},
-    "tui": {"controller", "hal", "vision", "analysis", "kinematics"},
-    "evaluation": {"sim", "controller", "hal", "vision", "analysis", "kinematics"},
-    "training": {"evaluation", "sim", "vision", "kinematics"},
+    "sim": {"checked", "hal", "vision", "kinematics"},
+    "tui": {"checked", "controller", "hal", "vision", "analysis", "kinematics"},
+    "evaluation": {"checked", "sim", "controller", "hal", "vision", "analysis", "kinematics"},
+    "training": {"checked", "evaluation", "sim", "vision", "kinematics"},
     "softhand": {
+        "checked",
         "tui",
         "evaluation",
         "training",
@@ -41,6 +44,7 @@ ALLOWED: dict[str, set[str]] = {
         "kinematics",
     },
     "benchmarks": {
+        "checked",
         "softhand",
         "tui",
         "evaluation",

@@ -1,0 +1,112 @@
+"""The checks of a ``calib.toml`` as a pydantic model (its JSON Schema is ``softhand schema calib``).
+
+:func:`check_calib` validates a parsed file and returns the model; :class:`vision.calib.Calibration`
+is built from it. Ranges are those a camera frame allows: colours 0..255, positive sizes and scales,
+finite numbers everywhere (a nan origin would reconstruct nonsense at "100 %").
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from typing import Annotated, Any, ClassVar, Literal
+
+from pydantic import Field
+
+from checked import Strict, validate
+from checked.lines import Path
+
+Axis = Literal["+x", "-x", "+y", "-y", "+z", "-z"]
+Flip = Literal["none", "horizontal", "vertical", "both"]
+Rgb = Annotated[list[Annotated[int, Field(ge=0, le=255)]], Field(min_length=3, max_length=3)]
+Region = Annotated[list[Annotated[int, Field(ge=0)]], Field(min_length=4, max_length=4)]
+Positive = Annotated[int, Field(gt=0, le=65535)]
+
+
+class ImageTable(Strict):
+    """The composite frame, px."""
+
+    width: Positive
+    height: Positive
+
+
+class ViewTable(Strict):
+    """One mirror view: ``region`` [x, y, w, h] px in the frame, its mirror ``flip`` and projection."""
+
+    region: Region
+    flip: Flip = "none"
+    u_axis: Axis
+    v_axis: Axis
+    mm_per_px: Annotated[float, Field(gt=0, le=1000)]
+    origin_px: Annotated[list[float], Field(min_length=2, max_length=2)]
+
+
+class ViewsTable(Strict):
+    unknown: ClassVar[str] = "unknown view"
+    top: ViewTable | None = None
+    front: ViewTable | None = None
+    back: ViewTable | None = None
+    left: ViewTable | None = None
+    right: ViewTable | None = None
+
+
+class MarkersTable(Strict):
+    fingertip_rgb: Rgb = (255, 140, 0)  # type: ignore[assignment]  # defaults as tuples: never mutated
+    body_rgb: Rgb = (200, 200, 190)  # type: ignore[assignment]
+    marker_radius_mm: Annotated[float, Field(gt=0, le=1000)] = 8.0
+
+
+class FrameCodeTable(Strict):
+    """The strip where the simulated camera writes the frame index: [x, y, w, h] px and the bit count."""
+
+    region: Region
+    bits: Annotated[int, Field(ge=1, le=64)] = 32
+
+
+class CalibFile(Strict):
+    """A whole calib.toml."""
+
+    image: ImageTable
+    views: ViewsTable
+    markers: MarkersTable = MarkersTable()
+    frame_code: FrameCodeTable | None = None
+    detector: dict[str, Any] | None = None  # checked by vision.learned.select
+
+
+#: Hand axes as vectors, to refuse a view whose u and v are the same axis.
+_AXIS = {a: "xyz".index(a[1]) for a in ("+x", "-x", "+y", "-y", "+z", "-z")}
+
+
+def _fits(region: list[int], width: int, height: int) -> bool:
+    x, y, w, h = region
+    return w > 0 and h > 0 and x + w <= width and y + h <= height
+
+
+def _cross(calib: CalibFile) -> Iterator[tuple[Path, str]]:
+    width, height = calib.image.width, calib.image.height
+    views = {n: v for n, v in calib.views if v is not None}
+    if not views:
+        yield ("views",), f"[views] is empty; give at least one of {', '.join(ViewsTable.model_fields)}"
+    for name, v in views.items():
+        if _AXIS[v.u_axis] == _AXIS[v.v_axis]:
+            yield (
+                ("views", name, "v_axis"),
+                f"u_axis {v.u_axis} and v_axis {v.v_axis} must be different hand axes",
+            )
+        if not _fits(v.region, width, height):
+            yield (
+                ("views", name, "region"),
+                f"region {v.region} does not fit the {width}×{height} frame of [image]",
+            )
+    code = calib.frame_code
+    if code is not None and not (
+        _fits(code.region, width, height) and code.region[2] >= code.bits + 2 and code.region[3] >= 2
+    ):
+        yield (
+            ("frame_code", "region"),
+            f"[frame_code] region {code.region} does not fit the frame or its bits",
+        )
+
+
+def check_calib(data: Any, file: str, text: str | None = None) -> CalibFile:
+    """The checked model of a parsed calib.toml; raises :class:`checked.FileProblems` with every problem."""
+    return validate(CalibFile, data, file, text, cross=_cross)
