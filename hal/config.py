@@ -1,14 +1,13 @@
 """rig.toml: what a rig is made of and where each signal lives.
 
-:func:`load_rig` reads and checks a rig file; every error names the file, the key and the reason, so a
-bad file fails before any valve moves. The file format is described in ``docs/hal.md``; the simulated
+:func:`load_rig` reads and checks a rig file (the types and ranges in :mod:`hal.rig_schema`, what spans
+keys here); every error names the file, the key, the line and the reason, all of them at once, so a bad
+file fails before any valve moves. The file format is described in ``docs/hal.md``; the simulated
 rig's file is ``examples/rigs/sim.toml``.
 """
 
 from __future__ import annotations
 
-import math
-import tomllib
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -16,20 +15,21 @@ from typing import Any
 
 import numpy as np
 
+from checked import FileProblems, Problem, key_lines, line_of, parse_toml, read_text, validate
+from checked.lines import Path as KeyPath
+from checked.lines import dotted
 from hal.codec import raw_range
 from hal.errors import RigConfigError
+from hal.rig_schema import RigFile, TransportTable
 from kinematics.names import CHANNELS
 
 #: Data types a channel's registers can hold, and how many 16-bit registers each takes.
 DATA_TYPES: dict[str, int] = {"int16": 1, "uint16": 1, "int32": 2, "uint32": 2, "float32": 2}
-WORD_ORDERS: tuple[str, ...] = ("big", "little")
-TRANSPORTS: tuple[str, ...] = ("modbus-tcp", "modbus-rtu", "modbus-rtu-tcp", "ascii-serial")
-PARITIES: tuple[str, ...] = ("N", "E", "O")
 
 
 @dataclass(frozen=True)
 class Transport:
-    """How to reach the rig. ``kind`` is one of :data:`TRANSPORTS`.
+    """How to reach the rig. ``kind`` is one of the transports of :class:`hal.rig_schema.TransportTable`.
 
     ``host``/``port`` for the TCP kinds; ``device`` (a path or a pyserial URL) with ``baud``, ``parity``,
     ``stopbits`` and ``bytesize`` for the serial kinds. ``timeout_s`` bounds one attempt, ``retries`` is
@@ -173,12 +173,15 @@ class RigConfig:
 
 
 def load_rig(path: str | Path) -> RigConfig:
-    """Read and check a rig.toml. Raises :class:`RigConfigError` naming the file, key and reason."""
+    """Read and check a rig.toml through the guarded path (size, binary, encoding, nesting). Raises
+    :class:`RigConfigError` naming the file, key, line and reason of every problem."""
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        text = read_text(path, "rig file (rig.toml)")
     except OSError as exc:
         raise RigConfigError(f"{path}: cannot read rig file ({exc.strerror}); check the path") from exc
+    except FileProblems as exc:
+        raise _error(exc) from None
     return parse_rig(text, path)
 
 
@@ -186,17 +189,27 @@ def parse_rig(text: str, path: str | Path = "<rig.toml>") -> RigConfig:
     """Check the text of a rig.toml (``path`` names it in errors and anchors relative paths)."""
     path = Path(path)
     try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise RigConfigError(f"{path}: not valid TOML: {exc}") from exc
-    return _Parser(path, data).rig()
+        data = parse_toml(text, str(path))
+        # an empty [trigger] or [camera] means none
+        data = {k: v for k, v in data.items() if not (k in ("trigger", "camera") and v == {})}
+        model = validate(RigFile, data, str(path), text)
+        return _Builder(path, data, text).rig(model)
+    except FileProblems as exc:
+        raise _error(exc) from None
 
 
-_TOP_KEYS = {"rig", "transport", "defaults", "channels", "pump", "vent", "watchdog", "status", "trigger"}
-_TOP_KEYS |= {"camera", "sim"}
-_CHANNEL_KEYS = {
-    "setpoint_register",
-    "pressure_register",
+def _error(exc: FileProblems) -> RigConfigError:
+    """Every problem on one line, each ``FILE: key: problem (line N)``: a rig error starts with the file
+    and the key (what the operator looks for first); the line follows."""
+
+    def one(p: Problem) -> str:
+        text = f"{p.file}: {p.key}: {p.message}" if p.key else f"{p.file}: {p.message}"
+        return text + (f" (line {p.line})" if p.line is not None and p.key else "")
+
+    return RigConfigError("; ".join(one(p) for p in exc.problems))
+
+
+_ENCODING = (
     "data_type",
     "word_order",
     "scale",
@@ -205,286 +218,168 @@ _CHANNEL_KEYS = {
     "p_min_kpa",
     "p_max_kpa",
     "max_slew_kpa_s",
-}
+)
+_ENCODING_DEFAULTS: dict[str, Any] = {"data_type": "int16", "word_order": "big", "scale": 0.1, "offset": 0.0}
+_ENCODING_DEFAULTS["units"] = "kPa"
 
 
-class _Parser:
-    def __init__(self, path: Path, data: dict[str, Any]) -> None:
+class _Builder:
+    """The :class:`RigConfig` of a valid :class:`RigFile`, with the checks that span keys; every problem
+    found is gathered and raised together."""
+
+    def __init__(self, path: Path, data: dict[str, Any], text: str) -> None:
         self.path = path
         self.data = data
+        self.lines = key_lines(text)
+        self.problems: list[Problem] = []
 
-    def fail(self, key: str, reason: str) -> RigConfigError:
-        return RigConfigError(f"{self.path}: {key}: {reason}")
+    def fail(self, at: KeyPath, message: str) -> None:
+        self.problems.append(Problem(str(self.path), line_of(self.lines, at), dotted(at), message, at))
 
-    # -- typed getters ------------------------------------------------------------------------------
-    def table(self, data: dict[str, Any], key: str, where: str, required: bool = False) -> dict[str, Any]:
-        if key not in data:
-            if required:
-                raise self.fail(f"[{where}]", "missing table; add it (see docs/hal.md)")
-            return {}
-        value = data[key]
-        if not isinstance(value, dict):
-            raise self.fail(where, f"must be a table, got {type(value).__name__}")
-        return value
-
-    def known(self, table: dict[str, Any], keys: set[str], where: str) -> None:
-        for key in table:
-            if key not in keys:
-                raise self.fail(f"{where}.{key}", f"unknown key (expected one of {', '.join(sorted(keys))})")
-
-    def number(self, table: dict[str, Any], key: str, where: str, default: float | None) -> float:
-        if key not in table:
-            if default is None:
-                raise self.fail(f"{where}.{key}", "missing; it is required")
-            return default
-        value = table[key]
-        if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-            raise self.fail(f"{where}.{key}", f"must be a finite number, got {value!r}")
-        return float(value)
-
-    def integer(
-        self, table: dict[str, Any], key: str, where: str, default: int | None, lo: int, hi: int
-    ) -> int:
-        if key not in table:
-            if default is None:
-                raise self.fail(f"{where}.{key}", "missing; it is required")
-            return default
-        value = table[key]
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise self.fail(f"{where}.{key}", f"must be an integer, got {value!r}")
-        if not lo <= value <= hi:
-            raise self.fail(f"{where}.{key}", f"{value} is outside {lo}..{hi}")
-        return value
-
-    def opt_integer(self, table: dict[str, Any], key: str, where: str, lo: int, hi: int) -> int | None:
-        return self.integer(table, key, where, None, lo, hi) if key in table else None
-
-    def string(self, table: dict[str, Any], key: str, where: str, default: str | None, choices=None) -> str:
-        if key not in table:
-            if default is None:
-                raise self.fail(f"{where}.{key}", "missing; it is required")
-            return default
-        value = table[key]
-        if not isinstance(value, str) or not value:
-            raise self.fail(f"{where}.{key}", f"must be a non-empty string, got {value!r}")
-        if choices is not None and value not in choices:
-            raise self.fail(f"{where}.{key}", f"{value!r} is not one of {', '.join(choices)}")
-        return value
-
-    # -- sections -----------------------------------------------------------------------------------
-    def rig(self) -> RigConfig:
-        self.known(self.data, _TOP_KEYS, "rig file")
-        rig = self.table(self.data, "rig", "rig")
-        self.known(rig, {"name", "sensor_timeout_s", "control_rate_hz"}, "rig")
-        name = self.string(rig, "name", "rig", self.path.stem)
-        sensor_timeout = self.number(rig, "sensor_timeout_s", "rig", 0.2)
-        if sensor_timeout <= 0:
-            raise self.fail("rig.sensor_timeout_s", f"must be positive, got {sensor_timeout}")
-        rate = self.number(rig, "control_rate_hz", "rig", math.nan)
-        if not math.isnan(rate) and rate <= 0:
-            raise self.fail("rig.control_rate_hz", f"must be positive, got {rate}")
-        transport = self.transport()
-        channels = self.channels(transport)
-        pump = self.table(self.data, "pump", "pump")
-        self.known(pump, {"coil"}, "pump")
-        vent = self.table(self.data, "vent", "vent")
-        self.known(vent, {"coil"}, "vent")
-        watchdog = self.watchdog()
-        status = self.status()
-        trigger = self.trigger()
-        camera = self.camera()
-        sim = self.table(self.data, "sim", "sim")
+    def rig(self, m: RigFile) -> RigConfig:
+        transport = self.transport(m.transport)
+        channels = tuple(c for c in (self.channel(m, name, transport) for name in CHANNELS) if c is not None)
+        s = m.status
+        status = StatusBits(s.register_, s.watchdog_tripped_bit, s.relief_open_bit, s.pump_on_bit)
+        if len({status.watchdog_tripped, status.relief_open, status.pump_on}) != 3:
+            self.fail(("status",), "watchdog_tripped_bit, relief_open_bit and pump_on_bit must differ")
+        w = m.watchdog
         config = RigConfig(
             path=self.path,
-            name=name,
+            name=m.rig.name or self.path.stem,
             transport=transport,
             channels=channels,
-            pump_coil=self.opt_integer(pump, "coil", "pump", 0, 65535),
-            vent_coil=self.opt_integer(vent, "coil", "vent", 0, 65535),
-            watchdog=watchdog,
+            pump_coil=m.pump.coil,
+            vent_coil=m.vent.coil,
+            watchdog=Watchdog(w.register_, w.timeout_ms, w.clear_coil, w.feed),
             status=status,
-            trigger=trigger,
-            camera=camera,
-            sensor_timeout_s=sensor_timeout,
-            control_rate_hz=None if math.isnan(rate) else rate,
-            sim=dict(sim),
+            trigger=None if m.trigger is None else Trigger(m.trigger.coil, m.trigger.pulse_ms),
+            camera=self.camera(m),
+            sensor_timeout_s=m.rig.sensor_timeout_s,
+            control_rate_hz=m.rig.control_rate_hz,
+            sim=dict(m.sim),
             raw=self.data,
         )
-        if transport.is_modbus:
+        if transport.is_modbus and not self.problems:
             self.check_modbus(config)
+        if self.problems:
+            raise FileProblems(self.problems)
         return config
 
-    def transport(self) -> Transport:
-        t = self.table(self.data, "transport", "transport", required=True)
-        keys = {"kind", "host", "port", "device", "baud", "parity", "stopbits", "bytesize", "unit"}
-        keys |= {"timeout_s", "retries", "backoff_initial_s", "backoff_max_s"}
-        self.known(t, keys, "transport")
-        if "kind" not in t:
-            raise self.fail("transport.kind", f"missing; it is required ({', '.join(TRANSPORTS)})")
-        kind = self.string(t, "kind", "transport", None, TRANSPORTS)
-        tcp = kind in ("modbus-tcp", "modbus-rtu-tcp")
-        if tcp:
-            host = self.string(t, "host", "transport", None)
-            port = self.integer(t, "port", "transport", None, 0, 65535)
-            device = ""
-        else:
-            host, port = "", 0
-            device = self.string(t, "device", "transport", None)
-        timeout = self.number(t, "timeout_s", "transport", 0.05)
-        if not 0 < timeout <= 10:
-            raise self.fail("transport.timeout_s", f"must lie in (0, 10] s, got {timeout}")
-        b0 = self.number(t, "backoff_initial_s", "transport", 0.05)
-        b1 = self.number(t, "backoff_max_s", "transport", 2.0)
-        if not 0 < b0 <= b1:
-            raise self.fail(
-                "transport.backoff_initial_s", f"need 0 < backoff_initial_s ({b0}) <= backoff_max_s ({b1})"
+    def transport(self, t: TransportTable) -> Transport:
+        tcp = t.kind in ("modbus-tcp", "modbus-rtu-tcp")
+        needed = ("host", "port") if tcp else ("device",)
+        for key in needed:
+            if getattr(t, key) is None:
+                self.fail(("transport", key), f"missing; it is required for kind {t.kind!r}")
+        if not t.backoff_initial_s <= t.backoff_max_s:
+            self.fail(
+                ("transport", "backoff_initial_s"),
+                f"need 0 < backoff_initial_s ({t.backoff_initial_s}) <= backoff_max_s ({t.backoff_max_s})",
             )
         return Transport(
-            kind=kind,
-            host=host,
-            port=port,
-            device=device,
-            baud=self.integer(t, "baud", "transport", 115200, 300, 4_000_000),
-            parity=self.string(t, "parity", "transport", "N", PARITIES),
-            stopbits=self.integer(t, "stopbits", "transport", 1, 1, 2),
-            bytesize=self.integer(t, "bytesize", "transport", 8, 7, 8),
-            unit=self.integer(t, "unit", "transport", 1, 0, 247),
-            timeout_s=timeout,
-            retries=self.integer(t, "retries", "transport", 2, 0, 10),
-            backoff_initial_s=b0,
-            backoff_max_s=b1,
+            kind=t.kind,
+            host=(t.host or "") if tcp else "",
+            port=(t.port or 0) if tcp else 0,
+            device="" if tcp else (t.device or ""),
+            baud=t.baud,
+            parity=t.parity,
+            stopbits=t.stopbits,
+            bytesize=t.bytesize,
+            unit=t.unit,
+            timeout_s=t.timeout_s,
+            retries=t.retries,
+            backoff_initial_s=t.backoff_initial_s,
+            backoff_max_s=t.backoff_max_s,
         )
 
-    def channels(self, transport: Transport) -> tuple[Channel, ...]:
-        defaults = self.table(self.data, "defaults", "defaults")
-        self.known(defaults, _CHANNEL_KEYS - {"setpoint_register", "pressure_register"}, "defaults")
-        table = self.table(self.data, "channels", "channels", required=True)
-        for name in table:
-            if name not in CHANNELS:
-                raise self.fail(f"channels.{name}", f"unknown channel (channels are {', '.join(CHANNELS)})")
-        missing = [c for c in CHANNELS if c not in table]
-        if missing:
-            raise self.fail("channels", f"missing channel(s) {', '.join(missing)}; declare all nine")
-        out = []
-        for name in CHANNELS:
-            where = f"channels.{name}"
-            own = self.table(table, name, where)
-            self.known(own, _CHANNEL_KEYS, where)
-            merged = {**defaults, **own}
-
-            def src(key: str, _own=own, _where=where) -> str:
-                return _where if key in _own else "defaults"
-
-            data_type = self.string(merged, "data_type", src("data_type"), "int16", tuple(DATA_TYPES))
-            word_order = self.string(merged, "word_order", src("word_order"), "big", WORD_ORDERS)
-            scale = self.number(merged, "scale", src("scale"), 0.1)
-            if scale == 0:
-                raise self.fail(f"{src('scale')}.scale", "must not be zero")
-            offset = self.number(merged, "offset", src("offset"), 0.0)
-            units = self.string(merged, "units", src("units"), "kPa")
-            if units != "kPa":
-                raise self.fail(f"{src('units')}.units", f"only 'kPa' is supported, got {units!r}")
-            p_min = self.number(merged, "p_min_kpa", src("p_min_kpa"), None)
-            p_max = self.number(merged, "p_max_kpa", src("p_max_kpa"), None)
-            if not p_min < p_max:
-                raise self.fail(
-                    f"{where}", f"limits out of order: p_min_kpa {p_min} must be below p_max_kpa {p_max}"
-                )
-            slew = self.number(merged, "max_slew_kpa_s", src("max_slew_kpa_s"), None)
-            if slew <= 0:
-                raise self.fail(f"{src('max_slew_kpa_s')}.max_slew_kpa_s", f"must be positive, got {slew}")
-            if transport.is_modbus:
-                sp = self.integer(own, "setpoint_register", where, None, 0, 65535)
-                pr = self.integer(own, "pressure_register", where, None, 0, 65535)
+    def encoding(self, m: RigFile, name: str) -> tuple[dict[str, Any], dict[str, KeyPath]]:
+        """The channel's encoding and limits, its own over [defaults], and where each value came from."""
+        own = getattr(m.channels, name)
+        values: dict[str, Any] = {}
+        where: dict[str, KeyPath] = {}
+        for key in _ENCODING:
+            for table, at in ((own, ("channels", name)), (m.defaults, ("defaults",))):
+                if getattr(table, key) is not None:
+                    values[key], where[key] = getattr(table, key), (*at, key)
+                    break
             else:
-                sp = self.opt_integer(own, "setpoint_register", where, 0, 65535)
-                pr = self.opt_integer(own, "pressure_register", where, 0, 65535)
-            channel = Channel(name, sp, pr, data_type, word_order, scale, offset, units, p_min, p_max, slew)
-            self.check_representable(channel, where)
-            out.append(channel)
-        return tuple(out)
+                values[key], where[key] = _ENCODING_DEFAULTS.get(key), ("channels", name, key)
+        return values, where
 
-    def check_representable(self, c: Channel, where: str) -> None:
+    def channel(self, m: RigFile, name: str, transport: Transport) -> Channel | None:
+        v, where = self.encoding(m, name)
+        before = len(self.problems)
+        for key in ("p_min_kpa", "p_max_kpa", "max_slew_kpa_s"):
+            if v[key] is None:
+                self.fail(where[key], "missing; it is required (in the channel's table or [defaults])")
+        if v["scale"] == 0:
+            self.fail(where["scale"], "must not be zero")
+        own = getattr(m.channels, name)
+        registers = (own.setpoint_register, own.pressure_register)
+        if transport.is_modbus:
+            for key, reg in zip(("setpoint_register", "pressure_register"), registers, strict=True):
+                if reg is None:
+                    self.fail(("channels", name, key), "missing; it is required")
+        if len(self.problems) > before:
+            return None
+        if not v["p_min_kpa"] < v["p_max_kpa"]:
+            self.fail(
+                ("channels", name),
+                f"limits out of order: p_min_kpa {v['p_min_kpa']} must be below p_max_kpa {v['p_max_kpa']}",
+            )
+            return None
+        channel = Channel(name, *registers, *(v[k] for k in _ENCODING))
+        self.check_representable(channel)
+        return channel
+
+    def check_representable(self, c: Channel) -> None:
         lo_raw, hi_raw = raw_range(c.data_type)
         ends = sorted((lo_raw * c.scale + c.offset, hi_raw * c.scale + c.offset))
         if c.p_min_kpa < ends[0] or c.p_max_kpa > ends[1]:
-            raise self.fail(
-                where,
+            self.fail(
+                ("channels", c.name),
                 f"limits [{c.p_min_kpa}, {c.p_max_kpa}] kPa do not fit {c.data_type} with scale {c.scale} "
                 f"and offset {c.offset} (representable {ends[0]:g}..{ends[1]:g} kPa)",
             )
 
-    def watchdog(self) -> Watchdog:
-        w = self.table(self.data, "watchdog", "watchdog")
-        self.known(w, {"register", "timeout_ms", "clear_coil", "feed"}, "watchdog")
-        return Watchdog(
-            register=self.opt_integer(w, "register", "watchdog", 0, 65535),
-            timeout_ms=self.integer(w, "timeout_ms", "watchdog", 500, 0, 65535),
-            clear_coil=self.opt_integer(w, "clear_coil", "watchdog", 0, 65535),
-            feed=self.string(w, "feed", "watchdog", "any-write", ("any-write", "register")),
-        )
-
-    def status(self) -> StatusBits:
-        s = self.table(self.data, "status", "status")
-        self.known(s, {"register", "watchdog_tripped_bit", "relief_open_bit", "pump_on_bit"}, "status")
-        bits = StatusBits(
-            register=self.opt_integer(s, "register", "status", 0, 65535),
-            watchdog_tripped=self.integer(s, "watchdog_tripped_bit", "status", 0, 0, 15),
-            relief_open=self.integer(s, "relief_open_bit", "status", 1, 0, 15),
-            pump_on=self.integer(s, "pump_on_bit", "status", 2, 0, 15),
-        )
-        if len({bits.watchdog_tripped, bits.relief_open, bits.pump_on}) != 3:
-            raise self.fail("status", "watchdog_tripped_bit, relief_open_bit and pump_on_bit must differ")
-        return bits
-
-    def trigger(self) -> Trigger | None:
-        t = self.table(self.data, "trigger", "trigger")
-        if not t:
+    def camera(self, m: RigFile) -> Camera | None:
+        if m.camera is None:
             return None
-        self.known(t, {"coil", "pulse_ms"}, "trigger")
-        pulse = self.number(t, "pulse_ms", "trigger", 5.0)
-        if not 0 < pulse <= 1000:
-            raise self.fail("trigger.pulse_ms", f"must lie in (0, 1000] ms, got {pulse}")
-        return Trigger(self.integer(t, "coil", "trigger", None, 0, 65535), pulse)
-
-    def camera(self) -> Camera | None:
-        c = self.table(self.data, "camera", "camera")
-        if not c:
-            return None
-        self.known(c, {"source", "calib"}, "camera")
-        source = self.string(c, "source", "camera", None)
         calib = None
-        if "calib" in c:
-            calib = Path(self.string(c, "calib", "camera", None))
+        if m.camera.calib is not None:
+            calib = Path(m.camera.calib)
             if not calib.is_absolute():
                 # Relative to the working directory when it exists there (repository-relative examples),
                 # otherwise relative to the rig file.
                 calib = calib if calib.exists() else self.path.parent / calib
-        return Camera(source, calib)
+        return Camera(m.camera.source, calib)
 
     # -- cross checks --------------------------------------------------------------------------------
     def check_modbus(self, config: RigConfig) -> None:
         """No two signals may share a register (or coil) within one table."""
         tables: dict[str, dict[int, str]] = {"holding": {}, "input": {}, "coil": {}}
 
-        def claim(table: str, start: int | None, width: int, key: str) -> None:
+        def claim(table: str, start: int | None, width: int, *at: str) -> None:
             if start is None:
                 return
             if start + width - 1 > 65535:
-                raise self.fail(key, f"register {start} + {width} runs past 65535")
+                self.fail(at, f"register {start} + {width} runs past 65535")
+                return
             for addr in range(start, start + width):
                 other = tables[table].get(addr)
                 if other is not None:
-                    raise self.fail(key, f"overlapping registers: {table} {addr} is also used by {other}")
-                tables[table][addr] = key
+                    self.fail(at, f"overlapping registers: {table} {addr} is also used by {other}")
+                    return
+                tables[table][addr] = ".".join(at)
 
         for c in config.channels:
-            claim("holding", c.setpoint_register, c.width, f"channels.{c.name}.setpoint_register")
-            claim("input", c.pressure_register, c.width, f"channels.{c.name}.pressure_register")
-        claim("holding", config.watchdog.register, 1, "watchdog.register")
-        claim("input", config.status.register, 1, "status.register")
-        claim("coil", config.pump_coil, 1, "pump.coil")
-        claim("coil", config.vent_coil, 1, "vent.coil")
-        claim("coil", config.watchdog.clear_coil, 1, "watchdog.clear_coil")
+            claim("holding", c.setpoint_register, c.width, "channels", c.name, "setpoint_register")
+            claim("input", c.pressure_register, c.width, "channels", c.name, "pressure_register")
+        claim("holding", config.watchdog.register, 1, "watchdog", "register")
+        claim("input", config.status.register, 1, "status", "register")
+        claim("coil", config.pump_coil, 1, "pump", "coil")
+        claim("coil", config.vent_coil, 1, "vent", "coil")
+        claim("coil", config.watchdog.clear_coil, 1, "watchdog", "clear_coil")
         if config.trigger is not None:
-            claim("coil", config.trigger.coil, 1, "trigger.coil")
+            claim("coil", config.trigger.coil, 1, "trigger", "coil")
