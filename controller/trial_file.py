@@ -73,7 +73,9 @@ def _error(problems: list[Problem], data: dict[str, Any]) -> TrialError:
     for p in problems:
         step, rest = _step_of(p.at, data)
         key = ".".join(str(r) for r in rest)
-        errors.append(TrialError(f"{key}: {p.message}" if key else p.message, p.file, p.line, step))
+        # a message that names its key itself ("duration_s = -3 s is negative") is not prefixed again
+        text = f"{key}: {p.message}" if key and not p.message.startswith(f"{key} = ") else p.message
+        errors.append(TrialError(text, p.file, p.line, step))
     first = errors[0]
     if len(errors) > 1:
         first.args = ("; ".join(str(e) for e in errors),)

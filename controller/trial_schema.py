@@ -10,7 +10,7 @@ import math
 import re
 from typing import Annotated, Any, ClassVar, Literal
 
-from pydantic import AfterValidator, BeforeValidator, Field, create_model, model_validator
+from pydantic import AfterValidator, BeforeValidator, Field, ValidationInfo, create_model, model_validator
 
 from checked import Strict
 from controller.trial import condition_signals
@@ -23,11 +23,11 @@ MAX_DURATION_S = 24 * 3600.0
 CONDITION = re.compile(r"^\s*([A-Za-z0-9_]+)\s*(>=|<=|>|<)\s*([-+]?\d+(?:\.\d*)?(?:[eE][-+]?\d+)?)\s*$")
 
 
-def _duration(v: float) -> float:
+def _duration(v: float, info: ValidationInfo) -> float:
     if v < 0:
-        raise ValueError(f"{v:g} s is negative; durations are >= 0")
+        raise ValueError(f"{info.field_name} = {v:g} s is negative; durations are >= 0")
     if v > MAX_DURATION_S:
-        raise ValueError(f"{v:g} s is longer than a day; is the unit right?")
+        raise ValueError(f"{info.field_name} = {v:g} s is longer than a day; is the unit right?")
     return v
 
 
