@@ -10,7 +10,7 @@ from typing import Annotated, ClassVar, Literal
 
 from pydantic import AfterValidator, Field, model_validator
 
-from checked import Strict
+from checked import Strict, list_default
 from checked.lines import Path
 
 Finger = Literal["F1", "F2", "F3", "F4", "F5", "F6"]
@@ -57,7 +57,7 @@ class CorrelationTable(Strict):
 
 
 class StagesTable(Strict):
-    bidirectional: list[str] = ("bidirectional", "release")  # type: ignore[assignment]  # never mutated
+    bidirectional: list[str] = list_default("bidirectional", "release")
     initial: str = "rest"
 
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from checked.errors import FileProblems, Problem
 from checked.lines import key_lines, line_of
-from checked.models import Strict, validate
+from checked.models import Strict, list_default, validate
 from checked.read import MAX_BYTES, read_text
 from checked.toml import MAX_DEPTH, parse_toml
 
@@ -23,6 +23,7 @@ __all__ = [
     "Strict",
     "key_lines",
     "line_of",
+    "list_default",
     "parse_toml",
     "read_text",
     "validate",

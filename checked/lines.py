@@ -24,7 +24,7 @@ def _parts(dotted_key: str) -> list[str]:
     return [p.strip().strip("\"'") for p in re.findall(rf"{_BARE}", dotted_key)]
 
 
-def _code(raw: str) -> str:
+def code_of(raw: str) -> str:
     """The line without its comment and the text of its strings (so brackets in strings do not count)."""
     out = re.sub(r'"(?:[^"\\]|\\.)*"|\'[^\']*\'', lambda m: '"' + "_" * (len(m.group()) - 2) + '"', raw)
     return out.split("#", 1)[0]
@@ -77,7 +77,7 @@ def key_lines(text: str) -> dict[Path, int]:
             continue
         if multiline:
             continue
-        code = _code(raw)
+        code = code_of(raw)
         if depth == 0:
             m = _AOT.match(code)
             if m:

@@ -14,7 +14,7 @@ import typing
 from collections.abc import Callable, Iterable
 from typing import Any, ClassVar, TypeVar
 
-from pydantic import BaseModel, ConfigDict, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from checked.errors import FileProblems, Problem
 from checked.lines import Path, dotted, key_lines, line_of
@@ -28,6 +28,11 @@ class Strict(BaseModel):
 
     model_config = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False, frozen=True)
     unknown: ClassVar[str] = "unknown key"
+
+
+def list_default(*items: Any) -> Any:
+    """A list default (a fresh list per model, and shown as the default in the JSON Schema)."""
+    return Field(default_factory=lambda: list(items), json_schema_extra={"default": list(items)})
 
 
 #: A cross check after the model passed: (key path, message) for each fault it finds.

@@ -24,6 +24,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "softhand.commands.analyze",
     "softhand.commands.vision",
     "softhand.commands.tui",
+    "softhand.commands.schema",
 )
 
 

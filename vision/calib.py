@@ -142,13 +142,12 @@ class Calibration:
             c = check_calib(data, where, text)
         except FileProblems as exc:
             raise VisionError(str(exc)) from None
-        views = {
-            name: ViewCalib(
+        views = {}
+        for name in data["views"]:  # in the file's order: it is the order views are drawn and searched
+            v = getattr(c.views, name)
+            views[name] = ViewCalib(
                 name, tuple(v.region), v.flip, v.u_axis, v.v_axis, v.mm_per_px, tuple(v.origin_px)
             )
-            for name, v in c.views
-            if v is not None
-        }
         code = c.frame_code
         m = c.markers
         return cls(

@@ -12,7 +12,7 @@ from typing import Annotated, Any, ClassVar, Literal
 
 from pydantic import Field
 
-from checked import Strict, validate
+from checked import Strict, list_default, validate
 from checked.lines import Path
 
 Axis = Literal["+x", "-x", "+y", "-y", "+z", "-z"]
@@ -50,8 +50,8 @@ class ViewsTable(Strict):
 
 
 class MarkersTable(Strict):
-    fingertip_rgb: Rgb = (255, 140, 0)  # type: ignore[assignment]  # defaults as tuples: never mutated
-    body_rgb: Rgb = (200, 200, 190)  # type: ignore[assignment]
+    fingertip_rgb: Rgb = list_default(255, 140, 0)
+    body_rgb: Rgb = list_default(200, 200, 190)
     marker_radius_mm: Annotated[float, Field(gt=0, le=1000)] = 8.0
 
 
