@@ -35,7 +35,3 @@ class FileProblems(ValueError):
     def __init__(self, problems: list[Problem]) -> None:
         self.problems = sorted(problems, key=lambda p: (p.line is None, p.line or 0))
         super().__init__("; ".join(str(p) for p in self.problems))
-
-    @property
-    def first(self) -> Problem:
-        return self.problems[0]

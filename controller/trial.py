@@ -206,6 +206,9 @@ class Trial:
         """Check every pressure against ``rig`` (a :class:`hal.RigConfig`) limits and every ramp against its
         slew limit; raises :class:`TrialError` naming the line and step. Returns ``self``."""
         path = str(self.path)
+        if not self.program:
+            # the slew check walks the compiled program: a trial without one cannot be checked
+            raise TrialError("this trial has no compiled program; read it with controller.parse_trial", path)
         limits = {c.name: c for c in rig.channels}
         for step in self.walk():
             for name, kpa in step.pressures_kpa.items():

@@ -8,6 +8,7 @@ suite runs in well under a minute (5 formats × ``EXAMPLES`` inputs).
 
 from __future__ import annotations
 
+import tempfile
 from pathlib import Path
 
 import pytest
@@ -145,8 +146,6 @@ def test_analysis_config_files(folder, data):
 
 
 def _human_csv() -> bytes:
-    import tempfile
-
     with tempfile.TemporaryDirectory() as d:
         return save_human(generate_human_grasp(fps=5.0, seed=1), Path(d) / "h.csv").read_bytes()
 
