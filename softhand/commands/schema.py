@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -57,6 +58,7 @@ def run(args: argparse.Namespace) -> int:
             (args.all / f"{name}.json").write_text(text(name), encoding="utf-8")
         return 0
     if args.format is None:
-        raise SystemExit("softhand schema: give a format (trial, rig, calib, analysis) or --all DIR")
+        print("softhand schema: give a format (trial, rig, calib, analysis) or --all DIR", file=sys.stderr)
+        return 2
     print(text(args.format), end="")
     return 0
