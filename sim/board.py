@@ -9,6 +9,8 @@ import asyncio
 import contextlib
 import os
 import tty
+from collections.abc import Callable
+from typing import NamedTuple
 
 import numpy as np
 
@@ -87,33 +89,67 @@ class BoardServer:
         if fault := dev.faults.take("exception_reply"):
             return frame(seq, "ERR", 4, f"device-failure-{fault.params['code']}")
         cmd, args = words[0], words[1:]
+        command = _COMMANDS.get(cmd)
+        if command is None:
+            return frame(seq, "ERR", 2, "unknown-command")
+        if not command.accepts(args):
+            return frame(seq, "ERR", 3, "bad-arguments")
         try:
-            if cmd == "PING" and not args:
-                return frame(seq, "PONG", "softhand-sim-board", 1)
-            if cmd == "READ" and not args:
-                values = " ".join(f"{v:.1f}" for v in dev.plant.measured)
-                return frame(seq, "P", dev.plant.t_ns // 1_000_000, values, dev.status_word())
-            if cmd == "SET" and len(args) == len(CHANNELS):
-                dev.set_setpoints(np.array([_num(a) for a in args]))
-            elif cmd == "SET1" and len(args) == 2 and args[0] in CHANNELS:
-                dev.set_setpoint(CHANNELS.index(args[0]), _num(args[1]))
-            elif cmd == "VENT" and args in (["0"], ["1"]):
-                dev.set_vent(args == ["1"])
-            elif cmd == "PUMP" and args in (["0"], ["1"]):
-                dev.set_pump(args == ["1"])
-            elif cmd == "WDOG" and len(args) == 1 and args[0].isdigit() and int(args[0]) <= 65535:
-                dev.set_watchdog(int(args[0]))
-            elif cmd == "CLEAR" and not args:
-                dev.clear_trip()
-            elif cmd == "TRIG" and not args:
-                dev.pulse_trigger()
-            elif cmd in ("PING", "READ", "SET", "SET1", "VENT", "PUMP", "WDOG", "CLEAR", "TRIG"):
-                return frame(seq, "ERR", 3, "bad-arguments")
-            else:
-                return frame(seq, "ERR", 2, "unknown-command")
+            reply = command.run(dev, args)
         except ValueError:
             return frame(seq, "ERR", 3, "bad-number")
-        return frame(seq, "OK")
+        return frame(seq, *reply)
+
+
+class _Command(NamedTuple):
+    """One board command: ``accepts(args)`` checks the argument shape, ``run(device, args)`` does it and
+    returns the reply's words (``ValueError`` for a bad number)."""
+
+    accepts: Callable[[list[str]], bool]
+    run: Callable[[SimRigDevice, list[str]], tuple[object, ...]]
+
+
+def _none(args: list[str]) -> bool:
+    return not args
+
+
+def _flag(args: list[str]) -> bool:
+    return args in (["0"], ["1"])
+
+
+def _ok(action: Callable[[SimRigDevice, list[str]], object]) -> Callable[..., tuple[object, ...]]:
+    def run(dev: SimRigDevice, args: list[str]) -> tuple[object, ...]:
+        action(dev, args)
+        return ("OK",)
+
+    return run
+
+
+def _read(dev: SimRigDevice, args: list[str]) -> tuple[object, ...]:
+    values = " ".join(f"{v:.1f}" for v in dev.plant.measured)
+    return ("P", dev.plant.t_ns // 1_000_000, values, dev.status_word())
+
+
+_COMMANDS: dict[str, _Command] = {
+    "PING": _Command(_none, lambda dev, args: ("PONG", "softhand-sim-board", 1)),
+    "READ": _Command(_none, _read),
+    "SET": _Command(
+        lambda args: len(args) == len(CHANNELS),
+        _ok(lambda dev, args: dev.set_setpoints(np.array([_num(a) for a in args]))),
+    ),
+    "SET1": _Command(
+        lambda args: len(args) == 2 and args[0] in CHANNELS,
+        _ok(lambda dev, args: dev.set_setpoint(CHANNELS.index(args[0]), _num(args[1]))),
+    ),
+    "VENT": _Command(_flag, _ok(lambda dev, args: dev.set_vent(args == ["1"]))),
+    "PUMP": _Command(_flag, _ok(lambda dev, args: dev.set_pump(args == ["1"]))),
+    "WDOG": _Command(
+        lambda args: len(args) == 1 and args[0].isdigit() and int(args[0]) <= 65535,
+        _ok(lambda dev, args: dev.set_watchdog(int(args[0]))),
+    ),
+    "CLEAR": _Command(_none, _ok(lambda dev, args: dev.clear_trip())),
+    "TRIG": _Command(_none, _ok(lambda dev, args: dev.pulse_trigger())),
+}
 
 
 def _num(text: str) -> float:
