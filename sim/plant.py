@@ -215,9 +215,6 @@ class Plant:
         return value
 
     # -- inputs and faults ----------------------------------------------------------------------------
-    def set_stuck(self, channel: int, on: bool) -> None:
-        self.stuck[channel] = on
-
     def vent(self, on: bool = True) -> None:
         self.vented = on
         if on:
