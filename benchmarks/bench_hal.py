@@ -1,11 +1,11 @@
 """HAL control-cycle rate against a bare pymodbus client, and RTU against its wire-time limit.
 
-One control cycle = read the nine pressures + write the nine setpoints: ``rig.exchange(setpoints)`` (the
-control-cycle call), and for comparison ``read_pressures()`` + ``write_setpoints()`` as two calls. All
-talk Modbus TCP to the same ``softhand sim`` in another process, in alternating blocks so drift on a
-shared machine hits all alike. Target: the HAL keeps at least 80 % of the bare rate. For RTU the wire-time limit of the
-same cycle at 115200 baud (bytes × 11 bits / baud plus a 1.75 ms inter-frame gap per frame) is printed
-beside what the HAL reaches over the pty (which has no baud-rate limit of its own).
+One control cycle is what the runner does: ``read_pressures()``, judge the fresh reading, then
+``write_setpoints()`` (two calls, two requests). The bare pymodbus client makes the same two requests.
+Both talk Modbus TCP to the same ``softhand sim`` in another process, in alternating blocks so drift on a
+shared machine hits both alike. Target: the HAL keeps at least 80 % of the bare rate. For RTU the
+wire-time limit of the same cycle at 115200 baud (bytes × 11 bits / baud plus a 1.75 ms inter-frame gap
+per frame) is printed beside what the HAL reaches over the pty (which has no baud-rate limit of its own).
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from pymodbus.client import ModbusTcpClient
 import hal
 from sim.process import SimProcess
 
-BLOCK = 25  # cycles per block; blocks of the three clients alternate
+BLOCK = 25  # cycles per block; blocks of the two clients alternate
 REPEATS = 80
 BAUD = 115200
 N = 9
@@ -38,22 +38,13 @@ def _bare_block(client: ModbusTcpClient, n: int) -> np.ndarray:
 
 
 def _hal_block(rig, n: int) -> np.ndarray:
+    """The runner's cycle: read the pressures, then write the setpoints."""
     target = np.full(N, 20.0)
     lat = np.empty(n)
     for i in range(n):
         t0 = time.perf_counter()
         rig.read_pressures()
         rig.write_setpoints(target)
-        lat[i] = time.perf_counter() - t0
-    return lat
-
-
-def _exchange_block(rig, n: int) -> np.ndarray:
-    target = np.full(N, 20.0)
-    lat = np.empty(n)
-    for i in range(n):
-        t0 = time.perf_counter()
-        rig.exchange(target)
         lat[i] = time.perf_counter() - t0
     return lat
 
@@ -78,61 +69,50 @@ def _ms(lat: np.ndarray) -> str:
     return f"p50 {p50:.3f} ms, p99 {p99:.3f} ms"
 
 
+def _tcp(sim: SimProcess) -> list[str]:
+    host, port = sim.address()
+    # generous timeouts on both: a loaded machine must not turn the measurement into a fault test
+    bare = ModbusTcpClient(host, port=port, timeout=0.5, retries=2)
+    if not bare.connect():
+        raise RuntimeError("bare pymodbus client could not connect")
+    rig = hal.open_rig(sim.rig_config(timeout_s=0.5))
+    rig.vent(False)
+    _bare_block(bare, 100)  # warm up both
+    _hal_block(rig, 100)
+    runs: dict[str, list[np.ndarray]] = {"bare": [], "hal": []}
+    cpu = dict.fromkeys(runs, 0.0)
+    blocks = {"bare": lambda: _bare_block(bare, BLOCK), "hal": lambda: _hal_block(rig, BLOCK)}
+    for _ in range(REPEATS):
+        for name, block in blocks.items():
+            c0 = time.process_time()
+            runs[name].append(block())
+            cpu[name] += time.process_time() - c0
+    bare.close()
+    # rates per block, and the ratio of neighbouring blocks: other load on a shared machine comes and
+    # goes, and the median of paired ratios is what survives it
+    rates = {k: np.array([len(b) / b.sum() for b in v]) for k, v in runs.items()}
+    ratio = float(np.median(rates["hal"] / rates["bare"]))
+    lat = {k: np.concatenate(v) for k, v in runs.items()}
+    stats = rig.link_stats()
+    rig.close()
+    per = {k: cpu[k] / (REPEATS * BLOCK) * 1e6 for k in cpu}
+    verdict = "ok" if ratio >= 0.8 else "BELOW TARGET"
+    return [
+        f"modbus-tcp bare pymodbus client (read + write): {np.median(rates['bare']):.0f} cycles/s "
+        f"({_ms(lat['bare'])})",
+        f"modbus-tcp HAL read_pressures + write_setpoints: {np.median(rates['hal']):.0f} cycles/s "
+        f"({_ms(lat['hal'])})",
+        f"client-process CPU per cycle: bare {per['bare']:.0f} us, HAL {per['hal']:.0f} us "
+        "(all threads of this process)",
+        f"HAL / bare rate, the runner's cycle: {ratio:.2f} (target >= 0.80: {verdict})",
+        f"HAL link: {stats['transactions']} transactions, errors {stats['errors'] or 'none'}, "
+        f"transaction p50 {stats['latency_ms']['p50']:.3f} ms, p99 {stats['latency_ms']['p99']:.3f} ms",
+    ]
+
+
 def run() -> list[str]:
-    lines: list[str] = []
     with SimProcess(rtu_pty=True) as sim:
-        host, port = sim.address()
-        # generous timeouts on both: a loaded machine must not turn the measurement into a fault test
-        bare = ModbusTcpClient(host, port=port, timeout=0.5, retries=2)
-        if not bare.connect():
-            raise RuntimeError("bare pymodbus client could not connect")
-        rig = hal.open_rig(sim.rig_config(timeout_s=0.5))
-        rig.vent(False)
-        _bare_block(bare, 100)  # warm up all three
-        _hal_block(rig, 100)
-        _exchange_block(rig, 100)
-        runs: dict[str, list[np.ndarray]] = {"bare": [], "hal": [], "exchange": []}
-        cpu = dict.fromkeys(runs, 0.0)
-        blocks = {"bare": lambda: _bare_block(bare, BLOCK), "hal": lambda: _hal_block(rig, BLOCK)}
-        blocks["exchange"] = lambda: _exchange_block(rig, BLOCK)
-        for _ in range(REPEATS):
-            for name, block in blocks.items():
-                c0 = time.process_time()
-                runs[name].append(block())
-                cpu[name] += time.process_time() - c0
-        bare.close()
-        # rates per block, and the ratio of neighbouring blocks: other load on a shared machine comes and
-        # goes, and the median of paired ratios is what survives it
-        rates = {k: np.array([len(b) / b.sum() for b in v]) for k, v in runs.items()}
-        ratio = float(np.median(rates["hal"] / rates["bare"]))
-        ratio_x = float(np.median(rates["exchange"] / rates["bare"]))
-        lat = {k: np.concatenate(v) for k, v in runs.items()}
-        stats = rig.link_stats()
-        rig.close()
-        lines.append(
-            f"modbus-tcp bare pymodbus client:   {np.median(rates['bare']):.0f} cycles/s ({_ms(lat['bare'])})"
-        )
-        lines.append(
-            f"modbus-tcp HAL read + write calls: {np.median(rates['hal']):.0f} cycles/s ({_ms(lat['hal'])})"
-        )
-        lines.append(
-            f"modbus-tcp HAL exchange() call:    {np.median(rates['exchange']):.0f} cycles/s ({_ms(lat['exchange'])})"
-        )
-        per = {k: cpu[k] / (REPEATS * BLOCK) * 1e6 for k in cpu}
-        lines.append(
-            f"client-process CPU per cycle: bare {per['bare']:.0f} us, HAL calls {per['hal']:.0f} us, "
-            f"exchange {per['exchange']:.0f} us (all threads of this process)"
-        )
-        # exchange() is the control-cycle call (one hop to the link's owner thread per cycle); the
-        # separate read and write calls pay that hop twice
-        verdict = "ok" if ratio_x >= 0.8 else "BELOW TARGET"
-        lines.append(f"HAL / bare rate, exchange():         {ratio_x:.2f} (target >= 0.80: {verdict})")
-        lines.append(f"HAL / bare rate, read + write calls: {ratio:.2f}")
-        lines.append(
-            f"HAL link: {stats['transactions']} transactions, errors {stats['errors'] or 'none'}, "
-            f"transaction p50 {stats['latency_ms']['p50']:.3f} ms, p99 {stats['latency_ms']['p99']:.3f} ms"
-        )
-        # RTU on the pty
+        lines = _tcp(sim)
         rtu = hal.open_rig(sim.rig_config("modbus-rtu", timeout_s=0.1))
         rtu.vent(False)
         _hal_block(rtu, 20)

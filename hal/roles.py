@@ -1,7 +1,8 @@
 """Device roles: one small :class:`typing.Protocol` per thing a rig can do.
 
-The controller is written against these roles only. A Modbus rig, the line-based valve board and the
-in-process simulated twin all satisfy them, so code that runs against one runs against the others.
+The controller is written against these roles only. One implementation, :class:`hal.rig.DeviceRig`,
+satisfies them over each backend (a Modbus rig, the line-based valve board, the in-process simulated
+twin), so code that runs against one runs against the others.
 Pressures are gauge kPa; arrays are ``(9,)`` in :data:`kinematics.names.CHANNELS` order
 (F1..F6, P1..P3); timestamps are ``time.monotonic_ns()``.
 """
@@ -44,13 +45,6 @@ class PressureInputs(Protocol):
 class PressureSetpoints(Protocol):
     def write_setpoints(self, kpa: np.ndarray) -> None:
         """Command all nine channels, (9,) kPa in CHANNELS order; refused if outside the rig's limits."""
-        ...
-
-
-@runtime_checkable
-class ControlCycle(Protocol):
-    def exchange(self, kpa: np.ndarray) -> PressureSample:
-        """Write the nine setpoints, then read the nine pressures, as one call on the link's thread."""
         ...
 
 
@@ -98,9 +92,7 @@ class LinkStatistics(Protocol):
 
 
 @runtime_checkable
-class Rig(
-    PressureInputs, PressureSetpoints, ControlCycle, Pump, Vent, DeviceWatchdog, LinkStatistics, Protocol
-):
+class Rig(PressureInputs, PressureSetpoints, Pump, Vent, DeviceWatchdog, LinkStatistics, Protocol):
     """Everything a connected rig offers; ``trigger`` is a :class:`DigitalOutput` or ``None``."""
 
     @property

@@ -1,71 +1,52 @@
 """The line-based valve board (``transport.kind = "ascii-serial"``) on pyserial.
 
 Protocol in ``docs/serial-protocol.md``; framing in :mod:`hal.board_protocol`. The port is owned by
-one thread (:class:`hal.owner.OwnerThread`). Each request waits ``timeout_s`` for its reply line; a
+one thread (:class:`hal.link.OwnedLink`). Each request waits ``timeout_s`` for its reply line; a
 line that fails its checksum or makes no sense is counted as a bad frame and rejected, a reply with
 another sequence number (a late answer to an earlier request) is dropped and counted as ``stale``.
 """
 
 from __future__ import annotations
 
-import contextlib
 import time
-from typing import Any
+from collections.abc import Callable
 
 import numpy as np
 import serial
 
 from hal.board_protocol import MAX_LINE, frame, parse
-from hal.config import RigConfig
-from hal.errors import BadReply, DeviceException, HalError, LinkLost
-from hal.limits import check_setpoints
-from hal.owner import OwnerThread
-from hal.roles import PressureSample, RigStatus
-from hal.stats import Backoff, LinkStats
+from hal.config import RigConfig, StatusBits
+from hal.errors import BadReply, DeviceException, HalError
+from hal.link import OwnedLink, Retry
+from hal.rig import DeviceRig, PlainValues
 from kinematics.names import CHANNELS
 
+#: The board's status word (docs/serial-protocol.md): bit 0 watchdog tripped, 1 relief open, 2 pump on.
+BOARD_STATUS_BITS = StatusBits(register=None, watchdog_tripped=0, relief_open=1, pump_on=2)
 
-class BoardLink:
+
+class BoardLink(OwnedLink):
     """One serial port speaking the board protocol; all calls on its owner thread."""
 
+    connection_errors = (serial.SerialException, OSError)
+    lost_phrase = "port failed"
+    reconnect_phrase = "reopening with backoff"
+    watchdog_phrase = "the board's watchdog"
+
     def __init__(self, config: RigConfig) -> None:
+        super().__init__(config.transport, f"hal-board {config.transport.describe()}")
         self.config = config
-        self.transport = config.transport
-        self.stats = LinkStats(self.transport.describe())
-        self._backoff = Backoff(self.transport.backoff_initial_s, self.transport.backoff_max_s)
         self._port: serial.SerialBase | None = None
         self._seq = 0
         self._buf = b""
-        self._ever = False
-        self.on_connect: list[Any] = []
-        self._owner = OwnerThread(f"hal-board {self.transport.describe()}")
-
-    def open(self) -> None:
-        self._owner.call(self._connect_now)
-
-    def close(self) -> None:
-        def _close() -> None:
-            if self._port is not None:
-                self._port.close()
-                self._port = None
-            self.stats.record_state("closed")
-
-        with contextlib.suppress(HalError):
-            self._owner.call(_close)
-        self._owner.close()
-
-    def call(self, fn):
-        return self._owner.call(fn)
 
     def request(self, *words: object) -> list[str]:
         """Send one command and return the words of its reply after the sequence number."""
         return self._owner.call(lambda: self.request_now(*words))
 
     # -- owner thread ---------------------------------------------------------------------------------
-    def _connect_now(self) -> None:
+    def _open_transport(self) -> None:
         t = self.transport
-        if self._ever:
-            self.stats.record_reconnect_attempt()
         try:
             self._port = serial.serial_for_url(
                 t.device,
@@ -76,33 +57,30 @@ class BoardLink:
                 timeout=t.timeout_s,
                 write_timeout=t.timeout_s,
             )
-        except (serial.SerialException, OSError, ValueError) as exc:
-            self._backoff.failed()
-            self.stats.record_error("connection", f"cannot open {t.device}: {exc}")
-            raise LinkLost(
-                f"cannot open the valve board on {t.device} ({exc}); check the cable and the device path "
-                f"in rig.toml; retrying in {self._backoff.delay_s:.2f} s",
-                "connection",
-            ) from None
-        self._port.reset_input_buffer()
-        self._buf = b""
-        self._ever = True
-        self._backoff.reset()
-        self.stats.record_state("up")
+        except ValueError as exc:  # a malformed URL or setting: the device cannot be opened as given
+            raise serial.SerialException(str(exc)) from None
         try:
-            for hook in self.on_connect:
-                hook()
-        except HalError:
-            self._drop()
+            self._port.reset_input_buffer()
+        except OSError:
+            self._close_transport()
             raise
+        self._buf = b""
 
-    def _drop(self) -> None:
+    def _close_transport(self) -> None:
         if self._port is not None:
-            with contextlib.suppress(Exception):
-                self._port.close()
-            self._port = None
-        self._backoff.failed()
-        self.stats.record_state("down")
+            port, self._port = self._port, None
+            port.close()
+
+    def _is_open(self) -> bool:
+        return self._port is not None
+
+    def _cannot_connect(self, exc: BaseException) -> tuple[str, str]:
+        device = self.transport.device
+        return (
+            f"cannot open {device}: {exc}",
+            f"cannot open the valve board on {device} ({exc}); check the cable and the device path "
+            "in rig.toml",
+        )
 
     def _readline(self, deadline: float) -> bytes | None:
         assert self._port is not None
@@ -121,187 +99,129 @@ class BoardLink:
         return line
 
     def request_now(self, *words: object) -> list[str]:
-        t = self.transport
-        if self._port is None:
-            if not self._backoff.ready():
-                raise LinkLost(
-                    f"{t.describe()} is down ({self.stats.last_error}); next attempt in "
-                    f"{self._backoff.wait_s() * 1e3:.0f} ms",
-                    "connection",
-                )
-            self._connect_now()
+        """One command with retries (owner thread only); the reply's words after the sequence number."""
+        return self.transact(str(words[0]), lambda: self._attempt(words))
+
+    def _attempt(self, words: tuple[object, ...]) -> list[str]:
         assert self._port is not None
-        start = time.perf_counter()
-        kind = "timeout"
-        attempts = 0
-        while attempts <= t.retries:
-            attempts += 1
-            self._seq = (self._seq + 1) % 256
-            seq = self._seq
-            kind = "timeout"
+        what = words[0]
+        self._seq = (self._seq + 1) % 256
+        seq = self._seq
+        bad = False
+        self._port.write(frame(seq, *words))
+        deadline = time.monotonic() + self.transport.timeout_s
+        while True:
             try:
-                self._port.write(frame(seq, *words))
-                deadline = time.monotonic() + t.timeout_s
-                while True:
-                    line = self._readline(deadline)
-                    if line is None:
-                        raise TimeoutError
-                    try:
-                        rseq, reply = parse(line)
-                    except BadReply as exc:
-                        kind = "bad_frame"
-                        self.stats.record_error(kind, f"{words[0]}: {exc}")
-                        continue  # a garbage line: keep listening until the deadline
-                    if rseq != seq:
-                        self.stats.record_error(
-                            "stale", f"{words[0]}: dropped reply #{rseq} (waiting for #{seq})"
-                        )
-                        continue
-                    break
-            except TimeoutError:
-                if self._buf:
-                    # part of a line and then silence: a truncated reply; drop it so it cannot glue
-                    # itself to the next one
-                    kind = "bad_frame"
-                    self.stats.record_error(kind, f"{words[0]}: truncated reply {self._buf[:40]!r}")
-                    self._buf = b""
-                elif kind != "bad_frame":
-                    self.stats.record_error("timeout", f"{words[0]}: no reply in {t.timeout_s * 1e3:.0f} ms")
-                continue
+                line = self._readline(deadline)
             except BadReply as exc:
-                kind = "bad_frame"
-                self.stats.record_error(kind, f"{words[0]}: {exc}")
+                raise Retry("bad_frame", str(exc)) from None
+            if line is None:
+                break
+            try:
+                rseq, reply = parse(line)
+            except BadReply as exc:
+                bad = True
+                self.stats.record_error("bad_frame", f"{what}: {exc}")
+                continue  # a garbage line: keep listening until the deadline
+            if rseq != seq:
+                self.stats.record_error("stale", f"{what}: dropped reply #{rseq} (waiting for #{seq})")
                 continue
-            except (serial.SerialException, OSError) as exc:
-                self.stats.record_error("connection", f"{words[0]}: {exc}")
-                self.stats.record_failed(attempts)
-                self._drop()
-                raise LinkLost(
-                    f"{t.describe()}: port failed during {words[0]} ({exc}); reopening", "connection"
-                ) from None
             if reply[0] == "ERR":
                 code = int(reply[1]) if len(reply) > 1 and reply[1].isdigit() else 0
-                self.stats.record_error("exception", f"{words[0]}: ERR {' '.join(reply[1:])}", code=code)
-                self.stats.record_failed(attempts)
+                self.stats.record_error("exception", f"{what}: ERR {' '.join(reply[1:])}", code=code)
                 raise DeviceException(
-                    f"{t.describe()}: the valve board refused {' '.join(map(str, words))} "
+                    f"{self.transport.describe()}: the valve board refused {' '.join(map(str, words))} "
                     f"with {' '.join(reply)}; see docs/serial-protocol.md",
                     code,
                 )
-            self.stats.record_ok(time.perf_counter() - start, attempts)
             return reply
-        self.stats.record_failed(attempts)
-        self._drop()
-        raise LinkLost(
-            f"{t.describe()}: no valid reply to {words[0]} in {attempts} attempt(s) "
-            f"of {t.timeout_s * 1e3:.0f} ms "
-            f"(last: {kind}); the board's watchdog will vent the rig; reopening with backoff",
-            kind,
-        )
+        if self._buf:
+            # part of a line and then silence: a truncated reply; drop it so it cannot glue itself
+            # to the next one
+            truncated, self._buf = self._buf[:40], b""
+            raise Retry("bad_frame", f"truncated reply {truncated!r}")
+        if bad:
+            raise Retry("bad_frame")
+        raise Retry("timeout", f"no reply in {self.transport.timeout_s * 1e3:.0f} ms")
 
 
-class BoardTrigger:
-    def __init__(self, link: BoardLink) -> None:
-        self.link = link
-        self.pulses = 0
+class BoardBackend:
+    """Moves kPa as the board's text lines (``SET``, ``READ``, ``PUMP``, ``VENT``, ``WDOG``, ``CLEAR``,
+    ``TRIG``)."""
 
-    def pulse(self, duration_ms: float | None = None) -> None:
-        """The board makes the pulse itself (its width is the board's); ``duration_ms`` is ignored."""
-        _ok(self.link.request("TRIG"), "TRIG")
-        self.pulses += 1
+    status_bits = BOARD_STATUS_BITS
+
+    def __init__(self, config: RigConfig, link: BoardLink | None = None) -> None:
+        self.config = config
+        self.link = link or BoardLink(config)
+        self.stats = self.link.stats
+        self.on_connect = self.link.on_connect
+        self.codec = PlainValues()
+        self.clock: Callable[[], int] = time.monotonic_ns
+        self.call = self.link.call
+        self._where = config.transport.describe()
+
+    def open(self) -> None:
+        self.link.open()
+
+    def close(self) -> None:
+        self.link.close()
+
+    def read_pressures(self) -> np.ndarray:
+        reply = self.link.request_now("READ")
+        if reply[0] != "P" or len(reply) != len(CHANNELS) + 3:
+            self.stats.record_error("bad_frame", f"READ: unexpected reply {' '.join(reply)[:60]}")
+            raise BadReply(f"{self._where}: READ answered {' '.join(reply)[:60]!r}")
+        try:
+            kpa = np.array([float(v) for v in reply[2 : 2 + len(CHANNELS)]])
+        except ValueError:
+            self.stats.record_error("bad_frame", "READ: a pressure is not a number")
+            raise BadReply(f"{self._where}: READ reply has a non-number pressure") from None
+        if not np.isfinite(kpa).all():
+            raise BadReply(f"{self._where}: READ reply has a non-finite pressure")
+        return kpa
+
+    def write_setpoints(self, raw: np.ndarray) -> None:
+        self._ok("SET", *(f"{v:.1f}" for v in raw))
+
+    def write_watchdog(self, timeout_ms: int) -> None:
+        self._ok("WDOG", timeout_ms)
+
+    def set_pump(self, on: bool) -> None:
+        self._ok("PUMP", int(on))
+
+    def set_vent(self, on: bool) -> None:
+        self._ok("VENT", int(on))
+
+    def clear_trip(self) -> None:
+        self._ok("CLEAR")
+
+    def read_status_word(self) -> int:
+        reply = self.link.request_now("READ")
+        try:
+            return int(reply[-1])
+        except (ValueError, IndexError):
+            raise BadReply(f"{self._where}: READ reply has no status word") from None
+
+    def pulse(self, width_ms: float) -> None:
+        """The board makes the pulse itself (its width is the board's); ``width_ms`` is ignored."""
+        self._ok("TRIG")
+
+    def _ok(self, *words: object) -> None:
+        reply = self.link.request_now(*words)
+        if reply != ["OK"]:
+            raise BadReply(f"{words[0]} answered {' '.join(reply)[:60]!r}, expected OK")
 
 
-class BoardRig:
-    """Satisfies :class:`hal.roles.Rig` over the line-based valve board."""
+class BoardRig(DeviceRig):
+    """:class:`hal.rig.DeviceRig` on a :class:`BoardBackend` (the line-based valve board)."""
 
     def __init__(self, config: RigConfig, link: BoardLink | None = None) -> None:
         if config.transport.kind != "ascii-serial":
             raise HalError(f"{config.path}: BoardRig needs transport.kind = 'ascii-serial'")
-        self.config = config
-        self.link = link or BoardLink(config)
-        self._watchdog_ms = config.watchdog.timeout_ms
-        self.link.on_connect.append(self._arm_now)
-        self.trigger = BoardTrigger(self.link) if config.trigger is not None else None
+        self._board = BoardBackend(config, link)
+        super().__init__(config, self._board)
 
-    def connect(self) -> BoardRig:
-        self.link.open()
-        return self
-
-    def close(self) -> None:
-        with contextlib.suppress(HalError):
-            self.vent(True)
-        self.link.close()
-
-    def __enter__(self) -> BoardRig:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
-
-    def read_pressures(self) -> PressureSample:
-        t0 = time.monotonic_ns()
-        reply = self.link.request("READ")
-        t1 = time.monotonic_ns()
-        if reply[0] != "P" or len(reply) != len(CHANNELS) + 3:
-            self.link.stats.record_error("bad_frame", f"READ: unexpected reply {' '.join(reply)[:60]}")
-            raise BadReply(f"{self.config.transport.describe()}: READ answered {' '.join(reply)[:60]!r}")
-        try:
-            kpa = np.array([float(v) for v in reply[2 : 2 + len(CHANNELS)]])
-        except ValueError:
-            self.link.stats.record_error("bad_frame", "READ: a pressure is not a number")
-            raise BadReply(
-                f"{self.config.transport.describe()}: READ reply has a non-number pressure"
-            ) from None
-        if not np.isfinite(kpa).all():
-            raise BadReply(f"{self.config.transport.describe()}: READ reply has a non-finite pressure")
-        return PressureSample((t0 + t1) // 2, kpa)
-
-    def write_setpoints(self, kpa: np.ndarray) -> None:
-        values = check_setpoints(self.config, kpa)
-        _ok(self.link.request("SET", *(f"{v:.1f}" for v in values)), "SET")
-
-    def exchange(self, kpa: np.ndarray) -> PressureSample:
-        """SET, then READ, as one call on the port's thread."""
-        values = check_setpoints(self.config, kpa)
-
-        def cycle() -> PressureSample:
-            _ok(self.link.request_now("SET", *(f"{v:.1f}" for v in values)), "SET")
-            return self.read_pressures()
-
-        return self.link.call(cycle)
-
-    def set_pump(self, on: bool) -> None:
-        _ok(self.link.request("PUMP", int(bool(on))), "PUMP")
-
-    def vent(self, on: bool = True) -> None:
-        _ok(self.link.request("VENT", int(bool(on))), "VENT")
-
-    def arm_watchdog(self, timeout_ms: int | None = None) -> None:
-        if timeout_ms is not None:
-            self._watchdog_ms = int(timeout_ms)
-        self.link.call(self._arm_now)
-
-    def _arm_now(self) -> None:
-        _ok(self.link.request_now("WDOG", self._watchdog_ms), "WDOG")
-
-    def feed_watchdog(self) -> None:
-        self.arm_watchdog()
-
-    def read_status(self) -> RigStatus:
-        reply = self.link.request("READ")
-        try:
-            raw = int(reply[-1])
-        except (ValueError, IndexError):
-            raise BadReply(f"{self.config.transport.describe()}: READ reply has no status word") from None
-        return RigStatus(bool(raw & 1), bool(raw & 2), bool(raw & 4), raw)
-
-    def clear_trip(self) -> None:
-        _ok(self.link.request("CLEAR"), "CLEAR")
-
-    def link_stats(self) -> dict[str, Any]:
-        return self.link.stats.snapshot()
-
-
-def _ok(reply: list[str], what: str) -> None:
-    if reply != ["OK"]:
-        raise BadReply(f"{what} answered {' '.join(reply)[:60]!r}, expected OK")
+    @property
+    def link(self) -> BoardLink:
+        return self._board.link

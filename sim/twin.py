@@ -4,7 +4,8 @@
     rig.write_setpoints(np.full(9, 50.0)); clock.advance(0.3); rig.read_pressures()
 
 With the default clock it runs in real time; with :class:`ManualClock` a test steps time itself and
-gets the same numbers on every run.
+gets the same numbers on every run. The rig's logic is :class:`hal.rig.DeviceRig`'s; only the backend
+(:class:`TwinBackend`, the device called under a lock) is the simulator's.
 """
 
 from __future__ import annotations
@@ -12,19 +13,20 @@ from __future__ import annotations
 import threading
 import time
 from collections.abc import Callable
-from typing import Any
+from typing import TypeVar
 
 import numpy as np
 
 from hal.config import RigConfig
 from hal.errors import HalError
-from hal.limits import check_setpoints
-from hal.roles import PressureSample, RigStatus
+from hal.rig import DeviceRig, PlainValues
 from hal.stats import LinkStats
 from kinematics.model import HandConfig
 from sim.device import SimRigDevice
 from sim.faults import FaultBoard
 from sim.plant import TrueState
+
+T = TypeVar("T")
 
 
 class ManualClock:
@@ -40,20 +42,73 @@ class ManualClock:
         self.t_ns += round(seconds * 1e9)
 
 
-class _Trigger:
-    def __init__(self, rig: SimulatedRig) -> None:
-        self.rig = rig
+class TwinBackend:
+    """A :class:`hal.rig.RigBackend` on a :class:`SimRigDevice` in this process: every call syncs the
+    plant to the clock under one lock and counts as one transaction. Link faults do not apply (there is
+    no link); plant faults do."""
 
-    def pulse(self, duration_ms: float | None = None) -> None:
-        with self.rig._lock:
-            self.rig.device.pulse_trigger()
+    def __init__(self, device: SimRigDevice, clock: Callable[[], int]) -> None:
+        self.device = device
+        self.clock = clock
+        self.codec = PlainValues()
+        self.status_bits = device.config.status
+        self.stats = LinkStats("in-process simulated rig")
+        self.on_connect: list[Callable[[], None]] = []
+        self.lock = threading.Lock()
+        self._open = False
+        self._closed = False
+
+    def open(self) -> None:
+        if self._open:
+            return
+        self.stats.record_state("up")
+        self._open = True
+        for hook in self.on_connect:
+            self.call(hook)
+
+    def close(self) -> None:
+        self._closed = True
+
+    def call(self, fn: Callable[[], T]) -> T:
+        if self._closed:
+            raise HalError("the simulated rig is closed")
+        t0 = time.perf_counter()
+        with self.lock:
+            self.device.sync()
+            out = fn()
+        self.stats.record_ok(time.perf_counter() - t0, 1)
+        return out
+
+    def read_pressures(self) -> np.ndarray:
+        return self.device.plant.measured
+
+    def write_setpoints(self, raw: np.ndarray) -> None:
+        self.device.set_setpoints(raw)
+
+    def write_watchdog(self, timeout_ms: int) -> None:
+        self.device.set_watchdog(timeout_ms)
+
+    def set_pump(self, on: bool) -> None:
+        self.device.set_pump(on)
+
+    def set_vent(self, on: bool) -> None:
+        self.device.set_vent(on)
+
+    def clear_trip(self) -> None:
+        self.device.clear_trip()
+
+    def read_status_word(self) -> int:
+        return self.device.status_word()
+
+    def pulse(self, width_ms: float) -> None:
+        self.device.pulse_trigger()
 
 
-class SimulatedRig:
+class SimulatedRig(DeviceRig):
     """Satisfies :class:`hal.roles.Rig` on a :class:`SimRigDevice` in this process.
 
-    The watchdog is armed at construction, as a connected Modbus rig arms it on connect. Link faults do
-    not apply (there is no link); plant faults do, through :attr:`faults`.
+    Connected and its watchdog armed at construction, as a connected Modbus rig arms it on connect.
+    Plant faults apply through :attr:`faults`.
     """
 
     def __init__(
@@ -63,87 +118,18 @@ class SimulatedRig:
         clock: Callable[[], int] = time.monotonic_ns,
         faults: FaultBoard | None = None,
     ) -> None:
-        self.config = config
         self.device = SimRigDevice(config, seed=seed, clock=clock, faults=faults)
         self.faults = self.device.faults
-        self._lock = threading.Lock()
-        self._stats = LinkStats("in-process simulated rig")
-        self._stats.record_state("up")
-        self._watchdog_ms = config.watchdog.timeout_ms
-        self.trigger = _Trigger(self) if config.trigger is not None else None
-        self._closed = False
-        self.arm_watchdog()
-
-    def connect(self) -> SimulatedRig:
-        return self
-
-    def _op(self, fn: Callable[[], Any]) -> Any:
-        if self._closed:
-            raise HalError("the simulated rig is closed")
-        t0 = time.perf_counter()
-        with self._lock:
-            self.device.sync()
-            out = fn()
-        self._stats.record_ok(time.perf_counter() - t0, 1)
-        return out
-
-    def read_pressures(self) -> PressureSample:
-        return self._op(lambda: PressureSample(self.device.plant.t_ns, self.device.plant.measured.copy()))
-
-    def write_setpoints(self, kpa: np.ndarray) -> None:
-        values = check_setpoints(self.config, kpa)
-        self._op(lambda: self.device.set_setpoints(values))
-
-    def exchange(self, kpa: np.ndarray) -> PressureSample:
-        values = check_setpoints(self.config, kpa)
-
-        def cycle() -> PressureSample:
-            self.device.set_setpoints(values)
-            return PressureSample(self.device.plant.t_ns, self.device.plant.measured.copy())
-
-        return self._op(cycle)
-
-    def set_pump(self, on: bool) -> None:
-        self._op(lambda: self.device.set_pump(on))
-
-    def vent(self, on: bool = True) -> None:
-        self._op(lambda: self.device.set_vent(on))
-
-    def arm_watchdog(self, timeout_ms: int | None = None) -> None:
-        if timeout_ms is not None:
-            self._watchdog_ms = int(timeout_ms)
-        self._op(lambda: self.device.set_watchdog(self._watchdog_ms))
-
-    def feed_watchdog(self) -> None:
-        self.arm_watchdog()
-
-    def read_status(self) -> RigStatus:
-        word = self._op(self.device.status_word)
-        s = self.config.status
-        return RigStatus(
-            bool(word >> s.watchdog_tripped & 1),
-            bool(word >> s.relief_open & 1),
-            bool(word >> s.pump_on & 1),
-            word,
-        )
-
-    def clear_trip(self) -> None:
-        self._op(self.device.clear_trip)
-
-    def link_stats(self) -> dict[str, Any]:
-        return self._stats.snapshot()
+        self._twin = TwinBackend(self.device, clock)
+        super().__init__(config, self._twin)
+        self.connect()
 
     def truth(self) -> TrueState:
         """The plant's true state now."""
-        with self._lock:
+        with self._twin.lock:
             return self.device.sync()
 
     def hand_config(self) -> tuple[int, HandConfig]:
         """``(t_ns, HandConfig)`` now: the pose source for a simulated camera."""
         state = self.truth()
         return state.t_ns, state.hand_config()
-
-    def close(self) -> None:
-        if not self._closed:
-            self.vent(True)
-            self._closed = True

@@ -56,8 +56,9 @@ def test_pressures_rise_and_settle_with_the_plant_dynamics(sim_rig: SimRig) -> N
         assert stats["transactions"] >= 2 * len(seen)
         assert stats["latency_ms"]["p50"] > 0
         assert rig.read_status().pump_on
-        # one call per control cycle: write, then read
-        sample = rig.exchange(STEP)
+        # the runner's control cycle: read, then write
+        sample = rig.read_pressures()
+        rig.write_setpoints(STEP)
         assert sample.kpa.shape == (9,) and np.all(np.abs(sample.kpa - STEP) < 2.0)
         # the camera trigger: a pulse on coil 3 that drops by itself
         assert rig.trigger is not None
