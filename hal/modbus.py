@@ -42,7 +42,9 @@ class ModbusLink(OwnedLink):
     """One Modbus connection, all its calls on one owner thread (lifecycle, backoff and retries in
     :class:`hal.link.OwnedLink`; here the pymodbus client and the RTU late-reply guard)."""
 
-    connection_errors = (ConnectionException,)
+    # pymodbus wraps some socket failures in ConnectionException and lets others (a reset while it
+    # reads, a broken pipe while it writes) escape as the OSError itself: both mean the link is gone
+    connection_errors = (ConnectionException, OSError)
 
     def __init__(self, transport: Transport) -> None:
         if not transport.is_modbus:
