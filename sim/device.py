@@ -89,6 +89,15 @@ class SimRigDevice:
         self.trips += 1
         self.trip_ns = t_ns
         self.plant.vent(True)
+        self._zero_setpoint_registers()
+
+    def _zero_setpoint_registers(self) -> None:
+        """The setpoint registers hold 0 kPa, as the plant does after a trip (what a client reads back
+        agrees with the device's state)."""
+        for c in self.config.channels:
+            if c.setpoint_register is not None:
+                for k, w in enumerate(encode(0.0, c.data_type, c.scale, c.offset, c.word_order)):
+                    self._holding[c.setpoint_register + k] = w
 
     def _fed(self) -> None:
         self.last_write_ns = self.clock()
@@ -124,6 +133,7 @@ class SimRigDevice:
         if self.tripped:
             self.tripped = False
             self.plant.setpoint[:] = 0.0
+            self._zero_setpoint_registers()
             self.plant.vent(self.vent_coil)
         self._fed()
 
@@ -156,6 +166,14 @@ class SimRigDevice:
                 out[c.pressure_register + k] = w
         if self.config.status.register is not None:
             out[self.config.status.register] = self.status_word()
+        return out
+
+    def holding_words(self) -> dict[int, int]:
+        """Every declared holding register's current word (the setpoints as last written, 0 kPa after a
+        trip, and the watchdog timeout)."""
+        out = dict(self._holding)
+        if self.config.watchdog.register is not None:
+            out[self.config.watchdog.register] = self.watchdog_ms
         return out
 
     def write_holding(self, address: int, values: list[int]) -> bool:

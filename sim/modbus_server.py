@@ -61,8 +61,10 @@ def build_simdevice(device: SimRigDevice) -> SimDevice:
         if fault := device.faults.take("late_reply"):
             await asyncio.sleep(float(fault.params["delay_s"]))
             device.sync()
-        if function_code == 4:
-            for addr, word in device.input_words().items():
+        if function_code in (3, 4):
+            # the server's memory follows the device, which clears its setpoints after a trip
+            words = device.input_words() if function_code == 4 else device.holding_words()
+            for addr, word in words.items():
                 i = addr - start_address
                 if 0 <= i < len(registers):
                     registers[i] = word
