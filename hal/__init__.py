@@ -6,7 +6,7 @@ and registers provide them; :func:`open_rig` connects. ``docs/hal.md`` documents
     rig = hal.open_rig(hal.load_rig("examples/rigs/sim.toml"))
     sample = rig.read_pressures()           # PressureSample(t_ns, kpa (9,))
     rig.write_setpoints(np.full(9, 20.0))   # kPa, CHANNELS order; feeds the device watchdog
-    rig.close()                             # vents, then closes
+    rig.close()                             # vents, disarms the watchdog, pump off, closes
 """
 
 from __future__ import annotations

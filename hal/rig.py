@@ -133,10 +133,23 @@ class DeviceRig:
         return self
 
     def close(self) -> None:
-        """Vent (best effort: the device watchdog vents anyway if the link is gone), then close."""
-        with contextlib.suppress(HalError):
+        """Vent, then disarm the device watchdog and switch the pump off, then close the link.
+
+        Each step is best effort. The watchdog is disarmed only once the vent got through: if the link
+        is gone, the armed watchdog is what vents the rig, so it stays armed. Left armed after a clean
+        close, it would trip the device 500 ms after every run.
+        """
+        backend = self.backend
+        try:
             self.vent(True)
-        self.backend.close()
+        except HalError:
+            pass  # the device watchdog vents it: keep it armed
+        else:
+            with contextlib.suppress(HalError):
+                backend.call(lambda: backend.write_watchdog(0))
+        with contextlib.suppress(HalError):
+            self.set_pump(False)
+        backend.close()
 
     def __enter__(self) -> DeviceRig:
         return self

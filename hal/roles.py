@@ -99,5 +99,6 @@ class Rig(PressureInputs, PressureSetpoints, Pump, Vent, DeviceWatchdog, LinkSta
     def trigger(self) -> DigitalOutput | None: ...
 
     def close(self) -> None:
-        """Vent, then close the link."""
+        """Vent, then disarm the device watchdog (only if the vent got through) and switch the pump off,
+        then close the link."""
         ...
