@@ -19,7 +19,6 @@ import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Protocol
 
 import cv2
 import numpy as np
@@ -52,16 +51,6 @@ class Frame:
     image: np.ndarray | None
     problem: str = ""
     name: str = ""
-
-
-class FrameSource(Protocol):
-    """The camera role: frames one after the other, each timestamped; closing releases the device."""
-
-    description: str
-
-    def read(self, timeout_s: float | None = None) -> Frame: ...
-
-    def close(self) -> None: ...
 
 
 class CameraSource:
