@@ -24,8 +24,9 @@ def _open(sim: SimRig, kind: str):
         # the pty bridge and pymodbus' 1 ms serial polling, on a loaded 2-core machine
         config = hal.with_transport(config, timeout_s=0.2)
     rig = hal.open_rig(config)
-    rig.clear_trip()  # an earlier test's rig closed and left the watchdog to trip
+    rig.clear_trip()  # a rig that lost its link mid-test leaves the watchdog to trip
     rig.vent(False)
+    rig.set_pump(True)  # an earlier test's rig closed and switched it off
     return rig
 
 
