@@ -11,7 +11,7 @@ The control loop never waits for any of this.
 from __future__ import annotations
 
 import collections
-import math
+import dataclasses
 import threading
 import time
 from collections.abc import Callable
@@ -20,9 +20,10 @@ from typing import Any
 
 import numpy as np
 
-from controller.recorder import FrameRecord
 from controller.sync import SampleHistory
-from kinematics.names import FINGERS, PALM
+from hal.camera import CameraEnded, CameraStalled, Frame
+from vision.frame_record import FrameRecord
+from vision.framecode import read_frame_code
 
 #: How long a frame that arrived after the latest control cycle waits for the next one before it is
 #: paired with the latest (s): longer than a late cycle on a busy machine, short beside a lost link.
@@ -30,35 +31,32 @@ PAIR_WAIT_S = 0.2
 
 
 @dataclass
-class FrameOutcome:
-    """What the comparison with ground truth needs of one frame: ``theta_deg``/``phi_deg`` (6,) NaN where
-    not ok, ``palm_deg`` (3,), ``code`` the frame-index code read from the image (simulated camera)."""
-
-    frame: int
-    code: int | None
-    ok: bool
-    theta_deg: np.ndarray
-    phi_deg: np.ndarray
-    palm_deg: np.ndarray
-    latency_ms: float
-
-
-@dataclass
 class OnlineStats:
     frames: int = 0
     reconstructed: int = 0
     dropped: int = 0
-    source_dropped: int = 0
     stalls: int = 0
     latencies_ms: list[float] = field(default_factory=list)
     errors: list[str] = field(default_factory=list)
 
 
+@dataclass(frozen=True)
+class _Taken:
+    """A camera frame taken for the trial, waiting for the worker: its index in the trial, its time since
+    the trial's start (s) and the frame-index code read from its image (simulated camera) or None."""
+
+    index: int
+    time_s: float
+    code: int | None
+    frame: Frame
+
+
 class OnlineReconstruction:
     """Runs while the camera is open; frames are recorded only while :meth:`activate` is in effect.
 
-    ``on_result(FrameRecord, FrameOutcome)`` is called from the worker thread for every reconstructed frame
-    (the runner publishes the event and keeps the latest angles for wait conditions).
+    ``on_result(FrameRecord)`` is called from the worker thread for every frame it reconstructed or tried
+    to (the runner publishes the event and keeps the latest angles for wait conditions). ``outcomes`` keeps
+    those records, without their detections, for the comparison with ground truth.
     """
 
     def __init__(
@@ -66,7 +64,7 @@ class OnlineReconstruction:
         camera: Any,
         reconstructor: Any,
         history: SampleHistory,
-        on_result: Callable[[FrameRecord, FrameOutcome], None],
+        on_result: Callable[[FrameRecord], None],
         calib: Any = None,
         queue_size: int = 1,
         read_timeout_s: float = 1.0,
@@ -79,8 +77,8 @@ class OnlineReconstruction:
         self.queue_size = max(1, queue_size)
         self.read_timeout_s = read_timeout_s
         self.stats = OnlineStats()
-        self.outcomes: list[FrameOutcome] = []
-        self._queue: collections.deque[FrameRecord] = collections.deque()
+        self.outcomes: list[FrameRecord] = []
+        self._queue: collections.deque[_Taken] = collections.deque()
         self._cond = threading.Condition()
         self._stop = threading.Event()
         self._recorder: Any = None
@@ -127,17 +125,11 @@ class OnlineReconstruction:
             self._queue.clear()
         self._idle.wait(timeout_s)
         if recorder is not None:
-            for record in pending:
-                record.failure = "dropped: the trial ended before it was reconstructed"
-                record.image = None
-                self.stats.dropped += 1
-                self._pair(record)
-                recorder.frame(record)
+            for taken in pending:
+                self._drop(taken, recorder, "dropped: the trial ended before it was reconstructed")
 
     # -- threads ---------------------------------------------------------------------------------
     def _read_loop(self) -> None:
-        from hal.camera import CameraEnded, CameraStalled
-
         while not self._stop.is_set():
             if not self._active.wait(0.2):
                 continue  # between trials: leave a file source unread, a live one keeps only its newest
@@ -160,46 +152,42 @@ class OnlineReconstruction:
                 continue  # taken before the trial started (a live source's buffered frame)
             if self._first_index is None:
                 self._first_index = frame.index
-            nan = np.full(self.history.channels, np.nan)
-            record = FrameRecord(
-                frame=frame.index - self._first_index,
-                time_s=(frame.time_ns - self._t0_ns) / 1e9,
-                setpoints_kpa=nan,
-                pressures_kpa=nan.copy(),
-                image=frame.image,
-                failure=frame.problem,
-                code=self._code(frame.image),
-                arrival_ns=frame.time_ns,
-            )
+            index = frame.index - self._first_index
+            taken = _Taken(index, (frame.time_ns - self._t0_ns) / 1e9, self._code(frame.image), frame)
+            recorder.expect(index)  # its row comes before those of the frames after it
             self.stats.frames += 1
             dropped = None
             with self._cond:
                 if len(self._queue) >= self.queue_size:
                     dropped = self._queue.popleft()
-                self._queue.append(record)
+                self._queue.append(taken)
                 self._cond.notify()
             if dropped is not None:
-                self.stats.dropped += 1
-                dropped.failure = "dropped: reconstruction busy (frame queue full)"
-                dropped.image = None
-                self._pair(dropped)
-                recorder.frame(dropped)
+                self._drop(dropped, recorder, "dropped: reconstruction busy (frame queue full)")
 
-    def _pair(self, record: FrameRecord) -> None:
+    def _drop(self, taken: _Taken, recorder: Any, reason: str) -> None:
+        """A frame that will not be reconstructed: counted, and recorded with its pressures and why."""
+        self.stats.dropped += 1
+        record = FrameRecord.failed(taken.index, reason)
+        self._pair(record, taken)
+        recorder.frame(record)
+
+    def _pair(self, record: FrameRecord, taken: _Taken) -> None:
         """The commanded and measured pressures at the frame's arrival. Done when the frame is written,
         not when it arrives, so the cycles after it are in the history and it is interpolated, not
         extrapolated. A frame that arrived after the last cycle (a loop running late on a busy machine)
         waits, bounded, for the next one: holding the last sample instead would be off by a ramp's slope
-        times the gap."""
-        self.history.wait_covered(record.arrival_ns, PAIR_WAIT_S)
-        record.setpoints_kpa, record.pressures_kpa = self.history.at(record.arrival_ns)
+        times the gap. Also the frame's time and code."""
+        arrival_ns = taken.frame.time_ns
+        self.history.wait_covered(arrival_ns, PAIR_WAIT_S)
+        record.setpoints_kpa, record.pressures_kpa = self.history.at(arrival_ns)
+        record.time_s = taken.time_s
+        record.code = taken.code
 
     def _code(self, image: np.ndarray | None) -> int | None:
         code = getattr(self.calib, "frame_code", None)
         if image is None or code is None:
             return None
-        from vision.framecode import read_frame_code
-
         try:
             return read_frame_code(image, code)
         except Exception:
@@ -212,45 +200,35 @@ class OnlineReconstruction:
                     self._cond.wait(0.5)
                 if self._stop.is_set():
                     return
-                record = self._queue.popleft()
+                taken = self._queue.popleft()
                 recorder = self._recorder
                 self._idle.clear()
             try:
                 if recorder is None:
                     continue
-                self._process(record, recorder)
+                self._process(taken, recorder)
             finally:
                 self._idle.set()
 
-    def _process(self, record: FrameRecord, recorder: Any) -> None:
-        if self.reconstructor is not None and record.image is not None:
+    def _process(self, taken: _Taken, recorder: Any) -> None:
+        frame = taken.frame
+        ran = self.reconstructor is not None and frame.image is not None
+        if ran:
             try:
-                rec = self.reconstructor.reconstruct(record.image, record.frame)
+                record = self.reconstructor.reconstruct(frame.image, taken.index)
             except Exception as exc:  # the pipeline should not raise; if it does, record why
-                rec = None
-                record.failure = f"reconstruction raised {type(exc).__name__}: {exc}"
-            record.reconstruction = rec
-        elif self.reconstructor is None and not record.failure:
-            record.failure = "reconstruction off"
-        done = time.monotonic_ns()
-        record.latency_ms = (done - record.arrival_ns) / 1e6
-        rec = record.reconstruction
-        ok = bool(rec is not None and rec.ok)
-        theta = np.full(len(FINGERS), np.nan)
-        phi = np.full(len(FINGERS), np.nan)
-        palm = np.full(len(PALM), np.nan)
-        if rec is not None:
-            for i, f in enumerate(FINGERS):
-                fr = rec.fingers.get(f)
-                if fr is not None and fr.ok:
-                    theta[i] = math.degrees(fr.theta)
-                    phi[i] = math.degrees(fr.phi)
-            palm = np.where(rec.palm_ok, np.degrees(rec.config.palm), np.nan)
-        outcome = FrameOutcome(record.frame, record.code, ok, theta, phi, palm, record.latency_ms)
-        self._pair(record)
-        if rec is not None:
-            self.stats.reconstructed += int(ok)
+                ran = False
+                record = FrameRecord.failed(taken.index, f"reconstruction raised {type(exc).__name__}: {exc}")
+            if frame.problem:
+                record.failure = frame.problem
+        else:
+            off = "reconstruction off" if self.reconstructor is None else "not reconstructed"
+            record = FrameRecord.failed(taken.index, frame.problem or off)
+        record.latency_ms = (time.monotonic_ns() - frame.time_ns) / 1e6
+        self._pair(record, taken)
+        if ran:
+            self.stats.reconstructed += int(record.ok)
             self.stats.latencies_ms.append(record.latency_ms)
-        self.outcomes.append(outcome)
-        recorder.frame(record)
-        self.on_result(record, outcome)
+        self.outcomes.append(dataclasses.replace(record, detections=None, tips={}))
+        recorder.frame(record, frame.image)
+        self.on_result(record)

@@ -2,7 +2,7 @@
 GIL and the scheduler serves the loop first (``nice``).
 
 :class:`ProcessReconstructor` has the :meth:`reconstruct` of :class:`vision.reconstruct.Reconstructor`:
-the frame goes to a child process over a pipe (raw bytes), the :class:`~vision.reconstruct.Reconstruction`
+the frame goes to a child process over a pipe (raw bytes), its :class:`~vision.frame_record.FrameRecord`
 comes back pickled. The calling thread blocks in the pipe (GIL released) while the child works, so only
 the camera's own thread and this one wait for the reconstruction; the control loop keeps its schedule.
 
@@ -22,6 +22,10 @@ from typing import Any
 import numpy as np
 
 from controller.errors import ControllerError
+from kinematics import HandModel
+from vision.calib import load_calib
+from vision.reconstruct import Reconstructor
+from vision.store import load_workspace
 
 
 def _serve(conn: Any, calib_path: str, points: int, nice: int) -> None:
@@ -35,10 +39,6 @@ def _serve(conn: Any, calib_path: str, points: int, nice: int) -> None:
     # best effort: the control loop and the rig come first; a slow reconstruction only drops frames
     with contextlib.suppress(OSError):
         os.nice(nice)
-    from kinematics import HandModel
-    from vision.calib import load_calib
-    from vision.reconstruct import Reconstructor
-    from vision.store import load_workspace
 
     try:
         calib = load_calib(calib_path)
@@ -77,8 +77,6 @@ class ProcessReconstructor:
     def __init__(
         self, calib_path: str | Path, points: int = 4000, start_timeout_s: float = 120.0, nice: int = 5
     ) -> None:
-        from vision.calib import load_calib
-
         self.calib = load_calib(calib_path)  # fails here, in the caller, for a bad calib.toml
         ctx = mp.get_context("spawn")
         self._conn, child = ctx.Pipe()

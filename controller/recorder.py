@@ -2,22 +2,25 @@
 
 The control loop and the reconstruction worker only enqueue (:meth:`Recorder.sample`, :meth:`frame`,
 :meth:`event`); a writer thread appends the rows and logs to rerun every ``flush_interval_s`` and flushes
-both, so a crash (even SIGKILL) loses at most the last interval. ``summary.json`` is written when the
-folder opens (``"complete": false``) and rewritten when it closes.
+both, so a crash (even SIGKILL) loses at most the last interval (frames: at most the reorder window).
+``summary.json`` is written when the folder opens (``"complete": false``) and rewritten when it closes.
+
+frames.csv rows are written in frame order: a frame announced with :meth:`Recorder.expect` (the online
+reconstruction does so when it takes a frame) holds back the rows of later frames until its own record
+arrives, for at most ``reorder_window_s``.
 
 Tables (DESIGN.md "Files"; empty cell = no value):
 
 - ``samples.csv``: ``cycle, time_s, state``, then ``{C}_setpoint_kpa, {C}_pressure_kpa, {C}_output`` per channel;
-- ``frames.csv``: ``frame, time_s, ok, failure``, ``{C}_pressure_kpa, {C}_setpoint_kpa``, per finger
-  ``{F}_theta_deg, {F}_phi_deg, {F}_tip_x_mm, {F}_tip_y_mm, {F}_tip_z_mm, {F}_ok``, ``{P}_phi_deg``;
+- ``frames.csv``: :func:`vision.frame_record.frame_row`'s columns, ``frame, time_s, ok, failure``,
+  ``{C}_pressure_kpa, {C}_setpoint_kpa``, per finger ``{F}_theta_deg, {F}_phi_deg, {F}_tip_x_mm,
+  {F}_tip_y_mm, {F}_tip_z_mm, {F}_ok``, ``{P}_phi_deg``;
 - ``events.csv``: ``time_s, kind, name, detail`` with kind one of state, step, mark, fault, info.
 
 Recording (rerun-sdk 0.41): timelines ``time`` (duration since trial start), ``cycle`` and ``frame``;
 ``rig/setpoint_kpa/{C}``, ``rig/pressure_kpa/{C}``, ``rig/output_kpa/{C}`` scalars; ``runner/state``,
-``runner/steps``, ``runner/faults`` text logs and ``runner/state_code``; the camera, detections, 3D hand and
-angles through :class:`vision.rerun_log.ReconstructionLogger`, plus ``camera/views/{view}/region`` (static) and
-``camera/views/{view}/tips`` (detections per view), ``vision/residual_mm/{F}`` and ``vision/latency_ms``;
-a default blueprint (:func:`blueprint`).
+``runner/steps``, ``runner/faults`` text logs and ``runner/state_code``; every frame (camera, detections,
+3D hand, angles, residuals, latency) and the blueprint through :mod:`vision.rerun_log`.
 """
 
 from __future__ import annotations
@@ -25,23 +28,26 @@ from __future__ import annotations
 import collections
 import contextlib
 import csv
+import heapq
 import io
+import itertools
 import json
 import math
 import platform
 import threading
 import time
 import uuid
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import rerun as rr
-import rerun.blueprint as rrb
 
 from controller.events import RunnerState
-from kinematics.names import CHANNELS, FINGERS, PALM, frame_columns
+from kinematics.names import CHANNELS, frame_columns
+from vision.frame_record import FrameRecord, frame_row
+from vision.rerun_log import FrameLogger, open_recording
 
 APPLICATION_ID = "softhand"
 EVENT_KINDS = ("state", "step", "mark", "fault", "info")
@@ -60,61 +66,17 @@ def _cell(x: float, digits: int = 4) -> str:
 
 
 @dataclass
-class FrameRecord:
-    """One camera frame for the tables and the recording: ``frame`` index, ``time_s`` since trial start,
-    paired ``setpoints_kpa``/``pressures_kpa`` (9,), the ``reconstruction`` (a
-    :class:`vision.reconstruct.Reconstruction`) or None, ``image`` (H, W, 3) BGR or None, ``failure``."""
-
-    frame: int
-    time_s: float
-    setpoints_kpa: np.ndarray
-    pressures_kpa: np.ndarray
-    reconstruction: Any = None
-    image: np.ndarray | None = None
-    failure: str = ""
-    code: int | None = None
-    latency_ms: float = float("nan")
-    arrival_ns: int = 0
-
-
-@dataclass
 class _Counts:
     samples: int = 0
     frames: int = 0
     reconstructed: int = 0
     events: int = 0
-    flushes: int = 0
-    extra: dict[str, Any] = field(default_factory=dict)
-
-
-def blueprint() -> rrb.Blueprint:
-    """The default layout: camera and 3D hand on the left, pressures and angles over time on the right."""
-    return rrb.Blueprint(
-        rrb.Horizontal(
-            rrb.Vertical(
-                rrb.Spatial2DView(origin="camera", name="camera"),
-                rrb.Spatial3DView(
-                    origin="hand", contents=["hand/frame/**", "hand/pose/**"], name="hand (mm)"
-                ),
-            ),
-            rrb.Vertical(
-                rrb.TimeSeriesView(origin="rig/pressure_kpa", name="measured pressure (kPa)"),
-                rrb.TimeSeriesView(origin="rig/setpoint_kpa", name="setpoint (kPa)"),
-                rrb.TimeSeriesView(
-                    origin="hand", contents=[f"hand/{f}/**" for f in FINGERS], name="fingers (deg)"
-                ),
-                rrb.TextLogView(origin="runner", name="runner"),
-            ),
-            column_shares=[3, 2],
-        ),
-        rrb.TimePanel(timeline="time"),
-        collapse_panels=True,
-    )
 
 
 class Recorder:
-    """Writes one run folder. ``calib`` (a :class:`vision.calib.Calibration`) enables the camera/hand
-    logging; ``image_every`` logs every n-th camera image (0: none)."""
+    """Writes one run folder. ``calib`` (a :class:`vision.calib.Calibration`) places the detections in the
+    recording; ``image_every`` logs every n-th camera image (0: none); a frame waits at most
+    ``reorder_window_s`` (and behind at most ``reorder_max`` held rows) for an earlier expected one."""
 
     def __init__(
         self,
@@ -126,6 +88,8 @@ class Recorder:
         flush_interval_s: float = 0.2,
         image_every: int = 1,
         rrd: bool = True,
+        reorder_window_s: float = 2.0,
+        reorder_max: int = 256,
     ) -> None:
         self.run_dir = Path(run_dir)
         self.trial = trial
@@ -133,6 +97,8 @@ class Recorder:
         self.calib = calib
         self.flush_interval_s = float(flush_interval_s)
         self.image_every = image_every
+        self.reorder_window_s = float(reorder_window_s)
+        self.reorder_max = int(reorder_max)
         self.recording_id = str(uuid.uuid4())
         self.counts = _Counts()
         self.faults: list[dict[str, Any]] = []
@@ -148,7 +114,13 @@ class Recorder:
         self._closed = False
         self.started_wall = time.time()
         self.rec: rr.RecordingStream | None = None
-        self._frame_logger: Any = None
+        self._frame_logger: FrameLogger | None = None
+        # frames announced and not yet recorded (any thread, under _order); rows held back in frame order
+        # (writer thread only): (frame, tie-break, record, image, monotonic time it was handed over)
+        self._order = threading.Lock()
+        self._expected: set[int] = set()
+        self._held: list[tuple[int, int, FrameRecord, np.ndarray | None, float]] = []
+        self._tie = itertools.count()
 
     # -- lifecycle --------------------------------------------------------------------------------
     def open(self) -> Recorder:
@@ -167,25 +139,10 @@ class Recorder:
         if self.trial is not None and getattr(self.trial, "text", ""):
             (self.run_dir / "trial.toml").write_text(self.trial.text, encoding="utf-8")
         if self._rrd:
-            rec = rr.RecordingStream(APPLICATION_ID, recording_id=self.recording_id)
-            rec.save(str(self.run_dir / "trial.rrd"))
-            rec.send_blueprint(blueprint())
-            from vision.rerun_log import log_hand_frame
-
-            log_hand_frame(rec)
-            if self.calib is not None:
-                for name, view in self.calib.views.items():  # where each mirror view lies in the frame
-                    x, y, w, h = view.region
-                    rec.log(
-                        f"camera/views/{name}/region",
-                        rr.Boxes2D(array=[x, y, w, h], array_format=rr.Box2DFormat.XYWH, labels=[name]),
-                        static=True,
-                    )
-            if self.calib is not None:
-                from vision.rerun_log import ReconstructionLogger
-
-                self._frame_logger = ReconstructionLogger(rec, self.calib, image_every=self.image_every)
-            self.rec = rec
+            self.rec = open_recording(
+                self.run_dir / "trial.rrd", APPLICATION_ID, self.recording_id, self.calib
+            )
+            self._frame_logger = FrameLogger(self.rec, self.calib, image_every=self.image_every)
         self.write_summary(complete=False)
         self._open = True
         self._thread = threading.Thread(target=self._run, name="controller-recorder", daemon=True)
@@ -200,7 +157,7 @@ class Recorder:
         self._stop.set()
         if self._thread is not None:
             self._thread.join(30.0)
-        self._drain()
+        self._drain(final=True)
         if summary:
             self.extra.update(summary)
         for f in self._files.values():
@@ -223,30 +180,57 @@ class Recorder:
             self.faults.append({"time_s": round(t_s, 6), "reason": detail or name})
         self._events.append((t_s, kind, name, detail))
 
-    def frame(self, record: FrameRecord) -> None:
-        self._frames.append(record)
+    def expect(self, frame: int) -> None:
+        """Frame ``frame`` will be recorded: later frames' rows wait for it (bounded by the window)."""
+        with self._order:  # a set insertion; the writer holds the lock as briefly
+            self._expected.add(frame)
+
+    def frame(self, record: FrameRecord, image: np.ndarray | None = None) -> None:
+        """Record one frame; ``image`` (H, W, 3) BGR, logged to the recording when given."""
+        self._frames.append((record, image, time.monotonic()))
 
     # -- the writer thread ---------------------------------------------------------------------------
     def _run(self) -> None:
         while not self._stop.wait(self.flush_interval_s):
             self._drain()
 
-    def _drain(self) -> None:
+    def _drain(self, final: bool = False) -> None:
         with self._lock:
             samples = _pop_all(self._samples)
             events = _pop_all(self._events)
-            frames = _pop_all(self._frames)
+            frames = self._release(_pop_all(self._frames), final)
             if not (samples or events or frames):
                 return
             self._write_samples(samples)
             self._write_events(events)
-            for record in frames:
-                self._write_frame(record)
+            for record, image in frames:
+                self._write_frame(record, image)
             self._flush_files()
             if self.rec is not None:
                 # hand the batch to rerun's file sink now (non-blocking), so a crash loses one interval
                 self.rec.flush(timeout_sec=0.0)
-            self.counts.flushes += 1
+
+    def _release(
+        self, arrived: list[tuple[FrameRecord, np.ndarray | None, float]], final: bool
+    ) -> list[tuple[FrameRecord, np.ndarray | None]]:
+        """The held rows that may be written now, in frame order: those before every frame still expected,
+        those held past the window (or beyond ``reorder_max``), and all of them at the end."""
+        for record, image, since in arrived:
+            k = -1 if record.frame is None else record.frame
+            heapq.heappush(self._held, (k, next(self._tie), record, image, since))
+        with self._order:
+            self._expected.difference_update(r.frame for r, _, _ in arrived)
+            waiting = min(self._expected, default=None)
+        now = time.monotonic()
+        out = []
+        while self._held:
+            k, _, record, image, since = self._held[0]
+            hold = waiting is not None and k > waiting and not final
+            if hold and now - since < self.reorder_window_s and len(self._held) <= self.reorder_max:
+                break
+            heapq.heappop(self._held)
+            out.append((record, image))
+        return out
 
     def _flush_files(self) -> None:
         for k, buf in self._buffers.items():
@@ -307,69 +291,12 @@ class Recorder:
                 self.rec.log(entity, rr.TextLog(text, level=level))
         self.counts.events += len(events)
 
-    def _write_frame(self, r: FrameRecord) -> None:
-        rec = r.reconstruction
-        ok = bool(rec is not None and rec.ok)
-        failure = r.failure or ("" if rec is None else rec.failure)
-        if rec is None and not failure:
-            failure = "not reconstructed"
-        row: list[Any] = [r.frame, _cell(r.time_s, 6), int(ok), failure]
-        for i in range(len(CHANNELS)):
-            row += [_cell(r.pressures_kpa[i], 3), _cell(r.setpoints_kpa[i], 3)]
-        for f in FINGERS:
-            fr = rec.fingers.get(f) if rec is not None else None
-            if fr is not None and fr.ok:
-                tip = fr.tip_mm
-                row += [
-                    _cell(math.degrees(fr.theta)),
-                    _cell(math.degrees(fr.phi)),
-                    _cell(tip[0], 3),
-                    _cell(tip[1], 3),
-                    _cell(tip[2], 3),
-                    1,
-                ]
-            else:
-                row += ["", "", "", "", "", 0]
-        for j in range(len(PALM)):
-            if rec is not None and bool(rec.palm_ok[j]):
-                row.append(_cell(math.degrees(float(rec.config.palm[j]))))
-            else:
-                row.append("")
-        self._writers["frames"].writerow(row)
+    def _write_frame(self, record: FrameRecord, image: np.ndarray | None) -> None:
+        self._writers["frames"].writerow(frame_row(record))
         self.counts.frames += 1
-        self.counts.reconstructed += int(ok)
-        if self.rec is not None and rec is not None and self._frame_logger is not None:
-            self.rec.reset_time()
-            self._frame_logger.log(r.frame, r.time_s, r.image, rec)
-            self._log_views(rec)
-            for f in FINGERS:
-                fr = rec.fingers.get(f)
-                if fr is not None and fr.ok and math.isfinite(fr.residual_mm):
-                    self.rec.log(f"vision/residual_mm/{f}", rr.Scalars(float(fr.residual_mm)))
-            if math.isfinite(r.latency_ms):
-                self.rec.log("vision/latency_ms", rr.Scalars(float(r.latency_ms)))
-        elif self.rec is not None:
-            self.rec.reset_time()
-            self.rec.set_time("frame", sequence=r.frame)
-            self.rec.set_time("time", duration=max(r.time_s, 0.0) if math.isfinite(r.time_s) else 0.0)
-            self.rec.log("vision/ok", rr.Scalars(0.0))
-            if failure:
-                self.rec.log("vision/failure", rr.TextLog(failure, level="WARN"))
-
-    def _log_views(self, rec: Any) -> None:
-        """Detections per view: each view's tips (composite pixels) under ``camera/views/{view}/tips``."""
-        det = rec.detections
-        if det is None or self.rec is None:
-            return
-        for name, vd in det.views.items():
-            view = self.calib.views.get(name)
-            if view is None:
-                continue
-            pts = [view.to_composite(t.uv) for t in vd.tips]
-            if pts:
-                self.rec.log(f"camera/views/{name}/tips", rr.Points2D(np.array(pts), radii=4.0))
-            else:
-                self.rec.log(f"camera/views/{name}/tips", rr.Clear(recursive=False))
+        self.counts.reconstructed += int(record.ok)
+        if self._frame_logger is not None:
+            self._frame_logger.log(record, image)
 
     # -- summary -------------------------------------------------------------------------------------
     def write_summary(self, complete: bool) -> None:

@@ -39,11 +39,12 @@ from controller.control import ChannelController
 from controller.errors import ControllerError, TrialError
 from controller.events import EventBus, RunnerState
 from controller.program import Action, compile_program
-from controller.recorder import FrameRecord, Recorder
+from controller.recorder import Recorder
 from controller.safety import LoopWatchdog, SafetyMonitor, Trip
 from controller.sync import SampleHistory
 from controller.trial import ChannelControl, Trial
 from kinematics.names import CHANNELS, FINGERS, PALM
+from vision.frame_record import FrameRecord
 
 N = len(CHANNELS)
 VENTED_STATES = (
@@ -858,21 +859,23 @@ class TrialRunner:
             self._log_times[key] = now
             self._log("info", message)
 
-    def _frame_done(self, record: FrameRecord, outcome: Any) -> None:
+    def _frame_done(self, record: FrameRecord) -> None:
         """From the reconstruction worker: keep the angles for wait conditions, publish the result."""
         for i, f in enumerate(FINGERS):
-            if math.isfinite(outcome.theta_deg[i]):
-                self._angles[f"{f}_theta_deg"] = float(outcome.theta_deg[i])
-                self._angles[f"{f}_phi_deg"] = float(outcome.phi_deg[i])
+            if math.isfinite(record.theta_deg[i]):
+                self._angles[f"{f}_theta_deg"] = float(record.theta_deg[i])
+                self._angles[f"{f}_phi_deg"] = float(record.phi_deg[i])
         for j, pname in enumerate(PALM):
-            if math.isfinite(outcome.palm_deg[j]):
-                self._angles[f"{pname}_phi_deg"] = float(outcome.palm_deg[j])
-        failure = record.failure or (
-            record.reconstruction.failure if record.reconstruction is not None else ""
-        )
+            if math.isfinite(record.palm_deg[j]):
+                self._angles[f"{pname}_phi_deg"] = float(record.palm_deg[j])
         self.bus.publish(
             ev.FrameResult(
-                record.time_s, record.frame, outcome.ok, outcome.theta_deg.copy(), failure, record.latency_ms
+                record.time_s,
+                record.frame,
+                record.ok,
+                record.theta_deg.copy(),
+                record.failure,
+                record.latency_ms,
             )
         )
 

@@ -14,8 +14,8 @@ from typing import Any
 
 import numpy as np
 
-from controller.online import FrameOutcome
 from kinematics.names import FINGERS
+from vision.frame_record import FrameRecord
 
 
 def truth_base(camera_url: str, timeout_s: float = 2.0) -> str | None:
@@ -43,7 +43,7 @@ def fetch_truth(base: str, codes: list[int], timeout_s: float = 2.0) -> dict[int
     return out
 
 
-def compare(outcomes: list[FrameOutcome], truth: dict[int, dict[str, Any]]) -> dict[str, Any]:
+def compare(outcomes: list[FrameRecord], truth: dict[int, dict[str, Any]]) -> dict[str, Any]:
     """Bending (θ) and deflection (φ) errors, degrees, over the fingers each frame reconstructed.
 
     Returns ``frames_compared``, ``bending_error_deg`` {median, p95, max, n}, ``deflection_error_deg``

@@ -5,7 +5,7 @@ Stages (timed per frame, ms): ``check`` (size, black, saturated, truncated), ``d
 (tip directions and thumb slopes from the side boundaries, :mod:`vision.boundary`), ``mapping`` (the
 workspace mapping and refinement of :mod:`kinematics.mapping`).
 
-A frame is **reconstructed** (``Reconstruction.ok``) when all six fingers are: a finger is ok when its tip
+A frame is **reconstructed** (``FrameRecord.ok``, :mod:`vision.frame_record`) when all six fingers are: a finger is ok when its tip
 was found in at least two views whose measurements agree within ``max_disagreement_mm`` and the mapping
 explains it within the mapper's residual limit (``max_residual_mm``); the three palm angles then follow.
 Anything less is a failure with its reason, per finger and for the frame; the pipeline never raises on a
@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
@@ -24,7 +23,7 @@ import numpy as np
 from kinematics import kernels as kinematics_kernels
 from kinematics.mapping import FingerObservation, HandFit, HandMapper
 from kinematics.model import HandConfig, HandModel
-from kinematics.names import FINGERS, PALM, THUMBS
+from kinematics.names import FINGERS, THUMBS
 from kinematics.workspace import WorkspaceDatabase
 from vision import kernels as vision_kernels
 from vision.boundary import (
@@ -40,60 +39,50 @@ from vision.boundary import (
 from vision.calib import Calibration, ViewCalib
 from vision.detect import Detections, Detector
 from vision.errors import VisionError
+from vision.frame_record import FingerResult, FrameRecord
 from vision.learned.select import detector_from_calib
 from vision.transmit import Tip3D, TipPrior, Transmitter
-
-
-@dataclass(frozen=True)
-class FingerResult:
-    """One finger of one frame. Angles in rad (NaN when not ok); ``tip_mm`` (3,) the measured tip,
-    ``fit_tip_mm`` (3,) the mapped one; ``direction`` (3,) unit or None; ``slope_rad`` (thumbs) or None;
-    ``confidence`` 0..1; ``views`` that saw the tip; ``reason`` empty when ok."""
-
-    name: str
-    ok: bool
-    theta: float
-    phi: float
-    tip_mm: np.ndarray
-    fit_tip_mm: np.ndarray
-    direction: np.ndarray | None
-    slope_rad: float | None
-    residual_mm: float
-    disagreement_mm: float
-    confidence: float
-    views: tuple[str, ...]
-    reason: str = ""
-
-
-@dataclass
-class Reconstruction:
-    """The pose of one frame: ``config`` (NaN where unknown), per-finger results, ``palm_ok`` (3,),
-    ``timings_ms`` per stage, and ``failure`` (empty when ``ok``)."""
-
-    frame: int | None
-    ok: bool
-    failure: str
-    config: HandConfig
-    fingers: dict[str, FingerResult]
-    palm_ok: np.ndarray
-    timings_ms: dict[str, float] = field(default_factory=dict)
-    detections: Detections | None = None
-    tips: dict[str, Tip3D] = field(default_factory=dict)
-
-    @property
-    def tips_mm(self) -> np.ndarray:
-        """Measured fingertips (6, 3) mm, NaN where not found."""
-        return np.array([self.fingers[f].tip_mm for f in FINGERS])
-
-
-def _nan_config() -> HandConfig:
-    return HandConfig(np.full(3, np.nan), np.full(6, np.nan), np.full(6, np.nan))
 
 
 def _axis_key(f: str, tip: Tip3D, name: str) -> tuple:
     """The local-axis cache's key of finger ``f``'s tip in view ``name``: the same tip, as measured this
     frame (the cache is cleared for every frame's detections)."""
     return (f, name, *tip.position.tolist())
+
+
+def check_frame(calib: Calibration, frame: np.ndarray | None) -> str:
+    """Why a frame cannot be used (empty when it can): missing, wrong size, black, saturated, truncated."""
+    if frame is None:
+        return "no image (unreadable or empty frame)"
+    try:
+        calib.check_frame(frame)
+    except VisionError as exc:
+        return str(exc)
+    h, w = frame.shape[:2]
+    # every eighth pixel each way, copied out by OpenCV (numpy on the strided view costs twice as much)
+    if h % 8 == 0 and w % 8 == 0:
+        small = cv2.resize(frame, (w // 8, h // 8), interpolation=cv2.INTER_NEAREST)
+    else:
+        small = np.ascontiguousarray(frame[::8, ::8])
+    mean = float(small.mean())
+    if mean < 12.0:
+        return f"black frame (mean level {mean:.0f} of 255): camera covered, lights off or no signal"
+    if mean > 240.0:
+        return f"saturated frame (mean level {mean:.0f} of 255): exposure too high"
+    # a truncated JPEG decodes with its missing rows filled by one flat colour: count the flat rows
+    # from the bottom (a whole frame's are not looked at past its last row)
+    rows = small.reshape(small.shape[0], -1)
+    tail = 0
+    while tail < len(rows) and rows[len(rows) - 1 - tail].std() < 0.5:
+        tail += 1
+    if tail * 8 >= 0.1 * frame.shape[0]:
+        return f"truncated frame: the last {tail * 8} rows hold no image data"
+    return ""
+
+
+def _failed(index: int | None, reason: str, timings: dict[str, float]) -> FrameRecord:
+    timings["total_ms"] = sum(timings.values())
+    return FrameRecord.failed(index, reason, timings)
 
 
 class Reconstructor:
@@ -165,21 +154,21 @@ class Reconstructor:
 
     # -- the pipeline ---------------------------------------------------------------------------
 
-    def reconstruct(self, frame: np.ndarray | None, index: int | None = None) -> Reconstruction:
+    def reconstruct(self, frame: np.ndarray | None, index: int | None = None) -> FrameRecord:
         """Reconstruct one frame (H, W, 3) uint8 BGR; a frame that cannot be used gives ``ok = False``."""
         timings: dict[str, float] = {}
         t0 = time.perf_counter()
-        problem = self.check_frame(frame)
+        problem = check_frame(self.calib, frame)
         timings["check_ms"] = (time.perf_counter() - t0) * 1e3
         if problem:
-            return self._failed(index, problem, timings)
+            return _failed(index, problem, timings)
         assert frame is not None
         try:
             return self._reconstruct(frame, index, timings)
         except Exception as exc:  # one odd frame must not end a run of thousands; its reason is kept
-            return self._failed(index, f"reconstruction error ({type(exc).__name__}: {exc})", timings)
+            return _failed(index, f"reconstruction error ({type(exc).__name__}: {exc})", timings)
 
-    def _reconstruct(self, frame: np.ndarray, index: int | None, timings: dict[str, float]) -> Reconstruction:
+    def _reconstruct(self, frame: np.ndarray, index: int | None, timings: dict[str, float]) -> FrameRecord:
         t = time.perf_counter()
         det = self.detector.detect(frame, self.calib)
         timings["detect_ms"] = (time.perf_counter() - t) * 1e3
@@ -213,35 +202,6 @@ class Reconstructor:
         result = self._assemble(index, fit, tips, extras, det, timings)
         timings["total_ms"] = sum(v for k, v in timings.items() if k != "total_ms")
         return result
-
-    def check_frame(self, frame: np.ndarray | None) -> str:
-        """Why a frame cannot be used (empty when it can): missing, wrong size, black, saturated, truncated."""
-        if frame is None:
-            return "no image (unreadable or empty frame)"
-        try:
-            self.calib.check_frame(frame)
-        except VisionError as exc:
-            return str(exc)
-        h, w = frame.shape[:2]
-        # every eighth pixel each way, copied out by OpenCV (numpy on the strided view costs twice as much)
-        if h % 8 == 0 and w % 8 == 0:
-            small = cv2.resize(frame, (w // 8, h // 8), interpolation=cv2.INTER_NEAREST)
-        else:
-            small = np.ascontiguousarray(frame[::8, ::8])
-        mean = float(small.mean())
-        if mean < 12.0:
-            return f"black frame (mean level {mean:.0f} of 255): camera covered, lights off or no signal"
-        if mean > 240.0:
-            return f"saturated frame (mean level {mean:.0f} of 255): exposure too high"
-        # a truncated JPEG decodes with its missing rows filled by one flat colour: count the flat rows
-        # from the bottom (a whole frame's are not looked at past its last row)
-        rows = small.reshape(small.shape[0], -1)
-        tail = 0
-        while tail < len(rows) and rows[len(rows) - 1 - tail].std() < 0.5:
-            tail += 1
-        if tail * 8 >= 0.1 * frame.shape[0]:
-            return f"truncated frame: the last {tail * 8} rows hold no image data"
-        return ""
 
     # -- per finger ------------------------------------------------------------------------------
 
@@ -438,95 +398,62 @@ class Reconstructor:
         extras: dict[str, tuple[np.ndarray | None, float | None]],
         det: Detections,
         timings: dict[str, float],
-    ) -> Reconstruction:
+    ) -> FrameRecord:
         fingers: dict[str, FingerResult] = {}
-        theta = np.full(6, np.nan)
-        phi = np.full(6, np.nan)
-        for i, f in enumerate(FINGERS):
-            ff = fit.fingers.get(f)
+        for f in FINGERS:
             tip = tips.get(f)
-            direction, slope = extras.get(f, (None, None))
             if tip is None:
-                fingers[f] = FingerResult(
-                    f,
-                    False,
-                    math.nan,
-                    math.nan,
-                    np.full(3, np.nan),
-                    np.full(3, np.nan),
-                    None,
-                    None,
-                    math.nan,
-                    math.nan,
-                    0.0,
-                    (),
-                    "fingertip not found in two views that agree",
-                )
-                continue
-            ok = bool(ff is not None and ff.ok)
-            reason = "" if ok else (ff.reason if ff is not None else "not mapped")
-            if ok and tip.disagreement_mm > self.max_disagreement_mm:
-                ok, reason = False, f"views disagree by {tip.disagreement_mm:.1f} mm on the tip"
-            residual = ff.residual_mm if ff is not None else math.nan
-            conf = 0.0
-            if ok:
-                conf = float(
-                    min(1.0, len(tip.views) / 3.0)
-                    * math.exp(-tip.disagreement_mm / 2.0)
-                    * math.exp(-residual / 2.0)
-                    * (1.0 if direction is not None else 0.7)
-                )
-                theta[i], phi[i] = ff.theta, ff.phi  # type: ignore[union-attr]
-            fingers[f] = FingerResult(
-                f,
-                ok,
-                theta[i],
-                phi[i],
-                tip.position,
-                ff.tip_mm if ff is not None else np.full(3, np.nan),
-                direction,
-                slope,
-                residual,
-                tip.disagreement_mm,
-                conf,
-                tuple(tip.views),
-                reason,
-            )
+                fingers[f] = FingerResult.missing(f, "fingertip not found in two views that agree")
+            else:
+                fingers[f] = self._finger_result(f, fit, tip, *extras.get(f, (None, None)))
+        theta = np.array([fingers[f].theta for f in FINGERS])
+        phi = np.array([fingers[f].phi for f in FINGERS])
+        # the palm angles stand on the fingers that are ok; NaN where the fit could not tell
         palm = np.array(fit.config.palm, dtype=float)
         palm_ok = np.isfinite(palm)
-        for j, p in enumerate(PALM):
-            carried = self.model.geometry.fingers_on(p)
-            if carried and not all(fingers[f].ok for f in carried):
-                pass  # the palm angle stands on the fingers that are ok
-            if not palm_ok[j]:
-                palm[j] = np.nan
+        palm[~palm_ok] = np.nan
         bad = [f for f in FINGERS if not fingers[f].ok]
         failure = "; ".join(f"{f}: {fingers[f].reason}" for f in bad)
         ok = not bad and bool(palm_ok.all())
         if not bad and not ok:
             failure = "palm angles not determined"
-        return Reconstruction(
+        return FrameRecord(
             index, ok, failure, HandConfig(palm, phi, theta), fingers, palm_ok, timings, det, tips
         )
 
-    def _failed(self, index: int | None, reason: str, timings: dict[str, float]) -> Reconstruction:
-        fingers = {
-            f: FingerResult(
-                f,
-                False,
-                math.nan,
-                math.nan,
-                np.full(3, np.nan),
-                np.full(3, np.nan),
-                None,
-                None,
-                math.nan,
-                math.nan,
-                0.0,
-                (),
-                reason,
+    def _finger_result(
+        self, f: str, fit: HandFit, tip: Tip3D, direction: np.ndarray | None, slope: float | None
+    ) -> FingerResult:
+        """Finger ``f`` of a frame whose tip was found: ok when mapped and its views agree."""
+        ff = fit.fingers.get(f)
+        ok = bool(ff is not None and ff.ok)
+        reason = "" if ok else (ff.reason if ff is not None else "not mapped")
+        if ok and tip.disagreement_mm > self.max_disagreement_mm:
+            ok, reason = False, f"views disagree by {tip.disagreement_mm:.1f} mm on the tip"
+        residual = ff.residual_mm if ff is not None else math.nan
+        theta = phi = math.nan
+        conf = 0.0
+        if ok:
+            assert ff is not None
+            conf = float(
+                min(1.0, len(tip.views) / 3.0)
+                * math.exp(-tip.disagreement_mm / 2.0)
+                * math.exp(-residual / 2.0)
+                * (1.0 if direction is not None else 0.7)
             )
-            for f in FINGERS
-        }
-        timings["total_ms"] = sum(timings.values())
-        return Reconstruction(index, False, reason, _nan_config(), fingers, np.zeros(3, bool), timings)
+            theta, phi = ff.theta, ff.phi
+        return FingerResult(
+            f,
+            ok,
+            theta,
+            phi,
+            tip.position,
+            ff.tip_mm if ff is not None else np.full(3, np.nan),
+            direction,
+            slope,
+            residual,
+            tip.disagreement_mm,
+            conf,
+            tuple(tip.views),
+            reason,
+        )

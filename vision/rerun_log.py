@@ -1,19 +1,25 @@
-"""Logging reconstructions to rerun (rerun-sdk 0.41): frames, detections, the 3D pose and the angles.
+"""The rerun layout of a frame, online and offline (rerun-sdk 0.41): one owner, one blueprint.
 
 Entities (all in the hand frame, mm, where 3D):
 
 * ``camera/image`` the composite frame (JPEG); ``camera/tips`` every tip detection (composite pixels),
-  ``camera/labelled`` the labelled tips projected into each view that saw them;
+  ``camera/labelled`` the labelled tips projected into each view that saw them,
+  ``camera/views/{view}/region`` where each mirror view lies in the frame (static) and
+  ``camera/views/{view}/tips`` that view's detections;
 * ``hand/frame`` the hand frame's axes (static), ``hand/pose/tips`` the measured 3D tips,
   ``hand/pose/fingers`` the reconstructed centrelines, ``hand/pose/directions`` the measured tip directions;
 * ``hand/{F}/theta_deg``, ``hand/{F}/phi_deg``, ``hand/{P}/phi_deg`` angle scalars (only when known),
-  ``vision/ok`` (1/0) and ``vision/failure`` text.
+  ``vision/ok`` (1/0), ``vision/failure`` text, ``vision/residual_mm/{F}`` (ok fingers) and
+  ``vision/latency_ms`` (online: camera arrival to result).
 
-Timelines: ``frame`` (sequence) and ``time`` (duration since the trial's start, s).
+Timelines: ``frame`` (sequence) and ``time`` (duration since the trial's start, s). The recorder adds the
+rig's and the runner's entities (``rig/...``, ``runner/...``) on the same timelines; :func:`blueprint` lays
+out both.
 """
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import cv2
@@ -24,7 +30,7 @@ import rerun.blueprint as rrb
 from kinematics.model import HandConfig, HandModel
 from kinematics.names import FINGERS, PALM
 from vision.calib import Calibration
-from vision.reconstruct import Reconstruction
+from vision.frame_record import FrameRecord
 
 _FINGER_COLOURS = np.array(
     [[230, 60, 60], [240, 160, 40], [220, 220, 60], [80, 200, 80], [60, 140, 240], [180, 90, 220]], np.uint8
@@ -32,28 +38,54 @@ _FINGER_COLOURS = np.array(
 
 
 def blueprint() -> rrb.Blueprint:
-    """The default layout: the camera frame, the 3D hand, and the angles over time."""
+    """The one layout of a recording: camera and 3D hand on the left; pressures, setpoints, finger and palm
+    angles, the reconstruction's figures and the runner's log over time on the right. Offline (no rig)
+    the pressure panels stay empty, as frames.csv's pressure columns do."""
     return rrb.Blueprint(
         rrb.Horizontal(
-            rrb.Spatial2DView(origin="camera", name="camera"),
             rrb.Vertical(
+                rrb.Spatial2DView(origin="camera", name="camera"),
                 rrb.Spatial3DView(
                     origin="hand", contents=["hand/frame/**", "hand/pose/**"], name="hand (mm)"
                 ),
-                rrb.TimeSeriesView(origin="hand", contents=[f"hand/{f}/**" for f in FINGERS], name="fingers"),
-                rrb.TimeSeriesView(origin="hand", contents=[f"hand/{p}/**" for p in PALM], name="palm"),
             ),
+            rrb.Vertical(
+                rrb.TimeSeriesView(origin="rig/pressure_kpa", name="measured pressure (kPa)"),
+                rrb.TimeSeriesView(origin="rig/setpoint_kpa", name="setpoint (kPa)"),
+                rrb.TimeSeriesView(
+                    origin="hand", contents=[f"hand/{f}/**" for f in FINGERS], name="fingers (deg)"
+                ),
+                rrb.TimeSeriesView(origin="hand", contents=[f"hand/{p}/**" for p in PALM], name="palm (deg)"),
+                rrb.TimeSeriesView(origin="vision", name="reconstruction (ok, residual mm, latency ms)"),
+                rrb.TextLogView(origin="runner", name="runner"),
+            ),
+            column_shares=[3, 2],
         ),
+        rrb.TimePanel(timeline="time"),
         collapse_panels=True,
     )
 
 
-def open_recording(path: str | Path, application_id: str = "softhand", recording_id: str | None = None):
-    """A recording stream saving to ``path``, with the blueprint and the static hand frame logged."""
+def open_recording(
+    path: str | Path,
+    application_id: str = "softhand",
+    recording_id: str | None = None,
+    calib: Calibration | None = None,
+) -> rr.RecordingStream:
+    """A recording stream saving to ``path`` with the blueprint and the static entities logged: the hand
+    frame and, with ``calib``, where each mirror view lies in the composite frame."""
     rec = rr.RecordingStream(application_id, recording_id=recording_id)
     rec.save(str(path))
     rec.send_blueprint(blueprint())
     log_hand_frame(rec)
+    if calib is not None:
+        for name, view in calib.views.items():
+            x, y, w, h = view.region
+            rec.log(
+                f"camera/views/{name}/region",
+                rr.Boxes2D(array=[x, y, w, h], array_format=rr.Box2DFormat.XYWH, labels=[name]),
+                static=True,
+            )
     return rec
 
 
@@ -70,13 +102,15 @@ def log_hand_frame(rec: rr.RecordingStream, length_mm: float = 40.0) -> None:
     )
 
 
-class ReconstructionLogger:
-    """Logs one reconstruction per frame; ``image_every`` logs every n-th camera image (0: none)."""
+class FrameLogger:
+    """Logs one :class:`~vision.frame_record.FrameRecord` per frame. ``calib`` places the detections in
+    the composite frame (without it they are not logged); ``image_every`` logs every n-th camera image
+    (0: none)."""
 
     def __init__(
         self,
         rec: rr.RecordingStream,
-        calib: Calibration,
+        calib: Calibration | None = None,
         model: HandModel | None = None,
         image_every: int = 1,
         jpeg_quality: int = 80,
@@ -87,36 +121,46 @@ class ReconstructionLogger:
         self.image_every = image_every
         self.jpeg_quality = jpeg_quality
 
-    def log(self, index: int, time_s: float | None, image: np.ndarray | None, result: Reconstruction) -> None:
+    def log(self, record: FrameRecord, image: np.ndarray | None = None) -> None:
+        """Everything of one frame, at its ``frame`` and ``time``; ``image`` (H, W, 3) BGR or None."""
         rec = self.rec
+        rec.reset_time()
+        index = record.frame if record.frame is not None else 0
         rec.set_time("frame", sequence=index)
-        if time_s is not None and np.isfinite(time_s):
-            rec.set_time("time", duration=float(time_s))
+        if math.isfinite(record.time_s):
+            rec.set_time("time", duration=float(record.time_s))
         if image is not None and self.image_every and index % self.image_every == 0:
             ok, buf = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, self.jpeg_quality])
             if ok:
                 rec.log("camera/image", rr.EncodedImage(contents=buf.tobytes(), media_type="image/jpeg"))
-        rec.log("vision/ok", rr.Scalars(1.0 if result.ok else 0.0))
-        if result.failure:
-            rec.log("vision/failure", rr.TextLog(result.failure, level="WARN"))
-        self._log_detections(result)
-        self._log_pose(result)
+        rec.log("vision/ok", rr.Scalars(1.0 if record.ok else 0.0))
+        if record.failure:
+            rec.log("vision/failure", rr.TextLog(record.failure, level="WARN"))
+        if self.calib is not None and record.detections is not None:
+            self._log_detections(record, self.calib)
+        self._log_tips(record)
+        self._log_centrelines(record)
+        self._log_figures(record)
 
-    def _log_detections(self, result: Reconstruction) -> None:
-        det = result.detections
-        if det is None:
-            return
+    def _log_detections(self, record: FrameRecord, calib: Calibration) -> None:
         pts = []
-        for name, vd in det.views.items():
-            view = self.calib.views[name]
-            pts.extend(view.to_composite(t.uv) for t in vd.tips)
+        for name, vd in record.detections.views.items():
+            view = calib.views.get(name)
+            if view is None:
+                continue
+            view_pts = [view.to_composite(t.uv) for t in vd.tips]
+            pts += view_pts
+            if view_pts:
+                self.rec.log(f"camera/views/{name}/tips", rr.Points2D(np.array(view_pts), radii=4.0))
+            else:
+                self.rec.log(f"camera/views/{name}/tips", rr.Clear(recursive=False))
         if pts:
             self.rec.log("camera/tips", rr.Points2D(np.array(pts), radii=3.0, colors=[255, 255, 255]))
         lab_pts, lab_names, lab_cols = [], [], []
-        for f, tip in result.tips.items():
+        for f, tip in record.tips.items():
             i = FINGERS.index(f)
             for name in tip.views:
-                view = self.calib.views[name]
+                view = calib.views[name]
                 lab_pts.append(view.to_composite(view.project(tip.position)))
                 lab_names.append(f)
                 lab_cols.append(_FINGER_COLOURS[i])
@@ -126,12 +170,12 @@ class ReconstructionLogger:
                 rr.Points2D(np.array(lab_pts), radii=6.0, colors=np.array(lab_cols), labels=lab_names),
             )
 
-    def _log_pose(self, result: Reconstruction) -> None:
-        rec = self.rec
-        tips = result.tips_mm
+    def _log_tips(self, record: FrameRecord) -> None:
+        """The measured 3D tips and their directions."""
+        tips = record.tips_mm
         found = np.all(np.isfinite(tips), axis=1)
         if found.any():
-            rec.log(
+            self.rec.log(
                 "hand/pose/tips",
                 rr.Points3D(
                     tips[found],
@@ -140,36 +184,47 @@ class ReconstructionLogger:
                     labels=[f for f, k in zip(FINGERS, found, strict=True) if k],
                 ),
             )
-        dirs = [(result.fingers[f].tip_mm, result.fingers[f].direction) for f in FINGERS]
+        dirs = [(record.fingers[f].tip_mm, record.fingers[f].direction) for f in FINGERS]
         dirs = [(p, d) for p, d in dirs if d is not None and np.all(np.isfinite(p))]
         if dirs:
-            rec.log(
+            self.rec.log(
                 "hand/pose/directions",
                 rr.Arrows3D(origins=[p for p, _ in dirs], vectors=[20.0 * d for _, d in dirs]),
             )
-        cfg = result.config
-        if np.all(np.isfinite(cfg.palm)):
-            filled = HandConfig(cfg.palm, np.nan_to_num(cfg.phi), np.nan_to_num(cfg.theta))
-            pose = self.model.forward(filled)
-            ok = np.array([result.fingers[f].ok for f in FINGERS])
-            if ok.any():
-                rec.log(
-                    "hand/pose/fingers",
-                    rr.LineStrips3D(
-                        [pose.centrelines[i] for i in range(6) if ok[i]],
-                        radii=3.0,
-                        colors=_FINGER_COLOURS[ok],
-                        labels=[f for f, k in zip(FINGERS, ok, strict=True) if k],
-                    ),
-                )
-            rec.log(
-                "hand/pose/palm",
-                rr.LineStrips3D(list(pose.palm_centrelines), radii=5.0, colors=[160, 160, 160]),
+
+    def _log_centrelines(self, record: FrameRecord) -> None:
+        """The reconstructed fingers and palm, when the palm angles are known."""
+        cfg = record.config
+        if not np.all(np.isfinite(cfg.palm)):
+            return
+        pose = self.model.forward(HandConfig(cfg.palm, np.nan_to_num(cfg.phi), np.nan_to_num(cfg.theta)))
+        ok = record.finger_ok
+        if ok.any():
+            self.rec.log(
+                "hand/pose/fingers",
+                rr.LineStrips3D(
+                    [pose.centrelines[i] for i in range(len(FINGERS)) if ok[i]],
+                    radii=3.0,
+                    colors=_FINGER_COLOURS[ok],
+                    labels=[f for f, k in zip(FINGERS, ok, strict=True) if k],
+                ),
             )
+        self.rec.log(
+            "hand/pose/palm", rr.LineStrips3D(list(pose.palm_centrelines), radii=5.0, colors=[160, 160, 160])
+        )
+
+    def _log_figures(self, record: FrameRecord) -> None:
+        """The angles (degrees) and residuals of the ok fingers and palm actuators, and the latency."""
         for i, f in enumerate(FINGERS):
-            if result.fingers[f].ok:
-                rec.log(f"hand/{f}/theta_deg", rr.Scalars(float(np.degrees(cfg.theta[i]))))
-                rec.log(f"hand/{f}/phi_deg", rr.Scalars(float(np.degrees(cfg.phi[i]))))
+            fr = record.fingers[f]
+            if not fr.ok:
+                continue
+            self.rec.log(f"hand/{f}/theta_deg", rr.Scalars(float(record.theta_deg[i])))
+            self.rec.log(f"hand/{f}/phi_deg", rr.Scalars(float(record.phi_deg[i])))
+            if math.isfinite(fr.residual_mm):
+                self.rec.log(f"vision/residual_mm/{f}", rr.Scalars(float(fr.residual_mm)))
         for j, p in enumerate(PALM):
-            if result.palm_ok[j]:
-                rec.log(f"hand/{p}/phi_deg", rr.Scalars(float(np.degrees(cfg.palm[j]))))
+            if record.palm_ok[j]:
+                self.rec.log(f"hand/{p}/phi_deg", rr.Scalars(float(record.palm_deg[j])))
+        if math.isfinite(record.latency_ms):
+            self.rec.log("vision/latency_ms", rr.Scalars(float(record.latency_ms)))

@@ -38,13 +38,6 @@ def view_axes(view: ViewCalib) -> tuple[tuple[int, float], tuple[int, float]]:
     )
 
 
-def measured_axes(view: ViewCalib, uv: np.ndarray) -> dict[int, float]:
-    """The hand coordinates (mm) a view pixel (2,) measures, by axis index."""
-    ab = view.to_hand(uv)
-    (iu, su), (iv, sv) = view_axes(view)
-    return {iu: su * float(ab[0]), iv: sv * float(ab[1])}
-
-
 @dataclass(frozen=True)
 class Tip3D:
     """A labelled fingertip: ``position`` (3,) mm hand frame; ``views`` that support it with their
@@ -187,7 +180,7 @@ class Transmitter:
         for name, vd in det.views.items():
             meas[name] = []
             if vd.tips:
-                # measured_axes of every tip of the view in one conversion
+                # the hand coordinates every tip of the view measures, in one conversion
                 view = self.calib.views[name]
                 ab = view.to_hand(np.array([t.uv for t in vd.tips], float)).tolist()
                 (iu, su), (iv, sv) = self._axes[name]

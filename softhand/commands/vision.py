@@ -5,15 +5,18 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-import math
 import sys
 import time
 from pathlib import Path
 from typing import Any
 
 from evaluation.vision_eval import RECONSTRUCTED, evaluate
-from kinematics import FINGERS, PALM, HandModel
+from kinematics import HandModel
 from kinematics.names import frame_columns
+from vision.calib import load_calib
+from vision.frame_record import frame_row
+from vision.learned.select import detector_from_calib
+from vision.reconstruct import Reconstructor
 from vision.store import load_workspace
 
 
@@ -76,37 +79,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 # -- reconstruct ----------------------------------------------------------------------------------
 
 
-def frame_row(index: int, time_s: float | None, result: Any) -> dict[str, Any]:
-    """One ``frames.csv`` row; pressures and setpoints are unknown offline, so empty."""
-
-    def num(v: float, nd: int = 3) -> str:
-        return "" if v is None or not math.isfinite(v) else f"{v:.{nd}f}"
-
-    row: dict[str, Any] = {c: "" for c in frame_columns()}
-    row["frame"] = index
-    row["time_s"] = num(time_s if time_s is not None else math.nan, 4)
-    row["ok"] = 1 if result.ok else 0
-    row["failure"] = result.failure
-    for _i, f in enumerate(FINGERS):
-        fr = result.fingers[f]
-        row[f"{f}_ok"] = 1 if fr.ok else 0
-        if fr.ok:
-            row[f"{f}_theta_deg"] = num(math.degrees(fr.theta))
-            row[f"{f}_phi_deg"] = num(math.degrees(fr.phi))
-        for k, axis in enumerate("xyz"):
-            row[f"{f}_tip_{axis}_mm"] = num(float(fr.tip_mm[k]))
-    for j, p in enumerate(PALM):
-        if result.palm_ok[j]:
-            row[f"{p}_phi_deg"] = num(math.degrees(float(result.config.palm[j])))
-    return row
-
-
 def _reconstruct(args: argparse.Namespace) -> int:
+    # here, not at the top: every softhand command would load rerun (2.7 s measured, -X importtime) and
+    # the camera sources (0.1 s) at start-up for this one command's sake
     from hal.camera import CameraEnded, open_source
-    from vision.calib import load_calib
-    from vision.learned.select import detector_from_calib
-    from vision.reconstruct import Reconstructor
-    from vision.rerun_log import ReconstructionLogger, open_recording
+    from vision.rerun_log import FrameLogger, open_recording
 
     calib = load_calib(args.calib)
     source = Path(args.source)
@@ -120,28 +97,28 @@ def _reconstruct(args: argparse.Namespace) -> int:
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
     fps = args.fps or getattr(src, "fps", None) or 30.0
-    rec = open_recording(out / "trial.rrd")
-    logger = ReconstructionLogger(rec, calib, model, image_every=args.image_every)
+    rec = open_recording(out / "trial.rrd", calib=calib)
+    logger = FrameLogger(rec, calib, model, image_every=args.image_every)
     total = src.length
     n = n_ok = 0
     started = time.perf_counter()
     with (out / "frames.csv").open("w", newline="", encoding="utf-8") as fh:
-        writer = csv.DictWriter(fh, fieldnames=frame_columns())
-        writer.writeheader()
+        writer = csv.writer(fh, lineterminator="\n")
+        writer.writerow(frame_columns())
         try:
             while True:
                 try:
                     frame = src.read()
                 except CameraEnded:
                     break
-                result = recon.reconstruct(frame.image, frame.index)
+                record = recon.reconstruct(frame.image, frame.index)
                 if frame.problem:
-                    result.failure = frame.problem
-                t_s = frame.index / fps
-                writer.writerow(frame_row(frame.index, t_s, result))
-                logger.log(frame.index, t_s, frame.image, result)
+                    record.failure = frame.problem
+                record.time_s = frame.index / fps
+                writer.writerow(frame_row(record))
+                logger.log(record, frame.image)
                 n += 1
-                n_ok += int(result.ok)
+                n_ok += int(record.ok)
                 if not args.quiet:
                     _progress(n, total, n_ok, time.perf_counter() - started)
         finally:
