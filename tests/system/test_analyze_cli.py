@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from rerun.chunk import RrdReader
 
-from analysis.synthetic import write_synthetic_run
+from sim.synthetic_run import write_synthetic_run
 
 ROOT = Path(__file__).resolve().parents[2]
 HUMAN = ROOT / "examples" / "analysis" / "human_grasp.csv"

@@ -15,9 +15,9 @@ import cv2
 import pytest
 from rerun.chunk import RrdReader
 
-from analysis.synthetic import write_synthetic_run
 from kinematics.model import HandConfig
 from kinematics.names import FINGERS, PALM
+from sim.synthetic_run import write_synthetic_run
 
 ROOT = Path(__file__).resolve().parents[2]
 CALIB = ROOT / "examples" / "calib" / "sim.toml"

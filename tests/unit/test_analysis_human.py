@@ -199,7 +199,7 @@ def test_generator_is_plausible_and_deterministic():
 
 def test_generated_human_for_a_run_has_its_stages(tmp_path):
     from analysis.human import generate_human_for_run
-    from analysis.synthetic import write_synthetic_run
+    from sim.synthetic_run import write_synthetic_run
 
     run = write_synthetic_run(tmp_path / "run", duration_s=9.0, rrd=False)
     seq = generate_human_for_run(run, fps=20.0)

@@ -13,7 +13,7 @@ from rerun.chunk import RrdReader
 
 from analysis.human import generate_human_grasp
 from analysis.pipeline import analyze_run
-from analysis.synthetic import write_synthetic_run
+from sim.synthetic_run import write_synthetic_run
 
 PNG = b"\x89PNG\r\n\x1a\n"
 

@@ -10,8 +10,8 @@ import pytest
 
 from analysis.errors import AnalysisError
 from analysis.runfolder import frame_columns, read_run, stage_labels, stages_from_marks
-from analysis.synthetic import write_synthetic_run
 from kinematics.names import CHANNELS, FINGERS, PALM
+from sim.synthetic_run import write_synthetic_run
 
 
 def write_frames(path, rows, columns=None):

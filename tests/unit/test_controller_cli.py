@@ -65,7 +65,7 @@ def test_angle_wait_without_vision_is_refused_before_connecting(tmp_path, capsys
 
 
 def test_demo_figures_carry_the_promised_keys_and_analysis_runs(tmp_path):
-    from analysis.synthetic import write_synthetic_run
+    from sim.synthetic_run import write_synthetic_run
     from softhand.commands.demo import analyse, demo_figures
 
     run = write_synthetic_run(tmp_path / "run", duration_s=6.0, fps=10.0, rrd=False)
