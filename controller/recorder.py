@@ -45,8 +45,8 @@ import numpy as np
 import rerun as rr
 
 from controller.events import RunnerState
-from kinematics.names import CHANNELS, frame_columns
-from vision.frame_record import FrameRecord, frame_row
+from kinematics.names import CHANNELS
+from vision.frame_record import FrameRecord, frame_row, frames_table
 from vision.rerun_log import FrameLogger, open_recording
 
 APPLICATION_ID = "softhand"
@@ -132,8 +132,8 @@ class Recorder:
         }
         self._buffers = {k: io.StringIO() for k in self._files}
         self._writers = {k: csv.writer(b, lineterminator="\n") for k, b in self._buffers.items()}
+        self._writers["frames"] = frames_table(self._buffers["frames"])
         self._writers["samples"].writerow(sample_columns())
-        self._writers["frames"].writerow(frame_columns())
         self._writers["events"].writerow(["time_s", "kind", "name", "detail"])
         self._flush_files()
         if self.trial is not None and getattr(self.trial, "text", ""):

@@ -23,8 +23,8 @@ import numpy as np
 import rerun as rr
 
 from kinematics.model import HandConfig, HandModel
-from kinematics.names import CHANNELS, FINGERS, PALM, frame_columns
-from vision.frame_record import FingerResult, FrameRecord, frame_row
+from kinematics.names import CHANNELS, FINGERS, PALM
+from vision.frame_record import FingerResult, FrameRecord, frame_row, frames_table
 from vision.rerun_log import open_recording
 
 HYSTERESIS_KPA = 6.0
@@ -190,9 +190,7 @@ def write_synthetic_run(
         for i in range(n)
     ]
     with (path / "frames.csv").open("w", newline="", encoding="utf-8") as fh:
-        writer = csv.writer(fh, lineterminator="\n")
-        writer.writerow(frame_columns())
-        writer.writerows(frame_row(r) for r in records)
+        frames_table(fh).writerows(frame_row(r) for r in records)
     _write_samples(path / "samples.csv", plant)
     _write_events(path / "events.csv", duration_s)
     recording_id = str(uuid.UUID(int=int(rng.integers(0, 2**63))))

@@ -5,19 +5,20 @@ reconstruction pairs it with the trial's time and pressures and hands it to the 
 ``softhand reconstruct`` writes it as it comes. Angles are radians inside (``config``, the
 :class:`FingerResult` fields) and degrees for files and people (``theta_deg``, ``phi_deg``, ``palm_deg``),
 converted once, here. :func:`frame_row` is the one writer of a ``frames.csv`` row (DESIGN.md "Files"):
-empty cell = no value, never a made-up number.
+empty cell = no value, never a made-up number; :func:`frames_table` the one header and dialect.
 """
 
 from __future__ import annotations
 
+import csv
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, TextIO
 
 import numpy as np
 
 from kinematics.model import HandConfig
-from kinematics.names import CHANNELS, FINGERS, PALM
+from kinematics.names import CHANNELS, FINGERS, PALM, frame_columns
 
 #: Decimals of the frames.csv cells: time in s to the µs (as samples.csv and events.csv), angles in degrees
 #: to 0.1 m°, tips in mm and pressures in kPa to the thousandth.
@@ -155,3 +156,11 @@ def frame_row(record: FrameRecord) -> list[Any]:
         row.append(int(fr.ok))
     row += [_cell(v, ANGLE_DECIMALS) for v in record.palm_deg]
     return row
+
+
+def frames_table(fh: TextIO) -> Any:
+    """A ``csv.writer`` on ``fh`` (opened with ``newline=""``) with the ``frames.csv`` header written: the
+    one dialect of the table, ``,`` and ``\\n``, for the recorder, ``softhand reconstruct`` and test runs."""
+    writer = csv.writer(fh, lineterminator="\n")
+    writer.writerow(frame_columns())
+    return writer

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import sys
 import time
@@ -12,9 +11,8 @@ from typing import Any
 
 from evaluation.vision_eval import RECONSTRUCTED, evaluate
 from kinematics import HandModel
-from kinematics.names import frame_columns
 from vision.calib import load_calib
-from vision.frame_record import frame_row
+from vision.frame_record import frame_row, frames_table
 from vision.learned.select import detector_from_calib
 from vision.reconstruct import Reconstructor
 from vision.store import load_workspace
@@ -103,8 +101,7 @@ def _reconstruct(args: argparse.Namespace) -> int:
     n = n_ok = 0
     started = time.perf_counter()
     with (out / "frames.csv").open("w", newline="", encoding="utf-8") as fh:
-        writer = csv.writer(fh, lineterminator="\n")
-        writer.writerow(frame_columns())
+        writer = frames_table(fh)
         try:
             while True:
                 try:

@@ -17,8 +17,8 @@ from analysis.runfolder import frame_columns as analysis_columns
 from kinematics.model import HandModel
 from kinematics.names import FINGERS
 from sim.render import Renderer
-from softhand.commands.vision import frame_columns
 from vision.calib import default_calib_path, sim_calib
+from vision.frame_record import frame_columns
 
 ROOT = Path(__file__).resolve().parents[2]
 

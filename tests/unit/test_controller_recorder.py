@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import io
 import json
+import math
 import time
 from pathlib import Path
 
@@ -12,8 +14,10 @@ import pytest
 import hal
 from analysis.runfolder import read_events, read_samples
 from controller.events import RunnerState
-from controller.recorder import Recorder, frame_columns, sample_columns
+from controller.recorder import Recorder, sample_columns
+from kinematics.model import HandConfig
 from kinematics.names import CHANNELS, FINGERS, PALM
+from vision.frame_record import FingerResult, FrameRecord, frame_columns, frame_row, frames_table
 
 RIG = hal.load_rig(Path(__file__).resolve().parents[2] / "examples" / "rigs" / "sim.toml")
 
@@ -81,3 +85,90 @@ def test_unknown_event_kind_is_refused(tmp_path):
     with pytest.raises(ValueError, match="event kind"):
         rec.event(0.0, "gossip", "x")
     rec.close()
+
+
+def _record(frame: int, time_s: float) -> FrameRecord:
+    """A reconstruction as the pipeline gives it: F1-F4 ok, F5 measured but not mapped, F6 not found,
+    P3 unknown."""
+    fingers = {}
+    for i, f in enumerate(FINGERS[:4]):
+        tip = np.array([10.0 + i, -20.5 + i, 101.25 + 0.0001 * i])
+        fingers[f] = FingerResult(
+            f, True, 0.3 + 0.1 * i, -0.05 * i, tip, tip, None, None, 0.2, 0.1, 0.9, ("top",)
+        )
+    tip5 = np.array([30.0, 1.0 / 3.0, 80.0])
+    fingers["F5"] = FingerResult(
+        "F5",
+        False,
+        math.nan,
+        math.nan,
+        tip5,
+        np.full(3, np.nan),
+        None,
+        None,
+        4.0,
+        0.5,
+        0.0,
+        ("top", "left"),
+        "residual 4.0 mm over the limit",
+    )
+    fingers["F6"] = FingerResult.missing("F6", "fingertip not found in two views that agree")
+    theta = np.array([fingers[f].theta for f in FINGERS])
+    phi = np.array([fingers[f].phi for f in FINGERS])
+    palm = np.array([0.1, 0.2, np.nan])
+    failure = "F5: residual 4.0 mm over the limit; F6: fingertip not found in two views that agree"
+    record = FrameRecord(frame, False, failure, HandConfig(palm, phi, theta), fingers, np.isfinite(palm))
+    record.time_s = time_s
+    return record
+
+
+def _frames_csv(path: Path) -> list[str]:
+    return path.read_text(encoding="utf-8").splitlines()
+
+
+def test_online_and_offline_rows_are_identical(tmp_path):
+    """The recorder (online) and softhand reconstruct (offline: frames_table + frame_row, as its loop does)
+    write the same bytes for the same reconstruction; the angles are the pose's, in degrees."""
+    records = [_record(k, k / 30.0) for k in range(3)]
+    rec = Recorder(tmp_path / "run", rrd=False).open()
+    for r in records:
+        rec.frame(r)
+    rec.close()
+    offline = io.StringIO(newline="")
+    writer = frames_table(offline)
+    for r in records:
+        writer.writerow(frame_row(r))
+    online = _frames_csv(tmp_path / "run" / "frames.csv")
+    assert online == offline.getvalue().splitlines()
+    row = dict(zip(frame_columns(), online[2].split(","), strict=True))
+    assert row["frame"] == "1" and row["time_s"] == "0.033333" and row["ok"] == "0"
+    assert (
+        row["F2_theta_deg"] == f"{math.degrees(0.4):.4f}" and row["P1_phi_deg"] == f"{math.degrees(0.1):.4f}"
+    )
+    assert row["F5_theta_deg"] == "" and row["F5_tip_y_mm"] == "0.333" and row["F5_ok"] == "0"  # measured tip
+    assert row["F6_tip_x_mm"] == "" and row["P3_phi_deg"] == "" and row["F1_pressure_kpa"] == ""
+
+
+def test_rows_come_out_in_frame_order(tmp_path):
+    """Frames that complete out of order (a dropped frame written before the one in work) are written in
+    frame order; a frame that never comes holds the rest back no longer than the window."""
+    rec = Recorder(tmp_path / "run", rrd=False, flush_interval_s=0.02, reorder_window_s=1.0).open()
+    path = tmp_path / "run" / "frames.csv"
+    try:
+        for k in range(6):
+            rec.expect(k)
+        for k in (2, 1, 5):
+            rec.frame(_record(k, k / 30.0))
+        time.sleep(0.2)
+        assert len(_frames_csv(path)) == 1  # all wait for frame 0
+        rec.frame(_record(0, 0.0))
+        assert poll(lambda: len(_frames_csv(path)) == 4)  # 0, 1, 2; 5 waits for 3 and 4
+        rec.frame(_record(3, 0.1))
+        assert poll(lambda: len(_frames_csv(path)) == 5)
+        time.sleep(0.1)
+        assert [line.split(",")[0] for line in _frames_csv(path)[1:]] == ["0", "1", "2", "3"]
+        # 4 never comes: 5 goes once it has waited the window
+        assert poll(lambda: len(_frames_csv(path)) == 6, timeout_s=3.0)
+    finally:
+        rec.close()
+    assert [line.split(",")[0] for line in _frames_csv(path)[1:]] == ["0", "1", "2", "3", "5"]
