@@ -219,8 +219,8 @@ class OnlineReconstruction:
             except Exception as exc:  # the pipeline should not raise; if it does, record why
                 ran = False
                 record = FrameRecord.failed(taken.index, f"reconstruction raised {type(exc).__name__}: {exc}")
-            if frame.problem:
-                record.failure = frame.problem
+            else:
+                record.failure = frame.problem or record.failure
         else:
             off = "reconstruction off" if self.reconstructor is None else "not reconstructed"
             record = FrameRecord.failed(taken.index, frame.problem or off)
