@@ -14,7 +14,10 @@ import pytest
 import hal
 from analysis.runfolder import read_events, read_samples
 from controller.events import RunnerState
+from controller.online import OnlineReconstruction
 from controller.recorder import Recorder, sample_columns
+from controller.sync import SampleHistory
+from hal.camera import CameraEnded, Frame
 from kinematics.model import HandConfig
 from kinematics.names import CHANNELS, FINGERS, PALM
 from vision.frame_record import FingerResult, FrameRecord, frame_columns, frame_row, frames_table
@@ -172,3 +175,44 @@ def test_rows_come_out_in_frame_order(tmp_path):
     finally:
         rec.close()
     assert [line.split(",")[0] for line in _frames_csv(path)[1:]] == ["0", "1", "2", "3", "5"]
+
+
+class _Camera:
+    """Frames as fast as asked, then the end."""
+
+    def __init__(self, n: int) -> None:
+        self.n, self.k = n, 0
+
+    def read(self, timeout_s: float | None = None) -> Frame:
+        if self.k >= self.n:
+            time.sleep(0.05)
+            raise CameraEnded("end")
+        self.k += 1
+        time.sleep(0.005)
+        return Frame(self.k - 1, time.monotonic_ns(), np.zeros((4, 4, 3), np.uint8))
+
+
+class _SlowReconstructor:
+    calib = None
+
+    def reconstruct(self, image: np.ndarray, index: int | None = None) -> FrameRecord:
+        time.sleep(0.03)  # slower than the camera: the queue drops frames while one is in work
+        return _record(index or 0, 0.0)
+
+
+def test_online_frames_dropped_while_one_is_in_work_keep_frame_order(tmp_path):
+    history = SampleHistory()
+    now = time.monotonic_ns()
+    for k in range(-50, 400):  # the control loop's cycles around the frames
+        history.append(now + k * 10_000_000, np.full(9, 1.0), np.full(9, 2.0))
+    online = OnlineReconstruction(_Camera(20), _SlowReconstructor(), history, lambda r: None, queue_size=1)
+    rec = Recorder(tmp_path / "run", rrd=False, flush_interval_s=0.01).open()
+    online.start()
+    online.activate(rec, now)
+    assert poll(lambda: online.stats.frames == 20, timeout_s=10.0)
+    online.deactivate()
+    online.stop()
+    rec.close()
+    frames = [int(line.split(",")[0]) for line in _frames_csv(tmp_path / "run" / "frames.csv")[1:]]
+    assert online.stats.dropped > 0
+    assert frames == list(range(20))
