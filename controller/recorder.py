@@ -23,12 +23,9 @@ a default blueprint (:func:`blueprint`).
 from __future__ import annotations
 
 import collections
-import contextlib
 import csv
 import io
-import json
 import math
-import platform
 import threading
 import time
 import uuid
@@ -41,6 +38,8 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from controller.events import RunnerState
+from controller.summary import build_summary
+from controller.summary import write_summary as write_summary_file
 from kinematics.names import CHANNELS, FINGERS, PALM, frame_columns
 
 APPLICATION_ID = "softhand"
@@ -373,29 +372,18 @@ class Recorder:
 
     # -- summary -------------------------------------------------------------------------------------
     def write_summary(self, complete: bool) -> None:
-        summary = {
-            "complete": complete,
-            "application_id": APPLICATION_ID,
-            "recording_id": self.recording_id,
-            "started": time.strftime("%Y-%m-%dT%H:%M:%S%z", time.localtime(self.started_wall)),
-            "trial": self.trial.metadata() if self.trial is not None else None,
-            "rig": _rig_snapshot(self.rig),
-            "versions": versions(),
-            "counts": {
-                "samples": self.counts.samples,
-                "frames": self.counts.frames,
-                "reconstructed": self.counts.reconstructed,
-                "events": self.counts.events,
-            },
-            "reconstruction_rate": (
-                self.counts.reconstructed / self.counts.frames if self.counts.frames else None
-            ),
-            "faults": list(self.faults),
-            **self.extra,
-        }
-        tmp = self.run_dir / "summary.json.tmp"
-        tmp.write_text(json.dumps(summary, indent=2, default=_json_default) + "\n", encoding="utf-8")
-        tmp.replace(self.run_dir / "summary.json")
+        summary = build_summary(
+            complete=complete,
+            application_id=APPLICATION_ID,
+            recording_id=self.recording_id,
+            started_wall=self.started_wall,
+            trial=self.trial,
+            rig=self.rig,
+            counts=vars(self.counts),
+            faults=self.faults,
+            extra=self.extra,
+        )
+        write_summary_file(self.run_dir, summary)
 
 
 def _pop_all(d: collections.deque) -> list:
@@ -405,38 +393,3 @@ def _pop_all(d: collections.deque) -> list:
             out.append(d.popleft())
         except IndexError:
             return out
-
-
-def _json_default(x: Any) -> Any:
-    if isinstance(x, np.generic):
-        return x.item()
-    if isinstance(x, np.ndarray):
-        return x.tolist()
-    if isinstance(x, Path):
-        return str(x)
-    if isinstance(x, RunnerState):
-        return x.value
-    raise TypeError(f"not JSON serialisable: {type(x).__name__}")
-
-
-def _rig_snapshot(rig: Any) -> dict[str, Any] | None:
-    if rig is None:
-        return None
-    t = rig.transport
-    return {
-        "path": str(rig.path),
-        "name": rig.name,
-        "transport": t.describe(),
-        "sensor_timeout_s": rig.sensor_timeout_s,
-        "config": rig.raw,
-    }
-
-
-def versions() -> dict[str, str]:
-    from importlib.metadata import PackageNotFoundError, version
-
-    out = {"python": platform.python_version()}
-    for pkg in ("softhand", "numpy", "rerun-sdk", "pymodbus", "opencv-python-headless", "scipy"):
-        with contextlib.suppress(PackageNotFoundError):
-            out[pkg] = version(pkg)
-    return out

@@ -1,0 +1,399 @@
+"""The runner's state machine: what each command and each control cycle does to the trial's state.
+
+States: IDLE → (load) ARMED → (begin) RUNNING ⇄ PAUSED → DONE | ABORTED | FAULT. Every method runs on the
+loop thread, or under the runner's lock while no loop runs (:class:`controller.runner.TrialRunner` is the
+thread-safe front: it queues commands and keeps the schedule). One control cycle (:meth:`StateMachine.cycle`):
+
+1. read all nine pressures and check the interlocks (:class:`controller.cycle.ControlCycle`);
+2. advance the trial program (:class:`controller.player.ProgramPlayer`) to get the target setpoints;
+3. shape, control and write them — or, in a vented state, keep the rig vented and feed its watchdog;
+4. record the cycle (samples.csv, rerun) and publish a decimated :class:`~controller.events.Sample`.
+
+A trip vents in the cycle that saw it and latches FAULT until :meth:`StateMachine.clear_fault`.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from controller import events as ev
+from controller.control import ChannelController
+from controller.cycle import Actuation, ControlCycle, Notice
+from controller.errors import ControllerError
+from controller.events import EventBus, RunnerState
+from controller.online import FrameOutcome, OnlineReconstruction
+from controller.player import ProgramPlayer
+from controller.program import Action
+from controller.recorder import Recorder
+from controller.safety import Trip
+from controller.summary import ground_truth, read_summary, run_figures
+from controller.sync import SampleHistory
+from controller.timing import LoopTiming
+from controller.trial import ChannelControl, Trial
+from hal.config import RigConfig
+from hal.errors import HalError
+from hal.roles import Rig
+from kinematics.names import CHANNELS
+
+N = len(CHANNELS)
+ACTIVE_STATES = (RunnerState.RUNNING, RunnerState.PAUSED)
+#: states that end a trial: the run folder closes after the cycle that entered one
+FINISHED_STATES = (RunnerState.DONE, RunnerState.ABORTED, RunnerState.FAULT)
+#: states that may hold a trial (loaded or running): a fault in one ends it
+TRIAL_STATES = (RunnerState.RUNNING, RunnerState.PAUSED, RunnerState.ARMED)
+
+
+@dataclass(frozen=True)
+class MachineSettings:
+    """``rate_hz`` of the loop; ``sample_every``: publish every n-th cycle as a Sample event;
+    ``trigger_fps``: pulse the rig's trigger at this rate while running; ``truth``: ground truth for the
+    summary from the frames' outcomes (simulator)."""
+
+    rate_hz: float
+    sample_every: int = 1
+    trigger_fps: float | None = None
+    truth: Callable[[list[FrameOutcome]], dict[str, Any]] | None = None
+
+
+def channel_controller(config: RigConfig, trial: Trial | None = None) -> ChannelController:
+    """The control law of ``trial`` (pass-through on every channel without one) within the rig's limits."""
+    control = trial.control if trial is not None else tuple(ChannelControl() for _ in CHANNELS)
+    return ChannelController(control, config.p_min_kpa, config.p_max_kpa)
+
+
+class StateMachine:
+    """The state of the runner and of its trial. ``clock``: ``time.monotonic_ns``; ``in_loop``: whether the
+    caller is the loop thread (then everything carries the cycle's time)."""
+
+    def __init__(
+        self,
+        rig: Rig,
+        config: RigConfig,
+        io: ControlCycle,
+        bus: EventBus,
+        history: SampleHistory,
+        settings: MachineSettings,
+        clock: Callable[[], int],
+        in_loop: Callable[[], bool],
+    ) -> None:
+        self.rig = rig
+        self.config = config
+        self.io = io
+        self.bus = bus
+        self.history = history
+        self.settings = settings
+        self.clock = clock
+        self.in_loop = in_loop
+        self.timing = LoopTiming()
+        self.online: OnlineReconstruction | None = None
+        self.state = RunnerState.IDLE
+        self.fault_reason: str | None = None
+        self.trial: Trial | None = None
+        self.program: list[Action] = []
+        self.player = ProgramPlayer([])
+        self.manual: np.ndarray | None = None  # IDLE's manual setpoints (9,) kPa; None: vented
+        self.pause_requested = False
+        self.recorder: Recorder | None = None
+        self.run_dir: Path | None = None
+        self.summary: dict[str, Any] | None = None
+        self.finished = threading.Event()  # set while no run folder is being written
+        self.finished.set()
+        self.finisher: threading.Thread | None = None
+        self.t0_ns = 0  # the trial's start: its time_s zero
+        self.loop_t0_ns = 0  # the loop's start: time_s zero outside trials
+        self.cycle_index = 0  # the trial's cycles
+        self.loop_cycles = 0
+        self.angles: dict[str, float] = {}  # the latest reconstructed angles, for wait conditions
+        self._cycle_now = 0
+        self._trigger_every = 0
+        self._last_stats_ns = 0
+        self._log_times: dict[str, int] = {}
+
+    # -- commands ------------------------------------------------------------------------------------
+    def load(self, trial: Trial, program: list[Action]) -> None:
+        if self.state not in (RunnerState.IDLE, RunnerState.DONE, RunnerState.ABORTED, RunnerState.ARMED):
+            raise ControllerError(f"cannot load a trial in state {self.state.value}")
+        if not self.finished.is_set():
+            raise ControllerError("the previous trial is still being written; try again in a moment")
+        self.trial = trial
+        self.program = program
+        self.manual = None
+        self.set_state(RunnerState.ARMED, f"loaded {trial.name}")
+
+    def request_pause(self) -> None:
+        if self.state is RunnerState.RUNNING:
+            self.pause_requested = True
+            self.log("info", "pause requested: pausing at the next step boundary")
+
+    def resume(self) -> None:
+        if self.state is RunnerState.PAUSED:
+            self.player.restart_action()
+            self.set_state(RunnerState.RUNNING, "resumed")
+        elif self.state is RunnerState.RUNNING:
+            self.pause_requested = False
+
+    def abort(self, reason: str) -> None:
+        if self.state in TRIAL_STATES:
+            self.vent()
+            self.set_state(RunnerState.ABORTED, reason)
+            self.end_trial()
+        elif self.state is RunnerState.IDLE:
+            self.manual = None
+            self.vent()
+
+    def close(self) -> None:
+        self.vent()
+        if self.state in ACTIVE_STATES:
+            self.set_state(RunnerState.ABORTED, "runner closed")
+            self.end_trial()
+
+    def clear_fault(self) -> bool:
+        if self.state is not RunnerState.FAULT:
+            return self.state is RunnerState.IDLE
+        if not self.finished.is_set():
+            return False
+        p = self.io.last_kpa
+        if not self.io.last_read_ok or p is None:
+            return False
+        safety = self.io.safety
+        if np.any(p > safety.p_max + safety.margin_kpa) or np.any(p < safety.p_min - safety.margin_kpa):
+            return False
+        self.fault_reason = None
+        self.set_state(RunnerState.IDLE, "fault cleared")
+        return True
+
+    def set_manual(self, i: int, kpa: float) -> None:
+        if self.state is not RunnerState.IDLE:
+            raise ControllerError(f"manual setpoints only in IDLE (state is {self.state.value})")
+        if self.manual is None:
+            self.manual = np.zeros(N)
+            self.io.release_vent()
+        self.manual[i] = kpa
+
+    # -- trial begin / end ----------------------------------------------------------------------------
+    def begin(self, recorder: Recorder | None, run_dir: Path | None) -> None:
+        """ARMED → RUNNING: reset the trial's counters, prepare the rig (vent released, pump on)."""
+        trial = self.trial
+        if self.state is not RunnerState.ARMED or trial is None:
+            why = f" ({self.fault_reason})" if self.state is RunnerState.FAULT else ""
+            raise ControllerError(f"cannot start in state {self.state.value}{why}")
+        self.t0_ns = self.now_ns()
+        self.cycle_index = 0
+        self.timing.reset()
+        self.angles = {}
+        self.player = ProgramPlayer(self.program)
+        self.pause_requested = False
+        self.io.reset(channel_controller(self.config, trial))
+        self.recorder = recorder
+        self.run_dir = run_dir
+        self.summary = None
+        self.finisher = None
+        self.finished.clear()
+        fps = self.settings.trigger_fps
+        self._trigger_every = max(1, round(self.settings.rate_hz / fps)) if fps and self.config.trigger else 0
+        try:
+            if self.rig.read_status().watchdog_tripped:
+                self.rig.clear_trip()
+                self.log("info", "cleared a latched device-watchdog trip before starting")
+        except (HalError, OSError):
+            pass  # rigs without a status register
+        self.io.release_vent()
+        try:
+            self.rig.set_pump(True)
+        except (HalError, OSError) as exc:
+            self.log("info", f"pump not switched on: {exc}")
+        if self.online is not None and recorder is not None:
+            self.online.activate(recorder, self.t0_ns)
+        self.set_state(RunnerState.RUNNING, f"started {trial.name}")
+
+    def end_trial(self) -> None:
+        """A trial reached DONE/ABORTED/FAULT; the finisher closes its folder after this cycle."""
+        self.manual = None
+        if self.recorder is None:
+            self.finished.set()
+
+    def start_finisher(self, stats: dict[str, Any]) -> None:
+        """Close the run folder in a thread of its own: the camera's last frames, then summary.json."""
+        recorder, online, state = self.recorder, self.online, self.state
+        assert recorder is not None
+        t_end = (self.clock() - self.t0_ns) / 1e9
+
+        def finish() -> None:
+            try:
+                camera = truth = None
+                if online is not None:
+                    online.deactivate()
+                    camera = online.stats
+                    if self.settings.truth is not None:
+                        truth = ground_truth(self.settings.truth, list(online.outcomes))
+                figures = run_figures(
+                    state=state,
+                    fault_reason=self.fault_reason,
+                    duration_s=t_end,
+                    rate_hz=self.settings.rate_hz,
+                    stats=stats,
+                    camera=camera,
+                    ground_truth=truth,
+                )
+                recorder.close(figures)
+                self.summary = read_summary(recorder.run_dir)
+            finally:
+                self.finished.set()
+
+        self.finisher = threading.Thread(target=finish, name="controller-finish", daemon=True)
+        self.finisher.start()
+        self.recorder = None
+
+    # -- one control cycle -----------------------------------------------------------------------------
+    def cycle_started(self, now: int) -> None:
+        """A cycle starts at ``now`` (ns): the commands run before it carry its time."""
+        self.loop_cycles += 1
+        self._cycle_now = now
+
+    def cycle(self, now: int, dt: float, stats: Callable[[], dict[str, Any]]) -> None:
+        """The cycle at ``now`` (ns), ``dt`` s after the previous one; ``stats`` for the Stats event."""
+        running = self.state in ACTIVE_STATES
+        reading = self.io.read(now)
+        self.notify(reading.notices)
+        t_s = (now - (self.t0_ns if running else self.loop_t0_ns)) / 1e9
+        target = self._target(t_s, reading.kpa)
+        if reading.trip is not None and self.state is not RunnerState.FAULT:
+            self.trip(reading.trip)
+        vented = self.state not in ACTIVE_STATES and not (
+            self.state is RunnerState.IDLE and self.manual is not None
+        )
+        act = self.io.actuate(target, reading.measured, dt, regulate=running, vented=vented)
+        self.notify(act.notices)
+        if act.trip is not None:
+            self.trip(act.trip)
+        if running and self._trigger_every and self.cycle_index % self._trigger_every == 0:
+            self.notify(self.io.pulse_trigger())
+        self._record(now, t_s, running, reading.measured, act, stats)
+
+    def _target(self, t_s: float, p: np.ndarray | None) -> np.ndarray:
+        """This cycle's target setpoints (9,) kPa: the program's, IDLE's manual ones, or zero."""
+        if self.state is RunnerState.RUNNING:
+            self._play(t_s, p)
+        if self.state in ACTIVE_STATES:
+            return self.player.target
+        if self.state is RunnerState.IDLE and self.manual is not None:
+            return self.manual
+        return np.zeros(N)
+
+    def _play(self, t_s: float, p: np.ndarray | None) -> None:
+        out = self.player.step(t_s, p, self.angles, self.pause_requested)
+        label = ""
+        for e in out.events:
+            if isinstance(e, ev.Log):
+                self.log(e.level, e.message)
+                continue
+            self.bus.publish(e)
+            if isinstance(e, ev.StepStarted):
+                label = self.program[e.index].step.label
+                if self.recorder is not None:
+                    self.recorder.event(e.t_s, "step", f"{label}:{e.kind}", e.description)
+            elif isinstance(e, ev.Mark) and self.recorder is not None:
+                self.recorder.event(e.t_s, "mark", e.name, f"step {label}")
+        if out.trip is not None:
+            self.trip(out.trip)
+        elif out.done:
+            self.vent()
+            self.set_state(RunnerState.DONE, "trial complete")
+            self.end_trial()
+        elif out.paused:
+            self.pause_requested = False
+            self.set_state(RunnerState.PAUSED, "paused at step boundary")
+
+    def _record(
+        self,
+        now: int,
+        t_s: float,
+        running: bool,
+        measured: np.ndarray,
+        act: Actuation,
+        stats: Callable[[], dict[str, Any]],
+    ) -> None:
+        cmd, outputs = act.command, act.outputs
+        self.history.append(now, cmd.copy(), measured.copy())
+        if self.recorder is not None and (running or self.state in FINISHED_STATES):
+            self.recorder.sample(
+                self.cycle_index, t_s, self.state, cmd.copy(), measured.copy(), outputs.copy()
+            )
+        if self.loop_cycles % self.settings.sample_every == 0:
+            self.bus.publish(ev.Sample(t_s, self.cycle_index, cmd.copy(), measured.copy(), outputs.copy()))
+        if now - self._last_stats_ns >= 1_000_000_000:
+            self._last_stats_ns = now
+            self.bus.publish(ev.Stats(t_s, stats()))
+        if running:
+            self.cycle_index += 1
+        # a finished trial's recording closes after its last cycle is recorded
+        if self.recorder is not None and self.state in FINISHED_STATES and self.finisher is None:
+            self.start_finisher(stats())
+
+    # -- faults and venting --------------------------------------------------------------------------
+    def trip(self, trip: Trip) -> None:
+        """Vent in this cycle, latch FAULT."""
+        self.vent()
+        self.enter_fault(trip)
+
+    def enter_fault(self, trip: Trip) -> None:
+        if self.state is RunnerState.FAULT:
+            return
+        was_in_trial = self.state in TRIAL_STATES
+        self.fault_reason = trip.reason
+        # the moment it was detected (and the vent sent), not the start of the cycle that saw it: a read
+        # that waited out the link's timeout shows its wait here
+        t_s = self.now_s(real=True)
+        self.bus.publish(ev.Fault(t_s, trip.reason, trip.channel))
+        if self.recorder is not None:
+            self.recorder.event(t_s, "fault", trip.channel or "runner", trip.reason)
+        self.set_state(RunnerState.FAULT, trip.reason)
+        self.manual = None
+        if was_in_trial:
+            self.end_trial()
+
+    def vent(self) -> None:
+        self.notify(self.io.vent())
+
+    # -- time, state and log events --------------------------------------------------------------------
+    def now_ns(self) -> int:
+        # inside a cycle, everything that cycle does carries the cycle's time
+        return self._cycle_now if self.in_loop() else self.clock()
+
+    def now_s(self, real: bool = False) -> float:
+        """Seconds since the trial's start (while one runs or is being recorded), else the loop's."""
+        now = self.clock() if real else self.now_ns()
+        if self.state in ACTIVE_STATES or self.recorder is not None:
+            return (now - self.t0_ns) / 1e9
+        return (now - self.loop_t0_ns) / 1e9
+
+    def set_state(self, state: RunnerState, reason: str = "") -> None:
+        previous = self.state
+        if state is previous:
+            return
+        self.state = state
+        t_s = self.now_s()
+        self.bus.publish(ev.StateChanged(t_s, state, previous, reason))
+        if self.recorder is not None:
+            self.recorder.event(t_s, "state", state.value, reason)
+
+    def log(self, level: str, message: str) -> None:
+        t_s = self.now_s()
+        self.bus.publish(ev.Log(t_s, level, message))
+        if self.recorder is not None and level in ("info", "warning"):
+            self.recorder.event(t_s, "info", "log", message)
+
+    def notify(self, notices: list[Notice], every_s: float = 1.0) -> None:
+        """Log the cycle's problems, each repeating one (a read failing every cycle) once per ``every_s``."""
+        for notice in notices:
+            now = self.now_ns()
+            last = self._log_times.get(notice.key)
+            if last is None or now - last >= every_s * 1e9:
+                self._log_times[notice.key] = now
+                self.log("info", notice.message)
