@@ -7,12 +7,12 @@ its timeout (the longest it can take) and flagged, so the total is an upper boun
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 
-from controller.program import compile_program
+from controller.program import Action, compile_program
 from controller.trial import Trial
+from hal.config import RigConfig
 from kinematics.names import CHANNELS
 
 
@@ -34,9 +34,12 @@ class Timeline:
         return np.array([np.interp(t_s, self.times_s, self.kpa[:, i]) for i in range(len(CHANNELS))])
 
 
-def plan_timeline(trial: Trial, rig: Any) -> Timeline:
-    """The profile ``trial`` commands on ``rig`` (a :class:`hal.RigConfig`), after validating it."""
-    trial.validate(rig)
+def plan_timeline(trial: Trial, rig: RigConfig, program: list[Action] | None = None) -> Timeline:
+    """The profile ``trial`` commands on ``rig`` (a :class:`hal.RigConfig`). Without ``program`` the trial
+    is validated against the rig and compiled here; with it, the caller has done both."""
+    if program is None:
+        trial.validate(rig)
+        program = compile_program(trial)
     slew = np.array(rig.max_slew_kpa_s, dtype=float)
     t = 0.0
     current = np.zeros(len(CHANNELS))
@@ -45,7 +48,7 @@ def plan_timeline(trial: Trial, rig: Any) -> Timeline:
     marks: list[tuple[float, str]] = []
     steps: list[tuple[float, float, str, str]] = []
     waits = 0
-    for action in compile_program(trial):
+    for action in program:
         start = t
         step = action.step
         if action.kind in ("set", "ramp"):

@@ -16,7 +16,14 @@ import sys
 import threading
 from contextlib import ExitStack
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:  # annotations only: the CLI imports its packages when a command runs (start-up time)
+    from collections.abc import Callable
+
+    from controller.reconstruct_proc import ProcessReconstructor
+    from hal.camera import FrameSource
+    from sim.process import SimProcess
 
 ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_RIG = ROOT / "examples" / "rigs" / "sim.toml"
@@ -82,18 +89,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 # One trial, start to end (shared by run and demo)
 
 
-def build_reconstructor(calib_path: Path | None):
-    from kinematics import HandModel
-    from vision.calib import load_calib
-    from vision.reconstruct import Reconstructor
-    from vision.store import load_workspace
-
-    calib = load_calib(calib_path or DEFAULT_CALIB)
-    model = HandModel()
-    database, _, _ = load_workspace(model)
-    return Reconstructor(calib, model, database)
-
-
 def execute_trial(
     trial_path: Path,
     rig_path: Path,
@@ -112,56 +107,36 @@ def execute_trial(
 ) -> dict[str, Any]:
     """Check, connect, run, record; returns the run's summary (``run_dir`` added). Raises the packages'
     errors (exit code 2) for bad input before anything is written to a device."""
-    import hal
-    from controller import TrialRunner, load_trial
-    from evaluation.rig_truth import compare, fetch_truth, truth_base
+    import hal  # lazy: CLI start-up time
+    from controller import TrialRunner, load_trial  # lazy: CLI start-up time
+    from controller.program import compile_program  # lazy: CLI start-up time
 
     config = hal.load_rig(rig_path)
-    trial = load_trial(trial_path, config)  # refuses a bad trial before anything connects
+    trial = load_trial(trial_path, config)  # validated against the rig: refused before anything connects
     has_camera = camera_source is not None or sim or config.camera is not None
     trial.check_waits(online=vision and has_camera)
+    program = compile_program(trial)  # once; the runner takes it as it is
     with ExitStack() as stack:
         simproc = None
         if sim:
-            from sim.process import SimProcess
-
-            simproc = SimProcess(
-                rig=rig_path, camera=vision, fps=fps, startup_timeout_s=30.0, own_process_group=True
-            )
-            stack.callback(simproc.stop)
-            simproc.start()
+            simproc = _start_sim(stack, rig_path, vision, fps)
             host, port = simproc.address()
             config = hal.with_transport(config, kind="modbus-tcp", host=host, port=port)
-        reconstructor = None
-        camera = None
-        truth = None
+        camera = reconstructor = truth = None
         if vision:
             source = camera_source or (simproc.endpoints.get("camera") if simproc else None)
             if source is None and config.camera is not None:
                 source = config.camera.source
             if source is not None:
                 calib = calib_path or (config.camera.calib if config.camera and config.camera.calib else None)
-                from controller.reconstruct_proc import ProcessReconstructor
-
-                reconstructor = ProcessReconstructor(calib or DEFAULT_CALIB)
-                stack.callback(reconstructor.close)
-                from hal.camera import open_source
-
-                camera = open_source(source, timeout_s=2.0)
-                stack.callback(camera.close)
-                base = truth_base(str(source))
-                if base is not None:
-
-                    def truth(outcomes: list, base: str = base) -> dict[str, Any]:
-                        codes = [o.code for o in outcomes if o.code is not None]
-                        return compare(outcomes, fetch_truth(base, codes))
-
+                camera, reconstructor, truth = _open_vision(stack, str(source), calib or DEFAULT_CALIB)
         rig = hal.open_rig(config)
         stack.callback(rig.close)
         runner = TrialRunner(
             rig,
             config,
             trial,
+            program=program,
             rate_hz=rate_hz,
             camera=camera,
             reconstructor=reconstructor,
@@ -183,8 +158,42 @@ def execute_trial(
         return summary
 
 
+def _start_sim(stack: ExitStack, rig_path: Path, camera: bool, fps: float) -> SimProcess:
+    """The simulated rig (with its camera) in a process of its own, stopped when ``stack`` closes."""
+    from sim.process import SimProcess  # only with --sim
+
+    simproc = SimProcess(rig=rig_path, camera=camera, fps=fps, startup_timeout_s=30.0, own_process_group=True)
+    stack.callback(simproc.stop)
+    simproc.start()
+    return simproc
+
+
+def _open_vision(
+    stack: ExitStack, source: str, calib: Path
+) -> tuple[FrameSource, ProcessReconstructor, Callable[[list], dict[str, Any]] | None]:
+    """The camera, the reconstructor (in its own process) and, for the simulated camera, the ground truth
+    for the summary; each closed when ``stack`` closes."""
+    from controller.reconstruct_proc import ProcessReconstructor  # lazy: CLI start-up time
+    from evaluation.rig_truth import compare, fetch_truth, truth_base  # lazy: CLI start-up time
+    from hal.camera import open_source  # lazy: CLI start-up time
+
+    reconstructor = ProcessReconstructor(calib)
+    stack.callback(reconstructor.close)
+    camera = open_source(source, timeout_s=2.0)
+    stack.callback(camera.close)
+    base = truth_base(source)
+    if base is None:
+        return camera, reconstructor, None
+
+    def truth(outcomes: list) -> dict[str, Any]:
+        codes = [o.code for o in outcomes if o.code is not None]
+        return compare(outcomes, fetch_truth(base, codes))
+
+    return camera, reconstructor, truth
+
+
 def _wait(runner: Any, progress: bool) -> None:
-    from controller import events as ev
+    from controller import events as ev  # lazy: CLI start-up time
 
     q = runner.subscribe(maxsize=200)
     try:
@@ -211,7 +220,7 @@ def _wait(runner: Any, progress: bool) -> None:
 
 
 def _describe(e: Any) -> str:
-    from controller import events as ev
+    from controller import events as ev  # lazy: CLI start-up time
 
     if isinstance(e, ev.Mark):
         return f"stage {e.name}"
@@ -273,13 +282,14 @@ class _interrupts:
 
 
 def run(args: argparse.Namespace) -> int:
-    import hal
-    from controller import format_timeline, load_trial, plan_timeline
+    import hal  # lazy: CLI start-up time
+    from controller import format_timeline, load_trial, plan_timeline  # lazy: CLI start-up time
+    from controller.program import compile_program  # lazy: CLI start-up time
 
     if args.dry_run:
         config = hal.load_rig(args.rig)
-        trial = load_trial(args.trial, config)
-        timeline = plan_timeline(trial, config)
+        trial = load_trial(args.trial, config)  # validated against the rig
+        timeline = plan_timeline(trial, config, compile_program(trial))
         if args.json:
             print(
                 json.dumps(
@@ -319,7 +329,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _channels() -> tuple[str, ...]:
-    from kinematics.names import CHANNELS
+    from kinematics.names import CHANNELS  # lazy: CLI start-up time
 
     return CHANNELS
 
@@ -367,7 +377,7 @@ def print_summary(s: dict[str, Any]) -> None:
 
 
 def replay(args: argparse.Namespace) -> int:
-    from controller.errors import ControllerError
+    from controller.errors import ControllerError  # lazy: CLI start-up time
 
     path = args.run_dir
     files = [path] if path.suffix == ".rrd" else [path / "trial.rrd", path / "analysis.rrd"]

@@ -104,7 +104,7 @@ async def test_pick_start_pause_resume_estop_clear_manual_rerun_quit(tmp_path: P
                 app.model.state,
                 [n.message for n in app._notifications],
                 truth_kpa(sim),
-                app.connection.runner._manual,
+                app.connection.runner._machine.manual,
                 list(app.model.log)[-5:],
             )
             await until(pilot, lambda: truth_kpa(sim)[F1] > 45, 5.0, "F1 held at 60 kPa by hand")
