@@ -11,9 +11,8 @@ from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 import numpy as np
 
-from hal.camera import Frame
-
-if TYPE_CHECKING:  # annotations only: vision.reconstruct imports OpenCV and the whole pipeline
+if TYPE_CHECKING:  # annotations only: hal.camera and vision import OpenCV, which a run without a camera skips
+    from hal.camera import Frame
     from vision.calib import Calibration
     from vision.reconstruct import Reconstruction
 
