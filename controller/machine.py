@@ -1,8 +1,8 @@
 """The runner's state machine: what each command and each control cycle does to the trial's state.
 
-States: IDLE → (load) ARMED → (begin) RUNNING ⇄ PAUSED → DONE | ABORTED | FAULT. Every method runs on the
-loop thread, or under the runner's lock while no loop runs (:class:`controller.runner.TrialRunner` is the
-thread-safe front: it queues commands and keeps the schedule). One control cycle (:meth:`StateMachine.cycle`):
+States: IDLE → (load) ARMED → (begin) RUNNING ⇄ PAUSED → DONE | ABORTED | FAULT. Every method runs under
+the runner's lock, on the loop thread or, while no loop runs, on the caller's
+(:class:`controller.runner.TrialRunner` is the thread-safe front: it queues commands and keeps the schedule). One control cycle (:meth:`StateMachine.cycle`):
 
 1. read all nine pressures and check the interlocks (:class:`controller.cycle.ControlCycle`);
 2. advance the trial program (:class:`controller.player.ProgramPlayer`) to get the target setpoints;
