@@ -133,6 +133,23 @@ class ControlCycle:
             return [Notice("trigger", f"trigger pulse failed: {exc}")]
         return []
 
+    def prepare_trial(self) -> list[str]:
+        """Before a trial: clear a latched device-watchdog trip, release the vent (raises
+        :class:`ControllerError` if refused), switch the pump on. Returns what is worth a log line."""
+        said = []
+        try:
+            if self.rig.read_status().watchdog_tripped:
+                self.rig.clear_trip()
+                said.append("cleared a latched device-watchdog trip before starting")
+        except (HalError, OSError):
+            pass  # rigs without a status register
+        self.release_vent()
+        try:
+            self.rig.set_pump(True)
+        except (HalError, OSError) as exc:
+            said.append(f"pump not switched on: {exc}")
+        return said
+
     # -- venting -----------------------------------------------------------------------------------
     def vent(self) -> list[Notice]:
         """Open every channel to atmosphere; a failed command is reported (the device watchdog vents)."""

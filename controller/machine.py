@@ -37,8 +37,6 @@ from controller.sync import SampleHistory
 from controller.timing import LoopTiming
 from controller.trial import ChannelControl, Trial
 from hal.config import RigConfig
-from hal.errors import HalError
-from hal.roles import Rig
 from kinematics.names import CHANNELS
 
 N = len(CHANNELS)
@@ -73,7 +71,6 @@ class StateMachine:
 
     def __init__(
         self,
-        rig: Rig,
         config: RigConfig,
         io: ControlCycle,
         bus: EventBus,
@@ -82,7 +79,6 @@ class StateMachine:
         clock: Callable[[], int],
         in_loop: Callable[[], bool],
     ) -> None:
-        self.rig = rig
         self.config = config
         self.io = io
         self.bus = bus
@@ -197,17 +193,8 @@ class StateMachine:
         self.finished.clear()
         fps = self.settings.trigger_fps
         self._trigger_every = max(1, round(self.settings.rate_hz / fps)) if fps and self.config.trigger else 0
-        try:
-            if self.rig.read_status().watchdog_tripped:
-                self.rig.clear_trip()
-                self.log("info", "cleared a latched device-watchdog trip before starting")
-        except (HalError, OSError):
-            pass  # rigs without a status register
-        self.io.release_vent()
-        try:
-            self.rig.set_pump(True)
-        except (HalError, OSError) as exc:
-            self.log("info", f"pump not switched on: {exc}")
+        for message in self.io.prepare_trial():
+            self.log("info", message)
         if self.online is not None and recorder is not None:
             self.online.activate(recorder, self.t0_ns)
         self.set_state(RunnerState.RUNNING, f"started {trial.name}")

@@ -110,7 +110,7 @@ class TrialRunner:
         )
         self._io = ControlCycle(rig, self.safety, channel_controller(rig_config))
         self._machine = StateMachine(
-            rig, rig_config, self._io, self.bus, self.history, settings, clock, self._in_loop
+            rig_config, self._io, self.bus, self.history, settings, clock, self._in_loop
         )
         self._watchdog = LoopWatchdog(loop_watchdog_s, self._loop_stalled)
         self._lock = threading.RLock()

@@ -116,7 +116,7 @@ def test_a_trip_vents_in_its_cycle_and_latches_fault(io):
     rig, cycle = io
     t = [0]
     m = StateMachine(
-        rig, RIG, cycle, EventBus(), SampleHistory(256), MachineSettings(100.0), lambda: t[0], lambda: False
+        RIG, cycle, EventBus(), SampleHistory(256), MachineSettings(100.0), lambda: t[0], lambda: False
     )
     hold = parse_trial('[trial]\nname = "c"\n[[steps]]\nkind = "hold"\nduration_s = 1\n', "c.toml", RIG)
     m.load(hold, compile_program(hold))
