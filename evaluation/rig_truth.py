@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from evaluation.figures import stats
 from kinematics.names import FINGERS
 from vision.frame_record import FrameRecord
 
@@ -63,19 +64,8 @@ def compare(outcomes: list[FrameRecord], truth: dict[int, dict[str, Any]]) -> di
         phi_err.append(np.abs(o.phi_deg - true_phi))
         compared += 1
 
-    def stats(rows: list[np.ndarray]) -> dict[str, Any]:
-        if not rows:
-            return {"median": None, "p95": None, "max": None, "n": 0}
-        e = np.concatenate(rows)
-        e = e[np.isfinite(e)]
-        if not e.size:
-            return {"median": None, "p95": None, "max": None, "n": 0}
-        return {
-            "median": float(np.median(e)),
-            "p95": float(np.percentile(e, 95)),
-            "max": float(e.max()),
-            "n": int(e.size),
-        }
+    def pooled(rows: list[np.ndarray]) -> dict[str, Any]:
+        return stats(np.concatenate(rows) if rows else np.empty(0))
 
     by_finger: dict[str, float | None] = {}
     if theta_err:
@@ -87,7 +77,7 @@ def compare(outcomes: list[FrameRecord], truth: dict[int, dict[str, Any]]) -> di
         "source": "simulated camera /truth, matched by frame-index code",
         "frames_with_truth": sum(1 for o in outcomes if o.code is not None and o.code in truth),
         "frames_compared": compared,
-        "bending_error_deg": stats(theta_err),
-        "deflection_error_deg": stats(phi_err),
+        "bending_error_deg": pooled(theta_err),
+        "deflection_error_deg": pooled(phi_err),
         "bending_error_by_finger_deg": by_finger,
     }

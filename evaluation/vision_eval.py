@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from evaluation.conditions import HARD_REALISM
+from evaluation.figures import stats
 from evaluation.scoring import MaskScorer
 from kinematics import FINGERS, PALM, HandModel
 from kinematics.slope import line_angle_diff
@@ -33,19 +34,6 @@ RECONSTRUCTED = (
 )
 
 OUTLIER_DEG = 5.0  # a finger reported ok whose bending is off by more than this: confident and wrong
-
-
-def stats(values: list[float]) -> dict[str, float | None]:
-    """Median, 95th percentile, maximum and count of the finite ``values``; ``None`` where there are none."""
-    a = np.asarray([v for v in values if math.isfinite(v)], float)
-    if a.size == 0:
-        return {"median": None, "p95": None, "max": None, "n": 0}
-    return {
-        "median": float(np.median(a)),
-        "p95": float(np.percentile(a, 95)),
-        "max": float(a.max()),
-        "n": int(a.size),
-    }
 
 
 @dataclass
