@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 
 from analysis.errors import AnalysisError
-from analysis.runfolder import Stage
+from analysis.runfolder import Stage, read_run
 from checked import FileProblems, read_text
 
 HUMAN_FINGERS: tuple[str, ...] = ("thumb", "index", "middle", "ring", "little")
@@ -435,8 +435,6 @@ def generate_human_for_run(
 ) -> HumanSequence:
     """A generated human grasp that follows the stage marks of the run folder ``run_dir`` (events.csv), for
     demos: the same stages over the same durations, labelled so that the analysis aligns them."""
-    from analysis.runfolder import read_run
-
     stages = read_run(run_dir).stages(initial)
     if not stages:
         raise AnalysisError(f"{run_dir}: the run has no frames to take stages from")

@@ -55,6 +55,7 @@ def _run(rate: float, seconds: int, camera: bool, out: Path) -> tuple[dict, dict
         cam = recon = None
         try:
             if camera:
+                # lazy: only the runs with the camera load OpenCV and the reconstruction
                 from controller.reconstruct_proc import ProcessReconstructor
                 from hal.camera import open_source
 

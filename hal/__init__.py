@@ -43,11 +43,11 @@ def open_rig(config: RigConfig | str | Path, connect: bool = True) -> Rig:
     if not isinstance(config, RigConfig):
         config = load_rig(config)
     if config.transport.is_modbus:
-        from hal.modbus_rig import ModbusRig
+        from hal.modbus_rig import ModbusRig  # lazy: a rig loads only its own transport's library
 
         rig = ModbusRig(config)
     else:
-        from hal.serial_board import BoardRig
+        from hal.serial_board import BoardRig  # lazy: as above (pyserial only)
 
         rig = BoardRig(config)
     if connect:

@@ -123,7 +123,7 @@ class SimApp:
 
     def _start_camera(self, opts: SimOptions) -> None:
         try:
-            from sim.camera import SimCamera
+            from sim.camera import SimCamera  # lazy: the renderer and OpenCV only with a camera
         except ImportError as exc:
             print(f"camera: unavailable ({exc})", file=self.out, flush=True)
             return

@@ -122,7 +122,7 @@ def _make_tips(
     tip_path = args.out / "fingertips.onnx"
     card = args.out / "fingertips.md"
     if args.only == "tips-card":  # re-score the shipped model through onnxruntime; keep how it was trained
-        from vision.learned.runtime import OnnxModel
+        from vision.learned.runtime import OnnxModel  # lazy: onnxruntime only to re-score
 
         model = OnnxModel(tip_path)
         outputs = np.concatenate(

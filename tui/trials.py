@@ -97,6 +97,7 @@ def load_entry(
 ) -> TrialEntry:
     """Load, plan and check one trial file; any error the controller raises is kept, not raised."""
     if load is None or plan is None:
+        # lazy: the controller (numpy, scipy, the trial models) only when no loader is given, as in tests
         from controller import load_trial, plan_timeline
 
         load = load or (lambda p: load_trial(p, rig_config))

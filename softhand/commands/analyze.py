@@ -37,6 +37,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    # lazy: only this command loads these, so `softhand --help` and the others start fast
     from analysis.errors import AnalysisError
     from analysis.human import generate_human_for_run, save_human
     from analysis.pipeline import analyze_run

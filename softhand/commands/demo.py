@@ -82,6 +82,7 @@ def demo_figures(summary: dict[str, Any]) -> dict[str, Any]:
 
 def analyse(run_dir: Path) -> dict[str, Any]:
     """Analyse the run with a generated human grasp over the run's own stages; returns where the report is."""
+    # lazy: only this command loads these, so `softhand --help` and the others start fast
     from analysis.human import generate_human_grasp
     from analysis.pipeline import analyze_run
     from analysis.runfolder import read_run

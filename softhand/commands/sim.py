@@ -39,6 +39,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    # lazy: only this command loads these, so `softhand --help` and the others start fast
     from hal.config import load_rig
     from sim.app import SimOptions, run_sim
 

@@ -65,6 +65,7 @@ def make_factory(
     """
 
     def factory():
+        # lazy: only this command loads these, so `softhand --help` and the others start fast
         import hal
         from controller import TrialRunner
         from tui.connection import RigConnection, closing_on_error
@@ -94,6 +95,7 @@ def make_factory(
 
 
 def run(args: argparse.Namespace) -> int:
+    # lazy: only this command loads these, so `softhand --help` and the others start fast
     import hal
     from tui.app import SoftHandApp
 

@@ -29,7 +29,7 @@ def make_detector(kind: str = "colour", **options: Any) -> Detector:
     if kind == "colour":
         return ColourDetector()
     if kind == "learned":
-        from vision.learned.detector import LearnedDetector
+        from vision.learned.detector import LearnedDetector  # lazy: onnxruntime only for this detector
 
         return LearnedDetector(**options)
     raise VisionError(f"unknown detector {kind!r}; choose one of {', '.join(KINDS)}")
