@@ -9,7 +9,9 @@ resumes); twice vents and aborts. Every way out ends with the rig vented.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -75,11 +77,24 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     r = subparsers.add_parser(
         "replay",
         help="open a run folder's recording in the rerun viewer",
-        description="Open RUN/trial.rrd (with RUN/analysis.rrd when present) in the rerun viewer.",
+        description=(
+            "Open RUN/trial.rrd (with RUN/analysis.rrd when present) in the rerun viewer. The viewer's "
+            "servers listen on loopback unless --bind says otherwise; on a machine without a display, use "
+            "--web and open the printed address in a browser."
+        ),
+        epilog="examples: softhand replay runs/20261217-061500-bidirectional-grasp\n"
+        "          softhand replay runs/20261217-061500-bidirectional-grasp --web",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     r.add_argument("run_dir", type=Path, metavar="RUN", help="a run folder (or a .rrd file)")
     r.add_argument(
         "--web", action="store_true", help="serve the web viewer instead of opening the native one"
+    )
+    r.add_argument(
+        "--bind",
+        default="127.0.0.1",
+        metavar="ADDRESS",
+        help="address the viewer's servers listen on (default 127.0.0.1: this machine only)",
     )
     r.add_argument("--print", dest="print_only", action="store_true", help="only print the viewer command")
     r.set_defaults(func=replay)
@@ -385,10 +400,48 @@ def replay(args: argparse.Namespace) -> int:
     if not files:
         raise ControllerError(f"{path}: no trial.rrd here; give a run folder written by `softhand run`")
     exe = Path(sys.executable).with_name("rerun")
-    cmd = [str(exe) if exe.exists() else "rerun", *map(str, files)]
+    # rerun's own default is every interface (0.0.0.0): a recording stays on this machine unless asked
+    cmd = [str(exe) if exe.exists() else "rerun", "--bind", args.bind, *map(str, files)]
     if args.web:
         cmd.append("--serve-web")
     print(" ".join(cmd))
     if args.print_only:
         return 0
-    return subprocess.call(cmd)
+    if not args.web and sys.platform.startswith("linux") and not _has_display():
+        raise ControllerError(
+            "no display here (neither DISPLAY nor WAYLAND_DISPLAY is set): use "
+            f"`softhand replay {path} --web` and open the address it prints in a browser"
+        )
+    return _run_viewer(cmd)
+
+
+def _has_display() -> bool:
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+def _run_viewer(cmd: list[str]) -> int:
+    """Run the viewer until it exits; SIGTERM or Ctrl-C to softhand ends it too (no server left behind).
+
+    ``rerun`` is a launcher that starts the viewer binary as its own child and does not pass signals on, so
+    the viewer runs in a process group of its own and the whole group is ended.
+    """
+    proc = subprocess.Popen(cmd, start_new_session=True)
+
+    def end_group() -> None:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGTERM)
+
+    def stop(signum: int, frame: Any) -> None:
+        end_group()
+
+    previous = signal.signal(signal.SIGTERM, stop)
+    try:
+        code = proc.wait()
+    except KeyboardInterrupt:
+        end_group()
+        proc.wait()
+        return 130
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    end_group()  # the launcher is gone: leave no viewer of its own behind
+    return code

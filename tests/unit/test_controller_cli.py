@@ -92,3 +92,18 @@ def test_demo_figures_carry_the_promised_keys_and_analysis_runs(tmp_path):
     assert figures["bending_error_deg"]["median"] == 0.5 and figures["bending_error_deg"]["p95"] == 2.0
     report = analyse(run)
     assert Path(report["report_html"]).exists()
+
+
+def test_replay_binds_to_loopback_and_needs_a_display_or_web(tmp_path, capsys, monkeypatch):
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "trial.rrd").write_bytes(b"")
+    assert main(["replay", str(run), "--print", "--web"]) == 0
+    assert "--bind 127.0.0.1" in capsys.readouterr().out, "rerun's own default is every interface"
+    assert main(["replay", str(run), "--print", "--bind", "0.0.0.0"]) == 0
+    assert "--bind 0.0.0.0" in capsys.readouterr().out
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    assert main(["replay", str(run)]) == 2
+    err = capsys.readouterr().err
+    assert "no display here" in err and "--web" in err
