@@ -19,6 +19,7 @@ import threading
 from pathlib import Path
 from typing import Any
 
+import cv2
 import numpy as np
 
 from controller.errors import ControllerError
@@ -39,6 +40,9 @@ def _serve(conn: Any, calib_path: str, points: int, nice: int) -> None:
     # best effort: the control loop and the rig come first; a slow reconstruction only drops frames
     with contextlib.suppress(OSError):
         os.nice(nice)
+    # one frame at a time on one core: OpenCV's own thread pool would only spin against the control loop
+    # and the camera for the other core (and on 2 cores it cost more CPU than it saved)
+    cv2.setNumThreads(1)
 
     try:
         calib = load_calib(calib_path)

@@ -190,7 +190,11 @@ class Recorder:
 
     # -- the writer thread ---------------------------------------------------------------------------
     def _run(self) -> None:
-        while not self._stop.wait(self.flush_interval_s):
+        # a fixed schedule, counted from the start: the drain's own time does not stretch the period, so a
+        # crash loses at most one interval (a late drain skips to the next slot instead of bunching up)
+        period = self.flush_interval_s
+        start = time.monotonic()
+        while not self._stop.wait(max(next_flush(start, period, time.monotonic()) - time.monotonic(), 0.0)):
             self._drain()
 
     def _drain(self, final: bool = False) -> None:
@@ -200,12 +204,19 @@ class Recorder:
             frames = self._release(_pop_all(self._frames), final)
             if not (samples or events or frames):
                 return
-            self._write_samples(samples)
-            self._write_events(events)
-            for record, image in frames:
-                self._write_frame(record, image)
+            # the tables first, and in the files, before rerun gets the same batch: a crash between the
+            # two leaves the CSV ahead of trial.rrd, never behind it
+            self._write_sample_rows(samples)
+            self._write_event_rows(events)
+            for record, _ in frames:
+                self._write_frame_row(record)
             self._flush_files()
             if self.rec is not None:
+                self._log_samples(samples)
+                self._log_events(events)
+                if self._frame_logger is not None:
+                    for record, image in frames:
+                        self._frame_logger.log(record, image)
                 # hand the batch to rerun's file sink now (non-blocking), so a crash loses one interval
                 self.rec.flush(timeout_sec=0.0)
 
@@ -241,9 +252,7 @@ class Recorder:
                 buf.seek(0)
                 buf.truncate()
 
-    def _write_samples(self, samples: list) -> None:
-        if not samples:
-            return
+    def _write_sample_rows(self, samples: list) -> None:
         w = self._writers["samples"]
         for cycle, t_s, state, sp, p, out in samples:
             row: list[Any] = [cycle, f"{t_s:.6f}", state.value]
@@ -251,7 +260,10 @@ class Recorder:
                 row += [_cell(sp[i], 3), _cell(p[i], 3), _cell(out[i], 3)]
             w.writerow(row)
         self.counts.samples += len(samples)
-        if self.rec is None:
+
+    def _log_samples(self, samples: list) -> None:
+        """The batch's pressures and states as rerun columns (``rig/*``, ``runner/state_code``)."""
+        if not samples or self.rec is None:
             return
         t = np.array([s[1] for s in samples])
         cycles = np.array([s[0] for s in samples], dtype=np.int64)
@@ -277,25 +289,28 @@ class Recorder:
             columns=rr.Scalars.columns(scalars=codes),
         )
 
-    def _write_events(self, events: list) -> None:
+    def _write_event_rows(self, events: list) -> None:
         w = self._writers["events"]
         for t_s, kind, name, detail in events:
             w.writerow([f"{t_s:.6f}", kind, name, detail])
-            if self.rec is not None:
-                self.rec.reset_time()
-                self.rec.set_time("time", duration=max(float(t_s), 0.0))
-                entity = {"state": "runner/state", "fault": "runner/faults"}.get(kind, "runner/steps")
-                level = {"fault": "ERROR", "state": "INFO", "mark": "INFO"}.get(kind, "DEBUG")
-                text = f"{kind} {name}" + (f": {detail}" if detail else "")
-                self.rec.log(entity, rr.TextLog(text, level=level))
         self.counts.events += len(events)
 
-    def _write_frame(self, record: FrameRecord, image: np.ndarray | None) -> None:
+    def _log_events(self, events: list) -> None:
+        """The batch's events as rerun text logs (``runner/state``, ``runner/faults``, ``runner/steps``)."""
+        if self.rec is None:
+            return
+        for t_s, kind, name, detail in events:
+            self.rec.reset_time()
+            self.rec.set_time("time", duration=max(float(t_s), 0.0))
+            entity = {"state": "runner/state", "fault": "runner/faults"}.get(kind, "runner/steps")
+            level = {"fault": "ERROR", "state": "INFO", "mark": "INFO"}.get(kind, "DEBUG")
+            text = f"{kind} {name}" + (f": {detail}" if detail else "")
+            self.rec.log(entity, rr.TextLog(text, level=level))
+
+    def _write_frame_row(self, record: FrameRecord) -> None:
         self._writers["frames"].writerow(frame_row(record))
         self.counts.frames += 1
         self.counts.reconstructed += int(record.ok)
-        if self._frame_logger is not None:
-            self._frame_logger.log(record, image)
 
     # -- summary -------------------------------------------------------------------------------------
     def write_summary(self, complete: bool) -> None:
@@ -311,6 +326,11 @@ class Recorder:
             extra=self.extra,
         )
         write_summary_file(self.run_dir, summary)
+
+
+def next_flush(start: float, period: float, now: float) -> float:
+    """The first flush time after ``now`` on the schedule ``start + k·period`` (s, k ≥ 1)."""
+    return start + (math.floor((now - start) / period) + 1) * period
 
 
 def _pop_all(d: collections.deque) -> list:

@@ -3,6 +3,8 @@ bidirectional trial at 30 fps with online reconstruction; the recording read bac
 
 from __future__ import annotations
 
+import csv
+import itertools
 import json
 from pathlib import Path
 
@@ -33,12 +35,17 @@ def e2e(tmp_path_factory):
 
 @pytest.mark.timeout(200)
 def test_trial_completes_and_ends_vented(e2e):
-    _, summary, device = e2e
+    run_dir, summary, device = e2e
     assert summary["final_state"] == "done" and summary["faults"] == []
     assert summary["duration_s"] == pytest.approx(5.0, abs=0.5)
     assert device["vent_coil"] is True  # the run ended vented
     cam = summary["camera"]
-    assert cam["frames"] >= 0.5 * 30 * summary["duration_s"]  # a loaded machine may deliver fewer
+    # the camera ran through the whole trial: frames from its start to its end, no stall of a second.
+    # How many per second a machine delivers is a speed figure: benchmarks/bench_controller.py prints it.
+    with (run_dir / "frames.csv").open(newline="") as fh:
+        times = [float(r["time_s"]) for r in csv.DictReader(fh)]
+    assert times and times[0] < 1.0 and times[-1] > summary["duration_s"] - 1.0, (times[:1], times[-1:])
+    assert max(b - a for a, b in itertools.pairwise(times)) < 1.0, "the camera stalled during the trial"
     assert cam["frames"] == summary["counts"]["frames"]
     assert summary["counts"]["reconstructed"] > 0
     assert cam["dropped_frames"] + summary["counts"]["reconstructed"] <= cam["frames"]

@@ -216,3 +216,29 @@ def test_online_frames_dropped_while_one_is_in_work_keep_frame_order(tmp_path):
     frames = [int(line.split(",")[0]) for line in _frames_csv(tmp_path / "run" / "frames.csv")[1:]]
     assert online.stats.dropped > 0
     assert frames == list(range(20))
+
+
+def test_flushes_keep_a_fixed_schedule_from_the_start():
+    from controller.recorder import next_flush
+
+    # a drain that ends at 0.27 s on a 0.2 s schedule: the next flush is at 0.4 s, not 0.47 s
+    assert next_flush(10.0, 0.2, 10.27) == pytest.approx(10.4)
+    assert next_flush(10.0, 0.2, 10.0) == pytest.approx(10.2)
+    # a drain that overran two periods skips to the next slot instead of flushing twice at once
+    assert next_flush(10.0, 0.2, 10.65) == pytest.approx(10.8)
+
+
+def test_the_tables_are_on_disk_before_rerun_gets_the_batch(tmp_path, monkeypatch):
+    seen: list[int] = []
+
+    def log_samples(self, samples):
+        # what samples.csv holds, on disk, at the moment rerun is handed this batch
+        seen.append(len((tmp_path / "run" / "samples.csv").read_text().splitlines()) - 1)
+
+    monkeypatch.setattr(Recorder, "_log_samples", log_samples)
+    rec = Recorder(tmp_path / "run", rig=RIG, flush_interval_s=60.0).open()
+    for k in range(20):
+        v = np.full(9, float(k))
+        rec.sample(k, k / 100, RunnerState.RUNNING, v, v, v)
+    rec.close()
+    assert seen and seen[0] == 20, f"rerun got the batch before the CSV held it: {seen}"
