@@ -18,9 +18,26 @@ from rich.progress import (
 )
 
 
-def frame_progress(console: Console | None = None) -> Progress:
+def _terminal() -> Console:
+    return Console(stderr=True)
+
+
+def step_progress(console: Console | None = None) -> Progress:
+    """A progress display for a few named steps: ``{task.description}``, bar, n/total, elapsed."""
+    console = console or _terminal()
+    return Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        console=console,
+        disable=not console.is_terminal,
+    )
+
+
+def frame_progress(console: Console | None = None, quiet: bool = False) -> Progress:
     """A progress display for work counted in frames: description, bar, n/total, %, elapsed, ETA."""
-    console = console or Console(stderr=True)
+    console = console or _terminal()
     return Progress(
         TextColumn("{task.description}"),
         BarColumn(),
@@ -30,6 +47,6 @@ def frame_progress(console: Console | None = None) -> Progress:
         TextColumn("ETA"),
         TimeRemainingColumn(),
         console=console,
-        disable=not console.is_terminal,
+        disable=quiet or not console.is_terminal,
         transient=False,
     )

@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import time
 from pathlib import Path
 from typing import Any
 
@@ -98,10 +97,12 @@ def _reconstruct(args: argparse.Namespace) -> int:
     fps = args.fps or getattr(src, "fps", None) or 30.0
     rec = open_recording(out / "trial.rrd", calib=calib)
     logger = FrameLogger(rec, calib, model, image_every=args.image_every)
-    total = src.length
     n = n_ok = 0
-    started = time.perf_counter()
-    with (out / "frames.csv").open("w", newline="", encoding="utf-8") as fh:
+    with (
+        frame_progress(quiet=args.quiet) as progress,
+        (out / "frames.csv").open("w", newline="", encoding="utf-8") as fh,
+    ):
+        task = progress.add_task("reconstruct", total=src.length)  # None: a length the source cannot tell
         writer = frames_table(fh)
         try:
             while True:
@@ -117,29 +118,14 @@ def _reconstruct(args: argparse.Namespace) -> int:
                 logger.log(record, frame.image)
                 n += 1
                 n_ok += int(record.ok)
-                if not args.quiet:
-                    _progress(n, total, n_ok, time.perf_counter() - started)
+                progress.advance(task)
         finally:
             src.close()
             rec.flush()
             rec.disconnect()
-    if not args.quiet:
-        print(file=sys.stderr)
     rate = n_ok / n if n else 0.0
     print(f"{n} frames, {n_ok} reconstructed ({100 * rate:.1f} %): {out / 'frames.csv'}, {out / 'trial.rrd'}")
     return 0 if n else 1
-
-
-def _progress(done: int, total: int | None, ok: int, seconds: float) -> None:
-    rate = done / seconds if seconds > 0 else 0.0
-    if total:
-        width = 30
-        filled = int(width * done / total)
-        bar = "#" * filled + "." * (width - filled)
-        text = f"\r[{bar}] {done}/{total} frames, {ok} ok, {rate:.1f} fps"
-    else:
-        text = f"\r{done} frames, {ok} ok, {rate:.1f} fps"
-    print(text, end="", file=sys.stderr, flush=True)
 
 
 # -- eval-vision ----------------------------------------------------------------------------------

@@ -14,11 +14,9 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from rich.console import Console
-from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
-
 from kinematics import HandModel
 from kinematics import kernels as kinematics_kernels
+from softhand.progress import step_progress
 from vision import kernels as vision_kernels
 from vision.learned import refine, sides
 from vision.store import load_workspace
@@ -97,16 +95,8 @@ def _run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(warm_up(), indent=2))
         return 0
-    console = Console(stderr=True)
-    # quiet in a log file: one line per task instead of a live bar
-    with Progress(
-        TextColumn("[bold]warm-up[/] {task.description}"),
-        BarColumn(),
-        TextColumn("{task.completed}/{task.total}"),
-        TimeElapsedColumn(),
-        console=console,
-        disable=not console.is_terminal,
-    ) as progress:
+    # a bar on a terminal only; each task's line is printed either way
+    with step_progress() as progress:
         bar = progress.add_task(TASKS[0].name, total=len(TASKS))
 
         def done(task: Task, what: str, seconds: float) -> None:
