@@ -1,12 +1,16 @@
-"""The rig's optical calibration (``calib.toml``): where each mirror view sits in the composite frame.
+"""The rig's optical calibration (``calib.toml``): where each mirror view sits in the composite frame, and
+its camera model (docs/files/calib.md).
 
-Each view is an orthographic projection of the hand frame (docs/files/calib.md): after undoing its ``flip``,
-a view pixel ``(u, v)`` of a hand point ``P`` (mm) is::
+A view is **orthographic** (the paper's pixel/length calibration): after undoing its ``flip``, a view pixel
+``(u, v)`` of a hand point ``P`` (mm) is::
 
     u = u0 + (P · u_axis) / mm_per_px,   v = v0 + (P · v_axis) / mm_per_px
 
-with ``(u0, v0) = origin_px``. The camera of a view looks along ``u_axis × v_axis`` (an unmirrored image:
-columns right, rows down, viewing direction into the scene), which is what depth ordering uses.
+with ``(u0, v0) = origin_px``; its camera looks along ``u_axis × v_axis`` (columns right, rows down, viewing
+direction into the scene), which is what depth ordering uses. Or it is **pinhole**
+(:class:`vision.camera_model.PinholeView`): a virtual camera behind its mirror, with the physical camera's
+intrinsics and distortion (``[camera]``) and its own ``rvec``/``tvec``. Both kinds offer ``project``,
+``depth``, ``distance``, ``mm_per_px_at``, ``rays`` and ``look``.
 
 Optional keys beyond the views (docs/files/calib.md): ``[markers] marker_radius_mm``, ``body_rgb``;
 ``[frame_code] region = [x, y, w, h]`` and ``bits``, the strip where the simulated camera draws the
@@ -26,20 +30,21 @@ import numpy as np
 from checked import FileProblems, parse_toml, read_text
 from kinematics.frame import AXES
 from vision.calib_file import check_calib
+from vision.camera_model import PinholeCamera, PinholeView
 from vision.errors import VisionError
+from vision.view_region import ViewRegion
 
 
 @dataclass(frozen=True)
-class ViewCalib:
-    """One mirror view: its region (x, y, w, h) in the composite frame and its projection."""
+class ViewCalib(ViewRegion):
+    """One view as the paper's orthographic projection: its axes, scale and origin (docs/files/calib.md)."""
 
-    name: str
-    region: tuple[int, int, int, int]
-    flip: str
     u_axis: str
     v_axis: str
     mm_per_px: float
     origin_px: tuple[float, float]
+
+    model = "orthographic"
 
     @cached_property
     def u_vec(self) -> np.ndarray:
@@ -53,10 +58,6 @@ class ViewCalib:
     def look(self) -> np.ndarray:
         """The viewing direction (3,) in the hand frame: depth grows along it."""
         return np.cross(self.u_vec, self.v_vec)
-
-    @property
-    def size(self) -> tuple[int, int]:
-        return self.region[2], self.region[3]
 
     @cached_property
     def _uv_axes(self) -> tuple[np.ndarray, np.ndarray]:
@@ -72,44 +73,30 @@ class ViewCalib:
         """Distance along the viewing direction (...,) mm: larger is farther from the camera."""
         return np.asarray(points, dtype=float) @ self.look
 
+    def distance(self, points: np.ndarray) -> np.ndarray:
+        """What hides what along a ray (...,) mm: for parallel rays, the depth."""
+        return self.depth(points)
+
+    def mm_per_px_at(self, points: np.ndarray) -> np.ndarray:
+        """The scale (...,) mm per pixel at hand points (..., 3): one figure for the whole view."""
+        return np.full(np.shape(points)[:-1], self.mm_per_px)
+
+    def rays(self, uv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Back-projection of flipped-view pixels (N, 2): a point on each ray (N, 3) (in the plane through the
+        hand origin normal to :attr:`look`) and the unit directions (N, 3), all :attr:`look`."""
+        ab = self.to_hand(np.asarray(uv, dtype=float).reshape(-1, 2))
+        points = ab[:, :1] * self.u_vec + ab[:, 1:] * self.v_vec
+        return points, np.repeat(self.look[None], len(points), axis=0)
+
     def to_hand(self, uv: np.ndarray) -> np.ndarray:
         """The two hand-axis coordinates (..., 2) mm along (u_axis, v_axis) of view pixels (..., 2)."""
         uv = np.asarray(uv, dtype=float)
         return (uv - np.asarray(self.origin_px)) * self.mm_per_px
 
-    def to_composite(self, uv: np.ndarray) -> np.ndarray:
-        """Composite-frame pixels (..., 2) of flipped-view pixels (..., 2): the mirror applied again."""
-        uv = np.array(uv, dtype=float, copy=True)
-        x, y, w, h = self.region
-        if self.flip in ("horizontal", "both"):
-            uv[..., 0] = (w - 1) - uv[..., 0]
-        if self.flip in ("vertical", "both"):
-            uv[..., 1] = (h - 1) - uv[..., 1]
-        uv[..., 0] += x
-        uv[..., 1] += y
-        return uv
 
-    def from_composite(self, xy: np.ndarray) -> np.ndarray:
-        """Flipped-view pixels (..., 2) of composite-frame pixels (..., 2)."""
-        xy = np.array(xy, dtype=float, copy=True)
-        x, y, w, h = self.region
-        xy[..., 0] -= x
-        xy[..., 1] -= y
-        if self.flip in ("horizontal", "both"):
-            xy[..., 0] = (w - 1) - xy[..., 0]
-        if self.flip in ("vertical", "both"):
-            xy[..., 1] = (h - 1) - xy[..., 1]
-        return xy
-
-    def crop(self, frame: np.ndarray) -> np.ndarray:
-        """The view (h, w, ...) cut from a composite frame with its mirror undone (a view, not a copy)."""
-        x, y, w, h = self.region
-        out = frame[y : y + h, x : x + w]
-        if self.flip in ("horizontal", "both"):
-            out = out[:, ::-1]
-        if self.flip in ("vertical", "both"):
-            out = out[::-1]
-        return out
+#: A view of either camera model: both have project, depth, distance, mm_per_px_at, rays, look and the
+#: region's to_composite/from_composite/crop.
+View = ViewCalib | PinholeView
 
 
 @dataclass(frozen=True)
@@ -126,13 +113,14 @@ class Calibration:
 
     width: int
     height: int
-    views: dict[str, ViewCalib]
+    views: dict[str, View]
     fingertip_rgb: tuple[int, int, int] = (255, 140, 0)
     body_rgb: tuple[int, int, int] = (200, 200, 190)
     marker_radius_mm: float = 8.0
     frame_code: FrameCode | None = None
     source: str = "calib"
     extra: dict[str, Any] = field(default_factory=dict)
+    camera: PinholeCamera | None = None  # the physical camera of the pinhole views ([camera])
 
     @classmethod
     def from_dict(cls, data: dict[str, Any], where: str = "calib", text: str | None = None) -> Calibration:
@@ -142,12 +130,27 @@ class Calibration:
             c = check_calib(data, where, text)
         except FileProblems as exc:
             raise VisionError(str(exc)) from None
-        views = {}
+        camera = None
+        if c.camera is not None:
+            k = c.camera
+            camera = PinholeCamera(k.fx, k.fy, k.cx, k.cy, tuple(k.dist))  # type: ignore[arg-type]
+        views: dict[str, View] = {}
         for name in data["views"]:  # in the file's order: it is the order views are drawn and searched
             v = getattr(c.views, name)
-            views[name] = ViewCalib(
-                name, tuple(v.region), v.flip, v.u_axis, v.v_axis, v.mm_per_px, tuple(v.origin_px)
-            )
+            if v.model == "pinhole":
+                assert camera is not None  # check_calib refuses a pinhole view without [camera]
+                views[name] = PinholeView(
+                    name,
+                    tuple(v.region),
+                    v.flip,
+                    camera,
+                    tuple(v.rvec),
+                    tuple(v.tvec),  # type: ignore[arg-type]
+                )
+            else:
+                views[name] = ViewCalib(
+                    name, tuple(v.region), v.flip, v.u_axis, v.v_axis, v.mm_per_px, tuple(v.origin_px)
+                )
         code = c.frame_code
         m = c.markers
         return cls(
@@ -160,7 +163,13 @@ class Calibration:
             None if code is None else FrameCode(tuple(code.region), code.bits),  # type: ignore[arg-type]
             where,
             {"detector": data["detector"]} if "detector" in data else {},  # checked by vision.learned.select
+            camera,
         )
+
+    @property
+    def models(self) -> set[str]:
+        """The camera models of the views: {"orthographic"}, {"pinhole"} or both."""
+        return {v.model for v in self.views.values()}
 
     def check_frame(self, frame: np.ndarray, where: str = "frame") -> None:
         """Raise :class:`VisionError` unless ``frame`` is an (height, width, 3) uint8 image of this calibration."""

@@ -29,15 +29,41 @@ class ImageTable(Strict):
     height: Positive
 
 
-class ViewTable(Strict):
-    """One mirror view: ``region`` [x, y, w, h] px in the frame, its mirror ``flip`` and projection."""
+Vec3 = Annotated[list[Annotated[float, Field(ge=-1e5, le=1e5)]], Field(min_length=3, max_length=3)]
 
+#: The keys only one camera model of a view takes.
+ORTHO_KEYS = ("u_axis", "v_axis", "mm_per_px", "origin_px")
+PINHOLE_KEYS = ("rvec", "tvec")
+
+
+class ViewTable(Strict):
+    """One mirror view: ``region`` [x, y, w, h] px in the frame, its mirror ``flip`` and its camera model:
+    orthographic (``u_axis``, ``v_axis``, ``mm_per_px``, ``origin_px``) or pinhole (``rvec``, ``tvec``: hand
+    frame → the view's virtual camera, Rodrigues vector and mm)."""
+
+    model: Literal["orthographic", "pinhole"] = "orthographic"
     region: Region
     flip: Flip = "none"
-    u_axis: Axis
-    v_axis: Axis
-    mm_per_px: Annotated[float, Field(gt=0, le=1000)]
-    origin_px: Annotated[list[float], Field(min_length=2, max_length=2)]
+    u_axis: Axis | None = None
+    v_axis: Axis | None = None
+    mm_per_px: Annotated[float, Field(gt=0, le=1000)] | None = None
+    origin_px: Annotated[list[float], Field(min_length=2, max_length=2)] | None = None
+    rvec: Vec3 | None = None
+    tvec: Vec3 | None = None
+
+
+class CameraTable(Strict):
+    """The physical camera of the pinhole views: focal lengths and principal point in composite-frame pixels,
+    distortion ``[k1, k2, p1, p2, k3]`` (OpenCV's order)."""
+
+    model: Literal["pinhole"] = "pinhole"
+    fx: Annotated[float, Field(gt=0, le=1e6)]
+    fy: Annotated[float, Field(gt=0, le=1e6)]
+    cx: Annotated[float, Field(ge=-1e5, le=1e5)]
+    cy: Annotated[float, Field(ge=-1e5, le=1e5)]
+    dist: Annotated[list[Annotated[float, Field(ge=-100, le=100)]], Field(min_length=5, max_length=5)] = (
+        list_default(0.0, 0.0, 0.0, 0.0, 0.0)
+    )
 
 
 class ViewsTable(Strict):
@@ -66,6 +92,7 @@ class CalibFile(Strict):
     """A whole calib.toml."""
 
     image: ImageTable
+    camera: CameraTable | None = None
     views: ViewsTable
     markers: MarkersTable = MarkersTable()
     frame_code: FrameCodeTable | None = None
@@ -87,7 +114,8 @@ def _cross(calib: CalibFile) -> Iterator[tuple[Path, str]]:
     if not views:
         yield ("views",), f"[views] is empty; give at least one of {', '.join(ViewsTable.model_fields)}"
     for name, v in views.items():
-        if _AXIS[v.u_axis] == _AXIS[v.v_axis]:
+        yield from _model_keys(name, v, calib.camera is not None)
+        if v.model == "orthographic" and v.u_axis and v.v_axis and _AXIS[v.u_axis] == _AXIS[v.v_axis]:
             yield (
                 ("views", name, "v_axis"),
                 f"u_axis {v.u_axis} and v_axis {v.v_axis} must be different hand axes",
@@ -105,6 +133,19 @@ def _cross(calib: CalibFile) -> Iterator[tuple[Path, str]]:
             ("frame_code", "region"),
             f"[frame_code] region {code.region} does not fit the frame or its bits",
         )
+
+
+def _model_keys(name: str, v: ViewTable, has_camera: bool) -> Iterator[tuple[Path, str]]:
+    """The keys a view's camera model needs, and those of the other model, which it refuses."""
+    need, other = (ORTHO_KEYS, PINHOLE_KEYS) if v.model == "orthographic" else (PINHOLE_KEYS, ORTHO_KEYS)
+    for key in need:
+        if getattr(v, key) is None:
+            yield ("views", name, key), f"missing: a {v.model} view needs {', '.join(need)}"
+    for key in other:
+        if getattr(v, key) is not None:
+            yield ("views", name, key), f"{key} is a key of the other camera model; this view is {v.model}"
+    if v.model == "pinhole" and not has_camera:
+        yield ("views", name, "model"), "a pinhole view needs the [camera] table (fx, fy, cx, cy, dist)"
 
 
 def check_calib(data: Any, file: str, text: str | None = None) -> CalibFile:
