@@ -18,7 +18,7 @@ import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -27,18 +27,20 @@ from controller.control import ChannelController
 from controller.cycle import Actuation, ControlCycle, Notice
 from controller.errors import ControllerError
 from controller.events import EventBus, RunnerState
-from controller.online import OnlineReconstruction
+from controller.finish import finish_run
 from controller.player import ProgramPlayer
 from controller.program import Action
-from controller.recorder import Recorder
 from controller.safety import Trip
-from controller.summary import ground_truth, read_summary, run_figures
 from controller.sync import SampleHistory
 from controller.timing import LoopTiming
 from controller.trial import ChannelControl, Trial
 from hal.config import RigConfig
 from kinematics.names import CHANNELS
 from vision.frame_record import FrameRecord
+
+if TYPE_CHECKING:  # annotations only: the loop's own process records and sees no camera (start-up time)
+    from controller.online import OnlineReconstruction
+    from controller.recorder import Recorder
 
 N = len(CHANNELS)
 ACTIVE_STATES = (RunnerState.RUNNING, RunnerState.PAUSED)
@@ -52,12 +54,15 @@ TRIAL_STATES = (RunnerState.RUNNING, RunnerState.PAUSED, RunnerState.ARMED)
 class MachineSettings:
     """``rate_hz`` of the loop; ``sample_every``: publish every n-th cycle as a Sample event;
     ``trigger_fps``: pulse the rig's trigger at this rate while running; ``truth``: ground truth for the
-    summary from the frames' outcomes (simulator)."""
+    summary from the frames' outcomes (simulator). ``hand_off``: where a finished trial's folder is closed
+    instead of here, ``hand_off(state, fault_reason, t_end_s, stats)`` (the loop's own process hands it
+    to the process that records, :mod:`controller.loop_proc`)."""
 
     rate_hz: float
     sample_every: int = 1
     trigger_fps: float | None = None
     truth: Callable[[list[FrameRecord]], dict[str, Any]] | None = None
+    hand_off: Callable[[RunnerState, str | None, float, dict[str, Any]], None] | None = None
 
 
 def channel_controller(config: RigConfig, trial: Trial | None = None) -> ChannelController:
@@ -211,32 +216,30 @@ class StateMachine:
         recorder, online, state = self.recorder, self.online, self.state
         assert recorder is not None
         t_end = (self.clock() - self.t0_ns) / 1e9
+        self.recorder = None
+        if self.settings.hand_off is not None:
+            self.settings.hand_off(state, self.fault_reason, t_end, stats)
+            self.finished.set()
+            return
+        fault_reason = self.fault_reason
 
         def finish() -> None:
             try:
-                camera = truth = None
-                if online is not None:
-                    online.deactivate()
-                    camera = online.stats
-                    if self.settings.truth is not None:
-                        truth = ground_truth(self.settings.truth, list(online.outcomes))
-                figures = run_figures(
+                self.summary = finish_run(
+                    recorder,
+                    online,
+                    self.settings.truth,
                     state=state,
-                    fault_reason=self.fault_reason,
-                    duration_s=t_end,
+                    fault_reason=fault_reason,
+                    t_end_s=t_end,
                     rate_hz=self.settings.rate_hz,
                     stats=stats,
-                    camera=camera,
-                    ground_truth=truth,
                 )
-                recorder.close(figures)
-                self.summary = read_summary(recorder.run_dir)
             finally:
                 self.finished.set()
 
         self.finisher = threading.Thread(target=finish, name="controller-finish", daemon=True)
         self.finisher.start()
-        self.recorder = None
 
     # -- one control cycle -----------------------------------------------------------------------------
     def cycle_started(self, now: int) -> None:
@@ -253,16 +256,18 @@ class StateMachine:
         target = self._target(t_s, reading.kpa)
         if reading.trip is not None and self.state is not RunnerState.FAULT:
             self.trip(reading.trip)
-        vented = self.state not in ACTIVE_STATES and not (
-            self.state is RunnerState.IDLE and self.manual is not None
-        )
-        act = self.io.actuate(target, reading.measured, dt, regulate=running, vented=vented)
+        act = self.io.actuate(target, reading.measured, dt, regulate=running, vented=not self.pressurised())
         self.notify(act.notices)
         if act.trip is not None:
             self.trip(act.trip)
         if running and self._trigger_every and self.cycle_index % self._trigger_every == 0:
             self.notify(self.io.pulse_trigger())
         self._record(now, t_s, running, reading.measured, act, stats)
+
+    def pressurised(self) -> bool:
+        """Whether the rig is meant to hold pressure now: a trial running or paused, or IDLE's manual
+        setpoints (every other state keeps it vented)."""
+        return self.state in ACTIVE_STATES or (self.state is RunnerState.IDLE and self.manual is not None)
 
     def _target(self, t_s: float, p: np.ndarray | None) -> np.ndarray:
         """This cycle's target setpoints (9,) kPa: the program's, IDLE's manual ones, or zero."""
@@ -325,12 +330,14 @@ class StateMachine:
             self.start_finisher(stats())
 
     # -- faults and venting --------------------------------------------------------------------------
-    def trip(self, trip: Trip) -> None:
-        """Vent in this cycle, latch FAULT."""
+    def trip(self, trip: Trip, announced: bool = False) -> None:
+        """Vent in this cycle, latch FAULT (``announced``: its Fault event is already published)."""
         self.vent()
-        self.enter_fault(trip)
+        self.enter_fault(trip, announced)
 
-    def enter_fault(self, trip: Trip) -> None:
+    def enter_fault(self, trip: Trip, announced: bool = False) -> None:
+        """Latch FAULT: one Fault event, one log line and one events.csv row per fault; nothing while it
+        stays latched."""
         if self.state is RunnerState.FAULT:
             return
         was_in_trial = self.state in TRIAL_STATES
@@ -338,7 +345,8 @@ class StateMachine:
         # the moment it was detected (and the vent sent), not the start of the cycle that saw it: a read
         # that waited out the link's timeout shows its wait here
         t_s = self.now_s(real=True)
-        self.bus.publish(ev.Fault(t_s, trip.reason, trip.channel))
+        if not announced:
+            self.bus.publish(ev.Fault(t_s, trip.reason, trip.channel))
         if self.recorder is not None:
             self.recorder.event(t_s, "fault", trip.channel or "runner", trip.reason)
         self.set_state(RunnerState.FAULT, trip.reason)

@@ -29,7 +29,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from controller import events as ev
-from controller.cycle import ControlCycle
+from controller.cycle import ControlCycle, Notice
 from controller.devices import Camera, Reconstructor
 from controller.errors import ControllerError, TrialError
 from controller.events import EventBus, RunnerState
@@ -40,9 +40,7 @@ from controller.machine import (
     StateMachine,
     channel_controller,
 )
-from controller.online import OnlineReconstruction
 from controller.program import Action, compile_program
-from controller.recorder import Recorder
 from controller.rundir import make_run_dir
 from controller.safety import LoopWatchdog, SafetyMonitor, Trip
 from controller.sync import SampleHistory
@@ -52,7 +50,8 @@ from hal.roles import Rig
 from kinematics.names import CHANNELS, FINGERS, PALM
 from vision.frame_record import FrameRecord
 
-if TYPE_CHECKING:  # annotation only: vision.calib is not needed to run without a camera
+if TYPE_CHECKING:  # annotations only: vision.calib is not needed to run without a camera
+    from controller.online import OnlineReconstruction
     from vision.calib import Calibration
 
 
@@ -82,12 +81,15 @@ class TrialRunner:
         clock: Callable[[], int] = time.monotonic_ns,
         sample_event_hz: float = 20.0,
         margin_kpa: float = 5.0,
-        loop_watchdog_s: float = 0.25,
+        loop_watchdog_s: float | None = None,
         trigger_fps: float | None = None,
         truth: Callable[[list[FrameRecord]], dict[str, Any]] | None = None,
         image_every: int = 1,
         frame_queue: int = 1,
         flush_interval_s: float = 0.2,
+        bus: EventBus | None = None,
+        history: SampleHistory | None = None,
+        hand_off: Callable[[RunnerState, str | None, float, dict[str, Any]], None] | None = None,
     ) -> None:
         self.rig = rig
         self.config = rig_config
@@ -104,16 +106,17 @@ class TrialRunner:
         self.frame_queue = frame_queue
         self.flush_interval_s = flush_interval_s
         self.safety = SafetyMonitor(rig_config, margin_kpa=margin_kpa)
-        self.bus = EventBus()
-        self.history = SampleHistory(capacity=max(256, int(self.rate_hz * 4)))
+        self.bus = bus if bus is not None else EventBus()
+        self.history = history if history is not None else SampleHistory(max(256, int(self.rate_hz * 4)))
         settings = MachineSettings(
-            self.rate_hz, max(1, round(self.rate_hz / sample_event_hz)), trigger_fps, truth
+            self.rate_hz, max(1, round(self.rate_hz / sample_event_hz)), trigger_fps, truth, hand_off
         )
         self._io = ControlCycle(rig, self.safety, channel_controller(rig_config))
         self._machine = StateMachine(
             rig_config, self._io, self.bus, self.history, settings, clock, self._in_loop
         )
-        self._watchdog = LoopWatchdog(loop_watchdog_s, self._loop_stalled)
+        self.loop_watchdog_s = float(loop_watchdog_s or rig_config.loop_watchdog_s)
+        self._watchdog = LoopWatchdog(self.loop_watchdog_s, self._loop_stalled)
         self._lock = threading.RLock()
         self._commands: collections.deque[tuple[Callable[[], Any], Future]] = collections.deque()
         self._stop = threading.Event()
@@ -172,6 +175,7 @@ class TrialRunner:
             "cycles": m.cycle_index,
             "loop_cycles": m.loop_cycles,
             **m.timing.lateness_stats(),
+            "own_process": False,
             "link": link,
             "link_errors": self._io.link_errors,
             "frames": online.frames if online else 0,
@@ -202,6 +206,8 @@ class TrialRunner:
             # the camera and recorder threads hold the GIL in short bursts; a short switch interval lets
             # the loop thread take it within ~0.5 ms of waking instead of the default 5 ms
             sys.setswitchinterval(min(sys.getswitchinterval(), 0.0005))
+            from controller.online import OnlineReconstruction  # lazy: only with a camera (OpenCV)
+
             self._online = OnlineReconstruction(
                 self.camera, self.reconstructor, self.history, self._frame_done, self.calib, self.frame_queue
             )
@@ -229,6 +235,8 @@ class TrialRunner:
         recorder = None
         run_dir = None
         if self.out_dir is not None:
+            from controller.recorder import Recorder  # lazy: the loop's own process never records
+
             run_dir = make_run_dir(self.out_dir, trial.name)
             recorder = Recorder(
                 run_dir,
@@ -348,10 +356,11 @@ class TrialRunner:
                 # the real interval, so slew limits and the PID's integral follow the clock after a late
                 # cycle; capped so one stall cannot allow a large step
                 dt = min(now - previous, 2 * period_ns) / 1e9 if previous is not None else period_ns / 1e9
-                previous = now
+                previous_start, previous = previous, now
                 with self._lock:
                     m.cycle_started(now)
                     self._drain_commands()
+                    self._check_gap(now, previous_start)
                     m.cycle(now, dt, self.stats)
                 self._watchdog.kick()
                 next_ns += period_ns
@@ -370,12 +379,40 @@ class TrialRunner:
         finally:
             self._io.vent_direct()
 
+    def _check_gap(self, now: int, previous: int | None) -> None:
+        """In the loop: a gap since the previous cycle longer than the loop watchdog (the whole process
+        was stopped or starved, so the watchdog's thread may not have run either) is handled like the
+        watchdog's call, in the loop."""
+        gap_s = (now - previous) / 1e9 if previous is not None else 0.0
+        if gap_s > self.loop_watchdog_s:
+            self._stalled(gap_s, in_loop=True)
+
     def _loop_stalled(self, seconds: float) -> None:
+        """From the watchdog's thread: the loop has not cycled for ``seconds``."""
         self._io.vent_direct()
-        reason = f"control loop stalled for {seconds * 1e3:.0f} ms (loop watchdog); vented"
-        # the loop may be stuck holding the lock; publish without it
-        self.bus.publish(ev.Fault(self._machine.now_s(), reason, None))
-        self._commands.append((lambda: self._machine.trip(Trip(reason)), Future()))
+        self._stalled(seconds, in_loop=False)
+
+    def _stalled(self, seconds: float, in_loop: bool) -> None:
+        """A stall of the loop. While the rig holds pressure: FAULT (vented), announced once; while it is
+        vented anyway (nothing commanded, the device watchdog fed again at the next cycle): one log line.
+        A fault already latched: nothing more (one event and one log line per fault)."""
+        m = self._machine
+        if m.state is RunnerState.FAULT:
+            return
+        reason = stall_reason(seconds)
+        if not m.pressurised():
+            if in_loop:
+                said = (
+                    f"control loop stalled for {seconds * 1e3:.0f} ms (loop watchdog) while vented; no fault"
+                )
+                m.notify([Notice("stall", said)], 10.0)
+            return
+        if in_loop:
+            m.trip(Trip(reason))
+            return
+        # the loop may be stuck holding the lock; publish without it, latch when the loop runs again
+        self.bus.publish(ev.Fault(m.now_s(), reason, None))
+        self._commands.append((lambda: m.trip(Trip(reason), announced=True), Future()))
 
     def _frame_done(self, record: FrameRecord) -> None:
         """From the reconstruction worker: keep the angles for wait conditions, publish the result."""
@@ -399,4 +436,8 @@ class TrialRunner:
         )
 
 
-__all__ = ["RunnerState", "TrialError", "TrialRunner"]
+def stall_reason(seconds: float) -> str:
+    return f"control loop stalled for {seconds * 1e3:.0f} ms (loop watchdog); vented"
+
+
+__all__ = ["RunnerState", "TrialError", "TrialRunner", "stall_reason"]

@@ -24,7 +24,15 @@ from hal.config import RigConfig
 
 FILENAME = "summary.json"
 #: The runner's stats that go into the summary's ``loop``.
-LOOP_KEYS = ("cycles", "late_cycles", "overruns", "within_1ms", "lateness_p99_ms")
+LOOP_KEYS = (
+    "cycles",
+    "late_cycles",
+    "overruns",
+    "within_1ms",
+    "lateness_p99_ms",
+    "worst_gap_ms",
+    "own_process",
+)
 
 
 def build_summary(
@@ -86,7 +94,7 @@ def run_figures(
         "fault_reason": fault_reason,
         "duration_s": duration_s,
         "rate_hz": rate_hz,
-        "loop": {k: stats[k] for k in LOOP_KEYS},
+        "loop": {k: stats.get(k) for k in LOOP_KEYS},
         "link": stats["link"],
         "camera": camera_figures(camera, duration_s) if camera is not None else None,
     }

@@ -143,6 +143,7 @@ class RigConfig:
     trigger: Trigger | None = None
     camera: Camera | None = None
     sensor_timeout_s: float = 0.2
+    loop_watchdog_s: float = 0.25
     control_rate_hz: float | None = None
     sim: dict[str, Any] = field(default_factory=dict)
     raw: dict[str, Any] = field(default_factory=dict)
@@ -256,6 +257,7 @@ class _Builder:
             trigger=None if m.trigger is None else Trigger(m.trigger.coil, m.trigger.pulse_ms),
             camera=self.camera(m),
             sensor_timeout_s=m.rig.sensor_timeout_s,
+            loop_watchdog_s=m.rig.loop_watchdog_s,
             control_rate_hz=m.rig.control_rate_hz,
             sim=dict(m.sim),
             raw=self.data,

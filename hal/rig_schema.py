@@ -22,6 +22,8 @@ DataType = Literal["int16", "uint16", "int32", "uint32", "float32"]
 class RigTable(Strict):
     name: Text | None = None
     sensor_timeout_s: Positive = 0.2
+    #: the control loop's own watchdog: no cycle for this long vents and latches FAULT (s)
+    loop_watchdog_s: Annotated[float, Field(ge=0.02, le=10.0)] = 0.25
     control_rate_hz: Positive | None = None
 
 

@@ -123,7 +123,7 @@ def execute_trial(
     """Check, connect, run, record; returns the run's summary (``run_dir`` added). Raises the packages'
     errors (exit code 2) for bad input before anything is written to a device."""
     import hal  # lazy: CLI start-up time
-    from controller import TrialRunner, load_trial  # lazy: CLI start-up time
+    from controller import ProcessRunner, load_trial  # lazy: CLI start-up time
     from controller.program import compile_program  # lazy: CLI start-up time
 
     config = hal.load_rig(rig_path)
@@ -145,10 +145,8 @@ def execute_trial(
             if source is not None:
                 calib = calib_path or (config.camera.calib if config.camera and config.camera.calib else None)
                 camera, reconstructor, truth = _open_vision(stack, str(source), calib or DEFAULT_CALIB)
-        rig = hal.open_rig(config)
-        stack.callback(rig.close)
-        runner = TrialRunner(
-            rig,
+        # the control loop in a process of its own, which opens (and closes) the rig
+        runner = ProcessRunner(
             config,
             trial,
             program=program,

@@ -57,8 +57,9 @@ def make_factory(
     rate_hz: float | None,
     **runner_options: Any,
 ):
-    """A :data:`tui.contract.RunnerFactory`: opens the camera and the rig, builds the runner
-    (``runner_options`` go to :class:`controller.TrialRunner`).
+    """A :data:`tui.contract.RunnerFactory`: opens the camera, builds the runner, whose control loop runs in
+    a process of its own and opens the rig there (``runner_options`` go to
+    :class:`controller.ProcessRunner`).
 
     ``reconstructor`` is made before the app starts: Textual captures ``sys.stderr`` while it runs, and
     multiprocessing cannot start a child process then (its resource tracker passes stderr's descriptor).
@@ -66,8 +67,7 @@ def make_factory(
 
     def factory():
         # lazy: only this command loads these, so `softhand --help` and the others start fast
-        import hal
-        from controller import TrialRunner
+        from controller import ProcessRunner
         from tui.connection import RigConnection, closing_on_error
 
         with closing_on_error([]) as opened:  # closes what was opened if a later part fails
@@ -77,10 +77,7 @@ def make_factory(
 
                 camera = open_source(camera_source, timeout_s=2.0)
                 opened.insert(0, camera.close)
-            rig = hal.open_rig(rig_config)
-            opened.insert(0, rig.close)
-            runner = TrialRunner(
-                rig,
+            runner = ProcessRunner(
                 rig_config,
                 rate_hz=rate_hz,
                 camera=camera,
@@ -88,7 +85,7 @@ def make_factory(
                 out_dir=out_dir,
                 **runner_options,
             )
-        # the runner first (it stops the loop and vents), then the rig and the camera
+        # the runner first (its loop's process vents and closes the rig), then the camera
         return RigConnection(runner, opened)
 
     return factory

@@ -47,7 +47,9 @@ async def test_pick_start_pause_resume_estop_clear_manual_rerun_quit(tmp_path: P
         async with app.run_test(size=(150, 48)) as pilot:
             # the picker comes up with both trials; the broken one shows its error and cannot be loaded
             await until(pilot, lambda: isinstance(app.screen, PickerScreen), what="the picker")
-            await until(pilot, lambda: app.model.state == "IDLE", what="the runner to connect")
+            # the loop's process starts, opens the rig and cycles before the app is connected
+            await until(pilot, lambda: app.connection is not None, 30.0, "the runner to connect")
+            await until(pilot, lambda: app.model.state == "IDLE", what="the runner to be idle")
             await pilot.press("down")
             await until(pilot, lambda: "cannot run" in screen_text(app), what="the broken trial's error")
             assert "F1" in screen_text(app) and "400" in screen_text(app)
@@ -98,20 +100,14 @@ async def test_pick_start_pause_resume_estop_clear_manual_rerun_quit(tmp_path: P
             assert "F1 takes -60 … 150 kPa" in screen_text(app)
             await pilot.press("backspace", "backspace", "backspace", *"60", "enter")
             await until(pilot, lambda: not isinstance(app.screen, ManualDialog), what="the dialog to close")
-            await pilot.pause(1.0)
-            print(
-                "DEBUG",
-                app.model.state,
-                [n.message for n in app._notifications],
-                truth_kpa(sim),
-                app.connection.runner._machine.manual,
-                list(app.model.log)[-5:],
-            )
             await until(pilot, lambda: truth_kpa(sim)[F1] > 45, 5.0, "F1 held at 60 kPa by hand")
 
             # quit from IDLE does not ask; it vents and closes the rig
             await pilot.press("q")
-            await until(pilot, lambda: app.connection.closed, 10.0, "the rig to close")
+            # the runner's close ends the loop's process (it vents and closes the rig), then the app exits
+            await until(
+                pilot, lambda: app.return_value is not None, 20.0, "the rig to close and the app to exit"
+            )
         assert app.return_value == 0
         await_vented = sim.truth()
         assert await_vented["vented"] or abs(await_vented["pressure_kpa"][F1]) < 5.0
@@ -132,7 +128,10 @@ async def test_quit_during_a_trial_asks_then_aborts_and_vents(tmp_path: Path) ->
         )
         app = SoftHandApp(config, factory, trials)
         async with app.run_test(size=(150, 48)) as pilot:
-            await until(pilot, lambda: isinstance(app.screen, PickerScreen) and app.model.state == "IDLE")
+            await until(
+                pilot, lambda: isinstance(app.screen, PickerScreen) and app.connection is not None, 30.0
+            )
+            await until(pilot, lambda: app.model.state == "IDLE")
             await pilot.press("down", "down", "enter")  # the long hold
             await until(pilot, lambda: app.model.state == "ARMED")
             await pilot.press("s")
@@ -145,6 +144,9 @@ async def test_quit_during_a_trial_asks_then_aborts_and_vents(tmp_path: Path) ->
             await pilot.press("q")
             await until(pilot, lambda: isinstance(app.screen, ConfirmQuit))
             await pilot.press("y")
-            await until(pilot, lambda: app.connection.closed, 10.0, "the rig to close")
+            # the runner's close ends the loop's process (it vents and closes the rig), then the app exits
+            await until(
+                pilot, lambda: app.return_value is not None, 20.0, "the rig to close and the app to exit"
+            )
         assert app.connection.runner.state.name == "ABORTED"
         assert sim.truth()["vented"], "leaving vents the rig"
