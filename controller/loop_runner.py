@@ -29,6 +29,7 @@ from controller.finish import finish_run
 from controller.loop_link import LoopLink
 from controller.machine import ACTIVE_STATES, FINISHED_STATES
 from controller.program import Action, compile_program
+from controller.recorder import Recorder
 from controller.rundir import make_run_dir
 from controller.safety import SafetyMonitor
 from controller.sync import SampleHistory
@@ -40,7 +41,6 @@ from vision.frame_record import FrameRecord
 if TYPE_CHECKING:  # annotations only: a run without a camera needs neither
     from controller.devices import Camera, Reconstructor
     from controller.online import OnlineReconstruction
-    from controller.recorder import Recorder
     from vision.calib import Calibration
 
 
@@ -224,8 +224,6 @@ class ProcessRunner:
             raise ControllerError(f"cannot start in state {self._state.value}{why}; load a trial first")
         recorder = run_dir = None
         if self.out_dir is not None:
-            from controller.recorder import Recorder  # lazy: a run without a run folder needs no rerun
-
             run_dir = make_run_dir(self.out_dir, trial.name)
             recorder = Recorder(
                 run_dir,

@@ -56,7 +56,8 @@ class _Figures(Static):
 
 
 class LinkPanel(_Figures):
-    """Cycle rate, cycles, late cycles; the link's state, transactions, errors and latency."""
+    """Cycle rate, cycles, late cycles, cycles within 1 ms of schedule, skipped cycles, the worst gap; the
+    link's state, transactions, errors and latency."""
 
     def show(self, model: LiveModel) -> None:
         st, link = model.stats, model.link
@@ -64,6 +65,12 @@ class LinkPanel(_Figures):
         rows.append(("cycle rate", f"{_num(st.get('cycle_rate_hz'), '.1f')} Hz"))
         rows.append(("cycles", _num(st.get("cycles"), ".0f")))
         rows.append(("late cycles", _num(st.get("late_cycles"), ".0f")))
+        # the loop's timing in this trial: on schedule, skipped cycles, the longest gap between two
+        within = st.get("within_1ms")
+        rows.append(("within 1 ms", "—" if within is None else f"{within * 100:.1f} %"))
+        skipped = st.get("overruns")
+        rows.append(("skipped", Text(_num(skipped, ".0f"), style="bold yellow" if skipped else "")))
+        rows.append(("worst gap", f"{_num(st.get('worst_gap_ms'), '.1f')} ms"))
         rows.append(("link", str(link.get("state", "—"))))
         rows.append(("transactions", _num(link.get("transactions"), ".0f")))
         errors = model.link_errors()
