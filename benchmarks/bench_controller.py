@@ -1,5 +1,8 @@
 """Control-loop timing over Modbus TCP to ``softhand sim`` in another process, and online reconstruction.
 
+The control loop runs in its own process (controller.ProcessRunner, as softhand run and softhand tui
+run it); the camera, the recording and the reconstruction's front in this one.
+
 1. At 100 Hz and 200 Hz (no camera): the share of control cycles that start within 1 ms of their
    schedule, the p99 lateness, the achieved cycle rate and the skipped (overrun) cycles, over a 5 s trial.
 2. At 100 Hz with the simulated camera at 30 fps and reconstruction on (in its child process): frame-to-pose
@@ -8,6 +11,8 @@
    camera renders inside the sim's process, so with the camera on the sim answers more slowly, and that,
    not the controller, sets most of the lateness. The machine is shared: figures are what this run saw,
    printed with the load average.
+3. Each figure of issue 14 as a ratio to its target (:func:`target_lines`): cycles within 1 ms (>= 99.5 %),
+   skipped cycles (0), frames dropped (<= 1 %), frame-to-pose latency median (<= 25 ms).
 """
 
 from __future__ import annotations
@@ -16,8 +21,7 @@ import os
 import tempfile
 from pathlib import Path
 
-import hal
-from controller import TrialRunner, parse_trial
+from controller import ProcessRunner, parse_trial
 from sim.process import ROOT, SimProcess
 
 TRIAL = """\
@@ -51,7 +55,6 @@ def _run(rate: float, seconds: int, camera: bool, out: Path) -> tuple[dict, dict
     trial = parse_trial(TRIAL.format(count=max(1, seconds)), "bench.toml")
     with SimProcess(camera=camera, fps=30.0, startup_timeout_s=60.0) as sim:
         config = sim.rig_config()
-        rig = hal.open_rig(config)
         cam = recon = None
         try:
             if camera:
@@ -61,8 +64,7 @@ def _run(rate: float, seconds: int, camera: bool, out: Path) -> tuple[dict, dict
 
                 recon = ProcessReconstructor(ROOT / "examples" / "calib" / "sim.toml")
                 cam = open_source(sim.endpoints["camera"])
-            runner = TrialRunner(
-                rig,
+            runner = ProcessRunner(
                 config,
                 trial,
                 rate_hz=rate,
@@ -82,7 +84,29 @@ def _run(rate: float, seconds: int, camera: bool, out: Path) -> tuple[dict, dict
                 cam.close()
             if recon is not None:
                 recon.close()
-            rig.close()
+
+
+def target_lines(label: str, loop: dict, camera: dict | None) -> list[str]:
+    """Issue 14's figures, each with its target and its ratio to it (a ratio of 1 or more meets a lower
+    bound; 1 or less meets an upper one). ``loop``: summary.json's ``loop``; ``camera``: its ``camera``."""
+    within = loop.get("within_1ms") or 0.0
+    skipped = int(loop.get("overruns") or 0)
+    out = [
+        f"{label}: cycles within 1 ms {within:.2%} (target >= 99.5 %, ratio {within / 0.995:.3f}, "
+        f"{'met' if within >= 0.995 else 'NOT met'}); skipped cycles {skipped} (target 0, "
+        f"{'met' if skipped == 0 else 'NOT met'}); worst gap {loop.get('worst_gap_ms') or float('nan'):.1f} ms"
+    ]
+    if camera:
+        frames = max(int(camera["frames"]), 1)
+        dropped = camera["dropped_frames"] / frames * 100
+        median = camera["latency_ms"]["median"]
+        median = float("nan") if median is None else median
+        out.append(
+            f"{label}: frames dropped {dropped:.1f} % (target <= 1 %, ratio {dropped / 1.0:.2f}, "
+            f"{'met' if dropped <= 1.0 else 'NOT met'}); frame-to-pose latency median {median:.1f} ms "
+            f"(target <= 25 ms, ratio {median / 25.0:.2f}, {'met' if median <= 25.0 else 'NOT met'})"
+        )
+    return out
 
 
 def run() -> list[str]:
@@ -101,6 +125,7 @@ def run() -> list[str]:
         f"({cam['dropped_frames'] / max(cam['frames'], 1):.1%})"
     )
     lines.append(f"frame-to-pose latency: median {lat['median']:.0f} ms, p95 {lat['p95']:.0f} ms")
+    lines += target_lines("issue 14 targets, camera + reconstruction", summary["loop"], cam)
     gt = (summary.get("ground_truth") or {}).get("bending_error_deg") or {}
     if gt.get("median") is not None:
         lines.append(f"online bending error vs truth: median {gt['median']:.2f} deg, p95 {gt['p95']:.2f} deg")

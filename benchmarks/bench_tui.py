@@ -10,7 +10,10 @@ in another process, with the simulated camera at 30 fps and the reconstruction i
 - the round trip of a call handed to the UI thread from another thread (``call_from_thread``), five times
   a second: how long the runner's side waits for the UI (a pilot key press is no measure: the pilot waits
   for the whole process to go idle);
-- the control loop and the camera meanwhile (cycle rate, late cycles, fps, reconstructed, dropped).
+- the control loop and the camera meanwhile (cycle rate, late cycles, fps, reconstructed, dropped);
+- issue 14's figures from the trial's summary.json, each as a ratio to its target: cycles within 1 ms
+  (>= 99.5 %), skipped cycles (0), frames dropped (<= 1 %), frame-to-pose latency median (<= 25 ms).
+  The control loop runs in its own process (controller.ProcessRunner), as ``softhand tui`` runs it.
 
 The machine is shared: the figures are what this run saw, printed with the load average.
 """
@@ -26,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
+from benchmarks.bench_controller import target_lines
 from controller.reconstruct_proc import ProcessReconstructor
 from sim.process import ROOT, SimProcess
 from softhand.commands.tui import make_factory
@@ -133,6 +137,10 @@ async def _drive(app, seconds: float) -> dict:
         await pilot.pause(1.0)  # past the start-up of the camera pipeline
         seen = await _watch(app, pilot, seconds)
         await pilot.press("a")
+        runner = app.connection.runner
+        while runner.summary is None and time.monotonic() < deadline + 60:  # the run folder closing
+            await pilot.pause(0.1)
+        seen["summary"] = runner.summary
     seen["prober"].join(5)
     window, elapsed = seen["window"], seen["elapsed"]
     gaps = np.diff(window) if len(window) > 1 else np.array([elapsed])
@@ -144,6 +152,7 @@ async def _drive(app, seconds: float) -> dict:
         "trips": np.array(seen["trips"]),
         "stats": seen["stats"],
         "state": seen["state"],
+        "summary": seen["summary"],
     }
 
 
@@ -201,5 +210,10 @@ def run() -> list[str]:
         f"{s['late_cycles']} late and {s['overruns']} skipped cycles of {s['cycles']}; camera {s['fps']:.1f} fps, "
         f"{s['frames']} frames, {s['reconstructed']} reconstructed, {s['dropped_frames']} dropped"
     )
+    summary = r["summary"]
+    if summary is not None:
+        lines += target_lines(
+            "issue 14 targets, TUI + camera + reconstruction", summary["loop"], summary["camera"]
+        )
     lines.append(f"load average at end: {os.getloadavg()[0]:.2f}")
     return lines

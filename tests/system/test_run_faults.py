@@ -131,7 +131,7 @@ def read_run_events_ok(run_dir: Path) -> bool:
 
 
 @pytest.mark.timeout(120)
-def test_controller_sigkill_leaves_the_rig_vented_by_its_watchdog_and_the_run_readable(tmp_path):
+def test_controller_sigkill_leaves_the_rig_vented_and_the_run_readable(tmp_path):
     trial = tmp_path / "trial.toml"
     trial.write_text(HOLD_F1.format(kpa=80, hold=30), encoding="utf-8")
     with SimRig(camera=True, fps=10.0) as sim:
@@ -151,12 +151,10 @@ def test_controller_sigkill_leaves_the_rig_vented_by_its_watchdog_and_the_run_re
             if proc.poll() is None:
                 proc.kill()
             proc.communicate()
-        assert wait_for(lambda: sim.control.device()["tripped"], 3)
-        device = sim.control.device()
-        assert (device["trip_ns"] - device["last_write_ns"]) / 1e6 == pytest.approx(
-            device["watchdog_ms"], abs=20
-        )
-        assert wait_for(lambda: sim.truth()["pressure_kpa"][0] < 5, 3)  # vented by the device itself
+        # the control loop's own process sees its front gone and vents on its way out (a killed loop
+        # process, left to the device watchdog: tests/system/test_loop_process.py)
+        assert wait_for(lambda: sim.truth()["pressure_kpa"][0] < 5, 3)
+        assert sim.control.device()["vent_coil"] is True
     # everything up to the last flush loads
     samples = read_samples(run_dir / "samples.csv")
     n = len(samples["cycle"])
