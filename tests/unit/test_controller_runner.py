@@ -399,3 +399,68 @@ def test_an_unclassified_socket_error_is_a_lost_link_and_the_loop_lives_on(make)
     cycles = runner.stats()["loop_cycles"]
     assert runner.wait(0.2, states=(RunnerState.IDLE,)) is False
     assert runner.stats()["loop_cycles"] > cycles  # still cycling (reading, trying to vent), not crashed
+
+
+def test_a_stall_latches_one_fault_with_one_event_and_one_row(make):
+    # two stalls, the second long after the fault latched: one Fault event and one fault row, as long as
+    # it stays latched (it used to repeat once per stall)
+    class TwiceStalling(StallingRig):
+        def read_pressures(self):
+            if self.reads in (30, 60):
+                self.reads += 1
+                self.calls.append("read-stalled")
+                self.released.wait(self.stall_s)
+                return self.twin.read_pressures()
+            return CountingRig.read_pressures(self)
+
+    rig = TwiceStalling(stall_at=30, stall_s=0.6)
+    runner, _ = make(rig, loop_watchdog_s=0.2)
+    q = runner.subscribe(maxsize=100_000)
+    runner.load(SHORT)
+    run_dir = runner.start()
+    assert runner.wait(10)
+    assert runner.state is RunnerState.FAULT and "loop watchdog" in runner.fault_reason
+    assert runner.wait(10, states=(RunnerState.FAULT,))
+    # past the second stall, still latched
+    assert not runner.wait(0.01, states=(RunnerState.IDLE,))
+    assert wait_until(lambda: rig.calls.count("read-stalled") == 2 and rig.reads > 62)
+    faults = [e for e in list(q.queue) if isinstance(e, ev.Fault)]
+    assert len(faults) == 1, [f.reason for f in faults]
+    rows = [e for e in read_events(run_dir / "events.csv") if e.kind == "fault"]
+    assert len(rows) == 1
+
+
+def test_a_stall_while_vented_is_a_log_line_not_a_fault(make):
+    rig = StallingRig(stall_at=30, stall_s=0.6)
+    runner, _ = make(rig, loop_watchdog_s=0.2)
+    q = runner.subscribe(maxsize=100_000)
+    runner.start_loop()  # IDLE: vented, nothing commanded
+    assert wait_until(lambda: rig.reads > 40)
+    assert runner.state is RunnerState.IDLE
+    logs = [e.message for e in list(q.queue) if isinstance(e, ev.Log)]
+    assert any("loop watchdog" in m and "while vented" in m for m in logs), logs
+    assert not any(isinstance(e, ev.Fault) for e in list(q.queue))
+
+
+def test_the_loop_watchdog_comes_from_the_rig_file(make):
+    config = dataclasses.replace(RIG, loop_watchdog_s=0.7)
+    runner = TrialRunner(CountingRig(), config, out_dir=None)
+    try:
+        assert runner.loop_watchdog_s == 0.7
+        assert TrialRunner(CountingRig(), RIG, out_dir=None).loop_watchdog_s == RIG.loop_watchdog_s == 0.25
+    finally:
+        runner.close()
+
+
+def wait_until(predicate, timeout_s: float = 10.0) -> bool:
+    """Poll ``predicate`` until it holds or ``timeout_s`` passes (a condition, never a fixed sleep)."""
+    import threading
+    import time
+
+    deadline = time.monotonic() + timeout_s
+    tick = threading.Event()
+    while not predicate():
+        if time.monotonic() > deadline:
+            return False
+        tick.wait(0.01)
+    return True

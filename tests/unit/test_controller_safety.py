@@ -137,3 +137,19 @@ def test_nonfinite_reading_is_not_valid(fn):
     p[0] = fn
     assert s.reading(50_000_000, p) is None
     assert s.reading(101_000_000, p) is not None
+
+
+def test_loop_timing_worst_gap_counts_only_the_trial():
+    from controller.timing import LoopTiming
+
+    t = LoopTiming()
+    t.started(0, 0, in_trial=False)
+    t.started(900_000_000, 0, in_trial=False)  # a long gap before the trial: not this trial's
+    for k in range(5):
+        t.started(1_000_000_000 + k * 10_000_000, 0, in_trial=True)
+    t.started(1_040_000_000 + 37_000_000, 27_000_000, in_trial=True)
+    s = t.lateness_stats()
+    assert s["worst_gap_ms"] == pytest.approx(37.0)
+    assert s["late_cycles"] == 1 and s["within_1ms"] == pytest.approx(5 / 6)
+    t.reset()
+    assert t.lateness_stats()["worst_gap_ms"] is None

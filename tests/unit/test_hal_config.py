@@ -177,3 +177,14 @@ def test_mutated_rig_files_load_or_fail_with_a_rig_config_error(path: tuple, val
 
 def test_the_toml_writer_used_by_the_fuzz_test_round_trips_the_sim_file() -> None:
     assert tomllib.loads(_dump(BASE)) == BASE
+
+
+def test_loop_watchdog_is_read_from_the_rig_table_and_range_checked() -> None:
+    assert hal.load_rig(RIGS / "sim.toml").loop_watchdog_s == 0.25  # the default
+    text = SIM.replace("control_rate_hz = 100\n", "control_rate_hz = 100\nloop_watchdog_s = 0.4\n", 1)
+    assert parse_rig(text, "rig.toml").loop_watchdog_s == 0.4
+    for bad in ("0.001", "60"):
+        message = _bad(
+            SIM.replace("control_rate_hz = 100\n", f"control_rate_hz = 100\nloop_watchdog_s = {bad}\n", 1)
+        )
+        assert "loop_watchdog_s" in message
