@@ -56,6 +56,9 @@ STATS = {
     "cycle_rate_hz": 99.8,
     "cycles": 412,
     "late_cycles": 2,
+    "within_1ms": 0.9951,
+    "overruns": 0,
+    "worst_gap_ms": 11.4,
     "link": {
         "state": "up",
         "transactions": 830,
