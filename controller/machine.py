@@ -334,6 +334,7 @@ class StateMachine:
         if self.state is RunnerState.FAULT:
             return
         was_in_trial = self.state in TRIAL_STATES
+        self.io.withhold_watchdog()  # retries and reconnections must not feed it (docs/safety.md)
         self.fault_reason = trip.reason
         # the moment it was detected (and the vent sent), not the start of the cycle that saw it: a read
         # that waited out the link's timeout shows its wait here

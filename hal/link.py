@@ -55,12 +55,19 @@ class OwnedLink:
     #: whose watchdog vents the rig when the link gives up
     watchdog_phrase = "the device watchdog"
 
+    #: attempts of each request while the link warms up (its first connection, before the device
+    #: watchdog is armed): a slow first answer there is a slow start, not a dead device
+    warm_up_attempts = 5
+
     def __init__(self, transport: Transport, thread_name: str) -> None:
         self.transport = transport
         self.stats = LinkStats(transport.describe())
         self.on_connect: list[Callable[[], None]] = []
         self._backoff = Backoff(transport.backoff_initial_s, transport.backoff_max_s)
         self._ever_connected = False
+        self._warming = False
+        self._urgent = False  # inside urgently(): a lost link is reopened at once (once per loss)
+        self._reopen_now = False  # a loss happened and no urgent reopen has been tried since
         self._owner = OwnerThread(thread_name)
 
     # -- what a subclass provides (owner thread only) -------------------------------------------------
@@ -77,6 +84,10 @@ class OwnedLink:
     def _cannot_connect(self, exc: BaseException) -> tuple[str, str]:
         """``(statistics message, fault message)`` for a failed connection attempt."""
         raise NotImplementedError
+
+    def _warm_up(self) -> None:
+        """A harmless request on the first connection, before ``on_connect`` arms the device watchdog:
+        every module the request path needs is imported and every first-use cost paid by then."""
 
     # -- lifecycle ------------------------------------------------------------------------------------
     def open(self) -> None:
@@ -105,11 +116,26 @@ class OwnedLink:
         """Queue ``fn`` on the owner thread without waiting."""
         return self._owner.submit(fn)
 
+    def urgently(self, fn: Callable[[], T]) -> T:
+        """Run ``fn`` on the owner thread; if the link is down because of a loss, reopen it at once
+        (the backoff waived, once per loss) so a vent can still get out while the port or the device
+        can be reached. Afterwards the backoff applies again: no reconnect storm."""
+
+        def run() -> T:
+            self._urgent = True
+            try:
+                return fn()
+            finally:
+                self._urgent = False
+
+        return self._owner.call(run)
+
     # -- the machinery (owner thread only) ------------------------------------------------------------
     def _connect_now(self) -> None:
         if self._is_open():
             return
-        if self._ever_connected:
+        first = not self._ever_connected
+        if not first:
             self.stats.record_reconnect_attempt()
         try:
             self._open_transport()
@@ -122,6 +148,12 @@ class OwnedLink:
         self._backoff.reset()
         self.stats.record_state("up")
         try:
+            if first:
+                self._warming = True
+                try:
+                    self._warm_up()
+                finally:
+                    self._warming = False
             for hook in self.on_connect:
                 hook()
         except HalError:
@@ -130,6 +162,10 @@ class OwnedLink:
 
     def _ensure_connected(self) -> None:
         if self._is_open():
+            return
+        if self._urgent and self._reopen_now:
+            self._reopen_now = False  # one immediate try per loss; then the backoff again
+            self._connect_now()
             return
         if not self._backoff.ready():
             raise LinkLost(
@@ -144,6 +180,7 @@ class OwnedLink:
         with contextlib.suppress(Exception):
             self._close_transport()
         self._backoff.failed()
+        self._reopen_now = True
         self.stats.record_state("down")
 
     def transact(self, what: str, attempt: Callable[[], T]) -> T:
@@ -158,7 +195,8 @@ class OwnedLink:
         start = time.perf_counter()
         attempts = 0
         kind, detail = "timeout", ""
-        while attempts <= t.retries:
+        retries = max(t.retries, self.warm_up_attempts - 1) if self._warming else t.retries
+        while attempts <= retries:
             attempts += 1
             try:
                 value = attempt()

@@ -59,6 +59,9 @@ class ModbusLink(OwnedLink):
         # 3.5 character times of 11 bits at the line's rate (the RTU inter-frame gap), at least 2 ms
         baud = transport.baud if transport.kind == "modbus-rtu" else 0
         self._quiet_s = max(0.002, 3.5 * 11 / baud) if baud else 0.002
+        #: ``(address, count)`` of input registers the first connection reads before the device
+        #: watchdog is armed (:meth:`hal.link.OwnedLink._warm_up`); set by the rig from its map
+        self.warm_read: tuple[int, int] | None = None
         if _PYMODBUS_LOG.level == logging.NOTSET:
             _PYMODBUS_LOG.setLevel(logging.CRITICAL)
 
@@ -164,6 +167,10 @@ class ModbusLink(OwnedLink):
 
     def _is_open(self) -> bool:
         return self._client is not None
+
+    def _warm_up(self) -> None:
+        if self.warm_read is not None:
+            self.read_input_now(*self.warm_read)
 
     def _cannot_connect(self, exc: BaseException) -> tuple[str, str]:
         where = self.transport.describe()

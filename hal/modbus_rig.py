@@ -15,6 +15,9 @@ from hal.rig import DeviceRig
 from kinematics.names import CHANNELS
 
 
+_STATUS = -1  # the span key of the status register among the channels' (0..8)
+
+
 class ModbusBackend:
     """Moves register words over a :class:`ModbusLink`: the nine channels in as few requests as the
     map allows (:func:`hal.codec.plan_batches`), the outputs as coils, the watchdog as a register."""
@@ -27,14 +30,22 @@ class ModbusBackend:
         self.codec = ChannelCodec(config.channels)
         self.status_bits = config.status
         self.clock: Callable[[], int] = time.monotonic_ns
-        self.reads = plan_batches(
-            [Span(c.pressure_register, c.width, i) for i, c in enumerate(config.channels)], MAX_READ_REGISTERS
-        )
+        spans = [Span(c.pressure_register, c.width, i) for i, c in enumerate(config.channels)]
+        if config.status.register is not None:
+            spans.append(Span(config.status.register, 1, _STATUS))
+        # the status word rides along with the pressures when its register touches theirs
+        self.reads = [
+            b for b in plan_batches(spans, MAX_READ_REGISTERS) if any(s.key != _STATUS for s in b.spans)
+        ]
+        self.pressure_status: int | None = None
         self.writes = plan_batches(
             [Span(c.setpoint_register, c.width, i) for i, c in enumerate(config.channels)],
             MAX_WRITE_REGISTERS,
         )
         self.call = self.link.call
+        self.urgently = self.link.urgently
+        if self.reads:
+            self.link.warm_read = (self.reads[0].start, self.reads[0].count)
 
     def open(self) -> None:
         self.link.open()
@@ -44,10 +55,16 @@ class ModbusBackend:
 
     def read_pressures(self) -> list[list[int]]:
         words: list[list[int]] = [[] for _ in CHANNELS]
+        status = None
         for batch in self.reads:
             regs = self.link.read_input_now(batch.start, batch.count)
             for span in batch.spans:
-                words[span.key] = regs[span.start - batch.start : span.start - batch.start + span.count]
+                got = regs[span.start - batch.start : span.start - batch.start + span.count]
+                if span.key == _STATUS:
+                    status = got[0]
+                else:
+                    words[span.key] = got
+        self.pressure_status = status
         return words
 
     def write_setpoints(self, raw: list[list[int]]) -> None:

@@ -124,7 +124,9 @@ class DeviceRig:
         self._clock = backend.clock
         self._watchdog_ms = config.watchdog.timeout_ms
         self._feed_register = config.watchdog.feed == "register"
-        backend.on_connect.append(self._arm_now)
+        self._withheld = False  # a FAULT latched: the device watchdog is neither fed nor armed
+        self._zero = self._codec.encode(np.zeros(len(config.channels)))
+        backend.on_connect.append(self._arm_hook)
         self.trigger = RigTrigger(self, config.trigger.pulse_ms) if config.trigger is not None else None
 
     # -- lifecycle ------------------------------------------------------------------------------------
@@ -165,7 +167,9 @@ class DeviceRig:
         t0 = self._clock()
         raw = self.backend.read_pressures()
         t1 = self._clock()
-        return PressureSample((t0 + t1) // 2, self._codec.decode(raw))
+        word = getattr(self.backend, "pressure_status", None)
+        status = decode_status(word, self.backend.status_bits) if word is not None else None
+        return PressureSample((t0 + t1) // 2, self._codec.decode(raw), status)
 
     def write_setpoints(self, kpa: np.ndarray) -> None:
         raw = self._codec.encode(check_setpoints(self.config, kpa))
@@ -174,13 +178,31 @@ class DeviceRig:
     def _write_now(self, raw: Any) -> None:
         self.backend.write_setpoints(raw)
         if self._feed_register:
-            self._arm_now()
+            self._arm_hook()
 
     def set_pump(self, on: bool) -> None:
         self.backend.call(lambda: self.backend.set_pump(bool(on)))
 
     def vent(self, on: bool = True) -> None:
-        self.backend.call(lambda: self.backend.set_vent(bool(on)))
+        """``on``: the vent output, then setpoints 0 kPa, each tried whatever the other did, on a lost
+        link through a connection reopened at once (``urgently``); raises only when neither got
+        through. ``False``: release the vent output."""
+        backend = self.backend
+        if not on:
+            backend.call(lambda: backend.set_vent(False))
+            return
+        urgently = getattr(backend, "urgently", backend.call)
+        urgently(self._vent_now)
+
+    def _vent_now(self) -> None:
+        errors: list[HalError] = []
+        for step in (lambda: self.backend.set_vent(True), lambda: self.backend.write_setpoints(self._zero)):
+            try:
+                step()
+            except HalError as exc:
+                errors.append(exc)
+        if len(errors) == 2:
+            raise errors[0]
 
     def arm_watchdog(self, timeout_ms: int | None = None) -> None:
         if timeout_ms is not None:
@@ -192,8 +214,20 @@ class DeviceRig:
     def _arm_now(self) -> None:
         self.backend.write_watchdog(self._watchdog_ms)
 
+    def _arm_hook(self) -> None:
+        # a reconnection after a FAULT must not feed the watchdog the controller has stopped feeding
+        if not self._withheld:
+            self._arm_now()
+
     def feed_watchdog(self) -> None:
-        self.backend.call(self._arm_now)
+        if not self._withheld:
+            self.backend.call(self._arm_now)
+
+    def withhold_watchdog(self) -> None:
+        self._withheld = True
+
+    def resume_watchdog(self) -> None:
+        self._withheld = False
 
     def read_status(self) -> RigStatus:
         word = self.backend.call(self.backend.read_status_word)

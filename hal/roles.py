@@ -16,15 +16,6 @@ import numpy as np
 
 
 @dataclass(frozen=True)
-class PressureSample:
-    """One reading of all channels: ``t_ns`` (monotonic ns, middle of the transaction) and
-    ``kpa`` (9,) gauge kPa in CHANNELS order."""
-
-    t_ns: int
-    kpa: np.ndarray
-
-
-@dataclass(frozen=True)
 class RigStatus:
     """The device's status bits (docs/files/rig.md: input register 100 on the simulated rig)."""
 
@@ -32,6 +23,17 @@ class RigStatus:
     relief_open: bool
     pump_on: bool
     raw: int = 0
+
+
+@dataclass(frozen=True)
+class PressureSample:
+    """One reading of all channels: ``t_ns`` (monotonic ns, middle of the transaction) and
+    ``kpa`` (9,) gauge kPa in CHANNELS order; ``status``, the device's status bits when they came with
+    the reading (the valve board's READ, a Modbus status register next to the pressures), else None."""
+
+    t_ns: int
+    kpa: np.ndarray
+    status: RigStatus | None = None
 
 
 @runtime_checkable
@@ -56,7 +58,8 @@ class Pump(Protocol):
 @runtime_checkable
 class Vent(Protocol):
     def vent(self, on: bool = True) -> None:
-        """Open every channel to atmosphere (``on``), or release the vent (``False``)."""
+        """Open every channel to atmosphere (``on``: the vent output and setpoints 0, on a lost link
+        through a reopened port at once), or release the vent (``False``)."""
         ...
 
 
@@ -67,7 +70,16 @@ class DeviceWatchdog(Protocol):
         ...
 
     def feed_watchdog(self) -> None:
-        """Count as a valid write without changing a setpoint."""
+        """Count as a valid write without changing a setpoint (nothing while withheld)."""
+        ...
+
+    def withhold_watchdog(self) -> None:
+        """Stop feeding the device watchdog (a FAULT latched): neither :meth:`feed_watchdog` nor a
+        reconnection arms or feeds it, so a device the controller cannot vent vents itself."""
+        ...
+
+    def resume_watchdog(self) -> None:
+        """Feed the device watchdog again (the fault was cleared)."""
         ...
 
     def read_status(self) -> RigStatus: ...

@@ -8,13 +8,16 @@ another sequence number (a late answer to an earlier request) is dropped and cou
 
 from __future__ import annotations
 
+import os
+import select
 import time
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 import serial
 
-from hal.board_protocol import MAX_LINE, frame, parse
+from hal.board_protocol import MAX_LINE, TRIG_MAX_MS, frame, parse, parse_read
 from hal.config import RigConfig, StatusBits
 from hal.errors import BadReply, DeviceException, HalError
 from hal.link import OwnedLink, Retry
@@ -26,7 +29,14 @@ BOARD_STATUS_BITS = StatusBits(register=None, watchdog_tripped=0, relief_open=1,
 
 
 class BoardLink(OwnedLink):
-    """One serial port speaking the board protocol; all calls on its owner thread."""
+    """One serial port speaking the board protocol; all calls on its owner thread.
+
+    A slow host is not a dead board: a write the port took whole is done however late this thread got
+    to look (pyserial 3.5 raises "Write timeout" for a completed write once its ``write_timeout`` has
+    passed, which a main thread holding the interpreter lock turns into a lost port), and a timeout is
+    declared only after a last look at what has already arrived. A line that has begun arriving is
+    waited for whole (one more ``timeout_s``), so a stall cannot split one reply into two bad frames.
+    """
 
     connection_errors = (serial.SerialException, OSError)
     lost_phrase = "port failed"
@@ -37,12 +47,14 @@ class BoardLink(OwnedLink):
         super().__init__(config.transport, f"hal-board {config.transport.describe()}")
         self.config = config
         self._port: serial.SerialBase | None = None
+        self._fd: int | None = None  # the port's descriptor when it has one (a tty, a pty): our own I/O
         self._seq = 0
         self._buf = b""
 
-    def request(self, *words: object) -> list[str]:
-        """Send one command and return the words of its reply after the sequence number."""
-        return self._owner.call(lambda: self.request_now(*words))
+    def request(self, *words: object, accept: Accept | None = None) -> Any:
+        """Send one command and return its reply (``accept(words)``'s value, or the words after the
+        sequence number)."""
+        return self._owner.call(lambda: self.request_now(*words, accept=accept))
 
     # -- owner thread ---------------------------------------------------------------------------------
     def _open_transport(self) -> None:
@@ -61,12 +73,14 @@ class BoardLink(OwnedLink):
             raise serial.SerialException(str(exc)) from None
         try:
             self._port.reset_input_buffer()
+            self._fd = _fileno(self._port)
         except OSError:
             self._close_transport()
             raise
         self._buf = b""
 
     def _close_transport(self) -> None:
+        self._fd = None
         if self._port is not None:
             port, self._port = self._port, None
             port.close()
@@ -82,41 +96,89 @@ class BoardLink(OwnedLink):
             "in rig.toml",
         )
 
-    def _readline(self, deadline: float) -> bytes | None:
-        assert self._port is not None
-        while b"\n" not in self._buf:
-            remaining = deadline - time.monotonic()
-            if remaining <= 0:
-                return None
-            self._port.timeout = remaining
-            chunk = self._port.read(max(1, self._port.in_waiting))
-            if chunk:
-                self._buf += chunk
-            if len(self._buf) > MAX_LINE and b"\n" not in self._buf:
-                self._buf = b""
-                raise BadReply(f"more than {MAX_LINE} bytes without a line end")
-        line, self._buf = self._buf.split(b"\n", 1)
-        return line
+    def _warm_up(self) -> None:
+        self.request_now("PING", accept=_expect("PONG"))
 
-    def request_now(self, *words: object) -> list[str]:
-        """One command with retries (owner thread only); the reply's words after the sequence number."""
-        return self.transact(str(words[0]), lambda: self._attempt(words))
-
-    def _attempt(self, words: tuple[object, ...]) -> list[str]:
+    def _write(self, data: bytes) -> None:
+        """All of ``data`` onto the port within ``timeout_s``; a write whose bytes the port took is done."""
         assert self._port is not None
-        what = words[0]
-        self._seq = (self._seq + 1) % 256
-        seq = self._seq
-        bad = False
-        self._port.write(frame(seq, *words))
+        if self._fd is None:  # a pyserial URL handler without a descriptor: its own write
+            self._port.write(data)
+            return
+        view = memoryview(data)
         deadline = time.monotonic() + self.transport.timeout_s
         while True:
             try:
-                line = self._readline(deadline)
-            except BadReply as exc:
-                raise Retry("bad_frame", str(exc)) from None
-            if line is None:
-                break
+                view = view[os.write(self._fd, view) :]
+            except BlockingIOError:
+                pass
+            if not view:
+                return
+            _, ready, _ = select.select([], [self._fd], [], max(deadline - time.monotonic(), 0.0))
+            if not ready and time.monotonic() >= deadline:
+                raise serial.SerialTimeoutException(
+                    f"the port took {len(data) - len(view)} of {len(data)} bytes in "
+                    f"{self.transport.timeout_s * 1e3:.0f} ms"
+                )
+
+    def _read(self, timeout_s: float) -> bytes:
+        """What arrives within ``timeout_s`` (0: only what is already there)."""
+        assert self._port is not None
+        if self._fd is None:
+            self._port.timeout = timeout_s
+            return self._port.read(max(1, self._port.in_waiting))
+        ready, _, _ = select.select([self._fd], [], [], timeout_s)
+        if not ready:
+            return b""
+        try:
+            data = os.read(self._fd, 4096)
+        except BlockingIOError:
+            return b""
+        if not data:  # readable and empty: the device is gone (a closed pty, an unplugged adapter)
+            raise serial.SerialException("the port reported end of file (device disconnected?)")
+        return data
+
+    def _readline(self, deadline: float) -> bytes | None:
+        """One line (without ``\\n``), or None when none came by ``deadline``; a line begun by then
+        gets one more ``timeout_s`` to end."""
+        extended = False
+        while b"\n" not in self._buf:
+            remaining = deadline - time.monotonic()
+            chunk = self._read(max(remaining, 0.0))  # past the deadline: a last look, no wait
+            if chunk:
+                self._buf += chunk
+                if len(self._buf) > MAX_LINE and b"\n" not in self._buf:
+                    self._buf = b""
+                    raise BadReply(f"more than {MAX_LINE} bytes without a line end")
+                continue
+            if remaining > 0:
+                continue
+            if self._buf and not extended:
+                extended = True  # bytes of a line are here: the board is talking, let it finish
+                deadline = time.monotonic() + self.transport.timeout_s
+                continue
+            return None
+        line, self._buf = self._buf.split(b"\n", 1)
+        return line
+
+    def request_now(self, *words: object, accept: Accept | None = None) -> Any:
+        """One command with retries (owner thread only). ``accept(words)`` checks the reply's words
+        after the sequence number and returns the value (:class:`BadReply`: counted as a bad frame and
+        asked again); without it, the words themselves."""
+        return self.transact(str(words[0]), lambda: self._attempt(words, accept))
+
+    def _next_seq(self) -> int:
+        # 1..255 and wrapping to 1: 0 is the board's own, for a line it could not read
+        self._seq = self._seq % 255 + 1
+        return self._seq
+
+    def _attempt(self, words: tuple[object, ...], accept: Accept | None) -> Any:
+        what = words[0]
+        seq = self._next_seq()  # a new number for every attempt: a late answer to the last is stale
+        bad = False
+        self._write(frame(seq, *words))
+        deadline = time.monotonic() + self.transport.timeout_s
+        while (line := self._readline_or_retry(deadline)) is not None:
             try:
                 rseq, reply = parse(line)
             except BadReply as exc:
@@ -124,30 +186,71 @@ class BoardLink(OwnedLink):
                 self.stats.record_error("bad_frame", f"{what}: {exc}")
                 continue  # a garbage line: keep listening until the deadline
             if rseq != seq:
-                self.stats.record_error("stale", f"{what}: dropped reply #{rseq} (waiting for #{seq})")
+                bad = bad or rseq == 0
+                kind = "bad_frame" if rseq == 0 else "stale"
+                note = "the board could not read a line" if rseq == 0 else f"dropped reply #{rseq}"
+                self.stats.record_error(kind, f"{what}: {note}: {' '.join(reply)[:40]} (waiting for #{seq})")
                 continue
             if reply[0] == "ERR":
-                code = int(reply[1]) if len(reply) > 1 and reply[1].isdigit() else 0
-                self.stats.record_error("exception", f"{what}: ERR {' '.join(reply[1:])}", code=code)
-                raise DeviceException(
-                    f"{self.transport.describe()}: the valve board refused {' '.join(map(str, words))} "
-                    f"with {' '.join(reply)}; see docs/serial-protocol.md",
-                    code,
-                )
-            return reply
+                self._refused(words, reply)
+            if accept is None:
+                return reply
+            try:
+                return accept(reply)
+            except BadReply as exc:  # a whole, valid line that does not answer this request
+                raise Retry("bad_frame", str(exc), str(exc)) from None
         if self._buf:
-            # part of a line and then silence: a truncated reply; drop it so it cannot glue itself
-            # to the next one
+            # part of a line and then silence for two timeouts: a truncated reply; dropped so it
+            # cannot glue itself to the next one
             truncated, self._buf = self._buf[:40], b""
             raise Retry("bad_frame", f"truncated reply {truncated!r}")
         if bad:
             raise Retry("bad_frame")
         raise Retry("timeout", f"no reply in {self.transport.timeout_s * 1e3:.0f} ms")
 
+    def _readline_or_retry(self, deadline: float) -> bytes | None:
+        try:
+            return self._readline(deadline)
+        except BadReply as exc:
+            raise Retry("bad_frame", str(exc)) from None
+
+    def _refused(self, words: tuple[object, ...], reply: list[str]) -> None:
+        code = int(reply[1]) if len(reply) > 1 and reply[1].isdigit() else 0
+        self.stats.record_error("exception", f"{words[0]}: ERR {' '.join(reply[1:])}", code=code)
+        raise DeviceException(
+            f"{self.transport.describe()}: the valve board refused {' '.join(map(str, words))} "
+            f"with {' '.join(reply)}; see docs/serial-protocol.md",
+            code,
+        )
+
+
+Accept = Callable[[list[str]], Any]
+
+
+def _expect(word: str) -> Accept:
+    """An ``accept`` for replies that must be exactly ``word`` (OK) or start with it (PONG)."""
+
+    def accept(reply: list[str]) -> list[str]:
+        if reply[0] != word or (word == "OK" and len(reply) != 1):
+            raise BadReply(f"answered {' '.join(reply)[:60]!r}, expected {word}")
+        return reply
+
+    return accept
+
+
+_OK = _expect("OK")
+
+
+def _fileno(port: serial.SerialBase) -> int | None:
+    try:
+        return int(port.fileno())
+    except (AttributeError, NotImplementedError, OSError, ValueError, TypeError):
+        return None
+
 
 class BoardBackend:
     """Moves kPa as the board's text lines (``SET``, ``READ``, ``PUMP``, ``VENT``, ``WDOG``, ``CLEAR``,
-    ``TRIG``)."""
+    ``TRIG``). ``pressure_status`` is the status word that came with the last READ."""
 
     status_bits = BOARD_STATUS_BITS
 
@@ -159,7 +262,8 @@ class BoardBackend:
         self.codec = PlainValues()
         self.clock: Callable[[], int] = time.monotonic_ns
         self.call = self.link.call
-        self._where = config.transport.describe()
+        self.urgently = self.link.urgently
+        self.pressure_status: int | None = None
 
     def open(self) -> None:
         self.link.open()
@@ -167,19 +271,14 @@ class BoardBackend:
     def close(self) -> None:
         self.link.close()
 
+    def _read(self) -> tuple[int, list[float], int]:
+        # a reply that is not a valid READ (OK, PONG, a field that is no number) is asked again
+        return self.link.request_now("READ", accept=_read_reply)
+
     def read_pressures(self) -> np.ndarray:
-        reply = self.link.request_now("READ")
-        if reply[0] != "P" or len(reply) != len(CHANNELS) + 3:
-            self.stats.record_error("bad_frame", f"READ: unexpected reply {' '.join(reply)[:60]}")
-            raise BadReply(f"{self._where}: READ answered {' '.join(reply)[:60]!r}")
-        try:
-            kpa = np.array([float(v) for v in reply[2 : 2 + len(CHANNELS)]])
-        except ValueError:
-            self.stats.record_error("bad_frame", "READ: a pressure is not a number")
-            raise BadReply(f"{self._where}: READ reply has a non-number pressure") from None
-        if not np.isfinite(kpa).all():
-            raise BadReply(f"{self._where}: READ reply has a non-finite pressure")
-        return kpa
+        _, kpa, status = self._read()
+        self.pressure_status = status
+        return np.array(kpa)
 
     def write_setpoints(self, raw: np.ndarray) -> None:
         self._ok("SET", *(f"{v:.1f}" for v in raw))
@@ -197,20 +296,19 @@ class BoardBackend:
         self._ok("CLEAR")
 
     def read_status_word(self) -> int:
-        reply = self.link.request_now("READ")
-        try:
-            return int(reply[-1])
-        except (ValueError, IndexError):
-            raise BadReply(f"{self._where}: READ reply has no status word") from None
+        return self._read()[2]
 
     def pulse(self, width_ms: float) -> None:
-        """The board makes the pulse itself (its width is the board's); ``width_ms`` is ignored."""
-        self._ok("TRIG")
+        """``TRIG <ms>``: the board makes a pulse of ``width_ms`` (rounded to whole ms, 1..1000)."""
+        self._ok("TRIG", min(max(round(width_ms), 1), TRIG_MAX_MS))
 
     def _ok(self, *words: object) -> None:
-        reply = self.link.request_now(*words)
-        if reply != ["OK"]:
-            raise BadReply(f"{words[0]} answered {' '.join(reply)[:60]!r}, expected OK")
+        # anything but OK (a READ's P line, PONG) is counted as a bad frame and asked again
+        self.link.request_now(*words, accept=_OK)
+
+
+def _read_reply(words: list[str]) -> tuple[int, list[float], int]:
+    return parse_read(words, len(CHANNELS))
 
 
 class BoardRig(DeviceRig):

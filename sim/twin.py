@@ -57,6 +57,7 @@ class TwinBackend:
         self.lock = threading.Lock()
         self._open = False
         self._closed = False
+        self.pressure_status: int | None = None  # the status word read with the pressures
 
     def open(self) -> None:
         if self._open:
@@ -80,6 +81,7 @@ class TwinBackend:
         return out
 
     def read_pressures(self) -> np.ndarray:
+        self.pressure_status = self.device.status_word()
         return self.device.plant.measured
 
     def write_setpoints(self, raw: np.ndarray) -> None:

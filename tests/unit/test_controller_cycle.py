@@ -51,6 +51,12 @@ class FakeRig:
     def feed_watchdog(self) -> None:
         self.calls.append("feed")
 
+    def withhold_watchdog(self) -> None:
+        self.calls.append("withhold")
+
+    def resume_watchdog(self) -> None:
+        self.calls.append("resume")
+
     def read_status(self) -> hal.RigStatus:
         return hal.RigStatus(watchdog_tripped=False, relief_open=False, pump_on=True)
 
@@ -133,12 +139,13 @@ def test_a_trip_vents_in_its_cycle_and_latches_fault(io):
     rig.calls.clear()
     rig.kpa = over()
     cycle_at(10)
-    assert rig.calls == ["read", "vent", "feed"]  # vented in the cycle that saw it: no write
+    # vented in the cycle that saw it: no write; the device watchdog no longer fed
+    assert rig.calls == ["read", "vent", "withhold"]
     assert m.state is RunnerState.FAULT and "over-pressure on F1" in m.fault_reason
     rig.kpa = np.zeros(N)  # the cause is gone, but the fault stays latched
     for k in range(2, 6):
         cycle_at(10 * k)
-    assert m.state is RunnerState.FAULT and "write" not in rig.calls and "feed" in rig.calls
+    assert m.state is RunnerState.FAULT and "write" not in rig.calls and "feed" not in rig.calls
     assert m.clear_fault() and m.state is RunnerState.IDLE
 
 

@@ -328,7 +328,9 @@ class StallingRig(CountingRig):
 
 
 def test_loop_watchdog_vents_a_stuck_loop_from_outside(make):
-    rig = StallingRig(stall_at=30, stall_s=1.5)
+    # stalled longer than the loop watchdog (0.2 s), shorter than the device watchdog (0.5 s): the
+    # loop watchdog's fault, not the device's trip read after the stall
+    rig = StallingRig(stall_at=30, stall_s=0.4)
     runner, _ = make(rig, loop_watchdog_s=0.2)
     runner.load(SHORT)
     runner.start()

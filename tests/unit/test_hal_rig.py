@@ -85,10 +85,44 @@ def test_connect_arms_the_watchdog_and_status_is_decoded_by_meaning() -> None:
 def test_close_vents_then_disarms_the_watchdog_and_switches_the_pump_off() -> None:
     backend = Recorder()
     DeviceRig(hal.load_rig(SIM), backend).close()
-    assert backend.calls == [("vent", True), ("wdog", 0), ("pump", False), ("close",)]
+    assert backend.calls == [("vent", True), ("set", (0.0,) * 9), ("wdog", 0), ("pump", False), ("close",)]
 
 
-def test_a_close_whose_vent_fails_leaves_the_watchdog_armed() -> None:
-    backend = Recorder(fail=("vent",))
+def test_a_close_whose_vent_fails_on_every_path_leaves_the_watchdog_armed() -> None:
+    backend = Recorder(fail=("vent", "set"))
     DeviceRig(hal.load_rig(SIM), backend).close()
-    assert backend.calls == [("vent", True), ("pump", False), ("close",)]
+    assert backend.calls == [("vent", True), ("set", (0.0,) * 9), ("pump", False), ("close",)]
+
+
+def test_a_vent_tries_every_path_and_fails_only_when_all_fail() -> None:
+    backend = Recorder(fail=("vent",))
+    rig = DeviceRig(hal.load_rig(SIM), backend)
+    rig.vent()  # the vent output refused, setpoints 0 got through: the hand drains
+    assert backend.calls == [("vent", True), ("set", (0.0,) * 9)]
+    backend.fail = ("set",)
+    rig.vent()
+    assert backend.calls[-2:] == [("vent", True), ("set", (0.0,) * 9)]
+    backend.fail = ("vent", "set")
+    with pytest.raises(hal.LinkLost, match="vent failed"):
+        rig.vent()
+
+
+def test_a_withheld_watchdog_is_neither_fed_nor_armed_by_a_reconnection() -> None:
+    backend = Recorder()
+    rig = DeviceRig(hal.load_rig(SIM), backend).connect()
+    rig.withhold_watchdog()
+    rig.feed_watchdog()
+    backend.open()  # a reconnection runs the on-connect hooks
+    assert backend.calls == [("wdog", 500)]
+    rig.resume_watchdog()
+    rig.feed_watchdog()
+    assert backend.calls == [("wdog", 500), ("wdog", 500)]
+
+
+def test_status_that_comes_with_the_reading_is_in_the_sample() -> None:
+    backend = Recorder()
+    rig = DeviceRig(hal.load_rig(SIM), backend)
+    assert rig.read_pressures().status is None
+    backend.pressure_status = 0b001
+    status = rig.read_pressures().status
+    assert status is not None and status.watchdog_tripped and not status.pump_on
