@@ -14,7 +14,6 @@ from hal.modbus import ModbusLink
 from hal.rig import DeviceRig
 from kinematics.names import CHANNELS
 
-
 _STATUS = -1  # the span key of the status register among the channels' (0..8)
 
 

@@ -8,6 +8,7 @@ another sequence number (a late answer to an earlier request) is dropped and cou
 
 from __future__ import annotations
 
+import contextlib
 import os
 import select
 import time
@@ -108,10 +109,8 @@ class BoardLink(OwnedLink):
         view = memoryview(data)
         deadline = time.monotonic() + self.transport.timeout_s
         while True:
-            try:
+            with contextlib.suppress(BlockingIOError):  # the port's buffer is full: wait below
                 view = view[os.write(self._fd, view) :]
-            except BlockingIOError:
-                pass
             if not view:
                 return
             _, ready, _ = select.select([], [self._fd], [], max(deadline - time.monotonic(), 0.0))
