@@ -95,6 +95,8 @@ class StateMachine:
         self.program: list[Action] = []
         self.player = ProgramPlayer([])
         self.manual: np.ndarray | None = None  # IDLE's manual setpoints (9,) kPa; None: vented
+        self._last_event_s: float | None = None  # the time of the last event (see _ordered)
+        self._last_event_base: int | None = None
         self.pause_requested = False
         self.recorder: Recorder | None = None
         self.run_dir: Path | None = None
@@ -338,7 +340,7 @@ class StateMachine:
         self.fault_reason = trip.reason
         # the moment it was detected (and the vent sent), not the start of the cycle that saw it: a read
         # that waited out the link's timeout shows its wait here
-        t_s = self.now_s(real=True)
+        t_s = self._ordered(self.now_s(real=True))
         self.bus.publish(ev.Fault(t_s, trip.reason, trip.channel))
         if self.recorder is not None:
             self.recorder.event(t_s, "fault", trip.channel or "runner", trip.reason)
@@ -367,13 +369,22 @@ class StateMachine:
         if state is previous:
             return
         self.state = state
-        t_s = self.now_s()
+        t_s = self._ordered(self.now_s())
         self.bus.publish(ev.StateChanged(t_s, state, previous, reason))
         if self.recorder is not None:
             self.recorder.event(t_s, "state", state.value, reason)
 
+    def _ordered(self, t_s: float) -> float:
+        """``t_s``, or the last event's time if that is later: a fault is stamped when it was detected,
+        inside its cycle, and what the cycle does after it happened after it (events.csv in time order)."""
+        base = self.t0_ns if self.state in ACTIVE_STATES or self.recorder is not None else self.loop_t0_ns
+        if self._last_event_s is not None and self._last_event_base == base:
+            t_s = max(t_s, self._last_event_s)
+        self._last_event_s, self._last_event_base = t_s, base
+        return t_s
+
     def log(self, level: str, message: str) -> None:
-        t_s = self.now_s()
+        t_s = self._ordered(self.now_s())
         self.bus.publish(ev.Log(t_s, level, message))
         if self.recorder is not None and level in ("info", "warning"):
             self.recorder.event(t_s, "info", "log", message)

@@ -1,7 +1,8 @@
 """The one exception base of :mod:`hal`, and the kinds of failure a link reports.
 
 Every message names the rig file, key, link or channel and says what to do. ``exit_code`` lets the
-CLI print a :class:`HalError` as one line (bad input or an unreachable device, not a crash).
+CLI print a :class:`HalError` as one line: 2 for bad input, 3 for a device or link that failed
+(:class:`LinkError`), not a crash.
 """
 
 from __future__ import annotations
@@ -18,7 +19,12 @@ class RigConfigError(HalError, ValueError):
 
 
 class LinkError(HalError):
-    """A transaction failed. ``kind`` is one of :data:`ERROR_KINDS`."""
+    """A transaction failed. ``kind`` is one of :data:`ERROR_KINDS`.
+
+    Not bad input: the device or its link failed, so the CLI exits 3 (a fault), as for a FAULT in a trial.
+    """
+
+    exit_code = 3
 
     def __init__(self, message: str, kind: str) -> None:
         super().__init__(message)

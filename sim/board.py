@@ -1,6 +1,9 @@
 """The simulated valve board: the line protocol of ``docs/serial-protocol.md`` on a pseudo-terminal.
 
-Clients open :attr:`BoardServer.path` with pyserial, as they would ``/dev/ttyUSB0``.
+Clients open :attr:`BoardServer.path` with pyserial, as they would ``/dev/ttyUSB0``. It follows the
+document's rules as a device maker would: a line longer than 256 bytes (its ``\\n`` included) is
+discarded through its line end and answered ``0 ERR 1 line-too-long``; a request with sequence number 0
+is ``0 ERR 1 seq-0-reserved``; READ's ``t_ms`` counts from power-up and wraps at 2**32; ``TRIG [<ms>]``.
 """
 
 from __future__ import annotations
@@ -14,7 +17,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from hal.board_protocol import MAX_LINE, frame, parse
+from hal.board_protocol import MAX_LINE, T_MS_WRAP, TRIG_DEFAULT_MS, TRIG_MAX_MS, frame, parse
 from hal.errors import BadReply
 from kinematics.names import CHANNELS
 from sim.device import SimRigDevice
@@ -30,6 +33,7 @@ class BoardServer:
         os.set_blocking(self.master, False)
         self.path = os.ttyname(self.slave)
         self._buf = b""
+        self._overlong = False  # discarding the rest of a line that passed MAX_LINE
         self.lines = 0
         self.rejected = 0
         self._loop: asyncio.AbstractEventLoop | None = None
@@ -55,14 +59,21 @@ class BoardServer:
         while b"\n" in self._buf:
             line, self._buf = self._buf.split(b"\n", 1)
             self.lines += 1
-            reply = self.handle(line)
-            if reply is not None and self._loop is not None:
-                task = self._loop.create_task(self._send(reply))
-                self._tasks.add(task)
-                task.add_done_callback(self._tasks.discard)
-        if len(self._buf) > MAX_LINE:
+            if self._overlong or len(line) + 1 > MAX_LINE:
+                self._overlong = False
+                self.rejected += 1
+                self._reply(frame(0, "ERR", 1, "line-too-long"))
+                continue
+            self._reply(self.handle(line))
+        if len(self._buf) >= MAX_LINE:  # no line end within the limit: the rest of it is dropped too
             self._buf = b""
-            self.rejected += 1
+            self._overlong = True
+
+    def _reply(self, reply: bytes | None) -> None:
+        if reply is not None and self._loop is not None:
+            task = self._loop.create_task(self._send(reply))
+            self._tasks.add(task)
+            task.add_done_callback(self._tasks.discard)
 
     async def _send(self, reply: bytes) -> None:
         faults = self.device.faults
@@ -84,6 +95,9 @@ class BoardServer:
         except BadReply:
             self.rejected += 1
             return frame(0, "ERR", 1, "bad-line")
+        if seq == 0:  # the board's own number: a host must not use it
+            self.rejected += 1
+            return frame(0, "ERR", 1, "seq-0-reserved")
         dev = self.device
         dev.sync()
         if fault := dev.faults.take("exception_reply"):
@@ -127,7 +141,12 @@ def _ok(action: Callable[[SimRigDevice, list[str]], object]) -> Callable[..., tu
 
 def _read(dev: SimRigDevice, args: list[str]) -> tuple[object, ...]:
     values = " ".join(f"{v:.1f}" for v in dev.plant.measured)
-    return ("P", dev.plant.t_ns // 1_000_000, values, dev.status_word())
+    t_ms = (dev.plant.t_ns - dev.t0_ns) // 1_000_000 % T_MS_WRAP  # since power-up, wrapping
+    return ("P", t_ms, values, dev.status_word())
+
+
+def _trig_width(args: list[str]) -> bool:
+    return not args or (len(args) == 1 and args[0].isdigit() and 1 <= int(args[0]) <= TRIG_MAX_MS)
 
 
 _COMMANDS: dict[str, _Command] = {
@@ -148,7 +167,10 @@ _COMMANDS: dict[str, _Command] = {
         _ok(lambda dev, args: dev.set_watchdog(int(args[0]))),
     ),
     "CLEAR": _Command(_none, _ok(lambda dev, args: dev.clear_trip())),
-    "TRIG": _Command(_none, _ok(lambda dev, args: dev.pulse_trigger())),
+    "TRIG": _Command(
+        _trig_width,
+        _ok(lambda dev, args: dev.pulse_trigger(float(args[0]) if args else float(TRIG_DEFAULT_MS))),
+    ),
 }
 
 

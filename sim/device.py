@@ -47,7 +47,9 @@ class SimRigDevice:
         self.trip_ns: int | None = None
         self.last_write_ns = clock()
         self.vent_coil = False
+        self.t0_ns = self.plant.t_ns  # power-up: the valve board's READ counts its t_ms from here
         self.trigger_pulses = 0
+        self.trigger_width_ms: float | None = None  # the width the last pulse asked for (TRIG <ms>)
         self.writes = 0
         self._holding: dict[int, int] = {}
         self._coils: dict[int, bool] = {}
@@ -71,6 +73,8 @@ class SimRigDevice:
         for f in self.faults.peek("leak"):
             p.leak[CHANNELS.index(f.params["channel"])] = True
         p.pump_failed = bool(self.faults.peek("pump_failure"))
+        if not self.tripped and self.faults.peek("device_trip") and self.faults.take("device_trip"):
+            self._trip(max(now, p.t_ns))  # the injected trip: as if the watchdog expired now
         if self.watchdog_ms and not self.tripped and now - self.last_write_ns > self.watchdog_ms * 1_000_000:
             # the trip happened at the deadline, not when we noticed it
             deadline = self.last_write_ns + self.watchdog_ms * 1_000_000
@@ -137,8 +141,9 @@ class SimRigDevice:
             self.plant.vent(self.vent_coil)
         self._fed()
 
-    def pulse_trigger(self) -> None:
+    def pulse_trigger(self, width_ms: float | None = None) -> None:
         self.trigger_pulses += 1
+        self.trigger_width_ms = width_ms
         self._fed()
 
     def status_word(self) -> int:
@@ -146,7 +151,7 @@ class SimRigDevice:
         word = 0
         if self.tripped:
             word |= 1 << s.watchdog_tripped
-        if bool(self.plant.relief_open.any()):
+        if bool(self.plant.relief_open.any()) or self.faults.peek("relief_open"):
             word |= 1 << s.relief_open
         if self.plant.pump_on and not self.plant.pump_failed:
             word |= 1 << s.pump_on
@@ -231,6 +236,7 @@ class SimRigDevice:
             "writes": self.writes,
             "vent_coil": self.vent_coil,
             "trigger_pulses": self.trigger_pulses,
+            "trigger_width_ms": self.trigger_width_ms,
             "status_word": self.status_word(),
         }
 

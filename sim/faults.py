@@ -10,6 +10,9 @@ Link faults act on replies (every endpoint: Modbus TCP, RTU over TCP, RTU on the
 - ``truncated_frame``: only the first half of the reply is sent.
 
 Plant faults: ``stuck_sensor`` (``channel``), ``leak`` (``channel``), ``pump_failure``.
+Device faults: ``device_trip`` (the device trips at once as if its watchdog had expired: every channel
+vents and status bit ``watchdog_tripped`` latches until a clear; acts once per count),
+``relief_open`` (status bit ``relief_open`` reported while the fault is on).
 Camera faults (forwarded to the simulated camera): ``camera_frozen``, ``camera_corrupt``.
 
 A fault with ``count = n`` acts on the next n replies and then clears itself; without a count it stays
@@ -28,8 +31,9 @@ from kinematics.names import CHANNELS
 
 LINK_FAULTS = ("no_reply", "late_reply", "exception_reply", "corrupt_frame", "truncated_frame")
 PLANT_FAULTS = ("stuck_sensor", "leak", "pump_failure")
+DEVICE_FAULTS = ("device_trip", "relief_open")
 CAMERA_FAULTS = ("camera_frozen", "camera_corrupt")
-FAULTS = LINK_FAULTS + PLANT_FAULTS + CAMERA_FAULTS
+FAULTS = LINK_FAULTS + PLANT_FAULTS + DEVICE_FAULTS + CAMERA_FAULTS
 _PARAMS = {"late_reply": {"delay_s"}, "exception_reply": {"code"}, "stuck_sensor": {"channel"}}
 _PARAMS["leak"] = {"channel"}
 

@@ -41,7 +41,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "paired with the pressures and reconstructed online, everything recorded to a run folder "
             "(trial.rrd, samples.csv, frames.csv, events.csv, summary.json). Ctrl-C once pauses at the next "
             "step boundary, twice vents and aborts. Exit code 0 when the trial completes, 2 for bad input "
-            "(nothing moved), 3 on a FAULT, 130 when aborted."
+            "(nothing moved), 3 on a FAULT (during the trial, or before it started: the rig unreachable, its link "
+            "lost), 130 when aborted."
         ),
     )
     p.add_argument("trial", type=Path, metavar="TRIAL", help="the trial.toml")
@@ -163,7 +164,7 @@ def execute_trial(
         stack.callback(runner.close)
         runner.start_loop()
         with _interrupts(runner, interactive):
-            run_dir = runner.start()
+            run_dir = _start(runner)
             if progress:
                 print(f"running {trial.name} → {run_dir}", file=sys.stderr, flush=True)
             _wait(runner, progress)
@@ -171,6 +172,24 @@ def execute_trial(
         summary = dict(runner.summary or {})
         summary["run_dir"] = str(run_dir)
         return summary
+
+
+def _start(runner: Any) -> Path | None:
+    """``runner.start()``; a refusal there is the rig's (the trial was checked before anything
+    connected): a link lost or a FAULT latched while idle, exit code 3, not bad input."""
+    from controller.errors import ControllerError  # lazy: CLI start-up time
+
+    try:
+        return runner.start()
+    except ControllerError as exc:
+        raise FaultBeforeStart(f"the trial did not start: {exc}") from None
+
+
+class FaultBeforeStart(Exception):
+    """The rig faulted before the trial started (nothing ran): exit code 3, as for a FAULT in a trial;
+    exit code 2 stays for bad input."""
+
+    exit_code = 3
 
 
 def _start_sim(stack: ExitStack, rig_path: Path, camera: bool, fps: float) -> SimProcess:
