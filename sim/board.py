@@ -140,9 +140,9 @@ def _ok(action: Callable[[SimRigDevice, list[str]], object]) -> Callable[..., tu
 
 
 def _read(dev: SimRigDevice, args: list[str]) -> tuple[object, ...]:
-    values = " ".join(f"{v:.1f}" for v in dev.plant.measured)
+    values = [f"{v:.1f}" for v in dev.plant.measured]
     t_ms = (dev.plant.t_ns - dev.t0_ns) // 1_000_000 % T_MS_WRAP  # since power-up, wrapping
-    return ("P", t_ms, values, dev.status_word())
+    return ("P", t_ms, *values, dev.status_word())
 
 
 def _trig_width(args: list[str]) -> bool:
