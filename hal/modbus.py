@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import logging
 import select
+import socket
 import time
 from collections.abc import Callable
 from typing import Any
@@ -153,9 +154,18 @@ class ModbusLink(OwnedLink):
 
     def _open_transport(self) -> None:
         client = self._make_client()
+        t = self.transport
+        if isinstance(client, ModbusTcpClient):
+            # the socket made here, not in client.connect(), which logs the reason and returns False:
+            # the fault names it (refused, reset, unreachable)
+            try:
+                client.socket = socket.create_connection((t.host, t.port), timeout=t.timeout_s)
+            except OSError as exc:
+                client.close()
+                raise ConnectionException(str(exc) or type(exc).__name__) from None
         if not client.connect():
             client.close()
-            raise ConnectionException(f"cannot connect to {self.transport.describe()}")
+            raise ConnectionException(f"cannot connect to {t.describe()}")
         self._client = client
 
     def _close_transport(self) -> None:
@@ -174,9 +184,10 @@ class ModbusLink(OwnedLink):
 
     def _cannot_connect(self, exc: BaseException) -> tuple[str, str]:
         where = self.transport.describe()
+        reason = str(exc).removeprefix("Modbus Error: ").removeprefix("[Connection] ")
         return (
-            f"cannot connect to {where}",
-            f"cannot connect to {where}: check that the device (or `softhand sim`) "
+            f"cannot connect to {where} ({reason})",
+            f"cannot connect to {where} ({reason}): check that the device (or `softhand sim`) "
             "is running and the address in rig.toml",
         )
 

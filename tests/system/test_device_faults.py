@@ -17,32 +17,26 @@ from pathlib import Path
 
 import pytest
 
-from tests.system.runhelp import rig_file, softhand, wait_for
+from tests.system.holdrun import run_holding
+from tests.system.runhelp import rig_file, wait_for
 from tests.system.simrig import ROOT, SimRig
 
 BOARD_TOML = ROOT / "examples" / "rigs" / "board.toml"
 
-HOLD = """\
-[trial]
-name = "hold for a device fault"
-[[steps]]
-kind = "set"
-pressures_kpa = { F1 = 40 }
-ramp_s = 0.2
-[[steps]]
-kind = "hold"
-duration_s = 8
-"""
-
-
 #: timeouts for a machine shared by many sessions (what these tests check is not how fast a link is)
 TOLERANT = {"timeout_s = 0.05": "timeout_s = 0.2", "sensor_timeout_s = 0.2": "sensor_timeout_s = 1.0"}
+#: a link that is lost after 2 attempts of 0.1 s: sooner than the loop watchdog's 0.25 s
+LOSABLE = {
+    "timeout_s = 0.05": "timeout_s = 0.1",
+    "retries = 2": "retries = 1",
+    "sensor_timeout_s = 0.2": "sensor_timeout_s = 1.0",
+}
 
 
 def rig_for(sim: SimRig, kind: str, folder: Path, tolerant: bool = True) -> Path:
     """A rig file for ``kind``'s endpoint of ``sim``: sim.toml for Modbus TCP, board.toml for the board;
-    ``tolerant``: with :data:`TOLERANT`'s timeouts."""
-    changes = TOLERANT if tolerant else {}
+    with :data:`TOLERANT`'s timeouts, or (not ``tolerant``) :data:`LOSABLE`'s."""
+    changes = TOLERANT if tolerant else LOSABLE
     if kind == "modbus-tcp":
         return rig_file(sim, folder, **changes)
     text = BOARD_TOML.read_text(encoding="utf-8")
@@ -55,27 +49,7 @@ def rig_for(sim: SimRig, kind: str, folder: Path, tolerant: bool = True) -> Path
 
 
 def start_run(sim: SimRig, kind: str, folder: Path, tolerant: bool = True):
-    """``softhand run`` of :data:`HOLD`, returned once the trial holds F1 up.
-
-    A run that ends first because its loop watchdog saw the loop stall (the 0.25 s loop watchdog on a
-    machine shared by many sessions: not what these tests are about) is started again, twice at most.
-    """
-    trial = folder / "hold.toml"
-    trial.write_text(HOLD, encoding="utf-8")
-    rig = rig_for(sim, kind, folder, tolerant)
-    for _ in range(3):
-        proc = softhand(
-            "run", str(trial), "--rig", str(rig), "--no-vision", "--out", str(folder / "runs"), "--json"
-        )
-        running = wait_for(
-            lambda: sim.truth()["pressure_kpa"][0] > 15.0 or proc.poll() is not None, 30.0, 0.05
-        )
-        if running and proc.poll() is None:
-            return proc
-        out, err = proc.communicate(timeout=60)
-        if "loop watchdog" not in out + err:
-            break
-    raise AssertionError(f"the trial did not start holding F1: {out[-1500:]} {err[-1500:]}")
+    return run_holding(sim, rig_for(sim, kind, folder, tolerant), folder)
 
 
 def event_rows(summary: dict) -> list[dict[str, str]]:
@@ -116,7 +90,7 @@ def test_a_device_that_trips_mid_trial_faults_the_run(
 @pytest.mark.parametrize("kind", ["modbus-tcp", "ascii-serial"])
 def test_after_a_lost_link_the_controllers_vent_reaches_the_device(tmp_path: Path, kind: str) -> None:
     with SimRig(board_pty=True) as sim:
-        proc = start_run(sim, kind, tmp_path, tolerant=False)  # the link's own timeouts: it is to be lost
+        proc = start_run(sim, kind, tmp_path, tolerant=False)  # the link is to be lost
         before = sim.control.device()
         assert not before["vent_coil"] and not before["tripped"]
         # the device hears every request and answers none: the link is lost, the port still writable
