@@ -55,8 +55,8 @@ class OwnedLink:
     #: whose watchdog vents the rig when the link gives up
     watchdog_phrase = "the device watchdog"
 
-    #: attempts of each request while the link warms up (its first connection, before the device
-    #: watchdog is armed): a slow first answer there is a slow start, not a dead device
+    #: attempts of each request while the link warms up (its first connection: the warm-up request and
+    #: the arming of the device watchdog): a slow first answer there is a slow start, not a dead device
     warm_up_attempts = 5
 
     def __init__(self, transport: Transport, thread_name: str) -> None:
@@ -147,18 +147,19 @@ class OwnedLink:
         self._ever_connected = True
         self._backoff.reset()
         self.stats.record_state("up")
+        # the first connection is patient (warm_up_attempts per request) through the warm-up and the
+        # hooks that arm the watchdog: a slow start is not a dead device
+        self._warming = first
         try:
             if first:
-                self._warming = True
-                try:
-                    self._warm_up()
-                finally:
-                    self._warming = False
+                self._warm_up()
             for hook in self.on_connect:
                 hook()
         except HalError:
             self._drop()
             raise
+        finally:
+            self._warming = False
 
     def _ensure_connected(self) -> None:
         if self._is_open():

@@ -148,8 +148,14 @@ class ModbusLink(OwnedLink):
                 stopbits=t.stopbits,
                 **common,
             )
-        # The link decides when a connection is dead, not pymodbus' no-response counter.
+        # The link decides when a connection is dead, not pymodbus' no-response counter. pymodbus 3.16's
+        # setter changes only the counter's reset value: until a first reply, the counter it starts
+        # with (retries + 3 = 3) still closes the connection after 4 timeouts (a slow start looked like
+        # a dead device: "No response received ... CLOSING CONNECTION"), so the counter is set too.
         client.set_max_no_responses(1 << 30)
+        transaction = getattr(client, "transaction", None)
+        if transaction is not None and hasattr(transaction, "count_until_disconnect"):
+            transaction.count_until_disconnect = 1 << 30
         return client
 
     def _open_transport(self) -> None:
