@@ -31,7 +31,7 @@ SHORT = '[trial]\nname = "start-up"\n[[steps]]\nkind = "hold"\nduration_s = 0.1\
 
 class GilHog:
     """A thread that holds the interpreter lock ~20-40 ms at a time (sorting a long list is one C call
-    that never lets go), with short breaks, until stopped."""
+    that never lets go), every 0.1 s, until stopped: the stall the main thread's imports made."""
 
     def __init__(self) -> None:
         self.data = list(range(300_000, 0, -1))
@@ -39,7 +39,7 @@ class GilHog:
         self.thread = threading.Thread(target=self._run, daemon=True)
 
     def _run(self) -> None:
-        while not self.stop.wait(0.005):
+        while not self.stop.wait(0.1):
             sorted(self.data)
 
     def __enter__(self) -> GilHog:
