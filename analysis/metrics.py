@@ -88,7 +88,8 @@ def _run_metrics(result: AnalysisResult) -> dict[str, Any]:
         "frames_failed": failed,
         "reconstruction_rate": 1.0 - failed / run.n_frames,
         "duration_s": float(run.time_s[-1] - run.time_s[0]),
-        "final_state": run.summary.get("final_state"),
+        # a run cut off by a crash has none of its own (summary.json says complete: false)
+        "final_state": run.summary.get("final_state") or ("cut off" if run.cut_off else None),
         "faults": [
             {"time_s": e.time_s, "source": e.name, "detail": e.detail}
             for e in run.events

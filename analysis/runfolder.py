@@ -70,6 +70,12 @@ class RunData:
         return int(self.frame.size)
 
     @property
+    def cut_off(self) -> bool:
+        """Whether the run was cut off: summary.json still says ``complete: false`` (its controller ended
+        without closing the folder, e.g. killed)."""
+        return self.summary.get("complete") is False
+
+    @property
     def marks(self) -> list[Event]:
         return sorted((e for e in self.events if e.kind == "mark"), key=lambda e: e.time_s)
 

@@ -35,6 +35,14 @@ def _header(result: AnalysisResult, metrics: dict[str, Any]) -> list[Block]:
             f"(reconstruction rate {run['reconstruction_rate']:.1%}).",
         )
     )
+    if run["final_state"] == "cut off":
+        b.append(
+            (
+                "p",
+                "**Cut off:** the controller ended without closing the run folder (summary.json says "
+                "`complete: false`, e.g. it was killed): the tables end at their last flush before the end.",
+            )
+        )
     if run["faults"]:
         listed = "; ".join(f"{f['time_s']:.2f} s {f['source']}: {f['detail']}" for f in run["faults"])
         state = f" The run ended in state `{run['final_state']}`." if run["final_state"] else ""

@@ -1,9 +1,13 @@
 """The run folder of one trial: ``trial.rrd``, ``samples.csv``, ``frames.csv``, ``events.csv``, ``summary.json``.
 
 The control loop and the reconstruction worker only enqueue (:meth:`Recorder.sample`, :meth:`frame`,
-:meth:`event`); a writer thread appends the rows and logs to rerun every ``flush_interval_s`` and flushes
-both, so a crash (even SIGKILL) loses at most the last interval (frames: at most the reorder window).
-``summary.json`` is written when the folder opens (``"complete": false``) and rewritten when it closes.
+:meth:`event`); a writer thread appends the rows and logs to rerun twice per ``flush_interval_s`` and
+flushes both, so a crash (even SIGKILL) loses at most ``flush_interval_s`` (the other half of it covers the
+cycle in flight and the batch being written; frames: at most the reorder window). ``summary.json`` is
+written when the folder opens (``"complete": false``), again once the trial's clock is known (``clock``:
+its time zero on the machine's monotonic clock, so another process's log lines up with ``time_s`` even
+after a crash) and when it closes. A recording cut by a crash has no footer: ``analysis.recovery``
+repairs it with rerun's own tool when the folder is next opened.
 
 frames.csv rows are written in frame order: a frame announced with :meth:`Recorder.expect` (the online
 reconstruction does so when it takes a frame) holds back the rows of later frames until its own record
@@ -41,6 +45,7 @@ from typing import Any
 import numpy as np
 import rerun as rr
 
+from analysis.recovery import lock_as_writer
 from controller.events import RunnerState
 from controller.summary import build_summary
 from controller.summary import write_summary as write_summary_file
@@ -75,7 +80,9 @@ class _Counts:
 class Recorder:
     """Writes one run folder. ``calib`` (a :class:`vision.calib.Calibration`) places the detections in the
     recording; ``image_every`` logs every n-th camera image (0: none); a frame waits at most
-    ``reorder_window_s`` (and behind at most ``reorder_max`` held rows) for an earlier expected one."""
+    ``reorder_window_s`` (and behind at most ``reorder_max`` held rows) for an earlier expected one.
+    ``flush_interval_s`` is the promise, s: a crash loses at most that much of the samples and events
+    (the writer flushes every half of it)."""
 
     def __init__(
         self,
@@ -120,6 +127,8 @@ class Recorder:
         self._expected: set[int] = set()
         self._held: list[tuple[int, int, FrameRecord, np.ndarray | None, float]] = []
         self._tie = itertools.count()
+        # the trial's time zero on time.monotonic_ns(), as the records show it (writer thread only reads)
+        self._t0 = _TimeZero()
 
     # -- lifecycle --------------------------------------------------------------------------------
     def open(self) -> Recorder:
@@ -129,6 +138,9 @@ class Recorder:
         self._files = {
             k: (self.run_dir / f"{k}.csv").open("wb", buffering=0) for k in ("samples", "frames", "events")
         }
+        # held until close (or the process's end, however it ends): a live folder is told from a crashed
+        # one, and analysis.recovery never repairs a recording still being written
+        lock_as_writer(self._files["samples"])
         self._buffers = {k: io.StringIO() for k in self._files}
         self._writers = {k: csv.writer(b, lineterminator="\n") for k, b in self._buffers.items()}
         self._writers["frames"] = frames_table(self._buffers["frames"])
@@ -159,22 +171,26 @@ class Recorder:
         self._drain(final=True)
         if summary:
             self.extra.update(summary)
-        for f in self._files.values():
-            f.close()
         if self.rec is not None:
             self.rec.flush(timeout_sec=10.0)
             self.rec.disconnect()
         self.write_summary(complete=True)
+        # last: closing samples.csv lets go of the writer's lock, once the footer and summary are written
+        for f in self._files.values():
+            f.close()
 
     # -- producers (any thread, never block) --------------------------------------------------------
     def sample(
         self, cycle: int, t_s: float, state: RunnerState, sp: np.ndarray, p: np.ndarray, out: np.ndarray
     ) -> None:
+        self._t0.seen(t_s)
         self._samples.append((cycle, t_s, state, sp, p, out))
 
     def event(self, t_s: float, kind: str, name: str, detail: str = "") -> None:
         if kind not in EVENT_KINDS:
             raise ValueError(f"event kind {kind!r} is not one of {', '.join(EVENT_KINDS)}")
+        if kind == "state":  # stamped with the time they happen (a step's event carries its plan's)
+            self._t0.seen(t_s)
         if kind == "fault":
             self.faults.append({"time_s": round(t_s, 6), "reason": detail or name})
         self._events.append((t_s, kind, name, detail))
@@ -192,7 +208,7 @@ class Recorder:
     def _run(self) -> None:
         # a fixed schedule, counted from the start: the drain's own time does not stretch the period, so a
         # crash loses at most one interval (a late drain skips to the next slot instead of bunching up)
-        period = self.flush_interval_s
+        period = self.flush_interval_s / 2
         start = time.monotonic()
         while not self._stop.wait(max(next_flush(start, period, time.monotonic()) - time.monotonic(), 0.0)):
             self._drain()
@@ -219,6 +235,8 @@ class Recorder:
                         self._frame_logger.log(record, image)
                 # hand the batch to rerun's file sink now (non-blocking), so a crash loses one interval
                 self.rec.flush(timeout_sec=0.0)
+            if not final and self._t0.news():
+                self.write_summary(complete=False)  # the clock, so a crash leaves it in the folder
 
     def _release(
         self, arrived: list[tuple[FrameRecord, np.ndarray | None, float]], final: bool
@@ -314,6 +332,8 @@ class Recorder:
 
     # -- summary -------------------------------------------------------------------------------------
     def write_summary(self, complete: bool) -> None:
+        if self._t0.ns is not None:
+            self.extra["clock"] = self._t0.summary()
         summary = build_summary(
             complete=complete,
             application_id=APPLICATION_ID,
@@ -326,6 +346,36 @@ class Recorder:
             extra=self.extra,
         )
         write_summary_file(self.run_dir, summary)
+
+
+class _TimeZero:
+    """The trial's time zero on ``time.monotonic_ns()`` (the machine's one clock), from the records: each
+    record made at ``t_s`` and handed over now says time zero is at most ``now - t_s``; the least of those
+    is late only by the time from a record's making to its hand-over (the state change at the start is
+    handed over in the same cycle, so well under a millisecond as a rule). Any thread."""
+
+    #: a later, smaller bound is written to summary.json only when it is this much earlier, ns
+    SIGNIFICANT_NS = 1_000_000
+
+    def __init__(self) -> None:
+        self.ns: int | None = None
+        self._written: int | None = None
+
+    def seen(self, t_s: float) -> None:
+        bound = time.monotonic_ns() - round(t_s * 1e9)
+        if self.ns is None or bound < self.ns:  # a race between two threads keeps a valid bound either way
+            self.ns = bound
+
+    def news(self) -> bool:
+        """Whether the bound is new or has moved by a significant amount since the last call said so."""
+        ns = self.ns
+        if ns is None or (self._written is not None and self._written - ns < self.SIGNIFICANT_NS):
+            return False
+        self._written = ns
+        return True
+
+    def summary(self) -> dict[str, Any]:
+        return {"source": "time.monotonic_ns", "time_zero_ns": self.ns}
 
 
 def next_flush(start: float, period: float, now: float) -> float:

@@ -15,7 +15,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "trial.rrd) and "
             "write report.md, report.html, metrics.json and PNG plots; the analysis series go to "
             "RUN/analysis.rrd (DIR/analysis.rrd with --out, leaving the run folder as it is) "
-            "under the run's recording id, so `rerun RUN/trial.rrd RUN/analysis.rrd` shows them together."
+            "under the run's recording id, so `rerun RUN/trial.rrd RUN/analysis.rrd` shows them together. "
+            "A run cut off by a crash is said first, and its trial.rrd repaired (kept as trial.rrd.partial)."
         ),
     )
     p.add_argument("run", type=Path, metavar="RUN", help="the run folder")
@@ -41,7 +42,12 @@ def run(args: argparse.Namespace) -> int:
     from analysis.errors import AnalysisError
     from analysis.human import generate_human_for_run, save_human
     from analysis.pipeline import analyze_run
+    from analysis.recovery import check_run_folder
 
+    # a run cut off by a crash is said first, and its recording repaired (not with --out, which leaves
+    # the run folder as it is)
+    for line in check_run_folder(args.run, repair=args.out is None):
+        print(f"note: {line}")
     human = args.human
     if args.generate_human:
         if human is not None:

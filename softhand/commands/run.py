@@ -80,7 +80,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description=(
             "Open RUN/trial.rrd (with RUN/analysis.rrd when present) in the rerun viewer. The viewer's "
             "servers listen on loopback unless --bind says otherwise; on a machine without a display, use "
-            "--web and open the printed address in a browser."
+            "--web and open the printed address in a browser. A recording cut off by a crash (no footer) "
+            "is repaired first with rerun's own tool, the cut file kept as trial.rrd.partial."
         ),
         epilog="examples: softhand replay runs/20261217-061500-bidirectional-grasp\n"
         "          softhand replay runs/20261217-061500-bidirectional-grasp --web",
@@ -392,9 +393,14 @@ def print_summary(s: dict[str, Any]) -> None:
 
 
 def replay(args: argparse.Namespace) -> int:
+    from analysis.recovery import check_run_folder, repair_recording
     from controller.errors import ControllerError  # lazy: CLI start-up time
 
     path = args.run_dir
+    # a recording cut off by a crash is repaired first (rerun's own tool; the cut file kept), and said
+    notes = [repair_recording(path)] if path.suffix == ".rrd" else check_run_folder(path)
+    for line in filter(None, notes):
+        print(f"note: {line}")
     files = [path] if path.suffix == ".rrd" else [path / "trial.rrd", path / "analysis.rrd"]
     files = [f for f in files if f.exists()]
     if not files:
