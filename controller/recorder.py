@@ -233,7 +233,7 @@ class Recorder:
                 if self._frame_logger is not None:
                     for record, image in frames:
                         self._frame_logger.log(record, image)
-                # hand the batch to rerun's file sink now (non-blocking), so a crash loses one interval
+                # hand the batch to rerun's file sink now (non-blocking), so a crash loses half an interval
                 self.rec.flush(timeout_sec=0.0)
             if not final and self._t0.news():
                 self.write_summary(complete=False)  # the clock, so a crash leaves it in the folder

@@ -242,3 +242,45 @@ def test_the_tables_are_on_disk_before_rerun_gets_the_batch(tmp_path, monkeypatc
         rec.sample(k, k / 100, RunnerState.RUNNING, v, v, v)
     rec.close()
     assert seen and seen[0] == 20, f"rerun got the batch before the CSV held it: {seen}"
+
+
+def test_the_trial_clock_reaches_the_summary_while_it_runs(tmp_path):
+    # the trial's time zero on the machine's monotonic clock: another process's log (the simulator's, a
+    # device's) lines up with time_s through it, also after a crash, so it is written as soon as known
+    t0 = time.monotonic_ns()
+    rec = Recorder(tmp_path / "run", rig=RIG, flush_interval_s=0.05, rrd=False).open()
+    try:
+        rec.event((time.monotonic_ns() - t0) / 1e9, "state", "running", "started")
+        v = np.zeros(9)
+        for k in range(5):
+            rec.sample(k, (time.monotonic_ns() - t0) / 1e9, RunnerState.RUNNING, v, v, v)
+        handed_over = time.monotonic_ns()
+
+        def written():
+            return json.loads((tmp_path / "run" / "summary.json").read_text()).get("clock")
+
+        assert poll(written)
+        clock = written()
+        # an upper bound of the true time zero, and never later than the records handed over
+        assert clock["source"] == "time.monotonic_ns" and t0 <= clock["time_zero_ns"] <= handed_over
+    finally:
+        rec.close({"final_state": "done"})
+    assert json.loads((tmp_path / "run" / "summary.json").read_text())["clock"]["time_zero_ns"] >= t0
+
+
+def test_the_writer_flushes_twice_per_promised_interval(tmp_path, monkeypatch):
+    # a kill just before a flush also loses the cycle in flight and the batch being written: the half left
+    # over keeps the promise (flush_interval_s) whole
+    import controller.recorder as recorder_module
+
+    periods: list[float] = []
+
+    def spy(start, period, now):
+        periods.append(period)
+        return start + 3600.0  # no drain until close
+
+    monkeypatch.setattr(recorder_module, "next_flush", spy)
+    rec = Recorder(tmp_path / "run", rig=RIG, flush_interval_s=0.2, rrd=False).open()
+    assert poll(lambda: periods)
+    rec.close()
+    assert periods[0] == pytest.approx(0.1)
