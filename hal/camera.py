@@ -9,6 +9,10 @@ reader keeps reconnecting a stream that hung or closed, and the message says so)
 
 A frame that cannot be decoded (an unreadable image in a folder) is still delivered, with
 ``image = None`` and the reason in ``problem``, so the pipeline can log it and go on.
+
+:func:`check_frame_size` is the guard of a file source before anything is reconstructed from it: every
+image of a folder (by its header) and a video (by its stream) must be the size a calibration is for,
+else one :class:`CameraError` line names the first file that is not and both sizes.
 """
 
 from __future__ import annotations
@@ -27,6 +31,7 @@ from hal.errors import HalError
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
 URL_SCHEMES = ("http://", "https://", "rtsp://", "rtsps://")
+_EXIF_ORIENTATION = 0x0112  # the EXIF tag of how to turn the stored image for display
 
 
 class CameraError(HalError):
@@ -99,7 +104,7 @@ class ImageFolderSource(CameraSource):
         path = self.files[self._next]
         index = self._next
         self._next += 1
-        image = cv2.imread(str(path), cv2.IMREAD_COLOR)
+        image = imread_quiet(path)
         stamp = time.monotonic_ns()
         if image is None:
             return Frame(
@@ -109,6 +114,40 @@ class ImageFolderSource(CameraSource):
 
     def close(self) -> None:
         self._next = len(self.files)
+
+    def sizes(self) -> Iterator[tuple[Path, tuple[int, int] | None]]:
+        """Each image's (width, height) px in name order, from its header (Pillow, without decoding the
+        pixels); a file Pillow cannot place is decoded by OpenCV, and None if that fails too."""
+        from PIL import Image, UnidentifiedImageError  # lazy: only the offline check reads headers
+
+        for path in self.files:
+            try:
+                with Image.open(path) as im:
+                    w, h = int(im.width), int(im.height)
+                    # OpenCV turns an image as its EXIF orientation says: a quarter turn swaps the sides
+                    turned = im.getexif().get(_EXIF_ORIENTATION) in (5, 6, 7, 8)
+                yield path, (h, w) if turned else (w, h)
+                continue
+            except (OSError, UnidentifiedImageError, Image.DecompressionBombError, ValueError):
+                pass
+            image = imread_quiet(path)
+            yield path, None if image is None else (image.shape[1], image.shape[0])
+
+
+_IMREAD_LOCK = threading.Lock()
+
+
+def imread_quiet(path: Path) -> np.ndarray | None:
+    """``cv2.imread`` (BGR) without OpenCV's own log lines on stderr for a damaged file: the caller says
+    what is wrong with it, once, where it belongs (a frame's problem, a counted warning)."""
+    log = cv2.utils.logging
+    with _IMREAD_LOCK:  # the log level is process-wide
+        level = log.getLogLevel()
+        log.setLogLevel(log.LOG_LEVEL_SILENT)
+        try:
+            return cv2.imread(str(path), cv2.IMREAD_COLOR)
+        finally:
+            log.setLogLevel(level)
 
 
 class VideoFileSource(CameraSource):
@@ -128,6 +167,11 @@ class VideoFileSource(CameraSource):
         self.fps = float(self.cap.get(cv2.CAP_PROP_FPS)) or None
         self.description = f"video file {self.path}"
         self._index = 0
+
+    def frame_size(self) -> tuple[int, int] | None:
+        """The stream's (width, height) px as the container says, or None when it does not say."""
+        w, h = int(self.cap.get(cv2.CAP_PROP_FRAME_WIDTH)), int(self.cap.get(cv2.CAP_PROP_FRAME_HEIGHT))
+        return (w, h) if w > 0 and h > 0 else None
 
     def read(self, timeout_s: float | None = None) -> Frame:
         ok, image = self.cap.read()
@@ -255,3 +299,33 @@ def open_source(spec: int | str | Path, timeout_s: float = 2.0) -> CameraSource:
     raise CameraError(
         f"camera source {text!r}: not a device index, an http/rtsp URL, a folder of images or a video file"
     )
+
+
+def check_frame_size(source: CameraSource, width: int, height: int, expected_by: str) -> list[Path]:
+    """Before any frame is read: raise :class:`CameraError` naming the first image of a folder (or the
+    video) that is not ``width``×``height`` px, the size ``expected_by`` (e.g. the calibration file) is for.
+    Returns the images of a folder that cannot be read at all (each still gives a frame whose ``problem``
+    says so); a folder with no readable image is refused. Live sources are checked frame by frame
+    downstream (their size can only be known from a frame)."""
+    want = f"{width}×{height}"
+    fix = f"give the frames of the camera {expected_by} was made for, or that camera's calibration"
+    if isinstance(source, VideoFileSource):
+        size = source.frame_size()
+        if size is not None and size != (width, height):
+            raise CameraError(
+                f"{source.path}: its frames are {size[0]}×{size[1]} but {expected_by} is for {want}; {fix}"
+            )
+        return []
+    if not isinstance(source, ImageFolderSource):
+        return []
+    unreadable = []
+    for path, size in source.sizes():
+        if size is None:
+            unreadable.append(path)
+        elif size != (width, height):
+            raise CameraError(f"{path}: {size[0]}×{size[1]} but {expected_by} is for {want}; {fix}")
+    if len(unreadable) == len(source.files):
+        raise CameraError(
+            f"{source.folder}: none of its {len(source.files)} images can be read (first: {unreadable[0].name})"
+        )
+    return unreadable

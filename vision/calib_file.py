@@ -37,7 +37,10 @@ class ViewTable(Strict):
     u_axis: Axis
     v_axis: Axis
     mm_per_px: Annotated[float, Field(gt=0, le=1000)]
-    origin_px: Annotated[list[float], Field(min_length=2, max_length=2)]
+    # a pixel position: it may lie outside the view's region, not outside what a frame can hold
+    origin_px: Annotated[
+        list[Annotated[float, Field(ge=-65535, le=65535)]], Field(min_length=2, max_length=2)
+    ]
 
 
 class ViewsTable(Strict):

@@ -25,7 +25,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description=(
             "Reconstruct every frame of SOURCE (a video file or a folder of images) with the rig's "
             "calibration; write frames.csv (docs/run-folder.md) and trial.rrd (rerun) into --out. "
-            + RECONSTRUCTED
+            "Every image (or the video) must be the size the calibration is for, else exit 2 before "
+            "anything is reconstructed; an image that cannot be read is skipped, its row saying so, and "
+            "counted in a warning. " + RECONSTRUCTED
         ),
     )
     p.add_argument("source", help="video file or folder of images")
@@ -80,7 +82,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def _reconstruct(args: argparse.Namespace) -> int:
     # here, not at the top: every softhand command would load rerun (2.7 s measured, -X importtime) and
     # the camera sources (0.1 s) at start-up for this one command's sake
-    from hal.camera import CameraEnded, open_source
+    from hal.camera import CameraEnded, check_frame_size, open_source
     from vision.rerun_log import FrameLogger, open_recording
 
     calib = load_calib(args.calib)
@@ -89,6 +91,11 @@ def _reconstruct(args: argparse.Namespace) -> int:
         print(f"softhand: error: {source}: no such video file or folder", file=sys.stderr)
         return 2
     src = open_source(source)
+    try:  # every image's size before anything is reconstructed (one line naming the first misfit)
+        check_frame_size(src, calib.width, calib.height, str(args.calib))
+    except BaseException:
+        src.close()
+        raise
     model = HandModel()
     database, _, _ = load_workspace(model)
     recon = Reconstructor(calib, model, database, detector=detector_from_calib(calib))
@@ -98,6 +105,7 @@ def _reconstruct(args: argparse.Namespace) -> int:
     rec = open_recording(out / "trial.rrd", calib=calib)
     logger = FrameLogger(rec, calib, model, image_every=args.image_every)
     n = n_ok = 0
+    unreadable: list[str] = []
     with (
         frame_progress(quiet=args.quiet) as progress,
         (out / "frames.csv").open("w", newline="", encoding="utf-8") as fh,
@@ -111,6 +119,8 @@ def _reconstruct(args: argparse.Namespace) -> int:
                 except CameraEnded:
                     break
                 record = recon.reconstruct(frame.image, frame.index)
+                if frame.image is None:
+                    unreadable.append(frame.name or f"frame {frame.index}")
                 if frame.problem:
                     record.failure = frame.problem
                 record.time_s = frame.index / fps
@@ -125,6 +135,12 @@ def _reconstruct(args: argparse.Namespace) -> int:
             rec.disconnect()
     rate = n_ok / n if n else 0.0
     print(f"{n} frames, {n_ok} reconstructed ({100 * rate:.1f} %): {out / 'frames.csv'}, {out / 'trial.rrd'}")
+    if unreadable:  # skipped, each with its row saying so: one bad file does not cost a whole take
+        print(
+            f"softhand: warning: {len(unreadable)} of {n} images could not be read and were skipped "
+            f"(their rows in frames.csv say so; first: {unreadable[0]})",
+            file=sys.stderr,
+        )
     return 0 if n else 1
 
 

@@ -57,7 +57,9 @@ def test_a_controller_killed_in_a_hold_loses_at_most_the_promise_and_its_folder_
     trial = tmp_path / "trial.toml"
     trial.write_text(HOLD_100, encoding="utf-8")
     with SimRig() as sim:
-        rig = rig_file(sim, tmp_path)
+        # 100 ms a Modbus attempt (sim.toml: 50): this shared machine's stalls of the sim process must not
+        # end the trial with a lost link before the kill this test is about
+        rig = rig_file(sim, tmp_path, **{"timeout_s = 0.05": "timeout_s = 0.1"})
         out = tmp_path / "runs"
         proc = softhand("run", str(trial), "--rig", str(rig), "--out", str(out), "--no-vision")
         try:

@@ -74,14 +74,16 @@ def test_reconstruct_a_folder_of_images(tmp_path):
         cv2.imwrite(str(folder / f"frame_{k:03d}.png"), img)
     (folder / "frame_005.png").write_bytes(b"\x89PNG\r\n\x1a\n not really")  # a damaged file
     cv2.imwrite(str(folder / "frame_006.png"), np.zeros((960, 1280, 3), np.uint8))  # lights off
-    cv2.imwrite(str(folder / "frame_007.png"), np.zeros((480, 640, 3), np.uint8) + 90)  # another camera
     out = tmp_path / "run"
     proc = _run(folder, out, tmp_path / "cache")
     assert proc.returncode == 0, proc.stderr
-    assert "8 frames" in proc.stdout
+    assert "7 frames" in proc.stdout
+    # the damaged file is skipped and counted, its row says why
+    assert "softhand: warning: 1 of 7 images could not be read and were skipped" in proc.stderr
+    assert "first: frame_005.png" in proc.stderr
     cols, rows = _read_rows(out / "frames.csv")
     assert cols == analysis_columns()
-    assert [int(r["frame"]) for r in rows] == list(range(8))
+    assert [int(r["frame"]) for r in rows] == list(range(7))
     for (cfg, _), row in zip(frames, rows[:5], strict=True):
         assert row["failure"] == "" and row["ok"] == "1", row["failure"]
         got = [float(row[f"{f}_theta_deg"]) for f in FINGERS]
@@ -89,7 +91,6 @@ def test_reconstruct_a_folder_of_images(tmp_path):
         assert row["F1_pressure_kpa"] == "" and row["P3_setpoint_kpa"] == ""  # unknown offline: empty
     assert "not a readable image" in rows[5]["failure"]
     assert "black frame" in rows[6]["failure"]
-    assert "640×480" in rows[7]["failure"]
     for row in rows[5:]:
         assert row["ok"] == "0" and row["F1_theta_deg"] == "" and row["F1_tip_x_mm"] == ""
 
@@ -149,3 +150,47 @@ def test_a_missing_source_is_one_clear_line(tmp_path):
     assert proc.returncode == 2
     assert "no such video file or folder" in proc.stderr
     assert "Traceback" not in proc.stderr
+
+
+@pytest.mark.timeout(120)
+def test_frames_of_another_size_are_refused_before_anything_is_reconstructed(tmp_path):
+    """Images (or a video) of another camera than the calibration's: exit 2, one line naming the first
+    file that does not fit and both sizes; no output written."""
+    folder = tmp_path / "images"
+    folder.mkdir()
+    for k in range(3):
+        cv2.imwrite(str(folder / f"small_{k}.png"), np.full((480, 640, 3), 90, np.uint8))
+    proc = _run(folder, tmp_path / "run", tmp_path / "cache")
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    line = f"softhand: error: {folder / 'small_0.png'}: 640×480 but {default_calib_path()} is for 1280×960"
+    assert proc.stderr.startswith(line) and proc.stderr.count("\n") == 1, proc.stderr
+    assert not (tmp_path / "run").exists()
+    # one misfit in a folder of the right size is named the same way
+    mixed = tmp_path / "mixed"
+    mixed.mkdir()
+    for k, (_, img) in enumerate(_frames(2)):
+        cv2.imwrite(str(mixed / f"frame_{k}.png"), img)
+    cv2.imwrite(str(mixed / "frame_1a.jpg"), np.full((600, 800, 3), 90, np.uint8))
+    proc = _run(mixed, tmp_path / "run", tmp_path / "cache")
+    assert proc.returncode == 2 and f"{mixed / 'frame_1a.jpg'}: 800×600 but" in proc.stderr, proc.stderr
+    video = tmp_path / "small.avi"
+    writer = cv2.VideoWriter(str(video), cv2.VideoWriter.fourcc(*"MJPG"), 25.0, (640, 480))
+    assert writer.isOpened()
+    for _ in range(3):
+        writer.write(np.full((480, 640, 3), 90, np.uint8))
+    writer.release()
+    proc = _run(video, tmp_path / "run", tmp_path / "cache")
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    assert proc.stderr.startswith(f"softhand: error: {video}: its frames are 640×480 but ") and (
+        proc.stderr.count("\n") == 1
+    ), proc.stderr
+
+
+def test_a_folder_of_unreadable_images_is_refused(tmp_path):
+    folder = tmp_path / "images"
+    folder.mkdir()
+    for k in range(2):
+        (folder / f"frame_{k}.png").write_bytes(b"\x89PNG\r\n\x1a\n not really")
+    proc = _run(folder, tmp_path / "run", tmp_path / "cache")
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1, proc.stderr
+    assert "none of its 2 images can be read (first: frame_0.png)" in proc.stderr

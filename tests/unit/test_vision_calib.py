@@ -90,3 +90,36 @@ def test_frame_of_the_wrong_size_is_refused():
         c.check_frame(np.zeros((480, 640, 3), np.uint8))
     with pytest.raises(VisionError, match="uint8"):
         c.check_frame(np.zeros((960, 1280, 3), np.float32))
+
+
+@pytest.mark.parametrize(
+    ("find", "replace", "words"),
+    [
+        # issue 15, item 3: each of these reconstructed "100 %" or "0 reconstructed" with exit 0
+        ("origin_px = [211.5, 190.0]", "origin_px = [nan, 190.0]", ["views.top.origin_px", "finite number"]),
+        ("origin_px = [211.5, 190.0]", "origin_px = [inf, 190.0]", ["views.top.origin_px", "finite number"]),
+        ("origin_px = [211.5, 190.0]", "origin_px = [1e300, 190.0]", ["views.top.origin_px", "≤ 65535"]),
+        (
+            "fingertip_rgb = [255, 140, 0]",
+            "fingertip_rgb = [300, 140, -5]",
+            ["markers.fingertip_rgb", "≤ 255"],
+        ),
+        ("marker_radius_mm = 8.0", "marker_radius_mm = -8.0", ["markers.marker_radius_mm", "positive"]),
+        ("marker_radius_mm = 8.0", "marker_radius_mm = 0.0", ["markers.marker_radius_mm", "positive"]),
+        ('flip = "horizontal"', 'flipp = "both"', ["flipp", "did you mean flip?"]),
+        ("[image]", "[imagee]", ["imagee", "did you mean image?"]),
+    ],
+)
+def test_the_bad_calibrations_of_the_reliability_issue_are_refused_in_one_line(
+    tmp_path, find, replace, words
+):
+    text = default_calib_path().read_text(encoding="utf-8")
+    assert find in text
+    path = tmp_path / "calib.toml"
+    path.write_text(text.replace(find, replace, 1), encoding="utf-8")
+    with pytest.raises(VisionError) as info:
+        load_calib(path)
+    message = str(info.value)
+    assert message.startswith(f"{path}:") and "\n" not in message, message
+    for w in words:
+        assert w in message, message
