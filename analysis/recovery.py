@@ -92,7 +92,11 @@ def footer_problem(path: Path) -> str:
             RrdReader(path).store()
         except RuntimeError as exc:
             text = str(exc)
-            return "no footer" if "without footer" in text else f"unreadable ({text.rsplit(': ', 1)[-1]})"
+            if "without footer" in text:
+                return "no footer"
+            if "exceeds file size" in text:
+                return "no footer and its last message cut short"
+            return f"unreadable ({text.rsplit(': ', 1)[-1]})"
         except ValueError:
             return "no recording in it"
     return ""

@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from analysis.errors import AnalysisError
+from checked import FileProblems, read_text
 from kinematics.names import CHANNELS, FINGERS, PALM, frame_columns
 
 EVENT_KINDS = ("state", "step", "mark", "fault", "info")
@@ -148,7 +149,9 @@ def _read_csv(path: Path, required: list[str]) -> tuple[list[str], list[dict[str
     except FileNotFoundError:
         raise AnalysisError(f"{path} does not exist; is this a softhand run folder?") from None
     except UnicodeDecodeError as exc:
-        raise AnalysisError(f"{path}: not a UTF-8 text table ({exc})") from None
+        raise AnalysisError(f"{path}: not a UTF-8 text table ({exc.reason} at byte {exc.start})") from None
+    except csv.Error as exc:  # a NUL byte (binary data), a field over the csv module's limit, ...
+        raise AnalysisError(f"{path} line {reader.line_num}: not a CSV table of ours ({exc})") from None
     return header, rows
 
 
@@ -272,6 +275,24 @@ def read_samples(path: Path) -> dict[str, np.ndarray] | None:
     return out
 
 
+def read_summary(path: Path) -> dict[str, Any]:
+    """summary.json through the guarded read ({} when absent); bad bytes, syntax, nesting or a top level
+    that is not an object are an :class:`AnalysisError` naming the file."""
+    if not path.exists():
+        return {}
+    try:
+        summary = json.loads(read_text(path, "summary.json of a run"))
+    except FileProblems as exc:
+        raise AnalysisError(str(exc)) from None
+    except json.JSONDecodeError as exc:
+        raise AnalysisError(f"{path}: not valid JSON ({exc})") from None
+    except RecursionError:
+        raise AnalysisError(f"{path}: nested too deeply to be a summary of ours") from None
+    if not isinstance(summary, dict):
+        raise AnalysisError(f"{path}: expected a JSON object at the top level")
+    return summary
+
+
 def read_run(path: str | Path) -> RunData:
     """Read the run folder at ``path`` (frames.csv required; events, samples and summary when present)."""
     path = Path(path)
@@ -283,15 +304,7 @@ def read_run(path: str | Path) -> RunData:
     def masked(f: str, key: str) -> np.ndarray:
         return np.where(finger_ok[f], cols[key], np.nan)
 
-    summary: dict[str, Any] = {}
-    summary_path = path / "summary.json"
-    if summary_path.exists():
-        try:
-            summary = json.loads(summary_path.read_text(encoding="utf-8"))
-        except json.JSONDecodeError as exc:
-            raise AnalysisError(f"{summary_path}: not valid JSON ({exc})") from None
-        if not isinstance(summary, dict):
-            raise AnalysisError(f"{summary_path}: expected a JSON object at the top level")
+    summary = read_summary(path / "summary.json")
     phi = {f: masked(f, f"{f}_phi_deg") for f in FINGERS}
     phi.update({p: cols[f"{p}_phi_deg"] for p in PALM})
     return RunData(

@@ -125,3 +125,33 @@ def test_a_controller_killed_in_a_hold_loses_at_most_the_promise_and_its_folder_
     again = softhand("replay", str(run_dir), "--print")
     stdout, _ = again.communicate(timeout=60)
     assert again.returncode == 0 and "no footer" not in stdout and "cut off" in stdout, stdout
+
+
+def test_a_recording_cut_in_the_middle_of_a_message_is_repaired_once(tmp_path):
+    import rerun as rr
+    from rerun.chunk import RrdReader
+
+    from analysis.recovery import repair_recording
+
+    rec = rr.RecordingStream("softhand", recording_id="cut")
+    rec.save(str(tmp_path / "live.rrd"))
+    for k in range(200):
+        rec.set_time("time", duration=k * 0.01)
+        rec.log("rig/pressure_kpa/F1", rr.Scalars(float(k)))
+        if k % 20 == 19:
+            rec.flush(timeout_sec=10.0)  # a batch as the recorder hands them over
+    data = (tmp_path / "live.rrd").read_bytes()  # still open: no footer, as after a SIGKILL
+    rec.disconnect()
+    cut = data[: len(data) - 50]  # and the last message only partly on disk
+    rrd = tmp_path / "trial.rrd"
+    rrd.write_bytes(cut)
+    line = repair_recording(rrd)
+    assert line.startswith(f"{rrd}: no footer and its last message cut short (cut off by a crash): "), line
+    assert verify(rrd).returncode == 0
+    assert (tmp_path / "trial.rrd.partial").read_bytes() == cut  # the cut file kept as it was
+    kept = sum(c.num_rows for c in RrdReader(rrd).stream() if c.entity_path == "/rig/pressure_kpa/F1")
+    assert 0 < kept < 200
+    assert repair_recording(rrd) == ""  # repaired once: the next open leaves it alone
+    # a repair stopped between its two renames (trial.rrd moved aside, the copy not in place yet) is redone
+    rrd.unlink()
+    assert "rewritten" in repair_recording(rrd) and verify(rrd).returncode == 0

@@ -40,7 +40,7 @@ def test_a_recording_without_its_footer_is_found(tmp_path):
     assert footer_problem(tmp_path / "live.rrd") == ""  # closed: the footer is there
     data = (tmp_path / "cut.rrd").read_bytes()
     (tmp_path / "half.rrd").write_bytes(data[: len(data) - 100])  # the last message cut in half
-    assert footer_problem(tmp_path / "half.rrd").startswith("unreadable (")
+    assert footer_problem(tmp_path / "half.rrd") == "no footer and its last message cut short"
     (tmp_path / "empty.rrd").write_bytes(b"")
     assert footer_problem(tmp_path / "empty.rrd").startswith("unreadable (")
 

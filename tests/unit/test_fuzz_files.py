@@ -3,7 +3,8 @@ naming the file; never another exception (a traceback), never a hang.
 
 Mutations of a valid file: flipped bytes, truncation, deleted and duplicated lines, values replaced by ones
 of the wrong type, huge numbers, nan/inf, deep nesting, binary data. The example counts are bounded so the
-suite runs in well under a minute (5 formats × ``EXAMPLES`` inputs).
+suite runs in well under a minute (5 formats × ``EXAMPLES`` inputs, and ``EXAMPLES // 2`` run folders with
+one of their tables or summary.json mutated).
 """
 
 from __future__ import annotations
@@ -200,3 +201,39 @@ def test_binary_and_huge_fields(tmp_path):
     (tmp_path / "big.csv").write_text("wrist_x_mm\n" + "1" * 200_000 + "\n", encoding="utf-8")
     with pytest.raises(AnalysisError, match=r"big\.csv line \d+"):
         load_human(tmp_path / "big.csv")
+
+
+# -- run folders ----------------------------------------------------------------------------------
+RUN_TABLES = ("frames.csv", "events.csv", "samples.csv", "summary.json")
+
+
+@pytest.fixture(scope="module")
+def run_folder(tmp_path_factory) -> Path:
+    """A small valid run folder (tables and summary; no recording) to mutate one file of at a time."""
+    from sim.synthetic_run import write_synthetic_run
+
+    return write_synthetic_run(tmp_path_factory.mktemp("run") / "base", duration_s=2.0, fps=10.0, rrd=False)
+
+
+@settings(_SETTINGS, max_examples=EXAMPLES // 2)  # four files copied per input: half as many inputs
+@given(name=st.sampled_from(RUN_TABLES), data=st.data())
+def test_run_folders(run_folder, folder, name, data):
+    """A run folder with one file mutated: read_run loads it or raises one line naming that file, and the
+    first look at the folder (cut off? files missing?) never fails on it."""
+    from analysis.recovery import check_run_folder
+    from analysis.runfolder import read_run
+
+    run = folder / "run"
+    run.mkdir(exist_ok=True)
+    for table in RUN_TABLES:
+        (run / table).write_bytes((run_folder / table).read_bytes())
+    mutation = data.draw(mutated((run_folder / name).read_bytes()))
+    (run / name).write_bytes(mutation)
+    check_run_folder(run, repair=False)
+    try:
+        read_run(run)
+    except AnalysisError as exc:
+        message = str(exc)
+        assert str(run / name) in message, message
+        assert "\n" not in message, message
+        assert exc.exit_code == 2
