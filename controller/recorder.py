@@ -206,8 +206,9 @@ class Recorder:
 
     # -- the writer thread ---------------------------------------------------------------------------
     def _run(self) -> None:
-        # a fixed schedule, counted from the start: the drain's own time does not stretch the period, so a
-        # crash loses at most one interval (a late drain skips to the next slot instead of bunching up)
+        # a fixed schedule, counted from the start: the drain's own time does not stretch the period (a late
+        # drain skips to the next slot instead of bunching up). Half the promise: a kill just before a flush
+        # loses that period, the cycle in flight and the batch being written
         period = self.flush_interval_s / 2
         start = time.monotonic()
         while not self._stop.wait(max(next_flush(start, period, time.monotonic()) - time.monotonic(), 0.0)):
