@@ -8,6 +8,7 @@ pty pair and the valve board on a pty, the control channel and the simulated cam
 from __future__ import annotations
 
 import asyncio
+import concurrent.futures
 import contextlib
 import signal
 import sys
@@ -23,8 +24,12 @@ from sim.device import SimRigDevice
 from sim.faults import FaultBoard
 from sim.modbus_server import PtyPair, start_rtu_pty, start_tcp
 
-#: How often the plant is advanced and the watchdog checked when no request arrives.
+#: How often the plant is advanced between requests while it moves. At rest the ticker sleeps until the
+#: next event instead: the watchdog's deadline, or a write that sets the plant moving.
 TICK_S = 0.01
+#: How long the camera's thread waits for the loop to bring the plant up to date before it renders the
+#: last state computed instead (the loop may be busy, or shutting down).
+POSE_WAIT_S = 0.05
 
 
 @dataclass
@@ -58,11 +63,32 @@ class SimApp:
         self._control = ControlServer(self)
         self._stop = asyncio.Event()
         self._camera_fault: str | None = None
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._wake = asyncio.Event()  # set when the ticker's planned wake-up is too late
+        self._wake_at = 0.0  # loop time of the ticker's planned wake-up (inf: none)
+        self.device.on_change = self._device_changed
 
     # -- what the camera and the control channel see ---------------------------------------------------
     def pose(self) -> tuple[int, Any]:
-        """``(t_ns, HandConfig)`` of the latest true state; safe to call from the camera's thread."""
+        """``(t_ns, HandConfig)`` of the true state now; called from the camera's thread.
+
+        The plant is advanced lazily (a resting plant is not ticked), so the loop brings it up to date
+        first; if the loop does not answer within ``POSE_WAIT_S``, the last state computed is used.
+        """
         state = self.device.latest()
+        loop = self._loop
+        if loop is not None and not loop.is_closed():
+            done: concurrent.futures.Future = concurrent.futures.Future()
+
+            def sync() -> None:
+                try:
+                    done.set_result(self.device.sync())
+                except Exception as exc:  # handed to the camera's thread, which reports it
+                    done.set_exception(exc)
+
+            with contextlib.suppress(RuntimeError, concurrent.futures.TimeoutError):
+                loop.call_soon_threadsafe(sync)  # RuntimeError: the loop has closed meanwhile
+                state = done.result(timeout=POSE_WAIT_S)
         return state.t_ns, state.hand_config()
 
     def faults_changed(self) -> None:
@@ -72,6 +98,7 @@ class SimApp:
             name = "frozen"
         elif self.faults.peek("camera_corrupt"):
             name = "corrupt"
+        self._wake.set()  # a leak or a pump failure sets the plant moving
         if name != self._camera_fault:
             self._camera_fault = name
             if self.camera is not None:
@@ -84,6 +111,7 @@ class SimApp:
 
     async def run(self) -> int:
         loop = asyncio.get_running_loop()
+        self._loop = loop
         for sig in (signal.SIGTERM, signal.SIGINT):
             loop.add_signal_handler(sig, self._stop.set)
         opts = self.options
@@ -141,10 +169,40 @@ class SimApp:
             self.camera.set_fault(self._camera_fault)
 
     async def _tick(self) -> None:
-        """Keep the plant, its ground truth and the watchdog current between requests."""
+        """Keep the plant, its ground truth and the watchdog current between requests.
+
+        Every ``TICK_S`` while the plant moves; at rest, once at the watchdog's deadline (so it trips on
+        time with no client asking), else not until a write or a fault wakes it.
+        """
+        loop = asyncio.get_running_loop()
         while True:
             self.device.sync()
-            await asyncio.sleep(TICK_S)
+            delay = self._next_tick_s()
+            if delay == TICK_S:
+                self._wake_at = loop.time() + delay
+                await asyncio.sleep(delay)
+                continue
+            self._wake.clear()
+            self._wake_at = loop.time() + delay
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(self._wake.wait(), None if delay == float("inf") else delay)
+
+    def _next_tick_s(self) -> float:
+        """Seconds until the ticker must next sync the device (inf: only when woken)."""
+        if not self.device.plant.resting():
+            return TICK_S
+        deadline = self.device.watchdog_deadline_ns()
+        if deadline is None:
+            return float("inf")
+        # just past the deadline: the device trips once "now" is beyond it, dating the trip at it
+        return max(0.0, (deadline - time.monotonic_ns()) * 1e-9) + 1e-3
+
+    def _device_changed(self) -> None:
+        """After a write: wake the ticker if it now has to run sooner than it planned."""
+        loop = self._loop
+        if loop is not None and self._wake_at > loop.time() + TICK_S:
+            if loop.time() + self._next_tick_s() < self._wake_at:
+                self._wake.set()
 
     async def _shutdown(self, loop: asyncio.AbstractEventLoop) -> None:
         self.device.sync()

@@ -57,11 +57,24 @@ class SimRigDevice:
                 for k in range(c.width):
                     self._sp_addr[c.setpoint_register + k] = i
                     self._holding[c.setpoint_register + k] = 0
+        # the channels with an input register: their indexes, the physical range each register holds
+        read = [(i, c) for i, c in enumerate(config.channels) if c.pressure_register is not None]
+        ranges = np.array([_clip_range(c) for _, c in read], dtype=float).reshape(-1, 2)
+        self._inputs = ([i for i, _ in read], ranges[:, 0], ranges[:, 1], [c for _, c in read])
         self._latest = self.plant.state()
+        #: Called after every valid write (the simulated rig's app wakes its idle ticker with it).
+        self.on_change: Callable[[], None] | None = None
 
     # -- time ---------------------------------------------------------------------------------------
     def sync(self) -> TrueState:
         """Advance the plant to now, apply faults and the watchdog; returns the true state."""
+        self.advance()
+        self._latest = self.plant.state()
+        return self._latest
+
+    def advance(self) -> None:
+        """What :meth:`sync` does, without building the true state (a request that only needs the
+        registers: the Modbus servers' hook)."""
         now = self.clock()
         p = self.plant
         p.stuck[:] = False
@@ -71,17 +84,22 @@ class SimRigDevice:
         for f in self.faults.peek("leak"):
             p.leak[CHANNELS.index(f.params["channel"])] = True
         p.pump_failed = bool(self.faults.peek("pump_failure"))
-        if self.watchdog_ms and not self.tripped and now - self.last_write_ns > self.watchdog_ms * 1_000_000:
+        deadline = self.watchdog_deadline_ns()
+        if deadline is not None and now > deadline:
             # the trip happened at the deadline, not when we noticed it
-            deadline = self.last_write_ns + self.watchdog_ms * 1_000_000
             p.advance_to(max(deadline, p.t_ns))
             self._trip(deadline)
         p.advance_to(now)
-        self._latest = p.state()
-        return self._latest
+
+    def watchdog_deadline_ns(self) -> int | None:
+        """When the watchdog trips if no valid write comes first (monotonic ns); None when off or tripped."""
+        if not self.watchdog_ms or self.tripped:
+            return None
+        return self.last_write_ns + self.watchdog_ms * 1_000_000
 
     def latest(self) -> TrueState:
-        """The last true state computed (thread-safe to read: a fresh immutable object each sync)."""
+        """The last true state :meth:`sync` computed (thread-safe to read: a fresh immutable object each
+        sync)."""
         return self._latest
 
     def _trip(self, t_ns: int) -> None:
@@ -102,6 +120,8 @@ class SimRigDevice:
     def _fed(self) -> None:
         self.last_write_ns = self.clock()
         self.writes += 1
+        if self.on_change is not None:
+            self.on_change()
 
     # -- physical-level operations (the valve board and the twin use these) --------------------------
     def set_setpoints(self, kpa: np.ndarray) -> None:
@@ -156,12 +176,10 @@ class SimRigDevice:
     def input_words(self) -> dict[int, int]:
         """Every declared input register's current word."""
         out: dict[int, int] = {}
-        measured = self.plant.measured
-        for i, c in enumerate(self.config.channels):
-            if c.pressure_register is None:
-                continue
-            raw_lo, raw_hi = _clip_range(c)
-            value = float(np.clip(measured[i], raw_lo, raw_hi))
+        index, lo, hi, channels = self._inputs
+        # one clip for all channels (a reading beyond the register's range saturates, as an ADC does)
+        values = np.minimum(np.maximum(self.plant.measured[index], lo), hi).tolist()
+        for value, c in zip(values, channels, strict=True):
             for k, w in enumerate(encode(value, c.data_type, c.scale, c.offset, c.word_order)):
                 out[c.pressure_register + k] = w
         if self.config.status.register is not None:

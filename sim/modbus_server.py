@@ -51,7 +51,7 @@ def build_simdevice(device: SimRigDevice) -> SimDevice:
         registers: list[int],
         set_values: list[int] | list[bool] | None,
     ) -> ExcCodes | None:
-        device.sync()
+        device.advance()
         if fault := device.faults.take("exception_reply"):
             return (
                 ExcCodes(fault.params["code"])
@@ -60,7 +60,7 @@ def build_simdevice(device: SimRigDevice) -> SimDevice:
             )
         if fault := device.faults.take("late_reply"):
             await asyncio.sleep(float(fault.params["delay_s"]))
-            device.sync()
+            device.advance()
         if function_code in (3, 4):
             # the server's memory follows the device, which clears its setpoints after a trip
             words = device.input_words() if function_code == 4 else device.holding_words()

@@ -32,6 +32,15 @@ from kinematics.model import HandConfig
 from kinematics.names import CHANNELS, FINGERS, PALM
 
 N = len(CHANNELS)
+#: A step that moves no pressure (kPa), spool opening or angle (degrees) by more than this is at rest:
+#: far below the sensors' noise and ADC step, and the remaining motion of a decaying mode is at most
+#: about tau/dt times this.
+REST_TOL = 1e-9
+#: While integrating a long interval, check for rest every this many steps (a sim left alone after a
+#: valve change catches up in a bounded time).
+REST_CHECK = 32
+#: The sensors' noise is drawn this many readings ahead.
+NOISE_BLOCK = 256
 
 
 @dataclass(frozen=True)
@@ -156,20 +165,53 @@ class Plant:
         self.phi_lim = np.array([min(-f.phi_range_deg[0], f.phi_range_deg[1]) for f in g.fingers]) * 0.9
         self.angle = np.zeros(N)  # θ_F1..F6, φ_P1..P3, degrees
         self._play = np.zeros(N)  # backlash output (before the lag)
+        self._rest_inputs: tuple | None = None  # the inputs when the state came to rest, else None
+        self._noise = np.empty((0, N))  # sensor noise (NOISE_BLOCK, N) kPa drawn ahead, used row by row
+        self._noise_next = 0
         self.measured = self._sense()
 
     # -- dynamics -------------------------------------------------------------------------------------
     def advance_to(self, t_ns: int) -> None:
-        """Integrate from the current time to ``t_ns`` in steps of at most ``max_step_s``."""
+        """Integrate from the current time to ``t_ns`` in steps of at most ``max_step_s``.
+
+        At rest (the last step changed no state variable by more than :data:`REST_TOL`, and no input
+        changed since) the state is a fixed point of the step, so time just moves on: an idle rig costs
+        no integration. Only the sensors are read again (fresh noise).
+        """
         dt_total = (t_ns - self.t_ns) * 1e-9
         if dt_total <= 0:
             return
-        n = max(1, math.ceil(dt_total / self.p.max_step_s))
-        dt = dt_total / n
-        for _ in range(n):
-            self._step(dt)
+        if not self.resting():
+            self._rest_inputs = None
+            n = max(1, math.ceil(dt_total / self.p.max_step_s))
+            dt = dt_total / n
+            for k in range(n):
+                if k == n - 1 or k % REST_CHECK == REST_CHECK - 1:
+                    # every REST_CHECK steps and on the last one: did the state stop moving?
+                    if self._settling_step(dt):
+                        break  # a fixed point: the remaining steps would change nothing
+                else:
+                    self._step(dt)
         self.t_ns = t_ns
         self.measured = self._sense()
+
+    def resting(self) -> bool:
+        """Whether the plant is at rest and its inputs are as they were when it came to rest."""
+        return self._rest_inputs is not None and self._rest_inputs == self._inputs()
+
+    def _inputs(self) -> tuple:
+        """Everything the dynamics depend on besides the state (the sensors' faults do not count)."""
+        return (self.setpoint.tobytes(), self.leak.tobytes(), self.vented, self.pump_on, self.pump_failed)
+
+    def _settling_step(self, dt: float) -> bool:
+        """One step; True (and the rest noted) when it changed no state variable by more than REST_TOL."""
+        before = (self.pressure, self.spool.copy(), self.angle.copy(), self._play.copy())
+        self._step(dt)
+        after = (self.pressure, self.spool, self.angle, self._play)
+        if all(float(np.max(np.abs(a - b))) <= REST_TOL for a, b in zip(after, before, strict=True)):
+            self._rest_inputs = self._inputs()
+            return True
+        return False
 
     def _step(self, dt: float) -> None:
         p, prm = self.pressure, self.p
@@ -208,9 +250,14 @@ class Plant:
 
     def _sense(self) -> np.ndarray:
         prm = self.p
-        noisy = self.pressure + self.rng.normal(0.0, prm.noise_kpa, N)
+        if self._noise_next == len(self._noise):  # the sensors' noise drawn in blocks: one draw costs
+            self._noise = self.rng.normal(0.0, prm.noise_kpa, (NOISE_BLOCK, N))  # as much as a block
+            self._noise_next = 0
+        noisy = self.pressure + self._noise[self._noise_next]
+        self._noise_next += 1
         value = np.round(noisy / prm.adc_step_kpa) * prm.adc_step_kpa
-        value = np.where(self.stuck, self._stuck_value, value)
+        if self.stuck.any():
+            value[self.stuck] = self._stuck_value[self.stuck]
         self._stuck_value = value
         return value
 
