@@ -569,6 +569,60 @@ def directions_kernel(
     return out_d, out_ok, out_cond
 
 
+@njit(cache=True, nogil=True)
+def area_batch_kernel(
+    frame: np.ndarray,
+    regions: np.ndarray,
+    flips: np.ndarray,
+    x_first: np.ndarray,
+    x_weights: np.ndarray,
+    y_first: np.ndarray,
+    y_weights: np.ndarray,
+    out: np.ndarray,
+) -> None:
+    """Area-averaged resize of frame regions into a model batch (:func:`vision.learned.preprocess.frame_batch`).
+
+    ``frame`` (H, W, 3) uint8 BGR; per view ``regions`` (V, 4) x, y, w, h px and ``flips`` (V, 2) bool
+    (mirror the columns, mirror the rows: the view's mirror undone on the small image). Output pixel i
+    of view k along x averages source columns ``x_first[k, i] + j`` with weights ``x_weights[k, i, j]``
+    (j < K, zero-padded; rows alike), OpenCV's INTER_AREA tables. ``out`` (V, 3, S, S) float32 gets RGB
+    in 0..1, each value first rounded to a grey level as the uint8 resize training saw rounds it.
+    Separable, rows first: a weighted sum of K whole source rows is one contiguous run of w·3 values
+    (vectorised), which leaves S rows to sum across. The same sums as OpenCV's in another order: equal
+    on every value of 10 hard-condition frames at S = 128; at S = 100, 22 values of 150 000 one grey
+    level apart (a last-bit difference in a sum moves a rounding).
+    """
+    n_views, _, size, _ = out.shape
+    k_n = x_weights.shape[2]
+    scale = np.float32(1.0 / 255.0)
+    for v in range(n_views):
+        x0, y0, w = regions[v, 0], regions[v, 1], regions[v, 2]
+        rows = np.zeros((size, (w + k_n) * 3), np.float32)  # zero-padded: a padded tap reads 0 · 0
+        for i in range(size):
+            acc = rows[i]
+            for j in range(k_n):
+                wt = y_weights[v, i, j]
+                if wt != 0.0:
+                    src = frame[y0 + y_first[v, i] + j, x0 : x0 + w].reshape(w * 3)
+                    for m in range(w * 3):
+                        acc[m] += wt * np.float32(src[m])
+        for i in range(size):
+            oi = size - 1 - i if flips[v, 1] else i
+            for c in range(size):
+                oc = size - 1 - c if flips[v, 0] else c
+                a = x_first[v, c] * 3
+                s0 = s1 = s2 = np.float32(0.0)
+                for j in range(k_n):
+                    wt = x_weights[v, c, j]
+                    s0 += wt * rows[i, a + 3 * j]
+                    s1 += wt * rows[i, a + 3 * j + 1]
+                    s2 += wt * rows[i, a + 3 * j + 2]
+                # BGR → RGB; rounded half to even as OpenCV's saturate_cast (lrint) rounds
+                out[v, 0, oi, oc] = np.float32(min(max(np.rint(s2), 0.0), 255.0)) * scale
+                out[v, 1, oi, oc] = np.float32(min(max(np.rint(s1), 0.0), 255.0)) * scale
+                out[v, 2, oi, oc] = np.float32(min(max(np.rint(s0), 0.0), 255.0)) * scale
+
+
 def warm_up() -> None:
     """Compile (or load from the cache) every kernel now, on a tiny input, instead of on the first frame."""
     body = np.zeros((64, 64), np.bool_)
@@ -589,3 +643,14 @@ def warm_up() -> None:
     eye = np.eye(3)
     d2 = np.array([[1.0, 0.0], [0.0, 1.0], [0.6, 0.8]])
     directions_kernel(d2, eye[[0, 0, 1]], eye[[1, 2, 2]], eye[[2, 1, 0]], np.ones(3), np.array([0, 3]), 0.07)
+    first, weights = np.zeros((1, 2), np.intp), np.full((1, 2, 2), 0.5, np.float32)
+    area_batch_kernel(
+        np.zeros((4, 4, 3), np.uint8),
+        np.array([[0, 0, 4, 4]], np.intp),
+        np.zeros((1, 2), np.bool_),
+        first + [0, 2],
+        weights,
+        first + [0, 2],
+        weights,
+        np.empty((1, 3, 2, 2), np.float32),
+    )

@@ -9,7 +9,14 @@ from kinematics import HandModel
 from sim.render import LABEL_BOTTLE, Bottle, Realism, Renderer
 from training.dataset import N_CLASSES, build, class_map, downscale_classes, split
 from vision.calib import sim_calib
-from vision.learned.preprocess import frame_batch, grid_to_view, to_input, view_to_grid
+from vision.learned.preprocess import (
+    area_tables,
+    frame_batch,
+    grid_to_view,
+    resize_view,
+    to_input,
+    view_to_grid,
+)
 
 
 def test_grid_maps_round_trip_and_keep_axes_apart() -> None:
@@ -34,6 +41,33 @@ def test_frame_batch_is_rgb_in_unit_range_with_the_mirror_undone() -> None:
     # mirror undone: the blue half is on the right of the view; RGB order: blue is channel 2
     assert b[2, :, -8:].mean() > 0.99 and b[2, :, :8].mean() < 0.01 and b[0].max() == 0.0
     assert to_input(np.full((4, 4, 3), 255, np.uint8)).max() == 1.0
+
+
+def test_frame_batch_is_what_training_made_of_each_view_crop() -> None:
+    """The compiled batch against OpenCV's INTER_AREA of the flipped crop (training's path), on noisy
+    frames at the models' size and at a size whose scale is an integer on no axis."""
+    calib = sim_calib()
+    model = HandModel()
+    renderer = Renderer(calib, model, Realism.noisy(), seed=3)
+    rng = np.random.default_rng(3)
+    for size in (128, 100):
+        frame = renderer.render(model.random_config(rng), bottle=Bottle.random(rng)).image
+        names, batch = frame_batch(frame, calib, size)
+        ref = to_input(np.stack([resize_view(calib.views[n].crop(frame), size) for n in names]))
+        levels = np.abs(batch - ref) * 255
+        assert levels.max() <= 1.0 + 1e-4, "a grey level at most (a last-bit difference in a sum)"
+        assert np.count_nonzero(levels > 0.5) <= 1e-3 * levels.size, "and rarely"
+
+
+def test_area_tables_average_each_source_pixel_once() -> None:
+    for src, dst in ((424, 128), (520, 128), (420, 100), (256, 128), (7, 7)):
+        first, weights = area_tables(src, dst)
+        assert np.allclose(weights.sum(axis=1), 1.0, atol=1e-6), "each output is a weighted mean"
+        cover = np.zeros(src)
+        for i in range(dst):
+            taps = np.flatnonzero(weights[i])
+            np.add.at(cover, first[i] + taps, weights[i, taps])
+        assert np.allclose(cover, dst / src, atol=1e-5), "every source pixel weighs the same in all"
 
 
 def test_fingers_behind_the_bottle_wall_count_as_seen() -> None:
