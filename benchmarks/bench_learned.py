@@ -1,6 +1,6 @@
 """Learned detectors' speed: per 1280×960 frame on one core, by stage, and the whole reconstruction.
 
-Target (issue "Learned detectors"): the learned detection under 25 ms per frame on one core
+Target (issue "Real time under load"): the learned detection at most 20 ms per frame on one core
 (onnxruntime with 1 intra-op and 1 inter-op thread, ``cv2.setNumThreads(1)``). Frames are rendered
 under the hard conditions (bottle, murky tank), so the post-processing sees what it sees in use; the
 detector runs as the reconstruction runs it (no per-finger label images, which only scoring reads).
@@ -30,11 +30,11 @@ from vision.store import load_workspace
 
 FRAMES = 60
 PASSES = 3
-TARGET_MS = 25.0
+TARGET_MS = 20.0
 
 
 def _verdict(ms: float) -> str:
-    return f"{ms / TARGET_MS:.2f}× the {TARGET_MS:.0f} ms target ({'met' if ms < TARGET_MS else 'NOT met'})"
+    return f"{ms / TARGET_MS:.2f}× the {TARGET_MS:.0f} ms target ({'met' if ms <= TARGET_MS else 'NOT met'})"
 
 
 def run() -> list[str]:

@@ -12,6 +12,9 @@ and serves:
   ``time_ns`` (capture, ``time.monotonic_ns``), ``pose_time_ns``, ``angles_deg`` (``F1_theta_deg``…),
   ``tips_mm`` (F1..F6 → [x, y, z]); kept for the last ``truth_frames`` frames (404 after that).
 
+A pose is drawn once: while the hand holds still, every frame is the same drawing (its sensor noise
+too) with its own frame index, so a still hand costs one JPEG encoding per frame and no drawing.
+
 It renders only while someone looks: a client on the stream, or any request in the last ``idle_s``
 seconds. An idle camera costs no CPU (the simulated rig runs it beside its Modbus server, on a machine
 the controller's reconstruction shares); the first request after an idle spell waits for a fresh frame
@@ -40,6 +43,7 @@ from kinematics.names import FINGERS
 from sim.render import Renderer
 from vision.calib import Calibration, sim_calib
 from vision.errors import VisionError
+from vision.framecode import draw_frame_code
 
 FAULTS = ("frozen", "corrupt")
 BOUNDARY = "softhandframe"
@@ -71,6 +75,9 @@ class SimCamera:
         self.host = host
         self.port = port
         self.jpeg_quality = int(jpeg_quality)
+        self._jpeg_params = [cv2.IMWRITE_JPEG_QUALITY, self.jpeg_quality]
+        # the last pose drawn: its angles (degrees, as the truth gives them), image and tips (6, 3) mm
+        self._drawn: tuple[dict[str, float], np.ndarray, np.ndarray] | None = None
         self.renderer = Renderer(self.calib, model, seed=seed)
         self._truth: OrderedDict[int, dict[str, Any]] = OrderedDict()
         self._truth_frames = truth_frames
@@ -204,8 +211,15 @@ class SimCamera:
         pose_time_ns, config = self.pose_source()
         index = self._index + 1
         captured = time.monotonic_ns()
-        result = self.renderer.render(config, frame_index=index)
-        ok, buf = cv2.imencode(".jpg", result.image, [cv2.IMWRITE_JPEG_QUALITY, self.jpeg_quality])
+        angles = config.as_degrees()
+        if self._drawn is None or self._drawn[0] != angles:
+            # a new pose: drawn once; while the hand holds still, each frame is that drawing with its
+            # own frame code (the renderer writes the strip last, over everything, as done here)
+            result = self.renderer.render(config)
+            self._drawn = (angles, result.image, result.pose.tips)
+        _, image, tips = self._drawn
+        draw_frame_code(image, self.calib.frame_code, index)  # type: ignore[arg-type]
+        ok, buf = cv2.imencode(".jpg", image, self._jpeg_params)
         if not ok:  # pragma: no cover - OpenCV always encodes a uint8 image
             return
         data = buf.tobytes()
@@ -215,8 +229,8 @@ class SimCamera:
             "frame": index,
             "time_ns": captured,
             "pose_time_ns": int(pose_time_ns),
-            "angles_deg": config.as_degrees(),
-            "tips_mm": {f: [float(v) for v in result.pose.tips[i]] for i, f in enumerate(FINGERS)},
+            "angles_deg": angles,
+            "tips_mm": {f: [float(v) for v in tips[i]] for i, f in enumerate(FINGERS)},
         }
         with self._cond:
             self._jpeg = data
