@@ -141,3 +141,30 @@ def test_plant_params_from_rig_file_are_checked() -> None:
         PlantParams.from_dict({"noise_kpa": "loud"})
     with pytest.raises(RigConfigError, match="suction_kpa < 0 < supply_kpa"):
         PlantParams.from_dict({"suction_kpa": 10})
+
+
+def test_a_plant_at_rest_is_not_integrated_until_an_input_changes() -> None:
+    p = Plant(seed=2)
+    p.setpoint[:] = 60.0
+    run(p, 2.0)
+    assert p.resting(), "settled within two seconds"
+    still = (p.pressure.copy(), p.angle.copy())
+    # what integrating would have done: the resting state is a fixed point of the step, to far below noise
+    twin = Plant(seed=2)
+    twin.__dict__.update({k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in p.__dict__.items()})
+    for _ in range(500):
+        twin._step(0.002)
+    run(p, 1.0)
+    assert np.array_equal(p.pressure, still[0]) and np.array_equal(p.angle, still[1])
+    assert np.allclose(twin.pressure, still[0], atol=1e-6) and np.allclose(twin.angle, still[1], atol=1e-6)
+    assert not np.array_equal(p.measured, p._sense()), "the sensors still read fresh noise"
+    for change in (lambda: p.setpoint.__setitem__(2, 90.0), lambda: p.vent(True)):
+        change()
+        assert not p.resting()
+        run(p, 0.05)
+        assert not np.array_equal(p.pressure, still[0]), "moving again"
+        run(p, 2.0)
+        assert p.resting()
+        still = (p.pressure.copy(), p.angle.copy())
+    p.leak[4] = True  # a fault the device sets is an input too
+    assert not p.resting()
