@@ -34,6 +34,7 @@ the transmitter still labels them by geometry, the model's label is kept for ins
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -350,11 +351,12 @@ class LearnedDetector:
             return ball
         out = ball.copy()
         shift = 4  # cv2 drawing with 1/16 px centres
-        for t in fitted:
-            c = tuple(round(v * (1 << shift)) for v in t.uv)
+        centres = [
+            (round(x * (1 << shift)), round(y * (1 << shift))) for x, y in (t.uv.tolist() for t in fitted)
+        ]
+        for c in centres:
             cv2.circle(out, c, round(1.6 * radius * (1 << shift)), 0, -1, cv2.LINE_8, shift)
-        for t in fitted:
-            c = tuple(round(v * (1 << shift)) for v in t.uv)
+        for c in centres:
             cv2.circle(out, c, round(radius * (1 << shift)), 1, -1, cv2.LINE_8, shift)
         return out
 
@@ -459,27 +461,34 @@ class LearnedDetector:
         missed), a candidate left out where it lies on a ball already taken. A peak is named by its
         strongest finger channel, with that channel's probability as score."""
         out: list[list[TipDetection]] = [[] for _ in range(views)]
+        taken: list[list[tuple[float, float]]] = [[] for _ in range(views)]  # out's centres, as floats
+        # the distances in Python floats: a few hundred pairs per frame, where numpy's per-call cost
+        # was most of this function's time
+        uv_f, final_f, r_f = uv.tolist(), final.tolist(), r.tolist()
         for j in range(len(view_of)):
             k = view_of[j]
             cell = cand_cell[j]
+            (ux, uy), (fx, fy), rj = uv_f[j], final_f[j], r_f[j]
             if cell is None:
                 # a ball the peaks missed: only where refined cleanly (the model's mask alone puts a
                 # partly hidden ball a pixel or two off) and not a ball already taken
-                if ok[j] and all(np.hypot(*(final[j] - t.uv)) >= 0.5 * r[j] for t in out[k]):
+                if ok[j] and all(math.hypot(fx - tx, fy - ty) >= 0.5 * rj for tx, ty in taken[k]):
                     out[k].append(
                         LabelledTip(final[j], float(support[j]), float(np.pi * r[j] * r[j]), "", 0.0)
                     )
+                    taken[k].append((fx, fy))
                 continue
             # one ball, one tip: a weaker peak on a ball already taken is the same ball
             if any(
-                np.hypot(*(uv[j] - t.uv)) < 0.8 * r[j] or np.hypot(*(final[j] - t.uv)) < 0.5 * r[j]
-                for t in out[k]
+                math.hypot(ux - tx, uy - ty) < 0.8 * rj or math.hypot(fx - tx, fy - ty) < 0.5 * rj
+                for tx, ty in taken[k]
             ):
                 continue
             cy, cx = cell
             score = float(sigmoid(strongest[k, cy, cx]))
             finger = FINGERS[int(np.argmax(heat_out[k, :6, cy, cx]))]
             out[k].append(LabelledTip(final[j], float(support[j]), float(np.pi * r[j] * r[j]), finger, score))
+            taken[k].append((fx, fy))
         return out
 
 
