@@ -200,9 +200,9 @@ class SimApp:
     def _device_changed(self) -> None:
         """After a write: wake the ticker if it now has to run sooner than it planned."""
         loop = self._loop
-        if loop is not None and self._wake_at > loop.time() + TICK_S:
-            if loop.time() + self._next_tick_s() < self._wake_at:
-                self._wake.set()
+        asleep = loop is not None and self._wake_at > loop.time() + TICK_S
+        if asleep and loop.time() + self._next_tick_s() < self._wake_at:  # type: ignore[union-attr]
+            self._wake.set()
 
     async def _shutdown(self, loop: asyncio.AbstractEventLoop) -> None:
         self.device.sync()

@@ -643,14 +643,14 @@ def warm_up() -> None:
     eye = np.eye(3)
     d2 = np.array([[1.0, 0.0], [0.0, 1.0], [0.6, 0.8]])
     directions_kernel(d2, eye[[0, 0, 1]], eye[[1, 2, 2]], eye[[2, 1, 0]], np.ones(3), np.array([0, 3]), 0.07)
-    first, weights = np.zeros((1, 2), np.intp), np.full((1, 2, 2), 0.5, np.float32)
+    first, weights = np.array([[0, 2]], np.intp), np.full((1, 2, 2), 0.5, np.float32)
     area_batch_kernel(
         np.zeros((4, 4, 3), np.uint8),
         np.array([[0, 0, 4, 4]], np.intp),
         np.zeros((1, 2), np.bool_),
-        first + [0, 2],
+        first,
         weights,
-        first + [0, 2],
+        first,
         weights,
         np.empty((1, 3, 2, 2), np.float32),
     )

@@ -30,7 +30,7 @@ def test_a_still_pose_is_drawn_once_and_each_frame_keeps_its_own_index() -> None
     assert len(drawn) == 2, "one drawing per pose"
     assert [read_frame_code(f, cam.calib.frame_code) for f in frames] == [0, 1, 2, 3]
     # outside the strip, frames of one pose are the same picture (to the JPEG's own rounding)
-    x, y, w, h = cam.calib.frame_code.region
+    _, y, _, h = cam.calib.frame_code.region
     a, b, c = (f.astype(int) for f in frames[:3])
     for f in (a, b, c):
         f[max(0, y - 8) : y + h + 8] = 0
