@@ -7,7 +7,8 @@
 - polled: a bare pymodbus client makes the runner's cycle at 100 Hz (read the nine input registers,
   write the nine setpoint registers) with the hand held still at 20 kPa and the device watchdog armed,
   as ``softhand run`` does. Printed beside the idle figure (the issue saw 60-75 % of a core; no target of
-  its own); the client's own CPU is not counted.
+  its own), with the cycle rate reached and the sim's CPU time per cycle (what to compare when a loaded
+  machine keeps the client below 100 Hz); the client's own CPU is not counted.
 
 CPU time, not wall time, so other processes sharing the machine do not inflate the figure (they may
 still slow it a little through shared caches).
@@ -36,36 +37,40 @@ def cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def _share(pid: int, during) -> float:
-    """Share of one core process ``pid`` used while ``during()`` ran."""
+def _share(pid: int, during) -> tuple[float, object]:
+    """Share of one core process ``pid`` used while ``during()`` ran, and what it returned."""
     c0, t0 = cpu_seconds(pid), time.monotonic()
-    during()
-    return (cpu_seconds(pid) - c0) / (time.monotonic() - t0)
+    result = during()
+    return (cpu_seconds(pid) - c0) / (time.monotonic() - t0), result
 
 
-def _poll(client: ModbusTcpClient, seconds: float) -> None:
-    """The runner's cycle at 100 Hz on an absolute schedule: read the pressures, write the setpoints."""
+def _poll(client: ModbusTcpClient, seconds: float) -> int:
+    """The runner's cycle at 100 Hz on an absolute schedule: read the pressures, write the setpoints.
+    Returns the number of cycles made (fewer than 100 a second when the machine is too loaded)."""
     values = [200] * N  # 20.0 kPa, int16 at 0.1 kPa
     start = time.monotonic()
     k = 0
+    done = 0
     while (now := time.monotonic()) - start < seconds:
         r = client.read_input_registers(0, count=N, device_id=1)
         w = client.write_registers(0, values, device_id=1)
         if r.isError() or w.isError():
             raise RuntimeError("the simulated rig answered with an error")
         k += 1
+        done += 1
         delay = start + k * CYCLE_S - time.monotonic()
         if delay > 0:
             time.sleep(delay)
         elif now - start > k * CYCLE_S + 0.1:  # far behind (a loaded machine): do not burst to catch up
             k = int((now - start) / CYCLE_S)
+    return done
 
 
 def run() -> list[str]:
     with SimProcess() as sim:
         pid = sim.proc.pid  # type: ignore[union-attr]
         time.sleep(1.0)  # let start-up (imports, first allocations) finish
-        idle = _share(pid, lambda: time.sleep(WINDOW_S))
+        idle, _ = _share(pid, lambda: time.sleep(WINDOW_S))
         host, port = sim.address()
         client = ModbusTcpClient(host, port=port, timeout=1.0)
         if not client.connect():
@@ -73,12 +78,13 @@ def run() -> list[str]:
         try:
             client.write_register(100, 1000, device_id=1)  # the device watchdog armed at 1 s
             _poll(client, 1.0)
-            polled = _share(pid, lambda: _poll(client, WINDOW_S))
+            polled, cycles = _share(pid, lambda: _poll(client, WINDOW_S))
         finally:
             client.close()
     verdict = "met" if idle <= TARGET_IDLE else "NOT met"
     return [
         f"sim idle, no client: {idle * 100:.1f} % of a core over {WINDOW_S:g} s = "
         f"{idle / TARGET_IDLE:.2f}× the {TARGET_IDLE * 100:.0f} % target ({verdict})",
-        f"sim behind a 100 Hz client (read 9 + write 9 registers, hand still): {polled * 100:.1f} % of a core",
+        f"sim behind a 100 Hz client (read 9 + write 9 registers, hand still): {polled * 100:.1f} % of a core "
+        f"at {cycles / WINDOW_S:.0f} cycles/s, {polled * WINDOW_S / max(cycles, 1) * 1e3:.2f} ms of CPU per cycle",
     ]
