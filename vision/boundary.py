@@ -26,7 +26,7 @@ import numpy as np
 from skimage.morphology import skeletonize
 
 from kinematics.slope import wrap_line_angle
-from vision.calib import ViewCalib
+from vision.calib import View, ViewCalib
 from vision.kernels import annulus_pixels, directions_kernel, local_axis_kernel, trace_kernel
 
 
@@ -108,12 +108,59 @@ def trace_finger(
     return Trace(np.asarray(tip_uv, float), rho_a, ang, pts, merged)
 
 
+@dataclass(frozen=True)
+class LocalFrame:
+    """What a view's image directions at one pixel mean in the hand frame: the image axes ``u_vec``, ``v_vec``
+    (3,) and the viewing direction ``look`` (3,) = u × v; an image direction (p, q) there lies in the plane
+    through ``look`` and ``p u + q v``. An orthographic view is its own frame everywhere."""
+
+    u_vec: np.ndarray
+    v_vec: np.ndarray
+    look: np.ndarray
+
+
+#: a view, or a view's frame at one pixel (:func:`image_frame`): what direction combining needs
+Frame = ViewCalib | LocalFrame
+
+#: the step (px) along an image direction to the second pixel whose ray spans its plane
+_PLANE_STEP_PX = 8.0
+
+
+def image_frame(view: View, uv: np.ndarray, d2: np.ndarray) -> tuple[Frame, np.ndarray]:
+    """The frame in which an image direction ``d2`` (2,) at pixel ``uv`` (2,) of ``view`` is read, and the
+    direction in it (2,).
+
+    Orthographic: the view itself, ``d2`` unchanged. Pinhole: the image line through ``uv`` along ``d2`` is
+    the projection of a plane through the camera centre (lens distortion undone by the model's ``rays``):
+    ``look`` is the ray at ``uv``, ``u_vec`` the unit vector in that plane normal to it, toward the ray at
+    ``uv + d2``, and the direction in that frame is (1, 0)."""
+    if isinstance(view, ViewCalib):
+        return view, d2
+    d2 = np.asarray(d2, float) / max(float(np.hypot(d2[0], d2[1])), 1e-12)
+    _, r = view.rays(np.stack([uv, np.asarray(uv, float) + _PLANE_STEP_PX * d2]))
+    look = r[0]
+    e = r[1] - float(r[1] @ look) * look
+    e /= np.linalg.norm(e)
+    return LocalFrame(e, np.cross(look, e), look), np.array([1.0, 0.0])
+
+
 def direction_in_hand(view: ViewCalib, d2: np.ndarray) -> np.ndarray:
     """A view's 2D image direction (2,) as a hand-frame vector (3,) in the view's plane."""
     return d2[0] * view.u_vec + d2[1] * view.v_vec
 
 
-def combine_directions(items: list[tuple[ViewCalib, np.ndarray, float]]) -> tuple[np.ndarray, float] | None:
+def line_in_yz(view: View, uv: np.ndarray, d2: np.ndarray) -> np.ndarray:
+    """An image line through ``uv`` (2,) along ``d2`` (2,) of a view that shows the hand's y–z plane, as a
+    hand direction (3,) whose y, z give its slope. Orthographic: :func:`direction_in_hand`. Pinhole: the line
+    where the plane through the camera centre and the image line meets the plane x = const (the thumb's)."""
+    if isinstance(view, ViewCalib):
+        return direction_in_hand(view, d2)
+    frame, _ = image_frame(view, uv, d2)
+    normal = np.cross(frame.look, frame.u_vec)
+    return np.cross(normal, np.array([1.0, 0.0, 0.0]))
+
+
+def combine_directions(items: list[tuple[Frame, np.ndarray, float]]) -> tuple[np.ndarray, float] | None:
     """One 3D unit direction from 2D directions [(view, d2 (2,), weight)] seen in at least two planes.
 
     Each view constrains the direction to the plane through its viewing axis and its measured image
@@ -125,7 +172,7 @@ def combine_directions(items: list[tuple[ViewCalib, np.ndarray, float]]) -> tupl
 
 
 def combine_directions_many(
-    groups: list[list[tuple[ViewCalib, np.ndarray, float]]],
+    groups: list[list[tuple[Frame, np.ndarray, float]]],
 ) -> list[tuple[np.ndarray, float] | None]:
     """:func:`combine_directions` of several fingers at once (each group one finger's views).
 
@@ -156,7 +203,7 @@ def combine_directions_many(
 
 def thumb_slope(
     body: np.ndarray,
-    view: ViewCalib,
+    view: View,
     trace: Trace,
     finger_radius_px: float,
 ) -> tuple[float, int] | None:
@@ -187,7 +234,7 @@ def thumb_slope(
     fill = trace.tip[None, :] + np.linspace(0.0, 1.0, n_fill)[:, None] * (pts[0] - trace.tip)[None, :]
     allpts = np.vstack([sk, fill.astype(np.float32)])
     vx, vy, _, _ = cv2.fitLine(allpts, cv2.DIST_L2, 0, 0.01, 0.01).ravel()
-    e = direction_in_hand(view, np.array([vx, vy], float))
+    e = line_in_yz(view, trace.tip, np.array([vx, vy], float))
     return float(wrap_line_angle(np.arctan2(e[2], e[1]))), len(xs)
 
 
@@ -319,7 +366,7 @@ def thumb_component(
 def thumb_slope_from_component(
     comp: np.ndarray,
     offset: np.ndarray,
-    view: ViewCalib,
+    view: View,
     tip_uv: np.ndarray,
     start_px: float,
     min_px: float,
@@ -341,5 +388,5 @@ def thumb_slope_from_component(
     n_fill = max(2, int(start_px))
     fill = tip[None, :] + np.linspace(0.0, 1.0, n_fill, dtype=np.float32)[:, None] * (near - tip)[None, :]
     vx, vy, _, _ = cv2.fitLine(np.vstack([sk, fill]), cv2.DIST_L2, 0, 0.01, 0.01).ravel()
-    e = direction_in_hand(view, np.array([vx, vy], float))
+    e = line_in_yz(view, np.asarray(tip_uv, float), np.array([vx, vy], float))
     return float(wrap_line_angle(np.arctan2(e[2], e[1]))), len(xs)

@@ -28,20 +28,23 @@ from kinematics.workspace import WorkspaceDatabase
 from vision import kernels as vision_kernels
 from vision.boundary import (
     AxisRequest,
+    Frame,
     LocalAxis,
     combine_directions_many,
+    image_frame,
     local_axes,
     thumb_component,
     thumb_slope,
     thumb_slope_from_component,
     trace_finger,
 )
-from vision.calib import Calibration, ViewCalib
+from vision.calib import Calibration
 from vision.detect import Detections, Detector
 from vision.errors import VisionError
 from vision.frame_record import FingerResult, FrameRecord
 from vision.learned.select import detector_from_calib
-from vision.transmit import Tip3D, TipPrior, Transmitter
+from vision.transmit import Tip3D, TipPrior
+from vision.transmit_rays import transmitter_for
 
 
 def _axis_key(f: str, tip: Tip3D, name: str) -> tuple:
@@ -134,7 +137,7 @@ class Reconstructor:
         # without one given, the calibration's [detector] table chooses (the colour detector by default)
         self.detector: Detector = detector or detector_from_calib(calib)
         self.prior = TipPrior(self.model)
-        self.transmitter = Transmitter(calib, self.prior)
+        self.transmitter = transmitter_for(calib, self.prior)
         self.max_disagreement_mm = max_disagreement_mm
         self.use_directions = use_directions
         self.use_slopes = use_slopes
@@ -145,9 +148,8 @@ class Reconstructor:
         vision_kernels.warm_up()
         kinematics_kernels.warm_up()
         self._axis_cache: dict[object, object] = {}
-        # per (finger, view): its rest base projected (2,) px and the local axis annulus (start, stop, finger
-        # radius, band) px
-        self._rest_px: dict[tuple[str, str], tuple[np.ndarray, float, float, float, float]] = {}
+        # per (finger, view): its rest base projected (2,) px
+        self._rest_px: dict[tuple[str, str], np.ndarray] = {}
         #: "component" thins the thumb's connected body component; "trace" follows the thumb from its tip
         #: and thins that corridor (slower; α half a degree better, the thumbs' θ no better on eval frames)
         self.slope_method = "component"
@@ -250,25 +252,20 @@ class Reconstructor:
             return None
         view = self.calib.views[name]
         uv = view.project(tip.position)
-        fixed = self._rest_px.get((f, name))
-        if fixed is None:  # the finger's rest base in this view and the annulus's sizes: fixed, so once
-            i = FINGERS.index(f)
-            fixed = self._rest_px[(f, name)] = (
-                view.project(self._rest_bases[i]),
-                (self.calib.marker_radius_mm + 1.0) / view.mm_per_px,
-                (self.calib.marker_radius_mm + 14.0) / view.mm_per_px,
-                self.model.geometry.fingers[i].radius_mm / view.mm_per_px,
-                max(1.5, 1.0 / view.mm_per_px),
-            )
-        base, start_px, stop_px, radius_px, band_px = fixed
+        i = FINGERS.index(f)
+        base = self._rest_px.get((f, name))
+        if base is None:  # the finger's rest base in this view: fixed, so once
+            base = self._rest_px[(f, name)] = view.project(self._rest_bases[i])
+        # the annulus's sizes at the tip's own scale (the model's, at the tip: one figure per orthographic view)
+        mm = float(view.mm_per_px_at(tip.position))
         return AxisRequest(
             vd.body,
             uv,
-            start_px=start_px,
-            stop_px=stop_px,
-            finger_radius_px=radius_px,
+            start_px=(self.calib.marker_radius_mm + 1.0) / mm,
+            stop_px=(self.calib.marker_radius_mm + 14.0) / mm,
+            finger_radius_px=self.model.geometry.fingers[i].radius_mm / mm,
             prior_angle=math.atan2(base[1] - uv[1], base[0] - uv[0]),
-            band_px=band_px,
+            band_px=max(1.5, 1.0 / mm),
         )
 
     def _prefetch_axes(self, tips: dict[str, Tip3D], det: Detections) -> None:
@@ -311,12 +308,12 @@ class Reconstructor:
         return off_rad < np.radians(max_deg)
 
     def _direction_views(self, tip: Tip3D, det: Detections) -> list[str]:
-        """One view per image plane (x–y, x–z, y–z): the one that sees the tip's ball most completely.
-        Two views of the same plane (front and back) measure the same projection."""
-        best: dict[frozenset[str], tuple[float, str]] = {}
+        """One view per image plane (x–y, x–z, y–z: the hand axis a view looks most along): the one that sees
+        the tip's ball most completely. Two views of the same plane (front and back) measure nearly the same
+        projection."""
+        best: dict[int, tuple[float, str]] = {}
         for name, k in tip.views.items():
-            view = self.calib.views[name]
-            plane = frozenset((view.u_axis[1], view.v_axis[1]))
+            plane = int(np.argmax(np.abs(self.calib.views[name].look)))
             support = det.views[name].tips[k].support
             if plane not in best or support > best[plane][0]:
                 best[plane] = (support, name)
@@ -328,13 +325,17 @@ class Reconstructor:
     def _directions(self, tips: dict[str, Tip3D], det: Detections) -> dict[str, np.ndarray | None]:
         """Each tip's 3D direction (3,) unit, or None: its views' local axes combined (all fingers in one
         :func:`~vision.boundary.combine_directions_many`)."""
-        groups: list[list[tuple[ViewCalib, np.ndarray, float]]] = []
+        groups: list[list[tuple[Frame, np.ndarray, float]]] = []
         for f, tip in tips.items():
-            items: list[tuple[ViewCalib, np.ndarray, float]] = []
+            items: list[tuple[Frame, np.ndarray, float]] = []
             for name in self._direction_views(tip, det):
                 axis = self._axis(f, tip, det, name)
                 if axis is not None and axis.weight > 0.05:
-                    items.append((self.calib.views[name], axis.direction, axis.weight))
+                    view = self.calib.views[name]
+                    # the image direction at the tip as a plane of hand directions (through the camera
+                    # centre for a pinhole view)
+                    frame, d2 = image_frame(view, view.project(tip.position), axis.direction)
+                    items.append((frame, d2, axis.weight))
             groups.append(items)
         out: dict[str, np.ndarray | None] = {}
         for f, got in zip(tips, combine_directions_many(groups), strict=True):
@@ -352,9 +353,10 @@ class Reconstructor:
         i = FINGERS.index(f)
         g = self.model.geometry.fingers[i]
         uv = view.project(tip.position)
-        start = (self.calib.marker_radius_mm + 1.0) / view.mm_per_px
-        r_px = g.radius_mm / view.mm_per_px
-        length_px = g.length_mm / view.mm_per_px
+        mm = float(view.mm_per_px_at(tip.position))  # the scale at the tip (the model's)
+        start = (self.calib.marker_radius_mm + 1.0) / mm
+        r_px = g.radius_mm / mm
+        length_px = g.length_mm / mm
         axis = self._axis(f, tip, det, name)
         if axis is not None and self.slope_method == "component":
             comp = thumb_component(vd.body, uv, axis.exit_angle, start, r_px, length_px)
@@ -368,8 +370,8 @@ class Reconstructor:
             uv,
             start_px=start,
             finger_radius_px=r_px,
-            max_px=length_px + 5.0 / view.mm_per_px,
-            step_px=max(2.0, 2.0 / view.mm_per_px),
+            max_px=length_px + 5.0 / mm,
+            step_px=max(2.0, 2.0 / mm),
             prior_angle=float(np.arctan2(prior[1], prior[0])),
         )
         if tr is None:
@@ -380,11 +382,12 @@ class Reconstructor:
         return got[0]
 
     def _thumb_view(self, f: str) -> str | None:
-        """The y–z view in which thumb ``f`` is nearest the camera (F5 from the grasp side, F6 from the back)."""
+        """The y–z view (looking along ±x) in which thumb ``f`` is nearest the camera (F5 from the grasp
+        side, F6 from the back)."""
         side = 1.0 if self._rest_bases[FINGERS.index(f)][0] > 0 else -1.0
         for name, view in self.calib.views.items():
-            axes = {view.u_axis[1], view.v_axis[1]}
-            if axes == {"y", "z"} and float(view.look[0]) * side < 0:
+            look = np.abs(view.look)
+            if int(np.argmax(look)) == 0 and float(view.look[0]) * side < 0:
                 return name
         return None
 

@@ -1,0 +1,190 @@
+"""Reconstruction through the pinhole model without images: true 3D tips projected through the simulated rig's
+pinhole views (examples/calib/sim_pinhole.toml), then triangulated, matched to fingers and refined; image
+directions of a known 3D direction combined back into it; and a rendered round trip."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from kinematics.model import HandModel
+from kinematics.names import FINGERS
+from kinematics.workspace import WorkspaceDatabase
+from sim.render import Renderer
+from vision.boundary import combine_directions, image_frame, line_in_yz
+from vision.calib import load_calib, sim_calib
+from vision.detect import Detections, TipDetection, ViewDetections
+from vision.reconstruct import Reconstructor
+from vision.transmit import TipPrior, Transmitter
+from vision.transmit_rays import RayTransmitter, transmitter_for
+from vision.triangulate import ray_midpoints, refine_points
+
+ROOT = Path(__file__).resolve().parents[2]
+PINHOLE = ROOT / "examples" / "calib" / "sim_pinhole.toml"
+
+
+@pytest.fixture(scope="module")
+def rig():
+    model = HandModel()
+    return load_calib(PINHOLE), model, TipPrior(model)
+
+
+def _detections(calib, tips: np.ndarray, rng=None, noise_px: float = 0.0, shuffle: bool = True) -> Detections:
+    """Every tip (6, 3) mm projected into every view it lands in, optionally with pixel noise, in a shuffled
+    order per view (a detector knows no labels)."""
+    rng = rng or np.random.default_rng(0)
+    views = {}
+    for name, view in calib.views.items():
+        uv = view.project(tips) + rng.normal(0.0, noise_px, (len(tips), 2))
+        w, h = view.size
+        inside = [p for p in uv if 0 <= p[0] < w and 0 <= p[1] < h]
+        if shuffle:
+            rng.shuffle(inside)
+        views[name] = ViewDetections(name, [TipDetection(np.asarray(p), 1.0, 200.0) for p in inside])
+    return Detections(views)
+
+
+def test_rays_of_projected_points_meet_at_them(rig):
+    calib, _, _ = rig
+    rng = np.random.default_rng(1)
+    points = rng.uniform([-50, -50, 20], [50, 50, 110], (40, 3))
+    names = ["front", "left", "top"]
+    origins, dirs = [], []
+    for name in names:
+        o, d = calib.views[name].rays(calib.views[name].project(points))
+        origins.append(o)
+        dirs.append(d)
+    o, d = np.stack(origins, axis=1), np.stack(dirs, axis=1)
+    got, ok = ray_midpoints(o, d, np.ones((40, 3), bool))
+    assert ok.all()
+    assert np.abs(got - points).max() < 1e-6
+    # one ray alone, or two parallel ones, determine nothing
+    mask = np.zeros((40, 3), bool)
+    mask[:, 0] = True
+    assert not ray_midpoints(o, d, mask)[1].any()
+
+
+def test_refinement_minimises_the_reprojection_error(rig):
+    calib, _, _ = rig
+    rng = np.random.default_rng(2)
+    points = rng.uniform([-40, -40, 30], [40, 40, 100], (6, 3))
+    views = [calib.views[n] for n in ("front", "left", "top", "right")]
+    obs = [[(v, v.project(p) + rng.normal(0, 0.5, 2)) for v in views] for p in points]
+    start = points + rng.normal(0, 1.5, points.shape)
+    got = refine_points(start, obs)
+
+    def sq(p, o):
+        return sum(float(np.sum((v.project(p) - uv) ** 2)) for v, uv in o)
+
+    for p, g, s, o in zip(points, got, start, obs, strict=True):
+        assert sq(g, o) < sq(s, o)
+        assert sq(g, o) <= sq(p, o) + 1e-9  # no worse than the truth: the least squares
+        assert np.linalg.norm(g - p) < 0.5
+
+
+def test_the_pinhole_calibration_triangulates_and_the_orthographic_one_reads_axes(rig):
+    calib, _, prior = rig
+    assert isinstance(transmitter_for(calib, prior), RayTransmitter)
+    assert type(transmitter_for(sim_calib(), prior)) is Transmitter
+
+
+@pytest.mark.parametrize("seed", [3, 4, 5])
+def test_projected_tips_come_back_labelled_and_exact(rig, seed):
+    calib, model, prior = rig
+    rng = np.random.default_rng(seed)
+    cfg = model.random_config(rng)
+    tips = model.forward(cfg).tips
+    got = RayTransmitter(calib, prior).transmit(_detections(calib, tips, rng))
+    assert sorted(got) == sorted(FINGERS)
+    for i, f in enumerate(FINGERS):
+        assert np.linalg.norm(got[f].position - tips[i]) < 1e-3, f
+        assert got[f].disagreement_mm < 1e-3
+        assert len(got[f].views) >= 2
+
+
+def test_noisy_tips_are_refined_within_a_tenth_of_a_millimetre(rig):
+    calib, model, prior = rig
+    rng = np.random.default_rng(8)
+    errs = []
+    for _ in range(6):
+        tips = model.forward(model.random_config(rng)).tips
+        got = RayTransmitter(calib, prior).transmit(_detections(calib, tips, rng, noise_px=0.2))
+        errs += [np.linalg.norm(got[f].position - tips[i]) for i, f in enumerate(FINGERS) if f in got]
+    assert len(errs) >= 34
+    assert np.median(errs) < 0.1
+
+
+def test_the_orthographic_reading_misplaces_pinhole_tips(rig):
+    """The reason for the model: through the orthographic calibration the same pixels put fingertips
+    millimetres off; through the pinhole model they are exact."""
+    calib, model, prior = rig
+    ortho = sim_calib()
+    rng = np.random.default_rng(11)
+    tips = model.forward(model.random_config(rng)).tips
+    det = _detections(calib, tips, rng, shuffle=False)
+    exact = RayTransmitter(calib, prior).transmit(det)
+    off = Transmitter(ortho, prior).transmit(det)
+    err_ortho = [np.linalg.norm(off[f].position - tips[i]) for i, f in enumerate(FINGERS) if f in off]
+    err_pin = [np.linalg.norm(exact[f].position - tips[i]) for i, f in enumerate(FINGERS)]
+    assert max(err_pin) < 1e-3
+    assert np.median(err_ortho) > 0.5
+
+
+def test_image_directions_through_the_pinhole_model_give_the_3d_direction(rig):
+    calib, _, _ = rig
+    tip = np.array([25.0, -10.0, 85.0])
+    d = np.array([0.3, -0.2, 0.93])
+    d /= np.linalg.norm(d)
+    items = []
+    for name in ("front", "left", "top"):
+        v = calib.views[name]
+        a, b = v.project(np.stack([tip, tip + 5.0 * d]))
+        frame, d2 = image_frame(v, a, (b - a) / np.linalg.norm(b - a))
+        items.append((frame, d2, 1.0))
+    got, cond = combine_directions(items)
+    assert got == pytest.approx(d, abs=1e-4)
+    assert cond > 0.1
+    # read through the views' axes at their centres (as the orthographic model would), it is off by degrees
+    flat = []
+    for name in ("front", "left", "top"):
+        v = calib.views[name]
+        a, b = v.project(np.stack([tip, tip + 5.0 * d]))
+        flat.append((v, (b - a) / np.linalg.norm(b - a), 1.0))
+    naive, _ = combine_directions(flat)
+    assert np.degrees(np.arccos(np.clip(naive @ d, -1, 1))) > 0.5
+
+
+def test_a_line_in_a_side_view_is_read_in_the_thumbs_plane(rig):
+    calib, _, _ = rig
+    tip = np.array([30.0, 20.0, 70.0])
+    line = np.array([0.0, 0.6, -0.8])  # in the plane x = 30
+    for name in ("left", "right"):
+        v = calib.views[name]
+        a, b = v.project(np.stack([tip, tip + 10.0 * line]))
+        e = line_in_yz(v, a, b - a)
+        assert abs(abs(float(e @ line)) / np.linalg.norm(e) - 1.0) < 1e-6
+
+
+def test_a_rendered_pinhole_round_trip(rig):
+    """The current renderer projects ball centres and finger axes through the pinhole model (balls of one
+    size per view): the pipeline gets the poses back through the same model."""
+    calib, model, _ = rig
+    recon = Reconstructor(calib, model, WorkspaceDatabase.build(model))
+    renderer = Renderer(calib, model, seed=7)
+    rng = np.random.default_rng(21)
+    theta_err, tip_err, ok = [], [], 0
+    for k in range(8):
+        cfg = model.random_config(rng)
+        truth = renderer.render(cfg, frame_index=k)
+        out = recon.reconstruct(truth.image, k)
+        ok += out.ok
+        for i, f in enumerate(FINGERS):
+            fr = out.fingers[f]
+            if fr.ok:
+                theta_err.append(abs(np.degrees(fr.theta - cfg.theta[i])))
+                tip_err.append(np.linalg.norm(fr.tip_mm - truth.pose.tips[i]))
+    assert ok >= 7
+    assert np.median(theta_err) < 0.5
+    assert np.median(tip_err) < 0.2

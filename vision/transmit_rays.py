@@ -1,0 +1,230 @@
+"""Coordinate transmission through any camera model: per-view detections → rays → triangulated, labelled tips.
+
+The orthographic :class:`~vision.transmit.Transmitter` reads two hand axes off each view; a pinhole view
+measures no hand axis, only a ray from its (virtual) camera centre. :class:`RayTransmitter` does the same
+steps with rays and projections, so it serves either model and a mixed calibration:
+
+* **candidates**: every detection of a view paired with every one of another view (their viewing directions
+  at least 25° apart) whose rays pass within ``pair_tol_mm`` of each other: the rays' midpoint;
+* **matching** (which detection in which view is the same tip): the candidate is projected into every view
+  (``project``); the nearest detection within ``support_tol_mm`` (at the candidate's local scale,
+  ``mm_per_px_at``) supports it; the candidate becomes the midpoint of its supporting rays (twice); then
+  the view farthest from it is dropped while that lowers the spread (a ball partly hidden in one view pulls
+  its centre);
+* **labels**: as the orthographic transmitter (reach in each finger's workspace, the order across the palm,
+  open water where a candidate would be, one Hungarian assignment);
+* **refinement**: each labelled tip moved to the least squares of its reprojection error in pixels
+  (:func:`vision.triangulate.refine_points`).
+
+A tip's ``disagreement_mm`` is twice the largest distance, at the tip's scale, between its projection and a
+supporting detection: for two views, the gap between their rays (what the orthographic transmitter's spread
+on the shared axis is); ``axes_seen`` counts, per hand axis, the views whose ray at the tip is not along it.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from vision.calib import Calibration, View
+from vision.detect import Detections
+from vision.transmit import Tip3D, TipPrior, Transmitter
+from vision.triangulate import ray_distances, ray_midpoints, refine_points
+
+#: the least angle between two views' viewing directions for their rays to be paired
+MIN_PAIR_ANGLE_DEG = 25.0
+#: a ray within this cosine of a hand axis does not measure that axis (``axes_seen``)
+ALONG_AXIS_COS = 0.8
+
+Supported = tuple[np.ndarray, dict[str, int], float, np.ndarray]
+
+
+@dataclass(frozen=True)
+class _Rays:
+    """A frame's detections as rays, per view that holds any: ``views`` [(name, view)], and per view the
+    detections' pixels ``uv`` (n, 2), ray points ``origins`` (n, 3) and unit ``dirs`` (n, 3), hand frame."""
+
+    views: list[tuple[str, View]]
+    uv: list[np.ndarray]
+    origins: list[np.ndarray]
+    dirs: list[np.ndarray]
+
+
+class RayTransmitter(Transmitter):
+    """:class:`~vision.transmit.Transmitter` through the views' rays and projections (any camera model)."""
+
+    def __init__(
+        self,
+        calib: Calibration,
+        prior: TipPrior,
+        pair_tol_mm: float = 2.5,
+        support_tol_mm: float = 2.0,
+        reach_tol_mm: float = 3.5,
+        refine: bool = True,
+    ) -> None:
+        self.calib = calib
+        self.prior = prior
+        self.pair_tol = pair_tol_mm
+        self.support_tol = support_tol_mm
+        self.reach_tol = reach_tol_mm
+        self.refine = refine
+        cos_min = math.cos(math.radians(MIN_PAIR_ANGLE_DEG))
+        self.pairs = [
+            (a, b)
+            for a, b in itertools.combinations(list(calib.views), 2)
+            if abs(float(calib.views[a].look @ calib.views[b].look)) < cos_min
+        ]
+
+    def transmit(self, det: Detections) -> dict[str, Tip3D]:
+        """Labelled 3D tips (mm, hand frame), refined on their reprojection error."""
+        tips = super().transmit(det)
+        if not self.refine or not tips:
+            return tips
+        names = list(tips)
+        obs = [
+            [
+                (self.calib.views[v], np.asarray(det.views[v].tips[k].uv, float))
+                for v, k in tips[f].views.items()
+            ]
+            for f in names
+        ]
+        refined = refine_points(np.array([tips[f].position for f in names]), obs)
+        out = {}
+        for f, p, o in zip(names, refined, obs, strict=True):
+            t = tips[f]
+            out[f] = Tip3D(f, p, t.views, _spread_px(p, o), t.axes_seen)
+        return out
+
+    def _measurements(self, det: Detections) -> _Rays:  # type: ignore[override]
+        views, uvs, origins, dirs = [], [], [], []
+        for name, vd in det.views.items():
+            if not vd.tips:
+                continue
+            view = self.calib.views[name]
+            uv = np.array([t.uv for t in vd.tips], float).reshape(-1, 2)
+            o, d = view.rays(uv)
+            views.append((name, view))
+            uvs.append(uv)
+            origins.append(o)
+            dirs.append(d)
+        return _Rays(views, uvs, origins, dirs)
+
+    def _pair_candidates(self, table: _Rays) -> list[np.ndarray]:  # type: ignore[override]
+        """Midpoints (3,) mm of every pair of rays of two views that pass within ``pair_tol`` mm."""
+        index = {name: s for s, (name, _) in enumerate(table.views)}
+        cands: list[np.ndarray] = []
+        for a, b in self.pairs:
+            sa, sb = index.get(a), index.get(b)
+            if sa is None or sb is None:
+                continue
+            oa, da = table.origins[sa][:, None], table.dirs[sa][:, None]  # (na, 1, 3)
+            ob, db = table.origins[sb][None], table.dirs[sb][None]  # (1, nb, 3)
+            w = oa - ob
+            c = (da * db).sum(-1)  # cosine between the rays
+            e, f = (da * w).sum(-1), (db * w).sum(-1)
+            denom = np.maximum(1.0 - c * c, 1e-12)
+            s = (c * f - e) / denom  # along a
+            t = (f - c * e) / denom  # along b
+            pa, pb = oa + s[..., None] * da, ob + t[..., None] * db
+            gap = np.linalg.norm(pa - pb, axis=-1)
+            ia, ib = np.nonzero(gap < self.pair_tol)
+            cands.extend(0.5 * (pa[ia, ib] + pb[ia, ib]))
+        return cands
+
+    def _supported(self, merged: list[np.ndarray], table: _Rays) -> list[Supported]:  # type: ignore[override]
+        """The candidates two views or more support on every axis, one per set of supporting detections (the
+        one of least spread); all candidates at once."""
+        if not merged:
+            return []
+        p, chosen, spread, seen = self._support_all(np.array(merged), table)
+        unique: dict[tuple[tuple[str, int], ...], Supported] = {}
+        names = [name for name, _ in table.views]
+        for j in range(len(p)):
+            views = {names[s]: int(k) for s, k in enumerate(chosen[j].tolist()) if k >= 0}
+            if len(views) < 2 or not np.isfinite(spread[j]) or (seen[j] == 0).any():
+                continue
+            key = tuple(sorted(views.items()))
+            if key not in unique or spread[j] < unique[key][2]:
+                unique[key] = (p[j], views, float(spread[j]), seen[j])
+        return list(unique.values())
+
+    def _support_all(
+        self, p: np.ndarray, table: _Rays
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Candidates (n, 3) mm → their positions (n, 3), chosen detection per view (n, S) (−1: none), spread
+        (n,) mm (inf where undetermined) and axes seen (n, 3)."""
+        for _ in range(2):
+            chosen = self._nearest(p, table)
+            o, d, mask = _gather(table, chosen)
+            q, ok = ray_midpoints(o, d, mask)
+            p = np.where(ok[:, None], q, p)
+        dev = np.where(mask, ray_distances(p, o, d), -np.inf)
+        spread = np.where(ok, 2.0 * dev.max(axis=1), np.inf)
+        # the view farthest from the tip dropped while that lowers the spread (never below two views)
+        for _ in range(len(table.views)):
+            todo = ok & (spread > 0.5 * self.support_tol) & (mask.sum(axis=1) > 2)
+            if not todo.any():
+                break
+            worst = np.argmax(dev, axis=1)
+            rest = mask.copy()
+            rest[np.arange(len(p)), worst] = False
+            q, ok2 = ray_midpoints(o, d, rest)
+            dev2 = np.where(rest, ray_distances(np.where(ok2[:, None], q, p), o, d), -np.inf)
+            s2 = np.where(ok2, 2.0 * dev2.max(axis=1), np.inf)
+            take = todo & ok2 & (s2 < spread) & (_seen(d, rest) > 0).all(axis=1)
+            if not take.any():
+                break
+            mask[take], p[take], spread[take], dev[take] = rest[take], q[take], s2[take], dev2[take]
+            chosen[take, worst[take]] = -1
+        return p, chosen, spread, _seen(d, mask)
+
+    def _nearest(self, p: np.ndarray, table: _Rays) -> np.ndarray:
+        """Per candidate (n, 3) and view, the detection nearest its projection within ``support_tol`` mm at
+        its local scale (n, S), −1 for none."""
+        chosen = np.full((len(p), len(table.views)), -1, dtype=np.intp)
+        for s, (_, view) in enumerate(table.views):
+            uv = view.project(p)  # (n, 2), NaN behind the camera
+            px = np.linalg.norm(uv[:, None, :] - table.uv[s][None], axis=-1)  # (n, m)
+            mm = px * view.mm_per_px_at(p)[:, None]
+            k = np.argmin(np.where(np.isnan(mm), np.inf, mm), axis=1)
+            best = mm[np.arange(len(p)), k]
+            chosen[:, s] = np.where(best < self.support_tol, k, -1)
+        return chosen
+
+
+def _gather(table: _Rays, chosen: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The chosen rays (n, S, 3) origins and directions (zero where none) and the mask (n, S)."""
+    n, n_s = chosen.shape
+    o, d = np.zeros((n, n_s, 3)), np.zeros((n, n_s, 3))
+    mask = chosen >= 0
+    for s in range(n_s):
+        rows = np.flatnonzero(mask[:, s])
+        o[rows, s] = table.origins[s][chosen[rows, s]]
+        d[rows, s] = table.dirs[s][chosen[rows, s]]
+    return o, d, mask
+
+
+def _seen(dirs: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """How many of the masked rays (n, S, 3) measure each hand axis (n, 3): those not along it."""
+    return ((np.abs(dirs) < ALONG_AXIS_COS) & mask[..., None]).sum(axis=1)
+
+
+def _spread_px(p: np.ndarray, obs: list[tuple[View, np.ndarray]]) -> float:
+    """Twice the largest distance (mm, at ``p``'s scale in each view) between ``p``'s projection and its
+    measured pixels."""
+    dev = [float(np.linalg.norm(v.project(p) - uv) * v.mm_per_px_at(p)) for v, uv in obs]
+    return 2.0 * max(dev)
+
+
+def transmitter_for(calib: Calibration, prior: TipPrior) -> Transmitter:
+    """The transmitter of a calibration: the paper's axis reading where every view is orthographic (its
+    figures are the baseline), rays and triangulation where any view is pinhole."""
+    if calib.models == {"orthographic"}:
+        return Transmitter(calib, prior)
+    return RayTransmitter(calib, prior)
+
+
+__all__ = ["RayTransmitter", "transmitter_for"]
