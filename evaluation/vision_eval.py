@@ -21,7 +21,7 @@ from evaluation.scoring import MaskScorer
 from kinematics import FINGERS, PALM, HandModel
 from kinematics.slope import line_angle_diff
 from sim.render import Bottle, Realism, Renderer
-from vision.calib import load_calib, sim_calib
+from vision.calib import default_calib_path, load_calib, ortho_calib_path, pinhole_calib_path, sim_calib
 from vision.learned.select import make_detector
 from vision.reconstruct import Reconstructor
 from vision.store import load_workspace
@@ -105,6 +105,18 @@ class _Errors:
         }
 
 
+#: the simulated rig's calibration of each camera model (``--camera``)
+CAMERAS = ("pinhole", "ortho")
+
+
+def camera_calib_path(camera: str) -> Path:
+    """The simulated rig's calibration of a camera model: ``pinhole`` (its true optics) or ``ortho`` (the
+    paper's pixel/length calibration of the same rig)."""
+    if camera not in CAMERAS:
+        raise ValueError(f"camera model {camera!r}: expected one of {', '.join(CAMERAS)}")
+    return pinhole_calib_path() if camera == "pinhole" else ortho_calib_path()
+
+
 def evaluate(
     frames: int,
     seed: int = 0,
@@ -114,9 +126,13 @@ def evaluate(
     detector: str = "colour",
     hard: bool = False,
     on_frame: Callable[[int], None] | None = None,
+    also: dict[str, Path] | None = None,
 ) -> dict[str, Any]:
     """Render ``frames`` random poses, reconstruct them and return the accuracy figures (degrees, mm).
 
+    The frames are drawn through ``calib_path`` (default: the simulated rig's orthographic calibration) and
+    reconstructed with it; ``also`` names further calibrations (label → path) that reconstruct the same
+    frames, their figures under ``report["also"][label]`` (the orthographic model on pinhole frames).
     ``hard`` implies ``occlusion`` (:mod:`evaluation.conditions`); ``on_frame(k)`` is called after each
     frame (a progress bar).
     """
@@ -128,30 +144,42 @@ def evaluate(
     renderer = Renderer(calib, model, realism, seed=seed)
     learned = detector == "learned"
     det = make_detector(detector, finger_labels=True) if learned else make_detector(detector)
-    recon = Reconstructor(calib, model, database, detector=det)
+    recons = {"": Reconstructor(calib, model, database, detector=det)}
+    for label, path in (also or {}).items():
+        recons[label] = Reconstructor(load_calib(path), model, database, detector=det)
     scorer = MaskScorer(renderer) if learned else None
     rng = np.random.default_rng(seed)
-    errors = _Errors()
+    errors = {label: _Errors() for label in recons}
     started = time.perf_counter()
     for k in range(frames):
         config = model.random_config(rng)
         bottle = Bottle.random(rng) if occlusion else None
         truth = renderer.render(config, bottle=bottle, frame_index=k, labels=learned)
-        result = recon.reconstruct(truth.image, k)
-        if scorer is not None:
-            scorer.add(truth, result.detections)
-        errors.add(result, config, truth.pose)
+        for label, recon in recons.items():
+            result = recon.reconstruct(truth.image, k)
+            if scorer is not None and not label:
+                scorer.add(truth, result.detections)
+            errors[label].add(result, config, truth.pose)
         if on_frame is not None:
             on_frame(k)
-    seconds = time.perf_counter() - started
-    return {
-        "frames": frames,
-        "seed": seed,
-        "occlusion": occlusion,
-        "noise": noise,
-        "hard": hard,
+    conditions = {"frames": frames, "seed": seed, "occlusion": occlusion, "noise": noise, "hard": hard}
+    report = {
+        **conditions,
         "detector": detector,
-        **errors.report(frames),
+        "calib": str(calib_path or default_calib_path()),
+        "camera_models": sorted(calib.models),
+        **errors[""].report(frames),
         "segmentation_iou": scorer.report() if scorer is not None else None,
-        "seconds": seconds,
+        "seconds": time.perf_counter() - started,  # the whole run: rendering and every reconstruction
     }
+    if also:
+        report["also"] = {
+            label: {
+                **conditions,
+                "detector": detector,
+                "calib": str(path),
+                **errors[label].report(frames),
+            }
+            for label, path in also.items()
+        }
+    return report

@@ -203,9 +203,22 @@ def load_calib(path: str | Path) -> Calibration:
     return Calibration.from_dict(data, str(path), text)
 
 
+_EXAMPLES = Path(__file__).resolve().parent.parent / "examples" / "calib"
+
+
 def default_calib_path() -> Path:
     """The simulated rig's calibration shipped in ``examples/calib/sim.toml``."""
-    return Path(__file__).resolve().parent.parent / "examples" / "calib" / "sim.toml"
+    return _EXAMPLES / "sim.toml"
+
+
+def ortho_calib_path() -> Path:
+    """The simulated rig's orthographic calibration (the paper's pixel/length scale per view)."""
+    return _EXAMPLES / "sim.toml"
+
+
+def pinhole_calib_path() -> Path:
+    """The simulated rig's pinhole calibration (its true optics, written by ``sim.optics.pinhole_toml``)."""
+    return _EXAMPLES / "sim_pinhole.toml"
 
 
 def sim_calib() -> Calibration:

@@ -8,10 +8,10 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from evaluation.vision_eval import RECONSTRUCTED, evaluate
+from evaluation.vision_eval import RECONSTRUCTED, camera_calib_path, evaluate
 from kinematics import HandModel
 from softhand.progress import frame_progress
-from vision.calib import load_calib
+from vision.calib import load_calib, ortho_calib_path
 from vision.frame_record import frame_row, frames_table
 from vision.learned.select import detector_from_calib
 from vision.reconstruct import Reconstructor
@@ -57,7 +57,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     e.add_argument(
         "--noise", action="store_true", help="a murky tank: strong noise, blur, turbidity, bubbles"
     )
-    e.add_argument("--calib", type=Path, default=None, help="calibration to render and reconstruct with")
+    e.add_argument(
+        "--camera",
+        default="pinhole",
+        choices=["pinhole", "ortho"],
+        help="the simulated rig's camera model to render and reconstruct with (default pinhole: its true "
+        "optics, examples/calib/sim_pinhole.toml; the orthographic model, examples/calib/sim.toml, "
+        "reconstructs the same frames beside it); ortho: the paper's orthographic calibration alone",
+    )
+    e.add_argument(
+        "--calib",
+        type=Path,
+        default=None,
+        help="calibration to render and reconstruct with, instead of the rig's of --camera",
+    )
     e.add_argument(
         "--detector",
         default="colour",
@@ -142,6 +155,13 @@ def _eval(args: argparse.Namespace) -> int:
         print("softhand: error: --frames must be positive", file=sys.stderr)
         return 2
     detectors = [args.detector] + (["colour"] if args.detector != "colour" else [])
+    calib_path = args.calib or camera_calib_path(args.camera)
+    # pinhole frames of the simulated rig are reconstructed through the orthographic model too: the baseline
+    also = (
+        {"orthographic model": ortho_calib_path()}
+        if args.calib is None and args.camera == "pinhole"
+        else None
+    )
     reports = {}
     # progress on a terminal only (stderr): --json output and logs stay clean
     with frame_progress() as progress:
@@ -152,10 +172,11 @@ def _eval(args: argparse.Namespace) -> int:
                 args.seed,
                 args.occlusion,
                 args.noise,
-                args.calib,
+                calib_path,
                 name,
                 args.hard,
                 on_frame=lambda _k, task=task: progress.advance(task),
+                also=also,
             )
     report = reports[args.detector]
     if args.detector != "colour":  # the colour detector on the same frames, for comparison
@@ -165,12 +186,30 @@ def _eval(args: argparse.Namespace) -> int:
         return 0
     flags = (("hard", args.hard), ("occlusion", args.occlusion and not args.hard), ("noise", args.noise))
     cond = ", ".join([c for c, on in flags if on]) or "clean"
-    if "baseline" in report:
-        _side_by_side(report["baseline"], report, cond)
+    columns = _columns(reports, args.detector, args.calib is None and args.camera)
+    seconds = sum(r["seconds"] for r in reports.values())
+    print(f"eval-vision: {report['frames']} frames ({cond}), seed {report['seed']}, {seconds:.1f} s")
+    print(f"  frames drawn through {calib_path}")
+    if len(columns) > 1:
+        _side_by_side(columns)
         return 0
-    print(
-        f"eval-vision: {report['frames']} frames ({cond}), seed {report['seed']}, {report['seconds']:.1f} s"
-    )
+    _single(report)
+    return 0
+
+
+def _columns(reports: dict[str, dict[str, Any]], primary: str, camera: str | bool) -> list[tuple[str, dict]]:
+    """(heading, report) of each column: per detector (colour first), its model, then the other model."""
+    out = []
+    for name in sorted(reports, key=lambda n: n != "colour"):
+        r = reports[name]
+        model = f"{camera} model" if camera else "this calib"
+        out.append((f"{name}, {model}", r))
+        for label, other in r.get("also", {}).items():
+            out.append((f"{name}, {label.removesuffix(' model')}", other))
+    return out
+
+
+def _single(report: dict[str, Any]) -> None:
     print(f"  reconstruction rate  {100 * report['reconstruction_rate']:.1f} %")
     print(f"  bending angle θ      {_fmt(report['bending_error_deg'], '°')}")
     out = report["bending_outliers"]
@@ -189,25 +228,18 @@ def _eval(args: argparse.Namespace) -> int:
         print("  failures: " + "; ".join(f"{v}× {k}" for k, v in list(report["failures"].items())[:5]))
     t = report["timings_ms"]
     print("  time per frame: " + ", ".join(f"{k.removesuffix('_ms')} {v:.1f} ms" for k, v in t.items()))
-    return 0
 
 
-def _side_by_side(a: dict[str, Any], b: dict[str, Any], cond: str) -> None:
-    """Two reports of the same frames in two columns (a: the colour detector, b: the other one)."""
+def _side_by_side(columns: list[tuple[str, dict[str, Any]]]) -> None:
+    """Reports of the same frames in columns (detectors, camera models), headed by ``columns``' names."""
     w = 34
-    print(
-        f"eval-vision: {b['frames']} frames ({cond}), seed {b['seed']}, {a['seconds'] + b['seconds']:.1f} s"
-    )
-    print(f"  {'':22}{a['detector']:<{w}}{b['detector']}")
 
-    def row(label: str, fa: str, fb: str) -> None:
-        print(f"  {label:22}{fa:<{w}}{fb}")
+    def row(label: str, cells: list[str]) -> None:
+        print(f"  {label:22}" + "".join(f"{c:<{w}}" for c in cells).rstrip())
 
-    row(
-        "reconstruction rate",
-        f"{100 * a['reconstruction_rate']:.1f} %",
-        f"{100 * b['reconstruction_rate']:.1f} %",
-    )
+    rs = [r for _, r in columns]
+    row("", [h for h, _ in columns])
+    row("reconstruction rate", [f"{100 * r['reconstruction_rate']:.1f} %" for r in rs])
     for key, label, unit in (
         ("bending_error_deg", "bending angle θ", "°"),
         ("deflection_error_deg", "deflection angle φ", "°"),
@@ -215,24 +247,25 @@ def _side_by_side(a: dict[str, Any], b: dict[str, Any], cond: str) -> None:
         ("tip_error_mm", "fingertip", "mm"),
         ("thumb_slope_error_deg", "thumb slope α", "°"),
     ):
-        row(label, _fmt(a[key], unit), _fmt(b[key], unit))
-    for f in a["per_finger"]:
-        sa, sb = a["per_finger"][f], b["per_finger"][f]
-        row(
-            f"{f} ok, θ median",
-            f"{100 * sa['ok_rate']:.1f} %, {_fmt(sa['bending_error_deg'], '°').split(',')[0]}",
-            f"{100 * sb['ok_rate']:.1f} %, {_fmt(sb['bending_error_deg'], '°').split(',')[0]}",
-        )
-    iou = b.get("segmentation_iou")
-    if iou:
-        vals = ", ".join(f"{k} {v:.3f}" if v is not None else f"{k} n/a" for k, v in iou.items())
-        print(f"  finger-mask IoU ({b['detector']}, full resolution, held-out frames): {vals}")
-    for r in (a, b):
+        row(label, [_fmt(r[key], unit) for r in rs])
+    row("ok fingers off > 5°", [str(r["bending_outliers"]["count"]) for r in rs])
+    for f in rs[0]["per_finger"]:
+        cells = []
+        for r in rs:
+            s = r["per_finger"][f]
+            cells.append(f"{100 * s['ok_rate']:.1f} %, {_fmt(s['bending_error_deg'], '°').split(',')[0]}")
+        row(f"{f} ok, θ median", cells)
+    for head, r in columns:
+        iou = r.get("segmentation_iou")
+        if iou:
+            vals = ", ".join(f"{k} {v:.3f}" if v is not None else f"{k} n/a" for k, v in iou.items())
+            print(f"  finger-mask IoU ({head}, full resolution, held-out frames): {vals}")
+    for head, r in columns:
         if r["failures"]:
             top = "; ".join(f"{v}× {k}" for k, v in list(r["failures"].items())[:3])
-            print(f"  {r['detector']} failures: {top}")
+            print(f"  {head} failures: {top}")
         t = r["timings_ms"]
         print(
-            f"  {r['detector']} time per frame: "
+            f"  {head} time per frame: "
             + ", ".join(f"{k.removesuffix('_ms')} {v:.1f} ms" for k, v in t.items())
         )

@@ -12,7 +12,7 @@ from softhand.cli import main
 @pytest.mark.timeout(60)
 def test_eval_vision_json_has_the_promised_keys(capsys, tmp_path, monkeypatch):
     monkeypatch.setenv("SOFTHAND_CACHE", str(tmp_path))
-    assert main(["eval-vision", "--frames", "6", "--seed", "2", "--json"]) == 0
+    assert main(["eval-vision", "--frames", "6", "--seed", "2", "--camera", "ortho", "--json"]) == 0
     report = json.loads(capsys.readouterr().out)
     assert report["frames"] == 6
     assert 0.0 <= report["reconstruction_rate"] <= 1.0
@@ -22,6 +22,23 @@ def test_eval_vision_json_has_the_promised_keys(capsys, tmp_path, monkeypatch):
     assert report["per_finger"]["F1"]["bending_error_deg"]["median"] is not None
     assert "all six fingers" in report["definition"]
     assert report["bending_error_deg"]["median"] < 2.0
+    assert report["camera_models"] == ["orthographic"] and "also" not in report
+
+
+@pytest.mark.timeout(60)
+def test_eval_vision_pinhole_prints_the_orthographic_model_on_the_same_frames(capsys, tmp_path, monkeypatch):
+    monkeypatch.setenv("SOFTHAND_CACHE", str(tmp_path))
+    assert main(["eval-vision", "--frames", "3", "--seed", "2", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["camera_models"] == ["pinhole"] and report["calib"].endswith("sim_pinhole.toml")
+    ortho = report["also"]["orthographic model"]
+    assert ortho["calib"].endswith("sim.toml") and ortho["frames"] == 3
+    # the pinhole frames through their own model: good; through the orthographic one: millimetres off
+    assert report["tip_error_mm"]["median"] < 0.3
+    assert ortho["tip_error_mm"]["median"] > report["tip_error_mm"]["median"]
+    main(["eval-vision", "--frames", "2", "--seed", "2"])
+    text = capsys.readouterr().out
+    assert "colour, pinhole model" in text and "colour, orthographic" in text
 
 
 def test_eval_vision_refuses_zero_frames(capsys):
