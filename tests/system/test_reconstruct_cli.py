@@ -17,15 +17,15 @@ from analysis.runfolder import frame_columns as analysis_columns
 from kinematics.model import HandModel
 from kinematics.names import FINGERS
 from sim.render import Renderer
-from vision.calib import default_calib_path, sim_calib
+from vision.calib import default_calib_path, load_calib, ortho_calib_path, pinhole_calib_path, sim_calib
 from vision.frame_record import frame_columns
 
 ROOT = Path(__file__).resolve().parents[2]
 
 
-def _frames(n: int, seed: int = 5):
+def _frames(n: int, seed: int = 5, calib=None):
     model = HandModel()
-    renderer = Renderer(sim_calib(), model, seed=seed)
+    renderer = Renderer(calib or sim_calib(), model, seed=seed)
     rng = np.random.default_rng(seed)
     out = []
     for k in range(n):
@@ -34,7 +34,7 @@ def _frames(n: int, seed: int = 5):
     return out
 
 
-def _run(source: Path, out: Path, env_cache: Path) -> subprocess.CompletedProcess:
+def _run(source: Path, out: Path, env_cache: Path, calib: Path | None = None) -> subprocess.CompletedProcess:
     return subprocess.run(
         [
             sys.executable,
@@ -43,7 +43,7 @@ def _run(source: Path, out: Path, env_cache: Path) -> subprocess.CompletedProces
             "reconstruct",
             str(source),
             "--calib",
-            str(default_calib_path()),
+            str(calib or default_calib_path()),
             "--out",
             str(out),
         ],
@@ -149,3 +149,42 @@ def test_a_missing_source_is_one_clear_line(tmp_path):
     assert proc.returncode == 2
     assert "no such video file or folder" in proc.stderr
     assert "Traceback" not in proc.stderr
+
+
+@pytest.mark.timeout(180)
+def test_pinhole_frames_reconstruct_through_the_pinhole_calibration(tmp_path):
+    """JPEG frames drawn through the rig's pinhole optics, reconstructed in another process with the pinhole
+    calib.toml (rays, triangulation) and with the orthographic one: the pinhole model places the tips, the
+    orthographic model misplaces them by millimetres."""
+    folder = tmp_path / "images"
+    folder.mkdir()
+    model = HandModel()
+    renderer = Renderer(load_calib(pinhole_calib_path()), model, seed=4)
+    rng = np.random.default_rng(4)
+    truths = []
+    for k in range(3):
+        cfg = model.random_config(rng, margin=0.15)
+        truth = renderer.render(cfg, frame_index=k)
+        truths.append((cfg, truth.pose.tips))
+        cv2.imwrite(str(folder / f"frame_{k:03d}.jpg"), truth.image, [cv2.IMWRITE_JPEG_QUALITY, 90])
+    tip_err = {}
+    for name, calib in (("pinhole", pinhole_calib_path()), ("ortho", ortho_calib_path())):
+        out = tmp_path / name
+        proc = _run(folder, out, tmp_path / "cache", calib)
+        assert proc.returncode == 0, proc.stderr
+        _, rows = _read_rows(out / "frames.csv")
+        assert len(rows) == 3
+        errs = []
+        for (cfg, tips), row in zip(truths, rows, strict=True):
+            if name == "pinhole":
+                assert row["ok"] == "1", row["failure"]
+                got = [float(row[f"{f}_theta_deg"]) for f in FINGERS]
+                assert got == pytest.approx(np.degrees(cfg.theta), abs=2.0)
+            for i, f in enumerate(FINGERS):
+                cell = row[f"{f}_tip_x_mm"]
+                if cell:
+                    p = np.array([float(row[f"{f}_tip_{a}_mm"]) for a in "xyz"])
+                    errs.append(float(np.linalg.norm(p - tips[i])))
+        tip_err[name] = float(np.median(errs))
+    assert tip_err["pinhole"] < 0.3
+    assert tip_err["ortho"] > 3 * tip_err["pinhole"]
