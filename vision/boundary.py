@@ -128,20 +128,30 @@ _PLANE_STEP_PX = 8.0
 
 def image_frame(view: View, uv: np.ndarray, d2: np.ndarray) -> tuple[Frame, np.ndarray]:
     """The frame in which an image direction ``d2`` (2,) at pixel ``uv`` (2,) of ``view`` is read, and the
-    direction in it (2,).
+    direction in it (2,): :func:`image_frames` of one."""
+    return image_frames(view, np.reshape(uv, (1, 2)), np.reshape(d2, (1, 2)))[0]
+
+
+def image_frames(view: View, uv: np.ndarray, d2: np.ndarray) -> list[tuple[Frame, np.ndarray]]:
+    """Per image direction ``d2`` (k, 2) at pixel ``uv`` (k, 2) of ``view``: the frame in which it is read
+    and the direction in that frame (2,).
 
     Orthographic: the view itself, ``d2`` unchanged. Pinhole: the image line through ``uv`` along ``d2`` is
     the projection of a plane through the camera centre (lens distortion undone by the model's ``rays``):
     ``look`` is the ray at ``uv``, ``u_vec`` the unit vector in that plane normal to it, toward the ray at
-    ``uv + d2``, and the direction in that frame is (1, 0)."""
+    ``uv + d2``, and the direction in that frame is (1, 0). One back-projection for all of them."""
+    d2 = np.asarray(d2, float).reshape(-1, 2)
     if isinstance(view, ViewCalib):
-        return view, d2
-    d2 = np.asarray(d2, float) / max(float(np.hypot(d2[0], d2[1])), 1e-12)
-    _, r = view.rays(np.stack([uv, np.asarray(uv, float) + _PLANE_STEP_PX * d2]))
-    look = r[0]
-    e = r[1] - float(r[1] @ look) * look
-    e /= np.linalg.norm(e)
-    return LocalFrame(e, np.cross(look, e), look), np.array([1.0, 0.0])
+        return [(view, d) for d in d2]
+    uv = np.asarray(uv, float).reshape(-1, 2)
+    d2 = d2 / np.maximum(np.hypot(d2[:, :1], d2[:, 1:]), 1e-12)
+    _, r = view.rays(np.vstack([uv, uv + _PLANE_STEP_PX * d2]))
+    look, ahead = r[: len(uv)], r[len(uv) :]
+    e = ahead - (ahead * look).sum(axis=1, keepdims=True) * look
+    e /= np.linalg.norm(e, axis=1, keepdims=True)
+    v = np.cross(look, e)
+    one = np.array([1.0, 0.0])
+    return [(LocalFrame(e[k], v[k], look[k]), one) for k in range(len(uv))]
 
 
 def direction_in_hand(view: ViewCalib, d2: np.ndarray) -> np.ndarray:

@@ -31,7 +31,7 @@ from vision.boundary import (
     Frame,
     LocalAxis,
     combine_directions_many,
-    image_frame,
+    image_frames,
     local_axes,
     thumb_component,
     thumb_slope,
@@ -325,18 +325,24 @@ class Reconstructor:
     def _directions(self, tips: dict[str, Tip3D], det: Detections) -> dict[str, np.ndarray | None]:
         """Each tip's 3D direction (3,) unit, or None: its views' local axes combined (all fingers in one
         :func:`~vision.boundary.combine_directions_many`)."""
-        groups: list[list[tuple[Frame, np.ndarray, float]]] = []
-        for f, tip in tips.items():
-            items: list[tuple[Frame, np.ndarray, float]] = []
+        wanted: list[tuple[int, str, np.ndarray, LocalAxis]] = []
+        for g, (f, tip) in enumerate(tips.items()):
             for name in self._direction_views(tip, det):
                 axis = self._axis(f, tip, det, name)
                 if axis is not None and axis.weight > 0.05:
-                    view = self.calib.views[name]
-                    # the image direction at the tip as a plane of hand directions (through the camera
-                    # centre for a pinhole view)
-                    frame, d2 = image_frame(view, view.project(tip.position), axis.direction)
-                    items.append((frame, d2, axis.weight))
-            groups.append(items)
+                    wanted.append((g, name, tip.position, axis))
+        # each image direction at its tip as a plane of hand directions (through the camera centre for a
+        # pinhole view): one back-projection per view for all of them
+        framed: dict[int, tuple[Frame, np.ndarray]] = {}
+        for name in dict.fromkeys(w[1] for w in wanted):
+            view = self.calib.views[name]
+            ks = [k for k, w in enumerate(wanted) if w[1] == name]
+            uv = view.project(np.array([wanted[k][2] for k in ks]))
+            got = image_frames(view, uv, np.array([wanted[k][3].direction for k in ks]))
+            framed.update(zip(ks, got, strict=True))
+        groups: list[list[tuple[Frame, np.ndarray, float]]] = [[] for _ in tips]
+        for k, (g, _, _, axis) in enumerate(wanted):
+            groups[g].append((*framed[k], axis.weight))
         out: dict[str, np.ndarray | None] = {}
         for f, got in zip(tips, combine_directions_many(groups), strict=True):
             out[f] = None if got is None or got[1] < 0.02 else got[0]

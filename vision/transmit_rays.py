@@ -91,11 +91,12 @@ class RayTransmitter(Transmitter):
             ]
             for f in names
         ]
-        refined = refine_points(np.array([tips[f].position for f in names]), obs)
+        refined, err_px = refine_points(np.array([tips[f].position for f in names]), obs)
         out = {}
-        for f, p, o in zip(names, refined, obs, strict=True):
+        for f, p, o, e in zip(names, refined, obs, err_px, strict=True):
             t = tips[f]
-            out[f] = Tip3D(f, p, t.views, _spread_px(p, o), t.axes_seen)
+            mm = np.array([float(v.mm_per_px_at(p)) for v, _ in o])  # each view's scale at the tip
+            out[f] = Tip3D(f, p, t.views, 2.0 * float((e * mm).max()), t.axes_seen)
         return out
 
     def _measurements(self, det: Detections) -> _Rays:  # type: ignore[override]
@@ -210,13 +211,6 @@ def _gather(table: _Rays, chosen: np.ndarray) -> tuple[np.ndarray, np.ndarray, n
 def _seen(dirs: np.ndarray, mask: np.ndarray) -> np.ndarray:
     """How many of the masked rays (n, S, 3) measure each hand axis (n, 3): those not along it."""
     return ((np.abs(dirs) < ALONG_AXIS_COS) & mask[..., None]).sum(axis=1)
-
-
-def _spread_px(p: np.ndarray, obs: list[tuple[View, np.ndarray]]) -> float:
-    """Twice the largest distance (mm, at ``p``'s scale in each view) between ``p``'s projection and its
-    measured pixels."""
-    dev = [float(np.linalg.norm(v.project(p) - uv) * v.mm_per_px_at(p)) for v, uv in obs]
-    return 2.0 * max(dev)
 
 
 def transmitter_for(calib: Calibration, prior: TipPrior) -> Transmitter:

@@ -11,6 +11,7 @@ pixel's noise asks for (the midpoint weighs far views more, by their distance).
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Sequence
 
 import cv2
@@ -59,8 +60,11 @@ def _project_jac(view: View, points: np.ndarray) -> tuple[np.ndarray, np.ndarray
     return uv.reshape(-1, 2), d_t @ view.rotation
 
 
-def refine_points(start: np.ndarray, observations: Sequence[Sequence[tuple[View, np.ndarray]]]) -> np.ndarray:
-    """Points (N, 3) mm refined to the least squares of their reprojection errors (px).
+def refine_points(
+    start: np.ndarray, observations: Sequence[Sequence[tuple[View, np.ndarray]]]
+) -> tuple[np.ndarray, list[np.ndarray]]:
+    """Points (N, 3) mm refined to the least squares of their reprojection errors (px), and each point's
+    remaining error per observation (px, in ``observations``' order).
 
     ``start`` (N, 3): initial points (the rays' midpoints); ``observations[i]``: point i's views and its
     measured pixel (2,) in each (flipped-view pixels). One ``least_squares`` over all points (3N unknowns; each
@@ -68,28 +72,36 @@ def refine_points(start: np.ndarray, observations: Sequence[Sequence[tuple[View,
     start = np.asarray(start, float)
     n = len(start)
     if n == 0:
-        return start.copy()
+        return start.copy(), []
     rows = [(i, view, np.asarray(uv, float)) for i, obs in enumerate(observations) for view, uv in obs]
     by_view: dict[str, tuple[View, list[int], list[int]]] = {}
     for r, (i, view, _) in enumerate(rows):
         by_view.setdefault(view.name, (view, [], []))[1].append(i)
         by_view[view.name][2].append(r)
     measured = np.array([uv for _, _, uv in rows]).reshape(-1, 2)
+    last: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
 
     def evaluate(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        pts = x.reshape(n, 3)
-        res = np.empty((len(rows), 2))
-        jac = np.zeros((len(rows), 2, n, 3))
-        for view, idx, rr in by_view.values():
-            uv, d = _project_jac(view, pts[idx])
-            res[rr] = uv - measured[rr]
-            jac[rr, :, idx, :] = d
-        return res.ravel(), jac.reshape(2 * len(rows), 3 * n)
+        key = x.tobytes()
+        if key not in last:  # least_squares asks for the residuals and the Jacobian at the same x
+            pts = x.reshape(n, 3)
+            res = np.empty((len(rows), 2))
+            jac = np.zeros((len(rows), 2, n, 3))
+            for view, idx, rr in by_view.values():
+                uv, d = _project_jac(view, pts[idx])
+                res[rr] = uv - measured[rr]
+                jac[rr, :, idx, :] = d
+            last.clear()
+            last[key] = res.ravel(), jac.reshape(2 * len(rows), 3 * n)
+        return last[key]
 
+    # the midpoints are within a few hundredths of a millimetre: a few steps, to a micrometre (xtol · |x|)
     sol = least_squares(
-        lambda x: evaluate(x)[0], start.ravel(), jac=lambda x: evaluate(x)[1], method="lm", xtol=1e-6
+        lambda x: evaluate(x)[0], start.ravel(), jac=lambda x: evaluate(x)[1], method="lm", xtol=1e-8
     )
-    return sol.x.reshape(n, 3)
+    err = np.hypot(*evaluate(sol.x)[0].reshape(-1, 2).T)
+    bounds = np.cumsum([0] + [len(obs) for obs in observations])
+    return sol.x.reshape(n, 3), [err[a:b] for a, b in itertools.pairwise(bounds)]
 
 
 __all__ = ["ray_distances", "ray_midpoints", "refine_points"]

@@ -73,7 +73,7 @@ def test_refinement_minimises_the_reprojection_error(rig):
     views = [calib.views[n] for n in ("front", "left", "top", "right")]
     obs = [[(v, v.project(p) + rng.normal(0, 0.5, 2)) for v in views] for p in points]
     start = points + rng.normal(0, 1.5, points.shape)
-    got = refine_points(start, obs)
+    got, err = refine_points(start, obs)
 
     def sq(p, o):
         return sum(float(np.sum((v.project(p) - uv) ** 2)) for v, uv in o)
@@ -82,6 +82,8 @@ def test_refinement_minimises_the_reprojection_error(rig):
         assert sq(g, o) < sq(s, o)
         assert sq(g, o) <= sq(p, o) + 1e-9  # no worse than the truth: the least squares
         assert np.linalg.norm(g - p) < 0.5
+    for g, o, e in zip(got, obs, err, strict=True):  # the remaining error per observation, px
+        assert e == pytest.approx([np.linalg.norm(v.project(g) - uv) for v, uv in o], abs=1e-9)
 
 
 def test_the_pinhole_calibration_triangulates_and_the_orthographic_one_reads_axes(rig):
