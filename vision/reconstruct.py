@@ -1,7 +1,8 @@
 """The per-frame pipeline: composite frame → detections → 3D fingertips, directions, thumb slopes → angles.
 
 Stages (timed per frame, ms): ``check`` (size, black, saturated, truncated), ``detect`` (the
-:class:`~vision.detect.Detector`), ``transmit`` (labelled 3D tips, :mod:`vision.transmit`), ``boundary``
+:class:`~vision.detect.Detector`), ``transmit`` (labelled 3D tips: :mod:`vision.transmit` for orthographic views, triangulated
+through any camera model by :mod:`vision.transmit_rays`), ``boundary``
 (tip directions and thumb slopes from the side boundaries, :mod:`vision.boundary`), ``mapping`` (the
 workspace mapping and refinement of :mod:`kinematics.mapping`).
 

@@ -10,6 +10,10 @@ axis (the views' disagreement on their shared axes) is kept as the tip's quality
 Labels F1..F6 come from the hand's geometry: each candidate is scored against each finger's reachable
 tip set (a KD-tree over the finger's workspace), with the fingers' order across the palm (y) breaking
 ties where workspaces overlap, and one optimal assignment (Hungarian) picks the labels.
+
+This is the orthographic model's transmitter (the paper's); a calibration with a pinhole view measures
+rays instead of hand axes, and :class:`vision.transmit_rays.RayTransmitter` does the same steps through
+triangulation and projection (:func:`vision.transmit_rays.transmitter_for` picks one).
 """
 
 from __future__ import annotations
