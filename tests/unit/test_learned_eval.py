@@ -27,7 +27,15 @@ def test_learned_report_has_the_colour_reports_keys_and_the_iou() -> None:
 
 def test_side_by_side_printout(capsys: pytest.CaptureFixture[str]) -> None:
     args = argparse.Namespace(
-        frames=2, seed=4, occlusion=False, noise=False, calib=None, detector="learned", hard=True, json=False
+        frames=2,
+        seed=4,
+        occlusion=False,
+        noise=False,
+        calib=None,
+        camera="ortho",
+        detector="learned",
+        hard=True,
+        json=False,
     )
     assert _eval(args) == 0
     out = capsys.readouterr().out
