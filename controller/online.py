@@ -155,6 +155,8 @@ class OnlineReconstruction:
             index = frame.index - self._first_index
             taken = _Taken(index, (frame.time_ns - self._t0_ns) / 1e9, self._code(frame.image), frame)
             recorder.expect(index)  # its row comes before those of the frames after it
+            if frame.jpeg is not None:  # every frame as it arrived, whatever becomes of it below
+                recorder.raw_frame(index, taken.time_s, frame.jpeg)
             self.stats.frames += 1
             dropped = None
             with self._cond:

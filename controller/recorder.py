@@ -44,6 +44,8 @@ import rerun as rr
 from controller.events import RunnerState
 from controller.summary import build_summary
 from controller.summary import write_summary as write_summary_file
+from hal.raw_stream import FOLDER as RAW_FOLDER
+from hal.raw_stream import RawStreamWriter
 from kinematics.names import CHANNELS
 from vision.frame_record import FrameRecord, frame_row, frames_table
 from vision.rerun_log import FrameLogger, open_recording
@@ -106,6 +108,8 @@ class Recorder:
         self._samples: collections.deque = collections.deque()
         self._frames: collections.deque = collections.deque()
         self._events: collections.deque = collections.deque()
+        self._raw: collections.deque = collections.deque()  # (frame, time_s, jpeg bytes)
+        self._raw_writer: RawStreamWriter | None = None
         self._stop = threading.Event()
         self._lock = threading.Lock()
         self._thread: threading.Thread | None = None
@@ -161,6 +165,8 @@ class Recorder:
             self.extra.update(summary)
         for f in self._files.values():
             f.close()
+        if self._raw_writer is not None:
+            self._raw_writer.close()
         if self.rec is not None:
             self.rec.flush(timeout_sec=10.0)
             self.rec.disconnect()
@@ -188,6 +194,10 @@ class Recorder:
         """Record one frame; ``image`` (H, W, 3) BGR, logged to the recording when given."""
         self._frames.append((record, image, time.monotonic()))
 
+    def raw_frame(self, frame: int, time_s: float, jpeg: bytes) -> None:
+        """Keep one camera frame as it arrived (``camera/``, hal.raw_stream): every frame, dropped or not."""
+        self._raw.append((frame, time_s, jpeg))
+
     # -- the writer thread ---------------------------------------------------------------------------
     def _run(self) -> None:
         # a fixed schedule, counted from the start: the drain's own time does not stretch the period, so a
@@ -202,6 +212,13 @@ class Recorder:
             samples = _pop_all(self._samples)
             events = _pop_all(self._events)
             frames = self._release(_pop_all(self._frames), final)
+            raw = _pop_all(self._raw)
+            if raw:
+                if self._raw_writer is None:  # made with the first frame: a run without a camera has none
+                    self._raw_writer = RawStreamWriter(self.run_dir / RAW_FOLDER, _calib_text(self.calib))
+                for frame, t_s, jpeg in raw:
+                    self._raw_writer.write(frame, t_s, jpeg)
+                self._raw_writer.flush()  # the stream before the tables that name its frames
             if not (samples or events or frames):
                 return
             # the tables first, and in the files, before rerun gets the same batch: a crash between the
@@ -326,6 +343,15 @@ class Recorder:
             extra=self.extra,
         )
         write_summary_file(self.run_dir, summary)
+
+
+def _calib_text(calib: Any) -> str | None:
+    """The text of the calibration file in force, for ``camera/calib.toml`` (None without one on disk)."""
+    path = Path(getattr(calib, "source", "") or "")
+    try:
+        return path.read_text(encoding="utf-8") if path.is_file() else None
+    except OSError:
+        return None
 
 
 def next_flush(start: float, period: float, now: float) -> float:

@@ -9,6 +9,11 @@ reader keeps reconnecting a stream that hung or closed, and the message says so)
 
 A frame that cannot be decoded (an unreadable image in a folder) is still delivered, with
 ``image = None`` and the reason in ``problem``, so the pipeline can log it and go on.
+
+A Motion-JPEG stream over HTTP is read in OpenCV's raw mode (``CAP_PROP_FORMAT = -1``): each frame's JPEG
+bytes exactly as the camera sent them (``Frame.jpeg``, which the run folder keeps, hal.raw_stream), decoded
+with ``cv2.imdecode`` — the same decoder an offline re-reconstruction of those bytes uses, so both see the
+same pixels. A stream whose packets are not JPEG (H.264 over RTSP) is decoded by FFmpeg as before.
 """
 
 from __future__ import annotations
@@ -24,6 +29,9 @@ import cv2
 import numpy as np
 
 from hal.errors import HalError
+from hal.raw_stream import FOLDER as RAW_FOLDER
+from hal.raw_stream import INDEX as RAW_INDEX
+from hal.raw_stream import RawStream
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
 URL_SCHEMES = ("http://", "https://", "rtsp://", "rtsps://")
@@ -51,6 +59,7 @@ class Frame:
     image: np.ndarray | None
     problem: str = ""
     name: str = ""
+    jpeg: bytes | None = None  # the encoded bytes as they arrived (Motion-JPEG streams), else None
 
 
 class CameraSource:
@@ -165,6 +174,8 @@ class LiveSource(CameraSource):
         ]
         self._api = cv2.CAP_FFMPEG if isinstance(target, str) else cv2.CAP_ANY
         self._params = params
+        # raw packets for http(s) streams (Motion JPEG); turned off if the first packet is not a JPEG
+        self._raw = isinstance(target, str) and target.lower().startswith(("http://", "https://"))
         self.cap = self._open()
         if not self.cap.isOpened():
             raise CameraError(
@@ -181,7 +192,26 @@ class LiveSource(CameraSource):
         self._thread.start()
 
     def _open(self) -> cv2.VideoCapture:
-        return cv2.VideoCapture(self.target, self._api, self._params)
+        cap = cv2.VideoCapture(self.target, self._api, self._params)
+        if self._raw and cap.isOpened() and not cap.set(cv2.CAP_PROP_FORMAT, -1):
+            self._raw = False  # this OpenCV build cannot hand out packets: let FFmpeg decode
+        return cap
+
+    def _retrieve(self, cap: cv2.VideoCapture) -> tuple[np.ndarray | None, bytes | None]:
+        """The grabbed frame: (image or None, its JPEG bytes in raw mode)."""
+        ok, data = cap.retrieve()
+        if not ok or data is None:
+            return None, None
+        if not self._raw:
+            return data, None
+        packet = np.ascontiguousarray(data).reshape(-1)
+        jpeg = packet.tobytes()
+        if not jpeg.startswith(b"\xff\xd8"):  # not Motion JPEG: reopen, decoded by FFmpeg from now on
+            self._raw = False
+            cap.release()
+            self.cap = self._open()
+            return None, None
+        return cv2.imdecode(packet, cv2.IMREAD_COLOR), jpeg
 
     def _run(self) -> None:
         cap = self.cap
@@ -202,12 +232,16 @@ class LiveSource(CameraSource):
                 self.cap = cap
                 self.reconnects += 1
                 continue
-            ok, image = cap.retrieve()
+            image, jpeg = self._retrieve(cap)
+            if cap is not self.cap:  # reopened out of raw mode: that packet was not a frame we can show
+                cap = self.cap
+                continue
             frame = Frame(
                 self._count,
                 stamp,
-                image if ok else None,
-                "" if ok else "frame could not be decoded (corrupt)",
+                image,
+                "" if image is not None else "frame could not be decoded (corrupt)",
+                jpeg=jpeg,
             )
             with self._cond:
                 self._problem = ""
@@ -239,9 +273,43 @@ class LiveSource(CameraSource):
         self.cap.release()
 
 
+class RawStreamSource(CameraSource):
+    """A stored camera stream (hal.raw_stream: a run folder's ``camera/``), positions ``start``..``stop``.
+    Frames carry their stored JPEG bytes and ``time_ns`` = their arrival since the trial's start, ns."""
+
+    def __init__(self, folder: str | Path, start: int = 0, stop: int | None = None) -> None:
+        self.stream = RawStream(folder)
+        self.description = f"raw camera stream {self.stream.folder} ({len(self.stream)} frames)"
+        self.start = max(0, start)
+        self.stop = len(self.stream) if stop is None else min(stop, len(self.stream))
+        self.length = max(0, self.stop - self.start)
+        self._frames = self.stream.range(self.start, self.stop)
+
+    def read(self, timeout_s: float | None = None) -> Frame:
+        raw = next(self._frames, None)
+        if raw is None:
+            raise CameraEnded(f"{self.stream.folder}: all {self.length} frames read")
+        image = cv2.imdecode(np.frombuffer(raw.jpeg, np.uint8), cv2.IMREAD_COLOR)
+        stamp = round(raw.time_s * 1e9) if np.isfinite(raw.time_s) else 0
+        problem = "" if image is not None else f"frame {raw.frame}: not a decodable JPEG (corrupt)"
+        return Frame(raw.frame, stamp, image, problem, jpeg=raw.jpeg)
+
+    def close(self) -> None:
+        self._frames = iter(())
+
+
+def raw_stream_folder(path: Path) -> Path | None:
+    """The raw-stream folder of ``path`` (a run folder or its ``camera/``), or None."""
+    for folder in (path / RAW_FOLDER, path):
+        if (folder / RAW_INDEX).is_file():
+            return folder
+    return None
+
+
 def open_source(spec: int | str | Path, timeout_s: float = 2.0) -> CameraSource:
     """Open a camera source from its description: an int (or digits) is a device index, an http(s)/rtsp
-    URL a stream, a folder a folder of images, a file a video. ``timeout_s`` applies to live sources."""
+    URL a stream, a run folder (or its ``camera/``) its stored stream, a folder a folder of images, a file a
+    video. ``timeout_s`` applies to live sources."""
     if isinstance(spec, int) or (isinstance(spec, str) and spec.isdigit()):
         return LiveSource(int(spec), timeout_s)
     text = str(spec)
@@ -249,7 +317,8 @@ def open_source(spec: int | str | Path, timeout_s: float = 2.0) -> CameraSource:
         return LiveSource(text, timeout_s)
     path = Path(text)
     if path.is_dir():
-        return ImageFolderSource(path)
+        raw = raw_stream_folder(path)
+        return RawStreamSource(raw) if raw is not None else ImageFolderSource(path)
     if path.is_file():
         return VideoFileSource(path)
     raise CameraError(

@@ -22,6 +22,8 @@ COMMAND_MODULES: tuple[str, ...] = (
     "softhand.commands.demo",
     "softhand.commands.sim",
     "softhand.commands.analyze",
+    "softhand.commands.reconstruct",
+    "softhand.commands.compare",
     "softhand.commands.vision",
     "softhand.commands.tui",
     "softhand.commands.schema",

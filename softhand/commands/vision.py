@@ -9,39 +9,10 @@ from pathlib import Path
 from typing import Any
 
 from evaluation.vision_eval import RECONSTRUCTED, evaluate
-from kinematics import HandModel
 from softhand.progress import frame_progress
-from vision.calib import load_calib
-from vision.frame_record import frame_row, frames_table
-from vision.learned.select import detector_from_calib
-from vision.reconstruct import Reconstructor
-from vision.store import load_workspace
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    p = subparsers.add_parser(
-        "reconstruct",
-        help="reconstruct the hand's pose from a video file or a folder of images",
-        description=(
-            "Reconstruct every frame of SOURCE (a video file or a folder of images) with the rig's "
-            "calibration; write frames.csv (docs/run-folder.md) and trial.rrd (rerun) into --out. "
-            + RECONSTRUCTED
-        ),
-    )
-    p.add_argument("source", help="video file or folder of images")
-    p.add_argument("--calib", required=True, type=Path, help="the rig's calib.toml")
-    p.add_argument(
-        "--out", type=Path, default=Path("reconstruction"), help="output folder (default ./reconstruction)"
-    )
-    p.add_argument(
-        "--fps", type=float, default=None, help="frame rate for time_s (default: the video's, else 30)"
-    )
-    p.add_argument(
-        "--image-every", type=int, default=1, help="log every n-th frame's image to rerun (0: none)"
-    )
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.set_defaults(func=_reconstruct)
-
     e = subparsers.add_parser(
         "eval-vision",
         help="render random reachable poses, reconstruct them and report the accuracy",
@@ -72,60 +43,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     e.add_argument("--json", action="store_true", help="print one JSON object")
     e.set_defaults(func=_eval)
-
-
-# -- reconstruct ----------------------------------------------------------------------------------
-
-
-def _reconstruct(args: argparse.Namespace) -> int:
-    # here, not at the top: every softhand command would load rerun (2.7 s measured, -X importtime) and
-    # the camera sources (0.1 s) at start-up for this one command's sake
-    from hal.camera import CameraEnded, open_source
-    from vision.rerun_log import FrameLogger, open_recording
-
-    calib = load_calib(args.calib)
-    source = Path(args.source)
-    if not source.exists():
-        print(f"softhand: error: {source}: no such video file or folder", file=sys.stderr)
-        return 2
-    src = open_source(source)
-    model = HandModel()
-    database, _, _ = load_workspace(model)
-    recon = Reconstructor(calib, model, database, detector=detector_from_calib(calib))
-    out: Path = args.out
-    out.mkdir(parents=True, exist_ok=True)
-    fps = args.fps or getattr(src, "fps", None) or 30.0
-    rec = open_recording(out / "trial.rrd", calib=calib)
-    logger = FrameLogger(rec, calib, model, image_every=args.image_every)
-    n = n_ok = 0
-    with (
-        frame_progress(quiet=args.quiet) as progress,
-        (out / "frames.csv").open("w", newline="", encoding="utf-8") as fh,
-    ):
-        task = progress.add_task("reconstruct", total=src.length)  # None: a length the source cannot tell
-        writer = frames_table(fh)
-        try:
-            while True:
-                try:
-                    frame = src.read()
-                except CameraEnded:
-                    break
-                record = recon.reconstruct(frame.image, frame.index)
-                if frame.problem:
-                    record.failure = frame.problem
-                record.time_s = frame.index / fps
-                writer.writerow(frame_row(record))
-                logger.log(record, frame.image)
-                n += 1
-                n_ok += int(record.ok)
-                progress.advance(task)
-        finally:
-            src.close()
-            rec.flush()
-            rec.disconnect()
-    rate = n_ok / n if n else 0.0
-    print(f"{n} frames, {n_ok} reconstructed ({100 * rate:.1f} %): {out / 'frames.csv'}, {out / 'trial.rrd'}")
-    return 0 if n else 1
 
 
 # -- eval-vision ----------------------------------------------------------------------------------

@@ -25,6 +25,8 @@ ALLOWED: dict[str, set[str]] = {
     "hal": {"checked", "kinematics"},
     "vision": {"checked", "kinematics"},
     "analysis": {"checked", "kinematics"},
+    # batch re-processing: sources (hal), the reconstruction (vision), on Dask; nothing of the controller
+    "batch": {"checked", "hal", "vision", "kinematics"},
     "controller": {"checked", "hal", "vision", "analysis", "kinematics"},
     # the simulated rig: hal's codecs and vision's camera model, and nothing of the product above them
     "sim": {"checked", "hal", "vision", "kinematics"},
@@ -32,6 +34,7 @@ ALLOWED: dict[str, set[str]] = {
     "evaluation": {"checked", "sim", "controller", "hal", "vision", "analysis", "kinematics"},
     "training": {"checked", "evaluation", "sim", "vision", "kinematics"},
     "softhand": {
+        "batch",
         "checked",
         "tui",
         "evaluation",
@@ -44,6 +47,7 @@ ALLOWED: dict[str, set[str]] = {
         "kinematics",
     },
     "benchmarks": {
+        "batch",
         "checked",
         "softhand",
         "tui",
