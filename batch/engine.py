@@ -78,7 +78,7 @@ def _check_resumable(out: Path, fp: dict[str, Any], fresh: bool, tasks: list[Chu
                 if p is not None and p.exists():
                     p.unlink()
         return
-    if old is not None and old.get("fingerprint") != fp and any(finished(t) for t in tasks):
+    if old is not None and old.get("fingerprint") != fp:
         raise BatchError(
             f"{out}: holds a batch of other inputs or settings (manifest.json differs); use --fresh to start "
             "over or another --out"
