@@ -172,7 +172,7 @@ def _merge(inputs: list[BatchInput], tasks: list[ChunkTask], out: Path, report: 
         folder.mkdir(parents=True, exist_ok=True)
         frames_csv = folder / "frames.csv"
         n = merge_rows(mine, frames_csv)
-        ok, bad = _count(mine)
+        ok, bad, first = _count(mine)
         rrd = folder / "trial.rrd"
         has_rrd = merge_recordings(mine, rrd)
         report.frames += n
@@ -184,19 +184,26 @@ def _merge(inputs: list[BatchInput], tasks: list[ChunkTask], out: Path, report: 
             "frames": n,
             "reconstructed": ok,
             "unreadable": bad,
+            "first_unreadable": None
+            if first is None
+            else (item.files[first] if item.files else f"frame {first}"),
             "frames_csv": str(frames_csv),
             "recording": str(rrd) if has_rrd else None,
         }
 
 
-def _count(tasks: list[ChunkTask]) -> tuple[int, int]:
-    """(reconstructed, unreadable) frames of an input's chunks, from each chunk's counts file."""
+def _count(tasks: list[ChunkTask]) -> tuple[int, int, int | None]:
+    """(reconstructed, unreadable, position of the first unreadable) of an input's chunks, from each
+    chunk's counts file."""
     ok = bad = 0
-    for t in tasks:
+    first = None
+    for t in sorted(tasks, key=lambda t: t.start):
         counts = json.loads(t.rows_path.with_suffix(".json").read_text(encoding="utf-8"))
         ok += counts["reconstructed"]
         bad += counts["unreadable"]
-    return ok, bad
+        if first is None:
+            first = counts.get("first_unreadable")
+    return ok, bad, first
 
 
 __all__ = ["BatchOptions", "BatchReport", "run_batch"]

@@ -57,7 +57,7 @@ def _video_frames(path: Path) -> int:
 def describe(path: Path, calib: Path | None, key: str) -> BatchInput:
     """The :class:`BatchInput` of ``path``; :class:`BatchError` if it is none of the three kinds."""
     if not path.exists():
-        raise BatchError(f"{path}: no such run folder, video file or image folder")
+        raise BatchError(f"{path}: no such video file or folder (nor a run folder)")
     if path.is_dir():
         folder = raw_stream_folder(path)
         if folder is not None:

@@ -149,10 +149,12 @@ def run_chunk(task: ChunkTask) -> ChunkResult:
     buf = io.StringIO()
     rows = csv.writer(buf, lineterminator="\n")
     n = n_ok = bad = 0
-    for f in read_chunk(task.item, task.start, task.stop, task.fps):
+    first: int | None = None  # the position of the chunk's first unreadable frame
+    for k, f in enumerate(read_chunk(task.item, task.start, task.stop, task.fps)):
         if recon is None or f.image is None:
             record = FrameRecord.failed(f.frame, f.problem or problem)
             bad += 1
+            first = task.start + k if first is None else first
         else:
             record = recon.reconstruct(f.image, f.frame)
         record.time_s = f.time_s
@@ -167,9 +169,10 @@ def run_chunk(task: ChunkTask) -> ChunkResult:
         record = FrameRecord.failed(task.start + i, task.item.problem or "truncated input: frame not found")
         rows.writerow(frame_row(record))
         bad += 1
+        first = task.start + i if first is None else first
     if logger is not None:
         _close_logger(logger, task.rrd_path)
-    counts = {"frames": max(n, expected), "reconstructed": n_ok, "unreadable": bad}
+    counts = {"frames": max(n, expected), "reconstructed": n_ok, "unreadable": bad, "first_unreadable": first}
     _write_atomic(task.rows_path.with_suffix(".json"), json.dumps(counts) + "\n")
     _write_atomic(task.rows_path, buf.getvalue())  # last: its presence says the chunk is finished
     return ChunkResult(

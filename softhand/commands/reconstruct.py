@@ -109,7 +109,7 @@ def _print(report, args: argparse.Namespace) -> None:
             what = "images" if o["kind"] == "images" else "frames"
             print(
                 f"softhand: warning: {o['unreadable']} of {o['frames']} {what} could not be read and were "
-                f"skipped (their rows in {o['frames_csv']} say why; {key})",
+                f"skipped (their rows in {o['frames_csv']} say why; first: {o['first_unreadable']})",
                 file=sys.stderr,
             )
     if args.json:

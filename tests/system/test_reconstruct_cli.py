@@ -76,7 +76,7 @@ def test_reconstruct_a_folder_of_images(tmp_path):
     cv2.imwrite(str(folder / "frame_006.png"), np.zeros((960, 1280, 3), np.uint8))  # lights off
     out = tmp_path / "run"
     proc = _run(folder, out, tmp_path / "cache")
-    assert proc.returncode == 0, proc.stderr
+    assert proc.returncode == 4, proc.stderr  # finished, but a frame could not be read
     assert "7 frames" in proc.stdout
     # the damaged file is skipped and counted, its row says why
     assert "softhand: warning: 1 of 7 images could not be read and were skipped" in proc.stderr
