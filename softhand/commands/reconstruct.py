@@ -104,7 +104,7 @@ def _reconstruct(args: argparse.Namespace) -> int:
 
 
 def _print(report, args: argparse.Namespace) -> None:
-    for key, o in report.outputs.items():
+    for o in report.outputs.values():
         if o["unreadable"]:  # skipped, each with its row saying why: one bad frame does not cost a whole take
             what = "images" if o["kind"] == "images" else "frames"
             print(
