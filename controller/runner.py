@@ -117,6 +117,8 @@ class TrialRunner:
         )
         self.loop_watchdog_s = float(loop_watchdog_s or rig_config.loop_watchdog_s)
         self._watchdog = LoopWatchdog(self.loop_watchdog_s, self._loop_stalled)
+        self._stall_lock = threading.Lock()
+        self._stall_announced = False  # the watchdog announced a stall; the loop latches it next cycle
         self._lock = threading.RLock()
         self._commands: collections.deque[tuple[Callable[[], Any], Future]] = collections.deque()
         self._stop = threading.Event()
@@ -397,22 +399,28 @@ class TrialRunner:
         vented anyway (nothing commanded, the device watchdog fed again at the next cycle): one log line.
         A fault already latched: nothing more (one event and one log line per fault)."""
         m = self._machine
-        if m.state is RunnerState.FAULT:
-            return
         reason = stall_reason(seconds)
-        if not m.pressurised():
+        # the watchdog's thread and the loop (after its whole process was stopped) may both see one stall
+        with self._stall_lock:
+            if m.state is RunnerState.FAULT or self._stall_announced:
+                return
+            if not m.pressurised():
+                if in_loop:
+                    said = f"control loop stalled for {seconds * 1e3:.0f} ms (loop watchdog) while vented; no fault"
+                    m.notify([Notice("stall", said)], 10.0)
+                return
             if in_loop:
-                said = (
-                    f"control loop stalled for {seconds * 1e3:.0f} ms (loop watchdog) while vented; no fault"
-                )
-                m.notify([Notice("stall", said)], 10.0)
-            return
-        if in_loop:
-            m.trip(Trip(reason))
-            return
-        # the loop may be stuck holding the lock; publish without it, latch when the loop runs again
-        self.bus.publish(ev.Fault(m.now_s(), reason, None))
-        self._commands.append((lambda: m.trip(Trip(reason), announced=True), Future()))
+                m.trip(Trip(reason))
+                return
+            # the loop may be stuck holding the runner's lock; publish without it, latch when it runs again
+            self._stall_announced = True
+            self.bus.publish(ev.Fault(m.now_s(), reason, None))
+
+        def latch() -> None:
+            m.trip(Trip(reason), announced=True)
+            self._stall_announced = False
+
+        self._commands.append((latch, Future()))
 
     def _frame_done(self, record: FrameRecord) -> None:
         """From the reconstruction worker: keep the angles for wait conditions, publish the result."""

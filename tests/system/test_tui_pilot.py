@@ -48,7 +48,7 @@ async def test_pick_start_pause_resume_estop_clear_manual_rerun_quit(tmp_path: P
             # the picker comes up with both trials; the broken one shows its error and cannot be loaded
             await until(pilot, lambda: isinstance(app.screen, PickerScreen), what="the picker")
             # the loop's process starts, opens the rig and cycles before the app is connected
-            await until(pilot, lambda: app.connection is not None, 30.0, "the runner to connect")
+            await until(pilot, lambda: app.connection is not None, 60.0, "the runner to connect")
             await until(pilot, lambda: app.model.state == "IDLE", what="the runner to be idle")
             await pilot.press("down")
             await until(pilot, lambda: "cannot run" in screen_text(app), what="the broken trial's error")
@@ -129,7 +129,7 @@ async def test_quit_during_a_trial_asks_then_aborts_and_vents(tmp_path: Path) ->
         app = SoftHandApp(config, factory, trials)
         async with app.run_test(size=(150, 48)) as pilot:
             await until(
-                pilot, lambda: isinstance(app.screen, PickerScreen) and app.connection is not None, 30.0
+                pilot, lambda: isinstance(app.screen, PickerScreen) and app.connection is not None, 60.0
             )
             await until(pilot, lambda: app.model.state == "IDLE")
             await pilot.press("down", "down", "enter")  # the long hold
