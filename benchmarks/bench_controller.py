@@ -21,7 +21,7 @@ import os
 import tempfile
 from pathlib import Path
 
-from controller import ProcessRunner, parse_trial
+from controller import ControllerError, ProcessRunner, RunnerState, parse_trial
 from sim.process import ROOT, SimProcess
 
 TRIAL = """\
@@ -73,7 +73,7 @@ def _run(rate: float, seconds: int, camera: bool, out: Path) -> tuple[dict, dict
                 out_dir=out if camera else None,
             )
             try:
-                runner.start()
+                _start(runner, trial)
                 runner.wait(seconds + 60)
                 stats = runner.stats()
             finally:
@@ -84,6 +84,22 @@ def _run(rate: float, seconds: int, camera: bool, out: Path) -> tuple[dict, dict
                 cam.close()
             if recon is not None:
                 recon.close()
+
+
+def _start(runner: ProcessRunner, trial, attempts: int = 3) -> None:
+    """Start the trial; a link fault before it started (a shared machine's stall of the simulator, not
+    the loop's figure measured here) is cleared and the trial loaded again, up to ``attempts`` times."""
+    for attempt in range(attempts):
+        try:
+            if runner.state is RunnerState.FAULT:
+                runner.clear_fault()
+                runner.load(trial)  # refused while the fault is still there
+            runner.start()
+            return
+        except ControllerError:
+            if attempt == attempts - 1:
+                raise
+            runner.wait(1.0, states=(RunnerState.IDLE,))  # give the link a moment to reconnect
 
 
 def target_lines(label: str, loop: dict, camera: dict | None) -> list[str]:
