@@ -13,6 +13,7 @@ kind took.
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 import threading
@@ -93,7 +94,17 @@ def start_up(config: hal.RigConfig) -> str:
         rig.close()
 
 
+def machine_is_shared_beyond_measure() -> bool:
+    """More runnable work than twice the cores before the hog starts: another session's load, under
+    which no 50 ms deadline says anything about softhand (the hog is what this test adds)."""
+    return os.getloadavg()[0] > 2 * (os.cpu_count() or 1)
+
+
 @pytest.mark.timeout(600)
+@pytest.mark.skipif(
+    machine_is_shared_beyond_measure(),
+    reason=f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores before the hog: not a measurement",
+)
 def test_twenty_start_ups_of_each_link_kind_under_a_cpu_hog_never_refuse(capsys) -> None:
     failures: dict[str, list[str]] = {}
     took: dict[str, float] = {}
