@@ -67,7 +67,7 @@ def _poll(client: ModbusTcpClient, seconds: float) -> int:
 
 
 def run() -> list[str]:
-    with SimProcess() as sim:
+    with SimProcess(startup_timeout_s=90.0) as sim:  # a loaded machine imports slowly
         pid = sim.proc.pid  # type: ignore[union-attr]
         time.sleep(1.0)  # let start-up (imports, first allocations) finish
         idle, _ = _share(pid, lambda: time.sleep(WINDOW_S))
