@@ -27,8 +27,10 @@ warm-up: $(WARM)
 demo: $(WARM)
 	$(BIN)/softhand demo
 
+# the suite on both cores (each test file on one worker), then the tests that need the machine alone
 test: $(WARM) lint
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n 2 --dist loadfile -m "not exclusive"
+	$(BIN)/python -m pytest -q -m exclusive
 
 unit: $(STAMP)
 	$(BIN)/python -m pytest -q tests/unit

@@ -100,6 +100,7 @@ def machine_is_shared_beyond_measure() -> bool:
     return os.getloadavg()[0] > 2 * (os.cpu_count() or 1)
 
 
+@pytest.mark.exclusive  # its hog spins on every core: nothing else may run beside it
 @pytest.mark.timeout(600)
 @pytest.mark.skipif(
     machine_is_shared_beyond_measure(),

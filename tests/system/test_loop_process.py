@@ -155,6 +155,7 @@ def _alive(pid: int) -> bool:
 HOG = "while True: pass"
 
 
+@pytest.mark.exclusive  # its hog spins on every core: nothing else may run beside it
 @pytest.mark.timeout(120)
 async def test_tui_trial_under_a_cpu_hog_on_both_cores_finishes_without_a_fault(tmp_path: Path) -> None:
     """Two processes spinning at normal priority for the whole trial; the loop keeps the default loop
