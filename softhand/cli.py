@@ -23,6 +23,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "softhand.commands.sim",
     "softhand.commands.analyze",
     "softhand.commands.vision",
+    "softhand.commands.calibrate",
     "softhand.commands.tui",
     "softhand.commands.schema",
     "softhand.commands.warmup",

@@ -71,7 +71,7 @@ def build_problem(
 ) -> Problem:
     """The rows of every detection whose view and frame have an initial pose; the gauge frame first."""
     names = [n for n in views if n in poses.views]
-    frames = [poses.gauge] + sorted(f for f in poses.frames if f != poses.gauge)
+    frames = [poses.gauge, *sorted(f for f in poses.frames if f != poses.gauge)]
     vi = {n: i for i, n in enumerate(names)}
     fi = {f: i for i, f in enumerate(frames)}
     used = [o for o in observations if o.view in vi and o.frame in fi]

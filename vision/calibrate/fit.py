@@ -1,0 +1,134 @@
+"""The whole calibration: board frames in, a camera and every view's pose out (in the hand frame when a
+frame of the hand at rest registers it, else in the first board frame's), with the per-view report.
+
+Gauge: the bundle adjustment holds the board pose of the first frame in which the board was found fixed
+(its world is that board's frame); the hand registration then moves every view into the hand frame.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from kinematics import FINGERS, HandConfig, HandModel
+from vision.calib import Calibration
+from vision.calibrate.bundle import BundleResult, adjust, build_problem, pack
+from vision.calibrate.errors import CalibrateError
+from vision.calibrate.initial import initial_camera, initial_poses
+from vision.calibrate.observe import BoardFinder, BoardObservation
+from vision.calibrate.register import Registration, register, triangulate_tips
+from vision.calibrate.report import ViewReport, view_reports
+from vision.camera_model import PinholeCamera, PinholeView
+
+
+@dataclass
+class RigFit:
+    """The calibration's result: ``camera``, ``poses[view] = (rvec, tvec)`` (``frame`` → virtual camera),
+    ``frame`` ``"hand"`` or ``"board"``, the per-view ``reports``, the ``registration`` when made, the
+    frames read and used, and the seconds each stage took."""
+
+    camera: PinholeCamera
+    poses: dict[str, tuple[np.ndarray, np.ndarray]]
+    frame: str
+    reports: list[ViewReport]
+    bundle: BundleResult
+    frames_read: int
+    frames_used: int
+    registration: Registration | None = None
+    seconds: dict[str, float] = field(default_factory=dict)
+
+    def views(self, base: Calibration) -> dict[str, PinholeView]:
+        """The calibrated views, with ``base``'s regions and flips."""
+        return {
+            n: PinholeView(n, base.views[n].region, base.views[n].flip, self.camera, tuple(r), tuple(t))  # type: ignore[arg-type]
+            for n, (r, t) in self.poses.items()
+        }
+
+
+def observe(
+    frames: Iterable[tuple[int, np.ndarray]], base: Calibration, board: cv2.aruco.CharucoBoard
+) -> tuple[list[BoardObservation], int]:
+    """The board's corners in every view of every frame ``(index, image)``, and the number of frames."""
+    finder = BoardFinder(board)
+    out: list[BoardObservation] = []
+    n = 0
+    for index, image in frames:
+        out += finder.find(image, base.views, index)
+        n += 1
+    return out, n
+
+
+def fit_rig(
+    observations: list[BoardObservation],
+    frames_read: int,
+    base: Calibration,
+    board: cv2.aruco.CharucoBoard,
+    use_prior: bool = True,
+) -> RigFit:
+    """The camera and views' poses from board detections; the camera of ``base`` starts the adjustment
+    when it has one (and ``use_prior``), else a camera guessed from the board's homographies."""
+    t0 = time.perf_counter()
+    if not observations:
+        raise CalibrateError(
+            "the board was found in no view of any frame: check the regions and flips of --views-from, "
+            "and that the frames show the board of `softhand calibrate board`"
+        )
+    size = (base.width, base.height)
+    camera = base.camera if (use_prior and base.camera is not None) else None
+    camera = camera or initial_camera(observations, base.views, board, size)
+    poses = initial_poses(observations, base.views, camera, board)
+    missing = [n for n in base.views if n not in poses.views]
+    if missing:
+        raise CalibrateError(
+            f"view(s) {', '.join(missing)}: the board was never seen there together with another view's "
+            "sighting; film frames where it shows in these views and a neighbour at once"
+        )
+    points = np.asarray(board.getChessboardCorners(), dtype=float).reshape(-1, 3)
+    problem = build_problem(observations, base.views, poses, points)
+    result = adjust(problem, pack(camera, poses, problem))
+    fit = RigFit(
+        result.camera,
+        dict(result.views),
+        "board",
+        view_reports(result, base.views, observations),
+        result,
+        frames_read,
+        len(problem.frame_ids),
+    )
+    fit.seconds["adjust"] = time.perf_counter() - t0
+    return fit
+
+
+def rest_tips(model: HandModel | None = None) -> np.ndarray:
+    """Where the model puts the fingertip balls' centres (6, 3) mm, hand frame, all fingers straight."""
+    return (model or HandModel()).forward(HandConfig.zeros()).tips
+
+
+def register_hand(fit: RigFit, base: Calibration, image: np.ndarray) -> RigFit:
+    """``fit`` moved into the hand frame from a frame of the hand at rest ``image`` (composite, BGR): the
+    fingertips the colour detector finds (with ``base``'s regions and marker colour) are triangulated through
+    the calibrated views and fitted to :func:`rest_tips`."""
+    from vision.detect import ColourDetector  # the detector's numba kernels only when registering
+
+    t0 = time.perf_counter()
+    base.check_frame(image, "hand rest frame")
+    det = ColourDetector(body_masks=False).detect(image, base)
+    tips = {
+        n: np.array([t.uv for t in v.tips]).reshape(-1, 2) for n, v in det.views.items() if n in fit.poses
+    }
+    points = triangulate_tips(fit.views(base), tips)
+    reg = register(points, rest_tips(), list(FINGERS))
+    poses = {}
+    for n, (rvec, tvec) in fit.poses.items():
+        r = cv2.Rodrigues(np.asarray(rvec, float).reshape(3, 1))[0] @ reg.rotation.T
+        poses[n] = (cv2.Rodrigues(r)[0].ravel(), np.asarray(tvec, float) - r @ reg.translation)
+    fit.poses, fit.frame, fit.registration = poses, "hand", reg
+    fit.seconds["register"] = time.perf_counter() - t0
+    return fit
+
+
+__all__ = ["RigFit", "fit_rig", "observe", "register_hand", "rest_tips"]
