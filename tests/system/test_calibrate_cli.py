@@ -20,7 +20,9 @@ from vision.charuco import default_board
 
 ROOT = Path(__file__).resolve().parents[2]
 TRUTH = ROOT / "examples" / "calib" / "sim_pinhole.toml"
-ROUGH = ROOT / "examples" / "calib" / "sim.toml"  # its regions and flips; its orthographic views say nothing else
+ROUGH = (
+    ROOT / "examples" / "calib" / "sim.toml"
+)  # its regions and flips; its orthographic views say nothing else
 FRAMES = 40  # issue 16: at most 60
 
 
@@ -83,7 +85,7 @@ def test_calibrate_board_writes_a_board_opencv_finds(tmp_path):
         desc["marker_mm"],
         cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, desc["dictionary"])),
     )
-    corners, ids, _, _ = cv2.aruco.CharucoDetector(board).detectBoard(image)
+    _, ids, _, _ = cv2.aruco.CharucoDetector(board).detectBoard(image)
     assert ids is not None and len(ids) == len(board.getChessboardCorners())
     h, w = image.shape
     assert np.allclose([w, h], np.array(desc["printed_size_mm"]) * desc["px_per_mm"], atol=2)

@@ -184,6 +184,10 @@ def adjust(problem: Problem, x0: np.ndarray, loss: str = "soft_l1", scale_px: fl
         # the cost's relative change: 1e-6 of a cost of ~N·(0.1 px)² is far below what the corners tell
         ftol=1e-6,
         xtol=1e-8,
+        # lsmr's steps solved tightly and unregularised: on these ill-conditioned problems (focal length
+        # against distance, distortion against the principal point) the default inexact steps took 3-5
+        # times as many iterations (measured: 36 against 162 on 30 synthetic frames)
+        tr_options={"regularize": False, "atol": 1e-12, "btol": 1e-12},
         args=(problem,),
     )
     cam, v, f = unpack(fit.x, problem)
