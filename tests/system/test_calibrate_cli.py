@@ -53,6 +53,7 @@ def test_calibrate_recovers_the_simulated_rigs_optics(tmp_path):
     out = tmp_path / "calib.toml"
     proc = _softhand("calibrate", folder, "--views-from", ROUGH, "--out", out)
     assert proc.returncode == 0, proc.stderr
+    print(proc.stdout)  # the command's report, shown by pytest -rA
     assert "RMS px" in proc.stdout and "time" in proc.stdout, proc.stdout
     report = json.loads(out.with_suffix(".report.json").read_text())
     assert report["frame"] == "board"
