@@ -23,7 +23,7 @@ TRUTH = ROOT / "examples" / "calib" / "sim_pinhole.toml"
 ROUGH = (
     ROOT / "examples" / "calib" / "sim.toml"
 )  # its regions and flips; its orthographic views say nothing else
-FRAMES = 40  # issue 16: at most 60
+FRAMES = 60  # issue 16: at most 60
 
 
 def _softhand(*args: str | Path) -> subprocess.CompletedProcess:
@@ -41,11 +41,11 @@ def _angle_deg(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.degrees(np.arccos(np.clip((np.trace(a @ b.T) - 1) / 2, -1.0, 1.0))))
 
 
-@pytest.mark.timeout(900)  # rendering 40 frames of ray-cast board takes minutes on a loaded machine
+@pytest.mark.timeout(900)  # rendering 60 frames of ray-cast board takes minutes on a loaded machine
 def test_calibrate_recovers_the_simulated_rigs_optics(tmp_path):
     truth = load_calib(TRUTH)
     board = default_board()
-    poses = board_poses(truth, board, FRAMES, seed=3)
+    poses = board_poses(truth, board, FRAMES, seed=0)
     folder = tmp_path / "frames"
     folder.mkdir()
     for k, (rvec, tvec) in enumerate(poses):
