@@ -136,7 +136,7 @@ def _calibrate(args: argparse.Namespace) -> int:
     from vision.calibrate.toml_out import calib_toml
     from vision.charuco import default_board
 
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), time.process_time()
     base = load_calib(args.views_from)
     size = (base.width, base.height)
     files = _image_files(args.frames)
@@ -147,7 +147,12 @@ def _calibrate(args: argparse.Namespace) -> int:
     fit = fit_rig(observations, n, base, board, use_prior=not args.no_prior)
     if rest is not None:
         fit = register_hand(fit, base, rest)
-    fit.seconds = {"detect": t_detect, **fit.seconds, "total": time.perf_counter() - t0}
+    fit.seconds = {
+        "detect": t_detect,
+        **fit.seconds,
+        "total": time.perf_counter() - t0,
+        "cpu": time.process_time() - cpu0,  # this process's CPU time: what a busy machine does not stretch
+    }
     out: Path = args.out or Path("calib.toml")
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(calib_toml(base, fit.camera, fit.poses, _header(fit, args)), encoding="utf-8")
@@ -217,7 +222,7 @@ def _print(fit, report: dict, out: Path, report_path: Path) -> None:
         print(f"  warning: {w}")
     s = fit.seconds
     print(
-        f"  time {s['total']:.1f} s (detection {s['detect']:.1f} s, adjustment {s['adjust']:.1f} s"
+        f"  time {s['total']:.1f} s, CPU {s['cpu']:.1f} s (detection {s['detect']:.1f} s, adjustment {s['adjust']:.1f} s"
         + (f", registration {s['register']:.1f} s" if "register" in s else "")
         + f"): {out}, {report_path}"
     )
