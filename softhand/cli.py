@@ -25,6 +25,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "softhand.commands.reconstruct",
     "softhand.commands.compare",
     "softhand.commands.vision",
+    "softhand.commands.calibrate",
     "softhand.commands.tui",
     "softhand.commands.schema",
     "softhand.commands.warmup",
