@@ -75,7 +75,9 @@ class _Counts:
 class Recorder:
     """Writes one run folder. ``calib`` (a :class:`vision.calib.Calibration`) places the detections in the
     recording; ``image_every`` logs every n-th camera image (0: none); a frame waits at most
-    ``reorder_window_s`` (and behind at most ``reorder_max`` held rows) for an earlier expected one."""
+    ``reorder_window_s`` (and behind at most ``reorder_max`` held rows) for an earlier expected one;
+    ``live_url`` (a live viewer's ``rerun+http://.../proxy``) gets the recording as it is written, beside
+    trial.rrd."""
 
     def __init__(
         self,
@@ -89,6 +91,7 @@ class Recorder:
         rrd: bool = True,
         reorder_window_s: float = 2.0,
         reorder_max: int = 256,
+        live_url: str | None = None,
     ) -> None:
         self.run_dir = Path(run_dir)
         self.trial = trial
@@ -103,6 +106,7 @@ class Recorder:
         self.faults: list[dict[str, Any]] = []
         self.extra: dict[str, Any] = {}
         self._rrd = rrd
+        self.live_url = live_url  # a live viewer's gRPC address: the recording streams there too
         self._samples: collections.deque = collections.deque()
         self._frames: collections.deque = collections.deque()
         self._events: collections.deque = collections.deque()
@@ -139,7 +143,7 @@ class Recorder:
             (self.run_dir / "trial.toml").write_text(self.trial.text, encoding="utf-8")
         if self._rrd:
             self.rec = open_recording(
-                self.run_dir / "trial.rrd", APPLICATION_ID, self.recording_id, self.calib
+                self.run_dir / "trial.rrd", APPLICATION_ID, self.recording_id, self.calib, self.live_url
             )
             self._frame_logger = FrameLogger(self.rec, self.calib, image_every=self.image_every)
         self.write_summary(complete=False)

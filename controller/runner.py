@@ -65,6 +65,7 @@ class TrialRunner:
     ``out_dir``: where run folders are made (None: no recording). ``trigger_fps``: pulse the rig's trigger
     output at this rate while a trial runs. ``truth``: a callable ``(outcomes) -> dict`` giving
     ground-truth figures for the summary (simulator). ``program``: ``trial`` compiled (see :meth:`load`).
+    ``live_url``: a live rerun viewer's gRPC address (:class:`vision.rerun_viewer.LiveViewer`).
     """
 
     def __init__(
@@ -88,6 +89,7 @@ class TrialRunner:
         image_every: int = 1,
         frame_queue: int = 1,
         flush_interval_s: float = 0.2,
+        live_url: str | None = None,
     ) -> None:
         self.rig = rig
         self.config = rig_config
@@ -103,6 +105,7 @@ class TrialRunner:
         self.image_every = image_every
         self.frame_queue = frame_queue
         self.flush_interval_s = flush_interval_s
+        self.live_url = live_url  # each trial's recording also streams to this live viewer
         self.safety = SafetyMonitor(rig_config, margin_kpa=margin_kpa)
         self.bus = EventBus()
         self.history = SampleHistory(capacity=max(256, int(self.rate_hz * 4)))
@@ -237,6 +240,7 @@ class TrialRunner:
                 calib=self.calib,
                 flush_interval_s=self.flush_interval_s,
                 image_every=self.image_every,
+                live_url=self.live_url,
             ).open()
         try:
             self._run_command(lambda: self._machine.begin(recorder, run_dir))

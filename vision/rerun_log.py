@@ -71,11 +71,17 @@ def open_recording(
     application_id: str = "softhand",
     recording_id: str | None = None,
     calib: Calibration | None = None,
+    live_url: str | None = None,
 ) -> rr.RecordingStream:
     """A recording stream saving to ``path`` with the blueprint and the static entities logged: the hand
-    frame and, with ``calib``, where each mirror view lies in the composite frame."""
+    frame and, with ``calib``, where each mirror view lies in the composite frame. ``live_url`` (a
+    ``rerun+http://HOST:PORT/proxy`` address, :class:`vision.rerun_viewer.LiveViewer`) streams the same
+    data to a viewer as it is logged, beside the file."""
     rec = rr.RecordingStream(application_id, recording_id=recording_id)
-    rec.save(str(path))
+    if live_url is None:
+        rec.save(str(path))
+    else:
+        rec.set_sinks(rr.FileSink(str(path)), rr.GrpcSink(live_url))
     rec.send_blueprint(blueprint())
     log_hand_frame(rec)
     if calib is not None:

@@ -71,6 +71,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default=1,
         help="log every n-th camera image to trial.rrd (0: none; default 1)",
     )
+    add_live_options(p, "the trial")
     p.add_argument("--json", action="store_true", help="print the run's summary as one JSON object")
     p.set_defaults(func=run)
 
@@ -100,6 +101,27 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     r.set_defaults(func=replay)
 
 
+def add_live_options(p: argparse.ArgumentParser, what: str) -> None:
+    """``--view | --serve`` and ``--bind``: watch ``what`` live in rerun (shared by run and tui)."""
+    live = p.add_mutually_exclusive_group()
+    live.add_argument(
+        "--view",
+        action="store_true",
+        help=f"watch {what} live in the rerun viewer (a window; it stays open after a trial)",
+    )
+    live.add_argument(
+        "--serve",
+        action="store_true",
+        help=f"serve rerun's web viewer with {what} live (open the printed address; stops with the command)",
+    )
+    p.add_argument(
+        "--bind",
+        default="127.0.0.1",
+        metavar="ADDRESS",
+        help="address the live viewer's servers listen on (default 127.0.0.1: this machine only)",
+    )
+
+
 # --------------------------------------------------------------------------------------------------
 # One trial, start to end (shared by run and demo)
 
@@ -119,9 +141,12 @@ def execute_trial(
     image_every: int = 1,
     progress: bool = True,
     interactive: bool = True,
+    live: str | None = None,
+    bind: str = "127.0.0.1",
 ) -> dict[str, Any]:
     """Check, connect, run, record; returns the run's summary (``run_dir`` added). Raises the packages'
-    errors (exit code 2) for bad input before anything is written to a device."""
+    errors (exit code 2) for bad input before anything is written to a device. ``live``: "view" or
+    "serve" streams the recording to a live rerun viewer too (its servers on ``bind``)."""
     import hal  # lazy: CLI start-up time
     from controller import TrialRunner, load_trial  # lazy: CLI start-up time
     from controller.program import compile_program  # lazy: CLI start-up time
@@ -132,19 +157,17 @@ def execute_trial(
     trial.check_waits(online=vision and has_camera)
     program = compile_program(trial)  # once; the runner takes it as it is
     with ExitStack() as stack:
+        viewer = _start_live(stack, live, bind) if live else None
         simproc = None
         if sim:
             simproc = _start_sim(stack, rig_path, vision, fps)
             host, port = simproc.address()
             config = hal.with_transport(config, kind="modbus-tcp", host=host, port=port)
         camera = reconstructor = truth = None
-        if vision:
-            source = camera_source or (simproc.endpoints.get("camera") if simproc else None)
-            if source is None and config.camera is not None:
-                source = config.camera.source
-            if source is not None:
-                calib = calib_path or (config.camera.calib if config.camera and config.camera.calib else None)
-                camera, reconstructor, truth = _open_vision(stack, str(source), calib or DEFAULT_CALIB)
+        source = _camera_source(camera_source, simproc, config) if vision else None
+        if source is not None:
+            calib = calib_path or (config.camera.calib if config.camera and config.camera.calib else None)
+            camera, reconstructor, truth = _open_vision(stack, str(source), calib or DEFAULT_CALIB)
         rig = hal.open_rig(config)
         stack.callback(rig.close)
         runner = TrialRunner(
@@ -159,18 +182,47 @@ def execute_trial(
             truth=truth,
             trigger_fps=fps if trigger else None,
             image_every=image_every,
+            live_url=viewer.url if viewer else None,
         )
         stack.callback(runner.close)
         runner.start_loop()
-        with _interrupts(runner, interactive):
+        with _interrupts(runner, interactive) as interrupts:
             run_dir = runner.start()
             if progress:
                 print(f"running {trial.name} → {run_dir}", file=sys.stderr, flush=True)
             _wait(runner, progress)
         runner.close()
+        if viewer is not None and viewer.mode == "view" and not interrupts.interrupted:
+            viewer.detach()  # the user's window: it stays open after the trial (a Ctrl-C ends it)
         summary = dict(runner.summary or {})
         summary["run_dir"] = str(run_dir)
         return summary
+
+
+def _camera_source(given: str | None, simproc: SimProcess | None, config: Any) -> str | None:
+    """The camera to open: ``--camera``, else the simulator's, else the rig file's [camera] (None: none)."""
+    source = given or (simproc.endpoints.get("camera") if simproc else None)
+    if source is None and config.camera is not None:
+        source = config.camera.source
+    return source
+
+
+def _start_live(stack: ExitStack, mode: str, bind: str) -> Any:
+    """The live rerun viewer (:class:`vision.rerun_viewer.LiveViewer`), ended when ``stack`` closes."""
+    from vision.rerun_viewer import LiveViewer  # only with --view/--serve
+
+    viewer = LiveViewer(mode, bind=bind)  # type: ignore[arg-type]
+    stack.callback(viewer.stop)
+    viewer.start()
+    if mode == "serve":
+        print(
+            f"live view: open {viewer.web_url} in a browser (the server stops with this run)",
+            file=sys.stderr,
+            flush=True,
+        )
+    else:
+        print(f"live view: rerun viewer listening on {viewer.url}", file=sys.stderr, flush=True)
+    return viewer
 
 
 def _start_sim(stack: ExitStack, rig_path: Path, camera: bool, fps: float) -> SimProcess:
@@ -252,7 +304,13 @@ class _interrupts:
         self.runner = runner
         self.interactive = interactive
         self.count = 0
+        self.terminated = False
         self.previous: Any = None
+
+    @property
+    def interrupted(self) -> bool:
+        """Whether a Ctrl-C or a SIGTERM came during the trial."""
+        return self.count > 0 or self.terminated
 
     def __enter__(self) -> _interrupts:
         if threading.current_thread() is threading.main_thread():
@@ -266,6 +324,7 @@ class _interrupts:
             signal.signal(signal.SIGTERM, self.previous_term)
 
     def _terminate(self, signum: int, frame: Any) -> None:
+        self.terminated = True
         print("\nSIGTERM: venting and aborting", file=sys.stderr, flush=True)
         threading.Thread(target=self.runner.abort, args=("aborted by SIGTERM",), daemon=True).start()
 
@@ -335,6 +394,8 @@ def run(args: argparse.Namespace) -> int:
         trigger=args.trigger,
         image_every=args.image_every,
         progress=not args.json,
+        live="view" if args.view else "serve" if args.serve else None,
+        bind=args.bind,
     )
     if args.json:
         print(json.dumps(summary, indent=2))

@@ -45,6 +45,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--calib", type=Path, default=None, help="calib.toml (default: the rig's, else the sim's)")
     p.add_argument("--fps", type=float, default=30.0, help="simulated camera frame rate with --sim (30)")
     p.add_argument("--rate", type=float, default=None, help="control-loop rate, Hz (default: the rig's)")
+    from softhand.commands.run import add_live_options  # the same options as `softhand run`
+
+    add_live_options(p, "each trial")
     p.set_defaults(func=run)
 
 
@@ -111,8 +114,9 @@ def run(args: argparse.Namespace) -> int:
         config = hal.load_rig(args.rig or DEFAULT_RIG)
         camera_source = args.camera or (config.camera.source if config.camera is not None else None)
     calib = args.calib or (config.camera.calib if config.camera is not None else None)
-    reconstructor = None
+    reconstructor = viewer = None
     try:
+        viewer = _start_live(args)
         if vision and camera_source is not None:
             from controller.reconstruct_proc import ProcessReconstructor
             from softhand.commands.run import DEFAULT_CALIB
@@ -124,6 +128,7 @@ def run(args: argparse.Namespace) -> int:
             reconstructor=reconstructor,
             out_dir=args.out,
             rate_hz=args.rate,
+            live_url=viewer.url if viewer is not None else None,
         )
         app = SoftHandApp(config, factory, args.trials)
         code = app.run()
@@ -133,4 +138,19 @@ def run(args: argparse.Namespace) -> int:
             reconstructor.close()
         if sim is not None:
             sim.stop()
+        if viewer is not None:
+            viewer.stop()  # the viewer goes with the console
     return int(code or 0)
+
+
+def _start_live(args: argparse.Namespace) -> Any:
+    """The live rerun viewer of ``--view``/``--serve`` (None without), started before the screen is up
+    so its address is printed where the user can read it."""
+    if not (args.view or args.serve):
+        return None
+    from vision.rerun_viewer import LiveViewer  # only with --view/--serve
+
+    viewer = LiveViewer("view" if args.view else "serve", bind=args.bind).start()
+    where = viewer.web_url if args.serve else viewer.url
+    print(f"live view: {where} (each trial streams there; stops when the console quits)", flush=True)
+    return viewer
