@@ -11,10 +11,12 @@ from typing import Any
 
 import numpy as np
 
+from analysis.deflection import PHI_MIN_THETA_DEG
 from analysis.human import HUMAN_FINGERS, ROBOT_TO_HUMAN
 from analysis.indexes import GraspEfficacy
 from analysis.pressure_angle import BranchFit, ChannelLoop
 from analysis.result import AnalysisResult, HumanAnalysis
+from analysis.runfolder import DROPPED_PREFIX, MISSING_ROW
 from kinematics.names import FINGERS
 
 
@@ -76,16 +78,34 @@ def _fit(fit: BranchFit | None) -> dict[str, Any] | None:
     }
 
 
+def frame_outcomes(ok: np.ndarray, failure: list[str]) -> dict[str, int]:
+    """How many frames were ``dropped`` (frames.csv's failure ``dropped: ...``: never reconstructed),
+    ``failed`` (reconstructed, no pose) and ``missing`` (no row in the table: ``missing row``)."""
+    out = {"dropped": 0, "failed": 0, "missing": 0}
+    for good, why in zip(ok, failure, strict=True):
+        if not good:
+            kind = (
+                "missing" if why == MISSING_ROW else "dropped" if why.startswith(DROPPED_PREFIX) else "failed"
+            )
+            out[kind] += 1
+    return out
+
+
 def _run_metrics(result: AnalysisResult) -> dict[str, Any]:
-    """The run itself: where it is, how many frames, how many failed, its faults."""
+    """The run itself: where it is, how many frames, how many were dropped (the reconstruction was busy and
+    never took them), failed (taken, no pose) or missing from the table, its faults."""
     run = result.run
+    outcome = frame_outcomes(run.ok, run.failure)
     failed = int(np.sum(~run.ok))
     return {
         "path": str(run.path),
         "trial": (run.summary.get("trial") or {}).get("name"),
         "recording_id": run.summary.get("recording_id") or result.recording_id,
         "frames": run.n_frames,
-        "frames_failed": failed,
+        "frames_reconstructed": int(np.sum(run.ok)),
+        "frames_dropped": outcome["dropped"],
+        "frames_failed": outcome["failed"],
+        "frames_missing": outcome["missing"],
         "reconstruction_rate": 1.0 - failed / run.n_frames,
         "duration_s": float(run.time_s[-1] - run.time_s[0]),
         "final_state": run.summary.get("final_state"),
@@ -95,6 +115,16 @@ def _run_metrics(result: AnalysisResult) -> dict[str, Any]:
             if e.kind == "fault"
         ],
     }
+
+
+def deflection_metrics(result: AnalysisResult) -> dict[str, Any]:
+    """Where finger deflection φ was left out: the θ threshold (deg) and, per finger, the frames with a
+    measured φ that bent less than it (φ undefined near θ = 0, :mod:`analysis.deflection`)."""
+    run = result.run
+    below = {
+        f: int(np.sum(np.isfinite(run.phi_deg[f]) & ~np.isfinite(result.phi_defined[f]))) for f in FINGERS
+    }
+    return {"min_theta_deg": PHI_MIN_THETA_DEG, "frames_left_out": below}
 
 
 def _smoothing_metrics(result: AnalysisResult) -> dict[str, Any]:
@@ -190,6 +220,7 @@ def build_metrics(result: AnalysisResult) -> dict[str, Any]:
         "run": _run_metrics(result),
         "config": asdict(result.config),
         "smoothing": _smoothing_metrics(result),
+        "deflection": deflection_metrics(result),
         "stages": _stage_metrics(result),
         "pressure_angle": {c: _loop_metrics(loop) for c, loop in result.loops.items()},
         "contributions": {

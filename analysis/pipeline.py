@@ -12,6 +12,7 @@ import numpy as np
 from analysis.config import AnalysisConfig, IndexSpec, load_config
 from analysis.contributions import shares, shares_by_stage
 from analysis.correlation import Alignment, align, pearson, resample, sliding_pearson
+from analysis.deflection import defined_phi
 from analysis.errors import AnalysisError
 from analysis.human import HUMAN_FINGERS, ROBOT_TO_HUMAN, HumanSequence, load_human
 from analysis.indexes import GraspEfficacy, grasp_efficacy, human_specs, index_values
@@ -196,7 +197,9 @@ def compute(run: RunData, cfg: AnalysisConfig, human: HumanSequence | None, out_
         raise AnalysisError(f"{run.path}: only {run.n_frames} frame(s); the analysis needs at least 3")
     smoothed = {f: _smooth(run.theta_deg[f], cfg) for f in FINGERS}
     smoothed.update({p: _smooth(run.phi_deg[p], cfg) for p in PALM})
-    smoothed_phi = {f: _smooth(run.phi_deg[f], cfg) for f in FINGERS}
+    # φ only where the finger bends enough for it to mean something (analysis.deflection)
+    phi_defined = {f: defined_phi(run.theta_deg[f], run.phi_deg[f]) for f in FINGERS}
+    smoothed_phi = {f: _smooth(phi_defined[f], cfg) for f in FINGERS}
     stages = run.stages(cfg.stages.initial)
     labels = stage_labels(run.time_s, stages)
     s = np.isin(labels, list(cfg.stages.bidirectional)).astype(float)
@@ -213,6 +216,7 @@ def compute(run: RunData, cfg: AnalysisConfig, human: HumanSequence | None, out_
         s=s,
         smoothed=smoothed,
         smoothed_phi=smoothed_phi,
+        phi_defined=phi_defined,
         loops=_loops(run, smoothed, cfg),
         shares=shares(angles),
         shares_matched=shares(matched),

@@ -10,6 +10,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from analysis.deflection import PHI_MIN_THETA_DEG
 from analysis.human import HUMAN_FINGERS, ROBOT_TO_HUMAN
 from analysis.result import AnalysisResult
 from kinematics.names import CHANNELS, FINGER_LABELS, FINGERS, PALM
@@ -30,6 +31,11 @@ def _stage_marks(ax, result: AnalysisResult, tau: bool = False) -> None:
         ax.text(a, 1.0, f" {st.name}", transform=ax.get_xaxis_transform(), fontsize=7, va="bottom", ha="left")
 
 
+def _legend_outside(ax, **kw) -> None:
+    """The legend right of the axes, never over the data."""
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0, fontsize=7, **kw)
+
+
 def _save(fig, path: Path) -> Path:
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -44,9 +50,9 @@ def plot_angles(result: AnalysisResult, path: Path) -> Path:
         (
             axes[1],
             FINGERS,
-            {f: result.run.phi_deg[f] for f in FINGERS},
+            result.phi_defined,
             result.smoothed_phi,
-            "finger deflection φ (deg)",
+            f"finger deflection φ (deg)\nwhere |θ| ≥ {PHI_MIN_THETA_DEG:g}°",
         ),
         (axes[2], PALM, {p: result.run.phi_deg[p] for p in PALM}, result.smoothed, "palm bending φ_P (deg)"),
     ]
@@ -56,13 +62,15 @@ def plot_angles(result: AnalysisResult, path: Path) -> Path:
             ax.plot(t, smooth[n].values, "-", lw=1.4, color=COLOURS[n], label=f"{n} {FINGER_LABELS[n]}")
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
-        ax.legend(loc="upper left", fontsize=7, ncol=3)
+        _legend_outside(ax)
         _stage_marks(ax, result)
     w = result.config.smoothing
     axes[-1].set_xlabel("time since trial start (s)")
     fig.suptitle(
         f"Angles over time: dots measured, lines Savitzky–Golay (order {w.polyorder}, window "
-        f"{w.window_frames} frames); shaded: bidirectional status (s = 1)",
+        f"{w.window_frames} frames); shaded: bidirectional status (s = 1)\n"
+        f"φ is left out where the finger bends less than {PHI_MIN_THETA_DEG:g}° (its direction is undefined "
+        "near θ = 0)",
         fontsize=11,
     )
     fig.tight_layout()
@@ -165,7 +173,7 @@ def plot_correlation(result: AnalysisResult, path: Path) -> Path:
         f"Dynamic correlation of matched fingers (window {frac:.0%} of the trial)", fontsize=9, pad=14
     )
     ax1.grid(alpha=0.3)
-    ax1.legend(fontsize=7, loc="lower left")
+    _legend_outside(ax1)
     fig.tight_layout()
     return _save(fig, path)
 
@@ -193,7 +201,7 @@ def plot_efficacy(result: AnalysisResult, path: Path) -> Path:
         pad=14,
     )
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, loc="upper left")
+    _legend_outside(ax)
     names = {"bending": "bending-angle indexes", "distance": "thumb-to-fingertip distance indexes"}
     for row, kind in enumerate(kinds, start=1):
         ax = axes[row, 0]
@@ -214,7 +222,7 @@ def plot_efficacy(result: AnalysisResult, path: Path) -> Path:
         ax.set_ylabel("efficacy coefficient")
         ax.set_title(f"{names[kind].capitalize()}: soft vs human hand on normalised time", fontsize=9, pad=14)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, loc="upper left")
+        _legend_outside(ax)
     fig.tight_layout()
     return _save(fig, path)
 

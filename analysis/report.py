@@ -13,10 +13,10 @@ import csv
 import html
 import json
 import math
-import re
 from pathlib import Path
 
 import numpy as np
+from markdown_it import MarkdownIt
 
 from analysis.human import ROBOT_TO_HUMAN
 from analysis.metrics import build_metrics
@@ -40,51 +40,36 @@ def _md(doc: list[Block]) -> str:
             head, rows = blk[1], blk[2]
             out.append("| " + " | ".join(head) + " |")
             out.append("|" + "---|" * len(head))
-            out.extend("| " + " | ".join(r) + " |" for r in rows)
+            out.extend("| " + " | ".join(c.replace("|", "\\|") for c in r) + " |" for r in rows)
             out.append("")
         elif kind == "img":
             out.append(f"![{blk[2]}]({blk[1].name})\n")
     return "\n".join(out)
 
 
-def _inline(text: str) -> str:
-    """Escape, then the two bits of Markdown the text uses: `code` and **bold**."""
-    text = html.escape(text)
-    text = re.sub(r"`([^`]+)`", r"<code>\1</code>", text)
-    return re.sub(r"\*\*([^*]+)\*\*", r"<strong>\1</strong>", text)
+STYLE = (
+    "body{font-family:sans-serif;max-width:1100px;margin:2em auto;line-height:1.4}"
+    "table{border-collapse:collapse;margin:1em 0;font-size:0.85em}td,th{border:1px solid #bbb;padding:2px 6px}"
+    "th{background:#eee}img{max-width:100%;border:1px solid #ddd}.caption{font-size:0.85em;color:#444}"
+)
 
 
-def _html(doc: list[Block], title: str) -> str:
-    """The document as one self-contained HTML page, the PNG images embedded."""
-    parts = [
-        "<!DOCTYPE html>",
-        '<html lang="en"><head><meta charset="utf-8">',
-        f"<title>{html.escape(title)}</title>",
-        "<style>body{font-family:sans-serif;max-width:1100px;margin:2em auto;line-height:1.4}"
-        "table{border-collapse:collapse;margin:1em 0;font-size:0.85em}td,th{border:1px solid "
-        "#bbb;padding:2px 6px}"
-        "th{background:#eee}img{max-width:100%;border:1px solid "
-        "#ddd}figcaption{font-size:0.85em;color:#444}</style>",
-        "</head><body>",
-    ]
-    for blk in doc:
-        kind = blk[0]
-        if kind in ("h1", "h2"):
-            parts.append(f"<{kind}>{_inline(blk[1])}</{kind}>")
-        elif kind == "p":
-            parts.append(f"<p>{_inline(blk[1])}</p>")
-        elif kind == "table":
-            parts.append("<table><tr>" + "".join(f"<th>{_inline(h)}</th>" for h in blk[1]) + "</tr>")
-            parts.extend("<tr>" + "".join(f"<td>{_inline(c)}</td>" for c in r) + "</tr>" for r in blk[2])
-            parts.append("</table>")
-        elif kind == "img":
-            data = base64.b64encode(Path(blk[1]).read_bytes()).decode("ascii")
-            parts.append(
-                f'<figure><img alt="{html.escape(blk[2])}" src="data:image/png;base64,{data}">'
-                f"<figcaption>{html.escape(blk[2])}</figcaption></figure>"
-            )
-    parts.append("</body></html>")
-    return "\n".join(parts)
+def _html(markdown: str, title: str, folder: Path) -> str:
+    """report.md as one self-contained HTML page (markdown-it-py, CommonMark and tables; raw HTML in the
+    text is escaped), each image embedded as a base64 PNG from ``folder`` with its caption under it."""
+    md = MarkdownIt("commonmark", {"html": False}).enable("table")
+
+    def image(self, tokens, idx, options, env) -> str:
+        token = tokens[idx]
+        alt = html.escape(self.renderInlineAsText(token.children or [], options, env))
+        data = base64.b64encode((folder / str(token.attrGet("src"))).read_bytes()).decode("ascii")
+        return f'<img alt="{alt}" src="data:image/png;base64,{data}"><br><span class="caption">{alt}</span>'
+
+    md.add_render_rule("image", image)
+    head = (
+        f'<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">\n<title>{html.escape(title)}</title>'
+    )
+    return f"{head}\n<style>{STYLE}</style>\n</head><body>\n{md.render(markdown)}</body></html>\n"
 
 
 def _cell(v: float) -> str:
@@ -137,8 +122,9 @@ def write_report(result: AnalysisResult) -> dict[str, Path]:
     result.metrics = metrics
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2, allow_nan=False), encoding="utf-8")
     doc = blocks(result, metrics, plots)
-    (out / "report.md").write_text(_md(doc), encoding="utf-8")
-    (out / "report.html").write_text(_html(doc, str(doc[0][1])), encoding="utf-8")
+    markdown = _md(doc)
+    (out / "report.md").write_text(markdown, encoding="utf-8")
+    (out / "report.html").write_text(_html(markdown, str(doc[0][1]), out), encoding="utf-8")
     result.files.update(plots)
     result.files.update(
         {"metrics": out / "metrics.json", "report_md": out / "report.md", "report_html": out / "report.html"}

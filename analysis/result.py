@@ -50,7 +50,8 @@ class AnalysisResult:
     labels: np.ndarray
     s: np.ndarray
     smoothed: dict[str, Smoothed]  # F1..F6 theta, P1..P3 phi
-    smoothed_phi: dict[str, Smoothed]  # F1..F6 phi
+    smoothed_phi: dict[str, Smoothed]  # F1..F6 phi, of phi_defined
+    phi_defined: dict[str, np.ndarray]  # F1..F6 (N,) phi, deg, NaN where |theta| < PHI_MIN_THETA_DEG
     loops: dict[str, ChannelLoop]
     shares: dict[str, float]
     shares_matched: dict[str, float]

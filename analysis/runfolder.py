@@ -24,6 +24,12 @@ from kinematics.names import CHANNELS, FINGERS, PALM, frame_columns
 EVENT_KINDS = ("state", "step", "mark", "fault", "info")
 
 
+#: The failure of a frame inserted for a row frames.csv does not have (a frame number it skipped).
+MISSING_ROW = "missing row"
+#: frames.csv's failure of a frame the reconstruction never took (busy): the frame was *dropped*.
+DROPPED_PREFIX = "dropped:"
+
+
 @dataclass(frozen=True)
 class Event:
     time_s: float
@@ -188,7 +194,7 @@ def _spread(column: str, values: list[Any], order: np.ndarray, size: int, pos: n
     ``missing row`` (failure), False (flags) or NaN."""
     sorted_values = [values[i] for i in order]
     if column == "failure":
-        col = ["missing row"] * size
+        col = [MISSING_ROW] * size
         for p, v in zip(pos, sorted_values, strict=True):
             col[p] = v
         return col

@@ -31,8 +31,12 @@ def _header(result: AnalysisResult, metrics: dict[str, Any]) -> list[Block]:
         (
             "p",
             f"Run folder `{run['path']}`; rerun recording id `{run['recording_id'] or 'n/a'}`. "
-            f"{run['frames']} camera frames over {run['duration_s']:.2f} s; {run['frames_failed']} failed "
-            f"(reconstruction rate {run['reconstruction_rate']:.1%}).",
+            f"{run['frames']} camera frames over {run['duration_s']:.2f} s: "
+            f"{run['frames_reconstructed']} reconstructed (reconstruction rate "
+            f"{run['reconstruction_rate']:.1%}), {run['frames_dropped']} dropped (the reconstruction was busy "
+            f"and never took them), {run['frames_failed']} failed (reconstructed with no pose)"
+            + (f", {run['frames_missing']} missing from frames.csv" if run["frames_missing"] else "")
+            + ".",
         )
     )
     if run["faults"]:
@@ -91,6 +95,16 @@ def _angles(result: AnalysisResult, metrics: dict[str, Any], plots: dict[str, Pa
                 [n, str(v["segments"]), str(v["bridged_frames"]), str(v["frames_without_value"])]
                 for n, v in metrics["smoothing"].items()
             ],
+        )
+    )
+    d = metrics["deflection"]
+    left = ", ".join(f"{f} {n}" for f, n in d["frames_left_out"].items())
+    b.append(
+        (
+            "p",
+            f"A finger's deflection φ is the direction it bends in, undefined at θ = 0: near rest a millimetre "
+            f"of fingertip noise turns it by tens of degrees. φ is therefore shown and smoothed only where "
+            f"|θ| ≥ {d['min_theta_deg']:g}°; frames left out for that, per finger: {left}.",
         )
     )
     b.append(("img", plots["angles"], "Angles per finger and palm actuator over time, with the stage marks"))
@@ -278,7 +292,10 @@ def _efficacy(result: AnalysisResult, metrics: dict[str, Any], plots: dict[str, 
             "Paper Eqs. 3–7: q = (x − x⁽ˢ⁾)/(x⁽ʰ⁾ − x⁽ˢ⁾) + 1 (inputs clipped to the "
             "impermissible..satisfactory "
             "range, so 1 ≤ q ≤ 2), w_k = |x⁽ʰ⁾ − x⁽ˢ⁾| / Σ|x⁽ʰ⁾ − x⁽ˢ⁾|, Q_S and Q_B from the front and "
-            "reverse indexes with s = 1 in the bidirectional stages, Q = Q_S + Q_B. q_S is each index's q in "
+            "reverse indexes with s = 1 in the bidirectional stages, Q = Q_S + Q_B. Q_S and Q_B are weighted "
+            "geometric means of q minus 1 (the paper's −1 in Eq. 4), so they read 0 for a hand at its "
+            "impermissible values and 1 at its satisfactory ones: the plots and tables show Q from 0, not q's "
+            "1..2. q_S is each index's q in "
             "every frame; q_B is q in bidirectional frames and 1 elsewhere, so Q_B is the extra efficacy of "
             "the bidirectional grasp. The weights mix degrees and millimetres, as the paper's formula does. "
             "The human hand is in single-direction status throughout and is evaluated on the indexes whose "

@@ -45,7 +45,7 @@ from controller.events import RunnerState
 from controller.summary import build_summary
 from controller.summary import write_summary as write_summary_file
 from kinematics.names import CHANNELS
-from vision.frame_record import FrameRecord, frame_row, frames_table
+from vision.frame_record import FrameRecord, frame_outcome, frame_row, frames_table
 from vision.rerun_log import FrameLogger, open_recording
 
 APPLICATION_ID = "softhand"
@@ -69,6 +69,8 @@ class _Counts:
     samples: int = 0
     frames: int = 0
     reconstructed: int = 0
+    dropped: int = 0  # never reconstructed: the reconstruction was busy
+    failed: int = 0  # reconstructed with no pose (or no usable image)
     events: int = 0
 
 
@@ -314,7 +316,8 @@ class Recorder:
     def _write_frame_row(self, record: FrameRecord) -> None:
         self._writers["frames"].writerow(frame_row(record))
         self.counts.frames += 1
-        self.counts.reconstructed += int(record.ok)
+        outcome = frame_outcome(record.ok, record.failure)
+        setattr(self.counts, outcome, getattr(self.counts, outcome) + 1)
 
     # -- summary -------------------------------------------------------------------------------------
     def write_summary(self, complete: bool) -> None:

@@ -23,6 +23,8 @@ from controller.trial import Trial
 from hal.config import RigConfig
 
 FILENAME = "summary.json"
+#: The rows of a run folder: ``frames`` = ``reconstructed`` + ``dropped`` + ``failed``.
+COUNT_KEYS = ("samples", "frames", "reconstructed", "dropped", "failed", "events")
 #: The runner's stats that go into the summary's ``loop``.
 LOOP_KEYS = ("cycles", "late_cycles", "overruns", "within_1ms", "lateness_p99_ms")
 
@@ -41,7 +43,8 @@ def build_summary(
 ) -> dict[str, Any]:
     """The summary of one run folder. ``started_wall``: ``time.time()`` at opening; ``trial`` a
     :class:`controller.trial.Trial` (or None), ``rig`` a :class:`hal.RigConfig` (or None); ``counts`` the
-    rows written (samples, frames, reconstructed, events); ``extra`` the run's figures, merged last."""
+    rows written (samples, frames, and of the frames: reconstructed, dropped because the reconstruction was
+    busy, failed with no pose; events); ``extra`` the run's figures, merged last."""
     return {
         "complete": complete,
         "application_id": application_id,
@@ -50,7 +53,7 @@ def build_summary(
         "trial": trial.metadata() if trial is not None else None,
         "rig": rig_snapshot(rig),
         "versions": versions(),
-        "counts": {k: counts[k] for k in ("samples", "frames", "reconstructed", "events")},
+        "counts": {k: counts.get(k, 0) for k in COUNT_KEYS},
         "reconstruction_rate": (counts["reconstructed"] / counts["frames"] if counts["frames"] else None),
         "faults": list(faults),
         **extra,
@@ -96,7 +99,8 @@ def run_figures(
 
 
 def camera_figures(s: Any, duration_s: float) -> dict[str, Any]:
-    """Frames, drops, success rate, stalls, fps and frame-to-pose latency (ms) of an
+    """Frames, drops (the reconstruction was busy), failures (no pose), success rate (of the frames
+    attempted), stalls, fps and frame-to-pose latency (ms) of an
     :class:`controller.online.OnlineStats`."""
     lat = np.array(s.latencies_ms) if s.latencies_ms else np.zeros(0)
     attempted = s.frames - s.dropped
@@ -105,6 +109,7 @@ def camera_figures(s: Any, duration_s: float) -> dict[str, Any]:
         "reconstructed": s.reconstructed,
         "dropped_frames": s.dropped,
         "attempted": attempted,
+        "failed_frames": attempted - s.reconstructed,
         "success_rate": s.reconstructed / attempted if attempted > 0 else None,
         "stalls": s.stalls,
         "errors": s.errors[:5],

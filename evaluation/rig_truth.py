@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from analysis.deflection import PHI_MIN_THETA_DEG, defined_phi
 from evaluation.figures import stats
 from kinematics.names import FINGERS
 from vision.frame_record import FrameRecord
@@ -48,6 +49,7 @@ def compare(outcomes: list[FrameRecord], truth: dict[int, dict[str, Any]]) -> di
     """Bending (θ) and deflection (φ) errors, degrees, over the fingers each frame reconstructed.
 
     Returns ``frames_compared``, ``bending_error_deg`` {median, p95, max, n}, ``deflection_error_deg``
+    (over the fingers whose true |θ| is at least ``deflection_min_theta_deg``: φ is undefined near θ = 0)
     and ``bending_error_by_finger_deg`` {F: median}.
     """
     theta_err: list[np.ndarray] = []
@@ -61,7 +63,8 @@ def compare(outcomes: list[FrameRecord], truth: dict[int, dict[str, Any]]) -> di
         true_theta = np.array([angles[f"{f}_theta_deg"] for f in FINGERS])
         true_phi = np.array([angles[f"{f}_phi_deg"] for f in FINGERS])
         theta_err.append(np.abs(o.theta_deg - true_theta))
-        phi_err.append(np.abs(o.phi_deg - true_phi))
+        # φ only where the true bending makes it defined (analysis.deflection): undefined near θ = 0
+        phi_err.append(np.abs(o.phi_deg - defined_phi(true_theta, true_phi)))
         compared += 1
 
     def pooled(rows: list[np.ndarray]) -> dict[str, Any]:
@@ -79,5 +82,6 @@ def compare(outcomes: list[FrameRecord], truth: dict[int, dict[str, Any]]) -> di
         "frames_compared": compared,
         "bending_error_deg": pooled(theta_err),
         "deflection_error_deg": pooled(phi_err),
+        "deflection_min_theta_deg": PHI_MIN_THETA_DEG,
         "bending_error_by_finger_deg": by_finger,
     }

@@ -51,6 +51,9 @@ class LiveModel:
     theta_deg: np.ndarray = field(default_factory=lambda: np.full(len(FINGERS), np.nan))
     frames: int = 0
     frames_ok: int = 0
+    #: frames the reconstruction took and found no pose for (the dropped ones, never taken, are the
+    #: runner's ``dropped_frames``)
+    frames_failed: int = 0
     last_failure: str = ""
     latency_ms: float = math.nan
     stats: dict[str, Any] = field(default_factory=dict)
@@ -119,6 +122,7 @@ class LiveModel:
             self.frames_ok += 1
             self.last_failure = ""
         else:
+            self.frames_failed += 1
             self.last_failure = ev.failure
         theta = np.asarray(ev.theta_deg, dtype=float)
         # keep the last known angle of a finger the frame could not see, so the figures do not flicker

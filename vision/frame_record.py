@@ -28,6 +28,19 @@ MM_DECIMALS = 3
 KPA_DECIMALS = 3
 
 
+#: The failure of a frame the reconstruction never took (busy, or the trial ended first) starts with this:
+#: it is *dropped*, where a frame it took and found no pose for has *failed*.
+DROPPED_PREFIX = "dropped:"
+
+
+def frame_outcome(ok: bool, failure: str) -> str:
+    """``"reconstructed"`` (a pose), ``"dropped"`` (never reconstructed: the reconstruction was busy) or
+    ``"failed"`` (reconstructed with no pose, or no usable image)."""
+    if ok:
+        return "reconstructed"
+    return "dropped" if failure.startswith(DROPPED_PREFIX) else "failed"
+
+
 @dataclass(frozen=True)
 class FingerResult:
     """One finger of one frame. Angles in rad (NaN when not ok); ``tip_mm`` (3,) the measured tip (NaN when

@@ -50,7 +50,11 @@ def run(args: argparse.Namespace) -> int:
         print(f"generated human grasp: {human}")
     result = analyze_run(args.run, human=human, config=args.config, out_dir=args.out, rerun=not args.no_rerun)
     m = result.metrics
-    print(f"analysed {m['run']['frames']} frames ({m['run']['frames_failed']} failed) of {args.run}")
+    r = m["run"]
+    print(
+        f"analysed {r['frames']} frames of {args.run}: {r['frames_reconstructed']} reconstructed, "
+        f"{r['frames_dropped']} dropped (reconstruction busy), {r['frames_failed']} failed (no pose)"
+    )
     eff = m["efficacy"]["robot"]["Q"]
     if eff["max"] is not None:
         print(f"efficacy Q: max {eff['max']:.3f}, final {eff['final']:.3f}")

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -50,6 +49,7 @@ def demo_figures(summary: dict[str, Any]) -> dict[str, Any]:
     counts = summary.get("counts", {})
     gt = summary.get("ground_truth") or {}
     bending = gt.get("bending_error_deg") or {}
+    deflection = gt.get("deflection_error_deg") or {}
     cam = summary.get("camera") or {}
     loop = summary.get("loop") or {}
     return {
@@ -60,7 +60,9 @@ def demo_figures(summary: dict[str, Any]) -> dict[str, Any]:
         "frames": counts.get("frames"),
         "reconstructed": counts.get("reconstructed"),
         "reconstruction_rate": summary.get("reconstruction_rate"),
-        "dropped_frames": cam.get("dropped_frames"),
+        # never reconstructed (the reconstruction was busy) vs reconstructed with no pose
+        "dropped_frames": counts.get("dropped"),
+        "failed_frames": counts.get("failed"),
         # of the frames the reconstruction took (the others were dropped, counted above)
         "reconstruction_rate_attempted": cam.get("success_rate"),
         "fps": cam.get("fps"),
@@ -69,6 +71,13 @@ def demo_figures(summary: dict[str, Any]) -> dict[str, Any]:
             "median": bending.get("median"),
             "p95": bending.get("p95"),
             "n": bending.get("n"),
+        },
+        # φ only where the finger bends enough for it to be defined (deflection_min_theta_deg)
+        "deflection_error_deg": {
+            "median": deflection.get("median"),
+            "p95": deflection.get("p95"),
+            "n": deflection.get("n"),
+            "min_theta_deg": gt.get("deflection_min_theta_deg"),
         },
         "frames_compared": gt.get("frames_compared"),
         "control_loop": {
@@ -121,7 +130,22 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps(figures, indent=2))
     else:
         print_summary(summary)
-        a = figures.get("analysis")
-        if a:
-            print(f"analysis report: {a.get('report_html', a.get('error'))}", file=sys.stdout)
+        print_next_steps(summary["run_dir"], figures.get("analysis"))
     return 0 if summary.get("final_state") == "done" else 3
+
+
+def print_next_steps(run_dir: str, analysis: dict[str, Any] | None) -> None:
+    """Where the report is, what its human comparison rests on, and the commands to look at the run."""
+    if analysis and analysis.get("report_html"):
+        print(f"analysis report: {analysis['report_html']}")
+        print(
+            "  its human-hand comparison uses a generated human grasp (synthetic keypoints over the "
+            "trial's stages, not a measured hand): give your own with `softhand analyze RUN --human FILE`"
+        )
+    elif analysis:
+        print(f"analysis: not written ({analysis.get('error')})")
+    print("next:")
+    print(f"  softhand replay {run_dir}          # the recording in the rerun viewer")
+    print(f"  softhand replay {run_dir} --web    # the same in a browser (no display needed)")
+    if analysis and analysis.get("report_html"):
+        print(f"  open {analysis['report_html']} in a browser   # plots and figures, self-contained")

@@ -419,17 +419,17 @@ def print_summary(s: dict[str, Any]) -> None:
     print(
         f"duration: {s.get('duration_s', 0):.2f} s, samples {counts.get('samples')}, frames {counts.get('frames')}"
     )
-    rate = s.get("reconstruction_rate")
-    if rate is not None:
-        print(f"reconstruction rate: {rate:.1%} of frames")
+    frames_line = _frames_line(s)
+    if frames_line:
+        print(frames_line)
     cam = s.get("camera") or {}
     if cam:
         lat = cam.get("latency_ms", {})
         med = lat.get("median")
         print(
-            f"camera: {cam.get('frames')} frames ({cam.get('fps') or 0:.1f} fps), dropped {cam.get('dropped_frames')}"
+            f"camera: {cam.get('frames')} frames ({cam.get('fps') or 0:.1f} fps)"
             + (
-                f", {cam['success_rate']:.1%} of the others reconstructed"
+                f", {cam['success_rate']:.1%} of the frames attempted reconstructed"
                 if cam.get("success_rate") is not None
                 else ""
             )
@@ -448,8 +448,29 @@ def print_summary(s: dict[str, Any]) -> None:
             f"bending error vs simulator truth ({gt.get('frames_compared')} frames): "
             f"median {be['median']:.2f}°, p95 {be['p95']:.2f}°"
         )
+    de = gt.get("deflection_error_deg") or {}
+    if de.get("median") is not None:
+        print(
+            f"deflection error vs simulator truth ({de.get('n')} finger values with |θ| ≥ "
+            f"{gt.get('deflection_min_theta_deg', 0):g}°): median {de['median']:.2f}°, p95 {de['p95']:.2f}°"
+        )
     faults = s.get("faults") or []
     print(f"faults: {len(faults)}" + "".join(f"\n  {f['time_s']:.3f} s {f['reason']}" for f in faults))
+
+
+def _frames_line(s: dict[str, Any]) -> str | None:
+    """The frames of a run, apart: reconstructed, dropped (never attempted: the reconstruction was busy),
+    failed (attempted, no pose). None for a run without frames."""
+    counts = s.get("counts", {})
+    if not counts.get("frames"):
+        return None
+    rate = s.get("reconstruction_rate")
+    return (
+        f"frames: {counts['frames']}: {counts.get('reconstructed', 0)} reconstructed"
+        + (f" ({rate:.1%})" if rate is not None else "")
+        + f", {counts.get('dropped', 0)} dropped (the reconstruction was busy), "
+        f"{counts.get('failed', 0)} failed (no pose)"
+    )
 
 
 def replay(args: argparse.Namespace) -> int:

@@ -12,6 +12,7 @@ import pytest
 from rerun.chunk import RrdReader
 
 from analysis.human import generate_human_grasp
+from analysis.metrics import frame_outcomes
 from analysis.pipeline import analyze_run
 from sim.synthetic_run import write_synthetic_run
 
@@ -181,3 +182,15 @@ def test_series_tables(result):
         corr = list(csv.DictReader(fh))
     assert len(corr) == result.human.sliding_tau.size
     assert float(corr[0]["F1_index_r"]) == pytest.approx(result.human.sliding["F1"][0], rel=1e-5)
+
+
+def test_dropped_failed_and_missing_frames_are_counted_apart(result):
+    ok = np.array([True, False, False, False, False])
+    why = ["", "dropped: reconstruction busy (frame queue full)", "F1: tip not found", "missing row", ""]
+    assert frame_outcomes(ok, why) == {"dropped": 1, "failed": 2, "missing": 1}
+    run = json.loads((result.out_dir / "metrics.json").read_text())["run"]
+    parts = ("frames_reconstructed", "frames_dropped", "frames_failed", "frames_missing")
+    assert sum(run[k] for k in parts) == run["frames"]
+    md = (result.out_dir / "report.md").read_text()
+    assert f"{run['frames_dropped']} dropped (the reconstruction was busy" in md
+    assert f"{run['frames_failed']} failed (reconstructed with no pose)" in md

@@ -107,3 +107,32 @@ def test_replay_binds_to_loopback_and_needs_a_display_or_web(tmp_path, capsys, m
     assert main(["replay", str(run)]) == 2
     err = capsys.readouterr().err
     assert "no display here" in err and "--web" in err
+
+
+def test_the_run_summary_tells_dropped_from_failed_and_the_demo_says_what_next(capsys):
+    from softhand.commands.demo import demo_figures, print_next_steps
+    from softhand.commands.run import print_summary
+
+    summary = {
+        "run_dir": "runs/x",
+        "final_state": "done",
+        "counts": {"samples": 500, "frames": 150, "reconstructed": 120, "dropped": 25, "failed": 5},
+        "reconstruction_rate": 0.8,
+        "ground_truth": {
+            "frames_compared": 120,
+            "bending_error_deg": {"median": 0.5, "p95": 1.5, "n": 720},
+            "deflection_error_deg": {"median": 1.0, "p95": 4.0, "n": 400},
+            "deflection_min_theta_deg": 10.0,
+        },
+        "faults": [],
+    }
+    print_summary(summary)
+    print_next_steps("runs/x", {"report_html": "runs/x/analysis/report.html"})
+    out = capsys.readouterr().out
+    assert "120 reconstructed (80.0%), 25 dropped (the reconstruction was busy), 5 failed (no pose)" in out
+    assert "deflection error vs simulator truth (400 finger values with |θ| ≥ 10°)" in out
+    assert "p95 4.00°" in out and "generated human grasp" in out
+    assert "softhand replay runs/x" in out and "open runs/x/analysis/report.html" in out
+    figures = demo_figures(summary)
+    assert (figures["dropped_frames"], figures["failed_frames"]) == (25, 5)
+    assert figures["deflection_error_deg"]["p95"] == 4.0

@@ -242,3 +242,15 @@ def test_the_tables_are_on_disk_before_rerun_gets_the_batch(tmp_path, monkeypatc
         rec.sample(k, k / 100, RunnerState.RUNNING, v, v, v)
     rec.close()
     assert seen and seen[0] == 20, f"rerun got the batch before the CSV held it: {seen}"
+
+
+def test_dropped_and_failed_frames_are_counted_apart(tmp_path):
+    """A frame the reconstruction never took (busy) is dropped; one it took and found no pose for failed."""
+    rec = Recorder(tmp_path / "run", rrd=False).open()
+    rec.frame(FrameRecord.failed(0, "dropped: reconstruction busy (frame queue full)"))
+    rec.frame(_record(1, 1 / 30))  # reconstructed, F5 and F6 not ok: no pose
+    rec.frame(FrameRecord.failed(2, "dropped: the trial ended before it was reconstructed"))
+    rec.frame(FrameRecord.failed(3, "no usable image"))
+    rec.close()
+    counts = json.loads((tmp_path / "run" / "summary.json").read_text())["counts"]
+    assert (counts["frames"], counts["reconstructed"], counts["dropped"], counts["failed"]) == (4, 0, 2, 2)

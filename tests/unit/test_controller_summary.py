@@ -60,7 +60,15 @@ def test_summary_keys_and_values_round_trip(tmp_path):
         "array",
         "path",
     ]
-    assert back["counts"] == {"samples": 10, "frames": 4, "reconstructed": 3, "events": 2}
+    # what the recorder did not count reads 0; frames = reconstructed + dropped + failed
+    assert back["counts"] == {
+        "samples": 10,
+        "frames": 4,
+        "reconstructed": 3,
+        "dropped": 0,
+        "failed": 0,
+        "events": 2,
+    }
     assert back["reconstruction_rate"] == 0.75 and back["final_state"] == "done" and back["camera"] is None
     assert back["array"] == [0, 1, 2] and back["path"] == str(tmp_path)
     assert back["rig"]["name"] == RIG.name and "python" in back["versions"]

@@ -54,6 +54,7 @@ def test_frames_keep_the_last_known_angle_and_count_the_rate() -> None:
     assert m.theta_deg.tolist() == [10.0, 21, 12, 23, 24, 25]
     assert m.last_failure == "F1 hidden" and m.latency_ms == 22.0
     assert m.reconstruction_rate() == 0.5
+    assert (m.frames_ok, m.frames_failed) == (1, 1)  # a failed frame is one the reconstruction took
     m.apply(
         Stats(1.0, {"frames": 40, "reconstructed": 30, "link": {"errors": {"timeout": 2, "bad_frame": 1}}})
     )

@@ -77,7 +77,8 @@ class LinkPanel(_Figures):
 
 
 class VisionPanel(_Figures):
-    """Camera fps, reconstruction rate, dropped frames, latency and the latest θ per finger, degrees."""
+    """Camera fps, reconstruction rate, frames dropped (the reconstruction was busy) and failed (no pose)
+    apart, latency and the latest θ per finger, degrees."""
 
     def show(self, model: LiveModel) -> None:
         st = model.stats
@@ -87,7 +88,10 @@ class VisionPanel(_Figures):
         rate = model.reconstruction_rate()
         rows.append(("reconstructed", "—" if math.isnan(rate) else f"{rate * 100:.0f} %"))
         dropped = st.get("dropped_frames")
-        rows.append(("dropped", Text(_num(dropped, ".0f"), style="bold yellow" if dropped else "")))
+        busy = f"{_num(dropped, '.0f')} busy" if dropped is not None else "—"
+        rows.append(("dropped", Text(busy, style="bold yellow" if dropped else "")))
+        failed = model.frames_failed
+        rows.append(("failed", Text(f"{failed} no pose", style="bold yellow" if failed else "")))
         rows.append(("latency", f"{_num(model.latency_ms, '.0f')} ms"))
         angles = [f"{f} {_num(t, '+5.1f')}" for f, t in zip(FINGERS, model.theta_deg, strict=True)]
         rows.append(("θ deg", " ".join(angles[:3])))
