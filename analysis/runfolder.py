@@ -26,6 +26,8 @@ EVENT_KINDS = ("state", "step", "mark", "fault", "info")
 
 #: The failure of a frame inserted for a row frames.csv does not have (a frame number it skipped).
 MISSING_ROW = "missing row"
+#: frames.csv's columns of text (the others are numbers or 1/0 flags)
+TEXT_COLUMNS = ("failure", "source")
 #: frames.csv's failure of a frame the reconstruction never took (busy): the frame was *dropped*.
 DROPPED_PREFIX = "dropped:"
 
@@ -158,14 +160,14 @@ def _is_flag(column: str) -> bool:
 
 
 def _parse_rows(path: Path, rows: list[dict[str, str]]) -> dict[str, list[Any]]:
-    """frames.csv's cells by column, in file order: ``failure`` as text, the flags as bool, the rest as
+    """frames.csv's cells by column, in file order: ``failure`` and ``source`` as text, the flags as bool, the rest as
     float (NaN for an empty cell)."""
     data: dict[str, list[Any]] = {c: [] for c in frame_columns()}
     for n, row in enumerate(rows, start=2):
         where = f"{path} line {n}"
         for c in frame_columns():
             cell = row.get(c) or ""
-            if c == "failure":
+            if c in TEXT_COLUMNS:
                 data[c].append(cell)
             elif _is_flag(c):
                 data[c].append(_flag(cell, f"{where}, column {c}"))
@@ -193,8 +195,8 @@ def _spread(column: str, values: list[Any], order: np.ndarray, size: int, pos: n
     """One column sorted onto the full frame axis (``size`` frames); a missing frame's cell reads
     ``missing row`` (failure), False (flags) or NaN."""
     sorted_values = [values[i] for i in order]
-    if column == "failure":
-        col = [MISSING_ROW] * size
+    if column in TEXT_COLUMNS:
+        col = [MISSING_ROW if column == "failure" else ""] * size
         for p, v in zip(pos, sorted_values, strict=True):
             col[p] = v
         return col

@@ -28,7 +28,8 @@ FINGER_LABELS: dict[str, str] = {
 
 def frame_columns() -> list[str]:
     """The columns of ``frames.csv`` in docs/run-folder.md's order: the contract between the controller, the
-    offline reconstruction and the analysis (pressures and setpoints in kPa, angles in degrees, tips in mm)."""
+    offline reconstruction and the analysis (pressures and setpoints in kPa, angles in degrees, tips and
+    residuals in mm; per finger its quality: residual and number of views; ``source`` the image file)."""
     cols = ["frame", "time_s", "ok", "failure"]
     for c in CHANNELS:
         cols += [f"{c}_pressure_kpa", f"{c}_setpoint_kpa"]
@@ -40,6 +41,9 @@ def frame_columns() -> list[str]:
             f"{f}_tip_y_mm",
             f"{f}_tip_z_mm",
             f"{f}_ok",
+            f"{f}_residual_mm",
+            f"{f}_views",
         ]
     cols += [f"{p}_phi_deg" for p in PALM]
+    cols.append("source")
     return cols

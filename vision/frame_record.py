@@ -97,7 +97,7 @@ class FrameRecord:
     detector). Paired by whoever holds the frame: ``time_s`` since the trial's (or video's) start,
     ``setpoints_kpa``/``pressures_kpa`` (9,) at the frame's arrival (NaN when unknown, e.g. offline),
     ``code`` the frame-index code read from the image (simulated camera) or None, ``latency_ms`` arrival to
-    result. Derived once: ``theta_deg``, ``phi_deg`` (6,) and ``palm_deg`` (3,), NaN where not ok.
+    result, ``source`` the image file it came from (an image folder, offline; else empty). Derived once: ``theta_deg``, ``phi_deg`` (6,) and ``palm_deg`` (3,), NaN where not ok.
     """
 
     frame: int | None
@@ -114,6 +114,7 @@ class FrameRecord:
     pressures_kpa: np.ndarray = field(default_factory=lambda: _nan(len(CHANNELS)))
     code: int | None = None
     latency_ms: float = math.nan
+    source: str = ""
     theta_deg: np.ndarray = field(init=False, repr=False)
     phi_deg: np.ndarray = field(init=False, repr=False)
     palm_deg: np.ndarray = field(init=False, repr=False)
@@ -151,8 +152,9 @@ def _cell(x: float | None, digits: int) -> str:
 def frame_row(record: FrameRecord) -> list[Any]:
     """The ``frames.csv`` row of one frame, in :func:`kinematics.names.frame_columns` order.
 
-    Angles only where the finger (palm actuator) is ok; a fingertip wherever it was measured, also for a
-    finger that is not ok (its ``{F}_ok`` 0 says not to trust it); pressures where known; else empty.
+    Angles only where the finger (palm actuator) is ok; a fingertip, its residual (mm) and the number of
+    views that saw it wherever it was measured, also for a finger that is not ok (its ``{F}_ok`` 0 says
+    not to trust it); pressures where known; the source file where there is one; else empty.
     """
     row: list[Any] = [
         "" if record.frame is None else int(record.frame),
@@ -167,7 +169,10 @@ def frame_row(record: FrameRecord) -> list[Any]:
         row += [_cell(record.theta_deg[i], ANGLE_DECIMALS), _cell(record.phi_deg[i], ANGLE_DECIMALS)]
         row += [_cell(float(v), MM_DECIMALS) for v in fr.tip_mm]
         row.append(int(fr.ok))
+        # the finger's quality, like DeepLabCut's likelihood or Anipose's error and camera count
+        row += [_cell(fr.residual_mm, MM_DECIMALS), len(fr.views) if fr.views else ""]
     row += [_cell(v, ANGLE_DECIMALS) for v in record.palm_deg]
+    row.append(record.source)
     return row
 
 

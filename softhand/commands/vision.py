@@ -114,6 +114,7 @@ def _reconstruct(args: argparse.Namespace) -> int:
                 if frame.problem:
                     record.failure = frame.problem
                 record.time_s = frame.index / fps
+                record.source = frame.name  # the image file of an image folder; empty for a video
                 writer.writerow(frame_row(record))
                 logger.log(record, frame.image)
                 n += 1

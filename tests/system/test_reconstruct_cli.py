@@ -87,6 +87,9 @@ def test_reconstruct_a_folder_of_images(tmp_path):
         got = [float(row[f"{f}_theta_deg"]) for f in FINGERS]
         assert got == pytest.approx(np.degrees(cfg.theta), abs=3.0)
         assert row["F1_pressure_kpa"] == "" and row["P3_setpoint_kpa"] == ""  # unknown offline: empty
+        # each finger's quality: a residual in mm and at least the two views a 3D tip needs
+        assert all(float(row[f"{f}_residual_mm"]) >= 0.0 and int(row[f"{f}_views"]) >= 2 for f in FINGERS)
+    assert [r["source"] for r in rows] == [f"frame_{k:03d}.png" for k in range(8)]
     assert "not a readable image" in rows[5]["failure"]
     assert "black frame" in rows[6]["failure"]
     assert "640×480" in rows[7]["failure"]
@@ -136,6 +139,7 @@ def test_reconstruct_a_video_file(tmp_path):
     assert proc.returncode == 0, proc.stderr
     _, rows = _read_rows(out / "frames.csv")
     assert len(rows) == 4
+    assert all(r["source"] == "" for r in rows)  # one file: no per-frame source
     assert [float(r["time_s"]) for r in rows] == pytest.approx([0.0, 0.04, 0.08, 0.12])
     ok = [r for r in rows if r["ok"] == "1"]
     assert len(ok) >= 3

@@ -40,8 +40,9 @@ def row(frame, t, theta=10.0, ok="1"):
 def test_contract_columns():
     cols = frame_columns()
     assert cols[:4] == ["frame", "time_s", "ok", "failure"]
-    assert "P3_setpoint_kpa" in cols and "F6_tip_z_mm" in cols and cols[-1] == "P3_phi_deg"
-    assert len(cols) == 4 + 2 * 9 + 6 * 6 + 3
+    assert "P3_setpoint_kpa" in cols and "F6_tip_z_mm" in cols and cols[-2:] == ["P3_phi_deg", "source"]
+    assert "F6_residual_mm" in cols and "F6_views" in cols
+    assert len(cols) == 4 + 2 * 9 + 8 * 6 + 3 + 1
 
 
 def test_empty_cells_and_flags(tmp_path):

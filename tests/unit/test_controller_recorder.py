@@ -37,7 +37,11 @@ def poll(predicate, timeout_s=5.0):
 def test_columns_follow_the_contract():
     cols = frame_columns()
     assert cols[:4] == ["frame", "time_s", "ok", "failure"]
-    assert len(cols) == 4 + 2 * len(CHANNELS) + 6 * len(FINGERS) + len(PALM)
+    assert len(cols) == 4 + 2 * len(CHANNELS) + 8 * len(FINGERS) + len(PALM) + 1
+    assert cols[-1] == "source" and cols[cols.index("F1_ok") + 1 : cols.index("F2_theta_deg")] == [
+        "F1_residual_mm",
+        "F1_views",
+    ]
     assert sample_columns()[:6] == [
         "cycle",
         "time_s",
@@ -145,6 +149,10 @@ def test_online_and_offline_rows_are_identical(tmp_path):
     assert online == offline.getvalue().splitlines()
     row = dict(zip(frame_columns(), online[2].split(","), strict=True))
     assert row["frame"] == "1" and row["time_s"] == "0.033333" and row["ok"] == "0"
+    # each finger's quality: its residual (mm) and how many views saw it; none for a finger never found
+    assert (row["F1_residual_mm"], row["F1_views"]) == ("0.200", "1")
+    assert (row["F5_residual_mm"], row["F5_views"]) == ("4.000", "2")
+    assert (row["F6_residual_mm"], row["F6_views"], row["source"]) == ("", "", "")
     assert (
         row["F2_theta_deg"] == f"{math.degrees(0.4):.4f}" and row["P1_phi_deg"] == f"{math.degrees(0.1):.4f}"
     )
