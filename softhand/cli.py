@@ -22,6 +22,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "softhand.commands.demo",
     "softhand.commands.sim",
     "softhand.commands.analyze",
+    "softhand.commands.export",
     "softhand.commands.vision",
     "softhand.commands.tui",
     "softhand.commands.schema",
