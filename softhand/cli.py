@@ -14,6 +14,7 @@ import sys
 from collections.abc import Sequence
 
 from softhand import __version__
+from softhand.examples import add_examples
 
 #: Subcommand modules, in the order ``softhand --help`` lists them.
 COMMAND_MODULES: tuple[str, ...] = (
@@ -39,6 +40,8 @@ def build_parser() -> argparse.ArgumentParser:
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMAND_MODULES:
         importlib.import_module(name).register(subparsers)
+    for command, sub in subparsers.choices.items():
+        add_examples(sub, command)
     return parser
 
 

@@ -15,9 +15,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "same columns (docs/run-folder.md), typed, empty cells as nulls, compressed, read without "
             "parsing by pandas, polars, DuckDB or R's arrow. The CSV files stay as they are."
         ),
-        epilog="examples: softhand export runs/20261217-061500-bidirectional-grasp\n"
-        "          softhand export reconstruction --out /tmp/tables",
-        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("run", type=Path, metavar="RUN", help="a run folder (or softhand reconstruct's --out)")
     p.add_argument("--out", type=Path, metavar="DIR", help="where the .parquet files go (default: RUN)")

@@ -83,9 +83,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "servers listen on loopback unless --bind says otherwise; on a machine without a display, use "
             "--web and open the printed address in a browser."
         ),
-        epilog="examples: softhand replay runs/20261217-061500-bidirectional-grasp\n"
-        "          softhand replay runs/20261217-061500-bidirectional-grasp --web",
-        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     r.add_argument("run_dir", type=Path, metavar="RUN", help="a run folder (or a .rrd file)")
     r.add_argument(

@@ -33,7 +33,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--control-port", type=int, default=0, help="control channel port (default: a free one)")
     p.add_argument("--seed", type=int, default=0, help="seed of the plant's noise (default 0)")
     p.add_argument("--no-camera", action="store_true", help="do not start the simulated camera")
-    p.add_argument("--camera-port", type=int, default=8081, help="camera HTTP port; 0 picks a free one")
+    p.add_argument(
+        "--camera-port", type=int, default=8081, help="camera HTTP port (default 8081; 0 picks a free one)"
+    )
     p.add_argument("--fps", type=float, default=30.0, help="camera frame rate (default 30)")
     p.set_defaults(func=run)
 

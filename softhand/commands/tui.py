@@ -38,7 +38,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--sim-rig", type=Path, default=DEFAULT_RIG, help="rig.toml the simulator serves (with --sim)"
     )
-    p.add_argument("--trials", type=Path, default=DEFAULT_TRIALS, help="folder of trial files (*.toml)")
+    p.add_argument(
+        "--trials",
+        type=Path,
+        default=DEFAULT_TRIALS,
+        help="folder of trial files (*.toml; default examples/trials)",
+    )
     p.add_argument("--out", type=Path, default=Path("runs"), help="where run folders are written (./runs)")
     p.add_argument("--no-vision", action="store_true", help="no camera, no online reconstruction")
     p.add_argument("--camera", default=None, help="camera source (default: the rig file's [camera])")

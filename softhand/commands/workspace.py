@@ -33,7 +33,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "--geometry", type=Path, help="hand geometry TOML (default: the paper's six-finger hand)"
         )
         p.add_argument(
-            "--out" if name == "build" else "--path",
+            # --path for both (build's --out kept for the scripts that use it)
+            *(("--path", "--out") if name == "build" else ("--path",)),
             dest="path",
             type=Path,
             help="database file (default: in the softhand cache, named by geometry and size)",

@@ -1,0 +1,43 @@
+"""Every ``softhand COMMAND --help`` ends with examples, and the examples name real commands and options."""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+
+import pytest
+
+from softhand.cli import build_parser
+
+
+def _commands(parser: argparse.ArgumentParser, prefix: str = "") -> dict[str, argparse.ArgumentParser]:
+    found: dict[str, argparse.ArgumentParser] = {}
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for name, sub in action.choices.items():
+                full = f"{prefix} {name}".strip()
+                inner = _commands(sub, full)
+                found.update(inner or {full: sub})
+    return found
+
+
+COMMANDS = _commands(build_parser())
+
+
+@pytest.mark.parametrize("command", sorted(COMMANDS))
+def test_help_ends_with_examples_that_parse(command: str, capsys: pytest.CaptureFixture[str]) -> None:
+    text = COMMANDS[command].format_help()
+    assert "\nexamples:\n" in text, f"softhand {command} --help has no examples"
+    lines = [line.split("  #")[0].strip() for line in text.split("\nexamples:\n")[1].splitlines()]
+    assert lines and all(line.startswith(f"softhand {command}") for line in lines), lines
+    for line in lines:
+        argv = shlex.split(line.split(">")[0])[1:]  # without the program and a shell redirection
+        args = build_parser().parse_args(argv)  # a typo in an example's option exits here
+        assert callable(args.func)
+
+
+def test_defaults_are_stated_and_workspace_names_its_file_the_same_way() -> None:
+    assert "default examples/trials" in COMMANDS["tui"].format_help()
+    assert "default 8081" in COMMANDS["sim"].format_help()
+    for command in ("workspace build", "workspace info"):
+        assert "--path" in COMMANDS[command].format_help(), command
