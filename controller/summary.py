@@ -2,8 +2,9 @@
 
 The recorder writes it when the run folder opens (``"complete": false``) and again when it closes, with
 the figures of the run (:func:`run_figures`: final state, loop timing, link, camera, ground truth) the
-runner hands it. Keys (DESIGN.md "Files"): ``complete, application_id, recording_id, started, trial, rig,
-versions, counts, reconstruction_rate, faults``, then the run's figures.
+runner hands it. Keys (docs/run-folder.md): ``complete`` (the file is final), ``outcome`` (what became of
+the trial: running, done, aborted, fault, not started), ``application_id, recording_id, started, trial,
+rig, versions, counts, reconstruction_rate, faults``, then the run's figures.
 """
 
 from __future__ import annotations
@@ -46,7 +47,9 @@ def build_summary(
     rows written (samples, frames, and of the frames: reconstructed, dropped because the reconstruction was
     busy, failed with no pose; events); ``extra`` the run's figures, merged last."""
     return {
+        # the file is final (the folder was closed), whatever became of the trial: that is `outcome`
         "complete": complete,
+        "outcome": extra.get("final_state") or ("unknown" if complete else "running"),
         "application_id": application_id,
         "recording_id": recording_id,
         "started": time.strftime("%Y-%m-%dT%H:%M:%S%z", time.localtime(started_wall)),

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 from collections.abc import Sequence
 
@@ -45,7 +46,16 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def quiet_opencv() -> None:
+    """OpenCV's and FFmpeg's own WARN lines off (errors stay): softhand says what went wrong in one line
+    of its own, and a WARN before it only hides it. Set before OpenCV loads (it reads them once); a user's
+    own setting wins."""
+    os.environ.setdefault("OPENCV_LOG_LEVEL", "ERROR")
+    os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "16")  # AV_LOG_ERROR
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    quiet_opencv()
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):

@@ -191,6 +191,13 @@ def load_calib(path: str | Path) -> Calibration:
         ) from None
     except FileProblems as exc:
         raise VisionError(str(exc)) from None
+    if "image" not in data and {"transport", "channels"} & set(data):
+        # a rig file given where a calibration belongs: say so, rather than "missing table [image]"
+        raise VisionError(
+            f"{path}: this is a rig file ([transport], [channels]), not a calibration; a calib.toml has "
+            "[image] (the camera frame) and [views.NAME] tables (the mirror views), like "
+            "examples/calib/sim.toml; a rig file names its calibration in [camera] calib"
+        )
     return Calibration.from_dict(data, str(path), text)
 
 

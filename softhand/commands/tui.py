@@ -135,6 +135,8 @@ def run(args: argparse.Namespace) -> int:
             rate_hz=args.rate,
             live_url=viewer.url if viewer is not None else None,
         )
+        if not args.sim and args.rig is None:
+            factory = _hinting(factory, "no simulated rig running? `softhand tui --sim` starts one")
         app = SoftHandApp(config, factory, args.trials)
         code = app.run()
         app.close_rig()  # however the app ended, the rig is vented and closed before the sim stops
@@ -146,6 +148,20 @@ def run(args: argparse.Namespace) -> int:
         if viewer is not None:
             viewer.stop()  # the viewer goes with the console
     return int(code or 0)
+
+
+def _hinting(factory: Any, hint: str) -> Any:
+    """``factory`` whose failure to open the rig or the camera ends with ``hint`` (what to do instead)."""
+
+    def wrapped() -> Any:
+        from tui.errors import TuiError  # lazy: only this command loads the TUI
+
+        try:
+            return factory()
+        except Exception as exc:
+            raise TuiError(f"{exc}; {hint}") from exc
+
+    return wrapped
 
 
 def _start_live(args: argparse.Namespace) -> Any:

@@ -40,6 +40,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--image-every", type=int, default=1, help="log every n-th frame's image to rerun (0: none)"
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--force", action="store_true", help="overwrite the frames.csv and trial.rrd already in --out"
+    )
     p.set_defaults(func=_reconstruct)
 
     e = subparsers.add_parser(
@@ -88,11 +91,19 @@ def _reconstruct(args: argparse.Namespace) -> int:
     if not source.exists():
         print(f"softhand: error: {source}: no such video file or folder", file=sys.stderr)
         return 2
+    out: Path = args.out
+    there = [n for n in ("frames.csv", "trial.rrd") if (out / n).exists()]
+    if there and not args.force:
+        print(
+            f"softhand: error: {out} already holds {' and '.join(there)} of an earlier reconstruction: "
+            "give another --out, or --force to overwrite them",
+            file=sys.stderr,
+        )
+        return 2
     src = open_source(source)
     model = HandModel()
     database, _, _ = load_workspace(model)
     recon = Reconstructor(calib, model, database, detector=detector_from_calib(calib))
-    out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
     fps = args.fps or getattr(src, "fps", None) or 30.0
     rec = open_recording(out / "trial.rrd", calib=calib)

@@ -71,7 +71,7 @@ def _build_command(args: argparse.Namespace) -> str:
     if args.geometry:
         words.append(f"--geometry {args.geometry}")
     if args.path:
-        words.append(f"--out {args.path}")
+        words.append(f"--path {args.path}")
     return " ".join(words)
 
 

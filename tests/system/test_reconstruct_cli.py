@@ -148,6 +148,26 @@ def test_reconstruct_a_video_file(tmp_path):
             assert float(row["F3_theta_deg"]) == pytest.approx(np.degrees(cfg.theta[2]), abs=3.0)
 
 
+def test_a_file_opencv_cannot_read_is_one_line_without_opencv_warnings(tmp_path):
+    bad = tmp_path / "noise.avi"
+    bad.write_bytes(np.random.default_rng(0).integers(0, 256, 20_000, dtype=np.uint8).tobytes())
+    proc = _run(bad, tmp_path / "run", tmp_path / "cache")
+    assert proc.returncode == 2
+    assert proc.stderr.strip().splitlines() == [
+        f"softhand: error: {bad}: OpenCV cannot open this video (unsupported codec or not a video)"
+    ], proc.stderr
+
+
+def test_an_earlier_reconstruction_is_not_overwritten_silently(tmp_path):
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "frames.csv").write_text("frame\n0\n", encoding="utf-8")
+    (tmp_path / "images").mkdir()
+    proc = _run(tmp_path / "images", out, tmp_path / "cache")
+    assert proc.returncode == 2 and "already holds frames.csv" in proc.stderr and "--force" in proc.stderr
+    assert (out / "frames.csv").read_text(encoding="utf-8") == "frame\n0\n"
+
+
 def test_a_missing_source_is_one_clear_line(tmp_path):
     proc = _run(tmp_path / "nothing.avi", tmp_path / "run", tmp_path / "cache")
     assert proc.returncode == 2

@@ -41,3 +41,14 @@ def test_defaults_are_stated_and_workspace_names_its_file_the_same_way() -> None
     assert "default 8081" in COMMANDS["sim"].format_help()
     for command in ("workspace build", "workspace info"):
         assert "--path" in COMMANDS[command].format_help(), command
+
+
+def test_tui_on_the_default_rig_says_to_use_sim_when_it_cannot_connect() -> None:
+    from softhand.commands.tui import _hinting
+    from tui.errors import TuiError
+
+    def factory():
+        raise ConnectionRefusedError("cannot connect to 127.0.0.1:5020")
+
+    with pytest.raises(TuiError, match=r"127\.0\.0\.1:5020; no simulated rig running\? `softhand tui --sim`"):
+        _hinting(factory, "no simulated rig running? `softhand tui --sim` starts one")()

@@ -70,11 +70,11 @@ def test_rows_reach_the_disk_whole_before_close(tmp_path):
         np.testing.assert_allclose(samples["P3_pressure_kpa"][-1], 499.5)
         assert [e.kind for e in read_events(tmp_path / "run" / "events.csv")] == ["mark", "fault"]
         partial = json.loads((tmp_path / "run" / "summary.json").read_text())
-        assert partial["complete"] is False
+        assert partial["complete"] is False and partial["outcome"] == "running"
     finally:
         rec.close({"final_state": "done"})
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
-    assert summary["complete"] and summary["counts"]["samples"] == 500
+    assert summary["complete"] and summary["outcome"] == "done" and summary["counts"]["samples"] == 500
     assert summary["faults"] == [{"time_s": 0.2, "reason": "over-pressure on F1"}]
     assert summary["rig"]["name"] == RIG.name and summary["versions"]["numpy"]
 

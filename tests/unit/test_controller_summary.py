@@ -41,6 +41,7 @@ def test_summary_keys_and_values_round_trip(tmp_path):
     back = read_summary(tmp_path)
     assert list(back) == [
         "complete",
+        "outcome",
         "application_id",
         "recording_id",
         "started",
@@ -70,6 +71,7 @@ def test_summary_keys_and_values_round_trip(tmp_path):
         "events": 2,
     }
     assert back["reconstruction_rate"] == 0.75 and back["final_state"] == "done" and back["camera"] is None
+    assert back["outcome"] == "done"  # what became of the trial; `complete` only says the file is final
     assert back["array"] == [0, 1, 2] and back["path"] == str(tmp_path)
     assert back["rig"]["name"] == RIG.name and "python" in back["versions"]
     assert not (tmp_path / "summary.json.tmp").exists()

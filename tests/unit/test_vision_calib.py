@@ -90,3 +90,9 @@ def test_frame_of_the_wrong_size_is_refused():
         c.check_frame(np.zeros((480, 640, 3), np.uint8))
     with pytest.raises(VisionError, match="uint8"):
         c.check_frame(np.zeros((960, 1280, 3), np.float32))
+
+
+def test_a_rig_file_given_as_the_calibration_says_what_a_calibration_looks_like() -> None:
+    rig = default_calib_path().parents[1] / "rigs" / "sim.toml"
+    with pytest.raises(VisionError, match=r"this is a rig file .* \[image\] .* \[views\.NAME\]"):
+        load_calib(rig)
