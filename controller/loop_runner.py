@@ -73,6 +73,7 @@ class ProcessRunner:
         frame_queue: int = 1,
         flush_interval_s: float = 0.2,
         start_timeout_s: float = 60.0,
+        live_url: str | None = None,
     ) -> None:
         self.config = rig_config
         rate = rate_hz or (trial.rate_hz if trial else None) or rig_config.control_rate_hz or 100.0
@@ -95,6 +96,7 @@ class ProcessRunner:
         self.image_every = image_every
         self.frame_queue = frame_queue
         self.flush_interval_s = flush_interval_s
+        self.live_url = live_url  # each trial's recording also streams to this live viewer
         self.safety = SafetyMonitor(rig_config, margin_kpa=margin_kpa)  # the limits, for set_manual's errors
         self.bus = EventBus()
         self.history = SampleHistory(capacity=max(256, int(self.rate_hz * 4)))
@@ -232,6 +234,7 @@ class ProcessRunner:
                 calib=self.calib,
                 flush_interval_s=self.flush_interval_s,
                 image_every=self.image_every,
+                live_url=self.live_url,
             ).open()
         # recording before the loop starts the trial: its first rows may arrive before the reply
         self._recorder, self._run_dir, self._summary = recorder, run_dir, None

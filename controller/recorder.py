@@ -52,7 +52,7 @@ from controller.summary import write_summary as write_summary_file
 from hal.raw_stream import FOLDER as RAW_FOLDER
 from hal.raw_stream import RawStreamWriter
 from kinematics.names import CHANNELS
-from vision.frame_record import FrameRecord, frame_row, frames_table
+from vision.frame_record import FrameRecord, frame_outcome, frame_row, frames_table
 from vision.rerun_log import FrameLogger, open_recording
 
 APPLICATION_ID = "softhand"
@@ -76,6 +76,8 @@ class _Counts:
     samples: int = 0
     frames: int = 0
     reconstructed: int = 0
+    dropped: int = 0  # never reconstructed: the reconstruction was busy
+    failed: int = 0  # reconstructed with no pose (or no usable image)
     events: int = 0
 
 
@@ -84,7 +86,8 @@ class Recorder:
     recording; ``image_every`` logs every n-th camera image (0: none); a frame waits at most
     ``reorder_window_s`` (and behind at most ``reorder_max`` held rows) for an earlier expected one.
     ``flush_interval_s`` is the promise, s: a crash loses at most that much of the samples and events
-    (the writer flushes every half of it)."""
+    (the writer flushes every half of it); ``live_url`` (a live viewer's ``rerun+http://.../proxy``) gets
+    the recording as it is written, beside trial.rrd."""
 
     def __init__(
         self,
@@ -98,6 +101,7 @@ class Recorder:
         rrd: bool = True,
         reorder_window_s: float = 2.0,
         reorder_max: int = 256,
+        live_url: str | None = None,
     ) -> None:
         self.run_dir = Path(run_dir)
         self.trial = trial
@@ -112,6 +116,7 @@ class Recorder:
         self.faults: list[dict[str, Any]] = []
         self.extra: dict[str, Any] = {}
         self._rrd = rrd
+        self.live_url = live_url  # a live viewer's gRPC address: the recording streams there too
         self._samples: collections.deque = collections.deque()
         self._frames: collections.deque = collections.deque()
         self._events: collections.deque = collections.deque()
@@ -155,7 +160,7 @@ class Recorder:
             (self.run_dir / "trial.toml").write_text(self.trial.text, encoding="utf-8")
         if self._rrd:
             self.rec = open_recording(
-                self.run_dir / "trial.rrd", APPLICATION_ID, self.recording_id, self.calib
+                self.run_dir / "trial.rrd", APPLICATION_ID, self.recording_id, self.calib, self.live_url
             )
             self._frame_logger = FrameLogger(self.rec, self.calib, image_every=self.image_every)
         self.write_summary(complete=False)
@@ -346,7 +351,8 @@ class Recorder:
     def _write_frame_row(self, record: FrameRecord) -> None:
         self._writers["frames"].writerow(frame_row(record))
         self.counts.frames += 1
-        self.counts.reconstructed += int(record.ok)
+        outcome = frame_outcome(record.ok, record.failure)
+        setattr(self.counts, outcome, getattr(self.counts, outcome) + 1)
 
     # -- summary -------------------------------------------------------------------------------------
     def write_summary(self, complete: bool) -> None:

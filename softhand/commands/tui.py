@@ -38,13 +38,21 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--sim-rig", type=Path, default=DEFAULT_RIG, help="rig.toml the simulator serves (with --sim)"
     )
-    p.add_argument("--trials", type=Path, default=DEFAULT_TRIALS, help="folder of trial files (*.toml)")
+    p.add_argument(
+        "--trials",
+        type=Path,
+        default=DEFAULT_TRIALS,
+        help="folder of trial files (*.toml; default examples/trials)",
+    )
     p.add_argument("--out", type=Path, default=Path("runs"), help="where run folders are written (./runs)")
     p.add_argument("--no-vision", action="store_true", help="no camera, no online reconstruction")
     p.add_argument("--camera", default=None, help="camera source (default: the rig file's [camera])")
     p.add_argument("--calib", type=Path, default=None, help="calib.toml (default: the rig's, else the sim's)")
     p.add_argument("--fps", type=float, default=30.0, help="simulated camera frame rate with --sim (30)")
     p.add_argument("--rate", type=float, default=None, help="control-loop rate, Hz (default: the rig's)")
+    from softhand.commands.run import add_live_options  # the same options as `softhand run`
+
+    add_live_options(p, "each trial")
     p.set_defaults(func=run)
 
 
@@ -108,8 +116,9 @@ def run(args: argparse.Namespace) -> int:
         config = hal.load_rig(args.rig or DEFAULT_RIG)
         camera_source = args.camera or (config.camera.source if config.camera is not None else None)
     calib = args.calib or (config.camera.calib if config.camera is not None else None)
-    reconstructor = None
+    reconstructor = viewer = None
     try:
+        viewer = _start_live(args)
         if vision and camera_source is not None:
             from controller.reconstruct_proc import ProcessReconstructor
             from softhand.commands.run import DEFAULT_CALIB
@@ -121,7 +130,10 @@ def run(args: argparse.Namespace) -> int:
             reconstructor=reconstructor,
             out_dir=args.out,
             rate_hz=args.rate,
+            live_url=viewer.url if viewer is not None else None,
         )
+        if not args.sim and args.rig is None:
+            factory = _hinting(factory, "no simulated rig running? `softhand tui --sim` starts one")
         app = SoftHandApp(config, factory, args.trials)
         code = app.run()
         app.close_rig()  # however the app ended, the rig is vented and closed before the sim stops
@@ -130,4 +142,33 @@ def run(args: argparse.Namespace) -> int:
             reconstructor.close()
         if sim is not None:
             sim.stop()
+        if viewer is not None:
+            viewer.stop()  # the viewer goes with the console
     return int(code or 0)
+
+
+def _hinting(factory: Any, hint: str) -> Any:
+    """``factory`` whose failure to open the rig or the camera ends with ``hint`` (what to do instead)."""
+
+    def wrapped() -> Any:
+        from tui.errors import TuiError  # lazy: only this command loads the TUI
+
+        try:
+            return factory()
+        except Exception as exc:
+            raise TuiError(f"{exc}; {hint}") from exc
+
+    return wrapped
+
+
+def _start_live(args: argparse.Namespace) -> Any:
+    """The live rerun viewer of ``--view``/``--serve`` (None without), started before the screen is up
+    so its address is printed where the user can read it."""
+    if not (args.view or args.serve):
+        return None
+    from vision.rerun_viewer import LiveViewer  # only with --view/--serve
+
+    viewer = LiveViewer("view" if args.view else "serve", bind=args.bind).start()
+    where = viewer.web_url if args.serve else viewer.url
+    print(f"live view: {where} (each trial streams there; stops when the console quits)", flush=True)
+    return viewer

@@ -89,6 +89,9 @@ def test_reconstruct_a_folder_of_images(tmp_path):
         got = [float(row[f"{f}_theta_deg"]) for f in FINGERS]
         assert got == pytest.approx(np.degrees(cfg.theta), abs=3.0)
         assert row["F1_pressure_kpa"] == "" and row["P3_setpoint_kpa"] == ""  # unknown offline: empty
+        # each finger's quality: a residual in mm and at least the two views a 3D tip needs
+        assert all(float(row[f"{f}_residual_mm"]) >= 0.0 and int(row[f"{f}_views"]) >= 2 for f in FINGERS)
+    assert [r["source"] for r in rows] == [f"frame_{k:03d}.png" for k in range(8)]
     assert "not a readable image" in rows[5]["failure"]
     assert "black frame" in rows[6]["failure"]
     for row in rows[5:]:
@@ -137,12 +140,33 @@ def test_reconstruct_a_video_file(tmp_path):
     assert proc.returncode == 0, proc.stderr
     _, rows = _read_rows(out / "frames.csv")
     assert len(rows) == 4
+    assert all(r["source"] == "" for r in rows)  # one file: no per-frame source
     assert [float(r["time_s"]) for r in rows] == pytest.approx([0.0, 0.04, 0.08, 0.12])
     ok = [r for r in rows if r["ok"] == "1"]
     assert len(ok) >= 3
     for (cfg, _), row in zip(frames, rows, strict=True):
         if row["ok"] == "1":
             assert float(row["F3_theta_deg"]) == pytest.approx(np.degrees(cfg.theta[2]), abs=3.0)
+
+
+def test_a_file_opencv_cannot_read_is_one_line_without_opencv_warnings(tmp_path):
+    bad = tmp_path / "noise.avi"
+    bad.write_bytes(np.random.default_rng(0).integers(0, 256, 20_000, dtype=np.uint8).tobytes())
+    proc = _run(bad, tmp_path / "run", tmp_path / "cache")
+    assert proc.returncode == 2
+    assert proc.stderr.strip().splitlines() == [
+        f"softhand: error: {bad}: OpenCV cannot open this video (unsupported codec or not a video)"
+    ], proc.stderr
+
+
+def test_an_earlier_reconstruction_is_not_overwritten_silently(tmp_path):
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "frames.csv").write_text("frame\n0\n", encoding="utf-8")
+    (tmp_path / "images").mkdir()
+    proc = _run(tmp_path / "images", out, tmp_path / "cache")
+    assert proc.returncode == 2 and "already holds frames.csv" in proc.stderr and "--force" in proc.stderr
+    assert (out / "frames.csv").read_text(encoding="utf-8") == "frame\n0\n"
 
 
 def test_a_missing_source_is_one_clear_line(tmp_path):

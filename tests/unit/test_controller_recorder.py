@@ -37,7 +37,11 @@ def poll(predicate, timeout_s=5.0):
 def test_columns_follow_the_contract():
     cols = frame_columns()
     assert cols[:4] == ["frame", "time_s", "ok", "failure"]
-    assert len(cols) == 4 + 2 * len(CHANNELS) + 6 * len(FINGERS) + len(PALM)
+    assert len(cols) == 4 + 2 * len(CHANNELS) + 8 * len(FINGERS) + len(PALM) + 1
+    assert cols[-1] == "source" and cols[cols.index("F1_ok") + 1 : cols.index("F2_theta_deg")] == [
+        "F1_residual_mm",
+        "F1_views",
+    ]
     assert sample_columns()[:6] == [
         "cycle",
         "time_s",
@@ -66,11 +70,11 @@ def test_rows_reach_the_disk_whole_before_close(tmp_path):
         np.testing.assert_allclose(samples["P3_pressure_kpa"][-1], 499.5)
         assert [e.kind for e in read_events(tmp_path / "run" / "events.csv")] == ["mark", "fault"]
         partial = json.loads((tmp_path / "run" / "summary.json").read_text())
-        assert partial["complete"] is False
+        assert partial["complete"] is False and partial["outcome"] == "running"
     finally:
         rec.close({"final_state": "done"})
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
-    assert summary["complete"] and summary["counts"]["samples"] == 500
+    assert summary["complete"] and summary["outcome"] == "done" and summary["counts"]["samples"] == 500
     assert summary["faults"] == [{"time_s": 0.2, "reason": "over-pressure on F1"}]
     assert summary["rig"]["name"] == RIG.name and summary["versions"]["numpy"]
 
@@ -145,6 +149,10 @@ def test_online_and_offline_rows_are_identical(tmp_path):
     assert online == offline.getvalue().splitlines()
     row = dict(zip(frame_columns(), online[2].split(","), strict=True))
     assert row["frame"] == "1" and row["time_s"] == "0.033333" and row["ok"] == "0"
+    # each finger's quality: its residual (mm) and how many views saw it; none for a finger never found
+    assert (row["F1_residual_mm"], row["F1_views"]) == ("0.200", "1")
+    assert (row["F5_residual_mm"], row["F5_views"]) == ("4.000", "2")
+    assert (row["F6_residual_mm"], row["F6_views"], row["source"]) == ("", "", "")
     assert (
         row["F2_theta_deg"] == f"{math.degrees(0.4):.4f}" and row["P1_phi_deg"] == f"{math.degrees(0.1):.4f}"
     )
@@ -284,3 +292,15 @@ def test_the_writer_flushes_twice_per_promised_interval(tmp_path, monkeypatch):
     assert poll(lambda: periods)
     rec.close()
     assert periods[0] == pytest.approx(0.1)
+
+
+def test_dropped_and_failed_frames_are_counted_apart(tmp_path):
+    """A frame the reconstruction never took (busy) is dropped; one it took and found no pose for failed."""
+    rec = Recorder(tmp_path / "run", rrd=False).open()
+    rec.frame(FrameRecord.failed(0, "dropped: reconstruction busy (frame queue full)"))
+    rec.frame(_record(1, 1 / 30))  # reconstructed, F5 and F6 not ok: no pose
+    rec.frame(FrameRecord.failed(2, "dropped: the trial ended before it was reconstructed"))
+    rec.frame(FrameRecord.failed(3, "no usable image"))
+    rec.close()
+    counts = json.loads((tmp_path / "run" / "summary.json").read_text())["counts"]
+    assert (counts["frames"], counts["reconstructed"], counts["dropped"], counts["failed"]) == (4, 0, 2, 2)

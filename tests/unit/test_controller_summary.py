@@ -41,6 +41,7 @@ def test_summary_keys_and_values_round_trip(tmp_path):
     back = read_summary(tmp_path)
     assert list(back) == [
         "complete",
+        "outcome",
         "application_id",
         "recording_id",
         "started",
@@ -60,8 +61,17 @@ def test_summary_keys_and_values_round_trip(tmp_path):
         "array",
         "path",
     ]
-    assert back["counts"] == {"samples": 10, "frames": 4, "reconstructed": 3, "events": 2}
+    # what the recorder did not count reads 0; frames = reconstructed + dropped + failed
+    assert back["counts"] == {
+        "samples": 10,
+        "frames": 4,
+        "reconstructed": 3,
+        "dropped": 0,
+        "failed": 0,
+        "events": 2,
+    }
     assert back["reconstruction_rate"] == 0.75 and back["final_state"] == "done" and back["camera"] is None
+    assert back["outcome"] == "done"  # what became of the trial; `complete` only says the file is final
     assert back["array"] == [0, 1, 2] and back["path"] == str(tmp_path)
     assert back["rig"]["name"] == RIG.name and "python" in back["versions"]
     assert not (tmp_path / "summary.json.tmp").exists()

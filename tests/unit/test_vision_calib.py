@@ -123,3 +123,9 @@ def test_the_bad_calibrations_of_the_reliability_issue_are_refused_in_one_line(
     assert message.startswith(f"{path}:") and "\n" not in message, message
     for w in words:
         assert w in message, message
+
+
+def test_a_rig_file_given_as_the_calibration_says_what_a_calibration_looks_like() -> None:
+    rig = default_calib_path().parents[1] / "rigs" / "sim.toml"
+    with pytest.raises(VisionError, match=r"this is a rig file .* \[image\] .* \[views\.NAME\]"):
+        load_calib(rig)
