@@ -43,8 +43,21 @@ EXAMPLES: dict[str, list[tuple[str, str]]] = {
         (f"softhand export {RUN}", "samples/frames/events.parquet beside the CSV files"),
     ],
     "reconstruct": [
-        ("softhand reconstruct trial.avi --calib examples/calib/sim.toml", "a video → ./reconstruction"),
-        ("softhand reconstruct images/ --calib my_calib.toml --out rec1", "a folder of images → rec1/"),
+        (f"softhand reconstruct {RUN}", "a run folder again, from its stored stream and calib"),
+        ("softhand reconstruct runs/* --calib new_calib.toml --out recon", "every run, a new calibration"),
+        ("softhand reconstruct trial.avi --calib examples/calib/sim.toml --workers 0", "a video, here"),
+        ("softhand reconstruct runs/* --scheduler tcp://10.0.0.5:8786", "on a running Dask cluster"),
+    ],
+    "calibrate": [
+        ("softhand calibrate board --out board.png", "the printable ChArUco board and its description"),
+        (
+            "softhand calibrate board_frames/*.png --views-from examples/calib/sim.toml --hand-rest rest.png",
+            "the pinhole calibration, the hand frame from a rest frame",
+        ),
+    ],
+    "compare": [
+        (f"softhand compare {RUN} recon", "a run against its re-processing"),
+        ("softhand compare recon_old recon_new --out diff --json", "two reconstructions, as JSON"),
     ],
     "eval-vision": [
         ("softhand eval-vision --frames 50", "accuracy on 50 random poses"),

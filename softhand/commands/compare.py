@@ -10,11 +10,6 @@ from pathlib import Path
 from batch.compare import PHI_MIN_THETA_DEG, compare
 from batch.errors import BatchError
 
-EXAMPLES = """examples:
-  softhand compare runs/20261217-051230-grasp recon/                a run and its re-processing
-  softhand compare recon_old/ recon_new/ --out diff/ --json         two reconstructions
-"""
-
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
@@ -25,8 +20,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "finger the θ and φ differences (median, p95, max), the frames that changed from ok to failed "
             "and back, the largest changes; writes compare.md/.html/.json, theta_diff.png and compare.rrd."
         ),
-        epilog=EXAMPLES,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("a", type=Path, help="the first reconstruction (A)")
     p.add_argument("b", type=Path, help="the second (B); differences are B − A")

@@ -19,13 +19,6 @@ from softhand.progress import frame_progress
 #: exit code when every frame was processed but some could not be read (corrupt, truncated, no calibration)
 SOME_UNREADABLE = 4
 
-EXAMPLES = """examples:
-  softhand reconstruct runs/20261217-051230-bidirectional-grasp            a run folder, again (its own calib)
-  softhand reconstruct runs/* --calib new_calib.toml --out recon/          every run, a new calibration
-  softhand reconstruct video.mp4 --calib calib.toml --workers 0            one video, in this process
-  softhand reconstruct runs/* --scheduler tcp://10.0.0.5:8786              on a running Dask cluster
-"""
-
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
@@ -38,8 +31,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "(a local one by default); a batch started again reuses the chunks already finished. "
             + RECONSTRUCTED
         ),
-        epilog=EXAMPLES,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("sources", nargs="+", metavar="SOURCE", help="run folder, video file or folder of images")
     p.add_argument(
@@ -57,7 +48,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--scheduler", default=None, metavar="ADDRESS", help="an existing Dask scheduler instead")
     p.add_argument("--chunk-frames", type=int, default=100, help="frames per chunk (default 100)")
-    p.add_argument("--fresh", action="store_true", help="redo every chunk instead of resuming")
+    p.add_argument(
+        "--fresh",
+        "--force",
+        action="store_true",
+        help="redo every chunk instead of resuming (and write over another batch's output)",
+    )
     p.add_argument("--fps", type=float, default=30.0, help="frame rate for time_s of images (default 30)")
     p.add_argument(
         "--image-every", type=int, default=1, help="log every n-th frame's image to rerun (0: none)"
