@@ -70,7 +70,20 @@ class BatchReport:
         }
 
 
+def check_output(out: Path, fresh: bool) -> None:
+    """Refuse an output folder holding a reconstruction that no batch manifest describes (an older
+    ``softhand reconstruct``'s, or one written by hand) unless ``fresh``: it is never written over silently."""
+    if fresh or read_manifest(out) is not None:
+        return
+    there = [n for n in ("frames.csv", "trial.rrd") if (out / n).exists()]
+    if there:
+        raise BatchError(
+            f"{out}: already holds {' and '.join(there)}; give another --out, or --force to write over it"
+        )
+
+
 def _check_resumable(out: Path, fp: dict[str, Any], fresh: bool, tasks: list[ChunkTask]) -> None:
+    check_output(out, fresh)
     old = read_manifest(out)
     if fresh:
         for t in tasks:

@@ -28,6 +28,7 @@ class ChunkFrame:
     image: np.ndarray | None
     problem: str = ""
     jpeg: bytes | None = None
+    source: str = ""  # the image file, for a folder of images
 
 
 def read_chunk(item: BatchInput, start: int, stop: int, fps: float) -> Iterator[ChunkFrame]:
@@ -43,7 +44,7 @@ def read_chunk(item: BatchInput, start: int, stop: int, fps: float) -> Iterator[
             name = item.files[i]
             image = cv2.imread(str(item.path / name), cv2.IMREAD_COLOR)
             why = "" if image is not None else f"{name}: not a readable image (truncated or corrupt?)"
-            yield ChunkFrame(i, i / fps, image, why)
+            yield ChunkFrame(i, i / fps, image, why, source=name)
     else:
         yield from _video_chunk(item, start, stop, fps)
 

@@ -158,6 +158,7 @@ def run_chunk(task: ChunkTask) -> ChunkResult:
         else:
             record = recon.reconstruct(f.image, f.frame)
         record.time_s = f.time_s
+        record.source = f.source
         _pair(record, samples)
         rows.writerow(frame_row(record))
         if logger is not None:

@@ -23,3 +23,11 @@ class TrialError(ControllerError, ValueError):
         self.line = line
         self.step = step
         self.reason = message
+
+
+class LoopStartError(ControllerError):
+    """The control loop's process could not start on the rig (its link or device failed as it opened):
+    a fault of the rig, not bad input, so the CLI exits 3 as for a FAULT in a trial."""
+
+    exit_code = 3
+

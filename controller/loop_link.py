@@ -21,7 +21,7 @@ from concurrent.futures import Future
 from multiprocessing.connection import Connection
 from typing import Any
 
-from controller.errors import ControllerError
+from controller.errors import ControllerError, LoopStartError
 
 
 class LoopLink:
@@ -81,7 +81,7 @@ class LoopLink:
         first = self._first_message()
         if first[0] != "ready":
             self.stop()
-            raise ControllerError(f"the control loop's process could not start: {first[1]}")
+            raise LoopStartError(f"the control loop's process could not start: {first[1]}")
         self._receiver = threading.Thread(target=self._receive, name="controller-loop-link", daemon=True)
         self._receiver.start()
         return first[1]

@@ -9,7 +9,7 @@ import os
 import sys
 from pathlib import Path
 
-from batch.engine import BatchOptions, run_batch
+from batch.engine import BatchOptions, check_output, run_batch
 from batch.errors import BatchError
 from batch.frames import check_sizes
 from batch.inputs import resolve_inputs
@@ -66,6 +66,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def _reconstruct(args: argparse.Namespace) -> int:
     try:
+        check_output(args.out, args.fresh)
         inputs = resolve_inputs([Path(s) for s in args.sources], args.calib)
         check_sizes(inputs)
         total = sum(i.frames for i in inputs)

@@ -17,6 +17,9 @@ from analysis.runfolder import read_samples
 from tests.system.runhelp import rig_file, rrd_contents, softhand, wait_for
 from tests.system.simrig import SimRig
 
+# timing is what these tests check: make test runs them alone, after the rest (marker exclusive)
+pytestmark = pytest.mark.exclusive
+
 #: what docs/run-folder.md promises a crash loses at most, s
 PROMISE_S = 0.2
 
@@ -86,10 +89,9 @@ def test_a_controller_killed_in_a_hold_loses_at_most_the_promise_and_its_folder_
             if proc.poll() is None:
                 proc.kill()
             proc.communicate()
-        # nobody vents a killed controller's rig but the device's own watchdog
-        assert wait_for(lambda: sim.control.device()["tripped"], 5)
+        # the control loop's own process outlives its front: it vents the rig when its pipe ends (the
+        # device's watchdog would, were it killed too: tests/system/test_loop_process.py)
         assert wait_for(lambda: sim.truth()["pressure_kpa"][0] < 5, 5)
-        assert sim.control.device()["vent_coil"] is False  # the controller never got to vent it
 
     # what was lost: from the last sample on disk to the kill, on the same clock. time_zero_ns is an upper
     # bound of the trial's start (late by the microseconds from the first cycle's start to its record), so

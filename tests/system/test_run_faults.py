@@ -25,6 +25,9 @@ from tests.system.runhelp import rig_file, rrd_contents, softhand, wait_for
 from tests.system.simrig import SimRig
 from tests.unit.test_controller_trial import bad_trials
 
+# timing is what these tests check: make test runs them alone, after the rest (marker exclusive)
+pytestmark = pytest.mark.exclusive
+
 HOLD_F1 = """\
 [trial]
 name = "hold F1"
