@@ -30,4 +30,3 @@ class LoopStartError(ControllerError):
     a fault of the rig, not bad input, so the CLI exits 3 as for a FAULT in a trial."""
 
     exit_code = 3
-
