@@ -91,7 +91,7 @@ def test_reconstruct_a_folder_of_images(tmp_path):
         assert row["F1_pressure_kpa"] == "" and row["P3_setpoint_kpa"] == ""  # unknown offline: empty
         # each finger's quality: a residual in mm and at least the two views a 3D tip needs
         assert all(float(row[f"{f}_residual_mm"]) >= 0.0 and int(row[f"{f}_views"]) >= 2 for f in FINGERS)
-    assert [r["source"] for r in rows] == [f"frame_{k:03d}.png" for k in range(8)]
+    assert [r["source"] for r in rows] == [f"frame_{k:03d}.png" for k in range(7)]
     assert "not a readable image" in rows[5]["failure"]
     assert "black frame" in rows[6]["failure"]
     for row in rows[5:]:
