@@ -334,20 +334,23 @@ class StateMachine:
     # -- faults and venting --------------------------------------------------------------------------
     def trip(self, trip: Trip, announced: bool = False) -> None:
         """Vent in this cycle, latch FAULT (``announced``: its Fault event is already published)."""
+        # stamped when it was detected: on a lost link the vent's own attempts (every path is tried, each
+        # waiting out the link's budget) would otherwise add their time to the fault's
+        detected_s = self.now_s(real=True)
         self.vent()
-        self.enter_fault(trip, announced)
+        self.enter_fault(trip, announced, detected_s)
 
-    def enter_fault(self, trip: Trip, announced: bool = False) -> None:
+    def enter_fault(self, trip: Trip, announced: bool = False, detected_s: float | None = None) -> None:
         """Latch FAULT: one Fault event, one log line and one events.csv row per fault; nothing while it
-        stays latched."""
+        stays latched. ``detected_s``: when it was seen (default now)."""
         if self.state is RunnerState.FAULT:
             return
         was_in_trial = self.state in TRIAL_STATES
         self.io.withhold_watchdog()  # retries and reconnections must not feed it (docs/safety.md)
         self.fault_reason = trip.reason
-        # the moment it was detected (and the vent sent), not the start of the cycle that saw it: a read
-        # that waited out the link's timeout shows its wait here
-        t_s = self._ordered(self.now_s(real=True))
+        # the moment it was detected, not the start of the cycle that saw it: a read that waited out the
+        # link's timeout shows its wait here
+        t_s = self._ordered(self.now_s(real=True) if detected_s is None else detected_s)
         if not announced:
             self.bus.publish(ev.Fault(t_s, trip.reason, trip.channel))
         if self.recorder is not None:
