@@ -30,7 +30,7 @@ from controller.loop_link import LoopLink
 from controller.machine import ACTIVE_STATES, FINISHED_STATES
 from controller.program import Action, compile_program
 from controller.recorder import Recorder
-from controller.rundir import make_run_dir
+from controller.rundir import open_run
 from controller.safety import SafetyMonitor
 from controller.sync import SampleHistory
 from controller.trial import Trial
@@ -224,18 +224,7 @@ class ProcessRunner:
         if self._state is not RunnerState.ARMED or trial is None:
             why = f" ({self._fault_reason})" if self._state is RunnerState.FAULT else ""
             raise ControllerError(f"cannot start in state {self._state.value}{why}; load a trial first")
-        recorder = run_dir = None
-        if self.out_dir is not None:
-            run_dir = make_run_dir(self.out_dir, trial.name)
-            recorder = Recorder(
-                run_dir,
-                trial=trial,
-                rig=self.config,
-                calib=self.calib,
-                flush_interval_s=self.flush_interval_s,
-                image_every=self.image_every,
-                live_url=self.live_url,
-            ).open()
+        run_dir, recorder = open_run(self, trial)
         # recording before the loop starts the trial: its first rows may arrive before the reply
         self._recorder, self._run_dir, self._summary = recorder, run_dir, None
         self.finished.clear()

@@ -5,6 +5,7 @@ from __future__ import annotations
 import re
 import time
 from pathlib import Path
+from typing import Any
 
 
 def slug(text: str) -> str:
@@ -26,3 +27,24 @@ def make_run_dir(out_dir: Path, trial_name: str) -> Path:
             k += 1
             continue
         return run_dir
+
+
+def open_run(runner: Any, trial: Any) -> tuple[Path | None, Any]:
+    """A new run folder for ``trial`` and its open :class:`controller.recorder.Recorder`, from a runner's
+    recording settings (``out_dir``, ``config``, ``calib``, ``flush_interval_s``, ``image_every``,
+    ``live_url``); (None, None) when the runner records nothing. Both runners start a trial's recording here."""
+    if runner.out_dir is None:
+        return None, None
+    from controller.recorder import Recorder  # lazy: the loop's own process never records
+
+    run_dir = make_run_dir(runner.out_dir, trial.name)
+    recorder = Recorder(
+        run_dir,
+        trial=trial,
+        rig=runner.config,
+        calib=runner.calib,
+        flush_interval_s=runner.flush_interval_s,
+        image_every=runner.image_every,
+        live_url=runner.live_url,
+    ).open()
+    return run_dir, recorder

@@ -41,7 +41,7 @@ from controller.machine import (
     channel_controller,
 )
 from controller.program import Action, compile_program
-from controller.rundir import make_run_dir
+from controller.rundir import open_run
 from controller.safety import LoopWatchdog, SafetyMonitor, Trip
 from controller.sync import SampleHistory
 from controller.trial import Trial
@@ -237,21 +237,7 @@ class TrialRunner:
         trial = self.trial
         if self.state is not RunnerState.ARMED or trial is None:
             raise ControllerError(f"cannot start in state {self.state.value}; load a trial first")
-        recorder = None
-        run_dir = None
-        if self.out_dir is not None:
-            from controller.recorder import Recorder  # lazy: the loop's own process never records
-
-            run_dir = make_run_dir(self.out_dir, trial.name)
-            recorder = Recorder(
-                run_dir,
-                trial=trial,
-                rig=self.config,
-                calib=self.calib,
-                flush_interval_s=self.flush_interval_s,
-                image_every=self.image_every,
-                live_url=self.live_url,
-            ).open()
+        run_dir, recorder = open_run(self, trial)
         try:
             self._run_command(lambda: self._machine.begin(recorder, run_dir))
         except BaseException:
