@@ -23,17 +23,20 @@ ALLOWED: dict[str, set[str]] = {
     # the guarded read and checks of every file a user gives: no I/O in kinematics, so a package of its own
     "checked": set(),
     "hal": {"checked", "kinematics"},
+    # the actuators' pressure → angle laws, their fit and actuators.toml (identification, angle control)
+    "actuation": {"checked", "kinematics"},
     "vision": {"checked", "kinematics"},
-    "analysis": {"checked", "kinematics"},
+    "analysis": {"checked", "actuation", "kinematics"},
     # batch re-processing: sources (hal), the reconstruction (vision), on Dask; nothing of the controller
     "batch": {"checked", "hal", "vision", "kinematics"},
-    "controller": {"checked", "hal", "vision", "analysis", "kinematics"},
+    "controller": {"checked", "actuation", "hal", "vision", "analysis", "kinematics"},
     # the simulated rig: hal's codecs and vision's camera model, and nothing of the product above them
     "sim": {"checked", "hal", "vision", "kinematics"},
-    "tui": {"checked", "controller", "hal", "vision", "analysis", "kinematics"},
-    "evaluation": {"checked", "sim", "controller", "hal", "vision", "analysis", "kinematics"},
+    "tui": {"checked", "actuation", "controller", "hal", "vision", "analysis", "kinematics"},
+    "evaluation": {"checked", "actuation", "sim", "controller", "hal", "vision", "analysis", "kinematics"},
     "training": {"checked", "evaluation", "sim", "vision", "kinematics"},
     "softhand": {
+        "actuation",
         "batch",
         "checked",
         "tui",
@@ -47,6 +50,7 @@ ALLOWED: dict[str, set[str]] = {
         "kinematics",
     },
     "benchmarks": {
+        "actuation",
         "batch",
         "checked",
         "softhand",
