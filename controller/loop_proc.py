@@ -36,6 +36,7 @@ import numpy as np
 from controller.events import Event, RunnerState
 from controller.runner import TrialRunner
 from controller.safety import Trip
+from hal.realtime import request_realtime
 
 
 class _Outbox:
@@ -164,6 +165,7 @@ def serve(commands: Any, data: Any, rig_config: Any, options: dict[str, Any]) ->
 
     out = _Outbox(data)
     rig = runner = None
+    realtime, scheduling = options.pop("scheduling", (False, "normal scheduling"))
     try:
         rig = _open_rig(hal, rig_config)
         runner = TrialRunner(
@@ -175,6 +177,9 @@ def serve(commands: Any, data: Any, rig_config: Any, options: dict[str, Any]) ->
             hand_off=lambda state, reason, t_end, stats: out.put(("fin", state.value, reason, t_end, stats)),
             **options,
         )
+        runner.scheduling = scheduling
+        if not realtime and rig_config.loop_realtime_priority > 0:
+            runner._machine.log("warning", f"control loop: {scheduling}")
         runner.start_loop()
         _warm(runner)
         out.put(("ready", runner.stats()))
@@ -234,6 +239,8 @@ def main(argv: list[str]) -> int:
         rig_config, options = commands.recv()
     except (EOFError, OSError):
         return 1
+    # before any thread starts, so the loop's, the outbox's and the watchdog's threads all inherit it
+    options["scheduling"] = request_realtime(rig_config.loop_realtime_priority)
     serve(commands, data, rig_config, options)
     return 0
 

@@ -129,6 +129,8 @@ class TrialRunner:
         self._closed = False
         self._online: OnlineReconstruction | None = None
         self._ticker = threading.Event()  # never set: a wait with a timeout
+        #: what the loop's thread runs under (hal.realtime); the loop's process sets it
+        self.scheduling = "normal scheduling (in the caller's process)"
         if trial is not None:
             self.load(trial, program)
 
@@ -181,6 +183,7 @@ class TrialRunner:
             "loop_cycles": m.loop_cycles,
             **m.timing.lateness_stats(),
             "own_process": False,
+            "scheduling": self.scheduling,
             "link": link,
             "link_errors": self._io.link_errors,
             "frames": online.frames if online else 0,

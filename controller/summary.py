@@ -35,6 +35,7 @@ LOOP_KEYS = (
     "lateness_p99_ms",
     "worst_gap_ms",
     "own_process",
+    "scheduling",
 )
 
 

@@ -144,6 +144,7 @@ class RigConfig:
     camera: Camera | None = None
     sensor_timeout_s: float = 0.2
     loop_watchdog_s: float = 0.25
+    loop_realtime_priority: int = 40
     control_rate_hz: float | None = None
     sim: dict[str, Any] = field(default_factory=dict)
     raw: dict[str, Any] = field(default_factory=dict)
@@ -258,6 +259,7 @@ class _Builder:
             camera=self.camera(m),
             sensor_timeout_s=m.rig.sensor_timeout_s,
             loop_watchdog_s=m.rig.loop_watchdog_s,
+            loop_realtime_priority=m.rig.loop_realtime_priority,
             control_rate_hz=m.rig.control_rate_hz,
             sim=dict(m.sim),
             raw=self.data,

@@ -24,6 +24,8 @@ class RigTable(Strict):
     sensor_timeout_s: Positive = 0.2
     #: the control loop's own watchdog: no cycle for this long vents and latches FAULT (s)
     loop_watchdog_s: Annotated[float, Field(ge=0.02, le=10.0)] = 0.25
+    #: the loop's process asks for SCHED_FIFO at this priority (1..98); 0 keeps normal scheduling
+    loop_realtime_priority: Annotated[int, Field(ge=0, le=98)] = 40
     control_rate_hz: Positive | None = None
 
 

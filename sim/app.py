@@ -44,6 +44,8 @@ class SimOptions:
     camera: bool = True
     camera_port: int = 8081
     fps: float = 30.0
+    #: SCHED_FIFO priority of the device's threads (0: normal scheduling); see :meth:`SimApp._realtime`
+    realtime_priority: int = 30
 
 
 class SimApp:
@@ -148,6 +150,22 @@ class SimApp:
         self.announce("control", f"{opts.host}:{port}")
         if opts.camera:
             self._start_camera(opts)
+        self._realtime(opts.realtime_priority)
+
+    def _realtime(self, priority: int) -> None:
+        """The simulator stands in for a valve board, whose firmware answers within a millisecond whatever
+        the host PC does; a normally scheduled simulator on a loaded two-core host answers 30 ms late at
+        p99 and the controller would be blamed for it. So the thread that serves the device (this one,
+        the asyncio loop: Modbus, the board, the control channel, the ticker) asks for SCHED_FIFO — after
+        the camera's threads started, so they keep normal scheduling and cannot starve the host — and the
+        interpreter hands the GIL over every 0.5 ms instead of 5, so the camera's Python code (it renders
+        in threads of this process) delays a request by at most that."""
+        from hal.realtime import request_realtime
+
+        granted, note = request_realtime(priority)
+        if granted:
+            sys.setswitchinterval(0.0005)
+        print(f"scheduling: {note} (device threads)", file=self.out, flush=True)
 
     def _start_camera(self, opts: SimOptions) -> None:
         try:

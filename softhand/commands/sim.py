@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 DEFAULT_RIG = Path(__file__).resolve().parents[2] / "examples" / "rigs" / "sim.toml"
@@ -37,6 +38,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--camera-port", type=int, default=8081, help="camera HTTP port (default 8081; 0 picks a free one)"
     )
     p.add_argument("--fps", type=float, default=30.0, help="camera frame rate (default 30)")
+    p.add_argument(
+        "--realtime-priority",
+        type=int,
+        default=30,
+        metavar="N",
+        help="SCHED_FIFO priority 1..98 of the device's threads, so the simulated board answers on time "
+        "on a busy host as hardware would; 0: normal scheduling (default 30; without the right to it, "
+        "the sim says so and runs normally)",
+    )
     p.set_defaults(func=run)
 
 
@@ -57,5 +67,9 @@ def run(args: argparse.Namespace) -> int:
         camera=not args.no_camera,
         camera_port=args.camera_port,
         fps=args.fps,
+        realtime_priority=args.realtime_priority,
     )
+    if not 0 <= args.realtime_priority <= 98:
+        print(f"softhand sim: --realtime-priority {args.realtime_priority}: must be 0..98", file=sys.stderr)
+        return 2
     return run_sim(config, options)
