@@ -17,35 +17,42 @@ from collections.abc import Sequence
 from softhand import __version__
 from softhand.examples import add_examples
 
+#: Each command and the module that registers it, in the order ``softhand --help`` lists them. A command
+#: given on the line loads only its own module: ``softhand sim`` (started by every simulated-rig test and
+#: by ``softhand run --sim``) then starts without importing numba, scipy or Dask for commands it is not.
+COMMANDS: dict[str, str] = {
+    "workspace": "softhand.commands.workspace",
+    "run": "softhand.commands.run",
+    "replay": "softhand.commands.run",
+    "demo": "softhand.commands.demo",
+    "sim": "softhand.commands.sim",
+    "analyze": "softhand.commands.analyze",
+    "reconstruct": "softhand.commands.reconstruct",
+    "compare": "softhand.commands.compare",
+    "export": "softhand.commands.export",
+    "eval-vision": "softhand.commands.vision",
+    "calibrate": "softhand.commands.calibrate",
+    "tui": "softhand.commands.tui",
+    "schema": "softhand.commands.schema",
+    "warm-up": "softhand.commands.warmup",
+}
 #: Subcommand modules, in the order ``softhand --help`` lists them.
-COMMAND_MODULES: tuple[str, ...] = (
-    "softhand.commands.workspace",
-    "softhand.commands.run",
-    "softhand.commands.demo",
-    "softhand.commands.sim",
-    "softhand.commands.analyze",
-    "softhand.commands.reconstruct",
-    "softhand.commands.compare",
-    "softhand.commands.export",
-    "softhand.commands.vision",
-    "softhand.commands.calibrate",
-    "softhand.commands.tui",
-    "softhand.commands.schema",
-    "softhand.commands.warmup",
-)
+COMMAND_MODULES: tuple[str, ...] = tuple(dict.fromkeys(COMMANDS.values()))
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The whole parser, or with ``command`` (a key of :data:`COMMANDS`) only that command's module's."""
     parser = argparse.ArgumentParser(
         prog="softhand",
         description="Instrument software for water-hydraulic soft robotic hands.",
     )
     parser.add_argument("--version", action="version", version=f"softhand {__version__}")
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for name in COMMAND_MODULES:
+    modules = (COMMANDS[command],) if command in COMMANDS else COMMAND_MODULES
+    for name in modules:
         importlib.import_module(name).register(subparsers)
-    for command, sub in subparsers.choices.items():
-        add_examples(sub, command)
+    for name, sub in subparsers.choices.items():
+        add_examples(sub, name)
     return parser
 
 
@@ -59,7 +66,8 @@ def quiet_opencv() -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     quiet_opencv()
-    parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser(argv[0] if argv else None)
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help()

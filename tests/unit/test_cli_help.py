@@ -52,3 +52,16 @@ def test_tui_on_the_default_rig_says_to_use_sim_when_it_cannot_connect() -> None
 
     with pytest.raises(TuiError, match=r"127\.0\.0\.1:5020; no simulated rig running\? `softhand tui --sim`"):
         _hinting(factory, "no simulated rig running? `softhand tui --sim` starts one")()
+
+
+def test_the_command_table_names_every_command_in_help_order_and_each_loads_alone() -> None:
+    from softhand.cli import COMMANDS as TABLE
+
+    whole = build_parser()
+    top = next(a for a in whole._actions if isinstance(a, argparse._SubParsersAction))
+    assert list(top.choices) == list(TABLE), "softhand.cli.COMMANDS is out of step with the modules"
+    for name in TABLE:
+        alone = build_parser(name)
+        sub = next(a for a in alone._actions if isinstance(a, argparse._SubParsersAction))
+        assert name in sub.choices
+        assert sub.choices[name].format_help() == top.choices[name].format_help()
