@@ -17,9 +17,6 @@ from analysis.runfolder import read_samples
 from tests.system.runhelp import rig_file, rrd_contents, softhand, wait_for
 from tests.system.simrig import SimRig
 
-# timing is what these tests check: make test runs them alone, after the rest (marker exclusive)
-pytestmark = pytest.mark.exclusive
-
 #: what docs/run-folder.md promises a crash loses at most, s
 PROMISE_S = 0.2
 

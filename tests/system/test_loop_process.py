@@ -25,9 +25,6 @@ from tests.system.tui_helpers import until, write_trials
 from tui.app import SoftHandApp
 from tui.screens.picker import PickerScreen
 
-# timing is what these tests check: make test runs them alone, after the rest (marker exclusive)
-pytestmark = pytest.mark.exclusive
-
 HOLD_F1 = """\
 [trial]
 name = "hold F1"

@@ -25,9 +25,6 @@ from tests.system.runhelp import rig_file, rrd_contents, softhand, wait_for
 from tests.system.simrig import SimRig
 from tests.unit.test_controller_trial import bad_trials
 
-# timing is what these tests check: make test runs them alone, after the rest (marker exclusive)
-pytestmark = pytest.mark.exclusive
-
 HOLD_F1 = """\
 [trial]
 name = "hold F1"
@@ -254,8 +251,9 @@ def test_terminal_ctrl_c_reaches_only_the_controller_not_the_sim_or_the_reconstr
 
     trial = tmp_path / "trial.toml"
     trial.write_text(
+        # holds of 0.5 s: the pause comes at the next step boundary, so within 0.5 s whenever Ctrl-C lands
         '[trial]\nname = "terminal ctrl-c"\n[[steps]]\nkind = "set"\npressures_kpa = { F2 = 40 }\n'
-        '[[steps]]\nkind = "hold"\nduration_s = 1.0\n[[steps]]\nkind = "hold"\nduration_s = 20\n',
+        '[[steps]]\nkind = "repeat"\ncount = 60\n  [[steps.steps]]\n  kind = "hold"\n  duration_s = 0.5\n',
         encoding="utf-8",
     )
     out = tmp_path / "runs"

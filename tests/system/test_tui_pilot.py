@@ -20,9 +20,6 @@ from tui.app import SoftHandApp
 from tui.screens.dialogs import ConfirmQuit, ManualDialog
 from tui.screens.picker import PickerScreen
 
-# timing is what these tests check: make test runs them alone, after the rest (marker exclusive)
-pytestmark = pytest.mark.exclusive
-
 F1 = CHANNELS.index("F1")
 
 

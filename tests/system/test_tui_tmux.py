@@ -19,11 +19,7 @@ from tests.system.tui_helpers import write_trials
 
 ROOT = Path(__file__).resolve().parents[2]
 TMUX = shutil.which("tmux")
-# timing is what these tests check: make test runs them alone, after the rest (marker exclusive)
-pytestmark = [
-    pytest.mark.exclusive,
-    pytest.mark.skipif(TMUX is None, reason="tmux is not installed (.ci/run installs it)"),
-]
+pytestmark = pytest.mark.skipif(TMUX is None, reason="tmux is not installed (.ci/run installs it)")
 
 
 class Terminal:
