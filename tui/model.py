@@ -10,7 +10,9 @@ any object of the same shape.
 from __future__ import annotations
 
 import math
+import time
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -22,14 +24,20 @@ from tui.contract import IDLE, state_name
 #: Samples of history per channel (the runner decimates to ~20 Hz: about 10 s).
 HISTORY = 200
 
+#: The event log's two clocks: seconds since the trial's start (the runner's ``t_s`` during a trial, the
+#: ``time_s`` of the run folder's tables) and seconds since the TUI started (everything outside a trial).
+TRIAL_CLOCK, SESSION_CLOCK = "trial", "session"
+
 
 @dataclass(frozen=True)
 class LogLine:
-    """One line of the event log: ``t_s`` (s since the trial or loop start), level and text."""
+    """One line of the event log: ``t_s`` seconds on ``clock`` (:data:`TRIAL_CLOCK` or
+    :data:`SESSION_CLOCK`), level and text."""
 
     t_s: float
     level: str  # "info" | "warning" | "error" | "step" | "mark" | "state"
     text: str
+    clock: str = TRIAL_CLOCK
 
 
 @dataclass
@@ -65,6 +73,16 @@ class LiveModel:
     fault_ended_trial: bool = False
     #: bumps whenever anything visible changed, so the app redraws only then
     version: int = 0
+    #: a trial's clock is running: its events carry trial time (from the start until the state change that
+    #: ends it, that one included)
+    in_trial: bool = False
+    #: the session clock, s (monotonic); its zero is when the model was made, i.e. when the TUI started
+    session_clock: Callable[[], float] = field(default=time.monotonic, repr=False)
+    session_t0: float = field(default=math.nan, repr=False)
+
+    def __post_init__(self) -> None:
+        if math.isnan(self.session_t0):
+            self.session_t0 = self.session_clock()
 
     # -- folding events ---------------------------------------------------------------------------------
     def apply(self, event: Any) -> None:
@@ -90,7 +108,14 @@ class LiveModel:
         if self.state not in ("RUNNING", "PAUSED"):
             self.step = ""
         text = f"{previous} → {self.state}" + (f": {ev.reason}" if ev.reason else "")
+        # the runner stamps a trial's events, its start and its end included, with trial time; outside a
+        # trial its times count from its loop's start, which the TUI does not know: those lines get the
+        # session clock, read when the event arrives (within one redraw tick, 1/DRAIN_HZ)
+        if self.state in ("RUNNING", "PAUSED"):
+            self.in_trial = True
         self._log(ev.t_s, "error" if self.state == "FAULT" else "state", text)
+        if self.state not in ("RUNNING", "PAUSED"):
+            self.in_trial = False
 
     def _on_StepStarted(self, ev: Any) -> None:
         self.step = f"step {ev.index + 1} {ev.kind}" + (f": {ev.description}" if ev.description else "")
@@ -135,7 +160,10 @@ class LiveModel:
         self._log(ev.t_s, str(ev.level).lower(), ev.message)
 
     def _log(self, t_s: float, level: str, text: str) -> None:
-        line = LogLine(float(t_s), level, text)
+        if self.in_trial:
+            line = LogLine(float(t_s), level, text, TRIAL_CLOCK)
+        else:
+            line = LogLine(self.session_clock() - self.session_t0, level, text, SESSION_CLOCK)
         self.log.append(line)
         self.pending_log.append(line)
 

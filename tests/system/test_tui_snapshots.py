@@ -8,6 +8,7 @@ look with ``pytest tests/system/test_tui_snapshots.py --snapshot-update`` and re
 
 from __future__ import annotations
 
+import itertools
 from pathlib import Path
 
 import numpy as np
@@ -27,6 +28,7 @@ from tests.unit.tui_fakes import (
     sample,
 )
 from tui.app import SoftHandApp
+from tui.model import LiveModel
 from tui.trials import load_entry
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -49,7 +51,11 @@ def scan(folder: Path, rig_config) -> list:
 def make_app() -> tuple[SoftHandApp, FakeConnection]:
     config = hal.load_rig(ROOT / "examples" / "rigs" / "sim.toml")
     connection = FakeConnection()
-    return SoftHandApp(config, lambda: connection, Path("trials"), scan=scan), connection
+    app = SoftHandApp(config, lambda: connection, Path("trials"), scan=scan)
+    # the session clock advances 1.5 s a reading, so every run draws the same session times
+    ticks = itertools.count()
+    app.model = LiveModel(session_clock=lambda: 1.5 * next(ticks))
+    return app, connection
 
 
 STATS = {
@@ -90,6 +96,7 @@ async def run_a_trial(pilot, connection: FakeConnection) -> None:
     runner.emit(FrameResult(1.03, 31, False, np.array([np.nan] * 6), "F6 tip not found in 2 views", 26.0))
     runner.emit(Stats(1.0, STATS))
     runner.emit(Log(1.0, "warning", "frame 17 dropped: reconstruction busy"))
+    runner.t_s = 1.05  # what follows (an e-stop, the trial's end) happens at this trial time
     await until(pilot, lambda: app.model.stats and app.model.frames == 2, what="the events")
     app.clear_notifications()
     await pilot.pause(0.2)

@@ -90,3 +90,41 @@ def test_a_fault_remembers_whether_it_ended_a_trial() -> None:
     m.apply(StateChanged(1.0, RunnerState.IDLE, RunnerState.FAULT, "fault cleared"))
     m.apply(StateChanged(2.0, RunnerState.FAULT, RunnerState.RUNNING, "F1 over-pressure"))
     assert m.fault_ended_trial
+
+
+def test_a_trials_events_carry_trial_time_and_the_others_session_time() -> None:
+    session = iter([100.0, 102.5, 110.0, 111.0])  # the TUI's clock: made at 100 s
+    m = LiveModel(session_clock=lambda: next(session))
+    m.apply(StateChanged(7.0, RunnerState.ARMED, RunnerState.IDLE, "loaded grasp"))  # loop time 7 s
+    m.apply(StateChanged(0.0, RunnerState.RUNNING, RunnerState.ARMED, "started grasp"))
+    m.apply(Mark(0.5, "grasp"))
+    m.apply(StateChanged(1.5, RunnerState.PAUSED, RunnerState.RUNNING, "paused"))
+    m.apply(StateChanged(2.5, RunnerState.RUNNING, RunnerState.PAUSED, "resumed"))
+    m.apply(StateChanged(4.0, RunnerState.DONE, RunnerState.RUNNING, "trial complete"))
+    m.apply(Log(4.2, "info", "run saved"))  # after the trial: the loop's clock again, so the session's
+    m.apply(StateChanged(20.0, RunnerState.FAULT, RunnerState.DONE, "operator e-stop"))
+    got = [(line.clock, line.t_s, line.text.split(":")[0]) for line in m.take_log()]
+    assert got == [
+        ("session", 2.5, "IDLE → ARMED"),
+        ("trial", 0.0, "ARMED → RUNNING"),
+        ("trial", 0.5, "mark grasp"),
+        ("trial", 1.5, "RUNNING → PAUSED"),
+        ("trial", 2.5, "PAUSED → RUNNING"),
+        ("trial", 4.0, "RUNNING → DONE"),
+        ("session", 10.0, "run saved"),
+        ("session", 11.0, "DONE → FAULT"),
+    ]
+
+
+def test_a_fault_in_a_trial_is_on_the_trial_clock() -> None:
+    m = LiveModel(session_clock=lambda: 50.0)
+    m.apply(StateChanged(0.0, RunnerState.RUNNING, RunnerState.ARMED, ""))
+    m.apply(Fault(3.2, "F1 over-pressure", "F1"))
+    m.apply(StateChanged(3.2, RunnerState.FAULT, RunnerState.RUNNING, "F1 over-pressure"))
+    m.apply(StateChanged(9.0, RunnerState.IDLE, RunnerState.FAULT, "fault cleared"))
+    assert [(line.clock, line.t_s) for line in m.take_log()] == [
+        ("trial", 0.0),
+        ("trial", 3.2),
+        ("trial", 3.2),
+        ("session", 0.0),
+    ]

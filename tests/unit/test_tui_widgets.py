@@ -25,3 +25,14 @@ def test_a_gauge_near_its_limit_reads_without_colour() -> None:
     assert LIT_NEAR_LIMIT in near, "near the limit the lit part is drawn with another glyph"
     assert len(near) == len(normal) == 21
     assert gauge(float("nan"), -60.0, 150.0, 21).plain == LIT * 21
+
+
+def test_each_log_line_names_its_clock_and_draws_them_apart() -> None:
+    from tui.model import LogLine
+    from tui.screens.live import _log_text
+
+    trial = _log_text(LogLine(3.25, "mark", "mark grasp", "trial"))
+    session = _log_text(LogLine(75.1, "state", "IDLE → ARMED", "session"))
+    assert trial.plain == "trial       3.25 s  mark grasp"
+    assert session.plain == "session    75.10 s  IDLE → ARMED"
+    assert trial.style != session.style, "the two clocks must look different, not only read differently"

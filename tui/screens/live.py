@@ -7,12 +7,16 @@ from textual.containers import Horizontal, Vertical
 from textual.screen import Screen
 from textual.widgets import Footer, Header, RichLog
 
-from tui.model import LiveModel
+from tui.model import TRIAL_CLOCK, LiveModel
 from tui.widgets.banner import StateBanner
 from tui.widgets.channels import ChannelTable
 from tui.widgets.panels import LinkPanel, VisionPanel
 
 LOG_STYLES = {"error": "bold red", "warning": "yellow", "state": "bold", "step": "cyan", "mark": "magenta"}
+#: How each clock's time is drawn: the clock's name leads every line, trial time stands out
+CLOCK_STYLES = {TRIAL_CLOCK: "bold", "session": "dim"}
+#: The event log's title: what its two clocks count from
+LOG_TITLE = "events · trial: s since the trial's start · session: s since the TUI started"
 
 
 class LiveScreen(Screen[None]):
@@ -36,7 +40,7 @@ class LiveScreen(Screen[None]):
     def on_mount(self) -> None:
         self.query_one("#link").border_title = "control loop · link"
         self.query_one("#vision").border_title = "camera · reconstruction"
-        self.query_one("#log").border_title = "events"
+        self.query_one("#log").border_title = LOG_TITLE
 
     def show(self, model: LiveModel, banner: tuple[str, str, str], log_lines: list) -> None:
         self.query_one(StateBanner).show(*banner)
@@ -51,8 +55,9 @@ class LiveScreen(Screen[None]):
 
 
 def _log_text(line):
+    """``trial    12.34 s  text`` or ``session  75.10 s  text``: one clock per line, named."""
     from rich.text import Text
 
-    text = Text(f"{max(line.t_s, 0.0):8.2f} s  ", style="dim")
+    text = Text(f"{line.clock:<7} {max(line.t_s, 0.0):8.2f} s  ", style=CLOCK_STYLES.get(line.clock, ""))
     text.append(line.text, style=LOG_STYLES.get(line.level, ""))
     return text
