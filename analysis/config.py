@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from analysis.config_schema import AnalysisFile, BendingIndex, DistanceIndex, cross, index_name
+from analysis.deflection import PHI_MIN_THETA_DEG
 from analysis.errors import AnalysisError
 from checked import FileProblems, parse_toml, read_text, validate
 
@@ -62,6 +63,15 @@ class CorrelationConfig:
 
     points: int = 200
     window_fraction: float = 0.2
+
+
+@dataclass(frozen=True)
+class DeflectionConfig:
+    """Where a finger's deflection φ counts: only where it bends at least ``min_theta_deg`` (|θ|, degrees),
+    as φ, the direction of bending, is undefined at θ = 0 (:mod:`analysis.deflection`). Below it φ is left
+    out of the plots, the statistics and the smoothing; the demo's deflection error uses it too."""
+
+    min_theta_deg: float = PHI_MIN_THETA_DEG
 
 
 @dataclass(frozen=True)
@@ -133,6 +143,7 @@ class AnalysisConfig:
     pressure_angle: PressureAngleConfig = field(default_factory=PressureAngleConfig)
     human: HumanConfig = field(default_factory=HumanConfig)
     correlation: CorrelationConfig = field(default_factory=CorrelationConfig)
+    deflection: DeflectionConfig = field(default_factory=DeflectionConfig)
     stages: StagesConfig = field(default_factory=StagesConfig)
     efficacy: EfficacyConfig = field(default_factory=EfficacyConfig)
 
@@ -154,6 +165,7 @@ def config_from_dict(
         pressure_angle=PressureAngleConfig(**f.pressure_angle.model_dump()),
         human=HumanConfig(**f.human.model_dump()),
         correlation=CorrelationConfig(**f.correlation.model_dump()),
+        deflection=DeflectionConfig(**f.deflection.model_dump()),
         stages=StagesConfig(tuple(f.stages.bidirectional), f.stages.initial),
         efficacy=efficacy,
     )

@@ -56,6 +56,12 @@ class CorrelationTable(Strict):
     window_fraction: Annotated[float, Field(gt=0, le=1)] = 0.2
 
 
+class DeflectionTable(Strict):
+    # below 90°: a finger bent 90° is a grasp's satisfactory bending, so a threshold there would leave out φ
+    # of nearly every pose a trial reaches
+    min_theta_deg: Annotated[float, Field(ge=0, lt=90)] = 10.0
+
+
 class StagesTable(Strict):
     bidirectional: list[str] = list_default("bidirectional", "release")
     initial: str = "rest"
@@ -115,6 +121,7 @@ class AnalysisFile(Strict):
     pressure_angle: PressureAngleTable = PressureAngleTable()
     human: HumanTable = HumanTable()
     correlation: CorrelationTable = CorrelationTable()
+    deflection: DeflectionTable = DeflectionTable()
     stages: StagesTable = StagesTable()
     efficacy: EfficacyTable | None = None
 

@@ -11,7 +11,6 @@ from typing import Any
 
 import numpy as np
 
-from analysis.deflection import PHI_MIN_THETA_DEG
 from analysis.human import HUMAN_FINGERS, ROBOT_TO_HUMAN
 from analysis.indexes import GraspEfficacy
 from analysis.pressure_angle import BranchFit, ChannelLoop
@@ -125,7 +124,7 @@ def deflection_metrics(result: AnalysisResult) -> dict[str, Any]:
     below = {
         f: int(np.sum(np.isfinite(run.phi_deg[f]) & ~np.isfinite(result.phi_defined[f]))) for f in FINGERS
     }
-    return {"min_theta_deg": PHI_MIN_THETA_DEG, "frames_left_out": below}
+    return {"min_theta_deg": result.config.deflection.min_theta_deg, "frames_left_out": below}
 
 
 def _smoothing_metrics(result: AnalysisResult) -> dict[str, Any]:

@@ -198,7 +198,8 @@ def compute(run: RunData, cfg: AnalysisConfig, human: HumanSequence | None, out_
     smoothed = {f: _smooth(run.theta_deg[f], cfg) for f in FINGERS}
     smoothed.update({p: _smooth(run.phi_deg[p], cfg) for p in PALM})
     # φ only where the finger bends enough for it to mean something (analysis.deflection)
-    phi_defined = {f: defined_phi(run.theta_deg[f], run.phi_deg[f]) for f in FINGERS}
+    phi_min = cfg.deflection.min_theta_deg
+    phi_defined = {f: defined_phi(run.theta_deg[f], run.phi_deg[f], phi_min) for f in FINGERS}
     smoothed_phi = {f: _smooth(phi_defined[f], cfg) for f in FINGERS}
     stages = run.stages(cfg.stages.initial)
     labels = stage_labels(run.time_s, stages)

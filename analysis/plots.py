@@ -10,7 +10,6 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from analysis.deflection import PHI_MIN_THETA_DEG
 from analysis.human import HUMAN_FINGERS, ROBOT_TO_HUMAN
 from analysis.result import AnalysisResult
 from kinematics.names import CHANNELS, FINGER_LABELS, FINGERS, PALM
@@ -44,6 +43,7 @@ def _save(fig, path: Path) -> Path:
 
 def plot_angles(result: AnalysisResult, path: Path) -> Path:
     t = result.run.time_s
+    phi_min = result.config.deflection.min_theta_deg
     fig, axes = plt.subplots(3, 1, figsize=(10, 9), sharex=True)
     series = [
         (axes[0], FINGERS, result.run.theta_deg, result.smoothed, "finger bending θ (deg)"),
@@ -52,7 +52,7 @@ def plot_angles(result: AnalysisResult, path: Path) -> Path:
             FINGERS,
             result.phi_defined,
             result.smoothed_phi,
-            f"finger deflection φ (deg)\nwhere |θ| ≥ {PHI_MIN_THETA_DEG:g}°",
+            f"finger deflection φ (deg)\nwhere |θ| ≥ {phi_min:g}°",
         ),
         (axes[2], PALM, {p: result.run.phi_deg[p] for p in PALM}, result.smoothed, "palm bending φ_P (deg)"),
     ]
@@ -69,7 +69,7 @@ def plot_angles(result: AnalysisResult, path: Path) -> Path:
     fig.suptitle(
         f"Angles over time: dots measured, lines Savitzky–Golay (order {w.polyorder}, window "
         f"{w.window_frames} frames); shaded: bidirectional status (s = 1)\n"
-        f"φ is left out where the finger bends less than {PHI_MIN_THETA_DEG:g}° (its direction is undefined "
+        f"φ is left out where the finger bends less than {phi_min:g}° (its direction is undefined "
         "near θ = 0)",
         fontsize=11,
     )

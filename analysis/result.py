@@ -51,7 +51,9 @@ class AnalysisResult:
     s: np.ndarray
     smoothed: dict[str, Smoothed]  # F1..F6 theta, P1..P3 phi
     smoothed_phi: dict[str, Smoothed]  # F1..F6 phi, of phi_defined
-    phi_defined: dict[str, np.ndarray]  # F1..F6 (N,) phi, deg, NaN where |theta| < PHI_MIN_THETA_DEG
+    phi_defined: dict[
+        str, np.ndarray
+    ]  # F1..F6 (N,) phi, deg, NaN where |theta| < config.deflection.min_theta_deg
     loops: dict[str, ChannelLoop]
     shares: dict[str, float]
     shares_matched: dict[str, float]

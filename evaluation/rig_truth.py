@@ -45,11 +45,16 @@ def fetch_truth(base: str, codes: list[int], timeout_s: float = 2.0) -> dict[int
     return out
 
 
-def compare(outcomes: list[FrameRecord], truth: dict[int, dict[str, Any]]) -> dict[str, Any]:
+def compare(
+    outcomes: list[FrameRecord],
+    truth: dict[int, dict[str, Any]],
+    phi_min_theta_deg: float = PHI_MIN_THETA_DEG,
+) -> dict[str, Any]:
     """Bending (θ) and deflection (φ) errors, degrees, over the fingers each frame reconstructed.
 
     Returns ``frames_compared``, ``bending_error_deg`` {median, p95, max, n}, ``deflection_error_deg``
-    (over the fingers whose true |θ| is at least ``deflection_min_theta_deg``: φ is undefined near θ = 0)
+    (over the fingers whose true |θ| is at least ``phi_min_theta_deg``, reported as
+    ``deflection_min_theta_deg``: φ is undefined near θ = 0)
     and ``bending_error_by_finger_deg`` {F: median}.
     """
     theta_err: list[np.ndarray] = []
@@ -64,7 +69,7 @@ def compare(outcomes: list[FrameRecord], truth: dict[int, dict[str, Any]]) -> di
         true_phi = np.array([angles[f"{f}_phi_deg"] for f in FINGERS])
         theta_err.append(np.abs(o.theta_deg - true_theta))
         # φ only where the true bending makes it defined (analysis.deflection): undefined near θ = 0
-        phi_err.append(np.abs(o.phi_deg - defined_phi(true_theta, true_phi)))
+        phi_err.append(np.abs(o.phi_deg - defined_phi(true_theta, true_phi, phi_min_theta_deg)))
         compared += 1
 
     def pooled(rows: list[np.ndarray]) -> dict[str, Any]:
@@ -82,6 +87,6 @@ def compare(outcomes: list[FrameRecord], truth: dict[int, dict[str, Any]]) -> di
         "frames_compared": compared,
         "bending_error_deg": pooled(theta_err),
         "deflection_error_deg": pooled(phi_err),
-        "deflection_min_theta_deg": PHI_MIN_THETA_DEG,
+        "deflection_min_theta_deg": phi_min_theta_deg,
         "bending_error_by_finger_deg": by_finger,
     }

@@ -39,6 +39,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--fps", type=float, default=30.0, help="camera frame rate (default 30)")
     p.add_argument("--rate", type=float, default=None, help="control-loop rate, Hz (default 100)")
+    p.add_argument(
+        "--config",
+        type=Path,
+        default=None,
+        help="analysis config (TOML, docs/files/analysis.md) for the analysis and for the deflection "
+        "error's θ threshold ([deflection] min_theta_deg); default: the built-in defaults",
+    )
     p.add_argument("--no-analysis", action="store_true", help="skip the analysis report")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run)
@@ -89,7 +96,7 @@ def demo_figures(summary: dict[str, Any]) -> dict[str, Any]:
     }
 
 
-def analyse(run_dir: Path) -> dict[str, Any]:
+def analyse(run_dir: Path, config: Any = None) -> dict[str, Any]:
     """Analyse the run with a generated human grasp over the run's own stages; returns where the report is."""
     # lazy: only this command loads these, so `softhand --help` and the others start fast
     from analysis.human import generate_human_grasp
@@ -98,7 +105,7 @@ def analyse(run_dir: Path) -> dict[str, Any]:
 
     run = read_run(run_dir)
     human = generate_human_grasp(stages=run.stages(), fps=30.0, seed=0)
-    result = analyze_run(run_dir, human=human)
+    result = analyze_run(run_dir, human=human, config=config)
     return {
         "report_html": str(result.report_html),
         "report_md": str(result.report_md),
@@ -107,6 +114,9 @@ def analyse(run_dir: Path) -> dict[str, Any]:
 
 
 def run(args: argparse.Namespace) -> int:
+    from analysis.config import load_config  # lazy: CLI start-up time
+
+    config = load_config(args.config)  # a bad config is refused before the rig starts
     summary = execute_trial(
         args.trial,
         args.rig,
@@ -117,11 +127,12 @@ def run(args: argparse.Namespace) -> int:
         fps=args.fps,
         progress=not args.json,
         interactive=False,
+        phi_min_theta_deg=config.deflection.min_theta_deg,
     )
     figures = demo_figures(summary)
     if not args.no_analysis and summary.get("counts", {}).get("frames"):
         try:
-            figures["analysis"] = analyse(Path(summary["run_dir"]))
+            figures["analysis"] = analyse(Path(summary["run_dir"]), config)
         except Exception as exc:  # the analysis errors carry exit codes; the run itself is still good
             if getattr(exc, "exit_code", None) is None:
                 raise

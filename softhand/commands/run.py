@@ -142,10 +142,13 @@ def execute_trial(
     interactive: bool = True,
     live: str | None = None,
     bind: str = "127.0.0.1",
+    phi_min_theta_deg: float | None = None,
 ) -> dict[str, Any]:
     """Check, connect, run, record; returns the run's summary (``run_dir`` added). Raises the packages'
     errors (exit code 2) for bad input before anything is written to a device. ``live``: "view" or
-    "serve" streams the recording to a live rerun viewer too (its servers on ``bind``)."""
+    "serve" streams the recording to a live rerun viewer too (its servers on ``bind``).
+    ``phi_min_theta_deg``: the least true |θ| (deg) at which the ground truth's deflection error counts
+    φ (default :data:`analysis.deflection.PHI_MIN_THETA_DEG`)."""
     import hal  # lazy: CLI start-up time
     from controller import ProcessRunner, load_trial  # lazy: CLI start-up time
     from controller.program import compile_program  # lazy: CLI start-up time
@@ -166,7 +169,9 @@ def execute_trial(
         source = _camera_source(camera_source, simproc, config) if vision else None
         if source is not None:
             calib = calib_path or (config.camera.calib if config.camera and config.camera.calib else None)
-            camera, reconstructor, truth = _open_vision(stack, str(source), calib or DEFAULT_CALIB)
+            camera, reconstructor, truth = _open_vision(
+                stack, str(source), calib or DEFAULT_CALIB, phi_min_theta_deg
+            )
         # the control loop in a process of its own, which opens (and closes) the rig
         runner = ProcessRunner(
             config,
@@ -251,7 +256,7 @@ def _start_sim(stack: ExitStack, rig_path: Path, camera: bool, fps: float) -> Si
 
 
 def _open_vision(
-    stack: ExitStack, source: str, calib: Path
+    stack: ExitStack, source: str, calib: Path, phi_min_theta_deg: float | None = None
 ) -> tuple[FrameSource, ProcessReconstructor, Callable[[list], dict[str, Any]] | None]:
     """The camera, the reconstructor (in its own process) and, for the simulated camera, the ground truth
     for the summary; each closed when ``stack`` closes."""
@@ -269,7 +274,9 @@ def _open_vision(
 
     def truth(outcomes: list) -> dict[str, Any]:
         codes = [o.code for o in outcomes if o.code is not None]
-        return compare(outcomes, fetch_truth(base, codes))
+        if phi_min_theta_deg is None:
+            return compare(outcomes, fetch_truth(base, codes))
+        return compare(outcomes, fetch_truth(base, codes), phi_min_theta_deg)
 
     return camera, reconstructor, truth
 
