@@ -32,6 +32,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "softhand.commands.tui",
     "softhand.commands.schema",
     "softhand.commands.warmup",
+    "softhand.commands.completion",
 )
 
 

@@ -55,6 +55,10 @@ EXAMPLES: dict[str, list[tuple[str, str]]] = {
             "the pinhole calibration, the hand frame from a rest frame",
         ),
     ],
+    "completion": [
+        ('eval "$(softhand completion bash)"', "completion in this bash session (add it to ~/.bashrc)"),
+        ("softhand completion fish > ~/.config/fish/completions/softhand.fish", "fish, for good"),
+    ],
     "compare": [
         (f"softhand compare {RUN} recon", "a run against its re-processing"),
         ("softhand compare recon_old recon_new --out diff --json", "two reconstructions, as JSON"),
