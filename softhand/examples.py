@@ -56,8 +56,9 @@ EXAMPLES: dict[str, list[tuple[str, str]]] = {
         ),
     ],
     "completion": [
-        ('eval "$(softhand completion bash)"', "completion in this bash session (add it to ~/.bashrc)"),
-        ("softhand completion fish > ~/.config/fish/completions/softhand.fish", "fish, for good"),
+        ("softhand completion bash > ~/.local/share/bash-completion/completions/softhand", "bash"),
+        ("softhand completion zsh > ~/.zfunc/_softhand", "zsh, with ~/.zfunc on $fpath before compinit"),
+        ("softhand completion fish > ~/.config/fish/completions/softhand.fish", "fish"),
     ],
     "compare": [
         (f"softhand compare {RUN} recon", "a run against its re-processing"),

@@ -30,14 +30,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "key (space) that vents at once from every screen."
         ),
     )
-    where = p.add_mutually_exclusive_group()
-    where.add_argument("--rig", type=Path, default=None, help="rig.toml (default: examples/rigs/sim.toml)")
-    where.add_argument(
+    # as in `softhand run`: --rig names the rig, and with --sim the rig the simulator serves
+    p.add_argument(
+        "--rig",
+        type=Path,
+        default=None,
+        help="rig.toml (default examples/rigs/sim.toml; with --sim: the rig the simulator serves)",
+    )
+    p.add_argument(
         "--sim", action="store_true", help="start the simulated rig (softhand sim) in its own process"
     )
     p.add_argument(
-        "--sim-rig", type=Path, default=DEFAULT_RIG, help="rig.toml the simulator serves (with --sim)"
-    )
+        "--sim-rig", type=Path, default=None, help=argparse.SUPPRESS
+    )  # the old name of --rig --sim
     p.add_argument(
         "--trials",
         type=Path,
@@ -109,7 +114,8 @@ def run(args: argparse.Namespace) -> int:
     if args.sim:
         from sim.process import SimProcess
 
-        sim = SimProcess(rig=args.sim_rig, camera=vision, fps=args.fps, startup_timeout_s=30.0).start()
+        rig = args.rig or args.sim_rig or DEFAULT_RIG
+        sim = SimProcess(rig=rig, camera=vision, fps=args.fps, startup_timeout_s=30.0).start()
         config = sim.rig_config()  # the sim's rig file, pointed at the port it chose
         camera_source = args.camera or sim.endpoints.get("camera")
     else:

@@ -52,8 +52,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     e.add_argument(
         "--hard",
         action="store_true",
-        help="hard conditions: a bottle occluding every frame in a turbid, badly lit tank with colour casts "
-        "and bubbles (evaluation.conditions)",
+        help="hard conditions: a bottle occluding every frame in a turbid, badly lit tank (lighting ±30 %% "
+        "per mirror, colour casts, twice the bubbles, more blur and noise)",
     )
     e.add_argument("--json", action="store_true", help="print one JSON object")
     e.set_defaults(func=_eval)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import re
 import shlex
 
 import pytest
@@ -52,3 +53,25 @@ def test_tui_on_the_default_rig_says_to_use_sim_when_it_cannot_connect() -> None
 
     with pytest.raises(TuiError, match=r"127\.0\.0\.1:5020; no simulated rig running\? `softhand tui --sim`"):
         _hinting(factory, "no simulated rig running? `softhand tui --sim` starts one")()
+
+
+#: a dotted name of one of softhand's packages: a reader of --help cannot look it up
+INTERNAL = re.compile(
+    r"\b(?:actuation|analysis|batch|checked|controller|evaluation|hal|kinematics|sim|softhand|training|tui|vision)"
+    r"\.[a-z_]+\b"
+)
+
+
+@pytest.mark.parametrize("command", sorted(COMMANDS))
+def test_help_names_no_internal_module(command: str) -> None:
+    text = " ".join(COMMANDS[command].format_help().split())
+    text = re.sub(r"\S+\.(?:toml|py|csv|json|md|rrd|png|html|npz|fish)\b", "", text)  # file names are fine
+    assert not INTERNAL.search(text), f"softhand {command} --help names {INTERNAL.search(text).group(0)}"
+
+
+def test_run_and_tui_take_the_rig_the_same_way() -> None:
+    for command in ("run", "tui"):
+        usage = COMMANDS[command].format_usage()
+        assert "[--rig RIG] [--sim]" in usage, (command, usage)
+    args = build_parser().parse_args(["tui", "--sim", "--rig", "my_rig.toml"])
+    assert args.sim and str(args.rig) == "my_rig.toml"
