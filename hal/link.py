@@ -143,7 +143,9 @@ class OwnedLink:
             recorded, message = self._cannot_connect(exc)
             self._backoff.failed()
             self.stats.record_error("connection", recorded)
-            raise LinkLost(f"{message}; retrying in {self._backoff.delay_s:.2f} s", "connection") from None
+            # a lost link is tried again after the backoff; the first connection is not (its opener fails)
+            retry = "" if first else f"; retrying in {self._backoff.delay_s:.2f} s"
+            raise LinkLost(f"{message}{retry}", "connection") from None
         self._ever_connected = True
         self._backoff.reset()
         self.stats.record_state("up")

@@ -162,6 +162,7 @@ def test_softhand_run_against_a_device_that_resets_at_connect_exits_3_naming_the
     line = err.strip().splitlines()[-1]
     assert line.startswith("softhand: error: ") and "Traceback" not in err, err
     assert f"127.0.0.1:{server.port}" in line and re.search(r"reset|closed|connection lost", line), line
+    assert "retrying" not in line, "softhand exits here: nothing is retried"
     assert not (tmp_path / "runs").exists(), "nothing ran: no run folder"
 
 
