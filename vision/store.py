@@ -68,7 +68,9 @@ def save_workspace(database: WorkspaceDatabase, path: Path) -> None:
             os.unlink(tmp)
 
 
-def read_workspace(path: Path) -> WorkspaceDatabase:
+def read_workspace(path: Path, rebuild: str = "softhand workspace build --force") -> WorkspaceDatabase:
+    """The database stored at ``path``; :class:`StoreError` if it is missing or unreadable, saying to run
+    ``rebuild`` (the command line that rebuilds this very file)."""
     try:
         with np.load(path, allow_pickle=False) as data:
             return WorkspaceDatabase.from_arrays({k: data[k] for k in data.files}, where=str(path))
@@ -82,7 +84,7 @@ def read_workspace(path: Path) -> WorkspaceDatabase:
         # numpy's own text (e.g. its allow_pickle advice) would send the user the wrong way
         raise StoreError(
             f"{path}: cannot read the workspace database (damaged, or another kind of file); "
-            "rebuild it with `softhand workspace build --force`"
+            f"rebuild it with `{rebuild}`"
         ) from exc
 
 

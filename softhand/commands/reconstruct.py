@@ -67,6 +67,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def _reconstruct(args: argparse.Namespace) -> int:
     try:
         check_output(args.out, args.fresh)
+        _check_calib(args.calib)
         inputs = resolve_inputs([Path(s) for s in args.sources], args.calib)
         check_sizes(inputs)
         total = sum(i.frames for i in inputs)
@@ -98,6 +99,21 @@ def _reconstruct(args: argparse.Namespace) -> int:
     if report.frames == 0:
         return 1
     return SOME_UNREADABLE if report.unreadable else 0
+
+
+def _check_calib(calib: Path | None) -> None:
+    """A ``--calib`` that is no calibration (a rig file, a typo) is refused before any work: it would fail
+    every frame of every source. A run folder's own calibration is not checked here: a broken one costs that
+    run alone, whose rows say why."""
+    if calib is None:
+        return
+    from vision.calib import load_calib  # lazy: CLI start-up time
+    from vision.errors import VisionError
+
+    try:
+        load_calib(calib)
+    except VisionError as exc:
+        raise BatchError(f"--calib: {exc}") from None
 
 
 def _print(report, args: argparse.Namespace) -> None:

@@ -80,7 +80,7 @@ def _info(args: argparse.Namespace) -> int:
     path = args.path or workspace_path(model.geometry, args.points)
     if not path.exists():
         raise StoreError(f"{path}: no workspace database here; build it with `{_build_command(args)}`")
-    database = read_workspace(path)
+    database = read_workspace(path, rebuild=f"{_build_command(args)} --force")
     info = _describe(database, path)
     info["matches_geometry"] = database.matches(model, args.points)
     if args.json:

@@ -51,3 +51,11 @@ def test_bad_input_is_one_clear_line(tmp_path):
         "workspace", "build", "--geometry", str(tmp_path / "hand.toml"), cache=tmp_path, check=False
     )
     assert result.returncode == 2 and "length_mm must be positive" in result.stderr
+
+
+def test_a_damaged_database_says_how_to_rebuild_that_very_file(tmp_path):
+    bad = tmp_path / "db.npz"
+    bad.write_bytes(b"not a numpy archive")
+    result = softhand("workspace", "info", "--path", str(bad), cache=tmp_path, check=False)
+    assert result.returncode == 2 and "allow_pickle" not in result.stderr, result.stderr
+    assert f"rebuild it with `softhand workspace build --path {bad} --force`" in result.stderr, result.stderr

@@ -257,3 +257,14 @@ def test_pinhole_frames_reconstruct_through_the_pinhole_calibration(tmp_path):
         tip_err[name] = float(np.median(errs))
     assert tip_err["pinhole"] < 0.3
     assert tip_err["ortho"] > 3 * tip_err["pinhole"]
+
+
+def test_a_rig_file_given_as_calib_is_refused_before_any_work(tmp_path):
+    (tmp_path / "images").mkdir()
+    rig = ROOT / "examples" / "rigs" / "sim.toml"
+    proc = _run(tmp_path / "images", tmp_path / "run", tmp_path / "cache", calib=rig)
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    line = proc.stderr.strip()
+    assert line.startswith(f"softhand: error: --calib: {rig}: this is a rig file") and "\n" not in line, line
+    assert "[image]" in line and "examples/calib/sim.toml" in line, "it says what a calibration looks like"
+    assert not (tmp_path / "run").exists()
