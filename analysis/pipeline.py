@@ -5,6 +5,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -230,12 +231,22 @@ def compute(run: RunData, cfg: AnalysisConfig, human: HumanSequence | None, out_
     )
 
 
+#: The steps of :func:`analyze_run`, in order, as its ``on_step`` names them (the last only with ``rerun``).
+STEPS = (
+    "reading the run",
+    "computing the figures",
+    "drawing the plots and the report",
+    "writing analysis.rrd",
+)
+
+
 def analyze_run(
     run_dir: str | Path,
     human: str | Path | HumanSequence | None = None,
     config: str | Path | AnalysisConfig | None = None,
     out_dir: str | Path | None = None,
     rerun: bool = True,
+    on_step: Callable[[str], None] | None = None,
 ) -> AnalysisResult:
     """Analyse the run folder ``run_dir`` and write the report.
 
@@ -245,17 +256,20 @@ def analyze_run(
     analysis series are written under the run's recording id to ``run_dir/analysis.rrd``, or to
     ``out_dir/analysis.rrd`` when ``out_dir`` is given (an analysis elsewhere leaves the run folder as it is).
     Returns the result, whose ``out_dir`` holds ``report.md``, ``report.html``, ``metrics.json`` and the PNG
-    plots.
+    plots. ``on_step`` is called with each of :data:`STEPS` as it begins (a progress display).
     """
+    step = on_step or (lambda _name: None)
     from analysis.report import write_report  # matplotlib loads only when a report is written
     from analysis.rerun_log import recording_identity, write_analysis_rrd  # and rerun only then
 
     cfg = config if isinstance(config, AnalysisConfig) else load_config(config)
+    step(STEPS[0])
     run = read_run(run_dir)
     if human is not None and not isinstance(human, HumanSequence):
         human = load_human(human, units=cfg.human.units, fps=cfg.human.fps)
     out = Path(out_dir) if out_dir is not None else run.path / "analysis"
     out.mkdir(parents=True, exist_ok=True)
+    step(STEPS[1])
     result = compute(run, cfg, human, out)
     rrd = (Path(out_dir) if out_dir is not None else run.path) / "analysis.rrd"
     if rerun:
@@ -266,7 +280,9 @@ def analyze_run(
             f"`{rec_id}`); `rerun {run.path / 'trial.rrd'} {rrd}` shows them with the "
             f"recording.{' ' + note + '.' if note else ''}"
         )
+    step(STEPS[2])
     write_report(result)
     if rerun:
+        step(STEPS[3])
         result.files["rrd"] = write_analysis_rrd(result, rrd)
     return result

@@ -6,6 +6,9 @@ not a terminal, so a log file gets no progress lines at all.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+
 from rich.console import Console
 from rich.progress import (
     BarColumn,
@@ -50,3 +53,21 @@ def frame_progress(console: Console | None = None, quiet: bool = False) -> Progr
         disable=quiet or not console.is_terminal,
         transient=False,
     )
+
+
+@contextmanager
+def named_steps(names: Sequence[str], console: Console | None = None) -> Iterator[Callable[[str], None]]:
+    """A bar over the steps ``names`` of a job that says which step it is in: yields the callback the job
+    calls with each step's name as the step begins (a name not in ``names`` is shown, not counted)."""
+    with step_progress(console) as progress:
+        bar = progress.add_task(names[0] if names else "", total=len(names))
+        begun: list[str] = []
+
+        def begin(name: str) -> None:
+            if name in names and name not in begun:
+                begun.append(name)
+            # drawn now: a step lasts seconds, the next timed redraw may come after it began the next
+            progress.update(bar, completed=max(len(begun) - 1, 0), description=name, refresh=True)
+
+        yield begin
+        progress.update(bar, completed=len(begun), description="done")

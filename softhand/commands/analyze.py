@@ -41,8 +41,9 @@ def run(args: argparse.Namespace) -> int:
     # lazy: only this command loads these, so `softhand --help` and the others start fast
     from analysis.errors import AnalysisError
     from analysis.human import generate_human_for_run, save_human
-    from analysis.pipeline import analyze_run
+    from analysis.pipeline import STEPS, analyze_run
     from analysis.recovery import check_run_folder
+    from softhand.progress import named_steps
 
     # a run cut off by a crash is said first, and its recording repaired (not with --out, which leaves
     # the run folder as it is)
@@ -54,7 +55,11 @@ def run(args: argparse.Namespace) -> int:
             raise AnalysisError("give either --human FILE or --generate-human, not both")
         human = save_human(generate_human_for_run(args.run), Path(args.run) / "human_generated.csv")
         print(f"generated human grasp: {human}")
-    result = analyze_run(args.run, human=human, config=args.config, out_dir=args.out, rerun=not args.no_rerun)
+    rerun = not args.no_rerun
+    with named_steps(STEPS if rerun else STEPS[:-1]) as on_step:  # a bar on a terminal only (stderr)
+        result = analyze_run(
+            args.run, human=human, config=args.config, out_dir=args.out, rerun=rerun, on_step=on_step
+        )
     m = result.metrics
     r = m["run"]
     print(

@@ -100,12 +100,14 @@ def analyse(run_dir: Path, config: Any = None) -> dict[str, Any]:
     """Analyse the run with a generated human grasp over the run's own stages; returns where the report is."""
     # lazy: only this command loads these, so `softhand --help` and the others start fast
     from analysis.human import generate_human_grasp
-    from analysis.pipeline import analyze_run
+    from analysis.pipeline import STEPS, analyze_run
     from analysis.runfolder import read_run
+    from softhand.progress import named_steps
 
     run = read_run(run_dir)
     human = generate_human_grasp(stages=run.stages(), fps=30.0, seed=0)
-    result = analyze_run(run_dir, human=human, config=config)
+    with named_steps(STEPS) as on_step:  # a bar on a terminal only (stderr)
+        result = analyze_run(run_dir, human=human, config=config, on_step=on_step)
     return {
         "report_html": str(result.report_html),
         "report_md": str(result.report_md),
