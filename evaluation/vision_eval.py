@@ -7,6 +7,7 @@ the seed and the conditions, so two detectors evaluated with the same arguments 
 from __future__ import annotations
 
 import math
+import textwrap
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -36,6 +37,15 @@ RECONSTRUCTED = (
 OUTLIER_DEG = 5.0  # a finger reported ok whose bending is off by more than this: confident and wrong
 
 
+def failure_kind(failure: str, width: int = 70) -> str:
+    """A failure's kind for the summary's counts: its text after the first ``:`` (where it names the
+    frame or finger) and before its figures in parentheses, cut at a word within ``width`` characters
+    (marked ``…``), never inside a word."""
+    if not failure:
+        return "unknown"
+    return textwrap.shorten(failure.split(":", 1)[-1].split("(")[0].strip(), width, placeholder=" …")
+
+
 @dataclass
 class _Errors:
     """The absolute errors gathered over the frames, per finger (degrees, mm) and per palm actuator."""
@@ -54,7 +64,7 @@ class _Errors:
         """One reconstructed frame against its true configuration and pose."""
         self.n_ok += int(result.ok)
         if not result.ok:
-            key = result.failure.split(":", 1)[-1].split("(")[0].strip()[:70] if result.failure else "unknown"
+            key = failure_kind(result.failure)
             self.reasons[key] = self.reasons.get(key, 0) + 1
         for name, ms in result.timings_ms.items():
             self.timings.setdefault(name, []).append(ms)

@@ -44,3 +44,17 @@ def test_eval_vision_pinhole_prints_the_orthographic_model_on_the_same_frames(ca
 def test_eval_vision_refuses_zero_frames(capsys):
     assert main(["eval-vision", "--frames", "0"]) == 2
     assert "--frames must be positive" in capsys.readouterr().err
+
+
+def test_a_long_failure_is_cut_at_a_word_and_marked() -> None:
+    from evaluation.vision_eval import failure_kind
+
+    long = (
+        "frame 3: F6 tip not found in enough views: the vice thumb's marker was hidden behind the bottle "
+        "in every mirror view that sees it (2 of 7 views)"
+    )
+    kind = failure_kind(long)
+    assert len(kind) <= 70 and kind.endswith(" …"), kind
+    assert long.split(":", 1)[1].strip().startswith(kind[:-2]), "whole words, from the start of the reason"
+    assert failure_kind("frame 9: F1 tip not found (0 views)") == "F1 tip not found"
+    assert failure_kind("") == "unknown"
