@@ -104,6 +104,11 @@ def make_factory(
     return factory
 
 
+def _rig_path(args: argparse.Namespace) -> Path:
+    """The rig file: ``--rig`` (with ``--sim`` the one the simulator serves; ``--sim-rig`` its old name)."""
+    return args.rig or (args.sim_rig if args.sim else None) or DEFAULT_RIG
+
+
 def run(args: argparse.Namespace) -> int:
     # lazy: only this command loads these, so `softhand --help` and the others start fast
     import hal
@@ -114,12 +119,11 @@ def run(args: argparse.Namespace) -> int:
     if args.sim:
         from sim.process import SimProcess
 
-        rig = args.rig or args.sim_rig or DEFAULT_RIG
-        sim = SimProcess(rig=rig, camera=vision, fps=args.fps, startup_timeout_s=30.0).start()
+        sim = SimProcess(rig=_rig_path(args), camera=vision, fps=args.fps, startup_timeout_s=30.0).start()
         config = sim.rig_config()  # the sim's rig file, pointed at the port it chose
         camera_source = args.camera or sim.endpoints.get("camera")
     else:
-        config = hal.load_rig(args.rig or DEFAULT_RIG)
+        config = hal.load_rig(_rig_path(args))
         camera_source = args.camera or (config.camera.source if config.camera is not None else None)
     calib = args.calib or (config.camera.calib if config.camera is not None else None)
     reconstructor = viewer = None
