@@ -35,6 +35,7 @@ COMMANDS: dict[str, str] = {
     "tui": "softhand.commands.tui",
     "schema": "softhand.commands.schema",
     "warm-up": "softhand.commands.warmup",
+    "completion": "softhand.commands.completion",
 }
 #: Subcommand modules, in the order ``softhand --help`` lists them.
 COMMAND_MODULES: tuple[str, ...] = tuple(dict.fromkeys(COMMANDS.values()))

@@ -55,6 +55,11 @@ EXAMPLES: dict[str, list[tuple[str, str]]] = {
             "the pinhole calibration, the hand frame from a rest frame",
         ),
     ],
+    "completion": [
+        ("softhand completion bash > ~/.local/share/bash-completion/completions/softhand", "bash"),
+        ("softhand completion zsh > ~/.zfunc/_softhand", "zsh, with ~/.zfunc on $fpath before compinit"),
+        ("softhand completion fish > ~/.config/fish/completions/softhand.fish", "fish"),
+    ],
     "compare": [
         (f"softhand compare {RUN} recon", "a run against its re-processing"),
         ("softhand compare recon_old recon_new --out diff --json", "two reconstructions, as JSON"),
