@@ -22,7 +22,7 @@ from analysis.errors import AnalysisError
 from checked import FileProblems, read_text
 from kinematics.names import CHANNELS, FINGERS, PALM, frame_columns
 
-EVENT_KINDS = ("state", "step", "mark", "fault", "info")
+EVENT_KINDS = ("state", "step", "mark", "fault", "info", "angle")
 
 
 #: The failure of a frame inserted for a row frames.csv does not have (a frame number it skipped).

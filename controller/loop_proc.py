@@ -5,7 +5,8 @@ can take its time (the other side, :class:`controller.loop_runner.ProcessRunner`
 Started as ``python -m controller.loop_proc CMD_FD DATA_FD`` by the front (:func:`main`; :func:`serve` runs
 it), on two one-way pipes:
 
-- commands in (``("cmd", id, name, args)``, ``("angles", {name: deg})``), read by this process's main
+- commands in (``("cmd", id, name, args)``, ``("angles", {name: deg})``, ``("poses", θ (6,),
+  capture_ns, arrival_ns)``), read by this process's main
   thread and run on the loop as :class:`controller.runner.TrialRunner` runs any command;
 - everything out in batches (a list of tuples, in the order they happened), sent by a thread of its own so
   the loop only appends to a queue and never waits for the pipe: ``("ev", Event)``, ``("h", t_ns,
@@ -124,6 +125,9 @@ class LoopServer:
         if kind == "angles":
             self.runner._machine.angles.update(message[1])
             return
+        if kind == "poses":
+            self.runner.angle.offer(*message[1:])
+            return
         _, ident, name, args = message
         try:
             value = self.command(name, args)
@@ -144,6 +148,8 @@ class LoopServer:
             return m.t0_ns
         if name == "set_manual":
             return run(lambda: m.set_manual(*args))
+        if name == "set_manual_angle":
+            return run(lambda: m.set_manual_angle(*args))
         if name == "stats":
             return r.stats()
         simple = {

@@ -7,7 +7,8 @@ abort, estop, clear_fault, set_manual, wait, close); it opens the rig in the loo
 config instead of taking an open rig. Here: the run folder and its recorder, the camera and the online
 reconstruction, the event bus. From the loop: every event, every cycle's sample (recorded, and kept for
 pairing frames with pressures), the moment a trial ends. To the loop: the commands and the latest
-reconstructed angles (for ``wait until`` conditions).
+reconstructed angles (for ``wait until`` conditions) and the poses with their capture times (for the angle
+controller, which runs in the loop's process beside the program: docs/controller.md, "Angle control").
 
 If the loop's process dies, this side latches FAULT (the device watchdog vents the rig: nobody feeds it)
 and finishes the run folder; if this process dies, the loop's process vents, closes the rig and exits.
@@ -21,6 +22,8 @@ import threading
 import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
+
+import numpy as np
 
 from controller import events as ev
 from controller.errors import ControllerError
@@ -74,8 +77,10 @@ class ProcessRunner:
         flush_interval_s: float = 0.2,
         start_timeout_s: float = 60.0,
         live_url: str | None = None,
+        laws: dict[str, Any] | None = None,
     ) -> None:
         self.config = rig_config
+        self.laws = laws  # the loop's process runs the angle controller on them (None: nominal)
         rate = rate_hz or (trial.rate_hz if trial else None) or rig_config.control_rate_hz or 100.0
         if not 1.0 <= rate <= 2000.0:
             raise ControllerError(f"control rate {rate:g} Hz is outside 1..2000 Hz")
@@ -87,6 +92,7 @@ class ProcessRunner:
             "margin_kpa": margin_kpa,
             "loop_watchdog_s": self.loop_watchdog_s,
             "trigger_fps": trigger_fps,
+            "laws": laws,
         }
         self.camera = camera
         self.reconstructor = reconstructor
@@ -209,7 +215,7 @@ class ProcessRunner:
     def load(self, trial: Trial, program: list[Action] | None = None) -> None:
         """IDLE/DONE/ABORTED → ARMED (see :meth:`controller.runner.TrialRunner.load`)."""
         if program is None:
-            trial.validate(self.config)
+            trial.validate(self.config, self.laws)
             program = compile_program(trial)
         trial.check_waits(online=self.camera is not None and self.reconstructor is not None)
         self.finished.wait(30.0)  # the previous run folder is closing; let it finish first
@@ -279,6 +285,14 @@ class ProcessRunner:
         if not (math.isfinite(kpa) and lo <= kpa <= hi):
             raise ValueError(f"{channel} = {kpa} kPa is outside its limits [{lo:g}, {hi:g}] kPa")
         self._link.call("set_manual", i, kpa)
+
+    def set_manual_angle(self, finger: str, deg: float | None) -> None:
+        """IDLE only: hold ``finger`` at ``deg`` degrees under angle control (None: release it);
+        see :meth:`controller.runner.TrialRunner.set_manual_angle`."""
+        from controller.runner import angle_controller, check_manual_angle
+
+        k, value = check_manual_angle(self.config, angle_controller(self.config, self.laws), finger, deg)
+        self._link.call("set_manual_angle", k, value)
 
     def wait(self, timeout_s: float | None = None, states: tuple[RunnerState, ...] = FINISHED_STATES) -> bool:
         """Block the caller until the runner is in one of ``states`` and the run folder is written."""
@@ -391,6 +405,9 @@ class ProcessRunner:
                 angles[f"{pname}_phi_deg"] = float(record.palm_deg[j])
         if angles:
             self._link.send(("angles", angles))
+        if record.ok or np.isfinite(record.theta_deg).any():
+            capture_ns = self._t0_ns + int(record.time_s * 1e9)
+            self._link.send(("poses", record.theta_deg.copy(), capture_ns, time.monotonic_ns()))
         self.bus.publish(
             ev.FrameResult(
                 record.time_s,

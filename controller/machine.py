@@ -5,7 +5,9 @@ the runner's lock, on the loop thread or, while no loop runs, on the caller's
 (:class:`controller.runner.TrialRunner` is the thread-safe front: it queues commands and keeps the schedule). One control cycle (:meth:`StateMachine.cycle`):
 
 1. read all nine pressures and check the interlocks (:class:`controller.cycle.ControlCycle`);
-2. advance the trial program (:class:`controller.player.ProgramPlayer`) to get the target setpoints;
+2. advance the trial program (:class:`controller.player.ProgramPlayer`) to get the target setpoints; the
+   fingers under angle control (the program's angle steps, IDLE's manual angles) get theirs from the angle
+   controller (:class:`controller.angle.AngleController`) on the latest poses;
 3. shape, control and write them — or, in a vented state, keep the rig vented and feed its watchdog;
 4. record the cycle (samples.csv, rerun) and publish a decimated :class:`~controller.events.Sample`.
 
@@ -22,7 +24,9 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from actuation import Branch
 from controller import events as ev
+from controller.angle import AngleController, AngleOutput
 from controller.control import ChannelController
 from controller.cycle import Actuation, ControlCycle, Notice
 from controller.errors import ControllerError
@@ -35,7 +39,7 @@ from controller.sync import SampleHistory
 from controller.timing import LoopTiming
 from controller.trial import ChannelControl, Trial
 from hal.config import RigConfig
-from kinematics.names import CHANNELS
+from kinematics.names import CHANNELS, FINGERS
 from vision.frame_record import FrameRecord
 
 if TYPE_CHECKING:  # annotations only: the loop's own process records and sees no camera (start-up time)
@@ -84,8 +88,10 @@ class StateMachine:
         settings: MachineSettings,
         clock: Callable[[], int],
         in_loop: Callable[[], bool],
+        angle: AngleController | None = None,
     ) -> None:
         self.config = config
+        self.angle = angle  # None: no angle control (a rig without laws: a unit test's)
         self.io = io
         self.bus = bus
         self.history = history
@@ -100,6 +106,7 @@ class StateMachine:
         self.program: list[Action] = []
         self.player = ProgramPlayer([])
         self.manual: np.ndarray | None = None  # IDLE's manual setpoints (9,) kPa; None: vented
+        self.manual_angles = np.full(len(FINGERS), np.nan)  # IDLE's manual angle targets (6,) deg
         self._last_event_s: float | None = None  # the time of the last event (see _ordered)
         self._last_event_base: int | None = None
         self.pause_requested = False
@@ -128,6 +135,7 @@ class StateMachine:
         self.trial = trial
         self.program = program
         self.manual = None
+        self.manual_angles[:] = np.nan
         self.set_state(RunnerState.ARMED, f"loaded {trial.name}")
 
     def request_pause(self) -> None:
@@ -149,6 +157,7 @@ class StateMachine:
             self.end_trial()
         elif self.state is RunnerState.IDLE:
             self.manual = None
+            self.manual_angles[:] = np.nan
             self.vent()
 
     def close(self) -> None:
@@ -179,6 +188,20 @@ class StateMachine:
             self.manual = np.zeros(N)
             self.io.release_vent()
         self.manual[i] = kpa
+        if CHANNELS[i] in FINGERS:
+            self.manual_angles[FINGERS.index(CHANNELS[i])] = np.nan
+
+    def set_manual_angle(self, k: int, deg: float) -> None:
+        """IDLE only: hold finger ``k`` (FINGERS index) at ``deg`` under angle control (NaN: release it
+        to the manual pressure it holds)."""
+        if self.state is not RunnerState.IDLE:
+            raise ControllerError(f"manual angles only in IDLE (state is {self.state.value})")
+        if self.angle is None:
+            raise ControllerError("this runner has no angle controller (no pressure → angle laws)")
+        if self.manual is None:
+            self.manual = np.zeros(N)
+            self.io.release_vent()
+        self.manual_angles[k] = deg
 
     # -- trial begin / end ----------------------------------------------------------------------------
     def begin(self, recorder: Recorder | None, run_dir: Path | None) -> None:
@@ -192,6 +215,9 @@ class StateMachine:
         self.timing.reset()
         self.angles = {}
         self.player = ProgramPlayer(self.program)
+        self.manual_angles[:] = np.nan
+        if self.angle is not None:
+            self.angle.reset()
         self.pause_requested = False
         self.io.reset(channel_controller(self.config, trial))
         self.recorder = recorder
@@ -210,6 +236,7 @@ class StateMachine:
     def end_trial(self) -> None:
         """A trial reached DONE/ABORTED/FAULT; the finisher closes its folder after this cycle."""
         self.manual = None
+        self.manual_angles[:] = np.nan
         if self.recorder is None:
             self.finished.set()
 
@@ -256,6 +283,7 @@ class StateMachine:
         self.notify(reading.notices)
         t_s = (now - (self.t0_ns if running else self.loop_t0_ns)) / 1e9
         target = self._target(t_s, reading.kpa)
+        self._angles(now, dt, target, reading.kpa)
         if reading.trip is not None and self.state is not RunnerState.FAULT:
             self.trip(reading.trip)
         act = self.io.actuate(target, reading.measured, dt, regulate=running, vented=not self.pressurised())
@@ -281,8 +309,41 @@ class StateMachine:
             return self.manual
         return np.zeros(N)
 
+    def _estimates(self) -> dict[str, float]:
+        """Each finger's θ by its law at the pressure its channel holds (loading branch): where an angle
+        ramp starts before any pose."""
+        if self.angle is None:
+            return {}
+        held = self.player.target
+        return {
+            f"{lp.name}_theta_deg": lp.law.theta_deg(float(held[CHANNELS.index(lp.name)]), Branch.LOADING)
+            for lp in self.angle.loops
+        }
+
+    def _angles(self, now: int, dt: float, target: np.ndarray, p: np.ndarray | None) -> None:
+        """The fingers under angle control: their pressures into ``target`` (the player's or the manual
+        setpoints, so they hold them when control ends); notes logged and recorded; a vision loss trips."""
+        if self.angle is None:
+            return
+        if self.state in ACTIVE_STATES:
+            angles = self.player.angle_target
+        elif self.state is RunnerState.IDLE and self.manual is not None:
+            angles = self.manual_angles
+        else:
+            angles = np.full(len(FINGERS), np.nan)
+        out: AngleOutput = self.angle.update(now, dt, angles, target, p)
+        for k, kpa in enumerate(out.kpa):
+            if np.isfinite(kpa):
+                target[CHANNELS.index(FINGERS[k])] = kpa
+        for note in out.notes:
+            self.log("warning" if note.kind in ("blocked", "pose-hold") else "info", note.message)
+            if self.recorder is not None:
+                self.recorder.event(self.now_s(), "angle", f"{note.finger}:{note.kind}", note.message)
+        if out.trip is not None and self.state is not RunnerState.FAULT:
+            self.trip(Trip(out.trip))
+
     def _play(self, t_s: float, p: np.ndarray | None) -> None:
-        out = self.player.step(t_s, p, self.angles, self.pause_requested)
+        out = self.player.step(t_s, p, self.angles, self.pause_requested, self._estimates())
         label = ""
         for e in out.events:
             if isinstance(e, ev.Log):
@@ -357,6 +418,7 @@ class StateMachine:
             self.recorder.event(t_s, "fault", trip.channel or "runner", trip.reason)
         self.set_state(RunnerState.FAULT, trip.reason)
         self.manual = None
+        self.manual_angles[:] = np.nan
         if was_in_trial:
             self.end_trial()
 

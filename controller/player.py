@@ -4,7 +4,12 @@ No threads, no rig, no clock of its own: the caller hands it the trial time, the
 the latest reconstructed angles once per control cycle and gets back the target setpoints, (9,) kPa in
 :data:`kinematics.names.CHANNELS` order, and what happened (steps started, marks passed, waits met). A
 set or ramp interpolates linearly from the target at its start; a hold keeps the target; a wait holds
-until its condition is met or its timeout passes. Zero-time actions (marks, instant sets, met waits)
+until its condition is met or its timeout passes. An angle step moves the fingers' angle targets
+(:attr:`ProgramPlayer.angle_target`, (6,) degrees, NaN for a finger under pressure control) the same way,
+from the finger's previous angle target, else its latest reconstructed θ, else at once; the caller turns
+them into pressures (:mod:`controller.angle`) and writes those back into :attr:`ProgramPlayer.target`, so a
+later set or ramp starts from the pressure the finger holds. A set or ramp naming a finger's channel hands
+it back to pressure control. Zero-time actions (marks, instant sets, met waits)
 complete in the same cycle. The step boundary, where a pause takes effect, is the end of an action.
 """
 
@@ -19,7 +24,7 @@ import numpy as np
 from controller import events as ev
 from controller.program import Action
 from controller.safety import Trip
-from kinematics.names import CHANNELS
+from kinematics.names import CHANNELS, FINGERS
 
 #: The zero-time actions one cycle may run, so a program of only marks cannot spin one cycle for ever.
 MAX_ACTIONS_PER_CYCLE = 1000
@@ -50,6 +55,10 @@ class ProgramPlayer:
         self._t0 = 0.0
         self._from = np.zeros(len(CHANNELS))
         self._to = np.zeros(len(CHANNELS))
+        self.angle_target = np.full(len(FINGERS), np.nan)  # (6,) degrees; NaN: pressure control
+        self._angle_from = self.angle_target.copy()
+        self._angle_to = self.angle_target.copy()
+        self._estimate: Mapping[str, float] = {}
 
     @property
     def finished(self) -> bool:
@@ -65,19 +74,23 @@ class ProgramPlayer:
         pressures_kpa: np.ndarray | None,
         angles_deg: Mapping[str, float] | None = None,
         pause_at_boundary: bool = False,
+        estimate_deg: Mapping[str, float] | None = None,
     ) -> PlayerOutput:
         """Advance to ``t_s`` (s since the trial started). ``pressures_kpa`` (9,) or None (no reading);
         ``angles_deg`` by signal name (``F1_theta_deg``, ...); ``pause_at_boundary``: stop at the next
-        step boundary and report ``paused``."""
+        step boundary and report ``paused``; ``estimate_deg``: where an angle ramp of a finger without a
+        previous angle target starts when no pose is known (by signal name, e.g. the law's θ at the held
+        pressure)."""
         out = PlayerOutput(self.target)
         angles = angles_deg or {}
+        self._estimate = estimate_deg or {}
         for _ in range(MAX_ACTIONS_PER_CYCLE):
             if self.finished:
                 out.done = True
                 break
             action = self.program[self.index]
             if not self._started:
-                self._start(action, t_s, out.events)
+                self._start(action, t_s, out.events, angles)
             if not self._run(action, t_s - self._t0, pressures_kpa, angles, out):
                 break
             self.index += 1
@@ -88,13 +101,23 @@ class ProgramPlayer:
         out.target = self.target
         return out
 
-    def _start(self, action: Action, t_s: float, events: list[ev.Event]) -> None:
+    def _start(self, action: Action, t_s: float, events: list[ev.Event], angles: Mapping[str, float]) -> None:
         self._started = True
         self._t0 = t_s
         self._from = self.target.copy()
         self._to = self.target.copy()
         for name, kpa in action.step.pressures_kpa.items():
             self._to[CHANNELS.index(name)] = kpa
+            if name in FINGERS:  # back to pressure control, from the pressure it holds
+                self.angle_target[FINGERS.index(name)] = math.nan
+        self._angle_from = self.angle_target.copy()
+        self._angle_to = self.angle_target.copy()
+        for name, deg in action.step.angles_deg.items():
+            k = FINGERS.index(name)
+            if not math.isfinite(self._angle_from[k]):
+                key = f"{name}_theta_deg"
+                self._angle_from[k] = angles.get(key, self._estimate.get(key, deg))
+            self._angle_to[k] = deg
         events.append(ev.StepStarted(t_s, action.index, action.kind, action.describe()))
         if action.kind == "mark":
             events.append(ev.Mark(t_s, action.step.name))
@@ -115,6 +138,10 @@ class ProgramPlayer:
                 return True
             f = min(max(elapsed / action.duration_s, 0.0), 1.0)
             self.target = self._from + (self._to - self._from) * f
+            return elapsed >= action.duration_s
+        if kind == "angle":
+            f = min(max(elapsed / action.duration_s, 0.0), 1.0) if action.duration_s > 0 else 1.0
+            self.angle_target = self._angle_from + (self._angle_to - self._angle_from) * f
             return elapsed >= action.duration_s
         if kind == "hold":
             return elapsed >= action.duration_s

@@ -56,7 +56,7 @@ from vision.frame_record import FrameRecord, frame_outcome, frame_row, frames_ta
 from vision.rerun_log import FrameLogger, open_recording
 
 APPLICATION_ID = "softhand"
-EVENT_KINDS = ("state", "step", "mark", "fault", "info")
+EVENT_KINDS = ("state", "step", "mark", "fault", "info", "angle")
 STATE_CODES = {s: i for i, s in enumerate(RunnerState)}
 
 
@@ -204,6 +204,11 @@ class Recorder:
             self._t0.seen(t_s)
         if kind == "fault":
             self.faults.append({"time_s": round(t_s, 6), "reason": detail or name})
+        if kind == "angle":  # blocked fingers, vision-loss holds: in the summary's angle_control
+            control = self.extra.setdefault("angle_control", {"blocked": [], "notes": []})
+            finger, _, what = name.partition(":")
+            note = {"time_s": round(t_s, 6), "finger": finger, "kind": what, "message": detail}
+            control["blocked" if what == "blocked" else "notes"].append(note)
         self._events.append((t_s, kind, name, detail))
 
     def expect(self, frame: int) -> None:

@@ -29,6 +29,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from controller import events as ev
+from controller.angle import AngleController, AngleSettings
 from controller.cycle import ControlCycle, Notice
 from controller.devices import Camera, Reconstructor
 from controller.errors import ControllerError, TrialError
@@ -65,6 +66,8 @@ class TrialRunner:
     output at this rate while a trial runs. ``truth``: a callable ``(outcomes) -> dict`` giving
     ground-truth figures for the summary (simulator). ``program``: ``trial`` compiled (see :meth:`load`).
     ``live_url``: a live rerun viewer's gRPC address (:class:`vision.rerun_viewer.LiveViewer`).
+    ``laws``: each channel's pressure → angle law (:class:`actuation.PressureAngleLaw`, by channel name)
+    for angle control; None: :func:`actuation.nominal_laws`.
     """
 
     def __init__(
@@ -92,6 +95,7 @@ class TrialRunner:
         history: SampleHistory | None = None,
         hand_off: Callable[[RunnerState, str | None, float, dict[str, Any]], None] | None = None,
         live_url: str | None = None,
+        laws: dict[str, Any] | None = None,
     ) -> None:
         self.rig = rig
         self.config = rig_config
@@ -115,8 +119,9 @@ class TrialRunner:
             self.rate_hz, max(1, round(self.rate_hz / sample_event_hz)), trigger_fps, truth, hand_off
         )
         self._io = ControlCycle(rig, self.safety, channel_controller(rig_config))
+        self.angle = angle_controller(rig_config, laws)
         self._machine = StateMachine(
-            rig_config, self._io, self.bus, self.history, settings, clock, self._in_loop
+            rig_config, self._io, self.bus, self.history, settings, clock, self._in_loop, self.angle
         )
         self.loop_watchdog_s = float(loop_watchdog_s or rig_config.loop_watchdog_s)
         self._watchdog = LoopWatchdog(self.loop_watchdog_s, self._loop_stalled)
@@ -224,7 +229,7 @@ class TrialRunner:
         compiled here (raises :class:`TrialError`); with it, the caller has done both, once
         (``load_trial(path, rig_config)``, then :func:`controller.program.compile_program`)."""
         if program is None:
-            trial.validate(self.config)
+            trial.validate(self.config, {lp.name: lp.law for lp in self.angle.loops})
             program = compile_program(trial)
         trial.check_waits(online=self.camera is not None and self.reconstructor is not None)
         self._machine.finished.wait(30.0)  # the previous run folder is closing; let it finish first
@@ -280,6 +285,12 @@ class TrialRunner:
         if not (math.isfinite(kpa) and lo <= kpa <= hi):
             raise ValueError(f"{channel} = {kpa} kPa is outside its limits [{lo:g}, {hi:g}] kPa")
         self._run_command(lambda: self._machine.set_manual(i, kpa))
+
+    def set_manual_angle(self, finger: str, deg: float | None) -> None:
+        """IDLE only: hold ``finger`` at ``deg`` degrees under angle control (None: release it to the
+        pressure it holds). ValueError outside its reachable range or for an unknown finger."""
+        k, value = check_manual_angle(self.config, self.angle, finger, deg)
+        self._run_command(lambda: self._machine.set_manual_angle(k, value))
 
     def wait(self, timeout_s: float | None = None, states: tuple[RunnerState, ...] = FINISHED_STATES) -> bool:
         """Block the caller until the runner is in one of ``states`` and the run folder is written."""
@@ -414,6 +425,8 @@ class TrialRunner:
 
     def _frame_done(self, record: FrameRecord) -> None:
         """From the reconstruction worker: keep the angles for wait conditions, publish the result."""
+        capture_ns = self._machine.t0_ns + int(record.time_s * 1e9)
+        self.angle.offer(record.theta_deg, capture_ns, time.monotonic_ns())
         angles = self._machine.angles
         for i, f in enumerate(FINGERS):
             if math.isfinite(record.theta_deg[i]):
@@ -432,6 +445,33 @@ class TrialRunner:
                 record.latency_ms,
             )
         )
+
+
+def angle_controller(rig_config: RigConfig, laws: dict[str, Any] | None) -> AngleController:
+    """The angle controller of a runner on ``rig_config`` with ``laws`` (None: the nominal laws)."""
+    from actuation import nominal_laws
+
+    settings = AngleSettings(pose_hold_s=rig_config.pose_hold_s, pose_fault_s=rig_config.pose_fault_s)
+    p_min, p_max = rig_config.limit_arrays
+    return AngleController(laws or nominal_laws(), p_min, p_max, settings)
+
+
+def check_manual_angle(
+    rig_config: RigConfig, angle: AngleController | None, finger: str, deg: float | None
+) -> tuple[int, float]:
+    """``finger``'s index and ``deg`` (NaN for None) once checked against its reachable range."""
+    from controller.trial import reachable_deg
+
+    if finger not in FINGERS:
+        raise ValueError(f"unknown finger {finger!r}; angle control is for {', '.join(FINGERS)}")
+    k = FINGERS.index(finger)
+    if deg is None:
+        return k, math.nan
+    laws = {lp.name: lp.law for lp in angle.loops} if angle is not None else None
+    lo, hi, why = reachable_deg(finger, rig_config, laws)
+    if not (math.isfinite(deg) and lo <= deg <= hi):
+        raise ValueError(f"{finger} = {deg}° is outside its reachable range [{lo:.1f}, {hi:.1f}]° ({why})")
+    return k, float(deg)
 
 
 def stall_reason(seconds: float) -> str:

@@ -24,7 +24,11 @@ The format (``examples/trials/`` holds complete files)::
     [[steps]]
     kind = "ramp"                        # the same with a required duration_s
     [[steps]]
-    kind = "hold"                        # keep the setpoints for duration_s
+    kind = "angle"                       # fingers to bending angles θ (degrees), under closed-loop control
+    angles_deg = { F2 = 40 }             # F1..F6; at once or over ramp_s (or duration_s, as in a ramp)
+    ramp_s = 1.0
+    [[steps]]
+    kind = "hold"                        # keep the setpoints (and the angle targets) for duration_s
     duration_s = 2.0
     [[steps]]
     kind = "wait"                        # until a condition holds, at most timeout_s
@@ -35,16 +39,22 @@ The format (``examples/trials/`` holds complete files)::
     kind = "repeat"                      # its own [[steps.steps]], count times
     count = 3
 
+A finger stays under angle control (:mod:`controller.angle`: feed-forward from the inverse of its
+pressure → angle law, a slow outer loop on the reconstructed θ) from its angle step until a ``set`` or
+``ramp`` names its channel again, which hands it back to pressure control from the pressure it holds.
+
 This module holds the data types only; :mod:`controller.trial_file` reads and checks a file into them
 (every error names the file, the line and the step: ``trial.toml:14: step 3 (ramp): ...``) and compiles
 the program once. Validation against a rig (:meth:`Trial.validate`) checks pressures against each
 channel's limits and ramps against its slew limit, so a trial that would trip is refused before a valve
-moves.
+moves, and every angle against each finger's reachable range (the kinematic θ range and the angles its
+law reaches within the channel's pressure limits).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -89,6 +99,7 @@ class Step:
     label: str
     line: int | None
     pressures_kpa: dict[str, float] = field(default_factory=dict)
+    angles_deg: dict[str, float] = field(default_factory=dict)
     duration_s: float = 0.0
     condition: Condition | None = None
     timeout_s: float = 0.0
@@ -107,6 +118,9 @@ class Step:
             return f"set {p} kPa" + (f" over {self.duration_s:g} s" if self.duration_s else "")
         if self.kind == "ramp":
             return f"ramp {p} kPa over {self.duration_s:g} s"
+        if self.kind == "angle":
+            a = ", ".join(f"{f} {v:g}°" for f, v in self.angles_deg.items())
+            return f"angle {a}" + (f" over {self.duration_s:g} s" if self.duration_s else "")
         if self.kind == "hold":
             return f"hold {self.duration_s:g} s"
         if self.kind == "wait":
@@ -202,9 +216,11 @@ class Trial:
                 )
         return self
 
-    def validate(self, rig: Any) -> Trial:
-        """Check every pressure against ``rig`` (a :class:`hal.RigConfig`) limits and every ramp against its
-        slew limit; raises :class:`TrialError` naming the line and step. Returns ``self``."""
+    def validate(self, rig: Any, laws: Mapping[str, Any] | None = None) -> Trial:
+        """Check every pressure against ``rig`` (a :class:`hal.RigConfig`) limits, every ramp against its
+        slew limit and every angle against the finger's reachable range (:func:`reachable_deg` with
+        ``laws``, by channel; None: the nominal laws); raises :class:`TrialError` naming the line and
+        step. Returns ``self``."""
         path = str(self.path)
         if not self.program:
             # the slew check walks the compiled program: a trial without one cannot be checked
@@ -225,11 +241,14 @@ class Trial:
                         line,
                         f"{step.label} ({step.kind})",
                     )
+        self._check_angles(rig, laws)
         # ramp rates need the setpoints before each ramp: walk the program as the runner will
         current = {c: 0.0 for c in CHANNELS}
         for action in self.program:
             if action.kind in ("set", "ramp") and action.duration_s > 0:
                 for name, kpa in action.step.pressures_kpa.items():
+                    if not math.isfinite(current[name]):
+                        continue  # it held an angle: the pressure it starts from is known only then
                     rate = abs(kpa - current[name]) / action.duration_s
                     slew = limits[name].max_slew_kpa_s
                     if rate > slew * (1 + 1e-9):
@@ -244,4 +263,47 @@ class Trial:
                         )
             for name, kpa in action.step.pressures_kpa.items():
                 current[name] = kpa
+            for name in action.step.angles_deg:
+                current[name] = math.nan
         return self
+
+    def _check_angles(self, rig: Any, laws: Mapping[str, Any] | None) -> None:
+        steps = [s for s in self.walk() if s.angles_deg]
+        if not steps:
+            return
+        for step in steps:
+            for name, deg in step.angles_deg.items():
+                lo, hi, why = reachable_deg(name, rig, laws)
+                if not lo <= deg <= hi:
+                    line = step.key_lines.get(
+                        f"angles_deg.{name}", step.key_lines.get("angles_deg", step.line)
+                    )
+                    raise TrialError(
+                        f"angles_deg.{name} = {deg:g}° is outside {name}'s reachable range "
+                        f"[{lo:.1f}, {hi:.1f}]° ({why}); choose an angle inside it",
+                        str(self.path),
+                        line,
+                        f"{step.label} ({step.kind})",
+                    )
+
+
+def reachable_deg(finger: str, rig: Any, laws: Mapping[str, Any] | None = None) -> tuple[float, float, str]:
+    """The angles (degrees) ``finger`` can be held at on ``rig``: the kinematic θ range intersected with
+    what its law (``laws[finger]``, default :func:`actuation.nominal_laws`) reaches within the channel's
+    pressure limits, on the branch that reaches least (the unloading branch at p_min, the loading one at
+    p_max), so a target inside is reachable from either side. Also the reason in words, for errors."""
+    from actuation import Branch, nominal_laws
+    from kinematics.geometry import HandGeometry
+
+    geometry = HandGeometry()
+    g_lo, g_hi = geometry.fingers[FINGERS.index(finger)].theta_range_deg
+    law = (laws or nominal_laws(geometry))[finger]
+    ch = rig.channel(finger)
+    l_lo = law.theta_deg(ch.p_min_kpa, Branch.UNLOADING)
+    l_hi = law.theta_deg(ch.p_max_kpa, Branch.LOADING)
+    why = (
+        f"θ range [{g_lo:g}, {g_hi:g}]° of the hand's geometry; its pressure → angle law reaches"
+        f" [{l_lo:.1f}, {l_hi:.1f}]° within [{ch.p_min_kpa:g}, {ch.p_max_kpa:g}] kPa "
+        f"({rig.path} channels.{finger})"
+    )
+    return max(g_lo, l_lo), min(g_hi, l_hi), why

@@ -18,8 +18,9 @@ from controller.trial_schema import CONDITION, STEP_KINDS, ChannelGains, Control
 from kinematics.names import CHANNELS
 
 
-def load_trial(path: str | Path, rig: Any = None) -> Trial:
-    """Read and check a trial.toml; with ``rig`` (a :class:`hal.RigConfig`) also against its limits."""
+def load_trial(path: str | Path, rig: Any = None, laws: Any = None) -> Trial:
+    """Read and check a trial.toml; with ``rig`` (a :class:`hal.RigConfig`) also against its limits and
+    the fingers' reachable angles (``laws`` by channel; None: the nominal laws)."""
     path = Path(path)
     try:
         text = read_text(path, "trial (trial.toml)")
@@ -27,10 +28,10 @@ def load_trial(path: str | Path, rig: Any = None) -> Trial:
         raise TrialError(f"cannot read the trial file ({exc.strerror}); check the path", str(path)) from None
     except FileProblems as exc:
         raise _error(exc.problems, {}) from None
-    return parse_trial(text, path, rig)
+    return parse_trial(text, path, rig, laws)
 
 
-def parse_trial(text: str, path: str | Path = "<trial.toml>", rig: Any = None) -> Trial:
+def parse_trial(text: str, path: str | Path = "<trial.toml>", rig: Any = None, laws: Any = None) -> Trial:
     """Check the text of a trial.toml (``path`` names it in errors); with ``rig`` also against its
     limits. Raises :class:`TrialError` listing every problem, the first one's line and step on it."""
     path = Path(path)
@@ -42,7 +43,7 @@ def parse_trial(text: str, path: str | Path = "<trial.toml>", rig: Any = None) -
         raise _error(exc.problems, data) from None
     trial = _Builder(path, text).trial(model)
     if rig is not None:
-        trial.validate(rig)
+        trial.validate(rig, laws)
     return trial
 
 
@@ -126,6 +127,12 @@ class _Builder:
                     keys["duration_s"] = keys.get("ramp_s", line or 0)
                 return Step(pressures_kpa=pressures, duration_s=s.ramp_s, key_lines=keys, **common)
             return Step(pressures_kpa=pressures, duration_s=s.duration_s, key_lines=keys, **common)
+        if s.kind == "angle":
+            angles = {f: float(v) for f, v in s.angles_deg if v is not None}
+            for key in ("ramp_s", "duration_s"):
+                if key in s.model_fields_set:
+                    keys["duration_s"] = keys.get(key, line or 0)
+            return Step(angles_deg=angles, duration_s=s.seconds, key_lines=keys, **common)
         if s.kind == "hold":
             return Step(duration_s=s.duration_s, key_lines=keys, **common)
         if s.kind == "wait":

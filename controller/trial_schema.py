@@ -14,9 +14,9 @@ from pydantic import AfterValidator, BeforeValidator, Field, ValidationInfo, cre
 
 from checked import Strict
 from controller.trial import condition_signals
-from kinematics.names import CHANNELS
+from kinematics.names import CHANNELS, FINGERS
 
-STEP_KINDS: tuple[str, ...] = ("set", "ramp", "hold", "wait", "mark", "repeat")
+STEP_KINDS: tuple[str, ...] = ("set", "ramp", "angle", "hold", "wait", "mark", "repeat")
 CONTROL_MODES: tuple[str, ...] = ("pass-through", "pid")
 MAX_REPEAT = 10_000
 MAX_DURATION_S = 24 * 3600.0
@@ -74,6 +74,24 @@ class _Pressures(Strict):
 Pressures = create_model("Pressures", __base__=_Pressures, **{c: (float | None, None) for c in CHANNELS})
 
 
+class _Angles(Strict):
+    unknown: ClassVar[str] = "unknown finger (angle steps command F1..F6)"
+
+    @model_validator(mode="after")
+    def _not_empty(self) -> _Angles:
+        if not self.model_fields_set:
+            raise ValueError("angles_deg must be a non-empty table of finger = degrees")
+        for name in self.model_fields_set:
+            v = getattr(self, name)
+            if v is not None and not math.isfinite(v):
+                raise ValueError(f"angles_deg.{name} = {v} is not a finite angle in degrees")
+        return self
+
+
+#: ``angles_deg = { F2 = 40, ... }``: the bending angle θ (degrees) per finger, any subset of FINGERS.
+Angles = create_model("Angles", __base__=_Angles, **{f: (float | None, None) for f in FINGERS})
+
+
 class _Step(Strict):
     description: str = ""
 
@@ -88,6 +106,25 @@ class RampStep(_Step):
     kind: Literal["ramp"]
     pressures_kpa: Pressures  # type: ignore[valid-type]
     duration_s: Duration
+
+
+class AngleStep(_Step):
+    """Fingers to angles, at once or over ``ramp_s`` (``duration_s`` is the same, as in a ramp step)."""
+
+    kind: Literal["angle"]
+    angles_deg: Angles  # type: ignore[valid-type]
+    ramp_s: Duration | None = None
+    duration_s: Duration | None = None
+
+    @model_validator(mode="after")
+    def _one_time(self) -> AngleStep:
+        if self.ramp_s is not None and self.duration_s is not None:
+            raise ValueError("give ramp_s or duration_s (the same thing for an angle step), not both")
+        return self
+
+    @property
+    def seconds(self) -> float:
+        return self.ramp_s if self.ramp_s is not None else (self.duration_s or 0.0)
 
 
 class HoldStep(_Step):
@@ -114,7 +151,7 @@ class RepeatStep(_Step):
 
 
 AnyStep = Annotated[
-    SetStep | RampStep | HoldStep | WaitStep | MarkStep | RepeatStep, Field(discriminator="kind")
+    SetStep | RampStep | AngleStep | HoldStep | WaitStep | MarkStep | RepeatStep, Field(discriminator="kind")
 ]
 RepeatStep.model_rebuild()
 

@@ -145,6 +145,8 @@ class RigConfig:
     sensor_timeout_s: float = 0.2
     loop_watchdog_s: float = 0.25
     control_rate_hz: float | None = None
+    pose_hold_s: float = 0.3
+    pose_fault_s: float = 1.5
     sim: dict[str, Any] = field(default_factory=dict)
     raw: dict[str, Any] = field(default_factory=dict)
 
@@ -244,6 +246,12 @@ class _Builder:
         status = StatusBits(s.register_, s.watchdog_tripped_bit, s.relief_open_bit, s.pump_on_bit)
         if len({status.watchdog_tripped, status.relief_open, status.pump_on}) != 3:
             self.fail(("status",), "watchdog_tripped_bit, relief_open_bit and pump_on_bit must differ")
+        if not m.rig.pose_hold_s < m.rig.pose_fault_s:
+            self.fail(
+                ("rig", "pose_fault_s"),
+                f"pose_fault_s = {m.rig.pose_fault_s:g} s must be longer than pose_hold_s = "
+                f"{m.rig.pose_hold_s:g} s (the hold comes first, then the fault)",
+            )
         w = m.watchdog
         config = RigConfig(
             path=self.path,
@@ -259,6 +267,8 @@ class _Builder:
             sensor_timeout_s=m.rig.sensor_timeout_s,
             loop_watchdog_s=m.rig.loop_watchdog_s,
             control_rate_hz=m.rig.control_rate_hz,
+            pose_hold_s=m.rig.pose_hold_s,
+            pose_fault_s=m.rig.pose_fault_s,
             sim=dict(m.sim),
             raw=self.data,
         )

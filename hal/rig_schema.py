@@ -25,6 +25,10 @@ class RigTable(Strict):
     #: the control loop's own watchdog: no cycle for this long vents and latches FAULT (s)
     loop_watchdog_s: Annotated[float, Field(ge=0.02, le=10.0)] = 0.25
     control_rate_hz: Positive | None = None
+    #: a finger under angle control with no pose for this long holds its pressure (s)
+    pose_hold_s: Annotated[float, Field(gt=0, le=60.0)] = 0.3
+    #: ... and for this long: FAULT, vented (s); more than pose_hold_s
+    pose_fault_s: Annotated[float, Field(gt=0, le=60.0)] = 1.5
 
 
 class TransportTable(Strict):

@@ -1,0 +1,382 @@
+"""Closed-loop bending-angle control: angle targets per finger in, pressure setpoints out.
+
+Units: angles θ in degrees, pressures gauge kPa, times ``time.monotonic_ns()`` (one clock for every process
+of the machine, so a pose's capture time from the camera's side compares with the loop's). Arrays of
+fingers are (6,) in :data:`kinematics.names.FINGERS` order; a finger's channel has the same name.
+
+Per finger under angle control (:class:`FingerLoop`), every control cycle:
+
+1. **Branch.** The hysteresis branch follows the commanded direction: a target rising → loading, falling →
+   unloading (a still target keeps the branch it is on).
+2. **Model.** The finger's law (:class:`actuation.PressureAngleLaw`) is run on the *measured* pressure:
+   its centre curve through a play operator of the law's half-width and its first-order lag give the angle
+   the law predicts now, kept for the last second (a pose is compared with the prediction at its own
+   capture time, so the camera's latency never reads as a model error).
+3. **Feed-forward.** The pressure is the law's inverse on the branch, ``p = law⁻¹(target − m̂ + i)``,
+   clipped to the channel's limits; the pressure loop below (the valve board's, or the trial's PID) and the
+   safety layer (limits, slew, interlocks) take it as any other setpoint.
+
+On every pose (the reconstructed θ, at most one per camera frame), the **outer loop**:
+
+- ``m = θ_pose − θ_model(t_capture)`` is the law's error at the finger's operating point; ``m̂`` follows it
+  with a first-order filter (integral action on the model error) of time constant
+  ``τ = outer_periods · (latency + frame period)``, both measured online from the poses (the latency as
+  arrival − capture, the period between captures), so the outer loop's bandwidth 1/(2πτ) stays well under
+  1/(latency + frame period), the rate at which it can see its own effect;
+- ``i`` integrates the remaining tracking error ``target − θ_pose`` (what a pressure loop that does not
+  reach its setpoint leaves), ``i += residual_gain · e``, and only on a pose captured at least ``settle_s``
+  (the pressure loop and the bending lag) after the previous correction, with the target unchanged since
+  that correction: each correction is judged on poses that already show the previous one, so corrections
+  come at most once per latency + settle + frame period;
+- anti-windup: neither moves while the pressure is at a limit in the direction the error asks for, and
+  ``|−m̂ + i|`` never exceeds ``max_correction_deg``.
+
+**Blocked.** A finger whose θ stays short of its target by more than ``block_tol_deg`` for
+``block_time_s`` while θ moves less than ``block_motion_deg`` and its pressure is at its limit, or the
+correction is at its bound, or the model's angle (the pressure) rises without θ following, is *blocked*:
+it holds the pressure it has, its corrections stop, and it is reported ("F3 blocked at 35.2°") once, until
+its next target.
+
+**Vision loss.** No pose of a finger for longer than ``pose_hold_s``: its pressure is held where it is
+(one event); for longer than ``pose_fault_s``: a trip (the runner vents and latches FAULT). A pose back
+releases the hold.
+
+It runs in the control loop's process, beside the trial program (see docs/controller.md, "Angle control").
+"""
+
+from __future__ import annotations
+
+import collections
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from actuation import Branch, PressureAngleLaw
+from kinematics.names import CHANNELS, FINGERS
+
+NF = len(FINGERS)
+
+
+@dataclass(frozen=True)
+class AngleSettings:
+    """The outer loop's tuning (see the module docstring) and the vision-loss times (rig.toml's
+    ``[rig] pose_hold_s``, ``pose_fault_s``)."""
+
+    outer_periods: float = 3.0
+    residual_gain: float = 0.2
+    settle_s: float = 0.08
+    max_correction_deg: float = 15.0
+    rest_deg: float = 0.2
+    residual_window_deg: float = 3.0
+    block_tol_deg: float = 2.0
+    block_time_s: float = 0.5
+    block_motion_deg: float = 1.0
+    direction_eps_deg: float = 1e-6
+    pose_hold_s: float = 0.3
+    pose_fault_s: float = 1.5
+    #: assumed before the first poses measure them (s): a 30 fps camera and a typical latency
+    default_period_s: float = 1 / 30
+    default_latency_s: float = 0.05
+
+
+@dataclass
+class AngleNote:
+    """Something to tell the operator: ``kind`` "blocked", "pose-hold", "pose-back" or "fault"."""
+
+    kind: str
+    finger: str
+    message: str
+
+
+@dataclass
+class AngleOutput:
+    """One cycle: ``kpa`` (6,) pressure setpoints (NaN for fingers not under angle control), ``notes``
+    (each said once), ``trip`` a reason to vent and latch FAULT (vision lost too long)."""
+
+    kpa: np.ndarray
+    notes: list[AngleNote] = field(default_factory=list)
+    trip: str | None = None
+
+
+class _Timing:
+    """The camera's frame period and frame-to-pose latency, measured from the poses (exponential means)."""
+
+    def __init__(self, settings: AngleSettings) -> None:
+        self.period_s = settings.default_period_s
+        self.latency_s = settings.default_latency_s
+        self._last_capture: int | None = None
+        self.poses = 0
+
+    def seen(self, capture_ns: int, arrival_ns: int) -> None:
+        a = 0.1
+        if self._last_capture is not None and capture_ns > self._last_capture:
+            dt = (capture_ns - self._last_capture) / 1e9
+            if dt < 1.0:  # a gap (no frames) is not the camera's rate
+                self.period_s += a * (dt - self.period_s)
+        self._last_capture = max(capture_ns, self._last_capture or capture_ns)
+        self.latency_s += a * (max(0.0, (arrival_ns - capture_ns) / 1e9) - self.latency_s)
+        self.poses += 1
+
+
+class FingerLoop:
+    """One finger's angle loop on its ``law``, its channel's limits ``p_min``/``p_max`` (kPa)."""
+
+    def __init__(
+        self, name: str, law: PressureAngleLaw, p_min: float, p_max: float, s: AngleSettings
+    ) -> None:
+        self.name = name
+        self.law = law
+        self.p_min, self.p_max = float(p_min), float(p_max)
+        self.s = s
+        self.half = law.hysteresis_deg / 2.0
+        self.branch = Branch.LOADING
+        self.target = math.nan  # degrees; NaN: not under angle control
+        self.m_hat = 0.0  # the law's error at the operating point (deg)
+        self.integral = 0.0  # the residual tracking correction (deg)
+        self.kpa = 0.0  # the last pressure commanded
+        self.at_limit = 0  # +1 at p_max, -1 at p_min, 0 inside
+        self.blocked = False
+        self.held = False
+        self._play: float | None = None  # the play operator's output (deg)
+        self._model = 0.0  # the law's angle now, lagged (deg)
+        self._model_hist: collections.deque[tuple[int, float]] = collections.deque(maxlen=128)
+        self._last_correction_ns = 0
+        self._target_since_ns = 0
+        self._last_pose_ns = 0  # capture time of the newest pose (or the start of control)
+        self._stall: tuple[int, float, float] | None = None  # (since ns, θ then, model then)
+        self.theta: float = math.nan  # the newest pose's θ
+        self.theta_f: float = math.nan  # the poses' θ, smoothed (for the blocked check: noise is not motion)
+
+    # -- targets -------------------------------------------------------------------------------------
+    def start(self, now_ns: int, kpa_now: float) -> None:
+        """Angle control begins now, from the pressure the channel holds."""
+        self.kpa = kpa_now
+        self.m_hat = self.integral = 0.0
+        self._last_pose_ns = now_ns
+        self._last_correction_ns = now_ns
+        self._target_since_ns = now_ns
+        self.blocked = self.held = False
+        self._stall = None
+
+    def set_target(self, now_ns: int, target: float) -> None:
+        if math.isfinite(self.target):
+            d = target - self.target
+            if d > self.s.direction_eps_deg:
+                self.branch = Branch.LOADING
+            elif d < -self.s.direction_eps_deg:
+                self.branch = Branch.UNLOADING
+            if abs(d) > self.s.direction_eps_deg:
+                self._target_since_ns = now_ns
+                self.blocked = False
+                self._stall = None
+        self.target = target
+
+    # -- the model on the measured pressure ---------------------------------------------------------
+    def observe_pressure(self, now_ns: int, kpa: float, dt: float) -> None:
+        centre = (self.law.theta_deg(kpa, Branch.LOADING) + self.law.theta_deg(kpa, Branch.UNLOADING)) / 2
+        if self._play is None:
+            self._play = self._model = centre - self.half
+        self._play = min(max(self._play, centre - self.half), centre + self.half)
+        lag = max(self.law.lag_s, 1e-6)
+        self._model += (self._play - self._model) * (1.0 - math.exp(-dt / lag))
+        self._model_hist.append((now_ns, self._model))
+
+    def model_at(self, t_ns: int) -> float:
+        """The model's angle at ``t_ns`` (the nearest kept; NaN before any)."""
+        if not self._model_hist:
+            return math.nan
+        best = min(self._model_hist, key=lambda h: abs(h[0] - t_ns))
+        return best[1]
+
+    # -- poses -------------------------------------------------------------------------------------
+    def pose(self, theta: float, capture_ns: int, timing: _Timing) -> None:
+        """A reconstructed θ captured at ``capture_ns``: the outer loop's corrections."""
+        self._last_pose_ns = max(self._last_pose_ns, capture_ns)
+        self.theta = theta
+        self.theta_f = (
+            theta if not math.isfinite(self.theta_f) else self.theta_f + 0.3 * (theta - self.theta_f)
+        )
+        if not math.isfinite(self.target) or self.blocked:
+            return
+        e = self.target - theta
+        pushing = (e > 0 and self.at_limit > 0) or (e < 0 and self.at_limit < 0)
+        model = self.model_at(capture_ns)
+        if not pushing and math.isfinite(model):
+            tau = self.s.outer_periods * (timing.latency_s + timing.period_s)
+            g = min(1.0, timing.period_s / tau)
+            self.m_hat += g * ((theta - model) - self.m_hat)
+        settled = capture_ns >= self._last_correction_ns + int(self.s.settle_s * 1e9)
+        steady = capture_ns >= self._target_since_ns + int((self.s.settle_s + self.law.lag_s) * 1e9)
+        # the residual only once the plant has come to rest near the target (the model error m̂ does the
+        # transient; an integral of a transient's error is what overshoots)
+        resting = abs(self.model_at(capture_ns - int(self.s.settle_s * 1e9)) - model) < self.s.rest_deg
+        if settled and steady and resting and abs(e) < self.s.residual_window_deg and not pushing:
+            self.integral += self.s.residual_gain * e
+            self._last_correction_ns = capture_ns + int(timing.latency_s * 1e9)
+        self._bound()
+
+    def _bound(self) -> None:
+        c = self.integral - self.m_hat
+        bound = self.s.max_correction_deg
+        if abs(c) > bound:
+            excess = c - math.copysign(bound, c)
+            self.integral -= excess  # the residual gives way first, the model error is measured
+            if abs(self.integral - self.m_hat) > bound:
+                self.m_hat = self.integral - math.copysign(bound, c)
+
+    def at_bound(self) -> bool:
+        return abs(self.integral - self.m_hat) >= self.s.max_correction_deg - 1e-9
+
+    # -- the command ---------------------------------------------------------------------------------
+    def command(self) -> float:
+        if self.blocked or self.held:
+            return self.kpa
+        want = self.target - self.m_hat + self.integral
+        p = self.law.pressure_kpa(want, self.branch)
+        lo, hi = self.law.range_kpa
+        if p >= min(self.p_max, hi) - 1e-9:
+            self.at_limit = 1
+        elif p <= max(self.p_min, lo) + 1e-9:
+            self.at_limit = -1
+        else:
+            self.at_limit = 0
+        self.kpa = min(max(p, self.p_min), self.p_max)
+        if self.kpa >= self.p_max - 1e-9:
+            self.at_limit = 1
+        elif self.kpa <= self.p_min + 1e-9:
+            self.at_limit = -1
+        return self.kpa
+
+    def check_blocked(self, now_ns: int) -> AngleNote | None:
+        """Whether the finger has just been found blocked (see the module docstring)."""
+        th = self.theta_f
+        if self.blocked or not (math.isfinite(th) and math.isfinite(self.target)):
+            return None
+        e = self.target - th
+        if abs(e) <= self.s.block_tol_deg:
+            self._stall = None
+            return None
+        if self._stall is None or abs(th - self._stall[1]) > self.s.block_motion_deg:
+            self._stall = (now_ns, th, self._model)
+            return None
+        since, _, model_then = self._stall
+        if now_ns - since < self.s.block_time_s * 1e9:
+            return None
+        rising = (self._model - model_then) * math.copysign(1.0, e) > self.s.block_tol_deg
+        if not (self.at_limit * e > 0 or self.at_bound() or rising):
+            return None
+        self.blocked = True
+        why = (
+            f"{self.kpa:.0f} kPa at its limit"
+            if self.at_limit * e > 0
+            else f"{self.kpa:.0f} kPa, θ not following"
+        )
+        return AngleNote(
+            "blocked", self.name, f"{self.name} blocked at {th:.1f}° (target {self.target:g}°, {why})"
+        )
+
+    def check_vision(self, now_ns: int) -> tuple[AngleNote | None, str | None]:
+        """The vision-loss hold and fault of this finger: (a note, a trip reason)."""
+        age = (now_ns - self._last_pose_ns) / 1e9
+        if age > self.s.pose_fault_s:
+            return None, (
+                f"no pose of {self.name} for {age:.2f} s (rig pose_fault_s = {self.s.pose_fault_s:g} s) while "
+                "under angle control; vented"
+            )
+        if age > self.s.pose_hold_s and not self.held:
+            self.held = True
+            return AngleNote(
+                "pose-hold",
+                self.name,
+                f"no pose of {self.name} for {age:.2f} s (pose_hold_s = {self.s.pose_hold_s:g} s): holding "
+                f"{self.kpa:.1f} kPa",
+            ), None
+        if age <= self.s.pose_hold_s and self.held:
+            self.held = False
+            return AngleNote("pose-back", self.name, f"pose of {self.name} back: angle control resumes"), None
+        return None, None
+
+
+class AngleController:
+    """Every finger's :class:`FingerLoop`. ``laws`` by channel name (at least F1..F6); ``p_min``/``p_max``
+    (9,) kPa, the rig's limits. Thread use: :meth:`offer` from any thread (the reconstruction's), the rest
+    on the control loop's."""
+
+    def __init__(
+        self,
+        laws: Mapping[str, PressureAngleLaw],
+        p_min: np.ndarray,
+        p_max: np.ndarray,
+        settings: AngleSettings | None = None,
+    ) -> None:
+        self.settings = settings or AngleSettings()
+        self.loops = [
+            FingerLoop(f, laws[f], p_min[CHANNELS.index(f)], p_max[CHANNELS.index(f)], self.settings)
+            for f in FINGERS
+        ]
+        self.timing = _Timing(self.settings)
+        self._inbox: collections.deque[tuple[np.ndarray, int, int]] = collections.deque(maxlen=64)
+        self.active = np.zeros(NF, dtype=bool)
+
+    def offer(self, theta_deg: np.ndarray, capture_ns: int, arrival_ns: int) -> None:
+        """A pose (6,) θ, NaN where a finger was not reconstructed, captured at ``capture_ns``."""
+        self._inbox.append((np.asarray(theta_deg, dtype=float).copy(), int(capture_ns), int(arrival_ns)))
+
+    def reset(self) -> None:
+        """No finger under angle control (a new trial, a vent)."""
+        self.active[:] = False
+        for loop in self.loops:
+            loop.target = math.nan
+
+    def update(
+        self, now_ns: int, dt: float, targets: np.ndarray, held_kpa: np.ndarray, measured: np.ndarray | None
+    ) -> AngleOutput:
+        """One cycle. ``targets`` (6,) degrees, NaN: not under angle control; ``held_kpa`` (9,) the
+        setpoints the channels hold now (where a finger's control starts); ``measured`` (9,) kPa or None."""
+        out = AngleOutput(np.full(NF, np.nan))
+        for k, loop in enumerate(self.loops):
+            t = float(targets[k])
+            if not math.isfinite(t):
+                self.active[k] = False
+                loop.target = math.nan
+                continue
+            if not self.active[k]:
+                self.active[k] = True
+                loop.start(now_ns, float(held_kpa[CHANNELS.index(loop.name)]))
+            loop.set_target(now_ns, t)
+            if measured is not None and math.isfinite(measured[CHANNELS.index(loop.name)]):
+                loop.observe_pressure(now_ns, float(measured[CHANNELS.index(loop.name)]), dt)
+        self._drain()
+        for k, loop in enumerate(self.loops):
+            if not self.active[k]:
+                continue
+            note, trip = loop.check_vision(now_ns)
+            if trip is not None and out.trip is None:
+                out.trip = trip
+            for n in (note, loop.check_blocked(now_ns)):
+                if n is not None:
+                    out.notes.append(n)
+            out.kpa[k] = loop.command()
+        return out
+
+    def _drain(self) -> None:
+        while self._inbox:
+            theta, capture, arrival = self._inbox.popleft()
+            self.timing.seen(capture, arrival)
+            for k, loop in enumerate(self.loops):
+                if math.isfinite(theta[k]):
+                    loop.pose(float(theta[k]), capture, self.timing)
+
+    def figures(self) -> dict[str, float]:
+        """The measured camera timing and what it made of the outer loop (for the summary)."""
+        t, s = self.timing, self.settings
+        tau = s.outer_periods * (t.latency_s + t.period_s)
+        return {
+            "poses": t.poses,
+            "frame_period_ms": t.period_s * 1e3,
+            "latency_ms": t.latency_s * 1e3,
+            "outer_tau_s": tau,
+            "outer_bandwidth_hz": 1.0 / (2 * math.pi * tau),
+        }

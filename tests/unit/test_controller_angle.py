@@ -1,0 +1,186 @@
+"""The angle controller (controller.angle) on the simulator's plant, with poses delayed and noisy as a
+camera's: feed-forward, the outer loop, the branch, anti-windup, blocked fingers and vision loss."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from actuation import Branch, nominal_laws
+from controller.angle import AngleController, AngleSettings
+from kinematics.names import CHANNELS, FINGERS
+from sim.plant import Plant, PlantParams
+
+P_MIN = np.full(len(CHANNELS), -60.0)
+P_MAX = np.full(len(CHANNELS), 150.0)
+SLEW = 600.0  # kPa/s, the example rig's
+
+
+class Loop:
+    """A 100 Hz loop around ``controller`` on a plant; poses every ``period_s`` with ``latency_s`` and
+    Gaussian noise ``noise_deg`` (seeded); ``camera`` False: no poses at all."""
+
+    def __init__(self, controller, params=None, period_s=1 / 30, latency_s=0.05, noise_deg=0.3, camera=True):
+        self.c = controller
+        self.plant = Plant(params or PlantParams(), seed=1)
+        self.t_ns = 0
+        self.cmd = np.zeros(len(CHANNELS))
+        self.period_ns = int(period_s * 1e9)
+        self.latency_ns = int(latency_s * 1e9)
+        self.noise = noise_deg
+        self.rng = np.random.default_rng(2)
+        self.camera = camera
+        self.next_frame = 0
+        self.pending: list[tuple[int, np.ndarray]] = []
+        self.notes = []
+        self.trip = None
+        self.max_cmd = np.full(len(CHANNELS), -np.inf)
+        self.blocks: dict[int, float] = {}  # finger index → the angle an object stops it at
+
+    def run(self, seconds: float, targets: dict[str, float]) -> np.ndarray:
+        """Run ``seconds`` holding ``targets`` (finger → deg); the true θ (6,) of every cycle, (T, 6)."""
+        want = np.full(len(FINGERS), np.nan)
+        for f, v in targets.items():
+            want[FINGERS.index(f)] = v
+        out = []
+        for _ in range(round(seconds * 100)):
+            self.t_ns += 10_000_000
+            self.plant.advance_to(self.t_ns)
+            for k, at in self.blocks.items():  # the object: θ cannot pass it, the pressure still rises
+                self.plant.angle[k] = min(self.plant.angle[k], at)
+            if self.camera and self.t_ns >= self.next_frame:
+                theta = self.plant.state().theta_deg + self.rng.normal(0, self.noise, len(FINGERS))
+                self.pending.append((self.t_ns, theta))
+                self.next_frame = self.t_ns + self.period_ns
+            while self.pending and self.pending[0][0] + self.latency_ns <= self.t_ns:
+                cap, theta = self.pending.pop(0)
+                self.c.offer(theta, cap, self.t_ns)
+            res = self.c.update(self.t_ns, 0.01, want, self.cmd, self.plant.measured)
+            self.notes += res.notes
+            self.trip = self.trip or res.trip
+            target = self.cmd.copy()
+            for k, f in enumerate(FINGERS):
+                if math.isfinite(res.kpa[k]):
+                    target[CHANNELS.index(f)] = res.kpa[k]
+            # the safety layer's shaping: limits, then slew
+            target = np.clip(target, P_MIN, P_MAX)
+            self.cmd = np.clip(target, self.cmd - SLEW * 0.01, self.cmd + SLEW * 0.01)
+            self.max_cmd = np.maximum(self.max_cmd, self.cmd)
+            self.plant.setpoint[:] = self.cmd
+            out.append(self.plant.state().theta_deg.copy())
+        return np.array(out)
+
+
+def controller(settings=None, p_max=P_MAX):
+    return AngleController(nominal_laws(), P_MIN, p_max, settings)
+
+
+def test_feed_forward_alone_on_a_matched_plant_is_close():
+    loop = Loop(controller(), camera=False, noise_deg=0)
+    theta = loop.run(1.0, {"F2": 30.0})
+    # with no pose the hold/fault logic would act: this checks the first 0.25 s only (before the hold)
+    assert abs(theta[24, 1] - 30.0) < 2.0
+
+
+def test_outer_loop_removes_a_gain_error_the_feed_forward_leaves():
+    weak = replace(PlantParams(), reach=0.80)  # the fingers bend 13 % less than the nominal law says
+    closed = Loop(controller(), weak)
+    th = closed.run(3.0, {"F2": 30.0, "F5": 60.0})
+    err_closed = np.abs(th[-100:, [1, 4]] - [30.0, 60.0]).max()
+    # feed-forward alone: the same loop with the outer loop's corrections disabled
+    ff = Loop(
+        controller(AngleSettings(outer_periods=1e12, residual_gain=0.0, pose_fault_s=60, pose_hold_s=59)),
+        weak,
+    )
+    th_ff = ff.run(3.0, {"F2": 30.0, "F5": 60.0})
+    err_ff = np.abs(th_ff[-100:, [1, 4]] - [30.0, 60.0]).max()
+    assert err_ff > 2.0  # the mismatch is real
+    assert err_closed < 1.0
+    assert err_closed * 3 < err_ff
+    assert closed.trip is None and not closed.notes
+
+
+def test_a_falling_target_switches_to_the_unloading_branch_and_holds_it():
+    c = controller()
+    loop = Loop(c)
+    loop.run(1.5, {"F1": 50.0})
+    assert c.loops[0].branch is Branch.LOADING
+    th = loop.run(2.0, {"F1": 20.0})
+    assert c.loops[0].branch is Branch.UNLOADING
+    assert abs(th[-50:, 0] - 20.0).max() < 1.0
+
+
+def test_a_finger_at_its_pressure_limit_is_reported_blocked_and_never_driven_past_it():
+    p_max = P_MAX.copy()
+    p_max[CHANNELS.index("F3")] = 40.0  # the law needs ~63 kPa for 60°
+    loop = Loop(controller(p_max=p_max))
+    th = loop.run(2.0, {"F3": 60.0})
+    blocked = [n for n in loop.notes if n.kind == "blocked"]
+    assert len(blocked) == 1 and blocked[0].finger == "F3"
+    assert (
+        blocked[0].message.startswith(f"F3 blocked at {th[-1, 2]:.0f}")
+        or "F3 blocked at" in blocked[0].message
+    )
+    assert loop.max_cmd[CHANNELS.index("F3")] <= 40.0
+    assert loop.trip is None
+
+
+def test_a_finger_held_by_an_object_is_blocked_where_it_stopped():
+    c = controller()
+    loop = Loop(c)
+    loop.run(1.0, {"F4": 20.0})
+    loop.blocks[3] = 25.0
+    loop.run(1.5, {"F4": 45.0})
+    notes = [n for n in loop.notes if n.kind == "blocked"]
+    assert [n.finger for n in notes] == ["F4"]
+    assert notes[0].message.startswith("F4 blocked at 2")  # 25° and the poses' noise
+    kpa = c.loops[3].kpa
+    assert kpa <= nominal_laws()["F4"].pressure_kpa(45.0 + 15.0, Branch.LOADING) + 1e-6  # bounded correction
+    loop.run(0.5, {"F4": 45.0})
+    assert c.loops[3].kpa == kpa  # held where it was found blocked
+
+
+def test_no_pose_holds_the_pressure_then_trips():
+    c = controller(AngleSettings(pose_hold_s=0.3, pose_fault_s=1.5))
+    loop = Loop(c)
+    loop.run(1.0, {"F2": 30.0})
+    held = c.loops[1].kpa
+    loop.camera = False
+    loop.run(0.5, {"F2": 30.0})
+    holds = [n for n in loop.notes if n.kind == "pose-hold"]
+    assert [n.finger for n in holds] == ["F2"] and loop.trip is None
+    assert c.loops[1].kpa == pytest.approx(held, abs=2.0)
+    loop.run(0.5, {"F2": 50.0})  # a new target while held: the pressure stays
+    assert c.loops[1].kpa == pytest.approx(held, abs=2.0)
+    loop.run(0.6, {"F2": 50.0})
+    assert loop.trip is not None and "no pose of F2" in loop.trip and "pose_fault_s = 1.5" in loop.trip
+
+
+def test_a_pose_back_releases_the_hold():
+    c = controller(AngleSettings(pose_hold_s=0.3, pose_fault_s=1.5))
+    loop = Loop(c)
+    loop.run(0.5, {"F2": 30.0})
+    loop.camera = False
+    loop.run(0.5, {"F2": 30.0})
+    loop.camera = True
+    loop.run(1.0, {"F2": 30.0})
+    assert [n.kind for n in loop.notes] == ["pose-hold", "pose-back"]
+    assert loop.trip is None
+
+
+def test_the_timing_is_measured_from_the_poses():
+    c = controller()
+    Loop(c, period_s=0.05, latency_s=0.12).run(2.0, {"F1": 10.0})
+    fig = c.figures()
+    assert fig["frame_period_ms"] == pytest.approx(50, abs=6)
+    assert fig["latency_ms"] == pytest.approx(120, abs=12)
+    assert fig["outer_bandwidth_hz"] < 1 / (0.05 + 0.12) / 5
+
+
+def test_fingers_not_under_angle_control_get_no_pressure():
+    c = controller()
+    out = c.update(0, 0.01, np.full(6, np.nan), np.zeros(9), np.zeros(9))
+    assert np.isnan(out.kpa).all() and out.trip is None
