@@ -64,16 +64,26 @@ class AngleSettings:
     """The outer loop's tuning (see the module docstring) and the vision-loss times (rig.toml's
     ``[rig] pose_hold_s``, ``pose_fault_s``)."""
 
-    outer_periods: float = 3.0
-    residual_gain: float = 0.2
+    outer_periods: float = 2.0
+    residual_gain: float = 0.1
     settle_s: float = 0.08
     max_correction_deg: float = 15.0
     rest_deg: float = 0.2
+    learn_rest_deg: float = 1.5
+    #: how far below the play's output a target must be before the finger is unloaded (and above, loaded
+    #: again): noise on the correction must not walk it across the play and back (deg)
+    reverse_deg: float = 0.6
+    learnt_deg: float = 0.5
+    residual_deadband_deg: float = 0.3
+    pressure_smooth_s: float = 0.02
     residual_window_deg: float = 3.0
     block_tol_deg: float = 2.0
     block_time_s: float = 0.5
     block_motion_deg: float = 1.0
-    direction_eps_deg: float = 1e-6
+    direction_eps_deg: float = 0.05
+    #: how far a frame's stamp (its arrival at the reader) may be from its exposure (s): the model error
+    #: is learnt only where the model moves less than rest_deg in that time
+    stamp_uncertainty_s: float = 0.1
     pose_hold_s: float = 0.3
     pose_fault_s: float = 1.5
     #: assumed before the first poses measure them (s): a 30 fps camera and a typical latency
@@ -140,6 +150,7 @@ class FingerLoop:
         self.blocked = False
         self.held = False
         self._play: float | None = None  # the play operator's output (deg)
+        self._kpa_f: float | None = None  # the measured pressure, smoothed (kPa)
         self._model = 0.0  # the law's angle now, lagged (deg)
         self._model_hist: collections.deque[tuple[int, float]] = collections.deque(maxlen=128)
         self._last_correction_ns = 0
@@ -163,11 +174,11 @@ class FingerLoop:
     def set_target(self, now_ns: int, target: float) -> None:
         if math.isfinite(self.target):
             d = target - self.target
-            if d > self.s.direction_eps_deg:
+            if d > 1e-9:
                 self.branch = Branch.LOADING
-            elif d < -self.s.direction_eps_deg:
+            elif d < -1e-9:
                 self.branch = Branch.UNLOADING
-            if abs(d) > self.s.direction_eps_deg:
+            if abs(d) > 1e-9:
                 self._target_since_ns = now_ns
                 self.blocked = False
                 self._stall = None
@@ -175,9 +186,15 @@ class FingerLoop:
 
     # -- the model on the measured pressure ---------------------------------------------------------
     def observe_pressure(self, now_ns: int, kpa: float, dt: float) -> None:
+        # smoothed first: the play operator follows the extremes of its input, so the sensor's noise
+        # would ratchet it up (and down) by its peaks
+        if self._kpa_f is None:
+            self._kpa_f = kpa
+        self._kpa_f += (kpa - self._kpa_f) * (1.0 - math.exp(-dt / self.s.pressure_smooth_s))
+        kpa = self._kpa_f
         centre = (self.law.theta_deg(kpa, Branch.LOADING) + self.law.theta_deg(kpa, Branch.UNLOADING)) / 2
         if self._play is None:
-            self._play = self._model = centre - self.half
+            self._play = self._model = centre  # where in the play it starts is unknown: its middle
         self._play = min(max(self._play, centre - self.half), centre + self.half)
         lag = max(self.law.lag_s, 1e-6)
         self._model += (self._play - self._model) * (1.0 - math.exp(-dt / lag))
@@ -203,7 +220,12 @@ class FingerLoop:
         e = self.target - theta
         pushing = (e > 0 and self.at_limit > 0) or (e < 0 and self.at_limit < 0)
         model = self.model_at(capture_ns)
-        if not pushing and math.isfinite(model):
+        earlier = self.model_at(capture_ns - int(self.s.stamp_uncertainty_s * 1e9))
+        # a frame is stamped on arrival, after its exposure by an unknown time: learn the model's error
+        # only where the model stood still over that time (in a transient, the stamp's error would read
+        # as a model error and overshoot)
+        still = abs(model - earlier) < self.s.learn_rest_deg
+        if not pushing and math.isfinite(model) and still:
             tau = self.s.outer_periods * (timing.latency_s + timing.period_s)
             g = min(1.0, timing.period_s / tau)
             self.m_hat += g * ((theta - model) - self.m_hat)
@@ -211,9 +233,13 @@ class FingerLoop:
         steady = capture_ns >= self._target_since_ns + int((self.s.settle_s + self.law.lag_s) * 1e9)
         # the residual only once the plant has come to rest near the target (the model error m̂ does the
         # transient; an integral of a transient's error is what overshoots)
-        resting = abs(self.model_at(capture_ns - int(self.s.settle_s * 1e9)) - model) < self.s.rest_deg
-        if settled and steady and resting and abs(e) < self.s.residual_window_deg and not pushing:
-            self.integral += self.s.residual_gain * e
+        # and only once the model error is learnt: what is left is the pressure loop's (m̂ does the rest)
+        learnt = math.isfinite(model) and abs((theta - model) - self.m_hat) < self.s.learnt_deg
+        e_f = self.target - self.theta_f  # the poses smoothed: one pose's noise is not an error to correct
+        wanted = self.s.residual_deadband_deg < abs(e_f) < self.s.residual_window_deg
+        wanted = wanted and abs(theta - self.theta_f) < self.s.learnt_deg  # the smoothing caught up
+        if settled and steady and still and learnt and wanted and not pushing:
+            self.integral += self.s.residual_gain * e_f
             self._last_correction_ns = capture_ns + int(timing.latency_s * 1e9)
         self._bound()
 
@@ -231,22 +257,25 @@ class FingerLoop:
 
     # -- the command ---------------------------------------------------------------------------------
     def command(self) -> float:
+        """The pressure (kPa) for this cycle (the one it holds while blocked or without poses)."""
         if self.blocked or self.held:
             return self.kpa
-        want = self.target - self.m_hat + self.integral
-        p = self.law.pressure_kpa(want, self.branch)
-        lo, hi = self.law.range_kpa
-        if p >= min(self.p_max, hi) - 1e-9:
-            self.at_limit = 1
-        elif p <= max(self.p_min, lo) + 1e-9:
-            self.at_limit = -1
+        want = self.target - self.m_hat + self.integral  # in the law's terms
+        z = self._play
+        eps = self.s.direction_eps_deg
+        if z is not None:  # the branch the finger is on is the side of the play it must move to
+            if self.branch is Branch.LOADING and want < z - self.s.reverse_deg:
+                self.branch = Branch.UNLOADING
+            elif self.branch is Branch.UNLOADING and want > z + self.s.reverse_deg:
+                self.branch = Branch.LOADING
+        going = want - z if z is not None else math.inf
+        if z is not None and (abs(going) <= eps or (going < 0) == (self.branch is Branch.LOADING)):
+            p = self.kpa  # the play holds it there (within reverse_deg): any pressure across it would do
         else:
-            self.at_limit = 0
-        self.kpa = min(max(p, self.p_min), self.p_max)
-        if self.kpa >= self.p_max - 1e-9:
-            self.at_limit = 1
-        elif self.kpa <= self.p_min + 1e-9:
-            self.at_limit = -1
+            p = self.law.pressure_kpa(want, self.branch)
+        lo, hi = max(self.p_min, self.law.range_kpa[0]), min(self.p_max, self.law.range_kpa[1])
+        self.kpa = min(max(p, lo), hi)
+        self.at_limit = 1 if self.kpa >= hi - 1e-9 else -1 if self.kpa <= lo + 1e-9 else 0
         return self.kpa
 
     def check_blocked(self, now_ns: int) -> AngleNote | None:

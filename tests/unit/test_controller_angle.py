@@ -106,8 +106,9 @@ def test_outer_loop_removes_a_gain_error_the_feed_forward_leaves():
 def test_a_falling_target_switches_to_the_unloading_branch_and_holds_it():
     c = controller()
     loop = Loop(c)
-    loop.run(1.5, {"F1": 50.0})
+    loop.run(0.05, {"F1": 50.0})
     assert c.loops[0].branch is Branch.LOADING
+    loop.run(1.5, {"F1": 50.0})
     th = loop.run(2.0, {"F1": 20.0})
     assert c.loops[0].branch is Branch.UNLOADING
     assert abs(th[-50:, 0] - 20.0).max() < 1.0
