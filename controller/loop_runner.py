@@ -78,6 +78,7 @@ class ProcessRunner:
         start_timeout_s: float = 60.0,
         live_url: str | None = None,
         laws: dict[str, Any] | None = None,
+        angle_settings: Any = None,
     ) -> None:
         self.config = rig_config
         self.laws = laws  # the loop's process runs the angle controller on them (None: nominal)
@@ -93,6 +94,7 @@ class ProcessRunner:
             "loop_watchdog_s": self.loop_watchdog_s,
             "trigger_fps": trigger_fps,
             "laws": laws,
+            "angle_settings": angle_settings,
         }
         self.camera = camera
         self.reconstructor = reconstructor

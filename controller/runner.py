@@ -67,7 +67,8 @@ class TrialRunner:
     ground-truth figures for the summary (simulator). ``program``: ``trial`` compiled (see :meth:`load`).
     ``live_url``: a live rerun viewer's gRPC address (:class:`vision.rerun_viewer.LiveViewer`).
     ``laws``: each channel's pressure → angle law (:class:`actuation.PressureAngleLaw`, by channel name)
-    for angle control; None: :func:`actuation.nominal_laws`.
+    for angle control; None: :func:`actuation.nominal_laws`. ``angle_settings``: the angle controller's
+    tuning (:class:`controller.angle.AngleSettings`; its pose times are the rig's).
     """
 
     def __init__(
@@ -96,6 +97,7 @@ class TrialRunner:
         hand_off: Callable[[RunnerState, str | None, float, dict[str, Any]], None] | None = None,
         live_url: str | None = None,
         laws: dict[str, Any] | None = None,
+        angle_settings: AngleSettings | None = None,
     ) -> None:
         self.rig = rig
         self.config = rig_config
@@ -119,7 +121,7 @@ class TrialRunner:
             self.rate_hz, max(1, round(self.rate_hz / sample_event_hz)), trigger_fps, truth, hand_off
         )
         self._io = ControlCycle(rig, self.safety, channel_controller(rig_config))
-        self.angle = angle_controller(rig_config, laws)
+        self.angle = angle_controller(rig_config, laws, angle_settings)
         self._machine = StateMachine(
             rig_config, self._io, self.bus, self.history, settings, clock, self._in_loop, self.angle
         )
@@ -447,11 +449,18 @@ class TrialRunner:
         )
 
 
-def angle_controller(rig_config: RigConfig, laws: dict[str, Any] | None) -> AngleController:
-    """The angle controller of a runner on ``rig_config`` with ``laws`` (None: the nominal laws)."""
+def angle_controller(
+    rig_config: RigConfig, laws: dict[str, Any] | None, settings: AngleSettings | None = None
+) -> AngleController:
+    """The angle controller of a runner on ``rig_config`` with ``laws`` (None: the nominal laws) and
+    ``settings`` (None: the defaults), the vision-loss times taken from the rig."""
+    from dataclasses import replace
+
     from actuation import nominal_laws
 
-    settings = AngleSettings(pose_hold_s=rig_config.pose_hold_s, pose_fault_s=rig_config.pose_fault_s)
+    settings = replace(
+        settings or AngleSettings(), pose_hold_s=rig_config.pose_hold_s, pose_fault_s=rig_config.pose_fault_s
+    )
     p_min, p_max = rig_config.limit_arrays
     return AngleController(laws or nominal_laws(), p_min, p_max, settings)
 

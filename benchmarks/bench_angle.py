@@ -1,0 +1,330 @@
+"""Closed-loop angle control on the simulated rig, through the camera (issue 17).
+
+Every run is a whole trial: ``softhand sim`` with its camera in another process, the control loop in its
+own (controller.ProcessRunner), the camera read over HTTP and reconstructed online; the controller sees
+the pose only through the reconstruction. The error is measured against the simulator's ground truth of
+each frame (``/truth/<frame>``, matched by the frame code, at the plant's time of that frame), never used
+for control.
+
+The plant is made to differ from the nominal pressure → angle law the controller starts from: every
+finger bends ``REACH`` / 0.92 of what the nominal law says ([sim] reach), so a feed-forward from the
+nominal law is wrong by that much and only the outer loop can remove it. (Without session ident's
+per-finger gains in the simulator this one mismatch stands in for them, and the "identified" feed-forward
+is the nominal law: the "feed-forward alone" and the "nominal pressures" rows then differ only in the
+branch handling.)
+
+1. Angle steps of 10°, 30° and 60° on all six fingers at once (0 → 10, 10 → 40, then from a vented hand
+   0 → 60), each held ``HOLD_S``: steady-state |θ − target| median and p95 over the hold's last
+   ``STEADY_S`` (targets ≤ 1.0° / ≤ 2.0°), settling time to within 2° (30° step: ≤ 1.0 s), overshoot
+   (≤ 3°). The same with the feed-forward alone (the outer loop off) and with the pressures of the nominal
+   law commanded as pressure steps; the closed loop's steady-state median beside theirs (≥ 3× smaller).
+2. A 0.2 Hz sinusoid of ±20° about 30° on all fingers: RMS tracking error (≤ 2°).
+3. Wear 0.2 after identification: needs the simulator's wear parameter (session ident); skipped with a note
+   when this simulator has none.
+
+The machine is shared: the load average is printed; a starved reconstruction (latency, dropped frames)
+makes every figure worse, and the camera's figures are printed beside them.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from actuation import Branch, nominal_laws
+from controller import ProcessRunner, parse_trial
+from controller.angle import AngleSettings
+from kinematics.names import FINGERS
+from sim.process import SIM_TOML, SimProcess
+
+REACH = 0.80  # the plant's; the nominal law says 0.92
+HOLD_S = 2.5
+STEADY_S = 1.0
+STEPS = ((10.0, 0.0), (30.0, 10.0), (60.0, 0.0))  # (step size, from)
+SINE = (30.0, 20.0, 0.2, 5.0)  # centre, amplitude (deg), frequency (Hz), seconds
+SINE_SEGMENT_S = 0.1
+
+
+@dataclass
+class Segment:
+    """A planned stretch of the target: ``kind`` "angle" (to ``deg`` over ``ramp_s``), "vent" (pressure 0)
+    or "hold"; ``tag`` names what it measures ("step10", "sine", ...)."""
+
+    kind: str
+    seconds: float
+    deg: float = math.nan
+    tag: str = ""
+
+
+@dataclass
+class Run:
+    times: list[float] = field(default_factory=list)  # plant time of each frame, s since the trial start
+    true: list[np.ndarray] = field(default_factory=list)  # (6,) true θ
+    starts: list[float] = field(default_factory=list)  # each step's start, s
+    summary: dict[str, Any] = field(default_factory=dict)
+
+
+def _steps_plan() -> list[Segment]:
+    plan: list[Segment] = []
+    for size, start in STEPS:
+        if start == 0.0:
+            plan += [Segment("vent", 0.3), Segment("hold", 1.2)]
+        else:
+            plan += [Segment("angle", 0.0, start), Segment("hold", HOLD_S)]
+        plan += [
+            Segment("angle", 0.0, start + size, f"step{size:g}"),
+            Segment("hold", HOLD_S, tag=f"step{size:g}"),
+        ]
+    return plan
+
+
+def _sine_plan() -> list[Segment]:
+    c, a, f, seconds = SINE
+    plan = [Segment("angle", 0.5, c), Segment("hold", 1.5)]
+    n = round(seconds / SINE_SEGMENT_S)
+    for k in range(1, n + 1):
+        plan.append(
+            Segment("angle", SINE_SEGMENT_S, c + a * math.sin(2 * math.pi * f * k * SINE_SEGMENT_S), "sine")
+        )
+    return plan
+
+
+def _trial_text(plan: list[Segment], pressures: bool) -> str:
+    """The trial of ``plan``: angle steps, or (``pressures``) the nominal law's pressures as set steps."""
+    laws = nominal_laws()
+    out = ['[trial]\nname = "bench angle"\n']
+    last = {f: 0.0 for f in FINGERS}
+    for seg in plan:
+        if seg.kind == "hold":
+            out.append(f'[[steps]]\nkind = "hold"\nduration_s = {seg.seconds}\n')
+        elif seg.kind == "vent":
+            table = ", ".join(f"{f} = 0" for f in FINGERS)
+            out.append(f'[[steps]]\nkind = "set"\npressures_kpa = {{ {table} }}\nramp_s = {seg.seconds}\n')
+            last = {f: -math.inf for f in FINGERS}
+        elif pressures:
+            kpa = {}
+            for f in FINGERS:
+                branch = Branch.LOADING if seg.deg >= last[f] else Branch.UNLOADING
+                kpa[f] = laws[f].pressure_kpa(seg.deg, branch)
+                last[f] = seg.deg
+            table = ", ".join(f"{f} = {v:.3f}" for f, v in kpa.items())
+            out.append(f'[[steps]]\nkind = "set"\npressures_kpa = {{ {table} }}\nramp_s = {seg.seconds}\n')
+        else:
+            table = ", ".join(f"{f} = {seg.deg:.4f}" for f in FINGERS)
+            out.append(f'[[steps]]\nkind = "angle"\nangles_deg = {{ {table} }}\nramp_s = {seg.seconds}\n')
+    return "\n".join(out)
+
+
+def _run(plan: list[Segment], mode: str, out: Path, rig: Path) -> Run:
+    """One trial of ``plan``: ``mode`` "closed", "feed-forward" or "pressure"."""
+    from controller.reconstruct_proc import ProcessReconstructor
+    from evaluation.rig_truth import compare, fetch_truth, truth_base
+    from hal.camera import open_source
+    from sim.process import ROOT
+
+    trial = parse_trial(_trial_text(plan, mode == "pressure"), "bench_angle.toml")
+    settings = AngleSettings(outer_periods=1e12, residual_gain=0.0) if mode == "feed-forward" else None
+    run = Run()
+    with SimProcess(rig=rig, camera=True, fps=30.0, startup_timeout_s=60.0) as sim:
+        config = sim.rig_config()
+        recon = ProcessReconstructor(ROOT / "examples" / "calib" / "sim.toml")
+        source = sim.endpoints["camera"]
+        cam = open_source(source, timeout_s=2.0)
+        base = truth_base(source)
+        kept: dict[str, Any] = {}
+
+        def truth(outcomes: list) -> dict[str, Any]:
+            codes = [o.code for o in outcomes if o.code is not None]
+            kept["truth"] = fetch_truth(base, codes) if base else {}
+            return compare(outcomes, kept["truth"])
+
+        runner = ProcessRunner(
+            config, trial, camera=cam, reconstructor=recon, out_dir=out, truth=truth, angle_settings=settings
+        )
+        try:
+            runner.start_loop()
+            run_dir = runner.start()
+            runner.wait(120.0)
+            t0 = runner.t0_ns
+        finally:
+            runner.close()
+            cam.close()
+            recon.close()
+        run.summary = dict(runner.summary or {})
+    for t in sorted(kept.get("truth", {}).values(), key=lambda t: t["pose_time_ns"]):
+        run.times.append((t["pose_time_ns"] - t0) / 1e9)
+        run.true.append(np.array([t["angles_deg"][f"{f}_theta_deg"] for f in FINGERS]))
+    run.starts = _step_starts(run_dir)
+    return run
+
+
+def _step_starts(run_dir: Path | None) -> list[float]:
+    import csv
+
+    if run_dir is None:
+        return []
+    with open(run_dir / "events.csv", encoding="utf-8") as fh:
+        return [float(r["time_s"]) for r in csv.DictReader(fh) if r["kind"] == "step"]
+
+
+def _target(plan: list[Segment], starts: list[float], t: np.ndarray) -> np.ndarray:
+    """The target θ at times ``t`` (NaN where the plan is not under angle control or vented)."""
+    out = np.full(t.shape, np.nan)
+    value = math.nan
+    for k, seg in enumerate(plan):
+        t0 = starts[k] if k < len(starts) else math.inf
+        t1 = starts[k + 1] if k + 1 < len(starts) else math.inf
+        inside = (t >= t0) & (t < t1)
+        if seg.kind == "angle":
+            start = value if math.isfinite(value) else seg.deg
+            f = np.clip((t[inside] - t0) / seg.seconds, 0, 1) if seg.seconds > 0 else 1.0
+            out[inside] = start + (seg.deg - start) * f
+            value = seg.deg
+        elif seg.kind == "hold":
+            out[inside] = value
+        else:
+            value = math.nan
+    return out
+
+
+def _step_figures(plan: list[Segment], run: Run) -> dict[str, dict[str, float]]:
+    t = np.array(run.times)
+    true = np.array(run.true)
+    target = _target(plan, run.starts, t)
+    figures: dict[str, dict[str, float]] = {}
+    for k, seg in enumerate(plan):
+        if seg.kind != "hold" or not seg.tag.startswith("step") or k >= len(run.starts):
+            continue
+        size = float(seg.tag[4:])
+        start = run.starts[k - 1]  # the angle step before the hold
+        end = run.starts[k + 1] if k + 1 < len(run.starts) else start + HOLD_S
+        span = (t >= start) & (t < end)
+        steady = (t >= end - STEADY_S) & (t < end)
+        err = true[steady] - target[steady, None]
+        e_abs = np.abs(err).ravel()
+        settle = []
+        for j in range(len(FINGERS)):
+            e = np.abs(true[span, j] - target[span])
+            outside = np.nonzero(e > 2.0)[0]
+            ts = t[span]
+            settle.append(
+                ts[outside[-1] + 1] - start
+                if len(outside) and outside[-1] + 1 < len(ts)
+                else (0.0 if not len(outside) else math.inf)
+            )
+        over = np.max(true[span] - target[span, None]) if span.any() else math.nan
+        figures[f"{size:g}"] = {
+            "median": float(np.median(e_abs)) if e_abs.size else math.nan,
+            "p95": float(np.percentile(e_abs, 95)) if e_abs.size else math.nan,
+            "settle_s": float(np.max(settle)) if settle else math.nan,
+            "overshoot": float(max(over, 0.0)),
+            "n": int(e_abs.size),
+        }
+    return figures
+
+
+def _sine_rms(plan: list[Segment], run: Run) -> float:
+    t = np.array(run.times)
+    true = np.array(run.true)
+    target = _target(plan, run.starts, t)
+    first = next(k for k, s in enumerate(plan) if s.tag == "sine")
+    if first >= len(run.starts):
+        return math.nan
+    on = (t >= run.starts[first]) & np.isfinite(target)
+    err = true[on] - target[on, None]
+    return float(np.sqrt(np.mean(err**2))) if err.size else math.nan
+
+
+def _outcome(s: dict[str, Any]) -> str:
+    return str(s.get("final_state")) + (f" ({s['fault_reason']})" if s.get("fault_reason") else "")
+
+
+def _camera_line(s: dict[str, Any]) -> str:
+    cam = s.get("camera") or {}
+    lat = (cam.get("latency_ms") or {}).get("median")
+    return (
+        f"camera {cam.get('fps') or 0:.1f} fps, frame-to-pose latency median "
+        f"{lat if lat is not None else float('nan'):.0f} ms, {s.get('counts', {}).get('dropped', 0)} dropped"
+    )
+
+
+def _rig(tmp: Path, wear: float | None = None) -> Path:
+    text = SIM_TOML.read_text(encoding="utf-8")
+    # a shared machine starves the reconstruction for seconds at a time: the bench measures tracking, so
+    # it holds on a lost pose longer than a rig should (the hold and the fault have their system tests)
+    text = text.replace(
+        "control_rate_hz = 100", "control_rate_hz = 100\npose_hold_s = 1.0\npose_fault_s = 6.0"
+    )
+    text += f"reach = {REACH}\n"
+    if wear is not None:
+        text += f"wear = {wear}\n"
+    path = tmp / "rig.toml"
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+def run() -> list[str]:
+    lines = [
+        f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; plant reach {REACH} (law 0.92)"
+    ]
+    with tempfile.TemporaryDirectory() as tmp_s:
+        tmp = Path(tmp_s)
+        rig = _rig(tmp)
+        plan = _steps_plan()
+        results = {}
+        for mode in ("closed", "feed-forward", "pressure"):
+            r = _run(plan, mode, tmp / mode, rig)
+            results[mode] = _step_figures(plan, r)
+            lines.append(f"{mode}: {_outcome(r.summary)}, {_camera_line(r.summary)}")
+            print(lines[-1], flush=True)
+        for size in ("10", "30", "60"):
+            c = results["closed"].get(size)
+            if c is None:
+                lines.append(f"step {size}°: no figures (the run did not reach it)")
+                continue
+            lines.append(
+                f"step {size}° closed loop: steady |θ−target| median {c['median']:.2f}° "
+                f"({c['median'] / 1.0:.2f}× the 1.0° target), p95 {c['p95']:.2f}° ({c['p95'] / 2.0:.2f}× 2.0°), "
+                f"settling {c['settle_s']:.2f} s"
+                + (f" ({c['settle_s'] / 1.0:.2f}× 1.0 s)" if size == "30" else "")
+                + f", overshoot {c['overshoot']:.2f}° ({c['overshoot'] / 3.0:.2f}× 3°), n={c['n']}"
+            )
+            for mode in ("feed-forward", "pressure"):
+                o = results[mode].get(size)
+                if o is None:
+                    continue
+                ratio = o["median"] / c["median"] if c["median"] > 0 else math.inf
+                lines.append(
+                    f"  {mode}: median {o['median']:.2f}°, p95 {o['p95']:.2f}°: the closed loop's median is "
+                    f"{ratio:.1f}× smaller ({ratio / 3.0:.2f}× the 3× target)"
+                )
+        sine = _sine_plan()
+        r = _run(sine, "closed", tmp / "sine", rig)
+        rms = _sine_rms(sine, r)
+        lines.append(
+            f"sinusoid 0.2 Hz ±20° about 30°, closed loop: RMS {rms:.2f}° ({rms / 2.0:.2f}× the 2° target); "
+            f"{_outcome(r.summary)}, {_camera_line(r.summary)}"
+        )
+        lines.append(_wear_note())
+    return lines
+
+
+def _wear_note() -> str:
+    from sim.plant import PlantParams
+
+    if "wear" not in {f for f in PlantParams.__dataclass_fields__}:
+        return (
+            "wear 0.2 after identification: skipped (this simulator has no wear parameter: session ident's)"
+        )
+    return "wear 0.2 after identification: not run here (needs softhand identify's actuators.toml; see docs)"
+
+
+if __name__ == "__main__":
+    for line in run():
+        print(line)
