@@ -12,6 +12,9 @@ Per channel (arrays are (9,) in CHANNELS order, pressures gauge kPa):
 
 Bending follows pressure through a smooth saturating curve, inward (θ > 0) for positive pressure and
 outward (θ < 0) for suction, through a backlash (play) operator for hysteresis and a first-order lag.
+Each channel has its own pressure sensitivity (``gain``, the cast fingers differ: :data:`DEFAULT_GAIN`),
+all of them lowered by ``wear``; an object may block chosen channels at an angle (``block``): the angle
+stops there while the pressure keeps rising.
 Palm actuators bend the palm the same way. The deflection φ of a finger is a small fixed bias plus a
 coupling to its own pressure. Everything stays inside the ranges of :class:`kinematics.HandGeometry`.
 
@@ -43,6 +46,15 @@ REST_CHECK = 32
 NOISE_BLOCK = 256
 
 
+#: Each channel's pressure sensitivity relative to the nominal finger (F1..F6, P1..P3): cast fingers
+#: differ, by up to ±20 % here. ``[sim.gain]`` in rig.toml overrides single channels.
+DEFAULT_GAIN: tuple[float, ...] = (1.00, 1.15, 0.85, 1.20, 0.80, 1.10, 1.00, 0.90, 1.10)
+#: The gains rig.toml may set, and the largest wear: beyond them the "finger" is not one any more.
+GAIN_RANGE = (0.5, 1.5)
+WEAR_MAX = 0.9
+NO_BLOCK: tuple[float, ...] = (math.inf,) * N
+
+
 @dataclass(frozen=True)
 class PlantParams:
     """Physical constants of the simulated rig (all may be overridden from rig.toml's ``[sim]``)."""
@@ -67,25 +79,71 @@ class PlantParams:
     phi_coupling_deg_per_kpa: float = 0.02
     max_step_s: float = 0.002
     leak_fault_per_s: float = 3.0
+    #: 0 = new; the sensitivity of every channel is multiplied by (1 − wear): wear = 0.2 bends 20 % less
+    #: per kPa (at low pressure; the pressure that holds an angle rises by 1/(1 − wear))
+    wear: float = 0.0
+    #: (9,) each channel's pressure sensitivity: its curve is the nominal one at gain·(1 − wear)·p
+    gain: tuple[float, ...] = DEFAULT_GAIN
+    #: (9,) degrees: an object stops the channel's angle here (inward); inf = nothing in the way
+    block: tuple[float, ...] = NO_BLOCK
 
     @classmethod
     def from_dict(cls, data: dict[str, Any], where: str = "[sim]") -> PlantParams:
-        names = {f.name for f in fields(cls)}
-        changes = {}
+        names = {f.name for f in fields(cls)} - {"gain", "block"}
+        changes: dict[str, Any] = {}
         for key, value in data.items():
+            if key in ("gain", "block"):
+                changes[key] = _per_channel(key, value, where, getattr(cls(), key))
+                continue
             if key not in names:
                 raise RigConfigError(
-                    f"{where}.{key}: unknown key (expected one of {', '.join(sorted(names))})"
+                    f"{where}.{key}: unknown key (expected one of {', '.join(sorted(names))}, "
+                    "or the tables [sim.gain] and [sim.block])"
                 )
-            if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-                raise RigConfigError(f"{where}.{key}: must be a finite number, got {value!r}")
-            changes[key] = float(value)
+            changes[key] = _number(f"{where}.{key}", value)
         params = replace(cls(), **changes)
         if not params.suction_kpa < 0 < params.supply_kpa:
             raise RigConfigError(f"{where}: need suction_kpa < 0 < supply_kpa")
         if params.max_step_s <= 0 or params.band_kpa <= 0:
             raise RigConfigError(f"{where}: max_step_s and band_kpa must be positive")
+        if not 0.0 <= params.wear <= WEAR_MAX:
+            raise RigConfigError(f"{where}.wear: must be in 0..{WEAR_MAX} (0 = new), got {params.wear}")
         return params
+
+    def sensitivity(self) -> np.ndarray:
+        """(9,) the factor on each channel's pressure axis: gain·(1 − wear)."""
+        return np.asarray(self.gain, dtype=float) * (1.0 - self.wear)
+
+
+def _number(where: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise RigConfigError(f"{where}: must be a finite number, got {value!r}")
+    return float(value)
+
+
+def _per_channel(key: str, table: Any, where: str, base: tuple[float, ...]) -> tuple[float, ...]:
+    """``[sim.gain]`` / ``[sim.block]``: channel → number, over ``base`` (the defaults)."""
+    if not isinstance(table, dict):
+        raise RigConfigError(f"{where}.{key}: expected a table of channels (e.g. [sim.{key}] F2 = 1.1)")
+    out = list(base)
+    g = HandGeometry()
+    lo = [f.theta_range_deg[0] for f in g.fingers] + [pa.range_deg[0] for pa in g.palm]
+    hi = [f.theta_range_deg[1] for f in g.fingers] + [pa.range_deg[1] for pa in g.palm]
+    for name, value in table.items():
+        if name not in CHANNELS:
+            raise RigConfigError(
+                f"{where}.{key}.{name}: unknown channel (expected one of {', '.join(CHANNELS)})"
+            )
+        i = CHANNELS.index(name)
+        v = _number(f"{where}.{key}.{name}", value)
+        if key == "gain" and not GAIN_RANGE[0] <= v <= GAIN_RANGE[1]:
+            raise RigConfigError(f"{where}.gain.{name}: must be in {GAIN_RANGE[0]}..{GAIN_RANGE[1]}, got {v}")
+        if key == "block" and not lo[i] <= v <= hi[i]:
+            raise RigConfigError(
+                f"{where}.block.{name}: {v}° is outside the channel's range {lo[i]}..{hi[i]}°"
+            )
+        out[i] = v
+    return tuple(out)
 
 
 #: Fixed deflection bias per finger, degrees: the fingers splay slightly, as cast ones do.
@@ -163,7 +221,10 @@ class Plant:
         self.angle_lo = np.array(lo, dtype=float)
         self.angle_hi = np.array(hi, dtype=float)
         self.phi_lim = np.array([min(-f.phi_range_deg[0], f.phi_range_deg[1]) for f in g.fingers]) * 0.9
-        self.angle = np.zeros(N)  # θ_F1..F6, φ_P1..P3, degrees
+        self.angle = np.zeros(N)  # θ_F1..F6, φ_P1..P3, degrees (stopped by the blocking object)
+        self._free = np.zeros(N)  # the angle without the object (the lag's state)
+        self._sens = self.p.sensitivity()
+        self._block = np.asarray(self.p.block, dtype=float)
         self._play = np.zeros(N)  # backlash output (before the lag)
         self._rest_inputs: tuple | None = None  # the inputs when the state came to rest, else None
         self._noise = np.empty((0, N))  # sensor noise (NOISE_BLOCK, N) kPa drawn ahead, used row by row
@@ -205,9 +266,9 @@ class Plant:
 
     def _settling_step(self, dt: float) -> bool:
         """One step; True (and the rest noted) when it changed no state variable by more than REST_TOL."""
-        before = (self.pressure, self.spool.copy(), self.angle.copy(), self._play.copy())
+        before = (self.pressure, self.spool.copy(), self._free.copy(), self._play.copy())
         self._step(dt)
-        after = (self.pressure, self.spool, self.angle, self._play)
+        after = (self.pressure, self.spool, self._free, self._play)
         if all(float(np.max(np.abs(a - b))) <= REST_TOL for a, b in zip(after, before, strict=True)):
             self._rest_inputs = self._inputs()
             return True
@@ -237,16 +298,20 @@ class Plant:
         eq = self._angle_of(self.pressure)
         h = prm.hysteresis_deg
         self._play = np.clip(self._play, eq - h, eq + h)
-        self.angle += (self._play - self.angle) * min(dt / prm.bend_tau_s, 1.0)
+        self._free += (self._play - self._free) * min(dt / prm.bend_tau_s, 1.0)
+        # the object stops the finger, not the actuator: the pressure (and the free angle) keep rising
+        self.angle = np.minimum(self._free, self._block)
 
     def _angle_of(self, kpa: np.ndarray) -> np.ndarray:
-        """Equilibrium angle (9,) degrees of each channel at pressure ``kpa`` (9,)."""
+        """Equilibrium angle (9,) degrees of each channel at pressure ``kpa`` (9,): the nominal curve at
+        the channel's sensitivity times the pressure, stopped at the geometry's range."""
         prm = self.p
+        kpa = kpa * self._sens
         k = 1.5  # curvature of the saturation; tanh(k)/k scaling keeps the slope at 0 the same both ways
         pos = self.angle_hi * prm.reach * np.tanh(k * kpa / prm.bend_ref_kpa) / math.tanh(k)
         neg = -self.angle_lo * prm.reach * np.tanh(k * kpa / prm.suction_ref_kpa) / math.tanh(k)
         out = np.where(kpa >= 0, pos, neg)
-        return np.clip(out, self.angle_lo * prm.reach, self.angle_hi * prm.reach)
+        return np.clip(out, self.angle_lo, self.angle_hi)
 
     def _sense(self) -> np.ndarray:
         prm = self.p
