@@ -1,7 +1,7 @@
-"""``softhand schema trial|rig|calib|analysis [--out FILE]``: the JSON Schema of a file format, for editors.
+"""``softhand schema trial|rig|calib|analysis|actuators [--out FILE]``: the JSON Schema of a file format, for editors.
 
 The schemas are made from the models that check the files (``controller.trial_schema``,
-``hal.rig_schema``, ``vision.calib_file``, ``analysis.config_schema``), so they cannot drift from what
+``hal.rig_schema``, ``vision.calib_file``, ``analysis.config_schema``, ``actuation.file_schema``), so they cannot drift from what
 softhand accepts; ``docs/schemas/`` ships them (``softhand schema --all docs/schemas`` writes them there).
 Editors that read TOML schemas (Taplo / Even Better TOML) take ``#:schema docs/schemas/trial.json``.
 """
@@ -22,13 +22,18 @@ FORMATS: dict[str, tuple[str, str, str]] = {
     "rig": ("hal.rig_schema", "RigFile", "A softhand rig: transport, channels, registers (rig.toml)"),
     "calib": ("vision.calib_file", "CalibFile", "A softhand mirror-rig calibration (calib.toml)"),
     "analysis": ("analysis.config_schema", "AnalysisFile", "A softhand analysis config (analysis TOML)"),
+    "actuators": (
+        "actuation.file_schema",
+        "ActuatorsFile",
+        "A softhand actuators file: each channel's identified pressure → angle law (actuators.toml)",
+    ),
 }
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "schema",
-        help="print the JSON Schema of trial.toml, rig.toml, calib.toml or the analysis config",
+        help="print the JSON Schema of trial.toml, rig.toml, calib.toml, actuators.toml or the analysis config",
         description="Print the JSON Schema of a file format (for an editor's completion and checks).",
     )
     p.add_argument("format", nargs="?", choices=sorted(FORMATS), help="which file format")
@@ -58,7 +63,10 @@ def run(args: argparse.Namespace) -> int:
             (args.all / f"{name}.json").write_text(text(name), encoding="utf-8")
         return 0
     if args.format is None:
-        print("softhand schema: give a format (trial, rig, calib, analysis) or --all DIR", file=sys.stderr)
+        print(
+            "softhand schema: give a format (trial, rig, calib, analysis, actuators) or --all DIR",
+            file=sys.stderr,
+        )
         return 2
     print(text(args.format), end="")
     return 0

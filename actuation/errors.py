@@ -1,0 +1,10 @@
+"""The one exception base of :mod:`actuation`."""
+
+from __future__ import annotations
+
+
+class ActuationError(ValueError):
+    """An actuators.toml, a sweep or a fit that cannot be used; the message names the file, key or
+    channel and what to do. ``exit_code = 2``: bad input, printed by the CLI as one line."""
+
+    exit_code = 2
