@@ -1,0 +1,161 @@
+"""The identification fit recovers a known law from noisy samples; the sweep stays inside the rig's limits."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from actuation import ActuationError, Branch, nominal_laws
+from actuation.identify import ChannelSweep, fit_channel, play, sensitivity, simulate
+from actuation.law import SaturatingBacklashLaw
+from actuation.sweep import GROUPS, MIN_SPAN_KPA, ChannelLimits, plan_sweep
+from kinematics.names import CHANNELS
+
+SIM_LIMITS = ChannelLimits(-60.0, 150.0, 600.0)
+
+
+def sweep_history(
+    channel: str, limits: ChannelLimits = SIM_LIMITS, dt: float = 0.01
+) -> tuple[np.ndarray, np.ndarray]:
+    """The planned sweep's setpoints for ``channel`` on a 100 Hz grid (s, kPa)."""
+    plan = plan_sweep({channel: limits}, [channel])
+    t, p, now, level = [0.0], [0.0], 0.0, 0.0
+    for s in plan.steps:
+        if s.kind == "mark":
+            continue
+        n = max(1, round(s.duration_s / dt))
+        goal = s.pressures_kpa[channel] if s.pressures_kpa else level
+        for k in range(1, n + 1):
+            t.append(now + k * dt)
+            p.append(level + (goal - level) * k / n)
+        now, level = now + n * dt, goal
+    return np.asarray(t), np.asarray(p)
+
+
+def synthetic(
+    true: SaturatingBacklashLaw, noise_deg: float, seed: int = 0, fps: float = 30.0
+) -> ChannelSweep:
+    rng = np.random.default_rng(seed)
+    t, p = sweep_history(true.channel)
+    theta = simulate(true, t, p)
+    ft = np.arange(0.0, t[-1], 1.0 / fps) + rng.uniform(0, 0.01)
+    angle = np.interp(ft, t, theta) + rng.normal(0.0, noise_deg, ft.size)
+    angle[rng.random(ft.size) < 0.05] = np.nan  # frames the reconstruction failed
+    measured = p + rng.normal(0.0, 0.15, p.size)
+    return ChannelSweep(true.channel, t, measured, ft, angle)
+
+
+def test_play_holds_on_a_reversal_until_the_width_is_taken_up() -> None:
+    out = play(np.array([0.0, 3.0, 6.0, 5.0, 3.0, 1.0, 0.0]), 1.5)
+    assert out.tolist() == [0.0, 1.5, 4.5, 4.5, 4.5, 2.5, 1.5]
+
+
+@pytest.mark.parametrize("gain", [0.8, 1.0, 1.2])
+def test_the_fit_recovers_a_known_law_from_noisy_samples(gain: float) -> None:
+    nominal = nominal_laws()["F2"]
+    true = SaturatingBacklashLaw(
+        "F2",
+        nominal.gain_pos_deg * 0.97,
+        150.0 / gain,
+        nominal.gain_neg_deg * 1.05,
+        60.0 / gain,
+        1.9,
+        0.045,
+        (-57.0, 142.5),
+    )
+    fit = fit_channel(synthetic(true, noise_deg=0.4), nominal)
+    law = fit.law
+    assert law.hysteresis_deg == pytest.approx(true.hysteresis_deg, abs=0.25)
+    assert law.lag_s == pytest.approx(true.lag_s, abs=0.01)
+    assert sensitivity(law, nominal) == pytest.approx(sensitivity(true, nominal), rel=0.03)
+    grid = np.linspace(-55.0, 140.0, 40)
+    for branch in Branch:
+        err = [law.theta_deg(x, branch) - true.theta_deg(x, branch) for x in grid]
+        assert np.max(np.abs(err)) < 0.6
+    assert 0.3 < fit.stats.residual_rms_deg < 0.5, "the residual is the noise, no more"
+    assert fit.stats.samples == int(fit.used.sum())
+
+
+def test_a_sweep_without_suction_fits_the_inward_side_only() -> None:
+    nominal = nominal_laws()["F1"]
+    limits = ChannelLimits(0.0, 120.0, 300.0)
+    t, p = sweep_history("F1", limits)
+    assert p.min() == 0.0
+    ft = np.arange(0.0, t[-1], 1 / 30)
+    data = ChannelSweep("F1", t, p, ft, np.interp(ft, t, simulate(nominal, t, p)))
+    law = fit_channel(data, nominal).law
+    assert law.gain_neg_deg == 0.0 and law.range_kpa[0] == 0.0
+
+
+def test_too_few_frames_or_no_sweep_are_refused() -> None:
+    nominal = nominal_laws()["F1"]
+    t = np.linspace(0, 5, 500)
+    with pytest.raises(ActuationError, match="only 3 camera frames"):
+        fit_channel(ChannelSweep("F1", t, t * 20, np.array([1.0, 2.0, 3.0]), np.ones(3)), nominal)
+    with pytest.raises(ActuationError, match="the pressure hardly moved"):
+        fit_channel(ChannelSweep("F1", t, t * 0, t, t * 0), nominal)
+
+
+limits = st.builds(
+    ChannelLimits,
+    p_min_kpa=st.floats(-100.0, 0.0),
+    p_max_kpa=st.floats(MIN_SPAN_KPA + 1.5, 400.0),
+    max_slew_kpa_s=st.floats(5.0, 2000.0),
+)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.dictionaries(st.sampled_from(CHANNELS), limits, min_size=1))
+def test_the_sweep_stays_inside_the_limits_and_slew(table: dict[str, ChannelLimits]) -> None:
+    plan = plan_sweep(table, table)
+    assert set(plan.channels) == set(table)
+    level = dict.fromkeys(table, 0.0)
+    seen_top, seen_bottom = set(), set()
+    for s in plan.steps:
+        if s.kind != "ramp":
+            continue
+        for c, v in s.pressures_kpa.items():
+            lim = table[c]
+            assert lim.p_min_kpa <= v <= lim.p_max_kpa
+            assert abs(v - level[c]) / s.duration_s <= lim.max_slew_kpa_s + 1e-6
+            seen_top |= {c} if v == plan.span_kpa[c][1] else set()
+            seen_bottom |= {c} if v == plan.span_kpa[c][0] else set()
+            level[c] = v
+    assert all(v == 0.0 for v in level.values()), "the sweep ends at 0 kPa"
+    assert seen_top == set(table) and seen_bottom == set(table), "both ends of every range"
+    # one group at a time: no ramp moves channels of two groups
+    for s in plan.steps:
+        if s.kind == "ramp":
+            assert sum(1 for g in GROUPS if set(g) & set(s.pressures_kpa)) == 1
+
+
+def test_the_whole_hand_sweeps_in_under_a_minute_on_the_simulated_rig() -> None:
+    plan = plan_sweep(dict.fromkeys(CHANNELS, SIM_LIMITS))
+    assert plan.total_s <= 60.0
+
+
+@pytest.mark.parametrize(
+    ("lim", "match"),
+    [
+        (ChannelLimits(-60.0, 10.0, 600.0), r"channels\.F2: p_max_kpa = 10 leaves no room"),
+        (ChannelLimits(10.0, 150.0, 600.0), r"channels\.F2: limits \[10, 150\] kPa do not contain 0 kPa"),
+    ],
+)
+def test_limits_without_room_are_refused(lim: ChannelLimits, match: str) -> None:
+    with pytest.raises(ActuationError, match=match):
+        plan_sweep({"F2": lim, "F1": SIM_LIMITS}, ["F1", "F2"])
+
+
+def test_the_sweep_is_a_trial_the_controller_accepts_on_the_simulated_rig() -> None:
+    import hal
+    from controller.trial_file import parse_trial
+    from sim.process import ROOT
+
+    rig = hal.load_rig(ROOT / "examples" / "rigs" / "sim.toml")
+    lim = {c.name: ChannelLimits(c.p_min_kpa, c.p_max_kpa, c.max_slew_kpa_s) for c in rig.channels}
+    plan = plan_sweep(lim)
+    trial = parse_trial(plan.trial_toml(), "sweep.toml", rig)  # limits and slew checked as for any trial
+    assert trial.name == "identification sweep"
+    assert sum(1 for s in plan.steps if s.kind == "mark") == len(GROUPS)
