@@ -87,13 +87,13 @@ def write_actuators(
     path: str | Path,
     laws: Mapping[str, PressureAngleLaw],
     *,
-    run: str,
-    date: str,
+    run: str | Mapping[str, str],
+    date: str | Mapping[str, str],
     fits: Mapping[str, FitStats],
 ) -> Path:
     """Write ``laws`` (each a :class:`SaturatingBacklashLaw`) with their ``fits`` to ``path`` (written to a
     temporary file first, then renamed: a reader never sees half a file). ``run`` is the run folder the
-    sweep was recorded in, ``date`` ISO 8601. Returns the path."""
+    sweep was recorded in, ``date`` ISO 8601: one for every channel, or one per channel. Returns the path."""
     path = Path(path)
     missing = [c for c in laws if c not in fits]
     if missing:
@@ -104,7 +104,9 @@ def write_actuators(
     ]
     for name in CHANNELS:
         if name in laws:
-            lines += ["", *_channel_lines(name, laws[name], fits[name], run, date)]
+            r = run if isinstance(run, str) else run[name]
+            d = date if isinstance(date, str) else date[name]
+            lines += ["", *_channel_lines(name, laws[name], fits[name], r, d)]
     tmp = path.with_name(path.name + ".tmp")
     tmp.write_text("\n".join(lines) + "\n", encoding="utf-8")
     tmp.replace(path)

@@ -22,6 +22,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "softhand.commands.workspace",
     "softhand.commands.run",
     "softhand.commands.demo",
+    "softhand.commands.identify",
     "softhand.commands.sim",
     "softhand.commands.analyze",
     "softhand.commands.reconstruct",

@@ -31,6 +31,11 @@ EXAMPLES: dict[str, list[tuple[str, str]]] = {
         ("softhand demo", "the bidirectional grasp on the simulated rig, then the report"),
         ("softhand demo --json --no-analysis", "only the run's figures, as JSON"),
     ],
+    "identify": [
+        ("softhand identify --sim", "every channel of the simulated hand → ./actuators.toml"),
+        ("softhand identify --sim --channels F1,F2 --out f12.toml", "two fingers only"),
+        ("softhand identify --rig my_rig.toml --out my_actuators.toml", "a real rig, through its camera"),
+    ],
     "sim": [
         ("softhand sim", "the simulated rig on 127.0.0.1:5020, its camera on :8081"),
         ("softhand sim --port 0 --camera-port 0 --rtu-pty", "free ports, and RTU on a pseudo-terminal"),

@@ -1,0 +1,72 @@
+"""The identified pressure → angle law of each channel of a run (``softhand identify``'s fit, for any run).
+
+The data are the run's own: the control loop's pressures (samples.csv, 100 Hz; frames.csv's pressures at
+the frames when there is no samples.csv) and the reconstructed angles (frames.csv: θ of a finger, φ of a
+palm actuator; frames where the finger was not reconstructed are left out). Nothing of the simulator's
+truth is read. A channel is fitted only when its pressure moved by at least ``MIN_SWEEP_KPA`` and enough
+frames saw its angle; the others get a note saying why not.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from actuation import ActuationError, SaturatingBacklashLaw, nominal_laws
+from actuation.identify import ChannelFit, ChannelSweep, fit_channel, sensitivity
+from analysis.runfolder import RunData
+from kinematics.names import CHANNELS, FINGERS
+
+#: A channel whose pressure moved less than this (kPa) over the run is not fitted: no loop to fit.
+MIN_SWEEP_KPA = 20.0
+
+
+@dataclass(frozen=True)
+class LawFits:
+    """The fits of a run, by channel, and for every channel not fitted the reason (``notes``)."""
+
+    fits: dict[str, ChannelFit]
+    notes: dict[str, str]
+    nominal: dict[str, SaturatingBacklashLaw]
+
+    def sensitivity(self, channel: str) -> float:
+        """The fitted law's bending per kPa at low pressure relative to the nominal law's."""
+        return sensitivity(self.fits[channel].law, self.nominal[channel])
+
+
+def channel_sweep(run: RunData, channel: str) -> ChannelSweep:
+    """The data of ``channel`` in ``run``: its pressures over time and its reconstructed angle per frame."""
+    angle = run.theta_deg[channel] if channel in FINGERS else run.phi_deg[channel]
+    s = run.samples
+    if s is not None and np.isfinite(s[f"{channel}_pressure_kpa"]).sum() >= 2:
+        t, p = s["time_s"], s[f"{channel}_pressure_kpa"]
+    else:
+        t, p = run.time_s, run.pressure_kpa[channel]
+    return ChannelSweep(channel, t, p, run.time_s, angle)
+
+
+def fit_run(
+    run: RunData,
+    channels: Iterable[str] = CHANNELS,
+    *,
+    ranges_kpa: Mapping[str, tuple[float, float]] | None = None,
+) -> LawFits:
+    """The law of each of ``channels`` fitted from ``run``, starting from the nominal laws; ``ranges_kpa``
+    the pressure range each law is valid over (default: the pressures the channel saw)."""
+    nominal = nominal_laws()
+    fits: dict[str, ChannelFit] = {}
+    notes: dict[str, str] = {}
+    for c in channels:
+        data = channel_sweep(run, c)
+        p = data.pressure_kpa[np.isfinite(data.pressure_kpa)]
+        if p.size == 0 or float(np.ptp(p)) < MIN_SWEEP_KPA:
+            moved = float(np.ptp(p)) if p.size else 0.0
+            notes[c] = f"the pressure moved {moved:.0f} kPa (< {MIN_SWEEP_KPA:.0f}): no loop to fit"
+            continue
+        try:
+            fits[c] = fit_channel(data, nominal[c], range_kpa=(ranges_kpa or {}).get(c))
+        except ActuationError as exc:
+            notes[c] = str(exc)
+    return LawFits(fits, notes, nominal)
