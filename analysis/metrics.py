@@ -17,7 +17,7 @@ from analysis.indexes import GraspEfficacy
 from analysis.pressure_angle import BranchFit, ChannelLoop
 from analysis.result import AnalysisResult, HumanAnalysis
 from analysis.runfolder import DROPPED_PREFIX, MISSING_ROW
-from kinematics.names import FINGERS
+from kinematics.names import CHANNELS, FINGERS
 
 
 def _num(v: Any, digits: int = 4) -> float | None:
@@ -167,6 +167,33 @@ def _loop_metrics(loop: ChannelLoop) -> dict[str, Any]:
     }
 
 
+def _law_metrics(result: AnalysisResult) -> dict[str, Any]:
+    """Per channel the identified law (actuators.toml's keys) and its fit, or ``{"note": why not}``."""
+    laws = result.law_fits
+    out: dict[str, Any] = {}
+    for c in CHANNELS:
+        if laws is None or c not in laws.fits:
+            out[c] = {"note": laws.notes.get(c, "not fitted") if laws is not None else "not fitted"}
+            continue
+        f = laws.fits[c]
+        law = f.law
+        out[c] = {
+            "gain_pos_deg": law.gain_pos_deg,
+            "ref_pos_kpa": law.ref_pos_kpa,
+            "gain_neg_deg": law.gain_neg_deg,
+            "ref_neg_kpa": law.ref_neg_kpa,
+            "curvature": law.curvature,
+            "hysteresis_deg": law.hysteresis_deg,
+            "lag_s": law.lag_s,
+            "range_kpa": list(law.range_kpa),
+            "range_deg": list(f.stats.range_deg),
+            "residual_rms_deg": f.stats.residual_rms_deg,
+            "frames": f.stats.samples,
+            "sensitivity": laws.sensitivity(c),
+        }
+    return out
+
+
 def _robot_efficacy_metrics(result: AnalysisResult) -> dict[str, Any]:
     """The efficacy indexes as configured and the soft hand's coefficients, overall and by kind."""
     return {
@@ -224,6 +251,7 @@ def build_metrics(result: AnalysisResult) -> dict[str, Any]:
         "deflection": deflection_metrics(result),
         "stages": _stage_metrics(result),
         "pressure_angle": {c: _loop_metrics(loop) for c, loop in result.loops.items()},
+        "actuator_laws": _law_metrics(result),
         "contributions": {
             "robot_all_fingers": {"trial": result.shares, "by_stage": result.shares_by_stage},
             "robot_matched_fingers": {

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from analysis.actuator_fit import fit_run
 from analysis.config import AnalysisConfig, IndexSpec, load_config
 from analysis.contributions import shares, shares_by_stage
 from analysis.correlation import Alignment, align, pearson, resample, sliding_pearson
@@ -226,6 +227,7 @@ def compute(run: RunData, cfg: AnalysisConfig, human: HumanSequence | None, out_
         efficacy_by_kind=_efficacy_by_kind(specs, x, s),
         indexes_without_value=no_value,
         human=_human_analysis(run, stages, smoothed, specs, x, human, cfg) if human is not None else None,
+        law_fits=fit_run(run),
     )
 
 

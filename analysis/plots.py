@@ -111,6 +111,67 @@ def plot_loops(result: AnalysisResult, path: Path) -> Path:
     return _save(fig, path)
 
 
+def _law_panel(ax, result: AnalysisResult, c: str) -> None:
+    """One channel: the measured frames by branch, the identified law's two static branches and its angle
+    along the run (curve, play and lag), or the reason it has none."""
+    from actuation import Branch  # the law's branches
+
+    loop = result.loops[c]
+    p, a = result.run.pressure_kpa[c], (result.run.theta_deg[c] if c in FINGERS else result.run.phi_deg[c])
+    ax.plot(
+        p[loop.loading_mask], a[loop.loading_mask], ".", ms=3, color="tab:red", alpha=0.6, label="loading"
+    )
+    ax.plot(
+        p[loop.unloading_mask],
+        a[loop.unloading_mask],
+        ".",
+        ms=3,
+        color="tab:blue",
+        alpha=0.6,
+        label="unloading",
+    )
+    hold = ~(loop.loading_mask | loop.unloading_mask)
+    ax.plot(p[hold], a[hold], ".", ms=2, color="0.7", label="hold")
+    laws = result.law_fits
+    fit = laws.fits.get(c) if laws is not None else None
+    if fit is None:
+        note = laws.notes.get(c, "not fitted") if laws is not None else "not fitted"
+        ax.set_title(f"{c} {FINGER_LABELS[c]}: no law", fontsize=8)
+        ax.text(0.5, 0.5, note, transform=ax.transAxes, fontsize=6, ha="center", va="center", wrap=True)
+        return
+    law = fit.law
+    g = np.linspace(*law.range_kpa, 120)
+    ax.plot(
+        g, [law.theta_deg(x, Branch.LOADING) for x in g], "-", color="darkred", lw=1.3, label="law, loading"
+    )
+    ax.plot(
+        g, [law.theta_deg(x, Branch.UNLOADING) for x in g], "-", color="navy", lw=1.3, label="law, unloading"
+    )
+    ax.set_title(
+        f"{c} {FINGER_LABELS[c]}: RMS {fit.stats.residual_rms_deg:.2f}°, hyst. {law.hysteresis_deg:.2f}°, "
+        f"{laws.sensitivity(c):.2f}× nominal",
+        fontsize=8,
+    )
+
+
+def plot_laws(result: AnalysisResult, path: Path) -> Path:
+    """Per channel the identified pressure → angle law over the measured loop."""
+    fig, axes = plt.subplots(3, 3, figsize=(11, 10))
+    for ax, c in zip(axes.ravel(), CHANNELS, strict=True):
+        _law_panel(ax, result, c)
+        ax.set_xlabel("pressure (kPa)", fontsize=8)
+        ax.set_ylabel("θ (deg)" if c in FINGERS else "φ_P (deg)", fontsize=8)
+        ax.grid(alpha=0.3)
+        ax.tick_params(labelsize=7)
+    axes[0, 0].legend(fontsize=6)
+    fig.suptitle(
+        "Identified pressure → angle laws (lines: the law's loading and unloading branches) over the measured "
+        "frames\n(dots: reconstructed angle against the measured pressure; red loading, blue unloading)"
+    )
+    fig.tight_layout()
+    return _save(fig, path)
+
+
 def plot_contributions(result: AnalysisResult, path: Path) -> Path:
     groups = ["trial"] + [st.name for st in result.stages]
     human = result.human
@@ -232,6 +293,7 @@ def write_plots(result: AnalysisResult) -> dict[str, Path]:
     files = {
         "angles": plot_angles(result, out / "angles.png"),
         "pressure_angle": plot_loops(result, out / "pressure_angle.png"),
+        "actuator_laws": plot_laws(result, out / "actuator_laws.png"),
         "contributions": plot_contributions(result, out / "contributions.png"),
         "efficacy": plot_efficacy(result, out / "efficacy.png"),
     }

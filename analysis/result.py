@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 
+from analysis.actuator_fit import LawFits
 from analysis.config import AnalysisConfig
 from analysis.correlation import Alignment, Correlation
 from analysis.human import HumanSequence
@@ -61,6 +62,7 @@ class AnalysisResult:
     efficacy_by_kind: dict[str, GraspEfficacy]  # "bending" / "distance" indexes alone (the paper's Fig. a, b)
     indexes_without_value: list[str]
     human: HumanAnalysis | None
+    law_fits: LawFits | None = None  # the identified pressure → angle law per channel (analysis.actuator_fit)
     rerun_text: str = ""
     recording_id: str | None = None  # the id analysis.rrd was written under (None without rerun)
     metrics: dict[str, Any] = field(default_factory=dict)

@@ -178,6 +178,63 @@ def _pressure_angle(result: AnalysisResult, metrics: dict[str, Any], plots: dict
     return b
 
 
+def _law_rows(metrics: dict[str, Any]) -> list[list[str]]:
+    rows = []
+    for c in CHANNELS:
+        m = metrics["actuator_laws"][c]
+        if "note" in m:
+            rows.append([f"{c} {FINGER_LABELS[c]}", *(["n/a"] * 6), m["note"]])
+            continue
+        rows.append(
+            [
+                f"{c} {FINGER_LABELS[c]}",
+                fmt(m["residual_rms_deg"], ".2f"),
+                fmt(m["hysteresis_deg"], ".2f"),
+                fmt(m["lag_s"], ".3f"),
+                f"{fmt(m['gain_pos_deg'], '.1f')} @ {fmt(m['ref_pos_kpa'], '.0f')}",
+                f"{fmt(m['gain_neg_deg'], '.1f')} @ −{fmt(m['ref_neg_kpa'], '.0f')}",
+                fmt(m["sensitivity"], ".2f"),
+                "",
+            ]
+        )
+    return rows
+
+
+def _actuator_laws(metrics: dict[str, Any], plots: dict[str, Path]) -> list[Block]:
+    """The identified law per channel (softhand identify's fit), its table and plot."""
+    b: list[Block] = [("h2", "Identified pressure → angle laws")]
+    b.append(
+        (
+            "p",
+            "Per channel the law `softhand identify` fits (docs/files/actuators.md), here from this run: a "
+            "saturating curve θ = A·tanh(k·p/p_ref)/tanh(k) (A, p_ref per side), through a play operator "
+            "of full width 'hysteresis' (loading θ = f(p) − h, unloading f(p) + h), then a first-order "
+            "lag, fitted by least squares to the reconstructed angles against the control loop's measured "
+            "pressures. Residual RMS: measured − law over the frames with an angle. 'vs nominal': the "
+            "bending per kPa at low pressure relative to the hand's design law. A channel whose pressure "
+            "hardly moved has no law.",
+        )
+    )
+    b.append(
+        (
+            "table",
+            [
+                "channel",
+                "residual RMS (deg)",
+                "hysteresis (deg)",
+                "lag (s)",
+                "inward A (deg) @ p_ref (kPa)",
+                "outward A (deg) @ p_ref (kPa)",
+                "vs nominal",
+                "notes",
+            ],
+            _law_rows(metrics),
+        )
+    )
+    b.append(("img", plots["actuator_laws"], "Identified laws over the measured loops"))
+    return b
+
+
 def _contribution_rows(metrics: dict[str, Any]) -> tuple[list[str], list[list[str]]]:
     """The header and rows of the shares table: soft F1–F5 (and the human finger each matches) per stage."""
     contrib = metrics["contributions"]
@@ -384,6 +441,7 @@ def blocks(result: AnalysisResult, metrics: dict[str, Any], plots: dict[str, Pat
         *_stages(metrics),
         *_angles(result, metrics, plots),
         *_pressure_angle(result, metrics, plots),
+        *_actuator_laws(metrics, plots),
         *_contributions(metrics, plots),
         *_correlation(result, metrics, plots),
         *_efficacy(result, metrics, plots),

@@ -34,7 +34,7 @@ def _no_nan(text):
 
 def test_report_files(result):
     out = result.out_dir
-    for name in ("angles", "pressure_angle", "contributions", "correlation", "efficacy"):
+    for name in ("angles", "pressure_angle", "actuator_laws", "contributions", "correlation", "efficacy"):
         data = (out / f"{name}.png").read_bytes()
         assert data.startswith(PNG) and len(data) > 20_000, name
     md = (out / "report.md").read_text()
@@ -47,10 +47,21 @@ def test_report_files(result):
 def test_html_is_self_contained(result):
     html = result.report_html.read_text()
     images = re.findall(r'src="data:image/png;base64,([^"]+)"', html)
-    assert len(images) == 5
+    assert len(images) == 6
     assert all(base64.b64decode(i).startswith(PNG) for i in images)
     assert 'src="http' not in html and '.png"' not in html
     assert re.search(r">\s*nan\s*<", html.lower()) is None
+
+
+def test_the_identified_laws_are_reported_per_channel(result):
+    m = _no_nan((result.out_dir / "metrics.json").read_text())["actuator_laws"]
+    f1 = m["F1"]
+    assert f1["frames"] > 100 and 0 <= f1["residual_rms_deg"] < 0.2 * (f1["range_deg"][1] - f1["range_deg"][0])
+    assert f1["hysteresis_deg"] > 0 and f1["lag_s"] >= 0
+    md = result.report_md.read_text()
+    assert "## Identified pressure → angle laws" in md and "![Identified laws" in md
+    for c, law in m.items():
+        assert ("note" in law) != ("residual_rms_deg" in law), c
 
 
 def test_metrics(result):
