@@ -1,0 +1,90 @@
+"""Identification on the simulated rig, through the camera: ``softhand identify --sim`` as a user runs it.
+
+Printed per channel, each as a ratio to its target (≤ 1 meets it):
+
+- the fit's residual RMS (measured θ − the identified law), target ≤ 1.0°;
+- the identified hysteresis width against the simulator's true width 2·``hysteresis_deg``, target within
+  0.5°;
+- the identified gain (bending per kPa at low pressure, relative to the nominal law) against the
+  simulator's true gain (its ``[sim.gain]`` table, :data:`sim.plant.DEFAULT_GAIN`), as an error in %.
+
+Then the same hand worn by 20 % (``[sim] wear = 0.2``): the identified gain should drop by 20 %, printed
+as the ratio of the worn to the new gain per channel (target 0.80).
+
+The angles fitted are the online reconstruction's (frames.csv), never the simulator's truth. The rig
+file's link timeouts are raised (0.25 s a request, 0.45 s without a reading) so that a loaded machine
+does not cut the sweep short: the figures here are the fit's, not the link's.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+from kinematics.names import CHANNELS
+from sim.plant import PlantParams
+from sim.process import ROOT
+
+RMS_TARGET_DEG = 1.0
+WIDTH_TARGET_DEG = 0.5
+WEAR = 0.2
+
+
+def _rig(folder: Path, wear: float) -> Path:
+    text = (ROOT / "examples" / "rigs" / "sim.toml").read_text(encoding="utf-8")
+    text = text.replace("timeout_s = 0.05 ", "timeout_s = 0.25 ").replace(
+        "sensor_timeout_s = 0.2 ", "sensor_timeout_s = 0.45 "
+    )
+    text += f"\n[sim]\nwear = {wear}\n"
+    path = folder / f"rig_wear{wear}.toml"
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+def _identify(folder: Path, wear: float) -> dict:
+    out = folder / f"actuators_wear{wear}.toml"
+    cmd = [sys.executable, "-m", "softhand", "identify", "--sim", "--rig", str(_rig(folder, wear))]
+    cmd += ["--out", str(out), "--runs", str(folder / "runs"), "--json"]
+    proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600)
+    if proc.returncode != 0:
+        raise RuntimeError(f"softhand identify (wear {wear}) exited {proc.returncode}: {proc.stderr[-800:]}")
+    return json.loads(proc.stdout)
+
+
+def run() -> list[str]:
+    params = PlantParams()
+    true_width = 2.0 * params.hysteresis_deg
+    with tempfile.TemporaryDirectory(prefix="bench-identify-") as tmp:
+        new = _identify(Path(tmp), 0.0)
+        worn = _identify(Path(tmp), WEAR)
+    lines = [
+        f"sweep {new['run_dir'].rsplit('/', 1)[-1]}; true hysteresis width {true_width:.2f}° on every channel",
+        "channel  RMS° (/1.0)   width° (Δ/0.5)     gain: identified / true (error)   worn/new (target 0.80)",
+    ]
+    worst = {"rms": 0.0, "width": 0.0, "gain": 0.0, "wear": 0.0}
+    for i, c in enumerate(CHANNELS):
+        m, w = new["channels"][c], worn["channels"][c]
+        g_true = params.gain[i]
+        err = m["sensitivity"] / g_true - 1.0
+        ratio = w["sensitivity"] / m["sensitivity"]
+        d_width = abs(m["hysteresis_deg"] - true_width)
+        worst["rms"] = max(worst["rms"], m["residual_rms_deg"] / RMS_TARGET_DEG)
+        worst["width"] = max(worst["width"], d_width / WIDTH_TARGET_DEG)
+        worst["gain"] = max(worst["gain"], abs(err))
+        worst["wear"] = max(worst["wear"], abs(ratio - (1.0 - WEAR)))
+        lines.append(
+            f"{c:7}  {m['residual_rms_deg']:.2f} ({m['residual_rms_deg'] / RMS_TARGET_DEG:.2f})   "
+            f"{m['hysteresis_deg']:.2f} ({d_width / WIDTH_TARGET_DEG:.2f})        "
+            f"{m['sensitivity']:.3f} / {g_true:.2f} ({err:+.1%})             {ratio:.3f}"
+        )
+    lines.append(
+        f"worst: RMS {worst['rms']:.2f}× target, width error {worst['width']:.2f}× target, gain error "
+        f"{worst['gain']:.1%}, worn/new off 0.80 by {worst['wear']:.3f}"
+    )
+    lines.append(
+        f"lag identified (camera delay included): {', '.join(f'{c} {new['channels'][c]['lag_s']:.3f}' for c in CHANNELS)} s"
+    )
+    return lines
