@@ -19,6 +19,7 @@ does not cut the sweep short: the figures here are the fit's, not the link's.
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 import tempfile
@@ -38,7 +39,7 @@ def _rig(folder: Path, wear: float) -> Path:
     text = text.replace("timeout_s = 0.05 ", "timeout_s = 0.25 ").replace(
         "sensor_timeout_s = 0.2 ", "sensor_timeout_s = 0.45 "
     )
-    text += f"\n[sim]\nwear = {wear}\n"
+    text = re.sub(r"(?m)^\[sim\].*$", lambda m: f"{m.group(0)}\nwear = {wear}", text, count=1)
     path = folder / f"rig_wear{wear}.toml"
     path.write_text(text, encoding="utf-8")
     return path
@@ -84,7 +85,6 @@ def run() -> list[str]:
         f"worst: RMS {worst['rms']:.2f}× target, width error {worst['width']:.2f}× target, gain error "
         f"{worst['gain']:.1%}, worn/new off 0.80 by {worst['wear']:.3f}"
     )
-    lines.append(
-        f"lag identified (camera delay included): {', '.join(f'{c} {new['channels'][c]['lag_s']:.3f}' for c in CHANNELS)} s"
-    )
+    lags = ", ".join(f"{c} {new['channels'][c]['lag_s']:.3f}" for c in CHANNELS)
+    lines.append(f"lag identified (the camera's delay included), s: {lags}")
     return lines
