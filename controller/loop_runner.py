@@ -79,6 +79,7 @@ class ProcessRunner:
         live_url: str | None = None,
         laws: dict[str, Any] | None = None,
         angle_settings: Any = None,
+        laws_note: str | None = None,
     ) -> None:
         self.config = rig_config
         self.laws = laws  # the loop's process runs the angle controller on them (None: nominal)
@@ -95,6 +96,7 @@ class ProcessRunner:
             "trigger_fps": trigger_fps,
             "laws": laws,
             "angle_settings": angle_settings,
+            "laws_note": laws_note,
         }
         self.camera = camera
         self.reconstructor = reconstructor

@@ -67,6 +67,8 @@ class MachineSettings:
     trigger_fps: float | None = None
     truth: Callable[[list[FrameRecord]], dict[str, Any]] | None = None
     hand_off: Callable[[RunnerState, str | None, float, dict[str, Any]], None] | None = None
+    #: said (a warning) at the start of a trial with angle steps: which laws angle control runs on
+    laws_note: str | None = None
 
 
 def channel_controller(config: RigConfig, trial: Trial | None = None) -> ChannelController:
@@ -229,6 +231,8 @@ class StateMachine:
         self._trigger_every = max(1, round(self.settings.rate_hz / fps)) if fps and self.config.trigger else 0
         for message in self.io.prepare_trial():
             self.log("info", message)
+        if self.settings.laws_note and any(a.kind == "angle" for a in self.program):
+            self.log("warning", self.settings.laws_note)
         if self.online is not None and recorder is not None:
             self.online.activate(recorder, self.t0_ns)
         self.set_state(RunnerState.RUNNING, f"started {trial.name}")

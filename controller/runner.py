@@ -68,7 +68,8 @@ class TrialRunner:
     ``live_url``: a live rerun viewer's gRPC address (:class:`vision.rerun_viewer.LiveViewer`).
     ``laws``: each channel's pressure → angle law (:class:`actuation.PressureAngleLaw`, by channel name)
     for angle control; None: :func:`actuation.nominal_laws`. ``angle_settings``: the angle controller's
-    tuning (:class:`controller.angle.AngleSettings`; its pose times are the rig's).
+    tuning (:class:`controller.angle.AngleSettings`; its pose times are the rig's). ``laws_note``: a
+    warning logged at the start of every trial with angle steps (e.g. "on the nominal laws").
     """
 
     def __init__(
@@ -98,6 +99,7 @@ class TrialRunner:
         live_url: str | None = None,
         laws: dict[str, Any] | None = None,
         angle_settings: AngleSettings | None = None,
+        laws_note: str | None = None,
     ) -> None:
         self.rig = rig
         self.config = rig_config
@@ -118,7 +120,7 @@ class TrialRunner:
         self.bus = bus if bus is not None else EventBus()
         self.history = history if history is not None else SampleHistory(max(256, int(self.rate_hz * 4)))
         settings = MachineSettings(
-            self.rate_hz, max(1, round(self.rate_hz / sample_event_hz)), trigger_fps, truth, hand_off
+            self.rate_hz, max(1, round(self.rate_hz / sample_event_hz)), trigger_fps, truth, hand_off, laws_note
         )
         self._io = ControlCycle(rig, self.safety, channel_controller(rig_config))
         self.angle = angle_controller(rig_config, laws, angle_settings)

@@ -20,6 +20,8 @@ from contextlib import ExitStack
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from softhand.commands.laws import add_actuators_option, resolve_laws
+
 if TYPE_CHECKING:  # annotations only: the CLI imports its packages when a command runs (start-up time)
     from collections.abc import Callable
 
@@ -72,6 +74,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default=1,
         help="log every n-th camera image to trial.rrd (0: none; default 1)",
     )
+    add_actuators_option(p)
     add_live_options(p, "the trial")
     p.add_argument("--json", action="store_true", help="print the run's summary as one JSON object")
     p.set_defaults(func=run)
@@ -142,6 +145,7 @@ def execute_trial(
     interactive: bool = True,
     live: str | None = None,
     bind: str = "127.0.0.1",
+    actuators: Path | None = None,
 ) -> dict[str, Any]:
     """Check, connect, run, record; returns the run's summary (``run_dir`` added). Raises the packages'
     errors (exit code 2) for bad input before anything is written to a device. ``live``: "view" or
@@ -151,7 +155,9 @@ def execute_trial(
     from controller.program import compile_program  # lazy: CLI start-up time
 
     config = hal.load_rig(rig_path)
-    trial = load_trial(trial_path, config)  # validated against the rig: refused before anything connects
+    laws, laws_note = resolve_laws(actuators, rig_path)
+    # validated against the rig (and the fingers' reachable angles): refused before anything connects
+    trial = load_trial(trial_path, config, laws)
     has_camera = camera_source is not None or sim or config.camera is not None
     trial.check_waits(online=vision and has_camera)
     program = compile_program(trial)  # once; the runner takes it as it is
@@ -180,6 +186,8 @@ def execute_trial(
             trigger_fps=fps if trigger else None,
             image_every=image_every,
             live_url=viewer.url if viewer else None,
+            laws=laws,
+            laws_note=laws_note,
         )
         stack.callback(runner.close)
         runner.start_loop()
@@ -377,8 +385,9 @@ def run(args: argparse.Namespace) -> int:
 
     if args.dry_run:
         config = hal.load_rig(args.rig)
-        trial = load_trial(args.trial, config)  # validated against the rig
-        timeline = plan_timeline(trial, config, compile_program(trial))
+        laws, _ = resolve_laws(args.actuators, args.rig)
+        trial = load_trial(args.trial, config, laws)  # validated against the rig
+        timeline = plan_timeline(trial, config, compile_program(trial), laws)
         if args.json:
             print(
                 json.dumps(
@@ -389,6 +398,7 @@ def run(args: argparse.Namespace) -> int:
                         "marks": timeline.marks,
                         "times_s": timeline.times_s.tolist(),
                         "setpoints_kpa": {c: timeline.kpa[:, i].tolist() for i, c in enumerate(_channels())},
+                        "angle_targets_deg": _angle_targets(timeline),
                     },
                     indent=2,
                 )
@@ -411,12 +421,27 @@ def run(args: argparse.Namespace) -> int:
         progress=not args.json,
         live="view" if args.view else "serve" if args.serve else None,
         bind=args.bind,
+        actuators=args.actuators,
     )
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
         print_summary(summary)
     return {"done": 0, "aborted": 130}.get(summary.get("final_state", ""), 3)
+
+
+def _angle_targets(timeline: Any) -> dict[str, list[float | None]]:
+    """The fingers under angle control at some point: their targets at the breakpoints (None: pressure
+    control)."""
+    from kinematics.names import FINGERS  # lazy: CLI start-up time
+
+    a = timeline.angles_deg
+    out: dict[str, list[float | None]] = {}
+    for k, f in enumerate(FINGERS):
+        col = a[:, k]
+        if (col == col).any():
+            out[f] = [None if v != v else float(v) for v in col]
+    return out
 
 
 def _channels() -> tuple[str, ...]:

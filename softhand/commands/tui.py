@@ -50,8 +50,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--calib", type=Path, default=None, help="calib.toml (default: the rig's, else the sim's)")
     p.add_argument("--fps", type=float, default=30.0, help="simulated camera frame rate with --sim (30)")
     p.add_argument("--rate", type=float, default=None, help="control-loop rate, Hz (default: the rig's)")
+    from softhand.commands.laws import add_actuators_option
     from softhand.commands.run import add_live_options  # the same options as `softhand run`
 
+    add_actuators_option(p)
     add_live_options(p, "each trial")
     p.set_defaults(func=run)
 
@@ -116,6 +118,9 @@ def run(args: argparse.Namespace) -> int:
         config = hal.load_rig(args.rig or DEFAULT_RIG)
         camera_source = args.camera or (config.camera.source if config.camera is not None else None)
     calib = args.calib or (config.camera.calib if config.camera is not None else None)
+    from softhand.commands.laws import resolve_laws
+
+    laws, laws_note = resolve_laws(args.actuators, args.sim_rig if args.sim else (args.rig or DEFAULT_RIG))
     reconstructor = viewer = None
     try:
         viewer = _start_live(args)
@@ -131,10 +136,12 @@ def run(args: argparse.Namespace) -> int:
             out_dir=args.out,
             rate_hz=args.rate,
             live_url=viewer.url if viewer is not None else None,
+            laws=laws,
+            laws_note=laws_note,
         )
         if not args.sim and args.rig is None:
             factory = _hinting(factory, "no simulated rig running? `softhand tui --sim` starts one")
-        app = SoftHandApp(config, factory, args.trials)
+        app = SoftHandApp(config, factory, args.trials, laws=laws)
         code = app.run()
         app.close_rig()  # however the app ended, the rig is vented and closed before the sim stops
     finally:
