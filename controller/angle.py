@@ -398,6 +398,14 @@ class AngleController:
                 if math.isfinite(theta[k]):
                     loop.pose(float(theta[k]), capture, self.timing)
 
+    def estimates(self, held_kpa: np.ndarray) -> dict[str, float]:
+        """Each finger's θ by its law at the pressure ``held_kpa`` (9,) of its channel (loading branch),
+        by signal name (``F1_theta_deg``): where an angle ramp starts before any pose."""
+        return {
+            f"{lp.name}_theta_deg": lp.law.theta_deg(float(held_kpa[CHANNELS.index(lp.name)]), Branch.LOADING)
+            for lp in self.loops
+        }
+
     def figures(self) -> dict[str, float]:
         """The measured camera timing and what it made of the outer loop (for the summary)."""
         t, s = self.timing, self.settings

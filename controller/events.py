@@ -53,12 +53,14 @@ class Mark(Event):
 
 @dataclass(frozen=True)
 class Sample(Event):
-    """One control cycle (decimated): setpoints, measured pressures and valve outputs, (9,) kPa."""
+    """One control cycle (decimated): setpoints, measured pressures and valve outputs, (9,) kPa; the angle
+    targets (6,) degrees of the fingers under angle control (NaN: under pressure control; None: none)."""
 
     cycle: int
     setpoints_kpa: np.ndarray = field(repr=False)
     pressures_kpa: np.ndarray = field(repr=False)
     outputs: np.ndarray = field(repr=False)
+    angle_targets_deg: np.ndarray | None = field(default=None, repr=False)
 
 
 @dataclass(frozen=True)

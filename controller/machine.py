@@ -24,7 +24,6 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from actuation import Branch
 from controller import events as ev
 from controller.angle import AngleController, AngleOutput
 from controller.control import ChannelController
@@ -313,29 +312,20 @@ class StateMachine:
             return self.manual
         return np.zeros(N)
 
-    def _estimates(self) -> dict[str, float]:
-        """Each finger's θ by its law at the pressure its channel holds (loading branch): where an angle
-        ramp starts before any pose."""
-        if self.angle is None:
-            return {}
-        held = self.player.target
-        return {
-            f"{lp.name}_theta_deg": lp.law.theta_deg(float(held[CHANNELS.index(lp.name)]), Branch.LOADING)
-            for lp in self.angle.loops
-        }
+    def _angle_targets(self) -> np.ndarray:
+        """The angle targets (6,) deg now: the program's, IDLE's manual ones; NaN: pressure control."""
+        if self.state in ACTIVE_STATES:
+            return self.player.angle_target.copy()
+        if self.state is RunnerState.IDLE and self.manual is not None:
+            return self.manual_angles.copy()
+        return np.full(len(FINGERS), np.nan)
 
     def _angles(self, now: int, dt: float, target: np.ndarray, p: np.ndarray | None) -> None:
         """The fingers under angle control: their pressures into ``target`` (the player's or the manual
         setpoints, so they hold them when control ends); notes logged and recorded; a vision loss trips."""
         if self.angle is None:
             return
-        if self.state in ACTIVE_STATES:
-            angles = self.player.angle_target
-        elif self.state is RunnerState.IDLE and self.manual is not None:
-            angles = self.manual_angles
-        else:
-            angles = np.full(len(FINGERS), np.nan)
-        out: AngleOutput = self.angle.update(now, dt, angles, target, p)
+        out: AngleOutput = self.angle.update(now, dt, self._angle_targets(), target, p)
         for k, kpa in enumerate(out.kpa):
             if np.isfinite(kpa):
                 target[CHANNELS.index(FINGERS[k])] = kpa
@@ -347,7 +337,8 @@ class StateMachine:
             self.trip(Trip(out.trip))
 
     def _play(self, t_s: float, p: np.ndarray | None) -> None:
-        out = self.player.step(t_s, p, self.angles, self.pause_requested, self._estimates())
+        estimates = self.angle.estimates(self.player.target) if self.angle is not None else None
+        out = self.player.step(t_s, p, self.angles, self.pause_requested, estimates)
         label = ""
         for e in out.events:
             if isinstance(e, ev.Log):
@@ -386,7 +377,11 @@ class StateMachine:
                 self.cycle_index, t_s, self.state, cmd.copy(), measured.copy(), outputs.copy()
             )
         if self.loop_cycles % self.settings.sample_every == 0:
-            self.bus.publish(ev.Sample(t_s, self.cycle_index, cmd.copy(), measured.copy(), outputs.copy()))
+            a = self._angle_targets()
+            targets = a if np.isfinite(a).any() else None
+            self.bus.publish(
+                ev.Sample(t_s, self.cycle_index, cmd.copy(), measured.copy(), outputs.copy(), targets)
+            )
         if now - self._last_stats_ns >= 1_000_000_000:
             self._last_stats_ns = now
             self.bus.publish(ev.Stats(t_s, stats()))

@@ -120,7 +120,12 @@ class TrialRunner:
         self.bus = bus if bus is not None else EventBus()
         self.history = history if history is not None else SampleHistory(max(256, int(self.rate_hz * 4)))
         settings = MachineSettings(
-            self.rate_hz, max(1, round(self.rate_hz / sample_event_hz)), trigger_fps, truth, hand_off, laws_note
+            self.rate_hz,
+            max(1, round(self.rate_hz / sample_event_hz)),
+            trigger_fps,
+            truth,
+            hand_off,
+            laws_note,
         )
         self._io = ControlCycle(rig, self.safety, channel_controller(rig_config))
         self.angle = angle_controller(rig_config, laws, angle_settings)

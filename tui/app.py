@@ -12,6 +12,7 @@ The e-stop key (space) is an App-level priority binding: it works on every scree
 
 from __future__ import annotations
 
+import math
 import queue
 import threading
 from collections.abc import Callable, Sequence
@@ -24,7 +25,7 @@ from textual.binding import Binding, BindingType
 from textual.css.query import NoMatches
 from textual.message import Message
 
-from kinematics.names import CHANNELS
+from kinematics.names import CHANNELS, FINGERS
 from tui.commands import CommandThread
 from tui.contract import (
     ACTIVE_STATES,
@@ -68,6 +69,33 @@ class ViewerExited(Message):
         self.tail = tail
 
 
+def angle_ranges(rig_config: Any, laws: dict[str, Any] | None) -> dict[str, tuple[float, float]]:
+    """Each finger's reachable θ range (degrees, rounded inward to 0.1°) on ``rig_config``."""
+    from controller.trial import reachable_deg  # lazy: the controller's models
+
+    out = {}
+    for f in FINGERS:
+        lo, hi, _ = reachable_deg(f, rig_config, laws)
+        out[f] = (math.ceil(lo * 10) / 10, math.floor(hi * 10) / 10)
+    return out
+
+
+def _scan_with(laws: dict[str, Any]) -> Callable[[Path, Any], list[TrialEntry]]:
+    """:func:`tui.trials.scan_trials` checking and planning angle steps on ``laws``."""
+
+    def scan(folder: Path, rig_config: Any) -> list[TrialEntry]:
+        from controller import load_trial, plan_timeline
+
+        return scan_trials(
+            folder,
+            rig_config,
+            load=lambda p: load_trial(p, rig_config, laws),
+            plan=lambda trial, config: plan_timeline(trial, config, None, laws),
+        )
+
+    return scan
+
+
 class SoftHandApp(App[int]):
     """The rig's operator console. See the module docstring for threads; ``app.tcss`` for looks."""
 
@@ -81,6 +109,7 @@ class SoftHandApp(App[int]):
         Binding("a", "abort", "Abort"),
         Binding("c", "clear_fault", "Clear"),
         Binding("m", "manual", "Manual"),
+        Binding("g", "manual_angle", "Angle"),
         Binding("t", "trials", "Trials"),
         Binding("r", "rerun", "Rerun"),
         Binding("q", "quit", "Quit"),
@@ -95,10 +124,13 @@ class SoftHandApp(App[int]):
         viewer: Sequence[str] | None = None,
         open_picker: bool = True,
         scan: Callable[[Path, Any], list[TrialEntry]] = scan_trials,
+        laws: dict[str, Any] | None = None,
     ) -> None:
         """``rig_config``: the rig's :class:`hal.RigConfig` (limits, name); ``viewer``: the command that
         opens a recording (default: ``rerun``); ``open_picker``: show the trial picker at start;
-        ``scan``: lists a trial folder (default :func:`tui.trials.scan_trials`, the controller's loader)."""
+        ``scan``: lists a trial folder (default :func:`tui.trials.scan_trials`, the controller's loader);
+        ``laws``: the angle controller's pressure → angle laws by channel (None: the nominal ones), for
+        the fingers' reachable ranges and the trials' checks."""
         super().__init__()
         self.rig_config = rig_config
         self.sub_title = f"{rig_config.name} · {rig_config.transport.describe()}"
@@ -106,7 +138,8 @@ class SoftHandApp(App[int]):
         self.trials_dir = Path(trials_dir)
         self.viewer = viewer
         self.open_picker = open_picker
-        self.scan = scan
+        self.scan = scan if laws is None or scan is not scan_trials else _scan_with(laws)
+        self.angle_ranges = angle_ranges(rig_config, laws)
         self.limits = {
             c: (rig_config.channel(c).p_min_kpa, rig_config.channel(c).p_max_kpa) for c in CHANNELS
         }
@@ -262,6 +295,7 @@ class SoftHandApp(App[int]):
             "abort": state in (ARMED, RUNNING, PAUSED),
             "clear_fault": state == FAULT,
             "manual": state == IDLE,
+            "manual_angle": state == IDLE,
         }
         return True if allowed.get(action, True) else None
 
@@ -314,6 +348,18 @@ class SoftHandApp(App[int]):
             return
         channel, kpa = choice
         self.commands.submit(f"set {channel} to {kpa:g} kPa", lambda: runner.set_manual(channel, kpa))
+
+    def action_manual_angle(self) -> None:
+        if self._runner("set a finger's angle") is None:
+            return
+        self.push_screen(ManualDialog(self.angle_ranges, angle=True), self._angle_chosen)
+
+    def _angle_chosen(self, choice: tuple[str, float] | None) -> None:
+        runner = self._runner("set a finger's angle")
+        if choice is None or runner is None:
+            return
+        finger, deg = choice
+        self.commands.submit(f"set {finger} to θ = {deg:g}°", lambda: runner.set_manual_angle(finger, deg))
 
     def action_trials(self) -> None:
         if not isinstance(self.screen, PickerScreen):

@@ -49,6 +49,8 @@ class LiveModel:
         default_factory=lambda: {c: deque(maxlen=HISTORY) for c in CHANNELS}
     )
     theta_deg: np.ndarray = field(default_factory=lambda: np.full(len(FINGERS), np.nan))
+    #: the angle targets (6,) deg of the fingers under angle control (NaN: pressure control)
+    angle_targets_deg: np.ndarray = field(default_factory=lambda: np.full(len(FINGERS), np.nan))
     frames: int = 0
     frames_ok: int = 0
     #: frames the reconstruction took and found no pose for (the dropped ones, never taken, are the
@@ -106,6 +108,10 @@ class LiveModel:
         self.setpoints_kpa = np.asarray(ev.setpoints_kpa, dtype=float)
         self.pressures_kpa = np.asarray(ev.pressures_kpa, dtype=float)
         self.outputs = np.asarray(ev.outputs, dtype=float)
+        targets = getattr(ev, "angle_targets_deg", None)
+        self.angle_targets_deg = (
+            np.full(len(FINGERS), np.nan) if targets is None else np.asarray(targets, dtype=float)
+        )
         for name, kpa in zip(CHANNELS, self.pressures_kpa, strict=True):
             if math.isfinite(kpa):  # a failed read is a gap, not a point
                 self.history[name].append(float(kpa))

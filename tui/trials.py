@@ -45,6 +45,17 @@ class TrialEntry:
     def duration_s(self) -> float | None:
         return None if self.timeline is None else float(self.timeline.total_s)
 
+    def angle_plan(self) -> list[str]:
+        """The angle steps of the planned timeline, one line each: ``angle 0.5 s: F2 → 40°, F3 → 30°``
+        (the pressure profile below shows their feed-forward)."""
+        if self.timeline is None:
+            return []
+        out = []
+        for start, _end, label, text in self.timeline.steps:
+            if text.startswith("angle "):
+                out.append(f"{start:6.2f} s  step {label}: {text}")
+        return out
+
     def profile(self, channel: str, points: int = PREVIEW_POINTS) -> list[float]:
         """The planned setpoint of one channel at ``points`` even times over the trial, kPa (empty when
         there is no plan). The timeline holds breakpoints, linear in between, so it is resampled."""

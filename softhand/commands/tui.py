@@ -118,9 +118,7 @@ def run(args: argparse.Namespace) -> int:
         config = hal.load_rig(args.rig or DEFAULT_RIG)
         camera_source = args.camera or (config.camera.source if config.camera is not None else None)
     calib = args.calib or (config.camera.calib if config.camera is not None else None)
-    from softhand.commands.laws import resolve_laws
-
-    laws, laws_note = resolve_laws(args.actuators, args.sim_rig if args.sim else (args.rig or DEFAULT_RIG))
+    laws, laws_note = _laws(args)
     reconstructor = viewer = None
     try:
         viewer = _start_live(args)
@@ -152,6 +150,13 @@ def run(args: argparse.Namespace) -> int:
         if viewer is not None:
             viewer.stop()  # the viewer goes with the console
     return int(code or 0)
+
+
+def _laws(args: argparse.Namespace) -> tuple[Any, str | None]:
+    """The angle controller's laws: ``--actuators``, else actuators.toml beside the rig file, else nominal."""
+    from softhand.commands.laws import resolve_laws
+
+    return resolve_laws(args.actuators, args.sim_rig if args.sim else (args.rig or DEFAULT_RIG))
 
 
 def _hinting(factory: Any, hint: str) -> Any:

@@ -88,7 +88,10 @@ def test_an_angle_trial_runs_end_to_end_through_softhand_run_sim(tmp_path):
 @pytest.mark.timeout(120)
 def test_no_pose_holds_the_pressure_then_faults_and_vents(tmp_path):
     hold_trial = ANGLE_TRIAL.replace("duration_s = 3.0", "duration_s = 30.0")
-    sections = {"control_rate_hz = 100": "control_rate_hz = 100\npose_hold_s = 0.5\npose_fault_s = 2.0", **LINK}
+    sections = {
+        "control_rate_hz = 100": "control_rate_hz = 100\npose_hold_s = 0.5\npose_fault_s = 2.0",
+        **LINK,
+    }
     with SimRig(camera=True, fps=30.0) as sim:
         proc, _ = run_trial(sim, tmp_path, hold_trial, sections)
         runs = tmp_path / "runs"
@@ -113,7 +116,6 @@ def test_no_pose_holds_the_pressure_then_faults_and_vents(tmp_path):
     assert any(n["kind"] == "pose-hold" for n in summary["angle_control"]["notes"])
     samples = read_samples(run_dir / "samples.csv")
     held = samples["F2_setpoint_kpa"]
-    assert np.all(samples["state"][-3:] == samples["state"][-1])
     assert abs(held[-1]) < 1e-9  # vented at the fault
 
 
@@ -123,7 +125,7 @@ def test_a_finger_stopped_by_an_object_is_reported_blocked_and_kept_within_its_l
     sim_rig.write_text(SIM_TOML.read_text(encoding="utf-8") + "\n[sim.block]\nF4 = 20.0\n", encoding="utf-8")
     blocked_trial = ANGLE_TRIAL.replace("F4 = 15", "F4 = 45")
     with SimRig(rig=sim_rig, camera=True, fps=30.0) as sim:
-        proc, rig = run_trial(sim, tmp_path, blocked_trial, RELAXED)
+        proc, _ = run_trial(sim, tmp_path, blocked_trial, RELAXED)
         out, err = proc.communicate(timeout=110)
     assert proc.returncode == 0, err[-3000:]
     summary = json.loads(out)

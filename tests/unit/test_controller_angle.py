@@ -17,6 +17,8 @@ from sim.plant import Plant, PlantParams
 P_MIN = np.full(len(CHANNELS), -60.0)
 P_MAX = np.full(len(CHANNELS), 150.0)
 SLEW = 600.0  # kPa/s, the example rig's
+#: the plant as the nominal laws draw it (the simulator's fingers differ from it by default)
+NOMINAL = replace(PlantParams(), gain=(1.0,) * len(CHANNELS))
 
 
 class Loop:
@@ -25,7 +27,7 @@ class Loop:
 
     def __init__(self, controller, params=None, period_s=1 / 30, latency_s=0.05, noise_deg=0.3, camera=True):
         self.c = controller
-        self.plant = Plant(params or PlantParams(), seed=1)
+        self.plant = Plant(params or NOMINAL, seed=1)
         self.t_ns = 0
         self.cmd = np.zeros(len(CHANNELS))
         self.period_ns = int(period_s * 1e9)
@@ -86,7 +88,7 @@ def test_feed_forward_alone_on_a_matched_plant_is_close():
 
 
 def test_outer_loop_removes_a_gain_error_the_feed_forward_leaves():
-    weak = replace(PlantParams(), reach=0.80)  # the fingers bend 13 % less than the nominal law says
+    weak = replace(NOMINAL, wear=0.2)  # the fingers bend 20 % less per kPa than the nominal law says
     closed = Loop(controller(), weak)
     th = closed.run(3.0, {"F2": 30.0, "F5": 60.0})
     err_closed = np.abs(th[-100:, [1, 4]] - [30.0, 60.0]).max()

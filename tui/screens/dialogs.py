@@ -1,4 +1,5 @@
-"""Dialogs: confirm quitting during a trial, and set one channel's pressure by hand within its limits."""
+"""Dialogs: confirm quitting during a trial, and set one channel's pressure (or one finger's bending angle,
+under angle control) by hand within its limits."""
 
 from __future__ import annotations
 
@@ -11,7 +12,7 @@ from textual.screen import ModalScreen
 from textual.validation import Number
 from textual.widgets import Button, Input, Label, Select
 
-from kinematics.names import CHANNELS
+from kinematics.names import CHANNELS, FINGERS
 
 
 class PressureInput(Input):
@@ -54,23 +55,40 @@ class ManualDialog(ModalScreen[tuple[str, float] | None]):
     """Pick a channel and a pressure; the value is checked against that channel's limits before it is sent.
 
     ``limits``: channel → (p_min_kpa, p_max_kpa). Dismisses with ``(channel, kpa)`` or ``None``.
+    With ``angle`` True it picks a finger and a bending angle θ instead (``limits``: finger → its
+    reachable range in degrees), for the manual angle mode.
     """
 
     BINDINGS: ClassVar[list[BindingType]] = [Binding("escape", "cancel", "Cancel")]
 
-    def __init__(self, limits: dict[str, tuple[float, float]], channel: str = "F1") -> None:
-        super().__init__(id="manual")
+    def __init__(
+        self, limits: dict[str, tuple[float, float]], channel: str = "F1", angle: bool = False
+    ) -> None:
+        super().__init__(id="manual-angle" if angle else "manual")
         self.limits = limits
         self.channel = channel
+        self.angle = angle
+        self.unit = "°" if angle else " kPa"
 
     def compose(self) -> ComposeResult:
+        title = (
+            "Manual angle mode: hold one finger at a bending angle θ (closed loop on the reconstructed θ)"
+            if self.angle
+            else "Manual mode: hold one channel at a pressure"
+        )
         with Vertical(classes="dialog"):
-            yield Label("Manual mode: hold one channel at a pressure", classes="question")
+            yield Label(title, classes="question")
             yield Select(
-                [(c, c) for c in CHANNELS], value=self.channel, allow_blank=False, id="manual-channel"
+                [(c, c) for c in (FINGERS if self.angle else CHANNELS)],
+                value=self.channel,
+                allow_blank=False,
+                id="manual-channel",
             )
             yield PressureInput(
-                placeholder="kPa", type="number", id="manual-kpa", validators=[self._validator()]
+                placeholder="degrees" if self.angle else "kPa",
+                type="number",
+                id="manual-kpa",
+                validators=[self._validator()],
             )
             yield Label(self._hint(), id="manual-hint")
             with Horizontal(classes="buttons"):
@@ -82,11 +100,14 @@ class ManualDialog(ModalScreen[tuple[str, float] | None]):
 
     def _validator(self) -> Number:
         lo, hi = self.limits[self.channel]
-        return Number(minimum=lo, maximum=hi, failure_description=f"{self.channel} takes {lo:g} … {hi:g} kPa")
+        return Number(
+            minimum=lo, maximum=hi, failure_description=f"{self.channel} takes {lo:g} … {hi:g}{self.unit}"
+        )
 
     def _hint(self, error: str = "") -> str:
         lo, hi = self.limits[self.channel]
-        return error or f"{self.channel}: {lo:g} … {hi:g} kPa (the rig's limits)"
+        where = "its reachable range" if self.angle else "the rig's limits"
+        return error or f"{self.channel}: {lo:g} … {hi:g}{self.unit} ({where})"
 
     def on_select_changed(self, event: Select.Changed) -> None:
         self.channel = str(event.value)
@@ -102,7 +123,9 @@ class ManualDialog(ModalScreen[tuple[str, float] | None]):
         if not field.value or (result is not None and not result.is_valid):
             reasons = result.failure_descriptions if result is not None else []
             self.query_one("#manual-hint", Label).update(
-                self._hint(f"✗ {'; '.join(reasons) or 'enter a pressure in kPa'}")
+                self._hint(
+                    f"✗ {'; '.join(reasons) or 'enter an angle in degrees' if self.angle else 'enter a pressure in kPa'}"
+                )
             )
             self.query_one("#manual-hint", Label).add_class("-error")
             return

@@ -86,6 +86,8 @@ class PickerScreen(Screen[TrialEntry | None]):
         steps = getattr(entry.trial, "steps", None)
         if steps is not None:
             info.append(f"   steps: {len(steps)}")
+        for line in entry.angle_plan():
+            info.append(f"\n{line}", style="cyan")
         self.query_one("#trial-info", Static).update(info)
         error = self.query_one("#trial-error", Static)
         error.update(Text(f"cannot run: {entry.error}", style="bold red") if entry.error else "")

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
+import numpy as np
 from rich.table import Table
 from rich.text import Text
 from textual.widgets import Static
@@ -103,6 +104,16 @@ class VisionPanel(_Figures):
         angles = [f"{f} {_num(t, '+5.1f')}" for f, t in zip(FINGERS, model.theta_deg, strict=True)]
         rows.append(("θ deg", " ".join(angles[:3])))
         rows.append(("", " ".join(angles[3:])))
+        targets = model.angle_targets_deg
+        if np.isfinite(targets).any():  # angle control: each target beside its reconstructed θ
+            pairs = [
+                f"{f} {_num(t, '+5.1f')}→{_num(m, '+5.1f')}"
+                for f, t, m in zip(FINGERS, targets, model.theta_deg, strict=True)
+                if math.isfinite(t)
+            ]
+            rows.append(("θ target→meas", " ".join(pairs[:2])))
+            for k in range(2, len(pairs), 2):
+                rows.append(("", " ".join(pairs[k : k + 2])))
         if model.last_failure:
             rows.append(("last failure", _message(model.last_failure, "yellow")))
         self._put(rows)
