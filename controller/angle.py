@@ -360,10 +360,18 @@ class AngleController:
             loop.target = math.nan
 
     def update(
-        self, now_ns: int, dt: float, targets: np.ndarray, held_kpa: np.ndarray, measured: np.ndarray | None
+        self,
+        now_ns: int,
+        dt: float,
+        targets: np.ndarray,
+        held_kpa: np.ndarray,
+        measured: np.ndarray | None,
+        closed: bool = True,
     ) -> AngleOutput:
         """One cycle. ``targets`` (6,) degrees, NaN: not under angle control; ``held_kpa`` (9,) the
-        setpoints the channels hold now (where a finger's control starts); ``measured`` (9,) kPa or None."""
+        setpoints the channels hold now (where a finger's control starts); ``measured`` (9,) kPa or None.
+        ``closed`` False: the feed-forward alone, without the vision-loss checks (IDLE's manual angles: the
+        camera reconstructs only during trials)."""
         out = AngleOutput(np.full(NF, np.nan))
         for k, loop in enumerate(self.loops):
             t = float(targets[k])
@@ -381,7 +389,7 @@ class AngleController:
         for k, loop in enumerate(self.loops):
             if not self.active[k]:
                 continue
-            note, trip = loop.check_vision(now_ns)
+            note, trip = loop.check_vision(now_ns) if closed else (None, None)
             if trip is not None and out.trip is None:
                 out.trip = trip
             for n in (note, loop.check_blocked(now_ns)):

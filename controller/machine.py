@@ -325,7 +325,8 @@ class StateMachine:
         setpoints, so they hold them when control ends); notes logged and recorded; a vision loss trips."""
         if self.angle is None:
             return
-        out: AngleOutput = self.angle.update(now, dt, self._angle_targets(), target, p)
+        closed = self.state in ACTIVE_STATES  # IDLE's manual angles: feed-forward (no frames outside trials)
+        out: AngleOutput = self.angle.update(now, dt, self._angle_targets(), target, p, closed)
         for k, kpa in enumerate(out.kpa):
             if np.isfinite(kpa):
                 target[CHANNELS.index(FINGERS[k])] = kpa

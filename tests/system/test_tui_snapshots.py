@@ -8,6 +8,7 @@ look with ``pytest tests/system/test_tui_snapshots.py --snapshot-update`` and re
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -155,3 +156,22 @@ def test_finished_screen_snapshot(snap_compare, size) -> None:
         await pilot.pause(0.2)
 
     assert snap_compare(app, terminal_size=size, run_before=ready)
+
+
+@SIZES
+def test_live_view_angle_control_snapshot(snap_compare, size) -> None:
+    """Two fingers under angle control: each target beside its reconstructed θ."""
+    app, connection = make_app()
+
+    async def run_before(pilot) -> None:
+        await run_a_trial(pilot, connection)
+        runner = connection.runner
+        runner.emit(StepStarted(1.0, 2, "angle", "angle F2 40°, F3 30° over 0.5 s"))
+        targets = np.array([np.nan, 40.0, 30.0, np.nan, np.nan, np.nan])
+        base = sample(1.05, 60.0, cycle=105)
+        runner.emit(dataclasses.replace(base, angle_targets_deg=targets))
+        runner.emit(FrameResult(1.1, 33, True, np.array([41.5, 39.6, 30.4, 35.0, 22.1, 18.4]), "", 25.0))
+        await until(pilot, lambda: np.isfinite(app.model.angle_targets_deg).any(), what="the targets")
+        await pilot.pause(0.2)
+
+    assert snap_compare(app, terminal_size=size, run_before=run_before)

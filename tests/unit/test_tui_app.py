@@ -72,6 +72,26 @@ async def test_estop_from_the_picker_and_from_dialogs_vents_the_twin(tmp_path: P
 
 
 @pytest.mark.timeout(30)
+async def test_manual_angle_is_checked_against_the_fingers_reachable_range(tmp_path: Path) -> None:
+    connection = FakeConnection()
+    app = SoftHandApp(rig_config(), lambda: connection, tmp_path, open_picker=False)
+    lo, hi = app.angle_ranges["F5"]
+    async with app.run_test(size=(140, 44)) as pilot:
+        await until(pilot, lambda: app.connection is not None)
+        assert app.check_action("manual_angle", ()) is True
+        await pilot.press("g")
+        await until(pilot, lambda: isinstance(app.screen, ManualDialog) and app.screen.angle)
+        app.screen.query_one(Select).value = "F5"
+        await pilot.pause(0.1)
+        await pilot.press(*str(round(hi + 5)), "enter")
+        assert isinstance(app.screen, ManualDialog), "beyond F5's reachable range"
+        assert f"F5 takes {lo:g} … {hi:g}°" in screen_text(app)
+        await pilot.press("backspace", "backspace", "backspace", *"40", "enter")
+        await until(pilot, lambda: ("set_manual_angle", ("F5", 40.0)) in connection.runner.calls, what="sent")
+        await pilot.press("q")
+        await until(pilot, lambda: connection.closed, 10.0, "the rig to close")
+
+
 async def test_manual_setpoint_is_checked_against_the_chosen_channels_limits(tmp_path: Path) -> None:
     connection = FakeConnection()
     app = SoftHandApp(rig_config(p1_max=80.0), lambda: connection, tmp_path, open_picker=False)

@@ -110,6 +110,9 @@ class FakeRunner:
         self.calls.append(("set_manual", (channel, kpa)))
         self.manual[channel] = kpa
 
+    def set_manual_angle(self, finger: str, deg: float | None) -> None:
+        self.calls.append(("set_manual_angle", (finger, deg)))
+
     def subscribe(self, maxsize: int = 1000) -> queue.Queue:
         q: queue.Queue = queue.Queue(maxsize)
         self.queues.append(q)

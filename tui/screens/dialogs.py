@@ -72,7 +72,7 @@ class ManualDialog(ModalScreen[tuple[str, float] | None]):
 
     def compose(self) -> ComposeResult:
         title = (
-            "Manual angle mode: hold one finger at a bending angle θ (closed loop on the reconstructed θ)"
+            "Manual angle mode: hold one finger at a bending angle θ (the law's feed-forward; trials close the loop)"
             if self.angle
             else "Manual mode: hold one channel at a pressure"
         )
