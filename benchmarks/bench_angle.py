@@ -6,12 +6,9 @@ the pose only through the reconstruction. The error is measured against the simu
 each frame (``/truth/<frame>``, matched by the frame code, at the plant's time of that frame), never used
 for control.
 
-The plant is made to differ from the nominal pressure → angle law the controller starts from: every
-finger bends ``REACH`` / 0.92 of what the nominal law says ([sim] reach), so a feed-forward from the
-nominal law is wrong by that much and only the outer loop can remove it. (Without session ident's
-per-finger gains in the simulator this one mismatch stands in for them, and the "identified" feed-forward
-is the nominal law: the "feed-forward alone" and the "nominal pressures" rows then differ only in the
-branch handling.)
+The simulated fingers differ from the nominal pressure → angle law as cast ones do (each its own
+pressure sensitivity, ±20 %: sim.plant.DEFAULT_GAIN). ``softhand identify --sim`` measures them first
+(actuators.toml); the controller runs on those laws.
 
 1. Angle steps of 10°, 30° and 60° on all six fingers at once (0 → 10, 10 → 40, then from a vented hand
    0 → 60), each held ``HOLD_S``: steady-state |θ − target| median and p95 over the hold's last
@@ -19,8 +16,9 @@ branch handling.)
    (≤ 3°). The same with the feed-forward alone (the outer loop off) and with the pressures of the nominal
    law commanded as pressure steps; the closed loop's steady-state median beside theirs (≥ 3× smaller).
 2. A 0.2 Hz sinusoid of ±20° about 30° on all fingers: RMS tracking error (≤ 2°).
-3. Wear 0.2 after identification: needs the simulator's wear parameter (session ident); skipped with a note
-   when this simulator has none.
+3. Wear 0.2 after identification: the same steps on a hand worn by 20 % ([sim] wear = 0.2) with the laws
+   identified on the new hand: the closed loop's steady-state median (≤ 1.0°) beside the feed-forward
+   alone's (the open loop).
 
 The machine is shared: the load average is printed; a starved reconstruction (latency, dropped frames)
 makes every figure worse, and the camera's figures are printed beside them.
@@ -43,9 +41,9 @@ from controller.angle import AngleSettings
 from kinematics.names import FINGERS
 from sim.process import SIM_TOML, SimProcess
 
-REACH = 0.80  # the plant's; the nominal law says 0.92
-HOLD_S = 2.5
-STEADY_S = 1.0
+HOLD_S = 2.0
+STEADY_S = 0.8
+WEAR = 0.2
 STEPS = ((10.0, 0.0), (30.0, 10.0), (60.0, 0.0))  # (step size, from)
 SINE = (30.0, 20.0, 0.2, 5.0)  # centre, amplitude (deg), frequency (Hz), seconds
 SINE_SEGMENT_S = 0.1
@@ -121,7 +119,7 @@ def _trial_text(plan: list[Segment], pressures: bool) -> str:
     return "\n".join(out)
 
 
-def _run(plan: list[Segment], mode: str, out: Path, rig: Path) -> Run:
+def _run(plan: list[Segment], mode: str, out: Path, rig: Path, laws: dict | None) -> Run:
     """One trial of ``plan``: ``mode`` "closed", "feed-forward" or "pressure"."""
     from controller.reconstruct_proc import ProcessReconstructor
     from evaluation.rig_truth import compare, fetch_truth, truth_base
@@ -145,7 +143,14 @@ def _run(plan: list[Segment], mode: str, out: Path, rig: Path) -> Run:
             return compare(outcomes, kept["truth"])
 
         runner = ProcessRunner(
-            config, trial, camera=cam, reconstructor=recon, out_dir=out, truth=truth, angle_settings=settings
+            config,
+            trial,
+            camera=cam,
+            reconstructor=recon,
+            out_dir=out,
+            truth=truth,
+            angle_settings=settings,
+            laws=laws,
         )
         try:
             runner.start_loop()
@@ -254,75 +259,97 @@ def _camera_line(s: dict[str, Any]) -> str:
     )
 
 
-def _rig(tmp: Path, wear: float | None = None) -> Path:
+def _rig(tmp: Path, wear: float = 0.0) -> Path:
     text = SIM_TOML.read_text(encoding="utf-8")
-    # a shared machine starves the reconstruction for seconds at a time: the bench measures tracking, so
-    # it holds on a lost pose longer than a rig should (the hold and the fault have their system tests)
+    # a shared machine starves the reconstruction for seconds at a time, and the simulator's replies: the
+    # bench measures tracking, so it holds on a lost pose longer than a rig should (the hold and the fault
+    # have their system tests) and gives the link the budget bench_identify gives it
     text = text.replace(
         "control_rate_hz = 100", "control_rate_hz = 100\npose_hold_s = 1.0\npose_fault_s = 6.0"
     )
-    text += f"reach = {REACH}\n"
-    if wear is not None:
-        text += f"wear = {wear}\n"
-    path = tmp / "rig.toml"
+    text = text.replace("timeout_s = 0.05 ", "timeout_s = 0.25 ").replace(
+        "sensor_timeout_s = 0.2 ", "sensor_timeout_s = 0.45 "
+    )
+    text += f"wear = {wear}\n"
+    path = tmp / f"rig_wear{wear}.toml"
     path.write_text(text, encoding="utf-8")
     return path
 
 
+def _identify(tmp: Path, rig: Path) -> tuple[dict | None, str]:
+    """``softhand identify --sim`` on the fingers: their laws (with the nominal palm), and what it said."""
+    import subprocess
+    import sys
+
+    from actuation.file import load_actuators
+    from sim.process import ROOT
+
+    out = tmp / "actuators.toml"
+    cmd = [sys.executable, "-m", "softhand", "identify", "--sim", "--rig", str(rig), "--out", str(out)]
+    cmd += ["--channels", ",".join(FINGERS), "--runs", str(tmp / "identify")]
+    proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600)
+    if proc.returncode != 0:
+        return None, f"softhand identify exited {proc.returncode}: {proc.stderr.strip()[-300:]}"
+    return {**nominal_laws(), **load_actuators(out)}, "identified by softhand identify --sim"
+
+
+def _step_lines(results: dict[str, dict], label: str) -> list[str]:
+    lines = []
+    for size in ("10", "30", "60"):
+        c = results["closed"].get(size)
+        if c is None:
+            lines.append(f"{label} step {size}°: no figures (the run did not reach it)")
+            continue
+        lines.append(
+            f"{label} step {size}° closed loop: steady |θ−target| median {c['median']:.2f}° "
+            f"({c['median'] / 1.0:.2f}× the 1.0° target), p95 {c['p95']:.2f}° ({c['p95'] / 2.0:.2f}× 2.0°), "
+            f"settling {c['settle_s']:.2f} s"
+            + (f" ({c['settle_s'] / 1.0:.2f}× 1.0 s)" if size == "30" else "")
+            + f", overshoot {c['overshoot']:.2f}° ({c['overshoot'] / 3.0:.2f}× 3°), n={c['n']}"
+        )
+        for mode, figures in results.items():
+            o = figures.get(size)
+            if mode == "closed" or o is None:
+                continue
+            ratio = o["median"] / c["median"] if c["median"] > 0 else math.inf
+            lines.append(
+                f"  {mode}: median {o['median']:.2f}°, p95 {o['p95']:.2f}°: the closed loop's median is "
+                f"{ratio:.1f}× smaller ({ratio / 3.0:.2f}× the 3× target)"
+            )
+    return lines
+
+
+def _series(plan, modes, tmp: Path, rig: Path, laws, tag: str, lines: list[str]) -> dict[str, dict]:
+    results = {}
+    for mode in modes:
+        r = _run(plan, mode, tmp / f"{tag}-{mode}", rig, laws)
+        results[mode] = _step_figures(plan, r)
+        lines.append(f"{tag} {mode}: {_outcome(r.summary)}, {_camera_line(r.summary)}")
+        print(lines[-1], flush=True)
+    return results
+
+
 def run() -> list[str]:
-    lines = [
-        f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; plant reach {REACH} (law 0.92)"
-    ]
+    lines = [f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores"]
     with tempfile.TemporaryDirectory() as tmp_s:
         tmp = Path(tmp_s)
         rig = _rig(tmp)
+        laws, said = _identify(tmp, rig)
+        lines.append(f"laws: {said}" + ("" if laws else "; the nominal laws instead"))
+        print(lines[-1], flush=True)
         plan = _steps_plan()
-        results = {}
-        for mode in ("closed", "feed-forward", "pressure"):
-            r = _run(plan, mode, tmp / mode, rig)
-            results[mode] = _step_figures(plan, r)
-            lines.append(f"{mode}: {_outcome(r.summary)}, {_camera_line(r.summary)}")
-            print(lines[-1], flush=True)
-        for size in ("10", "30", "60"):
-            c = results["closed"].get(size)
-            if c is None:
-                lines.append(f"step {size}°: no figures (the run did not reach it)")
-                continue
-            lines.append(
-                f"step {size}° closed loop: steady |θ−target| median {c['median']:.2f}° "
-                f"({c['median'] / 1.0:.2f}× the 1.0° target), p95 {c['p95']:.2f}° ({c['p95'] / 2.0:.2f}× 2.0°), "
-                f"settling {c['settle_s']:.2f} s"
-                + (f" ({c['settle_s'] / 1.0:.2f}× 1.0 s)" if size == "30" else "")
-                + f", overshoot {c['overshoot']:.2f}° ({c['overshoot'] / 3.0:.2f}× 3°), n={c['n']}"
-            )
-            for mode in ("feed-forward", "pressure"):
-                o = results[mode].get(size)
-                if o is None:
-                    continue
-                ratio = o["median"] / c["median"] if c["median"] > 0 else math.inf
-                lines.append(
-                    f"  {mode}: median {o['median']:.2f}°, p95 {o['p95']:.2f}°: the closed loop's median is "
-                    f"{ratio:.1f}× smaller ({ratio / 3.0:.2f}× the 3× target)"
-                )
+        new = _series(plan, ("closed", "feed-forward", "pressure"), tmp, rig, laws, "new", lines)
+        lines += _step_lines(new, "new hand,")
+        worn = _series(plan, ("closed", "feed-forward"), tmp, _rig(tmp, WEAR), laws, f"wear{WEAR}", lines)
+        lines += _step_lines(worn, f"wear {WEAR} on the new hand's laws,")
         sine = _sine_plan()
-        r = _run(sine, "closed", tmp / "sine", rig)
+        r = _run(sine, "closed", tmp / "sine", rig, laws)
         rms = _sine_rms(sine, r)
         lines.append(
             f"sinusoid 0.2 Hz ±20° about 30°, closed loop: RMS {rms:.2f}° ({rms / 2.0:.2f}× the 2° target); "
             f"{_outcome(r.summary)}, {_camera_line(r.summary)}"
         )
-        lines.append(_wear_note())
     return lines
-
-
-def _wear_note() -> str:
-    from sim.plant import PlantParams
-
-    if "wear" not in {f for f in PlantParams.__dataclass_fields__}:
-        return (
-            "wear 0.2 after identification: skipped (this simulator has no wear parameter: session ident's)"
-        )
-    return "wear 0.2 after identification: not run here (needs softhand identify's actuators.toml; see docs)"
 
 
 if __name__ == "__main__":
