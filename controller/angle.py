@@ -69,7 +69,7 @@ class AngleSettings:
     settle_s: float = 0.08
     max_correction_deg: float = 15.0
     rest_deg: float = 0.2
-    learn_rest_deg: float = 1.5
+    learn_rest_deg: float = 3.0
     #: how far below the play's output a target must be before the finger is unloaded (and above, loaded
     #: again): noise on the correction must not walk it across the play and back (deg)
     reverse_deg: float = 0.6
