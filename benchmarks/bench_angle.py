@@ -20,6 +20,12 @@ pressure sensitivity, ±20 %: sim.plant.DEFAULT_GAIN). ``softhand identify --sim
    identified on the new hand: the closed loop's steady-state median (≤ 1.0°) beside the feed-forward
    alone's (the open loop).
 
+0. First, the controller alone on the simulator's plant (sim.plant.Plant stepped in this process at 100 Hz)
+   with a modelled camera (30 fps, 50 ms latency, 0.3° noise on the true θ), no rendering or
+   reconstruction: the same figures in every run whatever the machine's load, beside the ones through the
+   camera. The laws are the nominal ones (the plant's fingers differ from them by ±20 %, and by 0.2 more
+   when worn); the "feed-forward" rows are the nominal law alone.
+
 The machine is shared: the load average is printed; a starved reconstruction (latency, dropped frames)
 makes every figure worse, and the camera's figures are printed beside them.
 """
@@ -329,8 +335,81 @@ def _series(plan, modes, tmp: Path, rig: Path, laws, tag: str, lines: list[str])
     return results
 
 
+class _ModelLoop:
+    """The plant at 100 Hz with poses of its true θ, ``latency_s`` late, every 1/30 s, noisy (seeded)."""
+
+    def __init__(self, controller: Any, params: Any, latency_s: float = 0.05, noise_deg: float = 0.3) -> None:
+        from sim.plant import Plant
+
+        self.c, self.plant = controller, Plant(params, seed=1)
+        self.t_ns, self.next_frame, self.cmd = 0, 0, np.zeros(9)
+        self.latency_ns, self.noise = int(latency_s * 1e9), noise_deg
+        self.rng = np.random.default_rng(2)
+        self.pending: list[tuple[int, np.ndarray]] = []
+
+    def run(self, seconds: float, target: float) -> np.ndarray:
+        from kinematics.names import CHANNELS
+
+        want = np.full(6, float(target))
+        out = []
+        for _ in range(round(seconds * 100)):
+            self.t_ns += 10_000_000
+            self.plant.advance_to(self.t_ns)
+            if self.t_ns >= self.next_frame:
+                self.pending.append(
+                    (self.t_ns, self.plant.state().theta_deg + self.rng.normal(0, self.noise, 6))
+                )
+                self.next_frame = self.t_ns + 33_333_333
+            while self.pending and self.pending[0][0] + self.latency_ns <= self.t_ns:
+                cap, theta = self.pending.pop(0)
+                self.c.offer(theta, cap, self.t_ns)
+            res = self.c.update(self.t_ns, 0.01, want, self.cmd, self.plant.measured)
+            target_kpa = self.cmd.copy()
+            target_kpa[[CHANNELS.index(f) for f in FINGERS]] = res.kpa
+            target_kpa = np.clip(target_kpa, -60.0, 150.0)  # the example rig's limits and slew
+            self.cmd = np.clip(target_kpa, self.cmd - 6.0, self.cmd + 6.0)
+            self.plant.setpoint[:] = self.cmd
+            out.append(self.plant.state().theta_deg.copy())
+        return np.array(out)
+
+
+def _model_lines() -> list[str]:
+    from dataclasses import replace
+
+    from controller.angle import AngleController
+    from sim.plant import PlantParams
+
+    ff = AngleSettings(outer_periods=1e12, residual_gain=0.0, pose_hold_s=59, pose_fault_s=60)
+    lines = []
+    for label, params in (("new", PlantParams()), (f"wear {WEAR}", replace(PlantParams(), wear=WEAR))):
+        for size, start in STEPS:
+            figs = []
+            for settings in (None, ff):
+                loop = _ModelLoop(
+                    AngleController(nominal_laws(), np.full(9, -60.0), np.full(9, 150.0), settings), params
+                )
+                if start:
+                    loop.run(2.0, start)
+                th = loop.run(HOLD_S, start + size) - (start + size)
+                err = np.abs(th[-round(STEADY_S * 100) :]).ravel()
+                outside = [np.nonzero(np.abs(th[:, j]) > 2.0)[0] for j in range(6)]
+                settle = max(((o[-1] + 1) * 0.01 if len(o) else 0.0) for o in outside)
+                figs.append((np.median(err), np.percentile(err, 95), settle, max(0.0, th.max())))
+            (m, p, st, ov), (fm, fp, _, _) = figs
+            lines.append(
+                f"model camera, {label}, step {size:g}°: closed median {m:.2f}° ({m:.2f}× 1.0°), p95 {p:.2f}° "
+                f"({p / 2:.2f}× 2.0°), settling {st:.2f} s, overshoot {ov:.2f}° ({ov / 3:.2f}× 3°); nominal "
+                f"feed-forward alone median {fm:.2f}°, p95 {fp:.2f}°: {fm / m:.1f}× the closed loop's "
+                f"({fm / m / 3:.2f}× the 3× target)"
+            )
+    return lines
+
+
 def run() -> list[str]:
     lines = [f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores"]
+    lines += _model_lines()
+    for line in lines[1:]:
+        print(line, flush=True)
     with tempfile.TemporaryDirectory() as tmp_s:
         tmp = Path(tmp_s)
         rig = _rig(tmp)
