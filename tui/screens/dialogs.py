@@ -117,16 +117,15 @@ class ManualDialog(ModalScreen[tuple[str, float] | None]):
         if field.value:
             field.validate(field.value)
 
+    def _ask(self) -> str:
+        return "enter an angle in degrees" if self.angle else "enter a pressure in kPa"
+
     def _submit(self) -> None:
         field = self.query_one(Input)
         result = field.validate(field.value)
         if not field.value or (result is not None and not result.is_valid):
             reasons = result.failure_descriptions if result is not None else []
-            self.query_one("#manual-hint", Label).update(
-                self._hint(
-                    f"✗ {'; '.join(reasons) or 'enter an angle in degrees' if self.angle else 'enter a pressure in kPa'}"
-                )
-            )
+            self.query_one("#manual-hint", Label).update(self._hint(f"✗ {'; '.join(reasons) or self._ask()}"))
             self.query_one("#manual-hint", Label).add_class("-error")
             return
         self.dismiss((self.channel, float(field.value)))
