@@ -51,7 +51,7 @@ class TrialEntry:
         if self.timeline is None:
             return []
         out = []
-        for start, _end, label, text in self.timeline.steps:
+        for start, _end, label, text in getattr(self.timeline, "steps", ()):
             if text.startswith("angle "):
                 out.append(f"{start:6.2f} s  step {label}: {text}")
         return out
