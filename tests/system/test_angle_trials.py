@@ -60,7 +60,8 @@ def test_an_angle_trial_runs_end_to_end_through_softhand_run_sim(tmp_path):
         text = text.replace(old, new)
     rig.write_text(text, encoding="utf-8")
     trial = tmp_path / "trial.toml"
-    trial.write_text(ANGLE_TRIAL, encoding="utf-8")
+    # a longer hold than the other tests': a starved camera gives the outer loop a pose a second or less
+    trial.write_text(ANGLE_TRIAL.replace("duration_s = 3.0", "duration_s = 5.0"), encoding="utf-8")
     proc = softhand("run", str(trial), "--sim", "--rig", str(rig), "--out", str(tmp_path / "runs"), "--json")
     out, err = proc.communicate(timeout=110)
     assert proc.returncode == 0, err[-3000:]
@@ -75,10 +76,10 @@ def test_an_angle_trial_runs_end_to_end_through_softhand_run_sim(tmp_path):
     assert rows, "no frame was reconstructed"
     samples = read_samples(run_dir / "samples.csv")
     t, f2 = samples["time_s"], samples["F2_setpoint_kpa"]
-    hold = (t > 1.0) & (t < 3.4)
+    hold = (t > 1.0) & (t < 5.4)
     # the controller commanded F2 (feed-forward plus the outer loop's corrections) within its limits
     assert np.all(f2[hold] > 10.0) and np.all(f2[hold] <= 150.0)
-    late = [r for r in rows if 2.5 < float(r["time_s"]) < 3.5 and r["F2_theta_deg"]]
+    late = [r for r in rows if 4.5 < float(r["time_s"]) < 5.5 and r["F2_theta_deg"]]
     if late:  # the reconstructed θ of F2 near its target late in the hold (a starved camera may give none)
         assert np.median([float(r["F2_theta_deg"]) for r in late]) == pytest.approx(30.0, abs=3.0)
     # it ended vented
