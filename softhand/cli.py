@@ -25,6 +25,7 @@ COMMANDS: dict[str, str] = {
     "run": "softhand.commands.run",
     "replay": "softhand.commands.run",
     "demo": "softhand.commands.demo",
+    "identify": "softhand.commands.identify",
     "sim": "softhand.commands.sim",
     "analyze": "softhand.commands.analyze",
     "reconstruct": "softhand.commands.reconstruct",
