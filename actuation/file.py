@@ -8,7 +8,6 @@ writes a file that reads back to the same laws. The format is described in ``doc
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -113,6 +112,16 @@ def write_actuators(
     return path
 
 
+def _string(text: str) -> str:
+    """``text`` as a TOML basic string: quote and backslash escaped, control characters (and DEL, which
+    TOML refuses raw) as \\uXXXX."""
+    body = "".join(
+        "\\" + ch if ch in '"\\' else f"\\u{ord(ch):04x}" if ord(ch) < 0x20 or ord(ch) == 0x7F else ch
+        for ch in text
+    )
+    return f'"{body}"'
+
+
 def _num(x: float) -> str:
     if not math.isfinite(x):
         raise ActuationError(f"write_actuators: a non-finite number ({x}) cannot be written")
@@ -136,6 +145,6 @@ def _channel_lines(name: str, law: PressureAngleLaw, fit: FitStats, run: str, da
         f"range_deg = [{_num(fit.range_deg[0])}, {_num(fit.range_deg[1])}]",
         f"residual_rms_deg = {_num(fit.residual_rms_deg)}",
         f"samples = {int(fit.samples)}",
-        f"date = {json.dumps(date, ensure_ascii=False)}",  # a JSON string is a TOML basic string
-        f"run = {json.dumps(run, ensure_ascii=False)}",
+        f"date = {_string(date)}",
+        f"run = {_string(run)}",
     ]

@@ -18,6 +18,7 @@ from actuation import (
     read_actuators,
     write_actuators,
 )
+from tests.unit.test_fuzz_files import _SETTINGS, _check, mutated
 
 DATE = "2026-12-17T11:30:00+00:00"
 
@@ -131,3 +132,19 @@ def test_writing_refuses_what_it_could_not_read_back(tmp_path: Path) -> None:
     with pytest.raises(ActuationError, match="non-finite"):
         write_actuators(tmp_path / "a.toml", {"F1": laws["F1"]}, run="r", date=DATE, fits={"F1": nan})
     assert not (tmp_path / "a.toml").exists()
+
+
+def _nominal_file() -> bytes:
+    import tempfile
+
+    laws = nominal_laws()
+    with tempfile.TemporaryDirectory() as d:
+        return write_actuators(
+            Path(d) / "a.toml", laws, run="runs/x", date=DATE, fits=fits_for(laws)
+        ).read_bytes()
+
+
+@_SETTINGS
+@given(data=mutated(_nominal_file()))
+def test_a_mutated_file_loads_or_is_refused_in_one_line_naming_it(tmp_path_factory, data) -> None:
+    _check(tmp_path_factory.mktemp("fuzz"), "actuators.toml", data, load_actuators, ActuationError)
