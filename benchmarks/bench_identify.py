@@ -12,7 +12,7 @@ Then the same hand worn by 20 % (``[sim] wear = 0.2``): the identified gain shou
 as the ratio of the worn to the new gain per channel (target 0.80).
 
 The angles fitted are the online reconstruction's (frames.csv), never the simulator's truth. The rig
-file's link timeouts are raised (0.25 s a request, 0.45 s without a reading) so that a loaded machine
+file's link timeouts are raised (0.25 s a request, 0.45 s without a reading or a control cycle) so that a loaded machine
 does not cut the sweep short: the figures here are the fit's, not the link's.
 """
 
@@ -39,6 +39,7 @@ def _rig(folder: Path, wear: float) -> Path:
     text = text.replace("timeout_s = 0.05 ", "timeout_s = 0.25 ").replace(
         "sensor_timeout_s = 0.2 ", "sensor_timeout_s = 0.45 "
     )
+    text = text.replace("[rig]\n", "[rig]\nloop_watchdog_s = 0.45\n", 1)
     text = re.sub(r"(?m)^\[sim\].*$", lambda m: f"{m.group(0)}\nwear = {wear}", text, count=1)
     path = folder / f"rig_wear{wear}.toml"
     path.write_text(text, encoding="utf-8")

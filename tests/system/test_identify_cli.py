@@ -34,6 +34,7 @@ def tolerant_rig(folder) -> str:
     text = text.replace("timeout_s = 0.05 ", "timeout_s = 0.25 ").replace(
         "sensor_timeout_s = 0.2 ", "sensor_timeout_s = 0.45 "
     )
+    text = text.replace("[rig]\n", "[rig]\nloop_watchdog_s = 0.45\n", 1)
     path = folder / "rig.toml"
     path.write_text(text, encoding="utf-8")
     return str(path)
