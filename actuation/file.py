@@ -23,11 +23,13 @@ from kinematics.names import CHANNELS
 @dataclass(frozen=True)
 class FitStats:
     """How well a law fits its sweep: ``residual_rms_deg`` of measured θ − law (degrees, over both
-    branches), ``range_deg`` (lo, hi) the angles the sweep reached, ``samples`` the samples fitted."""
+    branches), ``range_deg`` (lo, hi) the angles the sweep reached, ``samples`` the samples fitted,
+    ``camera_delay_s`` the camera's delay from exposure to a frame's arrival found with the fit (s)."""
 
     residual_rms_deg: float
     range_deg: tuple[float, float]
     samples: int = 0
+    camera_delay_s: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -78,7 +80,7 @@ def _record(name: str, c: ChannelLaw) -> ChannelRecord:
         range_kpa=(c.range_kpa[0], c.range_kpa[1]),
         curvature=c.curvature,
     )
-    stats = FitStats(c.residual_rms_deg, (c.range_deg[0], c.range_deg[1]), c.samples)
+    stats = FitStats(c.residual_rms_deg, (c.range_deg[0], c.range_deg[1]), c.samples, c.camera_delay_s)
     return ChannelRecord(law, stats, c.date, c.run)
 
 
@@ -145,6 +147,7 @@ def _channel_lines(name: str, law: PressureAngleLaw, fit: FitStats, run: str, da
         f"range_deg = [{_num(fit.range_deg[0])}, {_num(fit.range_deg[1])}]",
         f"residual_rms_deg = {_num(fit.residual_rms_deg)}",
         f"samples = {int(fit.samples)}",
+        f"camera_delay_s = {_num(fit.camera_delay_s)}",
         f"date = {_string(date)}",
         f"run = {_string(run)}",
     ]

@@ -48,6 +48,7 @@ class ChannelLaw(Strict):
     range_deg: Pair
     residual_rms_deg: NonNegative
     samples: Annotated[int, Field(ge=0)] = 0
+    camera_delay_s: Annotated[float, Field(ge=0, le=10)] = 0.0
     date: Annotated[str, AfterValidator(_iso_date)]
     run: str
 

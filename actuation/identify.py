@@ -16,8 +16,10 @@ file, and a loop that needs PI would show up there first.
 
 The fitted model, sample by sample on the control loop's pressures (100 Hz): the static curve f(p), the
 play, a first-order lag of ``lag_s``, then the angle at each camera frame's time, compared with the
-reconstructed θ (frames where the reconstruction failed are left out). The lag includes the camera's
-own delay from the frame's exposure to its arrival: it is the lag the angle controller sees.
+reconstructed θ at the frame's time less the camera's delay (frames where the reconstruction failed are
+left out). The camera's delay (from the exposure to the frame's arrival stamp, a pure delay) is fitted
+beside the lag: a ramp alone cannot tell them apart, the corners of the sweep can, and without it the
+first-order lag would take up the camera's delay and round the loop's corners, widening it.
 """
 
 from __future__ import annotations
@@ -39,6 +41,8 @@ MIN_SUCTION_KPA = 15.0
 #: Residuals beyond this (degrees) count less (``soft_l1``): a frame the reconstruction got wrong does not
 #: bend the fit.
 ROBUST_SCALE_DEG = 1.0
+#: The camera's delay (exposure to the frame's arrival stamp) is searched up to this, seconds.
+MAX_DELAY_S = 0.5
 
 
 @dataclass(frozen=True)
@@ -133,18 +137,24 @@ def fit_channel(
         return _law(start, x, suction, range_kpa or (float(p.min()), float(p.max())))
 
     def residuals(x: np.ndarray) -> np.ndarray:
-        return np.interp(ft[used], t, simulate(law_of(x), t, p)) - theta[used]
+        return np.interp(ft[used] - x[-1], t, simulate(law_of(x[:-1]), t, p)) - theta[used]
 
     sol = least_squares(
-        residuals, x0, bounds=(lo, hi), loss="soft_l1", f_scale=ROBUST_SCALE_DEG, x_scale="jac"
+        residuals,
+        np.append(x0, 0.01),
+        bounds=(np.append(lo, 0.0), np.append(hi, MAX_DELAY_S)),
+        loss="soft_l1",
+        f_scale=ROBUST_SCALE_DEG,
+        x_scale="jac",
     )
-    law = law_of(sol.x)
-    predicted = np.interp(ft, t, simulate(law, t, p))
+    law, delay = law_of(sol.x[:-1]), float(sol.x[-1])
+    predicted = np.interp(ft - delay, t, simulate(law, t, p))
     resid = predicted[used] - theta[used]
     stats = FitStats(
         residual_rms_deg=float(np.sqrt(np.mean(resid**2))),
         range_deg=(float(theta[used].min()), float(theta[used].max())),
         samples=int(used.sum()),
+        camera_delay_s=delay,
     )
     return ChannelFit(law, stats, predicted, used)
 

@@ -185,6 +185,7 @@ def _law_metrics(result: AnalysisResult) -> dict[str, Any]:
             "curvature": law.curvature,
             "hysteresis_deg": law.hysteresis_deg,
             "lag_s": law.lag_s,
+            "camera_delay_s": f.stats.camera_delay_s,
             "range_kpa": list(law.range_kpa),
             "range_deg": list(f.stats.range_deg),
             "residual_rms_deg": f.stats.residual_rms_deg,

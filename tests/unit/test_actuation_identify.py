@@ -35,13 +35,13 @@ def sweep_history(
 
 
 def synthetic(
-    true: SaturatingBacklashLaw, noise_deg: float, seed: int = 0, fps: float = 30.0
+    true: SaturatingBacklashLaw, noise_deg: float, seed: int = 0, fps: float = 30.0, delay_s: float = 0.0
 ) -> ChannelSweep:
     rng = np.random.default_rng(seed)
     t, p = sweep_history(true.channel)
     theta = simulate(true, t, p)
     ft = np.arange(0.0, t[-1], 1.0 / fps) + rng.uniform(0, 0.01)
-    angle = np.interp(ft, t, theta) + rng.normal(0.0, noise_deg, ft.size)
+    angle = np.interp(ft - delay_s, t, theta) + rng.normal(0.0, noise_deg, ft.size)
     angle[rng.random(ft.size) < 0.05] = np.nan  # frames the reconstruction failed
     measured = p + rng.normal(0.0, 0.15, p.size)
     return ChannelSweep(true.channel, t, measured, ft, angle)
@@ -65,10 +65,11 @@ def test_the_fit_recovers_a_known_law_from_noisy_samples(gain: float) -> None:
         0.045,
         (-57.0, 142.5),
     )
-    fit = fit_channel(synthetic(true, noise_deg=0.4), nominal)
+    fit = fit_channel(synthetic(true, noise_deg=0.4, delay_s=0.08), nominal)
     law = fit.law
     assert law.hysteresis_deg == pytest.approx(true.hysteresis_deg, abs=0.25)
-    assert law.lag_s == pytest.approx(true.lag_s, abs=0.01)
+    assert law.lag_s == pytest.approx(true.lag_s, abs=0.01), "the lag apart from the camera's delay"
+    assert fit.stats.camera_delay_s == pytest.approx(0.08, abs=0.01)
     assert sensitivity(law, nominal) == pytest.approx(sensitivity(true, nominal), rel=0.03)
     grid = np.linspace(-55.0, 140.0, 40)
     for branch in Branch:

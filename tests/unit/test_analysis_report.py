@@ -56,7 +56,9 @@ def test_html_is_self_contained(result):
 def test_the_identified_laws_are_reported_per_channel(result):
     m = _no_nan((result.out_dir / "metrics.json").read_text())["actuator_laws"]
     f1 = m["F1"]
-    assert f1["frames"] > 100 and 0 <= f1["residual_rms_deg"] < 0.2 * (f1["range_deg"][1] - f1["range_deg"][0])
+    assert f1["frames"] > 100 and 0 <= f1["residual_rms_deg"] < 0.2 * (
+        f1["range_deg"][1] - f1["range_deg"][0]
+    )
     assert f1["hysteresis_deg"] > 0 and f1["lag_s"] >= 0
     md = result.report_md.read_text()
     assert "## Identified pressure → angle laws" in md and "![Identified laws" in md
