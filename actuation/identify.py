@@ -29,6 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.optimize import least_squares
+from scipy.signal import savgol_filter
 
 from actuation.errors import ActuationError
 from actuation.file import FitStats
@@ -41,6 +42,11 @@ MIN_SUCTION_KPA = 15.0
 #: Residuals beyond this (degrees) count less (``soft_l1``): a frame the reconstruction got wrong does not
 #: bend the fit.
 ROBUST_SCALE_DEG = 1.0
+#: The pressure readings' smoothing window (samples, odd) and where the channel counts as moving (kPa from
+#: its first reading); the fit keeps REST_MARGIN_S (s) of rest on either side of the movement.
+SMOOTH_SAMPLES = 9
+MOVED_KPA = 3.0
+REST_MARGIN_S = 1.0
 #: The camera's delay (exposure to the frame's arrival stamp) is searched up to this, seconds.
 MAX_DELAY_S = 0.5
 
@@ -160,12 +166,27 @@ def fit_channel(
 
 
 def _clean_samples(data: ChannelSweep) -> tuple[np.ndarray, np.ndarray]:
+    """The samples in time order, smoothed and cut to where the channel's pressure moved.
+
+    Why: the play operator ratchets on sensor noise. Fed the raw readings, every noise excursion pushes
+    its state outward, and over a long rest (the other groups' sweeps) the state drifts by the noise's
+    extreme, which the fit then reads as a wider loop (1.2° on the simulated rig). The readings are
+    smoothed (Savitzky–Golay, ``SMOOTH_SAMPLES``, order 2: ramps and corners kept) and the rest outside
+    the channel's own movement, beyond ``REST_MARGIN_S``, is left out.
+    """
     t, p = np.asarray(data.time_s, float), np.asarray(data.pressure_kpa, float)
     ok = np.isfinite(t) & np.isfinite(p)
     if ok.sum() < 2:
         raise ActuationError(f"identify {data.channel}: no pressure samples (samples.csv) to fit against")
     order = np.argsort(t[ok], kind="stable")
-    return t[ok][order], p[ok][order]
+    t, p = t[ok][order], p[ok][order]
+    if p.size > SMOOTH_SAMPLES:
+        p = savgol_filter(p, SMOOTH_SAMPLES, 2)
+    moving = np.flatnonzero(np.abs(p - p[0]) > MOVED_KPA)
+    if moving.size:
+        keep = (t >= t[moving[0]] - REST_MARGIN_S) & (t <= t[moving[-1]] + REST_MARGIN_S)
+        t, p = t[keep], p[keep]
+    return t, p
 
 
 #: the parameters fitted, in order; the outward pair only with suction in the sweep

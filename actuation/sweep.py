@@ -5,7 +5,9 @@ Each group of channels, one group after the other (the others at 0 kPa):
     0 → top (loading), hold · top → bottom (unloading), hold · bottom → top (loading), hold · top → 0, hold
 
 so both branches are seen over the whole range, each after the play has been taken up by the ramp before
-(the first ramp from rest starts inside the play: it is the one loading ramp the fit sees twice). ``top``
+(the first ramp from rest starts inside the play: it is the one loading ramp the fit sees twice). Each
+ramp goes in stairs of at most ``STAIR_KPA`` with a short pause on each: there the lag has died out, so
+the static loop's width is seen apart from the lag's (on a continuous ramp both open the loop alike). ``top``
 and ``bottom`` are ``margin`` of the rig's ``p_max_kpa`` and ``p_min_kpa`` (the controller trips 5 kPa
 beyond a limit: the sweep keeps clear of it), the ramps run at most at ``rate_kpa_s`` and at
 ``slew_fraction`` of the channel's ``max_slew_kpa_s``. A channel whose range has no room below 0
@@ -13,12 +15,13 @@ beyond a limit: the sweep keeps clear of it), the ramps run at most at ``rate_kp
 
 Groups: the four fingers F1–F4 bend side by side in parallel planes and cannot meet; the thumbs F5 and F6
 bend toward them from both sides, so each goes alone; the palm actuators P1–P3 move the fingers' bases
-and go together, with the fingers relaxed. The whole hand takes about 55 s on the simulated rig's limits.
+and go together, with the fingers relaxed. The whole hand takes about 50 s on the simulated rig's limits.
 """
 
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
@@ -29,6 +32,9 @@ from kinematics.names import CHANNELS
 GROUPS: tuple[tuple[str, ...], ...] = (("F1", "F2", "F3", "F4"), ("F5",), ("F6",), ("P1", "P2", "P3"))
 #: A side of a channel's range narrower than this (kPa) is not swept: too little bending to fit.
 MIN_SPAN_KPA = 20.0
+#: Each ramp goes in stairs of at most this (kPa), with a pause of STAIR_HOLD_S (s) on each stair.
+STAIR_KPA = 50.0
+STAIR_HOLD_S = 0.3
 
 
 @dataclass(frozen=True)
@@ -89,7 +95,7 @@ def plan_sweep(
     channels: Iterable[str] = CHANNELS,
     *,
     margin: float = 0.95,
-    rate_kpa_s: float = 75.0,
+    rate_kpa_s: float = 100.0,
     slew_fraction: float = 0.8,
     hold_s: float = 0.6,
     where: str = "rig.toml",
@@ -149,8 +155,14 @@ def _group_steps(
     zero = {c: 0.0 for c in members}
     top = {c: span[c][1] for c in members}
     bottom = {c: span[c][0] for c in members}
-    hold = Step("hold", hold_s)
     out = [Step("mark", name="identify-" + "-".join(members))]
     for a, b in ((zero, top), (top, bottom), (bottom, top), (top, zero)):
-        out += [ramp(b, a), hold]
+        # the ramp in stairs of at most STAIR_KPA, a short pause on each: there the lag has died out and
+        # the angle shows the static branch, on the way up and on the way down at the same pressures
+        n = max(1, math.ceil(max(abs(b[c] - a[c]) for c in members) / STAIR_KPA))
+        level = a
+        for k in range(1, n + 1):
+            goal = {c: round(a[c] + (b[c] - a[c]) * k / n, 3) for c in members}
+            out += [ramp(goal, level), Step("hold", hold_s if k == n else STAIR_HOLD_S)]
+            level = goal
     return out

@@ -11,6 +11,11 @@ Printed per channel, each as a ratio to its target (≤ 1 meets it):
 Then the same hand worn by 20 % (``[sim] wear = 0.2``): the identified gain should drop by 20 %, printed
 as the ratio of the worn to the new gain per channel (target 0.80).
 
+Twice: first off the clock (:mod:`benchmarks.identify_offline`: the plant, the renderer, the JPEG coding
+and the reconstruction in one process, frame by frame: the fit's figures whatever the machine's load),
+then through ``softhand identify --sim`` with its processes, sockets and HTTP camera at 30 fps (on a
+loaded machine the sweep may fault; then that half says so).
+
 The angles fitted are the online reconstruction's (frames.csv), never the simulator's truth. The rig
 file's link timeouts are raised (0.25 s a request, 0.45 s without a reading or a control cycle) so that a loaded machine
 does not cut the sweep short: the figures here are the fit's, not the link's.
@@ -23,8 +28,12 @@ import re
 import subprocess
 import sys
 import tempfile
+import time
+from dataclasses import replace
 from pathlib import Path
 
+from actuation import nominal_laws
+from actuation.identify import sensitivity
 from kinematics.names import CHANNELS
 from sim.plant import PlantParams
 from sim.process import ROOT
@@ -32,6 +41,7 @@ from sim.process import ROOT
 RMS_TARGET_DEG = 1.0
 WIDTH_TARGET_DEG = 0.5
 WEAR = 0.2
+OFFLINE_FPS = 15.0
 
 
 def _rig(folder: Path, wear: float) -> Path:
@@ -56,19 +66,18 @@ def _identify(folder: Path, wear: float) -> dict:
     return json.loads(proc.stdout)
 
 
-def run() -> list[str]:
+def _table(new: dict, worn: dict, title: str) -> list[str]:
+    """The per-channel lines of one pair of identifications (``{channel: {residual_rms_deg,
+    hysteresis_deg, sensitivity, lag_s, camera_delay_s}}``, new and worn)."""
     params = PlantParams()
     true_width = 2.0 * params.hysteresis_deg
-    with tempfile.TemporaryDirectory(prefix="bench-identify-") as tmp:
-        new = _identify(Path(tmp), 0.0)
-        worn = _identify(Path(tmp), WEAR)
     lines = [
-        f"sweep {new['run_dir'].rsplit('/', 1)[-1]}; true hysteresis width {true_width:.2f}° on every channel",
-        "channel  RMS° (/1.0)   width° (Δ/0.5)     gain: identified / true (error)   worn/new (target 0.80)",
+        f"{title}; true hysteresis width {true_width:.2f}° on every channel",
+        "channel  RMS° (/1.0)   width° (Δ/0.5)   gain: identified / true (error)   worn/new (target 0.80)",
     ]
     worst = {"rms": 0.0, "width": 0.0, "gain": 0.0, "wear": 0.0}
     for i, c in enumerate(CHANNELS):
-        m, w = new["channels"][c], worn["channels"][c]
+        m, w = new[c], worn[c]
         g_true = params.gain[i]
         err = m["sensitivity"] / g_true - 1.0
         ratio = w["sensitivity"] / m["sensitivity"]
@@ -79,13 +88,48 @@ def run() -> list[str]:
         worst["wear"] = max(worst["wear"], abs(ratio - (1.0 - WEAR)))
         lines.append(
             f"{c:7}  {m['residual_rms_deg']:.2f} ({m['residual_rms_deg'] / RMS_TARGET_DEG:.2f})   "
-            f"{m['hysteresis_deg']:.2f} ({d_width / WIDTH_TARGET_DEG:.2f})        "
+            f"{m['hysteresis_deg']:.2f} ({d_width / WIDTH_TARGET_DEG:.2f})      "
             f"{m['sensitivity']:.3f} / {g_true:.2f} ({err:+.1%})             {ratio:.3f}"
         )
     lines.append(
         f"worst: RMS {worst['rms']:.2f}× target, width error {worst['width']:.2f}× target, gain error "
         f"{worst['gain']:.1%}, worn/new off 0.80 by {worst['wear']:.3f}"
     )
-    lags = ", ".join(f"{c} {new['channels'][c]['lag_s']:.3f}" for c in CHANNELS)
-    lines.append(f"lag identified (the camera's delay included), s: {lags}")
+    lags = ", ".join(f"{c} {new[c]['lag_s']:.3f}/{new[c]['camera_delay_s']:.3f}" for c in CHANNELS)
+    lines.append(f"lag / camera delay identified (true lag {params.bend_tau_s:.3f}), s: {lags}")
     return lines
+
+
+def _offline(wear: float) -> dict:
+    from benchmarks.identify_offline import identify_offline
+
+    fits = identify_offline(replace(PlantParams(), wear=wear), fps=OFFLINE_FPS)
+    nominal = nominal_laws()
+    return {
+        c: {
+            "residual_rms_deg": f.stats.residual_rms_deg,
+            "hysteresis_deg": f.law.hysteresis_deg,
+            "sensitivity": sensitivity(f.law, nominal[c]),
+            "lag_s": f.law.lag_s,
+            "camera_delay_s": f.stats.camera_delay_s,
+        }
+        for c, f in fits.items()
+    }
+
+
+def run() -> list[str]:
+    t0 = time.process_time()
+    lines = _table(
+        _offline(0.0),
+        _offline(WEAR),
+        f"off the clock (plant, renderer, JPEG and reconstruction in one process, {OFFLINE_FPS:g} fps)",
+    )
+    lines.append(f"  (CPU {time.process_time() - t0:.0f} s)")
+    with tempfile.TemporaryDirectory(prefix="bench-identify-") as tmp:
+        try:
+            new = _identify(Path(tmp), 0.0)
+            worn = _identify(Path(tmp), WEAR)
+        except RuntimeError as exc:
+            return [*lines, f"softhand identify --sim: not measured: {exc}"]
+    title = f"softhand identify --sim (sweep {new['run_dir'].rsplit('/', 1)[-1]}, 30 fps)"
+    return [*lines, *_table(new["channels"], worn["channels"], title)]

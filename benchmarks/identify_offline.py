@@ -1,0 +1,87 @@
+"""The identification sweep through the simulated plant and camera in one process, frame by frame, off
+the clock: the plant follows the sweep's setpoints at 100 Hz, each camera frame is rendered from the
+plant's true pose, JPEG-coded as the simulated camera streams it and reconstructed by the same pipeline
+as online; the fit sees the measured pressures and the reconstructed angles only. Nothing waits for a
+core, so a loaded machine changes how long it takes, not its figures (``bench_identify``)."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from actuation import nominal_laws
+from actuation.identify import ChannelFit, ChannelSweep, fit_channel, sensitivity
+from actuation.sweep import ChannelLimits, Sweep, plan_sweep
+from kinematics.model import HandModel
+from kinematics.names import CHANNELS
+from sim.plant import Plant, PlantParams
+from sim.render import Renderer
+from vision.calib import load_calib, ortho_calib_path
+from vision.reconstruct import Reconstructor
+from vision.store import load_workspace
+
+DT_NS = 10_000_000  # the control loop's 100 Hz
+
+
+def setpoints(plan: Sweep) -> tuple[np.ndarray, np.ndarray]:
+    """The sweep's setpoints (M, 9) kPa at the cycles' times (M,) s, as the runner commands them."""
+    times, rows, level, now = [0.0], [np.zeros(len(CHANNELS))], np.zeros(len(CHANNELS)), 0.0
+    for s in plan.steps:
+        if s.kind == "mark":
+            continue
+        goal = level.copy()
+        for c, v in (s.pressures_kpa or {}).items():
+            goal[CHANNELS.index(c)] = v
+        n = max(1, round(s.duration_s * 100))
+        for k in range(1, n + 1):
+            times.append(now + k * 0.01)
+            rows.append(level + (goal - level) * k / n)
+        now, level = now + n * 0.01, goal
+    return np.asarray(times), np.asarray(rows)
+
+
+def identify_offline(
+    params: PlantParams, fps: float = 15.0, limits: ChannelLimits | None = None, truth: bool = False
+) -> dict[str, ChannelFit]:
+    """Every channel's fit from one sweep of a plant with ``params``, through the camera at ``fps``; with
+    ``truth`` fitted to the plant's true angles at the same frames instead (the fit's own error, apart
+    from the reconstruction's)."""
+    lim = limits or ChannelLimits(-60.0, 150.0, 600.0)
+    plan = plan_sweep(dict.fromkeys(CHANNELS, lim))
+    t, sp = setpoints(plan)
+    model = HandModel()
+    calib = load_calib(ortho_calib_path())
+    renderer = Renderer(calib, model, seed=3)
+    recon = Reconstructor(calib, model, load_workspace(model)[0])
+    plant = Plant(params, seed=1)
+    measured = np.empty_like(sp)
+    frame_t, angles = [], []
+    every = max(1, round(100 / fps))
+    for k, row in enumerate(sp):
+        plant.setpoint[:] = row
+        plant.advance_to(k * DT_NS)
+        measured[k] = plant.measured
+        if k % every == 0:
+            image = renderer.render(plant.hand_config()[1], frame_index=k // every).image
+            _, jpeg = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, 90])
+            frame_t.append(t[k])
+            if truth:
+                angles.append(plant.angle.copy())
+                continue
+            rec = recon.reconstruct(cv2.imdecode(jpeg, cv2.IMREAD_COLOR))
+            angles.append(np.concatenate([rec.theta_deg, rec.palm_deg]))
+    ft, ang = np.asarray(frame_t), np.asarray(angles)
+    nominal = nominal_laws()
+    out = {}
+    for i, c in enumerate(CHANNELS):
+        data = ChannelSweep(c, t, measured[:, i], ft, ang[:, i])
+        out[c] = fit_channel(data, nominal[c], range_kpa=plan.span_kpa[c])
+    return out
+
+
+def gains(fits: dict[str, ChannelFit]) -> dict[str, float]:
+    nominal = nominal_laws()
+    return {c: sensitivity(f.law, nominal[c]) for c, f in fits.items()}
+
+
+__all__ = ["gains", "identify_offline"]
