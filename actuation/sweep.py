@@ -162,7 +162,7 @@ def _group_steps(
         n = max(1, math.ceil(max(abs(b[c] - a[c]) for c in members) / STAIR_KPA))
         level = a
         for k in range(1, n + 1):
-            goal = {c: round(a[c] + (b[c] - a[c]) * k / n, 3) for c in members}
+            goal = b if k == n else {c: a[c] + (b[c] - a[c]) * k / n for c in members}
             out += [ramp(goal, level), Step("hold", hold_s if k == n else STAIR_HOLD_S)]
             level = goal
     return out
