@@ -17,6 +17,9 @@ from analysis.pipeline import analyze_run
 from sim.synthetic_run import write_synthetic_run
 
 PNG = b"\x89PNG\r\n\x1a\n"
+# the module's fixture runs the whole analysis (about 20 s of CPU, the law fits and their figure included):
+# on a machine shared by several sessions its wall time can pass the 60 s default
+pytestmark = pytest.mark.timeout(150)
 
 
 @pytest.fixture(scope="module")
