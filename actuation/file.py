@@ -8,7 +8,6 @@ writes a file that reads back to the same laws. The format is described in ``doc
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -24,11 +23,13 @@ from kinematics.names import CHANNELS
 @dataclass(frozen=True)
 class FitStats:
     """How well a law fits its sweep: ``residual_rms_deg`` of measured θ − law (degrees, over both
-    branches), ``range_deg`` (lo, hi) the angles the sweep reached, ``samples`` the samples fitted."""
+    branches), ``range_deg`` (lo, hi) the angles the sweep reached, ``samples`` the samples fitted,
+    ``camera_delay_s`` the camera's delay from exposure to a frame's arrival found with the fit (s)."""
 
     residual_rms_deg: float
     range_deg: tuple[float, float]
     samples: int = 0
+    camera_delay_s: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -79,7 +80,7 @@ def _record(name: str, c: ChannelLaw) -> ChannelRecord:
         range_kpa=(c.range_kpa[0], c.range_kpa[1]),
         curvature=c.curvature,
     )
-    stats = FitStats(c.residual_rms_deg, (c.range_deg[0], c.range_deg[1]), c.samples)
+    stats = FitStats(c.residual_rms_deg, (c.range_deg[0], c.range_deg[1]), c.samples, c.camera_delay_s)
     return ChannelRecord(law, stats, c.date, c.run)
 
 
@@ -113,6 +114,16 @@ def write_actuators(
     return path
 
 
+def _string(text: str) -> str:
+    """``text`` as a TOML basic string: quote and backslash escaped, control characters (and DEL, which
+    TOML refuses raw) as \\uXXXX."""
+    body = "".join(
+        "\\" + ch if ch in '"\\' else f"\\u{ord(ch):04x}" if ord(ch) < 0x20 or ord(ch) == 0x7F else ch
+        for ch in text
+    )
+    return f'"{body}"'
+
+
 def _num(x: float) -> str:
     if not math.isfinite(x):
         raise ActuationError(f"write_actuators: a non-finite number ({x}) cannot be written")
@@ -136,6 +147,7 @@ def _channel_lines(name: str, law: PressureAngleLaw, fit: FitStats, run: str, da
         f"range_deg = [{_num(fit.range_deg[0])}, {_num(fit.range_deg[1])}]",
         f"residual_rms_deg = {_num(fit.residual_rms_deg)}",
         f"samples = {int(fit.samples)}",
-        f"date = {json.dumps(date, ensure_ascii=False)}",  # a JSON string is a TOML basic string
-        f"run = {json.dumps(run, ensure_ascii=False)}",
+        f"camera_delay_s = {_num(fit.camera_delay_s)}",
+        f"date = {_string(date)}",
+        f"run = {_string(run)}",
     ]

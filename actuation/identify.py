@@ -16,8 +16,10 @@ file, and a loop that needs PI would show up there first.
 
 The fitted model, sample by sample on the control loop's pressures (100 Hz): the static curve f(p), the
 play, a first-order lag of ``lag_s``, then the angle at each camera frame's time, compared with the
-reconstructed θ (frames where the reconstruction failed are left out). The lag includes the camera's
-own delay from the frame's exposure to its arrival: it is the lag the angle controller sees.
+reconstructed θ at the frame's time less the camera's delay (frames where the reconstruction failed are
+left out). The camera's delay (from the exposure to the frame's arrival stamp, a pure delay) is fitted
+beside the lag: a ramp alone cannot tell them apart, the corners of the sweep can, and without it the
+first-order lag would take up the camera's delay and round the loop's corners, widening it.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.optimize import least_squares
+from scipy.signal import savgol_filter
 
 from actuation.errors import ActuationError
 from actuation.file import FitStats
@@ -39,6 +42,13 @@ MIN_SUCTION_KPA = 15.0
 #: Residuals beyond this (degrees) count less (``soft_l1``): a frame the reconstruction got wrong does not
 #: bend the fit.
 ROBUST_SCALE_DEG = 1.0
+#: The pressure readings' smoothing window (samples, odd) and where the channel counts as moving (kPa from
+#: its first reading); the fit keeps REST_MARGIN_S (s) of rest on either side of the movement.
+SMOOTH_SAMPLES = 9
+MOVED_KPA = 3.0
+REST_MARGIN_S = 1.0
+#: The camera's delay (exposure to the frame's arrival stamp) is searched up to this, seconds.
+MAX_DELAY_S = 0.5
 
 
 @dataclass(frozen=True)
@@ -133,29 +143,50 @@ def fit_channel(
         return _law(start, x, suction, range_kpa or (float(p.min()), float(p.max())))
 
     def residuals(x: np.ndarray) -> np.ndarray:
-        return np.interp(ft[used], t, simulate(law_of(x), t, p)) - theta[used]
+        return np.interp(ft[used] - x[-1], t, simulate(law_of(x[:-1]), t, p)) - theta[used]
 
     sol = least_squares(
-        residuals, x0, bounds=(lo, hi), loss="soft_l1", f_scale=ROBUST_SCALE_DEG, x_scale="jac"
+        residuals,
+        np.append(x0, 0.01),
+        bounds=(np.append(lo, 0.0), np.append(hi, MAX_DELAY_S)),
+        loss="soft_l1",
+        f_scale=ROBUST_SCALE_DEG,
+        x_scale="jac",
     )
-    law = law_of(sol.x)
-    predicted = np.interp(ft, t, simulate(law, t, p))
+    law, delay = law_of(sol.x[:-1]), float(sol.x[-1])
+    predicted = np.interp(ft - delay, t, simulate(law, t, p))
     resid = predicted[used] - theta[used]
     stats = FitStats(
         residual_rms_deg=float(np.sqrt(np.mean(resid**2))),
         range_deg=(float(theta[used].min()), float(theta[used].max())),
         samples=int(used.sum()),
+        camera_delay_s=delay,
     )
     return ChannelFit(law, stats, predicted, used)
 
 
 def _clean_samples(data: ChannelSweep) -> tuple[np.ndarray, np.ndarray]:
+    """The samples in time order, smoothed and cut to where the channel's pressure moved.
+
+    Why: the play operator ratchets on sensor noise. Fed the raw readings, every noise excursion pushes
+    its state outward, and over a long rest (the other groups' sweeps) the state drifts by the noise's
+    extreme, which the fit then reads as a wider loop (1.2° on the simulated rig). The readings are
+    smoothed (Savitzky–Golay, ``SMOOTH_SAMPLES``, order 2: ramps and corners kept) and the rest outside
+    the channel's own movement, beyond ``REST_MARGIN_S``, is left out.
+    """
     t, p = np.asarray(data.time_s, float), np.asarray(data.pressure_kpa, float)
     ok = np.isfinite(t) & np.isfinite(p)
     if ok.sum() < 2:
         raise ActuationError(f"identify {data.channel}: no pressure samples (samples.csv) to fit against")
     order = np.argsort(t[ok], kind="stable")
-    return t[ok][order], p[ok][order]
+    t, p = t[ok][order], p[ok][order]
+    if p.size > SMOOTH_SAMPLES:
+        p = savgol_filter(p, SMOOTH_SAMPLES, 2)
+    moving = np.flatnonzero(np.abs(p - p[0]) > MOVED_KPA)
+    if moving.size:
+        keep = (t >= t[moving[0]] - REST_MARGIN_S) & (t <= t[moving[-1]] + REST_MARGIN_S)
+        t, p = t[keep], p[keep]
+    return t, p
 
 
 #: the parameters fitted, in order; the outward pair only with suction in the sweep

@@ -26,7 +26,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="identify each channel's pressure → angle law from a sweep through the camera; write actuators.toml",
         description=(
             "Sweep the hand's channels (per group: loading and unloading ramps over each channel's range in "
-            "the rig file, a hold at each end; about 50 s for the whole hand on the simulated rig) as a trial "
+            "the rig file, a hold at each end; about 49 s for the whole hand on the simulated rig) as a trial "
             "with the camera and the online reconstruction, fit each channel's law (a saturating curve with "
             "backlash hysteresis and a lag) to the measured pressures and the reconstructed angles, print "
             "the residual RMS and the hysteresis width per channel and write actuators.toml. The run folder "
@@ -173,6 +173,7 @@ def _report(fits: Any, written: Path, run_dir: str) -> dict[str, Any]:
                 "residual_rms_deg": f.stats.residual_rms_deg,
                 "hysteresis_deg": f.law.hysteresis_deg,
                 "lag_s": f.law.lag_s,
+                "camera_delay_s": f.stats.camera_delay_s,
                 "sensitivity": fits.sensitivity(c),
                 "range_deg": list(f.stats.range_deg),
                 "frames": f.stats.samples,
@@ -192,6 +193,7 @@ def _print(report: dict[str, Any]) -> None:
         "residual RMS (°)",
         "hysteresis (°)",
         "lag (s)",
+        "camera delay (s)",
         "vs nominal",
         "θ range (°)",
         "frames",
@@ -204,6 +206,7 @@ def _print(report: dict[str, Any]) -> None:
             f"{m['residual_rms_deg']:.2f}",
             f"{m['hysteresis_deg']:.2f}",
             f"{m['lag_s']:.3f}",
+            f"{m['camera_delay_s']:.3f}",
             f"{m['sensitivity']:.2f}×",
             f"{lo:.0f}..{hi:.0f}",
             str(m["frames"]),
