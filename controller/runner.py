@@ -143,8 +143,7 @@ class TrialRunner:
         self._closed = False
         self._online: OnlineReconstruction | None = None
         self._ticker = threading.Event()  # never set: a wait with a timeout
-        #: what the loop's thread runs under (hal.realtime); the loop's process sets it
-        self.scheduling = "normal scheduling (in the caller's process)"
+        self.scheduling = "normal scheduling (in the caller's process)"  # the loop's process: hal.realtime
         if trial is not None:
             self.load(trial, program)
 

@@ -30,7 +30,13 @@ def test_the_tree_follows_the_parser(parser) -> None:
     assert camera.takes_value and set(camera.choices) == {"pinhole", "ortho"}
     json_flag = next(o for o in root.subcommands["run"].options if "--json" in o.flags)
     assert not json_flag.takes_value and json_flag.help
-    assert set(root.subcommands["schema"].positional_choices) == {"trial", "rig", "calib", "analysis"}
+    assert set(root.subcommands["schema"].positional_choices) == {
+        "trial",
+        "rig",
+        "calib",
+        "analysis",
+        "actuators",
+    }
     assert root.subcommands["run"].has_positionals and not root.subcommands["run"].positional_choices
 
 
