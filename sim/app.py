@@ -10,6 +10,7 @@ from __future__ import annotations
 import asyncio
 import concurrent.futures
 import contextlib
+import os
 import signal
 import sys
 import time
@@ -46,6 +47,8 @@ class SimOptions:
     fps: float = 30.0
     #: SCHED_FIFO priority of the device's threads (0: normal scheduling); see :meth:`SimApp._realtime`
     realtime_priority: int = 30
+    #: stop (vented) when the process that started this one ends, however it ended (SimProcess sets it)
+    exit_with_parent: bool = False
 
 
 class SimApp:
@@ -120,11 +123,14 @@ class SimApp:
         try:
             await self._start(loop, opts)
             print("ready", file=self.out, flush=True)
-            ticker = asyncio.create_task(self._tick())
+            tasks = [asyncio.create_task(self._tick())]
+            if opts.exit_with_parent:
+                tasks.append(asyncio.create_task(self._watch_parent(os.getppid())))
             await self._stop.wait()
-            ticker.cancel()
-            with contextlib.suppress(asyncio.CancelledError):
-                await ticker
+            for task in tasks:
+                task.cancel()
+                with contextlib.suppress(asyncio.CancelledError):
+                    await task
         finally:
             await self._shutdown(loop)
         return 0
@@ -186,6 +192,16 @@ class SimApp:
         if self._camera_fault is not None:
             self.camera.set_fault(self._camera_fault)
 
+    async def _watch_parent(self, parent: int) -> None:
+        """Stop once the parent is gone: a `softhand run --sim` killed with SIGKILL cannot stop its sim,
+        which runs in a process group of its own (so the terminal's Ctrl-C reaches only the controller);
+        orphaned, its parent id changes."""
+        while os.getppid() == parent:
+            await asyncio.sleep(0.5)
+        self._stop.set()
+        with contextlib.suppress(OSError):  # the parent read our output: that pipe may be gone with it
+            print("parent process ended: stopping", file=self.out, flush=True)
+
     async def _tick(self) -> None:
         """Keep the plant, its ground truth and the watchdog current between requests.
 
@@ -236,7 +252,8 @@ class SimApp:
             self.board.close()
         for pair in self._ptys:
             pair.close(loop)
-        print("stopped: vented", file=self.out, flush=True)
+        with contextlib.suppress(OSError):  # a reader that is gone must not keep the vent from being said
+            print("stopped: vented", file=self.out, flush=True)
 
 
 def run_sim(config: RigConfig, options: SimOptions, out: TextIO = sys.stdout) -> int:

@@ -53,7 +53,7 @@ class SimProcess:
     ) -> None:
         self.rig_path = Path(rig)
         self.args = [sys.executable, "-m", "softhand", "sim", "--rig", str(rig), "--port", str(port)]
-        self.args += ["--seed", str(seed)]
+        self.args += ["--seed", str(seed), "--exit-with-parent"]  # never outlives a killed caller
         if rtu_pty:
             self.args.append("--rtu-pty")
         if rtu_tcp:

@@ -47,6 +47,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "on a busy host as hardware would; 0: normal scheduling (default 30; without the right to it, "
         "the sim says so and runs normally)",
     )
+    p.add_argument(
+        "--exit-with-parent",
+        action="store_true",
+        help="stop (vented) when the process that started this one ends, however it ended",
+    )
     p.set_defaults(func=run)
 
 
@@ -68,6 +73,7 @@ def run(args: argparse.Namespace) -> int:
         camera_port=args.camera_port,
         fps=args.fps,
         realtime_priority=args.realtime_priority,
+        exit_with_parent=args.exit_with_parent,
     )
     if not 0 <= args.realtime_priority <= 98:
         print(f"softhand sim: --realtime-priority {args.realtime_priority}: must be 0..98", file=sys.stderr)
