@@ -287,13 +287,16 @@ class FingerLoop:
         if abs(e) <= self.s.block_tol_deg:
             self._stall = None
             return None
+        # on the poses' own clock (their capture times), against the model at those times: poses that come
+        # late or seldom (a loaded host, a slow camera) must not look like a finger that stopped moving
+        t = self._last_pose_ns
         if self._stall is None or abs(th - self._stall[1]) > self.s.block_motion_deg:
-            self._stall = (now_ns, th, self._model)
+            self._stall = (t, th, self.model_at(t))
             return None
         since, _, model_then = self._stall
-        if now_ns - since < self.s.block_time_s * 1e9:
+        if t - since < self.s.block_time_s * 1e9:
             return None
-        rising = (self._model - model_then) * math.copysign(1.0, e) > self.s.block_tol_deg
+        rising = (self.model_at(t) - model_then) * math.copysign(1.0, e) > self.s.block_tol_deg
         if not (self.at_limit * e > 0 or self.at_bound() or rising):
             return None
         self.blocked = True

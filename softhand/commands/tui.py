@@ -166,7 +166,7 @@ def _laws(args: argparse.Namespace) -> tuple[Any, str | None]:
     """The angle controller's laws: ``--actuators``, else actuators.toml beside the rig file, else nominal."""
     from softhand.commands.laws import resolve_laws
 
-    return resolve_laws(args.actuators, args.sim_rig if args.sim else (args.rig or DEFAULT_RIG))
+    return resolve_laws(args.actuators, _rig_path(args))
 
 
 def _hinting(factory: Any, hint: str) -> Any:

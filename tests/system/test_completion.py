@@ -121,7 +121,8 @@ def test_zsh_completes_with_help_text(scripts, tmp_path) -> None:
         screen = z.wait_for("info")
         assert "build  -- sample every finger's workspace" in screen
         z.tmux("send-keys", "-t", "z", "C-u", "softhand schema ", "Tab")
-        z.wait_for("analysis  calib")
+        screen = z.wait_for("actuators")  # the schema choices, in zsh's columns
+        assert all(name in screen for name in ("analysis", "calib", "rig", "trial")), screen
         z.tmux("send-keys", "-t", "z", "C-u", "softhand run --s", "Tab")
         screen = z.wait_for("--serve")
         assert "--sim    -- start the simulated rig" in screen
