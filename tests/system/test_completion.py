@@ -10,11 +10,11 @@ from __future__ import annotations
 import shutil
 import subprocess
 import sys
-import time
-import uuid
 from pathlib import Path
 
 import pytest
+
+from tests.system.tmux import TmuxTerminal
 
 ROOT = Path(__file__).resolve().parents[2]
 SOFTHAND = [sys.executable, "-m", "softhand"]
@@ -75,7 +75,7 @@ def test_fish_completes(scripts, words, wanted, unwanted) -> None:
     assert wanted <= offers and not (unwanted & offers), offers
 
 
-class Zsh:
+class Zsh(TmuxTerminal):
     """An interactive zsh in a tmux server of our own, with the script on its ``fpath`` (the install
     README.md gives) and compinit loaded."""
 
@@ -85,28 +85,11 @@ class Zsh:
             f"autoload -U compinit && compinit -u -d {home}/.zcompdump\n"
             "PS1='ready%% '\n"
         )
-        self.socket = f"softhand-zsh-{uuid.uuid4().hex[:8]}"
-        self.tmux("new-session", "-d", "-s", "z", "-x", "200", "-y", "40", f"env ZDOTDIR={home} zsh -i")
+        super().__init__(f"env ZDOTDIR={home} zsh -i", "z", 200, 40)
         self.wait_for("ready%")
 
-    def tmux(self, *args: str) -> str:
-        return subprocess.run(
-            ["tmux", "-L", self.socket, "-f", "/dev/null", *args],
-            capture_output=True, text=True, timeout=10, check=False,
-        ).stdout  # fmt: skip
-
     def wait_for(self, text: str, timeout_s: float = 15.0) -> str:
-        deadline = time.monotonic() + timeout_s
-        while True:
-            screen = self.tmux("capture-pane", "-p", "-t", "z")
-            if text in screen:
-                return screen
-            if time.monotonic() > deadline:
-                raise AssertionError(f"{text!r} did not appear within {timeout_s:g} s; the screen:\n{screen}")
-            time.sleep(0.1)  # polling the terminal, with a deadline
-
-    def close(self) -> None:
-        self.tmux("kill-server")
+        return super().wait_for(text, timeout_s)
 
 
 @pytest.mark.skipif(

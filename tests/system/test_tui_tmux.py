@@ -6,59 +6,24 @@ quits, and checks the exit code and the run folder the trial left behind.
 
 from __future__ import annotations
 
-import shutil
-import subprocess
 import sys
 import time
-import uuid
 from pathlib import Path
 
 import pytest
 
+from tests.system.tmux import TMUX, TmuxTerminal
 from tests.system.tui_helpers import write_trials
 
 ROOT = Path(__file__).resolve().parents[2]
-TMUX = shutil.which("tmux")
 pytestmark = pytest.mark.skipif(TMUX is None, reason="tmux is not installed (.ci/run installs it)")
 
 
-class Terminal:
-    """One tmux server of our own (``-L``), one window of ``width`` × ``height`` running ``command``."""
+class Terminal(TmuxTerminal):
+    """The TUI's terminal: session ``tui``."""
 
     def __init__(self, command: str, width: int = 150, height: int = 45) -> None:
-        self.socket = f"softhand-test-{uuid.uuid4().hex[:8]}"
-        self.tmux([
-            "new-session", "-d", "-s", "tui", "-x", str(width), "-y", str(height), command
-        ])  # fmt: skip
-
-    def tmux(self, args: list[str]) -> str:
-        out = subprocess.run(
-            [TMUX, "-L", self.socket, "-f", "/dev/null", *args],
-            capture_output=True,
-            text=True,
-            timeout=10,
-            check=False,
-        )
-        return out.stdout
-
-    def screen(self) -> str:
-        return self.tmux(["capture-pane", "-p", "-t", "tui"])
-
-    def keys(self, *keys: str) -> None:
-        self.tmux(["send-keys", "-t", "tui", *keys])
-
-    def wait_for(self, text: str, timeout_s: float = 20.0) -> str:
-        deadline = time.monotonic() + timeout_s
-        while True:
-            screen = self.screen()
-            if text in screen:
-                return screen
-            if time.monotonic() > deadline:
-                raise AssertionError(f"{text!r} did not appear within {timeout_s:g} s; the screen:\n{screen}")
-            time.sleep(0.1)  # polling the terminal, with a deadline
-
-    def close(self) -> None:
-        self.tmux(["kill-server"])
+        super().__init__(command, "tui", width, height)
 
 
 @pytest.mark.timeout(90)
