@@ -29,7 +29,7 @@ demo: $(WARM)
 
 # the suite on both cores (each test file on one worker), then the tests that need the machine alone
 test: $(WARM) lint
-	$(BIN)/python -m pytest -q -n 4 --dist loadfile -m "not exclusive" --durations=15
+	$(BIN)/python -m pytest -q -n 2 --dist loadfile -m "not exclusive" --durations=15
 	$(BIN)/python -m pytest -q -m exclusive --durations=5
 
 unit: $(STAMP)

@@ -46,6 +46,7 @@ def csv_rows(path: Path) -> int:
 
 
 @pytest.mark.timeout(60)
+@pytest.mark.exclusive  # one cycle's timing, in this process's own (not real-time) loop: the machine to itself
 def test_over_pressure_vents_in_the_cycle_that_saw_it_and_latches(tmp_path):
     with SimRig() as sim:
         base = sim.rig_config()
