@@ -165,7 +165,7 @@ class SimApp:
         the asyncio loop: Modbus, the board, the control channel, the ticker) asks for SCHED_FIFO — after
         the camera's threads started, so they keep normal scheduling and cannot starve the host — and the
         interpreter hands the GIL over every 0.5 ms instead of 5, so the camera's Python code (it renders
-        in threads of this process) delays a request by at most that."""
+        in threads of this process) delays a request by about that, not by a whole 5 ms slice."""
         from hal.realtime import request_realtime
 
         granted, note = request_realtime(priority)
