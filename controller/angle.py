@@ -152,7 +152,8 @@ class FingerLoop:
         self._play: float | None = None  # the play operator's output (deg)
         self._kpa_f: float | None = None  # the measured pressure, smoothed (kPa)
         self._model = 0.0  # the law's angle now, lagged (deg)
-        self._model_hist: collections.deque[tuple[int, float]] = collections.deque(maxlen=128)
+        # 4 s of cycles: a loaded host's poses arrive a second or more after their capture
+        self._model_hist: collections.deque[tuple[int, float]] = collections.deque(maxlen=400)
         self._last_correction_ns = 0
         self._target_since_ns = 0
         self._last_pose_ns = 0  # capture time of the newest pose (or the start of control)
@@ -204,8 +205,13 @@ class FingerLoop:
         """The model's angle at ``t_ns`` (the nearest kept; NaN before any)."""
         if not self._model_hist:
             return math.nan
-        best = min(self._model_hist, key=lambda h: abs(h[0] - t_ns))
-        return best[1]
+        # newest first: a pose's capture time is a few cycles back, so the walk is short
+        later = None
+        for h in reversed(self._model_hist):
+            if h[0] <= t_ns:
+                return h[1] if later is None or t_ns - h[0] <= later[0] - t_ns else later[1]
+            later = h
+        return later[1]  # older than the history kept: its oldest
 
     # -- poses -------------------------------------------------------------------------------------
     def pose(self, theta: float, capture_ns: int, timing: _Timing) -> None:

@@ -16,6 +16,10 @@ from analysis.runfolder import read_events, read_samples
 from tests.system.runhelp import rig_file, softhand, wait_for
 from tests.system.simrig import SIM_TOML, SimRig
 
+# closed-loop control on the camera's poses: with the suite beside it the (niced) reconstruction starves to
+# 2-3 poses a second and the controller has nothing to act on; make test runs these alone
+pytestmark = pytest.mark.exclusive
+
 # a shared machine starves the reconstruction for a second at a time; the trials below must not fault for
 # that (except the one that is about it), so the hold and the fault come late here
 # (and a starved simulator answers late: the link's budget is longer than the example rig's)

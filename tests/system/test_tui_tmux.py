@@ -16,7 +16,12 @@ from tests.system.tmux import TMUX, TmuxTerminal
 from tests.system.tui_helpers import write_trials
 
 ROOT = Path(__file__).resolve().parents[2]
-pytestmark = pytest.mark.skipif(TMUX is None, reason="tmux is not installed (.ci/run installs it)")
+pytestmark = [
+    # a whole trial through the camera in a real terminal: on a machine shared with the rest of the suite
+    # the reconstruction (niced) starves and the trial's figures are the load's; make test runs it alone
+    pytest.mark.exclusive,
+    pytest.mark.skipif(TMUX is None, reason="tmux is not installed (.ci/run installs it)"),
+]
 
 
 class Terminal(TmuxTerminal):
