@@ -17,6 +17,14 @@ from kinematics.names import CHANNELS, FINGER_LABELS, FINGERS, PALM
 COLOURS = dict(zip(CHANNELS, plt.get_cmap("tab10").colors, strict=False))
 
 
+def _pressure_axes(ax, channel: str) -> None:
+    """One channel's panel of a pressure–angle figure: its axis labels, grid and tick size."""
+    ax.set_xlabel("pressure (kPa)", fontsize=8)
+    ax.set_ylabel("θ (deg)" if channel in FINGERS else "φ_P (deg)", fontsize=8)
+    ax.grid(alpha=0.3)
+    ax.tick_params(labelsize=7)
+
+
 def _stage_marks(ax, result: AnalysisResult, tau: bool = False) -> None:
     """Dashed lines at each stage start, the stage name above; bidirectional stages shaded."""
     t0, t1 = result.run.time_s[0], result.run.time_s[-1]
@@ -99,10 +107,7 @@ def plot_loops(result: AnalysisResult, path: Path) -> Path:
         ]
         h = f"{loop.hysteresis_max_deg:.1f}°" if np.isfinite(loop.hysteresis_max_deg) else "n/a"
         ax.set_title(f"{c} {FINGER_LABELS[c]}: R² {r2[0]}/{r2[1]}, hyst. {h}", fontsize=8)
-        ax.set_xlabel("pressure (kPa)", fontsize=8)
-        ax.set_ylabel("θ (deg)" if c in FINGERS else "φ_P (deg)", fontsize=8)
-        ax.grid(alpha=0.3)
-        ax.tick_params(labelsize=7)
+        _pressure_axes(ax, c)
     axes[0, 0].legend(fontsize=7)
     fig.suptitle(
         "Pressure–angle loops per channel (red loading, blue unloading; lines: fitted model per branch)"
@@ -159,10 +164,7 @@ def plot_laws(result: AnalysisResult, path: Path) -> Path:
     fig, axes = plt.subplots(3, 3, figsize=(11, 10))
     for ax, c in zip(axes.ravel(), CHANNELS, strict=True):
         _law_panel(ax, result, c)
-        ax.set_xlabel("pressure (kPa)", fontsize=8)
-        ax.set_ylabel("θ (deg)" if c in FINGERS else "φ_P (deg)", fontsize=8)
-        ax.grid(alpha=0.3)
-        ax.tick_params(labelsize=7)
+        _pressure_axes(ax, c)
     axes[0, 0].legend(fontsize=6)
     fig.suptitle(
         "Identified pressure → angle laws (lines: the law's loading and unloading branches) over the measured "

@@ -164,14 +164,21 @@ class LoopServer:
         return run(simple[name])
 
 
-def serve(commands: Any, data: Any, rig_config: Any, options: dict[str, Any]) -> None:
+def serve(
+    commands: Any,
+    data: Any,
+    rig_config: Any,
+    options: dict[str, Any],
+    scheduling: tuple[bool, str] = (False, "normal scheduling"),
+) -> None:
     """The process's entry point: open the rig, start the loop, say ready, then run commands until the
-    command pipe ends. ``options``: :class:`TrialRunner` keywords (rate, watchdog, margin, ...)."""
+    command pipe ends. ``options``: :class:`TrialRunner` keywords (rate, watchdog, margin, ...);
+    ``scheduling``: what :func:`hal.realtime.request_realtime` granted (asked before any thread started)."""
     import hal  # lazy: the front imports this module's names, never a rig's drivers
 
     out = _Outbox(data)
     rig = runner = None
-    realtime, scheduling = options.pop("scheduling", (False, "normal scheduling"))
+    realtime, note = scheduling
     try:
         rig = _open_rig(hal, rig_config)
         runner = TrialRunner(
@@ -183,9 +190,9 @@ def serve(commands: Any, data: Any, rig_config: Any, options: dict[str, Any]) ->
             hand_off=lambda state, reason, t_end, stats: out.put(("fin", state.value, reason, t_end, stats)),
             **options,
         )
-        runner.scheduling = scheduling
+        runner.scheduling = note
         if not realtime and rig_config.loop_realtime_priority > 0:
-            runner._machine.log("warning", f"control loop: {scheduling}")
+            runner._machine.log("warning", f"control loop: {note}")
         runner.start_loop()
         _warm(runner)
         out.put(("ready", runner.stats()))
@@ -246,8 +253,8 @@ def main(argv: list[str]) -> int:
     except (EOFError, OSError):
         return 1
     # before any thread starts, so the loop's, the outbox's and the watchdog's threads all inherit it
-    options["scheduling"] = request_realtime(rig_config.loop_realtime_priority)
-    serve(commands, data, rig_config, options)
+    scheduling = request_realtime(rig_config.loop_realtime_priority)
+    serve(commands, data, rig_config, options, scheduling)
     return 0
 
 
