@@ -50,11 +50,23 @@ def render_board(
 
 @lru_cache(maxsize=16)
 def _pixel_rays(view: View) -> tuple[np.ndarray, np.ndarray]:
-    """A point (h·w, 3) and unit direction (h·w, 3) of the ray of every pixel of a view, row by row (hand
-    frame, mm), kept per view: undoing the lens distortion of every pixel is most of a frame's time."""
+    """The ray of every pixel of a view (hand frame, mm), kept per view since undoing the lens distortion of
+    every pixel is most of the work: its points (3, h, w) and unit directions (3, h, w), float32, one
+    component per plane so that a frame's arithmetic runs on whole contiguous planes."""
     w, h = view.size
     u, v = np.meshgrid(np.arange(w, dtype=float), np.arange(h, dtype=float))
-    return view.rays(np.stack([u.ravel(), v.ravel()], axis=1))
+    points, dirs = view.rays(np.stack([u.ravel(), v.ravel()], axis=1))
+    planes = [np.ascontiguousarray(a.T.reshape(3, h, w), dtype=np.float32) for a in (points, dirs)]
+    return planes[0], planes[1]
+
+
+def _in_board_frame(planes: np.ndarray, rot_t: np.ndarray, offset: np.ndarray) -> list[np.ndarray]:
+    """``rot_t @ (x + offset)`` of every pixel's vector ``x`` (3, h, w): three (h, w) float32 planes."""
+    x = [planes[j] + np.float32(offset[j]) if offset[j] else planes[j] for j in range(3)]
+    return [
+        np.float32(rot_t[k, 0]) * x[0] + np.float32(rot_t[k, 1]) * x[1] + np.float32(rot_t[k, 2]) * x[2]
+        for k in range(3)
+    ]
 
 
 def _render_view(
@@ -63,18 +75,18 @@ def _render_view(
     """One view (h, w, 3) uint8 in flipped-view pixels."""
     w, h = view.size
     origins, dirs = _pixel_rays(view)
-    normal = rot[:, 2]
-    denom = dirs @ normal
-    grazing = np.abs(denom) < 1e-9  # rays along the board's plane never meet it
-    s = np.where(grazing, np.nan, (t - origins) @ normal / np.where(grazing, 1.0, denom))
-    hit = origins + np.nan_to_num(s)[:, None] * dirs
+    # in the board's frame each ray is a + s·e; it meets the board's plane (z = 0) at s = −a_z / e_z
+    a = _in_board_frame(origins, rot.T, -t)
+    e = _in_board_frame(dirs, rot.T, np.zeros(3))
+    with np.errstate(divide="ignore", invalid="ignore"):  # rays along the board's plane never meet it
+        s = -a[2] / e[2]
+    bx = a[0] + s * e[0]
+    by = a[1] + s * e[1]
     # a pinhole camera sees only what is in front of it; an orthographic view's ray points lie on a plane
     # through the hand's origin, and the board may be on either side of it
-    ahead = np.isfinite(s) & ((s > 0) if view.model == "pinhole" else True)
-    b = (hit - t) @ rot  # board-frame coordinates (N, 3), z ≈ 0
+    ahead = (s > 0) if view.model == "pinhole" else np.isfinite(s)
     cols, rows = board.getChessboardSize()
     square = float(board.getSquareLength())
-    bx, by = b[:, 0], b[:, 1]
     on = (
         ahead
         & (bx >= -margin_mm)
@@ -87,17 +99,15 @@ def _render_view(
     centre = rot @ np.array([cols * square / 2, rows * square / 2, 0.0]) + t
     ppmm = float(np.clip(1.0 / float(view.mm_per_px_at(centre)), 1.0, 12.0))
     tex, org, scale = board_texture(board, ppmm, margin_mm)
-    mx = (org[0] + bx * scale).astype(np.float32).reshape(h, w)
-    my = (org[1] + by * scale).astype(np.float32).reshape(h, w)
+    mx = np.where(on, org[0] + bx * np.float32(scale), -1.0).astype(np.float32)
+    my = np.where(on, org[1] + by * np.float32(scale), -1.0).astype(np.float32)
     grey = cv2.remap(tex, mx, my, cv2.INTER_LINEAR, borderValue=255)
     # a ray going along the board's +z meets the printed side (it faces −z); the others see the back
-    front = (denom > 0).reshape(h, w)
-    grey = np.where(front, grey, _BACK_GREY).astype(float)
+    grey[e[2] <= 0] = _BACK_GREY
+    paper = cv2.merge([cv2.convertScaleAbs(grey, alpha=float(g)) for g in _PAPER_GAIN])
     out = np.empty((h, w, 3), np.uint8)
     out[:] = _WATER_BGR
-    paper = np.clip(grey[..., None] * _PAPER_GAIN, 0, 255).astype(np.uint8)
-    mask = on.reshape(h, w)
-    out[mask] = paper[mask]
+    cv2.copyTo(paper, on.astype(np.uint8), out)
     return out
 
 
