@@ -9,17 +9,16 @@ install, so a trial never compiles; run it by hand after changing the kernels or
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
+import multiprocessing
+import os
 import time
 from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 
-from kinematics import HandModel
-from kinematics import kernels as kinematics_kernels
 from softhand.progress import step_progress
-from vision import kernels as vision_kernels
-from vision.learned import refine, sides
-from vision.store import load_workspace
 
 
 @dataclass(frozen=True)
@@ -30,8 +29,11 @@ class Task:
     run: Callable[[], str]
 
 
-def _kernels(module) -> Callable[[], str]:
+def _kernels(module_name: str) -> Callable[[], str]:
+    """The task compiling ``module_name``'s loops; it imports the module only when it runs (in its worker)."""
+
     def run() -> str:
+        module = importlib.import_module(module_name)
         before = _cache_counts(module)
         module.warm_up()
         after = _cache_counts(module)
@@ -53,15 +55,18 @@ def _cache_counts(module) -> tuple[int, int]:
 
 
 def _workspace() -> str:
+    from kinematics import HandModel
+    from vision.store import load_workspace
+
     _, path, built = load_workspace(HandModel())
     return f"built {path}" if built else f"up to date ({path})"
 
 
 TASKS: tuple[Task, ...] = (
-    Task("kinematics kernels", _kernels(kinematics_kernels)),
-    Task("vision kernels", _kernels(vision_kernels)),
-    Task("learned tip refinement", _kernels(refine)),
-    Task("learned thumb sides", _kernels(sides)),
+    Task("kinematics kernels", _kernels("kinematics.kernels")),
+    Task("vision kernels", _kernels("vision.kernels")),
+    Task("learned tip refinement", _kernels("vision.learned.refine")),
+    Task("learned thumb sides", _kernels("vision.learned.sides")),
     Task("workspace database", _workspace),
 )
 
@@ -78,17 +83,37 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.set_defaults(func=_run)
 
 
-def warm_up(on_done: Callable[[Task, str, float], None] | None = None) -> dict[str, dict[str, object]]:
-    """Run every task; returns per task what it did and its seconds."""
-    report: dict[str, dict[str, object]] = {}
-    for task in TASKS:
-        start = time.perf_counter()
-        what = task.run()
-        seconds = time.perf_counter() - start
-        report[task.name] = {"result": what, "seconds": round(seconds, 3)}
-        if on_done:
-            on_done(task, what, seconds)
-    return report
+def _run_task(index: int) -> tuple[str, float]:
+    """Run ``TASKS[index]`` (in a worker process); returns what it did and its seconds."""
+    start = time.perf_counter()
+    what = TASKS[index].run()
+    return what, time.perf_counter() - start
+
+
+def warm_up(
+    on_done: Callable[[Task, str, float], None] | None = None, workers: int | None = None
+) -> dict[str, dict[str, object]]:
+    """Run every task, on up to ``workers`` processes (default: one per core, at most two); returns per task
+    what it did and its seconds, in the order of :data:`TASKS`.
+
+    numba compiles on one core and caches each module's loops in files of their own, so the modules compile
+    side by side (the vision kernels take as long as all the others). The workspace database comes last in
+    the queue, after the kinematics kernels it uses have been compiled and cached.
+    """
+    workers = workers or min(2, os.cpu_count() or 1)
+    results: dict[int, tuple[str, float]] = {}
+    # spawn, not fork: the caller may run threads (the progress bar), which a forked child would inherit
+    context = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+        futures = {pool.submit(_run_task, i): i for i in range(len(TASKS))}
+        for future in as_completed(futures):
+            index = futures[future]
+            results[index] = future.result()
+            if on_done:
+                on_done(TASKS[index], *results[index])
+    return {
+        TASKS[i].name: {"result": results[i][0], "seconds": round(results[i][1], 3)} for i in sorted(results)
+    }
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -97,16 +122,12 @@ def _run(args: argparse.Namespace) -> int:
         return 0
     # a bar on a terminal only; each task's line is printed either way
     with step_progress() as progress:
-        bar = progress.add_task(TASKS[0].name, total=len(TASKS))
+        bar = progress.add_task("compiling", total=len(TASKS))
 
         def done(task: Task, what: str, seconds: float) -> None:
             progress.console.print(f"  {task.name}: {what} ({seconds:.1f} s)")
-            following = TASKS.index(task) + 1
-            progress.update(
-                bar,
-                advance=1,
-                description=TASKS[following].name if following < len(TASKS) else "done",
-            )
+            finished = progress.tasks[0].completed + 1
+            progress.update(bar, advance=1, description="done" if finished == len(TASKS) else "compiling")
 
         warm_up(done)
     return 0
