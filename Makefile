@@ -14,7 +14,9 @@ $(STAMP): pyproject.toml
 	@echo "softhand: installing into $(VENV) (a few minutes the first time)"
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	@# --no-compile: Python byte-compiles the modules a program imports on first use; compiling every module of
+	@# every dependency up front was half of the install's CPU time
+	$(BIN)/python -m pip install --quiet --no-compile -e '.[dev]'
 	touch $(STAMP)
 
 # compile the per-frame loops and build the workspace database before any trial can need them
