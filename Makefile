@@ -29,10 +29,14 @@ warm-up: $(WARM)
 demo: $(WARM)
 	$(BIN)/softhand demo
 
+# the files holding tests marked exclusive: the second pass collects only these (collecting the whole suite
+# to deselect all but a few costs ~18 s of CPU)
+EXCLUSIVE := $(shell grep -rl --include='test_*.py' 'pytest.mark.exclusive' tests)
+
 # the suite on both cores (each test file on one worker), then the tests that need the machine alone
 test: $(WARM) lint
 	$(BIN)/python -m pytest -q -n 2 --dist loadfile -m "not exclusive" --durations=15
-	$(BIN)/python -m pytest -q -m exclusive --durations=5
+	$(BIN)/python -m pytest -q -m exclusive --durations=5 $(EXCLUSIVE)
 
 unit: $(STAMP)
 	$(BIN)/python -m pytest -q tests/unit
