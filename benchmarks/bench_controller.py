@@ -21,6 +21,7 @@ import os
 import tempfile
 from pathlib import Path
 
+from benchmarks.camera_stages import cpu_s, sim_stages, stage_table
 from controller import ControllerError, ProcessRunner, RunnerState, parse_trial
 from sim.process import ROOT, SimProcess
 
@@ -72,13 +73,26 @@ def _run(rate: float, seconds: int, camera: bool, out: Path) -> tuple[dict, dict
                 reconstructor=recon,
                 out_dir=out if camera else None,
             )
+            pids = {"front": os.getpid(), "sim": sim.proc.pid, "reconstruction": getattr(recon, "pid", None)}
             try:
                 _start(runner, trial)
+                pids["loop"] = runner.loop_pid
+                cpu0 = {k: cpu_s(p) for k, p in pids.items()}
                 runner.wait(seconds + 60)
+                cpu = {k: cpu_s(p) - cpu0[k] for k, p in pids.items()}
                 stats = runner.stats()
             finally:
                 runner.close()
-            return stats, runner.summary
+            summary = runner.summary
+            if camera and summary is not None:
+                online = runner._online  # the front's own record of the frames it reconstructed
+                clock = (summary.get("clock") or {}).get("time_zero_ns")
+                base = sim.endpoints["camera"].removesuffix("/stream.mjpg")
+                summary["_bench"] = {
+                    "sim_stages": sim_stages(base, list(online.outcomes) if online else [], clock),
+                    "cpu_s": cpu,
+                }
+            return stats, summary
         finally:
             if cam is not None:
                 cam.close()
@@ -130,8 +144,16 @@ def run() -> list[str]:
     for rate in (100.0, 200.0):
         stats, _ = _run(rate, 5, camera=False, out=Path("."))
         lines.append(_loop_line(f"{rate:.0f} Hz, Modbus TCP, no camera", stats))
+    lines += camera_lines()
+    lines.append(f"load average at end: {os.getloadavg()[0]:.2f}")
+    return lines
+
+
+def camera_lines(seconds: int = 8) -> list[str]:
+    """The run with the camera and the online reconstruction (part 2 and its targets)."""
+    lines = []
     with tempfile.TemporaryDirectory() as tmp:
-        stats, summary = _run(100.0, 8, camera=True, out=Path(tmp))
+        stats, summary = _run(100.0, seconds, camera=True, out=Path(tmp))
     cam = summary["camera"]
     lat = cam["latency_ms"]
     lines.append(_loop_line("100 Hz with camera 30 fps + online reconstruction", stats))
@@ -141,9 +163,16 @@ def run() -> list[str]:
         f"({cam['dropped_frames'] / max(cam['frames'], 1):.1%})"
     )
     lines.append(f"frame-to-pose latency: median {lat['median']:.0f} ms, p95 {lat['p95']:.0f} ms")
+    bench = summary.get("_bench", {})
+    lines.append("where a reconstructed frame's time goes (ms; sim_* from the simulator's stamps):")
+    lines += stage_table(bench.get("sim_stages", {}), cam.get("stages_ms") or {})
+    frames = max(cam["frames"], 1)
+    lines.append(
+        "CPU per arrived frame (ms): "
+        + ", ".join(f"{k} {v * 1e3 / frames:.1f}" for k, v in bench.get("cpu_s", {}).items())
+    )
     lines += target_lines("issue 14 targets, camera + reconstruction", summary["loop"], cam)
     gt = (summary.get("ground_truth") or {}).get("bending_error_deg") or {}
     if gt.get("median") is not None:
         lines.append(f"online bending error vs truth: median {gt['median']:.2f} deg, p95 {gt['p95']:.2f} deg")
-    lines.append(f"load average at end: {os.getloadavg()[0]:.2f}")
     return lines

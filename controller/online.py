@@ -38,6 +38,34 @@ class OnlineStats:
     stalls: int = 0
     latencies_ms: list[float] = field(default_factory=list)
     errors: list[str] = field(default_factory=list)
+    #: per stage of a frame's way from arrival to its pose (:data:`STAGES`), ms, one value per frame taken
+    stages_ms: dict[str, list[float]] = field(default_factory=dict)
+
+    def stage(self, name: str, ms: float) -> None:
+        self.stages_ms.setdefault(name, []).append(ms)
+
+
+#: The stages :class:`OnlineStats` times, in a frame's order (ms each): ``decode`` (the camera's thread
+#: decoding the JPEG, when it does), ``camera_buffer`` (waiting in the camera source's buffer for the
+#: reader), ``reader`` (the reader's own work: frame code, raw stream, queueing), ``queue`` (waiting for
+#: the worker), ``reconstruct`` (the worker's call, all of it), within it ``to_child`` / ``from_child`` (the
+#: pipe to and from the reconstruction's process), ``pipeline`` (the Reconstructor's own stages, wall) and
+#: ``child_cpu`` (the reconstruction process's CPU time for the frame), ``latency`` (arrival to pose), then ``pair`` (waiting for the control cycle after the frame)
+#: and ``deliver`` (the pose handed to the loop and the observers). The recorder adds its ``log_*``.
+STAGES = (
+    "decode",
+    "camera_buffer",
+    "reader",
+    "queue",
+    "reconstruct",
+    "to_child",
+    "pipeline",
+    "child_cpu",
+    "from_child",
+    "latency",
+    "pair",
+    "deliver",
+)
 
 
 @dataclass(frozen=True)
@@ -49,6 +77,8 @@ class _Taken:
     time_s: float
     code: int | None
     frame: Frame
+    read_ns: int = 0  # time.monotonic_ns() when the reader had it from the camera
+    queued_ns: int = 0  # ... and when it was queued for the worker
 
 
 class OnlineReconstruction:
@@ -135,6 +165,7 @@ class OnlineReconstruction:
                 continue  # between trials: leave a file source unread, a live one keeps only its newest
             try:
                 frame = self.camera.read(timeout_s=self.read_timeout_s)
+                read_ns = time.monotonic_ns()
             except CameraStalled as exc:
                 self.stats.stalls += 1
                 if len(self.stats.errors) < 20:
@@ -153,7 +184,9 @@ class OnlineReconstruction:
             if self._first_index is None:
                 self._first_index = frame.index
             index = frame.index - self._first_index
-            taken = _Taken(index, (frame.time_ns - self._t0_ns) / 1e9, self._code(frame.image), frame)
+            taken = _Taken(
+                index, (frame.time_ns - self._t0_ns) / 1e9, self._code(frame.image), frame, read_ns
+            )
             recorder.expect(index)  # its row comes before those of the frames after it
             if frame.jpeg is not None:  # every frame as it arrived, whatever becomes of it below
                 recorder.raw_frame(index, taken.time_s, frame.jpeg)
@@ -162,7 +195,7 @@ class OnlineReconstruction:
             with self._cond:
                 if len(self._queue) >= self.queue_size:
                     dropped = self._queue.popleft()
-                self._queue.append(taken)
+                self._queue.append(dataclasses.replace(taken, queued_ns=time.monotonic_ns()))
                 self._cond.notify()
             if dropped is not None:
                 self._drop(dropped, recorder, "dropped: reconstruction busy (frame queue full)")
@@ -214,6 +247,7 @@ class OnlineReconstruction:
 
     def _process(self, taken: _Taken, recorder: Any) -> None:
         frame = taken.frame
+        start_ns = time.monotonic_ns()
         ran = self.reconstructor is not None and frame.image is not None
         if ran:
             try:
@@ -226,11 +260,33 @@ class OnlineReconstruction:
         else:
             off = "reconstruction off" if self.reconstructor is None else "not reconstructed"
             record = FrameRecord.failed(taken.index, frame.problem or off)
-        record.latency_ms = (time.monotonic_ns() - frame.time_ns) / 1e6
+        done_ns = time.monotonic_ns()
+        record.latency_ms = (done_ns - frame.time_ns) / 1e6
         self._pair(record, taken)
+        paired_ns = time.monotonic_ns()
         if ran:
             self.stats.reconstructed += int(record.ok)
             self.stats.latencies_ms.append(record.latency_ms)
         self.outcomes.append(dataclasses.replace(record, detections=None, tips={}))
         recorder.frame(record, frame.image)
         self.on_result(record)
+        if ran:
+            self._time_stages(taken, record, start_ns, done_ns, paired_ns)
+
+    def _time_stages(self, taken: _Taken, record: FrameRecord, start: int, done: int, paired: int) -> None:
+        """The frame's stages (:data:`STAGES`) into the stats, ms."""
+        frame, stage = taken.frame, self.stats.stage
+        if frame.decoded_ns:
+            stage("decode", (frame.decoded_ns - frame.time_ns) / 1e6)
+        stage("camera_buffer", (taken.read_ns - (frame.decoded_ns or frame.time_ns)) / 1e6)
+        stage("reader", (taken.queued_ns - taken.read_ns) / 1e6)
+        stage("queue", (start - taken.queued_ns) / 1e6)
+        stage("reconstruct", (done - start) / 1e6)
+        for name in ("to_child", "child_cpu", "from_child"):
+            if f"{name}_ms" in record.timings_ms:
+                stage(name, record.timings_ms[f"{name}_ms"])
+        if "total_ms" in record.timings_ms:
+            stage("pipeline", record.timings_ms["total_ms"])
+        stage("latency", record.latency_ms)
+        stage("pair", (paired - done) / 1e6)
+        stage("deliver", (time.monotonic_ns() - paired) / 1e6)

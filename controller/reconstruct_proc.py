@@ -16,6 +16,7 @@ from __future__ import annotations
 import contextlib
 import multiprocessing as mp
 import threading
+import time
 from pathlib import Path
 from typing import Any
 
@@ -62,6 +63,7 @@ def _serve(conn: Any, calib_path: str, points: int, nice: int) -> None:
             return
         index, shape, dtype = header
         data = conn.recv_bytes()
+        received_ns, cpu = time.monotonic_ns(), time.thread_time()
         image = np.frombuffer(data, dtype=dtype).reshape(shape)
         try:
             result = reconstructor.reconstruct(image, index)
@@ -70,7 +72,8 @@ def _serve(conn: Any, calib_path: str, points: int, nice: int) -> None:
                 for vd in result.detections.views.values():
                     vd.body = None
                     vd.marker = None
-            conn.send(("ok", result))
+            result.timings_ms["child_cpu_ms"] = (time.thread_time() - cpu) * 1e3
+            conn.send(("ok", result, received_ns, time.monotonic_ns()))
         except Exception as exc:  # the pipeline should not raise; if it does, say so for this frame
             conn.send(("error", f"{type(exc).__name__}: {exc}"))
 
@@ -104,12 +107,22 @@ class ProcessReconstructor:
     def reconstruct(self, image: np.ndarray, index: int | None = None) -> Any:
         image = np.ascontiguousarray(image)
         with self._lock:
+            sent_ns = time.monotonic_ns()
             self._conn.send((index, image.shape, image.dtype.str))
             self._conn.send_bytes(image.reshape(-1).view(np.uint8).data)
-            kind, value = self._conn.recv()
+            kind, value, *stamps = self._conn.recv()
+            back_ns = time.monotonic_ns()
         if kind != "ok":
             raise ControllerError(f"reconstruction of frame {index} failed in the child process: {value}")
+        received_ns, done_ns = stamps  # the one machine's monotonic clock, shared by both processes
+        value.timings_ms["to_child_ms"] = (received_ns - sent_ns) / 1e6
+        value.timings_ms["from_child_ms"] = (back_ns - done_ns) / 1e6
         return value
+
+    @property
+    def pid(self) -> int | None:
+        """The reconstruction process's id."""
+        return self._proc.pid
 
     def close(self) -> None:
         with contextlib.suppress(OSError, ValueError):

@@ -47,7 +47,7 @@ import rerun as rr
 
 from analysis.recovery import lock_as_writer
 from controller.events import RunnerState
-from controller.summary import build_summary
+from controller.summary import build_summary, stage_figures
 from controller.summary import write_summary as write_summary_file
 from hal.raw_stream import FOLDER as RAW_FOLDER
 from hal.raw_stream import RawStreamWriter
@@ -138,6 +138,9 @@ class Recorder:
         self._tie = itertools.count()
         # the trial's time zero on time.monotonic_ns(), as the records show it (writer thread only reads)
         self._t0 = _TimeZero()
+        #: the recording's own stages of each frame, ms: ``log_wait`` (handed over → logged to rerun: the
+        #: flush schedule and the reorder window) and ``log_cpu`` (the writer thread's CPU time logging it)
+        self.stages_ms: dict[str, list[float]] = {}
 
     # -- lifecycle --------------------------------------------------------------------------------
     def open(self) -> Recorder:
@@ -180,6 +183,9 @@ class Recorder:
         self._drain(final=True)
         if summary:
             self.extra.update(summary)
+        camera = self.extra.get("camera")
+        if isinstance(camera, dict) and self.stages_ms:
+            camera.setdefault("stages_ms", {}).update(stage_figures(self.stages_ms))
         if self._raw_writer is not None:
             self._raw_writer.close()
         if self.rec is not None:
@@ -252,15 +258,18 @@ class Recorder:
             # two leaves the CSV ahead of trial.rrd, never behind it
             self._write_sample_rows(samples)
             self._write_event_rows(events)
-            for record, _ in frames:
+            for record, _, _ in frames:
                 self._write_frame_row(record)
             self._flush_files()
             if self.rec is not None:
                 self._log_samples(samples)
                 self._log_events(events)
                 if self._frame_logger is not None:
-                    for record, image in frames:
+                    for record, image, since in frames:
+                        cpu = time.thread_time()
                         self._frame_logger.log(record, image)
+                        self._stage("log_cpu", (time.thread_time() - cpu) * 1e3)
+                        self._stage("log_wait", (time.monotonic() - since) * 1e3)
                 # hand the batch to rerun's file sink now (non-blocking), so a crash loses half an interval
                 self.rec.flush(timeout_sec=0.0)
             if not final and self._t0.news():
@@ -268,7 +277,7 @@ class Recorder:
 
     def _release(
         self, arrived: list[tuple[FrameRecord, np.ndarray | None, float]], final: bool
-    ) -> list[tuple[FrameRecord, np.ndarray | None]]:
+    ) -> list[tuple[FrameRecord, np.ndarray | None, float]]:
         """The held rows that may be written now, in frame order: those before every frame still expected,
         those held past the window (or beyond ``reorder_max``), and all of them at the end."""
         for record, image, since in arrived:
@@ -285,8 +294,11 @@ class Recorder:
             if hold and now - since < self.reorder_window_s and len(self._held) <= self.reorder_max:
                 break
             heapq.heappop(self._held)
-            out.append((record, image))
+            out.append((record, image, since))
         return out
+
+    def _stage(self, name: str, ms: float) -> None:
+        self.stages_ms.setdefault(name, []).append(ms)
 
     def _flush_files(self) -> None:
         for k, buf in self._buffers.items():

@@ -130,7 +130,18 @@ def camera_figures(s: Any, duration_s: float) -> dict[str, Any]:
             "median": float(np.median(lat)) if lat.size else None,
             "p95": float(np.percentile(lat, 95)) if lat.size else None,
         },
+        "stages_ms": stage_figures(getattr(s, "stages_ms", {})),
     }
+
+
+def stage_figures(stages: Mapping[str, list[float]]) -> dict[str, dict[str, float | int]]:
+    """``{stage: {median, p95, n}}`` (ms) of per-frame stage times (:data:`controller.online.STAGES`)."""
+    out: dict[str, dict[str, float | int]] = {}
+    for name, values in stages.items():
+        if values:
+            v = np.asarray(values, dtype=float)
+            out[name] = {"median": float(np.median(v)), "p95": float(np.percentile(v, 95)), "n": int(v.size)}
+    return out
 
 
 def ground_truth(truth: Callable[[list], dict[str, Any]], outcomes: list) -> dict[str, Any]:

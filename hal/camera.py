@@ -65,6 +65,8 @@ class Frame:
     problem: str = ""
     name: str = ""
     jpeg: bytes | None = None  # the encoded bytes as they arrived (Motion-JPEG streams), else None
+    #: ``time.monotonic_ns()`` once ``image`` was decoded from ``jpeg`` (0: not decoded here)
+    decoded_ns: int = 0
 
 
 class CameraSource:
@@ -277,6 +279,7 @@ class LiveSource(CameraSource):
                 self.reconnects += 1
                 continue
             image, jpeg = self._retrieve(cap)
+            decoded = time.monotonic_ns() if jpeg is not None else 0
             if cap is not self.cap:  # reopened out of raw mode: that packet was not a frame we can show
                 cap = self.cap
                 continue
@@ -286,6 +289,7 @@ class LiveSource(CameraSource):
                 image,
                 "" if image is not None else "frame could not be decoded (corrupt)",
                 jpeg=jpeg,
+                decoded_ns=decoded,
             )
             with self._cond:
                 self._problem = ""

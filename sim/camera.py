@@ -9,7 +9,7 @@ and serves:
   OpenCV's FFmpeg backend opens);
 * ``GET /frame.jpg``: the latest frame;
 * ``GET /truth/<frame>`` (or ``/truth/latest``): the ground truth of a frame as JSON: ``frame``,
-  ``time_ns`` (capture, ``time.monotonic_ns``), ``pose_time_ns``, ``angles_deg`` (``F1_theta_deg``…),
+  ``time_ns`` (capture, ``time.monotonic_ns``), ``encoded_ns`` (drawn and JPEG-encoded, ready to send), ``pose_time_ns``, ``angles_deg`` (``F1_theta_deg``…),
   ``tips_mm`` (F1..F6 → [x, y, z]); kept for the last ``truth_frames`` frames (404 after that).
 
 A pose is drawn once: while the hand holds still, every frame is the same drawing (its sensor noise
@@ -223,11 +223,13 @@ class SimCamera:
         if not ok:  # pragma: no cover - OpenCV always encodes a uint8 image
             return
         data = buf.tobytes()
+        encoded = time.monotonic_ns()
         if self._fault == "corrupt":
             data = self._corrupt(data)
         truth = {
             "frame": index,
             "time_ns": captured,
+            "encoded_ns": encoded,
             "pose_time_ns": int(pose_time_ns),
             "angles_deg": angles,
             "tips_mm": {f: [float(v) for v in tips[i]] for i, f in enumerate(FINGERS)},
