@@ -139,7 +139,7 @@ def _run(plan: list[Segment], mode: str, out: Path, rig: Path, laws: dict | None
         config = sim.rig_config()
         recon = ProcessReconstructor(ROOT / "examples" / "calib" / "sim.toml")
         source = sim.endpoints["camera"]
-        cam = open_source(source, timeout_s=2.0)
+        cam = open_source(source, timeout_s=2.0, decode=False)
         base = truth_base(source)
         kept: dict[str, Any] = {}
 

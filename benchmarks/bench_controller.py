@@ -64,7 +64,9 @@ def _run(rate: float, seconds: int, camera: bool, out: Path) -> tuple[dict, dict
                 from hal.camera import open_source
 
                 recon = ProcessReconstructor(ROOT / "examples" / "calib" / "sim.toml")
-                cam = open_source(sim.endpoints["camera"])
+                cam = open_source(
+                    sim.endpoints["camera"], decode=False
+                )  # decoded in the child, as softhand run
             runner = ProcessRunner(
                 config,
                 trial,
@@ -157,6 +159,8 @@ def camera_lines(seconds: int = 8) -> list[str]:
     cam = summary["camera"]
     lat = cam["latency_ms"]
     lines.append(_loop_line("100 Hz with camera 30 fps + online reconstruction", stats))
+    if summary.get("final_state") != "done":
+        lines.append(f"the trial ended {summary.get('final_state')}: {summary.get('fault_reason')}")
     lines.append(
         f"camera: {cam['frames']} frames in {summary['duration_s']:.1f} s ({cam['fps']:.1f} fps received), "
         f"{cam['reconstructed']} reconstructed, {cam['dropped_frames']} dropped "
@@ -166,10 +170,12 @@ def camera_lines(seconds: int = 8) -> list[str]:
     bench = summary.get("_bench", {})
     lines.append("where a reconstructed frame's time goes (ms; sim_* from the simulator's stamps):")
     lines += stage_table(bench.get("sim_stages", {}), cam.get("stages_ms") or {})
-    frames = max(cam["frames"], 1)
+    frames, seconds = max(cam["frames"], 1), max(summary["duration_s"], 1e-9)
     lines.append(
-        "CPU per arrived frame (ms): "
-        + ", ".join(f"{k} {v * 1e3 / frames:.1f}" for k, v in bench.get("cpu_s", {}).items())
+        "CPU of each process over the trial, % of a core (ms per arrived frame): "
+        + ", ".join(
+            f"{k} {v / seconds:.0%} ({v * 1e3 / frames:.1f})" for k, v in bench.get("cpu_s", {}).items()
+        )
     )
     lines += target_lines("issue 14 targets, camera + reconstruction", summary["loop"], cam)
     gt = (summary.get("ground_truth") or {}).get("bending_error_deg") or {}

@@ -21,9 +21,12 @@ from typing import Any
 import numpy as np
 
 from controller.sync import SampleHistory
-from hal.camera import CameraEnded, CameraStalled, Frame
+from hal.camera import CORRUPT, CameraEnded, CameraStalled, Frame, decode_jpeg
 from vision.frame_record import FrameRecord
 from vision.framecode import read_frame_code
+
+#: The failure of a frame the camera source received and overwrote before the reader took it.
+OVERWRITTEN = "dropped: overwritten in the camera's buffer before it was read"
 
 #: How long a frame that arrived after the latest control cycle waits for the next one before it is
 #: paired with the latest (s): longer than a late cycle on a busy machine, short beside a lost link.
@@ -114,6 +117,7 @@ class OnlineReconstruction:
         self._recorder: Any = None
         self._t0_ns = 0
         self._first_index: int | None = None
+        self._last_index: int | None = None
         self._threads: list[threading.Thread] = []
         self._idle = threading.Event()
         self._idle.set()
@@ -141,7 +145,7 @@ class OnlineReconstruction:
             self.stats = OnlineStats()
             self.outcomes = []
             self._queue.clear()
-            self._first_index = None
+            self._first_index = self._last_index = None
             self._t0_ns = t0_ns
             self._recorder = recorder
         self._active.set()
@@ -184,6 +188,7 @@ class OnlineReconstruction:
             if self._first_index is None:
                 self._first_index = frame.index
             index = frame.index - self._first_index
+            self._overwritten(index, recorder)
             taken = _Taken(
                 index, (frame.time_ns - self._t0_ns) / 1e9, self._code(frame.image), frame, read_ns
             )
@@ -199,6 +204,15 @@ class OnlineReconstruction:
                 self._cond.notify()
             if dropped is not None:
                 self._drop(dropped, recorder, "dropped: reconstruction busy (frame queue full)")
+
+    def _overwritten(self, index: int, recorder: Any) -> None:
+        """Frames the camera source received and overwrote before this reader took them (its buffer was
+        full): dropped too, each with a row whose time is not known (empty), and counted."""
+        last, self._last_index = self._last_index, index
+        for missing in range(last + 1 if last is not None else index, index):
+            self.stats.frames += 1
+            self.stats.dropped += 1
+            recorder.frame(FrameRecord.failed(missing, OVERWRITTEN))
 
     def _drop(self, taken: _Taken, recorder: Any, reason: str) -> None:
         """A frame that will not be reconstructed: counted, and recorded with its pressures and why."""
@@ -217,7 +231,8 @@ class OnlineReconstruction:
         self.history.wait_covered(arrival_ns, PAIR_WAIT_S)
         record.setpoints_kpa, record.pressures_kpa = self.history.at(arrival_ns)
         record.time_s = taken.time_s
-        record.code = taken.code
+        if taken.code is not None:  # else read where the frame was decoded, if it was
+            record.code = taken.code
 
     def _code(self, image: np.ndarray | None) -> int | None:
         code = getattr(self.calib, "frame_code", None)
@@ -248,10 +263,11 @@ class OnlineReconstruction:
     def _process(self, taken: _Taken, recorder: Any) -> None:
         frame = taken.frame
         start_ns = time.monotonic_ns()
-        ran = self.reconstructor is not None and frame.image is not None
+        encoded = frame.image is None and frame.jpeg is not None and not frame.problem
+        ran = self.reconstructor is not None and (frame.image is not None or encoded)
         if ran:
             try:
-                record = self.reconstructor.reconstruct(frame.image, taken.index)
+                record = self._reconstruct(frame, taken.index)
             except Exception as exc:  # the pipeline should not raise; if it does, record why
                 ran = False
                 record = FrameRecord.failed(taken.index, f"reconstruction raised {type(exc).__name__}: {exc}")
@@ -268,16 +284,39 @@ class OnlineReconstruction:
             self.stats.reconstructed += int(record.ok)
             self.stats.latencies_ms.append(record.latency_ms)
         self.outcomes.append(dataclasses.replace(record, detections=None, tips={}))
-        recorder.frame(record, frame.image)
-        self.on_result(record)
+        self.on_result(record)  # the pose first: the recording is not in a hurry
+        # the camera's own JPEG bytes for the recording when it has them (no decoding, no encoding again)
+        recorder.frame(
+            record, frame.jpeg if frame.jpeg is not None and record.failure != CORRUPT else frame.image
+        )
         if ran:
             self._time_stages(taken, record, start_ns, done_ns, paired_ns)
+
+    def _reconstruct(self, frame: Frame, index: int) -> FrameRecord:
+        """The frame's record; an undecoded frame is decoded by the reconstructor's process when it has
+        one (``reconstruct_jpeg``, :class:`controller.reconstruct_proc.ProcessReconstructor`), else here."""
+        if frame.image is not None:
+            return self.reconstructor.reconstruct(frame.image, index)
+        assert frame.jpeg is not None
+        if hasattr(self.reconstructor, "reconstruct_jpeg"):
+            return self.reconstructor.reconstruct_jpeg(frame.jpeg, index)
+        t = time.perf_counter()
+        image = decode_jpeg(frame.jpeg)
+        decode_ms = (time.perf_counter() - t) * 1e3
+        if image is None:
+            return FrameRecord.failed(index, CORRUPT, {"decode_ms": decode_ms})
+        record = self.reconstructor.reconstruct(image, index)
+        record.timings_ms["decode_ms"] = decode_ms
+        record.code = self._code(image)
+        return record
 
     def _time_stages(self, taken: _Taken, record: FrameRecord, start: int, done: int, paired: int) -> None:
         """The frame's stages (:data:`STAGES`) into the stats, ms."""
         frame, stage = taken.frame, self.stats.stage
-        if frame.decoded_ns:
+        if frame.decoded_ns:  # in the camera's thread
             stage("decode", (frame.decoded_ns - frame.time_ns) / 1e6)
+        elif "decode_ms" in record.timings_ms:  # where it was reconstructed
+            stage("decode", record.timings_ms["decode_ms"])
         stage("camera_buffer", (taken.read_ns - (frame.decoded_ns or frame.time_ns)) / 1e6)
         stage("reader", (taken.queued_ns - taken.read_ns) / 1e6)
         stage("queue", (start - taken.queued_ns) / 1e6)

@@ -2,7 +2,8 @@
 GIL and the scheduler serves the loop first (``nice``).
 
 :class:`ProcessReconstructor` has the :meth:`reconstruct` of :class:`vision.reconstruct.Reconstructor`:
-the frame goes to a child process over a pipe (raw bytes), its :class:`~vision.frame_record.FrameRecord`
+the frame goes to a child process over a pipe (raw pixels, or the camera's JPEG bytes with
+:meth:`~ProcessReconstructor.reconstruct_jpeg`, decoded there), its :class:`~vision.frame_record.FrameRecord`
 comes back pickled. The calling thread blocks in the pipe (GIL released) while the child works, so only
 the camera's own thread and this one wait for the reconstruction; the control loop keeps its schedule.
 
@@ -24,10 +25,16 @@ import cv2
 import numpy as np
 
 from controller.errors import ControllerError
+from hal.camera import CORRUPT, decode_jpeg
 from kinematics import HandModel
 from vision.calib import load_calib
+from vision.frame_record import FrameRecord
+from vision.framecode import read_frame_code
 from vision.reconstruct import Reconstructor
 from vision.store import load_workspace
+
+#: The header's dtype of a frame sent as JPEG bytes.
+JPEG = "jpeg"
 
 
 def _serve(conn: Any, calib_path: str, points: int, nice: int) -> None:
@@ -61,21 +68,39 @@ def _serve(conn: Any, calib_path: str, points: int, nice: int) -> None:
             return
         if header is None:
             return
-        index, shape, dtype = header
         data = conn.recv_bytes()
         received_ns, cpu = time.monotonic_ns(), time.thread_time()
-        image = np.frombuffer(data, dtype=dtype).reshape(shape)
         try:
-            result = reconstructor.reconstruct(image, index)
-            if result.detections is not None:
-                # the per-view masks are for the detector; leaving them out keeps the reply small
-                for vd in result.detections.views.values():
-                    vd.body = None
-                    vd.marker = None
+            result = _work(reconstructor, header, data)
             result.timings_ms["child_cpu_ms"] = (time.thread_time() - cpu) * 1e3
             conn.send(("ok", result, received_ns, time.monotonic_ns()))
         except Exception as exc:  # the pipeline should not raise; if it does, say so for this frame
             conn.send(("error", f"{type(exc).__name__}: {exc}"))
+
+
+def _work(reconstructor: Reconstructor, header: tuple, data: bytes) -> FrameRecord:
+    """One frame's record: ``header`` ``(index, shape, dtype)`` of raw pixels in ``data``, or ``(index,
+    None, "jpeg")`` for a camera's JPEG bytes, decoded here (and its frame code read) so the process that
+    receives the stream never decodes."""
+    index, shape, dtype = header
+    if dtype == JPEG:
+        t = time.perf_counter()
+        image = decode_jpeg(data)
+        decode_ms = (time.perf_counter() - t) * 1e3
+        if image is None:
+            return FrameRecord.failed(index, CORRUPT, {"decode_ms": decode_ms})
+        result = reconstructor.reconstruct(image, index)
+        result.timings_ms["decode_ms"] = decode_ms
+        code = reconstructor.calib.frame_code
+        result.code = read_frame_code(image, code) if code is not None else None
+    else:
+        result = reconstructor.reconstruct(np.frombuffer(data, dtype=dtype).reshape(shape), index)
+    if result.detections is not None:
+        # the per-view masks are for the detector; leaving them out keeps the reply small
+        for vd in result.detections.views.values():
+            vd.body = None
+            vd.marker = None
+    return result
 
 
 class ProcessReconstructor:
@@ -105,11 +130,22 @@ class ProcessReconstructor:
             raise ControllerError(f"the reconstruction process failed to start: {detail}")
 
     def reconstruct(self, image: np.ndarray, index: int | None = None) -> Any:
+        """:meth:`vision.reconstruct.Reconstructor.reconstruct` of ``image`` (H, W, 3) uint8 BGR."""
         image = np.ascontiguousarray(image)
+        return self._call((index, image.shape, image.dtype.str), image.reshape(-1).view(np.uint8).data)
+
+    def reconstruct_jpeg(self, jpeg: bytes, index: int | None = None) -> Any:
+        """The same for a camera's JPEG bytes, decoded in the child (a frame that does not decode gives a
+        failed record, ``hal.camera.CORRUPT``); the record's ``code`` is the frame code read there. A
+        twentieth of the pixels' bytes go through the pipe, and the caller's process never decodes."""
+        return self._call((index, None, JPEG), jpeg)
+
+    def _call(self, header: tuple, data: Any) -> Any:
+        index = header[0]
         with self._lock:
             sent_ns = time.monotonic_ns()
-            self._conn.send((index, image.shape, image.dtype.str))
-            self._conn.send_bytes(image.reshape(-1).view(np.uint8).data)
+            self._conn.send(header)
+            self._conn.send_bytes(data)
             kind, value, *stamps = self._conn.recv()
             back_ns = time.monotonic_ns()
         if kind != "ok":

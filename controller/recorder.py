@@ -134,7 +134,7 @@ class Recorder:
         # (writer thread only): (frame, tie-break, record, image, monotonic time it was handed over)
         self._order = threading.Lock()
         self._expected: set[int] = set()
-        self._held: list[tuple[int, int, FrameRecord, np.ndarray | None, float]] = []
+        self._held: list[tuple[int, int, FrameRecord, np.ndarray | bytes | None, float]] = []
         self._tie = itertools.count()
         # the trial's time zero on time.monotonic_ns(), as the records show it (writer thread only reads)
         self._t0 = _TimeZero()
@@ -222,8 +222,9 @@ class Recorder:
         with self._order:  # a set insertion; the writer holds the lock as briefly
             self._expected.add(frame)
 
-    def frame(self, record: FrameRecord, image: np.ndarray | None = None) -> None:
-        """Record one frame; ``image`` (H, W, 3) BGR, logged to the recording when given."""
+    def frame(self, record: FrameRecord, image: np.ndarray | bytes | None = None) -> None:
+        """Record one frame; ``image`` (H, W, 3) BGR or the camera's JPEG bytes, logged to the recording
+        when given (:meth:`vision.rerun_log.FrameLogger.log`)."""
         self._frames.append((record, image, time.monotonic()))
 
     def raw_frame(self, frame: int, time_s: float, jpeg: bytes) -> None:
@@ -264,11 +265,13 @@ class Recorder:
             if self.rec is not None:
                 self._log_samples(samples)
                 self._log_events(events)
-                if self._frame_logger is not None:
-                    for record, image, since in frames:
-                        cpu = time.thread_time()
+                if self._frame_logger is not None and frames:
+                    cpu = time.thread_time()
+                    for record, image, _ in frames:
                         self._frame_logger.log(record, image)
-                        self._stage("log_cpu", (time.thread_time() - cpu) * 1e3)
+                    cpu_ms = (time.thread_time() - cpu) * 1e3 / len(frames)
+                    for _, _, since in frames:
+                        self._stage("log_cpu", cpu_ms)
                         self._stage("log_wait", (time.monotonic() - since) * 1e3)
                 # hand the batch to rerun's file sink now (non-blocking), so a crash loses half an interval
                 self.rec.flush(timeout_sec=0.0)
@@ -276,8 +279,8 @@ class Recorder:
                 self.write_summary(complete=False)  # the clock, so a crash leaves it in the folder
 
     def _release(
-        self, arrived: list[tuple[FrameRecord, np.ndarray | None, float]], final: bool
-    ) -> list[tuple[FrameRecord, np.ndarray | None, float]]:
+        self, arrived: list[tuple[FrameRecord, np.ndarray | bytes | None, float]], final: bool
+    ) -> list[tuple[FrameRecord, np.ndarray | bytes | None, float]]:
         """The held rows that may be written now, in frame order: those before every frame still expected,
         those held past the window (or beyond ``reorder_max``), and all of them at the end."""
         for record, image, since in arrived:

@@ -54,10 +54,25 @@ class CameraEnded(CameraError):
     """The source has no more frames (end of a video file or folder, a stream that closed)."""
 
 
+#: The problem of a frame whose JPEG bytes do not decode.
+CORRUPT = "frame could not be decoded (corrupt)"
+
+
+def decode_jpeg(jpeg: bytes | np.ndarray) -> np.ndarray | None:
+    """A JPEG's image (H, W, 3) uint8 BGR, or None when it does not decode: the one decoder of camera bytes
+    (live, stored and in the reconstruction's process), so all of them see the same pixels."""
+    data = np.frombuffer(jpeg, np.uint8) if isinstance(jpeg, bytes | bytearray | memoryview) else jpeg
+    return cv2.imdecode(data, cv2.IMREAD_COLOR)
+
+
 @dataclass(frozen=True)
 class Frame:
     """One camera frame: ``index`` counts the source's frames from 0, ``time_ns`` is ``time.monotonic_ns()``
-    at arrival, ``image`` (H, W, 3) uint8 BGR or None (``problem`` says why); ``name`` the file, if any."""
+    at arrival, ``image`` (H, W, 3) uint8 BGR or None (``problem`` says why); ``name`` the file, if any.
+
+    A live Motion-JPEG source opened with ``decode=False`` leaves ``image`` None with no ``problem``: its
+    ``jpeg`` is for the consumer to decode (:func:`decode_jpeg`), where the frame is used (the
+    reconstruction's own process), not in the thread that receives the stream."""
 
     index: int
     time_ns: int
@@ -201,15 +216,23 @@ class LiveSource(CameraSource):
 
     ``timeout_s`` is how long :meth:`read` waits for a frame before raising :class:`CameraStalled`;
     ``dropped`` counts frames overwritten before anyone read them, ``reconnects`` how often the stream
-    was opened again after it stopped.
+    was opened again after it stopped. ``decode=False``: a Motion-JPEG stream's frames are handed out
+    undecoded (``Frame.jpeg``, ``image`` None): the thread only receives, so it keeps up with the stream
+    however busy the process is; other streams are decoded by FFmpeg as always.
     """
 
     live = True
 
     def __init__(
-        self, target: int | str, timeout_s: float = 2.0, buffer: int = 2, open_timeout_s: float = 10.0
+        self,
+        target: int | str,
+        timeout_s: float = 2.0,
+        buffer: int = 2,
+        open_timeout_s: float = 10.0,
+        decode: bool = True,
     ):
         self.target = target
+        self.decode = decode
         self.timeout_s = float(timeout_s)
         self.description = f"camera device {target}" if isinstance(target, int) else f"camera stream {target}"
         params = [
@@ -257,7 +280,7 @@ class LiveSource(CameraSource):
             cap.release()
             self.cap = self._open()
             return None, None
-        return cv2.imdecode(packet, cv2.IMREAD_COLOR), jpeg
+        return (decode_jpeg(packet) if self.decode else None), jpeg
 
     def _run(self) -> None:
         cap = self.cap
@@ -279,18 +302,13 @@ class LiveSource(CameraSource):
                 self.reconnects += 1
                 continue
             image, jpeg = self._retrieve(cap)
-            decoded = time.monotonic_ns() if jpeg is not None else 0
+            decoded = time.monotonic_ns() if image is not None and jpeg is not None else 0
             if cap is not self.cap:  # reopened out of raw mode: that packet was not a frame we can show
                 cap = self.cap
                 continue
-            frame = Frame(
-                self._count,
-                stamp,
-                image,
-                "" if image is not None else "frame could not be decoded (corrupt)",
-                jpeg=jpeg,
-                decoded_ns=decoded,
-            )
+            undecoded = image is None and jpeg is not None and not self.decode
+            problem = "" if image is not None or undecoded else CORRUPT
+            frame = Frame(self._count, stamp, image, problem, jpeg=jpeg, decoded_ns=decoded)
             with self._cond:
                 self._problem = ""
                 if len(self._frames) == self._frames.maxlen:
@@ -337,7 +355,7 @@ class RawStreamSource(CameraSource):
         raw = next(self._frames, None)
         if raw is None:
             raise CameraEnded(f"{self.stream.folder}: all {self.length} frames read")
-        image = cv2.imdecode(np.frombuffer(raw.jpeg, np.uint8), cv2.IMREAD_COLOR)
+        image = decode_jpeg(raw.jpeg)
         stamp = round(raw.time_s * 1e9) if np.isfinite(raw.time_s) else 0
         problem = "" if image is not None else f"frame {raw.frame}: not a decodable JPEG (corrupt)"
         return Frame(raw.frame, stamp, image, problem, jpeg=raw.jpeg)
@@ -354,15 +372,23 @@ def raw_stream_folder(path: Path) -> Path | None:
     return None
 
 
-def open_source(spec: int | str | Path, timeout_s: float = 2.0) -> CameraSource:
+#: Frames a live source opened with ``decode=False`` keeps for its reader: undecoded frames are small
+#: (~170 kB), and a reader that takes every frame (the online reconstruction) should never lose one to a
+#: moment's stall; a second at 30 fps.
+UNDECODED_BUFFER = 30
+
+
+def open_source(spec: int | str | Path, timeout_s: float = 2.0, decode: bool = True) -> CameraSource:
     """Open a camera source from its description: an int (or digits) is a device index, an http(s)/rtsp
     URL a stream, a run folder (or its ``camera/``) its stored stream, a folder a folder of images, a file a
-    video. ``timeout_s`` applies to live sources."""
+    video. ``timeout_s`` applies to live sources; ``decode=False`` leaves a live Motion-JPEG stream's frames
+    undecoded for the consumer (:class:`LiveSource`), with a buffer of :data:`UNDECODED_BUFFER` frames."""
+    live = {} if decode else {"decode": False, "buffer": UNDECODED_BUFFER}
     if isinstance(spec, int) or (isinstance(spec, str) and spec.isdigit()):
-        return LiveSource(int(spec), timeout_s)
+        return LiveSource(int(spec), timeout_s, **live)
     text = str(spec)
     if text.lower().startswith(URL_SCHEMES):
-        return LiveSource(text, timeout_s)
+        return LiveSource(text, timeout_s, **live)
     path = Path(text)
     if path.is_dir():
         raw = raw_stream_folder(path)

@@ -127,8 +127,18 @@ class FrameLogger:
         self.image_every = image_every
         self.jpeg_quality = jpeg_quality
 
-    def log(self, record: FrameRecord, image: np.ndarray | None = None) -> None:
-        """Everything of one frame, at its ``frame`` and ``time``; ``image`` (H, W, 3) BGR or None."""
+    def log(self, record: FrameRecord, image: np.ndarray | bytes | None = None) -> None:
+        """Everything of one frame, at its ``frame`` and ``time``; ``image`` (H, W, 3) BGR (encoded here at
+        ``jpeg_quality``), the camera's own JPEG bytes (logged as they are: no decoding, no encoding), or
+        None."""
+        self._log_frame(record, image)
+        # one call per scalar: send_columns per entity costs more per call, and pays off only for batches
+        # of ten frames or more (measured), more than the recorder's 0.1 s drains hold at 30 fps
+        for entity, value in self._figures(record):
+            self.rec.log(entity, rr.Scalars(value))
+
+    def _log_frame(self, record: FrameRecord, image: np.ndarray | bytes | None) -> int:
+        """The frame's image, failure, detections, tips and centrelines at its time; returns its index."""
         rec = self.rec
         rec.reset_time()
         index = record.frame if record.frame is not None else 0
@@ -136,17 +146,20 @@ class FrameLogger:
         if math.isfinite(record.time_s):
             rec.set_time("time", duration=float(record.time_s))
         if image is not None and self.image_every and index % self.image_every == 0:
-            ok, buf = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, self.jpeg_quality])
-            if ok:
-                rec.log("camera/image", rr.EncodedImage(contents=buf.tobytes(), media_type="image/jpeg"))
-        rec.log("vision/ok", rr.Scalars(1.0 if record.ok else 0.0))
+            jpeg = image if isinstance(image, bytes) else self._encode(image)
+            if jpeg is not None:
+                rec.log("camera/image", rr.EncodedImage(contents=jpeg, media_type="image/jpeg"))
         if record.failure:
             rec.log("vision/failure", rr.TextLog(record.failure, level="WARN"))
         if self.calib is not None and record.detections is not None:
             self._log_detections(record, self.calib)
         self._log_tips(record)
         self._log_centrelines(record)
-        self._log_figures(record)
+        return index
+
+    def _encode(self, image: np.ndarray) -> bytes | None:
+        ok, buf = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, self.jpeg_quality])
+        return buf.tobytes() if ok else None
 
     def _log_detections(self, record: FrameRecord, calib: Calibration) -> None:
         pts = []
@@ -219,18 +232,22 @@ class FrameLogger:
             "hand/pose/palm", rr.LineStrips3D(list(pose.palm_centrelines), radii=5.0, colors=[160, 160, 160])
         )
 
-    def _log_figures(self, record: FrameRecord) -> None:
-        """The angles (degrees) and residuals of the ok fingers and palm actuators, and the latency."""
+    @staticmethod
+    def _figures(record: FrameRecord) -> list[tuple[str, float]]:
+        """``(entity, value)`` of the frame's scalars: ``vision/ok``, the angles (degrees) and residuals of
+        the ok fingers and palm actuators, and the latency."""
+        out = [("vision/ok", 1.0 if record.ok else 0.0)]
         for i, f in enumerate(FINGERS):
             fr = record.fingers[f]
             if not fr.ok:
                 continue
-            self.rec.log(f"hand/{f}/theta_deg", rr.Scalars(float(record.theta_deg[i])))
-            self.rec.log(f"hand/{f}/phi_deg", rr.Scalars(float(record.phi_deg[i])))
+            out.append((f"hand/{f}/theta_deg", float(record.theta_deg[i])))
+            out.append((f"hand/{f}/phi_deg", float(record.phi_deg[i])))
             if math.isfinite(fr.residual_mm):
-                self.rec.log(f"vision/residual_mm/{f}", rr.Scalars(float(fr.residual_mm)))
+                out.append((f"vision/residual_mm/{f}", float(fr.residual_mm)))
         for j, p in enumerate(PALM):
             if record.palm_ok[j]:
-                self.rec.log(f"hand/{p}/phi_deg", rr.Scalars(float(record.palm_deg[j])))
+                out.append((f"hand/{p}/phi_deg", float(record.palm_deg[j])))
         if math.isfinite(record.latency_ms):
-            self.rec.log("vision/latency_ms", rr.Scalars(float(record.latency_ms)))
+            out.append(("vision/latency_ms", float(record.latency_ms)))
+        return out

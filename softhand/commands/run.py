@@ -274,7 +274,7 @@ def _open_vision(
 
     reconstructor = ProcessReconstructor(calib)
     stack.callback(reconstructor.close)
-    camera = open_source(source, timeout_s=2.0)
+    camera = open_source(source, timeout_s=2.0, decode=False)  # decoded in the reconstruction's process
     stack.callback(camera.close)
     base = truth_base(source)
     if base is None:

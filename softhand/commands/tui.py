@@ -90,7 +90,9 @@ def make_factory(
             if camera_source is not None:
                 from hal.camera import open_source
 
-                camera = open_source(camera_source, timeout_s=2.0)
+                camera = open_source(
+                    camera_source, timeout_s=2.0, decode=False
+                )  # decoded where reconstructed
                 opened.insert(0, camera.close)
             runner = ProcessRunner(
                 rig_config,
