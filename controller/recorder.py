@@ -329,6 +329,9 @@ class Recorder:
         t = np.array([s[1] for s in samples])
         cycles = np.array([s[0] for s in samples], dtype=np.int64)
         codes = np.array([STATE_CODES[s[2]] for s in samples], dtype=float)
+        # the batch's time columns, made once for every entity that has all its values (most of them):
+        # making them is a third of each send_columns call's cost
+        every = [rr.TimeColumn("time", duration=t), rr.TimeColumn("cycle", sequence=cycles)]
         for key, k in (("setpoint_kpa", 3), ("pressure_kpa", 4), ("output_kpa", 5)):
             values = np.array([s[k] for s in samples], dtype=float)
             for i, c in enumerate(CHANNELS):
@@ -336,19 +339,16 @@ class Recorder:
                 ok = np.isfinite(col)
                 if not ok.any():
                     continue
-                self.rec.send_columns(
-                    f"rig/{key}/{c}",
-                    indexes=[
+                indexes = every
+                if not ok.all():
+                    indexes = [
                         rr.TimeColumn("time", duration=t[ok]),
                         rr.TimeColumn("cycle", sequence=cycles[ok]),
-                    ],
-                    columns=rr.Scalars.columns(scalars=col[ok]),
+                    ]
+                self.rec.send_columns(
+                    f"rig/{key}/{c}", indexes=indexes, columns=rr.Scalars.columns(scalars=col[ok])
                 )
-        self.rec.send_columns(
-            "runner/state_code",
-            indexes=[rr.TimeColumn("time", duration=t), rr.TimeColumn("cycle", sequence=cycles)],
-            columns=rr.Scalars.columns(scalars=codes),
-        )
+        self.rec.send_columns("runner/state_code", indexes=every, columns=rr.Scalars.columns(scalars=codes))
 
     def _write_event_rows(self, events: list) -> None:
         w = self._writers["events"]
