@@ -10,7 +10,11 @@ run it); the camera, the recording and the reconstruction's front in this one.
    while all that runs. The Modbus transaction latency is printed beside the loop figures: the simulated
    camera renders inside the sim's process, so with the camera on the sim answers more slowly, and that,
    not the controller, sets most of the lateness. The machine is shared: figures are what this run saw,
-   printed with the load average.
+   printed with the load average. Then where a reconstructed frame's time goes, stage by stage
+   (:mod:`benchmarks.camera_stages`: the simulator's render and transport from its own stamps, then
+   ``summary.json`` ``camera.stages_ms``), the frames the simulated camera drew against those that
+   arrived, and each process's CPU time (front, sim, reconstruction, loop) over the trial: the figures
+   that a loaded machine inflates least.
 3. Each figure of issue 14 as a ratio to its target (:func:`target_lines`): cycles within 1 ms (>= 99.5 %),
    skipped cycles (0), frames dropped (<= 1 %), frame-to-pose latency median (<= 25 ms).
 """
@@ -21,7 +25,7 @@ import os
 import tempfile
 from pathlib import Path
 
-from benchmarks.camera_stages import cpu_s, sim_stages, stage_table
+from benchmarks.camera_stages import cpu_s, sim_frames_line, sim_stages, stage_table
 from controller import ControllerError, ProcessRunner, RunnerState, parse_trial
 from sim.process import ROOT, SimProcess
 
@@ -90,8 +94,10 @@ def _run(rate: float, seconds: int, camera: bool, out: Path) -> tuple[dict, dict
                 online = runner._online  # the front's own record of the frames it reconstructed
                 clock = (summary.get("clock") or {}).get("time_zero_ns")
                 base = sim.endpoints["camera"].removesuffix("/stream.mjpg")
+                outcomes = list(online.outcomes) if online else []
                 summary["_bench"] = {
-                    "sim_stages": sim_stages(base, list(online.outcomes) if online else [], clock),
+                    "sim_stages": sim_stages(base, outcomes, clock),
+                    "sim_frames": sim_frames_line(outcomes),
                     "cpu_s": cpu,
                 }
             return stats, summary
@@ -168,6 +174,8 @@ def camera_lines(seconds: int = 8) -> list[str]:
     )
     lines.append(f"frame-to-pose latency: median {lat['median']:.0f} ms, p95 {lat['p95']:.0f} ms")
     bench = summary.get("_bench", {})
+    if bench.get("sim_frames"):
+        lines.append(bench["sim_frames"])
     lines.append("where a reconstructed frame's time goes (ms; sim_* from the simulator's stamps):")
     lines += stage_table(bench.get("sim_stages", {}), cam.get("stages_ms") or {})
     frames, seconds = max(cam["frames"], 1), max(summary["duration_s"], 1e-9)

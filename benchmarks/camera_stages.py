@@ -60,3 +60,18 @@ def stage_table(sim: dict[str, list[float]], stages: dict[str, dict[str, Any]]) 
     lines = [f"  {'stage':<16}{'median ms':>10}{'p95 ms':>9}{'frames':>8}"]
     lines += [f"  {name:<16}{med:>10.1f}{p95:>9.1f}{n:>8d}" for name, med, p95, n in rows]
     return lines
+
+
+def sim_frames_line(outcomes: list) -> str | None:
+    """How many frames the simulated camera drew between the first and last reconstructed frame (their
+    frame codes) against how many arrived in that span: the camera's own skips (its server sends each
+    client the newest frame), which no count of the controller's can see."""
+    known = [(o.frame, o.code) for o in outcomes if o.code is not None and o.frame is not None]
+    if len(known) < 2:
+        return None
+    (f0, c0), (f1, c1) = min(known), max(known)
+    drawn, arrived = c1 - c0 + 1, f1 - f0 + 1
+    return (
+        f"simulated camera: {drawn} frames drawn from frame code {c0} to {c1}, {arrived} of them arrived "
+        f"({drawn - arrived} never sent: the server sends each client its newest frame)"
+    )

@@ -135,3 +135,30 @@ def test_frames_the_camera_source_overwrote_are_dropped_with_a_row(tmp_path):
     assert [r[3] for r in rows if r[3] == OVERWRITTEN] == [OVERWRITTEN] * 2
     assert rows[2][3] == OVERWRITTEN and rows[2][1] == "" and rows[4][1] != ""
     assert online.stats.dropped == 2 and online.stats.frames == 6
+
+
+def test_the_recording_keeps_the_camera_bytes_as_they_came(tmp_path):
+    """FrameLogger logs given JPEG bytes unchanged (read back with rerun's reader), and encodes pixels."""
+    from rerun.chunk import RrdReader
+
+    from vision.rerun_log import FrameLogger, open_recording
+
+    jpeg = _jpeg(7)
+    rec = open_recording(tmp_path / "t.rrd", calib=CALIB)
+    logger = FrameLogger(rec, CALIB)
+    for k, image in enumerate((jpeg, cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_COLOR))):
+        record = FrameRecord.failed(k, "nothing to find")
+        record.time_s = k / 30
+        logger.log(record, image)
+    rec.flush()
+    rec.disconnect()
+    blobs = []
+    for chunk in RrdReader(tmp_path / "t.rrd").stream():
+        if chunk.entity_path == "/camera/image":
+            batch = chunk.to_record_batch()
+            frames, data = batch["frame"].to_pylist(), batch["EncodedImage:blob"].to_pylist()
+            blobs += [(frame, bytes(blob[0])) for frame, blob in zip(frames, data, strict=True)]
+    blobs.sort()
+    assert [f for f, _ in blobs] == [0, 1]
+    assert blobs[0][1] == jpeg  # as it came: not decoded, not encoded again
+    assert blobs[1][1] != jpeg and blobs[1][1].startswith(b"\xff\xd8")  # pixels: encoded here
