@@ -53,8 +53,9 @@ class OnlineStats:
 #: reader), ``reader`` (the reader's own work: frame code, raw stream, queueing), ``queue`` (waiting for
 #: the worker), ``reconstruct`` (the worker's call, all of it), within it ``to_child`` / ``from_child`` (the
 #: pipe to and from the reconstruction's process), ``pipeline`` (the Reconstructor's own stages, wall) and
-#: ``child_cpu`` (the reconstruction process's CPU time for the frame), ``latency`` (arrival to pose), then ``pair`` (waiting for the control cycle after the frame)
-#: and ``deliver`` (the pose handed to the loop and the observers). The recorder adds its ``log_*``.
+#: ``child_cpu`` (the reconstruction process's CPU time for the frame), ``latency`` (arrival to pose),
+#: then ``deliver`` (the pose handed to the loop and the observers) and ``pair`` (the pressures at the
+#: frame's arrival, which may wait for the control cycle after it). The recorder adds its ``log_*``.
 STAGES = (
     "decode",
     "camera_buffer",
@@ -66,8 +67,8 @@ STAGES = (
     "child_cpu",
     "from_child",
     "latency",
-    "pair",
     "deliver",
+    "pair",
 )
 
 
@@ -278,19 +279,21 @@ class OnlineReconstruction:
             record = FrameRecord.failed(taken.index, frame.problem or off)
         done_ns = time.monotonic_ns()
         record.latency_ms = (done_ns - frame.time_ns) / 1e6
+        record.time_s = taken.time_s
+        # the pose first: neither the loop nor an observer needs the pressures, which may wait for the
+        # control cycle after the frame, nor the recording, which is not in a hurry
+        self.on_result(record)
+        delivered_ns = time.monotonic_ns()
         self._pair(record, taken)
-        paired_ns = time.monotonic_ns()
         if ran:
             self.stats.reconstructed += int(record.ok)
             self.stats.latencies_ms.append(record.latency_ms)
+            self._time_stages(taken, record, start_ns, done_ns, delivered_ns)
         self.outcomes.append(dataclasses.replace(record, detections=None, tips={}))
-        self.on_result(record)  # the pose first: the recording is not in a hurry
         # the camera's own JPEG bytes for the recording when it has them (no decoding, no encoding again)
         recorder.frame(
             record, frame.jpeg if frame.jpeg is not None and record.failure != CORRUPT else frame.image
         )
-        if ran:
-            self._time_stages(taken, record, start_ns, done_ns, paired_ns)
 
     def _reconstruct(self, frame: Frame, index: int) -> FrameRecord:
         """The frame's record; an undecoded frame is decoded by the reconstructor's process when it has
@@ -310,7 +313,7 @@ class OnlineReconstruction:
         record.code = self._code(image)
         return record
 
-    def _time_stages(self, taken: _Taken, record: FrameRecord, start: int, done: int, paired: int) -> None:
+    def _time_stages(self, taken: _Taken, record: FrameRecord, start: int, done: int, delivered: int) -> None:
         """The frame's stages (:data:`STAGES`) into the stats, ms."""
         frame, stage = taken.frame, self.stats.stage
         if frame.decoded_ns:  # in the camera's thread
@@ -327,5 +330,5 @@ class OnlineReconstruction:
         if "total_ms" in record.timings_ms:
             stage("pipeline", record.timings_ms["total_ms"])
         stage("latency", record.latency_ms)
-        stage("pair", (paired - done) / 1e6)
-        stage("deliver", (time.monotonic_ns() - paired) / 1e6)
+        stage("deliver", (delivered - done) / 1e6)
+        stage("pair", (time.monotonic_ns() - delivered) / 1e6)
