@@ -127,7 +127,7 @@ def _trial_text(plan: list[Segment], pressures: bool) -> str:
 
 def _run(plan: list[Segment], mode: str, out: Path, rig: Path, laws: dict | None) -> Run:
     """One trial of ``plan``: ``mode`` "closed", "feed-forward" or "pressure"."""
-    from controller.reconstruct_proc import ProcessReconstructor
+    from controller.reconstruct_proc import ProcessReconstructor, reconstruction_nice
     from evaluation.rig_truth import compare, fetch_truth, truth_base
     from hal.camera import open_source
     from sim.process import ROOT
@@ -137,7 +137,9 @@ def _run(plan: list[Segment], mode: str, out: Path, rig: Path, laws: dict | None
     run = Run()
     with SimProcess(rig=rig, camera=True, fps=30.0, startup_timeout_s=60.0) as sim:
         config = sim.rig_config()
-        recon = ProcessReconstructor(ROOT / "examples" / "calib" / "sim.toml")
+        recon = ProcessReconstructor(
+            ROOT / "examples" / "calib" / "sim.toml", nice=reconstruction_nice(config.loop_realtime_priority)
+        )
         source = sim.endpoints["camera"]
         cam = open_source(source, timeout_s=2.0, decode=False)
         base = truth_base(source)

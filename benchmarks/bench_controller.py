@@ -64,10 +64,13 @@ def _run(rate: float, seconds: int, camera: bool, out: Path) -> tuple[dict, dict
         try:
             if camera:
                 # lazy: only the runs with the camera load OpenCV and the reconstruction
-                from controller.reconstruct_proc import ProcessReconstructor
+                from controller.reconstruct_proc import ProcessReconstructor, reconstruction_nice
                 from hal.camera import open_source
 
-                recon = ProcessReconstructor(ROOT / "examples" / "calib" / "sim.toml")
+                recon = ProcessReconstructor(
+                    ROOT / "examples" / "calib" / "sim.toml",
+                    nice=reconstruction_nice(config.loop_realtime_priority),
+                )
                 cam = open_source(
                     sim.endpoints["camera"], decode=False
                 )  # decoded in the child, as softhand run

@@ -1,5 +1,6 @@
-"""The Reconstructor in its own, lower-priority process, so the control loop never competes with it for the
-GIL and the scheduler serves the loop first (``nice``).
+"""The Reconstructor in its own process, so the control loop never competes with it for the GIL; at lower
+priority (``nice``, :data:`NICE`) unless the loop runs real-time and preempts it anyway
+(:func:`reconstruction_nice`).
 
 :class:`ProcessReconstructor` has the :meth:`reconstruct` of :class:`vision.reconstruct.Reconstructor`:
 the frame goes to a child process over a pipe (raw pixels, or the camera's JPEG bytes with
@@ -26,6 +27,7 @@ import numpy as np
 
 from controller.errors import ControllerError
 from hal.camera import CORRUPT, decode_jpeg
+from hal.realtime import realtime_permitted
 from kinematics import HandModel
 from vision.calib import load_calib
 from vision.frame_record import FrameRecord
@@ -103,11 +105,24 @@ def _work(reconstructor: Reconstructor, header: tuple, data: bytes) -> FrameReco
     return result
 
 
+#: The reconstruction's niceness beside a control loop without real-time scheduling: the loop and the
+#: rig come first, a slow reconstruction only drops frames.
+NICE = 5
+
+
+def reconstruction_nice(loop_realtime_priority: int) -> int:
+    """The niceness for the reconstruction's process beside a loop asking for ``loop_realtime_priority``
+    (rig.toml): 0 when the loop will get it (a real-time loop preempts the reconstruction whatever its
+    niceness, and the poses angle control waits for, decoding included, should not wait behind the UI or
+    a simulator), else :data:`NICE`."""
+    return 0 if realtime_permitted(loop_realtime_priority) else NICE
+
+
 class ProcessReconstructor:
     """A Reconstructor for ``calib_path`` running in a child process; :meth:`close` stops it."""
 
     def __init__(
-        self, calib_path: str | Path, points: int = 4000, start_timeout_s: float = 120.0, nice: int = 5
+        self, calib_path: str | Path, points: int = 4000, start_timeout_s: float = 120.0, nice: int = NICE
     ) -> None:
         self.calib = load_calib(calib_path)  # fails here, in the caller, for a bad calib.toml
         ctx = mp.get_context("spawn")

@@ -15,6 +15,7 @@ scheduling and says so (:func:`request_realtime`'s note, the run's ``summary.jso
 from __future__ import annotations
 
 import os
+import threading
 
 
 def request_realtime(priority: int) -> tuple[bool, str]:
@@ -47,3 +48,25 @@ def _rtprio_limit() -> str:
     except (ImportError, AttributeError, OSError):
         return "unknown"
     return "unlimited" if soft == resource.RLIM_INFINITY else str(soft)
+
+
+def realtime_permitted(priority: int) -> bool:
+    """Whether this process may put a thread under SCHED_FIFO at ``priority`` (1..98): tried on a thread
+    of its own that ends at once, so nothing else changes. The loop's process (same user, same limits)
+    would get it too, when it asks."""
+    if priority <= 0 or not hasattr(os, "sched_setscheduler"):
+        return False
+    granted: list[bool] = []
+
+    def attempt() -> None:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))  # this thread only
+        except OSError:
+            granted.append(False)
+        else:
+            granted.append(True)
+
+    t = threading.Thread(target=attempt, name="realtime-probe", daemon=True)
+    t.start()
+    t.join()
+    return bool(granted and granted[0])

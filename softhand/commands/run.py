@@ -176,7 +176,7 @@ def execute_trial(
         if source is not None:
             calib = calib_path or (config.camera.calib if config.camera and config.camera.calib else None)
             camera, reconstructor, truth = _open_vision(
-                stack, str(source), calib or DEFAULT_CALIB, phi_min_theta_deg
+                stack, str(source), calib or DEFAULT_CALIB, phi_min_theta_deg, config.loop_realtime_priority
             )
         # the control loop in a process of its own, which opens (and closes) the rig
         runner = ProcessRunner(
@@ -264,15 +264,21 @@ def _start_sim(stack: ExitStack, rig_path: Path, camera: bool, fps: float) -> Si
 
 
 def _open_vision(
-    stack: ExitStack, source: str, calib: Path, phi_min_theta_deg: float | None = None
+    stack: ExitStack,
+    source: str,
+    calib: Path,
+    phi_min_theta_deg: float | None = None,
+    loop_realtime_priority: int = 0,
 ) -> tuple[FrameSource, ProcessReconstructor, Callable[[list], dict[str, Any]] | None]:
-    """The camera, the reconstructor (in its own process) and, for the simulated camera, the ground truth
-    for the summary; each closed when ``stack`` closes."""
-    from controller.reconstruct_proc import ProcessReconstructor  # lazy: CLI start-up time
-    from evaluation.rig_truth import compare, fetch_truth, truth_base  # lazy: CLI start-up time
-    from hal.camera import open_source  # lazy: CLI start-up time
+    """The camera, the reconstructor (in its own process, at the niceness a loop asking for
+    ``loop_realtime_priority`` allows) and, for the simulated camera, the ground truth for the summary;
+    each closed when ``stack`` closes."""
+    # lazy: CLI start-up time
+    from controller.reconstruct_proc import ProcessReconstructor, reconstruction_nice
+    from evaluation.rig_truth import compare, fetch_truth, truth_base
+    from hal.camera import open_source
 
-    reconstructor = ProcessReconstructor(calib)
+    reconstructor = ProcessReconstructor(calib, nice=reconstruction_nice(loop_realtime_priority))
     stack.callback(reconstructor.close)
     camera = open_source(source, timeout_s=2.0, decode=False)  # decoded in the reconstruction's process
     stack.callback(camera.close)

@@ -135,10 +135,11 @@ def run(args: argparse.Namespace) -> int:
     try:
         viewer = _start_live(args)
         if vision and camera_source is not None:
-            from controller.reconstruct_proc import ProcessReconstructor
+            from controller.reconstruct_proc import ProcessReconstructor, reconstruction_nice
             from softhand.commands.run import DEFAULT_CALIB
 
-            reconstructor = ProcessReconstructor(calib or DEFAULT_CALIB)
+            nice = reconstruction_nice(config.loop_realtime_priority)
+            reconstructor = ProcessReconstructor(calib or DEFAULT_CALIB, nice=nice)
         factory = make_factory(
             config,
             camera_source=camera_source if vision else None,

@@ -46,3 +46,16 @@ def test_a_permitted_request_puts_the_thread_under_sched_fifo_and_a_refused_one_
     else:
         assert not granted and "not permitted" in note and "ulimit -r" in note
         assert policy == os.SCHED_OTHER
+
+
+def test_the_probe_says_what_a_request_would_get_and_changes_nothing_of_the_caller():
+    from controller.reconstruct_proc import NICE, reconstruction_nice
+    from hal.realtime import realtime_permitted
+
+    before = os.sched_getscheduler(0)
+    assert realtime_permitted(7) == _in_thread(7)[0] == _permitted(7)
+    assert os.sched_getscheduler(0) == before  # probed on a thread of its own
+    assert not realtime_permitted(0)
+    # the reconstruction yields to a loop that cannot preempt it, and not to one that can
+    assert reconstruction_nice(0) == NICE
+    assert reconstruction_nice(40) == (0 if _permitted(40) else NICE)
