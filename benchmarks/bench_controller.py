@@ -10,7 +10,11 @@ run it); the camera, the recording and the reconstruction's front in this one.
    while all that runs. The Modbus transaction latency is printed beside the loop figures: the simulated
    camera renders inside the sim's process, so with the camera on the sim answers more slowly, and that,
    not the controller, sets most of the lateness. The machine is shared: figures are what this run saw,
-   printed with the load average.
+   printed with the load average. Then where a reconstructed frame's time goes, stage by stage
+   (:mod:`benchmarks.camera_stages`: the simulator's render and transport from its own stamps, then
+   ``summary.json`` ``camera.stages_ms``), the frames the simulated camera drew against those that
+   arrived, and each process's CPU time (front, sim, reconstruction, loop) over the trial: the figures
+   that a loaded machine inflates least.
 3. Each figure of issue 14 as a ratio to its target (:func:`target_lines`): cycles within 1 ms (>= 99.5 %),
    skipped cycles (0), frames dropped (<= 1 %), frame-to-pose latency median (<= 25 ms).
 """
@@ -21,6 +25,7 @@ import os
 import tempfile
 from pathlib import Path
 
+from benchmarks.camera_stages import cpu_s, sim_frames_line, sim_stages, stage_table
 from controller import ControllerError, ProcessRunner, RunnerState, parse_trial
 from sim.process import ROOT, SimProcess
 
@@ -59,11 +64,16 @@ def _run(rate: float, seconds: int, camera: bool, out: Path) -> tuple[dict, dict
         try:
             if camera:
                 # lazy: only the runs with the camera load OpenCV and the reconstruction
-                from controller.reconstruct_proc import ProcessReconstructor
+                from controller.reconstruct_proc import ProcessReconstructor, reconstruction_nice
                 from hal.camera import open_source
 
-                recon = ProcessReconstructor(ROOT / "examples" / "calib" / "sim.toml")
-                cam = open_source(sim.endpoints["camera"])
+                recon = ProcessReconstructor(
+                    ROOT / "examples" / "calib" / "sim.toml",
+                    nice=reconstruction_nice(config.loop_realtime_priority),
+                )
+                cam = open_source(
+                    sim.endpoints["camera"], decode=False
+                )  # decoded in the child, as softhand run
             runner = ProcessRunner(
                 config,
                 trial,
@@ -72,13 +82,28 @@ def _run(rate: float, seconds: int, camera: bool, out: Path) -> tuple[dict, dict
                 reconstructor=recon,
                 out_dir=out if camera else None,
             )
+            pids = {"front": os.getpid(), "sim": sim.proc.pid, "reconstruction": getattr(recon, "pid", None)}
             try:
                 _start(runner, trial)
+                pids["loop"] = runner.loop_pid
+                cpu0 = {k: cpu_s(p) for k, p in pids.items()}
                 runner.wait(seconds + 60)
+                cpu = {k: cpu_s(p) - cpu0[k] for k, p in pids.items()}
                 stats = runner.stats()
             finally:
                 runner.close()
-            return stats, runner.summary
+            summary = runner.summary
+            if camera and summary is not None:
+                online = runner._online  # the front's own record of the frames it reconstructed
+                clock = (summary.get("clock") or {}).get("time_zero_ns")
+                base = sim.endpoints["camera"].removesuffix("/stream.mjpg")
+                outcomes = list(online.outcomes) if online else []
+                summary["_bench"] = {
+                    "sim_stages": sim_stages(base, outcomes, clock),
+                    "sim_frames": sim_frames_line(outcomes),
+                    "cpu_s": cpu,
+                }
+            return stats, summary
         finally:
             if cam is not None:
                 cam.close()
@@ -130,20 +155,41 @@ def run() -> list[str]:
     for rate in (100.0, 200.0):
         stats, _ = _run(rate, 5, camera=False, out=Path("."))
         lines.append(_loop_line(f"{rate:.0f} Hz, Modbus TCP, no camera", stats))
+    lines += camera_lines()
+    lines.append(f"load average at end: {os.getloadavg()[0]:.2f}")
+    return lines
+
+
+def camera_lines(seconds: int = 8) -> list[str]:
+    """The run with the camera and the online reconstruction (part 2 and its targets)."""
+    lines = []
     with tempfile.TemporaryDirectory() as tmp:
-        stats, summary = _run(100.0, 8, camera=True, out=Path(tmp))
+        stats, summary = _run(100.0, seconds, camera=True, out=Path(tmp))
     cam = summary["camera"]
     lat = cam["latency_ms"]
     lines.append(_loop_line("100 Hz with camera 30 fps + online reconstruction", stats))
+    if summary.get("final_state") != "done":
+        lines.append(f"the trial ended {summary.get('final_state')}: {summary.get('fault_reason')}")
     lines.append(
         f"camera: {cam['frames']} frames in {summary['duration_s']:.1f} s ({cam['fps']:.1f} fps received), "
         f"{cam['reconstructed']} reconstructed, {cam['dropped_frames']} dropped "
         f"({cam['dropped_frames'] / max(cam['frames'], 1):.1%})"
     )
     lines.append(f"frame-to-pose latency: median {lat['median']:.0f} ms, p95 {lat['p95']:.0f} ms")
+    bench = summary.get("_bench", {})
+    if bench.get("sim_frames"):
+        lines.append(bench["sim_frames"])
+    lines.append("where a reconstructed frame's time goes (ms; sim_* from the simulator's stamps):")
+    lines += stage_table(bench.get("sim_stages", {}), cam.get("stages_ms") or {})
+    frames, seconds = max(cam["frames"], 1), max(summary["duration_s"], 1e-9)
+    lines.append(
+        "CPU of each process over the trial, % of a core (ms per arrived frame): "
+        + ", ".join(
+            f"{k} {v / seconds:.0%} ({v * 1e3 / frames:.1f})" for k, v in bench.get("cpu_s", {}).items()
+        )
+    )
     lines += target_lines("issue 14 targets, camera + reconstruction", summary["loop"], cam)
     gt = (summary.get("ground_truth") or {}).get("bending_error_deg") or {}
     if gt.get("median") is not None:
         lines.append(f"online bending error vs truth: median {gt['median']:.2f} deg, p95 {gt['p95']:.2f} deg")
-    lines.append(f"load average at end: {os.getloadavg()[0]:.2f}")
     return lines

@@ -21,9 +21,12 @@ from typing import Any
 import numpy as np
 
 from controller.sync import SampleHistory
-from hal.camera import CameraEnded, CameraStalled, Frame
+from hal.camera import CORRUPT, CameraEnded, CameraStalled, Frame, decode_jpeg
 from vision.frame_record import FrameRecord
 from vision.framecode import read_frame_code
+
+#: The failure of a frame the camera source received and overwrote before the reader took it.
+OVERWRITTEN = "dropped: overwritten in the camera's buffer before it was read"
 
 #: How long a frame that arrived after the latest control cycle waits for the next one before it is
 #: paired with the latest (s): longer than a late cycle on a busy machine, short beside a lost link.
@@ -38,6 +41,35 @@ class OnlineStats:
     stalls: int = 0
     latencies_ms: list[float] = field(default_factory=list)
     errors: list[str] = field(default_factory=list)
+    #: per stage of a frame's way from arrival to its pose (:data:`STAGES`), ms, one value per frame taken
+    stages_ms: dict[str, list[float]] = field(default_factory=dict)
+
+    def stage(self, name: str, ms: float) -> None:
+        self.stages_ms.setdefault(name, []).append(ms)
+
+
+#: The stages :class:`OnlineStats` times, in a frame's order (ms each): ``decode`` (the camera's thread
+#: decoding the JPEG, when it does), ``camera_buffer`` (waiting in the camera source's buffer for the
+#: reader), ``reader`` (the reader's own work: frame code, raw stream, queueing), ``queue`` (waiting for
+#: the worker), ``reconstruct`` (the worker's call, all of it), within it ``to_child`` / ``from_child`` (the
+#: pipe to and from the reconstruction's process), ``pipeline`` (the Reconstructor's own stages, wall) and
+#: ``child_cpu`` (the reconstruction process's CPU time for the frame), ``latency`` (arrival to pose),
+#: then ``deliver`` (the pose handed to the loop and the observers) and ``pair`` (the pressures at the
+#: frame's arrival, which may wait for the control cycle after it). The recorder adds its ``log_*``.
+STAGES = (
+    "decode",
+    "camera_buffer",
+    "reader",
+    "queue",
+    "reconstruct",
+    "to_child",
+    "pipeline",
+    "child_cpu",
+    "from_child",
+    "latency",
+    "deliver",
+    "pair",
+)
 
 
 @dataclass(frozen=True)
@@ -49,6 +81,8 @@ class _Taken:
     time_s: float
     code: int | None
     frame: Frame
+    read_ns: int = 0  # time.monotonic_ns() when the reader had it from the camera
+    queued_ns: int = 0  # ... and when it was queued for the worker
 
 
 class OnlineReconstruction:
@@ -84,6 +118,7 @@ class OnlineReconstruction:
         self._recorder: Any = None
         self._t0_ns = 0
         self._first_index: int | None = None
+        self._last_index: int | None = None
         self._threads: list[threading.Thread] = []
         self._idle = threading.Event()
         self._idle.set()
@@ -111,7 +146,7 @@ class OnlineReconstruction:
             self.stats = OnlineStats()
             self.outcomes = []
             self._queue.clear()
-            self._first_index = None
+            self._first_index = self._last_index = None
             self._t0_ns = t0_ns
             self._recorder = recorder
         self._active.set()
@@ -135,6 +170,7 @@ class OnlineReconstruction:
                 continue  # between trials: leave a file source unread, a live one keeps only its newest
             try:
                 frame = self.camera.read(timeout_s=self.read_timeout_s)
+                read_ns = time.monotonic_ns()
             except CameraStalled as exc:
                 self.stats.stalls += 1
                 if len(self.stats.errors) < 20:
@@ -153,7 +189,10 @@ class OnlineReconstruction:
             if self._first_index is None:
                 self._first_index = frame.index
             index = frame.index - self._first_index
-            taken = _Taken(index, (frame.time_ns - self._t0_ns) / 1e9, self._code(frame.image), frame)
+            self._overwritten(index, recorder)
+            taken = _Taken(
+                index, (frame.time_ns - self._t0_ns) / 1e9, self._code(frame.image), frame, read_ns
+            )
             recorder.expect(index)  # its row comes before those of the frames after it
             if frame.jpeg is not None:  # every frame as it arrived, whatever becomes of it below
                 recorder.raw_frame(index, taken.time_s, frame.jpeg)
@@ -162,10 +201,19 @@ class OnlineReconstruction:
             with self._cond:
                 if len(self._queue) >= self.queue_size:
                     dropped = self._queue.popleft()
-                self._queue.append(taken)
+                self._queue.append(dataclasses.replace(taken, queued_ns=time.monotonic_ns()))
                 self._cond.notify()
             if dropped is not None:
                 self._drop(dropped, recorder, "dropped: reconstruction busy (frame queue full)")
+
+    def _overwritten(self, index: int, recorder: Any) -> None:
+        """Frames the camera source received and overwrote before this reader took them (its buffer was
+        full): dropped too, each with a row whose time is not known (empty), and counted."""
+        last, self._last_index = self._last_index, index
+        for missing in range(last + 1 if last is not None else index, index):
+            self.stats.frames += 1
+            self.stats.dropped += 1
+            recorder.frame(FrameRecord.failed(missing, OVERWRITTEN))
 
     def _drop(self, taken: _Taken, recorder: Any, reason: str) -> None:
         """A frame that will not be reconstructed: counted, and recorded with its pressures and why."""
@@ -184,7 +232,8 @@ class OnlineReconstruction:
         self.history.wait_covered(arrival_ns, PAIR_WAIT_S)
         record.setpoints_kpa, record.pressures_kpa = self.history.at(arrival_ns)
         record.time_s = taken.time_s
-        record.code = taken.code
+        if taken.code is not None:  # else read where the frame was decoded, if it was
+            record.code = taken.code
 
     def _code(self, image: np.ndarray | None) -> int | None:
         code = getattr(self.calib, "frame_code", None)
@@ -214,10 +263,12 @@ class OnlineReconstruction:
 
     def _process(self, taken: _Taken, recorder: Any) -> None:
         frame = taken.frame
-        ran = self.reconstructor is not None and frame.image is not None
+        start_ns = time.monotonic_ns()
+        encoded = frame.image is None and frame.jpeg is not None and not frame.problem
+        ran = self.reconstructor is not None and (frame.image is not None or encoded)
         if ran:
             try:
-                record = self.reconstructor.reconstruct(frame.image, taken.index)
+                record = self._reconstruct(frame, taken.index)
             except Exception as exc:  # the pipeline should not raise; if it does, record why
                 ran = False
                 record = FrameRecord.failed(taken.index, f"reconstruction raised {type(exc).__name__}: {exc}")
@@ -226,11 +277,58 @@ class OnlineReconstruction:
         else:
             off = "reconstruction off" if self.reconstructor is None else "not reconstructed"
             record = FrameRecord.failed(taken.index, frame.problem or off)
-        record.latency_ms = (time.monotonic_ns() - frame.time_ns) / 1e6
+        done_ns = time.monotonic_ns()
+        record.latency_ms = (done_ns - frame.time_ns) / 1e6
+        record.time_s = taken.time_s
+        # the pose first: neither the loop nor an observer needs the pressures, which may wait for the
+        # control cycle after the frame, nor the recording, which is not in a hurry
+        self.on_result(record)
+        delivered_ns = time.monotonic_ns()
         self._pair(record, taken)
         if ran:
             self.stats.reconstructed += int(record.ok)
             self.stats.latencies_ms.append(record.latency_ms)
+            self._time_stages(taken, record, start_ns, done_ns, delivered_ns)
         self.outcomes.append(dataclasses.replace(record, detections=None, tips={}))
-        recorder.frame(record, frame.image)
-        self.on_result(record)
+        # the camera's own JPEG bytes for the recording when it has them (no decoding, no encoding again)
+        recorder.frame(
+            record, frame.jpeg if frame.jpeg is not None and record.failure != CORRUPT else frame.image
+        )
+
+    def _reconstruct(self, frame: Frame, index: int) -> FrameRecord:
+        """The frame's record; an undecoded frame is decoded by the reconstructor's process when it has
+        one (``reconstruct_jpeg``, :class:`controller.reconstruct_proc.ProcessReconstructor`), else here."""
+        if frame.image is not None:
+            return self.reconstructor.reconstruct(frame.image, index)
+        assert frame.jpeg is not None
+        if hasattr(self.reconstructor, "reconstruct_jpeg"):
+            return self.reconstructor.reconstruct_jpeg(frame.jpeg, index)
+        t = time.perf_counter()
+        image = decode_jpeg(frame.jpeg)
+        decode_ms = (time.perf_counter() - t) * 1e3
+        if image is None:
+            return FrameRecord.failed(index, CORRUPT, {"decode_ms": decode_ms})
+        record = self.reconstructor.reconstruct(image, index)
+        record.timings_ms["decode_ms"] = decode_ms
+        record.code = self._code(image)
+        return record
+
+    def _time_stages(self, taken: _Taken, record: FrameRecord, start: int, done: int, delivered: int) -> None:
+        """The frame's stages (:data:`STAGES`) into the stats, ms."""
+        frame, stage = taken.frame, self.stats.stage
+        if frame.decoded_ns:  # in the camera's thread
+            stage("decode", (frame.decoded_ns - frame.time_ns) / 1e6)
+        elif "decode_ms" in record.timings_ms:  # where it was reconstructed
+            stage("decode", record.timings_ms["decode_ms"])
+        stage("camera_buffer", (taken.read_ns - (frame.decoded_ns or frame.time_ns)) / 1e6)
+        stage("reader", (taken.queued_ns - taken.read_ns) / 1e6)
+        stage("queue", (start - taken.queued_ns) / 1e6)
+        stage("reconstruct", (done - start) / 1e6)
+        for name in ("to_child", "child_cpu", "from_child"):
+            if f"{name}_ms" in record.timings_ms:
+                stage(name, record.timings_ms[f"{name}_ms"])
+        if "total_ms" in record.timings_ms:
+            stage("pipeline", record.timings_ms["total_ms"])
+        stage("latency", record.latency_ms)
+        stage("deliver", (delivered - done) / 1e6)
+        stage("pair", (time.monotonic_ns() - delivered) / 1e6)

@@ -47,7 +47,7 @@ import rerun as rr
 
 from analysis.recovery import lock_as_writer
 from controller.events import RunnerState
-from controller.summary import build_summary
+from controller.summary import build_summary, stage_figures
 from controller.summary import write_summary as write_summary_file
 from hal.raw_stream import FOLDER as RAW_FOLDER
 from hal.raw_stream import RawStreamWriter
@@ -134,10 +134,13 @@ class Recorder:
         # (writer thread only): (frame, tie-break, record, image, monotonic time it was handed over)
         self._order = threading.Lock()
         self._expected: set[int] = set()
-        self._held: list[tuple[int, int, FrameRecord, np.ndarray | None, float]] = []
+        self._held: list[tuple[int, int, FrameRecord, np.ndarray | bytes | None, float]] = []
         self._tie = itertools.count()
         # the trial's time zero on time.monotonic_ns(), as the records show it (writer thread only reads)
         self._t0 = _TimeZero()
+        #: the recording's own stages of each frame, ms: ``log_wait`` (handed over → logged to rerun: the
+        #: flush schedule and the reorder window) and ``log_cpu`` (the writer thread's CPU time logging it)
+        self.stages_ms: dict[str, list[float]] = {}
 
     # -- lifecycle --------------------------------------------------------------------------------
     def open(self) -> Recorder:
@@ -180,6 +183,9 @@ class Recorder:
         self._drain(final=True)
         if summary:
             self.extra.update(summary)
+        camera = self.extra.get("camera")
+        if isinstance(camera, dict) and self.stages_ms:
+            camera.setdefault("stages_ms", {}).update(stage_figures(self.stages_ms))
         if self._raw_writer is not None:
             self._raw_writer.close()
         if self.rec is not None:
@@ -216,8 +222,9 @@ class Recorder:
         with self._order:  # a set insertion; the writer holds the lock as briefly
             self._expected.add(frame)
 
-    def frame(self, record: FrameRecord, image: np.ndarray | None = None) -> None:
-        """Record one frame; ``image`` (H, W, 3) BGR, logged to the recording when given."""
+    def frame(self, record: FrameRecord, image: np.ndarray | bytes | None = None) -> None:
+        """Record one frame; ``image`` (H, W, 3) BGR or the camera's JPEG bytes, logged to the recording
+        when given (:meth:`vision.rerun_log.FrameLogger.log`)."""
         self._frames.append((record, image, time.monotonic()))
 
     def raw_frame(self, frame: int, time_s: float, jpeg: bytes) -> None:
@@ -252,23 +259,28 @@ class Recorder:
             # two leaves the CSV ahead of trial.rrd, never behind it
             self._write_sample_rows(samples)
             self._write_event_rows(events)
-            for record, _ in frames:
+            for record, _, _ in frames:
                 self._write_frame_row(record)
             self._flush_files()
             if self.rec is not None:
                 self._log_samples(samples)
                 self._log_events(events)
-                if self._frame_logger is not None:
-                    for record, image in frames:
+                if self._frame_logger is not None and frames:
+                    cpu = time.thread_time()
+                    for record, image, _ in frames:
                         self._frame_logger.log(record, image)
+                    cpu_ms = (time.thread_time() - cpu) * 1e3 / len(frames)
+                    for _, _, since in frames:
+                        self._stage("log_cpu", cpu_ms)
+                        self._stage("log_wait", (time.monotonic() - since) * 1e3)
                 # hand the batch to rerun's file sink now (non-blocking), so a crash loses half an interval
                 self.rec.flush(timeout_sec=0.0)
             if not final and self._t0.news():
                 self.write_summary(complete=False)  # the clock, so a crash leaves it in the folder
 
     def _release(
-        self, arrived: list[tuple[FrameRecord, np.ndarray | None, float]], final: bool
-    ) -> list[tuple[FrameRecord, np.ndarray | None]]:
+        self, arrived: list[tuple[FrameRecord, np.ndarray | bytes | None, float]], final: bool
+    ) -> list[tuple[FrameRecord, np.ndarray | bytes | None, float]]:
         """The held rows that may be written now, in frame order: those before every frame still expected,
         those held past the window (or beyond ``reorder_max``), and all of them at the end."""
         for record, image, since in arrived:
@@ -285,8 +297,11 @@ class Recorder:
             if hold and now - since < self.reorder_window_s and len(self._held) <= self.reorder_max:
                 break
             heapq.heappop(self._held)
-            out.append((record, image))
+            out.append((record, image, since))
         return out
+
+    def _stage(self, name: str, ms: float) -> None:
+        self.stages_ms.setdefault(name, []).append(ms)
 
     def _flush_files(self) -> None:
         for k, buf in self._buffers.items():
@@ -314,6 +329,9 @@ class Recorder:
         t = np.array([s[1] for s in samples])
         cycles = np.array([s[0] for s in samples], dtype=np.int64)
         codes = np.array([STATE_CODES[s[2]] for s in samples], dtype=float)
+        # the batch's time columns, made once for every entity that has all its values (most of them):
+        # making them is a third of each send_columns call's cost
+        every = [rr.TimeColumn("time", duration=t), rr.TimeColumn("cycle", sequence=cycles)]
         for key, k in (("setpoint_kpa", 3), ("pressure_kpa", 4), ("output_kpa", 5)):
             values = np.array([s[k] for s in samples], dtype=float)
             for i, c in enumerate(CHANNELS):
@@ -321,19 +339,16 @@ class Recorder:
                 ok = np.isfinite(col)
                 if not ok.any():
                     continue
-                self.rec.send_columns(
-                    f"rig/{key}/{c}",
-                    indexes=[
+                indexes = every
+                if not ok.all():
+                    indexes = [
                         rr.TimeColumn("time", duration=t[ok]),
                         rr.TimeColumn("cycle", sequence=cycles[ok]),
-                    ],
-                    columns=rr.Scalars.columns(scalars=col[ok]),
+                    ]
+                self.rec.send_columns(
+                    f"rig/{key}/{c}", indexes=indexes, columns=rr.Scalars.columns(scalars=col[ok])
                 )
-        self.rec.send_columns(
-            "runner/state_code",
-            indexes=[rr.TimeColumn("time", duration=t), rr.TimeColumn("cycle", sequence=cycles)],
-            columns=rr.Scalars.columns(scalars=codes),
-        )
+        self.rec.send_columns("runner/state_code", indexes=every, columns=rr.Scalars.columns(scalars=codes))
 
     def _write_event_rows(self, events: list) -> None:
         w = self._writers["events"]
