@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from evaluation.conditions import HARD_REALISM
+from evaluation.definitions import RECONSTRUCTED
 from evaluation.figures import stats
 from evaluation.scoring import MaskScorer
 from kinematics import FINGERS, PALM, HandModel
@@ -26,13 +27,6 @@ from vision.calib import default_calib_path, load_calib, ortho_calib_path, pinho
 from vision.learned.select import make_detector
 from vision.reconstruct import Reconstructor
 from vision.store import load_workspace
-
-RECONSTRUCTED = (
-    "A frame counts as reconstructed when all six fingers are: the fingertip found in at least two views "
-    "that agree within 2.5 mm, and the workspace mapping explaining it within its residual limit "
-    "(4 mm); the palm angles then follow from the fingers they carry. Angle errors are taken over the "
-    "fingers that were reconstructed."
-)
 
 OUTLIER_DEG = 5.0  # a finger reported ok whose bending is off by more than this: confident and wrong
 

@@ -13,7 +13,7 @@ from batch.engine import BatchOptions, check_output, run_batch
 from batch.errors import BatchError
 from batch.frames import check_sizes
 from batch.inputs import resolve_inputs
-from evaluation.vision_eval import RECONSTRUCTED
+from evaluation.definitions import RECONSTRUCTED
 from softhand.progress import frame_progress
 
 #: exit code when every frame was processed but some could not be read (corrupt, truncated, no calibration)
