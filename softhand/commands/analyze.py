@@ -38,21 +38,24 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    # lazy: only this command loads these, so `softhand --help` and the others start fast
+    # lazy: only this command loads these, so `softhand --help` and the others start fast; and the
+    # arguments and the run folder are checked before the analysis (scipy, matplotlib) is even imported
     from analysis.errors import AnalysisError
-    from analysis.human import generate_human_for_run, save_human
-    from analysis.pipeline import STEPS, analyze_run
     from analysis.recovery import check_run_folder
-    from softhand.progress import named_steps
 
+    if args.generate_human and args.human is not None:
+        raise AnalysisError("give either --human FILE or --generate-human, not both")
     # a run cut off by a crash is said first, and its recording repaired (not with --out, which leaves
     # the run folder as it is)
     for line in check_run_folder(args.run, repair=args.out is None):
         print(f"note: {line}")
+
+    from analysis.human import generate_human_for_run, save_human
+    from analysis.pipeline import STEPS, analyze_run
+    from softhand.progress import named_steps
+
     human = args.human
     if args.generate_human:
-        if human is not None:
-            raise AnalysisError("give either --human FILE or --generate-human, not both")
         human = save_human(generate_human_for_run(args.run), Path(args.run) / "human_generated.csv")
         print(f"generated human grasp: {human}")
     rerun = not args.no_rerun
