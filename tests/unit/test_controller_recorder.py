@@ -20,18 +20,10 @@ from controller.sync import SampleHistory
 from hal.camera import CameraEnded, Frame
 from kinematics.model import HandConfig
 from kinematics.names import CHANNELS, FINGERS, PALM
+from tests.polling import poll
 from vision.frame_record import FingerResult, FrameRecord, frame_columns, frame_row, frames_table
 
 RIG = hal.load_rig(Path(__file__).resolve().parents[2] / "examples" / "rigs" / "sim.toml")
-
-
-def poll(predicate, timeout_s=5.0):
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(0.01)
-    return predicate()
 
 
 def test_columns_follow_the_contract():

@@ -12,20 +12,12 @@ from controller.online import OVERWRITTEN, OnlineReconstruction
 from controller.recorder import Recorder
 from controller.sync import SampleHistory
 from hal.camera import CORRUPT, CameraEnded, Frame
+from tests.polling import poll
 from vision.calib import sim_calib
 from vision.frame_record import FrameRecord
 from vision.framecode import draw_frame_code
 
 CALIB = sim_calib()
-
-
-def poll(predicate, timeout_s=5.0):
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(0.01)
-    return predicate()
 
 
 def _jpeg(code: int) -> bytes:
