@@ -78,10 +78,11 @@ def _render_view(
     # in the board's frame each ray is a + s·e; it meets the board's plane (z = 0) at s = −a_z / e_z
     a = _in_board_frame(origins, rot.T, -t)
     e = _in_board_frame(dirs, rot.T, np.zeros(3))
-    with np.errstate(divide="ignore", invalid="ignore"):  # rays along the board's plane never meet it
+    # rays along the board's plane never meet it (s infinite, their coordinates NaN: outside the board)
+    with np.errstate(divide="ignore", invalid="ignore"):
         s = -a[2] / e[2]
-    bx = a[0] + s * e[0]
-    by = a[1] + s * e[1]
+        bx = a[0] + s * e[0]
+        by = a[1] + s * e[1]
     # a pinhole camera sees only what is in front of it; an orthographic view's ray points lie on a plane
     # through the hand's origin, and the board may be on either side of it
     ahead = (s > 0) if view.model == "pinhole" else np.isfinite(s)
