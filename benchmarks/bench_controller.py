@@ -15,6 +15,10 @@ run it); the camera, the recording and the reconstruction's front in this one.
    ``summary.json`` ``camera.stages_ms``), the frames the simulated camera drew against those that
    arrived, and each process's CPU time (front, sim, reconstruction, loop) over the trial: the figures
    that a loaded machine inflates least.
+   The same run again with a camera that costs this host nothing per frame
+   (:mod:`benchmarks.prerendered_camera`: the simulated camera's frames of a moving hand drawn before the
+   trial and served from a process of their own at 30 fps, as a real camera encodes in its own hardware):
+   softhand's own camera path, without the simulator's renderer taking the reconstruction's core.
 3. Each figure of issue 14 as a ratio to its target (:func:`target_lines`): cycles within 1 ms (>= 99.5 %),
    skipped cycles (0), frames dropped (<= 1 %), frame-to-pose latency median (<= 25 ms).
 """
@@ -56,9 +60,12 @@ def _loop_line(label: str, s: dict) -> str:
     )
 
 
-def _run(rate: float, seconds: int, camera: bool, out: Path) -> tuple[dict, dict | None]:
+def _run(
+    rate: float, seconds: int, camera: bool, out: Path, camera_url: str | None = None
+) -> tuple[dict, dict | None]:
+    """One trial; with ``camera_url`` the frames come from that camera (the sim's own camera off)."""
     trial = parse_trial(TRIAL.format(count=max(1, seconds)), "bench.toml")
-    with SimProcess(camera=camera, fps=30.0, startup_timeout_s=60.0) as sim:
+    with SimProcess(camera=camera and camera_url is None, fps=30.0, startup_timeout_s=60.0) as sim:
         config = sim.rig_config()
         cam = recon = None
         try:
@@ -71,9 +78,8 @@ def _run(rate: float, seconds: int, camera: bool, out: Path) -> tuple[dict, dict
                     ROOT / "examples" / "calib" / "sim.toml",
                     nice=reconstruction_nice(config.loop_realtime_priority),
                 )
-                cam = open_source(
-                    sim.endpoints["camera"], decode=False
-                )  # decoded in the child, as softhand run
+                url = camera_url or sim.endpoints["camera"]
+                cam = open_source(url, decode=False)  # decoded in the child, as softhand run
             runner = ProcessRunner(
                 config,
                 trial,
@@ -96,7 +102,7 @@ def _run(rate: float, seconds: int, camera: bool, out: Path) -> tuple[dict, dict
             if camera and summary is not None:
                 online = runner._online  # the front's own record of the frames it reconstructed
                 clock = (summary.get("clock") or {}).get("time_zero_ns")
-                base = sim.endpoints["camera"].removesuffix("/stream.mjpg")
+                base = url.removesuffix("/stream.mjpg")
                 outcomes = list(online.outcomes) if online else []
                 summary["_bench"] = {
                     "sim_stages": sim_stages(base, outcomes, clock),
@@ -156,18 +162,28 @@ def run() -> list[str]:
         stats, _ = _run(rate, 5, camera=False, out=Path("."))
         lines.append(_loop_line(f"{rate:.0f} Hz, Modbus TCP, no camera", stats))
     lines += camera_lines()
+    lines += camera_lines(prerendered=True)
     lines.append(f"load average at end: {os.getloadavg()[0]:.2f}")
     return lines
 
 
-def camera_lines(seconds: int = 8) -> list[str]:
-    """The run with the camera and the online reconstruction (part 2 and its targets)."""
+def camera_lines(seconds: int = 8, prerendered: bool = False) -> list[str]:
+    """The run with the camera and the online reconstruction (part 2 and its targets). ``prerendered``:
+    the frames come from :class:`benchmarks.prerendered_camera.PrerenderedCameraProcess` (drawn before
+    the trial, so the host spends nothing on making them, as with a real camera) instead of the sim's."""
     lines = []
+    label = "camera prerendered" if prerendered else "the simulated camera"
     with tempfile.TemporaryDirectory() as tmp:
-        stats, summary = _run(100.0, seconds, camera=True, out=Path(tmp))
+        if prerendered:
+            from benchmarks.prerendered_camera import PrerenderedCameraProcess
+
+            with PrerenderedCameraProcess(30 * (seconds + 6)) as url:
+                stats, summary = _run(100.0, seconds, camera=True, out=Path(tmp), camera_url=url)
+        else:
+            stats, summary = _run(100.0, seconds, camera=True, out=Path(tmp))
     cam = summary["camera"]
     lat = cam["latency_ms"]
-    lines.append(_loop_line("100 Hz with camera 30 fps + online reconstruction", stats))
+    lines.append(_loop_line(f"100 Hz with {label} at 30 fps + online reconstruction", stats))
     if summary.get("final_state") != "done":
         lines.append(f"the trial ended {summary.get('final_state')}: {summary.get('fault_reason')}")
     lines.append(
@@ -188,7 +204,7 @@ def camera_lines(seconds: int = 8) -> list[str]:
             f"{k} {v / seconds:.0%} ({v * 1e3 / frames:.1f})" for k, v in bench.get("cpu_s", {}).items()
         )
     )
-    lines += target_lines("issue 14 targets, camera + reconstruction", summary["loop"], cam)
+    lines += target_lines(f"issue 14 targets, {label} + reconstruction", summary["loop"], cam)
     gt = (summary.get("ground_truth") or {}).get("bending_error_deg") or {}
     if gt.get("median") is not None:
         lines.append(f"online bending error vs truth: median {gt['median']:.2f} deg, p95 {gt['p95']:.2f} deg")

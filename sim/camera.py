@@ -208,9 +208,17 @@ class SimCamera:
                     self._reported = True
 
     def _render_one(self) -> None:
-        pose_time_ns, config = self.pose_source()
         index = self._index + 1
         captured = time.monotonic_ns()
+        made = self._frame(index)
+        if made is None:  # pragma: no cover - OpenCV always encodes a uint8 image
+            return
+        self._publish(index, captured, *made)
+
+    def _frame(self, index: int) -> tuple[int, dict[str, float], np.ndarray, bytes] | None:
+        """Frame ``index`` of the pose the source gives now: (the pose's time ns, its angles in degrees as
+        the truth gives them, the tips (6, 3) mm, the JPEG bytes), or None when it could not be encoded."""
+        pose_time_ns, config = self.pose_source()
         angles = config.as_degrees()
         if self._drawn is None or self._drawn[0] != angles:
             # a new pose: drawn once; while the hand holds still, each frame is that drawing with its
@@ -220,9 +228,18 @@ class SimCamera:
         _, image, tips = self._drawn
         draw_frame_code(image, self.calib.frame_code, index)  # type: ignore[arg-type]
         ok, buf = cv2.imencode(".jpg", image, self._jpeg_params)
-        if not ok:  # pragma: no cover - OpenCV always encodes a uint8 image
-            return
-        data = buf.tobytes()
+        return (int(pose_time_ns), angles, tips, buf.tobytes()) if ok else None
+
+    def _publish(
+        self,
+        index: int,
+        captured: int,
+        pose_time_ns: int,
+        angles: dict[str, float],
+        tips: np.ndarray,
+        data: bytes,
+    ) -> None:
+        """Make frame ``index`` (captured at ``captured`` ns) the latest, with its truth."""
         encoded = time.monotonic_ns()
         if self._fault == "corrupt":
             data = self._corrupt(data)
@@ -230,7 +247,7 @@ class SimCamera:
             "frame": index,
             "time_ns": captured,
             "encoded_ns": encoded,
-            "pose_time_ns": int(pose_time_ns),
+            "pose_time_ns": pose_time_ns,
             "angles_deg": angles,
             "tips_mm": {f: [float(v) for v in tips[i]] for i, f in enumerate(FINGERS)},
         }
