@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from evaluation.vision_eval import RECONSTRUCTED, camera_calib_path, evaluate
+from evaluation.definitions import RECONSTRUCTED
 from softhand.progress import frame_progress
 from vision.calib import ortho_calib_path
 
@@ -69,6 +69,10 @@ def _fmt(s: dict[str, Any], unit: str) -> str:
 
 
 def _eval(args: argparse.Namespace) -> int:
+    # lazy: the evaluation loads the renderer and the whole reconstruction; the parser (`softhand --help`,
+    # the completion scripts) must not
+    from evaluation.vision_eval import camera_calib_path, evaluate
+
     if args.frames <= 0:
         print("softhand: error: --frames must be positive", file=sys.stderr)
         return 2
