@@ -13,7 +13,7 @@ KERNELS := kinematics/kernels.py vision/kernels.py vision/learned/refine.py visi
 $(STAMP): pyproject.toml
 	@echo "softhand: installing into $(VENV) (a few minutes the first time)"
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --upgrade pip
+	@# no pip upgrade: the pip a Python 3.11 venv brings (22.3 or later) installs a pyproject project editable
 	@# --no-compile: Python byte-compiles the modules a program imports on first use; compiling every module of
 	@# every dependency up front was half of the install's CPU time
 	$(BIN)/python -m pip install --quiet --no-compile -e '.[dev]'
