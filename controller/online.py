@@ -72,6 +72,32 @@ STAGES = (
 )
 
 
+def frame_code_of(image: np.ndarray | None, code: Any) -> int | None:
+    """The frame index written in ``image``'s frame-code strip ``code`` (a calibration's ``frame_code``), or
+    None without an image, a strip, or a readable code."""
+    if image is None or code is None:
+        return None
+    try:
+        return read_frame_code(image, code)
+    except Exception:
+        return None
+
+
+def reconstruct_jpeg(reconstructor: Any, jpeg: bytes, index: int | None, code: Any) -> FrameRecord:
+    """The record of a camera's JPEG bytes, decoded here (``timings_ms["decode_ms"]``; a frame that does not
+    decode is a failed record, ``hal.camera.CORRUPT``), with the frame code read from the decoded pixels:
+    where an undecoded frame is reconstructed, in this process or the reconstruction's own."""
+    t = time.perf_counter()
+    image = decode_jpeg(jpeg)
+    decode_ms = (time.perf_counter() - t) * 1e3
+    if image is None:
+        return FrameRecord.failed(index, CORRUPT, {"decode_ms": decode_ms})
+    record = reconstructor.reconstruct(image, index)
+    record.timings_ms["decode_ms"] = decode_ms
+    record.code = frame_code_of(image, code)
+    return record
+
+
 @dataclass(frozen=True)
 class _Taken:
     """A camera frame taken for the trial, waiting for the worker: its index in the trial, its time since
@@ -236,13 +262,7 @@ class OnlineReconstruction:
             record.code = taken.code
 
     def _code(self, image: np.ndarray | None) -> int | None:
-        code = getattr(self.calib, "frame_code", None)
-        if image is None or code is None:
-            return None
-        try:
-            return read_frame_code(image, code)
-        except Exception:
-            return None
+        return frame_code_of(image, getattr(self.calib, "frame_code", None))
 
     def _work_loop(self) -> None:
         while not self._stop.is_set():
@@ -303,15 +323,9 @@ class OnlineReconstruction:
         assert frame.jpeg is not None
         if hasattr(self.reconstructor, "reconstruct_jpeg"):
             return self.reconstructor.reconstruct_jpeg(frame.jpeg, index)
-        t = time.perf_counter()
-        image = decode_jpeg(frame.jpeg)
-        decode_ms = (time.perf_counter() - t) * 1e3
-        if image is None:
-            return FrameRecord.failed(index, CORRUPT, {"decode_ms": decode_ms})
-        record = self.reconstructor.reconstruct(image, index)
-        record.timings_ms["decode_ms"] = decode_ms
-        record.code = self._code(image)
-        return record
+        return reconstruct_jpeg(
+            self.reconstructor, frame.jpeg, index, getattr(self.calib, "frame_code", None)
+        )
 
     def _time_stages(self, taken: _Taken, record: FrameRecord, start: int, done: int, delivered: int) -> None:
         """The frame's stages (:data:`STAGES`) into the stats, ms."""

@@ -26,12 +26,11 @@ import cv2
 import numpy as np
 
 from controller.errors import ControllerError
-from hal.camera import CORRUPT, decode_jpeg
+from controller.online import reconstruct_jpeg
 from hal.realtime import realtime_permitted
 from kinematics import HandModel
 from vision.calib import load_calib
 from vision.frame_record import FrameRecord
-from vision.framecode import read_frame_code
 from vision.reconstruct import Reconstructor
 from vision.store import load_workspace
 
@@ -86,15 +85,7 @@ def _work(reconstructor: Reconstructor, header: tuple, data: bytes) -> FrameReco
     receives the stream never decodes."""
     index, shape, dtype = header
     if dtype == JPEG:
-        t = time.perf_counter()
-        image = decode_jpeg(data)
-        decode_ms = (time.perf_counter() - t) * 1e3
-        if image is None:
-            return FrameRecord.failed(index, CORRUPT, {"decode_ms": decode_ms})
-        result = reconstructor.reconstruct(image, index)
-        result.timings_ms["decode_ms"] = decode_ms
-        code = reconstructor.calib.frame_code
-        result.code = read_frame_code(image, code) if code is not None else None
+        result = reconstruct_jpeg(reconstructor, data, index, reconstructor.calib.frame_code)
     else:
         result = reconstructor.reconstruct(np.frombuffer(data, dtype=dtype).reshape(shape), index)
     if result.detections is not None:

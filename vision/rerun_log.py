@@ -137,8 +137,8 @@ class FrameLogger:
         for entity, value in self._figures(record):
             self.rec.log(entity, rr.Scalars(value))
 
-    def _log_frame(self, record: FrameRecord, image: np.ndarray | bytes | None) -> int:
-        """The frame's image, failure, detections, tips and centrelines at its time; returns its index."""
+    def _log_frame(self, record: FrameRecord, image: np.ndarray | bytes | None) -> None:
+        """The frame's image, failure, detections, tips and centrelines at its time."""
         rec = self.rec
         rec.reset_time()
         index = record.frame if record.frame is not None else 0
@@ -155,7 +155,6 @@ class FrameLogger:
             self._log_detections(record, self.calib)
         self._log_tips(record)
         self._log_centrelines(record)
-        return index
 
     def _encode(self, image: np.ndarray) -> bytes | None:
         ok, buf = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, self.jpeg_quality])
