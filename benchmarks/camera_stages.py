@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from controller.summary import stage_figures
 from evaluation.rig_truth import fetch_truth
 
 _TICK_S = 1.0 / os.sysconf("SC_CLK_TCK")
@@ -55,8 +56,8 @@ def sim_stages(base: str | None, outcomes: list, t0_ns: int | None) -> dict[str,
 
 def stage_table(sim: dict[str, list[float]], stages: dict[str, dict[str, Any]]) -> list[str]:
     """One line per stage: median and p95 ms and the frames counted, simulator's stages first."""
-    rows = [(name, float(np.median(v)), float(np.percentile(v, 95)), len(v)) for name, v in sim.items() if v]
-    rows += [(name, s["median"], s["p95"], s["n"]) for name, s in stages.items()]
+    figures = {**stage_figures(sim), **stages}  # the simulator's stages summed up as summary.json's are
+    rows = [(name, s["median"], s["p95"], s["n"]) for name, s in figures.items()]
     lines = [f"  {'stage':<16}{'median ms':>10}{'p95 ms':>9}{'frames':>8}"]
     lines += [f"  {name:<16}{med:>10.1f}{p95:>9.1f}{n:>8d}" for name, med, p95, n in rows]
     return lines
