@@ -15,7 +15,8 @@ from kinematics.names import FINGERS
 
 
 def _f(v: float | None, digits: int = 3) -> str:
-    return "–" if v is None else f"{v:.{digits}f}"
+    # significant digits, not decimals: a difference of 1e-6° must not print as 0.000
+    return "–" if v is None else f"{v:.{digits}g}"
 
 
 def markdown(c: Comparison, plot: str | None) -> str:

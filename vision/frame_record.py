@@ -21,9 +21,11 @@ from kinematics.model import HandConfig
 from kinematics.names import CHANNELS, FINGERS, PALM, frame_columns
 
 #: Decimals of the frames.csv cells: time in s to the µs (as samples.csv and events.csv), angles in degrees
-#: to 0.1 m°, tips in mm and pressures in kPa to the thousandth.
+#: to the µ° (far below what the camera resolves, so that two reconstructions of the same frame, online and
+#: again from the run folder, can be shown equal within 1e-6°), tips in mm and pressures in kPa to the
+#: thousandth.
 TIME_DECIMALS = 6
-ANGLE_DECIMALS = 4
+ANGLE_DECIMALS = 6
 MM_DECIMALS = 3
 KPA_DECIMALS = 3
 

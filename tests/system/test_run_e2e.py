@@ -13,7 +13,7 @@ import pytest
 from rerun.chunk import RrdReader
 
 from analysis.runfolder import read_run, read_samples
-from kinematics.names import CHANNELS, FINGERS
+from kinematics.names import CHANNELS, FINGERS, PALM
 from tests.system.runhelp import SHORT_BIDIRECTIONAL, rig_file, rrd_contents, softhand
 from tests.system.simrig import SimRig
 
@@ -123,3 +123,30 @@ def test_online_reconstruction_p95_bending_error_and_rate_within_target(e2e):
     cam = summary["camera"]
     assert cam["attempted"] == cam["frames"] - cam["dropped_frames"] >= 10
     assert cam["success_rate"] >= 0.99, (cam, summary["ground_truth"].get("failures"))
+
+
+@pytest.mark.timeout(200)
+def test_the_run_reconstructed_again_has_the_online_angles_and_its_dropped_frames(e2e, tmp_path):
+    """``softhand reconstruct RUN`` on the run folder's raw camera stream: every frame the online
+    reconstruction did has the same angles to frames.csv's µ° (within 1e-6°), and the frames it dropped
+    while busy are reconstructed now."""
+    run_dir, _, _ = e2e
+    proc = softhand("reconstruct", str(run_dir), "--out", str(tmp_path), "--workers", "0", "--quiet")
+    _, err = proc.communicate(timeout=150)
+    assert proc.returncode == 0, err[-3000:]
+    with (run_dir / "frames.csv").open(newline="") as fh:
+        online = {r["frame"]: r for r in csv.DictReader(fh)}
+    with (tmp_path / "frames.csv").open(newline="") as fh:
+        again = {r["frame"]: r for r in csv.DictReader(fh)}
+    assert set(online) <= set(again), "frames of the online table missing from the re-reconstruction"
+    angles = [f"{f}_{a}_deg" for f in FINGERS for a in ("theta", "phi")] + [f"{p}_phi_deg" for p in PALM]
+    done = [k for k, r in online.items() if r["ok"] == "1"]
+    assert done, "no frame was reconstructed online"
+    for k in done:
+        assert again[k]["ok"] == "1", f"frame {k}: ok online, {again[k]['failure']!r} again"
+        diff = {c: (online[k][c], again[k][c]) for c in angles if online[k][c] != again[k][c]}
+        assert not diff, f"frame {k}: angles differ (online, again): {diff}"
+    dropped = [k for k, r in online.items() if r["ok"] != "1"]
+    redone = [k for k in dropped if again[k]["ok"] == "1"]
+    # clean simulated frames: what the online reconstruction had no time for is reconstructed now
+    assert len(redone) >= 0.9 * len(dropped), (len(redone), len(dropped))

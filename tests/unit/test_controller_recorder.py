@@ -146,7 +146,7 @@ def test_online_and_offline_rows_are_identical(tmp_path):
     assert (row["F5_residual_mm"], row["F5_views"]) == ("4.000", "2")
     assert (row["F6_residual_mm"], row["F6_views"], row["source"]) == ("", "", "")
     assert (
-        row["F2_theta_deg"] == f"{math.degrees(0.4):.4f}" and row["P1_phi_deg"] == f"{math.degrees(0.1):.4f}"
+        row["F2_theta_deg"] == f"{math.degrees(0.4):.6f}" and row["P1_phi_deg"] == f"{math.degrees(0.1):.6f}"
     )
     assert row["F5_theta_deg"] == "" and row["F5_tip_y_mm"] == "0.333" and row["F5_ok"] == "0"  # measured tip
     assert row["F6_tip_x_mm"] == "" and row["P3_phi_deg"] == "" and row["F1_pressure_kpa"] == ""
