@@ -4,6 +4,12 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
+# Python writes each module's compiled bytecode (__pycache__) on first import and reads it after. With
+# PYTHONDONTWRITEBYTECODE set (common in containers and CI images) nothing is ever written, and every
+# process compiles every module it imports from source again: 9 s of CPU instead of 3 s to start the
+# reconstruction's process, twice the CPU of the test suite. What make runs writes its caches.
+unexport PYTHONDONTWRITEBYTECODE
+
 .PHONY: demo test unit system bench lint models clean warm-up
 
 WARM := $(VENV)/.warm
