@@ -17,8 +17,8 @@ from tests.system.runhelp import rig_file, softhand, wait_for
 from tests.system.simrig import SIM_TOML, SimRig
 
 # closed-loop control on the camera's poses: with the suite beside it the (niced) reconstruction starves to
-# 2-3 poses a second and the controller has nothing to act on; make test runs these alone
-pytestmark = pytest.mark.exclusive
+# 2-3 poses a second and the controller has nothing to act on; make test runs these alone (the refusal of an
+# unreachable angle moves nothing and runs beside the rest)
 
 # a shared machine starves the reconstruction for a second at a time; the trials below must not fault for
 # that (except the one that is about it), so the hold and the fault come late here
@@ -56,6 +56,7 @@ def run_trial(sim: SimRig, folder: Path, trial_text: str, sections: dict[str, st
     return proc, rig
 
 
+@pytest.mark.exclusive
 @pytest.mark.timeout(120)
 def test_an_angle_trial_runs_end_to_end_through_softhand_run_sim(tmp_path):
     rig = tmp_path / "rig.toml"
@@ -90,6 +91,7 @@ def test_an_angle_trial_runs_end_to_end_through_softhand_run_sim(tmp_path):
     assert abs(samples["F2_setpoint_kpa"][-1]) < 1e-9 and abs(samples["F4_setpoint_kpa"][-1]) < 1e-9
 
 
+@pytest.mark.exclusive
 @pytest.mark.timeout(120)
 def test_no_pose_holds_the_pressure_then_faults_and_vents(tmp_path):
     hold_trial = ANGLE_TRIAL.replace("duration_s = 3.0", "duration_s = 30.0")
@@ -124,6 +126,7 @@ def test_no_pose_holds_the_pressure_then_faults_and_vents(tmp_path):
     assert abs(held[-1]) < 1e-9  # vented at the fault
 
 
+@pytest.mark.exclusive
 @pytest.mark.timeout(120)
 def test_a_finger_stopped_by_an_object_is_reported_blocked_and_kept_within_its_limits(tmp_path):
     sim_rig = tmp_path / "sim.toml"
