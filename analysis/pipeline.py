@@ -249,6 +249,7 @@ def analyze_run(
     out_dir: str | Path | None = None,
     rerun: bool = True,
     on_step: Callable[[str], None] | None = None,
+    plots: bool = True,
 ) -> AnalysisResult:
     """Analyse the run folder ``run_dir`` and write the report.
 
@@ -258,11 +259,12 @@ def analyze_run(
     analysis series are written under the run's recording id to ``run_dir/analysis.rrd``, or to
     ``out_dir/analysis.rrd`` when ``out_dir`` is given (an analysis elsewhere leaves the run folder as it is).
     Returns the result, whose ``out_dir`` holds ``report.md``, ``report.html``, ``metrics.json`` and the PNG
-    plots. ``on_step`` is called with each of :data:`STEPS` as it begins (a progress display).
+    plots (none without ``plots``: the same numbers and report, no figure drawn). ``on_step`` is called with each
+    of :data:`STEPS` as it begins (a progress display).
     """
     step = on_step or (lambda _name: None)
-    from analysis.report import write_report  # matplotlib loads only when a report is written
-    from analysis.rerun_log import recording_identity, write_analysis_rrd  # and rerun only then
+    from analysis.report import write_report
+    from analysis.rerun_log import recording_identity, write_analysis_rrd  # rerun loads only when it runs
 
     cfg = config if isinstance(config, AnalysisConfig) else load_config(config)
     step(STEPS[0])
@@ -283,7 +285,7 @@ def analyze_run(
             f"recording.{' ' + note + '.' if note else ''}"
         )
     step(STEPS[2])
-    write_report(result)
+    write_report(result, plots=plots)
     if rerun:
         step(STEPS[3])
         result.files["rrd"] = write_analysis_rrd(result, rrd)

@@ -20,7 +20,6 @@ from markdown_it import MarkdownIt
 
 from analysis.human import ROBOT_TO_HUMAN
 from analysis.metrics import build_metrics
-from analysis.plots import write_plots
 from analysis.result import AnalysisResult
 from analysis.sections import Block, blocks
 
@@ -113,19 +112,25 @@ def write_series(result: AnalysisResult) -> dict[str, Path]:
     return files
 
 
-def write_report(result: AnalysisResult) -> dict[str, Path]:
-    """Write the plots, metrics.json, report.md and report.html into ``result.out_dir``."""
+def write_report(result: AnalysisResult, plots: bool = True) -> dict[str, Path]:
+    """Write the plots, metrics.json, report.md and report.html into ``result.out_dir``; without ``plots``
+    the same report and numbers with no figure (drawing them is most of an analysis's time)."""
     out = result.out_dir
-    plots = write_plots(result)
+    if plots:
+        from analysis.plots import write_plots  # matplotlib loads only when figures are drawn
+
+        drawn = write_plots(result)
+    else:
+        drawn = {}
     result.files.update(write_series(result))
     metrics = build_metrics(result)
     result.metrics = metrics
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2, allow_nan=False), encoding="utf-8")
-    doc = blocks(result, metrics, plots)
+    doc = blocks(result, metrics, drawn)
     markdown = _md(doc)
     (out / "report.md").write_text(markdown, encoding="utf-8")
     (out / "report.html").write_text(_html(markdown, str(doc[0][1]), out), encoding="utf-8")
-    result.files.update(plots)
+    result.files.update(drawn)
     result.files.update(
         {"metrics": out / "metrics.json", "report_md": out / "report.md", "report_html": out / "report.html"}
     )

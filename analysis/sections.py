@@ -18,6 +18,11 @@ from kinematics.names import CHANNELS, FINGER_LABELS, FINGERS
 Block = tuple
 
 
+def _img(plots: dict[str, Path], key: str, alt: str) -> list[Block]:
+    """The plot ``key``'s image block, or none when the plots were not drawn (``softhand analyze --no-plots``)."""
+    return [("img", plots[key], alt)] if key in plots else []
+
+
 def fmt(v: float | None, spec: str = ".3f") -> str:
     """``v`` formatted with ``spec``, or ``n/a`` where it has no finite value."""
     return "n/a" if v is None or not math.isfinite(v) else format(v, spec)
@@ -115,7 +120,7 @@ def _angles(result: AnalysisResult, metrics: dict[str, Any], plots: dict[str, Pa
             f"|θ| ≥ {d['min_theta_deg']:g}°; frames left out for that, per finger: {left}.",
         )
     )
-    b.append(("img", plots["angles"], "Angles per finger and palm actuator over time, with the stage marks"))
+    b += _img(plots, "angles", "Angles per finger and palm actuator over time, with the stage marks")
     return b
 
 
@@ -174,7 +179,7 @@ def _pressure_angle(result: AnalysisResult, metrics: dict[str, Any], plots: dict
             _loop_rows(metrics),
         )
     )
-    b.append(("img", plots["pressure_angle"], "Pressure–angle loops"))
+    b += _img(plots, "pressure_angle", "Pressure–angle loops")
     return b
 
 
@@ -231,7 +236,7 @@ def _actuator_laws(metrics: dict[str, Any], plots: dict[str, Path]) -> list[Bloc
             _law_rows(metrics),
         )
     )
-    b.append(("img", plots["actuator_laws"], "Identified laws over the measured loops"))
+    b += _img(plots, "actuator_laws", "Identified laws over the measured loops")
     return b
 
 
@@ -282,7 +287,7 @@ def _contributions(metrics: dict[str, Any], plots: dict[str, Path]) -> list[Bloc
             + ".",
         )
     )
-    b.append(("img", plots["contributions"], "Contributions, soft vs human hand, per stage"))
+    b += _img(plots, "contributions", "Contributions, soft vs human hand, per stage")
     return b
 
 
@@ -316,7 +321,7 @@ def _correlation(result: AnalysisResult, metrics: dict[str, Any], plots: dict[st
         notes = [f"SF {f} × HF {h}: {n}" for f, d in corr["notes"].items() for h, n in d.items()]
         if notes:
             b.append(("p", "n/a entries: " + "; ".join(notes) + "."))
-        b.append(("img", plots["correlation"], "Correlation matrix and sliding-window correlation"))
+        b += _img(plots, "correlation", "Correlation matrix and sliding-window correlation")
     return b
 
 
@@ -416,7 +421,7 @@ def _efficacy(result: AnalysisResult, metrics: dict[str, Any], plots: dict[str, 
             "paper's Fig. (a) and (b) do, soft and human hand on the normalised time axis.",
         )
     )
-    b.append(("img", plots["efficacy"], "Q_S, Q_B and Q over the trial; bending and distance indexes apart"))
+    b += _img(plots, "efficacy", "Q_S, Q_B and Q over the trial; bending and distance indexes apart")
     return b
 
 

@@ -89,9 +89,13 @@ def test_bad_inputs_are_one_line_errors(tmp_path):
 @pytest.mark.timeout(90)
 def test_generated_human_follows_the_run(tmp_path):
     run = write_synthetic_run(tmp_path / "run", seed=9, duration_s=9.0, rrd=False)
-    proc = softhand("analyze", run, "--generate-human", "--no-rerun")
+    proc = softhand("analyze", run, "--generate-human", "--no-rerun", "--no-plots")
     assert proc.returncode == 0, proc.stderr
     assert (run / "human_generated.csv").exists()
+    # no figure drawn, the rest written as always
+    report = run / "analysis"
+    assert not list(report.glob("*.png")) and "<img" not in (report / "report.html").read_text()
+    assert (report / "series.csv").exists() and (report / "correlation.csv").exists()
     metrics = json.loads((run / "analysis" / "metrics.json").read_text())
     assert metrics["human"]["source"] == "human_generated.csv"
     assert metrics["correlation"]["aligned_stages"] == ["grasp", "hold", "bidirectional", "release"]

@@ -33,5 +33,5 @@ def test_named_steps_show_each_step_on_a_terminal_and_nothing_elsewhere() -> Non
 def test_the_analysis_names_its_steps_in_order(tmp_path) -> None:
     run = write_synthetic_run(tmp_path / "run", seed=1)
     seen: list[str] = []
-    analyze_run(run, on_step=seen.append)
+    analyze_run(run, on_step=seen.append, plots=False)  # the steps, not the figures (drawn elsewhere)
     assert seen == list(STEPS)
