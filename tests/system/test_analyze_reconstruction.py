@@ -67,7 +67,7 @@ def test_reconstructed_run_is_analysed(tmp_path):
         writer.writerows(recon)
     shutil.copy(truth / "events.csv", run / "events.csv")
 
-    proc = softhand("analyze", run, "--generate-human")
+    proc = softhand("analyze", run, "--generate-human", "--no-plots")  # the tables' contract, not the figures
     assert proc.returncode == 0, proc.stderr
     metrics = json.loads((run / "analysis" / "metrics.json").read_text())
     assert metrics["run"]["frames"] == len(rows)
