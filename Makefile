@@ -8,7 +8,7 @@ STAMP := $(VENV)/.installed
 
 WARM := $(VENV)/.warm
 # the compiled loops: numba caches them beside their source and recompiles when a source changes
-KERNELS := kinematics/kernels.py vision/kernels.py vision/learned/refine.py vision/learned/sides.py
+KERNELS := kinematics/kernels.py vision/kernels.py vision/learned/refine.py vision/learned/sides.py sim/raycast.py
 
 $(STAMP): pyproject.toml
 	@echo "softhand: installing into $(VENV) (a few minutes the first time)"

@@ -11,11 +11,10 @@ view that sees the back sees the plain back of the board.
 
 from __future__ import annotations
 
-from functools import lru_cache
-
 import cv2
 import numpy as np
 
+from sim.render import pixel_rays
 from vision.calib import Calibration, View
 from vision.charuco import MARGIN_MM, board_texture
 
@@ -48,21 +47,12 @@ def render_board(
     return image
 
 
-@lru_cache(maxsize=16)
-def _pixel_rays(view: View) -> tuple[np.ndarray, np.ndarray]:
-    """A point (h·w, 3) and unit direction (h·w, 3) of the ray of every pixel of a view, row by row (hand
-    frame, mm), kept per view: undoing the lens distortion of every pixel is most of a frame's time."""
-    w, h = view.size
-    u, v = np.meshgrid(np.arange(w, dtype=float), np.arange(h, dtype=float))
-    return view.rays(np.stack([u.ravel(), v.ravel()], axis=1))
-
-
 def _render_view(
     view: View, board: cv2.aruco.CharucoBoard, rot: np.ndarray, t: np.ndarray, margin_mm: float
 ) -> np.ndarray:
     """One view (h, w, 3) uint8 in flipped-view pixels."""
     w, h = view.size
-    origins, dirs = _pixel_rays(view)
+    origins, dirs = pixel_rays(view)
     normal = rot[:, 2]
     denom = dirs @ normal
     grazing = np.abs(denom) < 1e-9  # rays along the board's plane never meet it

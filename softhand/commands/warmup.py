@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 from kinematics import HandModel
 from kinematics import kernels as kinematics_kernels
+from sim import raycast
 from softhand.progress import step_progress
 from vision import kernels as vision_kernels
 from vision.learned import refine, sides
@@ -62,6 +63,7 @@ TASKS: tuple[Task, ...] = (
     Task("vision kernels", _kernels(vision_kernels)),
     Task("learned tip refinement", _kernels(refine)),
     Task("learned thumb sides", _kernels(sides)),
+    Task("simulated camera", _kernels(raycast)),
     Task("workspace database", _workspace),
 )
 

@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import tomllib
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from kinematics.model import HandConfig, HandModel
 from kinematics.names import FINGERS
-from sim.render import LABEL_MARKER, Bottle, Realism, Renderer
+from sim.render import LABEL_FINGER, LABEL_MARKER, Bottle, Realism, Renderer
 from vision.calib import Calibration, default_calib_path, sim_calib
 from vision.framecode import draw_frame_code, read_frame_code
 
@@ -95,47 +96,94 @@ def test_realism_options_change_the_picture():
     assert np.abs(murky - base).mean() > 3.0
 
 
-def _arc(n: int, bend_rad: float, radius_px: float, squash: float = 1.0) -> np.ndarray:
-    """Points (n, 2) along a circular arc turning by ``bend_rad``, its y squashed (a foreshortened view)."""
-    a = np.linspace(0.0, bend_rad, n)
-    xy = np.stack([radius_px * np.sin(a), radius_px * (1.0 - np.cos(a)) * squash], -1)
-    return xy + 60.0
+def test_a_ball_seen_from_the_side_is_a_cap_over_its_finger():
+    """A straight finger seen from the side: its 7 mm body covers the lower part of its 8 mm ball; seen
+    along it from above, the whole disc shows."""
+    c = sim_calib()
+    res = Renderer(c, realism=Realism.none()).render(HandConfig.zeros(), labels=True)
+    i = FINGERS.index("F1")
+    top, side = res.tips_share["top"][i], res.tips_share["front"][i]
+    assert top > 0.97
+    assert 0.55 < side < 0.85  # a cap: what the finger's body leaves of the disc
+    lab = res.labels["front"]
+    view = c.views["front"]  # F1 nearest to it
+    u, v = view.project(res.pose.tips[i])
+    r = c.marker_radius_mm / view.mm_per_px
+    # above the centre (the tip points up, −z is up in this view) the ball, below it the finger's body
+    assert lab[round(v - 0.6 * r), round(u)] == LABEL_MARKER + i
+    assert lab[round(v + 0.8 * r), round(u)] == LABEL_FINGER + i
 
 
-@pytest.mark.parametrize(
-    "xy",
-    [
-        _arc(15, 1e-9, 1e9),  # straight
-        _arc(15, 1.2, 120.0),  # a bent finger seen square on
-        _arc(15, 1.7, 95.0, squash=0.15),  # seen nearly along its bending plane: a tight turn
-        _arc(38, 2.38, 7.26),  # finely sampled but curving tighter than the radius: the inner side folds
-        _arc(40, 3.0, 60.0, squash=0.2),  # a hairpin: the outline overlaps itself
-        np.repeat([[80.0, 80.0]], 15, axis=0),  # seen end on: every point in one place
-    ],
-    ids=["straight", "bent", "foreshortened", "tight", "hairpin", "end-on"],
-)
-def test_tube_outline_shortcut_fills_the_same_pixels(xy):
-    import cv2
+def test_visible_share_is_the_seen_part_of_the_balls_own_silhouette():
+    c = sim_calib()
+    r = Renderer(c, realism=Realism.none())
+    cfg = HandModel().random_config(np.random.default_rng(11))
+    res = r.render(cfg, labels=True)
+    for name, view in c.views.items():
+        share = res.tips_share[name]
+        assert ((share >= 0) & (share <= 1)).all()
+        assert (res.tips_visible[name] == (share >= 0.5)).all()
+        for i in range(6):
+            seen = np.count_nonzero(res.labels[name] == LABEL_MARKER + i)
+            r_px = c.marker_radius_mm / view.mm_per_px
+            # the seen pixels over a whole disc's: the share, to the disc's rim
+            assert seen / (np.pi * r_px**2) == pytest.approx(share[i], abs=0.06), (name, i)
 
-    from sim.render import _RIM_WIDENING_PX, _fill_tube, _tube_shape, _tube_shapes
 
-    r = 14.6
-    full = np.zeros((260, 260), np.uint8)
-    _fill_tube(full, xy, r, 255, cv2.LINE_8)
-    poly, disks, points = _tube_shape(xy, r)
-    fast = np.zeros_like(full)
-    if poly is not None:
-        cv2.fillPoly(fast, [poly], 255, cv2.LINE_8, 4)
-    for q in disks.tolist():
-        cv2.circle(fast, tuple(q), round(r * 16), 255, -1, cv2.LINE_8, 4)
-    assert len(disks) <= len(points)
-    # every pixel of the full silhouette but a few on its rim: no holes where the outline folds
-    area = np.count_nonzero(full)
-    assert np.count_nonzero(fast[full > 0] == 0) <= 0.005 * area
-    # and beyond it at most the band the outline is widened by, along both sides
-    length = float(np.hypot(*np.diff(xy, axis=0).T).sum())
-    assert np.count_nonzero(full[fast > 0] == 0) <= 2 * length * (_RIM_WIDENING_PX + 0.05) + 0.005 * area
-    # worked out beside another tube, it comes out the same
-    batched = _tube_shapes(np.stack([xy[::-1] * 0.5, xy]), np.array([2.0 * r, r]))[1]
-    for a, b in zip(batched, (poly, disks, points), strict=True):
-        assert (a is None and b is None) or np.array_equal(a, b)
+def test_nearer_fingers_hide_farther_ones_in_true_depth():
+    """In the front view (looking along −y) F1 is nearest and F4 farthest: where their silhouettes overlap
+    the label is the nearer finger's."""
+    c = sim_calib()
+    cfg = HandConfig.from_degrees(theta=(80, 80, 80, 80, 0, 0))
+    res = Renderer(c, realism=Realism.none()).render(cfg, labels=True)
+    view = c.views["front"]
+    lab = res.labels["front"]
+    near, far = FINGERS.index("F1"), FINGERS.index("F4")
+    d_near = view.depth(res.pose.centrelines[near]).mean()
+    d_far = view.depth(res.pose.centrelines[far]).mean()
+    assert d_near < d_far
+    uv = np.round(view.project(res.pose.centrelines[far][5:-2])).astype(int)
+    # the far finger's centreline pixels are mostly the near finger's: it is in front
+    owners = lab[uv[:, 1], uv[:, 0]]
+    assert np.mean((owners == LABEL_FINGER + near) | (owners == LABEL_MARKER + near)) > 0.5
+
+
+@pytest.mark.parametrize("calib_file", ["sim.toml", "sim_pinhole.toml"])
+def test_tips_land_where_the_views_model_projects_them(calib_file):
+    from vision.calib import load_calib
+
+    c = load_calib(default_calib_path().parent / calib_file)
+    res = Renderer(c, realism=Realism.none()).render(HandConfig.from_degrees(theta=(10,) * 6), labels=True)
+    for name, view in c.views.items():
+        uv = view.project(res.pose.tips)
+        assert res.tips_px[name] == pytest.approx(view.to_composite(uv))
+        for i in np.flatnonzero(res.tips_share[name] > 0.9):
+            # the ball's label centroid is its projected centre, to a fraction of a pixel
+            ys, xs = np.nonzero(res.labels[name] == LABEL_MARKER + i)
+            assert np.hypot(xs.mean() - uv[i, 0], ys.mean() - uv[i, 1]) < 0.35, (name, i)
+
+
+def test_no_collar_is_painted_at_the_finger_bases():
+    """Where a finger meets its palm actuator the pixels belong to the finger or the actuator, with the
+    silicone's colour: no dark band the geometry does not have."""
+    c = sim_calib()
+    res = Renderer(c, realism=Realism.none()).render(HandConfig.zeros(), labels=True)
+    view = c.views["left"]
+    for i in range(6):
+        base = res.pose.centrelines[i][1]
+        u, v = np.round(view.project(base)).astype(int)
+        if res.labels["left"][v, u] != LABEL_FINGER + i:
+            continue  # hidden by another part
+        x, y = view.to_composite(np.array([u, v], float)).astype(int)
+        b, g, r = res.image[y, x].astype(int)
+        assert min(b, g, r) > 100 and max(b, g, r) - min(b, g, r) < 40, (FINGERS[i], (b, g, r))
+
+
+def test_varied_lighting_and_tank_background_are_options():
+    c = sim_calib()
+    cfg = HandConfig.zeros()
+    plain = Renderer(c, realism=Realism.none(), seed=1).render(cfg).image.astype(int)
+    lit = Renderer(c, realism=replace(Realism.none(), light_jitter=0.5), seed=1).render(cfg).image.astype(int)
+    tank = Renderer(c, realism=replace(Realism.none(), tank=True), seed=1).render(cfg).image.astype(int)
+    assert np.abs(lit - plain).mean() > 0.3  # the hand lit from elsewhere
+    assert np.abs(tank - plain).mean() > 1.0  # caustics and particles behind it

@@ -1,0 +1,438 @@
+"""Compiled loops of the simulated camera (numba, cached on disk): per-pixel depth testing and shading.
+
+Every pixel of a view has a ray (a point and a unit direction in the hand frame, mm, from the view's camera
+model with its lens distortion: :func:`sim.render.pixel_rays`). :func:`cast_view` tests each primitive of
+the scene against the pixels of its bounding rectangle only, and keeps per pixel the nearest opaque surface
+and the nearest partial one in front of it (by ray distance); :func:`shade_view` shades what was kept
+(the surface point from the pixel's ray) and writes it into the composite frame, mirrored into the view's
+region. Primitives (rows of ``params``, hand frame, mm):
+
+* ``SPHERE``: centre x, y, z, radius (the fingertip balls),
+* ``CAPSULE``: end a x, y, z, end b x, y, z, radius (a piece of a finger's or palm actuator's centreline),
+* ``BOX``: x0, y0, z0, x1, y1, z1 (the palm body, axis-aligned),
+* ``BAND``: centre x, y, radius, z0, z1 (a vertical cylinder's surface between two heights: the bottle's
+  opaque label).
+
+Balls and capsules are small against their distance from the camera, so each is tested through its outline
+in the view (the ends projected by the view's model, lens distortion included, the radius in pixels at each
+end): a pixel's distance ``d`` from the outline's axis gives its coverage ``clamp(½ + r − d, 0, 1)``
+(anti-aliased edges; a partly covered pixel blends the nearer surface over the one behind) and the depth of
+the front surface, the axis' ray distance less ``√(r² − d²)`` (mm). The box and the band are intersected
+ray by ray; the bottle's translucent wall is one more layer (:func:`wall_hit`), blended over what lies
+behind it. ``cache=True`` keeps the machine code beside this file; :func:`warm_up` compiles before a first
+frame. Helpers read arrays by index and are inlined: an array view or a call per pixel cost more than the
+pixel's arithmetic.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+SPHERE = 0
+CAPSULE = 1
+BOX = 2
+BAND = 3
+
+_INF = np.inf
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _box(ox, oy, oz, dx, dy, dz, p):
+    """t of the hit of an axis-aligned box (slab method), inf if missed."""
+    t0, t1 = -_INF, _INF
+    for o, d, lo, hi in ((ox, dx, p[0], p[3]), (oy, dy, p[1], p[4]), (oz, dz, p[2], p[5])):
+        if abs(d) < 1e-12:
+            if o < lo or o > hi:
+                return _INF
+            continue
+        a, b = (lo - o) / d, (hi - o) / d
+        if a > b:
+            a, b = b, a
+        t0, t1 = max(t0, a), min(t1, b)
+    return t0 if t0 <= t1 else _INF
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _cylinder(ox, oy, oz, dx, dy, dz, cx, cy, r, z0, z1):
+    """The nearest t where the ray meets a vertical cylinder's surface between z0 and z1, inf if none."""
+    qx, qy = ox - cx, oy - cy
+    a = dx * dx + dy * dy
+    if a < 1e-12:
+        return _INF
+    b = qx * dx + qy * dy
+    c = qx * qx + qy * qy - r * r
+    h = b * b - a * c
+    if h < 0.0:
+        return _INF
+    sq = math.sqrt(h)
+    for t in ((-b - sq) / a, (-b + sq) / a):
+        z = oz + t * dz
+        if z0 <= z <= z1:
+            return t
+    return _INF
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _keep(i, t, cover, k, tb, ib, te, ie, ae):
+    """Offer pixel ``i`` a surface of primitive ``k`` at ray distance ``t`` covering ``cover`` of it."""
+    if cover >= 1.0:
+        if t < tb[i]:
+            tb[i] = t
+            ib[i] = k
+    elif t < te[i]:
+        te[i] = t
+        ie[i] = k
+        ae[i] = cover
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _cast_round(k, rect, f, r_mm, w, tb, ib, te, ie, ae):
+    """A ball or capsule by its outline in the view (``f``: ends (u, v), (u, v) px, their radii px and ray
+    distances mm, and whether its start cap is drawn): per pixel the distance to the outline's axis gives the coverage (anti-aliased to a
+    pixel) and the depth of the front surface, ``t_axis − √(r² − d²)``. Returns the pixels it covers
+    (coverage ≥ ½)."""
+    au, av, bu, bv, ra, rb, ta, tb_ = f[0], f[1], f[2], f[3], f[4], f[5], f[6], f[7]
+    eu, ev = bu - au, bv - av
+    ee = eu * eu + ev * ev
+    inv = 1.0 / ee if ee > 1e-12 else 0.0
+    rmax = max(ra, rb) + 0.5
+    # a piece that continues a chain leaves its start to the previous piece's end cap: every pixel of a
+    # finger is then tested by one or two pieces, not three
+    start_cap = f[8] > 0.0
+    n_own = 0
+    for y in range(rect[1], rect[3]):
+        pv = y - av
+        for x in range(rect[0], rect[2]):
+            pu = x - au
+            s = (pu * eu + pv * ev) * inv
+            if s < 0.0:
+                if not start_cap:
+                    continue
+                s = 0.0
+            elif s > 1.0:
+                s = 1.0
+            qu, qv = pu - s * eu, pv - s * ev
+            d2 = qu * qu + qv * qv
+            if d2 >= rmax * rmax:
+                continue
+            r = ra + s * (rb - ra)
+            d = math.sqrt(d2)
+            cover = 0.5 + r - d
+            if cover <= 0.0:
+                continue
+            # the surface's depth from the axis: the pixel's offset in mm at the axis' scale
+            dm = d * r_mm / r
+            t = ta + s * (tb_ - ta) - math.sqrt(max(r_mm * r_mm - dm * dm, 0.0))
+            if cover >= 0.5:
+                n_own += 1
+            i = y * w + x  # _keep, written out: a call per pixel costs more than the test
+            if cover >= 1.0:
+                if t < tb[i]:
+                    tb[i] = t
+                    ib[i] = k
+            elif t < te[i]:
+                te[i] = t
+                ie[i] = k
+                ae[i] = cover
+    return n_own
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def cast_view(ro, rd, w, kinds, params, rects, flat, pinhole, tb, ib, te, ie, ae, own):
+    """Depth-test every primitive against the pixels of its rectangle; keep per pixel the nearest opaque
+    surface and the nearest partial one in front of it.
+
+    ``ro``, ``rd`` (h·w, 3) ray points and unit directions, row by row; ``kinds`` (P,) int, ``params``
+    (P, 8) float, ``rects`` (P, 4) int (x0, y0, x1, y1), exclusive ends, clipped to the view); ``flat``
+    (P, 9): a ball's or capsule's outline in the view (:func:`_cast_round`), from the view's camera model
+    at its ends (the balls and tubes are small against their distance: between the ends of a 7 mm piece
+    the outline is straight to well under a pixel). A box or band is cast ray by ray. ``pinhole``: only
+    hits with t > 0 count. Outputs per pixel (h·w,), clean before the call (inf / −1 / inf / −1): base t
+    and primitive ``tb``, ``ib``, edge t, primitive and coverage ``te``, ``ie``, ``ae``; ``own`` (P,) counts
+    each primitive's covered pixels as if nothing else were there.
+    """
+    for k in range(len(kinds)):
+        kind = kinds[k]
+        p = params[k]
+        if kind <= CAPSULE:  # a ball or a capsule
+            r_mm = p[3] if kind == SPHERE else p[6]
+            own[k] = _cast_round(k, rects[k], flat[k], r_mm, w, tb, ib, te, ie, ae)
+            continue
+        n_own = 0
+        for y in range(rects[k, 1], rects[k, 3]):
+            for x in range(rects[k, 0], rects[k, 2]):
+                i = y * w + x
+                ox, oy, oz = ro[i, 0], ro[i, 1], ro[i, 2]
+                dx, dy, dz = rd[i, 0], rd[i, 1], rd[i, 2]
+                if kind == BOX:
+                    t = _box(ox, oy, oz, dx, dy, dz, p)
+                else:
+                    t = _cylinder(ox, oy, oz, dx, dy, dz, p[0], p[1], p[2], p[3], p[4])
+                if t == _INF or (pinhole and t <= 0.0):
+                    continue
+                n_own += 1
+                _keep(i, t, 1.0, k, tb, ib, te, ie, ae)
+        own[k] = n_own
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def wall_hit(ro, rd, rect, w, wall, pinhole, tw):
+    """The bottle's translucent wall: per pixel of ``rect`` the t (h·w,) where the ray first meets its side
+    or its lid (``wall``: centre x, y, radius, z0, z1), inf elsewhere (``tw`` set to inf before)."""
+    cx, cy, r, z0, z1 = wall[0], wall[1], wall[2], wall[3], wall[4]
+    for y in range(rect[1], rect[3]):
+        for x in range(rect[0], rect[2]):
+            i = y * w + x
+            ox, oy, oz = ro[i, 0], ro[i, 1], ro[i, 2]
+            dx, dy, dz = rd[i, 0], rd[i, 1], rd[i, 2]
+            t = _cylinder(ox, oy, oz, dx, dy, dz, cx, cy, r, z0, z1)
+            if abs(dz) > 1e-12:  # the lid, a disc at z1
+                tl = (z1 - oz) / dz
+                px, py = ox + tl * dx - cx, oy + tl * dy - cy
+                if px * px + py * py <= r * r and tl < t and (tl > 0.0 or not pinhole):
+                    t = tl
+            if pinhole and t <= 0.0:
+                continue
+            tw[i] = t
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _normal(kind, params, k, px, py, pz):
+    """The outward unit normal of primitive ``k`` at (or, off its surface, nearest to) the point. Reads
+    ``params`` by index: an array view per pixel costs reference counting."""
+    if kind == SPHERE:
+        nx, ny, nz = px - params[k, 0], py - params[k, 1], pz - params[k, 2]
+    elif kind == CAPSULE:
+        ax, ay, az = params[k, 0], params[k, 1], params[k, 2]
+        bax, bay, baz = params[k, 3] - ax, params[k, 4] - ay, params[k, 5] - az
+        baba = bax * bax + bay * bay + baz * baz
+        s = ((px - ax) * bax + (py - ay) * bay + (pz - az) * baz) / max(baba, 1e-12)
+        s = min(max(s, 0.0), 1.0)
+        nx, ny, nz = px - ax - s * bax, py - ay - s * bay, pz - az - s * baz
+    elif kind == BOX:
+        # the face whose plane the point is nearest to
+        ex = min(abs(px - params[k, 0]), abs(px - params[k, 3]))
+        ey = min(abs(py - params[k, 1]), abs(py - params[k, 4]))
+        ez = min(abs(pz - params[k, 2]), abs(pz - params[k, 5]))
+        mid_x, mid_y, mid_z = (
+            0.5 * (params[k, 0] + params[k, 3]),
+            0.5 * (params[k, 1] + params[k, 4]),
+            0.5 * (params[k, 2] + params[k, 5]),
+        )
+        nx = ny = nz = 0.0
+        if ex <= ey and ex <= ez:
+            nx = 1.0 if px > mid_x else -1.0
+        elif ey <= ez:
+            ny = 1.0 if py > mid_y else -1.0
+        else:
+            nz = 1.0 if pz > mid_z else -1.0
+    else:
+        nx, ny, nz = px - params[k, 0], py - params[k, 1], 0.0
+    n = math.sqrt(nx * nx + ny * ny + nz * nz)
+    if n < 1e-12:
+        return 0.0, 0.0, 1.0
+    return nx / n, ny / n, nz / n
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _shade(kinds, params, k, materials, mi, t, ox, oy, oz, dx, dy, dz, light):
+    """Lambert with ambient light plus a Blinn highlight of primitive ``k`` (material row ``mi``) where the
+    ray meets it at ``t``: (B, G, R) floats."""
+    px, py, pz = ox + t * dx, oy + t * dy, oz + t * dz
+    nx, ny, nz = _normal(kinds[k], params, k, px, py, pz)
+    if nx * dx + ny * dy + nz * dz > 0.0:  # seen from inside (a band's far side): light its inside
+        nx, ny, nz = -nx, -ny, -nz
+    lx, ly, lz = light[0], light[1], light[2]
+    lam = max(0.0, nx * lx + ny * ly + nz * lz)
+    hx, hy, hz = lx - dx, ly - dy, lz - dz
+    hn = math.sqrt(hx * hx + hy * hy + hz * hz)
+    spec = 0.0
+    gloss = materials[mi, 3]
+    if hn > 1e-12 and gloss > 0.0:
+        c = max(0.0, (nx * hx + ny * hy + nz * hz) / hn)
+        c2 = c * c
+        c8 = c2 * c2
+        c8 = c8 * c8
+        spec = gloss * 255.0 * c8 * c8 * c8  # c²⁴: a tight highlight
+    g = light[3] + light[4] * lam
+    return materials[mi, 0] * g + spec, materials[mi, 1] * g + spec, materials[mi, 2] * g + spec
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _byte(v):
+    return 0 if v < 0.0 else (255 if v > 255.0 else int(v + 0.5))
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def shade_view(
+    ro,
+    rd,
+    w,
+    h,
+    kinds,
+    params,
+    materials,
+    labels,
+    tb,
+    ib,
+    te,
+    ie,
+    ae,
+    tw,
+    wall_rgba,
+    wall_label,
+    light,
+    canvas,
+    flip_x,
+    flip_y,
+    lab,
+    box,
+):
+    """Shade what :func:`cast_view` kept and write it into ``canvas`` (h, w, 3) uint8 (the view's region of
+    the composite frame, mirrored by ``flip_x``/``flip_y``), and the labels ``lab`` (h, w) uint8 in
+    flipped-view pixels. ``materials`` (M, 4): albedo B, G, R and gloss, per primitive's row of ``labels``
+    (P, 2) (label value, material index); ``wall_rgba`` (4,): the wall's tint B, G, R and opacity, ``wall_label`` its label;
+    ``light`` (5,): unit direction to the light (hand frame), ambient and diffuse gains. Pixels that show
+    nothing keep the canvas's background. Only the pixels of ``box`` (x0, y0, x1, y1), which holds every
+    rectangle cast, are looked at, and their buffers are reset after (inf / −1) for the next frame."""
+    a_wall = wall_rgba[3]
+    for y in range(box[1], box[3]):
+        cy = h - 1 - y if flip_y else y
+        for x in range(box[0], box[2]):
+            i = y * w + x
+            k, e = ib[i], ie[i]
+            has_edge = e >= 0 and te[i] < tb[i]
+            front = te[i] if has_edge else tb[i]
+            wall = tw[i] < front
+            if k < 0 and not has_edge and not wall:
+                continue
+            cx = w - 1 - x if flip_x else x
+            ox, oy, oz = ro[i, 0], ro[i, 1], ro[i, 2]
+            dx, dy, dz = rd[i, 0], rd[i, 1], rd[i, 2]
+            if k >= 0:
+                c0, c1, c2 = _shade(
+                    kinds, params, k, materials, labels[k, 1], tb[i], ox, oy, oz, dx, dy, dz, light
+                )
+                lab[y, x] = labels[k, 0]
+            else:
+                c0, c1, c2 = float(canvas[cy, cx, 0]), float(canvas[cy, cx, 1]), float(canvas[cy, cx, 2])
+            if has_edge:
+                e0, e1, e2 = _shade(
+                    kinds, params, e, materials, labels[e, 1], te[i], ox, oy, oz, dx, dy, dz, light
+                )
+                a = ae[i]
+                c0, c1, c2 = a * e0 + (1.0 - a) * c0, a * e1 + (1.0 - a) * c1, a * e2 + (1.0 - a) * c2
+                if a >= 0.5:
+                    lab[y, x] = labels[e, 0]
+            if wall:
+                c0 = a_wall * wall_rgba[0] + (1.0 - a_wall) * c0
+                c1 = a_wall * wall_rgba[1] + (1.0 - a_wall) * c1
+                c2 = a_wall * wall_rgba[2] + (1.0 - a_wall) * c2
+                lab[y, x] = wall_label
+            canvas[cy, cx, 0] = _byte(c0)
+            canvas[cy, cx, 1] = _byte(c1)
+            canvas[cy, cx, 2] = _byte(c2)
+    reset(w, box, tb, ib, te, ie, tw)
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def reset(w, box, tb, ib, te, ie, tw):
+    """Clear the buffers (h·w,) of ``box`` (x0, y0, x1, y1): no hit there."""
+    for y in range(box[1], box[3]):
+        for x in range(box[0], box[2]):
+            i = y * w + x
+            tb[i] = _INF
+            te[i] = _INF
+            tw[i] = _INF
+            ib[i] = -1
+            ie[i] = -1
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def count_labels(lab, rects, values, out):
+    """Per rectangle ``rects`` (K, 4) (x0, y0, x1, y1), the pixels of ``lab`` (h, w) equal to ``values``
+    (K,): how much of each ball is seen."""
+    for k in range(len(values)):
+        n = 0
+        v = values[k]
+        for y in range(rects[k, 1], rects[k, 3]):
+            for x in range(rects[k, 0], rects[k, 2]):
+                if lab[y, x] == v:
+                    n += 1
+        out[k] = n
+
+
+def warm_up() -> None:
+    """Compile (or load from the cache) every kernel now, on a tiny scene, instead of on the first frame."""
+    w = h = 8
+    u, v = np.meshgrid(np.arange(w, dtype=float), np.arange(h, dtype=float))
+    ro = np.stack([u.ravel() - 4.0, v.ravel() - 4.0, np.full(w * h, -50.0)], axis=1)
+    rd = np.repeat(np.array([[0.0, 0.0, 1.0]]), w * h, axis=0)
+    kinds = np.array([SPHERE, CAPSULE, BOX, BAND], np.int64)
+    params = np.array(
+        [
+            [0.0, 0.0, 0.0, 2.0, 0, 0, 0, 0],
+            [-3.0, 0.0, 1.0, 3.0, 0.0, 1.0, 1.0, 0],
+            [-1.0, -1.0, 2.0, 1.0, 1.0, 3.0, 0, 0],
+            [0.0, 0.0, 2.0, -5.0, 5.0, 0, 0, 0],
+        ]
+    )
+    rects = np.array([[0, 0, w, h]] * 4, np.int64)
+    tb, ib = np.full(w * h, np.inf), np.full(w * h, -1, np.int64)
+    te, ie, ae = np.full(w * h, np.inf), np.full(w * h, -1, np.int64), np.zeros(w * h)
+    own = np.zeros(4, np.int64)
+    flat = np.array(
+        [[4.0, 4.0, 4.0, 4.0, 2.0, 2.0, 50.0, 50.0, 1.0], [1.0, 4.0, 7.0, 4.0, 1.0, 1.0, 51.0, 51.0, 0.0]]
+    )
+    flat = np.vstack([flat, np.zeros((2, 9))])
+    for pinhole in (False, True):
+        cast_view(ro, rd, w, kinds, params, rects, flat, pinhole, tb, ib, te, ie, ae, own)
+        tw = np.full(w * h, np.inf)
+        wall_hit(ro, rd, rects[0], w, np.array([0.0, 0.0, 3.0, -5.0, 5.0]), pinhole, tw)
+    canvas = np.zeros((h + 2, w + 2, 3), np.uint8)[1:-1, 1:-1]  # a region of a frame, as in use
+    lab = np.zeros((h, w), np.uint8)
+    materials = np.ones((2, 4)) * 100.0
+    labels = np.array([[11, 0], [1, 1], [20, 1], [22, 1]], np.int64)
+    light = np.array([0.0, 0.0, -1.0, 0.5, 0.5])
+    shade_view(
+        ro,
+        rd,
+        w,
+        h,
+        kinds,
+        params,
+        materials,
+        labels,
+        tb,
+        ib,
+        te,
+        ie,
+        ae,
+        tw,
+        np.array([150.0, 140.0, 120.0, 0.35]),
+        21,
+        light,
+        canvas,
+        True,
+        False,
+        lab,
+        rects[0],
+    )
+    count_labels(lab, rects[:1], np.array([11], np.int64), np.zeros(1, np.int64))
+
+
+__all__ = [
+    "BAND",
+    "BOX",
+    "CAPSULE",
+    "SPHERE",
+    "cast_view",
+    "count_labels",
+    "reset",
+    "shade_view",
+    "wall_hit",
+    "warm_up",
+]

@@ -1,0 +1,215 @@
+"""The simulated tank's contents for one frame as ray-casting primitives (:mod:`sim.raycast`), and where each
+lands in a view.
+
+:func:`hand_scene` turns a hand pose (and a bottle) into primitive rows: one sphere per fingertip ball
+(``marker_radius_mm``, centred on the finger's end), one capsule per piece of each finger's centreline (the
+finger's own radius) and of each palm actuator's (10 mm), the palm body as a box, and the bottle's opaque
+label as a cylinder band; the translucent wall is kept apart. Nothing else: what the geometry and
+calib.toml do not define is not drawn. :func:`view_rects` bounds every primitive in a view's pixels through
+the view's own camera model, so the kernels test a primitive against the rays that can meet it only.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from kinematics.model import HandModel, HandPose
+from sim.raycast import BAND, BOX, CAPSULE, SPHERE
+
+#: Label values of the per-view label images (see :class:`sim.render.RenderResult`).
+LABEL_BACKGROUND = 0
+LABEL_FINGER = 1  # + finger index (1..6): finger body
+LABEL_MARKER = 11  # + finger index (11..16): fingertip ball
+LABEL_PALM = 20
+LABEL_BOTTLE = 21
+LABEL_BOTTLE_LABEL = 22
+
+#: Material rows (:func:`materials`): the balls, the finger bodies, the palm actuators, the palm body, the
+#: bottle's label.
+MAT_BALL, MAT_BODY, MAT_ACTUATOR, MAT_PALM, MAT_LABEL = range(5)
+PALM_RADIUS_MM = 10.0
+#: Pixels added around every bounding rectangle: lens distortion and the anti-aliased rim.
+RECT_MARGIN_PX = 2.5
+
+
+@dataclass
+class Scene:
+    """One frame's primitives: ``kinds`` (P,), ``params`` (P, 8) mm, ``labels`` (P, 2) (label, material);
+    ``hull`` (Q, 3) mm the points that bound them, ``hull_of`` (P, 2) each primitive's slice [a, b) of
+    ``hull`` and ``pad_mm`` (P,) how far beyond its points it reaches; ``balls`` (6,) the rows of the
+    fingertip balls; ``wall`` (5,) the bottle's wall (centre x, y, radius, z0, z1) or None."""
+
+    kinds: np.ndarray
+    params: np.ndarray
+    labels: np.ndarray
+    hull: np.ndarray
+    hull_of: np.ndarray
+    pad_mm: np.ndarray
+    balls: np.ndarray
+    wall: np.ndarray | None
+    chained: np.ndarray
+
+
+def materials(body_bgr: np.ndarray, ball_bgr: np.ndarray) -> np.ndarray:
+    """The material table (5, 4): albedo B, G, R (0..255) and gloss (share of a white highlight)."""
+    return np.array(
+        [
+            [*ball_bgr, 0.35],  # the balls: glossy plastic
+            [*body_bgr, 0.12],  # silicone
+            [*(body_bgr * 0.85), 0.10],
+            [*(body_bgr * 0.72), 0.05],
+            [40.0, 90.0, 170.0, 0.05],  # the bottle's label (BGR)
+        ]
+    )
+
+
+def _ring(cx: float, cy: float, r: float, z: float, n: int = 16) -> np.ndarray:
+    a = np.linspace(0.0, 2.0 * np.pi, n, endpoint=False)
+    return np.stack([cx + r * np.cos(a), cy + r * np.sin(a), np.full(n, z)], axis=1)
+
+
+def hand_scene(model: HandModel, pose: HandPose, marker_radius_mm: float, bottle=None) -> Scene:
+    """The primitives of a hand pose (and ``bottle``, a :class:`sim.render.Bottle`), hand frame, mm."""
+    radii = np.array([g.radius_mm for g in model.geometry.fingers])  # (6,)
+    nf, n, _ = pose.centrelines.shape
+    npalm = pose.palm_centrelines.shape[0]
+    rows: list[np.ndarray] = []
+    kinds: list[np.ndarray] = []
+    labels: list[np.ndarray] = []
+    # balls: centre, radius
+    balls = np.zeros((nf, 8))
+    balls[:, :3], balls[:, 3] = pose.tips, marker_radius_mm
+    rows.append(balls)
+    kinds.append(np.full(nf, SPHERE))
+    labels.append(np.stack([11 + np.arange(nf), np.full(nf, MAT_BALL)], axis=1))
+    # capsules along the centrelines: fingers then palm actuators
+    for lines, rad, lab, mat in (
+        (pose.centrelines, np.repeat(radii, n - 1), np.repeat(1 + np.arange(nf), n - 1), MAT_BODY),
+        (
+            pose.palm_centrelines,
+            np.full(npalm * (n - 1), PALM_RADIUS_MM),
+            np.full(npalm * (n - 1), LABEL_PALM),
+            MAT_ACTUATOR,
+        ),
+    ):
+        caps = np.zeros((len(rad), 8))
+        caps[:, :3] = lines[:, :-1].reshape(-1, 3)
+        caps[:, 3:6] = lines[:, 1:].reshape(-1, 3)
+        caps[:, 6] = rad
+        rows.append(caps)
+        kinds.append(np.full(len(rad), CAPSULE))
+        labels.append(np.stack([lab, np.full(len(rad), mat)], axis=1))
+    b = model.geometry.body
+    box = np.array(
+        [[-b.thickness_mm / 2, -b.width_mm / 2, 0.0, b.thickness_mm / 2, b.width_mm / 2, b.height_mm, 0, 0]]
+    )
+    rows.append(box)
+    kinds.append(np.array([BOX]))
+    labels.append(np.array([[LABEL_PALM, MAT_PALM]]))
+    hull = [pose.tips, pose.centrelines.reshape(-1, 3), pose.palm_centrelines.reshape(-1, 3)]
+    corners = np.array([[x, y, z] for x in box[0, [0, 3]] for y in box[0, [1, 4]] for z in box[0, [2, 5]]])
+    hull.append(corners)
+    wall = None
+    if bottle is not None:
+        cx, cy = bottle.centre_mm
+        z0, z1 = bottle.label_z_mm
+        rows.append(np.array([[cx, cy, bottle.radius_mm, z0, z1, 0, 0, 0]]))
+        kinds.append(np.array([BAND]))
+        labels.append(np.array([[LABEL_BOTTLE_LABEL, MAT_LABEL]]))
+        hull.append(np.vstack([_ring(cx, cy, bottle.radius_mm, z) for z in (z0, z1)]))
+        wall = np.array([cx, cy, bottle.radius_mm, *bottle.z_range_mm])
+    # each primitive's hull points: a ball its centre, a capsule its two ends, the box its corners
+    i_fing = nf + np.arange(nf)[:, None] * n + np.arange(n - 1)[None]
+    i_palm = nf + nf * n + np.arange(npalm)[:, None] * n + np.arange(n - 1)[None]
+    starts = np.concatenate([np.arange(nf), i_fing.ravel(), i_palm.ravel()])
+    stops = np.concatenate([np.arange(nf) + 1, i_fing.ravel() + 2, i_palm.ravel() + 2])
+    q = nf + nf * n + npalm * n
+    starts, stops = np.append(starts, q), np.append(stops, q + 8)
+    pad = np.concatenate([balls[:, 3], rows[1][:, 6], rows[2][:, 6], [0.0]])
+    if bottle is not None:
+        starts, stops = np.append(starts, q + 8), np.append(stops, q + 8 + 32)
+        pad = np.append(pad, bottle.radius_mm * (1.0 - np.cos(np.pi / 16)))
+    chained = np.zeros(len(pad), bool)
+    first = np.zeros((nf + npalm, n - 1), bool)
+    first[:, 1:] = True
+    chained[nf : nf + (nf + npalm) * (n - 1)] = first.ravel()
+    return Scene(
+        np.concatenate(kinds).astype(np.int64),
+        np.vstack(rows),
+        np.vstack(labels).astype(np.int64),
+        np.vstack(hull),
+        np.stack([starts, stops], axis=1),
+        pad,
+        np.arange(nf),
+        wall,
+        chained,
+    )
+
+
+def view_rects(view, points_uv: np.ndarray, scale: np.ndarray, scene: Scene) -> np.ndarray:
+    """The bounding rectangles (P, 4) int64 (x0, y0, x1, y1; ends exclusive, clipped to the view) of the
+    scene's primitives in a view: ``points_uv`` (Q, 2) the hull's pixels and ``scale`` (Q,) mm per pixel
+    there (``view.project``, ``view.mm_per_px_at``)."""
+    w, h = view.size
+    # each primitive's slice [a, b) of the hull reduced at once: reduceat over the interleaved (a, b)
+    # pairs gives every slice at the even places (a row appended, as b may be the end)
+    idx = scene.hull_of.ravel()
+    uv = np.vstack([np.where(np.isfinite(points_uv), points_uv, np.nan), [[np.nan, np.nan]]])
+    lo = np.minimum.reduceat(uv, idx, axis=0)[::2]
+    hi = np.maximum.reduceat(uv, idx, axis=0)[::2]
+    s = np.minimum.reduceat(np.append(scale, np.inf), idx)[::2]
+    pad = scene.pad_mm / np.maximum(s, 1e-9) * 1.05 + RECT_MARGIN_PX
+    rect = np.empty((len(idx) // 2, 4), np.int64)
+    bad = ~np.all(np.isfinite(lo) & np.isfinite(hi), axis=1)
+    lo = np.nan_to_num(lo, nan=0.0)
+    hi = np.nan_to_num(hi, nan=-1.0)
+    rect[:, 0] = np.clip(np.floor(lo[:, 0] - pad), 0, w)
+    rect[:, 1] = np.clip(np.floor(lo[:, 1] - pad), 0, h)
+    rect[:, 2] = np.clip(np.ceil(hi[:, 0] + pad) + 1, 0, w)
+    rect[:, 3] = np.clip(np.ceil(hi[:, 1] + pad) + 1, 0, h)
+    rect[bad] = 0
+    return rect
+
+
+def outlines(view, points_uv: np.ndarray, scene: Scene) -> np.ndarray:
+    """Per primitive (P, 9): a ball's or capsule's outline in a view, its ends (u, v), (u, v) px, its
+    radius px at each end, the ray distance mm of each end and 1 where its start cap is drawn (``view.distance``: the depth along an
+    orthographic view's parallel rays). The radius in pixels is measured through the view's own model,
+    lens distortion included: the pixel distance to the point ``radius`` mm away across the line of sight.
+    Rows of the other primitives are zero. ``points_uv`` (Q, 2): ``view.project(scene.hull)``."""
+    a, b = scene.hull_of[:, 0], scene.hull_of[:, 1] - 1
+    round_ = np.flatnonzero(scene.kinds <= CAPSULE)
+    out = np.zeros((len(a), 9))
+    ends = np.concatenate([a[round_], b[round_]])
+    r = np.concatenate([scene.pad_mm[round_]] * 2)
+    pts = scene.hull[ends]
+    side = pts + r[:, None] * view.u_vec  # across the line of sight (the camera's x axis)
+    across = np.hypot(*(view.project(side) - points_uv[ends]).T)
+    m = len(round_)
+    out[round_, 0:2] = points_uv[a[round_]]
+    out[round_, 2:4] = points_uv[b[round_]]
+    out[round_, 4] = across[:m]
+    out[round_, 5] = across[m:]
+    dist = view.distance(pts)
+    out[round_, 6] = dist[:m]
+    out[round_, 7] = dist[m:]
+    out[round_, 8] = ~scene.chained[round_]
+    out[~np.isfinite(out).all(axis=1)] = 0.0
+    return out
+
+
+__all__ = [
+    "LABEL_BACKGROUND",
+    "LABEL_BOTTLE",
+    "LABEL_BOTTLE_LABEL",
+    "LABEL_FINGER",
+    "LABEL_MARKER",
+    "LABEL_PALM",
+    "Scene",
+    "hand_scene",
+    "materials",
+    "outlines",
+    "view_rects",
+]
