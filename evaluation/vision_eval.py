@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from evaluation.ball_rates import BallRates
 from evaluation.conditions import HARD_REALISM
 from evaluation.figures import stats
 from evaluation.scoring import MaskScorer
@@ -130,6 +131,7 @@ def evaluate(
     det = make_detector(detector, finger_labels=True) if learned else make_detector(detector)
     recon = Reconstructor(calib, model, database, detector=det)
     scorer = MaskScorer(renderer) if learned else None
+    balls = BallRates(calib)
     rng = np.random.default_rng(seed)
     errors = _Errors()
     started = time.perf_counter()
@@ -141,6 +143,7 @@ def evaluate(
         if scorer is not None:
             scorer.add(truth, result.detections)
         errors.add(result, config, truth.pose)
+        balls.add(truth, result.detections)
         if on_frame is not None:
             on_frame(k)
     seconds = time.perf_counter() - started
@@ -153,5 +156,6 @@ def evaluate(
         "detector": detector,
         **errors.report(frames),
         "segmentation_iou": scorer.report() if scorer is not None else None,
+        "ball_detection_by_visible_share": balls.report(),
         "seconds": seconds,
     }

@@ -27,7 +27,7 @@ from skimage.morphology import skeletonize
 
 from kinematics.slope import wrap_line_angle
 from vision.calib import ViewCalib
-from vision.kernels import annulus_pixels, directions_kernel, local_axis_kernel, trace_kernel
+from vision.kernels import annulus_pixels, directions_kernel, geodesic_kernel, local_axis_kernel, trace_kernel
 
 
 @dataclass(frozen=True)
@@ -288,11 +288,15 @@ def thumb_component(
     finger_radius_px: float,
     length_px: float,
 ) -> tuple[np.ndarray, np.ndarray] | None:
-    """The thumb's silhouette in a y–z view: the body component leaving the tip ball at ``exit_angle``.
+    """The thumb's silhouette in a y–z view: the body pixels leaving the tip ball at ``exit_angle``,
+    within the thumb's own length of the ball.
 
-    The dark collar at its base cuts the thumb off the palm actuator, so the component is the thumb alone
-    unless a long finger crosses it (its area then exceeds one thumb's and None is returned). Returns the
-    component mask (crop) and the crop's offset (2,) px.
+    Nothing marks where a thumb meets its palm actuator (both are silicone of one colour, and the tubes run
+    into each other), so the component is cut by path length: the body pixels reachable from the seed by a
+    path through the body no longer than the thumb's length less its radius (:func:`geodesic_kernel`;
+    a path from the seed runs along the thumb, so this stops short of its base and of the actuator). A long
+    finger crossing the thumb makes the area exceed one thumb's, and None is returned. Returns the component
+    mask (crop) and the crop's offset (2,) px.
     """
     h, w = body.shape
     reach = int(np.ceil(length_px + 2 * finger_radius_px))
@@ -305,15 +309,17 @@ def thumb_component(
     sy = round(v + seed_r * np.sin(exit_angle)) - y0
     if not (0 <= sx < crop.shape[1] and 0 <= sy < crop.shape[0]) or not crop[sy, sx]:
         return None
-    # flood the component from the seed; its bounding box is all the thinning has to look at
-    mask = np.zeros((crop.shape[0] + 2, crop.shape[1] + 2), np.uint8)
-    flags = 8 | cv2.FLOODFILL_MASK_ONLY | (1 << 8)
-    area, _, _, (bx, by, bw, bh) = cv2.floodFill(crop, mask, (int(sx), int(sy)), 1, 0, 0, flags)
-    if area > 1.5 * 2 * finger_radius_px * length_px:
+    reached = np.zeros_like(crop)
+    limit = max(2.0 * finger_radius_px, length_px - seed_r - finger_radius_px)
+    area = geodesic_kernel(crop, int(sx), int(sy), limit, reached)
+    if area == 0 or area > 1.5 * 2 * finger_radius_px * length_px:
         return None
-    # one pixel of background around it, so the thinning sees the component's own outline at the edges
-    comp = mask[by : by + bh + 2, bx : bx + bw + 2].astype(bool)
-    return comp, np.array([x0 + bx - 1, y0 + by - 1], float)
+    # its bounding box, with one pixel of background around it, so the thinning sees the component's own
+    # outline at the edges
+    bx, by, bw, bh = cv2.boundingRect(reached)
+    padded = np.zeros((bh + 2, bw + 2), bool)
+    padded[1:-1, 1:-1] = reached[by : by + bh, bx : bx + bw] > 0
+    return padded, np.array([x0 + bx - 1, y0 + by - 1], float)
 
 
 def thumb_slope_from_component(
@@ -328,7 +334,7 @@ def thumb_slope_from_component(
     (``skimage.morphology.skeletonize``), the stretch the ball hides filled in from the tip, one
     total-least-squares line (``cv2.fitLine``); with the number of skeleton points used.
 
-    The visible centreline ends short of the base (the collar hides it), so on a strongly bent thumb
+    The component ends short of the base (:func:`thumb_component` cuts it there), so on a strongly bent thumb
     this line turns a few degrees away from the full centreline's that the slope database holds.
     """
     skel = skeletonize(comp)

@@ -320,7 +320,8 @@ def disk_candidates(
                 out.order.append((seed, 1.0, float(area)))
                 continue
             out.order.append(len(out.blobs))
-            out.blobs.append((contour.reshape(-1, 2).astype(float), float(area), False, [seed]))
+            points = contour.reshape(-1, 2).astype(float)
+            out.blobs.append((points, float(area), False, [seed, *cap_seeds(seed, radius)]))
             continue
         # several balls in one blob: circles of the known radius (Hough) and distance-transform peaks
         blob = np.zeros((h + 4, w + 4), np.uint8)
@@ -330,11 +331,34 @@ def disk_candidates(
             if all(np.hypot(*(p - q)) > 0.4 * radius for q in seeds):  # one fit per ball, not per seed
                 seeds.append(p)
         shift = np.array([x - 2, y - 2], float)
+        if MERGED_CAP_SEEDS:
+            # a ball behind another shows as a cap of the same colour: starts around each seed as well
+            seeds = seeds + [q for p in seeds for q in cap_seeds(p, radius)]
         out.order.append(len(out.blobs))
         out.blobs.append(
             (contour.reshape(-1, 2).astype(float), float(area), True, [p + shift for p in seeds])
         )
     return out
+
+
+#: Where :func:`cap_seeds` starts extra fits around a partly seen ball's centroid: offsets in radii, and
+#: directions (evenly spread).
+CAP_SEED_OFFSETS = (0.45, 0.8)
+CAP_SEED_DIRECTIONS = 6
+MERGED_CAP_SEEDS = True
+
+
+def cap_seeds(centroid: np.ndarray, radius: float) -> list[np.ndarray]:
+    """Extra starting centres (2,) px for the fixed-radius fit of a partly seen ball.
+
+    A ball its own finger or a neighbour covers shows as a cap: its centroid lies well inside the visible
+    part (3 mm, about 0.4 radii, for a cap of 55–60 % of the disc, 0.6 radii at 30 %), and a fit started
+    there can settle on the cut edge instead of the arc. Fits started around it, at
+    :data:`CAP_SEED_OFFSETS` radii in :data:`CAP_SEED_DIRECTIONS` directions, include one near the true
+    centre; the blob keeps the fit that follows most of its circle (:func:`finish_disks`)."""
+    a = np.linspace(0.0, 2.0 * np.pi, CAP_SEED_DIRECTIONS, endpoint=False)
+    ring = np.stack([np.cos(a), np.sin(a)], axis=1)
+    return [centroid + f * radius * d for f in CAP_SEED_OFFSETS for d in ring]
 
 
 def finish_disks(
@@ -359,6 +383,9 @@ def finish_disks(
                 continue
             fits.append((c, support))
         k += len(seeds)
+        if not merged and fits:
+            # one ball's blob: its seeds are starts of one fit (cap_seeds), the best-supported wins
+            fits = [max(fits, key=lambda f: f[1])]
         found.append([(c, support, area / len(fits)) for c, support in fits])
     out: list[tuple[np.ndarray, float, float]] = []
     for o in cands.order:

@@ -8,6 +8,7 @@ most of the frame's budget, and here they are loops over the items themselves:
   (:func:`vision.boundary.local_axes`; the pixels' angles are one vectorised ``np.arctan2`` between the
   two, ten times cheaper than atan2 pixel by pixel),
 * a thumb followed from its tip through circles of growing radius (:func:`vision.boundary.trace_finger`),
+* the part of a body component within a path length of a seed (:func:`vision.boundary.thumb_component`),
 * the robust fixed-radius circle fits of the tip balls (:func:`vision.detect.fit_disks`),
 * a 3D candidate's supporting views (:meth:`vision.transmit.Transmitter._support`),
 * the intersection of the views' planes into a 3D direction (:func:`vision.boundary.combine_directions_many`).
@@ -569,6 +570,46 @@ def directions_kernel(
     return out_d, out_ok, out_cond
 
 
+@njit(cache=True, nogil=True)
+def geodesic_kernel(mask, sx, sy, limit, out):
+    """The pixels of ``mask`` (h, w) uint8 reachable from (``sx``, ``sy``) through set pixels by a path no
+    longer than ``limit`` px, into ``out`` (h, w) uint8 (0 before the call); returns their count.
+
+    Breadth-first in layers that alternate 4- and 8-connected steps (the octagonal distance): a layer
+    reaches 1 px further along the axes and about 1.12 px along the diagonals, within about 11 % of the
+    Euclidean path length in any direction, where 8-connected steps alone undercount diagonals by 29 %.
+    """
+    h, w = mask.shape
+    if not (0 <= sx < w and 0 <= sy < h) or mask[sy, sx] == 0:
+        return 0
+    qx = np.empty(h * w, np.int64)
+    qy = np.empty(h * w, np.int64)
+    qx[0], qy[0] = sx, sy
+    out[sy, sx] = 1
+    head, tail, n = 0, 1, 1
+    layer = 0
+    while head < tail and layer < limit:
+        diagonal = layer % 2 == 1
+        end = tail
+        while head < end:
+            x, y = qx[head], qy[head]
+            head += 1
+            for dy in range(-1, 2):
+                for dx in range(-1, 2):
+                    if dx == 0 and dy == 0:
+                        continue
+                    if not diagonal and dx != 0 and dy != 0:
+                        continue
+                    xx, yy = x + dx, y + dy
+                    if 0 <= xx < w and 0 <= yy < h and mask[yy, xx] != 0 and out[yy, xx] == 0:
+                        out[yy, xx] = 1
+                        qx[tail], qy[tail] = xx, yy
+                        tail += 1
+                        n += 1
+        layer += 1
+    return n
+
+
 def warm_up() -> None:
     """Compile (or load from the cache) every kernel now, on a tiny input, instead of on the first frame."""
     body = np.zeros((64, 64), np.bool_)
@@ -589,3 +630,4 @@ def warm_up() -> None:
     eye = np.eye(3)
     d2 = np.array([[1.0, 0.0], [0.0, 1.0], [0.6, 0.8]])
     directions_kernel(d2, eye[[0, 0, 1]], eye[[1, 2, 2]], eye[[2, 1, 0]], np.ones(3), np.array([0, 3]), 0.07)
+    geodesic_kernel(body.astype(np.uint8), 40, 32, 10.0, np.zeros((64, 64), np.uint8))

@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from evaluation.ball_rates import ball_rate_lines
 from evaluation.vision_eval import RECONSTRUCTED, evaluate
 from kinematics import HandModel
 from softhand.progress import frame_progress
@@ -181,6 +182,7 @@ def _eval(args: argparse.Namespace) -> int:
     print(f"  palm angles          {_fmt(report['palm_error_deg'], '°')}")
     print(f"  fingertip            {_fmt(report['tip_error_mm'], 'mm')}")
     print(f"  thumb slope α        {_fmt(report['thumb_slope_error_deg'], '°')}")
+    print("\n".join(ball_rate_lines(report["ball_detection_by_visible_share"])))
     for f, s in report["per_finger"].items():
         print(
             f"  {f}: ok {100 * s['ok_rate']:.1f} %, θ {_fmt(s['bending_error_deg'], '°')}, tip {_fmt(s['tip_error_mm'], 'mm')}"
@@ -223,6 +225,8 @@ def _side_by_side(a: dict[str, Any], b: dict[str, Any], cond: str) -> None:
             f"{100 * sa['ok_rate']:.1f} %, {_fmt(sa['bending_error_deg'], '°').split(',')[0]}",
             f"{100 * sb['ok_rate']:.1f} %, {_fmt(sb['bending_error_deg'], '°').split(',')[0]}",
         )
+    for r in (a, b):
+        print(f"  {r['detector']}:" + "\n".join(ball_rate_lines(r["ball_detection_by_visible_share"]))[1:])
     iou = b.get("segmentation_iou")
     if iou:
         vals = ", ".join(f"{k} {v:.3f}" if v is not None else f"{k} n/a" for k, v in iou.items())

@@ -122,3 +122,46 @@ def test_outline_offset_is_how_far_whole_balls_outlines_lie_outside_the_fit_circ
     assert outline_offset(points, centres, fit_r, np.array([1.0, 1.0, 0.5, 0.4])) == 0.0
     assert median_offset([0.6, 0.7]) == 0.0
     assert median_offset([0.6, 0.7, 5.0, 4.0]) == 1.5  # clipped
+
+
+@pytest.mark.parametrize("share", [0.35, 0.45, 0.6])
+def test_a_cap_of_a_ball_is_fitted_from_its_arc(share):
+    """A ball whose lower part a finger covers (a cap cut by a straight edge) is found at its centre: the
+    fit does not stay at the cap's centroid, which lies well inside the visible part."""
+    r = 16.7  # px: an 8 mm ball at 0.48 mm/px
+    # the chord's distance from the centre that leaves ``share`` of the disc (a circular segment's area)
+    ds = np.linspace(-r, r, 4001)
+    seg = (r * r * np.arccos(ds / r) - ds * np.sqrt(r * r - ds * ds)) / (np.pi * r * r)
+    cut = float(ds[np.argmin(np.abs(seg - share))])
+    mask = np.zeros((90, 90), np.uint8)
+    centre = np.array([45.3, 40.6])
+    cv2.circle(
+        mask, (round(centre[0] * 16), round(centre[1] * 16)), round((r + 0.5) * 16), 255, -1, cv2.LINE_8, 4
+    )
+    mask[int(np.ceil(centre[1] + cut)) :] = 0  # the finger's body below the chord
+    ys, xs = np.nonzero(mask)
+    assert np.hypot(xs.mean() - centre[0], ys.mean() - centre[1]) > 0.3 * r * (1 - share)  # a real cap
+    found = find_disks(mask, r + 0.5)
+    assert len(found) == 1
+    assert np.hypot(*(found[0][0] - centre)) < 1.0
+
+
+def test_caps_on_rendered_frames_are_found_by_visible_share():
+    """On frames of the ray-cast camera, balls showing 30 % or more of their disc are found at their centre
+    (within 1 mm at the ball), in every bin of visible share."""
+    from evaluation.ball_rates import BallRates
+
+    c = sim_calib()
+    r = Renderer(c, seed=9)
+    det = ColourDetector()
+    rates = BallRates(c)
+    rng = np.random.default_rng(5)
+    for _ in range(6):
+        res = r.render(HandModel().random_config(rng))
+        rates.add(res, det.detect(res.image, c))
+    report = rates.report()
+    assert report["≥ 90 %"]["balls"] > 20 and report["50–90 %"]["balls"] > 40
+    assert report["≥ 90 %"]["rate"] >= 0.97
+    assert report["50–90 %"]["rate"] >= 0.93
+    if report["30–50 %"]["balls"] >= 10:
+        assert report["30–50 %"]["rate"] >= 0.8
