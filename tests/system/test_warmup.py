@@ -14,7 +14,13 @@ import sys
 
 import pytest
 
-KERNELS = ("kinematics kernels", "vision kernels", "learned tip refinement", "learned thumb sides")
+KERNELS = (
+    "kinematics kernels",
+    "vision kernels",
+    "learned tip refinement",
+    "learned thumb sides",
+    "simulated camera",
+)
 
 
 def warm_up(cache) -> dict:
