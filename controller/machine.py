@@ -18,7 +18,7 @@ import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -27,18 +27,20 @@ from controller.control import ChannelController
 from controller.cycle import Actuation, ControlCycle, Notice
 from controller.errors import ControllerError
 from controller.events import EventBus, RunnerState
-from controller.online import OnlineReconstruction
+from controller.finish import finish_run
 from controller.player import ProgramPlayer
 from controller.program import Action
-from controller.recorder import Recorder
 from controller.safety import Trip
-from controller.summary import ground_truth, read_summary, run_figures
 from controller.sync import SampleHistory
 from controller.timing import LoopTiming
 from controller.trial import ChannelControl, Trial
 from hal.config import RigConfig
 from kinematics.names import CHANNELS
 from vision.frame_record import FrameRecord
+
+if TYPE_CHECKING:  # annotations only: the loop's own process records and sees no camera (start-up time)
+    from controller.online import OnlineReconstruction
+    from controller.recorder import Recorder
 
 N = len(CHANNELS)
 ACTIVE_STATES = (RunnerState.RUNNING, RunnerState.PAUSED)
@@ -52,12 +54,15 @@ TRIAL_STATES = (RunnerState.RUNNING, RunnerState.PAUSED, RunnerState.ARMED)
 class MachineSettings:
     """``rate_hz`` of the loop; ``sample_every``: publish every n-th cycle as a Sample event;
     ``trigger_fps``: pulse the rig's trigger at this rate while running; ``truth``: ground truth for the
-    summary from the frames' outcomes (simulator)."""
+    summary from the frames' outcomes (simulator). ``hand_off``: where a finished trial's folder is closed
+    instead of here, ``hand_off(state, fault_reason, t_end_s, stats)`` (the loop's own process hands it
+    to the process that records, :mod:`controller.loop_proc`)."""
 
     rate_hz: float
     sample_every: int = 1
     trigger_fps: float | None = None
     truth: Callable[[list[FrameRecord]], dict[str, Any]] | None = None
+    hand_off: Callable[[RunnerState, str | None, float, dict[str, Any]], None] | None = None
 
 
 def channel_controller(config: RigConfig, trial: Trial | None = None) -> ChannelController:
@@ -95,6 +100,8 @@ class StateMachine:
         self.program: list[Action] = []
         self.player = ProgramPlayer([])
         self.manual: np.ndarray | None = None  # IDLE's manual setpoints (9,) kPa; None: vented
+        self._last_event_s: float | None = None  # the time of the last event (see _ordered)
+        self._last_event_base: int | None = None
         self.pause_requested = False
         self.recorder: Recorder | None = None
         self.run_dir: Path | None = None
@@ -211,32 +218,30 @@ class StateMachine:
         recorder, online, state = self.recorder, self.online, self.state
         assert recorder is not None
         t_end = (self.clock() - self.t0_ns) / 1e9
+        self.recorder = None
+        if self.settings.hand_off is not None:
+            self.settings.hand_off(state, self.fault_reason, t_end, stats)
+            self.finished.set()
+            return
+        fault_reason = self.fault_reason
 
         def finish() -> None:
             try:
-                camera = truth = None
-                if online is not None:
-                    online.deactivate()
-                    camera = online.stats
-                    if self.settings.truth is not None:
-                        truth = ground_truth(self.settings.truth, list(online.outcomes))
-                figures = run_figures(
+                self.summary = finish_run(
+                    recorder,
+                    online,
+                    self.settings.truth,
                     state=state,
-                    fault_reason=self.fault_reason,
-                    duration_s=t_end,
+                    fault_reason=fault_reason,
+                    t_end_s=t_end,
                     rate_hz=self.settings.rate_hz,
                     stats=stats,
-                    camera=camera,
-                    ground_truth=truth,
                 )
-                recorder.close(figures)
-                self.summary = read_summary(recorder.run_dir)
             finally:
                 self.finished.set()
 
         self.finisher = threading.Thread(target=finish, name="controller-finish", daemon=True)
         self.finisher.start()
-        self.recorder = None
 
     # -- one control cycle -----------------------------------------------------------------------------
     def cycle_started(self, now: int) -> None:
@@ -253,16 +258,18 @@ class StateMachine:
         target = self._target(t_s, reading.kpa)
         if reading.trip is not None and self.state is not RunnerState.FAULT:
             self.trip(reading.trip)
-        vented = self.state not in ACTIVE_STATES and not (
-            self.state is RunnerState.IDLE and self.manual is not None
-        )
-        act = self.io.actuate(target, reading.measured, dt, regulate=running, vented=vented)
+        act = self.io.actuate(target, reading.measured, dt, regulate=running, vented=not self.pressurised())
         self.notify(act.notices)
         if act.trip is not None:
             self.trip(act.trip)
         if running and self._trigger_every and self.cycle_index % self._trigger_every == 0:
             self.notify(self.io.pulse_trigger())
         self._record(now, t_s, running, reading.measured, act, stats)
+
+    def pressurised(self) -> bool:
+        """Whether the rig is meant to hold pressure now: a trial running or paused, or IDLE's manual
+        setpoints (every other state keeps it vented)."""
+        return self.state in ACTIVE_STATES or (self.state is RunnerState.IDLE and self.manual is not None)
 
     def _target(self, t_s: float, p: np.ndarray | None) -> np.ndarray:
         """This cycle's target setpoints (9,) kPa: the program's, IDLE's manual ones, or zero."""
@@ -325,20 +332,27 @@ class StateMachine:
             self.start_finisher(stats())
 
     # -- faults and venting --------------------------------------------------------------------------
-    def trip(self, trip: Trip) -> None:
-        """Vent in this cycle, latch FAULT."""
+    def trip(self, trip: Trip, announced: bool = False) -> None:
+        """Vent in this cycle, latch FAULT (``announced``: its Fault event is already published)."""
+        # stamped when it was detected: on a lost link the vent's own attempts (every path is tried, each
+        # waiting out the link's budget) would otherwise add their time to the fault's
+        detected_s = self.now_s(real=True)
         self.vent()
-        self.enter_fault(trip)
+        self.enter_fault(trip, announced, detected_s)
 
-    def enter_fault(self, trip: Trip) -> None:
+    def enter_fault(self, trip: Trip, announced: bool = False, detected_s: float | None = None) -> None:
+        """Latch FAULT: one Fault event, one log line and one events.csv row per fault; nothing while it
+        stays latched. ``detected_s``: when it was seen (default now)."""
         if self.state is RunnerState.FAULT:
             return
         was_in_trial = self.state in TRIAL_STATES
+        self.io.withhold_watchdog()  # retries and reconnections must not feed it (docs/safety.md)
         self.fault_reason = trip.reason
-        # the moment it was detected (and the vent sent), not the start of the cycle that saw it: a read
-        # that waited out the link's timeout shows its wait here
-        t_s = self.now_s(real=True)
-        self.bus.publish(ev.Fault(t_s, trip.reason, trip.channel))
+        # the moment it was detected, not the start of the cycle that saw it: a read that waited out the
+        # link's timeout shows its wait here
+        t_s = self._ordered(self.now_s(real=True) if detected_s is None else detected_s)
+        if not announced:
+            self.bus.publish(ev.Fault(t_s, trip.reason, trip.channel))
         if self.recorder is not None:
             self.recorder.event(t_s, "fault", trip.channel or "runner", trip.reason)
         self.set_state(RunnerState.FAULT, trip.reason)
@@ -366,13 +380,22 @@ class StateMachine:
         if state is previous:
             return
         self.state = state
-        t_s = self.now_s()
+        t_s = self._ordered(self.now_s())
         self.bus.publish(ev.StateChanged(t_s, state, previous, reason))
         if self.recorder is not None:
             self.recorder.event(t_s, "state", state.value, reason)
 
+    def _ordered(self, t_s: float) -> float:
+        """``t_s``, or the last event's time if that is later: a fault is stamped when it was detected,
+        inside its cycle, and what the cycle does after it happened after it (events.csv in time order)."""
+        base = self.t0_ns if self.state in ACTIVE_STATES or self.recorder is not None else self.loop_t0_ns
+        if self._last_event_s is not None and self._last_event_base == base:
+            t_s = max(t_s, self._last_event_s)
+        self._last_event_s, self._last_event_base = t_s, base
+        return t_s
+
     def log(self, level: str, message: str) -> None:
-        t_s = self.now_s()
+        t_s = self._ordered(self.now_s())
         self.bus.publish(ev.Log(t_s, level, message))
         if self.recorder is not None and level in ("info", "warning"):
             self.recorder.event(t_s, "info", "log", message)

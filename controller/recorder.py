@@ -1,9 +1,13 @@
 """The run folder of one trial: ``trial.rrd``, ``samples.csv``, ``frames.csv``, ``events.csv``, ``summary.json``.
 
 The control loop and the reconstruction worker only enqueue (:meth:`Recorder.sample`, :meth:`frame`,
-:meth:`event`); a writer thread appends the rows and logs to rerun every ``flush_interval_s`` and flushes
-both, so a crash (even SIGKILL) loses at most the last interval (frames: at most the reorder window).
-``summary.json`` is written when the folder opens (``"complete": false``) and rewritten when it closes.
+:meth:`event`); a writer thread appends the rows and logs to rerun twice per ``flush_interval_s`` and
+flushes both, so a crash (even SIGKILL) loses at most ``flush_interval_s`` (the other half of it covers the
+cycle in flight and the batch being written; frames: at most the reorder window). ``summary.json`` is
+written when the folder opens (``"complete": false``), again once the trial's clock is known (``clock``:
+its time zero on the machine's monotonic clock, so another process's log lines up with ``time_s`` even
+after a crash) and when it closes. A recording cut by a crash has no footer: ``analysis.recovery``
+repairs it with rerun's own tool when the folder is next opened.
 
 frames.csv rows are written in frame order: a frame announced with :meth:`Recorder.expect` (the online
 reconstruction does so when it takes a frame) holds back the rows of later frames until its own record
@@ -41,11 +45,14 @@ from typing import Any
 import numpy as np
 import rerun as rr
 
+from analysis.recovery import lock_as_writer
 from controller.events import RunnerState
 from controller.summary import build_summary
 from controller.summary import write_summary as write_summary_file
+from hal.raw_stream import FOLDER as RAW_FOLDER
+from hal.raw_stream import RawStreamWriter
 from kinematics.names import CHANNELS
-from vision.frame_record import FrameRecord, frame_row, frames_table
+from vision.frame_record import FrameRecord, frame_outcome, frame_row, frames_table
 from vision.rerun_log import FrameLogger, open_recording
 
 APPLICATION_ID = "softhand"
@@ -69,13 +76,18 @@ class _Counts:
     samples: int = 0
     frames: int = 0
     reconstructed: int = 0
+    dropped: int = 0  # never reconstructed: the reconstruction was busy
+    failed: int = 0  # reconstructed with no pose (or no usable image)
     events: int = 0
 
 
 class Recorder:
     """Writes one run folder. ``calib`` (a :class:`vision.calib.Calibration`) places the detections in the
     recording; ``image_every`` logs every n-th camera image (0: none); a frame waits at most
-    ``reorder_window_s`` (and behind at most ``reorder_max`` held rows) for an earlier expected one."""
+    ``reorder_window_s`` (and behind at most ``reorder_max`` held rows) for an earlier expected one.
+    ``flush_interval_s`` is the promise, s: a crash loses at most that much of the samples and events
+    (the writer flushes every half of it); ``live_url`` (a live viewer's ``rerun+http://.../proxy``) gets
+    the recording as it is written, beside trial.rrd."""
 
     def __init__(
         self,
@@ -89,6 +101,7 @@ class Recorder:
         rrd: bool = True,
         reorder_window_s: float = 2.0,
         reorder_max: int = 256,
+        live_url: str | None = None,
     ) -> None:
         self.run_dir = Path(run_dir)
         self.trial = trial
@@ -103,9 +116,12 @@ class Recorder:
         self.faults: list[dict[str, Any]] = []
         self.extra: dict[str, Any] = {}
         self._rrd = rrd
+        self.live_url = live_url  # a live viewer's gRPC address: the recording streams there too
         self._samples: collections.deque = collections.deque()
         self._frames: collections.deque = collections.deque()
         self._events: collections.deque = collections.deque()
+        self._raw: collections.deque = collections.deque()  # (frame, time_s, jpeg bytes)
+        self._raw_writer: RawStreamWriter | None = None
         self._stop = threading.Event()
         self._lock = threading.Lock()
         self._thread: threading.Thread | None = None
@@ -120,6 +136,8 @@ class Recorder:
         self._expected: set[int] = set()
         self._held: list[tuple[int, int, FrameRecord, np.ndarray | None, float]] = []
         self._tie = itertools.count()
+        # the trial's time zero on time.monotonic_ns(), as the records show it (writer thread only reads)
+        self._t0 = _TimeZero()
 
     # -- lifecycle --------------------------------------------------------------------------------
     def open(self) -> Recorder:
@@ -129,6 +147,9 @@ class Recorder:
         self._files = {
             k: (self.run_dir / f"{k}.csv").open("wb", buffering=0) for k in ("samples", "frames", "events")
         }
+        # held until close (or the process's end, however it ends): a live folder is told from a crashed
+        # one, and analysis.recovery never repairs a recording still being written
+        lock_as_writer(self._files["samples"])
         self._buffers = {k: io.StringIO() for k in self._files}
         self._writers = {k: csv.writer(b, lineterminator="\n") for k, b in self._buffers.items()}
         self._writers["frames"] = frames_table(self._buffers["frames"])
@@ -139,7 +160,7 @@ class Recorder:
             (self.run_dir / "trial.toml").write_text(self.trial.text, encoding="utf-8")
         if self._rrd:
             self.rec = open_recording(
-                self.run_dir / "trial.rrd", APPLICATION_ID, self.recording_id, self.calib
+                self.run_dir / "trial.rrd", APPLICATION_ID, self.recording_id, self.calib, self.live_url
             )
             self._frame_logger = FrameLogger(self.rec, self.calib, image_every=self.image_every)
         self.write_summary(complete=False)
@@ -159,22 +180,28 @@ class Recorder:
         self._drain(final=True)
         if summary:
             self.extra.update(summary)
-        for f in self._files.values():
-            f.close()
+        if self._raw_writer is not None:
+            self._raw_writer.close()
         if self.rec is not None:
             self.rec.flush(timeout_sec=10.0)
             self.rec.disconnect()
         self.write_summary(complete=True)
+        # last: closing samples.csv lets go of the writer's lock, once the footer and summary are written
+        for f in self._files.values():
+            f.close()
 
     # -- producers (any thread, never block) --------------------------------------------------------
     def sample(
         self, cycle: int, t_s: float, state: RunnerState, sp: np.ndarray, p: np.ndarray, out: np.ndarray
     ) -> None:
+        self._t0.seen(t_s)
         self._samples.append((cycle, t_s, state, sp, p, out))
 
     def event(self, t_s: float, kind: str, name: str, detail: str = "") -> None:
         if kind not in EVENT_KINDS:
             raise ValueError(f"event kind {kind!r} is not one of {', '.join(EVENT_KINDS)}")
+        if kind == "state":  # stamped with the time they happen (a step's event carries its plan's)
+            self._t0.seen(t_s)
         if kind == "fault":
             self.faults.append({"time_s": round(t_s, 6), "reason": detail or name})
         self._events.append((t_s, kind, name, detail))
@@ -188,11 +215,16 @@ class Recorder:
         """Record one frame; ``image`` (H, W, 3) BGR, logged to the recording when given."""
         self._frames.append((record, image, time.monotonic()))
 
+    def raw_frame(self, frame: int, time_s: float, jpeg: bytes) -> None:
+        """Keep one camera frame as it arrived (``camera/``, hal.raw_stream): every frame, dropped or not."""
+        self._raw.append((frame, time_s, jpeg))
+
     # -- the writer thread ---------------------------------------------------------------------------
     def _run(self) -> None:
-        # a fixed schedule, counted from the start: the drain's own time does not stretch the period, so a
-        # crash loses at most one interval (a late drain skips to the next slot instead of bunching up)
-        period = self.flush_interval_s
+        # a fixed schedule, counted from the start: the drain's own time does not stretch the period (a late
+        # drain skips to the next slot instead of bunching up). Half the promise: a kill just before a flush
+        # loses that period, the cycle in flight and the batch being written
+        period = self.flush_interval_s / 2
         start = time.monotonic()
         while not self._stop.wait(max(next_flush(start, period, time.monotonic()) - time.monotonic(), 0.0)):
             self._drain()
@@ -202,6 +234,13 @@ class Recorder:
             samples = _pop_all(self._samples)
             events = _pop_all(self._events)
             frames = self._release(_pop_all(self._frames), final)
+            raw = _pop_all(self._raw)
+            if raw:
+                if self._raw_writer is None:  # made with the first frame: a run without a camera has none
+                    self._raw_writer = RawStreamWriter(self.run_dir / RAW_FOLDER, _calib_text(self.calib))
+                for frame, t_s, jpeg in raw:
+                    self._raw_writer.write(frame, t_s, jpeg)
+                self._raw_writer.flush()  # the stream before the tables that name its frames
             if not (samples or events or frames):
                 return
             # the tables first, and in the files, before rerun gets the same batch: a crash between the
@@ -217,8 +256,10 @@ class Recorder:
                 if self._frame_logger is not None:
                     for record, image in frames:
                         self._frame_logger.log(record, image)
-                # hand the batch to rerun's file sink now (non-blocking), so a crash loses one interval
+                # hand the batch to rerun's file sink now (non-blocking), so a crash loses half an interval
                 self.rec.flush(timeout_sec=0.0)
+            if not final and self._t0.news():
+                self.write_summary(complete=False)  # the clock, so a crash leaves it in the folder
 
     def _release(
         self, arrived: list[tuple[FrameRecord, np.ndarray | None, float]], final: bool
@@ -310,10 +351,13 @@ class Recorder:
     def _write_frame_row(self, record: FrameRecord) -> None:
         self._writers["frames"].writerow(frame_row(record))
         self.counts.frames += 1
-        self.counts.reconstructed += int(record.ok)
+        outcome = frame_outcome(record.ok, record.failure)
+        setattr(self.counts, outcome, getattr(self.counts, outcome) + 1)
 
     # -- summary -------------------------------------------------------------------------------------
     def write_summary(self, complete: bool) -> None:
+        if self._t0.ns is not None:
+            self.extra["clock"] = self._t0.summary()
         summary = build_summary(
             complete=complete,
             application_id=APPLICATION_ID,
@@ -326,6 +370,45 @@ class Recorder:
             extra=self.extra,
         )
         write_summary_file(self.run_dir, summary)
+
+
+class _TimeZero:
+    """The trial's time zero on ``time.monotonic_ns()`` (the machine's one clock), from the records: each
+    record made at ``t_s`` and handed over now says time zero is at most ``now - t_s``; the least of those
+    is late only by the time from a record's making to its hand-over (the state change at the start is
+    handed over in the same cycle, so well under a millisecond as a rule). Any thread."""
+
+    #: a later, smaller bound is written to summary.json only when it is this much earlier, ns
+    SIGNIFICANT_NS = 1_000_000
+
+    def __init__(self) -> None:
+        self.ns: int | None = None
+        self._written: int | None = None
+
+    def seen(self, t_s: float) -> None:
+        bound = time.monotonic_ns() - round(t_s * 1e9)
+        if self.ns is None or bound < self.ns:  # a race between two threads keeps a valid bound either way
+            self.ns = bound
+
+    def news(self) -> bool:
+        """Whether the bound is new or has moved by a significant amount since the last call said so."""
+        ns = self.ns
+        if ns is None or (self._written is not None and self._written - ns < self.SIGNIFICANT_NS):
+            return False
+        self._written = ns
+        return True
+
+    def summary(self) -> dict[str, Any]:
+        return {"source": "time.monotonic_ns", "time_zero_ns": self.ns}
+
+
+def _calib_text(calib: Any) -> str | None:
+    """The text of the calibration file in force, for ``camera/calib.toml`` (None without one on disk)."""
+    path = Path(getattr(calib, "source", "") or "")
+    try:
+        return path.read_text(encoding="utf-8") if path.is_file() else None
+    except OSError:
+        return None
 
 
 def next_flush(start: float, period: float, now: float) -> float:

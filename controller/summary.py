@@ -2,8 +2,9 @@
 
 The recorder writes it when the run folder opens (``"complete": false``) and again when it closes, with
 the figures of the run (:func:`run_figures`: final state, loop timing, link, camera, ground truth) the
-runner hands it. Keys (DESIGN.md "Files"): ``complete, application_id, recording_id, started, trial, rig,
-versions, counts, reconstruction_rate, faults``, then the run's figures.
+runner hands it. Keys (docs/run-folder.md): ``complete`` (the file is final), ``outcome`` (what became of
+the trial: running, done, aborted, fault, not started), ``application_id, recording_id, started, trial,
+rig, versions, counts, reconstruction_rate, faults``, then the run's figures.
 """
 
 from __future__ import annotations
@@ -23,8 +24,18 @@ from controller.trial import Trial
 from hal.config import RigConfig
 
 FILENAME = "summary.json"
+#: The rows of a run folder: ``frames`` = ``reconstructed`` + ``dropped`` + ``failed``.
+COUNT_KEYS = ("samples", "frames", "reconstructed", "dropped", "failed", "events")
 #: The runner's stats that go into the summary's ``loop``.
-LOOP_KEYS = ("cycles", "late_cycles", "overruns", "within_1ms", "lateness_p99_ms")
+LOOP_KEYS = (
+    "cycles",
+    "late_cycles",
+    "overruns",
+    "within_1ms",
+    "lateness_p99_ms",
+    "worst_gap_ms",
+    "own_process",
+)
 
 
 def build_summary(
@@ -41,16 +52,19 @@ def build_summary(
 ) -> dict[str, Any]:
     """The summary of one run folder. ``started_wall``: ``time.time()`` at opening; ``trial`` a
     :class:`controller.trial.Trial` (or None), ``rig`` a :class:`hal.RigConfig` (or None); ``counts`` the
-    rows written (samples, frames, reconstructed, events); ``extra`` the run's figures, merged last."""
+    rows written (samples, frames, and of the frames: reconstructed, dropped because the reconstruction was
+    busy, failed with no pose; events); ``extra`` the run's figures, merged last."""
     return {
+        # the file is final (the folder was closed), whatever became of the trial: that is `outcome`
         "complete": complete,
+        "outcome": extra.get("final_state") or ("unknown" if complete else "running"),
         "application_id": application_id,
         "recording_id": recording_id,
         "started": time.strftime("%Y-%m-%dT%H:%M:%S%z", time.localtime(started_wall)),
         "trial": trial.metadata() if trial is not None else None,
         "rig": rig_snapshot(rig),
         "versions": versions(),
-        "counts": {k: counts[k] for k in ("samples", "frames", "reconstructed", "events")},
+        "counts": {k: counts.get(k, 0) for k in COUNT_KEYS},
         "reconstruction_rate": (counts["reconstructed"] / counts["frames"] if counts["frames"] else None),
         "faults": list(faults),
         **extra,
@@ -86,7 +100,7 @@ def run_figures(
         "fault_reason": fault_reason,
         "duration_s": duration_s,
         "rate_hz": rate_hz,
-        "loop": {k: stats[k] for k in LOOP_KEYS},
+        "loop": {k: stats.get(k) for k in LOOP_KEYS},
         "link": stats["link"],
         "camera": camera_figures(camera, duration_s) if camera is not None else None,
     }
@@ -96,7 +110,8 @@ def run_figures(
 
 
 def camera_figures(s: Any, duration_s: float) -> dict[str, Any]:
-    """Frames, drops, success rate, stalls, fps and frame-to-pose latency (ms) of an
+    """Frames, drops (the reconstruction was busy), failures (no pose), success rate (of the frames
+    attempted), stalls, fps and frame-to-pose latency (ms) of an
     :class:`controller.online.OnlineStats`."""
     lat = np.array(s.latencies_ms) if s.latencies_ms else np.zeros(0)
     attempted = s.frames - s.dropped
@@ -105,6 +120,7 @@ def camera_figures(s: Any, duration_s: float) -> dict[str, Any]:
         "reconstructed": s.reconstructed,
         "dropped_frames": s.dropped,
         "attempted": attempted,
+        "failed_frames": attempted - s.reconstructed,
         "success_rate": s.reconstructed / attempted if attempted > 0 else None,
         "stalls": s.stalls,
         "errors": s.errors[:5],

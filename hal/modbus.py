@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import logging
 import select
+import socket
 import time
 from collections.abc import Callable
 from typing import Any
@@ -59,6 +60,9 @@ class ModbusLink(OwnedLink):
         # 3.5 character times of 11 bits at the line's rate (the RTU inter-frame gap), at least 2 ms
         baud = transport.baud if transport.kind == "modbus-rtu" else 0
         self._quiet_s = max(0.002, 3.5 * 11 / baud) if baud else 0.002
+        #: ``(address, count)`` of input registers the first connection reads before the device
+        #: watchdog is armed (:meth:`hal.link.OwnedLink._warm_up`); set by the rig from its map
+        self.warm_read: tuple[int, int] | None = None
         if _PYMODBUS_LOG.level == logging.NOTSET:
             _PYMODBUS_LOG.setLevel(logging.CRITICAL)
 
@@ -144,15 +148,30 @@ class ModbusLink(OwnedLink):
                 stopbits=t.stopbits,
                 **common,
             )
-        # The link decides when a connection is dead, not pymodbus' no-response counter.
+        # The link decides when a connection is dead, not pymodbus' no-response counter. pymodbus 3.16's
+        # setter changes only the counter's reset value: until a first reply, the counter it starts
+        # with (retries + 3 = 3) still closes the connection after 4 timeouts (a slow start looked like
+        # a dead device: "No response received ... CLOSING CONNECTION"), so the counter is set too.
         client.set_max_no_responses(1 << 30)
+        transaction = getattr(client, "transaction", None)
+        if transaction is not None and hasattr(transaction, "count_until_disconnect"):
+            transaction.count_until_disconnect = 1 << 30
         return client
 
     def _open_transport(self) -> None:
         client = self._make_client()
+        t = self.transport
+        if isinstance(client, ModbusTcpClient):
+            # the socket made here, not in client.connect(), which logs the reason and returns False:
+            # the fault names it (refused, reset, unreachable)
+            try:
+                client.socket = socket.create_connection((t.host, t.port), timeout=t.timeout_s)
+            except OSError as exc:
+                client.close()
+                raise ConnectionException(str(exc) or type(exc).__name__) from None
         if not client.connect():
             client.close()
-            raise ConnectionException(f"cannot connect to {self.transport.describe()}")
+            raise ConnectionException(f"cannot connect to {t.describe()}")
         self._client = client
 
     def _close_transport(self) -> None:
@@ -165,11 +184,16 @@ class ModbusLink(OwnedLink):
     def _is_open(self) -> bool:
         return self._client is not None
 
+    def _warm_up(self) -> None:
+        if self.warm_read is not None:
+            self.read_input_now(*self.warm_read)
+
     def _cannot_connect(self, exc: BaseException) -> tuple[str, str]:
         where = self.transport.describe()
+        reason = str(exc).removeprefix("Modbus Error: ").removeprefix("[Connection] ")
         return (
-            f"cannot connect to {where}",
-            f"cannot connect to {where}: check that the device (or `softhand sim`) "
+            f"cannot connect to {where} ({reason})",
+            f"cannot connect to {where} ({reason}): check that the device (or `softhand sim`) "
             "is running and the address in rig.toml",
         )
 

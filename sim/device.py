@@ -47,7 +47,9 @@ class SimRigDevice:
         self.trip_ns: int | None = None
         self.last_write_ns = clock()
         self.vent_coil = False
+        self.t0_ns = self.plant.t_ns  # power-up: the valve board's READ counts its t_ms from here
         self.trigger_pulses = 0
+        self.trigger_width_ms: float | None = None  # the width the last pulse asked for (TRIG <ms>)
         self.writes = 0
         self._holding: dict[int, int] = {}
         self._coils: dict[int, bool] = {}
@@ -57,11 +59,24 @@ class SimRigDevice:
                 for k in range(c.width):
                     self._sp_addr[c.setpoint_register + k] = i
                     self._holding[c.setpoint_register + k] = 0
+        # the channels with an input register: their indexes, the physical range each register holds
+        read = [(i, c) for i, c in enumerate(config.channels) if c.pressure_register is not None]
+        ranges = np.array([_clip_range(c) for _, c in read], dtype=float).reshape(-1, 2)
+        self._inputs = ([i for i, _ in read], ranges[:, 0], ranges[:, 1], [c for _, c in read])
         self._latest = self.plant.state()
+        #: Called after every valid write (the simulated rig's app wakes its idle ticker with it).
+        self.on_change: Callable[[], None] | None = None
 
     # -- time ---------------------------------------------------------------------------------------
     def sync(self) -> TrueState:
         """Advance the plant to now, apply faults and the watchdog; returns the true state."""
+        self.advance()
+        self._latest = self.plant.state()
+        return self._latest
+
+    def advance(self) -> None:
+        """What :meth:`sync` does, without building the true state (a request that only needs the
+        registers: the Modbus servers' hook)."""
         now = self.clock()
         p = self.plant
         p.stuck[:] = False
@@ -71,17 +86,24 @@ class SimRigDevice:
         for f in self.faults.peek("leak"):
             p.leak[CHANNELS.index(f.params["channel"])] = True
         p.pump_failed = bool(self.faults.peek("pump_failure"))
-        if self.watchdog_ms and not self.tripped and now - self.last_write_ns > self.watchdog_ms * 1_000_000:
+        if not self.tripped and self.faults.peek("device_trip") and self.faults.take("device_trip"):
+            self._trip(max(now, p.t_ns))  # the injected trip: as if the watchdog expired now
+        deadline = self.watchdog_deadline_ns()
+        if deadline is not None and now > deadline:
             # the trip happened at the deadline, not when we noticed it
-            deadline = self.last_write_ns + self.watchdog_ms * 1_000_000
             p.advance_to(max(deadline, p.t_ns))
             self._trip(deadline)
         p.advance_to(now)
-        self._latest = p.state()
-        return self._latest
+
+    def watchdog_deadline_ns(self) -> int | None:
+        """When the watchdog trips if no valid write comes first (monotonic ns); None when off or tripped."""
+        if not self.watchdog_ms or self.tripped:
+            return None
+        return self.last_write_ns + self.watchdog_ms * 1_000_000
 
     def latest(self) -> TrueState:
-        """The last true state computed (thread-safe to read: a fresh immutable object each sync)."""
+        """The last true state :meth:`sync` computed (thread-safe to read: a fresh immutable object each
+        sync)."""
         return self._latest
 
     def _trip(self, t_ns: int) -> None:
@@ -102,6 +124,8 @@ class SimRigDevice:
     def _fed(self) -> None:
         self.last_write_ns = self.clock()
         self.writes += 1
+        if self.on_change is not None:
+            self.on_change()
 
     # -- physical-level operations (the valve board and the twin use these) --------------------------
     def set_setpoints(self, kpa: np.ndarray) -> None:
@@ -137,8 +161,9 @@ class SimRigDevice:
             self.plant.vent(self.vent_coil)
         self._fed()
 
-    def pulse_trigger(self) -> None:
+    def pulse_trigger(self, width_ms: float | None = None) -> None:
         self.trigger_pulses += 1
+        self.trigger_width_ms = width_ms
         self._fed()
 
     def status_word(self) -> int:
@@ -146,7 +171,7 @@ class SimRigDevice:
         word = 0
         if self.tripped:
             word |= 1 << s.watchdog_tripped
-        if bool(self.plant.relief_open.any()):
+        if bool(self.plant.relief_open.any()) or self.faults.peek("relief_open"):
             word |= 1 << s.relief_open
         if self.plant.pump_on and not self.plant.pump_failed:
             word |= 1 << s.pump_on
@@ -156,12 +181,10 @@ class SimRigDevice:
     def input_words(self) -> dict[int, int]:
         """Every declared input register's current word."""
         out: dict[int, int] = {}
-        measured = self.plant.measured
-        for i, c in enumerate(self.config.channels):
-            if c.pressure_register is None:
-                continue
-            raw_lo, raw_hi = _clip_range(c)
-            value = float(np.clip(measured[i], raw_lo, raw_hi))
+        index, lo, hi, channels = self._inputs
+        # one clip for all channels (a reading beyond the register's range saturates, as an ADC does)
+        values = np.minimum(np.maximum(self.plant.measured[index], lo), hi).tolist()
+        for value, c in zip(values, channels, strict=True):
             for k, w in enumerate(encode(value, c.data_type, c.scale, c.offset, c.word_order)):
                 out[c.pressure_register + k] = w
         if self.config.status.register is not None:
@@ -231,6 +254,7 @@ class SimRigDevice:
             "writes": self.writes,
             "vent_coil": self.vent_coil,
             "trigger_pulses": self.trigger_pulses,
+            "trigger_width_ms": self.trigger_width_ms,
             "status_word": self.status_word(),
         }
 

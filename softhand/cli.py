@@ -10,10 +10,12 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 from collections.abc import Sequence
 
 from softhand import __version__
+from softhand.examples import add_examples
 
 #: Subcommand modules, in the order ``softhand --help`` lists them.
 COMMAND_MODULES: tuple[str, ...] = (
@@ -22,7 +24,11 @@ COMMAND_MODULES: tuple[str, ...] = (
     "softhand.commands.demo",
     "softhand.commands.sim",
     "softhand.commands.analyze",
+    "softhand.commands.reconstruct",
+    "softhand.commands.compare",
+    "softhand.commands.export",
     "softhand.commands.vision",
+    "softhand.commands.calibrate",
     "softhand.commands.tui",
     "softhand.commands.schema",
     "softhand.commands.warmup",
@@ -38,10 +44,21 @@ def build_parser() -> argparse.ArgumentParser:
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMAND_MODULES:
         importlib.import_module(name).register(subparsers)
+    for command, sub in subparsers.choices.items():
+        add_examples(sub, command)
     return parser
 
 
+def quiet_opencv() -> None:
+    """OpenCV's and FFmpeg's own WARN lines off (errors stay): softhand says what went wrong in one line
+    of its own, and a WARN before it only hides it. Set before OpenCV loads (it reads them once); a user's
+    own setting wins."""
+    os.environ.setdefault("OPENCV_LOG_LEVEL", "ERROR")
+    os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "16")  # AV_LOG_ERROR
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    quiet_opencv()
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):

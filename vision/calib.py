@@ -200,12 +200,32 @@ def load_calib(path: str | Path) -> Calibration:
         ) from None
     except FileProblems as exc:
         raise VisionError(str(exc)) from None
+    if "image" not in data and {"transport", "channels"} & set(data):
+        # a rig file given where a calibration belongs: say so, rather than "missing table [image]"
+        raise VisionError(
+            f"{path}: this is a rig file ([transport], [channels]), not a calibration; a calib.toml has "
+            "[image] (the camera frame) and [views.NAME] tables (the mirror views), like "
+            "examples/calib/sim.toml; a rig file names its calibration in [camera] calib"
+        )
     return Calibration.from_dict(data, str(path), text)
+
+
+_EXAMPLES = Path(__file__).resolve().parent.parent / "examples" / "calib"
 
 
 def default_calib_path() -> Path:
     """The simulated rig's calibration shipped in ``examples/calib/sim.toml``."""
-    return Path(__file__).resolve().parent.parent / "examples" / "calib" / "sim.toml"
+    return _EXAMPLES / "sim.toml"
+
+
+def ortho_calib_path() -> Path:
+    """The simulated rig's orthographic calibration (the paper's pixel/length scale per view)."""
+    return _EXAMPLES / "sim.toml"
+
+
+def pinhole_calib_path() -> Path:
+    """The simulated rig's pinhole calibration (its true optics, written by ``sim.optics.pinhole_toml``)."""
+    return _EXAMPLES / "sim_pinhole.toml"
 
 
 def sim_calib() -> Calibration:

@@ -47,7 +47,10 @@ class ViewTable(Strict):
     u_axis: Axis | None = None
     v_axis: Axis | None = None
     mm_per_px: Annotated[float, Field(gt=0, le=1000)] | None = None
-    origin_px: Annotated[list[float], Field(min_length=2, max_length=2)] | None = None
+    origin_px: (
+        Annotated[list[Annotated[float, Field(ge=-65535, le=65535)]], Field(min_length=2, max_length=2)]
+        | None
+    ) = None
     rvec: Vec3 | None = None
     tvec: Vec3 | None = None
 

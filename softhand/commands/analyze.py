@@ -15,7 +15,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "trial.rrd) and "
             "write report.md, report.html, metrics.json and PNG plots; the analysis series go to "
             "RUN/analysis.rrd (DIR/analysis.rrd with --out, leaving the run folder as it is) "
-            "under the run's recording id, so `rerun RUN/trial.rrd RUN/analysis.rrd` shows them together."
+            "under the run's recording id, so `rerun RUN/trial.rrd RUN/analysis.rrd` shows them together. "
+            "A run cut off by a crash is said first, and its trial.rrd repaired (kept as trial.rrd.partial)."
         ),
     )
     p.add_argument("run", type=Path, metavar="RUN", help="the run folder")
@@ -41,7 +42,12 @@ def run(args: argparse.Namespace) -> int:
     from analysis.errors import AnalysisError
     from analysis.human import generate_human_for_run, save_human
     from analysis.pipeline import analyze_run
+    from analysis.recovery import check_run_folder
 
+    # a run cut off by a crash is said first, and its recording repaired (not with --out, which leaves
+    # the run folder as it is)
+    for line in check_run_folder(args.run, repair=args.out is None):
+        print(f"note: {line}")
     human = args.human
     if args.generate_human:
         if human is not None:
@@ -50,7 +56,11 @@ def run(args: argparse.Namespace) -> int:
         print(f"generated human grasp: {human}")
     result = analyze_run(args.run, human=human, config=args.config, out_dir=args.out, rerun=not args.no_rerun)
     m = result.metrics
-    print(f"analysed {m['run']['frames']} frames ({m['run']['frames_failed']} failed) of {args.run}")
+    r = m["run"]
+    print(
+        f"analysed {r['frames']} frames of {args.run}: {r['frames_reconstructed']} reconstructed, "
+        f"{r['frames_dropped']} dropped (reconstruction busy), {r['frames_failed']} failed (no pose)"
+    )
     eff = m["efficacy"]["robot"]["Q"]
     if eff["max"] is not None:
         print(f"efficacy Q: max {eff['max']:.3f}, final {eff['final']:.3f}")

@@ -41,7 +41,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "paired with the pressures and reconstructed online, everything recorded to a run folder "
             "(trial.rrd, samples.csv, frames.csv, events.csv, summary.json). Ctrl-C once pauses at the next "
             "step boundary, twice vents and aborts. Exit code 0 when the trial completes, 2 for bad input "
-            "(nothing moved), 3 on a FAULT, 130 when aborted."
+            "(nothing moved), 3 on a FAULT (during the trial, or before it started: the rig unreachable, its link "
+            "lost), 130 when aborted."
         ),
     )
     p.add_argument("trial", type=Path, metavar="TRIAL", help="the trial.toml")
@@ -71,6 +72,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default=1,
         help="log every n-th camera image to trial.rrd (0: none; default 1)",
     )
+    add_live_options(p, "the trial")
     p.add_argument("--json", action="store_true", help="print the run's summary as one JSON object")
     p.set_defaults(func=run)
 
@@ -80,11 +82,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description=(
             "Open RUN/trial.rrd (with RUN/analysis.rrd when present) in the rerun viewer. The viewer's "
             "servers listen on loopback unless --bind says otherwise; on a machine without a display, use "
-            "--web and open the printed address in a browser."
+            "--web and open the printed address in a browser. A recording cut off by a crash (no footer) "
+            "is repaired first with rerun's own tool, the cut file kept as trial.rrd.partial."
         ),
-        epilog="examples: softhand replay runs/20261217-061500-bidirectional-grasp\n"
-        "          softhand replay runs/20261217-061500-bidirectional-grasp --web",
-        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     r.add_argument("run_dir", type=Path, metavar="RUN", help="a run folder (or a .rrd file)")
     r.add_argument(
@@ -98,6 +98,27 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     r.add_argument("--print", dest="print_only", action="store_true", help="only print the viewer command")
     r.set_defaults(func=replay)
+
+
+def add_live_options(p: argparse.ArgumentParser, what: str) -> None:
+    """``--view | --serve`` and ``--bind``: watch ``what`` live in rerun (shared by run and tui)."""
+    live = p.add_mutually_exclusive_group()
+    live.add_argument(
+        "--view",
+        action="store_true",
+        help=f"watch {what} live in the rerun viewer (a window; it stays open after a trial)",
+    )
+    live.add_argument(
+        "--serve",
+        action="store_true",
+        help=f"serve rerun's web viewer with {what} live (open the printed address; stops with the command)",
+    )
+    p.add_argument(
+        "--bind",
+        default="127.0.0.1",
+        metavar="ADDRESS",
+        help="address the live viewer's servers listen on (default 127.0.0.1: this machine only)",
+    )
 
 
 # --------------------------------------------------------------------------------------------------
@@ -119,11 +140,14 @@ def execute_trial(
     image_every: int = 1,
     progress: bool = True,
     interactive: bool = True,
+    live: str | None = None,
+    bind: str = "127.0.0.1",
 ) -> dict[str, Any]:
     """Check, connect, run, record; returns the run's summary (``run_dir`` added). Raises the packages'
-    errors (exit code 2) for bad input before anything is written to a device."""
+    errors (exit code 2) for bad input before anything is written to a device. ``live``: "view" or
+    "serve" streams the recording to a live rerun viewer too (its servers on ``bind``)."""
     import hal  # lazy: CLI start-up time
-    from controller import TrialRunner, load_trial  # lazy: CLI start-up time
+    from controller import ProcessRunner, load_trial  # lazy: CLI start-up time
     from controller.program import compile_program  # lazy: CLI start-up time
 
     config = hal.load_rig(rig_path)
@@ -132,23 +156,19 @@ def execute_trial(
     trial.check_waits(online=vision and has_camera)
     program = compile_program(trial)  # once; the runner takes it as it is
     with ExitStack() as stack:
+        viewer = _start_live(stack, live, bind) if live else None
         simproc = None
         if sim:
             simproc = _start_sim(stack, rig_path, vision, fps)
             host, port = simproc.address()
             config = hal.with_transport(config, kind="modbus-tcp", host=host, port=port)
         camera = reconstructor = truth = None
-        if vision:
-            source = camera_source or (simproc.endpoints.get("camera") if simproc else None)
-            if source is None and config.camera is not None:
-                source = config.camera.source
-            if source is not None:
-                calib = calib_path or (config.camera.calib if config.camera and config.camera.calib else None)
-                camera, reconstructor, truth = _open_vision(stack, str(source), calib or DEFAULT_CALIB)
-        rig = hal.open_rig(config)
-        stack.callback(rig.close)
-        runner = TrialRunner(
-            rig,
+        source = _camera_source(camera_source, simproc, config) if vision else None
+        if source is not None:
+            calib = calib_path or (config.camera.calib if config.camera and config.camera.calib else None)
+            camera, reconstructor, truth = _open_vision(stack, str(source), calib or DEFAULT_CALIB)
+        # the control loop in a process of its own, which opens (and closes) the rig
+        runner = ProcessRunner(
             config,
             trial,
             program=program,
@@ -159,18 +179,65 @@ def execute_trial(
             truth=truth,
             trigger_fps=fps if trigger else None,
             image_every=image_every,
+            live_url=viewer.url if viewer else None,
         )
         stack.callback(runner.close)
         runner.start_loop()
-        with _interrupts(runner, interactive):
-            run_dir = runner.start()
+        with _interrupts(runner, interactive) as interrupts:
+            run_dir = _start(runner)
             if progress:
                 print(f"running {trial.name} → {run_dir}", file=sys.stderr, flush=True)
             _wait(runner, progress)
         runner.close()
+        if viewer is not None and viewer.mode == "view" and not interrupts.interrupted:
+            viewer.detach()  # the user's window: it stays open after the trial (a Ctrl-C ends it)
         summary = dict(runner.summary or {})
         summary["run_dir"] = str(run_dir)
         return summary
+
+
+def _start(runner: Any) -> Path | None:
+    """``runner.start()``; a refusal there is the rig's (the trial was checked before anything
+    connected): a link lost or a FAULT latched while idle, exit code 3, not bad input."""
+    from controller.errors import ControllerError  # lazy: CLI start-up time
+
+    try:
+        return runner.start()
+    except ControllerError as exc:
+        raise FaultBeforeStart(f"the trial did not start: {exc}") from None
+
+
+class FaultBeforeStart(Exception):
+    """The rig faulted before the trial started (nothing ran): exit code 3, as for a FAULT in a trial;
+    exit code 2 stays for bad input."""
+
+    exit_code = 3
+
+
+def _camera_source(given: str | None, simproc: SimProcess | None, config: Any) -> str | None:
+    """The camera to open: ``--camera``, else the simulator's, else the rig file's [camera] (None: none)."""
+    source = given or (simproc.endpoints.get("camera") if simproc else None)
+    if source is None and config.camera is not None:
+        source = config.camera.source
+    return source
+
+
+def _start_live(stack: ExitStack, mode: str, bind: str) -> Any:
+    """The live rerun viewer (:class:`vision.rerun_viewer.LiveViewer`), ended when ``stack`` closes."""
+    from vision.rerun_viewer import LiveViewer  # only with --view/--serve
+
+    viewer = LiveViewer(mode, bind=bind)  # type: ignore[arg-type]
+    stack.callback(viewer.stop)
+    viewer.start()
+    if mode == "serve":
+        print(
+            f"live view: open {viewer.web_url} in a browser (the server stops with this run)",
+            file=sys.stderr,
+            flush=True,
+        )
+    else:
+        print(f"live view: rerun viewer listening on {viewer.url}", file=sys.stderr, flush=True)
+    return viewer
 
 
 def _start_sim(stack: ExitStack, rig_path: Path, camera: bool, fps: float) -> SimProcess:
@@ -252,7 +319,13 @@ class _interrupts:
         self.runner = runner
         self.interactive = interactive
         self.count = 0
+        self.terminated = False
         self.previous: Any = None
+
+    @property
+    def interrupted(self) -> bool:
+        """Whether a Ctrl-C or a SIGTERM came during the trial."""
+        return self.count > 0 or self.terminated
 
     def __enter__(self) -> _interrupts:
         if threading.current_thread() is threading.main_thread():
@@ -266,6 +339,7 @@ class _interrupts:
             signal.signal(signal.SIGTERM, self.previous_term)
 
     def _terminate(self, signum: int, frame: Any) -> None:
+        self.terminated = True
         print("\nSIGTERM: venting and aborting", file=sys.stderr, flush=True)
         threading.Thread(target=self.runner.abort, args=("aborted by SIGTERM",), daemon=True).start()
 
@@ -335,6 +409,8 @@ def run(args: argparse.Namespace) -> int:
         trigger=args.trigger,
         image_every=args.image_every,
         progress=not args.json,
+        live="view" if args.view else "serve" if args.serve else None,
+        bind=args.bind,
     )
     if args.json:
         print(json.dumps(summary, indent=2))
@@ -358,17 +434,17 @@ def print_summary(s: dict[str, Any]) -> None:
     print(
         f"duration: {s.get('duration_s', 0):.2f} s, samples {counts.get('samples')}, frames {counts.get('frames')}"
     )
-    rate = s.get("reconstruction_rate")
-    if rate is not None:
-        print(f"reconstruction rate: {rate:.1%} of frames")
+    frames_line = _frames_line(s)
+    if frames_line:
+        print(frames_line)
     cam = s.get("camera") or {}
     if cam:
         lat = cam.get("latency_ms", {})
         med = lat.get("median")
         print(
-            f"camera: {cam.get('frames')} frames ({cam.get('fps') or 0:.1f} fps), dropped {cam.get('dropped_frames')}"
+            f"camera: {cam.get('frames')} frames ({cam.get('fps') or 0:.1f} fps)"
             + (
-                f", {cam['success_rate']:.1%} of the others reconstructed"
+                f", {cam['success_rate']:.1%} of the frames attempted reconstructed"
                 if cam.get("success_rate") is not None
                 else ""
             )
@@ -387,14 +463,40 @@ def print_summary(s: dict[str, Any]) -> None:
             f"bending error vs simulator truth ({gt.get('frames_compared')} frames): "
             f"median {be['median']:.2f}°, p95 {be['p95']:.2f}°"
         )
+    de = gt.get("deflection_error_deg") or {}
+    if de.get("median") is not None:
+        print(
+            f"deflection error vs simulator truth ({de.get('n')} finger values with |θ| ≥ "
+            f"{gt.get('deflection_min_theta_deg', 0):g}°): median {de['median']:.2f}°, p95 {de['p95']:.2f}°"
+        )
     faults = s.get("faults") or []
     print(f"faults: {len(faults)}" + "".join(f"\n  {f['time_s']:.3f} s {f['reason']}" for f in faults))
 
 
+def _frames_line(s: dict[str, Any]) -> str | None:
+    """The frames of a run, apart: reconstructed, dropped (never attempted: the reconstruction was busy),
+    failed (attempted, no pose). None for a run without frames."""
+    counts = s.get("counts", {})
+    if not counts.get("frames"):
+        return None
+    rate = s.get("reconstruction_rate")
+    return (
+        f"frames: {counts['frames']}: {counts.get('reconstructed', 0)} reconstructed"
+        + (f" ({rate:.1%})" if rate is not None else "")
+        + f", {counts.get('dropped', 0)} dropped (the reconstruction was busy), "
+        f"{counts.get('failed', 0)} failed (no pose)"
+    )
+
+
 def replay(args: argparse.Namespace) -> int:
+    from analysis.recovery import check_run_folder, repair_recording
     from controller.errors import ControllerError  # lazy: CLI start-up time
 
     path = args.run_dir
+    # a recording cut off by a crash is repaired first (rerun's own tool; the cut file kept), and said
+    notes = [repair_recording(path)] if path.suffix == ".rrd" else check_run_folder(path)
+    for line in filter(None, notes):
+        print(f"note: {line}")
     files = [path] if path.suffix == ".rrd" else [path / "trial.rrd", path / "analysis.rrd"]
     files = [f for f in files if f.exists()]
     if not files:

@@ -56,7 +56,8 @@ class _Figures(Static):
 
 
 class LinkPanel(_Figures):
-    """Cycle rate, cycles, late cycles; the link's state, transactions, errors and latency."""
+    """Cycle rate, cycles, late cycles, cycles within 1 ms of schedule, skipped cycles, the worst gap; the
+    link's state, transactions, errors and latency."""
 
     def show(self, model: LiveModel) -> None:
         st, link = model.stats, model.link
@@ -64,6 +65,12 @@ class LinkPanel(_Figures):
         rows.append(("cycle rate", f"{_num(st.get('cycle_rate_hz'), '.1f')} Hz"))
         rows.append(("cycles", _num(st.get("cycles"), ".0f")))
         rows.append(("late cycles", _num(st.get("late_cycles"), ".0f")))
+        # the loop's timing in this trial: on schedule, skipped cycles, the longest gap between two
+        within = st.get("within_1ms")
+        rows.append(("within 1 ms", "—" if within is None else f"{within * 100:.1f} %"))
+        skipped = st.get("overruns")
+        rows.append(("skipped", Text(_num(skipped, ".0f"), style="bold yellow" if skipped else "")))
+        rows.append(("worst gap", f"{_num(st.get('worst_gap_ms'), '.1f')} ms"))
         rows.append(("link", str(link.get("state", "—"))))
         rows.append(("transactions", _num(link.get("transactions"), ".0f")))
         errors = model.link_errors()
@@ -77,7 +84,8 @@ class LinkPanel(_Figures):
 
 
 class VisionPanel(_Figures):
-    """Camera fps, reconstruction rate, dropped frames, latency and the latest θ per finger, degrees."""
+    """Camera fps, reconstruction rate, frames dropped (the reconstruction was busy) and failed (no pose)
+    apart, latency and the latest θ per finger, degrees."""
 
     def show(self, model: LiveModel) -> None:
         st = model.stats
@@ -87,7 +95,10 @@ class VisionPanel(_Figures):
         rate = model.reconstruction_rate()
         rows.append(("reconstructed", "—" if math.isnan(rate) else f"{rate * 100:.0f} %"))
         dropped = st.get("dropped_frames")
-        rows.append(("dropped", Text(_num(dropped, ".0f"), style="bold yellow" if dropped else "")))
+        busy = f"{_num(dropped, '.0f')} busy" if dropped is not None else "—"
+        rows.append(("dropped", Text(busy, style="bold yellow" if dropped else "")))
+        failed = model.frames_failed
+        rows.append(("failed", Text(f"{failed} no pose", style="bold yellow" if failed else "")))
         rows.append(("latency", f"{_num(model.latency_ms, '.0f')} ms"))
         angles = [f"{f} {_num(t, '+5.1f')}" for f, t in zip(FINGERS, model.theta_deg, strict=True)]
         rows.append(("θ deg", " ".join(angles[:3])))
