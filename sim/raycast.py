@@ -88,6 +88,79 @@ def _keep(i, t, cover, k, tb, ib, te, ie, ae):
         ae[i] = cover
 
 
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _disc_span(yc, cu, cv, r, lo, hi):
+    """(lo, hi) widened by the row ``yc``'s chord of the disc of radius ``r`` px at (``cu``, ``cv``)."""
+    dy = yc - cv
+    if abs(dy) < r:
+        half = math.sqrt(r * r - dy * dy)
+        lo, hi = min(lo, cu - half), max(hi, cu + half)
+    return lo, hi
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _edge_span(yc, u0, v0, u1, v1, lo, hi):
+    """(lo, hi) widened by where the segment (u0, v0)–(u1, v1) crosses the row ``yc``."""
+    if (v0 <= yc <= v1) or (v1 <= yc <= v0):
+        dv = v1 - v0
+        xc = u0 if abs(dv) < 1e-12 else u0 + (yc - v0) / dv * (u1 - u0)
+        lo, hi = min(lo, xc), max(hi, xc)
+        if abs(dv) < 1e-12:  # the edge lies along the row
+            lo, hi = min(lo, u0, u1), max(hi, u0, u1)
+    return lo, hi
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _row_span(yc, au, av, bu, bv, eu, ev, ee, rm):
+    """The x interval (lo, hi) of row ``yc`` (px) within ``rm`` px of the segment a–b (``e`` = b − a,
+    ``ee`` = |e|²): the row's chord of the stadium, the union of the two end discs and the band between
+    them (a convex shape, so the chords' extremes bound it). lo > hi: the row misses it."""
+    lo, hi = _disc_span(yc, au, av, rm, _INF, -_INF)
+    lo, hi = _disc_span(yc, bu, bv, rm, lo, hi)
+    if ee > 1e-12:
+        n = math.sqrt(ee)
+        nu, nv = -ev / n * rm, eu / n * rm  # the band's half-width across the segment
+        p0u, p0v, p1u, p1v = au + nu, av + nv, bu + nu, bv + nv
+        q0u, q0v, q1u, q1v = au - nu, av - nv, bu - nu, bv - nv
+        lo, hi = _edge_span(yc, p0u, p0v, p1u, p1v, lo, hi)
+        lo, hi = _edge_span(yc, q0u, q0v, q1u, q1v, lo, hi)
+        lo, hi = _edge_span(yc, p0u, p0v, q0u, q0v, lo, hi)
+        lo, hi = _edge_span(yc, p1u, p1v, q1u, q1v, lo, hi)
+    return lo, hi
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _byte(v):
+    return 0 if v < 0.0 else (255 if v > 255.0 else int(v + 0.5))
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _lit_round(x, y, flat, k, lit, mats, light):
+    """The colour (B, G, R) floats of ball or capsule ``k`` at view pixel (``x``, ``y``), from the pixel's
+    offset from its outline's axis (``flat`` row, :func:`_cast_round`): the normal in the primitive's own
+    frame (across the line of sight along the view's columns and rows, and toward the camera), so no ray
+    is needed; ``lit`` (P, 9): the light's and the half vector's directions in that frame
+    (:func:`sim.scene.round_lighting`), then 1 / |b − a|² of the outline's axis, 1 / r at a and its
+    change to b (px⁻¹); ``mats`` (P, 4) albedo B, G, R and gloss; ``light`` (5,): the
+    ambient and diffuse gains at 3, 4. Lambert with ambient light plus a Blinn highlight, as
+    :func:`_shade`."""
+    au, av = flat[k, 0], flat[k, 1]
+    eu, ev = flat[k, 2] - au, flat[k, 3] - av
+    pu, pv = x - au, y - av
+    sc = min(max((pu * eu + pv * ev) * lit[k, 6], 0.0), 1.0)
+    inv_r = lit[k, 7] + sc * lit[k, 8]  # 1 / r, linear along the piece (its radius changes by < 1 %)
+    nx, ny = (pu - sc * eu) * inv_r, (pv - sc * ev) * inv_r
+    nz = math.sqrt(max(1.0 - nx * nx - ny * ny, 0.0))
+    lam = max(0.0, nx * lit[k, 0] + ny * lit[k, 1] + nz * lit[k, 2])
+    c = max(0.0, nx * lit[k, 3] + ny * lit[k, 4] + nz * lit[k, 5])
+    c2 = c * c
+    c8 = c2 * c2
+    c8 = c8 * c8
+    spec = mats[k, 3] * 255.0 * c8 * c8 * c8  # c²⁴: a tight highlight
+    g = light[3] + light[4] * lam
+    return mats[k, 0] * g + spec, mats[k, 1] * g + spec, mats[k, 2] * g + spec
+
+
 @njit(cache=True, nogil=True, error_model="numpy")
 def _cast_round(k, rect, f, r_mm, w, tb, ib, te, ie, ae):
     """A ball or capsule by its outline in the view (``f``: ends (u, v), (u, v) px, their radii px and ray
@@ -99,13 +172,25 @@ def _cast_round(k, rect, f, r_mm, w, tb, ib, te, ie, ae):
     ee = eu * eu + ev * ev
     inv = 1.0 / ee if ee > 1e-12 else 0.0
     rmax = max(ra, rb) + 0.5
+    rmax2 = rmax * rmax
+    ka = r_mm / max(ra, 1e-9)  # mm per px across the outline at each end
+    dk = r_mm / max(rb, 1e-9) - ka
+    dt, dr = tb_ - ta, rb - ra
     # a piece that continues a chain leaves its start to the previous piece's end cap: every pixel of a
     # finger is then tested by one or two pieces, not three
     start_cap = f[8] > 0.0
     n_own = 0
     for y in range(rect[1], rect[3]):
         pv = y - av
-        for x in range(rect[0], rect[2]):
+        # only the row's chord of the outline is tested, not the whole rectangle: a slanted piece's
+        # rectangle is mostly empty
+        lo, hi = _row_span(float(y), au, av, bu, bv, eu, ev, ee, rmax)
+        if lo > hi:
+            continue
+        x0 = max(rect[0], int(math.floor(lo)))
+        x1 = min(rect[2], int(math.ceil(hi)) + 1)
+        base = y * w
+        for x in range(x0, x1):
             pu = x - au
             s = (pu * eu + pv * ev) * inv
             if s < 0.0:
@@ -116,21 +201,35 @@ def _cast_round(k, rect, f, r_mm, w, tb, ib, te, ie, ae):
                 s = 1.0
             qu, qv = pu - s * eu, pv - s * ev
             d2 = qu * qu + qv * qv
-            if d2 >= rmax * rmax:
+            if d2 >= rmax2:
                 continue
-            r = ra + s * (rb - ra)
-            d = math.sqrt(d2)
-            cover = 0.5 + r - d
-            if cover <= 0.0:
+            i = base + x
+            t_axis = ta + s * dt
+            old_b = tb[i]
+            near = (
+                t_axis - 1.02 * r_mm
+            )  # the nearest its surface can be on this ray (2 % for k's interpolation)
+            if near >= old_b and near >= te[i]:
+                # something opaque is nearer than this piece can be: no depth or coverage to work out
+                # (the pixel still counts as the piece's own if it would cover half of it)
+                r = ra + s * dr
+                if d2 <= r * r:
+                    n_own += 1
                 continue
-            # the surface's depth from the axis: the pixel's offset in mm at the axis' scale
-            dm = d * r_mm / r
-            t = ta + s * (tb_ - ta) - math.sqrt(max(r_mm * r_mm - dm * dm, 0.0))
+            r = ra + s * dr
+            inner = r - 0.5
+            if d2 <= inner * inner:
+                cover = 1.0  # well inside: no square root for the rim
+            else:
+                cover = 0.5 + r - math.sqrt(d2)
+                if cover <= 0.0:
+                    continue
+            # the front surface's depth from the axis: √(r_mm² − d_mm²) = (r_mm / r) √(r² − d²)
+            t = t_axis - (ka + s * dk) * math.sqrt(max(r * r - d2, 0.0))
             if cover >= 0.5:
                 n_own += 1
-            i = y * w + x  # _keep, written out: a call per pixel costs more than the test
             if cover >= 1.0:
-                if t < tb[i]:
+                if t < old_b:
                     tb[i] = t
                     ib[i] = k
             elif t < te[i]:
@@ -261,11 +360,6 @@ def _shade(kinds, params, k, materials, mi, t, ox, oy, oz, dx, dy, dz, light):
     return materials[mi, 0] * g + spec, materials[mi, 1] * g + spec, materials[mi, 2] * g + spec
 
 
-@njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _byte(v):
-    return 0 if v < 0.0 else (255 if v > 255.0 else int(v + 0.5))
-
-
 @njit(cache=True, nogil=True, error_model="numpy")
 def shade_view(
     ro,
@@ -281,6 +375,9 @@ def shade_view(
     te,
     ie,
     ae,
+    flat,
+    lit,
+    mats,
     tw,
     wall_rgba,
     wall_label,
@@ -304,25 +401,38 @@ def shade_view(
         for x in range(box[0], box[2]):
             i = y * w + x
             k, e = ib[i], ie[i]
-            has_edge = e >= 0 and te[i] < tb[i]
-            front = te[i] if has_edge else tb[i]
-            wall = tw[i] < front
+            tbi, tei, twi = tb[i], te[i], tw[i]
+            if k < 0 and e < 0 and twi == _INF:
+                continue  # nothing here: the buffers are clean already
+            # the buffers cleared for the next frame as they are read (one pass, not two)
+            tb[i], te[i], tw[i], ib[i], ie[i] = _INF, _INF, _INF, -1, -1
+            has_edge = e >= 0 and tei < tbi
+            front = tei if has_edge else tbi
+            wall = twi < front
             if k < 0 and not has_edge and not wall:
                 continue
             cx = w - 1 - x if flip_x else x
-            ox, oy, oz = ro[i, 0], ro[i, 1], ro[i, 2]
-            dx, dy, dz = rd[i, 0], rd[i, 1], rd[i, 2]
+            ox = oy = oz = dx = dy = dz = 0.0
+            if (k >= 0 and kinds[k] > CAPSULE) or (has_edge and kinds[e] > CAPSULE):
+                ox, oy, oz = ro[i, 0], ro[i, 1], ro[i, 2]  # the ray, for the box's and band's shading
+                dx, dy, dz = rd[i, 0], rd[i, 1], rd[i, 2]
             if k >= 0:
-                c0, c1, c2 = _shade(
-                    kinds, params, k, materials, labels[k, 1], tb[i], ox, oy, oz, dx, dy, dz, light
-                )
+                if kinds[k] <= CAPSULE:  # from its outline, without the pixel's ray
+                    c0, c1, c2 = _lit_round(x, y, flat, k, lit, mats, light)
+                else:
+                    c0, c1, c2 = _shade(
+                        kinds, params, k, materials, labels[k, 1], tbi, ox, oy, oz, dx, dy, dz, light
+                    )
                 lab[y, x] = labels[k, 0]
             else:
                 c0, c1, c2 = float(canvas[cy, cx, 0]), float(canvas[cy, cx, 1]), float(canvas[cy, cx, 2])
             if has_edge:
-                e0, e1, e2 = _shade(
-                    kinds, params, e, materials, labels[e, 1], te[i], ox, oy, oz, dx, dy, dz, light
-                )
+                if kinds[e] <= CAPSULE:
+                    e0, e1, e2 = _lit_round(x, y, flat, e, lit, mats, light)
+                else:
+                    e0, e1, e2 = _shade(
+                        kinds, params, e, materials, labels[e, 1], tei, ox, oy, oz, dx, dy, dz, light
+                    )
                 a = ae[i]
                 c0, c1, c2 = a * e0 + (1.0 - a) * c0, a * e1 + (1.0 - a) * c1, a * e2 + (1.0 - a) * c2
                 if a >= 0.5:
@@ -335,7 +445,6 @@ def shade_view(
             canvas[cy, cx, 0] = _byte(c0)
             canvas[cy, cx, 1] = _byte(c1)
             canvas[cy, cx, 2] = _byte(c2)
-    reset(w, box, tb, ib, te, ie, tw)
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -381,16 +490,19 @@ def warm_up() -> None:
         ]
     )
     rects = np.array([[0, 0, w, h]] * 4, np.int64)
-    tb, ib = np.full(w * h, np.inf), np.full(w * h, -1, np.int64)
-    te, ie, ae = np.full(w * h, np.inf), np.full(w * h, -1, np.int64), np.zeros(w * h)
+    tb, ib = np.full(w * h, np.inf, np.float32), np.full(w * h, -1, np.int32)
+    te, ie, ae = np.full(w * h, np.inf, np.float32), np.full(w * h, -1, np.int32), np.zeros(w * h, np.float32)
+    lit = np.tile([0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 0.1, 0.5, 0.0], (4, 1))
+    mats = np.ones((4, 4)) * 100.0
     own = np.zeros(4, np.int64)
     flat = np.array(
         [[4.0, 4.0, 4.0, 4.0, 2.0, 2.0, 50.0, 50.0, 1.0], [1.0, 4.0, 7.0, 4.0, 1.0, 1.0, 51.0, 51.0, 0.0]]
     )
     flat = np.vstack([flat, np.zeros((2, 9))])
+    light = np.array([0.0, 0.0, -1.0, 0.5, 0.5])
     for pinhole in (False, True):
         cast_view(ro, rd, w, kinds, params, rects, flat, pinhole, tb, ib, te, ie, ae, own)
-        tw = np.full(w * h, np.inf)
+        tw = np.full(w * h, np.inf, np.float32)
         wall_hit(ro, rd, rects[0], w, np.array([0.0, 0.0, 3.0, -5.0, 5.0]), pinhole, tw)
     canvas = np.zeros((h + 2, w + 2, 3), np.uint8)[1:-1, 1:-1]  # a region of a frame, as in use
     lab = np.zeros((h, w), np.uint8)
@@ -411,6 +523,9 @@ def warm_up() -> None:
         te,
         ie,
         ae,
+        flat,
+        lit,
+        mats,
         tw,
         np.array([150.0, 140.0, 120.0, 0.35]),
         21,

@@ -38,6 +38,7 @@ from sim.scene import (
     hand_scene,
     materials,
     outlines,
+    round_lighting,
     view_rects,
 )
 from vision.calib import Calibration, View
@@ -156,9 +157,11 @@ class _ViewBuffers:
     def __init__(self, view: View) -> None:
         w, h = view.size
         n = w * h
-        self.tb, self.te, self.tw = np.empty(n), np.empty(n), np.empty(n)
-        self.ib, self.ie = np.empty(n, np.int64), np.empty(n, np.int64)
-        self.ae = np.empty(n)
+        # float32 and int32: half the memory the kernels stream through per pixel (float32 resolves the
+        # ray distance, ~600 mm, to 0.1 µm)
+        self.tb, self.te, self.tw = (np.empty(n, np.float32) for _ in range(3))
+        self.ib, self.ie = np.empty(n, np.int32), np.empty(n, np.int32)
+        self.ae = np.empty(n, np.float32)
         self.reset()
         self.flip_x = view.flip in ("horizontal", "both")
         self.flip_y = view.flip in ("vertical", "both")
@@ -245,6 +248,14 @@ class Renderer:
         own = np.zeros(len(scene.kinds), np.int64)
         args = (buf.tb, buf.ib, buf.te, buf.ie, buf.ae)
         raycast.cast_view(ro, rd, w, scene.kinds, scene.params, rects, flat, buf.pinhole, *args, own)
+        lit = np.empty((len(scene.kinds), 9))
+        lit[:, :6] = round_lighting(view, scene, light)
+        # the outline's constants :func:`sim.raycast._lit_round` would otherwise divide by per pixel
+        ee = (flat[:, 2] - flat[:, 0]) ** 2 + (flat[:, 3] - flat[:, 1]) ** 2
+        lit[:, 6] = np.where(ee > 1e-12, 1.0 / np.maximum(ee, 1e-12), 0.0)
+        lit[:, 7] = 1.0 / np.maximum(flat[:, 4], 1e-6)
+        lit[:, 8] = 1.0 / np.maximum(flat[:, 5], 1e-6) - lit[:, 7]
+        mats = self._materials[scene.labels[:, 1]]
         used = rects[rects[:, 2] > rects[:, 0]]
         if scene.wall is not None:
             wall_rect = self._wall_rect(view, scene.wall)
@@ -258,7 +269,7 @@ class Renderer:
         lab = np.zeros((h, w), np.uint8)
         canvas = img[y : y + h, x : x + w]
         raycast.shade_view(
-            ro, rd, w, h, scene.kinds, scene.params, self._materials, scene.labels, *args, buf.tw,
+            ro, rd, w, h, scene.kinds, scene.params, self._materials, scene.labels, *args, flat, lit, mats, buf.tw,
             wall_rgba, LABEL_BOTTLE, light, canvas, buf.flip_x, buf.flip_y, lab, box,
         )  # fmt: skip
         balls = scene.balls

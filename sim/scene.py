@@ -200,6 +200,43 @@ def outlines(view, points_uv: np.ndarray, scene: Scene) -> np.ndarray:
     return out
 
 
+def round_lighting(view, scene: Scene, light: np.ndarray) -> np.ndarray:
+    """Per primitive (P, 6): the directions toward the light and of the half vector (light + toward the
+    camera) in the primitive's own frame, for :func:`sim.raycast._lit_round`: x across the line of sight
+    along the view's columns, y along its rows, z toward the camera. The line of sight is the ray to the
+    primitive's centre (a ball's centre, a capsule's middle; an orthographic view's rays are parallel),
+    so a ball or tube is shaded as its outline's offsets give its normal, without a ray per pixel.
+    ``light`` (5,): unit direction toward the lamp (hand frame) first."""
+    lamp = np.asarray(light[:3], dtype=float)
+    u = view.u_vec
+    if view.model != "pinhole":  # parallel rays: one frame for every primitive
+        d = view.look
+        ex = u - (d @ u) * d
+        ex /= np.linalg.norm(ex)
+        half = lamp - d
+        half /= max(np.linalg.norm(half), 1e-12)
+        frame = np.stack([ex, np.cross(d, ex), -d])  # (3, 3) rows x, y, z
+        row = np.concatenate([frame @ lamp, frame @ half])
+        return np.tile(row, (len(scene.kinds), 1))
+    a, b = scene.hull_of[:, 0], np.maximum(scene.hull_of[:, 1] - 1, scene.hull_of[:, 0])
+    d = 0.5 * (scene.hull[a] + scene.hull[b]) - view.center  # (P, 3) toward each primitive's middle
+    d /= np.sqrt(np.einsum("ij,ij->i", d, d))[:, None]
+    ex = u[None] - (d @ u)[:, None] * d
+    ex /= np.sqrt(np.einsum("ij,ij->i", ex, ex))[:, None]
+    ey = np.empty_like(d)  # d × ex, written out (np.cross costs more than the rest here)
+    ey[:, 0] = d[:, 1] * ex[:, 2] - d[:, 2] * ex[:, 1]
+    ey[:, 1] = d[:, 2] * ex[:, 0] - d[:, 0] * ex[:, 2]
+    ey[:, 2] = d[:, 0] * ex[:, 1] - d[:, 1] * ex[:, 0]
+    half = lamp[None] - d
+    half /= np.maximum(np.sqrt(np.einsum("ij,ij->i", half, half)), 1e-12)[:, None]
+    out = np.empty((len(d), 6))
+    out[:, 0], out[:, 1], out[:, 2] = ex @ lamp, ey @ lamp, -(d @ lamp)
+    out[:, 3] = np.einsum("ij,ij->i", half, ex)
+    out[:, 4] = np.einsum("ij,ij->i", half, ey)
+    out[:, 5] = -np.einsum("ij,ij->i", half, d)
+    return out
+
+
 __all__ = [
     "LABEL_BACKGROUND",
     "LABEL_BOTTLE",
@@ -211,5 +248,6 @@ __all__ = [
     "hand_scene",
     "materials",
     "outlines",
+    "round_lighting",
     "view_rects",
 ]
