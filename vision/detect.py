@@ -123,7 +123,10 @@ class ColourDetector:
                     fy0, fy1 = (h - y1, h - y0) if view.flip in ("vertical", "both") else (y0, y1)
                     np.greater(_flip(view, cv2.inRange(roi, body_lo, body_hi)), 0, out=body[fy0:fy1, fx0:fx1])
             cands[name] = disk_candidates(
-                marker, calib.marker_radius_mm / view.mm_per_px, mbox or (0, 0, 1, 1)
+                marker,
+                calib.marker_radius_mm / view.mm_per_px,
+                mbox or (0, 0, 1, 1),
+                ball_radius_range(view, calib),
             )
             views[name] = ViewDetections(name, [], body, _unflip(view, marker > 0))
         t1 = time.perf_counter()
@@ -135,7 +138,7 @@ class ColourDetector:
             p, sd = c.fit_inputs()
             pts += p
             seeds += sd
-            radii += [c.radius - 0.5] * len(sd)
+            radii += [r - 0.5 for r in c.seed_radii()]
         fit_r = np.array(radii)
         centres, supports = fit_disks(pts, fit_r, np.array(seeds).reshape(-1, 2))
         # the whole balls of the frame (taken at their centroids) tell where its outlines really lie:
@@ -144,7 +147,7 @@ class ColourDetector:
             np.sqrt(o[2] / np.pi) - (c.radius - 0.5)
             for c in cands.values()
             for o in c.order
-            if not isinstance(o, int)
+            if not isinstance(o, int) and not c.blob_radii  # a ball of the view's one radius
         ]
         refit_partial(pts, centres, supports, fit_r, median_offset(whole))
         k = 0
@@ -248,11 +251,19 @@ class DiskCandidates:
     radius: float
     order: list[tuple[np.ndarray, float, float] | int]
     blobs: list[tuple[np.ndarray, float, bool, list[np.ndarray]]]
+    #: each blob's ball radius (px), where the view's balls differ in size (a pinhole view: the radius
+    #: changes with depth); empty: ``radius`` for every blob
+    blob_radii: list[float] = field(default_factory=list)
 
     def fit_inputs(self) -> tuple[list[np.ndarray], list[np.ndarray]]:
         """One (contour points, seed) per seed, in order, for :func:`fit_disks`."""
         pts = [b[0] for b in self.blobs for _ in b[3]]
         return pts, [s for b in self.blobs for s in b[3]]
+
+    def seed_radii(self) -> list[float]:
+        """The ball radius (px) of each seed, in the order of :meth:`fit_inputs`."""
+        radii = self.blob_radii or [self.radius] * len(self.blobs)
+        return [r for b, r in zip(self.blobs, radii, strict=True) for _ in b[3]]
 
     @property
     def n_seeds(self) -> int:
@@ -291,11 +302,45 @@ def looks_whole(
     )
 
 
+#: How far (mm) from the hand frame's origin a fingertip ball's centre can be: bounds the depths, and so
+#: the radii, of the balls in a pinhole view (the tips of 300 random reachable poses reach 173 mm).
+TIP_REACH_MM = 180.0
+
+
+def ball_radius_range(view, calib) -> tuple[float, float] | None:
+    """The range (lo, hi) px of a fingertip ball's radius in a pinhole view: the ball's radius over the
+    view's scale at the nearest and farthest depth a tip can have (:data:`TIP_REACH_MM` along the view's
+    axis from the origin); None for an orthographic view (one radius)."""
+    if view.model != "pinhole":
+        return None
+    ends = np.array([-view.look, view.look]) * TIP_REACH_MM
+    scale = view.mm_per_px_at(ends)
+    r = calib.marker_radius_mm / scale
+    return float(r.min()) - 0.5, float(r.max()) + 0.5
+
+
+def blob_radius(area: float, width: int, height: int, radius_range: tuple[float, float]) -> float:
+    """The ball radius (px) of a one-ball blob where balls differ in size (``radius_range`` (lo, hi) px):
+    a whole ball's from its area (the outline through its pixels' centres encloses about π (r − ½)²), a
+    cap's from its wider side (a cap of half its disc or more spans the whole diameter), within the
+    range."""
+    lo, hi = radius_range
+    r_area = float(np.clip(np.sqrt(area / np.pi) + 0.5, lo, hi))
+    if looks_whole(area, width, height, r_area):
+        return r_area
+    return float(np.clip(0.5 * max(width, height), lo, hi))
+
+
 def disk_candidates(
-    mask: np.ndarray, radius: float, box: tuple[int, int, int, int] | None = None
+    mask: np.ndarray,
+    radius: float,
+    box: tuple[int, int, int, int] | None = None,
+    radius_range: tuple[float, float] | None = None,
 ) -> DiskCandidates:
     """The first half of :func:`find_disks`: blobs, the whole balls among them, seeds for the rest.
-    ``box`` (x0, y0, x1, y1), when given, holds every pixel of the mask that is set."""
+    ``box`` (x0, y0, x1, y1), when given, holds every pixel of the mask that is set. ``radius_range``
+    (lo, hi) px: the balls' radii differ within it (a pinhole view's, with depth), each one-ball blob is
+    fitted with its own (:func:`blob_radius`); None: every ball is ``radius``."""
     if box is None:
         contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     else:  # the same contours, traced in the box only
@@ -303,25 +348,29 @@ def disk_candidates(
         contours, _ = cv2.findContours(
             mask[y0:y1, x0:x1], cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE, offset=(x0, y0)
         )
+    lo, hi = radius_range if radius_range is not None else (radius, radius)
     full = np.pi * radius * radius
     out = DiskCandidates(radius, [], [])
+    radii: list[float] = []
     for contour in contours:
         if len(contour) < 8:
             continue
         mom = cv2.moments(contour)
         area = mom["m00"]
-        if area < 0.12 * full:
+        if area < 0.12 * np.pi * lo * lo:
             continue
         x, y, w, h = cv2.boundingRect(contour)
-        if area <= 1.25 * full and w <= 2.3 * radius and h <= 2.3 * radius:
+        if area <= 1.25 * np.pi * hi * hi and w <= 2.3 * hi and h <= 2.3 * hi:
+            r = radius if radius_range is None else blob_radius(area, w, h, radius_range)
             seed = np.array([mom["m10"] / area, mom["m01"] / area])
-            if looks_whole(area, w, h, radius):
+            if looks_whole(area, w, h, r):
                 # a whole ball: its centroid is the centre already, no fit needed
                 out.order.append((seed, 1.0, float(area)))
                 continue
             out.order.append(len(out.blobs))
             points = contour.reshape(-1, 2).astype(float)
-            out.blobs.append((points, float(area), False, [seed, *cap_seeds(seed, radius)]))
+            out.blobs.append((points, float(area), False, [seed, *cap_seeds(seed, r)]))
+            radii.append(r)
             continue
         # several balls in one blob: circles of the known radius (Hough) and distance-transform peaks
         blob = np.zeros((h + 4, w + 4), np.uint8)
@@ -338,6 +387,9 @@ def disk_candidates(
         out.blobs.append(
             (contour.reshape(-1, 2).astype(float), float(area), True, [p + shift for p in seeds])
         )
+        radii.append(radius)
+    if radius_range is not None:
+        out.blob_radii = radii
     return out
 
 
