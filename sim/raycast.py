@@ -187,8 +187,8 @@ def _cast_round(k, rect, f, r_mm, w, tb, ib, te, ie, ae):
         lo, hi = _row_span(float(y), au, av, bu, bv, eu, ev, ee, rmax)
         if lo > hi:
             continue
-        x0 = max(rect[0], int(math.floor(lo)))
-        x1 = min(rect[2], int(math.ceil(hi)) + 1)
+        x0 = max(rect[0], math.floor(lo))
+        x1 = min(rect[2], math.ceil(hi) + 1)
         base = y * w
         for x in range(x0, x1):
             pu = x - au

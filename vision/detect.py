@@ -349,7 +349,6 @@ def disk_candidates(
             mask[y0:y1, x0:x1], cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE, offset=(x0, y0)
         )
     lo, hi = radius_range if radius_range is not None else (radius, radius)
-    full = np.pi * radius * radius
     out = DiskCandidates(radius, [], [])
     radii: list[float] = []
     for contour in contours:
@@ -398,6 +397,11 @@ def disk_candidates(
 CAP_SEED_OFFSETS = (0.45, 0.8)
 CAP_SEED_DIRECTIONS = 6
 MERGED_CAP_SEEDS = True
+_CAP_ANGLES = np.linspace(0.0, 2.0 * np.pi, CAP_SEED_DIRECTIONS, endpoint=False)
+#: the offsets (in radii) of every cap seed from the centroid (len(offsets)·directions, 2), made once
+_CAP_RING = np.concatenate(
+    [f * np.stack([np.cos(_CAP_ANGLES), np.sin(_CAP_ANGLES)], axis=1) for f in CAP_SEED_OFFSETS]
+)
 
 
 def cap_seeds(centroid: np.ndarray, radius: float) -> list[np.ndarray]:
@@ -408,9 +412,7 @@ def cap_seeds(centroid: np.ndarray, radius: float) -> list[np.ndarray]:
     there can settle on the cut edge instead of the arc. Fits started around it, at
     :data:`CAP_SEED_OFFSETS` radii in :data:`CAP_SEED_DIRECTIONS` directions, include one near the true
     centre; the blob keeps the fit that follows most of its circle (:func:`finish_disks`)."""
-    a = np.linspace(0.0, 2.0 * np.pi, CAP_SEED_DIRECTIONS, endpoint=False)
-    ring = np.stack([np.cos(a), np.sin(a)], axis=1)
-    return [centroid + f * radius * d for f in CAP_SEED_OFFSETS for d in ring]
+    return list(np.asarray(centroid, float) + radius * _CAP_RING)
 
 
 def finish_disks(
