@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 
+from analysis.actuator_fit import LawFits
 from analysis.config import AnalysisConfig
 from analysis.correlation import Alignment, Correlation
 from analysis.human import HumanSequence
@@ -51,7 +52,9 @@ class AnalysisResult:
     s: np.ndarray
     smoothed: dict[str, Smoothed]  # F1..F6 theta, P1..P3 phi
     smoothed_phi: dict[str, Smoothed]  # F1..F6 phi, of phi_defined
-    phi_defined: dict[str, np.ndarray]  # F1..F6 (N,) phi, deg, NaN where |theta| < PHI_MIN_THETA_DEG
+    phi_defined: dict[
+        str, np.ndarray
+    ]  # F1..F6 (N,) phi, deg, NaN where |theta| < config.deflection.min_theta_deg
     loops: dict[str, ChannelLoop]
     shares: dict[str, float]
     shares_matched: dict[str, float]
@@ -61,6 +64,7 @@ class AnalysisResult:
     efficacy_by_kind: dict[str, GraspEfficacy]  # "bending" / "distance" indexes alone (the paper's Fig. a, b)
     indexes_without_value: list[str]
     human: HumanAnalysis | None
+    law_fits: LawFits | None = None  # the identified pressure → angle law per channel (analysis.actuator_fit)
     rerun_text: str = ""
     recording_id: str | None = None  # the id analysis.rrd was written under (None without rerun)
     metrics: dict[str, Any] = field(default_factory=dict)

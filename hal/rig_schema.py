@@ -27,6 +27,10 @@ class RigTable(Strict):
     #: the loop's process asks for SCHED_FIFO at this priority (1..98); 0 keeps normal scheduling
     loop_realtime_priority: Annotated[int, Field(ge=0, le=98)] = 40
     control_rate_hz: Positive | None = None
+    #: a finger under angle control with no pose for this long holds its pressure (s)
+    pose_hold_s: Annotated[float, Field(gt=0, le=60.0)] = 0.3
+    #: ... and for this long: FAULT, vented (s); more than pose_hold_s
+    pose_fault_s: Annotated[float, Field(gt=0, le=60.0)] = 1.5
 
 
 class TransportTable(Strict):

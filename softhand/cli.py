@@ -25,6 +25,7 @@ COMMANDS: dict[str, str] = {
     "run": "softhand.commands.run",
     "replay": "softhand.commands.run",
     "demo": "softhand.commands.demo",
+    "identify": "softhand.commands.identify",
     "sim": "softhand.commands.sim",
     "analyze": "softhand.commands.analyze",
     "reconstruct": "softhand.commands.reconstruct",
@@ -35,6 +36,7 @@ COMMANDS: dict[str, str] = {
     "tui": "softhand.commands.tui",
     "schema": "softhand.commands.schema",
     "warm-up": "softhand.commands.warmup",
+    "completion": "softhand.commands.completion",
 }
 #: Subcommand modules, in the order ``softhand --help`` lists them.
 COMMAND_MODULES: tuple[str, ...] = tuple(dict.fromkeys(COMMANDS.values()))

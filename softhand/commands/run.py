@@ -20,6 +20,8 @@ from contextlib import ExitStack
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from softhand.commands.laws import add_actuators_option, resolve_laws
+
 if TYPE_CHECKING:  # annotations only: the CLI imports its packages when a command runs (start-up time)
     from collections.abc import Callable
 
@@ -72,6 +74,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default=1,
         help="log every n-th camera image to trial.rrd (0: none; default 1)",
     )
+    add_actuators_option(p)
     add_live_options(p, "the trial")
     p.add_argument("--json", action="store_true", help="print the run's summary as one JSON object")
     p.set_defaults(func=run)
@@ -142,16 +145,22 @@ def execute_trial(
     interactive: bool = True,
     live: str | None = None,
     bind: str = "127.0.0.1",
+    phi_min_theta_deg: float | None = None,
+    actuators: Path | None = None,
 ) -> dict[str, Any]:
     """Check, connect, run, record; returns the run's summary (``run_dir`` added). Raises the packages'
     errors (exit code 2) for bad input before anything is written to a device. ``live``: "view" or
-    "serve" streams the recording to a live rerun viewer too (its servers on ``bind``)."""
+    "serve" streams the recording to a live rerun viewer too (its servers on ``bind``).
+    ``phi_min_theta_deg``: the least true |θ| (deg) at which the ground truth's deflection error counts
+    φ (default :data:`analysis.deflection.PHI_MIN_THETA_DEG`)."""
     import hal  # lazy: CLI start-up time
     from controller import ProcessRunner, load_trial  # lazy: CLI start-up time
     from controller.program import compile_program  # lazy: CLI start-up time
 
     config = hal.load_rig(rig_path)
-    trial = load_trial(trial_path, config)  # validated against the rig: refused before anything connects
+    laws, laws_note = resolve_laws(actuators, rig_path)
+    # validated against the rig (and the fingers' reachable angles): refused before anything connects
+    trial = load_trial(trial_path, config, laws)
     has_camera = camera_source is not None or sim or config.camera is not None
     trial.check_waits(online=vision and has_camera)
     program = compile_program(trial)  # once; the runner takes it as it is
@@ -166,7 +175,9 @@ def execute_trial(
         source = _camera_source(camera_source, simproc, config) if vision else None
         if source is not None:
             calib = calib_path or (config.camera.calib if config.camera and config.camera.calib else None)
-            camera, reconstructor, truth = _open_vision(stack, str(source), calib or DEFAULT_CALIB)
+            camera, reconstructor, truth = _open_vision(
+                stack, str(source), calib or DEFAULT_CALIB, phi_min_theta_deg
+            )
         # the control loop in a process of its own, which opens (and closes) the rig
         runner = ProcessRunner(
             config,
@@ -180,6 +191,8 @@ def execute_trial(
             trigger_fps=fps if trigger else None,
             image_every=image_every,
             live_url=viewer.url if viewer else None,
+            laws=laws,
+            laws_note=laws_note,
         )
         stack.callback(runner.close)
         runner.start_loop()
@@ -251,7 +264,7 @@ def _start_sim(stack: ExitStack, rig_path: Path, camera: bool, fps: float) -> Si
 
 
 def _open_vision(
-    stack: ExitStack, source: str, calib: Path
+    stack: ExitStack, source: str, calib: Path, phi_min_theta_deg: float | None = None
 ) -> tuple[FrameSource, ProcessReconstructor, Callable[[list], dict[str, Any]] | None]:
     """The camera, the reconstructor (in its own process) and, for the simulated camera, the ground truth
     for the summary; each closed when ``stack`` closes."""
@@ -269,7 +282,9 @@ def _open_vision(
 
     def truth(outcomes: list) -> dict[str, Any]:
         codes = [o.code for o in outcomes if o.code is not None]
-        return compare(outcomes, fetch_truth(base, codes))
+        if phi_min_theta_deg is None:
+            return compare(outcomes, fetch_truth(base, codes))
+        return compare(outcomes, fetch_truth(base, codes), phi_min_theta_deg)
 
     return camera, reconstructor, truth
 
@@ -377,8 +392,9 @@ def run(args: argparse.Namespace) -> int:
 
     if args.dry_run:
         config = hal.load_rig(args.rig)
-        trial = load_trial(args.trial, config)  # validated against the rig
-        timeline = plan_timeline(trial, config, compile_program(trial))
+        laws, _ = resolve_laws(args.actuators, args.rig)
+        trial = load_trial(args.trial, config, laws)  # validated against the rig
+        timeline = plan_timeline(trial, config, compile_program(trial), laws)
         if args.json:
             print(
                 json.dumps(
@@ -389,6 +405,7 @@ def run(args: argparse.Namespace) -> int:
                         "marks": timeline.marks,
                         "times_s": timeline.times_s.tolist(),
                         "setpoints_kpa": {c: timeline.kpa[:, i].tolist() for i, c in enumerate(_channels())},
+                        "angle_targets_deg": _angle_targets(timeline),
                     },
                     indent=2,
                 )
@@ -411,12 +428,27 @@ def run(args: argparse.Namespace) -> int:
         progress=not args.json,
         live="view" if args.view else "serve" if args.serve else None,
         bind=args.bind,
+        actuators=args.actuators,
     )
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
         print_summary(summary)
     return {"done": 0, "aborted": 130}.get(summary.get("final_state", ""), 3)
+
+
+def _angle_targets(timeline: Any) -> dict[str, list[float | None]]:
+    """The fingers under angle control at some point: their targets at the breakpoints (None: pressure
+    control)."""
+    from kinematics.names import FINGERS  # lazy: CLI start-up time
+
+    a = timeline.angles_deg
+    out: dict[str, list[float | None]] = {}
+    for k, f in enumerate(FINGERS):
+        col = a[:, k]
+        if (col == col).any():
+            out[f] = [None if v != v else float(v) for v in col]
+    return out
 
 
 def _channels() -> tuple[str, ...]:

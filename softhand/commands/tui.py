@@ -30,14 +30,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "key (space) that vents at once from every screen."
         ),
     )
-    where = p.add_mutually_exclusive_group()
-    where.add_argument("--rig", type=Path, default=None, help="rig.toml (default: examples/rigs/sim.toml)")
-    where.add_argument(
+    # as in `softhand run`: --rig names the rig, and with --sim the rig the simulator serves
+    p.add_argument(
+        "--rig",
+        type=Path,
+        default=None,
+        help="rig.toml (default examples/rigs/sim.toml; with --sim: the rig the simulator serves)",
+    )
+    p.add_argument(
         "--sim", action="store_true", help="start the simulated rig (softhand sim) in its own process"
     )
     p.add_argument(
-        "--sim-rig", type=Path, default=DEFAULT_RIG, help="rig.toml the simulator serves (with --sim)"
-    )
+        "--sim-rig", type=Path, default=None, help=argparse.SUPPRESS
+    )  # the old name of --rig --sim
     p.add_argument(
         "--trials",
         type=Path,
@@ -50,8 +55,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--calib", type=Path, default=None, help="calib.toml (default: the rig's, else the sim's)")
     p.add_argument("--fps", type=float, default=30.0, help="simulated camera frame rate with --sim (30)")
     p.add_argument("--rate", type=float, default=None, help="control-loop rate, Hz (default: the rig's)")
+    from softhand.commands.laws import add_actuators_option
     from softhand.commands.run import add_live_options  # the same options as `softhand run`
 
+    add_actuators_option(p)
     add_live_options(p, "each trial")
     p.set_defaults(func=run)
 
@@ -99,6 +106,11 @@ def make_factory(
     return factory
 
 
+def _rig_path(args: argparse.Namespace) -> Path:
+    """The rig file: ``--rig`` (with ``--sim`` the one the simulator serves; ``--sim-rig`` its old name)."""
+    return args.rig or (args.sim_rig if args.sim else None) or DEFAULT_RIG
+
+
 def run(args: argparse.Namespace) -> int:
     # lazy: only this command loads these, so `softhand --help` and the others start fast
     import hal
@@ -109,13 +121,14 @@ def run(args: argparse.Namespace) -> int:
     if args.sim:
         from sim.process import SimProcess
 
-        sim = SimProcess(rig=args.sim_rig, camera=vision, fps=args.fps, startup_timeout_s=30.0).start()
+        sim = SimProcess(rig=_rig_path(args), camera=vision, fps=args.fps, startup_timeout_s=30.0).start()
         config = sim.rig_config()  # the sim's rig file, pointed at the port it chose
         camera_source = args.camera or sim.endpoints.get("camera")
     else:
-        config = hal.load_rig(args.rig or DEFAULT_RIG)
+        config = hal.load_rig(_rig_path(args))
         camera_source = args.camera or (config.camera.source if config.camera is not None else None)
     calib = args.calib or (config.camera.calib if config.camera is not None else None)
+    laws, laws_note = _laws(args)
     reconstructor = viewer = None
     try:
         viewer = _start_live(args)
@@ -131,10 +144,12 @@ def run(args: argparse.Namespace) -> int:
             out_dir=args.out,
             rate_hz=args.rate,
             live_url=viewer.url if viewer is not None else None,
+            laws=laws,
+            laws_note=laws_note,
         )
         if not args.sim and args.rig is None:
             factory = _hinting(factory, "no simulated rig running? `softhand tui --sim` starts one")
-        app = SoftHandApp(config, factory, args.trials)
+        app = SoftHandApp(config, factory, args.trials, laws=laws)
         code = app.run()
         app.close_rig()  # however the app ended, the rig is vented and closed before the sim stops
     finally:
@@ -145,6 +160,13 @@ def run(args: argparse.Namespace) -> int:
         if viewer is not None:
             viewer.stop()  # the viewer goes with the console
     return int(code or 0)
+
+
+def _laws(args: argparse.Namespace) -> tuple[Any, str | None]:
+    """The angle controller's laws: ``--actuators``, else actuators.toml beside the rig file, else nominal."""
+    from softhand.commands.laws import resolve_laws
+
+    return resolve_laws(args.actuators, _rig_path(args))
 
 
 def _hinting(factory: Any, hint: str) -> Any:
