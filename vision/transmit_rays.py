@@ -29,6 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from vision.ball_refit import refit_tips
 from vision.calib import Calibration, View
 from vision.detect import Detections
 from vision.transmit import Tip3D, TipPrior, Transmitter
@@ -64,6 +65,7 @@ class RayTransmitter(Transmitter):
         support_tol_mm: float = 2.0,
         reach_tol_mm: float = 3.5,
         refine: bool = True,
+        refit: bool = True,
     ) -> None:
         self.calib = calib
         self.prior = prior
@@ -71,6 +73,7 @@ class RayTransmitter(Transmitter):
         self.support_tol = support_tol_mm
         self.reach_tol = reach_tol_mm
         self.refine = refine
+        self.refit = refit
         cos_min = math.cos(math.radians(MIN_PAIR_ANGLE_DEG))
         self.pairs = [
             (a, b)
@@ -79,10 +82,19 @@ class RayTransmitter(Transmitter):
         ]
 
     def transmit(self, det: Detections) -> dict[str, Tip3D]:
-        """Labelled 3D tips (mm, hand frame), refined on their reprojection error."""
+        """Labelled 3D tips (mm, hand frame), refined on their reprojection error: twice, the second
+        time on each ball fitted again in every view with the outline the model projects at the first
+        refined tip (:mod:`vision.ball_refit`)."""
         tips = super().transmit(det)
         if not self.refine or not tips:
             return tips
+        tips = self._refined(tips, det)
+        if self.refit:
+            tips = self._refined(refit_tips(self.calib, tips, det, self.support_tol), det)
+        return tips
+
+    def _refined(self, tips: dict[str, Tip3D], det: Detections) -> dict[str, Tip3D]:
+        """Each tip moved to the least squares of its reprojection error over its views' detections."""
         names = list(tips)
         obs = [
             [
