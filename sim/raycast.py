@@ -140,13 +140,16 @@ def _lit_round(x, y, flat, k, lit, mats, light):
     offset from its outline's axis (``flat`` row, :func:`_cast_round`): the normal in the primitive's own
     frame (across the line of sight along the view's columns and rows, and toward the camera), so no ray
     is needed; ``lit`` (P, 9): the light's and the half vector's directions in that frame
-    (:func:`sim.scene.round_lighting`), then 1 / |b − a|² of the outline's axis, 1 / r at a and its
+    (:func:`sim.scene.round_lighting`), then 1 / |m (b − a)|² of the outline's axis made round, 1 / r at a and its
     change to b (px⁻¹); ``mats`` (P, 4) albedo B, G, R and gloss; ``light`` (5,): the
     ambient and diffuse gains at 3, 4. Lambert with ambient light plus a Blinn highlight, as
     :func:`_shade`."""
     au, av = flat[k, 0], flat[k, 1]
-    eu, ev = flat[k, 2] - au, flat[k, 3] - av
-    pu, pv = x - au, y - av
+    m00, m01, m11 = flat[k, 9], flat[k, 10], flat[k, 11]  # the map that makes the outline round
+    iu, iv = flat[k, 2] - au, flat[k, 3] - av
+    eu, ev = m00 * iu + m01 * iv, m01 * iu + m11 * iv
+    pu0, pv0 = x - au, y - av
+    pu, pv = m00 * pu0 + m01 * pv0, m01 * pu0 + m11 * pv0
     sc = min(max((pu * eu + pv * ev) * lit[k, 6], 0.0), 1.0)
     inv_r = lit[k, 7] + sc * lit[k, 8]  # 1 / r, linear along the piece (its radius changes by < 1 %)
     nx, ny = (pu - sc * eu) * inv_r, (pv - sc * ev) * inv_r
@@ -163,12 +166,18 @@ def _lit_round(x, y, flat, k, lit, mats, light):
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def _cast_round(k, rect, f, r_mm, w, tb, ib, te, ie, ae):
-    """A ball or capsule by its outline in the view (``f``: ends (u, v), (u, v) px, their radii px and ray
-    distances mm, and whether its start cap is drawn): per pixel the distance to the outline's axis gives the coverage (anti-aliased to a
+    """A ball or capsule by its outline in the view (``f``: ends (u, v), (u, v) px, their round radii px
+    and ray distances mm, whether its start cap is drawn, the symmetric map m00, m01, m11 that makes the
+    outline round and its largest stretch, :func:`sim.scene.outlines`): per pixel the distance to the outline's axis gives the coverage (anti-aliased to a
     pixel) and the depth of the front surface, ``t_axis − √(r² − d²)``. Returns the pixels it covers
     (coverage ≥ ½)."""
     au, av, bu, bv, ra, rb, ta, tb_ = f[0], f[1], f[2], f[3], f[4], f[5], f[6], f[7]
-    eu, ev = bu - au, bv - av
+    # the outline is round after the symmetric map m (an ellipse off the optical axis): offsets from a
+    # are mapped before their distance to the axis is taken; the rows' chords are bounded in the image,
+    # by the round radius times the map's largest stretch
+    m00, m01, m11, stretch = f[9], f[10], f[11], f[12]
+    iu, iv = bu - au, bv - av
+    eu, ev = m00 * iu + m01 * iv, m01 * iu + m11 * iv
     ee = eu * eu + ev * ev
     inv = 1.0 / ee if ee > 1e-12 else 0.0
     rmax = max(ra, rb) + 0.5
@@ -180,18 +189,20 @@ def _cast_round(k, rect, f, r_mm, w, tb, ib, te, ie, ae):
     # finger is then tested by one or two pieces, not three
     start_cap = f[8] > 0.0
     n_own = 0
+    iee = iu * iu + iv * iv
     for y in range(rect[1], rect[3]):
-        pv = y - av
+        pv0 = y - av
         # only the row's chord of the outline is tested, not the whole rectangle: a slanted piece's
         # rectangle is mostly empty
-        lo, hi = _row_span(float(y), au, av, bu, bv, eu, ev, ee, rmax)
+        lo, hi = _row_span(float(y), au, av, bu, bv, iu, iv, iee, rmax * stretch)
         if lo > hi:
             continue
         x0 = max(rect[0], math.floor(lo))
         x1 = min(rect[2], math.ceil(hi) + 1)
         base = y * w
         for x in range(x0, x1):
-            pu = x - au
+            pu0 = x - au
+            pu, pv = m00 * pu0 + m01 * pv0, m01 * pu0 + m11 * pv0
             s = (pu * eu + pv * ev) * inv
             if s < 0.0:
                 if not start_cap:
@@ -246,7 +257,7 @@ def cast_view(ro, rd, w, kinds, params, rects, flat, pinhole, tb, ib, te, ie, ae
 
     ``ro``, ``rd`` (h·w, 3) ray points and unit directions, row by row; ``kinds`` (P,) int, ``params``
     (P, 8) float, ``rects`` (P, 4) int (x0, y0, x1, y1), exclusive ends, clipped to the view); ``flat``
-    (P, 9): a ball's or capsule's outline in the view (:func:`_cast_round`), from the view's camera model
+    (P, 13): a ball's or capsule's outline in the view (:func:`sim.scene.outlines`, :func:`_cast_round`), from the view's camera model
     at its ends (the balls and tubes are small against their distance: between the ends of a 7 mm piece
     the outline is straight to well under a pixel). A box or band is cast ray by ray. ``pinhole``: only
     hits with t > 0 count. Outputs per pixel (h·w,), clean before the call (inf / −1 / inf / −1): base t
@@ -496,9 +507,12 @@ def warm_up() -> None:
     mats = np.ones((4, 4)) * 100.0
     own = np.zeros(4, np.int64)
     flat = np.array(
-        [[4.0, 4.0, 4.0, 4.0, 2.0, 2.0, 50.0, 50.0, 1.0], [1.0, 4.0, 7.0, 4.0, 1.0, 1.0, 51.0, 51.0, 0.0]]
+        [
+            [4.0, 4.0, 4.0, 4.0, 2.0, 2.0, 50.0, 50.0, 1.0, 1.0, 0.0, 1.0, 1.0],
+            [1.0, 4.0, 7.0, 4.0, 1.0, 1.0, 51.0, 51.0, 0.0, 1.0, 0.0, 1.0, 1.0],
+        ]
     )
-    flat = np.vstack([flat, np.zeros((2, 9))])
+    flat = np.vstack([flat, np.zeros((2, 13))])
     light = np.array([0.0, 0.0, -1.0, 0.5, 0.5])
     for pinhole in (False, True):
         cast_view(ro, rd, w, kinds, params, rects, flat, pinhole, tb, ib, te, ie, ae, own)

@@ -251,7 +251,8 @@ class Renderer:
         lit = np.empty((len(scene.kinds), 9))
         lit[:, :6] = round_lighting(view, scene, light)
         # the outline's constants :func:`sim.raycast._lit_round` would otherwise divide by per pixel
-        ee = (flat[:, 2] - flat[:, 0]) ** 2 + (flat[:, 3] - flat[:, 1]) ** 2
+        iu, iv = flat[:, 2] - flat[:, 0], flat[:, 3] - flat[:, 1]
+        ee = (flat[:, 9] * iu + flat[:, 10] * iv) ** 2 + (flat[:, 10] * iu + flat[:, 11] * iv) ** 2
         lit[:, 6] = np.where(ee > 1e-12, 1.0 / np.maximum(ee, 1e-12), 0.0)
         lit[:, 7] = 1.0 / np.maximum(flat[:, 4], 1e-6)
         lit[:, 8] = 1.0 / np.maximum(flat[:, 5], 1e-6) - lit[:, 7]

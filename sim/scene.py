@@ -17,6 +17,7 @@ import numpy as np
 
 from kinematics.model import HandModel, HandPose
 from sim.raycast import BAND, BOX, CAPSULE, SPHERE
+from vision.outline import outline_shapes
 
 #: Label values of the per-view label images (see :class:`sim.render.RenderResult`).
 LABEL_BACKGROUND = 0
@@ -160,7 +161,8 @@ def view_rects(view, points_uv: np.ndarray, scale: np.ndarray, scene: Scene) -> 
     lo = np.minimum.reduceat(uv, idx, axis=0)[::2]
     hi = np.maximum.reduceat(uv, idx, axis=0)[::2]
     s = np.minimum.reduceat(np.append(scale, np.inf), idx)[::2]
-    pad = scene.pad_mm / np.maximum(s, 1e-9) * 1.05 + RECT_MARGIN_PX
+    # 12 %: an outline off the optical axis is an ellipse up to ~6 % longer than the scale says
+    pad = scene.pad_mm / np.maximum(s, 1e-9) * 1.12 + RECT_MARGIN_PX
     rect = np.empty((len(idx) // 2, 4), np.int64)
     bad = ~np.all(np.isfinite(lo) & np.isfinite(hi), axis=1)
     lo = np.nan_to_num(lo, nan=0.0)
@@ -174,28 +176,44 @@ def view_rects(view, points_uv: np.ndarray, scale: np.ndarray, scene: Scene) -> 
 
 
 def outlines(view, points_uv: np.ndarray, scene: Scene) -> np.ndarray:
-    """Per primitive (P, 9): a ball's or capsule's outline in a view, its ends (u, v), (u, v) px, its
-    radius px at each end, the ray distance mm of each end and 1 where its start cap is drawn (``view.distance``: the depth along an
-    orthographic view's parallel rays). The radius in pixels is measured through the view's own model,
-    lens distortion included: the pixel distance to the point ``radius`` mm away across the line of sight.
-    Rows of the other primitives are zero. ``points_uv`` (Q, 2): ``view.project(scene.hull)``."""
+    """Per primitive (P, 13): a ball's or capsule's outline in a view: its ends (u, v), (u, v) px, its
+    round radius px at each end, the ray distance mm of each end (``view.distance``: the depth along an
+    orthographic view's parallel rays), 1 where its start cap is drawn, and the symmetric map (m00, m01,
+    m11) that makes the outline round with its largest stretch. Rows of the other primitives are zero.
+    ``points_uv`` (Q, 2): ``view.project(scene.hull)``.
+
+    A ball's outline is what its tangent cone from the view's camera centre cuts out, through the view's
+    own model, lens distortion included (:func:`vision.ball_refit.outline_shapes`): off the optical axis
+    an ellipse, longer along the radius from the principal point, its centre a little farther out than
+    the centre's projection. A capsule is the union of balls along its axis, so its outline is bounded
+    by its end balls' outlines and their tangents; one map per piece (the mean of its ends': a piece is
+    a few mm long, the shape changes by far less than a pixel along it). An orthographic view's outlines
+    are circles of ``radius / mm_per_px`` about the projected points."""
     a, b = scene.hull_of[:, 0], scene.hull_of[:, 1] - 1
     round_ = np.flatnonzero(scene.kinds <= CAPSULE)
-    out = np.zeros((len(a), 9))
+    out = np.zeros((len(a), 13))
     ends = np.concatenate([a[round_], b[round_]])
     r = np.concatenate([scene.pad_mm[round_]] * 2)
     pts = scene.hull[ends]
-    side = pts + r[:, None] * view.u_vec  # across the line of sight (the camera's x axis)
-    across = np.hypot(*(view.project(side) - points_uv[ends]).T)
+    offset, shape, rho = outline_shapes(view, pts, r)
     m = len(round_)
-    out[round_, 0:2] = points_uv[a[round_]]
-    out[round_, 2:4] = points_uv[b[round_]]
-    out[round_, 4] = across[:m]
-    out[round_, 5] = across[m:]
+    uv = points_uv[ends] + offset
+    out[round_, 0:2] = uv[:m]
+    out[round_, 2:4] = uv[m:]
+    out[round_, 4] = rho[:m]
+    out[round_, 5] = rho[m:]
     dist = view.distance(pts)
     out[round_, 6] = dist[:m]
     out[round_, 7] = dist[m:]
     out[round_, 8] = ~scene.chained[round_]
+    mean = 0.5 * (shape[:m] + shape[m:])
+    out[round_, 9] = mean[:, 0, 0]
+    out[round_, 10] = mean[:, 0, 1]
+    out[round_, 11] = mean[:, 1, 1]
+    # the largest stretch of the map's inverse: 1 / its smallest eigenvalue
+    tr, det = mean[:, 0, 0] + mean[:, 1, 1], mean[:, 0, 0] * mean[:, 1, 1] - mean[:, 0, 1] ** 2
+    small = 0.5 * tr - np.sqrt(np.maximum(0.25 * tr * tr - det, 0.0))
+    out[round_, 12] = 1.0 / np.maximum(small, 0.5)
     out[~np.isfinite(out).all(axis=1)] = 0.0
     return out
 

@@ -6,10 +6,10 @@ partly covered by its own finger or a neighbour) or a ball touching another in i
 guessed radius, and its centre slides along the cut. Once the views agree on a tip's 3D position ``P``,
 each view knows where and how large that ball's outline is: the ball's tangent cone from the view's camera
 centre meets the sphere in a circle, and that circle projected through the view's model (lens distortion
-included) is the outline (:func:`projected_outline`). Its mean radius ``r`` and the offset of its centre
+included) is the outline (:func:`vision.outline.projected_outline`). Its mean radius ``r`` and the offset of its centre
 from ``project(P)`` (the silhouette of an off-axis sphere is an ellipse whose centre lies a little farther
 out than the centre's projection) follow, and each view's contour of the ball mask near the prediction is
-fitted with that fixed outline (made round by the linear map of :func:`projected_outline`, then
+fitted with that fixed outline (made round by the linear map of :func:`vision.outline.projected_outline`, then
 :func:`vision.detect.fit_disks`, robust: the cut edge is not on the circle), from the predicted centre. The offset taken off the fitted centre gives the pixel of ``P`` that the
 triangulation's refinement uses.
 
@@ -27,69 +27,8 @@ import numpy as np
 
 from vision.calib import Calibration, View
 from vision.detect import Detections, TipDetection, fit_disks, median_offset
+from vision.outline import projected_outline
 from vision.transmit import Tip3D
-
-#: points of the tangent circle projected to measure a ball's outline
-OUTLINE_POINTS = 16
-
-
-def projected_outline(view: View, centre: np.ndarray, radius_mm: float) -> tuple[np.ndarray, np.ndarray, float]:
-    """A ball of ``radius_mm`` at hand point ``centre`` (3,) mm in ``view``: the offset (2,) px of its
-    outline's centre from ``view.project(centre)``, the outline's shape as the symmetric (2, 2) map that
-    makes it a circle (identity for a round outline), and that circle's radius ρ (px, √(a b) of the
-    outline's semi-axes a, b). One ball of :func:`outline_shapes`."""
-    off, shape, rho = outline_shapes(view, np.asarray(centre, float)[None], np.array([radius_mm]))
-    return off[0], shape[0], float(rho[0])
-
-
-def outline_shapes(
-    view: View, centres: np.ndarray, radius_mm: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The outlines of balls of ``radius_mm`` (N,) at hand points ``centres`` (N, 3) mm in ``view``: the
-    offsets (N, 2) px of their centres from ``view.project(centres)``, the symmetric maps (N, 2, 2) that
-    make them round, and their round radii ρ (N,) px (NaN behind the camera).
-
-    Orthographic views: no offset, circles of ``radius_mm / mm_per_px``. Pinhole views: the circle where
-    each ball's tangent cone from the camera centre touches it (centre ``C + (P − C)(1 − r²/D²)``, radius
-    ``r √(1 − r²/D²)``, across the line of sight), projected at :data:`OUTLINE_POINTS` points: an ellipse
-    (off the optical axis an outline is longer along the radius from the principal point, by 1/cos of
-    the angle off the axis less what the lens distortion takes back; 2–6 % in the simulated rig's mirror
-    views), whose centre and axes are its points' mean and covariance (a ring sampled at even angles:
-    a²/2 and b²/2 on its axes)."""
-    p = np.asarray(centres, float).reshape(-1, 3)
-    r = np.broadcast_to(np.asarray(radius_mm, float), (len(p),))
-    n = len(p)
-    if view.model != "pinhole":
-        return np.zeros((n, 2)), np.broadcast_to(np.eye(2), (n, 2, 2)).copy(), r / view.mm_per_px_at(p)
-    los = p - view.center
-    d2 = np.einsum("ij,ij->i", los, los)
-    k = r * r / d2
-    ring_c = view.center + los * (1.0 - k)[:, None]
-    ring_r = r * np.sqrt(np.maximum(1.0 - k, 0.0))
-    axis = los / np.sqrt(d2)[:, None]
-    helper = np.where((np.abs(axis[:, 0]) < 0.9)[:, None], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0])
-    e1 = np.cross(axis, helper)
-    e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
-    e2 = np.cross(axis, e1)
-    ring = ring_c[:, None] + ring_r[:, None, None] * (
-        np.cos(_RING)[None, :, None] * e1[:, None] + np.sin(_RING)[None, :, None] * e2[:, None]
-    )  # (N, M, 3)
-    uv = view.project(np.concatenate([ring.reshape(-1, 3), p]))
-    outline, at = uv[: n * len(_RING)].reshape(n, len(_RING), 2), uv[n * len(_RING) :]
-    mid = outline.mean(axis=1)
-    q = outline - mid[:, None]
-    cov = np.einsum("nmi,nmj->nij", q, q) / len(_RING)
-    good = np.all(np.isfinite(cov), axis=(1, 2))
-    cov[~good] = np.eye(2)
-    w, vec = np.linalg.eigh(cov)
-    semi = np.sqrt(2.0 * np.maximum(w, 1e-12))  # (N, 2)
-    rho = np.sqrt(semi[:, 0] * semi[:, 1])
-    shape = np.einsum("nij,nj,nkj->nik", vec, rho[:, None] / semi, vec)
-    rho[~good] = np.nan
-    return mid - at, shape, rho
-
-
-_RING = np.linspace(0.0, 2.0 * np.pi, OUTLINE_POINTS, endpoint=False)
 
 
 @dataclass(frozen=True)
@@ -241,4 +180,4 @@ def refit_tips(
     return out
 
 
-__all__ = ["Refit", "projected_outline", "refit_balls", "refit_tips"]
+__all__ = ["Refit", "refit_balls", "refit_tips"]

@@ -169,13 +169,11 @@ def test_a_line_in_a_side_view_is_read_in_the_thumbs_plane(rig):
         assert abs(abs(float(e @ line)) / np.linalg.norm(e) - 1.0) < 1e-6
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="the ray-cast camera draws each ball and finger at its true size for its depth (0.86-1.30 times the view's one radius): the boundary and mapping still take one radius per view, θ median ~1° (issue 16)",
-)
 def test_a_rendered_pinhole_round_trip(rig):
-    """The current renderer projects ball centres and finger axes through the pinhole model (balls of one
-    size per view): the pipeline gets the poses back through the same model."""
+    """The ray-cast camera draws each ball with the outline its tangent cone cuts out through the pinhole
+    model (an ellipse off the axis, its size from its depth), caps where the finger covers it: the
+    pipeline, its balls fitted again with the outline the model projects at each triangulated tip, gets
+    the poses back through the same model."""
     calib, model, _ = rig
     recon = Reconstructor(calib, model, WorkspaceDatabase.build(model))
     renderer = Renderer(calib, model, seed=7)
