@@ -121,6 +121,12 @@ class TipPrior:
         d, _ = self._all_pose.query(q)
         return np.asarray(d)
 
+    def directions_near(self, finger: str, tip: np.ndarray, radius_mm: float = 3.0) -> np.ndarray:
+        """The unit tip directions (K, 3) of the finger's reachable poses whose tips lie within
+        ``radius_mm`` of ``tip`` (3,) (K may be 0)."""
+        idx = self.trees[finger].query_ball_point(np.asarray(tip, float), radius_mm)
+        return self.pose_trees[finger].data[idx, 3:6] / self.DIRECTION_MM
+
     def pose_distance(self, finger: str, tip: np.ndarray, direction: np.ndarray) -> float:
         """Distance of a tip (3,) with its unit direction (3,) from the finger's reachable (tip, direction)."""
         d, _ = self.pose_trees[finger].query(np.hstack([tip, direction * self.DIRECTION_MM]))

@@ -37,6 +37,9 @@ from vision.triangulate import ray_distances, ray_midpoints, refine_points
 
 #: the least angle between two views' viewing directions for their rays to be paired
 MIN_PAIR_ANGLE_DEG = 25.0
+#: a view farther than this (mm at the tip) from where the tip's other views put it is dropped from it
+#: after the refit (:meth:`RayTransmitter.transmit`), while three views or more remain
+OUTLIER_MM = 0.5
 #: a ray within this cosine of a hand axis does not measure that axis (``axes_seen``)
 ALONG_AXIS_COS = 0.8
 
@@ -74,6 +77,7 @@ class RayTransmitter(Transmitter):
         self.reach_tol = reach_tol_mm
         self.refine = refine
         self.refit = refit
+        self._last_err: dict[str, dict[str, float]] = {}
         cos_min = math.cos(math.radians(MIN_PAIR_ANGLE_DEG))
         self.pairs = [
             (a, b)
@@ -89,12 +93,26 @@ class RayTransmitter(Transmitter):
         if not self.refine or not tips:
             return tips
         tips = self._refined(tips, det)
-        if self.refit:
-            tips = self._refined(refit_tips(self.calib, tips, det, self.support_tol), det)
+        if not self.refit:
+            return tips
+        tips = self._refined(refit_tips(self.calib, tips, det, self.support_tol), det)
+        # a view whose ball is another's, or a fit that slid, stands out once the others agree: the
+        # farthest view dropped while it is more than OUTLIER_MM off and three or more remain
+        for _ in range(len(self.calib.views) - 2):
+            worse = {f: t for f, t in tips.items() if len(t.views) > 2 and t.disagreement_mm > 2 * OUTLIER_MM}
+            if not worse:
+                break
+            fewer = {}
+            for f, t in worse.items():
+                views = dict(t.views)
+                del views[max(views, key=lambda v: self._last_err[f][v])]
+                fewer[f] = Tip3D(f, t.position, views, t.disagreement_mm, t.axes_seen)
+            tips.update(self._refined(fewer, det))
         return tips
 
     def _refined(self, tips: dict[str, Tip3D], det: Detections) -> dict[str, Tip3D]:
-        """Each tip moved to the least squares of its reprojection error over its views' detections."""
+        """Each tip moved to the least squares of its reprojection error over its views' detections (the
+        errors, mm at the tip per view, kept in ``_last_err``)."""
         names = list(tips)
         obs = [
             [
@@ -109,6 +127,7 @@ class RayTransmitter(Transmitter):
             t = tips[f]
             mm = np.array([float(v.mm_per_px_at(p)) for v, _ in o])  # each view's scale at the tip
             out[f] = Tip3D(f, p, t.views, 2.0 * float((e * mm).max()), t.axes_seen)
+            self._last_err[f] = dict(zip(t.views, (e * mm).tolist(), strict=True))
         return out
 
     def _measurements(self, det: Detections) -> _Rays:  # type: ignore[override]
