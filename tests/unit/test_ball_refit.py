@@ -1,0 +1,114 @@
+"""A ball's outline through the camera model (vision.outline), the refit of caps with it (vision.ball_refit),
+and the simulated camera drawing balls with that outline."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from kinematics import HandModel
+from sim.render import Realism, Renderer, pixel_rays
+from sim.scene import LABEL_MARKER
+from vision.ball_refit import refit_balls
+from vision.calib import load_calib, ortho_calib_path, pinhole_calib_path
+from vision.outline import outline_shapes, projected_outline
+from vision.transmit import TipPrior
+
+
+@pytest.fixture(scope="module")
+def pinhole():
+    return load_calib(pinhole_calib_path())
+
+
+def _ray_distance(view, uv: np.ndarray, centre: np.ndarray) -> np.ndarray:
+    """Distance (N,) mm of the rays of pixels ``uv`` (N, 2) from a hand point (3,)."""
+    o, d = view.rays(uv)
+    w = centre - o
+    along = (w * d).sum(axis=1)
+    return np.sqrt(np.maximum((w * w).sum(axis=1) - along**2, 0.0))
+
+
+@pytest.mark.parametrize("name", ["left", "top", "front"])
+def test_the_projected_outline_is_where_the_rays_graze_the_ball(pinhole, name):
+    """Points on the predicted outline (its centre, its round map undone) back-project to rays that pass
+    the ball's centre at its radius, within 0.5 %: off the optical axis and through the lens distortion."""
+    view = pinhole.views[name]
+    centres = np.array([[0.0, 0.0, 60.0], [25.0, -30.0, 110.0], [-40.0, 20.0, 20.0]])
+    offsets, shapes, rho = outline_shapes(view, centres, np.full(3, 8.0))
+    a = np.linspace(0.0, 2.0 * np.pi, 24, endpoint=False)
+    circle = np.stack([np.cos(a), np.sin(a)], axis=1)
+    for p, off, shape, r in zip(centres, offsets, shapes, rho, strict=True):
+        mid = view.project(p) + off
+        outline = mid + (r * circle) @ np.linalg.inv(shape).T
+        assert _ray_distance(view, outline, p) == pytest.approx(np.full(24, 8.0), rel=5e-3)
+    # off the axis the outline is no circle: its map stretches one way more than the other
+    assert np.ptp(np.linalg.eigvalsh(shapes[0])) > 0.01
+
+
+def test_an_orthographic_outline_is_a_circle_about_the_projection():
+    view = next(iter(load_calib(ortho_calib_path()).views.values()))
+    off, shape, r = projected_outline(view, np.array([5.0, 10.0, 40.0]), 8.0)
+    assert off == pytest.approx([0.0, 0.0])
+    assert shape == pytest.approx(np.eye(2))
+    assert r == pytest.approx(8.0 / view.mm_per_px)
+
+
+def _silhouette(view, centre: np.ndarray, radius_mm: float) -> np.ndarray:
+    """The pixels (h, w) bool whose rays meet a ball: its exact silhouette."""
+    o, d = pixel_rays(view)
+    w = centre - o
+    along = (w * d).sum(axis=1)
+    dist2 = (w * w).sum(axis=1) - along**2
+    width, height = view.size
+    return (dist2 < radius_mm**2).reshape(height, width)
+
+
+def test_a_cap_is_refitted_to_its_centre_from_a_start_a_millimetre_off(pinhole):
+    """A ball 40 % covered (its silhouette cut by a straight edge, as its finger cuts it), started from a
+    3D centre 1 mm off: the fit with the model's outline lands on the true centre's pixel."""
+    view = pinhole.views["left"]
+    centre = np.array([20.0, -15.0, 70.0])
+    mask = _silhouette(view, centre, 8.0)
+    uv = view.project(centre)
+    _, _, r = projected_outline(view, centre, 8.0)
+    ys, _ = np.mgrid[: mask.shape[0], : mask.shape[1]]
+    cap = mask & (ys < uv[1] + 0.2 * r)  # the lower 40 % of the disc hidden
+    assert 0.5 < cap.sum() / mask.sum() < 0.7
+    start = centre + np.array([0.0, 0.6, 0.8])
+    (fit,) = refit_balls([(view, cap, start)], 8.0, max_shift_mm=1.5)
+    assert fit is not None
+    assert np.hypot(*(fit.uv - uv)) < 0.15
+    # the same cap fitted from where it is hidden: nothing there to fit
+    (none,) = refit_balls([(view, cap & (ys > uv[1] + 2 * r), start)], 8.0)
+    assert none is None
+
+
+def test_the_simulated_camera_draws_each_ball_where_its_rays_meet_it(pinhole):
+    """The ray-cast camera's label of a whole ball is the ball's exact silhouette (rays within its radius
+    of its centre) but for a few anti-aliased edge pixels, in every view."""
+    model = HandModel()
+    renderer = Renderer(pinhole, model, Realism.none(), seed=0)
+    rng = np.random.default_rng(3)
+    checked = 0
+    for _ in range(2):
+        truth = renderer.render(model.random_config(rng), labels=True)
+        for name, view in pinhole.views.items():
+            for i in np.flatnonzero(truth.tips_share[name] > 0.999).tolist():
+                exact = _silhouette(view, truth.pose.tips[i], pinhole.marker_radius_mm)
+                drawn = truth.labels[name] == LABEL_MARKER + i
+                assert (exact ^ drawn).sum() <= 0.01 * exact.sum() + 2
+                checked += 1
+    assert checked >= 5
+
+
+def test_directions_near_a_tip_are_the_fingers_own_at_that_place():
+    model = HandModel()
+    prior = TipPrior(model)
+    cfg_dirs = model.forward(model.random_config(np.random.default_rng(1)))
+    tip = cfg_dirs.tips[0]
+    dirs = prior.directions_near("F1", tip, 3.0)
+    assert len(dirs) > 0
+    assert np.linalg.norm(dirs, axis=1) == pytest.approx(np.ones(len(dirs)))
+    # the true direction is among them, to the grid's step
+    assert float((dirs @ cfg_dirs.tip_directions[0]).max()) > np.cos(np.radians(8.0))
+    assert len(prior.directions_near("F1", tip + 500.0, 3.0)) == 0
