@@ -195,7 +195,11 @@ def outlines(view, points_uv: np.ndarray, scene: Scene) -> np.ndarray:
     ends = np.concatenate([a[round_], b[round_]])
     r = np.concatenate([scene.pad_mm[round_]] * 2)
     pts = scene.hull[ends]
-    offset, shape, rho = outline_shapes(view, pts, r)
+    # a chain's pieces share their ends: each hull point's outline once
+    key, inverse = np.unique(ends, return_inverse=True)
+    first = np.zeros(len(key), np.intp)
+    first[inverse] = np.arange(len(ends))
+    offset, shape, rho = (a[inverse] for a in outline_shapes(view, pts[first], r[first]))
     m = len(round_)
     uv = points_uv[ends] + offset
     out[round_, 0:2] = uv[:m]

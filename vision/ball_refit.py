@@ -6,10 +6,10 @@ partly covered by its own finger or a neighbour) or a ball touching another in i
 guessed radius, and its centre slides along the cut. Once the views agree on a tip's 3D position ``P``,
 each view knows where and how large that ball's outline is: the ball's tangent cone from the view's camera
 centre meets the sphere in a circle, and that circle projected through the view's model (lens distortion
-included) is the outline (:func:`vision.outline.projected_outline`). Its mean radius ``r`` and the offset of its centre
+included) is the outline (:func:`vision.outline.outline_shapes`). Its mean radius ``r`` and the offset of its centre
 from ``project(P)`` (the silhouette of an off-axis sphere is an ellipse whose centre lies a little farther
 out than the centre's projection) follow, and each view's contour of the ball mask near the prediction is
-fitted with that fixed outline (made round by the linear map of :func:`vision.outline.projected_outline`, then
+fitted with that fixed outline (made round by the linear map of :func:`vision.outline.outline_shapes`, then
 :func:`vision.detect.fit_disks`, robust: the cut edge is not on the circle), from the predicted centre. The offset taken off the fitted centre gives the pixel of ``P`` that the
 triangulation's refinement uses.
 
@@ -27,7 +27,7 @@ import numpy as np
 
 from vision.calib import Calibration, View
 from vision.detect import Detections, TipDetection, fit_disks, median_offset
-from vision.outline import projected_outline
+from vision.outline import outline_shapes
 from vision.transmit import Tip3D
 
 
@@ -100,16 +100,28 @@ def refit_balls(
     threshold), and the others are fitted again with
     it (per view: :func:`_outline_growth`). A fit under ``min_support``, or that moved more than ``max_shift_mm`` (at the ball) from the
     prediction, gives None."""
+    # the outlines of each view's balls in one call (a projection per view, not per ball)
+    by_view: dict[str, list[int]] = {}
+    for k, (view, _, _) in enumerate(requests):
+        by_view.setdefault(view.name, []).append(k)
+    predicted: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray, float]] = {}
+    for ks in by_view.values():
+        view = requests[ks[0]][0]
+        centres = np.array([requests[k][2] for k in ks], float).reshape(-1, 3)
+        offsets, shapes, rho = outline_shapes(view, centres, np.full(len(ks), radius_mm))
+        seeds_v = view.project(centres) + offsets
+        scale = view.mm_per_px_at(centres)
+        for j, k in enumerate(ks):
+            predicted[k] = (offsets[j], shapes[j], seeds_v[j], float(rho[j]), max_shift_mm / float(scale[j]))
     preds, pts, seeds, radii, keep = [], [], [], [], []
-    for k, (view, mask, centre) in enumerate(requests):
-        offset, shape, r = projected_outline(view, centre, radius_mm)
-        seed = view.project(np.asarray(centre, float)) + offset
-        if not np.all(np.isfinite(seed)):
+    for k, (_, mask, _) in enumerate(requests):
+        offset, shape, seed, r, max_px = predicted[k]
+        if not (np.all(np.isfinite(seed)) and np.isfinite(r)):
             continue
         p = _contour_points(mask, seed, 1.5 * r + 3.0)
         if p is None or len(p) < 8:
             continue
-        preds.append((offset, shape, seed, max_shift_mm / float(view.mm_per_px_at(centre))))
+        preds.append((offset, shape, seed, max_px))
         pts.append(seed + (p - seed) @ shape)  # the outline made round about the predicted centre
         seeds.append(seed)
         radii.append(r - 0.5)

@@ -15,7 +15,7 @@ import numpy as np
 from vision.calib import View
 
 #: points of the tangent circle projected to measure a ball's outline
-OUTLINE_POINTS = 16
+OUTLINE_POINTS = 8
 _RING = np.linspace(0.0, 2.0 * np.pi, OUTLINE_POINTS, endpoint=False)
 
 
@@ -66,14 +66,24 @@ def outline_shapes(
     outline, at = uv[: n * len(_RING)].reshape(n, len(_RING), 2), uv[n * len(_RING) :]
     mid = outline.mean(axis=1)
     q = outline - mid[:, None]
-    cov = np.einsum("nmi,nmj->nij", q, q) / len(_RING)
-    good = np.all(np.isfinite(cov), axis=(1, 2))
-    cov[~good] = np.eye(2)
-    w, vec = np.linalg.eigh(cov)
-    semi = np.sqrt(2.0 * np.maximum(w, 1e-12))  # (N, 2)
-    rho = np.sqrt(semi[:, 0] * semi[:, 1])
-    shape = np.einsum("nij,nj,nkj->nik", vec, rho[:, None] / semi, vec)
-    rho[~good] = np.nan
+    # S = 2 · covariance = the outline's A Aᵀ (semi-axes a, b its eigenvalues' roots), written out for
+    # 2 × 2: ρ = √(a b) = det(S)^¼, and the map ρ S^(−½) with √S = (S + √det(S) I) / √(tr S + 2 √det(S))
+    sxx = 2.0 * (q[..., 0] ** 2).mean(axis=1)
+    sxy = 2.0 * (q[..., 0] * q[..., 1]).mean(axis=1)
+    syy = 2.0 * (q[..., 1] ** 2).mean(axis=1)
+    root = np.sqrt(np.maximum(sxx * syy - sxy * sxy, 1e-12))
+    t = np.sqrt(sxx + syy + 2.0 * root)
+    rho = np.sqrt(root)
+    # (S + root I)⁻¹ = [[syy + root, −sxy], [−sxy, sxx + root]] / det(S + root I)
+    det = (sxx + root) * (syy + root) - sxy * sxy
+    g = rho * t / det
+    shape = np.empty((n, 2, 2))
+    shape[:, 0, 0] = g * (syy + root)
+    shape[:, 0, 1] = shape[:, 1, 0] = -g * sxy
+    shape[:, 1, 1] = g * (sxx + root)
+    bad = ~np.isfinite(rho) | ~np.isfinite(shape).all(axis=(1, 2))
+    shape[bad] = np.eye(2)
+    rho[bad] = np.nan
     return mid - at, shape, rho
 
 
