@@ -65,6 +65,36 @@ def _contour_points(mask: np.ndarray, uv: np.ndarray, reach: float) -> np.ndarra
     return p[inside]
 
 
+#: the band (px) about the fitted circle in which a partly seen ball's outline points count in the last
+#: fit (:func:`_arc_fit`); 0: no such fit
+ARC_BAND_PX = 0.8
+
+
+def _arc_fit(
+    points: np.ndarray, centre: np.ndarray, radius: float, band: float, iters: int = 3
+) -> np.ndarray:
+    """A fixed-radius circle's centre (2,) refitted to the outline points (N, 2) within ``band`` px of it,
+    all weighed alike (Gauss–Newton, ``iters`` steps). What hides part of a ball cuts its outline inside
+    the circle: near the ends of the visible arc the cut runs within a pixel or so of the circle, where
+    the robust fit's weights (1.5 px) still count it, and those points, all inside, push the centre toward
+    the arc (0.18 px median on the simulated rig's caps). Only the arc lies on the circle to a pixel."""
+    c = np.asarray(centre, float).copy()
+    for _ in range(iters):
+        d = points - c
+        dist = np.hypot(d[:, 0], d[:, 1])
+        near = np.abs(dist - radius) < band
+        if near.sum() < 8:
+            return c
+        u = d[near] / np.maximum(dist[near], 1e-9)[:, None]
+        res = dist[near] - radius
+        # d(dist)/d(c) = −u: the Gauss–Newton step δ of Σ (dist − r)² solves −u δ = −res
+        step, *_ = np.linalg.lstsq(u, res, rcond=None)
+        c += step
+        if np.hypot(*step) < 1e-3:
+            break
+    return c
+
+
 def _outline_growth(
     views: list[str], pts: list[np.ndarray], centres: np.ndarray, radius: np.ndarray, whole: np.ndarray
 ) -> np.ndarray:
@@ -136,6 +166,10 @@ def refit_balls(
     if len(part):
         c2, s2 = fit_disks([pts[j] for j in part.tolist()], fit_r[part] + grow[part], centres[part])
         centres[part], support[part] = c2, s2
+    if ARC_BAND_PX:
+        radius_now = fit_r + np.where(support < whole_support, grow, 0.0)
+        for j in np.flatnonzero(support < whole_support).tolist():
+            centres[j] = _arc_fit(pts[j], centres[j], radius_now[j], ARC_BAND_PX)
     for j, k in enumerate(keep):
         offset, shape, seed, max_px = preds[j]
         c = seed + np.linalg.solve(shape, centres[j] - seed)  # back from the round frame
