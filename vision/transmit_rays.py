@@ -29,7 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vision.ball_refit import refit_tips
+from vision.ball_refit import refit_balls, refit_tips
 from vision.calib import Calibration, View
 from vision.detect import Detections
 from vision.transmit import Tip3D, TipPrior, Transmitter
@@ -108,7 +108,74 @@ class RayTransmitter(Transmitter):
                 del views[max(views, key=lambda v: self._last_err[f][v])]
                 fewer[f] = Tip3D(f, t.position, views, t.disagreement_mm, t.axes_seen)
             tips.update(self._refined(fewer, det))
+        weak = [f for f, t in tips.items() if len(t.views) == 2]
+        if weak:
+            tips.update(self._refined(self._recovered(weak, tips, det), det))
         return tips
+
+    def _recovered(self, weak: list[str], tips: dict[str, Tip3D], det: Detections) -> dict[str, Tip3D]:
+        """Tips seen in two views only, placed again where three views or more see a ball.
+
+        Two views always meet somewhere: a detection of another ball in one of them (its blob merged with
+        a neighbour's, its cap too small for the first fit) puts the tip millimetres off, and the refit
+        around that place finds the ball in no third view. Each of the two detections' rays is paired
+        with every detection of another view it meets (within ``pair_tol``), each such midpoint that the
+        finger can reach is refitted in every view (:func:`vision.ball_refit.refit_balls`) and placed on
+        its fits' rays (:func:`vision.triangulate.refine_points`); the one most views fit, within
+        2 · ``OUTLIER_MM`` of each other, replaces the tip when that is three or more (with its new fits
+        as detections)."""
+        cands: list[tuple[str, np.ndarray]] = []
+        for f in weak:
+            t = tips[f]
+            for name, k in t.views.items():
+                view = self.calib.views[name]
+                o, d = view.rays(np.asarray(det.views[name].tips[k].uv, float)[None])
+                for other, vd in det.views.items():
+                    if other == name or not vd.tips:
+                        continue
+                    uv = np.array([x.uv for x in vd.tips], float).reshape(-1, 2)
+                    ob, db = self.calib.views[other].rays(uv)
+                    for p in _meeting_points(o[0], d[0], ob, db, self.pair_tol):
+                        if (
+                            np.linalg.norm(p - t.position) > 1.0
+                            and self.prior.distance(f, p)[0] <= self.reach_tol
+                        ):
+                            cands.append((f, p))
+        if not cands:
+            return {}
+        requests = [
+            (view, det.views[name].marker, p)
+            for _, p in cands
+            for name, view in self.calib.views.items()
+            if det.views.get(name) is not None and det.views[name].marker is not None
+        ]
+        fits = refit_balls(requests, self.calib.marker_radius_mm, 0.5 * self.support_tol)
+        per = len(requests) // len(cands)
+        views = [view for view, _, _ in requests[:per]]
+        obs = [
+            [
+                (v, fit.uv)
+                for v, fit in zip(views, fits[c * per : (c + 1) * per], strict=True)
+                if fit is not None
+            ]
+            for c in range(len(cands))
+        ]
+        good = [c for c in range(len(cands)) if len(obs[c]) >= 3]
+        if not good:
+            return {}
+        placed, err_px = refine_points(np.array([cands[c][1] for c in good]), [obs[c] for c in good])
+        best: dict[str, tuple[int, float, np.ndarray]] = {}
+        for c, p, e in zip(good, placed, err_px, strict=True):
+            f = cands[c][0]
+            spread = 2.0 * float(
+                max(float(e[j]) * float(v.mm_per_px_at(p)) for j, (v, _) in enumerate(obs[c]))
+            )
+            key = (len(obs[c]), -spread)
+            if spread < 2 * OUTLIER_MM and (f not in best or key > (best[f][0], -best[f][1])):
+                best[f] = (len(obs[c]), spread, p)
+        found = {f: Tip3D(f, p, {}, math.inf, tips[f].axes_seen) for f, (_, _, p) in best.items()}
+        out = refit_tips(self.calib, found, det, self.support_tol)
+        return {f: t for f, t in out.items() if len(t.views) >= 3}
 
     def _refined(self, tips: dict[str, Tip3D], det: Detections) -> dict[str, Tip3D]:
         """Each tip moved to the least squares of its reprojection error over its views' detections (the
@@ -225,6 +292,23 @@ class RayTransmitter(Transmitter):
             best = mm[np.arange(len(p)), k]
             chosen[:, s] = np.where(best < self.support_tol, k, -1)
         return chosen
+
+
+def _meeting_points(
+    o: np.ndarray, d: np.ndarray, ob: np.ndarray, db: np.ndarray, tol: float
+) -> list[np.ndarray]:
+    """Midpoints (3,) mm of the ray (``o``, ``d``) (3,) with each of the rays ``ob``, ``db`` (n, 3) that
+    passes within ``tol`` mm of it and is not nearly parallel to it."""
+    w = o[None] - ob
+    c = db @ d
+    e, f = w @ d, (db * w).sum(axis=1)
+    denom = 1.0 - c * c
+    ok = denom > 0.05  # rays at least ~13° apart
+    s = np.where(ok, (c * f - e) / np.maximum(denom, 1e-12), 0.0)
+    t = np.where(ok, (f - c * e) / np.maximum(denom, 1e-12), 0.0)
+    pa, pb = o[None] + s[:, None] * d[None], ob + t[:, None] * db
+    gap = np.linalg.norm(pa - pb, axis=1)
+    return list(0.5 * (pa + pb)[ok & (gap < tol)])
 
 
 def _gather(table: _Rays, chosen: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
