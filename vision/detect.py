@@ -252,8 +252,9 @@ class DiskCandidates:
     order: list[tuple[np.ndarray, float, float] | int]
     blobs: list[tuple[np.ndarray, float, bool, list[np.ndarray]]]
     #: each blob's ball radius (px), where the view's balls differ in size (a pinhole view: the radius
-    #: changes with depth); empty: ``radius`` for every blob
-    blob_radii: list[float] = field(default_factory=list)
+    #: changes with depth), a list of one per seed for a blob of several balls; empty: ``radius`` for
+    #: every blob
+    blob_radii: list[float | list[float]] = field(default_factory=list)
 
     def fit_inputs(self) -> tuple[list[np.ndarray], list[np.ndarray]]:
         """One (contour points, seed) per seed, in order, for :func:`fit_disks`."""
@@ -261,9 +262,13 @@ class DiskCandidates:
         return pts, [s for b in self.blobs for s in b[3]]
 
     def seed_radii(self) -> list[float]:
-        """The ball radius (px) of each seed, in the order of :meth:`fit_inputs`."""
+        """The ball radius (px) of each seed, in the order of :meth:`fit_inputs` (a blob's radius, or for a
+        blob of several balls of differing sizes, one per seed)."""
         radii = self.blob_radii or [self.radius] * len(self.blobs)
-        return [r for b, r in zip(self.blobs, radii, strict=True) for _ in b[3]]
+        out: list[float] = []
+        for b, r in zip(self.blobs, radii, strict=True):
+            out += list(r) if isinstance(r, list) else [r] * len(b[3])
+        return out
 
     @property
     def n_seeds(self) -> int:
@@ -331,6 +336,46 @@ def blob_radius(area: float, width: int, height: int, radius_range: tuple[float,
     return float(np.clip(0.5 * max(width, height), lo, hi))
 
 
+def _round_or_small(contour: np.ndarray, mom: dict, w: int, h: int, r: float) -> bool:
+    """Whether a blob (its contour (N, 1, 2), moments, box ``w`` × ``h`` px) is one ball of radius ``r``
+    (px): its outline within 2 px of a circle about its centroid, or its box under 1.6 radii across one
+    way (a cap: cut on one side, the ball's width the other)."""
+    if min(w, h) < 1.6 * r:
+        return True
+    c = np.array([mom["m10"], mom["m01"]]) / mom["m00"]
+    d = np.hypot(*(contour.reshape(-1, 2) - c).T)
+    return float(d.max() - d.min()) < 2.0 * 2.0
+
+
+def _several_balls(
+    contour: np.ndarray, box: tuple[int, int, int, int], radius: float, radius_range: tuple[float, float]
+) -> tuple[np.ndarray, list[np.ndarray], list[float]]:
+    """A blob of several balls (its contour (N, 1, 2), box (x, y, w, h) px): its outline points (N, 2)
+    and the starts of one fit per ball with each one's radius (px).
+
+    Circles of the known radius (Hough) and distance-transform peaks; where balls differ in size
+    (``radius_range`` (lo, hi) px wider than one radius), circles within the range and each seed with
+    its own radius (the Hough circle's, or the distance to the blob's edge at a peak: a ball's radius
+    where it shows whole)."""
+    x, y, w, h = box
+    lo, hi = radius_range
+    blob = np.zeros((h + 4, w + 4), np.uint8)
+    cv2.drawContours(blob, [contour - np.array([x - 2, y - 2])], -1, 255, -1)
+    seeds: list[np.ndarray] = []
+    seed_r: list[float] = []
+    for p, r in _hough_seeds(blob, radius, radius_range) + _dt_seeds(blob, radius, radius_range):
+        if all(np.hypot(*(p - q)) > 0.4 * lo for q in seeds):  # one fit per ball, not per seed
+            seeds.append(p)
+            seed_r.append(float(np.clip(r, lo, hi)))
+    if MERGED_CAP_SEEDS:
+        # a ball behind another shows as a cap of the same colour: starts around each seed as well
+        extra = [(q, r) for p, r in zip(seeds, seed_r, strict=True) for q in cap_seeds(p, r)]
+        seeds = seeds + [q for q, _ in extra]
+        seed_r = seed_r + [r for _, r in extra]
+    shift = np.array([x - 2, y - 2], float)
+    return contour.reshape(-1, 2).astype(float), [p + shift for p in seeds], seed_r
+
+
 def disk_candidates(
     mask: np.ndarray,
     radius: float,
@@ -359,7 +404,13 @@ def disk_candidates(
         if area < 0.12 * np.pi * lo * lo:
             continue
         x, y, w, h = cv2.boundingRect(contour)
-        if area <= 1.25 * np.pi * hi * hi and w <= 2.3 * hi and h <= 2.3 * hi:
+        single = area <= 1.25 * np.pi * hi * hi and w <= 2.3 * hi and h <= 2.3 * hi
+        if single and radius_range is not None:
+            # where balls differ in size, two that overlap much can pass for one larger ball or a cap: a
+            # whole ball's outline is round about its centroid, and a blob whose outline is not and
+            # that spans more than a ball across both ways is fitted as several
+            single = _round_or_small(contour, mom, w, h, blob_radius(area, w, h, radius_range))
+        if single:
             r = radius if radius_range is None else blob_radius(area, w, h, radius_range)
             seed = np.array([mom["m10"] / area, mom["m01"] / area])
             if looks_whole(area, w, h, r):
@@ -371,22 +422,10 @@ def disk_candidates(
             out.blobs.append((points, float(area), False, [seed, *cap_seeds(seed, r)]))
             radii.append(r)
             continue
-        # several balls in one blob: circles of the known radius (Hough) and distance-transform peaks
-        blob = np.zeros((h + 4, w + 4), np.uint8)
-        cv2.drawContours(blob, [contour - np.array([x - 2, y - 2])], -1, 255, -1)
-        seeds: list[np.ndarray] = []
-        for p in _hough_seeds(blob, radius) + _dt_seeds(blob, radius):
-            if all(np.hypot(*(p - q)) > 0.4 * radius for q in seeds):  # one fit per ball, not per seed
-                seeds.append(p)
-        shift = np.array([x - 2, y - 2], float)
-        if MERGED_CAP_SEEDS:
-            # a ball behind another shows as a cap of the same colour: starts around each seed as well
-            seeds = seeds + [q for p in seeds for q in cap_seeds(p, radius)]
+        points, seeds, seed_r = _several_balls(contour, (x, y, w, h), radius, (lo, hi))
         out.order.append(len(out.blobs))
-        out.blobs.append(
-            (contour.reshape(-1, 2).astype(float), float(area), True, [p + shift for p in seeds])
-        )
-        radii.append(radius)
+        out.blobs.append((points, float(area), True, seeds))
+        radii.append(seed_r if radius_range is not None else radius)
     if radius_range is not None:
         out.blob_radii = radii
     return out
@@ -450,33 +489,43 @@ def finish_disks(
     return out
 
 
-def _hough_seeds(blob: np.ndarray, radius: float) -> list[np.ndarray]:
+def _hough_seeds(
+    blob: np.ndarray, radius: float, radius_range: tuple[float, float] | None = None
+) -> list[tuple[np.ndarray, float]]:
+    """Circles (centre (2,) px, radius px) in a blob image: of ``radius`` ± 2 px, or within
+    ``radius_range`` (lo, hi) px."""
+    lo, hi = radius_range if radius_range is not None else (radius, radius)
     smooth = cv2.GaussianBlur(blob, (5, 5), 1.0)
     found = cv2.HoughCircles(
         smooth,
         cv2.HOUGH_GRADIENT,
         dp=1,
-        minDist=0.6 * radius,
+        minDist=0.6 * lo,
         param1=100,
         param2=8,
-        minRadius=max(1, int(radius - 2)),
-        maxRadius=int(radius + 2),
+        minRadius=max(1, int(lo - 2)),
+        maxRadius=int(hi + 2),
     )
     if found is None:
         return []
-    return [np.array(c[:2], float) for c in found[0, :8]]
+    return [(np.array(c[:2], float), float(c[2])) for c in found[0, :8]]
 
 
-def _dt_seeds(blob: np.ndarray, radius: float) -> list[np.ndarray]:
+def _dt_seeds(
+    blob: np.ndarray, radius: float, radius_range: tuple[float, float] | None = None
+) -> list[tuple[np.ndarray, float]]:
+    """The distance-transform peaks (centre (2,) px, distance to the edge px) of a blob image, at least
+    0.45 of the least radius deep and 0.8 of it apart, deepest first, at most six."""
+    lo = radius_range[0] if radius_range is not None else radius
     dt = cv2.distanceTransform(blob, cv2.DIST_L2, 5)  # the blob is 0/255: non-zero is foreground
-    peaks = (dt >= cv2.dilate(dt, np.ones((5, 5), np.uint8))) & (dt >= 0.45 * radius)
+    peaks = (dt >= cv2.dilate(dt, np.ones((5, 5), np.uint8))) & (dt >= 0.45 * lo)
     ys, xs = np.nonzero(peaks)
     order = np.argsort(-dt[ys, xs])
-    seeds: list[np.ndarray] = []
+    seeds: list[tuple[np.ndarray, float]] = []
     for i in order:
         p = np.array([xs[i], ys[i]], float)
-        if all(np.hypot(*(p - s)) > 0.8 * radius for s in seeds):
-            seeds.append(p)
+        if all(np.hypot(*(p - s)) > 0.8 * lo for s, _ in seeds):
+            seeds.append((p, float(dt[ys[i], xs[i]])))
         if len(seeds) >= 6:
             break
     return seeds

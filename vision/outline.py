@@ -15,7 +15,7 @@ import numpy as np
 from vision.calib import View
 
 #: points of the tangent circle projected to measure a ball's outline
-OUTLINE_POINTS = 8
+OUTLINE_POINTS = 4
 _RING = np.linspace(0.0, 2.0 * np.pi, OUTLINE_POINTS, endpoint=False)
 
 

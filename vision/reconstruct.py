@@ -84,6 +84,30 @@ def check_frame(calib: Calibration, frame: np.ndarray | None) -> str:
     return ""
 
 
+def direction_from_one_view(
+    prior: TipPrior, f: str, tip: np.ndarray, item: tuple[Frame, np.ndarray, float], min_weight: float = 0.3
+) -> np.ndarray | None:
+    """Where the views do not give a direction together (one saw the finger end-on, one did not see
+    it), one view's image direction still says which side the finger points: its plane (through the
+    line of sight and the image direction, the finger pointing along the image direction) picks, of
+    the directions the finger can have with its tip there (:meth:`TipPrior.directions_near`), the
+    one nearest to lying in it. A thumb's tip position alone fits two poses bent opposite ways: this
+    is what tells them apart when its slope is a few degrees off. None when the view's axis weighs
+    under ``min_weight`` or no reachable pose has its tip near."""
+    frame, d2, weight = item
+    if weight < min_weight:
+        return None
+    along = d2[0] * frame.u_vec + d2[1] * frame.v_vec
+    normal = np.cross(frame.look, along)
+    normal /= max(float(np.linalg.norm(normal)), 1e-12)
+    dirs = prior.directions_near(f, tip)
+    if len(dirs) == 0:
+        return None
+    # off the plane, and pointing against the image direction, both count against a direction
+    score = np.abs(dirs @ normal) - np.minimum(dirs @ along, 0.0)
+    return dirs[int(np.argmin(score))]
+
+
 def _failed(index: int | None, reason: str, timings: dict[str, float]) -> FrameRecord:
     timings["total_ms"] = sum(timings.values())
     return FrameRecord.failed(index, reason, timings)
@@ -351,31 +375,10 @@ class Reconstructor:
         for (f, tip), got, group in zip(tips.items(), combine_directions_many(groups), groups, strict=True):
             out[f] = None if got is None or got[1] < 0.02 else got[0]
             if out[f] is None and group:
-                out[f] = self._direction_from_one_view(f, tip.position, max(group, key=lambda item: item[2]))
+                out[f] = direction_from_one_view(
+                    self.prior, f, tip.position, max(group, key=lambda item: item[2])
+                )
         return out
-
-    def _direction_from_one_view(
-        self, f: str, tip: np.ndarray, item: tuple[Frame, np.ndarray, float], min_weight: float = 0.3
-    ) -> np.ndarray | None:
-        """Where the views do not give a direction together (one saw the finger end-on, one did not see
-        it), one view's image direction still says which side the finger points: its plane (through the
-        line of sight and the image direction, the finger pointing along the image direction) picks, of
-        the directions the finger can have with its tip there (:meth:`TipPrior.directions_near`), the
-        one nearest to lying in it. A thumb's tip position alone fits two poses bent opposite ways: this
-        is what tells them apart when its slope is a few degrees off. None when the view's axis weighs
-        under ``min_weight`` or no reachable pose has its tip near."""
-        frame, d2, weight = item
-        if weight < min_weight:
-            return None
-        along = d2[0] * frame.u_vec + d2[1] * frame.v_vec
-        normal = np.cross(frame.look, along)
-        normal /= max(float(np.linalg.norm(normal)), 1e-12)
-        dirs = self.prior.directions_near(f, tip)
-        if len(dirs) == 0:
-            return None
-        # off the plane, and pointing against the image direction, both count against a direction
-        score = np.abs(dirs @ normal) - np.minimum(dirs @ along, 0.0)
-        return dirs[int(np.argmin(score))]
 
     def _slope(self, f: str, tip: Tip3D, det: Detections) -> float | None:
         name = self._thumb_views.get(f)

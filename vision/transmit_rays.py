@@ -124,23 +124,7 @@ class RayTransmitter(Transmitter):
         its fits' rays (:func:`vision.triangulate.refine_points`); the one most views fit, within
         2 · ``OUTLIER_MM`` of each other, replaces the tip when that is three or more (with its new fits
         as detections)."""
-        cands: list[tuple[str, np.ndarray]] = []
-        for f in weak:
-            t = tips[f]
-            for name, k in t.views.items():
-                view = self.calib.views[name]
-                o, d = view.rays(np.asarray(det.views[name].tips[k].uv, float)[None])
-                for other, vd in det.views.items():
-                    if other == name or not vd.tips:
-                        continue
-                    uv = np.array([x.uv for x in vd.tips], float).reshape(-1, 2)
-                    ob, db = self.calib.views[other].rays(uv)
-                    for p in _meeting_points(o[0], d[0], ob, db, self.pair_tol):
-                        if (
-                            np.linalg.norm(p - t.position) > 1.0
-                            and self.prior.distance(f, p)[0] <= self.reach_tol
-                        ):
-                            cands.append((f, p))
+        cands = self._recovery_candidates(weak, tips, det)
         if not cands:
             return {}
         requests = [
@@ -164,18 +148,34 @@ class RayTransmitter(Transmitter):
         if not good:
             return {}
         placed, err_px = refine_points(np.array([cands[c][1] for c in good]), [obs[c] for c in good])
-        best: dict[str, tuple[int, float, np.ndarray]] = {}
-        for c, p, e in zip(good, placed, err_px, strict=True):
-            f = cands[c][0]
-            spread = 2.0 * float(
-                max(float(e[j]) * float(v.mm_per_px_at(p)) for j, (v, _) in enumerate(obs[c]))
-            )
-            key = (len(obs[c]), -spread)
-            if spread < 2 * OUTLIER_MM and (f not in best or key > (best[f][0], -best[f][1])):
-                best[f] = (len(obs[c]), spread, p)
-        found = {f: Tip3D(f, p, {}, math.inf, tips[f].axes_seen) for f, (_, _, p) in best.items()}
+        best = _most_supported([cands[c][0] for c in good], placed, err_px, [obs[c] for c in good])
+        found = {f: Tip3D(f, p, {}, math.inf, tips[f].axes_seen) for f, p in best.items()}
         out = refit_tips(self.calib, found, det, self.support_tol)
         return {f: t for f, t in out.items() if len(t.views) >= 3}
+
+    def _recovery_candidates(
+        self, weak: list[str], tips: dict[str, Tip3D], det: Detections
+    ) -> list[tuple[str, np.ndarray]]:
+        """(finger, point (3,) mm) where a ray of a weak tip's detection meets another view's detection's
+        within ``pair_tol``, more than 1 mm from the tip and within the finger's reach."""
+        cands: list[tuple[str, np.ndarray]] = []
+        for f in weak:
+            t = tips[f]
+            for name, k in t.views.items():
+                view = self.calib.views[name]
+                o, d = view.rays(np.asarray(det.views[name].tips[k].uv, float)[None])
+                for other, vd in det.views.items():
+                    if other == name or not vd.tips:
+                        continue
+                    uv = np.array([x.uv for x in vd.tips], float).reshape(-1, 2)
+                    ob, db = self.calib.views[other].rays(uv)
+                    for p in _meeting_points(o[0], d[0], ob, db, self.pair_tol):
+                        if (
+                            np.linalg.norm(p - t.position) > 1.0
+                            and self.prior.distance(f, p)[0] <= self.reach_tol
+                        ):
+                            cands.append((f, p))
+        return cands
 
     def _refined(self, tips: dict[str, Tip3D], det: Detections) -> dict[str, Tip3D]:
         """Each tip moved to the least squares of its reprojection error over its views' detections (the
@@ -292,6 +292,20 @@ class RayTransmitter(Transmitter):
             best = mm[np.arange(len(p)), k]
             chosen[:, s] = np.where(best < self.support_tol, k, -1)
         return chosen
+
+
+def _most_supported(
+    fingers: list[str], points: np.ndarray, err_px: list[np.ndarray], obs: list[list[tuple[View, np.ndarray]]]
+) -> dict[str, np.ndarray]:
+    """Per finger, the candidate point (3,) mm seen in the most views (``obs``), the least spread between
+    them breaking ties, among those whose views agree within 2 · ``OUTLIER_MM`` (``err_px`` per view, px)."""
+    best: dict[str, tuple[tuple[int, float], np.ndarray]] = {}
+    for f, p, e, o in zip(fingers, points, err_px, obs, strict=True):
+        spread = 2.0 * max(float(e[j]) * float(v.mm_per_px_at(p)) for j, (v, _) in enumerate(o))
+        key = (len(o), -spread)
+        if spread < 2 * OUTLIER_MM and (f not in best or key > best[f][0]):
+            best[f] = (key, p)
+    return {f: p for f, (_, p) in best.items()}
 
 
 def _meeting_points(
