@@ -217,7 +217,9 @@ class Reconstructor:
             )
             for f, good in zip(seen, plausible, strict=True):
                 if not good:
-                    directions[f] = None  # a trace that followed another finger: worse than no direction
+                    # a trace that followed another finger: worse than no direction; the best view's
+                    # alone may still tell which way the finger points
+                    directions[f] = self._one_view_direction(f, tips[f], det)
         for f, tip in tips.items():
             direction = directions[f]
             slope = self._slope(f, tip, det) if (self.use_slopes and f in THUMBS) else None
@@ -379,6 +381,21 @@ class Reconstructor:
                     self.prior, f, tip.position, max(group, key=lambda item: item[2])
                 )
         return out
+
+    def _one_view_direction(self, f: str, tip: Tip3D, det: Detections) -> np.ndarray | None:
+        """The direction of :func:`direction_from_one_view` from the tip's best-weighed local axis (None
+        when that is not plausible either)."""
+        axes = [(name, self._axis(f, tip, det, name)) for name in self._direction_views(tip, det)]
+        axes = [(name, a) for name, a in axes if a is not None]
+        if not axes:
+            return None
+        name, axis = max(axes, key=lambda na: na[1].weight)
+        view = self.calib.views[name]
+        frame, d2 = image_frames(view, view.project(tip.position[None]), axis.direction[None])[0]
+        got = direction_from_one_view(self.prior, f, tip.position, (frame, d2, axis.weight))
+        if got is None or not self._plausible_many([f], tip.position[None], got[None])[0]:
+            return None
+        return got
 
     def _slope(self, f: str, tip: Tip3D, det: Detections) -> float | None:
         name = self._thumb_views.get(f)

@@ -128,10 +128,6 @@ def test_combine_directions_intersects_view_planes():
     assert np.degrees(np.arccos(np.clip(got @ d, -1, 1))) < 1.0
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="on the ray-cast camera F5 comes back bent the other way (θ −30° for 30°) in this mirror layout: not fixed on this branch (issue 16)",
-)
 def test_another_mirror_layout_reconstructs_alike():
     import tomllib
 
