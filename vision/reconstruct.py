@@ -246,8 +246,8 @@ class Reconstructor:
                     continue
                 if float(self.prior.distance(f, tip.position)[0]) > self.transmitter.reach_tol:
                     continue
-                d_f = self._direction(f, tip, det)
-                d_g = self._direction(g, tip, det)
+                d_f = self._directions({f: tip}, det)[f]
+                d_g = self._directions({g: tip}, det)[g]
                 if d_f is None or d_g is None:
                     continue
                 s_f = self.prior.pose_distance(f, tip.position, d_f)
@@ -349,9 +349,6 @@ class Reconstructor:
                 best[plane] = (support, name)
         return [name for _, name in best.values()]
 
-    def _direction(self, f: str, tip: Tip3D, det: Detections) -> np.ndarray | None:
-        return self._directions({f: tip}, det)[f]
-
     def _directions(self, tips: dict[str, Tip3D], det: Detections) -> dict[str, np.ndarray | None]:
         """Each tip's 3D direction (3,) unit, or None: its views' local axes combined (all fingers in one
         :func:`~vision.boundary.combine_directions_many`)."""
@@ -385,17 +382,18 @@ class Reconstructor:
     def _one_view_direction(self, f: str, tip: Tip3D, det: Detections) -> np.ndarray | None:
         """The direction of :func:`direction_from_one_view` from the tip's best-weighed local axis (None
         when that is not plausible either)."""
-        axes = [(name, self._axis(f, tip, det, name)) for name in self._direction_views(tip, det)]
-        axes = [(name, a) for name, a in axes if a is not None]
+        axes = [
+            (n, a) for n in self._direction_views(tip, det) if (a := self._axis(f, tip, det, n)) is not None
+        ]
         if not axes:
             return None
         name, axis = max(axes, key=lambda na: na[1].weight)
         view = self.calib.views[name]
         frame, d2 = image_frames(view, view.project(tip.position[None]), axis.direction[None])[0]
         got = direction_from_one_view(self.prior, f, tip.position, (frame, d2, axis.weight))
-        if got is None or not self._plausible_many([f], tip.position[None], got[None])[0]:
-            return None
-        return got
+        return (
+            got if got is not None and self._plausible_many([f], tip.position[None], got[None])[0] else None
+        )
 
     def _slope(self, f: str, tip: Tip3D, det: Detections) -> float | None:
         name = self._thumb_views.get(f)

@@ -57,41 +57,22 @@ class _Rays:
     dirs: list[np.ndarray]
 
 
-class RayTransmitter(Transmitter):
-    """:class:`~vision.transmit.Transmitter` through the views' rays and projections (any camera model)."""
+class _Refitting:
+    """The refit and refinement shared by the transmitters of either camera model (needs ``calib``,
+    ``prior``, ``pair_tol``, ``support_tol``, ``reach_tol``, ``refit`` and ``_last_err``)."""
 
-    def __init__(
-        self,
-        calib: Calibration,
-        prior: TipPrior,
-        pair_tol_mm: float = 2.5,
-        support_tol_mm: float = 2.0,
-        reach_tol_mm: float = 3.5,
-        refine: bool = True,
-        refit: bool = True,
-    ) -> None:
-        self.calib = calib
-        self.prior = prior
-        self.pair_tol = pair_tol_mm
-        self.support_tol = support_tol_mm
-        self.reach_tol = reach_tol_mm
-        self.refine = refine
-        self.refit = refit
-        self._last_err: dict[str, dict[str, float]] = {}
-        cos_min = math.cos(math.radians(MIN_PAIR_ANGLE_DEG))
-        self.pairs = [
-            (a, b)
-            for a, b in itertools.combinations(list(calib.views), 2)
-            if abs(float(calib.views[a].look @ calib.views[b].look)) < cos_min
-        ]
+    calib: Calibration
+    prior: TipPrior
+    pair_tol: float
+    support_tol: float
+    reach_tol: float
+    refit: bool
+    _last_err: dict[str, dict[str, float]]
 
-    def transmit(self, det: Detections) -> dict[str, Tip3D]:
-        """Labelled 3D tips (mm, hand frame), refined on their reprojection error: twice, the second
-        time on each ball fitted again in every view with the outline the model projects at the first
-        refined tip (:mod:`vision.ball_refit`)."""
-        tips = super().transmit(det)
-        if not self.refine or not tips:
-            return tips
+    def _refit_pass(self, tips: dict[str, Tip3D], det: Detections) -> dict[str, Tip3D]:
+        """Tips refined on their detections, then on their balls fitted again at the refined tips
+        (:func:`vision.ball_refit.refit_tips`); views that disagree dropped; tips of two views placed
+        again where more see them (:meth:`_recovered`)."""
         tips = self._refined(tips, det)
         if not self.refit:
             return tips
@@ -196,6 +177,44 @@ class RayTransmitter(Transmitter):
             out[f] = Tip3D(f, p, t.views, 2.0 * float((e * mm).max()), t.axes_seen)
             self._last_err[f] = dict(zip(t.views, (e * mm).tolist(), strict=True))
         return out
+
+
+class RayTransmitter(_Refitting, Transmitter):
+    """:class:`~vision.transmit.Transmitter` through the views' rays and projections (any camera model)."""
+
+    def __init__(
+        self,
+        calib: Calibration,
+        prior: TipPrior,
+        pair_tol_mm: float = 2.5,
+        support_tol_mm: float = 2.0,
+        reach_tol_mm: float = 3.5,
+        refine: bool = True,
+        refit: bool = True,
+    ) -> None:
+        self.calib = calib
+        self.prior = prior
+        self.pair_tol = pair_tol_mm
+        self.support_tol = support_tol_mm
+        self.reach_tol = reach_tol_mm
+        self.refine = refine
+        self.refit = refit
+        self._last_err: dict[str, dict[str, float]] = {}
+        cos_min = math.cos(math.radians(MIN_PAIR_ANGLE_DEG))
+        self.pairs = [
+            (a, b)
+            for a, b in itertools.combinations(list(calib.views), 2)
+            if abs(float(calib.views[a].look @ calib.views[b].look)) < cos_min
+        ]
+
+    def transmit(self, det: Detections) -> dict[str, Tip3D]:
+        """Labelled 3D tips (mm, hand frame), refined on their reprojection error: twice, the second
+        time on each ball fitted again in every view with the outline the model projects at the first
+        refined tip (:mod:`vision.ball_refit`, :meth:`_Refitting._refit_pass`)."""
+        tips = super().transmit(det)
+        if not self.refine or not tips:
+            return tips
+        return self._refit_pass(tips, det)
 
     def _measurements(self, det: Detections) -> _Rays:  # type: ignore[override]
         views, uvs, origins, dirs = [], [], [], []
@@ -342,12 +361,30 @@ def _seen(dirs: np.ndarray, mask: np.ndarray) -> np.ndarray:
     return ((np.abs(dirs) < ALONG_AXIS_COS) & mask[..., None]).sum(axis=1)
 
 
+class OrthoTransmitter(_Refitting, Transmitter):
+    """The paper's :class:`~vision.transmit.Transmitter` (axis reading, orthographic views), its tips then
+    refined and their balls fitted again as :class:`RayTransmitter`'s (``refit=False``: the paper's tips
+    as they are)."""
+
+    def __init__(self, calib: Calibration, prior: TipPrior, refit: bool = True, **tolerances: float) -> None:
+        super().__init__(calib, prior, **tolerances)
+        self.refit = refit
+        self._last_err = {}
+
+    def transmit(self, det: Detections) -> dict[str, Tip3D]:
+        tips = super().transmit(det)
+        if not self.refit or not tips:
+            return tips
+        return self._refit_pass(tips, det)
+
+
 def transmitter_for(calib: Calibration, prior: TipPrior) -> Transmitter:
     """The transmitter of a calibration: the paper's axis reading where every view is orthographic (its
-    figures are the baseline), rays and triangulation where any view is pinhole."""
+    figures are the baseline; then refined and refitted, :class:`OrthoTransmitter`), rays and
+    triangulation where any view is pinhole."""
     if calib.models == {"orthographic"}:
-        return Transmitter(calib, prior)
+        return OrthoTransmitter(calib, prior)
     return RayTransmitter(calib, prior)
 
 
-__all__ = ["RayTransmitter", "transmitter_for"]
+__all__ = ["OrthoTransmitter", "RayTransmitter", "transmitter_for"]
