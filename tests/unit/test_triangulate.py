@@ -18,7 +18,7 @@ from vision.calib import load_calib, sim_calib
 from vision.detect import Detections, TipDetection, ViewDetections
 from vision.reconstruct import Reconstructor
 from vision.transmit import TipPrior, Transmitter
-from vision.transmit_rays import RayTransmitter, transmitter_for
+from vision.transmit_rays import OrthoTransmitter, RayTransmitter, transmitter_for
 from vision.triangulate import ray_midpoints, refine_points
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -89,7 +89,10 @@ def test_refinement_minimises_the_reprojection_error(rig):
 def test_the_pinhole_calibration_triangulates_and_the_orthographic_one_reads_axes(rig):
     calib, _, prior = rig
     assert isinstance(transmitter_for(calib, prior), RayTransmitter)
-    assert type(transmitter_for(sim_calib(), prior)) is Transmitter
+    # the paper's axis reading, its tips then refined and refitted (not the rays' candidates)
+    ortho = transmitter_for(sim_calib(), prior)
+    assert isinstance(ortho, OrthoTransmitter) and isinstance(ortho, Transmitter)
+    assert not isinstance(ortho, RayTransmitter)
 
 
 @pytest.mark.parametrize("seed", [3, 4, 5])
