@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from evaluation.ball_rates import BallRates
 from evaluation.conditions import HARD_REALISM
 from evaluation.definitions import RECONSTRUCTED
 from evaluation.figures import stats
@@ -152,6 +153,7 @@ def evaluate(
     for label, path in (also or {}).items():
         recons[label] = Reconstructor(load_calib(path), model, database, detector=det)
     scorer = MaskScorer(renderer) if learned else None
+    balls = BallRates(calib)
     rng = np.random.default_rng(seed)
     errors = {label: _Errors() for label in recons}
     started = time.perf_counter()
@@ -161,8 +163,10 @@ def evaluate(
         truth = renderer.render(config, bottle=bottle, frame_index=k, labels=learned)
         for label, recon in recons.items():
             result = recon.reconstruct(truth.image, k)
-            if scorer is not None and not label:
-                scorer.add(truth, result.detections)
+            if not label:  # the detections of the calibration the frames were drawn through
+                if scorer is not None:
+                    scorer.add(truth, result.detections)
+                balls.add(truth, result.detections)
             errors[label].add(result, config, truth.pose)
         if on_frame is not None:
             on_frame(k)
@@ -174,6 +178,7 @@ def evaluate(
         "camera_models": sorted(calib.models),
         **errors[""].report(frames),
         "segmentation_iou": scorer.report() if scorer is not None else None,
+        "ball_detection_by_visible_share": balls.report(),
         "seconds": time.perf_counter() - started,  # the whole run: rendering and every reconstruction
     }
     if also:

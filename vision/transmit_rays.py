@@ -29,6 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from vision.ball_refit import refit_balls, refit_tips
 from vision.calib import Calibration, View
 from vision.detect import Detections
 from vision.transmit import Tip3D, TipPrior, Transmitter
@@ -36,6 +37,9 @@ from vision.triangulate import ray_distances, ray_midpoints, refine_points
 
 #: the least angle between two views' viewing directions for their rays to be paired
 MIN_PAIR_ANGLE_DEG = 25.0
+#: a view farther than this (mm at the tip) from where the tip's other views put it is dropped from it
+#: after the refit (:meth:`RayTransmitter.transmit`), while three views or more remain
+OUTLIER_MM = 0.5
 #: a ray within this cosine of a hand axis does not measure that axis (``axes_seen``)
 ALONG_AXIS_COS = 0.8
 
@@ -53,36 +57,110 @@ class _Rays:
     dirs: list[np.ndarray]
 
 
-class RayTransmitter(Transmitter):
-    """:class:`~vision.transmit.Transmitter` through the views' rays and projections (any camera model)."""
+class _Refitting:
+    """The refit and refinement shared by the transmitters of either camera model (needs ``calib``,
+    ``prior``, ``pair_tol``, ``support_tol``, ``reach_tol``, ``refit`` and ``_last_err``)."""
 
-    def __init__(
-        self,
-        calib: Calibration,
-        prior: TipPrior,
-        pair_tol_mm: float = 2.5,
-        support_tol_mm: float = 2.0,
-        reach_tol_mm: float = 3.5,
-        refine: bool = True,
-    ) -> None:
-        self.calib = calib
-        self.prior = prior
-        self.pair_tol = pair_tol_mm
-        self.support_tol = support_tol_mm
-        self.reach_tol = reach_tol_mm
-        self.refine = refine
-        cos_min = math.cos(math.radians(MIN_PAIR_ANGLE_DEG))
-        self.pairs = [
-            (a, b)
-            for a, b in itertools.combinations(list(calib.views), 2)
-            if abs(float(calib.views[a].look @ calib.views[b].look)) < cos_min
-        ]
+    calib: Calibration
+    prior: TipPrior
+    pair_tol: float
+    support_tol: float
+    reach_tol: float
+    refit: bool
+    _last_err: dict[str, dict[str, float]]
 
-    def transmit(self, det: Detections) -> dict[str, Tip3D]:
-        """Labelled 3D tips (mm, hand frame), refined on their reprojection error."""
-        tips = super().transmit(det)
-        if not self.refine or not tips:
+    def _refit_pass(self, tips: dict[str, Tip3D], det: Detections) -> dict[str, Tip3D]:
+        """Tips refined on their detections, then on their balls fitted again at the refined tips
+        (:func:`vision.ball_refit.refit_tips`); views that disagree dropped; tips of two views placed
+        again where more see them (:meth:`_recovered`)."""
+        tips = self._refined(tips, det)
+        if not self.refit:
             return tips
+        tips = self._refined(refit_tips(self.calib, tips, det, self.support_tol), det)
+        # a view whose ball is another's, or a fit that slid, stands out once the others agree: the
+        # farthest view dropped while it is more than OUTLIER_MM off and three or more remain
+        for _ in range(len(self.calib.views) - 2):
+            worse = {f: t for f, t in tips.items() if len(t.views) > 2 and t.disagreement_mm > 2 * OUTLIER_MM}
+            if not worse:
+                break
+            fewer = {}
+            for f, t in worse.items():
+                views = dict(t.views)
+                del views[max(views, key=lambda v: self._last_err[f][v])]
+                fewer[f] = Tip3D(f, t.position, views, t.disagreement_mm, t.axes_seen)
+            tips.update(self._refined(fewer, det))
+        weak = [f for f, t in tips.items() if len(t.views) == 2]
+        if weak:
+            tips.update(self._refined(self._recovered(weak, tips, det), det))
+        return tips
+
+    def _recovered(self, weak: list[str], tips: dict[str, Tip3D], det: Detections) -> dict[str, Tip3D]:
+        """Tips seen in two views only, placed again where three views or more see a ball.
+
+        Two views always meet somewhere: a detection of another ball in one of them (its blob merged with
+        a neighbour's, its cap too small for the first fit) puts the tip millimetres off, and the refit
+        around that place finds the ball in no third view. Each of the two detections' rays is paired
+        with every detection of another view it meets (within ``pair_tol``), each such midpoint that the
+        finger can reach is refitted in every view (:func:`vision.ball_refit.refit_balls`) and placed on
+        its fits' rays (:func:`vision.triangulate.refine_points`); the one most views fit, within
+        2 · ``OUTLIER_MM`` of each other, replaces the tip when that is three or more (with its new fits
+        as detections)."""
+        cands = self._recovery_candidates(weak, tips, det)
+        if not cands:
+            return {}
+        requests = [
+            (view, det.views[name].marker, p)
+            for _, p in cands
+            for name, view in self.calib.views.items()
+            if det.views.get(name) is not None and det.views[name].marker is not None
+        ]
+        fits = refit_balls(requests, self.calib.marker_radius_mm, 0.5 * self.support_tol)
+        per = len(requests) // len(cands)
+        views = [view for view, _, _ in requests[:per]]
+        obs = [
+            [
+                (v, fit.uv)
+                for v, fit in zip(views, fits[c * per : (c + 1) * per], strict=True)
+                if fit is not None
+            ]
+            for c in range(len(cands))
+        ]
+        good = [c for c in range(len(cands)) if len(obs[c]) >= 3]
+        if not good:
+            return {}
+        placed, err_px = refine_points(np.array([cands[c][1] for c in good]), [obs[c] for c in good])
+        best = _most_supported([cands[c][0] for c in good], placed, err_px, [obs[c] for c in good])
+        found = {f: Tip3D(f, p, {}, math.inf, tips[f].axes_seen) for f, p in best.items()}
+        out = refit_tips(self.calib, found, det, self.support_tol)
+        return {f: t for f, t in out.items() if len(t.views) >= 3}
+
+    def _recovery_candidates(
+        self, weak: list[str], tips: dict[str, Tip3D], det: Detections
+    ) -> list[tuple[str, np.ndarray]]:
+        """(finger, point (3,) mm) where a ray of a weak tip's detection meets another view's detection's
+        within ``pair_tol``, more than 1 mm from the tip and within the finger's reach."""
+        cands: list[tuple[str, np.ndarray]] = []
+        for f in weak:
+            t = tips[f]
+            for name, k in t.views.items():
+                view = self.calib.views[name]
+                o, d = view.rays(np.asarray(det.views[name].tips[k].uv, float)[None])
+                for other, vd in det.views.items():
+                    if other == name or not vd.tips:
+                        continue
+                    uv = np.array([x.uv for x in vd.tips], float).reshape(-1, 2)
+                    ob, db = self.calib.views[other].rays(uv)
+                    for p in _meeting_points(o[0], d[0], ob, db, self.pair_tol):
+                        if (
+                            np.linalg.norm(p - t.position) > 1.0
+                            and self.prior.distance(f, p)[0] <= self.reach_tol
+                        ):
+                            cands.append((f, p))
+        return cands
+
+    def _refined(self, tips: dict[str, Tip3D], det: Detections) -> dict[str, Tip3D]:
+        """Each tip moved to the least squares of its reprojection error over its views' detections (the
+        errors, mm at the tip per view, kept in ``_last_err``)."""
         names = list(tips)
         obs = [
             [
@@ -97,7 +175,46 @@ class RayTransmitter(Transmitter):
             t = tips[f]
             mm = np.array([float(v.mm_per_px_at(p)) for v, _ in o])  # each view's scale at the tip
             out[f] = Tip3D(f, p, t.views, 2.0 * float((e * mm).max()), t.axes_seen)
+            self._last_err[f] = dict(zip(t.views, (e * mm).tolist(), strict=True))
         return out
+
+
+class RayTransmitter(_Refitting, Transmitter):
+    """:class:`~vision.transmit.Transmitter` through the views' rays and projections (any camera model)."""
+
+    def __init__(
+        self,
+        calib: Calibration,
+        prior: TipPrior,
+        pair_tol_mm: float = 2.5,
+        support_tol_mm: float = 2.0,
+        reach_tol_mm: float = 3.5,
+        refine: bool = True,
+        refit: bool = True,
+    ) -> None:
+        self.calib = calib
+        self.prior = prior
+        self.pair_tol = pair_tol_mm
+        self.support_tol = support_tol_mm
+        self.reach_tol = reach_tol_mm
+        self.refine = refine
+        self.refit = refit
+        self._last_err: dict[str, dict[str, float]] = {}
+        cos_min = math.cos(math.radians(MIN_PAIR_ANGLE_DEG))
+        self.pairs = [
+            (a, b)
+            for a, b in itertools.combinations(list(calib.views), 2)
+            if abs(float(calib.views[a].look @ calib.views[b].look)) < cos_min
+        ]
+
+    def transmit(self, det: Detections) -> dict[str, Tip3D]:
+        """Labelled 3D tips (mm, hand frame), refined on their reprojection error: twice, the second
+        time on each ball fitted again in every view with the outline the model projects at the first
+        refined tip (:mod:`vision.ball_refit`, :meth:`_Refitting._refit_pass`)."""
+        tips = super().transmit(det)
+        if not self.refine or not tips:
+            return tips
+        return self._refit_pass(tips, det)
 
     def _measurements(self, det: Detections) -> _Rays:  # type: ignore[override]
         views, uvs, origins, dirs = [], [], [], []
@@ -196,6 +313,37 @@ class RayTransmitter(Transmitter):
         return chosen
 
 
+def _most_supported(
+    fingers: list[str], points: np.ndarray, err_px: list[np.ndarray], obs: list[list[tuple[View, np.ndarray]]]
+) -> dict[str, np.ndarray]:
+    """Per finger, the candidate point (3,) mm seen in the most views (``obs``), the least spread between
+    them breaking ties, among those whose views agree within 2 · ``OUTLIER_MM`` (``err_px`` per view, px)."""
+    best: dict[str, tuple[tuple[int, float], np.ndarray]] = {}
+    for f, p, e, o in zip(fingers, points, err_px, obs, strict=True):
+        spread = 2.0 * max(float(e[j]) * float(v.mm_per_px_at(p)) for j, (v, _) in enumerate(o))
+        key = (len(o), -spread)
+        if spread < 2 * OUTLIER_MM and (f not in best or key > best[f][0]):
+            best[f] = (key, p)
+    return {f: p for f, (_, p) in best.items()}
+
+
+def _meeting_points(
+    o: np.ndarray, d: np.ndarray, ob: np.ndarray, db: np.ndarray, tol: float
+) -> list[np.ndarray]:
+    """Midpoints (3,) mm of the ray (``o``, ``d``) (3,) with each of the rays ``ob``, ``db`` (n, 3) that
+    passes within ``tol`` mm of it and is not nearly parallel to it."""
+    w = o[None] - ob
+    c = db @ d
+    e, f = w @ d, (db * w).sum(axis=1)
+    denom = 1.0 - c * c
+    ok = denom > 0.05  # rays at least ~13° apart
+    s = np.where(ok, (c * f - e) / np.maximum(denom, 1e-12), 0.0)
+    t = np.where(ok, (f - c * e) / np.maximum(denom, 1e-12), 0.0)
+    pa, pb = o[None] + s[:, None] * d[None], ob + t[:, None] * db
+    gap = np.linalg.norm(pa - pb, axis=1)
+    return list(0.5 * (pa + pb)[ok & (gap < tol)])
+
+
 def _gather(table: _Rays, chosen: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The chosen rays (n, S, 3) origins and directions (zero where none) and the mask (n, S)."""
     n, n_s = chosen.shape
@@ -213,12 +361,30 @@ def _seen(dirs: np.ndarray, mask: np.ndarray) -> np.ndarray:
     return ((np.abs(dirs) < ALONG_AXIS_COS) & mask[..., None]).sum(axis=1)
 
 
+class OrthoTransmitter(_Refitting, Transmitter):
+    """The paper's :class:`~vision.transmit.Transmitter` (axis reading, orthographic views), its tips then
+    refined and their balls fitted again as :class:`RayTransmitter`'s (``refit=False``: the paper's tips
+    as they are)."""
+
+    def __init__(self, calib: Calibration, prior: TipPrior, refit: bool = True, **tolerances: float) -> None:
+        super().__init__(calib, prior, **tolerances)
+        self.refit = refit
+        self._last_err = {}
+
+    def transmit(self, det: Detections) -> dict[str, Tip3D]:
+        tips = super().transmit(det)
+        if not self.refit or not tips:
+            return tips
+        return self._refit_pass(tips, det)
+
+
 def transmitter_for(calib: Calibration, prior: TipPrior) -> Transmitter:
     """The transmitter of a calibration: the paper's axis reading where every view is orthographic (its
-    figures are the baseline), rays and triangulation where any view is pinhole."""
+    figures are the baseline; then refined and refitted, :class:`OrthoTransmitter`), rays and
+    triangulation where any view is pinhole."""
     if calib.models == {"orthographic"}:
-        return Transmitter(calib, prior)
+        return OrthoTransmitter(calib, prior)
     return RayTransmitter(calib, prior)
 
 
-__all__ = ["RayTransmitter", "transmitter_for"]
+__all__ = ["OrthoTransmitter", "RayTransmitter", "transmitter_for"]

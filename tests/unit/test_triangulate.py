@@ -18,7 +18,7 @@ from vision.calib import load_calib, sim_calib
 from vision.detect import Detections, TipDetection, ViewDetections
 from vision.reconstruct import Reconstructor
 from vision.transmit import TipPrior, Transmitter
-from vision.transmit_rays import RayTransmitter, transmitter_for
+from vision.transmit_rays import OrthoTransmitter, RayTransmitter, transmitter_for
 from vision.triangulate import ray_midpoints, refine_points
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -89,7 +89,10 @@ def test_refinement_minimises_the_reprojection_error(rig):
 def test_the_pinhole_calibration_triangulates_and_the_orthographic_one_reads_axes(rig):
     calib, _, prior = rig
     assert isinstance(transmitter_for(calib, prior), RayTransmitter)
-    assert type(transmitter_for(sim_calib(), prior)) is Transmitter
+    # the paper's axis reading, its tips then refined and refitted (not the rays' candidates)
+    ortho = transmitter_for(sim_calib(), prior)
+    assert isinstance(ortho, OrthoTransmitter) and isinstance(ortho, Transmitter)
+    assert not isinstance(ortho, RayTransmitter)
 
 
 @pytest.mark.parametrize("seed", [3, 4, 5])
@@ -170,8 +173,10 @@ def test_a_line_in_a_side_view_is_read_in_the_thumbs_plane(rig):
 
 
 def test_a_rendered_pinhole_round_trip(rig):
-    """The current renderer projects ball centres and finger axes through the pinhole model (balls of one
-    size per view): the pipeline gets the poses back through the same model."""
+    """The ray-cast camera draws each ball with the outline its tangent cone cuts out through the pinhole
+    model (an ellipse off the axis, its size from its depth), caps where the finger covers it: the
+    pipeline, its balls fitted again with the outline the model projects at each triangulated tip, gets
+    the poses back through the same model."""
     calib, model, _ = rig
     recon = Reconstructor(calib, model, WorkspaceDatabase.build(model))
     renderer = Renderer(calib, model, seed=7)
