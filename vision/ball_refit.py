@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from vision.ball_edge import edge_points
 from vision.calib import Calibration, View
 from vision.detect import Detections, TipDetection, fit_disks, median_offset
 from vision.outline import outline_shapes
@@ -63,6 +64,18 @@ def _contour_points(mask: np.ndarray, uv: np.ndarray, reach: float) -> np.ndarra
     # the stretches along the box's (or the view's) edge are where the box cut a blob, not an outline
     inside = (p[:, 0] > x0) & (p[:, 0] < x1 - 1) & (p[:, 1] > y0) & (p[:, 1] < y1 - 1)
     return p[inside]
+
+
+def _outline_points(
+    mask: np.ndarray, image: np.ndarray | None, seed: np.ndarray, r: float
+) -> np.ndarray | None:
+    """The outline points (N, 2) px of the mask near a ball predicted at ``seed`` (2,) px with radius ``r``
+    px, moved to the edges of ``image`` (h, w, 3) where given (:func:`vision.ball_edge.edge_points`);
+    None under 8 points."""
+    p = _contour_points(mask, seed, 1.5 * r + 3.0)
+    if p is None or len(p) < 8:
+        return None
+    return p if image is None else edge_points(image, p, seed)
 
 
 #: the band (px) about the fitted circle in which a partly seen ball's outline points count in the last
@@ -120,6 +133,7 @@ def refit_balls(
     max_shift_mm: float = 1.0,
     min_support: float = 0.3,
     whole_support: float = 0.9,
+    images: list[np.ndarray | None] | None = None,
 ) -> list[Refit | None]:
     """Fit each requested ball again (:mod:`this module <vision.ball_refit>`): ``requests`` [(view, ball
     mask (h, w) bool in flipped-view px, ball centre (3,) mm hand frame)], the balls' ``radius_mm``.
@@ -128,7 +142,9 @@ def refit_balls(
     (the contour runs through the mask's edge pixels' centres); the balls fitted whole (support ≥
     ``whole_support``) then measure how far this frame's outlines lie outside that circle (blur, the
     threshold), and the others are fitted again with
-    it (per view: :func:`_outline_growth`). A fit under ``min_support``, or that moved more than ``max_shift_mm`` (at the ball) from the
+    it (per view: :func:`_outline_growth`). Where ``images`` gives a request's view image (h, w, 3) in
+    the mask's pixels, its outline points are first moved to the image's edge there
+    (:func:`vision.ball_edge.edge_points`). A fit under ``min_support``, or that moved more than ``max_shift_mm`` (at the ball) from the
     prediction, gives None."""
     # the outlines of each view's balls in one call (a projection per view, not per ball)
     by_view: dict[str, list[int]] = {}
@@ -148,8 +164,8 @@ def refit_balls(
         offset, shape, seed, r, max_px = predicted[k]
         if not (np.all(np.isfinite(seed)) and np.isfinite(r)):
             continue
-        p = _contour_points(mask, seed, 1.5 * r + 3.0)
-        if p is None or len(p) < 8:
+        p = _outline_points(mask, images[k] if images is not None else None, seed, r)
+        if p is None:
             continue
         preds.append((offset, shape, seed, max_px))
         pts.append(seed + (p - seed) @ shape)  # the outline made round about the predicted centre
@@ -188,6 +204,7 @@ def refit_tips(
     gained where the fit holds and views lost where it does not, never below two views (then the tip
     keeps its first detections)."""
     requests: list[tuple[View, np.ndarray, np.ndarray]] = []
+    images: list[np.ndarray | None] = []
     owners: list[tuple[str, str]] = []
     for f, tip in tips.items():
         for name, view in calib.views.items():
@@ -195,8 +212,9 @@ def refit_tips(
             if vd is None or vd.marker is None:
                 continue
             requests.append((view, vd.marker, tip.position))
+            images.append(vd.image)
             owners.append((f, name))
-    fits = refit_balls(requests, calib.marker_radius_mm, 0.5 * support_tol_mm)
+    fits = refit_balls(requests, calib.marker_radius_mm, 0.5 * support_tol_mm, images=images)
     got: dict[str, dict[str, Refit]] = {f: {} for f in tips}
     for (f, name), fit in zip(owners, fits, strict=True):
         if fit is not None:

@@ -40,12 +40,16 @@ class TipDetection:
 
 @dataclass
 class ViewDetections:
-    """What a detector found in one view. ``body`` (h, w) bool, flipped-view pixels, or None."""
+    """What a detector found in one view. ``body`` (h, w) bool, flipped-view pixels, or None; ``marker``
+    (h, w) bool, the ball mask, flipped-view pixels, or None; ``image`` (h, w, 3) uint8 BGR, the view's
+    region of the frame in flipped-view pixels (a view of the frame, no copy) while the frame is being
+    reconstructed (the ball refit reads the balls' edges from it), None after."""
 
     view: str
     tips: list[TipDetection]
     body: np.ndarray | None = None
     marker: np.ndarray | None = None
+    image: np.ndarray | None = None
 
 
 @dataclass
@@ -128,7 +132,7 @@ class ColourDetector:
                 mbox or (0, 0, 1, 1),
                 ball_radius_range(view, calib),
             )
-            views[name] = ViewDetections(name, [], body, _unflip(view, marker > 0))
+            views[name] = ViewDetections(name, [], body, _unflip(view, marker > 0), _unflip(view, region))
         t1 = time.perf_counter()
         # the tip fits of all views at once, each seed with its view's radius
         pts: list[np.ndarray] = []

@@ -664,6 +664,90 @@ def area_batch_kernel(
                 out[v, 2, oi, oc] = np.float32(min(max(np.rint(s0), 0.0), 255.0)) * scale
 
 
+@njit(cache=True, nogil=True)
+def _colour_at(image: np.ndarray, x: float, y: float, out: np.ndarray) -> bool:
+    """The colour (C,) of ``image`` (h, w, C) uint8 at ``x``, ``y`` px (bilinear, pixel centres at
+    integers) into ``out``; False (``out`` untouched) outside the image."""
+    h, w = image.shape[0], image.shape[1]
+    if not (0.0 <= x <= w - 1.0 and 0.0 <= y <= h - 1.0):
+        return False
+    x0, y0 = min(int(x), w - 2), min(int(y), h - 2)
+    fx, fy = x - x0, y - y0
+    for c in range(image.shape[2]):
+        top = image[y0, x0, c] + (float(image[y0, x0 + 1, c]) - image[y0, x0, c]) * fx
+        bottom = image[y0 + 1, x0, c] + (float(image[y0 + 1, x0 + 1, c]) - image[y0 + 1, x0, c]) * fx
+        out[c] = top + (bottom - top) * fy
+    return True
+
+
+@njit(cache=True, nogil=True)
+def edge_kernel(
+    image: np.ndarray,
+    points: np.ndarray,
+    cx: float,
+    cy: float,
+    t0: float,
+    step: float,
+    n_samples: int,
+    n_avg: int,
+    min_contrast: float,
+    max_shift: float,
+) -> np.ndarray:
+    """Each outline point (N, 2) px moved along the ray from (``cx``, ``cy``) to where the colour of
+    ``image`` (h, w, C) uint8, projected between the mean of the first ``n_avg`` and of the last
+    ``n_avg`` of ``n_samples`` samples at ``t0 + k step`` px along the ray, crosses half-way (the
+    crossing nearest ``t`` = 0.5), less 0.5 px; a point whose colours differ by less than
+    ``min_contrast``, that has no such crossing within ``max_shift``, or whose samples leave the image,
+    stays. :func:`vision.ball_edge.edge_points` step by step."""
+    out = points.copy()
+    nc = image.shape[2]
+    prof = np.empty((n_samples, nc))
+    inner, outer, d = np.empty(nc), np.empty(nc), np.empty(nc)
+    f = np.empty(n_samples)
+    for i in range(len(points)):
+        px, py = points[i, 0], points[i, 1]
+        rx, ry = px - cx, py - cy
+        norm = math.sqrt(rx * rx + ry * ry)
+        if norm <= 1.0:
+            continue
+        nx, ny = rx / norm, ry / norm
+        ok = True
+        for k in range(n_samples):
+            t = t0 + k * step
+            if not _colour_at(image, px + t * nx, py + t * ny, prof[k]):
+                ok = False
+                break
+        if not ok:
+            continue
+        dd = 0.0
+        for c in range(nc):
+            a, b = 0.0, 0.0
+            for k in range(n_avg):
+                a += prof[k, c]
+                b += prof[n_samples - 1 - k, c]
+            inner[c], outer[c] = a / n_avg, b / n_avg
+            d[c] = outer[c] - inner[c]
+            dd += d[c] * d[c]
+        if dd < min_contrast * min_contrast:
+            continue
+        for k in range(n_samples):
+            acc = 0.0
+            for c in range(nc):
+                acc += (prof[k, c] - inner[c]) * d[c]
+            f[k] = acc / dd
+        best = math.inf
+        for k in range(n_samples - 1):
+            if f[k] < 0.5 <= f[k + 1]:
+                t = t0 + k * step + (0.5 - f[k]) / (f[k + 1] - f[k]) * step
+                if abs(t - 0.5) < abs(best - 0.5):
+                    best = t
+        shift = best - 0.5
+        if abs(shift) <= max_shift:
+            out[i, 0] = px + shift * nx
+            out[i, 1] = py + shift * ny
+    return out
+
+
 def warm_up() -> None:
     """Compile (or load from the cache) every kernel now, on a tiny input, instead of on the first frame."""
     body = np.zeros((64, 64), np.bool_)
@@ -685,6 +769,9 @@ def warm_up() -> None:
     d2 = np.array([[1.0, 0.0], [0.0, 1.0], [0.6, 0.8]])
     directions_kernel(d2, eye[[0, 0, 1]], eye[[1, 2, 2]], eye[[2, 1, 0]], np.ones(3), np.array([0, 3]), 0.07)
     geodesic_kernel(body.astype(np.uint8), 40, 32, 10.0, np.zeros((64, 64), np.uint8))
+    # a view of a frame, flipped: the layout the detector's view images have
+    view = np.zeros((16, 16, 3), np.uint8)[2:14, ::-1]
+    edge_kernel(view, np.array([[6.0, 3.0]]), 6.0, 6.0, -2.0, 0.25, 21, 3, 40.0, 1.5)
     first, weights = np.array([[0, 2]], np.intp), np.full((1, 2, 2), 0.5, np.float32)
     area_batch_kernel(
         np.zeros((4, 4, 3), np.uint8),

@@ -44,7 +44,7 @@ from vision.detect import Detections, Detector
 from vision.errors import VisionError
 from vision.frame_record import FingerResult, FrameRecord
 from vision.learned.select import detector_from_calib
-from vision.transmit import Tip3D, TipPrior
+from vision.transmit import Tip3D, TipPrior, Transmitter
 from vision.transmit_rays import transmitter_for
 
 
@@ -111,6 +111,16 @@ def direction_from_one_view(
 def _failed(index: int | None, reason: str, timings: dict[str, float]) -> FrameRecord:
     timings["total_ms"] = sum(timings.values())
     return FrameRecord.failed(index, reason, timings)
+
+
+def _transmit(transmitter: Transmitter, det: Detections) -> dict[str, Tip3D]:
+    """The transmitter's tips of ``det``, and the views' images (read by the ball refit) let go: the frame
+    is not kept with the record, nor sent back from a reconstruction process."""
+    try:
+        return transmitter.transmit(det)
+    finally:
+        for vd in det.views.values():
+            vd.image = None
 
 
 class Reconstructor:
@@ -201,7 +211,7 @@ class Reconstructor:
         det = self.detector.detect(frame, self.calib)
         timings["detect_ms"] = (time.perf_counter() - t) * 1e3
         t = time.perf_counter()
-        tips = self.transmitter.transmit(det)
+        tips = _transmit(self.transmitter, det)
         if self.use_directions:
             tips = self._resolve_labels(tips, det)
         timings["transmit_ms"] = (time.perf_counter() - t) * 1e3

@@ -338,13 +338,27 @@ def _merge_duplicates(pts: np.ndarray) -> list[np.ndarray]:
 
 
 def _owned(supported: list[tuple[np.ndarray, dict[str, int], float, np.ndarray]]) -> list[int]:
-    """Per candidate, how many of its detections it explains best (most views, then least spread)."""
-    # A detection explains one tip best: a candidate made of another tip's detections (a ghost of a
-    # wrong pairing) owns few of the detections it touches.
-    best: dict[tuple[str, int], int] = {}
-    for j, (_, views, spread, _) in enumerate(supported):
-        for key in views.items():
-            k = best.get(key)
-            if k is None or (len(views), -spread) > (len(supported[k][1]), -supported[k][2]):
-                best[key] = j
-    return [sum(best[key] == j for key in s[1].items()) for j, s in enumerate(supported)]
+    """Per candidate, how many of its detections it explains: the candidates taken in turn, each time
+    the one with the most detections not yet explained (then the least spread), which explains those.
+
+    A detection explains one tip best: a candidate made of another tip's detections (a ghost of a wrong
+    pairing) explains few of the detections it touches. Explained in turn, not each detection given to
+    the candidate of most views that holds it: where two neighbours' balls merge in two views, the
+    ghost that pairs the merged blob (the nearer finger's) with the farther finger's ball in the other
+    views has as many views as the farther finger's true tip, but once the nearer finger's tip has
+    explained the merged blob, it is left with the one detection it shares with the true tip, and the
+    true tip, with the views only it explains (the top view where both bend ~90 deg), explains that."""
+    keys = [set(views.items()) for _, views, _, _ in supported]
+    spreads = [s_[2] for s_ in supported]
+    owned = [0] * len(supported)
+    explained: set[tuple[str, int]] = set()
+    left = set(range(len(supported)))
+    while left:
+        j = max(left, key=lambda i: (len(keys[i] - explained), -spreads[i], -i))
+        new = keys[j] - explained
+        if not new:
+            break
+        owned[j] = len(new)
+        explained |= new
+        left.discard(j)
+    return owned

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vision.ball_refit import refit_balls, refit_tips
+from vision.ball_refit import Refit, refit_balls, refit_tips
 from vision.calib import Calibration, View
 from vision.detect import Detections
 from vision.transmit import Tip3D, TipPrior, Transmitter
@@ -104,7 +104,9 @@ class _Refitting:
         finger can reach is refitted in every view (:func:`vision.ball_refit.refit_balls`) and placed on
         its fits' rays (:func:`vision.triangulate.refine_points`); the one most views fit, within
         2 · ``OUTLIER_MM`` of each other, replaces the tip when that is three or more (with its new fits
-        as detections)."""
+        as detections). A fit on another tip's ball (within ``TAKEN_MM`` of its detection in that view)
+        does not count: where two neighbours' balls merge in two views, the nearer one's ball met the
+        farther finger's ray in the other views and made a ghost of three views."""
         cands = self._recovery_candidates(weak, tips, det)
         if not cands:
             return {}
@@ -114,17 +116,10 @@ class _Refitting:
             for name, view in self.calib.views.items()
             if det.views.get(name) is not None and det.views[name].marker is not None
         ]
+        # the masks' outlines as they are (not moved to the image's edges): which place most views see a
+        # ball at is a question of a millimetre, and there are many places
         fits = refit_balls(requests, self.calib.marker_radius_mm, 0.5 * self.support_tol)
-        per = len(requests) // len(cands)
-        views = [view for view, _, _ in requests[:per]]
-        obs = [
-            [
-                (v, fit.uv)
-                for v, fit in zip(views, fits[c * per : (c + 1) * per], strict=True)
-                if fit is not None
-            ]
-            for c in range(len(cands))
-        ]
+        obs = _own_fits(cands, [view for view, _, _ in requests], fits, _balls_of_tips(tips, det))
         good = [c for c in range(len(cands)) if len(obs[c]) >= 3]
         if not good:
             return {}
@@ -311,6 +306,48 @@ class RayTransmitter(_Refitting, Transmitter):
             best = mm[np.arange(len(p)), k]
             chosen[:, s] = np.where(best < self.support_tol, k, -1)
         return chosen
+
+
+#: how near (mm at the ball) a refitted ball lies to another tip's detection in its view for it to be that
+#: tip's ball (:meth:`_Refitting._recovered`)
+TAKEN_MM = 1.0
+
+
+def _balls_of_tips(tips: dict[str, Tip3D], det: Detections) -> dict[str, list[tuple[str, np.ndarray]]]:
+    """Per view, the (finger, uv (2,) flipped-view px) of every tip's detection there."""
+    out: dict[str, list[tuple[str, np.ndarray]]] = {}
+    for f, t in tips.items():
+        for name, k in t.views.items():
+            out.setdefault(name, []).append((f, np.asarray(det.views[name].tips[k].uv, float)))
+    return out
+
+
+def _own_fits(
+    cands: list[tuple[str, np.ndarray]],
+    views: list[View],
+    fits: list[Refit | None],
+    taken: dict[str, list[tuple[str, np.ndarray]]],
+) -> list[list[tuple[View, np.ndarray]]]:
+    """Per candidate (finger, point (3,) mm), its fits [(view, uv (2,) px)] of the requests made for each
+    candidate in turn over the same ``views``, but those on another tip's ball (:func:`_anothers`)."""
+    per = len(views) // len(cands)
+    return [
+        [
+            (v, fit.uv)
+            for v, fit in zip(views[:per], fits[c * per : (c + 1) * per], strict=True)
+            if fit is not None and not _anothers(taken, f, v, fit.uv, p)
+        ]
+        for c, (f, p) in enumerate(cands)
+    ]
+
+
+def _anothers(
+    taken: dict[str, list[tuple[str, np.ndarray]]], finger: str, view: View, uv: np.ndarray, p: np.ndarray
+) -> bool:
+    """Whether ``uv`` (2,) px in ``view`` is another finger's tip's ball (``taken``, of
+    :func:`_balls_of_tips`), within :data:`TAKEN_MM` at ``p`` (3,) mm."""
+    tol = TAKEN_MM / float(view.mm_per_px_at(p))
+    return any(g != finger and np.hypot(*(q - uv)) <= tol for g, q in taken.get(view.name, []))
 
 
 def _most_supported(

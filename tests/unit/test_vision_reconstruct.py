@@ -110,6 +110,27 @@ def test_a_finger_hidden_everywhere_is_reported_missing(setup):
     assert out.fingers["F1"].ok
 
 
+@pytest.mark.parametrize(
+    ("palm", "phi", "theta"),
+    [
+        ((18.4, 4.9, 0), (-3.2, 2.5, 2.5, 0.7, 4.2, -2.9), (84.1, 88.4, 0, 0, 50.0, 0)),
+        ((23.5, 12.9, 0), (-3.4, -0.6, 3.7, 0.6, 4.6, -5.0), (85.6, 91.5, 0, 0, 54.8, 0)),
+    ],
+)
+def test_neighbours_bent_alike_are_not_paired_across(setup, palm, phi, theta):
+    """F1 and F2 bent ~90 deg: their balls merge in the front and back views, and F2's ball there paired with
+    F1's in the side views made a ghost of three views 5 mm from F1's tip (the paper's reading and the
+    two-view recovery alike); the top view, which tells them apart, must win."""
+    _, _, recon, renderer = setup
+    cfg = HandConfig.from_degrees(palm=palm, phi=phi, theta=theta)
+    truth = renderer.render(cfg)
+    out = recon.reconstruct(truth.image)
+    assert out.ok, out.failure
+    for i, f in enumerate(FINGERS[:2]):
+        assert np.linalg.norm(out.tips[f].position - truth.pose.tips[i]) < 0.5, f
+    assert np.abs(np.degrees(out.config.theta - cfg.theta)).max() < 2.0
+
+
 def test_combine_directions_intersects_view_planes():
     calib = sim_calib()
     d = np.array([0.3, -0.2, 0.93])

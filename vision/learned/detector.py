@@ -223,7 +223,7 @@ class LearnedDetector:
             # eval-vision --detector learned`)
             body = finger & ~cv2.dilate(marker, _AROUND).view(bool)
             cl = logits[k] if self.finger_labels else None
-            views[name] = LearnedViewDetections(name, tips[k], body, ball, cl)
+            views[name] = LearnedViewDetections(name, tips[k], body, ball, class_logits=cl)
         t4 = time.perf_counter()
         timings = {
             "preprocess_ms": (t1 - t0) * 1e3,
