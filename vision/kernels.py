@@ -769,9 +769,13 @@ def warm_up() -> None:
     d2 = np.array([[1.0, 0.0], [0.0, 1.0], [0.6, 0.8]])
     directions_kernel(d2, eye[[0, 0, 1]], eye[[1, 2, 2]], eye[[2, 1, 0]], np.ones(3), np.array([0, 3]), 0.07)
     geodesic_kernel(body.astype(np.uint8), 40, 32, 10.0, np.zeros((64, 64), np.uint8))
-    # a view of a frame, flipped: the layout the detector's view images have
-    view = np.zeros((16, 16, 3), np.uint8)[2:14, ::-1]
-    edge_kernel(view, np.array([[6.0, 3.0]]), 6.0, 6.0, -2.0, 0.25, 21, 3, 40.0, 1.5)
+    # the detector's view images: a frame's region (flipped or not; the whole frame where one view fills
+    # it), of a decoded frame or read-only (a frame received from another process, np.frombuffer)
+    frame = np.zeros((16, 16, 3), np.uint8)
+    fixed = frame.copy()
+    fixed.setflags(write=False)
+    for image in (frame, frame[2:14, ::-1], fixed, fixed[2:14, ::-1]):
+        edge_kernel(image, np.array([[6.0, 3.0]]), 6.0, 6.0, -2.0, 0.5, 11, 2, 40.0, 1.5)
     first, weights = np.array([[0, 2]], np.intp), np.full((1, 2, 2), 0.5, np.float32)
     area_batch_kernel(
         np.zeros((4, 4, 3), np.uint8),
