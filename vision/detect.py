@@ -40,12 +40,16 @@ class TipDetection:
 
 @dataclass
 class ViewDetections:
-    """What a detector found in one view. ``body`` (h, w) bool, flipped-view pixels, or None."""
+    """What a detector found in one view. ``body`` (h, w) bool, flipped-view pixels, or None; ``marker``
+    (h, w) bool, the ball mask, flipped-view pixels, or None; ``image`` (h, w, 3) uint8 BGR, the view's
+    region of the frame in flipped-view pixels (a view of the frame, no copy) while the frame is being
+    reconstructed (the ball refit reads the balls' edges from it), None after."""
 
     view: str
     tips: list[TipDetection]
     body: np.ndarray | None = None
     marker: np.ndarray | None = None
+    image: np.ndarray | None = None
 
 
 @dataclass
@@ -123,9 +127,12 @@ class ColourDetector:
                     fy0, fy1 = (h - y1, h - y0) if view.flip in ("vertical", "both") else (y0, y1)
                     np.greater(_flip(view, cv2.inRange(roi, body_lo, body_hi)), 0, out=body[fy0:fy1, fx0:fx1])
             cands[name] = disk_candidates(
-                marker, calib.marker_radius_mm / view.mm_per_px, mbox or (0, 0, 1, 1)
+                marker,
+                calib.marker_radius_mm / view.mm_per_px,
+                mbox or (0, 0, 1, 1),
+                ball_radius_range(view, calib),
             )
-            views[name] = ViewDetections(name, [], body, _unflip(view, marker > 0))
+            views[name] = ViewDetections(name, [], body, _unflip(view, marker > 0), _unflip(view, region))
         t1 = time.perf_counter()
         # the tip fits of all views at once, each seed with its view's radius
         pts: list[np.ndarray] = []
@@ -135,7 +142,7 @@ class ColourDetector:
             p, sd = c.fit_inputs()
             pts += p
             seeds += sd
-            radii += [c.radius - 0.5] * len(sd)
+            radii += [r - 0.5 for r in c.seed_radii()]
         fit_r = np.array(radii)
         centres, supports = fit_disks(pts, fit_r, np.array(seeds).reshape(-1, 2))
         # the whole balls of the frame (taken at their centroids) tell where its outlines really lie:
@@ -144,7 +151,7 @@ class ColourDetector:
             np.sqrt(o[2] / np.pi) - (c.radius - 0.5)
             for c in cands.values()
             for o in c.order
-            if not isinstance(o, int)
+            if not isinstance(o, int) and not c.blob_radii  # a ball of the view's one radius
         ]
         refit_partial(pts, centres, supports, fit_r, median_offset(whole))
         k = 0
@@ -248,11 +255,24 @@ class DiskCandidates:
     radius: float
     order: list[tuple[np.ndarray, float, float] | int]
     blobs: list[tuple[np.ndarray, float, bool, list[np.ndarray]]]
+    #: each blob's ball radius (px), where the view's balls differ in size (a pinhole view: the radius
+    #: changes with depth), a list of one per seed for a blob of several balls; empty: ``radius`` for
+    #: every blob
+    blob_radii: list[float | list[float]] = field(default_factory=list)
 
     def fit_inputs(self) -> tuple[list[np.ndarray], list[np.ndarray]]:
         """One (contour points, seed) per seed, in order, for :func:`fit_disks`."""
         pts = [b[0] for b in self.blobs for _ in b[3]]
         return pts, [s for b in self.blobs for s in b[3]]
+
+    def seed_radii(self) -> list[float]:
+        """The ball radius (px) of each seed, in the order of :meth:`fit_inputs` (a blob's radius, or for a
+        blob of several balls of differing sizes, one per seed)."""
+        radii = self.blob_radii or [self.radius] * len(self.blobs)
+        out: list[float] = []
+        for b, r in zip(self.blobs, radii, strict=True):
+            out += list(r) if isinstance(r, list) else [r] * len(b[3])
+        return out
 
     @property
     def n_seeds(self) -> int:
@@ -291,11 +311,85 @@ def looks_whole(
     )
 
 
+#: How far (mm) from the hand frame's origin a fingertip ball's centre can be: bounds the depths, and so
+#: the radii, of the balls in a pinhole view (the tips of 300 random reachable poses reach 173 mm).
+TIP_REACH_MM = 180.0
+
+
+def ball_radius_range(view, calib) -> tuple[float, float] | None:
+    """The range (lo, hi) px of a fingertip ball's radius in a pinhole view: the ball's radius over the
+    view's scale at the nearest and farthest depth a tip can have (:data:`TIP_REACH_MM` along the view's
+    axis from the origin); None for an orthographic view (one radius)."""
+    if view.model != "pinhole":
+        return None
+    ends = np.array([-view.look, view.look]) * TIP_REACH_MM
+    scale = view.mm_per_px_at(ends)
+    r = calib.marker_radius_mm / scale
+    return float(r.min()) - 0.5, float(r.max()) + 0.5
+
+
+def blob_radius(area: float, width: int, height: int, radius_range: tuple[float, float]) -> float:
+    """The ball radius (px) of a one-ball blob where balls differ in size (``radius_range`` (lo, hi) px):
+    a whole ball's from its area (the outline through its pixels' centres encloses about π (r − ½)²), a
+    cap's from its wider side (a cap of half its disc or more spans the whole diameter), within the
+    range."""
+    lo, hi = radius_range
+    r_area = float(np.clip(np.sqrt(area / np.pi) + 0.5, lo, hi))
+    if looks_whole(area, width, height, r_area):
+        return r_area
+    return float(np.clip(0.5 * max(width, height), lo, hi))
+
+
+def _round_or_small(contour: np.ndarray, mom: dict, w: int, h: int, r: float) -> bool:
+    """Whether a blob (its contour (N, 1, 2), moments, box ``w`` × ``h`` px) is one ball of radius ``r``
+    (px): its outline within 2 px of a circle about its centroid, or its box under 1.6 radii across one
+    way (a cap: cut on one side, the ball's width the other)."""
+    if min(w, h) < 1.6 * r:
+        return True
+    c = np.array([mom["m10"], mom["m01"]]) / mom["m00"]
+    d = np.hypot(*(contour.reshape(-1, 2) - c).T)
+    return float(d.max() - d.min()) < 2.0 * 2.0
+
+
+def _several_balls(
+    contour: np.ndarray, box: tuple[int, int, int, int], radius: float, radius_range: tuple[float, float]
+) -> tuple[np.ndarray, list[np.ndarray], list[float]]:
+    """A blob of several balls (its contour (N, 1, 2), box (x, y, w, h) px): its outline points (N, 2)
+    and the starts of one fit per ball with each one's radius (px).
+
+    Circles of the known radius (Hough) and distance-transform peaks; where balls differ in size
+    (``radius_range`` (lo, hi) px wider than one radius), circles within the range and each seed with
+    its own radius (the Hough circle's, or the distance to the blob's edge at a peak: a ball's radius
+    where it shows whole)."""
+    x, y, w, h = box
+    lo, hi = radius_range
+    blob = np.zeros((h + 4, w + 4), np.uint8)
+    cv2.drawContours(blob, [contour - np.array([x - 2, y - 2])], -1, 255, -1)
+    seeds: list[np.ndarray] = []
+    seed_r: list[float] = []
+    for p, r in _hough_seeds(blob, radius, radius_range) + _dt_seeds(blob, radius, radius_range):
+        if all(np.hypot(*(p - q)) > 0.4 * lo for q in seeds):  # one fit per ball, not per seed
+            seeds.append(p)
+            seed_r.append(float(np.clip(r, lo, hi)))
+    if MERGED_CAP_SEEDS:
+        # a ball behind another shows as a cap of the same colour: starts around each seed as well
+        extra = [(q, r) for p, r in zip(seeds, seed_r, strict=True) for q in cap_seeds(p, r)]
+        seeds = seeds + [q for q, _ in extra]
+        seed_r = seed_r + [r for _, r in extra]
+    shift = np.array([x - 2, y - 2], float)
+    return contour.reshape(-1, 2).astype(float), [p + shift for p in seeds], seed_r
+
+
 def disk_candidates(
-    mask: np.ndarray, radius: float, box: tuple[int, int, int, int] | None = None
+    mask: np.ndarray,
+    radius: float,
+    box: tuple[int, int, int, int] | None = None,
+    radius_range: tuple[float, float] | None = None,
 ) -> DiskCandidates:
     """The first half of :func:`find_disks`: blobs, the whole balls among them, seeds for the rest.
-    ``box`` (x0, y0, x1, y1), when given, holds every pixel of the mask that is set."""
+    ``box`` (x0, y0, x1, y1), when given, holds every pixel of the mask that is set. ``radius_range``
+    (lo, hi) px: the balls' radii differ within it (a pinhole view's, with depth), each one-ball blob is
+    fitted with its own (:func:`blob_radius`); None: every ball is ``radius``."""
     if box is None:
         contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     else:  # the same contours, traced in the box only
@@ -303,38 +397,65 @@ def disk_candidates(
         contours, _ = cv2.findContours(
             mask[y0:y1, x0:x1], cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE, offset=(x0, y0)
         )
-    full = np.pi * radius * radius
+    lo, hi = radius_range if radius_range is not None else (radius, radius)
     out = DiskCandidates(radius, [], [])
+    radii: list[float] = []
     for contour in contours:
         if len(contour) < 8:
             continue
         mom = cv2.moments(contour)
         area = mom["m00"]
-        if area < 0.12 * full:
+        if area < 0.12 * np.pi * lo * lo:
             continue
         x, y, w, h = cv2.boundingRect(contour)
-        if area <= 1.25 * full and w <= 2.3 * radius and h <= 2.3 * radius:
+        single = area <= 1.25 * np.pi * hi * hi and w <= 2.3 * hi and h <= 2.3 * hi
+        if single and radius_range is not None:
+            # where balls differ in size, two that overlap much can pass for one larger ball or a cap: a
+            # whole ball's outline is round about its centroid, and a blob whose outline is not and
+            # that spans more than a ball across both ways is fitted as several
+            single = _round_or_small(contour, mom, w, h, blob_radius(area, w, h, radius_range))
+        if single:
+            r = radius if radius_range is None else blob_radius(area, w, h, radius_range)
             seed = np.array([mom["m10"] / area, mom["m01"] / area])
-            if looks_whole(area, w, h, radius):
+            if looks_whole(area, w, h, r):
                 # a whole ball: its centroid is the centre already, no fit needed
                 out.order.append((seed, 1.0, float(area)))
                 continue
             out.order.append(len(out.blobs))
-            out.blobs.append((contour.reshape(-1, 2).astype(float), float(area), False, [seed]))
+            points = contour.reshape(-1, 2).astype(float)
+            out.blobs.append((points, float(area), False, [seed, *cap_seeds(seed, r)]))
+            radii.append(r)
             continue
-        # several balls in one blob: circles of the known radius (Hough) and distance-transform peaks
-        blob = np.zeros((h + 4, w + 4), np.uint8)
-        cv2.drawContours(blob, [contour - np.array([x - 2, y - 2])], -1, 255, -1)
-        seeds: list[np.ndarray] = []
-        for p in _hough_seeds(blob, radius) + _dt_seeds(blob, radius):
-            if all(np.hypot(*(p - q)) > 0.4 * radius for q in seeds):  # one fit per ball, not per seed
-                seeds.append(p)
-        shift = np.array([x - 2, y - 2], float)
+        points, seeds, seed_r = _several_balls(contour, (x, y, w, h), radius, (lo, hi))
         out.order.append(len(out.blobs))
-        out.blobs.append(
-            (contour.reshape(-1, 2).astype(float), float(area), True, [p + shift for p in seeds])
-        )
+        out.blobs.append((points, float(area), True, seeds))
+        radii.append(seed_r if radius_range is not None else radius)
+    if radius_range is not None:
+        out.blob_radii = radii
     return out
+
+
+#: Where :func:`cap_seeds` starts extra fits around a partly seen ball's centroid: offsets in radii, and
+#: directions (evenly spread).
+CAP_SEED_OFFSETS = (0.45, 0.8)
+CAP_SEED_DIRECTIONS = 6
+MERGED_CAP_SEEDS = True
+_CAP_ANGLES = np.linspace(0.0, 2.0 * np.pi, CAP_SEED_DIRECTIONS, endpoint=False)
+#: the offsets (in radii) of every cap seed from the centroid (len(offsets)·directions, 2), made once
+_CAP_RING = np.concatenate(
+    [f * np.stack([np.cos(_CAP_ANGLES), np.sin(_CAP_ANGLES)], axis=1) for f in CAP_SEED_OFFSETS]
+)
+
+
+def cap_seeds(centroid: np.ndarray, radius: float) -> list[np.ndarray]:
+    """Extra starting centres (2,) px for the fixed-radius fit of a partly seen ball.
+
+    A ball its own finger or a neighbour covers shows as a cap: its centroid lies well inside the visible
+    part (3 mm, about 0.4 radii, for a cap of 55–60 % of the disc, 0.6 radii at 30 %), and a fit started
+    there can settle on the cut edge instead of the arc. Fits started around it, at
+    :data:`CAP_SEED_OFFSETS` radii in :data:`CAP_SEED_DIRECTIONS` directions, include one near the true
+    centre; the blob keeps the fit that follows most of its circle (:func:`finish_disks`)."""
+    return list(np.asarray(centroid, float) + radius * _CAP_RING)
 
 
 def finish_disks(
@@ -359,6 +480,9 @@ def finish_disks(
                 continue
             fits.append((c, support))
         k += len(seeds)
+        if not merged and fits:
+            # one ball's blob: its seeds are starts of one fit (cap_seeds), the best-supported wins
+            fits = [max(fits, key=lambda f: f[1])]
         found.append([(c, support, area / len(fits)) for c, support in fits])
     out: list[tuple[np.ndarray, float, float]] = []
     for o in cands.order:
@@ -369,33 +493,43 @@ def finish_disks(
     return out
 
 
-def _hough_seeds(blob: np.ndarray, radius: float) -> list[np.ndarray]:
+def _hough_seeds(
+    blob: np.ndarray, radius: float, radius_range: tuple[float, float] | None = None
+) -> list[tuple[np.ndarray, float]]:
+    """Circles (centre (2,) px, radius px) in a blob image: of ``radius`` ± 2 px, or within
+    ``radius_range`` (lo, hi) px."""
+    lo, hi = radius_range if radius_range is not None else (radius, radius)
     smooth = cv2.GaussianBlur(blob, (5, 5), 1.0)
     found = cv2.HoughCircles(
         smooth,
         cv2.HOUGH_GRADIENT,
         dp=1,
-        minDist=0.6 * radius,
+        minDist=0.6 * lo,
         param1=100,
         param2=8,
-        minRadius=max(1, int(radius - 2)),
-        maxRadius=int(radius + 2),
+        minRadius=max(1, int(lo - 2)),
+        maxRadius=int(hi + 2),
     )
     if found is None:
         return []
-    return [np.array(c[:2], float) for c in found[0, :8]]
+    return [(np.array(c[:2], float), float(c[2])) for c in found[0, :8]]
 
 
-def _dt_seeds(blob: np.ndarray, radius: float) -> list[np.ndarray]:
+def _dt_seeds(
+    blob: np.ndarray, radius: float, radius_range: tuple[float, float] | None = None
+) -> list[tuple[np.ndarray, float]]:
+    """The distance-transform peaks (centre (2,) px, distance to the edge px) of a blob image, at least
+    0.45 of the least radius deep and 0.8 of it apart, deepest first, at most six."""
+    lo = radius_range[0] if radius_range is not None else radius
     dt = cv2.distanceTransform(blob, cv2.DIST_L2, 5)  # the blob is 0/255: non-zero is foreground
-    peaks = (dt >= cv2.dilate(dt, np.ones((5, 5), np.uint8))) & (dt >= 0.45 * radius)
+    peaks = (dt >= cv2.dilate(dt, np.ones((5, 5), np.uint8))) & (dt >= 0.45 * lo)
     ys, xs = np.nonzero(peaks)
     order = np.argsort(-dt[ys, xs])
-    seeds: list[np.ndarray] = []
+    seeds: list[tuple[np.ndarray, float]] = []
     for i in order:
         p = np.array([xs[i], ys[i]], float)
-        if all(np.hypot(*(p - s)) > 0.8 * radius for s in seeds):
-            seeds.append(p)
+        if all(np.hypot(*(p - s)) > 0.8 * lo for s, _ in seeds):
+            seeds.append((p, float(dt[ys[i], xs[i]])))
         if len(seeds) >= 6:
             break
     return seeds

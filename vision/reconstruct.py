@@ -44,7 +44,7 @@ from vision.detect import Detections, Detector
 from vision.errors import VisionError
 from vision.frame_record import FingerResult, FrameRecord
 from vision.learned.select import detector_from_calib
-from vision.transmit import Tip3D, TipPrior
+from vision.transmit import Tip3D, TipPrior, Transmitter
 from vision.transmit_rays import transmitter_for
 
 
@@ -84,9 +84,43 @@ def check_frame(calib: Calibration, frame: np.ndarray | None) -> str:
     return ""
 
 
+def direction_from_one_view(
+    prior: TipPrior, f: str, tip: np.ndarray, item: tuple[Frame, np.ndarray, float], min_weight: float = 0.3
+) -> np.ndarray | None:
+    """Where the views do not give a direction together (one saw the finger end-on, one did not see
+    it), one view's image direction still says which side the finger points: its plane (through the
+    line of sight and the image direction, the finger pointing along the image direction) picks, of
+    the directions the finger can have with its tip there (:meth:`TipPrior.directions_near`), the
+    one nearest to lying in it. A thumb's tip position alone fits two poses bent opposite ways: this
+    is what tells them apart when its slope is a few degrees off. None when the view's axis weighs
+    under ``min_weight`` or no reachable pose has its tip near."""
+    frame, d2, weight = item
+    if weight < min_weight:
+        return None
+    along = d2[0] * frame.u_vec + d2[1] * frame.v_vec
+    normal = np.cross(frame.look, along)
+    normal /= max(float(np.linalg.norm(normal)), 1e-12)
+    dirs = prior.directions_near(f, tip)
+    if len(dirs) == 0:
+        return None
+    # off the plane, and pointing against the image direction, both count against a direction
+    score = np.abs(dirs @ normal) - np.minimum(dirs @ along, 0.0)
+    return dirs[int(np.argmin(score))]
+
+
 def _failed(index: int | None, reason: str, timings: dict[str, float]) -> FrameRecord:
     timings["total_ms"] = sum(timings.values())
     return FrameRecord.failed(index, reason, timings)
+
+
+def _transmit(transmitter: Transmitter, det: Detections) -> dict[str, Tip3D]:
+    """The transmitter's tips of ``det``, and the views' images (read by the ball refit) let go: the frame
+    is not kept with the record, nor sent back from a reconstruction process."""
+    try:
+        return transmitter.transmit(det)
+    finally:
+        for vd in det.views.values():
+            vd.image = None
 
 
 class Reconstructor:
@@ -154,6 +188,7 @@ class Reconstructor:
         #: "component" thins the thumb's connected body component; "trace" follows the thumb from its tip
         #: and thins that corridor (slower; α half a degree better, the thumbs' θ no better on eval frames)
         self.slope_method = "component"
+        self.all_direction_views = True
 
     # -- the pipeline ---------------------------------------------------------------------------
 
@@ -176,7 +211,7 @@ class Reconstructor:
         det = self.detector.detect(frame, self.calib)
         timings["detect_ms"] = (time.perf_counter() - t) * 1e3
         t = time.perf_counter()
-        tips = self.transmitter.transmit(det)
+        tips = _transmit(self.transmitter, det)
         if self.use_directions:
             tips = self._resolve_labels(tips, det)
         timings["transmit_ms"] = (time.perf_counter() - t) * 1e3
@@ -192,7 +227,9 @@ class Reconstructor:
             )
             for f, good in zip(seen, plausible, strict=True):
                 if not good:
-                    directions[f] = None  # a trace that followed another finger: worse than no direction
+                    # a trace that followed another finger: worse than no direction; the best view's
+                    # alone may still tell which way the finger points
+                    directions[f] = self._one_view_direction(f, tips[f], det)
         for f, tip in tips.items():
             direction = directions[f]
             slope = self._slope(f, tip, det) if (self.use_slopes and f in THUMBS) else None
@@ -219,8 +256,8 @@ class Reconstructor:
                     continue
                 if float(self.prior.distance(f, tip.position)[0]) > self.transmitter.reach_tol:
                     continue
-                d_f = self._direction(f, tip, det)
-                d_g = self._direction(g, tip, det)
+                d_f = self._directions({f: tip}, det)[f]
+                d_g = self._directions({g: tip}, det)[g]
                 if d_f is None or d_g is None:
                     continue
                 s_f = self.prior.pose_distance(f, tip.position, d_f)
@@ -312,6 +349,8 @@ class Reconstructor:
         """One view per image plane (x–y, x–z, y–z: the hand axis a view looks most along): the one that sees
         the tip's ball most completely. Two views of the same plane (front and back) measure nearly the same
         projection."""
+        if self.all_direction_views:
+            return list(tip.views)
         best: dict[int, tuple[float, str]] = {}
         for name, k in tip.views.items():
             plane = int(np.argmax(np.abs(self.calib.views[name].look)))
@@ -319,9 +358,6 @@ class Reconstructor:
             if plane not in best or support > best[plane][0]:
                 best[plane] = (support, name)
         return [name for _, name in best.values()]
-
-    def _direction(self, f: str, tip: Tip3D, det: Detections) -> np.ndarray | None:
-        return self._directions({f: tip}, det)[f]
 
     def _directions(self, tips: dict[str, Tip3D], det: Detections) -> dict[str, np.ndarray | None]:
         """Each tip's 3D direction (3,) unit, or None: its views' local axes combined (all fingers in one
@@ -345,9 +381,29 @@ class Reconstructor:
         for k, (g, _, _, axis) in enumerate(wanted):
             groups[g].append((*framed[k], axis.weight))
         out: dict[str, np.ndarray | None] = {}
-        for f, got in zip(tips, combine_directions_many(groups), strict=True):
+        for (f, tip), got, group in zip(tips.items(), combine_directions_many(groups), groups, strict=True):
             out[f] = None if got is None or got[1] < 0.02 else got[0]
+            if out[f] is None and group:
+                out[f] = direction_from_one_view(
+                    self.prior, f, tip.position, max(group, key=lambda item: item[2])
+                )
         return out
+
+    def _one_view_direction(self, f: str, tip: Tip3D, det: Detections) -> np.ndarray | None:
+        """The direction of :func:`direction_from_one_view` from the tip's best-weighed local axis (None
+        when that is not plausible either)."""
+        axes = [
+            (n, a) for n in self._direction_views(tip, det) if (a := self._axis(f, tip, det, n)) is not None
+        ]
+        if not axes:
+            return None
+        name, axis = max(axes, key=lambda na: na[1].weight)
+        view = self.calib.views[name]
+        frame, d2 = image_frames(view, view.project(tip.position[None]), axis.direction[None])[0]
+        got = direction_from_one_view(self.prior, f, tip.position, (frame, d2, axis.weight))
+        return (
+            got if got is not None and self._plausible_many([f], tip.position[None], got[None])[0] else None
+        )
 
     def _slope(self, f: str, tip: Tip3D, det: Detections) -> float | None:
         name = self._thumb_views.get(f)

@@ -142,6 +142,9 @@ def _single(report: dict[str, Any]) -> None:
     print(f"  palm angles          {_fmt(report['palm_error_deg'], '°')}")
     print(f"  fingertip            {_fmt(report['tip_error_mm'], 'mm')}")
     print(f"  thumb slope α        {_fmt(report['thumb_slope_error_deg'], '°')}")
+    from evaluation.ball_rates import ball_rate_lines  # the evaluation loads only when it runs
+
+    print("\n".join(ball_rate_lines(report["ball_detection_by_visible_share"])))
     for f, s in report["per_finger"].items():
         print(
             f"  {f}: ok {100 * s['ok_rate']:.1f} %, θ {_fmt(s['bending_error_deg'], '°')}, tip {_fmt(s['tip_error_mm'], 'mm')}"
@@ -177,6 +180,12 @@ def _side_by_side(columns: list[tuple[str, dict[str, Any]]]) -> None:
             s = r["per_finger"][f]
             cells.append(f"{100 * s['ok_rate']:.1f} %, {_fmt(s['bending_error_deg'], '°').split(',')[0]}")
         row(f"{f} ok, θ median", cells)
+    from evaluation.ball_rates import ball_rate_lines  # the evaluation loads only when it runs
+
+    for head, r in columns:
+        rates = r.get("ball_detection_by_visible_share")  # the columns of the calibration drawn through
+        if rates:
+            print(f"  {head}:" + "\n".join(ball_rate_lines(rates))[1:])
     for head, r in columns:
         iou = r.get("segmentation_iou")
         if iou:

@@ -67,6 +67,7 @@ TASKS: tuple[Task, ...] = (
     Task("vision kernels", _kernels("vision.kernels")),
     Task("learned tip refinement", _kernels("vision.learned.refine")),
     Task("learned thumb sides", _kernels("vision.learned.sides")),
+    Task("simulated camera", _kernels("sim.raycast")),
     Task("workspace database", _workspace),
 )
 

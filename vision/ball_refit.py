@@ -1,0 +1,247 @@
+"""Each triangulated fingertip's ball fitted again in every view with the outline the model projects there.
+
+The first fits (:mod:`vision.detect`) know no depth: in a pinhole view a ball's radius changes with its
+distance (0.86–1.30 times the view's radius at the hand's origin on the simulated rig), so a cap (a ball
+partly covered by its own finger or a neighbour) or a ball touching another in its blob is fitted with a
+guessed radius, and its centre slides along the cut. Once the views agree on a tip's 3D position ``P``,
+each view knows where and how large that ball's outline is: the ball's tangent cone from the view's camera
+centre meets the sphere in a circle, and that circle projected through the view's model (lens distortion
+included) is the outline (:func:`vision.outline.outline_shapes`). Its mean radius ``r`` and the offset of its centre
+from ``project(P)`` (the silhouette of an off-axis sphere is an ellipse whose centre lies a little farther
+out than the centre's projection) follow, and each view's contour of the ball mask near the prediction is
+fitted with that fixed outline (made round by the linear map of :func:`vision.outline.outline_shapes`, then
+:func:`vision.detect.fit_disks`, robust: the cut edge is not on the circle), from the predicted centre. The offset taken off the fitted centre gives the pixel of ``P`` that the
+triangulation's refinement uses.
+
+A view that had not supported the tip (its blob merged with another ball's, its cap too small for the
+first fit's guessed radius) supports it now if the fit follows enough of the circle near the prediction.
+Orthographic views have one radius and no offset, and go through the same steps.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from vision.ball_edge import edge_points
+from vision.calib import Calibration, View
+from vision.detect import Detections, TipDetection, fit_disks, median_offset
+from vision.outline import outline_shapes
+from vision.transmit import Tip3D
+
+
+@dataclass(frozen=True)
+class Refit:
+    """One ball fitted again in one view: ``uv`` (2,) flipped-view px of the ball's centre (the outline's
+    offset taken off), ``support`` 0..1 of the fixed-radius fit, ``radius_px`` the model's outline radius."""
+
+    uv: np.ndarray
+    support: float
+    radius_px: float
+
+
+def _contour_points(mask: np.ndarray, uv: np.ndarray, reach: float) -> np.ndarray | None:
+    """The outline points (N, 2) flipped-view px of the mask's blobs within ``reach`` px of ``uv``
+    (a box around it), None when the box holds no mask pixel or lies outside the view."""
+    h, w = mask.shape
+    x0, y0 = int(max(0, np.floor(uv[0] - reach))), int(max(0, np.floor(uv[1] - reach)))
+    x1, y1 = int(min(w, np.ceil(uv[0] + reach) + 1)), int(min(h, np.ceil(uv[1] + reach) + 1))
+    if x1 - x0 < 4 or y1 - y0 < 4:
+        return None
+    crop = np.ascontiguousarray(mask[y0:y1, x0:x1], dtype=np.uint8)
+    if not crop.any():
+        return None
+    # a 1-px frame of zeros: a blob cut by the box still gives a closed outline, whose stretch along the
+    # box's edge is off the circle and weighs nothing in the robust fit
+    padded = cv2.copyMakeBorder(crop, 1, 1, 1, 1, cv2.BORDER_CONSTANT, value=0)
+    contours, _ = cv2.findContours(padded, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE, offset=(x0 - 1, y0 - 1))
+    pts = [c.reshape(-1, 2) for c in contours if len(c) >= 5]
+    if not pts:
+        return None
+    p = np.concatenate(pts).astype(float)
+    # the stretches along the box's (or the view's) edge are where the box cut a blob, not an outline
+    inside = (p[:, 0] > x0) & (p[:, 0] < x1 - 1) & (p[:, 1] > y0) & (p[:, 1] < y1 - 1)
+    return p[inside]
+
+
+def _outline_points(
+    mask: np.ndarray, image: np.ndarray | None, seed: np.ndarray, r: float
+) -> np.ndarray | None:
+    """The outline points (N, 2) px of the mask near a ball predicted at ``seed`` (2,) px with radius ``r``
+    px, moved to the edges of ``image`` (h, w, 3) where given (:func:`vision.ball_edge.edge_points`);
+    None under 8 points."""
+    p = _contour_points(mask, seed, 1.5 * r + 3.0)
+    if p is None or len(p) < 8:
+        return None
+    return p if image is None else edge_points(image, p, seed)
+
+
+#: the band (px) about the fitted circle in which a partly seen ball's outline points count in the last
+#: fit (:func:`_arc_fit`); 0: no such fit
+ARC_BAND_PX = 0.8
+
+
+def _arc_fit(
+    points: np.ndarray, centre: np.ndarray, radius: float, band: float, iters: int = 3
+) -> np.ndarray:
+    """A fixed-radius circle's centre (2,) refitted to the outline points (N, 2) within ``band`` px of it,
+    all weighed alike (Gauss–Newton, ``iters`` steps). What hides part of a ball cuts its outline inside
+    the circle: near the ends of the visible arc the cut runs within a pixel or so of the circle, where
+    the robust fit's weights (1.5 px) still count it, and those points, all inside, push the centre toward
+    the arc (0.18 px median on the simulated rig's caps). Only the arc lies on the circle to a pixel."""
+    c = np.asarray(centre, float).copy()
+    for _ in range(iters):
+        d = points - c
+        dist = np.hypot(d[:, 0], d[:, 1])
+        near = np.abs(dist - radius) < band
+        if near.sum() < 8:
+            return c
+        u = d[near] / np.maximum(dist[near], 1e-9)[:, None]
+        res = dist[near] - radius
+        # d(dist)/d(c) = −u: the Gauss–Newton step δ of Σ (dist − r)² solves −u δ = −res
+        step, *_ = np.linalg.lstsq(u, res, rcond=None)
+        c += step
+        if np.hypot(*step) < 1e-3:
+            break
+    return c
+
+
+def _outline_growth(
+    views: list[str], pts: list[np.ndarray], centres: np.ndarray, radius: np.ndarray, whole: np.ndarray
+) -> np.ndarray:
+    """How far (px) each fit's outline lies outside its circle, (S,): the mean over its view's whole
+    balls of their outline points' distance from the centre less the radius, or where its view has none,
+    the median over the frame's (:func:`vision.detect.median_offset`: three or more, else 0). Per view:
+    each mirror path has its own light and contrast, and the mask's threshold meets each view's blurred
+    edges at its own place (0.5–1.2 px inside the model's outline on the simulated rig)."""
+    per_view: dict[str, list[float]] = {}
+    for j in np.flatnonzero(whole).tolist():
+        dist = np.hypot(*(pts[j] - centres[j]).T)
+        near = np.abs(dist - radius[j]) < 1.5
+        if near.sum() >= 8:
+            per_view.setdefault(views[j], []).append(float((dist[near] - radius[j]).mean()))
+    frame = median_offset([d for ds in per_view.values() for d in ds])
+    mean = {v: float(np.clip(np.mean(ds), -1.5, 1.5)) for v, ds in per_view.items()}
+    return np.array([mean.get(v, frame) for v in views])
+
+
+def refit_balls(
+    requests: list[tuple[View, np.ndarray, np.ndarray]],
+    radius_mm: float,
+    max_shift_mm: float = 1.0,
+    min_support: float = 0.3,
+    whole_support: float = 0.9,
+    images: list[np.ndarray | None] | None = None,
+) -> list[Refit | None]:
+    """Fit each requested ball again (:mod:`this module <vision.ball_refit>`): ``requests`` [(view, ball
+    mask (h, w) bool in flipped-view px, ball centre (3,) mm hand frame)], the balls' ``radius_mm``.
+
+    Every fit starts at the predicted outline centre with the model's outline radius less half a pixel
+    (the contour runs through the mask's edge pixels' centres); the balls fitted whole (support ≥
+    ``whole_support``) then measure how far this frame's outlines lie outside that circle (blur, the
+    threshold), and the others are fitted again with
+    it (per view: :func:`_outline_growth`). Where ``images`` gives a request's view image (h, w, 3) in
+    the mask's pixels, its outline points are first moved to the image's edge there
+    (:func:`vision.ball_edge.edge_points`). A fit under ``min_support``, or that moved more than ``max_shift_mm`` (at the ball) from the
+    prediction, gives None."""
+    # the outlines of each view's balls in one call (a projection per view, not per ball)
+    by_view: dict[str, list[int]] = {}
+    for k, (view, _, _) in enumerate(requests):
+        by_view.setdefault(view.name, []).append(k)
+    predicted: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray, float]] = {}
+    for ks in by_view.values():
+        view = requests[ks[0]][0]
+        centres = np.array([requests[k][2] for k in ks], float).reshape(-1, 3)
+        offsets, shapes, rho = outline_shapes(view, centres, np.full(len(ks), radius_mm))
+        seeds_v = view.project(centres) + offsets
+        scale = view.mm_per_px_at(centres)
+        for j, k in enumerate(ks):
+            predicted[k] = (offsets[j], shapes[j], seeds_v[j], float(rho[j]), max_shift_mm / float(scale[j]))
+    preds, pts, seeds, radii, keep = [], [], [], [], []
+    for k, (_, mask, _) in enumerate(requests):
+        offset, shape, seed, r, max_px = predicted[k]
+        if not (np.all(np.isfinite(seed)) and np.isfinite(r)):
+            continue
+        p = _outline_points(mask, images[k] if images is not None else None, seed, r)
+        if p is None:
+            continue
+        preds.append((offset, shape, seed, max_px))
+        pts.append(seed + (p - seed) @ shape)  # the outline made round about the predicted centre
+        seeds.append(seed)
+        radii.append(r - 0.5)
+        keep.append(k)
+    out: list[Refit | None] = [None] * len(requests)
+    if not keep:
+        return out
+    fit_r = np.array(radii)
+    centres, support = fit_disks(pts, fit_r, np.array(seeds))
+    grow = _outline_growth([requests[k][0].name for k in keep], pts, centres, fit_r, support >= whole_support)
+    part = np.flatnonzero((support < whole_support) & (grow != 0.0))
+    if len(part):
+        c2, s2 = fit_disks([pts[j] for j in part.tolist()], fit_r[part] + grow[part], centres[part])
+        centres[part], support[part] = c2, s2
+    if ARC_BAND_PX:
+        radius_now = fit_r + np.where(support < whole_support, grow, 0.0)
+        for j in np.flatnonzero(support < whole_support).tolist():
+            centres[j] = _arc_fit(pts[j], centres[j], radius_now[j], ARC_BAND_PX)
+    for j, k in enumerate(keep):
+        offset, shape, seed, max_px = preds[j]
+        c = seed + np.linalg.solve(shape, centres[j] - seed)  # back from the round frame
+        if support[j] < min_support or not np.all(np.isfinite(c)) or np.hypot(*(c - seed)) > max_px:
+            continue
+        out[k] = Refit(c - offset, float(support[j]), float(radii[j] + 0.5))
+    return out
+
+
+def refit_tips(
+    calib: Calibration, tips: dict[str, Tip3D], det: Detections, support_tol_mm: float
+) -> dict[str, Tip3D]:
+    """Every tip's ball fitted again in every view whose ball mask holds it (:func:`refit_balls`, shifts
+    up to half ``support_tol_mm``): the tips with their views' detections replaced by the new fits (in
+    ``det``, in place: a detection no other tip uses is overwritten, else the fit is appended), views
+    gained where the fit holds and views lost where it does not, never below two views (then the tip
+    keeps its first detections)."""
+    requests: list[tuple[View, np.ndarray, np.ndarray]] = []
+    images: list[np.ndarray | None] = []
+    owners: list[tuple[str, str]] = []
+    for f, tip in tips.items():
+        for name, view in calib.views.items():
+            vd = det.views.get(name)
+            if vd is None or vd.marker is None:
+                continue
+            requests.append((view, vd.marker, tip.position))
+            images.append(vd.image)
+            owners.append((f, name))
+    fits = refit_balls(requests, calib.marker_radius_mm, 0.5 * support_tol_mm, images=images)
+    got: dict[str, dict[str, Refit]] = {f: {} for f in tips}
+    for (f, name), fit in zip(owners, fits, strict=True):
+        if fit is not None:
+            got[f][name] = fit
+    used: dict[tuple[str, int], int] = {}
+    for tip in tips.values():
+        for name, k in tip.views.items():
+            used[(name, k)] = used.get((name, k), 0) + 1
+    out: dict[str, Tip3D] = {}
+    for f, tip in tips.items():
+        if len(got[f]) < 2:
+            out[f] = tip
+            continue
+        views: dict[str, int] = {}
+        for name, fit in got[f].items():
+            found = det.views[name].tips
+            k = tip.views.get(name)
+            area = found[k].area_px if k is not None else float(np.pi * fit.radius_px**2 * fit.support)
+            new = TipDetection(fit.uv, fit.support, area)
+            if k is not None and used[(name, k)] == 1:
+                found[k] = new
+            else:
+                found.append(new)
+                k = len(found) - 1
+            views[name] = k
+        out[f] = Tip3D(f, tip.position, views, tip.disagreement_mm, tip.axes_seen)
+    return out
+
+
+__all__ = ["Refit", "refit_balls", "refit_tips"]
