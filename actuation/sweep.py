@@ -13,9 +13,21 @@ beyond a limit: the sweep keeps clear of it), the ramps run at most at ``rate_kp
 ``slew_fraction`` of the channel's ``max_slew_kpa_s``. A channel whose range has no room below 0
 (``p_min_kpa`` above −``MIN_SPAN_KPA``) is swept on its inward side only.
 
-Groups: the four fingers F1–F4 bend side by side in parallel planes and cannot meet; the thumbs F5 and F6
-bend toward them from both sides, so each goes alone; the palm actuators P1–P3 move the fingers' bases
-and go together, with the fingers relaxed. The whole hand takes about 50 s on the simulated rig's limits.
+Groups: the fingers F1–F4 go in two pairs, F1 with F3, then F2 with F4; the thumbs F5 and F6 bend toward
+them from both sides, so each goes alone; the palm actuators P1–P3 move the fingers' bases and go
+together, with the fingers relaxed. The whole hand takes about 61 s on the simulated rig's limits.
+
+Why pairs and not the four together: F1–F4 sit on one palm actuator (P2) and bend in parallel planes, so
+when all four bend alike, each tip moves as a bend of P2 would move it. Near one outward angle (about
+−22° on the simulated hand's geometry) the four tips then cannot tell P2's angle from the fingers' θ at
+all: a tip error of 0.1 mm becomes some 17° of θ (the Gauss–Newton spread of the tips-only mapping;
+0.9° with two of the four at rest), and the reconstruction put all four fingers 20° off together,
+P2 with them. Bent alike side by side, neighbours also hide each other's outlines in the side views,
+and one finger's mismeasured tip drags the palm angle it shares, and so every other finger's θ
+(−3° on F2–F4 from one bad F1 tip at 80–90°). Two non-neighbours at a time keep the two others at rest
+to pin P2, and a finger at rest between the two moving ones. (Through the camera, per finger, the
+reconstructed θ against the simulator's over the fingers' own sweep: RMS 4.6–4.9° with the four
+together, 0.4–0.8° in pairs.)
 """
 
 from __future__ import annotations
@@ -29,7 +41,7 @@ from actuation.errors import ActuationError
 from kinematics.names import CHANNELS
 
 #: The groups swept together, in order (see the module's docstring).
-GROUPS: tuple[tuple[str, ...], ...] = (("F1", "F2", "F3", "F4"), ("F5",), ("F6",), ("P1", "P2", "P3"))
+GROUPS: tuple[tuple[str, ...], ...] = (("F1", "F3"), ("F2", "F4"), ("F5",), ("F6",), ("P1", "P2", "P3"))
 #: A side of a channel's range narrower than this (kPa) is not swept: too little bending to fit.
 MIN_SPAN_KPA = 20.0
 #: Each ramp goes in stairs of at most this (kPa), with a pause of STAIR_HOLD_S (s) on each stair.

@@ -26,7 +26,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="identify each channel's pressure → angle law from a sweep through the camera; write actuators.toml",
         description=(
             "Sweep the hand's channels (per group: loading and unloading ramps over each channel's range in "
-            "the rig file, a hold at each end; about 49 s for the whole hand on the simulated rig) as a trial "
+            "the rig file, a hold at each end; about 61 s for the whole hand on the simulated rig) as a trial "
             "with the camera and the online reconstruction, fit each channel's law (a saturating curve with "
             "backlash hysteresis and a lag) to the measured pressures and the reconstructed angles, print "
             "the residual RMS and the hysteresis width per channel and write actuators.toml. The run folder "

@@ -45,14 +45,14 @@ def test_identify_on_the_simulated_rig_writes_an_actuators_file_that_reads_back(
     out = tmp_path / "actuators.toml"
     runs = str(tmp_path / "runs")
     rig = tolerant_rig(tmp_path)
-    proc = identify("--sim", "--rig", rig, "--channels", "F1,F2", "--out", str(out), "--runs", runs, "--json")
+    proc = identify("--sim", "--rig", rig, "--channels", "F1,F3", "--out", str(out), "--runs", runs, "--json")
     assert proc.returncode == 0, proc.stderr[-3000:]
     report = json.loads(proc.stdout)
     laws = load_actuators(out)
-    assert sorted(laws) == ["F1", "F2"]
+    assert sorted(laws) == ["F1", "F3"]
     run_dir = report["run_dir"]
     recs = read_actuators(out)
-    for c in ("F1", "F2"):
+    for c in ("F1", "F3"):
         m = report["channels"][c]
         assert recs[c].run == run_dir and recs[c].stats.residual_rms_deg == pytest.approx(
             m["residual_rms_deg"]
@@ -60,12 +60,12 @@ def test_identify_on_the_simulated_rig_writes_an_actuators_file_that_reads_back(
         assert laws[c].hysteresis_deg == pytest.approx(m["hysteresis_deg"])
         assert laws[c].range_kpa[0] < 0 < laws[c].range_kpa[1]
         assert recs[c].stats.samples >= 30
-    # F2's default gain is 1.15 × F1's (the simulator's table): the fit sees the two fingers differ
-    assert report["channels"]["F2"]["sensitivity"] > report["channels"]["F1"]["sensitivity"]
+    # F3's default gain is 0.85 × F1's (the simulator's table): the fit sees the two fingers differ
+    assert report["channels"]["F1"]["sensitivity"] > report["channels"]["F3"]["sensitivity"]
     # the angles fitted are the reconstruction's: the run folder's frames.csv, the sweep in its events
     run = read_run(run_dir)
     assert run.summary["final_state"] == "done"
-    assert any(e.kind == "mark" and e.name == "identify-F1-F2" for e in run.events)
+    assert any(e.kind == "mark" and e.name == "identify-F1-F3" for e in run.events)
 
 
 @pytest.mark.timeout(60)
