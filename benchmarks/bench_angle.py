@@ -271,9 +271,12 @@ def _rig(tmp: Path, wear: float = 0.0) -> Path:
     text = SIM_TOML.read_text(encoding="utf-8")
     # a shared machine starves the reconstruction for seconds at a time, and the simulator's replies: the
     # bench measures tracking, so it holds on a lost pose longer than a rig should (the hold and the fault
-    # have their system tests) and gives the link the budget bench_identify gives it
+    # have their system tests) and gives the link and the loop's watchdog the budget bench_identify gives
+    # them (with the rig's own watchdog a loaded host stalled the identification sweep, and every run
+    # after it went on the nominal laws)
     text = text.replace(
-        "control_rate_hz = 100", "control_rate_hz = 100\npose_hold_s = 1.0\npose_fault_s = 6.0"
+        "control_rate_hz = 100",
+        "control_rate_hz = 100\npose_hold_s = 1.0\npose_fault_s = 6.0\nloop_watchdog_s = 0.45",
     )
     text = text.replace("timeout_s = 0.05 ", "timeout_s = 0.25 ").replace(
         "sensor_timeout_s = 0.2 ", "sensor_timeout_s = 0.45 "

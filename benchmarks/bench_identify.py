@@ -6,7 +6,9 @@ Printed per channel, each as a ratio to its target (≤ 1 meets it):
 - the identified hysteresis width against the simulator's true width 2·``hysteresis_deg``, target within
   0.5°;
 - the identified gain (bending per kPa at low pressure, relative to the nominal law) against the
-  simulator's true gain (its ``[sim.gain]`` table, :data:`sim.plant.DEFAULT_GAIN`), as an error in %.
+  simulator's true gain (its ``[sim.gain]`` table, :data:`sim.plant.DEFAULT_GAIN`), as an error in %;
+- off the clock only: the RMS of the reconstructed angle less the simulator's true one over the frames
+  each fit used (the reconstruction's share of the residual).
 
 Then the same hand worn by 20 % (``[sim] wear = 0.2``): the identified gain should drop by 20 %, printed
 as the ratio of the worn to the new gain per channel (target 0.80).
@@ -95,6 +97,11 @@ def _table(new: dict, worn: dict, title: str) -> list[str]:
         f"worst: RMS {worst['rms']:.2f}× target, width error {worst['width']:.2f}× target, gain error "
         f"{worst['gain']:.1%}, worn/new off 0.80 by {worst['wear']:.3f}"
     )
+    if all("vision_rms_deg" in new[c] for c in CHANNELS):
+        lines.append(
+            "reconstructed θ − the simulator's over the frames fitted (RMS°, the reconstruction's share of "
+            "the residual): " + ", ".join(f"{c} {new[c]['vision_rms_deg']:.2f}" for c in CHANNELS)
+        )
     lags = ", ".join(f"{c} {new[c]['lag_s']:.3f}/{new[c]['camera_delay_s']:.3f}" for c in CHANNELS)
     lines.append(f"lag / camera delay identified (true lag {params.bend_tau_s:.3f}), s: {lags}")
     return lines
@@ -103,10 +110,12 @@ def _table(new: dict, worn: dict, title: str) -> list[str]:
 def _offline(wear: float) -> dict:
     from benchmarks.identify_offline import identify_offline
 
-    fits = identify_offline(replace(PlantParams(), wear=wear), fps=OFFLINE_FPS)
+    vision: dict[str, float] = {}
+    fits = identify_offline(replace(PlantParams(), wear=wear), fps=OFFLINE_FPS, vision_rms=vision)
     nominal = nominal_laws()
     return {
         c: {
+            "vision_rms_deg": vision[c],
             "residual_rms_deg": f.stats.residual_rms_deg,
             "hysteresis_deg": f.law.hysteresis_deg,
             "sensitivity": sensitivity(f.law, nominal[c]),

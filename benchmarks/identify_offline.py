@@ -41,11 +41,17 @@ def setpoints(plan: Sweep) -> tuple[np.ndarray, np.ndarray]:
 
 
 def identify_offline(
-    params: PlantParams, fps: float = 15.0, limits: ChannelLimits | None = None, truth: bool = False
+    params: PlantParams,
+    fps: float = 15.0,
+    limits: ChannelLimits | None = None,
+    truth: bool = False,
+    vision_rms: dict[str, float] | None = None,
 ) -> dict[str, ChannelFit]:
     """Every channel's fit from one sweep of a plant with ``params``, through the camera at ``fps``; with
     ``truth`` fitted to the plant's true angles at the same frames instead (the fit's own error, apart
-    from the reconstruction's)."""
+    from the reconstruction's). ``vision_rms``, when given, is filled with each channel's RMS (degrees)
+    of the reconstructed angle less the plant's true one over the frames its fit used: the share of the
+    residual that is the reconstruction's."""
     lim = limits or ChannelLimits(-60.0, 150.0, 600.0)
     plan = plan_sweep(dict.fromkeys(CHANNELS, lim))
     t, sp = setpoints(plan)
@@ -55,7 +61,7 @@ def identify_offline(
     recon = Reconstructor(calib, model, load_workspace(model)[0])
     plant = Plant(params, seed=1)
     measured = np.empty_like(sp)
-    frame_t, angles = [], []
+    frame_t, angles, true = [], [], []
     every = max(1, round(100 / fps))
     for k, row in enumerate(sp):
         plant.setpoint[:] = row
@@ -65,6 +71,7 @@ def identify_offline(
             image = renderer.render(plant.hand_config()[1], frame_index=k // every).image
             _, jpeg = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, 90])
             frame_t.append(t[k])
+            true.append(plant.angle.copy())
             if truth:
                 angles.append(plant.angle.copy())
                 continue
@@ -76,6 +83,9 @@ def identify_offline(
     for i, c in enumerate(CHANNELS):
         data = ChannelSweep(c, t, measured[:, i], ft, ang[:, i])
         out[c] = fit_channel(data, nominal[c], range_kpa=plan.span_kpa[c])
+        if vision_rms is not None:
+            err = ang[out[c].used, i] - np.asarray(true)[out[c].used, i]
+            vision_rms[c] = float(np.sqrt(np.mean(err**2)))
     return out
 
 
