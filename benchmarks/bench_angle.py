@@ -25,6 +25,10 @@ pressure sensitivity, ±20 %: sim.plant.DEFAULT_GAIN). ``softhand identify --sim
    reconstruction: the same figures in every run whatever the machine's load, beside the ones through the
    camera. The laws are the nominal ones (the plant's fingers differ from them by ±20 %, and by 0.2 more
    when worn); the "feed-forward" rows are the nominal law alone.
+0b. Then the same steps with the poses of the simulated camera off the clock (:mod:`benchmarks.angle_offline`:
+   the plant's pose rendered, JPEG-coded and reconstructed in this process, 50 ms late) on laws
+   identified through that camera off the clock: the reconstruction's and the identification's share
+   of the figures, whatever the load (some 2–3 minutes of CPU).
 
 The machine is shared: the load average is printed; a starved reconstruction (latency, dropped frames)
 makes every figure worse, and the camera's figures are printed beside them.
@@ -352,6 +356,10 @@ class _ModelLoop:
         self.rng = np.random.default_rng(2)
         self.pending: list[tuple[int, np.ndarray]] = []
 
+    def pose(self) -> np.ndarray:
+        """The camera's θ (6,) of the plant now: the truth with noise here."""
+        return self.plant.state().theta_deg + self.rng.normal(0, self.noise, 6)
+
     def run(self, seconds: float, target: float) -> np.ndarray:
         from kinematics.names import CHANNELS
 
@@ -361,9 +369,7 @@ class _ModelLoop:
             self.t_ns += 10_000_000
             self.plant.advance_to(self.t_ns)
             if self.t_ns >= self.next_frame:
-                self.pending.append(
-                    (self.t_ns, self.plant.state().theta_deg + self.rng.normal(0, self.noise, 6))
-                )
+                self.pending.append((self.t_ns, self.pose()))
                 self.next_frame = self.t_ns + 33_333_333
             while self.pending and self.pending[0][0] + self.latency_ns <= self.t_ns:
                 cap, theta = self.pending.pop(0)
@@ -413,6 +419,9 @@ def _model_lines() -> list[str]:
 def run() -> list[str]:
     lines = [f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores"]
     lines += _model_lines()
+    from benchmarks.angle_offline import offline_lines
+
+    lines += offline_lines()
     for line in lines[1:]:
         print(line, flush=True)
     with tempfile.TemporaryDirectory() as tmp_s:

@@ -84,6 +84,12 @@ class AngleSettings:
     #: how far a frame's stamp (its arrival at the reader) may be from its exposure (s): the model error
     #: is learnt only where the model moves less than rest_deg in that time
     stamp_uncertainty_s: float = 0.1
+    #: how far a frame's exposure may be before its stamp when the host is loaded (s): the model error is
+    #: learnt only where the target moved less than learn_rest_deg in that time, the settling time and
+    #: the law's lag before the stamp (under load frames came
+    #: 0.2–0.3 s after their exposure, and the first pose after a step, exposed before it, read as a
+    #: 60° model error: the next step overshot by 15°)
+    target_uncertainty_s: float = 0.35
     pose_hold_s: float = 0.3
     pose_fault_s: float = 1.5
     #: assumed before the first poses measure them (s): a 30 fps camera and a typical latency
@@ -153,7 +159,7 @@ class FingerLoop:
         self._kpa_f: float | None = None  # the measured pressure, smoothed (kPa)
         self._model = 0.0  # the law's angle now, lagged (deg)
         # 4 s of cycles: a loaded host's poses arrive a second or more after their capture
-        self._model_hist: collections.deque[tuple[int, float]] = collections.deque(maxlen=400)
+        self._model_hist: collections.deque[tuple[int, float, float]] = collections.deque(maxlen=400)
         self._last_correction_ns = 0
         self._target_since_ns = 0
         self._last_pose_ns = 0  # capture time of the newest pose (or the start of control)
@@ -199,19 +205,28 @@ class FingerLoop:
         self._play = min(max(self._play, centre - self.half), centre + self.half)
         lag = max(self.law.lag_s, 1e-6)
         self._model += (self._play - self._model) * (1.0 - math.exp(-dt / lag))
-        self._model_hist.append((now_ns, self._model))
+        self._model_hist.append((now_ns, self._model, self.target))
 
     def model_at(self, t_ns: int) -> float:
         """The model's angle at ``t_ns`` (the nearest kept; NaN before any)."""
+        return self._history_at(t_ns, 1)
+
+    def target_at(self, t_ns: int) -> float:
+        """The target at ``t_ns`` (the nearest kept; NaN before the history, e.g. before control began)."""
+        if not self._model_hist or t_ns < self._model_hist[0][0]:
+            return math.nan
+        return self._history_at(t_ns, 2)
+
+    def _history_at(self, t_ns: int, k: int) -> float:
         if not self._model_hist:
             return math.nan
         # newest first: a pose's capture time is a few cycles back, so the walk is short
         later = None
         for h in reversed(self._model_hist):
             if h[0] <= t_ns:
-                return h[1] if later is None or t_ns - h[0] <= later[0] - t_ns else later[1]
+                return h[k] if later is None or t_ns - h[0] <= later[0] - t_ns else later[k]
             later = h
-        return later[1]  # older than the history kept: its oldest
+        return later[k]  # older than the history kept: its oldest
 
     # -- poses -------------------------------------------------------------------------------------
     def pose(self, theta: float, capture_ns: int, timing: _Timing) -> None:
@@ -231,6 +246,13 @@ class FingerLoop:
         # only where the model stood still over that time (in a transient, the stamp's error would read
         # as a model error and overshoot)
         still = abs(model - earlier) < self.s.learn_rest_deg
+        # and only where the target stood still over the longer time a loaded host may take to deliver a
+        # frame, and the plant's response to it (the pressure loop, the bending lag): a pose exposed
+        # before a step or in the rise after it must not read as the model's error after it (the model's
+        # own stillness is not asked for that long: each correction of m̂ moves it)
+        window_s = self.s.target_uncertainty_s + self.s.settle_s + self.law.lag_s
+        before = self.target_at(capture_ns - int(window_s * 1e9))
+        still = still and abs(self.target - before) < self.s.learn_rest_deg  # False when NaN
         if not pushing and math.isfinite(model) and still:
             tau = self.s.outer_periods * (timing.latency_s + timing.period_s)
             g = min(1.0, timing.period_s / tau)

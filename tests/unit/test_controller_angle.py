@@ -187,3 +187,17 @@ def test_fingers_not_under_angle_control_get_no_pressure():
     c = controller()
     out = c.update(0, 0.01, np.full(6, np.nan), np.zeros(9), np.zeros(9))
     assert np.isnan(out.kpa).all() and out.trip is None
+
+
+def test_a_pose_exposed_before_a_step_does_not_read_as_the_model_error_after_it():
+    # a loaded host: frames stamped on arrival 0.25 s after their exposure, poses 0.2 s after that, at
+    # 9 fps; the model matches the plant, so any model error learnt is the stamp's. The first poses after
+    # the step were exposed before it: taken as the model's error they had overshot the step by 15°
+    loop = Loop(controller(), period_s=0.11, latency_s=0.0, noise_deg=0.0)
+    stamp_late_ns, latency_ns = 250_000_000, 200_000_000
+    offer = loop.c.offer
+    loop.c.offer = lambda theta, cap, now: offer(theta, cap + stamp_late_ns, cap + stamp_late_ns + latency_ns)
+    loop.latency_ns = stamp_late_ns + latency_ns
+    th = loop.run(2.0, {"F2": 60.0})
+    assert th[:, 1].max() < 60.0 + 3.0
+    assert abs(loop.c.loops[1].m_hat) < 1.0
