@@ -25,10 +25,10 @@ pressure sensitivity, ±20 %: sim.plant.DEFAULT_GAIN). ``softhand identify --sim
    reconstruction: the same figures in every run whatever the machine's load, beside the ones through the
    camera. The laws are the nominal ones (the plant's fingers differ from them by ±20 %, and by 0.2 more
    when worn); the "feed-forward" rows are the nominal law alone.
-0b. Then the same steps with the poses of the simulated camera off the clock (:mod:`benchmarks.angle_offline`:
-   the plant's pose rendered, JPEG-coded and reconstructed in this process, 50 ms late) on laws
-   identified through that camera off the clock: the reconstruction's and the identification's share
-   of the figures, whatever the load (some 2–3 minutes of CPU).
+0b. Then the same steps with the poses of the simulated camera off the clock (:class:`_CameraLoop`: the
+   plant's pose rendered, JPEG-coded and reconstructed in this process, 50 ms late) on laws identified
+   through that camera off the clock (:mod:`benchmarks.identify_offline`): the reconstruction's and the
+   identification's share of the figures, whatever the load (some 2–3 minutes of CPU).
 
 The machine is shared: the load average is printed; a starved reconstruction (latency, dropped frames)
 makes every figure worse, and the camera's figures are printed beside them.
@@ -57,6 +57,7 @@ WEAR = 0.2
 STEPS = ((10.0, 0.0), (30.0, 10.0), (60.0, 0.0))  # (step size, from)
 SINE = (30.0, 20.0, 0.2, 5.0)  # centre, amplitude (deg), frequency (Hz), seconds
 SINE_SEGMENT_S = 0.1
+OFFLINE_LATENCY_S = 0.05  # section 0b: poses this late after their exposure
 
 
 @dataclass
@@ -416,12 +417,64 @@ def _model_lines() -> list[str]:
     return lines
 
 
+class _CameraLoop(_ModelLoop):
+    """:class:`~benchmarks.bench_angle._ModelLoop` with poses from the renderer and the reconstruction."""
+
+    def __init__(self, controller: Any, params: Any, camera: tuple) -> None:
+        super().__init__(controller, params, latency_s=OFFLINE_LATENCY_S, noise_deg=0.0)
+        self.renderer, self.recon = camera
+        self.frames = 0
+
+    def pose(self) -> np.ndarray:
+        import cv2
+
+        image = self.renderer.render(self.plant.hand_config()[1], frame_index=self.frames).image
+        self.frames += 1
+        _, jpeg = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, 90])
+        return np.asarray(self.recon.reconstruct(cv2.imdecode(jpeg, cv2.IMREAD_COLOR)).theta_deg, float)
+
+
+def _offline_lines() -> list[str]:
+    """One line per step and hand (new, worn by WEAR on the new hand's laws): the closed loop's figures
+    against the plant's true θ, as bench_angle's (targets: median ≤ 1.0°, p95 ≤ 2.0°, overshoot ≤ 3°)."""
+    from dataclasses import replace
+
+    from benchmarks.identify_offline import identify_offline
+    from controller.angle import AngleController
+    from kinematics.model import HandModel
+    from sim.plant import PlantParams
+    from sim.render import Renderer
+    from vision.calib import load_calib, ortho_calib_path
+    from vision.reconstruct import Reconstructor
+    from vision.store import load_workspace
+
+    model = HandModel()
+    calib = load_calib(ortho_calib_path())
+    camera = (Renderer(calib, model, seed=5), Reconstructor(calib, model, load_workspace(model)[0]))
+    laws = {**nominal_laws(), **{c: f.law for c, f in identify_offline(PlantParams()).items()}}
+    lines = []
+    for label, params in (("new", PlantParams()), (f"wear {WEAR}", replace(PlantParams(), wear=WEAR))):
+        for size, start in STEPS:
+            loop = _CameraLoop(AngleController(laws, np.full(9, -60.0), np.full(9, 150.0)), params, camera)
+            if start:
+                loop.run(2.0, start)
+            th = loop.run(HOLD_S, start + size) - (start + size)
+            err = np.abs(th[-round(STEADY_S * 100) :]).ravel()
+            outside = [np.nonzero(np.abs(th[:, j]) > 2.0)[0] for j in range(th.shape[1])]
+            settle = max(((o[-1] + 1) * 0.01 if len(o) else 0.0) for o in outside)
+            m, p, ov = np.median(err), np.percentile(err, 95), max(0.0, float(th.max()))
+            lines.append(
+                f"camera off the clock, {label}, step {size:g}°: closed median {m:.2f}° ({m:.2f}× 1.0°), "
+                f"p95 {p:.2f}° ({p / 2:.2f}× 2.0°), settling {settle:.2f} s, overshoot {ov:.2f}° "
+                f"({ov / 3:.2f}× 3°)"
+            )
+    return lines
+
+
 def run() -> list[str]:
     lines = [f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores"]
     lines += _model_lines()
-    from benchmarks.angle_offline import offline_lines
-
-    lines += offline_lines()
+    lines += _offline_lines()
     for line in lines[1:]:
         print(line, flush=True)
     with tempfile.TemporaryDirectory() as tmp_s:
