@@ -169,9 +169,15 @@ class FingerLoop:
 
     # -- targets -------------------------------------------------------------------------------------
     def start(self, now_ns: int, kpa_now: float) -> None:
-        """Angle control begins now, from the pressure the channel holds."""
+        """Angle control begins now, from the pressure the channel holds. The model starts again from the
+        pressure (its history, the play and the poses' smoothing too): kept from an earlier stretch of
+        control (before a vent, say), the model's stale angle and the poses taken while control was off
+        read as a model error of the finger's whole travel (a 60° step after a vent overshot by 12–15°)."""
         self.kpa = kpa_now
         self.m_hat = self.integral = 0.0
+        self._model_hist.clear()
+        self._play = self._kpa_f = None
+        self.theta = self.theta_f = math.nan
         self._last_pose_ns = now_ns
         self._last_correction_ns = now_ns
         self._target_since_ns = now_ns

@@ -201,3 +201,15 @@ def test_a_pose_exposed_before_a_step_does_not_read_as_the_model_error_after_it(
     th = loop.run(2.0, {"F2": 60.0})
     assert th[:, 1].max() < 60.0 + 3.0
     assert abs(loop.c.loops[1].m_hat) < 1.0
+
+
+def test_a_step_after_a_vent_starts_from_the_pressure_not_the_model_before_it():
+    # 40°, then vented with angle control off (as a trial's pressure step does), then 60°: the model of
+    # the stretch before the vent and the poses of the vented finger had read as a 40-60° model error
+    loop = Loop(controller(), period_s=0.1, latency_s=0.15, noise_deg=0.0)
+    loop.run(2.0, {"F2": 40.0})
+    loop.cmd[:] = 0.0
+    loop.run(1.5, {})
+    th = loop.run(2.0, {"F2": 60.0})
+    assert th[:, 1].max() < 60.0 + 3.0
+    assert abs(th[-1, 1] - 60.0) < 1.0
