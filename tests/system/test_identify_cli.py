@@ -40,6 +40,9 @@ def tolerant_rig(folder) -> str:
     return str(path)
 
 
+# the fit needs 30 reconstructed frames in the sweep: beside the rest of the suite the (niced)
+# reconstruction of the simulator's camera gives fewer (25 seen); make test runs it alone
+@pytest.mark.exclusive
 @pytest.mark.timeout(60)
 def test_identify_on_the_simulated_rig_writes_an_actuators_file_that_reads_back(tmp_path) -> None:
     out = tmp_path / "actuators.toml"
