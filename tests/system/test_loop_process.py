@@ -5,6 +5,7 @@ TUI under a CPU hog on both cores finishes without a fault."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import signal
@@ -54,8 +55,12 @@ def faults(q) -> list[ev.Fault]:
 @pytest.mark.timeout(90)
 def test_loop_process_stopped_for_half_a_second_faults_once_and_vents(tmp_path):
     with SimRig() as sim:
+        config = sim.rig_config()
+        # the device's own watchdog well beyond the stall: at its 500 ms it raced the loop watchdog (a loaded
+        # front saw the stall late, and the resumed loop's first read found the device tripped)
+        config = dataclasses.replace(config, watchdog=dataclasses.replace(config.watchdog, timeout_ms=3000))
         runner = ProcessRunner(
-            sim.rig_config(), parse_trial(HOLD_F1.format(kpa=60, hold=30), "t.toml"), out_dir=tmp_path
+            config, parse_trial(HOLD_F1.format(kpa=60, hold=30), "t.toml"), out_dir=tmp_path
         )
         try:
             q = runner.subscribe(maxsize=100_000)
