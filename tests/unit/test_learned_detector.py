@@ -21,7 +21,7 @@ from vision.store import load_workspace
 
 _STALE_MODELS = pytest.mark.xfail(
     strict=True,
-    reason="the learned models were trained on the painted camera's frames; on the ray-cast camera they need retraining (make models, issue 16), not done on this branch",
+    reason="the learned models were trained on the painted camera's frames; on the ray-cast camera they need retraining (make models, issue 16), not done yet",
 )
 
 pytestmark = pytest.mark.timeout(120)
