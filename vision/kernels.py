@@ -28,7 +28,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, types
 
 _TWO_PI = 2.0 * math.pi
 #: angular bins of the exit-direction histogram (:func:`local_axis_kernel`)
@@ -680,7 +680,24 @@ def _colour_at(image: np.ndarray, x: float, y: float, out: np.ndarray) -> bool:
     return True
 
 
-@njit(cache=True, nogil=True)
+#: edge_kernel's one signature: a view image of any layout (a frame's region, flipped or not, or the whole
+#: frame) and writable or not (a frame received from another process is read-only) converts to it, so one
+#: compiled version serves them all (compiled per layout, the four took four times the warm-up's time)
+_EDGE_SIGNATURE = (
+    types.Array(types.uint8, 3, "A", readonly=True),
+    types.float64[:, :],
+    types.float64,
+    types.float64,
+    types.float64,
+    types.float64,
+    types.int64,
+    types.int64,
+    types.float64,
+    types.float64,
+)
+
+
+@njit([_EDGE_SIGNATURE], cache=True, nogil=True)
 def edge_kernel(
     image: np.ndarray,
     points: np.ndarray,
@@ -770,7 +787,8 @@ def warm_up() -> None:
     directions_kernel(d2, eye[[0, 0, 1]], eye[[1, 2, 2]], eye[[2, 1, 0]], np.ones(3), np.array([0, 3]), 0.07)
     geodesic_kernel(body.astype(np.uint8), 40, 32, 10.0, np.zeros((64, 64), np.uint8))
     # the detector's view images: a frame's region (flipped or not; the whole frame where one view fills
-    # it), of a decoded frame or read-only (a frame received from another process, np.frombuffer)
+    # it), of a decoded frame or read-only (a frame received from another process, np.frombuffer): each
+    # must take edge_kernel's one compiled signature (a TypeError here, not a compile in a trial)
     frame = np.zeros((16, 16, 3), np.uint8)
     fixed = frame.copy()
     fixed.setflags(write=False)

@@ -13,6 +13,7 @@ import importlib
 import json
 import multiprocessing
 import os
+import sys
 import time
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -33,8 +34,11 @@ def _kernels(module_name: str) -> Callable[[], str]:
     """The task compiling ``module_name``'s loops; it imports the module only when it runs (in its worker)."""
 
     def run() -> str:
+        # a kernel with its signature given compiles (or loads) when its module is imported: counted from
+        # zero when this task is the first to import it
+        fresh = module_name not in sys.modules
         module = importlib.import_module(module_name)
-        before = _cache_counts(module)
+        before = (0, 0) if fresh else _cache_counts(module)
         module.warm_up()
         after = _cache_counts(module)
         compiled = after[1] - before[1]
