@@ -96,8 +96,9 @@ def demo_figures(summary: dict[str, Any]) -> dict[str, Any]:
     }
 
 
-def analyse(run_dir: Path, config: Any = None) -> dict[str, Any]:
-    """Analyse the run with a generated human grasp over the run's own stages; returns where the report is."""
+def analyse(run_dir: Path, config: Any = None, plots: bool = True) -> dict[str, Any]:
+    """Analyse the run with a generated human grasp over the run's own stages; returns where the report is.
+    ``plots``: draw the report's figures (False: the same tables and report, without them)."""
     # lazy: only this command loads these, so `softhand --help` and the others start fast
     from analysis.human import generate_human_grasp
     from analysis.pipeline import STEPS, analyze_run
@@ -107,7 +108,7 @@ def analyse(run_dir: Path, config: Any = None) -> dict[str, Any]:
     run = read_run(run_dir)
     human = generate_human_grasp(stages=run.stages(), fps=30.0, seed=0)
     with named_steps(STEPS) as on_step:  # a bar on a terminal only (stderr)
-        result = analyze_run(run_dir, human=human, config=config, on_step=on_step)
+        result = analyze_run(run_dir, human=human, config=config, on_step=on_step, plots=plots)
     return {
         "report_html": str(result.report_html),
         "report_md": str(result.report_md),

@@ -72,6 +72,9 @@ def test_over_pressure_vents_in_the_cycle_that_saw_it_and_latches(tmp_path):
                 deadline = time.monotonic() + 5
                 while runner.state is RunnerState.RUNNING and time.monotonic() < deadline:
                     rogue.write_register(0, 1500, device_id=1)  # F1 setpoint 150.0 kPa
+                    # paced at ~500 Hz: it still outwrites the 100 Hz loop, without starving the sim's server
+                    # of the time it needs to answer the controller's reads
+                    time.sleep(0.002)
             finally:
                 rogue.close()
             assert runner.wait(10)
@@ -83,8 +86,10 @@ def test_over_pressure_vents_in_the_cycle_that_saw_it_and_latches(tmp_path):
             # the cycle whose reading was over the limit is already a FAULT cycle: it vented, it did not write
             assert samples["state"][k] == "fault" and set(samples["state"][:k]) == {"running"}
             fault = next(e for e in read_events(run_dir / "events.csv") if e.kind == "fault")
-            # detected and vented in cycle k, before the next cycle would begin (k may be the last row)
-            assert samples["time_s"][k] <= fault.time_s < samples["time_s"][k] + 1.0 / runner.rate_hz
+            # detected by cycle k's own read: after the cycle began, and within one read attempt of the
+            # link and the cycle's own work (the read's round trip is the server's, not the controller's)
+            read_bound_s = config.transport.timeout_s + 1.0 / runner.rate_hz
+            assert samples["time_s"][k] <= fault.time_s < samples["time_s"][k] + read_bound_s
             device = sim.control.device()
             assert device["vent_coil"] is True
             assert wait_for(lambda: sim.truth()["vented"], 1)

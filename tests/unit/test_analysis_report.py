@@ -170,7 +170,8 @@ def test_finger_never_reconstructed(tmp_path):
         writer.writerows(rows)
     with (run / "events.csv").open("a", newline="") as fh:
         csv.writer(fh).writerow(["5.5", "fault", "runner", "control loop stalled for 292 ms; vented"])
-    res = analyze_run(run, human=generate_human_grasp(seed=2), rerun=False)
+    # the metrics and the report's words for a finger never seen, not the figures (drawn by the fixture)
+    res = analyze_run(run, human=generate_human_grasp(seed=2), rerun=False, plots=False)
     m = _no_nan(res.files["metrics"].read_text())
     assert m["efficacy"]["indexes_without_value"] == ["F6_bending", "F6_F3_distance", "F6_F4_distance"]
     assert m["efficacy"]["robot"]["Q"]["frames_with_value"] > 100

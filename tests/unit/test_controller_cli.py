@@ -90,7 +90,7 @@ def test_demo_figures_carry_the_promised_keys_and_analysis_runs(tmp_path):
     ):
         assert key in figures
     assert figures["bending_error_deg"]["median"] == 0.5 and figures["bending_error_deg"]["p95"] == 2.0
-    report = analyse(run)
+    report = analyse(run, plots=False)  # the figures are drawn by the demo's system test
     assert Path(report["report_html"]).exists()
 
 
