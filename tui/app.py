@@ -24,6 +24,7 @@ from textual.app import App
 from textual.binding import Binding, BindingType
 from textual.css.query import NoMatches
 from textual.message import Message
+from textual.screen import ModalScreen, Screen
 
 from kinematics.names import CHANNELS, FINGERS
 from tui.commands import CommandThread
@@ -248,7 +249,7 @@ class SoftHandApp(App[int]):
             parts.append(f"t = {m.t_s:.1f} s")
         run_dir = getattr(self.connection.runner, "run_dir", None)
         if run_dir is not None and (m.state in ENDED_STATES or (m.state == FAULT and m.fault_ended_trial)):
-            parts.append(f"run saved in {run_dir}")
+            parts.append(f"run saved in {banner_path(run_dir)}")
         if self._leaving:
             parts.append("venting and closing …")
         return m.state, reason, " · ".join(parts)
@@ -261,12 +262,17 @@ class SoftHandApp(App[int]):
         self._shown_key = key
         log_lines = self.model.take_log()
         banner = self.banner()
+        visible = _visible(self.screen_stack)
         for screen in self.screen_stack:
             show = getattr(screen, "show", None)
             if show is None:
                 continue
-            if not screen.is_mounted:
-                self._shown_key = None  # try again on the next tick
+            if screen not in visible or not screen.is_mounted:
+                # a screen under a full one (the live view under the picker) is not drawn: its widgets'
+                # refreshes cost the compositor as much as a visible one's, 20 times a second. It is filled
+                # in when it shows again (the key above changes with the top screen); its log lines wait
+                if not screen.is_mounted:
+                    self._shown_key = None  # try again on the next tick
                 if isinstance(screen, LiveScreen):
                     self.model.pending_log[:0] = log_lines
                 continue
@@ -432,3 +438,30 @@ class SoftHandApp(App[int]):
     def on_unmount(self) -> None:
         # however the app ends (an exception, a test that just stops), the rig is vented and closed
         self.close_rig()
+
+
+def banner_path(path: Path | str, room: int = 60) -> str:
+    """A run folder as the banner shows it, on one line: relative to the working directory when inside it
+    (``runs/20261217-…``), else from ``~`` when under the home directory; a path still longer than ``room``
+    characters keeps its last two parts (``…/runs/20261217-…``). A long path does not fold at a space, so
+    the banner would cut it (the folder's own name last) and push its hint off."""
+    p = Path(path)
+    try:
+        text = str(p.resolve().relative_to(Path.cwd().resolve()))
+    except (OSError, ValueError):
+        home = Path.home()
+        text = f"~/{p.relative_to(home)}" if p.is_absolute() and p.is_relative_to(home) else str(p)
+    if len(text) > room and len(p.parts) > 2:
+        text = str(Path("…", *p.parts[-2:]))
+    return text
+
+
+def _visible(stack: Sequence[Screen]) -> list[Screen]:
+    """The screens of ``stack`` (bottom first) that the operator sees: the top one, and below it every
+    screen down to the first full one, as long as the ones above are modal (drawn over it)."""
+    seen: list[Screen] = []
+    for screen in reversed(stack):
+        seen.append(screen)
+        if not isinstance(screen, ModalScreen):
+            break
+    return seen

@@ -66,12 +66,14 @@ def _workspace() -> str:
     return f"built {path}" if built else f"up to date ({path})"
 
 
+# in the order the two workers take them: the vision kernels (about half of all the compiling) on one, the
+# others on the other, so that both finish together; the workspace database after the kinematics kernels
 TASKS: tuple[Task, ...] = (
-    Task("kinematics kernels", _kernels("kinematics.kernels")),
     Task("vision kernels", _kernels("vision.kernels")),
+    Task("kinematics kernels", _kernels("kinematics.kernels")),
+    Task("simulated camera", _kernels("sim.raycast")),
     Task("learned tip refinement", _kernels("vision.learned.refine")),
     Task("learned thumb sides", _kernels("vision.learned.sides")),
-    Task("simulated camera", _kernels("sim.raycast")),
     Task("workspace database", _workspace),
 )
 

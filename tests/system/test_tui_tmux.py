@@ -16,12 +16,9 @@ from tests.system.tmux import TMUX, TmuxTerminal
 from tests.system.tui_helpers import write_trials
 
 ROOT = Path(__file__).resolve().parents[2]
-pytestmark = [
-    # a whole trial through the camera in a real terminal: on a machine shared with the rest of the suite
-    # the reconstruction (niced) starves and the trial's figures are the load's; make test runs it alone
-    pytest.mark.exclusive,
-    pytest.mark.skipif(TMUX is None, reason="tmux is not installed (.ci/run installs it)"),
-]
+# the TUI runs --no-vision here (no camera, no reconstruction to starve) and the loop and the simulator
+# keep their own real-time schedule: these run beside the rest of the suite
+pytestmark = pytest.mark.skipif(TMUX is None, reason="tmux is not installed (.ci/run installs it)")
 
 
 class Terminal(TmuxTerminal):

@@ -36,3 +36,29 @@ def test_each_log_line_names_its_clock_and_draws_them_apart() -> None:
     assert trial.plain == "trial       3.25 s  mark grasp"
     assert session.plain == "session    75.10 s  IDLE → ARMED"
     assert trial.style != session.style, "the two clocks must look different, not only read differently"
+
+
+def test_a_trace_has_one_cell_per_share_of_the_history_as_numpy_splits_it() -> None:
+    rng = np.random.default_rng(3)
+    for n in (1, 7, 29, 30, 31, 1000):
+        for width in (1, 4, 30, 80):
+            data = rng.normal(20.0, 8.0, n)
+            cells = trace(data, width)
+            assert len(cells) == min(width, n)
+            # each cell the largest value of its share of np.array_split, on the trace's own scale
+            lo, extent = data.min(), max(data.max() - data.min(), MIN_TRACE_SPAN_KPA)
+            want = [max(b) for b in np.array_split(data, min(width, n))]
+            assert cells == "".join(BARS[min(int((v - lo) / extent * 7), 7)] for v in want)
+    assert trace([], 30) == "" and trace([1.0, 2.0], 0) == ""
+
+
+def test_the_banner_shows_a_run_folder_on_one_line_with_its_name() -> None:
+    from pathlib import Path
+
+    from tui.app import banner_path
+
+    deep = "/tmp/pytest-of-root/pytest-1/popen-gw0/test_the_finished_screen_says_0/runs/20261217-210204-grasp"
+    assert banner_path(deep) == "…/runs/20261217-210204-grasp"
+    assert banner_path(Path.cwd() / "runs" / "20261217-grasp") == "runs/20261217-grasp"
+    assert banner_path(Path.home() / "data" / "x") == "~/data/x"
+    assert banner_path("/srv/r/x") == "/srv/r/x"

@@ -68,12 +68,19 @@ def trace(values: Sequence[float], width: int, min_span: float = MIN_TRACE_SPAN_
     between the smallest and the largest value (as Textual's Sparkline does), over at least ``min_span``
     (kPa) so that noise does not look like a signal."""
     data = np.asarray(values, dtype=float)
-    if data.size == 0:
+    if data.size == 0 or width <= 0:
         return ""
-    buckets = [b.max() for b in np.array_split(data, min(width, data.size)) if b.size]
+    # the cells of np.array_split (the first n % k one value longer), their maxima in one reduceat: this
+    # runs for nine channels at every redraw, 20 times a second
+    k = min(width, data.size)
+    size, extra = divmod(data.size, k)
+    starts = np.arange(k) * size + np.minimum(np.arange(k), extra)
+    buckets = np.maximum.reduceat(data, starts)
     lo, hi = float(data.min()), float(data.max())
     extent = max(hi - lo, min_span) or 1.0
-    return "".join(BARS[min(int((v - lo) / extent * (len(BARS) - 1)), len(BARS) - 1)] for v in buckets)
+    top = len(BARS) - 1
+    levels = np.minimum(((buckets - lo) / extent * top).astype(np.int64), top)
+    return "".join(BARS[i] for i in levels.tolist())
 
 
 class ChannelTable(Widget):
