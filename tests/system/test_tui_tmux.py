@@ -21,6 +21,27 @@ ROOT = Path(__file__).resolve().parents[2]
 pytestmark = pytest.mark.skipif(TMUX is None, reason="tmux is not installed (.ci/run installs it)")
 
 
+#: A trial of about 2.5 s: F1 to 40 kPa, a hold, back to 0.
+QUICK_TRIAL = """\
+[trial]
+name = "quick grasp"
+
+[[steps]]
+kind = "set"
+pressures_kpa = { F1 = 40 }
+ramp_s = 0.5
+
+[[steps]]
+kind = "hold"
+duration_s = 1.5
+
+[[steps]]
+kind = "set"
+pressures_kpa = { F1 = 0 }
+ramp_s = 0.5
+"""
+
+
 class Terminal(TmuxTerminal):
     """The TUI's terminal: session ``tui``."""
 
@@ -72,7 +93,9 @@ def test_softhand_tui_sim_in_tmux(tmp_path: Path) -> None:
 @pytest.mark.timeout(90)
 def test_the_finished_screen_says_where_the_run_went(tmp_path: Path) -> None:
     """At 100 columns: a trial runs to its end, the banner names its run folder, every key stays listed."""
-    trials = write_trials(tmp_path / "trials")
+    trials = tmp_path / "trials"
+    trials.mkdir()
+    (trials / "a_quick_grasp.toml").write_text(QUICK_TRIAL)  # its end is what this test is about
     runs = tmp_path / "runs"
     softhand = Path(sys.executable).with_name("softhand")
     command = (
