@@ -162,7 +162,9 @@ def run_chunk(task: ChunkTask) -> ChunkResult:
         _pair(record, samples)
         rows.writerow(frame_row(record))
         if logger is not None:
-            logger.log(record, f.image)
+            # a stored stream's frame as the camera sent it (no second JPEG encoding: ~12 ms a frame, and
+            # the recording then shows the very bytes that were reconstructed); a corrupt one not at all
+            logger.log(record, f.jpeg if f.jpeg is not None and f.image is not None else f.image)
         n += 1
         n_ok += int(record.ok)
     expected = min(task.stop, task.item.frames) - task.start

@@ -14,7 +14,9 @@ import time
 from pathlib import Path
 
 import pytest
+from rerun.chunk import RrdReader
 
+from hal.raw_stream import RawStream
 from sim.raw_run import write_raw_run
 
 pytestmark = pytest.mark.system
@@ -60,6 +62,16 @@ def serial(runs: list[Path], tmp_path_factory: pytest.TempPathFactory) -> Path:
     return out
 
 
+def _logged_images(rrd: Path) -> list[bytes]:
+    """The blobs of ``camera/image`` in a recording, read back with rerun's own reader."""
+    blobs = []
+    for chunk in RrdReader(rrd).stream():
+        if chunk.entity_path == "/camera/image":
+            for cell in chunk.to_record_batch().column("EncodedImage:blob").to_pylist():
+                blobs.extend(bytes(b) for b in cell)
+    return blobs
+
+
 def _frames(out: Path, key: str) -> bytes:
     return (out / key / "frames.csv").read_bytes()
 
@@ -78,6 +90,10 @@ def test_two_workers_are_byte_identical_to_serial_and_load_once_each(
         assert _frames(tmp_path, key) == _frames(serial, key)
         rows = _frames(tmp_path, key).decode().splitlines()
         assert len(rows) == FRAMES + 1
+    # the recording's camera images are the stored stream's own JPEG bytes, not a second encoding
+    stored = [raw.jpeg for raw in RawStream(runs[0] / "camera").range(0, FRAMES)]
+    logged = _logged_images(tmp_path / "run-1" / "trial.rrd")
+    assert len(logged) == FRAMES and sorted(logged) == sorted(stored)
     manifest = json.loads((tmp_path / "manifest.json").read_text())
     assert manifest["status"] == "complete"
     assert [i["key"] for i in manifest["fingerprint"]["inputs"]] == ["run-1", "run-2"]
