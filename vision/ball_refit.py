@@ -100,8 +100,16 @@ def _arc_fit(
             return c
         u = d[near] / np.maximum(dist[near], 1e-9)[:, None]
         res = dist[near] - radius
-        # d(dist)/d(c) = −u: the Gauss–Newton step δ of Σ (dist − r)² solves −u δ = −res
-        step, *_ = np.linalg.lstsq(u, res, rcond=None)
+        # d(dist)/d(c) = −u: the Gauss–Newton step δ of Σ (dist − r)² solves −u δ = −res, here by its 2×2
+        # normal equations (uᵀu δ = uᵀres, closed form: a ball's 20-odd fits a frame pay lstsq's overhead
+        # otherwise); an arc too short to fix both directions keeps lstsq's least-norm step
+        a, b, e = u[:, 0] @ u[:, 0], u[:, 0] @ u[:, 1], u[:, 1] @ u[:, 1]
+        f, g = u[:, 0] @ res, u[:, 1] @ res
+        det = a * e - b * b
+        if det > 1e-9 * (a + e) ** 2:
+            step = np.array([(e * f - b * g) / det, (a * g - b * f) / det])
+        else:
+            step = np.linalg.lstsq(u, res, rcond=None)[0]
         c += step
         if np.hypot(*step) < 1e-3:
             break
