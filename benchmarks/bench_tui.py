@@ -7,6 +7,7 @@ in another process, with the simulated camera at 30 fps and the reconstruction i
 - redraws of the channel table per second (each is a full repaint of the live figures) and the timer
   ticks that drain the runner's events (target: at least 10 redraws a second, issue 7);
 - the longest gap between two redraws;
+- the UI's own CPU with the rig idle, in the picker and in the live view, before the trial (share of a core);
 - the round trip of a call handed to the UI thread from another thread (``call_from_thread``), five times
   a second: how long the runner's side waits for the UI (a pilot key press is no measure: the pilot waits
   for the whole process to go idle);
@@ -53,6 +54,7 @@ count = {count}
   duration_s = 0.5
 """
 SECONDS = 10
+IDLE_SECONDS = 4.0
 
 
 async def _wait_ready(app, pilot, deadline: float) -> None:
@@ -124,11 +126,24 @@ async def _watch(app, pilot, seconds: float) -> dict:
     }
 
 
+async def _idle_cpu(pilot, seconds: float) -> float:
+    """This process's CPU (the UI, its event drain and the runner's link to the loop's process) over
+    ``seconds`` of an idle rig, as a share of one core."""
+    c0, t0 = time.process_time(), time.monotonic()
+    while time.monotonic() - t0 < seconds:
+        await pilot.pause(0.1)
+    return (time.process_time() - c0) / (time.monotonic() - t0)
+
+
 async def _drive(app, seconds: float) -> dict:
-    """Pick and start the trial with keys, then watch for ``seconds``; returns the figures."""
+    """Measure the idle UI (in the picker, then in the live view), pick and start the trial with keys,
+    then watch for ``seconds``; returns the figures."""
     async with app.run_test(size=(150, 48)) as pilot:
         deadline = time.monotonic() + 120
         await _wait_ready(app, pilot, deadline)
+        idle = {"picker": await _idle_cpu(pilot, IDLE_SECONDS)}
+        await pilot.press("escape")  # back to the live view, the rig idle
+        idle["live view"] = await _idle_cpu(pilot, IDLE_SECONDS)
         for _attempt in range(3):  # a stall on a busy machine faults the loop: clear, load again, start
             await _try_start(app, pilot, deadline)
             if app.model.state == "RUNNING":
@@ -153,6 +168,7 @@ async def _drive(app, seconds: float) -> dict:
         "stats": seen["stats"],
         "state": seen["state"],
         "summary": seen["summary"],
+        "idle": idle,
     }
 
 
@@ -200,6 +216,10 @@ def run() -> list[str]:
         f"(target >= 10 /s), event-drain ticks {r['ticks'] / r['elapsed']:.1f} /s (timer {SoftHandApp.DRAIN_HZ:g} Hz)"
     )
     lines.append(f"longest gap between redraws: {r['max_gap'] * 1e3:.0f} ms")
+    lines.append(
+        "the UI's process, rig idle: "
+        + ", ".join(f"{share * 100:.0f} % of a core in the {where}" for where, share in r["idle"].items())
+    )
     if trips.size:
         lines.append(
             f"UI thread round trip from another thread (call_from_thread): median {np.median(trips) * 1e3:.1f} ms, "
