@@ -74,7 +74,7 @@ def main(argv: list[str] | None = None) -> int:
     torch.set_num_threads(1)
     torch.set_num_interop_threads(1)
     args.out.mkdir(parents=True, exist_ok=True)
-    command = "python -m training.make_models " + " ".join(argv if argv is not None else sys.argv[1:])
+    command = " ".join(["python -m training.make_models", *(argv if argv is not None else sys.argv[1:])])
 
     t0 = time.perf_counter()
     print(f"rendering {args.frames} frames (seed {args.seed}) ...", flush=True)

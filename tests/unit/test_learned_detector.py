@@ -19,11 +19,6 @@ from vision.learned.detector import BOUNDARY_MODEL, TIPS_MODEL, LearnedDetector,
 from vision.reconstruct import Reconstructor
 from vision.store import load_workspace
 
-_STALE_MODELS = pytest.mark.xfail(
-    strict=True,
-    reason="the learned models were trained on the painted camera's frames; on the ray-cast camera they need retraining (make models, issue 16), not done yet",
-)
-
 pytestmark = pytest.mark.timeout(120)
 
 
@@ -68,7 +63,11 @@ def _tip_scores(calib, detector, renderer, frames, tol_px: float):
                         found += 1
                         used[j] = True
                         errs.append(float(d[j]))
-            false += int((~used).sum())
+            # false: a detection at no ball. One at a ball that shows less than half its disc (a cap, its
+            # own finger or a neighbour in front: the ray-cast camera draws them) found a real tip; recall
+            # does not ask for those, and they are not false either
+            for j in np.flatnonzero(~used):
+                false += int(np.hypot(*(uv_true - got[j]).T).min() >= tol_px)
     return found / total, false / (len(frames) * len(calib.views)), float(np.median(errs))
 
 
@@ -83,7 +82,6 @@ def test_learned_detector_is_a_detector(detector: LearnedDetector) -> None:
     assert detector.size % 4 == 0
 
 
-@_STALE_MODELS
 def test_tips_found_on_clean_frames(calib: Calibration, detector: LearnedDetector) -> None:
     renderer, frames = _frames(calib, Realism(), 3, seed=101, bottle=False)
     recall, false, median_px = _tip_scores(calib, detector, renderer, frames, tol_px=4.0)
@@ -92,7 +90,6 @@ def test_tips_found_on_clean_frames(calib: Calibration, detector: LearnedDetecto
     assert median_px < 1.0  # sub-pixel after the ball-mask refinement (a pixel is ~0.45 mm)
 
 
-@_STALE_MODELS
 def test_tips_found_under_hard_conditions(calib: Calibration, detector: LearnedDetector) -> None:
     renderer, frames = _frames(calib, HARD_REALISM, 3, seed=202, bottle=True)
     recall, false, median_px = _tip_scores(calib, detector, renderer, frames, tol_px=4.0)
@@ -101,7 +98,6 @@ def test_tips_found_under_hard_conditions(calib: Calibration, detector: LearnedD
     assert median_px < 1.5
 
 
-@_STALE_MODELS
 def test_finger_masks_match_the_truth(calib: Calibration, detector: LearnedDetector) -> None:
     renderer, frames = _frames(calib, HARD_REALISM, 2, seed=303, bottle=True)
     inter = np.zeros(6)

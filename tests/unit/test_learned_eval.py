@@ -12,10 +12,6 @@ from softhand.commands.vision import _eval
 pytestmark = pytest.mark.timeout(120)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="the learned models were trained on the painted camera's frames; on the ray-cast camera they need retraining (make models, issue 16), not done yet",
-)
 def test_learned_report_has_the_colour_reports_keys_and_the_iou() -> None:
     colour = evaluate(2, seed=3, hard=True, detector="colour")
     learned = evaluate(2, seed=3, hard=True, detector="learned")
