@@ -150,8 +150,12 @@ class ImageFolderSource(CameraSource):
             try:
                 with Image.open(path) as im:
                     w, h = int(im.width), int(im.height)
-                    # OpenCV turns an image as its EXIF orientation says: a quarter turn swaps the sides
-                    turned = im.getexif().get(_EXIF_ORIENTATION) in (5, 6, 7, 8)
+                    # OpenCV turns an image as its EXIF orientation says: a quarter turn swaps the sides.
+                    # Only what precedes the pixels is read: Pillow's getexif() of a PNG without an eXIf
+                    # chunk before its image data decodes the whole image to look for one after it (OpenCV
+                    # reads the chunks before the data only, too)
+                    exif = im.getexif() if "exif" in im.info or im.format in ("JPEG", "MPO", "TIFF") else {}
+                    turned = exif.get(_EXIF_ORIENTATION) in (5, 6, 7, 8)
                 yield path, (h, w) if turned else (w, h)
                 continue
             except (OSError, UnidentifiedImageError, Image.DecompressionBombError, ValueError):

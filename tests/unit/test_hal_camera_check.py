@@ -45,6 +45,26 @@ def test_the_size_from_the_header_is_the_size_opencv_decodes(tmp_path):
     assert check_frame_size(ImageFolderSource(tmp_path), 64, 48, "calib.toml") == []
 
 
+def test_a_png_header_gives_its_size_without_decoding_the_pixels(tmp_path, monkeypatch):
+    from PIL import ImageFile
+
+    _png(tmp_path / "plain.png", 64, 48)
+    # a PNG whose eXIf chunk (before its pixels) says "turn a quarter": OpenCV turns it, so must the check
+    exif = Image.Exif()
+    exif[0x0112] = 6
+    Image.new("RGB", (48, 64), (90, 90, 90)).save(tmp_path / "turned.png", exif=exif)
+    decoded = cv2.imread(str(tmp_path / "turned.png"), cv2.IMREAD_COLOR)
+
+    def no_decoding(self):
+        raise AssertionError(f"{self.filename}: its pixels were decoded to read its size")
+
+    # Pillow's getexif() of a PNG with no eXIf chunk before its pixels decodes the image to look after them
+    monkeypatch.setattr(ImageFile.ImageFile, "load", no_decoding)
+    sizes = dict(ImageFolderSource(tmp_path).sizes())
+    assert sizes[tmp_path / "plain.png"] == (64, 48)
+    assert sizes[tmp_path / "turned.png"] == (decoded.shape[1], decoded.shape[0]) == (64, 48)
+
+
 def test_a_video_of_another_size_is_named(tmp_path):
     video = tmp_path / "v.avi"
     writer = cv2.VideoWriter(str(video), cv2.VideoWriter.fourcc(*"MJPG"), 25.0, (64, 48))
