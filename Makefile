@@ -19,9 +19,10 @@ KERNELS := kinematics/kernels.py vision/kernels.py vision/learned/refine.py visi
 $(STAMP): pyproject.toml
 	@echo "softhand: installing into $(VENV) (about half a minute the first time)"
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
-	@# uv (from PyPI, into the venv) resolves, downloads and installs in parallel: ~5 s for what pip took
-	@# ~80 s. Like pip --no-compile it leaves byte-compiling to first import. pip stays in the venv for
-	@# `make models` (PyTorch's CPU wheel is a local file that only pip's configuration finds)
+	@# uv (from PyPI, into the venv) resolves, downloads and installs in parallel: ~25 s with nothing cached
+	@# (5 s with its cache) for what pip took ~80 s. Like pip --no-compile it leaves byte-compiling to first
+	@# import. pip stays in the venv for `make models` (PyTorch's CPU wheel is a local file that only pip's
+	@# configuration finds)
 	$(BIN)/python -m pip install --quiet uv
 	$(BIN)/uv pip install --quiet --python $(BIN)/python -e '.[dev]'
 	touch $(STAMP)
