@@ -536,7 +536,7 @@ def directions_kernel(
                     lk = looks[a + k, 0] * d[0] + looks[a + k, 1] * d[1] + looks[a + k, 2] * d[2]
                     shown[k] = 1.0 - lk * lk  # the direction's squared length in view k
                     w[k] = (base[a + k] if keep[k] else 0.0) * shown[k]
-            if np.count_nonzero(w > 0.05) < 2:
+            if _count_above(w, 0.05) < 2:
                 break
             # a view whose direction the others contradict (a trace that strayed) is dropped, once per round
             worst, worst_err = 0, -1.0
@@ -556,7 +556,7 @@ def directions_kernel(
         for k in range(k_n):
             lk = looks[a + k, 0] * d[0] + looks[a + k, 1] * d[1] + looks[a + k, 2] * d[2]
             w[k] = (base[a + k] if keep[k] else 0.0) * (1.0 - lk * lk)
-        if np.count_nonzero(w > 0.05) < 2:
+        if _count_above(w, 0.05) < 2:
             continue
         m = np.zeros((3, 3))
         for k in range(k_n):
@@ -564,10 +564,23 @@ def directions_kernel(
                 for j in range(3):
                     m[i, j] += w[k] * normals[k, i] * normals[k, j]
         vals = np.linalg.eigvalsh(m)
-        out_d[g] = d
+        # element by element: a slice assignment makes numba compile its shape-mismatch error path (string
+        # formatting), 5 s of this kernel's 12 s compilation
+        for i in range(3):
+            out_d[g, i] = d[i]
         out_ok[g] = True
         out_cond[g] = (vals[1] - vals[0]) / max(vals[2], 1e-12)
     return out_d, out_ok, out_cond
+
+
+@njit(cache=True, nogil=True)
+def _count_above(values: np.ndarray, limit: float) -> int:
+    """How many of ``values`` (N,) exceed ``limit``, without the temporary mask ``values > limit``."""
+    n = 0
+    for v in values:
+        if v > limit:
+            n += 1
+    return n
 
 
 @njit(cache=True, nogil=True)

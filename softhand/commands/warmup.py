@@ -28,6 +28,7 @@ class Task:
 
     name: str
     run: Callable[[], str]
+    after: str | None = None  # the task whose compiled loops this one calls: started once that one is done
 
 
 def _kernels(module_name: str) -> Callable[[], str]:
@@ -67,14 +68,16 @@ def _workspace() -> str:
 
 
 # in the order the two workers take them: the vision kernels (about half of all the compiling) on one, the
-# others on the other, so that both finish together; the workspace database after the kinematics kernels
+# others on the other, so that both finish together; the workspace database after the kinematics kernels.
+# The learned refinement calls vision kernels (the disc fit, the edge sampler): started beside them it
+# compiled those a second time (~6 s), so it waits for them and loads them from the cache
 TASKS: tuple[Task, ...] = (
     Task("vision kernels", _kernels("vision.kernels")),
     Task("kinematics kernels", _kernels("kinematics.kernels")),
     Task("simulated camera", _kernels("sim.raycast")),
-    Task("learned tip refinement", _kernels("vision.learned.refine")),
     Task("learned thumb sides", _kernels("vision.learned.sides")),
     Task("workspace database", _workspace),
+    Task("learned tip refinement", _kernels("vision.learned.refine"), after="vision kernels"),
 )
 
 
@@ -104,18 +107,23 @@ def warm_up(
     what it did and its seconds, in the order of :data:`TASKS`.
 
     numba compiles on one core and caches each module's loops in files of their own, so the modules compile
-    side by side (the vision kernels take as long as all the others). The workspace database comes last in
-    the queue, after the kinematics kernels it uses have been compiled and cached.
+    side by side (the vision kernels take as long as all the others). The workspace database comes late in
+    the queue, after the kinematics kernels it uses have been compiled and cached; a task with ``after`` is
+    queued when that task is done.
     """
     workers = workers or min(2, os.cpu_count() or 1)
     results: dict[int, tuple[str, float]] = {}
     # spawn, not fork: the caller may run threads (the progress bar), which a forked child would inherit
     context = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
-        futures = {pool.submit(_run_task, i): i for i in range(len(TASKS))}
-        for future in as_completed(futures):
-            index = futures[future]
+        futures = {pool.submit(_run_task, i): i for i, t in enumerate(TASKS) if t.after is None}
+        while futures:
+            future = next(as_completed(futures))
+            index = futures.pop(future)
             results[index] = future.result()
+            for i, t in enumerate(TASKS):
+                if t.after == TASKS[index].name:
+                    futures[pool.submit(_run_task, i)] = i
             if on_done:
                 on_done(TASKS[index], *results[index])
     return {

@@ -186,7 +186,11 @@ def _k_means(pts: np.ndarray, weight: np.ndarray, k: int, iters: int = 10) -> np
                         c[j, ch] = v
             if moved < 1.0:
                 break
-        out[t] = c
+        # element by element: a slice assignment makes numba compile its shape-mismatch error path, ~10 s
+        # of the first install's warm-up for this one kernel
+        for j in range(k):
+            for ch in range(3):
+                out[t, j, ch] = c[j, ch]
     return out
 
 
