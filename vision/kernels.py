@@ -410,10 +410,28 @@ def _combine(
     spread = -math.inf
     for i in range(3):
         if seen[i]:
-            vals = per_axis[i, : seen[i]]
-            p[i] = np.median(vals)
-            spread = max(spread, vals.max() - vals.min())
+            p[i], lo, hi = _median_min_max(per_axis[i, : seen[i]])
+            spread = max(spread, hi - lo)
     return p, spread, seen
+
+
+@njit(cache=True, nogil=True)
+def _median_min_max(vals: np.ndarray) -> tuple[float, float, float]:
+    """The median (as ``np.median``: the mean of the two middle values of an even count), least and
+    largest of ``vals`` (N,), N ≥ 1, by insertion sort of a copy: N is a view count (≤ 16), and numba's
+    ``np.median`` with ``.min()``/``.max()`` cost 5 s of the first install's compilation."""
+    n = len(vals)
+    s = vals.copy()
+    for i in range(1, n):
+        v = s[i]
+        j = i - 1
+        while j >= 0 and s[j] > v:
+            s[j + 1] = s[j]
+            j -= 1
+        s[j + 1] = v
+    half = n >> 1
+    med = s[half] if n & 1 else (s[half - 1] + s[half]) / 2
+    return med, s[0], s[n - 1]
 
 
 @njit(cache=True, nogil=True)
@@ -470,7 +488,7 @@ def support_kernel(
         rest = chosen.copy()
         rest[worst] = -1
         q, s2, seen2 = _combine(rest, seg_start, axes, values, p)
-        if seen2.min() == 0 or s2 >= spread:
+        if min(seen2[0], seen2[1], seen2[2]) == 0 or s2 >= spread:
             break
         chosen, p, spread, seen = rest, q, s2, seen2
         n_views -= 1

@@ -181,3 +181,15 @@ def test_a_candidates_support_drops_the_view_that_disagrees():
     assert spread == 0.0 and seen.tolist() == [2, 2, 2]
     _, views, spread, _ = tx._support(np.array([90.0, 90.0, 90.0]), table)
     assert views == {} and spread == math.inf
+
+
+def test_the_median_of_the_view_count_loop_is_numpys() -> None:
+    from vision.kernels import _median_min_max
+
+    rng = np.random.default_rng(3)
+    for n in range(1, 17):
+        for _ in range(20):
+            vals = rng.normal(0.0, 10.0, n)
+            vals[rng.integers(n)] = vals[0]  # ties too
+            med, lo, hi = _median_min_max(vals)
+            assert (med, lo, hi) == (np.median(vals), vals.min(), vals.max())
