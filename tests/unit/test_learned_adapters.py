@@ -5,17 +5,21 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-import onnx
 import pytest
-from onnx import TensorProto, helper, numpy_helper
 
 from vision.calib import sim_calib
 from vision.learned.adapters import BoxTipDetector
 from vision.learned.detector import LearnedDetector
 from vision.learned.runtime import ModelError, OnnxModel, session_options
 
+# the onnx package is imported in the functions that build graphs: at module level it cost every process
+# that collects the suite 2.4 s (its ml_dtypes extension), whether or not it ran these tests
+
 
 def _save(path: Path, inputs, outputs, nodes, initializers=()) -> Path:
+    import onnx
+    from onnx import helper
+
     graph = helper.make_graph(nodes, "test", inputs, outputs, list(initializers))
     model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
     model.ir_version = 9
@@ -25,6 +29,8 @@ def _save(path: Path, inputs, outputs, nodes, initializers=()) -> Path:
 
 
 def _const(name: str, value: np.ndarray):
+    from onnx import helper, numpy_helper
+
     return helper.make_node("Constant", [], [name], value=numpy_helper.from_array(value, name + "_v"))
 
 
@@ -32,6 +38,8 @@ def fasterrcnn_graph(
     path: Path, boxes: np.ndarray, labels: np.ndarray, scores: np.ndarray, box_cols=4
 ) -> Path:
     """A stand-in for a torchvision Faster R-CNN export: (3, H, W) in, fixed boxes/labels/scores out."""
+    from onnx import TensorProto, helper
+
     inp = helper.make_tensor_value_info("images", TensorProto.FLOAT, [3, "H", "W"])
     outs = [
         helper.make_tensor_value_info("boxes", TensorProto.FLOAT, ["N", box_cols]),
@@ -48,6 +56,8 @@ def fasterrcnn_graph(
 
 def yolo_graph(path: Path, pred: np.ndarray, size: int = 64) -> Path:
     """A stand-in for a YOLO export: (1, 3, size, size) in, one fixed prediction tensor out."""
+    from onnx import TensorProto, helper
+
     inp = helper.make_tensor_value_info("images", TensorProto.FLOAT, [1, 3, size, size])
     out = helper.make_tensor_value_info("output0", TensorProto.FLOAT, list(pred.shape))
     return _save(path, [inp], [out], [_const("output0", pred.astype(np.float32))])
@@ -135,6 +145,8 @@ def test_yolo_without_class_scores_is_refused(tmp_path: Path) -> None:
 
 
 def test_yolo_input_must_be_batched_image(tmp_path: Path) -> None:
+    from onnx import TensorProto, helper
+
     inp = helper.make_tensor_value_info("images", TensorProto.FLOAT, [3, 64, 64])
     out = helper.make_tensor_value_info("output0", TensorProto.FLOAT, [1, 6, 10])
     path = _save(tmp_path / "rank.onnx", [inp], [out], [_const("output0", np.zeros((1, 6, 10), np.float32))])
@@ -169,6 +181,8 @@ def test_learned_detector_refuses_a_model_of_another_layout(tmp_path: Path) -> N
 
 
 def test_learned_detector_checks_output_channels(tmp_path: Path) -> None:
+    from onnx import TensorProto, helper, numpy_helper
+
     # right input, wrong output: 7 channels instead of 6 heatmaps + 2 offsets
     inp = helper.make_tensor_value_info("image", TensorProto.FLOAT, ["N", 3, 64, 64])
     out = helper.make_tensor_value_info("output", TensorProto.FLOAT, ["N", 7, 16, 16])
