@@ -177,13 +177,13 @@ RENDERS: list[float] = []
 
 def run() -> list[str]:
     lines = [f"load average at start: {os.getloadavg()[0]:.2f} (2 cores shared)"]
-    original = ChannelTable.render
+    original = ChannelTable._build_strips
 
-    def counted(self):
+    def counted(self, width):
         RENDERS.append(time.monotonic())
-        return original(self)
+        return original(self, width)
 
-    ChannelTable.render = counted
+    ChannelTable._build_strips = counted
     try:
         with (
             tempfile.TemporaryDirectory() as tmp,
@@ -209,7 +209,7 @@ def run() -> list[str]:
             finally:
                 recon.close()
     finally:
-        ChannelTable.render = original
+        ChannelTable._build_strips = original
     s, trips = r["stats"], r["trips"]
     lines.append(
         f"redraws of the live view: {r['renders'] / r['elapsed']:.1f} /s over {r['elapsed']:.1f} s "

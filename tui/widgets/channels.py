@@ -1,17 +1,23 @@
 """A row per channel F1..F6, P1..P3: setpoint, measured pressure, valve output, limits, a gauge and a trace.
 
-The whole table is one widget that renders one Text, a line per channel, with the gauge and the trace
-drawn as characters: at 20 redraws a second, dozens of small widgets (or a rich Table of Textual's Bar and
-Sparkline renderables) cost more than the rest of the UI together.
+The whole table is one widget drawn through Textual's line API, a strip of styled segments per line, with
+the gauge and the trace drawn as characters: at 20 redraws a second, dozens of small widgets (or a rich
+Table of Textual's Bar and Sparkline renderables) cost more than the rest of the UI together, and so did one
+rich Text per redraw, which Textual converted, wrapped and formatted again each time (a third of a core with
+the rig idle, against 6 % for the rest of the UI).
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from functools import lru_cache
 
 import numpy as np
+from rich.segment import Segment
+from rich.style import Style
 from rich.text import Text
+from textual.strip import Strip
 from textual.widget import Widget
 
 from kinematics.names import CHANNELS
@@ -41,12 +47,15 @@ def fmt(value: float, spec: str = "7.1f") -> str:
 BARS = "▁▂▃▄▅▆▇█"
 
 
-def gauge(kpa: float, p_min: float, p_max: float, width: int) -> Text:
+#: A row of the table: its pieces of text, each with a rich style definition ("" for none).
+Pieces = list[tuple[str, str]]
+
+
+def gauge_pieces(kpa: float, p_min: float, p_max: float, width: int) -> Pieces:
     """A bar across ``[p_min, p_max]`` kPa lit from 0 to ``kpa`` (left of 0 is suction), as Textual's
-    ``Bar`` draws it but in whole cells, so a row is a few spans rather than a renderable per cell."""
-    text = Text("━" * width, style="grey37")
+    ``Bar`` draws it but in whole cells, so a row is a few pieces rather than a renderable per cell."""
     if math.isnan(kpa):
-        return text
+        return [(LIT * width, "grey37")]
     span = p_max - p_min
 
     def pos(value: float) -> int:
@@ -57,10 +66,28 @@ def gauge(kpa: float, p_min: float, p_max: float, width: int) -> Text:
     limit = p_max if kpa >= 0 else p_min
     near = limit != 0 and kpa / limit >= NEAR_LIMIT
     style = "bold red" if near else ("dodger_blue1" if kpa < 0 else "green3")
-    if near:
-        text = Text(LIT * lo + LIT_NEAR_LIMIT * (hi - lo) + LIT * (width - hi), style="grey37")
-    text.stylize(style, lo, hi)
-    return text
+    lit = LIT_NEAR_LIMIT if near else LIT
+    return [(LIT * lo, "grey37"), (lit * (hi - lo), style), (LIT * (width - hi), "grey37")]
+
+
+def gauge(kpa: float, p_min: float, p_max: float, width: int) -> Text:
+    """:func:`gauge_pieces` as one rich Text."""
+    return _text([gauge_pieces(kpa, p_min, p_max, width)])
+
+
+def _text(rows: list[Pieces]) -> Text:
+    out = Text(no_wrap=True, overflow="crop")
+    for i, row in enumerate(rows):
+        if i:
+            out.append("\n")
+        for piece, style in row:
+            out.append(piece, style)
+    return out
+
+
+@lru_cache(maxsize=64)
+def _rich_style(base: Style, spec: str) -> Style:
+    return base + Style.parse(spec) if spec else base
 
 
 def trace(values: Sequence[float], width: int, min_span: float = MIN_TRACE_SPAN_KPA) -> str:
@@ -95,6 +122,8 @@ class ChannelTable(Widget):
         nan = np.full(len(CHANNELS), np.nan)
         self.setpoints, self.pressures, self.outputs = nan, nan.copy(), nan.copy()
         self.history: dict[str, list[float]] = {c: [] for c in CHANNELS}
+        self._strips: list[Strip] | None = None
+        self._strips_width = -1
 
     def show(
         self,
@@ -108,11 +137,12 @@ class ChannelTable(Widget):
         self.pressures = np.asarray(pressures, dtype=float)
         self.outputs = np.asarray(outputs, dtype=float)
         self.history = {c: list(history.get(c, ())) for c in CHANNELS}
+        self._strips = None
         self.refresh()
 
-    def render(self) -> Text:
-        # one Text, a line per row: far cheaper to draw 20 times a second than a rich Table
-        free = max(self.size.width - sum(FIXED) - len(COLUMNS), 10)
+    def rows(self, width: int) -> list[Pieces]:
+        """The table at ``width`` cells: the header, then a row per channel."""
+        free = max(width - sum(FIXED) - len(COLUMNS), 10)
         with_limits = free >= MIN_FREE
         if not with_limits:
             free += FIXED[4] + 1
@@ -121,22 +151,46 @@ class ChannelTable(Widget):
         columns = [(t, w) for t, w in zip(COLUMNS, (*FIXED, bar_w, trace_w), strict=True)]
         if not with_limits:
             del columns[4]
-        out = Text(no_wrap=True, overflow="crop")
-        for title, width in columns:
-            title = title if len(title) <= width else title.split(" (")[0][:width]
-            out.append(title.ljust(width) if width == 3 else title.rjust(width), "bold dim")
-            out.append(" ")
+        header: Pieces = []
+        for title, w in columns:
+            title = title if len(title) <= w else title.split(" (")[0][:w]
+            header.append((title.ljust(w) if w == 3 else title.rjust(w), "bold dim"))
+            header.append((" ", ""))
+        rows = [header]
         for i, name in enumerate(CHANNELS):
             lo, hi = self.limits[name]
-            out.append("\n")
-            out.append(name.ljust(FIXED[0]), "bold")
-            for value, spec, width in (
+            row: Pieces = [(name.ljust(FIXED[0]), "bold")]
+            for value, spec, w in (
                 (self.setpoints[i], "7.1f", FIXED[1]),
                 (self.pressures[i], "7.1f", FIXED[2]),
                 (self.outputs[i], "+.2f", FIXED[3]),
             ):
-                out.append(" " + fmt(value, spec).rjust(width))
-            out.append(" " + f"{lo:.0f} … {hi:.0f}".rjust(FIXED[4]) + "  " if with_limits else "  ")
-            out.append_text(gauge(float(self.pressures[i]), lo, hi, bar_w))
-            out.append(" " + trace(self.history[name], trace_w).rjust(trace_w), TRACE_STYLE)
-        return out
+                row.append((" " + fmt(value, spec).rjust(w), ""))
+            row.append((" " + f"{lo:.0f} … {hi:.0f}".rjust(FIXED[4]) + "  " if with_limits else "  ", ""))
+            row.extend(gauge_pieces(float(self.pressures[i]), lo, hi, bar_w))
+            row.append((" " + trace(self.history[name], trace_w).rjust(trace_w), TRACE_STYLE))
+            rows.append(row)
+        return rows
+
+    def render(self) -> Text:
+        """The table as one rich Text (what :meth:`render_line` draws, for a caller that wants text)."""
+        return _text(self.rows(self.size.width))
+
+    def render_line(self, y: int) -> Strip:
+        """Line ``y`` of the table; the strips are built once per :meth:`show` (or resize) for all lines."""
+        width = self.size.width
+        if self._strips is None or self._strips_width != width:
+            self._strips = self._build_strips(width)
+            self._strips_width = width
+        if y < len(self._strips):
+            return self._strips[y]
+        return Strip.blank(width, self.visual_style.rich_style)
+
+    def _build_strips(self, width: int) -> list[Strip]:
+        base = self.visual_style.rich_style
+        return [
+            Strip(
+                [Segment(piece, _rich_style(base, spec)) for piece, spec in row if piece]
+            ).adjust_cell_length(width, base)
+            for row in self.rows(width)
+        ]
