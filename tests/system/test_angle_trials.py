@@ -1,7 +1,8 @@
 """Angle steps end to end: ``softhand run`` in its own process against ``softhand sim`` (with its camera) in
 another, the angle controller fed only by the online reconstruction. An angle trial completes; a camera
 that stops giving poses holds, then faults and vents; a finger stopped by an object is reported blocked and
-kept within its limits; an unreachable angle is refused before anything moves."""
+kept within its limits (in the same trial as the first); an unreachable angle is refused before anything
+moves."""
 
 from __future__ import annotations
 
@@ -58,15 +59,18 @@ def run_trial(sim: SimRig, folder: Path, trial_text: str, sections: dict[str, st
 
 @pytest.mark.exclusive
 @pytest.mark.timeout(120)
-def test_an_angle_trial_runs_end_to_end_through_softhand_run_sim(tmp_path):
+def test_an_angle_trial_runs_end_to_end_and_a_finger_stopped_by_an_object_is_reported_blocked(tmp_path):
+    # one trial for both (each is a real-time trial through the camera, ~18 s alone): F2 free to reach its
+    # target, F4 stopped at 20° by an object in the simulator ([sim.block]) short of its 45°
     rig = tmp_path / "rig.toml"
     text = SIM_TOML.read_text(encoding="utf-8")
     for old, new in RELAXED.items():
         text = text.replace(old, new)
-    rig.write_text(text, encoding="utf-8")
+    rig.write_text(text + "\n[sim.block]\nF4 = 20.0\n", encoding="utf-8")
     trial = tmp_path / "trial.toml"
     # a longer hold than the other tests': a starved camera gives the outer loop a pose a second or less
-    trial.write_text(ANGLE_TRIAL.replace("duration_s = 3.0", "duration_s = 5.0"), encoding="utf-8")
+    trial_text = ANGLE_TRIAL.replace("duration_s = 3.0", "duration_s = 5.0").replace("F4 = 15", "F4 = 45")
+    trial.write_text(trial_text, encoding="utf-8")
     proc = softhand("run", str(trial), "--sim", "--rig", str(rig), "--out", str(tmp_path / "runs"), "--json")
     out, err = proc.communicate(timeout=110)
     assert proc.returncode == 0, err[-3000:]
@@ -80,15 +84,27 @@ def test_an_angle_trial_runs_end_to_end_through_softhand_run_sim(tmp_path):
     rows = [r for r in frames(run_dir) if r["ok"] == "1"]
     assert rows, "no frame was reconstructed"
     samples = read_samples(run_dir / "samples.csv")
-    t, f2 = samples["time_s"], samples["F2_setpoint_kpa"]
+    t, f2, f4 = samples["time_s"], samples["F2_setpoint_kpa"], samples["F4_setpoint_kpa"]
     hold = (t > 1.0) & (t < 5.4)
     # the controller commanded F2 (feed-forward plus the outer loop's corrections) within its limits
     assert np.all(f2[hold] > 10.0) and np.all(f2[hold] <= 150.0)
     late = [r for r in rows if 4.5 < float(r["time_s"]) < 5.5 and r["F2_theta_deg"]]
     if late:  # the reconstructed θ of F2 near its target late in the hold (a starved camera may give none)
         assert np.median([float(r["F2_theta_deg"]) for r in late]) == pytest.approx(30.0, abs=3.0)
+    # F4, and only F4, reported blocked where the object stopped it, as reconstructed
+    blocked = summary["angle_control"]["blocked"]
+    assert [b["finger"] for b in blocked] == ["F4"], blocked
+    message = blocked[0]["message"]
+    assert message.startswith("F4 blocked at ")
+    at = float(message.split("blocked at ")[1].split("°")[0])
+    assert at == pytest.approx(20.0, abs=3.0)
+    assert f4.max() <= 150.0  # never past the rig's limit
+    # once blocked it holds the pressure it had: no further rise while the object stops it
+    after = t > blocked[0]["time_s"] + 0.05
+    held = f4[after & (t < 5.4)]
+    assert held.size and held.max() - held.min() < 1.0
     # it ended vented
-    assert abs(samples["F2_setpoint_kpa"][-1]) < 1e-9 and abs(samples["F4_setpoint_kpa"][-1]) < 1e-9
+    assert abs(f2[-1]) < 1e-9 and abs(f4[-1]) < 1e-9
 
 
 @pytest.mark.exclusive
@@ -124,33 +140,6 @@ def test_no_pose_holds_the_pressure_then_faults_and_vents(tmp_path):
     samples = read_samples(run_dir / "samples.csv")
     held = samples["F2_setpoint_kpa"]
     assert abs(held[-1]) < 1e-9  # vented at the fault
-
-
-@pytest.mark.exclusive
-@pytest.mark.timeout(120)
-def test_a_finger_stopped_by_an_object_is_reported_blocked_and_kept_within_its_limits(tmp_path):
-    sim_rig = tmp_path / "sim.toml"
-    sim_rig.write_text(SIM_TOML.read_text(encoding="utf-8") + "\n[sim.block]\nF4 = 20.0\n", encoding="utf-8")
-    blocked_trial = ANGLE_TRIAL.replace("F4 = 15", "F4 = 45")
-    with SimRig(rig=sim_rig, camera=True, fps=30.0) as sim:
-        proc, _ = run_trial(sim, tmp_path, blocked_trial, RELAXED)
-        out, err = proc.communicate(timeout=110)
-    assert proc.returncode == 0, err[-3000:]
-    summary = json.loads(out)
-    blocked = summary["angle_control"]["blocked"]
-    assert [b["finger"] for b in blocked] == ["F4"], blocked
-    message = blocked[0]["message"]
-    assert message.startswith("F4 blocked at ")
-    at = float(message.split("blocked at ")[1].split("°")[0])
-    assert at == pytest.approx(20.0, abs=3.0)  # where the object stopped it, as reconstructed
-    samples = read_samples(Path(summary["run_dir"]) / "samples.csv")
-    f4 = samples["F4_setpoint_kpa"]
-    assert f4.max() <= 150.0  # never past the rig's limit
-    # once blocked it holds the pressure it had: no further rise while the object stops it
-    t = samples["time_s"]
-    after = t > blocked[0]["time_s"] + 0.05
-    held = f4[after & (t < 3.4)]
-    assert held.size and held.max() - held.min() < 1.0
 
 
 @pytest.mark.timeout(60)
