@@ -106,20 +106,25 @@ def _execute(todo: list[ChunkTask], opts: BatchOptions, done: Callable[[ChunkRes
             done(run_chunk(task))
         return
     # imported here: only a parallel batch needs Dask (1.5 s to import), serial runs and every other command not
+    import dask
     from distributed import Client, LocalCluster, as_completed
 
     if opts.scheduler is not None:
         client = Client(opts.scheduler, timeout=30)
         cluster = None
     else:
-        cluster = LocalCluster(
-            n_workers=opts.workers,
-            threads_per_worker=1,
-            processes=True,
-            host="127.0.0.1",  # loopback: nothing of ours listens on the network unless told
-            dashboard_address=None,
-            silence_logs=logging.ERROR,
-        )
+        # without a dashboard nothing reads the workers' statistical profiler, which samples every thread
+        # every 10 ms: off for our own cluster (5-15 % of a worker's CPU on short batches); a cluster given
+        # with --scheduler keeps its own configuration
+        with dask.config.set({"distributed.worker.profile.enabled": False}):
+            cluster = LocalCluster(
+                n_workers=opts.workers,
+                threads_per_worker=1,
+                processes=True,
+                host="127.0.0.1",  # loopback: nothing of ours listens on the network unless told
+                dashboard_address=None,
+                silence_logs=logging.ERROR,
+            )
         client = Client(cluster)
     try:
         futures = client.map(

@@ -21,8 +21,8 @@ from sim.raw_run import write_raw_run
 
 pytestmark = pytest.mark.system
 ROOT = Path(__file__).resolve().parents[2]
-FRAMES = 24
-CHUNK = "8"
+FRAMES = 12  # per run; six chunks of four over the two runs, as few frames as the chunk logic needs
+CHUNK = "4"
 
 
 @pytest.fixture(scope="module")
