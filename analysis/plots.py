@@ -43,8 +43,19 @@ def _legend_outside(ax, **kw) -> None:
     ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0, fontsize=7, **kw)
 
 
+#: The figures' resolution, dots per inch. They are laid out at the resolution they are saved at: laid out
+#: at matplotlib's default (100) and saved at another, every label's text was measured twice (a tenth to a
+#: quarter of the report's drawing time).
+DPI = 110
+
+
+def _subplots(*args, **kwargs):
+    """``plt.subplots`` at :data:`DPI`."""
+    return plt.subplots(*args, dpi=DPI, **kwargs)
+
+
 def _save(fig, path: Path) -> Path:
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=DPI)
     plt.close(fig)
     return path
 
@@ -52,7 +63,7 @@ def _save(fig, path: Path) -> Path:
 def plot_angles(result: AnalysisResult, path: Path) -> Path:
     t = result.run.time_s
     phi_min = result.config.deflection.min_theta_deg
-    fig, axes = plt.subplots(3, 1, figsize=(10, 9), sharex=True)
+    fig, axes = _subplots(3, 1, figsize=(10, 9), sharex=True)
     series = [
         (axes[0], FINGERS, result.run.theta_deg, result.smoothed, "finger bending θ (deg)"),
         (
@@ -86,7 +97,7 @@ def plot_angles(result: AnalysisResult, path: Path) -> Path:
 
 
 def plot_loops(result: AnalysisResult, path: Path) -> Path:
-    fig, axes = plt.subplots(3, 3, figsize=(11, 10))
+    fig, axes = _subplots(3, 3, figsize=(11, 10))
     for ax, c in zip(axes.ravel(), CHANNELS, strict=True):
         loop = result.loops[c]
         p = result.run.pressure_kpa[c]
@@ -161,7 +172,7 @@ def _law_panel(ax, result: AnalysisResult, c: str) -> None:
 
 def plot_laws(result: AnalysisResult, path: Path) -> Path:
     """Per channel the identified pressure → angle law over the measured loop."""
-    fig, axes = plt.subplots(3, 3, figsize=(11, 10))
+    fig, axes = _subplots(3, 3, figsize=(11, 10))
     for ax, c in zip(axes.ravel(), CHANNELS, strict=True):
         _law_panel(ax, result, c)
         _pressure_axes(ax, c)
@@ -177,7 +188,7 @@ def plot_laws(result: AnalysisResult, path: Path) -> Path:
 def plot_contributions(result: AnalysisResult, path: Path) -> Path:
     groups = ["trial"] + [st.name for st in result.stages]
     human = result.human
-    fig, axes = plt.subplots(1, len(groups), figsize=(max(9.0, 2.6 * len(groups) + 1), 4.4), sharey=True)
+    fig, axes = _subplots(1, len(groups), figsize=(max(9.0, 2.6 * len(groups) + 1), 4.4), sharey=True)
     axes = np.atleast_1d(axes)
     names = list(ROBOT_TO_HUMAN)[:5]
     x = np.arange(len(names))
@@ -207,7 +218,7 @@ def plot_contributions(result: AnalysisResult, path: Path) -> Path:
 def plot_correlation(result: AnalysisResult, path: Path) -> Path:
     human = result.human
     assert human is not None
-    fig, (ax0, ax1) = plt.subplots(1, 2, figsize=(12, 4.8), gridspec_kw={"width_ratios": [1, 1.6]})
+    fig, (ax0, ax1) = _subplots(1, 2, figsize=(12, 4.8), gridspec_kw={"width_ratios": [1, 1.6]})
     m = np.array([[human.matrix[f][h].r for h in HUMAN_FINGERS] for f in FINGERS])
     im = ax0.imshow(m, vmin=-1, vmax=1, cmap="RdBu_r")
     for i in range(m.shape[0]):
@@ -252,7 +263,7 @@ def plot_efficacy(result: AnalysisResult, path: Path) -> Path:
     human = result.human
     kinds = [k for k in ("bending", "distance") if k in result.efficacy_by_kind]
     rows = 1 + len(kinds)
-    fig, axes = plt.subplots(rows, 1, figsize=(10, 3.4 * rows), squeeze=False)
+    fig, axes = _subplots(rows, 1, figsize=(10, 3.4 * rows), squeeze=False)
     ax = axes[0, 0]
     _efficacy_lines(ax, t, result.efficacy)
     _stage_marks(ax, result)

@@ -73,7 +73,7 @@ def _plot(c: Comparison, path: Path) -> bool:
 
     if not np.isfinite(c.d_theta).any():
         return False
-    fig, ax = plt.subplots(figsize=(9, 3.6), layout="constrained")
+    fig, ax = plt.subplots(figsize=(9, 3.6), layout="constrained", dpi=110)  # laid out as saved
     for j, f in enumerate(FINGERS):
         ax.plot(c.frames, c.d_theta[:, j], ".", ms=2.5, label=f)
     ax.set_xlabel("frame")
