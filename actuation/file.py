@@ -24,12 +24,14 @@ from kinematics.names import CHANNELS
 class FitStats:
     """How well a law fits its sweep: ``residual_rms_deg`` of measured θ − law (degrees, over both
     branches), ``range_deg`` (lo, hi) the angles the sweep reached, ``samples`` the samples fitted,
-    ``camera_delay_s`` the camera's delay from exposure to a frame's arrival found with the fit (s)."""
+    ``camera_delay_s`` the camera's delay from exposure to a frame's arrival found with the fit (s),
+    ``outliers`` the frames left out as the reconstruction's gross errors (not in ``samples``)."""
 
     residual_rms_deg: float
     range_deg: tuple[float, float]
     samples: int = 0
     camera_delay_s: float = 0.0
+    outliers: int = 0
 
 
 @dataclass(frozen=True)
@@ -80,7 +82,9 @@ def _record(name: str, c: ChannelLaw) -> ChannelRecord:
         range_kpa=(c.range_kpa[0], c.range_kpa[1]),
         curvature=c.curvature,
     )
-    stats = FitStats(c.residual_rms_deg, (c.range_deg[0], c.range_deg[1]), c.samples, c.camera_delay_s)
+    stats = FitStats(
+        c.residual_rms_deg, (c.range_deg[0], c.range_deg[1]), c.samples, c.camera_delay_s, c.outliers
+    )
     return ChannelRecord(law, stats, c.date, c.run)
 
 
@@ -148,6 +152,7 @@ def _channel_lines(name: str, law: PressureAngleLaw, fit: FitStats, run: str, da
         f"residual_rms_deg = {_num(fit.residual_rms_deg)}",
         f"samples = {int(fit.samples)}",
         f"camera_delay_s = {_num(fit.camera_delay_s)}",
+        f"outliers = {int(fit.outliers)}",
         f"date = {_string(date)}",
         f"run = {_string(run)}",
     ]

@@ -49,6 +49,7 @@ class ChannelLaw(Strict):
     residual_rms_deg: NonNegative
     samples: Annotated[int, Field(ge=0)] = 0
     camera_delay_s: Annotated[float, Field(ge=0, le=10)] = 0.0
+    outliers: Annotated[int, Field(ge=0)] = 0
     date: Annotated[str, AfterValidator(_iso_date)]
     run: str
 

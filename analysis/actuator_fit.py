@@ -15,7 +15,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from actuation import ActuationError, SaturatingBacklashLaw, nominal_laws
-from actuation.identify import ChannelFit, ChannelSweep, fit_channel, sensitivity
+from actuation.identify import (
+    ChannelFit,
+    ChannelSweep,
+    fit_channel,
+    partner_channels,
+    seen_enough,
+    sensitivity,
+)
 from analysis.runfolder import RunData
 from kinematics.names import CHANNELS, FINGERS
 
@@ -37,14 +44,21 @@ class LawFits:
 
 
 def channel_sweep(run: RunData, channel: str) -> ChannelSweep:
-    """The data of ``channel`` in ``run``: its pressures over time and its reconstructed angle per frame."""
-    angle = run.theta_deg[channel] if channel in FINGERS else run.phi_deg[channel]
+    """The data of ``channel`` in ``run``: its pressures over time, its reconstructed angle per frame (a
+    finger's only where enough views saw its tip), and its partners' angles and pressures per frame."""
     s = run.samples
     if s is not None and np.isfinite(s[f"{channel}_pressure_kpa"]).sum() >= 2:
         t, p = s["time_s"], s[f"{channel}_pressure_kpa"]
     else:
         t, p = run.time_s, run.pressure_kpa[channel]
-    return ChannelSweep(channel, t, p, run.time_s, angle)
+    partners = tuple((_angle(run, c), run.pressure_kpa[c]) for c in partner_channels(channel))
+    return ChannelSweep(channel, t, p, run.time_s, _angle(run, channel), partners)
+
+
+def _angle(run: RunData, channel: str) -> np.ndarray:
+    if channel in FINGERS:
+        return seen_enough(run.theta_deg[channel], run.views.get(channel))
+    return np.asarray(run.phi_deg[channel], float)
 
 
 def fit_run(

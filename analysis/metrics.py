@@ -189,6 +189,8 @@ def _law_metrics(result: AnalysisResult) -> dict[str, Any]:
             "range_deg": list(f.stats.range_deg),
             "residual_rms_deg": f.stats.residual_rms_deg,
             "frames": f.stats.samples,
+            "outliers": f.stats.outliers,
+            "partner_gain": f.partner_gain,
             "sensitivity": laws.sensitivity(c),
         }
     return out

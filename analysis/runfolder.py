@@ -56,7 +56,7 @@ class RunData:
 
     ``pressure_kpa`` / ``setpoint_kpa`` per channel (N,); ``theta_deg`` per finger (N,); ``phi_deg`` per
     finger and palm actuator (N,); ``tips_mm`` per finger (N, 3) hand frame; ``finger_ok`` per finger (N,)
-    bool.
+    bool; ``views`` per finger (N,) how many views saw its tip (NaN where not measured).
     """
 
     path: Path
@@ -73,6 +73,7 @@ class RunData:
     events: list[Event] = field(default_factory=list)
     summary: dict[str, Any] = field(default_factory=dict)
     samples: dict[str, np.ndarray] | None = None
+    views: dict[str, np.ndarray] = field(default_factory=dict)
 
     @property
     def n_frames(self) -> int:
@@ -333,6 +334,7 @@ def read_run(path: str | Path) -> RunData:
             )
             for f in FINGERS
         },
+        views={f: cols[f"{f}_views"] for f in FINGERS},
         finger_ok=finger_ok,
         events=read_events(path / "events.csv"),
         summary=summary,

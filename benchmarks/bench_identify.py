@@ -8,7 +8,10 @@ Printed per channel, each as a ratio to its target (≤ 1 meets it):
 - the identified gain (bending per kPa at low pressure, relative to the nominal law) against the
   simulator's true gain (its ``[sim.gain]`` table, :data:`sim.plant.DEFAULT_GAIN`), as an error in %;
 - off the clock only: the RMS of the reconstructed angle less the simulator's true one over the frames
-  each fit used (the reconstruction's share of the residual).
+  each fit used (the reconstruction's error, before the fit takes out what it shares with the channel's
+  partners: actuation.identify), and of the identified law's angle less the simulator's true one (how
+  far the law is from the plant, whatever the camera got wrong);
+- the frames each fit left out as outliers.
 
 Then the same hand worn by 20 % (``[sim] wear = 0.2``): the identified gain should drop by 20 %, printed
 as the ratio of the worn to the new gain per channel (target 0.80).
@@ -99,8 +102,18 @@ def _table(new: dict, worn: dict, title: str) -> list[str]:
     )
     if all("vision_rms_deg" in new[c] for c in CHANNELS):
         lines.append(
-            "reconstructed θ − the simulator's over the frames fitted (RMS°, the reconstruction's share of "
-            "the residual): " + ", ".join(f"{c} {new[c]['vision_rms_deg']:.2f}" for c in CHANNELS)
+            "reconstructed θ − the simulator's over the frames fitted (RMS°, the reconstruction's error "
+            "before the partners' share is taken out): "
+            + ", ".join(f"{c} {new[c]['vision_rms_deg']:.2f}" for c in CHANNELS)
+        )
+        lines.append(
+            "identified law − the simulator's θ over the same frames (RMS°): "
+            + ", ".join(f"{c} {new[c]['law_rms_deg']:.2f}" for c in CHANNELS)
+        )
+    if all("outliers" in new[c] for c in CHANNELS):
+        lines.append(
+            "frames left out as outliers / fitted: "
+            + ", ".join(f"{c} {new[c]['outliers']}/{new[c]['frames']}" for c in CHANNELS)
         )
     lags = ", ".join(f"{c} {new[c]['lag_s']:.3f}/{new[c]['camera_delay_s']:.3f}" for c in CHANNELS)
     lines.append(f"lag / camera delay identified (true lag {params.bend_tau_s:.3f}), s: {lags}")
@@ -111,11 +124,17 @@ def _offline(wear: float) -> dict:
     from benchmarks.identify_offline import identify_offline
 
     vision: dict[str, float] = {}
-    fits = identify_offline(replace(PlantParams(), wear=wear), fps=OFFLINE_FPS, vision_rms=vision)
+    law: dict[str, float] = {}
+    fits = identify_offline(
+        replace(PlantParams(), wear=wear), fps=OFFLINE_FPS, vision_rms=vision, law_rms=law
+    )
     nominal = nominal_laws()
     return {
         c: {
             "vision_rms_deg": vision[c],
+            "law_rms_deg": law[c],
+            "outliers": f.stats.outliers,
+            "frames": f.stats.samples,
             "residual_rms_deg": f.stats.residual_rms_deg,
             "hysteresis_deg": f.law.hysteresis_deg,
             "sensitivity": sensitivity(f.law, nominal[c]),

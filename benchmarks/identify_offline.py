@@ -10,10 +10,17 @@ import cv2
 import numpy as np
 
 from actuation import nominal_laws
-from actuation.identify import ChannelFit, ChannelSweep, fit_channel, sensitivity
+from actuation.identify import (
+    ChannelFit,
+    ChannelSweep,
+    fit_channel,
+    partner_channels,
+    seen_enough,
+    sensitivity,
+)
 from actuation.sweep import ChannelLimits, Sweep, plan_sweep
 from kinematics.model import HandModel
-from kinematics.names import CHANNELS
+from kinematics.names import CHANNELS, FINGERS
 from sim.plant import Plant, PlantParams
 from sim.render import Renderer
 from vision.calib import load_calib, ortho_calib_path
@@ -46,12 +53,15 @@ def identify_offline(
     limits: ChannelLimits | None = None,
     truth: bool = False,
     vision_rms: dict[str, float] | None = None,
+    law_rms: dict[str, float] | None = None,
 ) -> dict[str, ChannelFit]:
     """Every channel's fit from one sweep of a plant with ``params``, through the camera at ``fps``; with
     ``truth`` fitted to the plant's true angles at the same frames instead (the fit's own error, apart
     from the reconstruction's). ``vision_rms``, when given, is filled with each channel's RMS (degrees)
     of the reconstructed angle less the plant's true one over the frames its fit used: the share of the
-    residual that is the reconstruction's."""
+    residual that is the reconstruction's (before the fit takes out the error it shares with the channel's
+    partners). ``law_rms`` likewise with the identified law's angle less the plant's true one: how far the
+    law is from the plant over the sweep, whatever the camera got wrong."""
     lim = limits or ChannelLimits(-60.0, 150.0, 600.0)
     plan = plan_sweep(dict.fromkeys(CHANNELS, lim))
     t, sp = setpoints(plan)
@@ -61,7 +71,7 @@ def identify_offline(
     recon = Reconstructor(calib, model, load_workspace(model)[0])
     plant = Plant(params, seed=1)
     measured = np.empty_like(sp)
-    frame_t, angles, true = [], [], []
+    frame_t, angles, true, views = [], [], [], []
     every = max(1, round(100 / fps))
     for k, row in enumerate(sp):
         plant.setpoint[:] = row
@@ -74,18 +84,30 @@ def identify_offline(
             true.append(plant.angle.copy())
             if truth:
                 angles.append(plant.angle.copy())
+                views.append(np.full(len(FINGERS), np.inf))
                 continue
             rec = recon.reconstruct(cv2.imdecode(jpeg, cv2.IMREAD_COLOR))
             angles.append(np.concatenate([rec.theta_deg, rec.palm_deg]))
-    ft, ang = np.asarray(frame_t), np.asarray(angles)
+            views.append([len(rec.fingers[f].views) for f in FINGERS])
+    ft, ang, seen = np.asarray(frame_t), np.asarray(angles), np.asarray(views, float)
+    # as the run folder's fit reads them (analysis.actuator_fit): a finger's θ where enough views saw it,
+    # every channel's pressure at the frames for its partners' rest
+    ang[:, : len(FINGERS)] = seen_enough(ang[:, : len(FINGERS)], seen)
+    at_frames = np.column_stack([np.interp(ft, t, measured[:, i]) for i in range(len(CHANNELS))])
     nominal = nominal_laws()
     out = {}
     for i, c in enumerate(CHANNELS):
-        data = ChannelSweep(c, t, measured[:, i], ft, ang[:, i])
+        partners = tuple(
+            (ang[:, CHANNELS.index(q)], at_frames[:, CHANNELS.index(q)]) for q in partner_channels(c)
+        )
+        data = ChannelSweep(c, t, measured[:, i], ft, ang[:, i], partners)
         out[c] = fit_channel(data, nominal[c], range_kpa=plan.span_kpa[c])
         if vision_rms is not None:
             err = ang[out[c].used, i] - np.asarray(true)[out[c].used, i]
             vision_rms[c] = float(np.sqrt(np.mean(err**2)))
+        if law_rms is not None:
+            err = out[c].predicted_deg[out[c].used] - np.asarray(true)[out[c].used, i]
+            law_rms[c] = float(np.sqrt(np.mean(err**2)))
     return out
 
 

@@ -177,6 +177,7 @@ def _report(fits: Any, written: Path, run_dir: str) -> dict[str, Any]:
                 "sensitivity": fits.sensitivity(c),
                 "range_deg": list(f.stats.range_deg),
                 "frames": f.stats.samples,
+                "outliers": f.stats.outliers,
             }
             for c, f in fits.fits.items()
         },
@@ -197,6 +198,7 @@ def _print(report: dict[str, Any]) -> None:
         "vs nominal",
         "θ range (°)",
         "frames",
+        "outliers",
     ):
         table.add_column(col, justify="left" if col == "channel" else "right")
     for c, m in report["channels"].items():
@@ -210,6 +212,7 @@ def _print(report: dict[str, Any]) -> None:
             f"{m['sensitivity']:.2f}×",
             f"{lo:.0f}..{hi:.0f}",
             str(m["frames"]),
+            str(m["outliers"]),
         )
     console = Console()
     console.print(table)

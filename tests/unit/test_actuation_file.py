@@ -24,7 +24,7 @@ DATE = "2026-12-17T11:30:00+00:00"
 
 
 def fits_for(laws: dict) -> dict[str, FitStats]:
-    return {c: FitStats(0.4, (-20.0, 75.0), 300) for c in laws}
+    return {c: FitStats(0.4, (-20.0, 75.0), 300, 0.02, 7) for c in laws}
 
 
 def test_the_nominal_laws_round_trip(tmp_path: Path) -> None:
@@ -36,7 +36,7 @@ def test_the_nominal_laws_round_trip(tmp_path: Path) -> None:
     assert list(back) == list(laws)
     assert back == laws  # frozen dataclasses: every parameter, the range and the lag equal
     recs = read_actuators(out)
-    assert recs["F2"].stats == FitStats(0.4, (-20.0, 75.0), 300)
+    assert recs["F2"].stats == FitStats(0.4, (-20.0, 75.0), 300, 0.02, 7), "outliers too"
     assert recs["F2"].run == "runs/2026-12-17_id" and recs["F2"].date == DATE
     assert not (tmp_path / "actuators.toml.tmp").exists()
 

@@ -8,7 +8,16 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from actuation import ActuationError, Branch, nominal_laws
-from actuation.identify import ChannelSweep, fit_channel, play, sensitivity, simulate
+from actuation.identify import (
+    MIN_VIEWS,
+    ChannelSweep,
+    fit_channel,
+    partner_channels,
+    play,
+    seen_enough,
+    sensitivity,
+    simulate,
+)
 from actuation.law import SaturatingBacklashLaw
 from actuation.sweep import GROUPS, MIN_SPAN_KPA, ChannelLimits, plan_sweep
 from kinematics.names import CHANNELS
@@ -77,6 +86,88 @@ def test_the_fit_recovers_a_known_law_from_noisy_samples(gain: float) -> None:
         assert np.max(np.abs(err)) < 0.6
     assert 0.3 < fit.stats.residual_rms_deg < 0.5, "the residual is the noise, no more"
     assert fit.stats.samples == int(fit.used.sum())
+
+
+def _f2_law(gain: float = 1.0) -> SaturatingBacklashLaw:
+    nominal = nominal_laws()["F2"]
+    return SaturatingBacklashLaw(
+        "F2", nominal.gain_pos_deg, 150.0 / gain, nominal.gain_neg_deg, 60.0 / gain, 2.5, 0.03, (-57.0, 142.5)
+    )
+
+
+def test_frames_the_reconstruction_got_grossly_wrong_are_left_out() -> None:
+    # the simulated camera's mirrored pose: a few frames 18° off, nothing in the frame flags them
+    true, nominal = _f2_law(1.15), nominal_laws()["F2"]
+    data = synthetic(true, noise_deg=0.3, seed=2)
+    rng = np.random.default_rng(5)
+    wrong = np.isfinite(data.angle_deg) & (rng.random(data.angle_deg.size) < 0.03)
+    angle = np.where(wrong, data.angle_deg + 18.0, data.angle_deg)
+    fit = fit_channel(ChannelSweep("F2", data.time_s, data.pressure_kpa, data.frame_time_s, angle), nominal)
+    # at soft-L1's fixed 1° scale and with every frame in the residual: RMS ~3°, width 0.6° off
+    assert fit.stats.residual_rms_deg < 0.4, "the residual is the scatter of the frames kept"
+    assert fit.stats.outliers == int(wrong.sum()) and not fit.used[wrong].any()
+    assert fit.law.hysteresis_deg == pytest.approx(true.hysteresis_deg, abs=0.25)
+    assert sensitivity(fit.law, nominal) == pytest.approx(sensitivity(true, nominal), rel=0.03)
+
+
+def _shared_error(theta: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """A split error between a channel and its partner (degrees of the channel's angle) as the simulated
+    camera's: it depends on the whole hand's pose, not on the channel's angle alone (a function of that
+    alone would be the law's to the fit, and no partner could tell it apart)."""
+    return 0.04 * theta + 1.5 * np.sin(2 * np.pi * t / 5.0)
+
+
+def _with_partner(true: SaturatingBacklashLaw, seed: int = 0) -> tuple[ChannelSweep, np.ndarray]:
+    """F2's sweep with the shared error in its θ and, seen from the other side (a third of it, the other
+    sign), in its palm actuator's angle, which rests at 0 kPa; and the true θ at the frames."""
+    rng = np.random.default_rng(seed)
+    t, p = sweep_history(true.channel)
+    ft = np.arange(0.0, t[-1], 1.0 / 30.0)
+    theta = np.interp(ft, t, simulate(true, t, p))
+    err = _shared_error(theta, ft)
+    angle = theta + err + rng.normal(0.0, 0.1, ft.size)
+    palm = 0.4 - err / 3.0 + rng.normal(0.0, 0.03, ft.size)
+    palm_kpa = rng.normal(0.0, 0.15, ft.size)
+    measured = p + rng.normal(0.0, 0.15, p.size)
+    return ChannelSweep(true.channel, t, measured, ft, angle, ((palm, palm_kpa),)), theta
+
+
+def test_the_error_a_channel_shares_with_its_resting_partner_is_taken_out() -> None:
+    true, nominal = _f2_law(), nominal_laws()["F2"]
+    data, theta = _with_partner(true)
+    alone = fit_channel(
+        ChannelSweep("F2", data.time_s, data.pressure_kpa, data.frame_time_s, data.angle_deg), nominal
+    )
+    fit = fit_channel(data, nominal)
+    assert fit.partner_gain == pytest.approx(-3.0, abs=0.3)
+    assert fit.stats.residual_rms_deg < 0.2
+    assert abs(fit.law.hysteresis_deg - true.hysteresis_deg) < 0.25
+    law_err = np.sqrt(np.mean((fit.predicted_deg[fit.used] - theta[fit.used]) ** 2))
+    alone_err = np.sqrt(np.mean((alone.predicted_deg[alone.used] - theta[alone.used]) ** 2))
+    assert law_err < 0.2, "the law is the plant's, not the camera's"
+    # without the partner the camera's error is the fit's: a residual near the issue's 1° and a law 2° off
+    assert alone.stats.residual_rms_deg > 0.9 and alone_err > 1.0
+    np.testing.assert_allclose(data.angle_deg - fit.shared_deg - fit.predicted_deg, 0, atol=0.6)
+
+
+def test_a_partner_that_moves_is_not_a_reference() -> None:
+    true, nominal = _f2_law(), nominal_laws()["F2"]
+    data, _ = _with_partner(true)
+    ((palm, _kpa),) = data.partners
+    ramp = np.linspace(0.0, 100.0, palm.size)  # its own pressure moving: its angle is its own motion
+    moving = ChannelSweep(
+        "F2", data.time_s, data.pressure_kpa, data.frame_time_s, data.angle_deg, ((palm, ramp),)
+    )
+    fit = fit_channel(moving, nominal)
+    assert fit.partner_gain == 0.0 and not np.any(fit.shared_deg)
+
+
+def test_partners_and_views() -> None:
+    assert partner_channels("F1") == ("P2",) and partner_channels("F5") == ("P1",)
+    assert partner_channels("P2") == ("F1", "F2", "F3", "F4") and partner_channels("P3") == ("F6",)
+    out = seen_enough(np.array([1.0, 2.0, 3.0, 4.0]), np.array([MIN_VIEWS - 1, MIN_VIEWS, np.nan, 5]))
+    np.testing.assert_array_equal(out, [np.nan, 2.0, 3.0, 4.0])  # an unknown count keeps the angle
+    np.testing.assert_array_equal(seen_enough(np.array([1.0]), None), [1.0])
 
 
 def test_a_sweep_without_suction_fits_the_inward_side_only() -> None:
