@@ -192,8 +192,10 @@ def fit_channel(
     ft, theta = np.asarray(data.frame_time_s, float), np.asarray(data.angle_deg, float)
     used = np.isfinite(ft) & np.isfinite(theta) & (ft >= t[0]) & (ft <= t[-1])
     shared = _partner_deviation(data.partners, used)
-    if shared is not None:
+    if shared is not None and (used & np.isfinite(shared)).sum() >= MIN_FRAMES:
         used &= np.isfinite(shared)
+    else:  # too few frames show a partner (a starved camera): no correction rather than no fit
+        shared = None
     if used.sum() < MIN_FRAMES:
         raise ActuationError(
             f"identify {data.channel}: only {int(used.sum())} camera frames with an angle inside the sweep "
@@ -246,13 +248,13 @@ def fit_channel(
         r = residuals_at(x, used)
         centre = float(np.median(r))
         scale = max(1.4826 * float(np.median(np.abs(r - centre))), MIN_SCALE_DEG)
-        fitted = used.copy()
-        fitted[used] = np.abs(r - centre) <= OUTLIER_SCALES * scale
-        if fitted.sum() < MIN_FRAMES:
-            raise ActuationError(
-                f"identify {data.channel}: only {int(fitted.sum())} of {int(used.sum())} frames agree with "
-                f"any law within {OUTLIER_SCALES * scale:.1f}° (need {MIN_FRAMES}); check the reconstruction"
-            )
+        keep = used.copy()
+        keep[used] = np.abs(r - centre) <= OUTLIER_SCALES * scale
+        if keep.sum() < MIN_FRAMES:
+            # too few frames would be left (a starved camera): the fit stays on the frames of the pass
+            # before, and its residual RMS shows what the outliers cost
+            break
+        fitted = keep
         x = solve(x, fitted, scale)
     law, delay = law_of(x), float(x[n])
     gain, offset = partner_terms(theta[fitted] - law_at(x, fitted), fitted)

@@ -110,6 +110,17 @@ def test_frames_the_reconstruction_got_grossly_wrong_are_left_out() -> None:
     assert sensitivity(fit.law, nominal) == pytest.approx(sensitivity(true, nominal), rel=0.03)
 
 
+def test_with_few_frames_the_outliers_stay_rather_than_refuse_the_channel() -> None:
+    # a starved online camera: 36 frames over the sweep, 8 of them far off; leaving them out would leave
+    # fewer than MIN_FRAMES, so the channel is fitted on all of them (as before the outlier passes)
+    true, nominal = _f2_law(), nominal_laws()["F2"]
+    data = synthetic(true, noise_deg=0.3, fps=36.0 / sweep_history("F2")[0][-1])
+    angle = np.nan_to_num(data.angle_deg, nan=0.0)
+    angle[::5] += 15.0
+    fit = fit_channel(ChannelSweep("F2", data.time_s, data.pressure_kpa, data.frame_time_s, angle), nominal)
+    assert fit.stats.outliers == 0 and fit.stats.samples == int(np.isfinite(angle).sum())
+
+
 def _shared_error(theta: np.ndarray, t: np.ndarray) -> np.ndarray:
     """A split error between a channel and its partner (degrees of the channel's angle) as the simulated
     camera's: it depends on the whole hand's pose, not on the channel's angle alone (a function of that
@@ -251,3 +262,20 @@ def test_the_sweep_is_a_trial_the_controller_accepts_on_the_simulated_rig() -> N
     trial = parse_trial(plan.trial_toml(), "sweep.toml", rig)  # limits and slew checked as for any trial
     assert trial.name == "identification sweep"
     assert sum(1 for s in plan.steps if s.kind == "mark") == len(GROUPS)
+
+
+def test_a_partner_seen_in_too_few_frames_costs_no_frames() -> None:
+    # the palm's reconstruction failed on most frames: the channel is fitted on all of its own, uncorrected
+    true, nominal = _f2_law(), nominal_laws()["F2"]
+    data, _ = _with_partner(true)
+    ((palm, kpa),) = data.partners
+    sparse = np.where(np.arange(palm.size) % 20 == 0, palm, np.nan)
+    fit = fit_channel(
+        ChannelSweep(
+            "F2", data.time_s, data.pressure_kpa, data.frame_time_s, data.angle_deg, ((sparse, kpa),)
+        ),
+        nominal,
+    )
+    assert fit.partner_gain == 0.0 and fit.stats.samples + fit.stats.outliers == int(
+        np.isfinite(data.angle_deg).sum()
+    )
