@@ -118,11 +118,17 @@ def plot_loops(result: AnalysisResult, path: Path) -> Path:
 
 def _law_panel(ax, result: AnalysisResult, c: str) -> None:
     """One channel: the measured frames by branch, the identified law's two static branches and its angle
-    along the run (curve, play and lag), or the reason it has none."""
+    along the run (curve, play and lag), or the reason it has none. The frames' angles are as the law was
+    fitted to them: less the error the reconstruction shares with the channel's resting partners
+    (actuation.identify), so that their scatter about the law is the residual."""
     from actuation import Branch  # the law's branches
 
     loop = result.loops[c]
+    laws = result.law_fits
+    fit = laws.fits.get(c) if laws is not None else None
     p, a = result.run.pressure_kpa[c], (result.run.theta_deg[c] if c in FINGERS else result.run.phi_deg[c])
+    if fit is not None and fit.shared_deg.shape == a.shape:
+        a = a - fit.shared_deg
     ax.plot(
         p[loop.loading_mask], a[loop.loading_mask], ".", ms=3, color="tab:red", alpha=0.6, label="loading"
     )
@@ -137,8 +143,6 @@ def _law_panel(ax, result: AnalysisResult, c: str) -> None:
     )
     hold = ~(loop.loading_mask | loop.unloading_mask)
     ax.plot(p[hold], a[hold], ".", ms=2, color="0.7", label="hold")
-    laws = result.law_fits
-    fit = laws.fits.get(c) if laws is not None else None
     if fit is None:
         note = laws.notes.get(c, "not fitted") if laws is not None else "not fitted"
         ax.set_title(f"{c} {FINGER_LABELS[c]}: no law", fontsize=8)
@@ -168,7 +172,8 @@ def plot_laws(result: AnalysisResult, path: Path) -> Path:
     axes[0, 0].legend(fontsize=6)
     fig.suptitle(
         "Identified pressure → angle laws (lines: the law's loading and unloading branches) over the measured "
-        "frames\n(dots: reconstructed angle against the measured pressure; red loading, blue unloading)"
+        "frames\n(dots: reconstructed angle, less the error shared with the resting partners, against the "
+        "measured pressure; red loading, blue unloading)"
     )
     fig.tight_layout()
     return _save(fig, path)
