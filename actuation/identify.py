@@ -83,6 +83,9 @@ OUTLIER_PASSES = 2
 #: through the simulated camera F3 hidden between its neighbours at −50° and seen in two views was 4.1° off
 #: on all 11 such frames of the sweep (0.5° RMS in five views).
 MIN_VIEWS = 3
+#: A partner is a reference only when it rests on at least this fraction of the fit's frames (the sweep's
+#: other groups: about 0.9, the rest being the margins that reach into the neighbouring group's ramps).
+PARTNER_REST_FRACTION = 0.75
 #: The partners' deviation is used only where at least this many frames of the fit have it (else no β).
 MIN_PARTNER_FRAMES = MIN_FRAMES
 
@@ -283,7 +286,9 @@ def _partner_deviation(
 
     A partner is at rest at a frame when its pressure is within MOVED_KPA of its median over the window:
     the sweep holds the other groups at 0 kPa, but the window's rest margins reach into the neighbouring
-    groups' ramps."""
+    groups' ramps. A partner at rest on less than PARTNER_REST_FRACTION of the window's frames is not
+    one (a trial that moves it too, analysed with ``softhand analyze``: at one pressure its angle still
+    differs by its own hysteresis, which β would take for the camera's error)."""
     devs = []
     for angle, kpa in partners:
         angle, kpa = np.asarray(angle, float), np.asarray(kpa, float)
@@ -291,6 +296,8 @@ def _partner_deviation(
         if not inside.any():
             continue
         rest = np.abs(kpa - np.median(kpa[inside])) <= MOVED_KPA
+        if (rest & inside).sum() < PARTNER_REST_FRACTION * inside.sum():
+            continue
         a = np.where(rest & np.isfinite(angle), angle, np.nan)
         seen = window & np.isfinite(a)
         if seen.sum() >= MIN_PARTNER_FRAMES:

@@ -165,7 +165,9 @@ def test_a_partner_that_moves_is_not_a_reference() -> None:
     true, nominal = _f2_law(), nominal_laws()["F2"]
     data, _ = _with_partner(true)
     ((palm, _kpa),) = data.partners
-    ramp = np.linspace(0.0, 100.0, palm.size)  # its own pressure moving: its angle is its own motion
+    # its own pressure moving (a trial, not the sweep): at any one pressure its angle still differs by its
+    # own hysteresis, which is no error of the camera's
+    ramp = np.where(np.arange(palm.size) % 3 == 0, 0.0, 80.0)
     moving = ChannelSweep(
         "F2", data.time_s, data.pressure_kpa, data.frame_time_s, data.angle_deg, ((palm, ramp),)
     )
