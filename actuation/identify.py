@@ -46,6 +46,7 @@ is over the frames kept; how many were left out is in the fit's statistics (``ou
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -245,20 +246,7 @@ def fit_channel(
         sol = least_squares(residuals, x, bounds=(lo, hi), loss="soft_l1", f_scale=scale, x_scale="jac")
         return sol.x
 
-    x = solve(x0, used, ROBUST_SCALE_DEG)
-    fitted = used
-    for _ in range(OUTLIER_PASSES):
-        r = residuals_at(x, used)
-        centre = float(np.median(r))
-        scale = max(1.4826 * float(np.median(np.abs(r - centre))), MIN_SCALE_DEG)
-        keep = used.copy()
-        keep[used] = np.abs(r - centre) <= OUTLIER_SCALES * scale
-        if keep.sum() < MIN_FRAMES:
-            # too few frames would be left (a starved camera): the fit stays on the frames of the pass
-            # before, and its residual RMS shows what the outliers cost
-            break
-        fitted = keep
-        x = solve(x, fitted, scale)
+    x, fitted = _without_outliers(solve(x0, used, ROBUST_SCALE_DEG), used, residuals_at, solve)
     law, delay = law_of(x), float(x[n])
     gain, offset = partner_terms(theta[fitted] - law_at(x, fitted), fitted)
     predicted = np.interp(ft - delay, t, simulate(law, t, p))
@@ -272,6 +260,30 @@ def fit_channel(
         outliers=int(used.sum() - fitted.sum()),
     )
     return ChannelFit(law, stats, predicted, fitted, shared_deg, gain)
+
+
+def _without_outliers(
+    x: np.ndarray,
+    used: np.ndarray,
+    residuals_at: Callable[[np.ndarray, np.ndarray], np.ndarray],
+    solve: Callable[[np.ndarray, np.ndarray, float], np.ndarray],
+) -> tuple[np.ndarray, np.ndarray]:
+    """The parameters ``x`` fitted again without the frames beyond OUTLIER_SCALES robust deviations of the
+    residuals over ``used`` (N,) bool, at the data's own scale, OUTLIER_PASSES times: (x, frames kept)."""
+    fitted = used
+    for _ in range(OUTLIER_PASSES):
+        r = residuals_at(x, used)
+        centre = float(np.median(r))
+        scale = max(1.4826 * float(np.median(np.abs(r - centre))), MIN_SCALE_DEG)
+        keep = used.copy()
+        keep[used] = np.abs(r - centre) <= OUTLIER_SCALES * scale
+        if keep.sum() < MIN_FRAMES:
+            # too few frames would be left (a starved camera): the fit stays on the frames of the pass
+            # before, and its residual RMS shows what the outliers cost
+            break
+        fitted = keep
+        x = solve(x, fitted, scale)
+    return x, fitted
 
 
 #: β's bounds: the split's lever between a finger and its palm actuator is a few degrees per degree
