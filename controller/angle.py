@@ -31,6 +31,11 @@ On every pose (the reconstructed θ, at most one per camera frame), the **outer 
 - anti-windup: neither moves while the pressure is at a limit in the direction the error asks for, and
   ``|−m̂ + i|`` never exceeds ``max_correction_deg``.
 
+**Pressure ratio.** Poses at rest also estimate the finger's pressure ratio (the pressure it takes for
+an angle over its law's: wear scales the law's pressure axis, so its error differs from angle to angle);
+a new target (a step, or control starting again) begins with the ``m̂`` that ratio predicts there, plus
+what ``m̂`` held beyond it at the old target. Kept for the trial; dropped when the finger is found blocked.
+
 **Blocked.** A finger whose θ stays short of its target by more than ``block_tol_deg`` for
 ``block_time_s`` while θ moves less than ``block_motion_deg`` and its pressure is at its limit, or the
 correction is at its bound, or the model's angle (the pressure) rises without θ following, is *blocked*:
@@ -92,6 +97,18 @@ class AngleSettings:
     target_uncertainty_s: float = 0.35
     pose_hold_s: float = 0.3
     pose_fault_s: float = 1.5
+    #: the finger's pressure ratio (the pressure it takes for an angle against its law's) is learnt from
+    #: poses at rest at this angle or more (deg): below, the ratio rests on too little bend
+    ratio_min_deg: float = 5.0
+    #: each estimate weighs |θ| / ratio_ref_deg (one at a small angle rests on little bend) and the older
+    #: ones fade by ratio_memory per estimate; its bounds
+    ratio_ref_deg: float = 30.0
+    ratio_memory: float = 0.95
+    ratio_bounds: tuple[float, float] = (0.5, 2.0)
+    #: estimates before a new target is fed forward through the ratio, and the least change of target
+    #: that is (deg; a ramp's cycle-by-cycle change is not: the outer loop follows it)
+    ratio_poses: int = 3
+    seed_step_deg: float = 1.0
     #: assumed before the first poses measure them (s): a 30 fps camera and a typical latency
     default_period_s: float = 1 / 30
     default_latency_s: float = 0.05
@@ -166,6 +183,14 @@ class FingerLoop:
         self._stall: tuple[int, float, float] | None = None  # (since ns, θ then, model then)
         self.theta: float = math.nan  # the newest pose's θ
         self.theta_f: float = math.nan  # the poses' θ, smoothed (for the blocked check: noise is not motion)
+        self._centre = math.nan  # the law's centre line at the smoothed pressure (deg)
+        self.forget()
+
+    def forget(self) -> None:
+        """The pressure ratio learnt so far is dropped (a new trial starts from the identified law)."""
+        self.ratio = 1.0  # the pressure the finger takes for an angle / its law's pressure for it
+        self.ratio_poses = 0  # the estimates it rests on
+        self._ratio_weight = 0.0
 
     # -- targets -------------------------------------------------------------------------------------
     def start(self, now_ns: int, kpa_now: float) -> None:
@@ -185,7 +210,10 @@ class FingerLoop:
         self._stall = None
 
     def set_target(self, now_ns: int, target: float) -> None:
-        if math.isfinite(self.target):
+        jump = not math.isfinite(self.target)  # control (re)starts
+        # what the model error at the old target holds beyond the ratio's share (none when control starts)
+        offset = 0.0 if jump else self.m_hat - self._ratio_error(self.target, self.branch)
+        if not jump:
             d = target - self.target
             if d > 1e-9:
                 self.branch = Branch.LOADING
@@ -195,7 +223,23 @@ class FingerLoop:
                 self._target_since_ns = now_ns
                 self.blocked = False
                 self._stall = None
+            jump = abs(d) >= self.s.seed_step_deg
         self.target = target
+        if jump and self.ratio_poses >= self.s.ratio_poses:
+            # the model error at the new target: the ratio's share there, and what the old one held beyond it
+            # (so that a law right but for an offset keeps the offset it has learnt)
+            self.m_hat = self._ratio_error(target, self.branch) + offset
+            self._bound()
+
+    def _ratio_error(self, target: float, branch: Branch) -> float:
+        """The model error the learnt pressure ratio predicts at ``target`` on ``branch``: less the law's
+        angle at the pressure the finger takes for it (the ratio times the law's; deg). A new target is
+        fed forward through it, as the finger bends and not as its law says: a worn finger's whole error
+        would otherwise wait for the outer loop, which learns only once the target has stood still for
+        longer than a frame can be late."""
+        lo, hi = max(self.p_min, self.law.range_kpa[0]), min(self.p_max, self.law.range_kpa[1])
+        p = min(max(self.ratio * self.law.pressure_kpa(target, branch), lo), hi)
+        return target - self.law.theta_deg(p, branch)
 
     # -- the model on the measured pressure ---------------------------------------------------------
     def observe_pressure(self, now_ns: int, kpa: float, dt: float) -> None:
@@ -206,6 +250,7 @@ class FingerLoop:
         self._kpa_f += (kpa - self._kpa_f) * (1.0 - math.exp(-dt / self.s.pressure_smooth_s))
         kpa = self._kpa_f
         centre = (self.law.theta_deg(kpa, Branch.LOADING) + self.law.theta_deg(kpa, Branch.UNLOADING)) / 2
+        self._centre = centre
         if self._play is None:
             self._play = self._model = centre  # where in the play it starts is unknown: its middle
         self._play = min(max(self._play, centre - self.half), centre + self.half)
@@ -247,24 +292,21 @@ class FingerLoop:
         e = self.target - theta
         pushing = (e > 0 and self.at_limit > 0) or (e < 0 and self.at_limit < 0)
         model = self.model_at(capture_ns)
-        earlier = self.model_at(capture_ns - int(self.s.stamp_uncertainty_s * 1e9))
-        # a frame is stamped on arrival, after its exposure by an unknown time: learn the model's error
-        # only where the model stood still over that time (in a transient, the stamp's error would read
-        # as a model error and overshoot)
-        still = abs(model - earlier) < self.s.learn_rest_deg
-        # and only where the target stood still over the longer time a loaded host may take to deliver a
-        # frame, and the plant's response to it (the pressure loop, the bending lag): a pose exposed
-        # before a step or in the rise after it must not read as the model's error after it (the model's
-        # own stillness is not asked for that long: each correction of m̂ moves it)
-        window_s = self.s.target_uncertainty_s + self.s.settle_s + self.law.lag_s
-        before = self.target_at(capture_ns - int(window_s * 1e9))
-        still = still and abs(self.target - before) < self.s.learn_rest_deg  # False when NaN
+        still, moved = self._still(capture_ns, model)
         if not pushing and math.isfinite(model) and still:
             tau = self.s.outer_periods * (timing.latency_s + timing.period_s)
             g = min(1.0, timing.period_s / tau)
             self.m_hat += g * ((theta - model) - self.m_hat)
-        settled = capture_ns >= self._last_correction_ns + int(self.s.settle_s * 1e9)
         steady = capture_ns >= self._target_since_ns + int((self.s.settle_s + self.law.lag_s) * 1e9)
+        if steady and still and not pushing:
+            self._residual(theta, model, capture_ns, timing)
+            if moved < self.s.learnt_deg:
+                self._learn_ratio(theta, model)
+        self._bound()
+
+    def _residual(self, theta: float, model: float, capture_ns: int, timing: _Timing) -> None:
+        """The slow integral's correction from a pose at rest after the target's settling time."""
+        settled = capture_ns >= self._last_correction_ns + int(self.s.settle_s * 1e9)
         # the residual only once the plant has come to rest near the target (the model error m̂ does the
         # transient; an integral of a transient's error is what overshoots)
         # and only once the model error is learnt: what is left is the pressure loop's (m̂ does the rest)
@@ -272,10 +314,45 @@ class FingerLoop:
         e_f = self.target - self.theta_f  # the poses smoothed: one pose's noise is not an error to correct
         wanted = self.s.residual_deadband_deg < abs(e_f) < self.s.residual_window_deg
         wanted = wanted and abs(theta - self.theta_f) < self.s.learnt_deg  # the smoothing caught up
-        if settled and steady and still and learnt and wanted and not pushing:
+        if settled and learnt and wanted:
             self.integral += self.s.residual_gain * e_f
             self._last_correction_ns = capture_ns + int(timing.latency_s * 1e9)
-        self._bound()
+
+    def _still(self, capture_ns: int, model: float) -> tuple[bool, float]:
+        """Whether the model error may be learnt from a pose captured at ``capture_ns`` (the model's angle
+        ``model`` then), and how far the model moved over the stamp's uncertainty before it (deg)."""
+        earlier = self.model_at(capture_ns - int(self.s.stamp_uncertainty_s * 1e9))
+        # a frame is stamped on arrival, after its exposure by an unknown time: learn the model's error
+        # only where the model stood still over that time (in a transient, the stamp's error would read
+        # as a model error and overshoot)
+        moved = abs(model - earlier)
+        # and only where the target stood still over the longer time a loaded host may take to deliver a
+        # frame, and the plant's response to it (the pressure loop, the bending lag): a pose exposed
+        # before a step or in the rise after it must not read as the model's error after it (the model's
+        # own stillness is not asked for that long: each correction of m̂ moves it)
+        window_s = self.s.target_uncertainty_s + self.s.settle_s + self.law.lag_s
+        before = self.target_at(capture_ns - int(window_s * 1e9))
+        still = moved < self.s.learn_rest_deg and abs(self.target - before) < self.s.learn_rest_deg
+        return still, moved  # not still when either is NaN
+
+    def _learn_ratio(self, theta: float, model: float) -> None:
+        """One estimate of the pressure ratio from a pose ``theta`` at rest and the model's angle ``model`` at
+        its capture: the law's pressure for the model's angle (what the finger had then,
+        lag included) over the law's pressure for the angle seen, on the branch the finger is on. Only
+        where the model sits on that branch (not inside the play) and both pressures are well inside the
+        law's range (its inverse saturates at the ends)."""
+        edge = self._centre - self.half if self.branch is Branch.LOADING else self._centre + self.half
+        if self._play is None or abs(self._play - edge) > 0.05 or abs(theta) < self.s.ratio_min_deg:
+            return
+        lo, hi = self.law.range_kpa
+        had, law_p = self.law.pressure_kpa(model, self.branch), self.law.pressure_kpa(theta, self.branch)
+        if had * law_p <= 0.0 or not (lo < had < hi and lo < law_p < hi):
+            return
+        r = min(max(had / law_p, self.s.ratio_bounds[0]), self.s.ratio_bounds[1])
+        w = abs(theta) / self.s.ratio_ref_deg
+        self._ratio_weight = self.s.ratio_memory * self._ratio_weight + w
+        self.ratio += w / self._ratio_weight * (r - self.ratio)  # a weighted mean that forgets slowly
+        self.ratio_poses += 1
 
     def _bound(self) -> None:
         c = self.integral - self.m_hat
@@ -334,6 +411,7 @@ class FingerLoop:
         if not (self.at_limit * e > 0 or self.at_bound() or rising):
             return None
         self.blocked = True
+        self.forget()  # what the poses taught while the object held the finger was the object's, not its
         why = (
             f"{self.kpa:.0f} kPa at its limit"
             if self.at_limit * e > 0
@@ -395,6 +473,7 @@ class AngleController:
         self.active[:] = False
         for loop in self.loops:
             loop.target = math.nan
+            loop.forget()
 
     def update(
         self,

@@ -105,6 +105,22 @@ def test_outer_loop_removes_a_gain_error_the_feed_forward_leaves():
     assert closed.trip is None and not closed.notes
 
 
+@pytest.mark.parametrize("restart", [False, True], ids=["next-step", "after-control-stopped"])
+def test_a_worn_finger_s_pressure_ratio_carries_to_its_next_target(restart):
+    # a slow camera (12 fps, 150 ms late): the outer loop alone takes seconds to learn a 20 % gain error
+    # at each new target; the ratio learnt at 30° feeds the 60° step forward as the finger bends
+    c = controller()
+    loop = Loop(c, replace(NOMINAL, wear=0.2), period_s=0.08, latency_s=0.15)
+    loop.run(3.0, {"F2": 30.0})
+    assert c.loops[1].ratio == pytest.approx(1 / 0.8, rel=0.02)
+    if restart:
+        loop.run(1.0, {})  # no angle control for a while: the model error is dropped, the ratio kept
+    th = loop.run(1.0, {"F2": 60.0})
+    assert np.abs(th[40:, 1] - 60.0).max() < 1.0  # from 0.4 s after the step (3.2° / 10.4° without)
+    c.reset()  # a new trial starts from the identified law
+    assert c.loops[1].ratio == 1.0 and c.loops[1].ratio_poses == 0
+
+
 def test_a_falling_target_switches_to_the_unloading_branch_and_holds_it():
     c = controller()
     loop = Loop(c)
@@ -144,6 +160,7 @@ def test_a_finger_held_by_an_object_is_blocked_where_it_stopped():
     assert kpa <= nominal_laws()["F4"].pressure_kpa(45.0 + 15.0, Branch.LOADING) + 1e-6  # bounded correction
     loop.run(0.5, {"F4": 45.0})
     assert c.loops[3].kpa == kpa  # held where it was found blocked
+    assert c.loops[3].ratio_poses == 0  # what the object taught is not the finger's pressure ratio
 
 
 def test_no_pose_holds_the_pressure_then_trips():
