@@ -796,6 +796,91 @@ def edge_kernel(
     return out
 
 
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _pinhole_px(x, y, z, k, dist):
+    """One camera-frame point (mm) to pixels through ``k`` (3, 3; its focal lengths and principal point, no
+    skew) and OpenCV's distortion (k1 k2 p1 p2 k3): ``cv2.projectPoints``'s model written out (NaN at or
+    behind the camera)."""
+    if z <= 0.0:
+        return math.nan, math.nan
+    a, b = x / z, y / z
+    r2 = a * a + b * b
+    radial = 1.0 + r2 * (dist[0] + r2 * (dist[1] + r2 * dist[4]))
+    xd = a * radial + 2.0 * dist[2] * a * b + dist[3] * (r2 + 2.0 * a * a)
+    yd = b * radial + dist[2] * (r2 + 2.0 * b * b) + 2.0 * dist[3] * a * b
+    return k[0, 0] * xd + k[0, 2], k[1, 1] * yd + k[1, 2]
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def outline_kernel(points, radius, rot, trans, k, dist, center, cos_a, sin_a, offset, shape, rho):
+    """The pinhole outlines of balls (:func:`vision.outline.outline_shapes`, whose algorithm this is, step
+    by step): ``points`` (N, 3) hand mm, ``radius`` (N,) mm, the view's ``rot`` (3, 3) and ``trans`` (3,)
+    hand → camera, ``k`` (3, 3), ``dist`` (5,), camera ``center`` (3,) in the hand frame; ``cos_a``,
+    ``sin_a`` (M,) the tangent circle's sample angles. Writes ``offset`` (N, 2) px, ``shape`` (N, 2, 2) and
+    ``rho`` (N,) px (NaN and the identity where a ball has no outline)."""
+    m = len(cos_a)
+    for i in range(len(points)):
+        px, py, pz = points[i, 0], points[i, 1], points[i, 2]
+        lx, ly, lz = px - center[0], py - center[1], pz - center[2]
+        d2 = lx * lx + ly * ly + lz * lz
+        r = radius[i]
+        kk = r * r / d2
+        cx, cy, cz = center[0] + lx * (1.0 - kk), center[1] + ly * (1.0 - kk), center[2] + lz * (1.0 - kk)
+        ring_r = r * math.sqrt(max(1.0 - kk, 0.0))
+        dn = math.sqrt(d2)
+        ax, ay, az = lx / dn, ly / dn, lz / dn
+        # e1 = axis × helper, helper the x axis unless the axis is near it (then y)
+        if abs(ax) < 0.9:
+            e1x, e1y, e1z = 0.0, az, -ay
+        else:
+            e1x, e1y, e1z = -az, 0.0, ax
+        n1 = math.sqrt(e1x * e1x + e1y * e1y + e1z * e1z)
+        e1x, e1y, e1z = e1x / n1, e1y / n1, e1z / n1
+        e2x, e2y, e2z = ay * e1z - az * e1y, az * e1x - ax * e1z, ax * e1y - ay * e1x
+        su = sv = suu = suv = svv = 0.0
+        for j in range(m):
+            qx = cx + ring_r * (cos_a[j] * e1x + sin_a[j] * e2x)
+            qy = cy + ring_r * (cos_a[j] * e1y + sin_a[j] * e2y)
+            qz = cz + ring_r * (cos_a[j] * e1z + sin_a[j] * e2z)
+            u, v = _pinhole_px(
+                rot[0, 0] * qx + rot[0, 1] * qy + rot[0, 2] * qz + trans[0],
+                rot[1, 0] * qx + rot[1, 1] * qy + rot[1, 2] * qz + trans[1],
+                rot[2, 0] * qx + rot[2, 1] * qy + rot[2, 2] * qz + trans[2],
+                k,
+                dist,
+            )
+            su += u
+            sv += v
+            suu += u * u
+            suv += u * v
+            svv += v * v
+        mu, mv = su / m, sv / m
+        # S = 2 · covariance of the projected ring (the outline's A Aᵀ), its map ρ S^(−½) written out
+        sxx = 2.0 * (suu / m - mu * mu)
+        sxy = 2.0 * (suv / m - mu * mv)
+        syy = 2.0 * (svv / m - mv * mv)
+        root = math.sqrt(max(sxx * syy - sxy * sxy, 1e-12))
+        t = math.sqrt(sxx + syy + 2.0 * root)
+        rr = math.sqrt(root)
+        det = (sxx + root) * (syy + root) - sxy * sxy
+        g = rr * t / det
+        s00, s01, s11 = g * (syy + root), -g * sxy, g * (sxx + root)
+        u0, v0 = _pinhole_px(
+            rot[0, 0] * px + rot[0, 1] * py + rot[0, 2] * pz + trans[0],
+            rot[1, 0] * px + rot[1, 1] * py + rot[1, 2] * pz + trans[1],
+            rot[2, 0] * px + rot[2, 1] * py + rot[2, 2] * pz + trans[2],
+            k,
+            dist,
+        )
+        offset[i, 0], offset[i, 1] = mu - u0, mv - v0
+        if math.isfinite(rr) and math.isfinite(s00) and math.isfinite(s01) and math.isfinite(s11):
+            shape[i, 0, 0], shape[i, 0, 1], shape[i, 1, 0], shape[i, 1, 1] = s00, s01, s01, s11
+            rho[i] = rr
+        else:
+            shape[i, 0, 0], shape[i, 0, 1], shape[i, 1, 0], shape[i, 1, 1] = 1.0, 0.0, 0.0, 1.0
+            rho[i] = math.nan
+
+
 def warm_up() -> None:
     """Compile (or load from the cache) every kernel now, on a tiny input, instead of on the first frame."""
     body = np.zeros((64, 64), np.bool_)
@@ -825,6 +910,12 @@ def warm_up() -> None:
     fixed.setflags(write=False)
     for image in (frame, frame[2:14, ::-1], fixed, fixed[2:14, ::-1]):
         edge_kernel(image, np.array([[6.0, 3.0]]), 6.0, 6.0, -2.0, 0.5, 11, 2, 40.0, 1.5)
+    ring = np.linspace(0.0, _TWO_PI, 4, endpoint=False)
+    outline_kernel(
+        np.array([[0.0, 0.0, 100.0]]), np.array([8.0]), np.eye(3), np.zeros(3), np.eye(3) * 500.0,
+        np.zeros(5), np.zeros(3), np.cos(ring), np.sin(ring), np.empty((1, 2)), np.empty((1, 2, 2)),
+        np.empty(1),
+    )  # fmt: skip
     first, weights = np.array([[0, 2]], np.intp), np.full((1, 2, 2), 0.5, np.float32)
     area_batch_kernel(
         np.zeros((4, 4, 3), np.uint8),

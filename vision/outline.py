@@ -13,10 +13,12 @@ from __future__ import annotations
 import numpy as np
 
 from vision.calib import View
+from vision.kernels import outline_kernel
 
 #: points of the tangent circle projected to measure a ball's outline
 OUTLINE_POINTS = 4
 _RING = np.linspace(0.0, 2.0 * np.pi, OUTLINE_POINTS, endpoint=False)
+_COS, _SIN = np.cos(_RING), np.sin(_RING)
 
 
 def projected_outline(
@@ -49,42 +51,15 @@ def outline_shapes(
     n = len(p)
     if view.model != "pinhole":
         return np.zeros((n, 2)), np.broadcast_to(np.eye(2), (n, 2, 2)).copy(), r / view.mm_per_px_at(p)
-    los = p - view.center
-    d2 = np.einsum("ij,ij->i", los, los)
-    k = r * r / d2
-    ring_c = view.center + los * (1.0 - k)[:, None]
-    ring_r = r * np.sqrt(np.maximum(1.0 - k, 0.0))
-    axis = los / np.sqrt(d2)[:, None]
-    helper = np.where((np.abs(axis[:, 0]) < 0.9)[:, None], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0])
-    e1 = np.cross(axis, helper)
-    e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
-    e2 = np.cross(axis, e1)
-    ring = ring_c[:, None] + ring_r[:, None, None] * (
-        np.cos(_RING)[None, :, None] * e1[:, None] + np.sin(_RING)[None, :, None] * e2[:, None]
-    )  # (N, M, 3)
-    uv = view.project(np.concatenate([ring.reshape(-1, 3), p]))
-    outline, at = uv[: n * len(_RING)].reshape(n, len(_RING), 2), uv[n * len(_RING) :]
-    mid = outline.mean(axis=1)
-    q = outline - mid[:, None]
-    # S = 2 · covariance = the outline's A Aᵀ (semi-axes a, b its eigenvalues' roots), written out for
-    # 2 × 2: ρ = √(a b) = det(S)^¼, and the map ρ S^(−½) with √S = (S + √det(S) I) / √(tr S + 2 √det(S))
-    sxx = 2.0 * (q[..., 0] ** 2).mean(axis=1)
-    sxy = 2.0 * (q[..., 0] * q[..., 1]).mean(axis=1)
-    syy = 2.0 * (q[..., 1] ** 2).mean(axis=1)
-    root = np.sqrt(np.maximum(sxx * syy - sxy * sxy, 1e-12))
-    t = np.sqrt(sxx + syy + 2.0 * root)
-    rho = np.sqrt(root)
-    # (S + root I)⁻¹ = [[syy + root, −sxy], [−sxy, sxx + root]] / det(S + root I)
-    det = (sxx + root) * (syy + root) - sxy * sxy
-    g = rho * t / det
-    shape = np.empty((n, 2, 2))
-    shape[:, 0, 0] = g * (syy + root)
-    shape[:, 0, 1] = shape[:, 1, 0] = -g * sxy
-    shape[:, 1, 1] = g * (sxx + root)
-    bad = ~np.isfinite(rho) | ~np.isfinite(shape).all(axis=(1, 2))
-    shape[bad] = np.eye(2)
-    rho[bad] = np.nan
-    return mid - at, shape, rho
+    k, dist = view.intrinsics
+    offset, shape, rho = np.empty((n, 2)), np.empty((n, 2, 2)), np.empty(n)
+    # compiled (vision.kernels): a frame asks for a few balls' outlines per view, a dozen times, and numpy's
+    # per-call overhead was a millisecond a call
+    outline_kernel(
+        np.ascontiguousarray(p), np.ascontiguousarray(r), view.rotation, view.translation, k, dist,
+        view.center, _COS, _SIN, offset, shape, rho,
+    )  # fmt: skip
+    return offset, shape, rho
 
 
 __all__ = ["OUTLINE_POINTS", "outline_shapes", "projected_outline"]

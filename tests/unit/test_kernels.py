@@ -193,3 +193,55 @@ def test_the_median_of_the_view_count_loop_is_numpys() -> None:
             vals[rng.integers(n)] = vals[0]  # ties too
             med, lo, hi = _median_min_max(vals)
             assert (med, lo, hi) == (np.median(vals), vals.min(), vals.max())
+
+
+def _outlines_by_numpy(view, p, r):
+    """The pinhole outlines as vision.outline computed them before its kernel: cv2.projectPoints of the
+    tangent circle's points and numpy for the rest (the reference)."""
+    n, ring_a = len(p), np.linspace(0.0, 2.0 * np.pi, 4, endpoint=False)
+    los = p - view.center
+    d2 = np.einsum("ij,ij->i", los, los)
+    k = r * r / d2
+    ring_c = view.center + los * (1.0 - k)[:, None]
+    ring_r = r * np.sqrt(np.maximum(1.0 - k, 0.0))
+    axis = los / np.sqrt(d2)[:, None]
+    helper = np.where((np.abs(axis[:, 0]) < 0.9)[:, None], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0])
+    e1 = np.cross(axis, helper)
+    e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
+    e2 = np.cross(axis, e1)
+    ring = ring_c[:, None] + ring_r[:, None, None] * (
+        np.cos(ring_a)[None, :, None] * e1[:, None] + np.sin(ring_a)[None, :, None] * e2[:, None]
+    )
+    uv = view.project(np.concatenate([ring.reshape(-1, 3), p]))
+    outline, at = uv[: n * 4].reshape(n, 4, 2), uv[n * 4 :]
+    q = outline - outline.mean(axis=1)[:, None]
+    sxx, sxy, syy = (
+        2.0 * (a * b).mean(axis=1)
+        for a, b in ((q[..., 0], q[..., 0]), (q[..., 0], q[..., 1]), (q[..., 1], q[..., 1]))
+    )
+    root = np.sqrt(np.maximum(sxx * syy - sxy * sxy, 1e-12))
+    t, rho = np.sqrt(sxx + syy + 2.0 * root), np.sqrt(root)
+    g = rho * t / ((sxx + root) * (syy + root) - sxy * sxy)
+    shape = np.stack(
+        [np.stack([g * (syy + root), -g * sxy], 1), np.stack([-g * sxy, g * (sxx + root)], 1)], 1
+    )
+    return outline.mean(axis=1) - at, shape, rho
+
+
+def test_the_outline_kernel_is_the_projected_tangent_circle_of_every_view():
+    from vision.calib import load_calib, pinhole_calib_path
+    from vision.outline import outline_shapes
+
+    calib = load_calib(pinhole_calib_path())
+    rng = np.random.default_rng(5)
+    # points over the hand's workspace and beyond it, to the frame's distorted edges
+    p = rng.uniform([-120.0, -120.0, -20.0], [120.0, 120.0, 200.0], (400, 3))
+    r = rng.uniform(3.0, 12.0, 400)
+    for view in calib.views.values():
+        off, shape, rho = outline_shapes(view, p, r)
+        ref = _outlines_by_numpy(view, p, r)
+        seen = np.isfinite(ref[2])
+        assert seen.sum() > 300
+        np.testing.assert_allclose(off[seen], ref[0][seen], atol=1e-7)
+        np.testing.assert_allclose(shape[seen], ref[1][seen], atol=1e-9)
+        np.testing.assert_allclose(rho[seen], ref[2][seen], rtol=1e-10)
