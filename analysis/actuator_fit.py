@@ -51,11 +51,13 @@ def channel_sweep(run: RunData, channel: str) -> ChannelSweep:
         t, p = s["time_s"], s[f"{channel}_pressure_kpa"]
     else:
         t, p = run.time_s, run.pressure_kpa[channel]
-    partners = tuple((_angle(run, c), run.pressure_kpa[c]) for c in partner_channels(channel))
-    return ChannelSweep(channel, t, p, run.time_s, _angle(run, channel), partners)
+    partners = tuple((fitted_angle(run, c), run.pressure_kpa[c]) for c in partner_channels(channel))
+    return ChannelSweep(channel, t, p, run.time_s, fitted_angle(run, channel), partners)
 
 
-def _angle(run: RunData, channel: str) -> np.ndarray:
+def fitted_angle(run: RunData, channel: str) -> np.ndarray:
+    """The angle (frames,) degrees a channel's law is fitted to: a finger's θ, NaN in frames where fewer
+    views than the fit asks saw its tip (actuation.identify.seen_enough), a palm actuator's φ."""
     if channel in FINGERS:
         return seen_enough(run.theta_deg[channel], run.views.get(channel))
     return np.asarray(run.phi_deg[channel], float)

@@ -129,31 +129,31 @@ def plot_loops(result: AnalysisResult, path: Path) -> Path:
 
 def _law_panel(ax, result: AnalysisResult, c: str) -> None:
     """One channel: the measured frames by branch, the identified law's two static branches and its angle
-    along the run (curve, play and lag), or the reason it has none. The frames' angles are as the law was
-    fitted to them: less the error the reconstruction shares with the channel's resting partners
-    (actuation.identify), so that their scatter about the law is the residual."""
+    along the run (curve, play and lag), or the reason it has none. The frames' angles are those the law
+    was fitted to (analysis.actuator_fit.fitted_angle: no frame with too few views), less the error the
+    reconstruction shares with the channel's resting partners (actuation.identify), so that their scatter
+    about the law is the residual; the frames the fit left out (outliers) are crosses."""
     from actuation import Branch  # the law's branches
+    from analysis.actuator_fit import fitted_angle
 
     loop = result.loops[c]
     laws = result.law_fits
     fit = laws.fits.get(c) if laws is not None else None
-    p, a = result.run.pressure_kpa[c], (result.run.theta_deg[c] if c in FINGERS else result.run.phi_deg[c])
+    p, a = result.run.pressure_kpa[c], fitted_angle(result.run, c)
+    kept = np.ones(a.shape, bool)
     if fit is not None and fit.shared_deg.shape == a.shape:
         a = a - fit.shared_deg
-    ax.plot(
-        p[loop.loading_mask], a[loop.loading_mask], ".", ms=3, color="tab:red", alpha=0.6, label="loading"
-    )
-    ax.plot(
-        p[loop.unloading_mask],
-        a[loop.unloading_mask],
-        ".",
-        ms=3,
-        color="tab:blue",
-        alpha=0.6,
-        label="unloading",
-    )
-    hold = ~(loop.loading_mask | loop.unloading_mask)
+        kept = fit.used
+    for mask, colour, label in (
+        (loop.loading_mask, "tab:red", "loading"),
+        (loop.unloading_mask, "tab:blue", "unloading"),
+    ):
+        ax.plot(p[mask & kept], a[mask & kept], ".", ms=3, color=colour, alpha=0.6, label=label)
+    hold = ~(loop.loading_mask | loop.unloading_mask) & kept
     ax.plot(p[hold], a[hold], ".", ms=2, color="0.7", label="hold")
+    out = ~kept & np.isfinite(a) & np.isfinite(p)
+    if out.any():
+        ax.plot(p[out], a[out], "x", ms=3, color="0.4", label="left out of the fit")
     if fit is None:
         note = laws.notes.get(c, "not fitted") if laws is not None else "not fitted"
         ax.set_title(f"{c} {FINGER_LABELS[c]}: no law", fontsize=8)
@@ -184,7 +184,7 @@ def plot_laws(result: AnalysisResult, path: Path) -> Path:
     fig.suptitle(
         "Identified pressure → angle laws (lines: the law's loading and unloading branches) over the measured "
         "frames\n(dots: reconstructed angle, less the error shared with the resting partners, against the "
-        "measured pressure; red loading, blue unloading)"
+        "measured pressure; red loading, blue unloading; crosses: frames the fit left out)"
     )
     fig.tight_layout()
     return _save(fig, path)
