@@ -98,8 +98,9 @@ class AngleSettings:
     pose_hold_s: float = 0.3
     pose_fault_s: float = 1.5
     #: the finger's pressure ratio (the pressure it takes for an angle against its law's) is learnt from
-    #: poses at rest at this angle or more (deg): below, the ratio rests on too little bend
-    ratio_min_deg: float = 5.0
+    #: poses at rest at this angle or more (deg): below, the reconstruction's own error (half a degree at
+    #: 10° is 5 % of the ratio) would be carried, four times over, to a 40° step
+    ratio_min_deg: float = 15.0
     #: each estimate weighs |θ| / ratio_ref_deg (one at a small angle rests on little bend) and the older
     #: ones fade by ratio_memory per estimate; its bounds
     ratio_ref_deg: float = 30.0
