@@ -28,6 +28,7 @@ import numpy as np
 from vision.ball_edge import edge_points
 from vision.calib import Calibration, View
 from vision.detect import Detections, TipDetection, fit_disks, median_offset
+from vision.kernels import arc_fit_kernel
 from vision.outline import outline_shapes
 from vision.transmit import Tip3D
 
@@ -90,19 +91,25 @@ def _arc_fit(
     all weighed alike (Gauss–Newton, ``iters`` steps). What hides part of a ball cuts its outline inside
     the circle: near the ends of the visible arc the cut runs within a pixel or so of the circle, where
     the robust fit's weights (1.5 px) still count it, and those points, all inside, push the centre toward
-    the arc (0.18 px median on the simulated rig's caps). Only the arc lies on the circle to a pixel."""
-    c = np.asarray(centre, float).copy()
-    for _ in range(iters):
+    the arc (0.18 px median on the simulated rig's caps). Only the arc lies on the circle to a pixel.
+
+    The steps are compiled (:func:`vision.kernels.arc_fit_kernel`: a ball's 20-odd fits a frame paid
+    numpy's per-call overhead, 0.3 ms each); an arc too short to fix both directions is finished here
+    with lstsq's least-norm steps."""
+    cx, cy, left = arc_fit_kernel(
+        np.ascontiguousarray(points, dtype=float), float(centre[0]), float(centre[1]), radius, band, iters
+    )
+    c = np.array([cx, cy])
+    for _ in range(left):
         d = points - c
         dist = np.hypot(d[:, 0], d[:, 1])
         near = np.abs(dist - radius) < band
         if near.sum() < 8:
-            return c
+            break
         u = d[near] / np.maximum(dist[near], 1e-9)[:, None]
         res = dist[near] - radius
-        # d(dist)/d(c) = −u: the Gauss–Newton step δ of Σ (dist − r)² solves −u δ = −res, here by its 2×2
-        # normal equations (uᵀu δ = uᵀres, closed form: a ball's 20-odd fits a frame pay lstsq's overhead
-        # otherwise); an arc too short to fix both directions keeps lstsq's least-norm step
+        # d(dist)/d(c) = −u: the Gauss–Newton step δ of Σ (dist − r)² solves −u δ = −res, by its 2×2
+        # normal equations where they fix both directions (the kernel's), else lstsq's least-norm step
         a, b, e = u[:, 0] @ u[:, 0], u[:, 0] @ u[:, 1], u[:, 1] @ u[:, 1]
         f, g = u[:, 0] @ res, u[:, 1] @ res
         det = a * e - b * b

@@ -881,6 +881,41 @@ def outline_kernel(points, radius, rot, trans, k, dist, center, cos_a, sin_a, of
             rho[i] = math.nan
 
 
+@njit(cache=True, nogil=True, error_model="numpy")
+def arc_fit_kernel(points, cx, cy, radius, band, iters):
+    """The Gauss–Newton steps of :func:`vision.ball_refit._arc_fit` (whose algorithm this is): a
+    fixed-``radius`` circle's centre (``cx``, ``cy``) px refitted to the outline points (N, 2) within
+    ``band`` px of it, ``iters`` steps at most. Returns the centre and the steps left when an arc too short
+    to fix both directions stopped it (0: done; the caller takes those by least squares)."""
+    for it in range(iters):
+        n = 0
+        a = b = e = f = g = 0.0
+        for i in range(len(points)):
+            dx, dy = points[i, 0] - cx, points[i, 1] - cy
+            dist = math.hypot(dx, dy)
+            res = dist - radius
+            if abs(res) < band:
+                d = max(dist, 1e-9)
+                ux, uy = dx / d, dy / d
+                n += 1
+                a += ux * ux
+                b += ux * uy
+                e += uy * uy
+                f += ux * res
+                g += uy * res
+        if n < 8:
+            return cx, cy, 0
+        det = a * e - b * b
+        if det <= 1e-9 * (a + e) ** 2:
+            return cx, cy, iters - it
+        sx, sy = (e * f - b * g) / det, (a * g - b * f) / det
+        cx += sx
+        cy += sy
+        if math.hypot(sx, sy) < 1e-3:
+            break
+    return cx, cy, 0
+
+
 def warm_up() -> None:
     """Compile (or load from the cache) every kernel now, on a tiny input, instead of on the first frame."""
     body = np.zeros((64, 64), np.bool_)
@@ -910,6 +945,7 @@ def warm_up() -> None:
     fixed.setflags(write=False)
     for image in (frame, frame[2:14, ::-1], fixed, fixed[2:14, ::-1]):
         edge_kernel(image, np.array([[6.0, 3.0]]), 6.0, 6.0, -2.0, 0.5, 11, 2, 40.0, 1.5)
+    arc_fit_kernel(pts, 10.2, 9.9, 5.0, 0.8, 3)
     ring = np.linspace(0.0, _TWO_PI, 4, endpoint=False)
     outline_kernel(
         np.array([[0.0, 0.0, 100.0]]), np.array([8.0]), np.eye(3), np.zeros(3), np.eye(3) * 500.0,

@@ -245,3 +245,43 @@ def test_the_outline_kernel_is_the_projected_tangent_circle_of_every_view():
         np.testing.assert_allclose(off[seen], ref[0][seen], atol=1e-7)
         np.testing.assert_allclose(shape[seen], ref[1][seen], atol=1e-9)
         np.testing.assert_allclose(rho[seen], ref[2][seen], rtol=1e-10)
+
+
+def _arc_fit_by_numpy(points, centre, radius, band, iters=3):
+    """vision.ball_refit._arc_fit as numpy computed it before its kernel (the reference)."""
+    c = np.asarray(centre, float).copy()
+    for _ in range(iters):
+        d = points - c
+        dist = np.hypot(d[:, 0], d[:, 1])
+        near = np.abs(dist - radius) < band
+        if near.sum() < 8:
+            return c
+        u = d[near] / np.maximum(dist[near], 1e-9)[:, None]
+        res = dist[near] - radius
+        a, b, e = u[:, 0] @ u[:, 0], u[:, 0] @ u[:, 1], u[:, 1] @ u[:, 1]
+        f, g = u[:, 0] @ res, u[:, 1] @ res
+        det = a * e - b * b
+        if det > 1e-9 * (a + e) ** 2:
+            step = np.array([(e * f - b * g) / det, (a * g - b * f) / det])
+        else:
+            step = np.linalg.lstsq(u, res, rcond=None)[0]
+        c += step
+        if np.hypot(*step) < 1e-3:
+            break
+    return c
+
+
+@pytest.mark.parametrize("span", [2.0 * math.pi, 2.5, 0.8, 1e-3])
+def test_the_arc_fit_kernel_takes_the_numpy_steps(span):
+    from vision.ball_refit import _arc_fit
+
+    rng = np.random.default_rng(7)
+    for _ in range(50):
+        centre, r = rng.uniform(20.0, 80.0, 2), rng.uniform(4.0, 20.0)
+        a = rng.uniform(0.0, 2.0 * math.pi) + np.linspace(0.0, span, 40)
+        pts = centre + (r + rng.normal(0.0, 0.3, 40))[:, None] * np.stack([np.cos(a), np.sin(a)], axis=1)
+        start = centre + rng.normal(0.0, 0.4, 2)
+        # the shortest arc is a point, fixing one direction only: the least-norm steps
+        np.testing.assert_allclose(
+            _arc_fit(pts, start, r, 0.8), _arc_fit_by_numpy(pts, start, r, 0.8), atol=1e-9
+        )
