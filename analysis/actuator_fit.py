@@ -52,7 +52,20 @@ def channel_sweep(run: RunData, channel: str) -> ChannelSweep:
     else:
         t, p = run.time_s, run.pressure_kpa[channel]
     partners = tuple((fitted_angle(run, c), run.pressure_kpa[c]) for c in partner_channels(channel))
-    return ChannelSweep(channel, t, p, run.time_s, fitted_angle(run, channel), partners)
+    return ChannelSweep(channel, t, p, frame_times(run), fitted_angle(run, channel), partners)
+
+
+def frame_times(run: RunData) -> np.ndarray:
+    """Each frame's time (N,) s for the fit: its exposure where the camera stamped it (frames.csv's
+    exposure_s), else its arrival less the stamped frames' median delay; the arrival (time_s) alone where
+    fewer than half the frames are stamped (another camera, an older run folder). Timed by arrival, a frame
+    is late by the rendering, coding and transport, by an amount that varies with the machine's load, and
+    the fit's one camera delay cannot take the variation out: in a sweep it reads as hysteresis."""
+    t, exp = run.time_s, run.exposure_s
+    if exp is None or np.isfinite(exp).sum() < 0.5 * max(1, np.isfinite(t).sum()):
+        return t
+    stamped = np.isfinite(exp) & np.isfinite(t)
+    return np.where(np.isfinite(exp), exp, t - float(np.median(t[stamped] - exp[stamped])))
 
 
 def fitted_angle(run: RunData, channel: str) -> np.ndarray:

@@ -74,6 +74,8 @@ class RunData:
     summary: dict[str, Any] = field(default_factory=dict)
     samples: dict[str, np.ndarray] | None = None
     views: dict[str, np.ndarray] = field(default_factory=dict)
+    #: (N,) s each frame's exposure on time_s's clock where the camera stamped it, NaN elsewhere
+    exposure_s: np.ndarray | None = None
 
     @property
     def n_frames(self) -> int:
@@ -235,9 +237,13 @@ def _even_time(path: Path, t: np.ndarray, full: np.ndarray) -> np.ndarray:
     return np.where(known, t, t[known][0])
 
 
+#: frames.csv columns a run folder may lack (written by an older softhand): read as empty
+OPTIONAL_COLUMNS = ("exposure_s",)
+
+
 def read_frames(path: Path) -> dict[str, Any]:
     """The raw columns of a ``frames.csv`` as arrays, rows sorted by frame and missing frames inserted."""
-    _, rows = _read_csv(path, frame_columns())
+    _, rows = _read_csv(path, [c for c in frame_columns() if c not in OPTIONAL_COLUMNS])
     if not rows:
         raise AnalysisError(f"{path}: has no frames; nothing to analyse")
     data = _parse_rows(path, rows)
@@ -335,6 +341,7 @@ def read_run(path: str | Path) -> RunData:
             for f in FINGERS
         },
         views={f: cols[f"{f}_views"] for f in FINGERS},
+        exposure_s=cols["exposure_s"],
         finger_ok=finger_ok,
         events=read_events(path / "events.csv"),
         summary=summary,

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import collections
 import dataclasses
+import math
 import threading
 import time
 from collections.abc import Callable
@@ -31,6 +32,9 @@ OVERWRITTEN = "dropped: overwritten in the camera's buffer before it was read"
 #: How long a frame that arrived after the latest control cycle waits for the next one before it is
 #: paired with the latest (s): longer than a late cycle on a busy machine, short beside a lost link.
 PAIR_WAIT_S = 0.2
+#: a camera's exposure stamp is used only this close before its frame's arrival (s): a larger gap, or a
+#: stamp after the arrival, is a camera on another clock than this machine's
+EXPOSURE_MAX_AGE_S = 5.0
 
 
 @dataclass
@@ -258,8 +262,18 @@ class OnlineReconstruction:
         self.history.wait_covered(arrival_ns, PAIR_WAIT_S)
         record.setpoints_kpa, record.pressures_kpa = self.history.at(arrival_ns)
         record.time_s = taken.time_s
+        record.exposure_s = self._exposure_s(taken.frame)
         if taken.code is not None:  # else read where the frame was decoded, if it was
             record.code = taken.code
+
+    def _exposure_s(self, frame: Frame) -> float:
+        """The frame's exposure (s since the trial's start) where the camera stamped it on this machine's
+        clock (hal.jpeg_stamp), else NaN: a stamp after the frame's arrival, or more than
+        EXPOSURE_MAX_AGE_S before it, is on some other clock and not used."""
+        exposure = frame.exposure_ns
+        if not exposure or not 0 <= frame.time_ns - exposure <= EXPOSURE_MAX_AGE_S * 1e9:
+            return math.nan
+        return (exposure - self._t0_ns) / 1e9
 
     def _code(self, image: np.ndarray | None) -> int | None:
         return frame_code_of(image, getattr(self.calib, "frame_code", None))

@@ -1,6 +1,7 @@
 """Camera sources, all through OpenCV: a device index, a video file, a folder of images, an HTTP/RTSP URL.
 
-Every frame is stamped with ``time.monotonic_ns()`` the moment it arrives (the controller's one clock).
+Every frame is stamped with ``time.monotonic_ns()`` the moment it arrives (the controller's one clock), and
+with its exposure where the camera wrote one into its JPEG on that clock (:mod:`hal.jpeg_stamp`).
 Live sources (a device, a URL) are read in a background thread that keeps only the newest frames, so a
 slow consumer sees the latest picture and a camera that hangs inside OpenCV never blocks the caller:
 :meth:`CameraSource.read` raises :class:`CameraStalled` when no frame arrives within its timeout (the
@@ -33,6 +34,7 @@ import cv2
 import numpy as np
 
 from hal.errors import HalError
+from hal.jpeg_stamp import jpeg_exposure_ns
 from hal.raw_stream import FOLDER as RAW_FOLDER
 from hal.raw_stream import INDEX as RAW_INDEX
 from hal.raw_stream import RawStream
@@ -82,6 +84,9 @@ class Frame:
     jpeg: bytes | None = None  # the encoded bytes as they arrived (Motion-JPEG streams), else None
     #: ``time.monotonic_ns()`` once ``image`` was decoded from ``jpeg`` (0: not decoded here)
     decoded_ns: int = 0
+    #: the exposure the camera wrote into ``jpeg`` (hal.jpeg_stamp; ``time.monotonic_ns()`` of this
+    #: machine), 0 when it wrote none
+    exposure_ns: int = 0
 
 
 class CameraSource:
@@ -312,7 +317,10 @@ class LiveSource(CameraSource):
                 continue
             undecoded = image is None and jpeg is not None and not self.decode
             problem = "" if image is not None or undecoded else CORRUPT
-            frame = Frame(self._count, stamp, image, problem, jpeg=jpeg, decoded_ns=decoded)
+            exposure = jpeg_exposure_ns(jpeg) or 0
+            frame = Frame(
+                self._count, stamp, image, problem, jpeg=jpeg, decoded_ns=decoded, exposure_ns=exposure
+            )
             with self._cond:
                 self._problem = ""
                 if len(self._frames) == self._frames.maxlen:
@@ -362,7 +370,9 @@ class RawStreamSource(CameraSource):
         image = decode_jpeg(raw.jpeg)
         stamp = round(raw.time_s * 1e9) if np.isfinite(raw.time_s) else 0
         problem = "" if image is not None else f"frame {raw.frame}: not a decodable JPEG (corrupt)"
-        return Frame(raw.frame, stamp, image, problem, jpeg=raw.jpeg)
+        return Frame(
+            raw.frame, stamp, image, problem, jpeg=raw.jpeg, exposure_ns=jpeg_exposure_ns(raw.jpeg) or 0
+        )
 
     def close(self) -> None:
         self._frames = iter(())

@@ -30,7 +30,7 @@ def frame_columns() -> list[str]:
     """The columns of ``frames.csv`` in docs/run-folder.md's order: the contract between the controller, the
     offline reconstruction and the analysis (pressures and setpoints in kPa, angles in degrees, tips and
     residuals in mm; per finger its quality: residual and number of views; ``source`` the image file)."""
-    cols = ["frame", "time_s", "ok", "failure"]
+    cols = ["frame", "time_s", "exposure_s", "ok", "failure"]
     for c in CHANNELS:
         cols += [f"{c}_pressure_kpa", f"{c}_setpoint_kpa"]
     for f in FINGERS:

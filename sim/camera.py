@@ -2,8 +2,9 @@
 
 ``SimCamera(pose_source, calib, fps, host, port, seed)`` renders ``pose_source()`` (``(t_ns, HandConfig)``,
 the plant's latest true state) at ``fps`` in its own thread, with the frame index drawn in the frame-code
-strip (so a reader can recover each frame's capture time), JPEG-encodes each frame once for all clients,
-and serves:
+strip (so a reader can recover each frame's capture time), JPEG-encodes each frame once for all clients
+with its exposure (the pose's time, ``time.monotonic_ns``) in a comment segment (hal.jpeg_stamp), and
+serves:
 
 * ``GET /stream.mjpg``: ``multipart/x-mixed-replace`` JPEG parts, one per rendered frame (what
   OpenCV's FFmpeg backend opens);
@@ -38,6 +39,7 @@ from typing import Any
 import cv2
 import numpy as np
 
+from hal.jpeg_stamp import stamp_jpeg
 from kinematics.model import HandConfig, HandModel
 from kinematics.names import FINGERS
 from sim.render import Renderer
@@ -228,7 +230,8 @@ class SimCamera:
         _, image, tips = self._drawn
         draw_frame_code(image, self.calib.frame_code, index)  # type: ignore[arg-type]
         ok, buf = cv2.imencode(".jpg", image, self._jpeg_params)
-        return (int(pose_time_ns), angles, tips, buf.tobytes()) if ok else None
+        # the exposure is the pose's time: the frame shows the plant as it was then (hal.jpeg_stamp)
+        return (int(pose_time_ns), angles, tips, stamp_jpeg(buf.tobytes(), pose_time_ns)) if ok else None
 
     def _publish(
         self,

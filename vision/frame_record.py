@@ -97,6 +97,7 @@ class FrameRecord:
     ``palm_ok`` (3,) bool, ``timings_ms`` per stage, ``detections`` and the labelled 3D ``tips`` (a
     :class:`vision.transmit.Tip3D` per finger found; both None/empty for a frame that never reached the
     detector). Paired by whoever holds the frame: ``time_s`` since the trial's (or video's) start,
+    ``exposure_s`` the frame's exposure on the same clock where the camera stamped it (hal.jpeg_stamp), else NaN,
     ``setpoints_kpa``/``pressures_kpa`` (9,) at the frame's arrival (NaN when unknown, e.g. offline),
     ``code`` the frame-index code read from the image (simulated camera) or None, ``latency_ms`` arrival to
     result, ``source`` the image file it came from (an image folder, offline; else empty). Derived once: ``theta_deg``, ``phi_deg`` (6,) and ``palm_deg`` (3,), NaN where not ok.
@@ -112,6 +113,7 @@ class FrameRecord:
     detections: Any = None
     tips: dict[str, Any] = field(default_factory=dict)
     time_s: float = math.nan
+    exposure_s: float = math.nan
     setpoints_kpa: np.ndarray = field(default_factory=lambda: _nan(len(CHANNELS)))
     pressures_kpa: np.ndarray = field(default_factory=lambda: _nan(len(CHANNELS)))
     code: int | None = None
@@ -161,6 +163,7 @@ def frame_row(record: FrameRecord) -> list[Any]:
     row: list[Any] = [
         "" if record.frame is None else int(record.frame),
         _cell(record.time_s, TIME_DECIMALS),
+        _cell(record.exposure_s, TIME_DECIMALS),
         int(record.ok),
         record.failure,
     ]

@@ -83,6 +83,13 @@ def test_tables_are_complete(e2e):
     assert [m.name for m in run.marks] == ["rest", "grasp", "hold", "bidirectional", "release"]
     ok = run.ok.astype(bool)
     assert np.isfinite(run.theta_deg["F1"][ok]).all()
+    # the simulated camera stamps each frame's exposure (the pose's time) into its JPEG: before the
+    # frame's arrival, by the rendering, coding and transport, and in the frames' order
+    stamped = np.isfinite(run.exposure_s)
+    assert stamped[ok].all() and stamped.sum() >= 0.9 * summary["counts"]["frames"]
+    late = run.time_s[stamped] - run.exposure_s[stamped]
+    assert (late > 0).all() and (late < 1.0).all(), (late.min(), late.max())
+    assert (np.diff(run.exposure_s[stamped]) > 0).all()
     # frames carry the pressures of the moment they arrived, interpolated between the cycles around it
     assert np.nanmax(run.pressure_kpa["F1"]) > 80.0
     for c in ("F1", "F3", "F6"):

@@ -39,10 +39,23 @@ def row(frame, t, theta=10.0, ok="1"):
 
 def test_contract_columns():
     cols = frame_columns()
-    assert cols[:4] == ["frame", "time_s", "ok", "failure"]
+    assert cols[:5] == ["frame", "time_s", "exposure_s", "ok", "failure"]
     assert "P3_setpoint_kpa" in cols and "F6_tip_z_mm" in cols and cols[-2:] == ["P3_phi_deg", "source"]
     assert "F6_residual_mm" in cols and "F6_views" in cols
-    assert len(cols) == 4 + 2 * 9 + 8 * 6 + 3 + 1
+    assert len(cols) == 5 + 2 * 9 + 8 * 6 + 3 + 1
+
+
+def test_a_frames_table_without_exposure_times_reads_them_as_unknown(tmp_path):
+    stamped = row(1, 0.1)
+    stamped["exposure_s"] = 0.06
+    write_frames(tmp_path / "new", [row(0, 0.0), stamped])
+    assert np.isnan(read_run(tmp_path / "new").exposure_s[0])
+    assert read_run(tmp_path / "new").exposure_s[1] == 0.06
+    # a run folder of an older softhand, before the column
+    write_frames(
+        tmp_path / "old", [row(0, 0.0), row(1, 0.1)], [c for c in frame_columns() if c != "exposure_s"]
+    )
+    assert np.isnan(read_run(tmp_path / "old").exposure_s).all()
 
 
 def test_empty_cells_and_flags(tmp_path):

@@ -28,8 +28,8 @@ RIG = hal.load_rig(Path(__file__).resolve().parents[2] / "examples" / "rigs" / "
 
 def test_columns_follow_the_contract():
     cols = frame_columns()
-    assert cols[:4] == ["frame", "time_s", "ok", "failure"]
-    assert len(cols) == 4 + 2 * len(CHANNELS) + 8 * len(FINGERS) + len(PALM) + 1
+    assert cols[:5] == ["frame", "time_s", "exposure_s", "ok", "failure"]
+    assert len(cols) == 5 + 2 * len(CHANNELS) + 8 * len(FINGERS) + len(PALM) + 1
     assert cols[-1] == "source" and cols[cols.index("F1_ok") + 1 : cols.index("F2_theta_deg")] == [
         "F1_residual_mm",
         "F1_views",

@@ -14,7 +14,7 @@ from controller.sync import SampleHistory
 from hal.camera import CORRUPT, CameraEnded, Frame
 from tests.polling import poll
 from vision.calib import sim_calib
-from vision.frame_record import FrameRecord
+from vision.frame_record import FrameRecord, frame_columns
 from vision.framecode import draw_frame_code
 
 CALIB = sim_calib()
@@ -124,8 +124,9 @@ def test_frames_the_camera_source_overwrote_are_dropped_with_a_row(tmp_path):
     rec.close()
     rows = [line.split(",") for line in (tmp_path / "run" / "frames.csv").read_text().splitlines()[1:]]
     assert [int(r[0]) for r in rows] == list(range(6))
-    assert [r[3] for r in rows if r[3] == OVERWRITTEN] == [OVERWRITTEN] * 2
-    assert rows[2][3] == OVERWRITTEN and rows[2][1] == "" and rows[4][1] != ""
+    failure = frame_columns().index("failure")
+    assert [r[failure] for r in rows if r[failure] == OVERWRITTEN] == [OVERWRITTEN] * 2
+    assert rows[2][failure] == OVERWRITTEN and rows[2][1] == rows[2][2] == "" and rows[4][1] != ""
     assert online.stats.dropped == 2 and online.stats.frames == 6
 
 
