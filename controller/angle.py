@@ -95,6 +95,12 @@ class AngleSettings:
     #: 0.2–0.3 s after their exposure, and the first pose after a step, exposed before it, read as a
     #: 60° model error: the next step overshot by 15°)
     target_uncertainty_s: float = 0.35
+    #: a pose whose capture time is its frame's exposure, stamped by the camera (hal.jpeg_stamp): the two
+    #: uncertainties above are this instead (the exposure's own length and the clocks'), and the outer
+    #: loop's time constant is exact_outer_periods · (latency + frame period): compared with the model at
+    #: the true capture time, the camera's latency no longer reads as a model error in a transient
+    exact_uncertainty_s: float = 0.02
+    exact_outer_periods: float = 1.0
     pose_hold_s: float = 0.3
     pose_fault_s: float = 1.5
     #: the finger's pressure ratio (the pressure it takes for an angle against its law's) is learnt from
@@ -181,6 +187,7 @@ class FingerLoop:
         self._last_correction_ns = 0
         self._target_since_ns = 0
         self._last_pose_ns = 0  # capture time of the newest pose (or the start of control)
+        self._last_arrival_ns = 0  # ... and when the newest pose arrived
         self._stall: tuple[int, float, float] | None = None  # (since ns, θ then, model then)
         self.theta: float = math.nan  # the newest pose's θ
         self.theta_f: float = math.nan  # the poses' θ, smoothed (for the blocked check: noise is not motion)
@@ -204,7 +211,7 @@ class FingerLoop:
         self._model_hist.clear()
         self._play = self._kpa_f = None
         self.theta = self.theta_f = math.nan
-        self._last_pose_ns = now_ns
+        self._last_pose_ns = self._last_arrival_ns = now_ns
         self._last_correction_ns = now_ns
         self._target_since_ns = now_ns
         self.blocked = self.held = False
@@ -281,9 +288,19 @@ class FingerLoop:
         return later[k]  # older than the history kept: its oldest
 
     # -- poses -------------------------------------------------------------------------------------
-    def pose(self, theta: float, capture_ns: int, timing: _Timing) -> None:
-        """A reconstructed θ captured at ``capture_ns``: the outer loop's corrections."""
+    def pose(
+        self,
+        theta: float,
+        capture_ns: int,
+        timing: _Timing,
+        arrival_ns: int | None = None,
+        exact: bool = False,
+    ) -> None:
+        """A reconstructed θ captured at ``capture_ns`` (arrived at ``arrival_ns``, default the capture;
+        ``exact``: the capture is the frame's stamped exposure, not its arrival): the outer loop's
+        corrections."""
         self._last_pose_ns = max(self._last_pose_ns, capture_ns)
+        self._last_arrival_ns = max(self._last_arrival_ns, capture_ns if arrival_ns is None else arrival_ns)
         self.theta = theta
         self.theta_f = (
             theta if not math.isfinite(self.theta_f) else self.theta_f + 0.3 * (theta - self.theta_f)
@@ -293,9 +310,10 @@ class FingerLoop:
         e = self.target - theta
         pushing = (e > 0 and self.at_limit > 0) or (e < 0 and self.at_limit < 0)
         model = self.model_at(capture_ns)
-        still, moved = self._still(capture_ns, model)
+        still, moved = self._still(capture_ns, model, exact)
         if not pushing and math.isfinite(model) and still:
-            tau = self.s.outer_periods * (timing.latency_s + timing.period_s)
+            periods = self.s.exact_outer_periods if exact else self.s.outer_periods
+            tau = periods * (timing.latency_s + timing.period_s)
             g = min(1.0, timing.period_s / tau)
             self.m_hat += g * ((theta - model) - self.m_hat)
         steady = capture_ns >= self._target_since_ns + int((self.s.settle_s + self.law.lag_s) * 1e9)
@@ -319,10 +337,17 @@ class FingerLoop:
             self.integral += self.s.residual_gain * e_f
             self._last_correction_ns = capture_ns + int(timing.latency_s * 1e9)
 
-    def _still(self, capture_ns: int, model: float) -> tuple[bool, float]:
+    def _still(self, capture_ns: int, model: float, exact: bool) -> tuple[bool, float]:
         """Whether the model error may be learnt from a pose captured at ``capture_ns`` (the model's angle
-        ``model`` then), and how far the model moved over the stamp's uncertainty before it (deg)."""
-        earlier = self.model_at(capture_ns - int(self.s.stamp_uncertainty_s * 1e9))
+        ``model`` then; ``exact``: an exposure stamp), and how far the model moved over the stamp's
+        uncertainty before it (deg)."""
+        s = self.s
+        stamp_s, target_s = (
+            (s.exact_uncertainty_s, s.exact_uncertainty_s)
+            if exact
+            else (s.stamp_uncertainty_s, s.target_uncertainty_s)
+        )
+        earlier = self.model_at(capture_ns - int(stamp_s * 1e9))
         # a frame is stamped on arrival, after its exposure by an unknown time: learn the model's error
         # only where the model stood still over that time (in a transient, the stamp's error would read
         # as a model error and overshoot)
@@ -331,9 +356,9 @@ class FingerLoop:
         # frame, and the plant's response to it (the pressure loop, the bending lag): a pose exposed
         # before a step or in the rise after it must not read as the model's error after it (the model's
         # own stillness is not asked for that long: each correction of m̂ moves it)
-        window_s = self.s.target_uncertainty_s + self.s.settle_s + self.law.lag_s
+        window_s = target_s + s.settle_s + self.law.lag_s
         before = self.target_at(capture_ns - int(window_s * 1e9))
-        still = moved < self.s.learn_rest_deg and abs(self.target - before) < self.s.learn_rest_deg
+        still = moved < s.learn_rest_deg and abs(self.target - before) < s.learn_rest_deg
         return still, moved  # not still when either is NaN
 
     def _learn_ratio(self, theta: float, model: float) -> None:
@@ -424,7 +449,9 @@ class FingerLoop:
 
     def check_vision(self, now_ns: int) -> tuple[AngleNote | None, str | None]:
         """The vision-loss hold and fault of this finger: (a note, a trip reason)."""
-        age = (now_ns - self._last_pose_ns) / 1e9
+        # how long since a pose came, not since the newest was exposed: a camera that stamps its exposures
+        # delivers them its latency later, and that latency is no loss of vision
+        age = (now_ns - self._last_arrival_ns) / 1e9
         if age > self.s.pose_fault_s:
             return None, (
                 f"no pose of {self.name} for {age:.2f} s (rig pose_fault_s = {self.s.pose_fault_s:g} s) while "
@@ -465,9 +492,12 @@ class AngleController:
         self._inbox: collections.deque[tuple[np.ndarray, int, int]] = collections.deque(maxlen=64)
         self.active = np.zeros(NF, dtype=bool)
 
-    def offer(self, theta_deg: np.ndarray, capture_ns: int, arrival_ns: int) -> None:
-        """A pose (6,) θ, NaN where a finger was not reconstructed, captured at ``capture_ns``."""
-        self._inbox.append((np.asarray(theta_deg, dtype=float).copy(), int(capture_ns), int(arrival_ns)))
+    def offer(self, theta_deg: np.ndarray, capture_ns: int, arrival_ns: int, exact: bool = False) -> None:
+        """A pose (6,) θ, NaN where a finger was not reconstructed, captured at ``capture_ns`` (``exact``:
+        the frame's exposure as the camera stamped it; else its arrival at the camera reader)."""
+        self._inbox.append(
+            (np.asarray(theta_deg, dtype=float).copy(), int(capture_ns), int(arrival_ns), bool(exact))
+        )
 
     def reset(self) -> None:
         """No finger under angle control (a new trial, a vent)."""
@@ -517,11 +547,11 @@ class AngleController:
 
     def _drain(self) -> None:
         while self._inbox:
-            theta, capture, arrival = self._inbox.popleft()
+            theta, capture, arrival, exact = self._inbox.popleft()
             self.timing.seen(capture, arrival)
             for k, loop in enumerate(self.loops):
                 if math.isfinite(theta[k]):
-                    loop.pose(float(theta[k]), capture, self.timing)
+                    loop.pose(float(theta[k]), capture, self.timing, arrival, exact)
 
     def estimates(self, held_kpa: np.ndarray) -> dict[str, float]:
         """Each finger's θ by its law at the pressure ``held_kpa`` (9,) of its channel (loading branch),

@@ -6,7 +6,7 @@ Started as ``python -m controller.loop_proc CMD_FD DATA_FD`` by the front (:func
 it), on two one-way pipes:
 
 - commands in (``("cmd", id, name, args)``, ``("angles", {name: deg})``, ``("poses", θ (6,),
-  capture_ns, arrival_ns)``), read by this process's main
+  capture_ns, arrival_ns, exact)``: exact, the capture is the frame's stamped exposure), read by this process's main
   thread and run on the loop as :class:`controller.runner.TrialRunner` runs any command;
 - everything out in batches (a list of tuples, in the order they happened), sent by a thread of its own so
   the loop only appends to a queue and never waits for the pipe: ``("ev", Event)``, ``("h", t_ns,

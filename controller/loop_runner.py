@@ -410,8 +410,9 @@ class ProcessRunner:
         if angles:
             self._link.send(("angles", angles))
         if record.ok or np.isfinite(record.theta_deg).any():
-            capture_ns = self._t0_ns + int(record.time_s * 1e9)
-            self._link.send(("poses", record.theta_deg.copy(), capture_ns, time.monotonic_ns()))
+            capture_ns = self._t0_ns + int(record.capture_s * 1e9)
+            exact = math.isfinite(record.exposure_s)
+            self._link.send(("poses", record.theta_deg.copy(), capture_ns, time.monotonic_ns(), exact))
         self.bus.publish(
             ev.FrameResult(
                 record.time_s,

@@ -314,6 +314,7 @@ class OnlineReconstruction:
         done_ns = time.monotonic_ns()
         record.latency_ms = (done_ns - frame.time_ns) / 1e6
         record.time_s = taken.time_s
+        record.exposure_s = self._exposure_s(frame)  # before the pose goes out: its capture time
         # the pose first: neither the loop nor an observer needs the pressures, which may wait for the
         # control cycle after the frame, nor the recording, which is not in a hurry
         self.on_result(record)

@@ -123,6 +123,12 @@ class FrameRecord:
     phi_deg: np.ndarray = field(init=False, repr=False)
     palm_deg: np.ndarray = field(init=False, repr=False)
 
+    @property
+    def capture_s(self) -> float:
+        """When the frame was taken (s, ``time_s``'s clock): its exposure where the camera stamped it, else
+        its arrival."""
+        return self.exposure_s if math.isfinite(self.exposure_s) else self.time_s
+
     def __post_init__(self) -> None:
         ok = self.finger_ok
         self.theta_deg = np.where(ok, np.degrees(np.asarray(self.config.theta, dtype=float)), np.nan)

@@ -25,7 +25,16 @@ class Loop:
     """A 100 Hz loop around ``controller`` on a plant; poses every ``period_s`` with ``latency_s`` and
     Gaussian noise ``noise_deg`` (seeded); ``camera`` False: no poses at all."""
 
-    def __init__(self, controller, params=None, period_s=1 / 30, latency_s=0.05, noise_deg=0.3, camera=True):
+    def __init__(
+        self,
+        controller,
+        params=None,
+        period_s=1 / 30,
+        latency_s=0.05,
+        noise_deg=0.3,
+        camera=True,
+        exact=False,
+    ):
         self.c = controller
         self.plant = Plant(params or NOMINAL, seed=1)
         self.t_ns = 0
@@ -35,6 +44,7 @@ class Loop:
         self.noise = noise_deg
         self.rng = np.random.default_rng(2)
         self.camera = camera
+        self.exact = exact  # the poses' capture times are their exposures, stamped by the camera
         self.next_frame = 0
         self.pending: list[tuple[int, np.ndarray]] = []
         self.notes = []
@@ -59,7 +69,7 @@ class Loop:
                 self.next_frame = self.t_ns + self.period_ns
             while self.pending and self.pending[0][0] + self.latency_ns <= self.t_ns:
                 cap, theta = self.pending.pop(0)
-                self.c.offer(theta, cap, self.t_ns)
+                self.c.offer(theta, cap, self.t_ns, self.exact)
             res = self.c.update(self.t_ns, 0.01, want, self.cmd, self.plant.measured)
             self.notes += res.notes
             self.trip = self.trip or res.trip
@@ -119,6 +129,19 @@ def test_a_worn_finger_s_pressure_ratio_carries_to_its_next_target(restart):
     assert np.abs(th[40:, 1] - 60.0).max() < 1.0  # from 0.4 s after the step (3.2° / 10.4° without)
     c.reset()  # a new trial starts from the identified law
     assert c.loops[1].ratio == 1.0 and c.loops[1].ratio_poses == 0
+
+
+def test_poses_timed_by_their_exposure_correct_a_worn_finger_through_a_slow_camera():
+    # 11 fps, 300 ms from exposure to pose: with the capture known exactly, the model error is learnt as
+    # soon as the pose shows the step, not after the 0.35 s an arrival stamp may be late by
+    errors = {}
+    for exact in (True, False):
+        loop = Loop(controller(), replace(NOMINAL, wear=0.2), period_s=0.09, latency_s=0.3, exact=exact)
+        loop.run(1.0, {"F2": 0.0})
+        th = loop.run(3.0, {"F2": 40.0})
+        errors[exact] = float(np.median(np.abs(th[-80:, 1] - 40.0)))
+    assert errors[True] < 1.0
+    assert errors[True] < errors[False] / 1.5, errors
 
 
 def test_a_falling_target_switches_to_the_unloading_branch_and_holds_it():

@@ -71,6 +71,16 @@ def test_rows_reach_the_disk_whole_before_close(tmp_path):
     assert summary["rig"]["name"] == RIG.name and summary["versions"]["numpy"]
 
 
+def test_a_frame_is_captured_at_its_exposure_where_stamped_else_at_its_arrival():
+    record = FrameRecord.failed(0, "test")
+    record.time_s = 1.25
+    assert record.capture_s == 1.25
+    record.exposure_s = 1.125
+    assert record.capture_s == 1.125
+    row = dict(zip(frame_columns(), frame_row(record), strict=True))
+    assert row["time_s"] == "1.250000" and row["exposure_s"] == "1.125000"
+
+
 def test_missing_values_are_empty_cells(tmp_path):
     rec = Recorder(tmp_path / "run", rig=RIG, rrd=False).open()
     rec.sample(0, 0.0, RunnerState.FAULT, np.zeros(9), np.full(9, np.nan), np.zeros(9))
