@@ -138,7 +138,7 @@ def _run(plan: list[Segment], mode: str, out: Path, rig: Path, laws: dict | None
     from sim.process import ROOT
 
     trial = parse_trial(_trial_text(plan, mode == "pressure"), "bench_angle.toml")
-    settings = AngleSettings(outer_periods=1e12, residual_gain=0.0) if mode == "feed-forward" else None
+    settings = AngleSettings.feed_forward() if mode == "feed-forward" else None
     run = Run()
     with SimProcess(rig=rig, camera=True, fps=30.0, startup_timeout_s=60.0) as sim:
         config = sim.rig_config()
@@ -391,7 +391,7 @@ def _model_lines() -> list[str]:
     from controller.angle import AngleController
     from sim.plant import PlantParams
 
-    ff = AngleSettings(outer_periods=1e12, residual_gain=0.0, pose_hold_s=59, pose_fault_s=60)
+    ff = AngleSettings.feed_forward(pose_hold_s=59, pose_fault_s=60)
     lines = []
     for label, params in (("new", PlantParams()), (f"wear {WEAR}", replace(PlantParams(), wear=WEAR))):
         for size, start in STEPS:

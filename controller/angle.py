@@ -120,6 +120,14 @@ class AngleSettings:
     default_period_s: float = 1 / 30
     default_latency_s: float = 0.05
 
+    @classmethod
+    def feed_forward(cls, **changes: float) -> AngleSettings:
+        """The law's inverse alone, the open loop a closed one is compared with: no outer loop (either
+        timing), no residual integral and no pressure ratio; ``changes`` as the other fields."""
+        return cls(
+            outer_periods=1e12, exact_outer_periods=1e12, residual_gain=0.0, ratio_poses=2**31, **changes
+        )
+
 
 @dataclass
 class AngleNote:

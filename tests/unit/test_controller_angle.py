@@ -104,7 +104,7 @@ def test_outer_loop_removes_a_gain_error_the_feed_forward_leaves():
     err_closed = np.abs(th[-100:, [1, 4]] - [30.0, 60.0]).max()
     # feed-forward alone: the same loop with the outer loop's corrections disabled
     ff = Loop(
-        controller(AngleSettings(outer_periods=1e12, residual_gain=0.0, pose_fault_s=60, pose_hold_s=59)),
+        controller(AngleSettings.feed_forward(pose_fault_s=60, pose_hold_s=59)),
         weak,
     )
     th_ff = ff.run(3.0, {"F2": 30.0, "F5": 60.0})
@@ -236,7 +236,9 @@ def test_a_pose_exposed_before_a_step_does_not_read_as_the_model_error_after_it(
     loop = Loop(controller(), period_s=0.11, latency_s=0.0, noise_deg=0.0)
     stamp_late_ns, latency_ns = 250_000_000, 200_000_000
     offer = loop.c.offer
-    loop.c.offer = lambda theta, cap, now: offer(theta, cap + stamp_late_ns, cap + stamp_late_ns + latency_ns)
+    loop.c.offer = lambda theta, cap, now, exact: offer(
+        theta, cap + stamp_late_ns, cap + stamp_late_ns + latency_ns
+    )
     loop.latency_ns = stamp_late_ns + latency_ns
     th = loop.run(2.0, {"F2": 60.0})
     assert th[:, 1].max() < 60.0 + 3.0
