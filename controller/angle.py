@@ -356,9 +356,9 @@ class FingerLoop:
             else (s.stamp_uncertainty_s, s.target_uncertainty_s)
         )
         earlier = self.model_at(capture_ns - int(stamp_s * 1e9))
-        # a frame is stamped on arrival, after its exposure by an unknown time: learn the model's error
-        # only where the model stood still over that time (in a transient, the stamp's error would read
-        # as a model error and overshoot)
+        # a frame stamped on arrival came an unknown time after its exposure (a stamped exposure: to the
+        # exposure's length): learn the model's error only where the model stood still over that time (in
+        # a transient, the stamp's error would read as a model error and overshoot)
         moved = abs(model - earlier)
         # and only where the target stood still over the longer time a loaded host may take to deliver a
         # frame, and the plant's response to it (the pressure loop, the bending lag): a pose exposed
