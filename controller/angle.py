@@ -116,6 +116,10 @@ class AngleSettings:
     #: that is (deg; a ramp's cycle-by-cycle change is not: the outer loop follows it)
     ratio_poses: int = 3
     seed_step_deg: float = 1.0
+    #: a ratio this far from 1 on at least ratio_note_poses estimates is said once a trial (a "ratio"
+    #: note): the finger's law is that far off, and identifying it again is the lasting remedy
+    ratio_note: float = 0.1
+    ratio_note_poses: int = 10
     #: assumed before the first poses measure them (s): a 30 fps camera and a typical latency
     default_period_s: float = 1 / 30
     default_latency_s: float = 0.05
@@ -131,7 +135,7 @@ class AngleSettings:
 
 @dataclass
 class AngleNote:
-    """Something to tell the operator: ``kind`` "blocked", "pose-hold", "pose-back" or "fault"."""
+    """Something to tell the operator: ``kind`` "blocked", "pose-hold", "pose-back", "ratio" or "fault"."""
 
     kind: str
     finger: str
@@ -207,6 +211,21 @@ class FingerLoop:
         self.ratio = 1.0  # the pressure the finger takes for an angle / its law's pressure for it
         self.ratio_poses = 0  # the estimates it rests on
         self._ratio_weight = 0.0
+        self._ratio_said = False
+
+    def ratio_note(self) -> AngleNote | None:
+        """Once a trial, when the learnt pressure ratio says the finger's law is off (see AngleSettings)."""
+        s = self.s
+        if self._ratio_said or self.ratio_poses < s.ratio_note_poses or abs(self.ratio - 1.0) < s.ratio_note:
+            return None
+        self._ratio_said = True
+        return AngleNote(
+            "ratio",
+            self.name,
+            f"{self.name} takes {self.ratio:.2f}× the pressure its law gives for its angle (from "
+            f"{self.ratio_poses} poses at rest): the law is {abs(self.ratio - 1.0) * 100:.0f} % off; angle "
+            "control makes up for it, `softhand identify` measures it again",
+        )
 
     # -- targets -------------------------------------------------------------------------------------
     def start(self, now_ns: int, kpa_now: float) -> None:
@@ -547,7 +566,7 @@ class AngleController:
             note, trip = loop.check_vision(now_ns) if closed else (None, None)
             if trip is not None and out.trip is None:
                 out.trip = trip
-            for n in (note, loop.check_blocked(now_ns)):
+            for n in (note, loop.check_blocked(now_ns), loop.ratio_note()):
                 if n is not None:
                     out.notes.append(n)
             out.kpa[k] = loop.command()

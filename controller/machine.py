@@ -331,7 +331,7 @@ class StateMachine:
             if np.isfinite(kpa):
                 target[CHANNELS.index(FINGERS[k])] = kpa
         for note in out.notes:
-            self.log("warning" if note.kind in ("blocked", "pose-hold") else "info", note.message)
+            self.log("warning" if note.kind in ("blocked", "pose-hold", "ratio") else "info", note.message)
             if self.recorder is not None:
                 self.recorder.event(self.now_s(), "angle", f"{note.finger}:{note.kind}", note.message)
         if out.trip is not None and self.state is not RunnerState.FAULT:

@@ -112,7 +112,9 @@ def test_outer_loop_removes_a_gain_error_the_feed_forward_leaves():
     assert err_ff > 2.0  # the mismatch is real
     assert err_closed < 1.0
     assert err_closed * 3 < err_ff
-    assert closed.trip is None and not closed.notes
+    assert closed.trip is None
+    # said once per finger: their laws are 25 % off (the pressure ratio)
+    assert sorted((n.finger, n.kind) for n in closed.notes) == [("F2", "ratio"), ("F5", "ratio")]
 
 
 @pytest.mark.parametrize("restart", [False, True], ids=["next-step", "after-control-stopped"])
@@ -127,6 +129,8 @@ def test_a_worn_finger_s_pressure_ratio_carries_to_its_next_target(restart):
         loop.run(1.0, {})  # no angle control for a while: the model error is dropped, the ratio kept
     th = loop.run(1.0, {"F2": 60.0})
     assert np.abs(th[40:, 1] - 60.0).max() < 1.0  # from 0.4 s after the step (3.2° / 10.4° without)
+    said = [n for n in loop.notes if n.kind == "ratio"]  # once, for the worn finger only
+    assert [n.finger for n in said] == ["F2"] and "F2 takes 1.2" in said[0].message
     c.reset()  # a new trial starts from the identified law
     assert c.loops[1].ratio == 1.0 and c.loops[1].ratio_poses == 0
 
