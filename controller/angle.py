@@ -245,9 +245,8 @@ class FingerLoop:
         self._stall = None
 
     def set_target(self, now_ns: int, target: float) -> None:
-        jump = not math.isfinite(self.target)  # control (re)starts
-        # what the model error at the old target holds beyond the ratio's share (none when control starts)
-        offset = 0.0 if jump else self.m_hat - self._ratio_error(self.target, self.branch)
+        old, old_branch = self.target, self.branch
+        jump = not math.isfinite(old)  # control (re)starts
         if not jump:
             d = target - self.target
             if d > 1e-9:
@@ -262,7 +261,9 @@ class FingerLoop:
         self.target = target
         if jump and self.ratio_poses >= self.s.ratio_poses:
             # the model error at the new target: the ratio's share there, and what the old one held beyond it
-            # (so that a law right but for an offset keeps the offset it has learnt)
+            # (so that a law right but for an offset keeps the offset it has learnt; none when control
+            # starts). Worked out only here, not every cycle: a ramp sets a new target each one
+            offset = 0.0 if not math.isfinite(old) else self.m_hat - self._ratio_error(old, old_branch)
             self.m_hat = self._ratio_error(target, self.branch) + offset
             self._bound()
 
