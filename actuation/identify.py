@@ -53,8 +53,9 @@ import numpy as np
 from scipy.optimize import least_squares
 from scipy.signal import savgol_filter
 
-from actuation.errors import ActuationError
+from actuation.errors import ActuationError, TooFewFrames
 from actuation.file import FitStats
+from actuation.kernels import lag_kernel, play_kernel
 from actuation.law import SaturatingBacklashLaw
 from kinematics.geometry import HandGeometry
 
@@ -124,29 +125,16 @@ class ChannelFit:
 
 def play(curve_deg: np.ndarray, half_width_deg: float) -> np.ndarray:
     """The play (backlash) operator over a sequence (M,) of static angles, starting centred on the first."""
-    out = np.empty_like(curve_deg)
-    y = float(curve_deg[0])
-    h = float(half_width_deg)
-    for k, f in enumerate(curve_deg.tolist()):
-        if y < f - h:
-            y = f - h
-        elif y > f + h:
-            y = f + h
-        out[k] = y
-    return out
+    return play_kernel(np.ascontiguousarray(curve_deg, dtype=np.float64), float(half_width_deg))
 
 
 def lagged(time_s: np.ndarray, x: np.ndarray, lag_s: float) -> np.ndarray:
     """``x`` (M,) through a first-order lag of ``lag_s`` on the (possibly uneven) times ``time_s`` (M,)."""
+    x = np.asarray(x, dtype=np.float64)
     if lag_s <= 0:
         return x.copy()
-    a = 1.0 - np.exp(-np.diff(time_s, prepend=time_s[0]) / lag_s)
-    out = np.empty_like(x)
-    y = float(x[0])
-    for k, (ak, xk) in enumerate(zip(a.tolist(), x.tolist(), strict=True)):
-        y += ak * (xk - y)
-        out[k] = y
-    return out
+    step = 1.0 - np.exp(-np.diff(np.asarray(time_s, np.float64), prepend=time_s[0]) / lag_s)
+    return lag_kernel(np.ascontiguousarray(step), np.ascontiguousarray(x))
 
 
 def simulate(law: SaturatingBacklashLaw, time_s: np.ndarray, pressure_kpa: np.ndarray) -> np.ndarray:
@@ -201,9 +189,12 @@ def fit_channel(
     else:  # too few frames show a partner (a starved camera): no correction rather than no fit
         shared = None
     if used.sum() < MIN_FRAMES:
-        raise ActuationError(
+        raise TooFewFrames(
             f"identify {data.channel}: only {int(used.sum())} camera frames with an angle inside the sweep "
-            f"(need {MIN_FRAMES}); check the camera and the reconstruction (frames.csv failure column)"
+            f"(need {MIN_FRAMES}); check the camera and the reconstruction (frames.csv failure column); a "
+            "camera that delivers few frames gets more per channel from a slower sweep (--rate-kpa-s)",
+            int(used.sum()),
+            MIN_FRAMES,
         )
     if np.ptp(p) < 10.0:
         raise ActuationError(

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from actuation import ActuationError, SaturatingBacklashLaw, nominal_laws
+from actuation.errors import TooFewFrames
 from actuation.identify import (
     ChannelFit,
     ChannelSweep,
@@ -32,11 +33,13 @@ MIN_SWEEP_KPA = 20.0
 
 @dataclass(frozen=True)
 class LawFits:
-    """The fits of a run, by channel, and for every channel not fitted the reason (``notes``)."""
+    """The fits of a run, by channel, and for every channel not fitted the reason (``notes``); ``short``
+    the channels among those that had too few camera frames (a slower sweep would give them more)."""
 
     fits: dict[str, ChannelFit]
     notes: dict[str, str]
     nominal: dict[str, SaturatingBacklashLaw]
+    short: frozenset[str] = frozenset()
 
     def sensitivity(self, channel: str) -> float:
         """The fitted law's bending per kPa at low pressure relative to the nominal law's."""
@@ -87,6 +90,7 @@ def fit_run(
     nominal = nominal_laws()
     fits: dict[str, ChannelFit] = {}
     notes: dict[str, str] = {}
+    short: set[str] = set()
     for c in channels:
         data = channel_sweep(run, c)
         p = data.pressure_kpa[np.isfinite(data.pressure_kpa)]
@@ -96,6 +100,9 @@ def fit_run(
             continue
         try:
             fits[c] = fit_channel(data, nominal[c], range_kpa=(ranges_kpa or {}).get(c))
+        except TooFewFrames as exc:
+            notes[c] = str(exc)
+            short.add(c)
         except ActuationError as exc:
             notes[c] = str(exc)
-    return LawFits(fits, notes, nominal)
+    return LawFits(fits, notes, nominal, frozenset(short))

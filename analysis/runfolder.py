@@ -308,12 +308,14 @@ def read_summary(path: Path) -> dict[str, Any]:
     return summary
 
 
-def read_run(path: str | Path) -> RunData:
-    """Read the run folder at ``path`` (frames.csv required; events, samples and summary when present)."""
+def read_run(path: str | Path, frames: str | Path | None = None) -> RunData:
+    """Read the run folder at ``path`` (frames.csv required; events, samples and summary when present).
+    ``frames``: another frames table of the same run to read instead of its frames.csv (``softhand
+    identify``'s, with the frames dropped online reconstructed afterwards)."""
     path = Path(path)
     if not path.is_dir():
         raise AnalysisError(f"run folder {path} does not exist or is not a folder")
-    cols = read_frames(path / "frames.csv")
+    cols = read_frames(Path(frames) if frames is not None else path / "frames.csv")
     finger_ok = {f: cols[f"{f}_ok"] for f in FINGERS}
 
     def masked(f: str, key: str) -> np.ndarray:

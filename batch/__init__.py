@@ -5,6 +5,7 @@ into chunks of frame positions and keeps each chunk's finished rows on disk (whi
 :mod:`batch.work` is what a worker runs for a chunk (it loads the calibration, the workspace database and the
 detector's models once per worker process); :mod:`batch.engine` runs the chunks serially or on a
 ``dask.distributed`` cluster and merges them in frame order; :mod:`batch.manifest` records what a batch was made
-from; :mod:`batch.compare` compares two reconstructions of the same frames. docs/reconstruct.md is the user's
+from; :mod:`batch.dropped` reconstructs after a trial the frames its online reconstruction dropped;
+:mod:`batch.compare` compares two reconstructions of the same frames. docs/reconstruct.md is the user's
 description.
 """

@@ -101,7 +101,8 @@ def _check_resumable(out: Path, fp: dict[str, Any], fresh: bool, tasks: list[Chu
 def _execute(todo: list[ChunkTask], opts: BatchOptions, done: Callable[[ChunkResult], None]) -> None:
     if not todo:
         return
-    if opts.workers == 0 and opts.scheduler is None:
+    if opts.scheduler is None and (opts.workers == 0 or len(todo) == 1):
+        # one chunk to do goes in this process: a local cluster's start-up (a few seconds) would only be added
         for task in todo:
             done(run_chunk(task))
         return
@@ -118,7 +119,7 @@ def _execute(todo: list[ChunkTask], opts: BatchOptions, done: Callable[[ChunkRes
         # with --scheduler keeps its own configuration
         with dask.config.set({"distributed.worker.profile.enabled": False}):
             cluster = LocalCluster(
-                n_workers=opts.workers,
+                n_workers=min(opts.workers, len(todo)),  # a worker without a chunk would only start up
                 threads_per_worker=1,
                 processes=True,
                 host="127.0.0.1",  # loopback: nothing of ours listens on the network unless told

@@ -7,6 +7,7 @@ keyframe before it otherwise); an image folder is a slice of its sorted names.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterator
 from dataclasses import dataclass
 
@@ -21,7 +22,8 @@ from hal.raw_stream import RawStream
 @dataclass(frozen=True)
 class ChunkFrame:
     """One frame: its number (the stream's counter, or the position), its time (s; NaN unknown), the image
-    (H, W, 3) uint8 BGR or None with ``problem`` saying why, and its stored JPEG bytes (runs) or None."""
+    (H, W, 3) uint8 BGR or None with ``problem`` saying why, its stored JPEG bytes (runs) or None, and its
+    exposure (s on the time's clock; runs whose camera stamped it, NaN elsewhere)."""
 
     frame: int
     time_s: float
@@ -29,6 +31,7 @@ class ChunkFrame:
     problem: str = ""
     jpeg: bytes | None = None
     source: str = ""  # the image file, for a folder of images
+    exposure_s: float = math.nan
 
 
 def read_chunk(item: BatchInput, start: int, stop: int, fps: float) -> Iterator[ChunkFrame]:
@@ -38,7 +41,7 @@ def read_chunk(item: BatchInput, start: int, stop: int, fps: float) -> Iterator[
         for raw in RawStream(item.stream).range(start, stop):
             image = cv2.imdecode(np.frombuffer(raw.jpeg, np.uint8), cv2.IMREAD_COLOR)
             why = "" if image is not None else "corrupt frame: its stored JPEG bytes do not decode"
-            yield ChunkFrame(raw.frame, raw.time_s, image, why, raw.jpeg)
+            yield ChunkFrame(raw.frame, raw.time_s, image, why, raw.jpeg, exposure_s=raw.exposure_s)
     elif item.kind == "images":
         for i in range(start, min(stop, len(item.files))):
             name = item.files[i]

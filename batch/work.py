@@ -110,7 +110,7 @@ def worker_state(calib_path: Path | None, detector: str | None) -> tuple[Any, An
     return calib, recon, problem, loaded
 
 
-def _samples(path: Path | None) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+def read_samples_table(path: Path | None) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
     """samples.csv's time (n,) s, setpoints and pressures (n, 9) kPa, once per worker; None without it."""
     if path is None:
         return None
@@ -129,7 +129,7 @@ def _samples(path: Path | None) -> tuple[np.ndarray, np.ndarray, np.ndarray] | N
     return _STATE[str(path)]
 
 
-def _pair(record: FrameRecord, samples: tuple[np.ndarray, np.ndarray, np.ndarray] | None) -> None:
+def pair_pressures(record: FrameRecord, samples: tuple[np.ndarray, np.ndarray, np.ndarray] | None) -> None:
     """The setpoints and pressures at the frame's time, interpolated between cycles as online."""
     if samples is None or not math.isfinite(record.time_s) or len(samples[0]) == 0:
         return
@@ -144,7 +144,7 @@ def run_chunk(task: ChunkTask) -> ChunkResult:
     """Reconstruct one chunk and write its rows to ``task.rows_path`` (atomically: a temporary file renamed)."""
     t0 = time.perf_counter()
     calib, recon, problem, loaded = worker_state(task.item.calib, task.detector)
-    samples = _samples(task.item.samples)
+    samples = read_samples_table(task.item.samples)
     logger = _chunk_logger(task, calib) if recon is not None and task.rrd_path is not None else None
     buf = io.StringIO()
     rows = csv.writer(buf, lineterminator="\n")
@@ -158,8 +158,9 @@ def run_chunk(task: ChunkTask) -> ChunkResult:
         else:
             record = recon.reconstruct(f.image, f.frame)
         record.time_s = f.time_s
+        record.exposure_s = f.exposure_s
         record.source = f.source
-        _pair(record, samples)
+        pair_pressures(record, samples)
         rows.writerow(frame_row(record))
         if logger is not None:
             # a stored stream's frame as the camera sent it (no second JPEG encoding: ~12 ms a frame, and
@@ -209,4 +210,12 @@ def _write_atomic(path: Path, text: str) -> None:
     os.replace(tmp, path)
 
 
-__all__ = ["NO_CALIB", "ChunkResult", "ChunkTask", "run_chunk", "worker_state"]
+__all__ = [
+    "NO_CALIB",
+    "ChunkResult",
+    "ChunkTask",
+    "pair_pressures",
+    "read_samples_table",
+    "run_chunk",
+    "worker_state",
+]

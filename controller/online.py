@@ -225,7 +225,7 @@ class OnlineReconstruction:
             )
             recorder.expect(index)  # its row comes before those of the frames after it
             if frame.jpeg is not None:  # every frame as it arrived, whatever becomes of it below
-                recorder.raw_frame(index, taken.time_s, frame.jpeg)
+                recorder.raw_frame(index, taken.time_s, frame.jpeg, self._exposure_s(frame))
             self.stats.frames += 1
             dropped = None
             with self._cond:

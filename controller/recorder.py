@@ -227,9 +227,10 @@ class Recorder:
         when given (:meth:`vision.rerun_log.FrameLogger.log`)."""
         self._frames.append((record, image, time.monotonic()))
 
-    def raw_frame(self, frame: int, time_s: float, jpeg: bytes) -> None:
-        """Keep one camera frame as it arrived (``camera/``, hal.raw_stream): every frame, dropped or not."""
-        self._raw.append((frame, time_s, jpeg))
+    def raw_frame(self, frame: int, time_s: float, jpeg: bytes, exposure_s: float = math.nan) -> None:
+        """Keep one camera frame as it arrived (``camera/``, hal.raw_stream): every frame, dropped or not,
+        with its arrival and its exposure (s since the trial's start; NaN where the camera did not stamp it)."""
+        self._raw.append((frame, time_s, jpeg, exposure_s))
 
     # -- the writer thread ---------------------------------------------------------------------------
     def _run(self) -> None:
@@ -250,8 +251,8 @@ class Recorder:
             if raw:
                 if self._raw_writer is None:  # made with the first frame: a run without a camera has none
                     self._raw_writer = RawStreamWriter(self.run_dir / RAW_FOLDER, _calib_text(self.calib))
-                for frame, t_s, jpeg in raw:
-                    self._raw_writer.write(frame, t_s, jpeg)
+                for frame, t_s, jpeg, exposure_s in raw:
+                    self._raw_writer.write(frame, t_s, jpeg, exposure_s)
                 self._raw_writer.flush()  # the stream before the tables that name its frames
             if not (samples or events or frames):
                 return

@@ -5,7 +5,9 @@ A run folder keeps it in ``camera/`` (docs/run-folder.md, "camera/"):
 - ``stream.mjpeg``: the JPEG images one after another, exactly the bytes the camera sent (a *Motion JPEG*
   elementary stream: ``ffplay -f mjpeg stream.mjpeg``, VLC, or OpenCV's FFmpeg backend open it);
 - ``index.csv``: one row per frame, ``frame`` (the camera's frame counter from 0), ``time_s`` (arrival, seconds
-  since the trial's start on the controller's clock), ``offset`` and ``size`` (bytes in stream.mjpeg);
+  since the trial's start on the controller's clock), ``offset`` and ``size`` (bytes in stream.mjpeg), and
+  ``exposure_s`` (the exposure on the same clock where the camera stamped the frame, empty elsewhere; an
+  index written before the column existed has four columns and still reads);
 - ``calib.toml``: the calibration the trial ran with, so the folder can be reconstructed again alone.
 
 Every frame is kept, those the online reconstruction dropped because it was busy included. The files are
@@ -30,7 +32,9 @@ FOLDER = "camera"
 STREAM = "stream.mjpeg"
 INDEX = "index.csv"
 CALIB = "calib.toml"
-COLUMNS = ("frame", "time_s", "offset", "size")
+COLUMNS = ("frame", "time_s", "offset", "size", "exposure_s")
+#: the index of a folder written before exposures were kept: read the same, every exposure unknown
+COLUMNS_V1 = COLUMNS[:4]
 #: JPEG's start-of-image and end-of-image markers: a frame's bytes must begin and end with them
 SOI, EOI = b"\xff\xd8", b"\xff\xd9"
 
@@ -55,12 +59,11 @@ class RawStreamWriter:
         self._offset = 0
         self.frames = 0
 
-    def write(self, frame: int, time_s: float, jpeg: bytes) -> None:
-        """One frame: its counter, its arrival time (s since the trial's start) and its JPEG bytes."""
+    def write(self, frame: int, time_s: float, jpeg: bytes, exposure_s: float = math.nan) -> None:
+        """One frame: its counter, its arrival time and exposure (s since the trial's start; NaN unknown) and
+        its JPEG bytes."""
         self._stream.write(jpeg)
-        self._rows.writerow(
-            (frame, f"{time_s:.6f}" if math.isfinite(time_s) else "", self._offset, len(jpeg))
-        )
+        self._rows.writerow((frame, _seconds(time_s), self._offset, len(jpeg), _seconds(exposure_s)))
         self._offset += len(jpeg)
         self.frames += 1
 
@@ -76,13 +79,19 @@ class RawStreamWriter:
             self._index.close()
 
 
+def _seconds(t: float) -> str:
+    return f"{t:.6f}" if math.isfinite(t) else ""
+
+
 @dataclass(frozen=True)
 class RawFrame:
-    """One stored frame: counter, arrival time (s, NaN if unknown) and its JPEG bytes."""
+    """One stored frame: counter, arrival time (s, NaN if unknown), its JPEG bytes and its exposure (s on the
+    arrival's clock, NaN where the camera did not stamp it)."""
 
     frame: int
     time_s: float
     jpeg: bytes
+    exposure_s: float = math.nan
 
 
 class RawStream:
@@ -98,11 +107,12 @@ class RawStream:
             if not path.is_file():
                 raise RawStreamError(f"{path}: missing; this folder holds no raw camera stream")
         size = self.stream_path.stat().st_size
-        frames, times, offsets, sizes, self.problems = _read_index(index_path, size)
+        frames, times, offsets, sizes, exposures, self.problems = _read_index(index_path, size)
         self.frames = np.asarray(frames, dtype=np.int64)
         self.times_s = np.asarray(times, dtype=float)
         self.offsets = np.asarray(offsets, dtype=np.int64)
         self.sizes = np.asarray(sizes, dtype=np.int64)
+        self.exposures_s = np.asarray(exposures, dtype=float)
         self.skipped = len(self.problems)
 
     def __len__(self) -> int:
@@ -122,34 +132,34 @@ class RawStream:
                 if fh.tell() != self.offsets[i]:
                     fh.seek(int(self.offsets[i]))
                 data = fh.read(int(self.sizes[i]))
-                yield RawFrame(int(self.frames[i]), float(self.times_s[i]), data)
+                yield RawFrame(int(self.frames[i]), float(self.times_s[i]), data, float(self.exposures_s[i]))
 
 
-def _read_index(path: Path, stream_size: int) -> tuple[list, list, list, list, list[str]]:
+def _read_index(path: Path, stream_size: int) -> tuple[list, list, list, list, list, list[str]]:
     """The index's columns, keeping only rows whose bytes lie whole inside the stream file."""
     frames: list[int] = []
     times: list[float] = []
     offsets: list[int] = []
     sizes: list[int] = []
+    exposures: list[float] = []
     problems: list[str] = []
     text = path.read_text(encoding="utf-8", errors="replace")
     reader = csv.reader(io.StringIO(text))
     header = next(reader, None)
-    if header is None or tuple(header) != COLUMNS:
+    if header is None or tuple(header) not in (COLUMNS, COLUMNS_V1):
         raise RawStreamError(f"{path}: not a raw-stream index (its header should be {','.join(COLUMNS)})")
     complete = text.endswith("\n")
+    width = len(header)
     rows = list(reader)
     for n, row in enumerate(rows, start=2):
-        last = n == len(rows) + 1
+        cut = n == len(rows) + 1 and not complete
         try:
-            frame, t, offset, size = (
-                int(row[0]),
-                float(row[1]) if row[1] else math.nan,
-                int(row[2]),
-                int(row[3]),
-            )
-        except (ValueError, IndexError):
-            problems.append(f"{path}:{n}: {'cut off' if last and not complete else 'unreadable row'}")
+            if len(row) != width or cut:  # a row cut mid-write may still parse, to a wrong size
+                raise ValueError
+            frame, t, offset, size = (int(row[0]), _float(row[1]), int(row[2]), int(row[3]))
+            exposure = _float(row[4]) if width > 4 else math.nan
+        except ValueError:
+            problems.append(f"{path}:{n}: {'cut off' if cut else 'unreadable row'}")
             continue
         if offset < 0 or size <= 0 or offset + size > stream_size:
             problems.append(f"{path}:{n}: frame {frame} lies past the end of {STREAM} (cut off)")
@@ -158,7 +168,12 @@ def _read_index(path: Path, stream_size: int) -> tuple[list, list, list, list, l
         times.append(t)
         offsets.append(offset)
         sizes.append(size)
-    return frames, times, offsets, sizes, problems
+        exposures.append(exposure)
+    return frames, times, offsets, sizes, exposures, problems
+
+
+def _float(text: str) -> float:
+    return float(text) if text else math.nan
 
 
 def has_raw_stream(run_dir: str | Path) -> bool:

@@ -4,6 +4,7 @@ reachable poses rendered, JPEG-encoded as the simulated camera does, and written
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import cv2
@@ -22,8 +23,11 @@ def write_raw_run(
     calib_path: Path | None = None,
     fps: float = 30.0,
     quality: int = 90,
+    exposure_lag_s: float | None = None,
 ) -> list[HandConfig]:
-    """``run_dir/camera/`` with ``frames`` rendered frames at ``fps``; the calibration copied beside them."""
+    """``run_dir/camera/`` with ``frames`` rendered frames at ``fps`` (frame k arriving at k / fps s; with
+    ``exposure_lag_s`` each exposed that long before its arrival, else not stamped); the calibration copied
+    beside them."""
     calib_path = calib_path or default_calib_path()
     calib: Calibration = load_calib(calib_path)
     model = HandModel()
@@ -37,7 +41,8 @@ def write_raw_run(
             image = renderer.render(config, frame_index=k).image
             ok, buf = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, quality])
             assert ok
-            writer.write(k, k / fps, buf.tobytes())
+            lag = math.nan if exposure_lag_s is None else exposure_lag_s
+            writer.write(k, k / fps, buf.tobytes(), k / fps - lag)
             poses.append(config)
     finally:
         writer.close()

@@ -14,6 +14,7 @@ import datetime as dt
 import json
 import sys
 import tempfile
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -57,6 +58,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--fps", type=float, default=30.0, help="simulated camera frame rate with --sim (default 30)"
     )
+    p.add_argument(
+        "--rate-kpa-s",
+        type=float,
+        default=100.0,
+        metavar="R",
+        help="the sweep's ramp rate (kPa/s, default 100; each channel's max_slew_kpa_s bounds it too): a "
+        "camera that delivers few frames gets more of them per channel from a slower sweep",
+    )
     p.add_argument("--camera", default=None, help="camera source (default: the rig file's [camera])")
     p.add_argument(
         "--calib", type=Path, default=None, help="calib.toml (default: the rig file's, else the sim's)"
@@ -73,13 +82,76 @@ class SweepFailed(Exception):
 
 def run(args: argparse.Namespace) -> int:
     import hal  # lazy: CLI start-up time
+    from actuation import ActuationError
     from actuation.sweep import ChannelLimits, plan_sweep
     from kinematics.names import CHANNELS
 
     config = hal.load_rig(args.rig)
     limits = {c.name: ChannelLimits(c.p_min_kpa, c.p_max_kpa, c.max_slew_kpa_s) for c in config.channels}
     wanted = CHANNELS if args.channels is None else [c.strip() for c in args.channels.split(",") if c.strip()]
-    plan = plan_sweep(limits, wanted, where=str(args.rig))  # refused here, before anything connects
+    if not 0 < args.rate_kpa_s <= 1000:
+        raise ActuationError(
+            f"softhand identify: --rate-kpa-s {args.rate_kpa_s:g}: give a rate in (0, 1000] kPa/s"
+        )
+    # refused here, before anything connects
+    plan = plan_sweep(limits, wanted, rate_kpa_s=args.rate_kpa_s, where=str(args.rig))
+    first = _sweep_and_fit(args, plan, args.rate_kpa_s)
+    if isinstance(first, int):
+        return first
+    rounds = [first]
+    short = sorted(first.fits.short, key=CHANNELS.index)
+    rate = args.rate_kpa_s * RETRY_FACTOR
+    if short and rate >= MIN_RETRY_RATE_KPA_S:
+        # too few camera frames in some channels' part of the sweep (a camera slower than the sweep is
+        # fast): those channels once more, slower, rather than no law for them
+        if not args.json:
+            print(
+                f"softhand identify: {', '.join(short)}: too few camera frames ({first.conditions}); "
+                f"sweeping {'them' if len(short) > 1 else 'it'} again at {rate:g} kPa/s",
+                file=sys.stderr,
+            )
+        again = _sweep_and_fit(args, plan_sweep(limits, short, rate_kpa_s=rate, where=str(args.rig)), rate)
+        if isinstance(again, int):
+            return again
+        rounds.append(again)
+    fits, runs = _combine(rounds)
+    if fits.notes:
+        raise ActuationError(
+            "softhand identify: "
+            + "; ".join(
+                f"{c}: {note} ({runs[c]}: {_round_of(rounds, c).conditions})"
+                for c, note in fits.notes.items()
+            )
+            + "; nothing written"
+        )
+    written = _write(args.out, fits, runs)
+    report = _report(fits, written, rounds)
+    if args.json:
+        print(json.dumps(report, indent=2))
+    else:
+        _print(report)
+    return 0
+
+
+#: a channel with too few frames is swept once more, this much slower, down to this rate at the least
+RETRY_FACTOR = 0.5
+MIN_RETRY_RATE_KPA_S = 10.0
+
+
+@dataclass
+class _Round:
+    """One sweep and its fit: the run folder, the frames table fitted, what it held of the frames dropped
+    online, the fits and the conditions (the sweep's rate and the camera's frame rate)."""
+
+    run_dir: Path
+    frames: Path
+    filled: dict[str, int]
+    fits: Any
+    conditions: str
+
+
+def _sweep_and_fit(args: argparse.Namespace, plan: Any, rate: float) -> _Round | int:
+    """Run ``plan`` and fit its channels; the exit code instead when the sweep did not complete."""
     if not args.json:
         print(f"identifying {', '.join(plan.channels)}: a sweep of {plan.total_s:.0f} s", file=sys.stderr)
     summary = _sweep(args, plan)
@@ -91,14 +163,27 @@ def run(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return code
-    fits = _fit(Path(summary["run_dir"]), plan, quiet=args.json)
-    written = _write(args.out, fits, Path(summary["run_dir"]))
-    report = _report(fits, written, summary["run_dir"])
-    if args.json:
-        print(json.dumps(report, indent=2))
-    else:
-        _print(report)
-    return 0
+    run_dir = Path(summary["run_dir"])
+    frames, filled = _fill(run_dir, quiet=args.json)
+    fits = _fit(run_dir, plan, quiet=args.json, frames=frames)
+    return _Round(run_dir, frames, filled, fits, _conditions(rate, summary))
+
+
+def _round_of(rounds: list[_Round], channel: str) -> _Round:
+    """The last round that swept ``channel``."""
+    return next(r for r in reversed(rounds) if channel in r.fits.fits or channel in r.fits.notes)
+
+
+def _combine(rounds: list[_Round]) -> tuple[Any, dict[str, Path]]:
+    """Every channel's fit (or note) from the last round that swept it, and that round's run folder."""
+    fits = rounds[0].fits
+    runs = {c: rounds[0].run_dir for c in (*fits.fits, *fits.notes)}
+    for r in rounds[1:]:
+        done = {**{c: f for c, f in fits.fits.items() if c not in r.fits.notes}, **r.fits.fits}
+        notes = {**{c: n for c, n in fits.notes.items() if c not in r.fits.fits}, **r.fits.notes}
+        fits = _merge_fits(fits, done, notes)
+        runs.update({c: r.run_dir for c in (*r.fits.fits, *r.fits.notes)})
+    return fits, runs
 
 
 def _sweep(args: argparse.Namespace, plan: Any) -> dict[str, Any]:
@@ -119,13 +204,49 @@ def _sweep(args: argparse.Namespace, plan: Any) -> dict[str, Any]:
         )
 
 
-def _fit(run_dir: Path, plan: Any, quiet: bool) -> Any:
-    from actuation import ActuationError
+def _fill(run_dir: Path, quiet: bool) -> tuple[Path, dict[str, int]]:
+    """The frames table the fit reads and what it holds of the frames dropped online: ``identify/frames.csv``
+    in the run folder, the run's frames.csv with the frames the online reconstruction dropped (it was busy)
+    reconstructed now from the stored stream (batch.dropped), so that the fit has every frame the camera
+    took, however loaded the machine was during the sweep; the run's frames.csv where there is no stream."""
+    from batch.dropped import fill_dropped
+    from batch.errors import BatchError
+    from softhand.progress import frame_progress
+
+    with frame_progress(quiet=quiet) as progress:
+        task = progress.add_task("reconstructing the frames dropped during the sweep", total=None)
+        try:
+            done = fill_dropped(
+                run_dir,
+                run_dir / "identify" / "frames.csv",
+                lambda n, total: progress.update(task, completed=n, total=total),
+            )
+        except BatchError as exc:
+            if not quiet:
+                print(
+                    f"softhand identify: fitting the frames reconstructed online only: {exc}", file=sys.stderr
+                )
+            return run_dir / "frames.csv", {"dropped": -1, "reconstructed": 0, "with_pose": 0}
+    return done.path, {
+        "dropped": done.dropped,
+        "reconstructed": done.reconstructed,
+        "with_pose": done.with_pose,
+    }
+
+
+def _conditions(rate: float, summary: dict[str, Any]) -> str:
+    """The sweep's rate and the camera's delivered frame rate, for an error about too few frames."""
+    fps = (summary.get("camera") or {}).get("fps")
+    camera = f"the camera delivered {fps:.1f} fps" if isinstance(fps, int | float) else "no camera figures"
+    return f"the sweep ran at {rate:g} kPa/s, {camera}"
+
+
+def _fit(run_dir: Path, plan: Any, quiet: bool, frames: Path) -> Any:
     from analysis.actuator_fit import fit_run
     from analysis.runfolder import read_run
     from softhand.progress import step_progress
 
-    run = read_run(run_dir)
+    run = read_run(run_dir, frames)
     with step_progress() as progress:
         task = progress.add_task("fitting", total=len(plan.channels), visible=not quiet)
         fits = None
@@ -134,28 +255,26 @@ def _fit(run_dir: Path, plan: Any, quiet: bool) -> Any:
             one = fit_run(run, [c], ranges_kpa=plan.span_kpa)
             fits = one if fits is None else _merge(fits, one)
             progress.advance(task)
-    if fits.notes:
-        raise ActuationError(
-            f"softhand identify: {run_dir}: "
-            + "; ".join(f"{c}: {note}" for c, note in fits.notes.items())
-            + "; nothing written"
-        )
     return fits
 
 
 def _merge(a: Any, b: Any) -> Any:
+    return _merge_fits(a, {**a.fits, **b.fits}, {**a.notes, **b.notes}, a.short | b.short)
+
+
+def _merge_fits(a: Any, fits: dict, notes: dict, short: frozenset[str] | None = None) -> Any:
     from analysis.actuator_fit import LawFits
 
-    return LawFits({**a.fits, **b.fits}, {**a.notes, **b.notes}, a.nominal)
+    return LawFits(fits, notes, a.nominal, frozenset(notes) & (a.short if short is None else short))
 
 
-def _write(out: Path, fits: Any, run_dir: Path) -> Path:
+def _write(out: Path, fits: Any, run_dirs: dict[str, Path]) -> Path:
     from actuation import read_actuators, write_actuators
 
     date = dt.datetime.now(dt.UTC).replace(microsecond=0).isoformat()
     laws = {c: f.law for c, f in fits.fits.items()}
     stats = {c: f.stats for c, f in fits.fits.items()}
-    runs = dict.fromkeys(laws, str(run_dir))
+    runs = {c: str(run_dirs[c]) for c in laws}
     dates = dict.fromkeys(laws, date)
     if out.exists():  # the channels identified before, not this time, stay as they were
         for c, rec in read_actuators(out).items():
@@ -164,10 +283,25 @@ def _write(out: Path, fits: Any, run_dir: Path) -> Path:
     return write_actuators(out, laws, run=runs, date=dates, fits=stats)
 
 
-def _report(fits: Any, written: Path, run_dir: str) -> dict[str, Any]:
+def _report(fits: Any, written: Path, rounds: list[_Round]) -> dict[str, Any]:
+    """The ``--json`` object: the file written, the first sweep's run folder, frames table and frames
+    dropped online (every sweep's in ``sweeps``), and per channel its fit and the sweep it came from."""
+    first = rounds[0]
     return {
         "actuators": str(written),
-        "run_dir": run_dir,
+        "run_dir": str(first.run_dir),
+        "frames_table": str(first.frames),
+        "frames_dropped_online": first.filled,
+        "sweeps": [
+            {
+                "run_dir": str(r.run_dir),
+                "conditions": r.conditions,
+                "channels": sorted({*r.fits.fits, *r.fits.notes}),
+                "frames_table": str(r.frames),
+                "frames_dropped_online": r.filled,
+            }
+            for r in rounds
+        ],
         "channels": {
             c: {
                 "residual_rms_deg": f.stats.residual_rms_deg,
@@ -178,6 +312,7 @@ def _report(fits: Any, written: Path, run_dir: str) -> dict[str, Any]:
                 "range_deg": list(f.stats.range_deg),
                 "frames": f.stats.samples,
                 "outliers": f.stats.outliers,
+                "run_dir": str(_round_of(rounds, c).run_dir),
             }
             for c, f in fits.fits.items()
         },
@@ -216,4 +351,5 @@ def _print(report: dict[str, Any]) -> None:
         )
     console = Console()
     console.print(table)
-    console.print(f"sweep: {report['run_dir']}")
+    for sweep in report["sweeps"]:
+        console.print(f"sweep ({', '.join(sweep['channels'])}; {sweep['conditions']}): {sweep['run_dir']}")

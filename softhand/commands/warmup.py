@@ -76,6 +76,7 @@ TASKS: tuple[Task, ...] = (
     Task("kinematics kernels", _kernels("kinematics.kernels")),
     Task("simulated camera", _kernels("sim.raycast")),
     Task("learned thumb sides", _kernels("vision.learned.sides")),
+    Task("actuator laws", _kernels("actuation.kernels")),
     Task("workspace database", _workspace),
     Task("learned tip refinement", _kernels("vision.learned.refine"), after="vision kernels"),
 )

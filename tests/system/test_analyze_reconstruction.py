@@ -38,7 +38,7 @@ def test_reconstructed_run_is_analysed(tmp_path):
     from sim.render import Renderer
     from vision.calib import load_calib
 
-    truth = write_synthetic_run(tmp_path / "truth", seed=5, fps=4.0, failures=False, rrd=False)
+    truth = write_synthetic_run(tmp_path / "truth", seed=5, fps=2.0, failures=False, rrd=False)
     rows = _rows(truth / "frames.csv")
     renderer = Renderer(load_calib(CALIB), seed=1)
     images = tmp_path / "images"
@@ -49,10 +49,14 @@ def test_reconstructed_run_is_analysed(tmp_path):
             phi=[float(row[f"{f}_phi_deg"]) for f in FINGERS],
             theta=[float(row[f"{f}_theta_deg"]) for f in FINGERS],
         )
-        cv2.imwrite(str(images / f"{i:04d}.png"), renderer.render(config, frame_index=i).image)
+        cv2.imwrite(
+            str(images / f"{i:04d}.png"),
+            renderer.render(config, frame_index=i).image,
+            [cv2.IMWRITE_PNG_COMPRESSION, 1],
+        )
     run = tmp_path / "run"
     proc = softhand(
-        "reconstruct", images, "--calib", CALIB, "--out", run, "--fps", 4, "--quiet", "--image-every", 0
+        "reconstruct", images, "--calib", CALIB, "--out", run, "--fps", 2, "--quiet", "--image-every", 0
     )
     assert proc.returncode == 0, proc.stderr
     recon = _rows(run / "frames.csv")

@@ -76,42 +76,6 @@ def _frames(out: Path, key: str) -> bytes:
     return (out / key / "frames.csv").read_bytes()
 
 
-@pytest.mark.timeout(300)
-def test_two_workers_are_byte_identical_to_serial_and_load_once_each(
-    runs: list[Path], serial: Path, tmp_path: Path
-) -> None:
-    proc = _run(*map(str, runs), "--out", str(tmp_path), "--workers", "2")
-    assert proc.returncode == 0, proc.stderr
-    report = json.loads(proc.stdout)
-    assert report["frames"] == 2 * FRAMES and report["chunks"] == 6
-    assert report["worker_processes"] == 2
-    assert report["state_loads"] <= report["worker_processes"]  # once per worker, not per chunk
-    for key in ("run-1", "run-2"):
-        assert _frames(tmp_path, key) == _frames(serial, key)
-        rows = _frames(tmp_path, key).decode().splitlines()
-        assert len(rows) == FRAMES + 1
-    # the recording's camera images are the stored stream's own JPEG bytes, not a second encoding
-    stored = [raw.jpeg for raw in RawStream(runs[0] / "camera").range(0, FRAMES)]
-    logged = _logged_images(tmp_path / "run-1" / "trial.rrd")
-    assert len(logged) == FRAMES and sorted(logged) == sorted(stored)
-    manifest = json.loads((tmp_path / "manifest.json").read_text())
-    assert manifest["status"] == "complete"
-    assert [i["key"] for i in manifest["fingerprint"]["inputs"]] == ["run-1", "run-2"]
-    assert manifest["fingerprint"]["inputs"][0]["calib_sha256"]
-    check = subprocess.run(
-        [
-            str(Path(sys.executable).with_name("rerun")),
-            "rrd",
-            "verify",
-            str(tmp_path / "run-1" / "trial.rrd"),
-        ],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
-    assert check.returncode == 0, check.stderr
-
-
 def _descendants(pid: int) -> list[int]:
     children: dict[int, list[int]] = {}
     for entry in os.listdir("/proc"):
@@ -142,8 +106,12 @@ def _chunks_done(out: Path) -> int:
     return len(list(out.glob("**/chunks/*.csv")))
 
 
+# one batch on two workers, one of them killed mid-batch, shows both: the result of a parallel batch is
+# byte-identical to the serial one, and Dask recovers a lost worker (a batch of its own for each: ~15 s more)
 @pytest.mark.timeout(300)
-def test_a_worker_killed_mid_batch_is_recovered(runs: list[Path], serial: Path, tmp_path: Path) -> None:
+def test_two_workers_one_killed_mid_batch_are_byte_identical_to_serial_and_load_once_each(
+    runs: list[Path], serial: Path, tmp_path: Path
+) -> None:
     proc = subprocess.Popen(
         _cmd(*map(str, runs), "--out", str(tmp_path), "--workers", "2"),
         cwd=ROOT,
@@ -164,9 +132,34 @@ def test_a_worker_killed_mid_batch_is_recovered(runs: list[Path], serial: Path, 
         if proc.poll() is None:
             proc.kill()
     assert proc.returncode == 0, err
-    assert json.loads(out)["frames"] == 2 * FRAMES
+    report = json.loads(out)
+    assert report["frames"] == 2 * FRAMES and report["chunks"] == 6
+    assert report["worker_processes"] >= 2
+    assert report["state_loads"] <= report["worker_processes"]  # once per worker, not per chunk
     for key in ("run-1", "run-2"):
         assert _frames(tmp_path, key) == _frames(serial, key)
+        rows = _frames(tmp_path, key).decode().splitlines()
+        assert len(rows) == FRAMES + 1
+    # the recording's camera images are the stored stream's own JPEG bytes, not a second encoding
+    stored = [raw.jpeg for raw in RawStream(runs[0] / "camera").range(0, FRAMES)]
+    logged = _logged_images(tmp_path / "run-1" / "trial.rrd")
+    assert len(logged) == FRAMES and sorted(logged) == sorted(stored)
+    manifest = json.loads((tmp_path / "manifest.json").read_text())
+    assert manifest["status"] == "complete"
+    assert [i["key"] for i in manifest["fingerprint"]["inputs"]] == ["run-1", "run-2"]
+    assert manifest["fingerprint"]["inputs"][0]["calib_sha256"]
+    check = subprocess.run(
+        [
+            str(Path(sys.executable).with_name("rerun")),
+            "rrd",
+            "verify",
+            str(tmp_path / "run-1" / "trial.rrd"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert check.returncode == 0, check.stderr
 
 
 @pytest.mark.timeout(300)

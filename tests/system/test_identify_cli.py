@@ -17,7 +17,7 @@ from tests.system.simrig import SimRig
 pytestmark = pytest.mark.system
 
 
-def identify(*args: str, timeout: float = 55.0) -> subprocess.CompletedProcess:
+def identify(*args: str, timeout: float = 100.0) -> subprocess.CompletedProcess:
     return subprocess.run(
         [sys.executable, "-m", "softhand", "identify", *args],
         cwd=ROOT,
@@ -40,15 +40,30 @@ def tolerant_rig(folder) -> str:
     return str(path)
 
 
-# the fit needs 30 reconstructed frames in the sweep: beside the rest of the suite the (niced)
-# reconstruction of the simulator's camera gives fewer (25 seen); make test runs it alone
+# the fit needs 30 frames with an angle in each channel's part of the sweep: the simulated camera, its
+# reconstruction and the loop share two cores, and the camera delivered 5 fps here alone, fewer on CI (26
+# frames in F3's part at the default 100 kPa/s): the sweep at 60 kPa/s gives it 1.7 times as many frames,
+# and make test runs it alone
 @pytest.mark.exclusive
-@pytest.mark.timeout(60)
+@pytest.mark.timeout(120)
 def test_identify_on_the_simulated_rig_writes_an_actuators_file_that_reads_back(tmp_path) -> None:
     out = tmp_path / "actuators.toml"
     runs = str(tmp_path / "runs")
     rig = tolerant_rig(tmp_path)
-    proc = identify("--sim", "--rig", rig, "--channels", "F1,F3", "--out", str(out), "--runs", runs, "--json")
+    proc = identify(
+        "--sim",
+        "--rig",
+        rig,
+        "--channels",
+        "F1,F3",
+        "--out",
+        str(out),
+        "--runs",
+        runs,
+        "--json",
+        "--rate-kpa-s",
+        "60",
+    )
     assert proc.returncode == 0, proc.stderr[-3000:]
     report = json.loads(proc.stdout)
     laws = load_actuators(out)
@@ -69,6 +84,15 @@ def test_identify_on_the_simulated_rig_writes_an_actuators_file_that_reads_back(
     run = read_run(run_dir)
     assert run.summary["final_state"] == "done"
     assert any(e.kind == "mark" and e.name == "identify-F1-F3" for e in run.events)
+    # the fit read every frame the camera took: those dropped online reconstructed after the sweep, into a
+    # table of their own beside the run's untouched frames.csv
+    filled = read_run(run_dir, report["frames_table"])
+    dropped = report["frames_dropped_online"]
+    online_dropped = sum(f.startswith("dropped") for f in run.failure)
+    assert report["frames_table"].endswith("identify/frames.csv")
+    assert dropped["dropped"] == online_dropped >= dropped["reconstructed"] >= dropped["with_pose"]
+    assert sum(f.startswith("dropped: reconstruction busy") for f in filled.failure) == 0
+    assert int(filled.ok.sum()) == int(run.ok.sum()) + dropped["with_pose"]
 
 
 @pytest.mark.timeout(60)

@@ -15,6 +15,7 @@ import sys
 import pytest
 
 KERNELS = (
+    "actuator laws",
     "kinematics kernels",
     "vision kernels",
     "learned tip refinement",

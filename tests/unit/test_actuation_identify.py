@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -12,6 +14,7 @@ from actuation.identify import (
     MIN_VIEWS,
     ChannelSweep,
     fit_channel,
+    lagged,
     partner_channels,
     play,
     seen_enough,
@@ -59,6 +62,38 @@ def synthetic(
 def test_play_holds_on_a_reversal_until_the_width_is_taken_up() -> None:
     out = play(np.array([0.0, 3.0, 6.0, 5.0, 3.0, 1.0, 0.0]), 1.5)
     assert out.tolist() == [0.0, 1.5, 4.5, 4.5, 4.5, 2.5, 1.5]
+
+
+def _play_reference(curve: list[float], h: float) -> list[float]:
+    out, y = [], curve[0]
+    for f in curve:
+        y = min(max(y, f - h), f + h)
+        out.append(y)
+    return out
+
+
+def _lag_reference(t: list[float], x: list[float], tau: float) -> list[float]:
+    out, y, last = [], x[0], t[0]
+    for tk, xk in zip(t, x, strict=True):
+        y += (1.0 - math.exp(-(tk - last) / tau)) * (xk - y)
+        last = tk
+        out.append(y)
+    return out
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.lists(st.floats(-90, 90), min_size=1, max_size=60),
+    st.floats(0.0, 10.0),
+    st.floats(0.001, 1.0),
+    st.integers(0, 2**31),
+)
+def test_the_compiled_play_and_lag_are_the_plain_recurrences(curve, h, tau, seed) -> None:
+    t = np.cumsum(np.random.default_rng(seed).uniform(0.005, 0.02, len(curve)))
+    x = np.array(curve)
+    assert play(x, h).tolist() == pytest.approx(_play_reference(curve, h), abs=1e-12)
+    assert lagged(t, x, tau).tolist() == pytest.approx(_lag_reference(t.tolist(), curve, tau), abs=1e-9)
+    assert lagged(t, x, 0.0).tolist() == curve
 
 
 @pytest.mark.parametrize("gain", [0.8, 1.0, 1.2])

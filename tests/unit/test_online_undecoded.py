@@ -72,7 +72,7 @@ class _Recorder:
     def expect(self, frame: int) -> None:
         pass
 
-    def raw_frame(self, frame: int, time_s: float, jpeg: bytes) -> None:
+    def raw_frame(self, frame: int, time_s: float, jpeg: bytes, exposure_s: float = float("nan")) -> None:
         self.raw.append(frame)
 
     def frame(self, record: FrameRecord, image: object = None) -> None:

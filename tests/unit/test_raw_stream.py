@@ -39,6 +39,33 @@ def test_frames_come_back_by_position_byte_for_byte(tmp_path: Path) -> None:
     assert (tmp_path / "calib.toml").read_text() == "calib text"
 
 
+def test_exposures_come_back_and_an_index_without_the_column_still_reads(tmp_path: Path) -> None:
+    w = RawStreamWriter(tmp_path)
+    w.write(0, 0.5, _jpeg(1), exposure_s=0.375)
+    w.write(1, 0.6, _jpeg(2))  # a camera that did not stamp this frame
+    w.close()
+    s = RawStream(tmp_path)
+    assert s[0].exposure_s == pytest.approx(0.375) and np.isnan(s[1].exposure_s)
+    index = tmp_path / INDEX
+    lines = index.read_text().splitlines()
+    old = ["frame,time_s,offset,size"] + [",".join(line.split(",")[:4]) for line in lines[1:]]
+    index.write_text("\n".join(old) + "\n")  # a folder written before exposures were kept
+    s = RawStream(tmp_path)
+    assert len(s) == 2 and s.skipped == 0 and np.isnan(s.exposures_s).all()
+    assert s[1].time_s == pytest.approx(0.6)
+
+
+def test_a_last_row_cut_mid_write_is_left_out_even_where_it_parses(tmp_path: Path) -> None:
+    frames = _write(tmp_path, n=3)
+    index = tmp_path / INDEX
+    # a whole row would be "3,0.3,<offset>,<size>,": cut after two digits of its size it still parses
+    offset = sum(map(len, frames))
+    (tmp_path / STREAM).write_bytes((tmp_path / STREAM).read_bytes() + _jpeg(9))
+    index.write_text(index.read_text() + f"3,0.3,{offset},{str(len(_jpeg(9)))[:2]}")
+    s = RawStream(tmp_path)
+    assert len(s) == 3 and s.skipped == 1 and "cut off" in s.problems[0]
+
+
 def test_a_stream_cut_mid_frame_keeps_the_whole_frames(tmp_path: Path) -> None:
     frames = _write(tmp_path)
     stream = tmp_path / STREAM

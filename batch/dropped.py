@@ -1,0 +1,116 @@
+"""The frames a run's online reconstruction dropped, reconstructed afterwards from the run's stored stream.
+
+Online, a frame that arrives while the reconstruction is busy is dropped (frames.csv ``failure`` begins with
+"dropped"); the camera folder still holds its bytes, its arrival and its exposure (hal.raw_stream). After a
+trial the machine is free, and a job that needs every frame the camera took (``softhand identify``: its fit
+wants frames, not whatever a loaded machine kept) reconstructs those afterwards, with the worker's
+reconstructor (:func:`batch.work.worker_state`) and the pressures at each frame's arrival (samples.csv) as
+``softhand reconstruct`` does. The run's own frames.csv is never touched: the result is another table, the
+same columns, the online rows as they were and each dropped frame's row replaced.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from batch.errors import BatchError
+from batch.inputs import describe
+from batch.work import pair_pressures, read_samples_table, worker_state
+from hal.raw_stream import RawStream, RawStreamError
+from kinematics.names import frame_columns
+from vision.frame_record import frame_row, frames_table
+
+#: the failure text that marks a frame the online reconstruction did not attempt
+DROPPED = "dropped"
+
+
+@dataclass(frozen=True)
+class Filled:
+    """What :func:`fill_dropped` did: rows in the table, frames dropped online, of those reconstructed now
+    (a pose or not: a frame whose stored bytes do not decode keeps its online row) and reconstructed with a
+    pose, and the table written."""
+
+    frames: int
+    dropped: int
+    reconstructed: int
+    with_pose: int
+    path: Path
+
+
+def fill_dropped(
+    run_dir: str | Path, out: str | Path, progress: Callable[[int, int], None] | None = None
+) -> Filled:
+    """Write ``out``: ``run_dir``'s frames.csv with every dropped frame that the camera folder holds
+    reconstructed (its calibration: ``camera/calib.toml``). ``progress(done, total)`` after each frame.
+    Raises :class:`BatchError` when the run has no frames.csv of this version or no stored stream."""
+    run_dir, out = Path(run_dir), Path(out)
+    header, rows = _read_rows(run_dir / "frames.csv")
+    item = describe(run_dir, None, "run")
+    if item.kind != "run" or item.stream is None:
+        raise BatchError(f"{run_dir}: no stored camera stream (camera/index.csv); nothing to reconstruct")
+    try:
+        stream = RawStream(item.stream)
+    except RawStreamError as exc:
+        raise BatchError(str(exc)) from None
+    position = {int(f): i for i, f in enumerate(stream.frames)}
+    todo = [k for k, r in enumerate(rows) if _dropped(r) and int(r["frame"]) in position]
+    _, recon, problem, _ = worker_state(item.calib, None)
+    if recon is None:
+        raise BatchError(f"{run_dir}: cannot reconstruct the dropped frames: {problem}")
+    samples = read_samples_table(item.samples)
+    dropped = sum(_dropped(r) for r in rows)
+    done = posed = 0
+    for n, k in enumerate(todo, start=1):
+        raw = stream[position[int(rows[k]["frame"])]]
+        image = cv2.imdecode(np.frombuffer(raw.jpeg, np.uint8), cv2.IMREAD_COLOR)
+        if image is not None:  # a corrupt frame keeps its online row
+            record = recon.reconstruct(image, raw.frame)
+            record.time_s, record.exposure_s = raw.time_s, raw.exposure_s
+            if not math.isfinite(record.exposure_s) and rows[k].get("exposure_s"):
+                record.exposure_s = float(rows[k]["exposure_s"])
+            pair_pressures(record, samples)
+            rows[k] = dict(zip(header, (str(v) for v in frame_row(record)), strict=True))
+            done += 1
+            posed += int(record.ok)
+        if progress is not None:
+            progress(n, len(todo))
+    _write_rows(out, header, rows)
+    return Filled(len(rows), dropped, done, posed, out)
+
+
+def _dropped(row: dict[str, str]) -> bool:
+    return row.get("ok") in ("0", "False", "false", "") and (row.get("failure") or "").startswith(DROPPED)
+
+
+def _read_rows(path: Path) -> tuple[list[str], list[dict[str, str]]]:
+    try:
+        with path.open(newline="", encoding="utf-8") as fh:
+            reader = csv.DictReader(fh)
+            header, rows = list(reader.fieldnames or []), list(reader)
+    except OSError as exc:
+        raise BatchError(f"{path}: cannot read the run's frames ({exc.strerror})") from None
+    if header != frame_columns():
+        raise BatchError(
+            f"{path}: its columns are not those of this softhand's frames.csv (an older run folder?); "
+            "reconstruct the whole run again instead (softhand reconstruct RUN)"
+        )
+    return header, rows
+
+
+def _write_rows(path: Path, header: list[str], rows: list[dict[str, str]]) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(path.suffix + ".part")
+    with tmp.open("w", newline="", encoding="utf-8") as fh:
+        writer = frames_table(fh)
+        writer.writerows([r[c] for c in header] for r in rows)
+    tmp.replace(path)
+
+
+__all__ = ["DROPPED", "Filled", "fill_dropped"]
