@@ -96,6 +96,10 @@ def _read_rows(path: Path) -> tuple[list[str], list[dict[str, str]]]:
             header, rows = list(reader.fieldnames or []), list(reader)
     except OSError as exc:
         raise BatchError(f"{path}: cannot read the run's frames ({exc.strerror})") from None
+    except (csv.Error, UnicodeDecodeError) as exc:
+        raise BatchError(
+            f"{path}: not a readable frames table ({exc}); run softhand analyze RUN to see where"
+        ) from None
     if header != frame_columns():
         raise BatchError(
             f"{path}: its columns are not those of this softhand's frames.csv (an older run folder?); "

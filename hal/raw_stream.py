@@ -19,7 +19,6 @@ many it left out. Reading a frame is a seek to its offset, never a decode of the
 from __future__ import annotations
 
 import csv
-import io
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -144,13 +143,18 @@ def _read_index(path: Path, stream_size: int) -> tuple[list, list, list, list, l
     exposures: list[float] = []
     problems: list[str] = []
     text = path.read_text(encoding="utf-8", errors="replace")
-    reader = csv.reader(io.StringIO(text))
-    header = next(reader, None)
-    if header is None or tuple(header) not in (COLUMNS, COLUMNS_V1):
-        raise RawStreamError(f"{path}: not a raw-stream index (its header should be {','.join(COLUMNS)})")
+    # plain comma-separated numbers, never quoted (RawStreamWriter): split by hand, so that no line, however
+    # mangled (a field of megabytes, a stray quote), stops the reading of the lines after it
+    lines = text.split("\n")
+    header = lines[0].strip("\r").split(",")
+    if tuple(header) not in (COLUMNS, COLUMNS_V1):
+        raise RawStreamError(
+            f"{path}: not a raw-stream index (its header should be {','.join(COLUMNS)}); this camera folder "
+            "cannot be reconstructed again"
+        )
     complete = text.endswith("\n")
     width = len(header)
-    rows = list(reader)
+    rows = [line.strip("\r").split(",") for line in (lines[1:-1] if complete else lines[1:])]
     for n, row in enumerate(rows, start=2):
         cut = n == len(rows) + 1 and not complete
         try:

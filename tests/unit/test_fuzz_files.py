@@ -237,3 +237,51 @@ def test_run_folders(run_folder, folder, name, data):
         assert str(run / name) in message, message
         assert "\n" not in message, message
         assert exc.exit_code == 2
+
+
+# -- a run folder's stored camera stream ------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def stream_folder(tmp_path_factory) -> Path:
+    """A stored stream of six small JPEG frames, two of them stamped with an exposure."""
+    import cv2
+    import numpy as np
+
+    from hal.raw_stream import RawStreamWriter
+
+    base = tmp_path_factory.mktemp("stream")
+    writer = RawStreamWriter(base)
+    for k in range(6):
+        ok, buf = cv2.imencode(".jpg", np.full((16, 24, 3), 40 * k, np.uint8))
+        assert ok
+        writer.write(k, 0.05 * k, buf.tobytes(), 0.05 * k - 0.01 if k % 3 == 0 else float("nan"))
+    writer.close()
+    return base
+
+
+@settings(_SETTINGS, max_examples=EXAMPLES // 2)
+@given(which=st.sampled_from(["index.csv", "stream.mjpeg"]), data=st.data())
+def test_stored_streams(stream_folder, folder, which, data):
+    """A stored stream with its index or its bytes mutated: RawStream reads it or raises one line naming the
+    index; every frame it keeps lies whole inside the stream file, and each one the index left out is said."""
+    from hal.raw_stream import RawStream, RawStreamError
+
+    run = folder / "stream"
+    run.mkdir(exist_ok=True)
+    for name in ("index.csv", "stream.mjpeg"):
+        (run / name).write_bytes((stream_folder / name).read_bytes())
+    (run / which).write_bytes(data.draw(mutated((stream_folder / which).read_bytes())))
+    try:
+        stream = RawStream(run)
+    except RawStreamError as exc:
+        message = str(exc)
+        assert str(run / "index.csv") in message and "\n" not in message, message
+        assert exc.exit_code == 2
+        return
+    size = (run / "stream.mjpeg").stat().st_size
+    assert len(stream.problems) == stream.skipped
+    for i in range(len(stream)):
+        assert 0 <= stream.offsets[i] and 0 < stream.sizes[i] and stream.offsets[i] + stream.sizes[i] <= size
+    kept = [f.jpeg for f in stream.range(0, len(stream))]
+    assert [len(b) for b in kept] == stream.sizes.tolist()
