@@ -282,6 +282,6 @@ def test_stored_streams(stream_folder, folder, which, data):
     size = (run / "stream.mjpeg").stat().st_size
     assert len(stream.problems) == stream.skipped
     for i in range(len(stream)):
-        assert 0 <= stream.offsets[i] and 0 < stream.sizes[i] and stream.offsets[i] + stream.sizes[i] <= size
+        assert stream.offsets[i] >= 0 and stream.sizes[i] > 0 and stream.offsets[i] + stream.sizes[i] <= size
     kept = [f.jpeg for f in stream.range(0, len(stream))]
     assert [len(b) for b in kept] == stream.sizes.tolist()
