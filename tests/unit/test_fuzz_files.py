@@ -3,8 +3,9 @@ naming the file; never another exception (a traceback), never a hang.
 
 Mutations of a valid file: flipped bytes, truncation, deleted and duplicated lines, values replaced by ones
 of the wrong type, huge numbers, nan/inf, deep nesting, binary data. The example counts are bounded so the
-suite runs in well under a minute (5 formats × ``EXAMPLES`` inputs, and ``EXAMPLES // 2`` run folders with
-one of their tables or summary.json mutated).
+suite runs in well under a minute (6 formats × ``EXAMPLES`` inputs, ``EXAMPLES // 2`` run folders with
+one of their tables or summary.json mutated, and as many stored camera streams with their index or bytes
+mutated).
 """
 
 from __future__ import annotations
@@ -155,6 +156,27 @@ def _human_csv() -> bytes:
 @given(data=mutated(_human_csv()))
 def test_human_csv_files(folder, data):
     _check(folder, "human.csv", data, load_human, AnalysisError)
+
+
+def _actuators_toml() -> bytes:
+    from actuation import nominal_laws, write_actuators
+    from actuation.file import FitStats
+
+    laws = nominal_laws()
+    stats = {c: FitStats(0.3, (-40.0, 80.0), 120, 0.02, 1) for c in laws}
+    with tempfile.TemporaryDirectory() as d:
+        path = write_actuators(
+            Path(d) / "actuators.toml", laws, run="runs/sweep", date="2026-12-18T04:00:00+00:00", fits=stats
+        )
+        return path.read_bytes()
+
+
+@_SETTINGS
+@given(data=mutated(_actuators_toml()))
+def test_actuators_files(folder, data):
+    from actuation import ActuationError, load_actuators
+
+    _check(folder, "actuators.toml", data, load_actuators, ActuationError)
 
 
 @pytest.mark.parametrize(
