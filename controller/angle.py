@@ -517,8 +517,9 @@ class AngleController:
             for f in FINGERS
         ]
         self.timing = _Timing(self.settings)
-        self._inbox: collections.deque[tuple[np.ndarray, int, int]] = collections.deque(maxlen=64)
+        self._inbox: collections.deque[tuple[np.ndarray, int, int, bool]] = collections.deque(maxlen=64)
         self.active = np.zeros(NF, dtype=bool)
+        self._exact = False  # whether the last pose came with its exposure (its τ rule: figures())
 
     def offer(self, theta_deg: np.ndarray, capture_ns: int, arrival_ns: int, exact: bool = False) -> None:
         """A pose (6,) θ, NaN where a finger was not reconstructed, captured at ``capture_ns`` (``exact``:
@@ -577,6 +578,7 @@ class AngleController:
         while self._inbox:
             theta, capture, arrival, exact = self._inbox.popleft()
             self.timing.seen(capture, arrival)
+            self._exact = exact
             for k, loop in enumerate(self.loops):
                 if math.isfinite(theta[k]):
                     loop.pose(float(theta[k]), capture, self.timing, arrival, exact)
@@ -589,11 +591,14 @@ class AngleController:
             for lp in self.loops
         }
 
-    def figures(self) -> dict[str, float]:
-        """The measured camera timing and what it made of the outer loop (for the summary)."""
+    def figures(self) -> dict[str, float | str]:
+        """The measured camera timing and what it made of the outer loop, by the rule of the last pose:
+        τ = exact_outer_periods · (latency + period) for a pose timed by its exposure, outer_periods · … for
+        one timed by its arrival (``timed_by`` says which)."""
         t, s = self.timing, self.settings
-        tau = s.outer_periods * (t.latency_s + t.period_s)
+        tau = (s.exact_outer_periods if self._exact else s.outer_periods) * (t.latency_s + t.period_s)
         return {
+            "timed_by": "exposure" if self._exact else "arrival",
             "poses": t.poses,
             "frame_period_ms": t.period_s * 1e3,
             "latency_ms": t.latency_s * 1e3,

@@ -225,6 +225,19 @@ def test_the_timing_is_measured_from_the_poses():
     assert fig["frame_period_ms"] == pytest.approx(50, abs=6)
     assert fig["latency_ms"] == pytest.approx(120, abs=12)
     assert fig["outer_bandwidth_hz"] < 1 / (0.05 + 0.12) / 5
+    s = c.settings
+    assert fig["timed_by"] == "arrival"
+    assert fig["outer_tau_s"] == pytest.approx(
+        s.outer_periods * (fig["latency_ms"] + fig["frame_period_ms"]) / 1e3
+    )
+    # poses timed by their exposure: the outer loop's τ by its own rule
+    exact = controller()
+    Loop(exact, period_s=0.05, latency_s=0.12, exact=True).run(2.0, {"F1": 10.0})
+    fig = exact.figures()
+    assert fig["timed_by"] == "exposure"
+    assert fig["outer_tau_s"] == pytest.approx(
+        s.exact_outer_periods * (fig["latency_ms"] + fig["frame_period_ms"]) / 1e3
+    )
 
 
 def test_fingers_not_under_angle_control_get_no_pressure():
