@@ -21,7 +21,8 @@ and the reconstruction in one process, frame by frame: the fit's figures whateve
 then through ``softhand identify --sim`` with its processes, sockets and HTTP camera at 30 fps (on a
 loaded machine the sweep may fault; then that half says so).
 
-The angles fitted are the online reconstruction's (frames.csv), never the simulator's truth. The rig
+The angles fitted are the reconstruction's (identify/frames.csv: the online one's, and the frames it dropped
+reconstructed after the sweep from the stored stream), never the simulator's truth. The rig
 file's link timeouts are raised (0.25 s a request, 0.45 s without a reading or a control cycle) so that a loaded machine
 does not cut the sweep short: the figures here are the fit's, not the link's.
 """
