@@ -153,6 +153,10 @@ def test_the_run_reconstructed_again_has_the_online_angles_and_its_dropped_frame
         assert again[k]["ok"] == "1", f"frame {k}: ok online, {again[k]['failure']!r} again"
         diff = {c: (online[k][c], again[k][c]) for c in angles if online[k][c] != again[k][c]}
         assert not diff, f"frame {k}: angles differ (online, again): {diff}"
+    # each frame's exposure, kept in camera/index.csv, comes back with it: the same as online's
+    stamped = [k for k, r in online.items() if r["exposure_s"]]
+    assert stamped, "the simulated camera stamps its frames"
+    assert all(again[k]["exposure_s"] == online[k]["exposure_s"] for k in stamped)
     dropped = [k for k, r in online.items() if r["ok"] != "1"]
     redone = [k for k in dropped if again[k]["ok"] == "1"]
     # clean simulated frames: what the online reconstruction had no time for is reconstructed now
