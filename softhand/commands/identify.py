@@ -28,8 +28,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description=(
             "Sweep the hand's channels (per group: loading and unloading ramps over each channel's range in "
             "the rig file, a hold at each end; about 61 s for the whole hand on the simulated rig) as a trial "
-            "with the camera and the online reconstruction, fit each channel's law (a saturating curve with "
-            "backlash hysteresis and a lag) to the measured pressures and the reconstructed angles, print "
+            "with the camera and the online reconstruction, reconstruct the frames it dropped afterwards "
+            "from the stored stream, fit each channel's law (a saturating curve with "
+            "backlash hysteresis and a lag) to the measured pressures and the reconstructed angles (a channel "
+            "with too few camera frames is swept once more at half the rate), print "
             "the residual RMS and the hysteresis width per channel and write actuators.toml. The run folder "
             "of the sweep stays in --runs. Exit code 0 when every channel was fitted, 2 for bad input or "
             "limits that leave no room for a sweep (nothing moved), 3 when the sweep faulted (nothing "
