@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import textwrap
 from pathlib import Path
 
 import matplotlib
@@ -157,7 +158,12 @@ def _law_panel(ax, result: AnalysisResult, c: str) -> None:
     if fit is None:
         note = laws.notes.get(c, "not fitted") if laws is not None else "not fitted"
         ax.set_title(f"{c} {FINGER_LABELS[c]}: no law", fontsize=8)
-        ax.text(0.5, 0.5, note, transform=ax.transAxes, fontsize=6, ha="center", va="center", wrap=True)
+        # wrapped to the panel by hand and left out of the layout: matplotlib's wrap follows the figure's
+        # width, and a note of a few hundred characters then left tight_layout no room for the axes
+        text = textwrap.fill(textwrap.shorten(note, 400, placeholder=" …"), 48)
+        ax.text(0.5, 0.5, text, transform=ax.transAxes, fontsize=6, ha="center", va="center").set_in_layout(
+            False
+        )
         return
     law = fit.law
     g = np.linspace(*law.range_kpa, 120)

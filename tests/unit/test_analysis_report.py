@@ -211,3 +211,27 @@ def test_dropped_failed_and_missing_frames_are_counted_apart(result):
     md = (result.out_dir / "report.md").read_text()
     assert f"{run['frames_dropped']} dropped (the reconstruction was busy" in md
     assert f"{run['frames_failed']} failed (reconstructed with no pose)" in md
+
+
+def test_a_laws_figure_of_channels_without_laws_keeps_its_layout(tmp_path):
+    """Every channel with too few frames for a law: each panel says why in a note of a few lines, and the
+    figure is still laid out (a note wrapped to the figure's width left tight_layout no room: a warning,
+    an error here)."""
+    from analysis.plots import plot_laws
+
+    run = write_synthetic_run(tmp_path / "run", seed=3, duration_s=6.0, rrd=False)
+    with (run / "frames.csv").open(newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    for i, r in enumerate(rows):
+        if i % 10:  # a camera that delivered one frame in ten
+            for key in r:
+                if key.endswith(("_theta_deg", "_phi_deg")):
+                    r[key] = ""
+    with (run / "frames.csv").open("w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    result = analyze_run(run, out_dir=tmp_path / "out", rerun=False, plots=False)
+    notes = result.law_fits.notes
+    assert len(notes) == 9 and len(result.law_fits.short) >= 6  # too few frames, the longest note
+    assert plot_laws(result, tmp_path / "laws.png").read_bytes().startswith(PNG)
