@@ -60,7 +60,7 @@ def fill_dropped(
     except RawStreamError as exc:
         raise BatchError(str(exc)) from None
     position = {int(f): i for i, f in enumerate(stream.frames)}
-    todo = [k for k, r in enumerate(rows) if _dropped(r) and int(r["frame"]) in position]
+    todo = [k for k, r in enumerate(rows) if _dropped(r) and _frame(r) in position]
     _, recon, problem, _ = worker_state(item.calib, None)
     if recon is None:
         raise BatchError(f"{run_dir}: cannot reconstruct the dropped frames: {problem}")
@@ -68,7 +68,7 @@ def fill_dropped(
     dropped = sum(_dropped(r) for r in rows)
     done = posed = 0
     for n, k in enumerate(todo, start=1):
-        raw = stream[position[int(rows[k]["frame"])]]
+        raw = stream[position[_frame(rows[k])]]
         image = cv2.imdecode(np.frombuffer(raw.jpeg, np.uint8), cv2.IMREAD_COLOR)
         if image is not None:  # a corrupt frame keeps its online row
             record = recon.reconstruct(image, raw.frame)
@@ -83,6 +83,14 @@ def fill_dropped(
             progress(n, len(todo))
     _write_rows(out, header, rows)
     return Filled(len(rows), dropped, done, posed, out)
+
+
+def _frame(row: dict[str, str]) -> int | None:
+    """The row's frame number, or None where the cell is not one (a damaged table: that row is left as it is)."""
+    try:
+        return int(row.get("frame") or "")
+    except ValueError:
+        return None
 
 
 def _dropped(row: dict[str, str]) -> bool:

@@ -34,6 +34,8 @@ CALIB = "calib.toml"
 COLUMNS = ("frame", "time_s", "offset", "size", "exposure_s")
 #: the index of a folder written before exposures were kept: read the same, every exposure unknown
 COLUMNS_V1 = COLUMNS[:4]
+#: a frame number must fit the index's 64-bit arrays (a counter from 0 never comes near)
+MAX_FRAME = 2**62
 #: JPEG's start-of-image and end-of-image markers: a frame's bytes must begin and end with them
 SOI, EOI = b"\xff\xd8", b"\xff\xd9"
 
@@ -164,6 +166,9 @@ def _read_index(path: Path, stream_size: int) -> tuple[list, list, list, list, l
             exposure = _float(row[4]) if width > 4 else math.nan
         except ValueError:
             problems.append(f"{path}:{n}: {'cut off' if cut else 'unreadable row'}")
+            continue
+        if not 0 <= frame < MAX_FRAME:
+            problems.append(f"{path}:{n}: frame number {row[0][:20]} out of range")
             continue
         if offset < 0 or size <= 0 or offset + size > stream_size:
             problems.append(f"{path}:{n}: frame {frame} lies past the end of {STREAM} (cut off)")

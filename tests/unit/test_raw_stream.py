@@ -66,6 +66,16 @@ def test_a_last_row_cut_mid_write_is_left_out_even_where_it_parses(tmp_path: Pat
     assert len(s) == 3 and s.skipped == 1 and "cut off" in s.problems[0]
 
 
+def test_a_frame_number_beyond_64_bits_is_an_unreadable_row_not_an_overflow(tmp_path: Path) -> None:
+    _write(tmp_path, n=2)
+    index = tmp_path / INDEX
+    lines = index.read_text().splitlines()
+    lines[1] = "9" * 30 + "," + ",".join(lines[1].split(",")[1:])
+    index.write_text("\n".join(lines) + "\n")
+    s = RawStream(tmp_path)
+    assert len(s) == 1 and s.skipped == 1 and "out of range" in s.problems[0]
+
+
 def test_a_stream_cut_mid_frame_keeps_the_whole_frames(tmp_path: Path) -> None:
     frames = _write(tmp_path)
     stream = tmp_path / STREAM
