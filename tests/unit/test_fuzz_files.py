@@ -2,7 +2,7 @@
 naming the file; never another exception (a traceback), never a hang.
 
 Mutations of a valid file: flipped bytes, truncation, deleted and duplicated lines, values replaced by ones
-of the wrong type, huge numbers, nan/inf, deep nesting, binary data. The example counts are bounded so the
+of the wrong type, huge numbers (in CSV cells also integers of 30 and 5000 digits), nan/inf, deep nesting, binary data. The example counts are bounded so the
 suite runs in well under a minute (6 formats × ``EXAMPLES`` inputs, ``EXAMPLES // 2`` run folders with
 one of their tables or summary.json mutated, and as many stored camera streams with their index or bytes
 mutated).
@@ -81,7 +81,22 @@ def mutated(draw, base: bytes) -> bytes:
             elif b"," in lines[i]:  # a CSV row: one cell replaced
                 cells = lines[i].split(b",")
                 j = draw(st.integers(0, len(cells) - 1))
-                cells[j] = draw(st.sampled_from([b"nan", b"inf", b"x", b"", b"1e400", b'"', b"a" * 200_000]))
+                cells[j] = draw(
+                    st.sampled_from(
+                        [
+                            b"nan",
+                            b"inf",
+                            b"x",
+                            b"",
+                            b"1e400",
+                            b'"',
+                            b"a" * 200_000,
+                            b"9" * 30,
+                            b"-1",
+                            b"1" * 5000,
+                        ]
+                    )
+                )
                 lines[i] = b",".join(cells)
             data = b"\n".join(lines)
         elif kind == "deep":
