@@ -23,7 +23,7 @@ import numpy as np
 from batch.errors import BatchError
 from batch.inputs import describe
 from batch.work import pair_pressures, read_samples_table, worker_state
-from hal.raw_stream import RawStream, RawStreamError
+from hal.raw_stream import RawStream, RawStreamError, has_raw_stream
 from kinematics.names import frame_columns
 from vision.frame_record import frame_row, frames_table
 
@@ -52,6 +52,8 @@ def fill_dropped(
     Raises :class:`BatchError` when the run has no frames.csv of this version or no stored stream."""
     run_dir, out = Path(run_dir), Path(out)
     header, rows = _read_rows(run_dir / "frames.csv")
+    if not has_raw_stream(run_dir):  # a camera that is not Motion JPEG: its frames were never kept
+        raise BatchError(f"{run_dir}: no stored camera stream (camera/index.csv); nothing to reconstruct")
     item = describe(run_dir, None, "run")
     if item.kind != "run" or item.stream is None:
         raise BatchError(f"{run_dir}: no stored camera stream (camera/index.csv); nothing to reconstruct")

@@ -74,5 +74,5 @@ def test_a_run_without_a_stored_stream_is_a_clear_error(tmp_path: Path) -> None:
     run = tmp_path / "run"
     run.mkdir()
     _frames_csv(run, ["dropped: reconstruction busy (frame queue full)"])
-    with pytest.raises(BatchError, match=r"camera stream|neither"):
+    with pytest.raises(BatchError, match=r"no stored camera stream"):
         fill_dropped(run, tmp_path / "out.csv")
