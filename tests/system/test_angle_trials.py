@@ -68,8 +68,11 @@ def test_an_angle_trial_runs_end_to_end_and_a_finger_stopped_by_an_object_is_rep
         text = text.replace(old, new)
     rig.write_text(text + "\n[sim.block]\nF4 = 20.0\n", encoding="utf-8")
     trial = tmp_path / "trial.toml"
-    # a longer hold than the other tests': a starved camera gives the outer loop a pose a second or less
-    trial_text = ANGLE_TRIAL.replace("duration_s = 3.0", "duration_s = 5.0").replace("F4 = 15", "F4 = 45")
+    # a longer hold than the other tests': a starved camera gives the outer loop a pose a second or less,
+    # and the blocked check waits for the poses' smoothed θ (a fixed share per pose) to settle: at 5 fps
+    # delivered and 14 poses reconstructed the 5 s hold ended before F4 was found blocked (a make test run
+    # of stop 20); at 8.8 fps it was found at 4.1 s
+    trial_text = ANGLE_TRIAL.replace("duration_s = 3.0", "duration_s = 8.0").replace("F4 = 15", "F4 = 45")
     trial.write_text(trial_text, encoding="utf-8")
     proc = softhand("run", str(trial), "--sim", "--rig", str(rig), "--out", str(tmp_path / "runs"), "--json")
     out, err = proc.communicate(timeout=110)
@@ -85,10 +88,10 @@ def test_an_angle_trial_runs_end_to_end_and_a_finger_stopped_by_an_object_is_rep
     assert rows, "no frame was reconstructed"
     samples = read_samples(run_dir / "samples.csv")
     t, f2, f4 = samples["time_s"], samples["F2_setpoint_kpa"], samples["F4_setpoint_kpa"]
-    hold = (t > 1.0) & (t < 5.4)
+    hold = (t > 1.0) & (t < 8.4)
     # the controller commanded F2 (feed-forward plus the outer loop's corrections) within its limits
     assert np.all(f2[hold] > 10.0) and np.all(f2[hold] <= 150.0)
-    late = [r for r in rows if 4.5 < float(r["time_s"]) < 5.5 and r["F2_theta_deg"]]
+    late = [r for r in rows if 7.0 < float(r["time_s"]) < 8.5 and r["F2_theta_deg"]]
     if late:  # the reconstructed θ of F2 near its target late in the hold (a starved camera may give none)
         assert np.median([float(r["F2_theta_deg"]) for r in late]) == pytest.approx(30.0, abs=3.0)
     # F4, and only F4, reported blocked where the object stopped it, as reconstructed
@@ -101,7 +104,7 @@ def test_an_angle_trial_runs_end_to_end_and_a_finger_stopped_by_an_object_is_rep
     assert f4.max() <= 150.0  # never past the rig's limit
     # once blocked it holds the pressure it had: no further rise while the object stops it
     after = t > blocked[0]["time_s"] + 0.05
-    held = f4[after & (t < 5.4)]
+    held = f4[after & (t < 8.4)]
     assert held.size and held.max() - held.min() < 1.0
     # it ended vented
     assert abs(f2[-1]) < 1e-9 and abs(f4[-1]) < 1e-9
