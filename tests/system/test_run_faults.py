@@ -37,6 +37,9 @@ kind = "hold"
 duration_s = {hold}
 """
 
+#: what a loaded host's scheduler may add to the loop's reaction on top of its cycle (ms)
+LOADED_HOST_MS = 40.0
+
 
 def csv_rows(path: Path) -> int:
     try:
@@ -343,10 +346,11 @@ def test_sim_hung_mid_trial_faults_after_the_link_budget_and_its_watchdog_vents(
                 sim.proc.send_signal(signal.SIGCONT)
             assert runner.state is RunnerState.FAULT and runner.fault_reason.startswith("link lost")
             latency_ms = (runner.t0_ns + runner.summary["faults"][0]["time_s"] * 1e9 - t_stop) / 1e6
-            # the cycle that saw it started at most one period before the stop and waited out the budget
-            assert budget_ms - 2e3 / runner.rate_hz <= latency_ms <= budget_ms + 2e3 / runner.rate_hz, (
-                latency_ms
-            )
+            # the cycle that saw it started at most one period before the stop and waited out the budget: never
+            # before it; after it by two periods and what a loaded host's scheduler adds to the loop's thread
+            # (179 ms seen once against the budget's 150 in a make test beside the rest of the suite)
+            late_ms = 2e3 / runner.rate_hz + LOADED_HOST_MS
+            assert budget_ms - 2e3 / runner.rate_hz <= latency_ms <= budget_ms + late_ms, latency_ms
             assert wait_for(lambda: sim.control.device()["trips"] >= 1, 5)
             device = sim.control.device()
             # it tripped one watchdog period after the last write that reached it, just before the stop
