@@ -12,17 +12,16 @@ same columns, the online rows as they were and each dropped frame's row replaced
 from __future__ import annotations
 
 import csv
+import io
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-import cv2
-import numpy as np
-
 from batch.errors import BatchError
+from batch.frames import stored_frame
 from batch.inputs import describe
-from batch.work import pair_pressures, read_samples_table, worker_state
+from batch.work import pair_pressures, read_samples_table, worker_state, write_atomic
 from hal.raw_stream import RawStream, RawStreamError, has_raw_stream
 from kinematics.names import frame_columns
 from vision.frame_record import frame_row, frames_table
@@ -54,9 +53,7 @@ def fill_dropped(
     header, rows = _read_rows(run_dir / "frames.csv")
     if not has_raw_stream(run_dir):  # a camera that is not Motion JPEG: its frames were never kept
         raise BatchError(f"{run_dir}: no stored camera stream (camera/index.csv); nothing to reconstruct")
-    item = describe(run_dir, None, "run")
-    if item.kind != "run" or item.stream is None:
-        raise BatchError(f"{run_dir}: no stored camera stream (camera/index.csv); nothing to reconstruct")
+    item = describe(run_dir, None, "run")  # a run folder with a stream: its stream, calibration, samples
     try:
         stream = RawStream(item.stream)
     except RawStreamError as exc:
@@ -70,13 +67,11 @@ def fill_dropped(
     dropped = sum(_dropped(r) for r in rows)
     done = posed = 0
     for n, k in enumerate(todo, start=1):
-        raw = stream[position[_frame(rows[k])]]
-        image = cv2.imdecode(np.frombuffer(raw.jpeg, np.uint8), cv2.IMREAD_COLOR)
-        if image is not None:  # a corrupt frame keeps its online row
-            record = recon.reconstruct(image, raw.frame)
-            record.time_s, record.exposure_s = raw.time_s, raw.exposure_s
-            if not math.isfinite(record.exposure_s) and rows[k].get("exposure_s"):
-                record.exposure_s = float(rows[k]["exposure_s"])
+        f = stored_frame(stream[position[_frame(rows[k])]])
+        if f.image is not None:  # a corrupt frame keeps its online row
+            record = recon.reconstruct(f.image, f.frame)
+            # an index written before it kept exposures: the online row's, where it has one
+            record.time_s, record.exposure_s = f.time_s, _seconds(f.exposure_s, rows[k].get("exposure_s"))
             pair_pressures(record, samples)
             rows[k] = dict(zip(header, (str(v) for v in frame_row(record)), strict=True))
             done += 1
@@ -95,8 +90,18 @@ def _frame(row: dict[str, str]) -> int | None:
         return None
 
 
+def _seconds(stored: float, online: str | None) -> float:
+    """The stream's exposure, else the online row's (NaN where neither has one or the cell is damaged)."""
+    if math.isfinite(stored) or not online:
+        return stored
+    try:
+        return float(online)
+    except ValueError:
+        return math.nan
+
+
 def _dropped(row: dict[str, str]) -> bool:
-    return row.get("ok") in ("0", "False", "false", "") and (row.get("failure") or "").startswith(DROPPED)
+    return row.get("ok") != "1" and (row.get("failure") or "").startswith(DROPPED)
 
 
 def _read_rows(path: Path) -> tuple[list[str], list[dict[str, str]]]:
@@ -119,12 +124,9 @@ def _read_rows(path: Path) -> tuple[list[str], list[dict[str, str]]]:
 
 
 def _write_rows(path: Path, header: list[str], rows: list[dict[str, str]]) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(path.suffix + ".part")
-    with tmp.open("w", newline="", encoding="utf-8") as fh:
-        writer = frames_table(fh)
-        writer.writerows([r[c] for c in header] for r in rows)
-    tmp.replace(path)
+    buf = io.StringIO(newline="")
+    frames_table(buf).writerows([r[c] for c in header] for r in rows)
+    write_atomic(path, buf.getvalue())
 
 
 __all__ = ["DROPPED", "Filled", "fill_dropped"]

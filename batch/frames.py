@@ -16,7 +16,7 @@ import numpy as np
 
 from batch.errors import BatchError
 from batch.inputs import BatchInput
-from hal.raw_stream import RawStream
+from hal.raw_stream import RawFrame, RawStream
 
 
 @dataclass(frozen=True)
@@ -39,9 +39,7 @@ def read_chunk(item: BatchInput, start: int, stop: int, fps: float) -> Iterator[
     if item.kind == "run":
         assert item.stream is not None
         for raw in RawStream(item.stream).range(start, stop):
-            image = cv2.imdecode(np.frombuffer(raw.jpeg, np.uint8), cv2.IMREAD_COLOR)
-            why = "" if image is not None else "corrupt frame: its stored JPEG bytes do not decode"
-            yield ChunkFrame(raw.frame, raw.time_s, image, why, raw.jpeg, exposure_s=raw.exposure_s)
+            yield stored_frame(raw)
     elif item.kind == "images":
         for i in range(start, min(stop, len(item.files))):
             name = item.files[i]
@@ -50,6 +48,13 @@ def read_chunk(item: BatchInput, start: int, stop: int, fps: float) -> Iterator[
             yield ChunkFrame(i, i / fps, image, why, source=name)
     else:
         yield from _video_chunk(item, start, stop, fps)
+
+
+def stored_frame(raw: RawFrame) -> ChunkFrame:
+    """A run's stored frame decoded: its image, or None with the problem when its bytes do not decode."""
+    image = cv2.imdecode(np.frombuffer(raw.jpeg, np.uint8), cv2.IMREAD_COLOR)
+    why = "" if image is not None else "corrupt frame: its stored JPEG bytes do not decode"
+    return ChunkFrame(raw.frame, raw.time_s, image, why, raw.jpeg, exposure_s=raw.exposure_s)
 
 
 def _video_chunk(item: BatchInput, start: int, stop: int, fps: float) -> Iterator[ChunkFrame]:
@@ -107,4 +112,4 @@ def check_sizes(inputs: list[BatchInput]) -> None:
             )
 
 
-__all__ = ["ChunkFrame", "check_sizes", "read_chunk"]
+__all__ = ["ChunkFrame", "check_sizes", "read_chunk", "stored_frame"]

@@ -177,8 +177,8 @@ def run_chunk(task: ChunkTask) -> ChunkResult:
     if logger is not None:
         _close_logger(logger, task.rrd_path)
     counts = {"frames": max(n, expected), "reconstructed": n_ok, "unreadable": bad, "first_unreadable": first}
-    _write_atomic(task.rows_path.with_suffix(".json"), json.dumps(counts) + "\n")
-    _write_atomic(task.rows_path, buf.getvalue())  # last: its presence says the chunk is finished
+    write_atomic(task.rows_path.with_suffix(".json"), json.dumps(counts) + "\n")
+    write_atomic(task.rows_path, buf.getvalue())  # last: its presence says the chunk is finished
     return ChunkResult(
         task.item.key, task.start, counts["frames"], n_ok, bad, os.getpid(), loaded, time.perf_counter() - t0
     )
@@ -200,7 +200,8 @@ def _close_logger(logger: Any, path: Path | None) -> None:
     os.replace(path.with_suffix(".rrd.part"), path)
 
 
-def _write_atomic(path: Path, text: str) -> None:
+def write_atomic(path: Path, text: str) -> None:
+    """``text`` into ``path`` whole or not at all: a temporary file, synced, renamed into place."""
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(path.suffix + ".part")
     with tmp.open("w", encoding="utf-8", newline="") as fh:
@@ -218,4 +219,5 @@ __all__ = [
     "read_samples_table",
     "run_chunk",
     "worker_state",
+    "write_atomic",
 ]
