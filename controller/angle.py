@@ -124,6 +124,11 @@ class AngleSettings:
     default_period_s: float = 1 / 30
     default_latency_s: float = 0.05
 
+    def outer_tau_s(self, latency_s: float, period_s: float, exact: bool) -> float:
+        """The outer loop's time constant (s) for a camera of this latency and frame period, its poses
+        timed by their stamped exposure (``exact``) or by their arrival."""
+        return (self.exact_outer_periods if exact else self.outer_periods) * (latency_s + period_s)
+
     @classmethod
     def feed_forward(cls, **changes: float) -> AngleSettings:
         """The law's inverse alone, the open loop a closed one is compared with: no outer loop (either
@@ -340,9 +345,7 @@ class FingerLoop:
         model = self.model_at(capture_ns)
         still, moved = self._still(capture_ns, model, exact)
         if not pushing and math.isfinite(model) and still:
-            periods = self.s.exact_outer_periods if exact else self.s.outer_periods
-            tau = periods * (timing.latency_s + timing.period_s)
-            g = min(1.0, timing.period_s / tau)
+            g = min(1.0, timing.period_s / self.s.outer_tau_s(timing.latency_s, timing.period_s, exact))
             self.m_hat += g * ((theta - model) - self.m_hat)
         steady = capture_ns >= self._target_since_ns + int((self.s.settle_s + self.law.lag_s) * 1e9)
         if steady and still and not pushing:
@@ -596,7 +599,7 @@ class AngleController:
         τ = exact_outer_periods · (latency + period) for a pose timed by its exposure, outer_periods · … for
         one timed by its arrival (``timed_by`` says which)."""
         t, s = self.timing, self.settings
-        tau = (s.exact_outer_periods if self._exact else s.outer_periods) * (t.latency_s + t.period_s)
+        tau = s.outer_tau_s(t.latency_s, t.period_s, self._exact)
         return {
             "timed_by": "exposure" if self._exact else "arrival",
             "poses": t.poses,

@@ -411,7 +411,7 @@ class ProcessRunner:
             self._link.send(("angles", angles))
         if record.ok or np.isfinite(record.theta_deg).any():
             capture_ns = self._t0_ns + int(record.capture_s * 1e9)
-            exact = math.isfinite(record.exposure_s)
+            exact = record.capture_exact
             self._link.send(("poses", record.theta_deg.copy(), capture_ns, time.monotonic_ns(), exact))
         self.bus.publish(
             ev.FrameResult(

@@ -437,7 +437,7 @@ class TrialRunner:
     def _frame_done(self, record: FrameRecord) -> None:
         """From the reconstruction worker: keep the angles for wait conditions, publish the result."""
         capture_ns = self._machine.t0_ns + int(record.capture_s * 1e9)
-        self.angle.offer(record.theta_deg, capture_ns, time.monotonic_ns(), math.isfinite(record.exposure_s))
+        self.angle.offer(record.theta_deg, capture_ns, time.monotonic_ns(), record.capture_exact)
         angles = self._machine.angles
         for i, f in enumerate(FINGERS):
             if math.isfinite(record.theta_deg[i]):

@@ -127,7 +127,12 @@ class FrameRecord:
     def capture_s(self) -> float:
         """When the frame was taken (s, ``time_s``'s clock): its exposure where the camera stamped it, else
         its arrival."""
-        return self.exposure_s if math.isfinite(self.exposure_s) else self.time_s
+        return self.exposure_s if self.capture_exact else self.time_s
+
+    @property
+    def capture_exact(self) -> bool:
+        """Whether :attr:`capture_s` is the camera's stamped exposure (else the arrival, some time later)."""
+        return math.isfinite(self.exposure_s)
 
     def __post_init__(self) -> None:
         ok = self.finger_ok
