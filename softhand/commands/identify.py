@@ -183,7 +183,7 @@ def _combine(rounds: list[_Round]) -> tuple[Any, dict[str, Path]]:
     for r in rounds[1:]:
         done = {**{c: f for c, f in fits.fits.items() if c not in r.fits.notes}, **r.fits.fits}
         notes = {**{c: n for c, n in fits.notes.items() if c not in r.fits.fits}, **r.fits.notes}
-        fits = _merge_fits(fits, done, notes)
+        fits = _merge_fits(fits, done, notes, fits.short | r.fits.short)
         runs.update({c: r.run_dir for c in (*r.fits.fits, *r.fits.notes)})
     return fits, runs
 
@@ -264,10 +264,11 @@ def _merge(a: Any, b: Any) -> Any:
     return _merge_fits(a, {**a.fits, **b.fits}, {**a.notes, **b.notes}, a.short | b.short)
 
 
-def _merge_fits(a: Any, fits: dict, notes: dict, short: frozenset[str] | None = None) -> Any:
+def _merge_fits(a: Any, fits: dict, notes: dict, short: frozenset[str]) -> Any:
+    """``a``'s nominal laws with these fits and notes; short: those of ``short`` still among the notes."""
     from analysis.actuator_fit import LawFits
 
-    return LawFits(fits, notes, a.nominal, frozenset(notes) & (a.short if short is None else short))
+    return LawFits(fits, notes, a.nominal, frozenset(notes) & short)
 
 
 def _write(out: Path, fits: Any, run_dirs: dict[str, Path]) -> Path:
