@@ -117,4 +117,9 @@ def test_limits_without_room_are_refused_before_anything_moves(tmp_path) -> None
         assert "channels.F2: p_max_kpa = 12 leaves no room for an identification sweep" in proc.stderr
         after = sim.control.device()
         assert after["writes"] == before["writes"]
+        # a sweep rate that is no rate: refused the same way, before anything connects
+        proc = identify("--rig", str(rig), "--rate-kpa-s", "0", "--runs", str(tmp_path / "runs"))
+        assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr
+        assert "--rate-kpa-s 0: give a rate in (0, 1000] kPa/s" in proc.stderr
+        assert sim.control.device()["writes"] == before["writes"]
     assert not (tmp_path / "a.toml").exists() and not (tmp_path / "runs").exists()
