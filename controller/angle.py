@@ -36,7 +36,8 @@ an angle over its law's: wear scales the law's pressure axis, so its error diffe
 a new target (a step, or control starting again) begins with the ``m̂`` that ratio predicts there, plus
 what ``m̂`` held beyond it at the old target. Kept for the trial; dropped when the finger is found blocked.
 
-**Blocked.** A finger whose θ stays short of its target by more than ``block_tol_deg`` for
+**Blocked.** A finger whose θ (smoothed with the time constant ``pose_smooth_s`` on the poses' capture
+times, so the check takes as long at any frame rate) stays short of its target by more than ``block_tol_deg`` for
 ``block_time_s`` while θ moves less than ``block_motion_deg`` and its pressure is at its limit, or the
 correction is at its bound, or the model's angle (the pressure) rises without θ following, is *blocked*:
 it holds the pressure it has, its corrections stop, and it is reported ("F3 blocked at 35.2°") once, until
@@ -85,6 +86,11 @@ class AngleSettings:
     block_tol_deg: float = 2.0
     block_time_s: float = 0.5
     block_motion_deg: float = 1.0
+    #: the poses' θ is smoothed (for the blocked check and the residual's error) with this time constant
+    #: (s), on the poses' capture times: the share of 0.3 per pose it had at 30 fps. A share per pose
+    #: made the smoothing's memory, and with it the blocked check's delay, grow with the time between
+    #: poses: some eight poses to settle, 4.5 s at a starved camera's 2.5 poses/s
+    pose_smooth_s: float = 0.0934
     direction_eps_deg: float = 0.05
     #: how far a frame's stamp (its arrival at the reader) may be from its exposure (s): the model error
     #: is learnt only where the model moves less than rest_deg in that time
@@ -332,12 +338,11 @@ class FingerLoop:
         """A reconstructed θ captured at ``capture_ns`` (arrived at ``arrival_ns``, default the capture;
         ``exact``: the capture is the frame's stamped exposure, not its arrival): the outer loop's
         corrections."""
+        since_s = (capture_ns - self._last_pose_ns) / 1e9
         self._last_pose_ns = max(self._last_pose_ns, capture_ns)
         self._last_arrival_ns = max(self._last_arrival_ns, capture_ns if arrival_ns is None else arrival_ns)
         self.theta = theta
-        self.theta_f = (
-            theta if not math.isfinite(self.theta_f) else self.theta_f + 0.3 * (theta - self.theta_f)
-        )
+        self.theta_f = self._smoothed(theta, since_s)
         if not math.isfinite(self.target) or self.blocked:
             return
         e = self.target - theta
@@ -353,6 +358,14 @@ class FingerLoop:
             if moved < self.s.learnt_deg:
                 self._learn_ratio(theta, model)
         self._bound()
+
+    def _smoothed(self, theta: float, since_s: float) -> float:
+        """The smoothed θ (deg) with a pose ``theta`` captured ``since_s`` after the one before: a
+        first-order filter of time constant ``pose_smooth_s`` (a pose no newer than the last: no weight)."""
+        if not math.isfinite(self.theta_f):
+            return theta
+        share = 1.0 - math.exp(-max(since_s, 0.0) / self.s.pose_smooth_s)
+        return self.theta_f + share * (theta - self.theta_f)
 
     def _residual(self, theta: float, model: float, capture_ns: int, timing: _Timing) -> None:
         """The slow integral's correction from a pose at rest after the target's settling time."""

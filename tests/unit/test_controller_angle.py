@@ -272,3 +272,19 @@ def test_a_step_after_a_vent_starts_from_the_pressure_not_the_model_before_it():
     th = loop.run(2.0, {"F2": 60.0})
     assert th[:, 1].max() < 60.0 + 3.0
     assert abs(th[-1, 1] - 60.0) < 1.0
+
+
+@pytest.mark.parametrize("period_s", [1 / 30, 0.4])
+def test_a_blocked_finger_is_found_as_soon_through_a_slow_camera_as_through_a_fast_one(period_s):
+    # the poses' smoothing has a time constant, not a share per pose: at 2.5 poses/s a share of 0.3 took
+    # some eight poses (3 s) to settle after the finger stopped before the check's 0.5 s could start
+    c = controller()
+    loop = Loop(c, period_s=period_s)
+    loop.run(1.0, {"F4": 20.0})
+    loop.blocks[3] = 25.0
+    waited = 0.0
+    while not any(n.kind == "blocked" for n in loop.notes) and waited < 6.0:
+        loop.run(0.1, {"F4": 45.0})
+        waited += 0.1
+    assert [n.finger for n in loop.notes if n.kind == "blocked"] == ["F4"]
+    assert waited <= 2.2
