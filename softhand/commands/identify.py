@@ -76,12 +76,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-class SweepFailed(Exception):
-    """The sweep did not complete (a FAULT, or aborted): nothing is written."""
-
-    exit_code = 3
-
-
 def run(args: argparse.Namespace) -> int:
     import hal  # lazy: CLI start-up time
     from actuation import ActuationError
