@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Iterable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import cv2
 import numpy as np
@@ -20,7 +20,7 @@ from vision.calibrate.bundle import BundleResult, adjust, build_problem, pack
 from vision.calibrate.errors import CalibrateError
 from vision.calibrate.initial import initial_camera, initial_poses
 from vision.calibrate.observe import BoardFinder, BoardObservation
-from vision.calibrate.register import Registration, register, triangulate_tips
+from vision.calibrate.register import Registration, kabsch, register, triangulate_tips
 from vision.calibrate.report import ViewReport, view_reports
 from vision.camera_model import PinholeCamera, PinholeView
 
@@ -108,10 +108,21 @@ def rest_tips(model: HandModel | None = None) -> np.ndarray:
     return (model or HandModel()).forward(HandConfig.zeros()).tips
 
 
-def register_hand(fit: RigFit, base: Calibration, image: np.ndarray) -> RigFit:
+#: passes of the hand registration through the whole reconstruction (:func:`register_hand`)
+REFINE_PASSES = 2
+
+
+def register_hand(fit: RigFit, base: Calibration, image: np.ndarray, refine: int = REFINE_PASSES) -> RigFit:
     """``fit`` moved into the hand frame from a frame of the hand at rest ``image`` (composite, BGR): the
     fingertips the colour detector finds (with ``base``'s regions and marker colour) are triangulated through
-    the calibrated views and fitted to :func:`rest_tips`."""
+    the calibrated views and fitted to :func:`rest_tips`; then ``refine`` times, the frame is reconstructed
+    through the registered calibration and its tips fitted again.
+
+    Why the second step: the detector's first fits are each blob's own circle, and at rest the fingers
+    stand under their balls, so the side views see caps whose centres lie off the balls' (0.39 mm RMS of
+    registration on the simulated rig, 0.35–0.73 px of error in every view's projection of a fingertip).
+    The reconstruction fits each ball by the outline the calibration projects and places it on the views'
+    rays; it needs a calibration in the hand frame (its reachability check), which the first step gives."""
     from vision.detect import ColourDetector  # the detector's numba kernels only when registering
 
     t0 = time.perf_counter()
@@ -122,13 +133,47 @@ def register_hand(fit: RigFit, base: Calibration, image: np.ndarray) -> RigFit:
     }
     points = triangulate_tips(fit.views(base), tips)
     reg = register(points, rest_tips(), list(FINGERS))
-    poses = {}
-    for n, (rvec, tvec) in fit.poses.items():
-        r = cv2.Rodrigues(np.asarray(rvec, float).reshape(3, 1))[0] @ reg.rotation.T
-        poses[n] = (cv2.Rodrigues(r)[0].ravel(), np.asarray(tvec, float) - r @ reg.translation)
-    fit.poses, fit.frame, fit.registration = poses, "hand", reg
+    board = dict(fit.poses)
+    fit.poses, fit.frame, fit.registration = _in_hand_frame(board, reg), "hand", reg
+    for _ in range(refine):
+        better = _reconstructed_registration(fit, base, image, reg)
+        if better is None or better.rms_mm >= reg.rms_mm:
+            break
+        reg = better
+        fit.poses, fit.registration = _in_hand_frame(board, reg), reg
     fit.seconds["register"] = time.perf_counter() - t0
     return fit
+
+
+def _in_hand_frame(poses: dict, reg: Registration) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Views' ``poses`` (rvec, tvec: world → camera) as poses from the hand frame (``reg``: world → hand)."""
+    out = {}
+    for n, (rvec, tvec) in poses.items():
+        r = cv2.Rodrigues(np.asarray(rvec, float).reshape(3, 1))[0] @ reg.rotation.T
+        out[n] = (cv2.Rodrigues(r)[0].ravel(), np.asarray(tvec, float) - r @ reg.translation)
+    return out
+
+
+def _reconstructed_registration(
+    fit: RigFit, base: Calibration, image: np.ndarray, reg: Registration
+) -> Registration | None:
+    """``reg`` corrected by the tips the reconstruction finds in ``image`` through ``fit`` (in the hand frame
+    of ``reg``) fitted to the rest tips; None when it finds fewer than three."""
+    from vision.reconstruct import Reconstructor  # lazy: the whole pipeline only for a registration
+    from vision.store import load_workspace
+
+    model = HandModel()
+    calib = replace(base, views=fit.views(base), camera=fit.camera)
+    found = Reconstructor(calib, model, load_workspace(model)[0]).reconstruct(image).tips_mm
+    ok = np.isfinite(found).all(axis=1)
+    if ok.sum() < 3:
+        return None
+    rest = rest_tips(model)
+    r, t = kabsch(found[ok], rest[ok])
+    moved = found[ok] @ r.T + t
+    rms = float(np.sqrt(np.mean(np.sum((moved - rest[ok]) ** 2, axis=1))))
+    fingers = [FINGERS[i] for i in np.flatnonzero(ok)]
+    return Registration(r @ reg.rotation, r @ reg.translation + t, rms, fingers, moved)
 
 
 __all__ = ["RigFit", "fit_rig", "observe", "register_hand", "rest_tips"]
