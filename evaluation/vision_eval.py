@@ -24,7 +24,14 @@ from evaluation.scoring import MaskScorer
 from kinematics import FINGERS, PALM, HandModel
 from kinematics.slope import line_angle_diff
 from sim.render import Bottle, Realism, Renderer
-from vision.calib import default_calib_path, load_calib, ortho_calib_path, pinhole_calib_path, sim_calib
+from vision.calib import (
+    Calibration,
+    default_calib_path,
+    load_calib,
+    ortho_calib_path,
+    pinhole_calib_path,
+    sim_calib,
+)
 from vision.learned.select import make_detector
 from vision.reconstruct import Reconstructor
 from vision.store import load_workspace
@@ -132,6 +139,7 @@ def evaluate(
     hard: bool = False,
     on_frame: Callable[[int], None] | None = None,
     also: dict[str, Path] | None = None,
+    refraction: bool = False,
 ) -> dict[str, Any]:
     """Render ``frames`` random poses, reconstruct them and return the accuracy figures (degrees, mm).
 
@@ -139,21 +147,25 @@ def evaluate(
     reconstructed with it; ``also`` names further calibrations (label → path) that reconstruct the same
     frames, their figures under ``report["also"][label]`` (the orthographic model on pinhole frames).
     ``hard`` implies ``occlusion`` (:mod:`evaluation.conditions`); ``on_frame(k)`` is called after each
-    frame (a progress bar).
+    frame (a progress bar). ``refraction``: the frames are drawn through a flat tank wall
+    (:mod:`evaluation.through_wall`) and reconstructed with the pinhole calibration fitted through it; the
+    plain calibration (the wall ignored) reconstructs them too, under ``report["also"]``; the fit's
+    figures under ``report["wall"]``.
     """
     calib = load_calib(calib_path) if calib_path else sim_calib()
+    drawn, extra, wall = _through_wall(calib, seed) if refraction else (calib, {}, None)
     model = HandModel()
     database, _, _ = load_workspace(model)
     occlusion = occlusion or hard
     realism = HARD_REALISM if hard else (Realism.noisy() if noise else Realism())
-    renderer = Renderer(calib, model, realism, seed=seed)
+    renderer = Renderer(drawn, model, realism, seed=seed)
     learned = detector == "learned"
     det = make_detector(detector, finger_labels=True) if learned else make_detector(detector)
-    recons = {"": Reconstructor(calib, model, database, detector=det)}
-    for label, path in (also or {}).items():
-        recons[label] = Reconstructor(load_calib(path), model, database, detector=det)
+    # "" first: the calibration whose detections are scored (the one drawn through, or fitted through the wall)
+    calibs = {"": calib, **{k: load_calib(p) for k, p in (also or {}).items()}, **extra}
+    recons = {label: Reconstructor(c, model, database, detector=det) for label, c in calibs.items()}
     scorer = MaskScorer(renderer) if learned else None
-    balls = BallRates(calib)
+    balls = BallRates(drawn)
     rng = np.random.default_rng(seed)
     errors = {label: _Errors() for label in recons}
     started = time.perf_counter()
@@ -161,16 +173,11 @@ def evaluate(
         config = model.random_config(rng)
         bottle = Bottle.random(rng) if occlusion else None
         truth = renderer.render(config, bottle=bottle, frame_index=k, labels=learned)
-        for label, recon in recons.items():
-            result = recon.reconstruct(truth.image, k)
-            if not label:  # the detections of the calibration the frames were drawn through
-                if scorer is not None:
-                    scorer.add(truth, result.detections)
-                balls.add(truth, result.detections)
-            errors[label].add(result, config, truth.pose)
+        _score(truth, k, recons, errors, balls, scorer)
         if on_frame is not None:
             on_frame(k)
     conditions = {"frames": frames, "seed": seed, "occlusion": occlusion, "noise": noise, "hard": hard}
+    conditions["refraction"] = refraction
     report = {
         **conditions,
         "detector": detector,
@@ -181,14 +188,59 @@ def evaluate(
         "ball_detection_by_visible_share": balls.report(),
         "seconds": time.perf_counter() - started,  # the whole run: rendering and every reconstruction
     }
-    if also:
+    if wall is not None:
+        report["wall"] = wall
+    return _with_also(report, conditions, errors, also, extra)
+
+
+def _with_also(
+    report: dict[str, Any], conditions: dict, errors: dict, also: dict[str, Path] | None, extra: dict
+) -> dict[str, Any]:
+    """``report`` with the further calibrations' figures under ``also``, each named by its file (the one
+    fitted through a wall by the rig's)."""
+    paths = {k: str(p) for k, p in (also or {}).items()} | {k: report["calib"] for k in extra if k}
+    if paths:
         report["also"] = {
             label: {
                 **conditions,
-                "detector": detector,
-                "calib": str(path),
-                **errors[label].report(frames),
+                "detector": report["detector"],
+                "calib": path,
+                **errors[label].report(conditions["frames"]),
             }
-            for label, path in also.items()
+            for label, path in paths.items()
         }
     return report
+
+
+def _score(
+    truth: Any, k: int, recons: dict, errors: dict, balls: BallRates, scorer: MaskScorer | None
+) -> None:
+    """Frame ``k`` (its render ``truth``) reconstructed by each of ``recons`` and scored into ``errors``; the
+    detections of the first (label "") also into the ball rates and the masks' scorer."""
+    for label, recon in recons.items():
+        result = recon.reconstruct(truth.image, k)
+        if not label:
+            if scorer is not None:
+                scorer.add(truth, result.detections)
+            balls.add(truth, result.detections)
+        errors[label].add(result, truth.config, truth.pose)
+
+
+#: ``report["also"]``'s label of the plain pinhole calibration on frames drawn through the wall
+WALL_IGNORED = "pinhole model, the wall ignored"
+
+
+def _through_wall(
+    calib: Calibration, seed: int
+) -> tuple[Calibration, dict[str, Calibration], dict[str, Any]]:
+    """For ``--refraction``: the calibration the frames are drawn through (``calib`` behind the wall), the
+    calibrations that reconstruct them ("": the one fitted through the wall; :data:`WALL_IGNORED`:
+    ``calib`` itself) and the fit's figures."""
+    from evaluation.through_wall import calibrate_through  # the calibration's modules only when asked
+
+    if calib.models != {"pinhole"}:
+        raise ValueError(
+            f"{calib.source}: refraction needs a pinhole calibration (its views have camera centres)"
+        )
+    wet, fitted, figures = calibrate_through(calib, seed=seed)
+    return wet, {"": fitted, WALL_IGNORED: calib}, figures

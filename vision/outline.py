@@ -49,6 +49,9 @@ def outline_shapes(
     p = np.asarray(centres, float).reshape(-1, 3)
     r = np.broadcast_to(np.asarray(radius_mm, float), (len(p),))
     n = len(p)
+    own = getattr(view, "outline_shapes", None)  # a view with its own optics (vision.refraction)
+    if own is not None:
+        return own(p, r)
     if view.model != "pinhole":
         return np.zeros((n, 2)), np.broadcast_to(np.eye(2), (n, 2, 2)).copy(), r / view.mm_per_px_at(p)
     k, dist = view.intrinsics

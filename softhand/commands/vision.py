@@ -55,6 +55,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="hard conditions: a bottle occluding every frame in a turbid, badly lit tank (lighting ±30 %% "
         "per mirror, colour casts, twice the bubbles, more blur and noise)",
     )
+    e.add_argument(
+        "--refraction",
+        action="store_true",
+        help="film through a flat tank wall (Snell's law; water behind a wall 150 mm in front of the "
+        "camera): the frames are reconstructed with the pinhole calibration `softhand calibrate` fits "
+        "through the wall from 60 board frames, and with the plain one (the wall ignored) beside it; "
+        "pinhole calibrations only",
+    )
     e.add_argument("--json", action="store_true", help="print one JSON object")
     e.set_defaults(func=_eval)
 
@@ -79,11 +87,10 @@ def _eval(args: argparse.Namespace) -> int:
     detectors = [args.detector] + (["colour"] if args.detector != "colour" else [])
     calib_path = args.calib or camera_calib_path(args.camera)
     # pinhole frames of the simulated rig are reconstructed through the orthographic model too: the baseline
-    also = (
-        {"orthographic model": ortho_calib_path()}
-        if args.calib is None and args.camera == "pinhole"
-        else None
-    )
+    if args.refraction and args.camera == "ortho" and args.calib is None:
+        print("softhand: error: --refraction needs the pinhole camera (--camera pinhole)", file=sys.stderr)
+        return 2
+    also = _also(args)
     reports = {}
     # progress on a terminal only (stderr): --json output and logs stay clean
     with frame_progress() as progress:
@@ -99,6 +106,7 @@ def _eval(args: argparse.Namespace) -> int:
                 args.hard,
                 on_frame=lambda _k, task=task: progress.advance(task),
                 also=also,
+                refraction=args.refraction,
             )
     report = reports[args.detector]
     if args.detector != "colour":  # the colour detector on the same frames, for comparison
@@ -111,12 +119,33 @@ def _eval(args: argparse.Namespace) -> int:
     columns = _columns(reports, args.detector, args.calib is None and args.camera)
     seconds = sum(r["seconds"] for r in reports.values())
     print(f"eval-vision: {report['frames']} frames ({cond}), seed {report['seed']}, {seconds:.1f} s")
-    print(f"  frames drawn through {calib_path}")
+    print(f"  frames drawn through {calib_path}" + (" behind a flat tank wall" if args.refraction else ""))
+    if "wall" in report:
+        print(_wall_line(report["wall"]))
     if len(columns) > 1:
         _side_by_side(columns)
         return 0
     _single(report)
     return 0
+
+
+def _also(args: argparse.Namespace) -> dict[str, Path] | None:
+    """The calibrations that reconstruct the same frames beside the one they are drawn through: pinhole frames
+    of the simulated rig through the orthographic model too (the baseline; not behind a wall, where the
+    plain pinhole calibration is the one beside)."""
+    if args.calib is None and args.camera == "pinhole" and not args.refraction:
+        return {"orthographic model": ortho_calib_path()}
+    return None
+
+
+def _wall_line(fig: dict[str, Any]) -> str:
+    """The calibration through the wall in one line: the wall, the frames, the reprojection, the camera."""
+    w, rms = fig["wall"], [v["rms"] for v in fig["reprojection_px"].values()]
+    return (
+        f"  wall {w['distance_mm']:g} mm in front of the camera (tilt {w['tilt_deg']:g}°, index {w['index']:g}); "
+        f"calibrated through it from {fig['board_frames']} board frames: reprojection RMS "
+        f"{min(rms):.2f}–{max(rms):.2f} px per view, fx {fig['camera']['fx']:.0f} px"
+    )
 
 
 def _columns(reports: dict[str, dict[str, Any]], primary: str, camera: str | bool) -> list[tuple[str, dict]]:
@@ -125,6 +154,8 @@ def _columns(reports: dict[str, dict[str, Any]], primary: str, camera: str | boo
     for name in sorted(reports, key=lambda n: n != "colour"):
         r = reports[name]
         model = f"{camera} model" if camera else "this calib"
+        if "wall" in r:
+            model += ", calibrated through the wall"
         out.append((f"{name}, {model}", r))
         for label, other in r.get("also", {}).items():
             out.append((f"{name}, {label.removesuffix(' model')}", other))
@@ -157,7 +188,7 @@ def _single(report: dict[str, Any]) -> None:
 
 def _side_by_side(columns: list[tuple[str, dict[str, Any]]]) -> None:
     """Reports of the same frames in columns (detectors, camera models), headed by ``columns``' names."""
-    w = 34
+    w = max(34, 2 + max(len(h) for h, _ in columns))
 
     def row(label: str, cells: list[str]) -> None:
         print(f"  {label:22}" + "".join(f"{c:<{w}}" for c in cells).rstrip())

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from sim.board_render import render_board
-from tests.calib_synth import board_poses
+from evaluation.board_synth import board_poses
 from vision.calib import load_calib
 from vision.charuco import default_board
 

@@ -1,4 +1,5 @@
-"""Synthetic board data for the calibration's tests: board poses around the hand that two views or more
+"""Synthetic board data for the calibration (its tests, and `eval-vision --refraction`'s calibration through the
+tank wall): board poses around the hand that two views or more
 see from the printed side, and the corners' exact pixels through a calibration's pinhole views (plus noise).
 
 Board frame as :mod:`vision.charuco` (OpenCV's): the printed side faces −z, so a view sees it when the
