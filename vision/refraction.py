@@ -183,7 +183,9 @@ class RefractedView(PinholeView):
         root = np.sqrt(np.maximum(s[:, 0, 0] * s[:, 1, 1] - s[:, 0, 1] ** 2, 1e-12))
         rho = np.sqrt(root)
         # the map ρ S^(−½): S^½ = (S + √det I) / √(tr S + 2 √det)
-        half = (s + root[:, None, None] * np.eye(2)) / np.sqrt(s[:, 0, 0] + s[:, 1, 1] + 2.0 * root)[:, None, None]
+        half = (s + root[:, None, None] * np.eye(2)) / np.sqrt(s[:, 0, 0] + s[:, 1, 1] + 2.0 * root)[
+            :, None, None
+        ]
         shape = rho[:, None, None] * np.linalg.inv(half)
         bad = ~(np.isfinite(shape).all(axis=(1, 2)) & np.isfinite(rho))
         shape[bad], rho = np.eye(2), np.where(bad, np.nan, rho)

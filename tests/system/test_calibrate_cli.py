@@ -13,8 +13,8 @@ import cv2
 import numpy as np
 import pytest
 
-from sim.board_render import render_board
 from evaluation.board_synth import board_poses
+from sim.board_render import render_board
 from vision.calib import load_calib
 from vision.charuco import default_board
 

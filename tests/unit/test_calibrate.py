@@ -12,8 +12,8 @@ import cv2
 import numpy as np
 import pytest
 
-from kinematics import FINGERS
 from evaluation.board_synth import board_poses, corner_observations
+from kinematics import FINGERS
 from vision.calib import Calibration, load_calib
 from vision.calibrate import CalibrateError
 from vision.calibrate.bundle import adjust, build_problem, pack, project, residuals, sparsity

@@ -18,7 +18,7 @@ def dry():
 
 
 def _points(n: int = 300) -> np.ndarray:
-    return np.random.default_rng(0).normal(0.0, 40.0, (n, 3)) + [0.0, 0.0, 55.0]
+    return np.random.default_rng(0).normal(0.0, 40.0, (n, 3)) + np.array([0.0, 0.0, 55.0])
 
 
 @pytest.mark.parametrize("tilt", [0.0, 12.0])
