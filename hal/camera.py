@@ -1,7 +1,8 @@
 """Camera sources, all through OpenCV: a device index, a video file, a folder of images, an HTTP/RTSP URL.
 
 Every frame is stamped with ``time.monotonic_ns()`` the moment it arrives (the controller's one clock), and
-with its exposure where the camera wrote one into its JPEG on that clock (:mod:`hal.jpeg_stamp`).
+with its exposure where the camera wrote one into its JPEG (:mod:`hal.jpeg_stamp`): on that clock, or on
+the camera's own, mapped to it by the frames' least delay (:mod:`hal.clock_map`).
 Live sources (a device, a URL) are read in a background thread that keeps only the newest frames, so a
 slow consumer sees the latest picture and a camera that hangs inside OpenCV never blocks the caller:
 :meth:`CameraSource.read` raises :class:`CameraStalled` when no frame arrives within its timeout (the
@@ -33,8 +34,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from hal.clock_map import ClockMap
 from hal.errors import HalError
-from hal.jpeg_stamp import jpeg_exposure_ns
+from hal.jpeg_stamp import CAMERA_PREFIX, jpeg_exposure_ns
 from hal.raw_stream import FOLDER as RAW_FOLDER
 from hal.raw_stream import INDEX as RAW_INDEX
 from hal.raw_stream import RawStream
@@ -84,8 +86,8 @@ class Frame:
     jpeg: bytes | None = None  # the encoded bytes as they arrived (Motion-JPEG streams), else None
     #: ``time.monotonic_ns()`` once ``image`` was decoded from ``jpeg`` (0: not decoded here)
     decoded_ns: int = 0
-    #: the exposure the camera wrote into ``jpeg`` (hal.jpeg_stamp; ``time.monotonic_ns()`` of this
-    #: machine), 0 when it wrote none
+    #: the exposure the camera wrote into ``jpeg`` (hal.jpeg_stamp) on ``time.monotonic_ns()`` of this
+    #: machine (one stamped on the camera's own clock mapped to it, hal.clock_map), 0 when it wrote none
     exposure_ns: int = 0
 
 
@@ -266,6 +268,7 @@ class LiveSource(CameraSource):
         self._count = 0
         self.dropped = 0
         self.reconnects = 0
+        self.clock = ClockMap()  # the camera's own clock, where it stamps its exposures on it
         self._thread = threading.Thread(target=self._run, daemon=True, name="camera-reader")
         self._thread.start()
 
@@ -317,7 +320,7 @@ class LiveSource(CameraSource):
                 continue
             undecoded = image is None and jpeg is not None and not self.decode
             problem = "" if image is not None or undecoded else CORRUPT
-            exposure = jpeg_exposure_ns(jpeg) or 0
+            exposure = self._exposure_ns(jpeg, stamp)
             frame = Frame(
                 self._count, stamp, image, problem, jpeg=jpeg, decoded_ns=decoded, exposure_ns=exposure
             )
@@ -328,6 +331,15 @@ class LiveSource(CameraSource):
                 self._frames.append(frame)
                 self._count += 1
                 self._cond.notify_all()
+
+    def _exposure_ns(self, jpeg: bytes | None, arrival_ns: int) -> int:
+        """The exposure a frame's JPEG was stamped with, on this machine's clock (0: none): as stamped, or
+        from the camera's own clock through :attr:`clock`."""
+        exposure = jpeg_exposure_ns(jpeg)
+        if exposure is not None:
+            return exposure
+        own = jpeg_exposure_ns(jpeg, CAMERA_PREFIX)
+        return 0 if own is None else self.clock.map(own, arrival_ns)
 
     def read(self, timeout_s: float | None = None) -> Frame:
         timeout = self.timeout_s if timeout_s is None else float(timeout_s)

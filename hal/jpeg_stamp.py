@@ -7,6 +7,11 @@ then timed by its exposure rather than by its arrival, which comes later by the 
 transport and decoding, and by a varying amount on a loaded machine. A JPEG without the segment (any other
 camera) has no exposure time, and its frames are timed by arrival as before.
 
+A camera on another machine (a camera server streaming over the network) cannot stamp on this machine's
+clock: it writes ``softhand-camera-ns=N`` instead, ``N`` the middle of the exposure on its own clock (any
+clock that counts nanoseconds steadily: its ``CLOCK_MONOTONIC``), and the reader maps it to this machine's
+(:class:`hal.clock_map.ClockMap`).
+
 The segment is a standard JPEG marker (0xFFFE, ITU T.81 B.2.4.5): decoders skip it, so the image and
 its pixels are the same with or without it.
 """
@@ -17,21 +22,25 @@ _SOI = b"\xff\xd8"
 _COM = 0xFE
 _SOS = 0xDA
 PREFIX = b"softhand-exposure-ns="
+#: an exposure on the camera's own clock
+CAMERA_PREFIX = b"softhand-camera-ns="
 #: how far into a JPEG its header segments are looked through for the stamp (bytes)
 _HEADER_BYTES = 4096
 
 
-def stamp_jpeg(data: bytes, exposure_ns: int) -> bytes:
-    """``data`` (a JPEG) with a COM segment holding ``exposure_ns`` right after its start marker."""
+def stamp_jpeg(data: bytes, exposure_ns: int, prefix: bytes = PREFIX) -> bytes:
+    """``data`` (a JPEG) with a COM segment holding ``exposure_ns`` right after its start marker (``prefix``:
+    :data:`PREFIX` for this machine's clock, :data:`CAMERA_PREFIX` for the camera's own)."""
     if not data.startswith(_SOI):
         raise ValueError("not a JPEG (no start-of-image marker)")
-    payload = PREFIX + str(int(exposure_ns)).encode("ascii")
+    payload = prefix + str(int(exposure_ns)).encode("ascii")
     return _SOI + bytes((0xFF, _COM)) + (len(payload) + 2).to_bytes(2, "big") + payload + data[2:]
 
 
-def jpeg_exposure_ns(data: bytes | None) -> int | None:
-    """The exposure time (ns) a JPEG's COM segment carries, or None: no JPEG, no such segment before
-    the image data, or a segment that does not hold a number."""
+def jpeg_exposure_ns(data: bytes | None, prefix: bytes = PREFIX) -> int | None:
+    """The exposure time (ns) a JPEG's COM segment of ``prefix`` carries (:data:`PREFIX`: on this machine's
+    clock; :data:`CAMERA_PREFIX`: on the camera's), or None: no JPEG, no such segment before the image data,
+    or a segment that does not hold a number."""
     if not data or not data.startswith(_SOI):
         return None
     k, end = 2, min(len(data), _HEADER_BYTES)
@@ -44,11 +53,11 @@ def jpeg_exposure_ns(data: bytes | None) -> int | None:
             return None
         if marker == _COM:
             body = data[k + 4 : k + 2 + size]
-            if body.startswith(PREFIX):
-                digits = body[len(PREFIX) :]
+            if body.startswith(prefix):
+                digits = body[len(prefix) :]
                 return int(digits) if digits.isdigit() else None
         k += 2 + size
     return None
 
 
-__all__ = ["PREFIX", "jpeg_exposure_ns", "stamp_jpeg"]
+__all__ = ["CAMERA_PREFIX", "PREFIX", "jpeg_exposure_ns", "stamp_jpeg"]
