@@ -40,7 +40,8 @@ def calibrate_through(
     dry: Calibration, wall: FlatWall = SIM_WALL, frames: int = BOARD_FRAMES, seed: int = 0
 ) -> tuple[Calibration, Calibration, dict[str, Any]]:
     """``dry`` (a pinhole calibration) set up behind ``wall``, the pinhole calibration fitted through it,
-    and the fit's figures: per view the reprojection RMS and max (px), the camera found, the frames used."""
+        and the fit's figures: the wall (``distance_mm``, ``tilt_deg``, ``index``), the board frames used, the camera
+    found, per view the reprojection RMS and max (px)."""
     wet = through_wall(dry, wall)
     board = default_board()
     poses = board_poses(wet, board, frames, seed=seed)
@@ -53,7 +54,9 @@ def calibrate_through(
     calibrated = replace(Calibration.from_dict(tomllib.loads(text), source, text), extra=dict(dry.extra))
     cam = fit.camera
     figures = {
-        "wall": {"distance_mm": wall.distance_mm, "tilt_deg": wall.tilt_deg, "index": wall.index},
+        "distance_mm": wall.distance_mm,
+        "tilt_deg": wall.tilt_deg,
+        "index": wall.index,
         "board_frames": fit.frames_used,
         "camera": {"fx": cam.fx, "fy": cam.fy, "cx": cam.cx, "cy": cam.cy, "dist": list(cam.dist)},
         "reprojection_px": {r.view: {"rms": r.rms_px, "max": r.max_px} for r in fit.reports},

@@ -10,7 +10,7 @@ from typing import Any
 
 from evaluation.definitions import RECONSTRUCTED
 from softhand.progress import frame_progress
-from vision.calib import ortho_calib_path
+from vision.calib import load_calib, ortho_calib_path
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -87,8 +87,10 @@ def _eval(args: argparse.Namespace) -> int:
     detectors = [args.detector] + (["colour"] if args.detector != "colour" else [])
     calib_path = args.calib or camera_calib_path(args.camera)
     # pinhole frames of the simulated rig are reconstructed through the orthographic model too: the baseline
-    if args.refraction and args.camera == "ortho" and args.calib is None:
-        print("softhand: error: --refraction needs the pinhole camera (--camera pinhole)", file=sys.stderr)
+    if args.refraction and load_calib(calib_path).models != {"pinhole"}:
+        print(
+            f"softhand: error: --refraction needs a pinhole calibration; {calib_path} is not", file=sys.stderr
+        )
         return 2
     also = _also(args)
     reports = {}
@@ -140,7 +142,7 @@ def _also(args: argparse.Namespace) -> dict[str, Path] | None:
 
 def _wall_line(fig: dict[str, Any]) -> str:
     """The calibration through the wall in one line: the wall, the frames, the reprojection, the camera."""
-    w, rms = fig["wall"], [v["rms"] for v in fig["reprojection_px"].values()]
+    w, rms = fig, [v["rms"] for v in fig["reprojection_px"].values()]
     return (
         f"  wall {w['distance_mm']:g} mm in front of the camera (tilt {w['tilt_deg']:g}°, index {w['index']:g}); "
         f"calibrated through it from {fig['board_frames']} board frames: reprojection RMS "

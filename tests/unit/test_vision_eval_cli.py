@@ -58,3 +58,20 @@ def test_a_long_failure_is_cut_at_a_word_and_marked() -> None:
     assert long.split(":", 1)[1].strip().startswith(kind[:-2]), "whole words, from the start of the reason"
     assert failure_kind("frame 9: F1 tip not found (0 views)") == "F1 tip not found"
     assert failure_kind("") == "unknown"
+
+
+@pytest.mark.timeout(120)
+def test_eval_vision_through_a_tank_wall_reconstructs_with_the_calibration_fitted_through_it(
+    capsys, tmp_path, monkeypatch
+):
+    monkeypatch.setenv("SOFTHAND_CACHE", str(tmp_path))
+    assert main(["eval-vision", "--frames", "4", "--seed", "2", "--refraction", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["refraction"] is True and report["wall"]["index"] == pytest.approx(1.333)
+    assert max(v["rms"] for v in report["wall"]["reprojection_px"].values()) < 0.3
+    ignored = report["also"]["pinhole model, the wall ignored"]
+    assert "orthographic model" not in report["also"]
+    # calibrated through the wall: a pinhole model takes it up; the wall ignored: millimetres off
+    assert report["tip_error_mm"]["median"] < 0.3 < ignored["tip_error_mm"]["median"]
+    assert main(["eval-vision", "--frames", "2", "--refraction", "--camera", "ortho"]) == 2
+    assert "needs a pinhole calibration" in capsys.readouterr().err
