@@ -5,7 +5,7 @@ its unit direction, hand frame, mm) and projects a hand point to a pixel (``proj
 several views is where its rays meet: the **midpoint** (linear least squares) of the rays minimises the sum of
 squared distances to them, ``Σ_k (I − d_k d_kᵀ)(p − o_k) = 0``, one 3×3 solve per point (batched here); then
 :func:`refine_points` moves each point to the least squares of its **reprojection error** in pixels
-(scipy ``least_squares``, the Jacobian from OpenCV's ``projectPoints`` for pinhole views), the estimate a
+(MINPACK's Levenberg–Marquardt, scipy ``leastsq``, the Jacobian from OpenCV's ``projectPoints`` for pinhole views), the estimate a
 pixel's noise asks for (the midpoint weighs far views more, by their distance).
 """
 
@@ -16,7 +16,7 @@ from collections.abc import Sequence
 
 import cv2
 import numpy as np
-from scipy.optimize import least_squares
+from scipy.optimize import leastsq
 
 from vision.calib import View, ViewCalib
 
@@ -67,7 +67,7 @@ def refine_points(
     remaining error per observation (px, in ``observations``' order).
 
     ``start`` (N, 3): initial points (the rays' midpoints); ``observations[i]``: point i's views and its
-    measured pixel (2,) in each (flipped-view pixels). One ``least_squares`` over all points (3N unknowns; each
+    measured pixel (2,) in each (flipped-view pixels). One Levenberg–Marquardt over all points (3N unknowns; each
     residual depends on its own point only, so the Jacobian is block diagonal)."""
     start = np.asarray(start, float)
     n = len(start)
@@ -83,7 +83,7 @@ def refine_points(
 
     def evaluate(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         key = x.tobytes()
-        if key not in last:  # least_squares asks for the residuals and the Jacobian at the same x
+        if key not in last:  # the solver asks for the residuals and the Jacobian at the same x
             pts = x.reshape(n, 3)
             res = np.empty((len(rows), 2))
             jac = np.zeros((len(rows), 2, n, 3))
@@ -95,13 +95,24 @@ def refine_points(
             last[key] = res.ravel(), jac.reshape(2 * len(rows), 3 * n)
         return last[key]
 
-    # the midpoints are within a few hundredths of a millimetre: a few steps, to a micrometre (xtol · |x|)
-    sol = least_squares(
-        lambda x: evaluate(x)[0], start.ravel(), jac=lambda x: evaluate(x)[1], method="lm", xtol=1e-8
-    )
-    err = np.hypot(*evaluate(sol.x)[0].reshape(-1, 2).T)
+    # the midpoints are within a few hundredths of a millimetre: a few steps, to a micrometre (xtol · |x|).
+    # MINPACK's lmder as least_squares(method="lm") calls it (its tolerances, step bound, evaluation limit
+    # and scaling by the Jacobian: the same steps, the same point), without least_squares' wrapping, which
+    # cost as much as the steps
+    x = leastsq(
+        lambda x: evaluate(x)[0],
+        start.ravel(),
+        Dfun=lambda x: evaluate(x)[1],
+        full_output=True,
+        ftol=1e-8,
+        xtol=1e-8,
+        gtol=1e-8,
+        maxfev=100 * 3 * n,
+        factor=100.0,
+    )[0]
+    err = np.hypot(*evaluate(x)[0].reshape(-1, 2).T)
     bounds = np.cumsum([0] + [len(obs) for obs in observations])
-    return sol.x.reshape(n, 3), [err[a:b] for a, b in itertools.pairwise(bounds)]
+    return x.reshape(n, 3), [err[a:b] for a, b in itertools.pairwise(bounds)]
 
 
 __all__ = ["ray_distances", "ray_midpoints", "refine_points"]
