@@ -20,6 +20,7 @@ Orthographic views have one radius and no offset, and go through the same steps.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import cv2
@@ -47,16 +48,16 @@ def _contour_points(mask: np.ndarray, uv: np.ndarray, reach: float) -> np.ndarra
     """The outline points (N, 2) flipped-view px of the mask's blobs within ``reach`` px of ``uv``
     (a box around it), None when the box holds no mask pixel or lies outside the view."""
     h, w = mask.shape
-    x0, y0 = int(max(0, np.floor(uv[0] - reach))), int(max(0, np.floor(uv[1] - reach)))
-    x1, y1 = int(min(w, np.ceil(uv[0] + reach) + 1)), int(min(h, np.ceil(uv[1] + reach) + 1))
+    u, v = float(uv[0]), float(uv[1])
+    x0, y0 = max(0, math.floor(u - reach)), max(0, math.floor(v - reach))
+    x1, y1 = min(w, math.ceil(u + reach) + 1), min(h, math.ceil(v + reach) + 1)
     if x1 - x0 < 4 or y1 - y0 < 4:
         return None
-    crop = np.ascontiguousarray(mask[y0:y1, x0:x1], dtype=np.uint8)
-    if not crop.any():
-        return None
-    # a 1-px frame of zeros: a blob cut by the box still gives a closed outline, whose stretch along the
-    # box's edge is off the circle and weighs nothing in the robust fit
-    padded = cv2.copyMakeBorder(crop, 1, 1, 1, 1, cv2.BORDER_CONSTANT, value=0)
+    # the box's pixels inside a 1-px frame of zeros: a blob cut by the box still gives a closed outline,
+    # whose stretch along the box's edge is off the circle and weighs nothing in the robust fit (one
+    # copy; a box without mask pixels gives no contour)
+    padded = np.zeros((y1 - y0 + 2, x1 - x0 + 2), np.uint8)
+    padded[1:-1, 1:-1] = mask[y0:y1, x0:x1]
     contours, _ = cv2.findContours(padded, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE, offset=(x0 - 1, y0 - 1))
     pts = [c.reshape(-1, 2) for c in contours if len(c) >= 5]
     if not pts:
@@ -142,6 +143,62 @@ def _outline_growth(
     return np.array([mean.get(v, frame) for v in views])
 
 
+@dataclass(frozen=True)
+class _Predicted:
+    """The requested balls' predicted outlines, request by request: ``offset`` (R, 2) px of the outline's
+    centre from the ball centre's projection, ``shape`` (R, 2, 2) the map that makes it round, ``seed``
+    (R, 2) px the outline's centre, ``rho`` (R,) px its round radius (NaN behind the camera), ``max_px``
+    (R,) the largest shift allowed, px at the ball."""
+
+    offset: np.ndarray
+    shape: np.ndarray
+    seed: np.ndarray
+    rho: np.ndarray
+    max_px: np.ndarray
+
+
+def _predicted(
+    requests: list[tuple[View, np.ndarray, np.ndarray]], radius_mm: float, max_shift_mm: float
+) -> _Predicted:
+    """The outlines of :func:`refit_balls`' requests, each view's balls in one call (a projection per
+    view, not per ball)."""
+    by_view: dict[str, list[int]] = {}
+    for k, (view, _, _) in enumerate(requests):
+        by_view.setdefault(view.name, []).append(k)
+    n = len(requests)
+    out = _Predicted(np.empty((n, 2)), np.empty((n, 2, 2)), np.empty((n, 2)), np.empty(n), np.empty(n))
+    for ks in by_view.values():
+        view = requests[ks[0]][0]
+        centres = np.array([requests[k][2] for k in ks], float).reshape(-1, 3)
+        offsets, shapes, rho = outline_shapes(view, centres, np.full(len(ks), radius_mm))
+        out.offset[ks], out.shape[ks], out.rho[ks] = offsets, shapes, rho
+        out.seed[ks] = view.project(centres) + offsets
+        out.max_px[ks] = max_shift_mm / view.mm_per_px_at(centres)
+    return out
+
+
+def _round_outlines(
+    requests: list[tuple[View, np.ndarray, np.ndarray]],
+    images: list[np.ndarray | None] | None,
+    pred: _Predicted,
+) -> tuple[np.ndarray, list[np.ndarray]]:
+    """The requests that have an outline (indices (K,)), and each one's outline points (N_k, 2) px made
+    round about its predicted centre (:func:`_outline_points`, then the outline's map)."""
+    keep: list[int] = []
+    pts: list[np.ndarray] = []
+    ok = np.isfinite(pred.seed).all(axis=1) & np.isfinite(pred.rho)
+    for k in np.flatnonzero(ok).tolist():
+        seed = pred.seed[k]
+        p = _outline_points(
+            requests[k][1], images[k] if images is not None else None, seed, float(pred.rho[k])
+        )
+        if p is None:
+            continue
+        pts.append(seed + (p - seed) @ pred.shape[k])
+        keep.append(k)
+    return np.array(keep, dtype=np.intp), pts
+
+
 def refit_balls(
     requests: list[tuple[View, np.ndarray, np.ndarray]],
     radius_mm: float,
@@ -161,37 +218,15 @@ def refit_balls(
     the mask's pixels, its outline points are first moved to the image's edge there
     (:func:`vision.ball_edge.edge_points`). A fit under ``min_support``, or that moved more than ``max_shift_mm`` (at the ball) from the
     prediction, gives None."""
-    # the outlines of each view's balls in one call (a projection per view, not per ball)
-    by_view: dict[str, list[int]] = {}
-    for k, (view, _, _) in enumerate(requests):
-        by_view.setdefault(view.name, []).append(k)
-    predicted: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray, float]] = {}
-    for ks in by_view.values():
-        view = requests[ks[0]][0]
-        centres = np.array([requests[k][2] for k in ks], float).reshape(-1, 3)
-        offsets, shapes, rho = outline_shapes(view, centres, np.full(len(ks), radius_mm))
-        seeds_v = view.project(centres) + offsets
-        scale = view.mm_per_px_at(centres)
-        for j, k in enumerate(ks):
-            predicted[k] = (offsets[j], shapes[j], seeds_v[j], float(rho[j]), max_shift_mm / float(scale[j]))
-    preds, pts, seeds, radii, keep = [], [], [], [], []
-    for k, (_, mask, _) in enumerate(requests):
-        offset, shape, seed, r, max_px = predicted[k]
-        if not (np.all(np.isfinite(seed)) and np.isfinite(r)):
-            continue
-        p = _outline_points(mask, images[k] if images is not None else None, seed, r)
-        if p is None:
-            continue
-        preds.append((offset, shape, seed, max_px))
-        pts.append(seed + (p - seed) @ shape)  # the outline made round about the predicted centre
-        seeds.append(seed)
-        radii.append(r - 0.5)
-        keep.append(k)
     out: list[Refit | None] = [None] * len(requests)
-    if not keep:
+    if not requests:
         return out
-    fit_r = np.array(radii)
-    centres, support = fit_disks(pts, fit_r, np.array(seeds))
+    pred = _predicted(requests, radius_mm, max_shift_mm)
+    keep, pts = _round_outlines(requests, images, pred)
+    if not len(keep):
+        return out
+    seeds, fit_r = pred.seed[keep], pred.rho[keep] - 0.5
+    centres, support = fit_disks(pts, fit_r, seeds)
     grow = _outline_growth([requests[k][0].name for k in keep], pts, centres, fit_r, support >= whole_support)
     part = np.flatnonzero((support < whole_support) & (grow != 0.0))
     if len(part):
@@ -201,12 +236,14 @@ def refit_balls(
         radius_now = fit_r + np.where(support < whole_support, grow, 0.0)
         for j in np.flatnonzero(support < whole_support).tolist():
             centres[j] = _arc_fit(pts[j], centres[j], radius_now[j], ARC_BAND_PX)
-    for j, k in enumerate(keep):
-        offset, shape, seed, max_px = preds[j]
-        c = seed + np.linalg.solve(shape, centres[j] - seed)  # back from the round frame
-        if support[j] < min_support or not np.all(np.isfinite(c)) or np.hypot(*(c - seed)) > max_px:
-            continue
-        out[k] = Refit(c - offset, float(support[j]), float(radii[j] + 0.5))
+    # back from the round frame, every fit at once
+    c = seeds + np.linalg.solve(pred.shape[keep], (centres - seeds)[..., None])[..., 0]
+    shift = c - seeds
+    good = (support >= min_support) & np.isfinite(c).all(axis=1)
+    good &= ~(np.hypot(shift[:, 0], shift[:, 1]) > pred.max_px[keep])
+    uv = c - pred.offset[keep]
+    for j in np.flatnonzero(good).tolist():
+        out[int(keep[j])] = Refit(uv[j], float(support[j]), float(fit_r[j] + 0.5))
     return out
 
 
