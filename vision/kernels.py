@@ -748,7 +748,7 @@ def edge_kernel(
     ``min_contrast``, that has no such crossing within ``max_shift``, or whose samples leave the image,
     stays. :func:`vision.ball_edge.edge_points` step by step."""
     out = points.copy()
-    nc = image.shape[2]
+    h, w, nc = image.shape[0], image.shape[1], image.shape[2]
     prof = np.empty((n_samples, nc))
     inner, outer, d = np.empty(nc), np.empty(nc), np.empty(nc)
     f = np.empty(n_samples)
@@ -762,9 +762,19 @@ def edge_kernel(
         ok = True
         for k in range(n_samples):
             t = t0 + k * step
-            if not _colour_at(image, px + t * nx, py + t * ny, prof[k]):
+            x, y = px + t * nx, py + t * ny
+            # :func:`_colour_at`'s bilinear sample written out here: as a call taking a row of ``prof`` it
+            # cost a third of the kernel's time (a ball's hundred points, eleven samples each)
+            if not (0.0 <= x <= w - 1.0 and 0.0 <= y <= h - 1.0):
                 ok = False
                 break
+            x0, y0 = min(int(x), w - 2), min(int(y), h - 2)
+            fx, fy = x - x0, y - y0
+            for c in range(nc):
+                a00, a10 = image[y0, x0, c], image[y0 + 1, x0, c]
+                top = a00 + (float(image[y0, x0 + 1, c]) - a00) * fx
+                bottom = a10 + (float(image[y0 + 1, x0 + 1, c]) - a10) * fx
+                prof[k, c] = top + (bottom - top) * fy
         if not ok:
             continue
         dd = 0.0
