@@ -14,7 +14,7 @@ unexport PYTHONDONTWRITEBYTECODE
 
 WARM := $(VENV)/.warm
 # the compiled loops: numba caches them beside their source and recompiles when a source changes
-KERNELS := actuation/kernels.py kinematics/kernels.py vision/kernels.py vision/learned/refine.py vision/learned/sides.py sim/raycast.py
+KERNELS := actuation/kernels.py kinematics/kernels.py vision/kernels.py vision/refit_kernels.py vision/learned/refine.py vision/learned/sides.py sim/raycast.py
 
 $(STAMP): pyproject.toml
 	@echo "softhand: installing into $(VENV) (about half a minute the first time)"

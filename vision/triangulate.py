@@ -14,11 +14,11 @@ from __future__ import annotations
 import itertools
 from collections.abc import Sequence
 
-import cv2
 import numpy as np
 from scipy.optimize import leastsq
 
 from vision.calib import View, ViewCalib
+from vision.refit_kernels import project_rows_kernel
 
 
 def ray_midpoints(origins: np.ndarray, dirs: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -46,18 +46,63 @@ def ray_distances(points: np.ndarray, origins: np.ndarray, dirs: np.ndarray) -> 
     return np.linalg.norm(w - along * dirs, axis=-1)
 
 
-def _project_jac(view: View, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Pixels (n, 2) of hand points (n, 3) and d(pixel)/d(point) (n, 2, 3) through ``view``."""
-    if isinstance(view, ViewCalib):
-        axes = np.stack([view.u_vec, view.v_vec]) / view.mm_per_px  # (2, 3)
-        return view.project(points), np.broadcast_to(axes, (len(points), 2, 3))
-    k, dist = view.intrinsics
-    uv, jac = cv2.projectPoints(
-        points.reshape(-1, 1, 3), np.asarray(view.rvec, float), view.translation, k, dist
-    )
-    # OpenCV's Jacobian columns: rvec (3), tvec (3), f, c, distortion; d/dP = d/dt · R since X = R P + t
-    d_t = jac[:, 3:6].reshape(-1, 2, 3)
-    return uv.reshape(-1, 2), d_t @ view.rotation
+class _Rows:
+    """The refinement's observations as arrays, one row per (point, view): ``point`` (R,) the point's index,
+    ``view`` (R,) the index of its view in the stacked view tables, ``measured`` (R, 2) px; :meth:`project`
+    gives every row's pixel and d(pixel)/d(point) in one compiled call
+    (:func:`vision.refit_kernels.project_rows_kernel`: OpenCV's ``projectPoints`` to the bit)."""
+
+    def __init__(self, observations: Sequence[Sequence[tuple[View, np.ndarray]]]) -> None:
+        index: dict[str, int] = {}
+        views: list[View] = []
+        point, view, measured = [], [], []
+        for i, obs in enumerate(observations):
+            for v, uv in obs:
+                if v.name not in index:
+                    index[v.name] = len(views)
+                    views.append(v)
+                point.append(i)
+                view.append(index[v.name])
+                measured.append(np.asarray(uv, float))
+        self.point = np.array(point, dtype=np.intp)
+        self.view = np.array(view, dtype=np.intp)
+        self.measured = np.array(measured, float).reshape(-1, 2)
+        self._tables(views)
+
+    def _tables(self, views: list[View]) -> None:
+        """The views' parameters stacked (V, …) as the kernel takes them, and each orthographic row's
+        constant d(pixel)/d(point) (the view's axes over its scale)."""
+        n_v = len(views)
+        self.pinhole = np.array([not isinstance(v, ViewCalib) for v in views], dtype=np.bool_)
+        self.rots, self.trans = np.tile(np.eye(3), (n_v, 1, 1)), np.zeros((n_v, 3))
+        self.ks, self.dists = np.tile(np.eye(3), (n_v, 1, 1)), np.zeros((n_v, 5))
+        self.ortho = np.zeros((n_v, 2, 4))
+        d_ortho = np.zeros((n_v, 2, 3))
+        for j, v in enumerate(views):
+            if isinstance(v, ViewCalib):
+                axes = np.stack([v.u_vec, v.v_vec])  # (2, 3): ± a hand axis each
+                for c in range(2):
+                    i = int(np.argmax(np.abs(axes[c])))
+                    self.ortho[j, c] = (i, axes[c, i], v.origin_px[c], v.mm_per_px)
+                d_ortho[j] = axes / v.mm_per_px
+            else:
+                self.rots[j], self.trans[j] = v.rotation, v.translation
+                self.ks[j], self.dists[j] = v.intrinsics
+        self.d_rows = d_ortho[self.view]
+        self.pin_rows = np.flatnonzero(self.pinhole[self.view])
+
+    def project(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Every row's pixel (R, 2) and d(pixel)/d(point) (R, 2, 3) at ``points`` (n, 3) mm."""
+        uv, d_cam = np.empty((len(self.point), 2)), np.empty((len(self.point), 2, 3))
+        project_rows_kernel(
+            np.ascontiguousarray(points), self.point, self.view, self.pinhole, self.rots, self.trans,
+            self.ks, self.dists, self.ortho, uv, d_cam,
+        )  # fmt: skip
+        d = self.d_rows.copy()
+        pin = self.pin_rows
+        # d/dP = d/dt · R since X = R P + t; numpy's product, as it was taken of OpenCV's Jacobian
+        d[pin] = d_cam[pin] @ self.rots[self.view[pin]]
+        return uv, d
 
 
 def refine_points(
@@ -73,26 +118,19 @@ def refine_points(
     n = len(start)
     if n == 0:
         return start.copy(), []
-    rows = [(i, view, np.asarray(uv, float)) for i, obs in enumerate(observations) for view, uv in obs]
-    by_view: dict[str, tuple[View, list[int], list[int]]] = {}
-    for r, (i, view, _) in enumerate(rows):
-        by_view.setdefault(view.name, (view, [], []))[1].append(i)
-        by_view[view.name][2].append(r)
-    measured = np.array([uv for _, _, uv in rows]).reshape(-1, 2)
+    rows = _Rows(observations)
+    n_rows = len(rows.point)
+    every = np.arange(n_rows)
     last: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
 
     def evaluate(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         key = x.tobytes()
         if key not in last:  # the solver asks for the residuals and the Jacobian at the same x
-            pts = x.reshape(n, 3)
-            res = np.empty((len(rows), 2))
-            jac = np.zeros((len(rows), 2, n, 3))
-            for view, idx, rr in by_view.values():
-                uv, d = _project_jac(view, pts[idx])
-                res[rr] = uv - measured[rr]
-                jac[rr, :, idx, :] = d
+            uv, d = rows.project(x.reshape(n, 3))
+            jac = np.zeros((n_rows, 2, n, 3))
+            jac[every, :, rows.point, :] = d
             last.clear()
-            last[key] = res.ravel(), jac.reshape(2 * len(rows), 3 * n)
+            last[key] = (uv - rows.measured).ravel(), jac.reshape(2 * n_rows, 3 * n)
         return last[key]
 
     # the midpoints are within a few hundredths of a millimetre: a few steps, to a micrometre (xtol · |x|).

@@ -86,6 +86,34 @@ def test_refinement_minimises_the_reprojection_error(rig):
         assert e == pytest.approx([np.linalg.norm(v.project(g) - uv) for v, uv in o], abs=1e-9)
 
 
+def test_the_rows_project_as_opencv_to_the_bit(rig):
+    """The refinement's compiled projection (vision.refit_kernels) is cv2.projectPoints written out: the
+    same pixels and Jacobian, bit for bit, in every pinhole view; the orthographic views' as theirs."""
+    import cv2
+
+    from vision.triangulate import _Rows
+
+    calib, _, _ = rig
+    rng = np.random.default_rng(5)
+    points = rng.uniform([-40, -40, 30], [40, 40, 100], (50, 3))
+    ortho = load_calib(ROOT / "examples" / "calib" / "sim.toml")
+    for views in (list(calib.views.values()), list(ortho.views.values())):
+        rows = _Rows([[(v, np.zeros(2)) for v in views] for _ in points])
+        uv, d = rows.project(points)
+        for j, v in enumerate(views):
+            at = np.flatnonzero(rows.view == j)
+            if v.model == "pinhole":
+                k, dist = v.intrinsics
+                rvec = np.asarray(v.rvec, float)
+                ref, jac = cv2.projectPoints(points.reshape(-1, 1, 3), rvec, v.translation, k, dist)
+                ref_d = jac[:, 3:6].reshape(-1, 2, 3) @ v.rotation
+            else:
+                ref = v.project(points)
+                ref_d = np.broadcast_to(np.stack([v.u_vec, v.v_vec]) / v.mm_per_px, (len(points), 2, 3))
+            assert np.array_equal(uv[at], ref.reshape(-1, 2))
+            assert np.array_equal(d[at], ref_d)
+
+
 def test_the_pinhole_calibration_triangulates_and_the_orthographic_one_reads_axes(rig):
     calib, _, prior = rig
     assert isinstance(transmitter_for(calib, prior), RayTransmitter)
