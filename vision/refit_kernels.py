@@ -18,6 +18,8 @@ before the first frame.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
@@ -73,6 +75,38 @@ def project_rows_kernel(points, row_point, row_view, pinhole, rots, trans, ks, d
             d_cam[r, 1, j] = k[1, 1] * dmydt
 
 
+@njit(cache=True, nogil=True)
+def nearest_kernel(points, views, rots, trans, ks, dists, uv, seg, tol, chosen):
+    """Per candidate of ``points`` (n, 3) mm and table view ``s``, the detection nearest its projection
+    within ``tol`` mm at its local scale (:meth:`vision.transmit_rays.RayTransmitter._nearest`, step by
+    step): ``views[s]`` indexes the pinhole view tables (``rots``, ``trans``, ``ks``, ``dists``, as
+    :func:`project_rows_kernel`'s), or is −1 for a view left to the caller; the view's detections are
+    ``uv[seg[s]:seg[s + 1]]`` px. Writes ``chosen`` (n, S): the index within the view, −1 for none (and
+    a candidate at or behind the camera has none)."""
+    for s in range(len(views)):
+        v = views[s]
+        if v < 0:
+            continue
+        rot, t, k = rots[v], trans[v], ks[v]
+        focal = 0.5 * (k[0, 0] + k[1, 1])
+        for j in range(len(points)):
+            p = points[j]
+            chosen[j, s] = -1
+            z = rot[2, 0] * p[0] + rot[2, 1] * p[1] + rot[2, 2] * p[2] + t[2]
+            if not z > 0.0:
+                continue
+            u, w = _opencv_px(p, rot, t, k, dists[v])[:2]
+            scale = z / focal  # the view's mm per px at the candidate
+            best, best_k = math.inf, -1
+            for m in range(seg[s], seg[s + 1]):
+                du, dw = u - uv[m, 0], w - uv[m, 1]
+                mm = math.sqrt(du * du + dw * dw) * scale
+                if mm < best:  # the first of equals, as argmin
+                    best, best_k = mm, m - seg[s]
+            if best < tol:
+                chosen[j, s] = best_k
+
+
 def warm_up() -> None:
     """Compile (or load from the cache) every kernel now, on a tiny input, instead of on the first frame."""
     eye = np.eye(3)[None]
@@ -82,6 +116,11 @@ def warm_up() -> None:
         np.array([[0.0, 0.0, 100.0]]), np.zeros(1, np.intp), np.zeros(1, np.intp), np.ones(1, np.bool_),
         eye, np.zeros((1, 3)), k, np.zeros((1, 5)), ortho, np.empty((1, 2)), np.empty((1, 2, 3)),
     )  # fmt: skip
+    chosen = np.empty((1, 1), np.intp)
+    nearest_kernel(
+        np.array([[0.0, 0.0, 100.0]]), np.zeros(1, np.intp), eye, np.zeros((1, 3)), k, np.zeros((1, 5)),
+        np.array([[10.0, 10.0]]), np.array([0, 1], np.intp), 2.0, chosen,
+    )  # fmt: skip
 
 
-__all__ = ["project_rows_kernel", "warm_up"]
+__all__ = ["nearest_kernel", "project_rows_kernel", "warm_up"]

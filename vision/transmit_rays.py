@@ -26,14 +26,16 @@ from __future__ import annotations
 import itertools
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
 from vision.ball_refit import Refit, refit_balls, refit_tips
 from vision.calib import Calibration, View
 from vision.detect import Detections
+from vision.refit_kernels import nearest_kernel
 from vision.transmit import Tip3D, TipPrior, Transmitter
-from vision.triangulate import ray_distances, ray_midpoints, refine_points
+from vision.triangulate import pinhole_tables, ray_distances, ray_midpoints, refine_points
 
 #: the least angle between two views' viewing directions for their rays to be paired
 MIN_PAIR_ANGLE_DEG = 25.0
@@ -55,6 +57,13 @@ class _Rays:
     uv: list[np.ndarray]
     origins: list[np.ndarray]
     dirs: list[np.ndarray]
+
+    @cached_property
+    def stacked(self) -> tuple[np.ndarray, np.ndarray]:
+        """Every view's pixels stacked (M, 2) and each view's bounds in them (S + 1,)."""
+        seg = np.zeros(len(self.uv) + 1, np.intp)
+        np.cumsum([len(u) for u in self.uv], out=seg[1:])
+        return np.concatenate(self.uv) if self.uv else np.zeros((0, 2)), seg
 
 
 class _Refitting:
@@ -201,6 +210,9 @@ class RayTransmitter(_Refitting, Transmitter):
             for a, b in itertools.combinations(list(calib.views), 2)
             if abs(float(calib.views[a].look @ calib.views[b].look)) < cos_min
         ]
+        pinhole = [name for name, view in calib.views.items() if view.model == "pinhole"]
+        self._pinhole = {name: j for j, name in enumerate(pinhole)}
+        self._pinhole_tables = pinhole_tables([calib.views[name] for name in pinhole])
 
     def transmit(self, det: Detections) -> dict[str, Tip3D]:
         """Labelled 3D tips (mm, hand frame), refined on their reprojection error: twice, the second
@@ -296,9 +308,17 @@ class RayTransmitter(_Refitting, Transmitter):
 
     def _nearest(self, p: np.ndarray, table: _Rays) -> np.ndarray:
         """Per candidate (n, 3) and view, the detection nearest its projection within ``support_tol`` mm at
-        its local scale (n, S), −1 for none."""
+        its local scale (n, S), −1 for none. The pinhole views in one compiled call
+        (:func:`vision.refit_kernels.nearest_kernel`; numpy's per-view calls on a few dozen candidates were
+        their cost), any other view here."""
         chosen = np.full((len(p), len(table.views)), -1, dtype=np.intp)
-        for s, (_, view) in enumerate(table.views):
+        ids = np.array([self._pinhole.get(name, -1) for name, _ in table.views], dtype=np.intp)
+        uv_all, seg = table.stacked
+        nearest_kernel(
+            np.ascontiguousarray(p, float), ids, *self._pinhole_tables, uv_all, seg, self.support_tol, chosen
+        )
+        for s in np.flatnonzero(ids < 0).tolist():
+            view = table.views[s][1]
             uv = view.project(p)  # (n, 2), NaN behind the camera
             px = np.linalg.norm(uv[:, None, :] - table.uv[s][None], axis=-1)  # (n, m)
             mm = px * view.mm_per_px_at(p)[:, None]

@@ -46,6 +46,20 @@ def ray_distances(points: np.ndarray, origins: np.ndarray, dirs: np.ndarray) -> 
     return np.linalg.norm(w - along * dirs, axis=-1)
 
 
+def pinhole_tables(views: Sequence[View]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The pinhole views' parameters stacked as the compiled kernels take them (:mod:`vision.refit_kernels`):
+    R (V, 3, 3), t (V, 3) mm, K (V, 3, 3) and distortion (V, 5); the identity and zeros for an orthographic
+    view."""
+    n_v = len(views)
+    rots, trans = np.tile(np.eye(3), (n_v, 1, 1)), np.zeros((n_v, 3))
+    ks, dists = np.tile(np.eye(3), (n_v, 1, 1)), np.zeros((n_v, 5))
+    for j, v in enumerate(views):
+        if not isinstance(v, ViewCalib):
+            rots[j], trans[j] = v.rotation, v.translation
+            ks[j], dists[j] = v.intrinsics
+    return rots, trans, ks, dists
+
+
 class _Rows:
     """The refinement's observations as arrays, one row per (point, view): ``point`` (R,) the point's index,
     ``view`` (R,) the index of its view in the stacked view tables, ``measured`` (R, 2) px; :meth:`project`
@@ -74,8 +88,7 @@ class _Rows:
         constant d(pixel)/d(point) (the view's axes over its scale)."""
         n_v = len(views)
         self.pinhole = np.array([not isinstance(v, ViewCalib) for v in views], dtype=np.bool_)
-        self.rots, self.trans = np.tile(np.eye(3), (n_v, 1, 1)), np.zeros((n_v, 3))
-        self.ks, self.dists = np.tile(np.eye(3), (n_v, 1, 1)), np.zeros((n_v, 5))
+        self.rots, self.trans, self.ks, self.dists = pinhole_tables(views)
         self.ortho = np.zeros((n_v, 2, 4))
         d_ortho = np.zeros((n_v, 2, 3))
         for j, v in enumerate(views):
@@ -85,9 +98,6 @@ class _Rows:
                     i = int(np.argmax(np.abs(axes[c])))
                     self.ortho[j, c] = (i, axes[c, i], v.origin_px[c], v.mm_per_px)
                 d_ortho[j] = axes / v.mm_per_px
-            else:
-                self.rots[j], self.trans[j] = v.rotation, v.translation
-                self.ks[j], self.dists[j] = v.intrinsics
         self.d_rows = d_ortho[self.view]
         self.pin_rows = np.flatnonzero(self.pinhole[self.view])
 
@@ -153,4 +163,4 @@ def refine_points(
     return x.reshape(n, 3), [err[a:b] for a, b in itertools.pairwise(bounds)]
 
 
-__all__ = ["ray_distances", "ray_midpoints", "refine_points"]
+__all__ = ["pinhole_tables", "ray_distances", "ray_midpoints", "refine_points"]

@@ -285,3 +285,27 @@ def test_the_arc_fit_kernel_takes_the_numpy_steps(span):
         np.testing.assert_allclose(
             _arc_fit(pts, start, r, 0.8), _arc_fit_by_numpy(pts, start, r, 0.8), atol=1e-9
         )
+
+
+def test_the_nearest_detection_kernel_picks_numpys_detections():
+    """RayTransmitter._nearest through vision.refit_kernels.nearest_kernel against its numpy path (taken
+    for views the kernel does not serve): the same detection of every view for every candidate, none
+    within the tolerance included, over candidates in front of and behind the views."""
+    from vision.calib import load_calib, pinhole_calib_path
+    from vision.transmit import TipPrior
+    from vision.transmit_rays import RayTransmitter, _Rays
+
+    calib = load_calib(pinhole_calib_path())
+    tr = RayTransmitter(calib, TipPrior(MODEL, per_axis=(3, 3, 3)))
+    rng = np.random.default_rng(3)
+    tips = rng.uniform([-40.0, -40.0, 20.0], [40.0, 40.0, 110.0], (12, 3))
+    views = list(calib.views.items())
+    # each view's detections: the tips' projections, shaken by a px or two, some left out
+    uv = [v.project(tips[rng.random(12) < 0.8]) + rng.normal(0.0, 1.5, (1, 2)) for _, v in views]
+    table = _Rays(views, uv, [np.zeros((len(u), 3)) for u in uv], [np.zeros((len(u), 3)) for u in uv])
+    p = np.vstack([tips + rng.normal(0.0, 1.0, tips.shape), rng.uniform(-300.0, 300.0, (200, 3))])
+    got = tr._nearest(p, table)
+    tr._pinhole = {}  # every view through numpy
+    ref = tr._nearest(p, table)
+    assert (ref >= 0).sum() > 30 and (ref < 0).sum() > 30
+    np.testing.assert_array_equal(got, ref)
