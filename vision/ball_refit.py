@@ -31,6 +31,7 @@ from vision.calib import Calibration, View
 from vision.detect import Detections, TipDetection, fit_disks, median_offset
 from vision.kernels import arc_fit_kernel
 from vision.outline import outline_shapes
+from vision.refit_kernels import inside_kernel
 from vision.transmit import Tip3D
 
 
@@ -59,13 +60,12 @@ def _contour_points(mask: np.ndarray, uv: np.ndarray, reach: float) -> np.ndarra
     padded = np.zeros((y1 - y0 + 2, x1 - x0 + 2), np.uint8)
     padded[1:-1, 1:-1] = mask[y0:y1, x0:x1]
     contours, _ = cv2.findContours(padded, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE, offset=(x0 - 1, y0 - 1))
-    pts = [c.reshape(-1, 2) for c in contours if len(c) >= 5]
+    pts = [c for c in contours if len(c) >= 5]
     if not pts:
         return None
-    p = np.concatenate(pts).astype(float)
+    p = (np.concatenate(pts) if len(pts) > 1 else pts[0]).reshape(-1, 2)
     # the stretches along the box's (or the view's) edge are where the box cut a blob, not an outline
-    inside = (p[:, 0] > x0) & (p[:, 0] < x1 - 1) & (p[:, 1] > y0) & (p[:, 1] < y1 - 1)
-    return p[inside]
+    return inside_kernel(p, x0, y0, x1, y1)
 
 
 def _outline_points(

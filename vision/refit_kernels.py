@@ -107,6 +107,22 @@ def nearest_kernel(points, views, rots, trans, ks, dists, uv, seg, tol, chosen):
                 chosen[j, s] = best_k
 
 
+@njit(cache=True, nogil=True)
+def inside_kernel(points, x0, y0, x1, y1):
+    """The contour ``points`` (N, 2) int px strictly inside the box ``x0 < x < x1 − 1``,
+    ``y0 < y < y1 − 1``, as floats (K, 2) in their order (:func:`vision.ball_refit._contour_points`: the
+    stretches along the box's edge are where the box cut a blob; five array calls for a hundred points
+    cost more than the contour's tracing)."""
+    out = np.empty((len(points), 2))
+    n = 0
+    for i in range(len(points)):
+        x, y = points[i, 0], points[i, 1]
+        if x > x0 and x < x1 - 1 and y > y0 and y < y1 - 1:
+            out[n, 0], out[n, 1] = x, y
+            n += 1
+    return out[:n]
+
+
 def warm_up() -> None:
     """Compile (or load from the cache) every kernel now, on a tiny input, instead of on the first frame."""
     eye = np.eye(3)[None]
@@ -121,6 +137,7 @@ def warm_up() -> None:
         np.array([[0.0, 0.0, 100.0]]), np.zeros(1, np.intp), eye, np.zeros((1, 3)), k, np.zeros((1, 5)),
         np.array([[10.0, 10.0]]), np.array([0, 1], np.intp), 2.0, chosen,
     )  # fmt: skip
+    inside_kernel(np.array([[1, 1], [2, 2]], np.int32), 0, 0, 4, 4)
 
 
-__all__ = ["nearest_kernel", "project_rows_kernel", "warm_up"]
+__all__ = ["inside_kernel", "nearest_kernel", "project_rows_kernel", "warm_up"]

@@ -309,3 +309,16 @@ def test_the_nearest_detection_kernel_picks_numpys_detections():
     ref = tr._nearest(p, table)
     assert (ref >= 0).sum() > 30 and (ref < 0).sum() > 30
     np.testing.assert_array_equal(got, ref)
+
+
+def test_the_inside_kernel_keeps_numpys_points_in_order():
+    """vision.refit_kernels.inside_kernel against the numpy mask it replaced in _contour_points."""
+    from vision.refit_kernels import inside_kernel
+
+    rng = np.random.default_rng(4)
+    p = rng.integers(0, 30, (300, 2)).astype(np.int32)
+    x0, y0, x1, y1 = 3, 5, 25, 28
+    inside = (p[:, 0] > x0) & (p[:, 0] < x1 - 1) & (p[:, 1] > y0) & (p[:, 1] < y1 - 1)
+    got = inside_kernel(p, x0, y0, x1, y1)
+    assert got.dtype == np.float64
+    np.testing.assert_array_equal(got, p[inside].astype(float))
