@@ -93,15 +93,15 @@ class TipPrior:
         return np.asarray(d)
 
     def distances(self, points: np.ndarray, max_mm: float = np.inf) -> np.ndarray:
-        """Distances (6, N) mm from tips (N, 3) to each finger's reachable tips (F1..F6), in one query;
-        ``inf`` where farther than ``max_mm`` (a bound makes the search of far points cheap)."""
+        """Distances (6, N) mm from tips (N, 3) to each finger's reachable tips (F1..F6), a query per
+        finger's tree; ``inf`` where farther than ``max_mm`` (a bound makes the search of far points cheap).
+        The joint tree gives the same distances (its fourth coordinate differs by exactly 0 within a
+        finger) but searched the bounded ball in four dimensions at 1.7 times the cost of six queries."""
         p = np.atleast_2d(np.asarray(points, float))
-        n = len(p)
-        q = np.empty((len(FINGERS) * n, 4))
-        q[:, :3] = np.tile(p, (len(FINGERS), 1))
-        q[:, 3] = np.repeat(np.arange(len(FINGERS)) * self._LABEL_MM, n)
-        d, _ = self._all.query(q, distance_upper_bound=max_mm)
-        return np.asarray(d).reshape(len(FINGERS), n)
+        out = np.empty((len(FINGERS), len(p)))
+        for i, f in enumerate(FINGERS):
+            out[i] = self.trees[f].query(p, distance_upper_bound=max_mm)[0]
+        return out
 
     def finger_distances(self, fingers: list[str], tips: np.ndarray) -> np.ndarray:
         """Distances (K,) mm of tips (K, 3), each from its own finger's reachable tips, in one query."""
