@@ -267,13 +267,15 @@ class RayTransmitter(_Refitting, Transmitter):
         p, chosen, spread, seen = self._support_all(np.array(merged), table)
         unique: dict[tuple[tuple[str, int], ...], Supported] = {}
         names = [name for name, _ in table.views]
-        for j in range(len(p)):
-            views = {names[s]: int(k) for s, k in enumerate(chosen[j].tolist()) if k >= 0}
-            if len(views) < 2 or not np.isfinite(spread[j]) or (seen[j] == 0).any():
+        # the per-candidate tests on whole arrays at once (a few numpy scalar calls each were most of this)
+        good = (np.isfinite(spread) & (seen != 0).all(axis=1)).tolist()
+        for j, (row, s_j) in enumerate(zip(chosen.tolist(), spread.tolist(), strict=True)):
+            views = {names[s]: k for s, k in enumerate(row) if k >= 0}
+            if len(views) < 2 or not good[j]:
                 continue
             key = tuple(sorted(views.items()))
-            if key not in unique or spread[j] < unique[key][2]:
-                unique[key] = (p[j], views, float(spread[j]), seen[j])
+            if key not in unique or s_j < unique[key][2]:
+                unique[key] = (p[j], views, s_j, seen[j])
         return list(unique.values())
 
     def _support_all(
