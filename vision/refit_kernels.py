@@ -123,6 +123,43 @@ def inside_kernel(points, x0, y0, x1, y1):
     return out[:n]
 
 
+@njit(cache=True, nogil=True)
+def pair_kernel(origins, dirs, seg, pairs, tol):
+    """Midpoints (K, 3) mm of every pair of rays of two views that pass within ``tol`` mm
+    (:meth:`vision.transmit_rays.RayTransmitter._pair_candidates`, whose numpy this is, operation by
+    operation: its sums over three components run in order, as numpy's do): the rays ``origins``, ``dirs``
+    (M, 3) stacked view by view (view ``s`` holds ``seg[s]:seg[s + 1]``), ``pairs`` (P, 2) the views paired,
+    the midpoints in the order of the pairs, then of the first view's rays, then of the second's."""
+    total = 0
+    for q in range(len(pairs)):
+        a, b = pairs[q, 0], pairs[q, 1]
+        total += (seg[a + 1] - seg[a]) * (seg[b + 1] - seg[b])
+    out = np.empty((total, 3))
+    n = 0
+    for q in range(len(pairs)):
+        a, b = pairs[q, 0], pairs[q, 1]
+        for i in range(seg[a], seg[a + 1]):
+            oa, da = origins[i], dirs[i]
+            for j in range(seg[b], seg[b + 1]):
+                ob, db = origins[j], dirs[j]
+                w0, w1, w2 = oa[0] - ob[0], oa[1] - ob[1], oa[2] - ob[2]
+                c = da[0] * db[0] + da[1] * db[1] + da[2] * db[2]  # cosine between the rays
+                e = da[0] * w0 + da[1] * w1 + da[2] * w2
+                f = db[0] * w0 + db[1] * w1 + db[2] * w2
+                denom = max(1.0 - c * c, 1e-12)
+                s = (c * f - e) / denom  # along a
+                t = (f - c * e) / denom  # along b
+                gap2 = 0.0
+                for k in range(3):
+                    g = (oa[k] + s * da[k]) - (ob[k] + t * db[k])
+                    gap2 += g * g
+                if math.sqrt(gap2) < tol:
+                    for k in range(3):
+                        out[n, k] = 0.5 * ((oa[k] + s * da[k]) + (ob[k] + t * db[k]))
+                    n += 1
+    return out[:n]
+
+
 def warm_up() -> None:
     """Compile (or load from the cache) every kernel now, on a tiny input, instead of on the first frame."""
     eye = np.eye(3)[None]
@@ -138,6 +175,10 @@ def warm_up() -> None:
         np.array([[10.0, 10.0]]), np.array([0, 1], np.intp), 2.0, chosen,
     )  # fmt: skip
     inside_kernel(np.array([[1, 1], [2, 2]], np.int32), 0, 0, 4, 4)
+    rays = np.array([[0.0, 0.0, 0.0], [10.0, 0.0, 0.0]])
+    pair_kernel(
+        rays, np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0]]), np.array([0, 1, 2]), np.array([[0, 1]]), 2.5
+    )
 
 
-__all__ = ["inside_kernel", "nearest_kernel", "project_rows_kernel", "warm_up"]
+__all__ = ["inside_kernel", "nearest_kernel", "pair_kernel", "project_rows_kernel", "warm_up"]

@@ -33,7 +33,7 @@ import numpy as np
 from vision.ball_refit import Refit, refit_balls, refit_tips
 from vision.calib import Calibration, View
 from vision.detect import Detections
-from vision.refit_kernels import nearest_kernel
+from vision.refit_kernels import nearest_kernel, pair_kernel
 from vision.transmit import Tip3D, TipPrior, Transmitter
 from vision.triangulate import pinhole_tables, ray_distances, ray_midpoints, refine_points
 
@@ -64,6 +64,13 @@ class _Rays:
         seg = np.zeros(len(self.uv) + 1, np.intp)
         np.cumsum([len(u) for u in self.uv], out=seg[1:])
         return np.concatenate(self.uv) if self.uv else np.zeros((0, 2)), seg
+
+    @cached_property
+    def stacked_rays(self) -> tuple[np.ndarray, np.ndarray]:
+        """Every view's ray points and directions stacked (M, 3) as :attr:`stacked`'s pixels."""
+        if not self.uv:
+            return np.zeros((0, 3)), np.zeros((0, 3))
+        return np.concatenate(self.origins), np.concatenate(self.dirs)
 
 
 class _Refitting:
@@ -238,26 +245,16 @@ class RayTransmitter(_Refitting, Transmitter):
         return _Rays(views, uvs, origins, dirs)
 
     def _pair_candidates(self, table: _Rays) -> list[np.ndarray]:  # type: ignore[override]
-        """Midpoints (3,) mm of every pair of rays of two views that pass within ``pair_tol`` mm."""
+        """Midpoints (3,) mm of every pair of rays of two views that pass within ``pair_tol`` mm: each of
+        the closest points of two rays ``o + s d`` is where the gap between them is square to both
+        directions. Compiled (:func:`vision.refit_kernels.pair_kernel`, numpy's arithmetic: a dozen array
+        calls per pair of views were its cost)."""
         index = {name: s for s, (name, _) in enumerate(table.views)}
-        cands: list[np.ndarray] = []
-        for a, b in self.pairs:
-            sa, sb = index.get(a), index.get(b)
-            if sa is None or sb is None:
-                continue
-            oa, da = table.origins[sa][:, None], table.dirs[sa][:, None]  # (na, 1, 3)
-            ob, db = table.origins[sb][None], table.dirs[sb][None]  # (1, nb, 3)
-            w = oa - ob
-            c = (da * db).sum(-1)  # cosine between the rays
-            e, f = (da * w).sum(-1), (db * w).sum(-1)
-            denom = np.maximum(1.0 - c * c, 1e-12)
-            s = (c * f - e) / denom  # along a
-            t = (f - c * e) / denom  # along b
-            pa, pb = oa + s[..., None] * da, ob + t[..., None] * db
-            gap = np.linalg.norm(pa - pb, axis=-1)
-            ia, ib = np.nonzero(gap < self.pair_tol)
-            cands.extend(0.5 * (pa[ia, ib] + pb[ia, ib]))
-        return cands
+        pairs = np.array(
+            [(index[a], index[b]) for a, b in self.pairs if a in index and b in index], dtype=np.intp
+        ).reshape(-1, 2)
+        origins, dirs = table.stacked_rays
+        return list(pair_kernel(origins, dirs, table.stacked[1], pairs, self.pair_tol))
 
     def _supported(self, merged: list[np.ndarray], table: _Rays) -> list[Supported]:  # type: ignore[override]
         """The candidates two views or more support on every axis, one per set of supporting detections (the

@@ -322,3 +322,45 @@ def test_the_inside_kernel_keeps_numpys_points_in_order():
     got = inside_kernel(p, x0, y0, x1, y1)
     assert got.dtype == np.float64
     np.testing.assert_array_equal(got, p[inside].astype(float))
+
+
+def _pair_candidates_by_numpy(table, pairs, tol):
+    """RayTransmitter._pair_candidates as numpy computed it before its kernel (the reference)."""
+    index = {name: s for s, (name, _) in enumerate(table.views)}
+    cands = []
+    for a, b in pairs:
+        sa, sb = index.get(a), index.get(b)
+        if sa is None or sb is None:
+            continue
+        oa, da = table.origins[sa][:, None], table.dirs[sa][:, None]
+        ob, db = table.origins[sb][None], table.dirs[sb][None]
+        w = oa - ob
+        c = (da * db).sum(-1)
+        e, f = (da * w).sum(-1), (db * w).sum(-1)
+        denom = np.maximum(1.0 - c * c, 1e-12)
+        s, t = (c * f - e) / denom, (f - c * e) / denom
+        pa, pb = oa + s[..., None] * da, ob + t[..., None] * db
+        ia, ib = np.nonzero(np.linalg.norm(pa - pb, axis=-1) < tol)
+        cands.extend(0.5 * (pa[ia, ib] + pb[ia, ib]))
+    return cands
+
+
+def test_the_pair_kernel_is_numpys_candidates_to_the_bit():
+    """vision.refit_kernels.pair_kernel (RayTransmitter._pair_candidates) against the numpy it replaced:
+    the same midpoints in the same order, on a frame's worth of rays of the pinhole rig, one view empty."""
+    from vision.calib import load_calib, pinhole_calib_path
+    from vision.transmit import TipPrior
+    from vision.transmit_rays import RayTransmitter, _Rays
+
+    calib = load_calib(pinhole_calib_path())
+    tr = RayTransmitter(calib, TipPrior(MODEL, per_axis=(3, 3, 3)))
+    rng = np.random.default_rng(6)
+    tips = rng.uniform([-40.0, -40.0, 20.0], [40.0, 40.0, 110.0], (8, 3))
+    views = list(calib.views.items())[:-1]  # the last view holds no detection
+    uv = [v.project(tips) + rng.normal(0.0, 2.0, (8, 2)) for _, v in views]
+    rays = [v.rays(u) for (_, v), u in zip(views, uv, strict=True)]
+    table = _Rays(views, uv, [o for o, _ in rays], [d for _, d in rays])
+    got = tr._pair_candidates(table)
+    ref = _pair_candidates_by_numpy(table, tr.pairs, tr.pair_tol)
+    assert len(ref) > 20
+    np.testing.assert_array_equal(np.array(got), np.array(ref))
