@@ -160,6 +160,57 @@ def pair_kernel(origins, dirs, seg, pairs, tol):
     return out[:n]
 
 
+@njit(cache=True, nogil=True)
+def merge_kernel(points, tol):
+    """Candidates (n, 3) mm with those within ``tol`` mm of a first one merged into their mean, in order of
+    first appearance (:func:`vision.transmit._merge_duplicates`, whose numpy this is: distances as
+    ``np.linalg.norm``'s, each mean as ``np.mean``'s, rows summed in order, then divided)."""
+    n = len(points)
+    used = np.zeros(n, np.bool_)
+    out = np.empty((n, 3))
+    m = 0
+    for k in range(n):
+        if used[k]:
+            continue
+        acc = np.zeros(3)
+        count = 0
+        for i in range(n):  # every unused candidate near k (k itself included), before any is marked
+            if used[i] and i != k:
+                continue
+            d2 = 0.0
+            for c in range(3):
+                g = points[k, c] - points[i, c]
+                d2 += g * g
+            if math.sqrt(d2) < tol:
+                for c in range(3):
+                    acc[c] += points[i, c]
+                count += 1
+                used[i] = True
+        for c in range(3):
+            out[m, c] = acc[c] / count
+        m += 1
+    return out[:m]
+
+
+@njit(cache=True, nogil=True)
+def open_water_kernel(body, marker, uv, skip, counts):
+    """Adds 1 to ``counts[j]`` (n,) for each candidate whose pixel ``uv[j]`` (n, 2) int lies 2 px or more
+    inside the view and whose 5 × 5 px about it hold neither ``body`` nor ``marker`` (h, w) bool, unless
+    ``skip[j]`` (:meth:`vision.transmit.Transmitter._contradicted`, one view)."""
+    h, w = body.shape
+    for j in range(len(uv)):
+        u, v = uv[j, 0], uv[j, 1]
+        if skip[j] or not (2 <= u < w - 2 and 2 <= v < h - 2):
+            continue
+        seen = False
+        for y in range(v - 2, v + 3):
+            for x in range(u - 2, u + 3):
+                if body[y, x] or marker[y, x]:
+                    seen = True
+        if not seen:
+            counts[j] += 1
+
+
 def warm_up() -> None:
     """Compile (or load from the cache) every kernel now, on a tiny input, instead of on the first frame."""
     eye = np.eye(3)[None]
@@ -181,4 +232,12 @@ def warm_up() -> None:
     )
 
 
-__all__ = ["inside_kernel", "nearest_kernel", "pair_kernel", "project_rows_kernel", "warm_up"]
+__all__ = [
+    "inside_kernel",
+    "merge_kernel",
+    "nearest_kernel",
+    "open_water_kernel",
+    "pair_kernel",
+    "project_rows_kernel",
+    "warm_up",
+]

@@ -30,6 +30,7 @@ from kinematics.names import FINGERS
 from vision.calib import Calibration, ViewCalib
 from vision.detect import Detections
 from vision.kernels import support_kernel
+from vision.refit_kernels import merge_kernel, open_water_kernel
 
 _AXIS = {"x": 0, "y": 1, "z": 2}
 
@@ -290,20 +291,15 @@ class Transmitter:
         if not points:
             return counts
         pts = np.array(points)
+        out = np.zeros(len(points), np.intp)
         for name, vd in det.views.items():
             if vd.body is None or vd.marker is None:
                 continue
-            uvs = np.rint(self.calib.views[name].project(pts)).astype(int).tolist()
-            h, w = vd.body.shape
-            for j, (u, v) in enumerate(uvs):
-                if name in supports[j] or not (2 <= u < w - 2 and 2 <= v < h - 2):
-                    continue
-                if not (
-                    vd.body[v - 2 : v + 3, u - 2 : u + 3].any()
-                    or vd.marker[v - 2 : v + 3, u - 2 : u + 3].any()
-                ):
-                    counts[j] += 1
-        return counts
+            uvs = np.rint(self.calib.views[name].project(pts)).astype(np.intp)
+            skip = np.array([name in s for s in supports], dtype=np.bool_)
+            # the 5 × 5 windows looked at in one compiled loop (two array calls per candidate were its cost)
+            open_water_kernel(vd.body, vd.marker, uvs, skip, out)
+        return out.tolist()
 
     def _support(
         self, p: np.ndarray, table: _Measurements
@@ -324,17 +320,11 @@ class Transmitter:
 
 def _merge_duplicates(pts: np.ndarray) -> list[np.ndarray]:
     """Candidates (n, 3) mm with the duplicates (the same tip found through several view pairs, within
-    1 mm) merged into their mean, in order of first appearance."""
-    near = np.linalg.norm(pts[:, None] - pts[None], axis=2) < 1.0  # keep distinct pairings apart
-    merged: list[np.ndarray] = []
-    used = np.zeros(len(pts), bool)
-    for k in range(len(pts)):
-        if used[k]:
-            continue
-        close = near[k] & ~used
-        used |= close
-        merged.append(pts[close].mean(axis=0))
-    return merged
+    1 mm) merged into their mean, in order of first appearance: each candidate not yet merged takes every
+    one not yet merged within 1 mm of it (itself included). Compiled
+    (:func:`vision.refit_kernels.merge_kernel`, numpy's arithmetic: its n² distances and a mean per
+    candidate were a few dozen array calls a frame)."""
+    return list(merge_kernel(np.ascontiguousarray(pts, dtype=float), 1.0))  # keep distinct pairings apart
 
 
 def _owned(supported: list[tuple[np.ndarray, dict[str, int], float, np.ndarray]]) -> list[int]:

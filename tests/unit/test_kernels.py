@@ -364,3 +364,43 @@ def test_the_pair_kernel_is_numpys_candidates_to_the_bit():
     ref = _pair_candidates_by_numpy(table, tr.pairs, tr.pair_tol)
     assert len(ref) > 20
     np.testing.assert_array_equal(np.array(got), np.array(ref))
+
+
+def test_the_merge_kernel_is_numpys_merge_to_the_bit():
+    """vision.refit_kernels.merge_kernel (vision.transmit._merge_duplicates) against the numpy it
+    replaced, on clusters of candidates closer and farther than the 1 mm merge distance."""
+    from vision.transmit import _merge_duplicates
+
+    rng = np.random.default_rng(7)
+    pts = np.repeat(rng.uniform(-40.0, 40.0, (15, 3)), 4, axis=0) + rng.normal(0.0, 0.5, (60, 3))
+    pts = pts[rng.permutation(60)]
+    near = np.linalg.norm(pts[:, None] - pts[None], axis=2) < 1.0
+    ref, used = [], np.zeros(len(pts), bool)
+    for k in range(len(pts)):
+        if not used[k]:
+            close = near[k] & ~used
+            used |= close
+            ref.append(pts[close].mean(axis=0))
+    got = _merge_duplicates(pts)
+    assert 15 <= len(ref) < 60
+    np.testing.assert_array_equal(np.array(got), np.array(ref))
+
+
+def test_the_open_water_kernel_counts_numpys_windows():
+    """vision.refit_kernels.open_water_kernel against the windows Transmitter._contradicted looked at."""
+    from vision.refit_kernels import open_water_kernel
+
+    rng = np.random.default_rng(9)
+    body, marker = rng.random((60, 80)) < 0.03, rng.random((60, 80)) < 0.01
+    uv = rng.integers(-3, 85, (300, 2))
+    skip = rng.random(300) < 0.2
+    ref = np.zeros(300, np.intp)
+    for j, (u, v) in enumerate(uv.tolist()):
+        if skip[j] or not (2 <= u < 80 - 2 and 2 <= v < 60 - 2):
+            continue
+        if not (body[v - 2 : v + 3, u - 2 : u + 3].any() or marker[v - 2 : v + 3, u - 2 : u + 3].any()):
+            ref[j] += 1
+    got = np.zeros(300, np.intp)
+    open_water_kernel(body, marker, uv.astype(np.intp), skip, got)
+    assert 0 < ref.sum() < 200
+    np.testing.assert_array_equal(got, ref)
