@@ -31,8 +31,9 @@ from vision.calib import Calibration, View
 from vision.detect import Detections, TipDetection, fit_disks, median_offset
 from vision.kernels import arc_fit_kernel
 from vision.outline import outline_shapes
-from vision.refit_kernels import inside_kernel
+from vision.refit_kernels import inside_kernel, seed_rows_kernel
 from vision.transmit import Tip3D
+from vision.triangulate import view_tables
 
 
 @dataclass(frozen=True)
@@ -166,14 +167,22 @@ def _predicted(
     for k, (view, _, _) in enumerate(requests):
         by_view.setdefault(view.name, []).append(k)
     n = len(requests)
-    out = _Predicted(np.empty((n, 2)), np.empty((n, 2, 2)), np.empty((n, 2)), np.empty(n), np.empty(n))
-    for ks in by_view.values():
-        view = requests[ks[0]][0]
-        centres = np.array([requests[k][2] for k in ks], float).reshape(-1, 3)
-        offsets, shapes, rho = outline_shapes(view, centres, np.full(len(ks), radius_mm))
+    views = [requests[ks[0]][0] for ks in by_view.values()]
+    row_view = np.empty(n, np.intp)
+    for j, ks in enumerate(by_view.values()):
+        row_view[ks] = j
+    centres = np.array([c for _, _, c in requests], float).reshape(-1, 3)
+    # every ball's projection and scale in one compiled call (projectPoints' pixels to the bit), not two
+    # array calls per view
+    projected, scale = np.empty((n, 2)), np.empty(n)
+    seed_rows_kernel(centres, row_view, *view_tables(tuple(views)), projected, scale)
+    out = _Predicted(
+        np.empty((n, 2)), np.empty((n, 2, 2)), np.empty((n, 2)), np.empty(n), max_shift_mm / scale
+    )
+    for view, ks in zip(views, by_view.values(), strict=True):
+        offsets, shapes, rho = outline_shapes(view, centres[ks], np.full(len(ks), radius_mm))
         out.offset[ks], out.shape[ks], out.rho[ks] = offsets, shapes, rho
-        out.seed[ks] = view.project(centres) + offsets
-        out.max_px[ks] = max_shift_mm / view.mm_per_px_at(centres)
+        out.seed[ks] = projected[ks] + offsets
     return out
 
 

@@ -76,6 +76,29 @@ def project_rows_kernel(points, row_point, row_view, pinhole, rots, trans, ks, d
 
 
 @njit(cache=True, nogil=True)
+def seed_rows_kernel(points, row_view, pinhole, rots, trans, ks, dists, ortho, uv, scale):
+    """Each hand point ``points[r]`` (R, 3) mm in view ``row_view[r]`` (the views as
+    :func:`project_rows_kernel` takes them): its pixel ``uv[r]`` (2,) as the view's ``project`` gives it
+    (NaN at or behind a pinhole camera) and the view's ``mm_per_px_at`` there, ``scale[r]``."""
+    for r in range(len(points)):
+        p = points[r]
+        v = row_view[r]
+        if not pinhole[v]:
+            for c in range(2):
+                i, s, origin, mm = int(ortho[v, c, 0]), ortho[v, c, 1], ortho[v, c, 2], ortho[v, c, 3]
+                uv[r, c] = origin + (s * p[i]) / mm
+            scale[r] = ortho[v, 0, 3]
+            continue
+        rot, t, k = rots[v], trans[v], ks[v]
+        z = rot[2, 0] * p[0] + rot[2, 1] * p[1] + rot[2, 2] * p[2] + t[2]
+        u, w = _opencv_px(p, rot, t, k, dists[v])[:2]
+        if not z > 0.0:
+            u = w = math.nan
+        uv[r, 0], uv[r, 1] = u, w
+        scale[r] = z / (0.5 * (k[0, 0] + k[1, 1]))
+
+
+@njit(cache=True, nogil=True)
 def nearest_kernel(points, views, rots, trans, ks, dists, uv, seg, tol, chosen):
     """Per candidate of ``points`` (n, 3) mm and table view ``s``, the detection nearest its projection
     within ``tol`` mm at its local scale (:meth:`vision.transmit_rays.RayTransmitter._nearest`, step by
@@ -220,6 +243,10 @@ def warm_up() -> None:
         np.array([[0.0, 0.0, 100.0]]), np.zeros(1, np.intp), np.zeros(1, np.intp), np.ones(1, np.bool_),
         eye, np.zeros((1, 3)), k, np.zeros((1, 5)), ortho, np.empty((1, 2)), np.empty((1, 2, 3)),
     )  # fmt: skip
+    seed_rows_kernel(
+        np.array([[0.0, 0.0, 100.0]]), np.zeros(1, np.intp), np.ones(1, np.bool_), eye, np.zeros((1, 3)), k,
+        np.zeros((1, 5)), ortho, np.empty((1, 2)), np.empty(1),
+    )  # fmt: skip
     chosen = np.empty((1, 1), np.intp)
     nearest_kernel(
         np.array([[0.0, 0.0, 100.0]]), np.zeros(1, np.intp), eye, np.zeros((1, 3)), k, np.zeros((1, 5)),
@@ -239,5 +266,6 @@ __all__ = [
     "open_water_kernel",
     "pair_kernel",
     "project_rows_kernel",
+    "seed_rows_kernel",
     "warm_up",
 ]

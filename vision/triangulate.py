@@ -11,6 +11,7 @@ pixel's noise asks for (the midpoint weighs far views more, by their distance).
 
 from __future__ import annotations
 
+import functools
 import itertools
 from collections.abc import Sequence
 
@@ -60,6 +61,23 @@ def pinhole_tables(views: Sequence[View]) -> tuple[np.ndarray, np.ndarray, np.nd
     return rots, trans, ks, dists
 
 
+@functools.lru_cache(maxsize=32)
+def view_tables(views: tuple[View, ...]) -> tuple[np.ndarray, ...]:
+    """The views as :mod:`vision.refit_kernels` takes them (V views): whether each is pinhole (V,) bool,
+    its :func:`pinhole_tables`, and per orthographic view and pixel axis (V, 2, 4) the hand axis index, its
+    sign, the origin px and the mm per px (``project``: ``origin + s·P[i] / mm``). Kept per set of views
+    (a frame asks for the same few sets dozens of times)."""
+    pinhole = np.array([not isinstance(v, ViewCalib) for v in views], dtype=np.bool_)
+    ortho = np.zeros((len(views), 2, 4))
+    for j, v in enumerate(views):
+        if isinstance(v, ViewCalib):
+            axes = np.stack([v.u_vec, v.v_vec])  # (2, 3): ± a hand axis each
+            for c in range(2):
+                i = int(np.argmax(np.abs(axes[c])))
+                ortho[j, c] = (i, axes[c, i], v.origin_px[c], v.mm_per_px)
+    return (pinhole, *pinhole_tables(views), ortho)
+
+
 class _Rows:
     """The refinement's observations as arrays, one row per (point, view): ``point`` (R,) the point's index,
     ``view`` (R,) the index of its view in the stacked view tables, ``measured`` (R, 2) px; :meth:`project`
@@ -84,20 +102,13 @@ class _Rows:
         self._tables(views)
 
     def _tables(self, views: list[View]) -> None:
-        """The views' parameters stacked (V, …) as the kernel takes them, and each orthographic row's
-        constant d(pixel)/d(point) (the view's axes over its scale)."""
-        n_v = len(views)
-        self.pinhole = np.array([not isinstance(v, ViewCalib) for v in views], dtype=np.bool_)
-        self.rots, self.trans, self.ks, self.dists = pinhole_tables(views)
-        self.ortho = np.zeros((n_v, 2, 4))
-        d_ortho = np.zeros((n_v, 2, 3))
+        """The views' parameters stacked (V, …) as the kernel takes them (:func:`view_tables`), and each
+        orthographic row's constant d(pixel)/d(point) (the view's axes over its scale)."""
+        self.pinhole, self.rots, self.trans, self.ks, self.dists, self.ortho = view_tables(tuple(views))
+        d_ortho = np.zeros((len(views), 2, 3))
         for j, v in enumerate(views):
             if isinstance(v, ViewCalib):
-                axes = np.stack([v.u_vec, v.v_vec])  # (2, 3): ± a hand axis each
-                for c in range(2):
-                    i = int(np.argmax(np.abs(axes[c])))
-                    self.ortho[j, c] = (i, axes[c, i], v.origin_px[c], v.mm_per_px)
-                d_ortho[j] = axes / v.mm_per_px
+                d_ortho[j] = np.stack([v.u_vec, v.v_vec]) / v.mm_per_px
         self.d_rows = d_ortho[self.view]
         self.pin_rows = np.flatnonzero(self.pinhole[self.view])
 
@@ -163,4 +174,4 @@ def refine_points(
     return x.reshape(n, 3), [err[a:b] for a, b in itertools.pairwise(bounds)]
 
 
-__all__ = ["pinhole_tables", "ray_distances", "ray_midpoints", "refine_points"]
+__all__ = ["pinhole_tables", "ray_distances", "ray_midpoints", "refine_points", "view_tables"]

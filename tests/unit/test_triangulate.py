@@ -223,3 +223,24 @@ def test_a_rendered_pinhole_round_trip(rig):
     assert ok >= 7
     assert np.median(theta_err) < 0.5
     assert np.median(tip_err) < 0.2
+
+
+def test_the_seed_rows_are_each_views_projection_and_scale(rig):
+    """vision.refit_kernels.seed_rows_kernel (the ball refit's predictions) against each view's
+    ``project`` and ``mm_per_px_at``: the pixels to the bit (NaN behind a pinhole camera), the scales to
+    rounding, in either camera model."""
+    from vision.refit_kernels import seed_rows_kernel
+    from vision.triangulate import view_tables
+
+    calib, _, _ = rig
+    rng = np.random.default_rng(11)
+    points = rng.uniform([-60, -60, -150], [60, 60, 150], (400, 3))  # some behind a view
+    ortho = load_calib(ROOT / "examples" / "calib" / "sim.toml")
+    for views in (tuple(calib.views.values()), tuple(ortho.views.values())):
+        row_view = rng.integers(0, len(views), len(points))
+        uv, scale = np.empty((len(points), 2)), np.empty(len(points))
+        seed_rows_kernel(points, row_view, *view_tables(views), uv, scale)
+        for j, v in enumerate(views):
+            at = row_view == j
+            np.testing.assert_array_equal(uv[at], v.project(points[at]))
+            np.testing.assert_allclose(scale[at], v.mm_per_px_at(points[at]), rtol=1e-14)
