@@ -31,7 +31,7 @@ from vision.calib import Calibration, View
 from vision.detect import Detections, TipDetection, fit_disks, median_offset
 from vision.kernels import arc_fit_kernel
 from vision.outline import outline_shapes
-from vision.refit_kernels import inside_kernel, seed_rows_kernel
+from vision.refit_kernels import growth_kernel, inside_kernel, seed_rows_kernel
 from vision.transmit import Tip3D
 from vision.triangulate import view_tables
 
@@ -133,12 +133,14 @@ def _outline_growth(
     the median over the frame's (:func:`vision.detect.median_offset`: three or more, else 0). Per view:
     each mirror path has its own light and contrast, and the mask's threshold meets each view's blurred
     edges at its own place (0.5–1.2 px inside the model's outline on the simulated rig)."""
+    bounds = np.zeros(len(pts) + 1, np.intp)
+    np.cumsum([len(p) for p in pts], out=bounds[1:])
+    # each whole ball's mean in one compiled loop (numpy's distances and mean to the bit), not five array
+    # calls per ball
+    means = growth_kernel(np.concatenate(pts), bounds, centres, radius, whole, 1.5)
     per_view: dict[str, list[float]] = {}
-    for j in np.flatnonzero(whole).tolist():
-        dist = np.hypot(*(pts[j] - centres[j]).T)
-        near = np.abs(dist - radius[j]) < 1.5
-        if near.sum() >= 8:
-            per_view.setdefault(views[j], []).append(float((dist[near] - radius[j]).mean()))
+    for j in np.flatnonzero(~np.isnan(means)).tolist():
+        per_view.setdefault(views[j], []).append(float(means[j]))
     frame = median_offset([d for ds in per_view.values() for d in ds])
     mean = {v: float(np.clip(np.mean(ds), -1.5, 1.5)) for v, ds in per_view.items()}
     return np.array([mean.get(v, frame) for v in views])

@@ -234,6 +234,84 @@ def open_water_kernel(body, marker, uv, skip, counts):
             counts[j] += 1
 
 
+@njit(cache=True, nogil=True)
+def _block_sum(a, lo, n):
+    """``a[lo:lo + n].sum()``, n ≤ 128, as numpy adds it: in order under 8 values, else eight running sums
+    combined in pairs and the remainder added in order."""
+    if n < 8:
+        res = 0.0
+        for i in range(lo, lo + n):
+            res += a[i]
+        return res
+    r = a[lo : lo + 8].copy()
+    i = 8
+    while i < n - (n % 8):
+        for j in range(8):
+            r[j] += a[lo + i + j]
+        i += 8
+    res = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
+    while i < n:
+        res += a[lo + i]
+        i += 1
+    return res
+
+
+@njit(cache=True, nogil=True)
+def _pairwise_sum(a, lo, n):
+    """``a[lo:lo + n].sum()`` as numpy adds it (its pairwise summation: :func:`_block_sum` up to 128
+    values, above that the two halves, the first a multiple of 8, summed so and added), so a mean is
+    numpy's to the bit. The halving runs on an explicit stack: numba's cached machine code of a function
+    that calls itself crashed when loaded from the cache."""
+    if n <= 128:
+        return _block_sum(a, lo, n)
+    seg_lo, seg_n = np.empty(64, np.int64), np.empty(64, np.int64)
+    phase, left = np.zeros(64, np.int64), np.empty(64)
+    top, val = 0, 0.0
+    seg_lo[0], seg_n[0] = lo, n
+    while top >= 0:
+        m = seg_n[top]
+        half = m // 2
+        half -= half % 8
+        if phase[top] == 0 and m <= 128:
+            val = _block_sum(a, seg_lo[top], m)  # a leaf: its sum goes back to the segment that split
+            top -= 1
+        elif phase[top] == 0:  # first half
+            phase[top] = 1
+            top += 1
+            seg_lo[top], seg_n[top], phase[top] = seg_lo[top - 1], half, 0
+        elif phase[top] == 1:  # the first half's sum is in: the second half
+            left[top], phase[top] = val, 2
+            top += 1
+            seg_lo[top], seg_n[top], phase[top] = seg_lo[top - 1] + half, m - half, 0
+        else:
+            val = left[top] + val
+            top -= 1
+    return val
+
+
+@njit(cache=True, nogil=True)
+def growth_kernel(points, bounds, centres, radius, whole, band):
+    """Per fit ``j`` (S,) marked ``whole``: the mean of its outline points' distances from its centre less
+    its ``radius`` over the points within ``band`` px of the circle, NaN for the others and where fewer
+    than 8 points are (:func:`vision.ball_refit._outline_growth`, whose numpy this is: the distances as
+    ``np.hypot``'s, the mean as ``np.mean``'s). The points of fit ``j`` are
+    ``points[bounds[j]:bounds[j + 1]]`` (N, 2) px."""
+    out = np.full(len(centres), np.nan)
+    vals = np.empty(len(points))
+    for j in range(len(centres)):
+        if not whole[j]:
+            continue
+        n = 0
+        for i in range(bounds[j], bounds[j + 1]):
+            d = math.hypot(points[i, 0] - centres[j, 0], points[i, 1] - centres[j, 1])
+            if abs(d - radius[j]) < band:
+                vals[n] = d - radius[j]
+                n += 1
+        if n >= 8:
+            out[j] = _pairwise_sum(vals, 0, n) / n
+    return out
+
+
 def warm_up() -> None:
     """Compile (or load from the cache) every kernel now, on a tiny input, instead of on the first frame."""
     eye = np.eye(3)[None]
@@ -260,6 +338,7 @@ def warm_up() -> None:
 
 
 __all__ = [
+    "growth_kernel",
     "inside_kernel",
     "merge_kernel",
     "nearest_kernel",

@@ -404,3 +404,33 @@ def test_the_open_water_kernel_counts_numpys_windows():
     open_water_kernel(body, marker, uv.astype(np.intp), skip, got)
     assert 0 < ref.sum() < 200
     np.testing.assert_array_equal(got, ref)
+
+
+@pytest.mark.parametrize("n", [0, 5, 8, 77, 128, 129, 250, 1000, 2777])
+def test_the_pairwise_sum_is_numpys_to_the_bit(n):
+    """vision.refit_kernels._pairwise_sum (the ball refit's outline means) adds as numpy's sum does."""
+    from vision.refit_kernels import _pairwise_sum
+
+    a = np.random.default_rng(n).normal(0.0, 3.0, n)
+    assert _pairwise_sum(a, 0, n) == a.sum()
+
+
+def test_the_growth_kernel_is_numpys_means_to_the_bit():
+    """vision.refit_kernels.growth_kernel against the per-ball numpy of _outline_growth it replaced."""
+    from vision.refit_kernels import growth_kernel
+
+    rng = np.random.default_rng(12)
+    pts, centres, radius = [], rng.uniform(20.0, 80.0, (12, 2)), rng.uniform(6.0, 40.0, 12)
+    for c, r in zip(centres, radius, strict=True):
+        t = rng.uniform(0.0, 2.0 * math.pi, int(rng.integers(3, 400)))
+        pts.append(c + (r + rng.normal(0.0, 1.2, len(t)))[:, None] * np.stack([np.cos(t), np.sin(t)], 1))
+    whole = rng.random(12) < 0.8
+    bounds = np.concatenate([[0], np.cumsum([len(p) for p in pts])])
+    got = growth_kernel(np.concatenate(pts), bounds, centres, radius, whole, 1.5)
+    for j in range(12):
+        dist = np.hypot(*(pts[j] - centres[j]).T)
+        near = np.abs(dist - radius[j]) < 1.5
+        if whole[j] and near.sum() >= 8:
+            assert got[j] == (dist[near] - radius[j]).mean()
+        else:
+            assert np.isnan(got[j])
