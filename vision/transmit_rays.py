@@ -31,7 +31,7 @@ from functools import cached_property
 import numpy as np
 
 from vision.ball_refit import Refit, refit_balls, refit_tips
-from vision.calib import Calibration, View
+from vision.calib import Calibration, View, ViewCalib
 from vision.detect import Detections
 from vision.refit_kernels import nearest_kernel, pair_kernel
 from vision.transmit import Tip3D, TipPrior, Transmitter
@@ -184,7 +184,7 @@ class _Refitting:
         out = {}
         for f, p, o, e in zip(names, refined, obs, err_px, strict=True):
             t = tips[f]
-            mm = np.array([float(v.mm_per_px_at(p)) for v, _ in o])  # each view's scale at the tip
+            mm = np.array([_scale_at(v, p) for v, _ in o])  # each view's scale at the tip
             out[f] = Tip3D(f, p, t.views, 2.0 * float((e * mm).max()), t.axes_seen)
             self._last_err[f] = dict(zip(t.views, (e * mm).tolist(), strict=True))
         return out
@@ -330,6 +330,14 @@ class RayTransmitter(_Refitting, Transmitter):
 #: how near (mm at the ball) a refitted ball lies to another tip's detection in its view for it to be that
 #: tip's ball (:meth:`_Refitting._recovered`)
 TAKEN_MM = 1.0
+
+
+def _scale_at(view: View, p: np.ndarray) -> float:
+    """``view.mm_per_px_at(p)`` (mm per px) at one point ``p`` (3,) mm: an orthographic view's one scale
+    read directly (the array its method builds held that number, and a refinement asks a dozen times)."""
+    if isinstance(view, ViewCalib):
+        return view.mm_per_px
+    return float(view.mm_per_px_at(p))
 
 
 def _balls_of_tips(tips: dict[str, Tip3D], det: Detections) -> dict[str, list[tuple[str, np.ndarray]]]:

@@ -78,6 +78,17 @@ def view_tables(views: tuple[View, ...]) -> tuple[np.ndarray, ...]:
     return (pinhole, *pinhole_tables(views), ortho)
 
 
+@functools.lru_cache(maxsize=32)
+def _ortho_jacobians(views: tuple[View, ...]) -> np.ndarray:
+    """Each orthographic view's constant d(pixel)/d(point) (V, 2, 3): its axes over its scale (zeros for a
+    pinhole view). Kept per set of views, as :func:`view_tables`."""
+    d = np.zeros((len(views), 2, 3))
+    for j, v in enumerate(views):
+        if isinstance(v, ViewCalib):
+            d[j] = np.stack([v.u_vec, v.v_vec]) / v.mm_per_px
+    return d
+
+
 class _Rows:
     """The refinement's observations as arrays, one row per (point, view): ``point`` (R,) the point's index,
     ``view`` (R,) the index of its view in the stacked view tables, ``measured`` (R, 2) px; :meth:`project`
@@ -105,11 +116,7 @@ class _Rows:
         """The views' parameters stacked (V, …) as the kernel takes them (:func:`view_tables`), and each
         orthographic row's constant d(pixel)/d(point) (the view's axes over its scale)."""
         self.pinhole, self.rots, self.trans, self.ks, self.dists, self.ortho = view_tables(tuple(views))
-        d_ortho = np.zeros((len(views), 2, 3))
-        for j, v in enumerate(views):
-            if isinstance(v, ViewCalib):
-                d_ortho[j] = np.stack([v.u_vec, v.v_vec]) / v.mm_per_px
-        self.d_rows = d_ortho[self.view]
+        self.d_rows = _ortho_jacobians(tuple(views))[self.view]
         self.pin_rows = np.flatnonzero(self.pinhole[self.view])
 
     def project(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
