@@ -184,6 +184,33 @@ def pair_kernel(origins, dirs, seg, pairs, tol):
 
 
 @njit(cache=True, nogil=True)
+def axis_pair_kernel(full, seg, pairs, tol):
+    """Candidates (K, 3) mm of the orthographic transmitter (:meth:`vision.transmit.Transmitter.
+    _pair_candidates`, whose numpy this is): ``full`` (M, 3) mm, every detection's hand coordinates (NaN
+    on the axis its view does not see), view ``s`` holding ``seg[s]:seg[s + 1]``; for each pair
+    (``pairs`` (P, 3): the two views and the axis they share) every two detections that agree within
+    ``tol`` on it, their coordinates joined and the shared one averaged; in the order of the pairs, then
+    of the first view's detections, then of the second's."""
+    total = 0
+    for q in range(len(pairs)):
+        a, b = pairs[q, 0], pairs[q, 1]
+        total += (seg[a + 1] - seg[a]) * (seg[b + 1] - seg[b])
+    out = np.empty((total, 3))
+    n = 0
+    for q in range(len(pairs)):
+        a, b, shared = pairs[q, 0], pairs[q, 1], pairs[q, 2]
+        for i in range(seg[a], seg[a + 1]):
+            for j in range(seg[b], seg[b + 1]):
+                if not abs(full[i, shared] - full[j, shared]) < tol:
+                    continue
+                for c in range(3):
+                    out[n, c] = full[j, c] if math.isnan(full[i, c]) else full[i, c]
+                out[n, shared] = 0.5 * (full[i, shared] + full[j, shared])
+                n += 1
+    return out[:n]
+
+
+@njit(cache=True, nogil=True)
 def merge_kernel(points, tol):
     """Candidates (n, 3) mm with those within ``tol`` mm of a first one merged into their mean, in order of
     first appearance (:func:`vision.transmit._merge_duplicates`, whose numpy this is: distances as
@@ -338,6 +365,7 @@ def warm_up() -> None:
 
 
 __all__ = [
+    "axis_pair_kernel",
     "growth_kernel",
     "inside_kernel",
     "merge_kernel",

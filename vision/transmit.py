@@ -30,7 +30,7 @@ from kinematics.names import FINGERS
 from vision.calib import Calibration, ViewCalib
 from vision.detect import Detections
 from vision.kernels import support_kernel
-from vision.refit_kernels import merge_kernel, open_water_kernel
+from vision.refit_kernels import axis_pair_kernel, merge_kernel, open_water_kernel
 
 _AXIS = {"x": 0, "y": 1, "z": 2}
 
@@ -222,18 +222,16 @@ class Transmitter:
     def _pair_candidates(self, table: _Measurements) -> list[np.ndarray]:
         """Candidate tips (3,) mm hand frame: every detection of a view paired with every one of another
         view that agrees with it within ``pair_tol`` on the axis the two share."""
-        cands: list[np.ndarray] = []
-        for a, b, shared in self.pairs:
-            ma, mb = table.full.get(a), table.full.get(b)
-            if ma is None or mb is None:
-                continue
-            # every detection of one view against every one of the other, on the axis they share
-            ia, ib = np.nonzero(np.abs(ma[:, None, shared] - mb[None, :, shared]) < self.pair_tol)
-            if len(ia):
-                both = np.where(np.isnan(ma[ia]), mb[ib], ma[ia])
-                both[:, shared] = 0.5 * (ma[ia, shared] + mb[ib, shared])
-                cands.extend(both)
-        return cands
+        index = {name: s for s, name in enumerate(table.full)}
+        pairs = np.array(
+            [(index[a], index[b], shared) for a, b, shared in self.pairs if a in index and b in index]
+        )
+        seg = np.zeros(len(table.full) + 1, np.intp)
+        np.cumsum([len(m) for m in table.full.values()], out=seg[1:])
+        full = np.concatenate(list(table.full.values())) if table.full else np.zeros((0, 3))
+        # every pair of views in one compiled loop (numpy's arithmetic; a dozen array calls per pair were
+        # its cost)
+        return list(axis_pair_kernel(full, seg, pairs.astype(np.intp).reshape(-1, 3), self.pair_tol))
 
     def _supported(
         self, merged: list[np.ndarray], table: _Measurements

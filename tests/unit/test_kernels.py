@@ -434,3 +434,31 @@ def test_the_growth_kernel_is_numpys_means_to_the_bit():
             assert got[j] == (dist[near] - radius[j]).mean()
         else:
             assert np.isnan(got[j])
+
+
+def test_the_axis_pair_kernel_is_numpys_candidates_to_the_bit():
+    """vision.refit_kernels.axis_pair_kernel (Transmitter._pair_candidates) against the numpy it replaced,
+    on the orthographic rig's views with detections near and far from agreeing, one view empty."""
+    from vision.calib import sim_calib
+    from vision.transmit import TipPrior
+
+    calib = sim_calib()
+    tr = Transmitter(calib, TipPrior(MODEL, per_axis=(3, 3, 3)))
+    rng = np.random.default_rng(13)
+    tips = rng.uniform(-40.0, 40.0, (8, 3))
+    meas = {}
+    for s, name in enumerate(calib.views):
+        (iu, _), (iv, _) = tr._axes[name]
+        pts = tips[rng.random(8) < 0.8] + rng.normal(0.0, 1.5, (1, 3))
+        meas[name] = [] if s == 1 else [{iu: float(p[iu]), iv: float(p[iv])} for p in pts]
+    table = _Measurements(meas)
+    ref = []
+    for a, b, shared in tr.pairs:
+        ma, mb = table.full[a], table.full[b]
+        ia, ib = np.nonzero(np.abs(ma[:, None, shared] - mb[None, :, shared]) < tr.pair_tol)
+        both = np.where(np.isnan(ma[ia]), mb[ib], ma[ia])
+        both[:, shared] = 0.5 * (ma[ia, shared] + mb[ib, shared])
+        ref.extend(both)
+    got = tr._pair_candidates(table)
+    assert len(ref) > 10
+    np.testing.assert_array_equal(np.array(got), np.array(ref))
