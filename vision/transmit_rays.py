@@ -151,16 +151,20 @@ class _Refitting:
         """(finger, point (3,) mm) where a ray of a weak tip's detection meets another view's detection's
         within ``pair_tol``, more than 1 mm from the tip and within the finger's reach."""
         cands: list[tuple[str, np.ndarray]] = []
+        # every view's rays once (the same for each weak tip's detections)
+        rays = {
+            other: self.calib.views[other].rays(np.array([x.uv for x in vd.tips], float).reshape(-1, 2))
+            for other, vd in det.views.items()
+            if vd.tips
+        }
         for f in weak:
             t = tips[f]
             for name, k in t.views.items():
                 view = self.calib.views[name]
                 o, d = view.rays(np.asarray(det.views[name].tips[k].uv, float)[None])
-                for other, vd in det.views.items():
-                    if other == name or not vd.tips:
+                for other, (ob, db) in rays.items():
+                    if other == name:
                         continue
-                    uv = np.array([x.uv for x in vd.tips], float).reshape(-1, 2)
-                    ob, db = self.calib.views[other].rays(uv)
                     for p in _meeting_points(o[0], d[0], ob, db, self.pair_tol):
                         if (
                             np.linalg.norm(p - t.position) > 1.0
