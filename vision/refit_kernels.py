@@ -21,7 +21,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, types
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -242,7 +242,13 @@ def merge_kernel(points, tol):
     return out[:m]
 
 
-@njit(cache=True, nogil=True)
+#: open_water_kernel's one signature: a view's masks of any layout (whole arrays, or views of a larger one,
+#: as the detectors leave them) convert to it, so one compiled version serves them all
+_MASK = types.Array(types.bool_, 2, "A", readonly=True)
+_OPEN_WATER_SIGNATURE = (_MASK, _MASK, types.intp[:, :], types.bool_[:], types.intp[:])
+
+
+@njit([_OPEN_WATER_SIGNATURE], cache=True, nogil=True)
 def open_water_kernel(body, marker, uv, skip, counts):
     """Adds 1 to ``counts[j]`` (n,) for each candidate whose pixel ``uv[j]`` (n, 2) int lies 2 px or more
     inside the view and whose 5 × 5 px about it hold neither ``body`` nor ``marker`` (h, w) bool, unless
@@ -362,6 +368,15 @@ def warm_up() -> None:
     pair_kernel(
         rays, np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0]]), np.array([0, 1, 2]), np.array([[0, 1]]), 2.5
     )
+    merge_kernel(rays, 1.0)
+    full = np.array([[1.0, 2.0, np.nan], [1.5, np.nan, 3.0]])
+    axis_pair_kernel(full, np.array([0, 1, 2]), np.array([[0, 1, 0]]), 2.5)
+    ring = np.stack([np.cos(np.arange(12.0)), np.sin(np.arange(12.0))], axis=1) * 5.0
+    growth_kernel(ring, np.array([0, 12]), np.zeros((1, 2)), np.array([5.0]), np.ones(1, np.bool_), 1.5)
+    # a view's masks as the detector leaves them, whole arrays or views of a larger one: the one signature
+    mask = np.zeros((8, 8), np.bool_)
+    for a, b in ((mask, mask), (mask, mask[:, ::-1]), (mask[::-1], mask)):
+        open_water_kernel(a, b, np.array([[4, 4]]), np.zeros(1, np.bool_), np.zeros(1, np.intp))
 
 
 __all__ = [
