@@ -18,6 +18,7 @@ KERNELS = (
     "actuator laws",
     "kinematics kernels",
     "vision kernels",
+    "transmit kernels",
     "learned tip refinement",
     "learned thumb sides",
     "simulated camera",
