@@ -262,19 +262,18 @@ class Transmitter:
         positions = np.array([s_[0] for s_ in supported])
         # (6, n_c) mm, inf beyond the tolerance (the bound keeps the search of far ghosts cheap)
         reach = self.prior.distances(positions, max_mm=float(np.nextafter(self.reach_tol, np.inf)))
-        for j, (p, views, spread, _) in enumerate(supported):
-            for i, f in enumerate(FINGERS):
-                d = float(reach[i, j])
-                if d > self.reach_tol:
-                    continue
-                cost[i, j] = (
-                    d
-                    + 0.15 * abs(p[1] - self.prior.y_ref[f])
-                    + 2.0 * (n_views - len(views))
-                    + 4.0 * (len(views) - owned[j])
-                    + 3.0 * against[j]
-                    + spread
-                )
+        # every finger and candidate at once, the terms added in the same order as one by one
+        seen = np.array([len(views) for _, views, _, _ in supported], float)
+        y_ref = np.array([self.prior.y_ref[f] for f in FINGERS])
+        total = (
+            reach
+            + 0.15 * np.abs(positions[None, :, 1] - y_ref[:, None])
+            + 2.0 * (n_views - seen)
+            + 4.0 * (seen - np.array(owned, float))
+            + 3.0 * np.array(against, float)
+            + np.array([spread for _, _, spread, _ in supported], float)
+        )
+        cost[:, :n_c] = np.where(reach > self.reach_tol, 1e6, total)
         for i in range(len(FINGERS)):
             cost[i, n_c + i] = 60.0  # "not found"
         return cost

@@ -341,7 +341,9 @@ def _scale_at(view: View, p: np.ndarray) -> float:
     read directly (the array its method builds held that number, and a refinement asks a dozen times)."""
     if isinstance(view, ViewCalib):
         return view.mm_per_px
-    return float(view.mm_per_px_at(p))
+    # PinholeView.mm_per_px_at's arithmetic without its calls: depth (P Rᵀ + t)_z over the mean focal length
+    k, _ = view.intrinsics
+    return float((p @ view.rotation.T + view.translation)[2] / (0.5 * (k[0, 0] + k[1, 1])))
 
 
 def _balls_of_tips(tips: dict[str, Tip3D], det: Detections) -> dict[str, list[tuple[str, np.ndarray]]]:
