@@ -33,6 +33,8 @@ N_AVERAGED = 2
 MIN_CONTRAST = 40.0
 #: the farthest (px) a point moves
 MAX_SHIFT_PX = 1.5
+# the profile's start and step (px) and its sample count as the kernel takes them, read once
+_T0, _STEP, _N_SAMPLES = float(PROFILE_PX[0]), float(PROFILE_PX[1] - PROFILE_PX[0]), len(PROFILE_PX)
 
 
 def edge_points(image: np.ndarray, points: np.ndarray, centre: np.ndarray) -> np.ndarray:
@@ -41,15 +43,14 @@ def edge_points(image: np.ndarray, points: np.ndarray, centre: np.ndarray) -> np
     frame) is half-way between the ball's and the background's there, less half a pixel (so the points
     keep the mask outline's convention); the points that cannot be placed so are returned as they were.
     Returns a new (N, 2) float array. Compiled: :func:`vision.kernels.edge_kernel`."""
-    step = float(PROFILE_PX[1] - PROFILE_PX[0])
     return edge_kernel(
         image,
         np.ascontiguousarray(points, dtype=float),
         float(centre[0]),
         float(centre[1]),
-        float(PROFILE_PX[0]),
-        step,
-        len(PROFILE_PX),
+        _T0,
+        _STEP,
+        _N_SAMPLES,
         N_AVERAGED,
         MIN_CONTRAST,
         MAX_SHIFT_PX,
