@@ -31,7 +31,7 @@ from vision.calib import Calibration, View
 from vision.detect import Detections, TipDetection, fit_disks, median_offset
 from vision.kernels import arc_fit_kernel
 from vision.outline import outline_shapes
-from vision.refit_kernels import growth_kernel, inside_kernel, seed_rows_kernel
+from vision.refit_kernels import arcs_kernel, growth_kernel, inside_kernel, seed_rows_kernel
 from vision.transmit import Tip3D
 from vision.triangulate import view_tables
 
@@ -101,7 +101,12 @@ def _arc_fit(
     cx, cy, left = arc_fit_kernel(
         np.ascontiguousarray(points, dtype=float), float(centre[0]), float(centre[1]), radius, band, iters
     )
-    c = np.array([cx, cy])
+    return _arc_steps(points, np.array([cx, cy]), radius, band, left)
+
+
+def _arc_steps(points: np.ndarray, c: np.ndarray, radius: float, band: float, left: int) -> np.ndarray:
+    """The last ``left`` steps of :func:`_arc_fit` from centre ``c`` (2,) px, by numpy: the arc too short
+    for the kernel's normal equations."""
     for _ in range(left):
         d = points - c
         dist = np.hypot(d[:, 0], d[:, 1])
@@ -210,6 +215,22 @@ def _round_outlines(
     return np.array(keep, dtype=np.intp), pts
 
 
+def _arc_fits(pts: list[np.ndarray], centres: np.ndarray, radius: np.ndarray, which: np.ndarray) -> None:
+    """:func:`_arc_fit` of each fit ``which`` (S,) bool, in place in ``centres`` (S, 2) px: the outline
+    points ``pts`` (N_k, 2) px, the circles' ``radius`` (S,) px; every fit's kernel steps in one call
+    (:func:`vision.refit_kernels.arcs_kernel`), numpy's for the few arcs too short for them."""
+    idx = np.flatnonzero(which)
+    if not len(idx):
+        return
+    bounds = np.zeros(len(pts) + 1, np.intp)
+    np.cumsum([len(p) for p in pts], out=bounds[1:])
+    left = np.zeros(len(idx), np.intp)
+    arcs_kernel(np.concatenate(pts), bounds, idx, centres, radius, ARC_BAND_PX, 3, left)
+    for m in np.flatnonzero(left).tolist():
+        j = int(idx[m])
+        centres[j] = _arc_steps(pts[j], centres[j].copy(), radius[j], ARC_BAND_PX, int(left[m]))
+
+
 def refit_balls(
     requests: list[tuple[View, np.ndarray, np.ndarray]],
     radius_mm: float,
@@ -244,9 +265,7 @@ def refit_balls(
         c2, s2 = fit_disks([pts[j] for j in part.tolist()], fit_r[part] + grow[part], centres[part])
         centres[part], support[part] = c2, s2
     if ARC_BAND_PX:
-        radius_now = fit_r + np.where(support < whole_support, grow, 0.0)
-        for j in np.flatnonzero(support < whole_support).tolist():
-            centres[j] = _arc_fit(pts[j], centres[j], radius_now[j], ARC_BAND_PX)
+        _arc_fits(pts, centres, fit_r + np.where(support < whole_support, grow, 0.0), support < whole_support)
     # back from the round frame, every fit at once
     c = seeds + np.linalg.solve(pred.shape[keep], (centres - seeds)[..., None])[..., 0]
     shift = c - seeds

@@ -23,6 +23,8 @@ import math
 import numpy as np
 from numba import njit, types
 
+from vision.kernels import arc_fit_kernel
+
 
 @njit(cache=True, nogil=True, inline="always")
 def _opencv_px(p, rot, trans, k, dist):
@@ -345,6 +347,20 @@ def growth_kernel(points, bounds, centres, radius, whole, band):
     return out
 
 
+@njit(cache=True, nogil=True)
+def arcs_kernel(points, bounds, which, centres, radius, band, iters, left):
+    """:func:`vision.kernels.arc_fit_kernel` for each fit ``which[m]`` (K,), in place in ``centres``
+    (S, 2) px: its points ``points[bounds[j]:bounds[j + 1]]`` (N, 2) px, its circle's ``radius[j]`` px;
+    ``left[m]`` the steps left to numpy (:func:`vision.ball_refit._arc_fits`)."""
+    for m in range(len(which)):
+        j = which[m]
+        cx, cy, n_left = arc_fit_kernel(
+            points[bounds[j] : bounds[j + 1]], centres[j, 0], centres[j, 1], radius[j], band, iters
+        )
+        centres[j, 0], centres[j, 1] = cx, cy
+        left[m] = n_left
+
+
 def warm_up() -> None:
     """Compile (or load from the cache) every kernel now, on a tiny input, instead of on the first frame."""
     eye = np.eye(3)[None]
@@ -373,6 +389,16 @@ def warm_up() -> None:
     axis_pair_kernel(full, np.array([0, 1, 2]), np.array([[0, 1, 0]]), 2.5)
     ring = np.stack([np.cos(np.arange(12.0)), np.sin(np.arange(12.0))], axis=1) * 5.0
     growth_kernel(ring, np.array([0, 12]), np.zeros((1, 2)), np.array([5.0]), np.ones(1, np.bool_), 1.5)
+    arcs_kernel(
+        ring,
+        np.array([0, 12]),
+        np.zeros(1, np.intp),
+        np.zeros((1, 2)),
+        np.array([5.0]),
+        0.8,
+        3,
+        np.zeros(1, np.intp),
+    )
     # a view's masks as the detector leaves them, whole arrays or views of a larger one: the one signature
     mask = np.zeros((8, 8), np.bool_)
     for a, b in ((mask, mask), (mask, mask[:, ::-1]), (mask[::-1], mask)):
@@ -380,6 +406,7 @@ def warm_up() -> None:
 
 
 __all__ = [
+    "arcs_kernel",
     "axis_pair_kernel",
     "growth_kernel",
     "inside_kernel",

@@ -462,3 +462,26 @@ def test_the_axis_pair_kernel_is_numpys_candidates_to_the_bit():
     got = tr._pair_candidates(table)
     assert len(ref) > 10
     np.testing.assert_array_equal(np.array(got), np.array(ref))
+
+
+def test_the_batched_arc_fits_are_each_arc_fit_to_the_bit():
+    """vision.ball_refit._arc_fits (one kernel call, numpy's steps for the short arcs) against _arc_fit
+    fit by fit, over arcs from whole circles to a point, some fits left out."""
+    from vision.ball_refit import ARC_BAND_PX, _arc_fit, _arc_fits
+
+    rng = np.random.default_rng(8)
+    pts, starts, radii = [], [], []
+    for span in [2.0 * math.pi, 2.5, 0.8, 1e-3] * 10:
+        centre, r = rng.uniform(20.0, 80.0, 2), rng.uniform(4.0, 20.0)
+        a = rng.uniform(0.0, 2.0 * math.pi) + np.linspace(0.0, span, 40)
+        pts.append(
+            centre + (r + rng.normal(0.0, 0.3, 40))[:, None] * np.stack([np.cos(a), np.sin(a)], axis=1)
+        )
+        starts.append(centre + rng.normal(0.0, 0.4, 2))
+        radii.append(r)
+    which = rng.random(len(pts)) < 0.8
+    centres, radius = np.array(starts), np.array(radii)
+    _arc_fits(pts, centres, radius, which)
+    for j in range(len(pts)):
+        ref = _arc_fit(pts[j], starts[j], radius[j], ARC_BAND_PX) if which[j] else starts[j]
+        np.testing.assert_array_equal(centres[j], ref)
