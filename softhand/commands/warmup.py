@@ -73,7 +73,7 @@ def _workspace() -> str:
 # compiled those a second time (~6 s), so it waits for them and loads them from the cache
 TASKS: tuple[Task, ...] = (
     Task("vision kernels", _kernels("vision.kernels")),
-    Task("transmit kernels", _kernels("vision.refit_kernels")),
+    Task("transmit kernels", _kernels("vision.refit_kernels"), after="vision kernels"),
     Task("kinematics kernels", _kernels("kinematics.kernels")),
     Task("simulated camera", _kernels("sim.raycast")),
     Task("learned thumb sides", _kernels("vision.learned.sides")),
