@@ -30,6 +30,7 @@ from kinematics.names import FINGERS
 from vision.calib import Calibration, ViewCalib
 from vision.detect import Detections
 from vision.kernels import support_kernel
+from vision.refit_kernels import axis_pair_kernel, merge_kernel, open_water_kernel
 
 _AXIS = {"x": 0, "y": 1, "z": 2}
 
@@ -93,15 +94,15 @@ class TipPrior:
         return np.asarray(d)
 
     def distances(self, points: np.ndarray, max_mm: float = np.inf) -> np.ndarray:
-        """Distances (6, N) mm from tips (N, 3) to each finger's reachable tips (F1..F6), in one query;
-        ``inf`` where farther than ``max_mm`` (a bound makes the search of far points cheap)."""
+        """Distances (6, N) mm from tips (N, 3) to each finger's reachable tips (F1..F6), a query per
+        finger's tree; ``inf`` where farther than ``max_mm`` (a bound makes the search of far points cheap).
+        The joint tree gives the same distances (its fourth coordinate differs by exactly 0 within a
+        finger) but searched the bounded ball in four dimensions at 1.7 times the cost of six queries."""
         p = np.atleast_2d(np.asarray(points, float))
-        n = len(p)
-        q = np.empty((len(FINGERS) * n, 4))
-        q[:, :3] = np.tile(p, (len(FINGERS), 1))
-        q[:, 3] = np.repeat(np.arange(len(FINGERS)) * self._LABEL_MM, n)
-        d, _ = self._all.query(q, distance_upper_bound=max_mm)
-        return np.asarray(d).reshape(len(FINGERS), n)
+        out = np.empty((len(FINGERS), len(p)))
+        for i, f in enumerate(FINGERS):
+            out[i] = self.trees[f].query(p, distance_upper_bound=max_mm)[0]
+        return out
 
     def finger_distances(self, fingers: list[str], tips: np.ndarray) -> np.ndarray:
         """Distances (K,) mm of tips (K, 3), each from its own finger's reachable tips, in one query."""
@@ -221,18 +222,16 @@ class Transmitter:
     def _pair_candidates(self, table: _Measurements) -> list[np.ndarray]:
         """Candidate tips (3,) mm hand frame: every detection of a view paired with every one of another
         view that agrees with it within ``pair_tol`` on the axis the two share."""
-        cands: list[np.ndarray] = []
-        for a, b, shared in self.pairs:
-            ma, mb = table.full.get(a), table.full.get(b)
-            if ma is None or mb is None:
-                continue
-            # every detection of one view against every one of the other, on the axis they share
-            ia, ib = np.nonzero(np.abs(ma[:, None, shared] - mb[None, :, shared]) < self.pair_tol)
-            if len(ia):
-                both = np.where(np.isnan(ma[ia]), mb[ib], ma[ia])
-                both[:, shared] = 0.5 * (ma[ia, shared] + mb[ib, shared])
-                cands.extend(both)
-        return cands
+        index = {name: s for s, name in enumerate(table.full)}
+        pairs = np.array(
+            [(index[a], index[b], shared) for a, b, shared in self.pairs if a in index and b in index]
+        )
+        seg = np.zeros(len(table.full) + 1, np.intp)
+        np.cumsum([len(m) for m in table.full.values()], out=seg[1:])
+        full = np.concatenate(list(table.full.values())) if table.full else np.zeros((0, 3))
+        # every pair of views in one compiled loop (numpy's arithmetic; a dozen array calls per pair were
+        # its cost)
+        return list(axis_pair_kernel(full, seg, pairs.astype(np.intp).reshape(-1, 3), self.pair_tol))
 
     def _supported(
         self, merged: list[np.ndarray], table: _Measurements
@@ -263,19 +262,18 @@ class Transmitter:
         positions = np.array([s_[0] for s_ in supported])
         # (6, n_c) mm, inf beyond the tolerance (the bound keeps the search of far ghosts cheap)
         reach = self.prior.distances(positions, max_mm=float(np.nextafter(self.reach_tol, np.inf)))
-        for j, (p, views, spread, _) in enumerate(supported):
-            for i, f in enumerate(FINGERS):
-                d = float(reach[i, j])
-                if d > self.reach_tol:
-                    continue
-                cost[i, j] = (
-                    d
-                    + 0.15 * abs(p[1] - self.prior.y_ref[f])
-                    + 2.0 * (n_views - len(views))
-                    + 4.0 * (len(views) - owned[j])
-                    + 3.0 * against[j]
-                    + spread
-                )
+        # every finger and candidate at once, the terms added in the same order as one by one
+        seen = np.array([len(views) for _, views, _, _ in supported], float)
+        y_ref = np.array([self.prior.y_ref[f] for f in FINGERS])
+        total = (
+            reach
+            + 0.15 * np.abs(positions[None, :, 1] - y_ref[:, None])
+            + 2.0 * (n_views - seen)
+            + 4.0 * (seen - np.array(owned, float))
+            + 3.0 * np.array(against, float)
+            + np.array([spread for _, _, spread, _ in supported], float)
+        )
+        cost[:, :n_c] = np.where(reach > self.reach_tol, 1e6, total)
         for i in range(len(FINGERS)):
             cost[i, n_c + i] = 60.0  # "not found"
         return cost
@@ -290,20 +288,15 @@ class Transmitter:
         if not points:
             return counts
         pts = np.array(points)
+        out = np.zeros(len(points), np.intp)
         for name, vd in det.views.items():
             if vd.body is None or vd.marker is None:
                 continue
-            uvs = np.rint(self.calib.views[name].project(pts)).astype(int).tolist()
-            h, w = vd.body.shape
-            for j, (u, v) in enumerate(uvs):
-                if name in supports[j] or not (2 <= u < w - 2 and 2 <= v < h - 2):
-                    continue
-                if not (
-                    vd.body[v - 2 : v + 3, u - 2 : u + 3].any()
-                    or vd.marker[v - 2 : v + 3, u - 2 : u + 3].any()
-                ):
-                    counts[j] += 1
-        return counts
+            uvs = np.rint(self.calib.views[name].project(pts)).astype(np.intp)
+            skip = np.array([name in s for s in supports], dtype=np.bool_)
+            # the 5 × 5 windows looked at in one compiled loop (two array calls per candidate were its cost)
+            open_water_kernel(vd.body, vd.marker, uvs, skip, out)
+        return out.tolist()
 
     def _support(
         self, p: np.ndarray, table: _Measurements
@@ -324,17 +317,11 @@ class Transmitter:
 
 def _merge_duplicates(pts: np.ndarray) -> list[np.ndarray]:
     """Candidates (n, 3) mm with the duplicates (the same tip found through several view pairs, within
-    1 mm) merged into their mean, in order of first appearance."""
-    near = np.linalg.norm(pts[:, None] - pts[None], axis=2) < 1.0  # keep distinct pairings apart
-    merged: list[np.ndarray] = []
-    used = np.zeros(len(pts), bool)
-    for k in range(len(pts)):
-        if used[k]:
-            continue
-        close = near[k] & ~used
-        used |= close
-        merged.append(pts[close].mean(axis=0))
-    return merged
+    1 mm) merged into their mean, in order of first appearance: each candidate not yet merged takes every
+    one not yet merged within 1 mm of it (itself included). Compiled
+    (:func:`vision.refit_kernels.merge_kernel`, numpy's arithmetic: its n² distances and a mean per
+    candidate were a few dozen array calls a frame)."""
+    return list(merge_kernel(np.ascontiguousarray(pts, dtype=float), 1.0))  # keep distinct pairings apart
 
 
 def _owned(supported: list[tuple[np.ndarray, dict[str, int], float, np.ndarray]]) -> list[int]:

@@ -26,14 +26,16 @@ from __future__ import annotations
 import itertools
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
 from vision.ball_refit import Refit, refit_balls, refit_tips
-from vision.calib import Calibration, View
+from vision.calib import Calibration, View, ViewCalib
 from vision.detect import Detections
+from vision.refit_kernels import nearest_kernel, pair_kernel
 from vision.transmit import Tip3D, TipPrior, Transmitter
-from vision.triangulate import ray_distances, ray_midpoints, refine_points
+from vision.triangulate import pinhole_tables, ray_distances, ray_midpoints, refine_points
 
 #: the least angle between two views' viewing directions for their rays to be paired
 MIN_PAIR_ANGLE_DEG = 25.0
@@ -55,6 +57,20 @@ class _Rays:
     uv: list[np.ndarray]
     origins: list[np.ndarray]
     dirs: list[np.ndarray]
+
+    @cached_property
+    def stacked(self) -> tuple[np.ndarray, np.ndarray]:
+        """Every view's pixels stacked (M, 2) and each view's bounds in them (S + 1,)."""
+        seg = np.zeros(len(self.uv) + 1, np.intp)
+        np.cumsum([len(u) for u in self.uv], out=seg[1:])
+        return np.concatenate(self.uv) if self.uv else np.zeros((0, 2)), seg
+
+    @cached_property
+    def stacked_rays(self) -> tuple[np.ndarray, np.ndarray]:
+        """Every view's ray points and directions stacked (M, 3) as :attr:`stacked`'s pixels."""
+        if not self.uv:
+            return np.zeros((0, 3)), np.zeros((0, 3))
+        return np.concatenate(self.origins), np.concatenate(self.dirs)
 
 
 class _Refitting:
@@ -135,16 +151,20 @@ class _Refitting:
         """(finger, point (3,) mm) where a ray of a weak tip's detection meets another view's detection's
         within ``pair_tol``, more than 1 mm from the tip and within the finger's reach."""
         cands: list[tuple[str, np.ndarray]] = []
+        # every view's rays once (the same for each weak tip's detections)
+        rays = {
+            other: self.calib.views[other].rays(np.array([x.uv for x in vd.tips], float).reshape(-1, 2))
+            for other, vd in det.views.items()
+            if vd.tips
+        }
         for f in weak:
             t = tips[f]
             for name, k in t.views.items():
                 view = self.calib.views[name]
                 o, d = view.rays(np.asarray(det.views[name].tips[k].uv, float)[None])
-                for other, vd in det.views.items():
-                    if other == name or not vd.tips:
+                for other, (ob, db) in rays.items():
+                    if other == name:
                         continue
-                    uv = np.array([x.uv for x in vd.tips], float).reshape(-1, 2)
-                    ob, db = self.calib.views[other].rays(uv)
                     for p in _meeting_points(o[0], d[0], ob, db, self.pair_tol):
                         if (
                             np.linalg.norm(p - t.position) > 1.0
@@ -168,7 +188,7 @@ class _Refitting:
         out = {}
         for f, p, o, e in zip(names, refined, obs, err_px, strict=True):
             t = tips[f]
-            mm = np.array([float(v.mm_per_px_at(p)) for v, _ in o])  # each view's scale at the tip
+            mm = np.array([_scale_at(v, p) for v, _ in o])  # each view's scale at the tip
             out[f] = Tip3D(f, p, t.views, 2.0 * float((e * mm).max()), t.axes_seen)
             self._last_err[f] = dict(zip(t.views, (e * mm).tolist(), strict=True))
         return out
@@ -201,6 +221,9 @@ class RayTransmitter(_Refitting, Transmitter):
             for a, b in itertools.combinations(list(calib.views), 2)
             if abs(float(calib.views[a].look @ calib.views[b].look)) < cos_min
         ]
+        pinhole = [name for name, view in calib.views.items() if view.model == "pinhole"]
+        self._pinhole = {name: j for j, name in enumerate(pinhole)}
+        self._pinhole_tables = pinhole_tables([calib.views[name] for name in pinhole])
 
     def transmit(self, det: Detections) -> dict[str, Tip3D]:
         """Labelled 3D tips (mm, hand frame), refined on their reprojection error: twice, the second
@@ -226,26 +249,16 @@ class RayTransmitter(_Refitting, Transmitter):
         return _Rays(views, uvs, origins, dirs)
 
     def _pair_candidates(self, table: _Rays) -> list[np.ndarray]:  # type: ignore[override]
-        """Midpoints (3,) mm of every pair of rays of two views that pass within ``pair_tol`` mm."""
+        """Midpoints (3,) mm of every pair of rays of two views that pass within ``pair_tol`` mm: each of
+        the closest points of two rays ``o + s d`` is where the gap between them is square to both
+        directions. Compiled (:func:`vision.refit_kernels.pair_kernel`, numpy's arithmetic: a dozen array
+        calls per pair of views were its cost)."""
         index = {name: s for s, (name, _) in enumerate(table.views)}
-        cands: list[np.ndarray] = []
-        for a, b in self.pairs:
-            sa, sb = index.get(a), index.get(b)
-            if sa is None or sb is None:
-                continue
-            oa, da = table.origins[sa][:, None], table.dirs[sa][:, None]  # (na, 1, 3)
-            ob, db = table.origins[sb][None], table.dirs[sb][None]  # (1, nb, 3)
-            w = oa - ob
-            c = (da * db).sum(-1)  # cosine between the rays
-            e, f = (da * w).sum(-1), (db * w).sum(-1)
-            denom = np.maximum(1.0 - c * c, 1e-12)
-            s = (c * f - e) / denom  # along a
-            t = (f - c * e) / denom  # along b
-            pa, pb = oa + s[..., None] * da, ob + t[..., None] * db
-            gap = np.linalg.norm(pa - pb, axis=-1)
-            ia, ib = np.nonzero(gap < self.pair_tol)
-            cands.extend(0.5 * (pa[ia, ib] + pb[ia, ib]))
-        return cands
+        pairs = np.array(
+            [(index[a], index[b]) for a, b in self.pairs if a in index and b in index], dtype=np.intp
+        ).reshape(-1, 2)
+        origins, dirs = table.stacked_rays
+        return list(pair_kernel(origins, dirs, table.stacked[1], pairs, self.pair_tol))
 
     def _supported(self, merged: list[np.ndarray], table: _Rays) -> list[Supported]:  # type: ignore[override]
         """The candidates two views or more support on every axis, one per set of supporting detections (the
@@ -255,13 +268,15 @@ class RayTransmitter(_Refitting, Transmitter):
         p, chosen, spread, seen = self._support_all(np.array(merged), table)
         unique: dict[tuple[tuple[str, int], ...], Supported] = {}
         names = [name for name, _ in table.views]
-        for j in range(len(p)):
-            views = {names[s]: int(k) for s, k in enumerate(chosen[j].tolist()) if k >= 0}
-            if len(views) < 2 or not np.isfinite(spread[j]) or (seen[j] == 0).any():
+        # the per-candidate tests on whole arrays at once (a few numpy scalar calls each were most of this)
+        good = (np.isfinite(spread) & (seen != 0).all(axis=1)).tolist()
+        for j, (row, s_j) in enumerate(zip(chosen.tolist(), spread.tolist(), strict=True)):
+            views = {names[s]: k for s, k in enumerate(row) if k >= 0}
+            if len(views) < 2 or not good[j]:
                 continue
             key = tuple(sorted(views.items()))
-            if key not in unique or spread[j] < unique[key][2]:
-                unique[key] = (p[j], views, float(spread[j]), seen[j])
+            if key not in unique or s_j < unique[key][2]:
+                unique[key] = (p[j], views, s_j, seen[j])
         return list(unique.values())
 
     def _support_all(
@@ -296,9 +311,17 @@ class RayTransmitter(_Refitting, Transmitter):
 
     def _nearest(self, p: np.ndarray, table: _Rays) -> np.ndarray:
         """Per candidate (n, 3) and view, the detection nearest its projection within ``support_tol`` mm at
-        its local scale (n, S), −1 for none."""
+        its local scale (n, S), −1 for none. The pinhole views in one compiled call
+        (:func:`vision.refit_kernels.nearest_kernel`; numpy's per-view calls on a few dozen candidates were
+        their cost), any other view here."""
         chosen = np.full((len(p), len(table.views)), -1, dtype=np.intp)
-        for s, (_, view) in enumerate(table.views):
+        ids = np.array([self._pinhole.get(name, -1) for name, _ in table.views], dtype=np.intp)
+        uv_all, seg = table.stacked
+        nearest_kernel(
+            np.ascontiguousarray(p, float), ids, *self._pinhole_tables, uv_all, seg, self.support_tol, chosen
+        )
+        for s in np.flatnonzero(ids < 0).tolist():
+            view = table.views[s][1]
             uv = view.project(p)  # (n, 2), NaN behind the camera
             px = np.linalg.norm(uv[:, None, :] - table.uv[s][None], axis=-1)  # (n, m)
             mm = px * view.mm_per_px_at(p)[:, None]
@@ -311,6 +334,16 @@ class RayTransmitter(_Refitting, Transmitter):
 #: how near (mm at the ball) a refitted ball lies to another tip's detection in its view for it to be that
 #: tip's ball (:meth:`_Refitting._recovered`)
 TAKEN_MM = 1.0
+
+
+def _scale_at(view: View, p: np.ndarray) -> float:
+    """``view.mm_per_px_at(p)`` (mm per px) at one point ``p`` (3,) mm: an orthographic view's one scale
+    read directly (the array its method builds held that number, and a refinement asks a dozen times)."""
+    if isinstance(view, ViewCalib):
+        return view.mm_per_px
+    # PinholeView.mm_per_px_at's arithmetic without its calls: depth (P Rᵀ + t)_z over the mean focal length
+    k, _ = view.intrinsics
+    return float((p @ view.rotation.T + view.translation)[2] / (0.5 * (k[0, 0] + k[1, 1])))
 
 
 def _balls_of_tips(tips: dict[str, Tip3D], det: Detections) -> dict[str, list[tuple[str, np.ndarray]]]:

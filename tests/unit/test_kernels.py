@@ -285,3 +285,203 @@ def test_the_arc_fit_kernel_takes_the_numpy_steps(span):
         np.testing.assert_allclose(
             _arc_fit(pts, start, r, 0.8), _arc_fit_by_numpy(pts, start, r, 0.8), atol=1e-9
         )
+
+
+def test_the_nearest_detection_kernel_picks_numpys_detections():
+    """RayTransmitter._nearest through vision.refit_kernels.nearest_kernel against its numpy path (taken
+    for views the kernel does not serve): the same detection of every view for every candidate, none
+    within the tolerance included, over candidates in front of and behind the views."""
+    from vision.calib import load_calib, pinhole_calib_path
+    from vision.transmit import TipPrior
+    from vision.transmit_rays import RayTransmitter, _Rays
+
+    calib = load_calib(pinhole_calib_path())
+    tr = RayTransmitter(calib, TipPrior(MODEL, per_axis=(3, 3, 3)))
+    rng = np.random.default_rng(3)
+    tips = rng.uniform([-40.0, -40.0, 20.0], [40.0, 40.0, 110.0], (12, 3))
+    views = list(calib.views.items())
+    # each view's detections: the tips' projections, shaken by a px or two, some left out
+    uv = [v.project(tips[rng.random(12) < 0.8]) + rng.normal(0.0, 1.5, (1, 2)) for _, v in views]
+    table = _Rays(views, uv, [np.zeros((len(u), 3)) for u in uv], [np.zeros((len(u), 3)) for u in uv])
+    p = np.vstack([tips + rng.normal(0.0, 1.0, tips.shape), rng.uniform(-300.0, 300.0, (200, 3))])
+    got = tr._nearest(p, table)
+    tr._pinhole = {}  # every view through numpy
+    ref = tr._nearest(p, table)
+    assert (ref >= 0).sum() > 30 and (ref < 0).sum() > 30
+    np.testing.assert_array_equal(got, ref)
+
+
+def test_the_inside_kernel_keeps_numpys_points_in_order():
+    """vision.refit_kernels.inside_kernel against the numpy mask it replaced in _contour_points."""
+    from vision.refit_kernels import inside_kernel
+
+    rng = np.random.default_rng(4)
+    p = rng.integers(0, 30, (300, 2)).astype(np.int32)
+    x0, y0, x1, y1 = 3, 5, 25, 28
+    inside = (p[:, 0] > x0) & (p[:, 0] < x1 - 1) & (p[:, 1] > y0) & (p[:, 1] < y1 - 1)
+    got = inside_kernel(p, x0, y0, x1, y1)
+    assert got.dtype == np.float64
+    np.testing.assert_array_equal(got, p[inside].astype(float))
+
+
+def _pair_candidates_by_numpy(table, pairs, tol):
+    """RayTransmitter._pair_candidates as numpy computed it before its kernel (the reference)."""
+    index = {name: s for s, (name, _) in enumerate(table.views)}
+    cands = []
+    for a, b in pairs:
+        sa, sb = index.get(a), index.get(b)
+        if sa is None or sb is None:
+            continue
+        oa, da = table.origins[sa][:, None], table.dirs[sa][:, None]
+        ob, db = table.origins[sb][None], table.dirs[sb][None]
+        w = oa - ob
+        c = (da * db).sum(-1)
+        e, f = (da * w).sum(-1), (db * w).sum(-1)
+        denom = np.maximum(1.0 - c * c, 1e-12)
+        s, t = (c * f - e) / denom, (f - c * e) / denom
+        pa, pb = oa + s[..., None] * da, ob + t[..., None] * db
+        ia, ib = np.nonzero(np.linalg.norm(pa - pb, axis=-1) < tol)
+        cands.extend(0.5 * (pa[ia, ib] + pb[ia, ib]))
+    return cands
+
+
+def test_the_pair_kernel_is_numpys_candidates_to_the_bit():
+    """vision.refit_kernels.pair_kernel (RayTransmitter._pair_candidates) against the numpy it replaced:
+    the same midpoints in the same order, on a frame's worth of rays of the pinhole rig, one view empty."""
+    from vision.calib import load_calib, pinhole_calib_path
+    from vision.transmit import TipPrior
+    from vision.transmit_rays import RayTransmitter, _Rays
+
+    calib = load_calib(pinhole_calib_path())
+    tr = RayTransmitter(calib, TipPrior(MODEL, per_axis=(3, 3, 3)))
+    rng = np.random.default_rng(6)
+    tips = rng.uniform([-40.0, -40.0, 20.0], [40.0, 40.0, 110.0], (8, 3))
+    views = list(calib.views.items())[:-1]  # the last view holds no detection
+    uv = [v.project(tips) + rng.normal(0.0, 2.0, (8, 2)) for _, v in views]
+    rays = [v.rays(u) for (_, v), u in zip(views, uv, strict=True)]
+    table = _Rays(views, uv, [o for o, _ in rays], [d for _, d in rays])
+    got = tr._pair_candidates(table)
+    ref = _pair_candidates_by_numpy(table, tr.pairs, tr.pair_tol)
+    assert len(ref) > 20
+    np.testing.assert_array_equal(np.array(got), np.array(ref))
+
+
+def test_the_merge_kernel_is_numpys_merge_to_the_bit():
+    """vision.refit_kernels.merge_kernel (vision.transmit._merge_duplicates) against the numpy it
+    replaced, on clusters of candidates closer and farther than the 1 mm merge distance."""
+    from vision.transmit import _merge_duplicates
+
+    rng = np.random.default_rng(7)
+    pts = np.repeat(rng.uniform(-40.0, 40.0, (15, 3)), 4, axis=0) + rng.normal(0.0, 0.5, (60, 3))
+    pts = pts[rng.permutation(60)]
+    near = np.linalg.norm(pts[:, None] - pts[None], axis=2) < 1.0
+    ref, used = [], np.zeros(len(pts), bool)
+    for k in range(len(pts)):
+        if not used[k]:
+            close = near[k] & ~used
+            used |= close
+            ref.append(pts[close].mean(axis=0))
+    got = _merge_duplicates(pts)
+    assert 15 <= len(ref) < 60
+    np.testing.assert_array_equal(np.array(got), np.array(ref))
+
+
+def test_the_open_water_kernel_counts_numpys_windows():
+    """vision.refit_kernels.open_water_kernel against the windows Transmitter._contradicted looked at."""
+    from vision.refit_kernels import open_water_kernel
+
+    rng = np.random.default_rng(9)
+    body, marker = rng.random((60, 80)) < 0.03, rng.random((60, 80)) < 0.01
+    uv = rng.integers(-3, 85, (300, 2))
+    skip = rng.random(300) < 0.2
+    ref = np.zeros(300, np.intp)
+    for j, (u, v) in enumerate(uv.tolist()):
+        if skip[j] or not (2 <= u < 80 - 2 and 2 <= v < 60 - 2):
+            continue
+        if not (body[v - 2 : v + 3, u - 2 : u + 3].any() or marker[v - 2 : v + 3, u - 2 : u + 3].any()):
+            ref[j] += 1
+    got = np.zeros(300, np.intp)
+    open_water_kernel(body, marker, uv.astype(np.intp), skip, got)
+    assert 0 < ref.sum() < 200
+    np.testing.assert_array_equal(got, ref)
+
+
+@pytest.mark.parametrize("n", [0, 5, 8, 77, 128, 129, 250, 1000, 2777])
+def test_the_pairwise_sum_is_numpys_to_the_bit(n):
+    """vision.refit_kernels._pairwise_sum (the ball refit's outline means) adds as numpy's sum does."""
+    from vision.refit_kernels import _pairwise_sum
+
+    a = np.random.default_rng(n).normal(0.0, 3.0, n)
+    assert _pairwise_sum(a, 0, n) == a.sum()
+
+
+def test_the_growth_kernel_is_numpys_means_to_the_bit():
+    """vision.refit_kernels.growth_kernel against the per-ball numpy of _outline_growth it replaced."""
+    from vision.refit_kernels import growth_kernel
+
+    rng = np.random.default_rng(12)
+    pts, centres, radius = [], rng.uniform(20.0, 80.0, (12, 2)), rng.uniform(6.0, 40.0, 12)
+    for c, r in zip(centres, radius, strict=True):
+        t = rng.uniform(0.0, 2.0 * math.pi, int(rng.integers(3, 400)))
+        pts.append(c + (r + rng.normal(0.0, 1.2, len(t)))[:, None] * np.stack([np.cos(t), np.sin(t)], 1))
+    whole = rng.random(12) < 0.8
+    bounds = np.concatenate([[0], np.cumsum([len(p) for p in pts])])
+    got = growth_kernel(np.concatenate(pts), bounds, centres, radius, whole, 1.5)
+    for j in range(12):
+        dist = np.hypot(*(pts[j] - centres[j]).T)
+        near = np.abs(dist - radius[j]) < 1.5
+        if whole[j] and near.sum() >= 8:
+            assert got[j] == (dist[near] - radius[j]).mean()
+        else:
+            assert np.isnan(got[j])
+
+
+def test_the_axis_pair_kernel_is_numpys_candidates_to_the_bit():
+    """vision.refit_kernels.axis_pair_kernel (Transmitter._pair_candidates) against the numpy it replaced,
+    on the orthographic rig's views with detections near and far from agreeing, one view empty."""
+    from vision.calib import sim_calib
+    from vision.transmit import TipPrior
+
+    calib = sim_calib()
+    tr = Transmitter(calib, TipPrior(MODEL, per_axis=(3, 3, 3)))
+    rng = np.random.default_rng(13)
+    tips = rng.uniform(-40.0, 40.0, (8, 3))
+    meas = {}
+    for s, name in enumerate(calib.views):
+        (iu, _), (iv, _) = tr._axes[name]
+        pts = tips[rng.random(8) < 0.8] + rng.normal(0.0, 1.5, (1, 3))
+        meas[name] = [] if s == 1 else [{iu: float(p[iu]), iv: float(p[iv])} for p in pts]
+    table = _Measurements(meas)
+    ref = []
+    for a, b, shared in tr.pairs:
+        ma, mb = table.full[a], table.full[b]
+        ia, ib = np.nonzero(np.abs(ma[:, None, shared] - mb[None, :, shared]) < tr.pair_tol)
+        both = np.where(np.isnan(ma[ia]), mb[ib], ma[ia])
+        both[:, shared] = 0.5 * (ma[ia, shared] + mb[ib, shared])
+        ref.extend(both)
+    got = tr._pair_candidates(table)
+    assert len(ref) > 10
+    np.testing.assert_array_equal(np.array(got), np.array(ref))
+
+
+def test_the_batched_arc_fits_are_each_arc_fit_to_the_bit():
+    """vision.ball_refit._arc_fits (one kernel call, numpy's steps for the short arcs) against _arc_fit
+    fit by fit, over arcs from whole circles to a point, some fits left out."""
+    from vision.ball_refit import ARC_BAND_PX, _arc_fit, _arc_fits
+
+    rng = np.random.default_rng(8)
+    pts, starts, radii = [], [], []
+    for span in [2.0 * math.pi, 2.5, 0.8, 1e-3] * 10:
+        centre, r = rng.uniform(20.0, 80.0, 2), rng.uniform(4.0, 20.0)
+        a = rng.uniform(0.0, 2.0 * math.pi) + np.linspace(0.0, span, 40)
+        pts.append(
+            centre + (r + rng.normal(0.0, 0.3, 40))[:, None] * np.stack([np.cos(a), np.sin(a)], axis=1)
+        )
+        starts.append(centre + rng.normal(0.0, 0.4, 2))
+        radii.append(r)
+    which = rng.random(len(pts)) < 0.8
+    centres, radius = np.array(starts), np.array(radii)
+    _arc_fits(pts, centres, radius, which)
+    for j in range(len(pts)):
+        ref = _arc_fit(pts[j], starts[j], radius[j], ARC_BAND_PX) if which[j] else starts[j]
+        np.testing.assert_array_equal(centres[j], ref)
