@@ -563,14 +563,18 @@ def fit_disks(
     if s == 0:
         return c, np.zeros(0)
     radii = np.array(np.broadcast_to(np.asarray(radius, float), (s,)))
-    bounds = np.zeros(s + 1, np.intp)
-    np.cumsum([len(p) for p in points], out=bounds[1:])
-    stacked = (
-        np.concatenate([np.asarray(p, float).reshape(-1, 2) for p in points])
-        if bounds[-1]
-        else np.zeros((0, 2))
-    )
-    return fit_disks_kernel(stacked, bounds, radii, c, iters)
+    # each contour once, however many seeds are fitted to it (a blob's seeds share its outline)
+    first: dict[int, int] = {}
+    parts: list[np.ndarray] = []
+    for p in points:
+        if id(p) not in first:
+            first[id(p)] = len(parts)
+            parts.append(np.asarray(p, float).reshape(-1, 2))
+    sizes = np.array([len(q) for q in parts], np.intp)
+    ends = np.cumsum(sizes)
+    which = np.array([first[id(p)] for p in points], np.intp)
+    stacked = np.concatenate(parts) if ends[-1] else np.zeros((0, 2))
+    return fit_disks_kernel(stacked, (ends - sizes)[which], ends[which], radii, c, iters)
 
 
 def outline_offset(

@@ -221,81 +221,109 @@ def local_axis_kernel(
 @njit(cache=True, nogil=True)
 def fit_disks_kernel(
     points: np.ndarray,
-    bounds: np.ndarray,
+    starts: np.ndarray,
+    stops: np.ndarray,
     radii: np.ndarray,
     seeds: np.ndarray,
     iters: int,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Fixed-radius robust circle fits: seed ``k`` of ``seeds`` (S, 2) to the contour points
-    ``points[bounds[k]:bounds[k + 1]]`` ((N, 2) float, px) with radius ``radii[k]`` (px). Returns the
+    ``points[starts[k]:stops[k]]`` ((N, 2) float, px) with radius ``radii[k]`` (px). Returns the
     centres (S, 2) and the perimeter shares supported (S,). The algorithm is
-    :func:`vision.detect.fit_disks`'s, step by step."""
+    :func:`vision.detect.fit_disks`'s, step by step. The seeds of one blob share its contour's points
+    (one copy of them, not one per seed)."""
     s = len(seeds)
     centres = seeds.copy()
     support = np.zeros(s)
     band = 4.5  # 3 × the 1.5 px Tukey scale
+    longest = 0
+    for k in range(s):
+        longest = max(longest, stops[k] - starts[k])
+    # scratch reused by every seed: which points are near its circle, the chosen ones' coordinates, and
+    # the support's angular bins
+    near = np.empty(longest, np.bool_)
+    px = np.empty(longest)
+    py = np.empty(longest)
+    hit = np.zeros(64, np.bool_)
     for k in range(s):
         r = radii[k]
         cx, cy = centres[k, 0], centres[k, 1]
-        p0, p1 = bounds[k], bounds[k + 1]
+        p0, p1 = starts[k], stops[k]
         # the points near the seed's circle; the fit needs the shape, not every contour pixel: every
         # e-th of them, at most about 120
         near_tol = max(4.0, 0.6 * r)
-        near = np.zeros(p1 - p0, np.bool_)
         count = 0
         for i in range(p0, p1):
             dx, dy = points[i, 0] - cx, points[i, 1] - cy
-            if abs(math.sqrt(dx * dx + dy * dy) - r) < near_tol:
-                near[i - p0] = True
-                count += 1
+            near[i - p0] = abs(math.sqrt(dx * dx + dy * dy) - r) < near_tol
+            count += near[i - p0]
         if count < 5:  # too few points near its circle: the seed keeps its place and support 0
             continue
         every = 1 if count <= 120 else math.ceil(count / 120.0)
-        chosen = np.empty(count, np.intp)
         m = 0
         rank = 0
-        for i in range(p1 - p0):
-            if near[i]:
+        for i in range(p0, p1):
+            if near[i - p0]:
                 if rank % every == 0:
-                    chosen[m] = p0 + i
+                    px[m], py[m] = points[i, 0], points[i, 1]
                     m += 1
                 rank += 1
-        for _ in range(iters):
-            a00 = a01 = a11 = g0 = g1 = wsum = 0.0
-            for q in range(m):
-                i = chosen[q]
-                dx, dy = points[i, 0] - cx, points[i, 1] - cy
-                dist = max(math.sqrt(dx * dx + dy * dy), 1e-6)
-                res = dist - r
-                u2 = (res / band) ** 2
-                wt = max(1.0 - u2, 0.0) ** 2
-                wsum += wt
-                jx, jy = dx / dist, dy / dist
-                a00 += wt * jx * jx
-                a01 += wt * jx * jy
-                a11 += wt * jy * jy
-                g0 += wt * jx * res
-                g1 += wt * jy * res
-            if wsum < 5.0:
-                break
-            det = a00 * a11 - a01 * a01
-            if abs(det) < 1e-9:
-                break
-            sx, sy = (a11 * g0 - a01 * g1) / det, (a00 * g1 - a01 * g0) / det
-            cx += sx
-            cy += sy
-            if sx * sx + sy * sy < 1e-4:
-                break
+        cx, cy = _fit_disk_steps(px, py, m, cx, cy, r, band, iters)
         centres[k, 0], centres[k, 1] = cx, cy
         # perimeter share: angular coverage of the inliers in 64 bins
-        hit = np.zeros(64, np.bool_)
+        hit[:] = False
         for q in range(m):
-            i = chosen[q]
-            dx, dy = points[i, 0] - cx, points[i, 1] - cy
+            dx, dy = px[q] - cx, py[q] - cy
             if abs(math.sqrt(dx * dx + dy * dy) - r) < 1.0:
                 hit[int((math.atan2(dy, dx) + math.pi) * (64 / _TWO_PI)) % 64] = True
         support[k] = hit.sum() / 64.0
     return centres, support
+
+
+@njit(cache=True, nogil=True)
+def _fit_disk_steps(
+    px: np.ndarray, py: np.ndarray, m: int, cx: float, cy: float, r: float, band: float, iters: int
+) -> tuple[float, float]:
+    """The Gauss–Newton steps of one fixed-radius fit (:func:`fit_disks_kernel`) over the points
+    ``px[:m]``, ``py[:m]`` (px) from the centre (cx, cy), Tukey weights of scale ``band`` / 3; the
+    centre (px) reached.
+
+    Each step's per-point terms are one loop (no sum in it: the compiler runs it several points at a
+    time), their sums a second one, in the points' order: the same sums, rounding and all."""
+    terms = np.empty((6, m))
+    for _ in range(iters):
+        for q in range(m):
+            dx, dy = px[q] - cx, py[q] - cy
+            dist = max(math.sqrt(dx * dx + dy * dy), 1e-6)
+            res = dist - r
+            u2 = (res / band) ** 2
+            wt = max(1.0 - u2, 0.0) ** 2
+            jx, jy = dx / dist, dy / dist
+            terms[0, q] = wt
+            terms[1, q] = wt * jx * jx
+            terms[2, q] = wt * jx * jy
+            terms[3, q] = wt * jy * jy
+            terms[4, q] = wt * jx * res
+            terms[5, q] = wt * jy * res
+        a00 = a01 = a11 = g0 = g1 = wsum = 0.0
+        for q in range(m):
+            wsum += terms[0, q]
+            a00 += terms[1, q]
+            a01 += terms[2, q]
+            a11 += terms[3, q]
+            g0 += terms[4, q]
+            g1 += terms[5, q]
+        if wsum < 5.0:
+            break
+        det = a00 * a11 - a01 * a01
+        if abs(det) < 1e-9:
+            break
+        sx, sy = (a11 * g0 - a01 * g1) / det, (a00 * g1 - a01 * g0) / det
+        cx += sx
+        cy += sy
+        if sx * sx + sy * sy < 1e-4:
+            break
+    return cx, cy
 
 
 @njit(cache=True, nogil=True)
@@ -928,7 +956,7 @@ def warm_up() -> None:
     trace_kernel(body, 32.0, 32.0, radii, bounds, 4.0 * np.cos(phi), 4.0 * np.sin(phi), 2.0, math.nan, 0.6)
     t = np.linspace(0.0, _TWO_PI, 40, endpoint=False)
     pts = np.stack([10.0 + 5.0 * np.cos(t), 10.0 + 5.0 * np.sin(t)], axis=1)
-    fit_disks_kernel(pts, np.array([0, 40]), np.array([5.0]), np.array([[10.5, 9.5]]), 5)
+    fit_disks_kernel(pts, np.array([0]), np.array([40]), np.array([5.0]), np.array([[10.5, 9.5]]), 5)
     axes = np.array([[0, 1], [0, 2], [1, 2]], np.intp)
     values = np.array([[1.0, 2.0], [1.1, 3.0], [2.1, 2.9]])
     starts, stops = np.array([0, 1, 2], np.intp), np.array([1, 2, 3], np.intp)
