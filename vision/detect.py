@@ -17,6 +17,7 @@ pulled toward what is seen of it.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
@@ -25,7 +26,7 @@ import cv2
 import numpy as np
 
 from vision.calib import Calibration, ViewCalib
-from vision.kernels import fit_disks_kernel
+from vision.kernels import apart_kernel, finish_kernel, fit_disks_kernel
 
 
 @dataclass(frozen=True)
@@ -139,12 +140,12 @@ class ColourDetector:
         seeds: list[np.ndarray] = []
         radii: list[float] = []
         for c in cands.values():
-            p, sd = c.fit_inputs()
+            p, sd = c.fit_arrays()
             pts += p
-            seeds += sd
-            radii += [r - 0.5 for r in c.seed_radii()]
-        fit_r = np.array(radii)
-        centres, supports = fit_disks(pts, fit_r, np.array(seeds).reshape(-1, 2))
+            seeds.append(sd)
+            radii += c.seed_radii()
+        fit_r = np.array(radii) - 0.5
+        centres, supports = fit_disks(pts, fit_r, np.concatenate(seeds))
         # the whole balls of the frame (taken at their centroids) tell where its outlines really lie:
         # their outline's area is a circle's of the outline's radius (see outline_offset)
         whole = [
@@ -250,7 +251,7 @@ def _to_view(view: ViewCalib, region_xy: np.ndarray) -> np.ndarray:
 class DiskCandidates:
     """The blobs of one mask before their fits (:func:`disk_candidates`): ``order`` per kept blob either
     its finished disk (a whole ball) or its index into ``blobs``; ``blobs`` (contour points (N, 2), area,
-    several balls?, seeds [(2,)])."""
+    several balls?, seeds (k, 2) px)."""
 
     radius: float
     order: list[tuple[np.ndarray, float, float] | int]
@@ -264,6 +265,12 @@ class DiskCandidates:
         """One (contour points, seed) per seed, in order, for :func:`fit_disks`."""
         pts = [b[0] for b in self.blobs for _ in b[3]]
         return pts, [s for b in self.blobs for s in b[3]]
+
+    def fit_arrays(self) -> tuple[list[np.ndarray], np.ndarray]:
+        """:meth:`fit_inputs` with the seeds as one array (S, 2) px."""
+        pts = [b[0] for b in self.blobs for _ in b[3]]
+        seeds = [np.asarray(b[3], float).reshape(-1, 2) for b in self.blobs]
+        return pts, np.concatenate(seeds) if seeds else np.zeros((0, 2))
 
     def seed_radii(self) -> list[float]:
         """The ball radius (px) of each seed, in the order of :meth:`fit_inputs` (a blob's radius, or for a
@@ -334,10 +341,18 @@ def blob_radius(area: float, width: int, height: int, radius_range: tuple[float,
     cap's from its wider side (a cap of half its disc or more spans the whole diameter), within the
     range."""
     lo, hi = radius_range
-    r_area = float(np.clip(np.sqrt(area / np.pi) + 0.5, lo, hi))
-    if looks_whole(area, width, height, r_area):
+    # Python floats (min/max for np.clip, math.sqrt for np.sqrt: the same IEEE operations) for speed
+    r_area = min(max(math.sqrt(area / math.pi) + 0.5, lo), hi)
+    if _looks_whole_one(area, width, height, r_area):
         return r_area
-    return float(np.clip(0.5 * max(width, height), lo, hi))
+    return float(min(max(0.5 * max(width, height), lo), hi))
+
+
+def _looks_whole_one(area: float, width: float, height: float, radius: float) -> bool:
+    """:func:`looks_whole` of one outline, in Python floats (a tenth of numpy's cost on scalars; the same
+    arithmetic)."""
+    full = math.pi * radius * radius
+    return abs(area - full) < 0.06 * full and abs(width - 2 * radius) < 2.5 and abs(height - 2 * radius) < 2.5
 
 
 def _round_or_small(contour: np.ndarray, mom: dict, w: int, h: int, r: float) -> bool:
@@ -353,9 +368,9 @@ def _round_or_small(contour: np.ndarray, mom: dict, w: int, h: int, r: float) ->
 
 def _several_balls(
     contour: np.ndarray, box: tuple[int, int, int, int], radius: float, radius_range: tuple[float, float]
-) -> tuple[np.ndarray, list[np.ndarray], list[float]]:
+) -> tuple[np.ndarray, np.ndarray, list[float]]:
     """A blob of several balls (its contour (N, 1, 2), box (x, y, w, h) px): its outline points (N, 2)
-    and the starts of one fit per ball with each one's radius (px).
+    and the starts (k, 2) px of one fit per ball with each one's radius (px).
 
     Circles of the known radius (Hough) and distance-transform peaks; where balls differ in size
     (``radius_range`` (lo, hi) px wider than one radius), circles within the range and each seed with
@@ -365,19 +380,20 @@ def _several_balls(
     lo, hi = radius_range
     blob = np.zeros((h + 4, w + 4), np.uint8)
     cv2.drawContours(blob, [contour - np.array([x - 2, y - 2])], -1, 255, -1)
-    seeds: list[np.ndarray] = []
-    seed_r: list[float] = []
-    for p, r in _hough_seeds(blob, radius, radius_range) + _dt_seeds(blob, radius, radius_range):
-        if all(np.hypot(*(p - q)) > 0.4 * lo for q in seeds):  # one fit per ball, not per seed
-            seeds.append(p)
-            seed_r.append(float(np.clip(r, lo, hi)))
+    found = _hough_seeds(blob, radius, radius_range) + _dt_seeds(blob, radius, radius_range)
+    cand = np.array([p for p, _ in found], float).reshape(-1, 2)
+    kept = apart_kernel(
+        cand[:, 0], cand[:, 1], 0.4 * lo, len(found)
+    ).tolist()  # one fit per ball, not per seed
+    seeds = cand[kept]
+    seed_r = [float(min(max(found[i][1], lo), hi)) for i in kept]
     if MERGED_CAP_SEEDS:
-        # a ball behind another shows as a cap of the same colour: starts around each seed as well
-        extra = [(q, r) for p, r in zip(seeds, seed_r, strict=True) for q in cap_seeds(p, r)]
-        seeds = seeds + [q for q, _ in extra]
-        seed_r = seed_r + [r for _, r in extra]
+        # a ball behind another shows as a cap of the same colour: starts around each seed as well, (k·12, 2)
+        extra = seeds[:, None] + np.array(seed_r)[:, None, None] * _CAP_RING
+        seeds = np.concatenate([seeds, extra.reshape(-1, 2)])
+        seed_r = seed_r + [r for r in seed_r for _ in range(len(_CAP_RING))]
     shift = np.array([x - 2, y - 2], float)
-    return contour.reshape(-1, 2).astype(float), [p + shift for p in seeds], seed_r
+    return contour.reshape(-1, 2).astype(float), seeds + shift, seed_r
 
 
 def disk_candidates(
@@ -409,21 +425,22 @@ def disk_candidates(
             continue
         x, y, w, h = cv2.boundingRect(contour)
         single = area <= 1.25 * np.pi * hi * hi and w <= 2.3 * hi and h <= 2.3 * hi
+        r = radius if radius_range is None or not single else blob_radius(area, w, h, radius_range)
         if single and radius_range is not None:
             # where balls differ in size, two that overlap much can pass for one larger ball or a cap: a
             # whole ball's outline is round about its centroid, and a blob whose outline is not and
             # that spans more than a ball across both ways is fitted as several
-            single = _round_or_small(contour, mom, w, h, blob_radius(area, w, h, radius_range))
+            single = _round_or_small(contour, mom, w, h, r)
         if single:
-            r = radius if radius_range is None else blob_radius(area, w, h, radius_range)
             seed = np.array([mom["m10"] / area, mom["m01"] / area])
-            if looks_whole(area, w, h, r):
+            if _looks_whole_one(area, w, h, r):
                 # a whole ball: its centroid is the centre already, no fit needed
                 out.order.append((seed, 1.0, float(area)))
                 continue
             out.order.append(len(out.blobs))
             points = contour.reshape(-1, 2).astype(float)
-            out.blobs.append((points, float(area), False, [seed, *cap_seeds(seed, r)]))
+            # the centroid, then the cap seeds around it, (13, 2)
+            out.blobs.append((points, float(area), False, np.vstack([seed, seed + r * _CAP_RING])))
             radii.append(r)
             continue
         points, seeds, seed_r = _several_balls(contour, (x, y, w, h), radius, (lo, hi))
@@ -463,27 +480,24 @@ def finish_disks(
 ) -> list[tuple[np.ndarray, float, float]]:
     """The second half of :func:`find_disks`: the fitted seeds (``centres`` (S, 2), ``supports`` (S,), in
     the order of :meth:`DiskCandidates.fit_inputs`) kept, one per ball, in the blobs' order."""
+    sizes = [len(b[3]) for b in cands.blobs]
+    bounds = np.zeros(len(sizes) + 1, np.intp)
+    np.cumsum(sizes, out=bounds[1:])
+    merged = np.array([b[2] for b in cands.blobs], np.bool_)
+    idx, counts = finish_kernel(
+        np.ascontiguousarray(centres, float).reshape(-1, 2),
+        np.ascontiguousarray(supports, float),
+        bounds,
+        merged,
+        float(cands.radius),
+        float(min_support),
+    )
+    sp = supports[idx].tolist()
     found: list[list[tuple[np.ndarray, float, float]]] = []
     k = 0
-    for _, area, merged, seeds in cands.blobs:
-        fits: list[tuple[np.ndarray, float]] = []
-        for c, support in zip(
-            centres[k : k + len(seeds)], supports[k : k + len(seeds)].tolist(), strict=True
-        ):
-            if support < (min_support + 0.1 if merged else min_support):
-                continue
-            dup = [j for j, (c2, _) in enumerate(fits) if np.hypot(*(c - c2)) < 0.5 * cands.radius]
-            if dup:
-                j = dup[0]
-                if support > fits[j][1]:
-                    fits[j] = (c, support)
-                continue
-            fits.append((c, support))
-        k += len(seeds)
-        if not merged and fits:
-            # one ball's blob: its seeds are starts of one fit (cap_seeds), the best-supported wins
-            fits = [max(fits, key=lambda f: f[1])]
-        found.append([(c, support, area / len(fits)) for c, support in fits])
+    for (_, area, _, _), n in zip(cands.blobs, counts.tolist(), strict=True):
+        found.append([(centres[i], sp[k + j], area / n) for j, i in enumerate(idx[k : k + n].tolist())])
+        k += n
     out: list[tuple[np.ndarray, float, float]] = []
     for o in cands.order:
         if isinstance(o, int):
@@ -524,15 +538,11 @@ def _dt_seeds(
     dt = cv2.distanceTransform(blob, cv2.DIST_L2, 5)  # the blob is 0/255: non-zero is foreground
     peaks = (dt >= cv2.dilate(dt, np.ones((5, 5), np.uint8))) & (dt >= 0.45 * lo)
     ys, xs = np.nonzero(peaks)
-    order = np.argsort(-dt[ys, xs])
-    seeds: list[tuple[np.ndarray, float]] = []
-    for i in order:
-        p = np.array([xs[i], ys[i]], float)
-        if all(np.hypot(*(p - s)) > 0.8 * lo for s, _ in seeds):
-            seeds.append((p, float(dt[ys[i], xs[i]])))
-        if len(seeds) >= 6:
-            break
-    return seeds
+    depth = dt[ys, xs]
+    order = np.argsort(-depth)
+    px, py = xs[order].astype(float), ys[order].astype(float)
+    kept = apart_kernel(px, py, 0.8 * lo, 6).tolist()
+    return [(np.array([px[i], py[i]]), float(depth[order[i]])) for i in kept]
 
 
 def fit_disk(points: np.ndarray, radius: float, seed: np.ndarray, iters: int = 5) -> tuple[np.ndarray, float]:

@@ -944,6 +944,76 @@ def arc_fit_kernel(points, cx, cy, radius, band, iters):
     return cx, cy, 0
 
 
+@njit(cache=True, nogil=True)
+def apart_kernel(x: np.ndarray, y: np.ndarray, min_dist: float, max_n: int) -> np.ndarray:
+    """Greedy thinning of points (x, y) (N,) px taken in order: the indices (K,) of those farther than
+    ``min_dist`` px from every one kept before them, at most ``max_n`` (the seeds of
+    :func:`vision.detect._dt_seeds` and :func:`vision.detect._several_balls`). ``math.hypot`` is the
+    C library's ``hypot``, as ``np.hypot`` is."""
+    kept = np.empty(len(x), np.intp)
+    n = 0
+    for i in range(len(x)):
+        ok = True
+        for j in range(n):
+            k = kept[j]
+            if not math.hypot(x[i] - x[k], y[i] - y[k]) > min_dist:
+                ok = False
+                break
+        if ok:
+            kept[n] = i
+            n += 1
+            if n >= max_n:
+                break
+    return kept[:n]
+
+
+@njit(cache=True, nogil=True)
+def finish_kernel(
+    centres: np.ndarray,
+    supports: np.ndarray,
+    bounds: np.ndarray,
+    merged: np.ndarray,
+    radius: float,
+    min_support: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Which fits of each blob are kept (:func:`vision.detect.finish_disks`, step by step): blob ``b``'s
+    fits are ``centres`` (S, 2) px and ``supports`` (S,) [``bounds[b]``:``bounds[b + 1]``], ``merged``
+    (B,) whether it holds several balls. Fits under the support limit are dropped; one within half a
+    ``radius`` of a kept one replaces it when better supported, else is dropped; a one-ball blob keeps
+    its best (the first of the best). Returns the kept fits' indices (K,), blob by blob in their order,
+    and how many per blob (B,)."""
+    idx = np.empty(len(supports), np.intp)
+    counts = np.zeros(len(bounds) - 1, np.intp)
+    out = 0
+    for b in range(len(bounds) - 1):
+        start = out
+        limit = min_support + 0.1 if merged[b] else min_support
+        for i in range(bounds[b], bounds[b + 1]):
+            if supports[i] < limit:
+                continue
+            dup = -1
+            for j in range(start, out):
+                f = idx[j]
+                if math.hypot(centres[i, 0] - centres[f, 0], centres[i, 1] - centres[f, 1]) < 0.5 * radius:
+                    dup = j
+                    break
+            if dup >= 0:
+                if supports[i] > supports[idx[dup]]:
+                    idx[dup] = i
+                continue
+            idx[out] = i
+            out += 1
+        if not merged[b] and out > start:
+            best = start
+            for j in range(start + 1, out):
+                if supports[idx[j]] > supports[idx[best]]:
+                    best = j
+            idx[start] = idx[best]
+            out = start + 1
+        counts[b] = out - start
+    return idx[:out], counts
+
+
 def warm_up() -> None:
     """Compile (or load from the cache) every kernel now, on a tiny input, instead of on the first frame."""
     body = np.zeros((64, 64), np.bool_)
@@ -957,6 +1027,8 @@ def warm_up() -> None:
     t = np.linspace(0.0, _TWO_PI, 40, endpoint=False)
     pts = np.stack([10.0 + 5.0 * np.cos(t), 10.0 + 5.0 * np.sin(t)], axis=1)
     fit_disks_kernel(pts, np.array([0]), np.array([40]), np.array([5.0]), np.array([[10.5, 9.5]]), 5)
+    apart_kernel(pts[:, 0], pts[:, 1], 2.0, 6)
+    finish_kernel(pts, np.linspace(0.0, 1.0, 40), np.array([0, 20, 40]), np.array([False, True]), 5.0, 0.25)
     axes = np.array([[0, 1], [0, 2], [1, 2]], np.intp)
     values = np.array([[1.0, 2.0], [1.1, 3.0], [2.1, 2.9]])
     starts, stops = np.array([0, 1, 2], np.intp), np.array([1, 2, 3], np.intp)
