@@ -54,6 +54,25 @@ def _axis_key(f: str, tip: Tip3D, name: str) -> tuple:
     return (f, name, *tip.position.tolist())
 
 
+def _frame_cache(cache: dict[object, object], det: Detections) -> dict[object, object]:
+    """The local-axis cache, emptied first when ``det`` is another frame's detections than it holds."""
+    if cache.get("frame") is not det:
+        cache.clear()
+        cache["frame"] = det
+    return cache
+
+
+def _tip_pixels(calib: Calibration, items: list[tuple[str, np.ndarray]]) -> list[np.ndarray]:
+    """The pixels (2,) of hand points (3,) mm in views [(view name, point)], one projection per view: the
+    same pixels as one by one (``projectPoints`` and the orthographic matrix map each point alone)."""
+    out: list[np.ndarray] = [np.zeros(2)] * len(items)
+    for name in dict.fromkeys(n for n, _ in items):
+        ks = [k for k, (n, _) in enumerate(items) if n == name]
+        for k, uv in zip(ks, calib.views[name].project(np.array([items[k][1] for k in ks])), strict=True):
+            out[k] = uv
+    return out
+
+
 def check_frame(calib: Calibration, frame: np.ndarray | None) -> str:
     """Why a frame cannot be used (empty when it can): missing, wrong size, black, saturated, truncated."""
     if frame is None:
@@ -272,10 +291,7 @@ class Reconstructor:
 
     def _axis(self, f: str, tip: Tip3D, det: Detections, name: str) -> LocalAxis | None:
         key = _axis_key(f, tip, name)
-        cache = self._axis_cache
-        if cache.get("frame") is not det:
-            cache.clear()
-            cache["frame"] = det
+        cache = _frame_cache(self._axis_cache, det)
         if key not in cache:
             cache[key] = self._axis_uncached(f, tip, det, name)
         return cache[key]  # type: ignore[return-value]
@@ -284,12 +300,16 @@ class Reconstructor:
         req = self._axis_request(f, tip, det, name)
         return None if req is None else local_axes([req])[0]
 
-    def _axis_request(self, f: str, tip: Tip3D, det: Detections, name: str) -> AxisRequest | None:
+    def _axis_request(
+        self, f: str, tip: Tip3D, det: Detections, name: str, uv: np.ndarray | None = None
+    ) -> AxisRequest | None:
+        """Finger ``f``'s local-axis request in view ``name``; ``uv`` (2,) px: the tip's pixel there, if made."""
         vd = det.views.get(name)
         if vd is None or vd.body is None:
             return None
         view = self.calib.views[name]
-        uv = view.project(tip.position)
+        if uv is None:
+            uv = view.project(tip.position)
         i = FINGERS.index(f)
         base = self._rest_px.get((f, name))
         if base is None:  # the finger's rest base in this view: fixed, so once
@@ -316,16 +336,14 @@ class Reconstructor:
             if self.use_slopes and thumb_view is not None and thumb_view in tip.views:
                 names = [*names, thumb_view]
             wanted += [(f, tip, name) for name in dict.fromkeys(names)]
-        cache = self._axis_cache
-        if cache.get("frame") is not det:
-            cache.clear()
-            cache["frame"] = det
+        cache = _frame_cache(self._axis_cache, det)
+        todo = [
+            (f, tip, name, key) for f, tip, name in wanted if (key := _axis_key(f, tip, name)) not in cache
+        ]
+        uvs = _tip_pixels(self.calib, [(name, tip.position) for _, tip, name, _ in todo])
         keys, reqs = [], []
-        for f, tip, name in wanted:
-            key = _axis_key(f, tip, name)
-            if key in cache:
-                continue
-            req = self._axis_request(f, tip, det, name)
+        for (f, tip, name, key), uv in zip(todo, uvs, strict=True):
+            req = self._axis_request(f, tip, det, name, uv)
             if req is None:
                 cache[key] = None
             else:
