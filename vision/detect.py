@@ -135,34 +135,7 @@ class ColourDetector:
             )
             views[name] = ViewDetections(name, [], body, _unflip(view, marker > 0), _unflip(view, region))
         t1 = time.perf_counter()
-        # the tip fits of all views at once, each seed with its view's radius
-        pts: list[np.ndarray] = []
-        seeds: list[np.ndarray] = []
-        radii: list[float] = []
-        for c in cands.values():
-            p, sd = c.fit_arrays()
-            pts += p
-            seeds.append(sd)
-            radii += c.seed_radii()
-        fit_r = np.array(radii) - 0.5
-        centres, supports = fit_disks(pts, fit_r, np.concatenate(seeds))
-        # the whole balls of the frame (taken at their centroids) tell where its outlines really lie:
-        # their outline's area is a circle's of the outline's radius (see outline_offset)
-        whole = [
-            np.sqrt(o[2] / np.pi) - (c.radius - 0.5)
-            for c in cands.values()
-            for o in c.order
-            if not isinstance(o, int) and not c.blob_radii  # a ball of the view's one radius
-        ]
-        refit_partial(pts, centres, supports, fit_r, median_offset(whole))
-        k = 0
-        for name, c in cands.items():
-            n = c.n_seeds
-            disks = finish_disks(c, centres[k : k + n], supports[k : k + n])
-            if disks:
-                uv = _to_view(calib.views[name], np.array([d[0] for d in disks]))  # (n, 2), one conversion
-                views[name].tips = [TipDetection(uv[j], sp, area) for j, (_, sp, area) in enumerate(disks)]
-            k += n
+        _fit_tips(cands, views, calib)
         t2 = time.perf_counter()
         timings = {
             "colour_ms": t_colour * 1e3,
@@ -227,6 +200,43 @@ class ColourDetector:
         return self._ranges[key]
 
 
+def _fit_tips(cands: dict[str, DiskCandidates], views: dict[str, ViewDetections], calib: Calibration) -> None:
+    """The tip fits of all views at once (each seed with its view's radius), the partly seen balls refitted
+    with the frame's outline offset, and each view's tips set in ``views``."""
+    contours: list[np.ndarray] = []
+    owners: list[np.ndarray] = []
+    seeds: list[np.ndarray] = []
+    radii: list[float] = []
+    for c in cands.values():
+        cs, ow, sd = c.fit_arrays()
+        owners.append(ow + len(contours))
+        contours += cs
+        seeds.append(sd)
+        radii += c.seed_radii()
+    fit_r = np.array(radii) - 0.5
+    owner = np.concatenate([np.zeros(0, np.intp), *owners])
+    centres, supports = fit_disks_shared(contours, owner, fit_r, np.concatenate([np.zeros((0, 2)), *seeds]))
+    # the whole balls of the frame (taken at their centroids) tell where its outlines really lie:
+    # their outline's area is a circle's of the outline's radius (see outline_offset)
+    whole = [
+        np.sqrt(o[2] / np.pi) - (c.radius - 0.5)
+        for c in cands.values()
+        for o in c.order
+        if not isinstance(o, int) and not c.blob_radii  # a ball of the view's one radius
+    ]
+    offset = median_offset(whole)
+    if offset:  # (refit_partial does nothing without an offset: the per-seed list only when needed)
+        refit_partial([contours[o] for o in owner.tolist()], centres, supports, fit_r, offset)
+    k = 0
+    for name, c in cands.items():
+        n = c.n_seeds
+        disks = finish_disks(c, centres[k : k + n], supports[k : k + n])
+        if disks:
+            uv = _to_view(calib.views[name], np.array([d[0] for d in disks]))  # (n, 2), one conversion
+            views[name].tips = [TipDetection(uv[j], sp, area) for j, (_, sp, area) in enumerate(disks)]
+        k += n
+
+
 def _flip(view: ViewCalib, mask: np.ndarray) -> np.ndarray:
     """A region mask (h, w) turned into flipped-view pixels as a new contiguous array."""
     code = {"horizontal": 1, "vertical": 0, "both": -1}.get(view.flip)
@@ -266,11 +276,12 @@ class DiskCandidates:
         pts = [b[0] for b in self.blobs for _ in b[3]]
         return pts, [s for b in self.blobs for s in b[3]]
 
-    def fit_arrays(self) -> tuple[list[np.ndarray], np.ndarray]:
-        """:meth:`fit_inputs` with the seeds as one array (S, 2) px."""
-        pts = [b[0] for b in self.blobs for _ in b[3]]
+    def fit_arrays(self) -> tuple[list[np.ndarray], np.ndarray, np.ndarray]:
+        """:meth:`fit_inputs` for :func:`fit_disks_shared`: each blob's contour points (N_b, 2) once, the
+        blob of each seed (S,) and the seeds (S, 2) px, in the same order."""
+        owner = np.repeat(np.arange(len(self.blobs)), [len(b[3]) for b in self.blobs])
         seeds = [np.asarray(b[3], float).reshape(-1, 2) for b in self.blobs]
-        return pts, np.concatenate(seeds) if seeds else np.zeros((0, 2))
+        return [b[0] for b in self.blobs], owner, np.concatenate(seeds) if seeds else np.zeros((0, 2))
 
     def seed_radii(self) -> list[float]:
         """The ball radius (px) of each seed, in the order of :meth:`fit_inputs` (a blob's radius, or for a
@@ -568,22 +579,36 @@ def fit_disks(
     place and support 0. The support is the share of 64 angular bins holding a point within 1 px of the
     fitted circle. The loops run compiled (:func:`vision.kernels.fit_disks_kernel`).
     """
-    s = len(seeds)
-    c = np.array(seeds, float).reshape(s, 2)
-    if s == 0:
-        return c, np.zeros(0)
-    radii = np.array(np.broadcast_to(np.asarray(radius, float), (s,)))
     # each contour once, however many seeds are fitted to it (a blob's seeds share its outline)
     first: dict[int, int] = {}
     parts: list[np.ndarray] = []
     for p in points:
         if id(p) not in first:
             first[id(p)] = len(parts)
-            parts.append(np.asarray(p, float).reshape(-1, 2))
+            parts.append(p)
+    which = np.array([first[id(p)] for p in points], np.intp)
+    return fit_disks_shared(parts, which, radius, seeds, iters)
+
+
+def fit_disks_shared(
+    contours: list[np.ndarray],
+    owner: np.ndarray,
+    radius: float | np.ndarray,
+    seeds: np.ndarray,
+    iters: int = 5,
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`fit_disks` with each contour given once: seed ``k`` of ``seeds`` (S, 2) is fitted to
+    ``contours[owner[k]]`` (N, 2) px. Returns the centres (S, 2) and the supports (S,)."""
+    s = len(seeds)
+    c = np.array(seeds, float).reshape(s, 2)
+    if s == 0:
+        return c, np.zeros(0)
+    radii = np.array(np.broadcast_to(np.asarray(radius, float), (s,)))
+    parts = [np.asarray(p, float).reshape(-1, 2) for p in contours]
     sizes = np.array([len(q) for q in parts], np.intp)
     ends = np.cumsum(sizes)
-    which = np.array([first[id(p)] for p in points], np.intp)
     stacked = np.concatenate(parts) if ends[-1] else np.zeros((0, 2))
+    which = np.asarray(owner, np.intp)
     return fit_disks_kernel(stacked, (ends - sizes)[which], ends[which], radii, c, iters)
 
 
