@@ -26,7 +26,7 @@ import cv2
 import numpy as np
 
 from vision.calib import Calibration, ViewCalib
-from vision.kernels import apart_kernel, finish_kernel, fit_disks_kernel
+from vision.kernels import apart_kernel, finish_kernel, fit_disks_kernel, spread_kernel
 
 
 @dataclass(frozen=True)
@@ -373,8 +373,8 @@ def _round_or_small(contour: np.ndarray, mom: dict, w: int, h: int, r: float) ->
     if min(w, h) < 1.6 * r:
         return True
     c = np.array([mom["m10"], mom["m01"]]) / mom["m00"]
-    d = np.hypot(*(contour.reshape(-1, 2) - c).T)
-    return float(d.max() - d.min()) < 2.0 * 2.0
+    # the spread of the outline's distances from the centroid, compiled (the same hypot, max and min)
+    return spread_kernel(np.ascontiguousarray(contour, np.int32).reshape(-1, 1, 2), c[0], c[1]) < 2.0 * 2.0
 
 
 def _several_balls(
@@ -451,7 +451,7 @@ def disk_candidates(
             out.order.append(len(out.blobs))
             points = contour.reshape(-1, 2).astype(float)
             # the centroid, then the cap seeds around it, (13, 2)
-            out.blobs.append((points, float(area), False, np.vstack([seed, seed + r * _CAP_RING])))
+            out.blobs.append((points, float(area), False, np.concatenate([seed[None], seed + r * _CAP_RING])))
             radii.append(r)
             continue
         points, seeds, seed_r = _several_balls(contour, (x, y, w, h), radius, (lo, hi))
@@ -540,6 +540,10 @@ def _hough_seeds(
     return [(np.array(c[:2], float), float(c[2])) for c in found[0, :8]]
 
 
+#: the 5 × 5 neighbourhood of a distance-transform peak (:func:`_dt_seeds`), made once
+_SQUARE_5 = np.ones((5, 5), np.uint8)
+
+
 def _dt_seeds(
     blob: np.ndarray, radius: float, radius_range: tuple[float, float] | None = None
 ) -> list[tuple[np.ndarray, float]]:
@@ -547,7 +551,7 @@ def _dt_seeds(
     0.45 of the least radius deep and 0.8 of it apart, deepest first, at most six."""
     lo = radius_range[0] if radius_range is not None else radius
     dt = cv2.distanceTransform(blob, cv2.DIST_L2, 5)  # the blob is 0/255: non-zero is foreground
-    peaks = (dt >= cv2.dilate(dt, np.ones((5, 5), np.uint8))) & (dt >= 0.45 * lo)
+    peaks = (dt >= cv2.dilate(dt, _SQUARE_5)) & (dt >= 0.45 * lo)
     ys, xs = np.nonzero(peaks)
     depth = dt[ys, xs]
     order = np.argsort(-depth)

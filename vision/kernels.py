@@ -1014,6 +1014,18 @@ def finish_kernel(
     return idx[:out], counts
 
 
+@njit(cache=True, nogil=True)
+def spread_kernel(contour: np.ndarray, cx: float, cy: float) -> float:
+    """How much the distances (px) of a contour's points (N, 1, 2) int32 from (cx, cy) px vary: the
+    largest less the smallest (``math.hypot`` is the C library's ``hypot``, as ``np.hypot`` is)."""
+    lo, hi = math.inf, -math.inf
+    for i in range(contour.shape[0]):
+        d = math.hypot(contour[i, 0, 0] - cx, contour[i, 0, 1] - cy)
+        lo = min(lo, d)
+        hi = max(hi, d)
+    return hi - lo
+
+
 def warm_up() -> None:
     """Compile (or load from the cache) every kernel now, on a tiny input, instead of on the first frame."""
     body = np.zeros((64, 64), np.bool_)
@@ -1028,6 +1040,7 @@ def warm_up() -> None:
     pts = np.stack([10.0 + 5.0 * np.cos(t), 10.0 + 5.0 * np.sin(t)], axis=1)
     fit_disks_kernel(pts, np.array([0]), np.array([40]), np.array([5.0]), np.array([[10.5, 9.5]]), 5)
     apart_kernel(pts[:, 0], pts[:, 1], 2.0, 6)
+    spread_kernel(np.zeros((4, 1, 2), np.int32), 1.0, 1.0)
     finish_kernel(pts, np.linspace(0.0, 1.0, 40), np.array([0, 20, 40]), np.array([False, True]), 5.0, 0.25)
     axes = np.array([[0, 1], [0, 2], [1, 2]], np.intp)
     values = np.array([[1.0, 2.0], [1.1, 3.0], [2.1, 2.9]])
