@@ -126,6 +126,15 @@ Frame = ViewCalib | LocalFrame
 _PLANE_STEP_PX = 8.0
 
 
+def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``np.cross`` of 3-vectors (..., 3), by its own formula (a₁b₂ − a₂b₁, a₂b₀ − a₀b₂, a₀b₁ − a₁b₀: the
+    same products and differences, so the same values) without its generic machinery (a fifth of its
+    cost on a few vectors)."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+
+
 def image_frame(view: View, uv: np.ndarray, d2: np.ndarray) -> tuple[Frame, np.ndarray]:
     """The frame in which an image direction ``d2`` (2,) at pixel ``uv`` (2,) of ``view`` is read, and the
     direction in it (2,): :func:`image_frames` of one."""
@@ -149,7 +158,7 @@ def image_frames(view: View, uv: np.ndarray, d2: np.ndarray) -> list[tuple[Frame
     look, ahead = r[: len(uv)], r[len(uv) :]
     e = ahead - (ahead * look).sum(axis=1, keepdims=True) * look
     e /= np.linalg.norm(e, axis=1, keepdims=True)
-    v = np.cross(look, e)
+    v = cross3(look, e)
     one = np.array([1.0, 0.0])
     return [(LocalFrame(e[k], v[k], look[k]), one) for k in range(len(uv))]
 
@@ -166,8 +175,8 @@ def line_in_yz(view: View, uv: np.ndarray, d2: np.ndarray) -> np.ndarray:
     if isinstance(view, ViewCalib):
         return direction_in_hand(view, d2)
     frame, _ = image_frame(view, uv, d2)
-    normal = np.cross(frame.look, frame.u_vec)
-    return np.cross(normal, np.array([1.0, 0.0, 0.0]))
+    normal = cross3(frame.look, frame.u_vec)
+    return cross3(normal, np.array([1.0, 0.0, 0.0]))
 
 
 def combine_directions(items: list[tuple[Frame, np.ndarray, float]]) -> tuple[np.ndarray, float] | None:

@@ -32,6 +32,7 @@ from vision.boundary import (
     Frame,
     LocalAxis,
     combine_directions_many,
+    cross3,
     image_frames,
     local_axes,
     thumb_component,
@@ -117,7 +118,7 @@ def direction_from_one_view(
     if weight < min_weight:
         return None
     along = d2[0] * frame.u_vec + d2[1] * frame.v_vec
-    normal = np.cross(frame.look, along)
+    normal = cross3(frame.look, along)
     normal /= max(float(np.linalg.norm(normal)), 1e-12)
     dirs = prior.directions_near(f, tip)
     if len(dirs) == 0:
