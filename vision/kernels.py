@@ -74,15 +74,47 @@ def annulus_pixels(
         inner = math.sqrt(start * start - dy * dy) - 1.0 if start * start > dy * dy else -1.0
         x_lo, x_hi = max(ui + math.floor(fu - outer), 0), min(ui + math.ceil(fu + outer), w - 1)
         hole_lo, hole_hi = ui + math.ceil(fu - inner), ui + math.floor(fu + inner)
-        for x in range(x_lo, x_hi + 1):
-            if hole_lo <= x <= hole_hi or not body[y, x]:
-                continue
-            dx = x - ui - fu
-            rho = math.sqrt(dx * dx + dy * dy)
-            if start <= rho < stop:
-                out_dx[n], out_dy[n], out_rho[n] = dx, dy, rho
-                n += 1
+        row = body[y]
+        if hole_lo > hole_hi:  # a row that misses the hole: one stretch
+            n = _row_pixels(row, x_lo, x_hi, ui, fu, dy, start, stop, out_dx, out_dy, out_rho, n)
+            continue
+        # the stretch left of the hole, then the one right of it (x rising: the order of one pass)
+        n = _row_pixels(
+            row, x_lo, min(x_hi, hole_lo - 1), ui, fu, dy, start, stop, out_dx, out_dy, out_rho, n
+        )
+        n = _row_pixels(
+            row, max(x_lo, hole_hi + 1), x_hi, ui, fu, dy, start, stop, out_dx, out_dy, out_rho, n
+        )
     return n - at
+
+
+@njit(cache=True, nogil=True)
+def _row_pixels(
+    row: np.ndarray,
+    x_lo: int,
+    x_hi: int,
+    ui: int,
+    fu: float,
+    dy: float,
+    start: float,
+    stop: float,
+    out_dx: np.ndarray,
+    out_dy: np.ndarray,
+    out_rho: np.ndarray,
+    n: int,
+) -> int:
+    """:func:`annulus_pixels` along one row (w,) bool from ``x_lo`` to ``x_hi``, the tip at column
+    ``ui + fu``: each body pixel ``start`` ≤ ρ < ``stop`` px from it written at ``n`` on; returns the new
+    ``n``."""
+    for x in range(x_lo, x_hi + 1):
+        if not row[x]:
+            continue
+        dx = x - ui - fu
+        rho = math.sqrt(dx * dx + dy * dy)
+        if start <= rho < stop:
+            out_dx[n], out_dy[n], out_rho[n] = dx, dy, rho
+            n += 1
+    return n
 
 
 @njit(cache=True, nogil=True)
