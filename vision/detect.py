@@ -105,7 +105,8 @@ class ColourDetector:
             a = time.perf_counter()
             x, y, w, h = view.region
             region = frame[y : y + h, x : x + w]
-            marker = np.zeros((h, w), np.uint8)
+            # the ball mask as bool (what the detections hold); its bytes, 0/1, are what the blob tracing reads
+            marker = np.zeros((h, w), np.bool_)
             # the body mask in flipped-view pixels, one contiguous array: the boundary stage reads it by offsets
             body = np.zeros((h, w), np.bool_) if self.body_masks else None
             # only the part of the view that holds the hand is converted and thresholded at full
@@ -119,21 +120,20 @@ class ColourDetector:
                     # the balls are a small part of the hand: their mask only where the coarse pass saw them
                     mx0, my0, mx1, my1 = mbox
                     balls = roi[my0 - y0 : my1 - y0, mx0 - x0 : mx1 - x0]
-                    marker[my0:my1, mx0:mx1] = cv2.morphologyEx(
-                        cv2.inRange(balls, lo, hi), cv2.MORPH_OPEN, kernel
-                    )
+                    opened = cv2.morphologyEx(cv2.inRange(balls, lo, hi), cv2.MORPH_OPEN, kernel)
+                    np.greater(opened, 0, out=marker[my0:my1, mx0:mx1])
                 if body is not None:
                     # the box's part only, flipped, into the box's place in the flipped view
                     fx0, fx1 = (w - x1, w - x0) if view.flip in ("horizontal", "both") else (x0, x1)
                     fy0, fy1 = (h - y1, h - y0) if view.flip in ("vertical", "both") else (y0, y1)
                     np.greater(_flip(view, cv2.inRange(roi, body_lo, body_hi)), 0, out=body[fy0:fy1, fx0:fx1])
             cands[name] = disk_candidates(
-                marker,
+                marker.view(np.uint8),
                 calib.marker_radius_mm / view.mm_per_px,
                 mbox or (0, 0, 1, 1),
                 ball_radius_range(view, calib),
             )
-            views[name] = ViewDetections(name, [], body, _unflip(view, marker > 0), _unflip(view, region))
+            views[name] = ViewDetections(name, [], body, _unflip(view, marker), _unflip(view, region))
         t1 = time.perf_counter()
         _fit_tips(cands, views, calib)
         t2 = time.perf_counter()
