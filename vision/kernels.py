@@ -1071,7 +1071,9 @@ def warm_up() -> None:
     t = np.linspace(0.0, _TWO_PI, 40, endpoint=False)
     pts = np.stack([10.0 + 5.0 * np.cos(t), 10.0 + 5.0 * np.sin(t)], axis=1)
     fit_disks_kernel(pts, np.array([0]), np.array([40]), np.array([5.0]), np.array([[10.5, 9.5]]), 5)
+    # columns of a seed array (strided) and separate coordinate arrays: both layouts are called
     apart_kernel(pts[:, 0], pts[:, 1], 2.0, 6)
+    apart_kernel(pts[:, 0].copy(), pts[:, 1].copy(), 2.0, 6)
     spread_kernel(np.zeros((4, 1, 2), np.int32), 1.0, 1.0)
     finish_kernel(pts, np.linspace(0.0, 1.0, 40), np.array([0, 20, 40]), np.array([False, True]), 5.0, 0.25)
     axes = np.array([[0, 1], [0, 2], [1, 2]], np.intp)
