@@ -393,9 +393,8 @@ def _several_balls(
     cv2.drawContours(blob, [contour - np.array([x - 2, y - 2])], -1, 255, -1)
     found = _hough_seeds(blob, radius, radius_range) + _dt_seeds(blob, radius, radius_range)
     cand = np.array([p for p, _ in found], float).reshape(-1, 2)
-    kept = apart_kernel(
-        cand[:, 0], cand[:, 1], 0.4 * lo, len(found)
-    ).tolist()  # one fit per ball, not per seed
+    # one fit per ball, not per seed: a candidate within 0.4 of the least radius of one kept is dropped
+    kept = apart_kernel(cand[:, 0], cand[:, 1], 0.4 * lo, len(found)).tolist()
     seeds = cand[kept]
     seed_r = [float(min(max(found[i][1], lo), hi)) for i in kept]
     if MERGED_CAP_SEEDS:
@@ -450,7 +449,7 @@ def disk_candidates(
                 continue
             out.order.append(len(out.blobs))
             points = contour.reshape(-1, 2).astype(float)
-            # the centroid, then the cap seeds around it, (13, 2)
+            # the centroid, then the cap seeds around it (cap_seeds's, in one broadcast), (13, 2)
             out.blobs.append((points, float(area), False, np.concatenate([seed[None], seed + r * _CAP_RING])))
             radii.append(r)
             continue
