@@ -17,6 +17,7 @@ pulled toward what is seen of it.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
@@ -25,7 +26,7 @@ import cv2
 import numpy as np
 
 from vision.calib import Calibration, ViewCalib
-from vision.kernels import fit_disks_kernel
+from vision.kernels import apart_kernel, finish_kernel, fit_disks_kernel, spread_kernel
 
 
 @dataclass(frozen=True)
@@ -104,7 +105,8 @@ class ColourDetector:
             a = time.perf_counter()
             x, y, w, h = view.region
             region = frame[y : y + h, x : x + w]
-            marker = np.zeros((h, w), np.uint8)
+            # the ball mask as bool (what the detections hold); its bytes, 0/1, are what the blob tracing reads
+            marker = np.zeros((h, w), np.bool_)
             # the body mask in flipped-view pixels, one contiguous array: the boundary stage reads it by offsets
             body = np.zeros((h, w), np.bool_) if self.body_masks else None
             # only the part of the view that holds the hand is converted and thresholded at full
@@ -118,50 +120,22 @@ class ColourDetector:
                     # the balls are a small part of the hand: their mask only where the coarse pass saw them
                     mx0, my0, mx1, my1 = mbox
                     balls = roi[my0 - y0 : my1 - y0, mx0 - x0 : mx1 - x0]
-                    marker[my0:my1, mx0:mx1] = cv2.morphologyEx(
-                        cv2.inRange(balls, lo, hi), cv2.MORPH_OPEN, kernel
-                    )
+                    opened = cv2.morphologyEx(cv2.inRange(balls, lo, hi), cv2.MORPH_OPEN, kernel)
+                    np.greater(opened, 0, out=marker[my0:my1, mx0:mx1])
                 if body is not None:
                     # the box's part only, flipped, into the box's place in the flipped view
                     fx0, fx1 = (w - x1, w - x0) if view.flip in ("horizontal", "both") else (x0, x1)
                     fy0, fy1 = (h - y1, h - y0) if view.flip in ("vertical", "both") else (y0, y1)
                     np.greater(_flip(view, cv2.inRange(roi, body_lo, body_hi)), 0, out=body[fy0:fy1, fx0:fx1])
             cands[name] = disk_candidates(
-                marker,
+                marker.view(np.uint8),
                 calib.marker_radius_mm / view.mm_per_px,
                 mbox or (0, 0, 1, 1),
                 ball_radius_range(view, calib),
             )
-            views[name] = ViewDetections(name, [], body, _unflip(view, marker > 0), _unflip(view, region))
+            views[name] = ViewDetections(name, [], body, _unflip(view, marker), _unflip(view, region))
         t1 = time.perf_counter()
-        # the tip fits of all views at once, each seed with its view's radius
-        pts: list[np.ndarray] = []
-        seeds: list[np.ndarray] = []
-        radii: list[float] = []
-        for c in cands.values():
-            p, sd = c.fit_inputs()
-            pts += p
-            seeds += sd
-            radii += [r - 0.5 for r in c.seed_radii()]
-        fit_r = np.array(radii)
-        centres, supports = fit_disks(pts, fit_r, np.array(seeds).reshape(-1, 2))
-        # the whole balls of the frame (taken at their centroids) tell where its outlines really lie:
-        # their outline's area is a circle's of the outline's radius (see outline_offset)
-        whole = [
-            np.sqrt(o[2] / np.pi) - (c.radius - 0.5)
-            for c in cands.values()
-            for o in c.order
-            if not isinstance(o, int) and not c.blob_radii  # a ball of the view's one radius
-        ]
-        refit_partial(pts, centres, supports, fit_r, median_offset(whole))
-        k = 0
-        for name, c in cands.items():
-            n = c.n_seeds
-            disks = finish_disks(c, centres[k : k + n], supports[k : k + n])
-            if disks:
-                uv = _to_view(calib.views[name], np.array([d[0] for d in disks]))  # (n, 2), one conversion
-                views[name].tips = [TipDetection(uv[j], sp, area) for j, (_, sp, area) in enumerate(disks)]
-            k += n
+        _fit_tips(cands, views, calib)
         t2 = time.perf_counter()
         timings = {
             "colour_ms": t_colour * 1e3,
@@ -226,6 +200,43 @@ class ColourDetector:
         return self._ranges[key]
 
 
+def _fit_tips(cands: dict[str, DiskCandidates], views: dict[str, ViewDetections], calib: Calibration) -> None:
+    """The tip fits of all views at once (each seed with its view's radius), the partly seen balls refitted
+    with the frame's outline offset, and each view's tips set in ``views``."""
+    contours: list[np.ndarray] = []
+    owners: list[np.ndarray] = []
+    seeds: list[np.ndarray] = []
+    radii: list[float] = []
+    for c in cands.values():
+        cs, ow, sd = c.fit_arrays()
+        owners.append(ow + len(contours))
+        contours += cs
+        seeds.append(sd)
+        radii += c.seed_radii()
+    fit_r = np.array(radii) - 0.5
+    owner = np.concatenate([np.zeros(0, np.intp), *owners])
+    centres, supports = fit_disks_shared(contours, owner, fit_r, np.concatenate([np.zeros((0, 2)), *seeds]))
+    # the whole balls of the frame (taken at their centroids) tell where its outlines really lie:
+    # their outline's area is a circle's of the outline's radius (see outline_offset)
+    whole = [
+        np.sqrt(o[2] / np.pi) - (c.radius - 0.5)
+        for c in cands.values()
+        for o in c.order
+        if not isinstance(o, int) and not c.blob_radii  # a ball of the view's one radius
+    ]
+    offset = median_offset(whole)
+    if offset:  # (refit_partial does nothing without an offset: the per-seed list only when needed)
+        refit_partial([contours[o] for o in owner.tolist()], centres, supports, fit_r, offset)
+    k = 0
+    for name, c in cands.items():
+        n = c.n_seeds
+        disks = finish_disks(c, centres[k : k + n], supports[k : k + n])
+        if disks:
+            uv = _to_view(calib.views[name], np.array([d[0] for d in disks]))  # (n, 2), one conversion
+            views[name].tips = [TipDetection(uv[j], sp, area) for j, (_, sp, area) in enumerate(disks)]
+        k += n
+
+
 def _flip(view: ViewCalib, mask: np.ndarray) -> np.ndarray:
     """A region mask (h, w) turned into flipped-view pixels as a new contiguous array."""
     code = {"horizontal": 1, "vertical": 0, "both": -1}.get(view.flip)
@@ -250,7 +261,7 @@ def _to_view(view: ViewCalib, region_xy: np.ndarray) -> np.ndarray:
 class DiskCandidates:
     """The blobs of one mask before their fits (:func:`disk_candidates`): ``order`` per kept blob either
     its finished disk (a whole ball) or its index into ``blobs``; ``blobs`` (contour points (N, 2), area,
-    several balls?, seeds [(2,)])."""
+    several balls?, seeds (k, 2) px)."""
 
     radius: float
     order: list[tuple[np.ndarray, float, float] | int]
@@ -264,6 +275,13 @@ class DiskCandidates:
         """One (contour points, seed) per seed, in order, for :func:`fit_disks`."""
         pts = [b[0] for b in self.blobs for _ in b[3]]
         return pts, [s for b in self.blobs for s in b[3]]
+
+    def fit_arrays(self) -> tuple[list[np.ndarray], np.ndarray, np.ndarray]:
+        """:meth:`fit_inputs` for :func:`fit_disks_shared`: each blob's contour points (N_b, 2) once, the
+        blob of each seed (S,) and the seeds (S, 2) px, in the same order."""
+        owner = np.repeat(np.arange(len(self.blobs)), [len(b[3]) for b in self.blobs])
+        seeds = [np.asarray(b[3], float).reshape(-1, 2) for b in self.blobs]
+        return [b[0] for b in self.blobs], owner, np.concatenate(seeds) if seeds else np.zeros((0, 2))
 
     def seed_radii(self) -> list[float]:
         """The ball radius (px) of each seed, in the order of :meth:`fit_inputs` (a blob's radius, or for a
@@ -334,10 +352,18 @@ def blob_radius(area: float, width: int, height: int, radius_range: tuple[float,
     cap's from its wider side (a cap of half its disc or more spans the whole diameter), within the
     range."""
     lo, hi = radius_range
-    r_area = float(np.clip(np.sqrt(area / np.pi) + 0.5, lo, hi))
-    if looks_whole(area, width, height, r_area):
+    # Python floats (min/max for np.clip, math.sqrt for np.sqrt: the same IEEE operations) for speed
+    r_area = min(max(math.sqrt(area / math.pi) + 0.5, lo), hi)
+    if _looks_whole_one(area, width, height, r_area):
         return r_area
-    return float(np.clip(0.5 * max(width, height), lo, hi))
+    return float(min(max(0.5 * max(width, height), lo), hi))
+
+
+def _looks_whole_one(area: float, width: float, height: float, radius: float) -> bool:
+    """:func:`looks_whole` of one outline, in Python floats (a tenth of numpy's cost on scalars; the same
+    arithmetic)."""
+    full = math.pi * radius * radius
+    return abs(area - full) < 0.06 * full and abs(width - 2 * radius) < 2.5 and abs(height - 2 * radius) < 2.5
 
 
 def _round_or_small(contour: np.ndarray, mom: dict, w: int, h: int, r: float) -> bool:
@@ -347,15 +373,15 @@ def _round_or_small(contour: np.ndarray, mom: dict, w: int, h: int, r: float) ->
     if min(w, h) < 1.6 * r:
         return True
     c = np.array([mom["m10"], mom["m01"]]) / mom["m00"]
-    d = np.hypot(*(contour.reshape(-1, 2) - c).T)
-    return float(d.max() - d.min()) < 2.0 * 2.0
+    # the spread of the outline's distances from the centroid, compiled (the same hypot, max and min)
+    return spread_kernel(np.ascontiguousarray(contour, np.int32).reshape(-1, 1, 2), c[0], c[1]) < 2.0 * 2.0
 
 
 def _several_balls(
     contour: np.ndarray, box: tuple[int, int, int, int], radius: float, radius_range: tuple[float, float]
-) -> tuple[np.ndarray, list[np.ndarray], list[float]]:
+) -> tuple[np.ndarray, np.ndarray, list[float]]:
     """A blob of several balls (its contour (N, 1, 2), box (x, y, w, h) px): its outline points (N, 2)
-    and the starts of one fit per ball with each one's radius (px).
+    and the starts (k, 2) px of one fit per ball with each one's radius (px).
 
     Circles of the known radius (Hough) and distance-transform peaks; where balls differ in size
     (``radius_range`` (lo, hi) px wider than one radius), circles within the range and each seed with
@@ -365,19 +391,19 @@ def _several_balls(
     lo, hi = radius_range
     blob = np.zeros((h + 4, w + 4), np.uint8)
     cv2.drawContours(blob, [contour - np.array([x - 2, y - 2])], -1, 255, -1)
-    seeds: list[np.ndarray] = []
-    seed_r: list[float] = []
-    for p, r in _hough_seeds(blob, radius, radius_range) + _dt_seeds(blob, radius, radius_range):
-        if all(np.hypot(*(p - q)) > 0.4 * lo for q in seeds):  # one fit per ball, not per seed
-            seeds.append(p)
-            seed_r.append(float(np.clip(r, lo, hi)))
+    found = _hough_seeds(blob, radius, radius_range) + _dt_seeds(blob, radius, radius_range)
+    cand = np.array([p for p, _ in found], float).reshape(-1, 2)
+    # one fit per ball, not per seed: a candidate within 0.4 of the least radius of one kept is dropped
+    kept = apart_kernel(cand[:, 0], cand[:, 1], 0.4 * lo, len(found)).tolist()
+    seeds = cand[kept]
+    seed_r = [float(min(max(found[i][1], lo), hi)) for i in kept]
     if MERGED_CAP_SEEDS:
-        # a ball behind another shows as a cap of the same colour: starts around each seed as well
-        extra = [(q, r) for p, r in zip(seeds, seed_r, strict=True) for q in cap_seeds(p, r)]
-        seeds = seeds + [q for q, _ in extra]
-        seed_r = seed_r + [r for _, r in extra]
+        # a ball behind another shows as a cap of the same colour: starts around each seed as well, (k·12, 2)
+        extra = seeds[:, None] + np.array(seed_r)[:, None, None] * _CAP_RING
+        seeds = np.concatenate([seeds, extra.reshape(-1, 2)])
+        seed_r = seed_r + [r for r in seed_r for _ in range(len(_CAP_RING))]
     shift = np.array([x - 2, y - 2], float)
-    return contour.reshape(-1, 2).astype(float), [p + shift for p in seeds], seed_r
+    return contour.reshape(-1, 2).astype(float), seeds + shift, seed_r
 
 
 def disk_candidates(
@@ -409,21 +435,22 @@ def disk_candidates(
             continue
         x, y, w, h = cv2.boundingRect(contour)
         single = area <= 1.25 * np.pi * hi * hi and w <= 2.3 * hi and h <= 2.3 * hi
+        r = radius if radius_range is None or not single else blob_radius(area, w, h, radius_range)
         if single and radius_range is not None:
             # where balls differ in size, two that overlap much can pass for one larger ball or a cap: a
             # whole ball's outline is round about its centroid, and a blob whose outline is not and
             # that spans more than a ball across both ways is fitted as several
-            single = _round_or_small(contour, mom, w, h, blob_radius(area, w, h, radius_range))
+            single = _round_or_small(contour, mom, w, h, r)
         if single:
-            r = radius if radius_range is None else blob_radius(area, w, h, radius_range)
             seed = np.array([mom["m10"] / area, mom["m01"] / area])
-            if looks_whole(area, w, h, r):
+            if _looks_whole_one(area, w, h, r):
                 # a whole ball: its centroid is the centre already, no fit needed
                 out.order.append((seed, 1.0, float(area)))
                 continue
             out.order.append(len(out.blobs))
             points = contour.reshape(-1, 2).astype(float)
-            out.blobs.append((points, float(area), False, [seed, *cap_seeds(seed, r)]))
+            # the centroid, then the cap seeds around it (cap_seeds's, in one broadcast), (13, 2)
+            out.blobs.append((points, float(area), False, np.concatenate([seed[None], seed + r * _CAP_RING])))
             radii.append(r)
             continue
         points, seeds, seed_r = _several_balls(contour, (x, y, w, h), radius, (lo, hi))
@@ -463,27 +490,24 @@ def finish_disks(
 ) -> list[tuple[np.ndarray, float, float]]:
     """The second half of :func:`find_disks`: the fitted seeds (``centres`` (S, 2), ``supports`` (S,), in
     the order of :meth:`DiskCandidates.fit_inputs`) kept, one per ball, in the blobs' order."""
+    sizes = [len(b[3]) for b in cands.blobs]
+    bounds = np.zeros(len(sizes) + 1, np.intp)
+    np.cumsum(sizes, out=bounds[1:])
+    merged = np.array([b[2] for b in cands.blobs], np.bool_)
+    idx, counts = finish_kernel(
+        np.ascontiguousarray(centres, float).reshape(-1, 2),
+        np.ascontiguousarray(supports, float),
+        bounds,
+        merged,
+        float(cands.radius),
+        float(min_support),
+    )
+    sp = supports[idx].tolist()
     found: list[list[tuple[np.ndarray, float, float]]] = []
     k = 0
-    for _, area, merged, seeds in cands.blobs:
-        fits: list[tuple[np.ndarray, float]] = []
-        for c, support in zip(
-            centres[k : k + len(seeds)], supports[k : k + len(seeds)].tolist(), strict=True
-        ):
-            if support < (min_support + 0.1 if merged else min_support):
-                continue
-            dup = [j for j, (c2, _) in enumerate(fits) if np.hypot(*(c - c2)) < 0.5 * cands.radius]
-            if dup:
-                j = dup[0]
-                if support > fits[j][1]:
-                    fits[j] = (c, support)
-                continue
-            fits.append((c, support))
-        k += len(seeds)
-        if not merged and fits:
-            # one ball's blob: its seeds are starts of one fit (cap_seeds), the best-supported wins
-            fits = [max(fits, key=lambda f: f[1])]
-        found.append([(c, support, area / len(fits)) for c, support in fits])
+    for (_, area, _, _), n in zip(cands.blobs, counts.tolist(), strict=True):
+        found.append([(centres[i], sp[k + j], area / n) for j, i in enumerate(idx[k : k + n].tolist())])
+        k += n
     out: list[tuple[np.ndarray, float, float]] = []
     for o in cands.order:
         if isinstance(o, int):
@@ -515,6 +539,10 @@ def _hough_seeds(
     return [(np.array(c[:2], float), float(c[2])) for c in found[0, :8]]
 
 
+#: the 5 × 5 neighbourhood of a distance-transform peak (:func:`_dt_seeds`), made once
+_SQUARE_5 = np.ones((5, 5), np.uint8)
+
+
 def _dt_seeds(
     blob: np.ndarray, radius: float, radius_range: tuple[float, float] | None = None
 ) -> list[tuple[np.ndarray, float]]:
@@ -522,17 +550,13 @@ def _dt_seeds(
     0.45 of the least radius deep and 0.8 of it apart, deepest first, at most six."""
     lo = radius_range[0] if radius_range is not None else radius
     dt = cv2.distanceTransform(blob, cv2.DIST_L2, 5)  # the blob is 0/255: non-zero is foreground
-    peaks = (dt >= cv2.dilate(dt, np.ones((5, 5), np.uint8))) & (dt >= 0.45 * lo)
+    peaks = (dt >= cv2.dilate(dt, _SQUARE_5)) & (dt >= 0.45 * lo)
     ys, xs = np.nonzero(peaks)
-    order = np.argsort(-dt[ys, xs])
-    seeds: list[tuple[np.ndarray, float]] = []
-    for i in order:
-        p = np.array([xs[i], ys[i]], float)
-        if all(np.hypot(*(p - s)) > 0.8 * lo for s, _ in seeds):
-            seeds.append((p, float(dt[ys[i], xs[i]])))
-        if len(seeds) >= 6:
-            break
-    return seeds
+    depth = dt[ys, xs]
+    order = np.argsort(-depth)
+    px, py = xs[order].astype(float), ys[order].astype(float)
+    kept = apart_kernel(px, py, 0.8 * lo, 6).tolist()
+    return [(np.array([px[i], py[i]]), float(depth[order[i]])) for i in kept]
 
 
 def fit_disk(points: np.ndarray, radius: float, seed: np.ndarray, iters: int = 5) -> tuple[np.ndarray, float]:
@@ -558,19 +582,37 @@ def fit_disks(
     place and support 0. The support is the share of 64 angular bins holding a point within 1 px of the
     fitted circle. The loops run compiled (:func:`vision.kernels.fit_disks_kernel`).
     """
+    # each contour once, however many seeds are fitted to it (a blob's seeds share its outline)
+    first: dict[int, int] = {}
+    parts: list[np.ndarray] = []
+    for p in points:
+        if id(p) not in first:
+            first[id(p)] = len(parts)
+            parts.append(p)
+    which = np.array([first[id(p)] for p in points], np.intp)
+    return fit_disks_shared(parts, which, radius, seeds, iters)
+
+
+def fit_disks_shared(
+    contours: list[np.ndarray],
+    owner: np.ndarray,
+    radius: float | np.ndarray,
+    seeds: np.ndarray,
+    iters: int = 5,
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`fit_disks` with each contour given once: seed ``k`` of ``seeds`` (S, 2) is fitted to
+    ``contours[owner[k]]`` (N, 2) px. Returns the centres (S, 2) and the supports (S,)."""
     s = len(seeds)
     c = np.array(seeds, float).reshape(s, 2)
     if s == 0:
         return c, np.zeros(0)
     radii = np.array(np.broadcast_to(np.asarray(radius, float), (s,)))
-    bounds = np.zeros(s + 1, np.intp)
-    np.cumsum([len(p) for p in points], out=bounds[1:])
-    stacked = (
-        np.concatenate([np.asarray(p, float).reshape(-1, 2) for p in points])
-        if bounds[-1]
-        else np.zeros((0, 2))
-    )
-    return fit_disks_kernel(stacked, bounds, radii, c, iters)
+    parts = [np.asarray(p, float).reshape(-1, 2) for p in contours]
+    sizes = np.array([len(q) for q in parts], np.intp)
+    ends = np.cumsum(sizes)
+    stacked = np.concatenate(parts) if ends[-1] else np.zeros((0, 2))
+    which = np.asarray(owner, np.intp)
+    return fit_disks_kernel(stacked, (ends - sizes)[which], ends[which], radii, c, iters)
 
 
 def outline_offset(

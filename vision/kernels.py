@@ -74,15 +74,47 @@ def annulus_pixels(
         inner = math.sqrt(start * start - dy * dy) - 1.0 if start * start > dy * dy else -1.0
         x_lo, x_hi = max(ui + math.floor(fu - outer), 0), min(ui + math.ceil(fu + outer), w - 1)
         hole_lo, hole_hi = ui + math.ceil(fu - inner), ui + math.floor(fu + inner)
-        for x in range(x_lo, x_hi + 1):
-            if hole_lo <= x <= hole_hi or not body[y, x]:
-                continue
-            dx = x - ui - fu
-            rho = math.sqrt(dx * dx + dy * dy)
-            if start <= rho < stop:
-                out_dx[n], out_dy[n], out_rho[n] = dx, dy, rho
-                n += 1
+        row = body[y]
+        if hole_lo > hole_hi:  # a row that misses the hole: one stretch
+            n = _row_pixels(row, x_lo, x_hi, ui, fu, dy, start, stop, out_dx, out_dy, out_rho, n)
+            continue
+        # the stretch left of the hole, then the one right of it (x rising: the order of one pass)
+        n = _row_pixels(
+            row, x_lo, min(x_hi, hole_lo - 1), ui, fu, dy, start, stop, out_dx, out_dy, out_rho, n
+        )
+        n = _row_pixels(
+            row, max(x_lo, hole_hi + 1), x_hi, ui, fu, dy, start, stop, out_dx, out_dy, out_rho, n
+        )
     return n - at
+
+
+@njit(cache=True, nogil=True)
+def _row_pixels(
+    row: np.ndarray,
+    x_lo: int,
+    x_hi: int,
+    ui: int,
+    fu: float,
+    dy: float,
+    start: float,
+    stop: float,
+    out_dx: np.ndarray,
+    out_dy: np.ndarray,
+    out_rho: np.ndarray,
+    n: int,
+) -> int:
+    """:func:`annulus_pixels` along one row (w,) bool from ``x_lo`` to ``x_hi``, the tip at column
+    ``ui + fu``: each body pixel ``start`` ≤ ρ < ``stop`` px from it written at ``n`` on; returns the new
+    ``n``."""
+    for x in range(x_lo, x_hi + 1):
+        if not row[x]:
+            continue
+        dx = x - ui - fu
+        rho = math.sqrt(dx * dx + dy * dy)
+        if start <= rho < stop:
+            out_dx[n], out_dy[n], out_rho[n] = dx, dy, rho
+            n += 1
+    return n
 
 
 @njit(cache=True, nogil=True)
@@ -221,81 +253,109 @@ def local_axis_kernel(
 @njit(cache=True, nogil=True)
 def fit_disks_kernel(
     points: np.ndarray,
-    bounds: np.ndarray,
+    starts: np.ndarray,
+    stops: np.ndarray,
     radii: np.ndarray,
     seeds: np.ndarray,
     iters: int,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Fixed-radius robust circle fits: seed ``k`` of ``seeds`` (S, 2) to the contour points
-    ``points[bounds[k]:bounds[k + 1]]`` ((N, 2) float, px) with radius ``radii[k]`` (px). Returns the
+    ``points[starts[k]:stops[k]]`` ((N, 2) float, px) with radius ``radii[k]`` (px). Returns the
     centres (S, 2) and the perimeter shares supported (S,). The algorithm is
-    :func:`vision.detect.fit_disks`'s, step by step."""
+    :func:`vision.detect.fit_disks`'s, step by step. The seeds of one blob share its contour's points
+    (one copy of them, not one per seed)."""
     s = len(seeds)
     centres = seeds.copy()
     support = np.zeros(s)
     band = 4.5  # 3 × the 1.5 px Tukey scale
+    longest = 0
+    for k in range(s):
+        longest = max(longest, stops[k] - starts[k])
+    # scratch reused by every seed: which points are near its circle, the chosen ones' coordinates, and
+    # the support's angular bins
+    near = np.empty(longest, np.bool_)
+    px = np.empty(longest)
+    py = np.empty(longest)
+    hit = np.zeros(64, np.bool_)
     for k in range(s):
         r = radii[k]
         cx, cy = centres[k, 0], centres[k, 1]
-        p0, p1 = bounds[k], bounds[k + 1]
+        p0, p1 = starts[k], stops[k]
         # the points near the seed's circle; the fit needs the shape, not every contour pixel: every
         # e-th of them, at most about 120
         near_tol = max(4.0, 0.6 * r)
-        near = np.zeros(p1 - p0, np.bool_)
         count = 0
         for i in range(p0, p1):
             dx, dy = points[i, 0] - cx, points[i, 1] - cy
-            if abs(math.sqrt(dx * dx + dy * dy) - r) < near_tol:
-                near[i - p0] = True
-                count += 1
+            near[i - p0] = abs(math.sqrt(dx * dx + dy * dy) - r) < near_tol
+            count += near[i - p0]
         if count < 5:  # too few points near its circle: the seed keeps its place and support 0
             continue
         every = 1 if count <= 120 else math.ceil(count / 120.0)
-        chosen = np.empty(count, np.intp)
         m = 0
         rank = 0
-        for i in range(p1 - p0):
-            if near[i]:
+        for i in range(p0, p1):
+            if near[i - p0]:
                 if rank % every == 0:
-                    chosen[m] = p0 + i
+                    px[m], py[m] = points[i, 0], points[i, 1]
                     m += 1
                 rank += 1
-        for _ in range(iters):
-            a00 = a01 = a11 = g0 = g1 = wsum = 0.0
-            for q in range(m):
-                i = chosen[q]
-                dx, dy = points[i, 0] - cx, points[i, 1] - cy
-                dist = max(math.sqrt(dx * dx + dy * dy), 1e-6)
-                res = dist - r
-                u2 = (res / band) ** 2
-                wt = max(1.0 - u2, 0.0) ** 2
-                wsum += wt
-                jx, jy = dx / dist, dy / dist
-                a00 += wt * jx * jx
-                a01 += wt * jx * jy
-                a11 += wt * jy * jy
-                g0 += wt * jx * res
-                g1 += wt * jy * res
-            if wsum < 5.0:
-                break
-            det = a00 * a11 - a01 * a01
-            if abs(det) < 1e-9:
-                break
-            sx, sy = (a11 * g0 - a01 * g1) / det, (a00 * g1 - a01 * g0) / det
-            cx += sx
-            cy += sy
-            if sx * sx + sy * sy < 1e-4:
-                break
+        cx, cy = _fit_disk_steps(px, py, m, cx, cy, r, band, iters)
         centres[k, 0], centres[k, 1] = cx, cy
         # perimeter share: angular coverage of the inliers in 64 bins
-        hit = np.zeros(64, np.bool_)
+        hit[:] = False
         for q in range(m):
-            i = chosen[q]
-            dx, dy = points[i, 0] - cx, points[i, 1] - cy
+            dx, dy = px[q] - cx, py[q] - cy
             if abs(math.sqrt(dx * dx + dy * dy) - r) < 1.0:
                 hit[int((math.atan2(dy, dx) + math.pi) * (64 / _TWO_PI)) % 64] = True
         support[k] = hit.sum() / 64.0
     return centres, support
+
+
+@njit(cache=True, nogil=True)
+def _fit_disk_steps(
+    px: np.ndarray, py: np.ndarray, m: int, cx: float, cy: float, r: float, band: float, iters: int
+) -> tuple[float, float]:
+    """The Gauss–Newton steps of one fixed-radius fit (:func:`fit_disks_kernel`) over the points
+    ``px[:m]``, ``py[:m]`` (px) from the centre (cx, cy), Tukey weights of scale ``band`` / 3; the
+    centre (px) reached.
+
+    Each step's per-point terms are one loop (no sum in it: the compiler runs it several points at a
+    time), their sums a second one, in the points' order: the same sums, rounding and all."""
+    terms = np.empty((6, m))
+    for _ in range(iters):
+        for q in range(m):
+            dx, dy = px[q] - cx, py[q] - cy
+            dist = max(math.sqrt(dx * dx + dy * dy), 1e-6)
+            res = dist - r
+            u2 = (res / band) ** 2
+            wt = max(1.0 - u2, 0.0) ** 2
+            jx, jy = dx / dist, dy / dist
+            terms[0, q] = wt
+            terms[1, q] = wt * jx * jx
+            terms[2, q] = wt * jx * jy
+            terms[3, q] = wt * jy * jy
+            terms[4, q] = wt * jx * res
+            terms[5, q] = wt * jy * res
+        a00 = a01 = a11 = g0 = g1 = wsum = 0.0
+        for q in range(m):
+            wsum += terms[0, q]
+            a00 += terms[1, q]
+            a01 += terms[2, q]
+            a11 += terms[3, q]
+            g0 += terms[4, q]
+            g1 += terms[5, q]
+        if wsum < 5.0:
+            break
+        det = a00 * a11 - a01 * a01
+        if abs(det) < 1e-9:
+            break
+        sx, sy = (a11 * g0 - a01 * g1) / det, (a00 * g1 - a01 * g0) / det
+        cx += sx
+        cy += sy
+        if sx * sx + sy * sy < 1e-4:
+            break
+    return cx, cy
 
 
 @njit(cache=True, nogil=True)
@@ -926,6 +986,88 @@ def arc_fit_kernel(points, cx, cy, radius, band, iters):
     return cx, cy, 0
 
 
+@njit(cache=True, nogil=True)
+def apart_kernel(x: np.ndarray, y: np.ndarray, min_dist: float, max_n: int) -> np.ndarray:
+    """Greedy thinning of points (x, y) (N,) px taken in order: the indices (K,) of those farther than
+    ``min_dist`` px from every one kept before them, at most ``max_n`` (the seeds of
+    :func:`vision.detect._dt_seeds` and :func:`vision.detect._several_balls`). ``math.hypot`` is the
+    C library's ``hypot``, as ``np.hypot`` is."""
+    kept = np.empty(len(x), np.intp)
+    n = 0
+    for i in range(len(x)):
+        ok = True
+        for j in range(n):
+            k = kept[j]
+            if not math.hypot(x[i] - x[k], y[i] - y[k]) > min_dist:
+                ok = False
+                break
+        if ok:
+            kept[n] = i
+            n += 1
+            if n >= max_n:
+                break
+    return kept[:n]
+
+
+@njit(cache=True, nogil=True)
+def finish_kernel(
+    centres: np.ndarray,
+    supports: np.ndarray,
+    bounds: np.ndarray,
+    merged: np.ndarray,
+    radius: float,
+    min_support: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Which fits of each blob are kept (:func:`vision.detect.finish_disks`, step by step): blob ``b``'s
+    fits are ``centres`` (S, 2) px and ``supports`` (S,) [``bounds[b]``:``bounds[b + 1]``], ``merged``
+    (B,) whether it holds several balls. Fits under the support limit are dropped; one within half a
+    ``radius`` of a kept one replaces it when better supported, else is dropped; a one-ball blob keeps
+    its best (the first of the best). Returns the kept fits' indices (K,), blob by blob in their order,
+    and how many per blob (B,)."""
+    idx = np.empty(len(supports), np.intp)
+    counts = np.zeros(len(bounds) - 1, np.intp)
+    out = 0
+    for b in range(len(bounds) - 1):
+        start = out
+        limit = min_support + 0.1 if merged[b] else min_support
+        for i in range(bounds[b], bounds[b + 1]):
+            if supports[i] < limit:
+                continue
+            dup = -1
+            for j in range(start, out):
+                f = idx[j]
+                if math.hypot(centres[i, 0] - centres[f, 0], centres[i, 1] - centres[f, 1]) < 0.5 * radius:
+                    dup = j
+                    break
+            if dup >= 0:
+                if supports[i] > supports[idx[dup]]:
+                    idx[dup] = i
+                continue
+            idx[out] = i
+            out += 1
+        if not merged[b] and out > start:
+            best = start
+            for j in range(start + 1, out):
+                if supports[idx[j]] > supports[idx[best]]:
+                    best = j
+            idx[start] = idx[best]
+            out = start + 1
+        counts[b] = out - start
+    return idx[:out], counts
+
+
+@njit(cache=True, nogil=True)
+def spread_kernel(contour: np.ndarray, cx: float, cy: float) -> float:
+    """How much the distances (px) of a contour's points (N, 1, 2) int32 from (cx, cy) px vary: the
+    largest less the smallest (``math.hypot`` is the C library's ``hypot``, as ``np.hypot`` is)."""
+    lo, hi = math.inf, -math.inf
+    for i in range(contour.shape[0]):
+        d = math.hypot(contour[i, 0, 0] - cx, contour[i, 0, 1] - cy)
+        lo = min(lo, d)
+        hi = max(hi, d)
+    return hi - lo
+
+
 def warm_up() -> None:
     """Compile (or load from the cache) every kernel now, on a tiny input, instead of on the first frame."""
     body = np.zeros((64, 64), np.bool_)
@@ -938,7 +1080,12 @@ def warm_up() -> None:
     trace_kernel(body, 32.0, 32.0, radii, bounds, 4.0 * np.cos(phi), 4.0 * np.sin(phi), 2.0, math.nan, 0.6)
     t = np.linspace(0.0, _TWO_PI, 40, endpoint=False)
     pts = np.stack([10.0 + 5.0 * np.cos(t), 10.0 + 5.0 * np.sin(t)], axis=1)
-    fit_disks_kernel(pts, np.array([0, 40]), np.array([5.0]), np.array([[10.5, 9.5]]), 5)
+    fit_disks_kernel(pts, np.array([0]), np.array([40]), np.array([5.0]), np.array([[10.5, 9.5]]), 5)
+    # columns of a seed array (strided) and separate coordinate arrays: both layouts are called
+    apart_kernel(pts[:, 0], pts[:, 1], 2.0, 6)
+    apart_kernel(pts[:, 0].copy(), pts[:, 1].copy(), 2.0, 6)
+    spread_kernel(np.zeros((4, 1, 2), np.int32), 1.0, 1.0)
+    finish_kernel(pts, np.linspace(0.0, 1.0, 40), np.array([0, 20, 40]), np.array([False, True]), 5.0, 0.25)
     axes = np.array([[0, 1], [0, 2], [1, 2]], np.intp)
     values = np.array([[1.0, 2.0], [1.1, 3.0], [2.1, 2.9]])
     starts, stops = np.array([0, 1, 2], np.intp), np.array([1, 2, 3], np.intp)

@@ -32,6 +32,7 @@ from vision.boundary import (
     Frame,
     LocalAxis,
     combine_directions_many,
+    cross3,
     image_frames,
     local_axes,
     thumb_component,
@@ -52,6 +53,25 @@ def _axis_key(f: str, tip: Tip3D, name: str) -> tuple:
     """The local-axis cache's key of finger ``f``'s tip in view ``name``: the same tip, as measured this
     frame (the cache is cleared for every frame's detections)."""
     return (f, name, *tip.position.tolist())
+
+
+def _frame_cache(cache: dict[object, object], det: Detections) -> dict[object, object]:
+    """The local-axis cache, emptied first when ``det`` is another frame's detections than it holds."""
+    if cache.get("frame") is not det:
+        cache.clear()
+        cache["frame"] = det
+    return cache
+
+
+def _tip_pixels(calib: Calibration, items: list[tuple[str, np.ndarray]]) -> list[np.ndarray]:
+    """The pixels (2,) of hand points (3,) mm in views [(view name, point)], one projection per view: the
+    same pixels as one by one (``projectPoints`` and the orthographic matrix map each point alone)."""
+    out: list[np.ndarray] = [np.zeros(2)] * len(items)
+    for name in dict.fromkeys(n for n, _ in items):
+        ks = [k for k, (n, _) in enumerate(items) if n == name]
+        for k, uv in zip(ks, calib.views[name].project(np.array([items[k][1] for k in ks])), strict=True):
+            out[k] = uv
+    return out
 
 
 def check_frame(calib: Calibration, frame: np.ndarray | None) -> str:
@@ -98,7 +118,7 @@ def direction_from_one_view(
     if weight < min_weight:
         return None
     along = d2[0] * frame.u_vec + d2[1] * frame.v_vec
-    normal = np.cross(frame.look, along)
+    normal = cross3(frame.look, along)
     normal /= max(float(np.linalg.norm(normal)), 1e-12)
     dirs = prior.directions_near(f, tip)
     if len(dirs) == 0:
@@ -272,10 +292,7 @@ class Reconstructor:
 
     def _axis(self, f: str, tip: Tip3D, det: Detections, name: str) -> LocalAxis | None:
         key = _axis_key(f, tip, name)
-        cache = self._axis_cache
-        if cache.get("frame") is not det:
-            cache.clear()
-            cache["frame"] = det
+        cache = _frame_cache(self._axis_cache, det)
         if key not in cache:
             cache[key] = self._axis_uncached(f, tip, det, name)
         return cache[key]  # type: ignore[return-value]
@@ -284,12 +301,16 @@ class Reconstructor:
         req = self._axis_request(f, tip, det, name)
         return None if req is None else local_axes([req])[0]
 
-    def _axis_request(self, f: str, tip: Tip3D, det: Detections, name: str) -> AxisRequest | None:
+    def _axis_request(
+        self, f: str, tip: Tip3D, det: Detections, name: str, uv: np.ndarray | None = None
+    ) -> AxisRequest | None:
+        """Finger ``f``'s local-axis request in view ``name``; ``uv`` (2,) px: the tip's pixel there, if made."""
         vd = det.views.get(name)
         if vd is None or vd.body is None:
             return None
         view = self.calib.views[name]
-        uv = view.project(tip.position)
+        if uv is None:
+            uv = view.project(tip.position)
         i = FINGERS.index(f)
         base = self._rest_px.get((f, name))
         if base is None:  # the finger's rest base in this view: fixed, so once
@@ -316,16 +337,14 @@ class Reconstructor:
             if self.use_slopes and thumb_view is not None and thumb_view in tip.views:
                 names = [*names, thumb_view]
             wanted += [(f, tip, name) for name in dict.fromkeys(names)]
-        cache = self._axis_cache
-        if cache.get("frame") is not det:
-            cache.clear()
-            cache["frame"] = det
+        cache = _frame_cache(self._axis_cache, det)
+        todo = [
+            (f, tip, name, key) for f, tip, name in wanted if (key := _axis_key(f, tip, name)) not in cache
+        ]
+        uvs = _tip_pixels(self.calib, [(name, tip.position) for _, tip, name, _ in todo])
         keys, reqs = [], []
-        for f, tip, name in wanted:
-            key = _axis_key(f, tip, name)
-            if key in cache:
-                continue
-            req = self._axis_request(f, tip, det, name)
+        for (f, tip, name, key), uv in zip(todo, uvs, strict=True):
+            req = self._axis_request(f, tip, det, name, uv)
             if req is None:
                 cache[key] = None
             else:
