@@ -35,6 +35,7 @@ def test_side_by_side_printout(capsys: pytest.CaptureFixture[str]) -> None:
         camera="ortho",
         detector="learned",
         hard=True,
+        refraction=False,
         json=False,
     )
     assert _eval(args) == 0
