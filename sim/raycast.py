@@ -130,6 +130,21 @@ def _row_span(yc, au, av, bu, bv, eu, ev, ee, rm):
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _ahead_span(yc, au, av, gu, gv, lo, hi):
+    """(lo, hi) narrowed to where row ``yc`` has gu (x − au) + gv (yc − av) ≥ 0 (px): the side of the
+    start a chained piece tests (``g``: its axis through the map that makes it round). Widened by a
+    pixel: the kernel's own test of each pixel decides, this only spares the pixels it would refuse."""
+    if abs(gu) <= 1e-9 * abs(gv):  # the boundary along the row: the row is on one side of it
+        if gv * (yc - av) < -1e-3 * abs(gv):
+            return _INF, -_INF
+        return lo, hi
+    xb = au - gv * (yc - av) / gu
+    if gu > 0.0:
+        return max(lo, xb - 1.0), hi
+    return lo, min(hi, xb + 1.0)
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _byte(v):
     return 0 if v < 0.0 else (255 if v > 255.0 else int(v + 0.5))
 
@@ -164,13 +179,70 @@ def _lit_round(x, y, flat, k, lit, mats, light):
     return mats[k, 0] * g + spec, mats[k, 1] * g + spec, mats[k, 2] * g + spec
 
 
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _round_row(k, y, xa, xb, g, w, tb, ib, te, ie, ae):
+    """The pixels [xa, xb) of row ``y`` of :func:`_cast_round` (``g``: the piece's constants, see
+    there). Returns the pixels it covers."""
+    au, av, eu, ev, inv, m00, m01, m11, rmax2, ta, dt, ra, dr, ka, dk, r_mm, chained = g
+    pv0 = y - av
+    base = y * w
+    n_own = 0
+    for x in range(xa, xb):
+        pu0 = x - au
+        pu, pv = m00 * pu0 + m01 * pv0, m01 * pu0 + m11 * pv0
+        s = (pu * eu + pv * ev) * inv
+        if s < 0.0:
+            if chained:
+                continue
+            s = 0.0
+        elif s > 1.0:
+            s = 1.0
+        qu, qv = pu - s * eu, pv - s * ev
+        d2 = qu * qu + qv * qv
+        if d2 >= rmax2:
+            continue
+        i = base + x
+        t_axis = ta + s * dt
+        old_b = tb[i]
+        near = t_axis - 1.02 * r_mm  # the nearest its surface can be on this ray (2 % for k's interpolation)
+        if near >= old_b and near >= te[i]:
+            # something opaque is nearer than this piece can be: no depth or coverage to work out
+            # (the pixel still counts as the piece's own if it would cover half of it)
+            r = ra + s * dr
+            if d2 <= r * r:
+                n_own += 1
+            continue
+        r = ra + s * dr
+        inner = r - 0.5
+        if d2 <= inner * inner:
+            cover = 1.0  # well inside: no square root for the rim
+        else:
+            cover = 0.5 + r - math.sqrt(d2)
+            if cover <= 0.0:
+                continue
+        # the front surface's depth from the axis: √(r_mm² − d_mm²) = (r_mm / r) √(r² − d²)
+        t = t_axis - (ka + s * dk) * math.sqrt(max(r * r - d2, 0.0))
+        if cover >= 0.5:
+            n_own += 1
+        if cover >= 1.0:
+            if t < old_b:
+                tb[i] = t
+                ib[i] = k
+        elif t < te[i]:
+            te[i] = t
+            ie[i] = k
+            ae[i] = cover
+    return n_own
+
+
 @njit(cache=True, nogil=True, error_model="numpy")
-def _cast_round(k, rect, f, r_mm, w, tb, ib, te, ie, ae):
+def _cast_round(k, rect, f, r_mm, w, tb, ib, te, ie, ae, span):
     """A ball or capsule by its outline in the view (``f``: ends (u, v), (u, v) px, their round radii px
     and ray distances mm, whether its start cap is drawn, the symmetric map m00, m01, m11 that makes the
-    outline round and its largest stretch, :func:`sim.scene.outlines`): per pixel the distance to the outline's axis gives the coverage (anti-aliased to a
-    pixel) and the depth of the front surface, ``t_axis − √(r² − d²)``. Returns the pixels it covers
-    (coverage ≥ ½)."""
+    outline round and its largest stretch, :func:`sim.scene.outlines`): per pixel the distance to the
+    outline's axis gives the coverage (anti-aliased to a pixel) and the depth of the front surface,
+    ``t_axis − √(r² − d²)``. Widens each row's ``span`` (h, 2) (x0, x1) by the pixels it tested. Returns
+    the pixels it covers (coverage ≥ ½)."""
     au, av, bu, bv, ra, rb, ta, tb_ = f[0], f[1], f[2], f[3], f[4], f[5], f[6], f[7]
     # the outline is round after the symmetric map m (an ellipse off the optical axis): offsets from a
     # are mapped before their distance to the axis is taken; the rows' chords are bounded in the image,
@@ -179,100 +251,62 @@ def _cast_round(k, rect, f, r_mm, w, tb, ib, te, ie, ae):
     iu, iv = bu - au, bv - av
     eu, ev = m00 * iu + m01 * iv, m01 * iu + m11 * iv
     ee = eu * eu + ev * ev
-    inv = 1.0 / ee if ee > 1e-12 else 0.0
     rmax = max(ra, rb) + 0.5
-    rmax2 = rmax * rmax
     ka = r_mm / max(ra, 1e-9)  # mm per px across the outline at each end
-    dk = r_mm / max(rb, 1e-9) - ka
-    dt, dr = tb_ - ta, rb - ra
     # a piece that continues a chain leaves its start to the previous piece's end cap: every pixel of a
     # finger is then tested by one or two pieces, not three
     start_cap = f[8] > 0.0
+    g = (
+        au, av, eu, ev, 1.0 / ee if ee > 1e-12 else 0.0, m00, m01, m11, rmax * rmax, ta, tb_ - ta, ra,
+        rb - ra, ka, r_mm / max(rb, 1e-9) - ka, r_mm, not start_cap,
+    )  # fmt: skip
+    gu, gv = m00 * eu + m01 * ev, m01 * eu + m11 * ev  # s ≥ 0 where (p − a) · g ≥ 0
     n_own = 0
     iee = iu * iu + iv * iv
     for y in range(rect[1], rect[3]):
-        pv0 = y - av
         # only the row's chord of the outline is tested, not the whole rectangle: a slanted piece's
-        # rectangle is mostly empty
+        # rectangle is mostly empty; a chained piece's chord stops at its start (its start cap, the
+        # previous piece's end cap, was two fifths of all the pixels tested)
         lo, hi = _row_span(float(y), au, av, bu, bv, iu, iv, iee, rmax * stretch)
+        if not start_cap:
+            lo, hi = _ahead_span(float(y), au, av, gu, gv, lo, hi)
         if lo > hi:
             continue
-        x0 = max(rect[0], math.floor(lo))
-        x1 = min(rect[2], math.ceil(hi) + 1)
-        base = y * w
-        for x in range(x0, x1):
-            pu0 = x - au
-            pu, pv = m00 * pu0 + m01 * pv0, m01 * pu0 + m11 * pv0
-            s = (pu * eu + pv * ev) * inv
-            if s < 0.0:
-                if not start_cap:
-                    continue
-                s = 0.0
-            elif s > 1.0:
-                s = 1.0
-            qu, qv = pu - s * eu, pv - s * ev
-            d2 = qu * qu + qv * qv
-            if d2 >= rmax2:
-                continue
-            i = base + x
-            t_axis = ta + s * dt
-            old_b = tb[i]
-            near = (
-                t_axis - 1.02 * r_mm
-            )  # the nearest its surface can be on this ray (2 % for k's interpolation)
-            if near >= old_b and near >= te[i]:
-                # something opaque is nearer than this piece can be: no depth or coverage to work out
-                # (the pixel still counts as the piece's own if it would cover half of it)
-                r = ra + s * dr
-                if d2 <= r * r:
-                    n_own += 1
-                continue
-            r = ra + s * dr
-            inner = r - 0.5
-            if d2 <= inner * inner:
-                cover = 1.0  # well inside: no square root for the rim
-            else:
-                cover = 0.5 + r - math.sqrt(d2)
-                if cover <= 0.0:
-                    continue
-            # the front surface's depth from the axis: √(r_mm² − d_mm²) = (r_mm / r) √(r² − d²)
-            t = t_axis - (ka + s * dk) * math.sqrt(max(r * r - d2, 0.0))
-            if cover >= 0.5:
-                n_own += 1
-            if cover >= 1.0:
-                if t < old_b:
-                    tb[i] = t
-                    ib[i] = k
-            elif t < te[i]:
-                te[i] = t
-                ie[i] = k
-                ae[i] = cover
+        xa = max(rect[0], math.floor(lo))
+        xb = min(rect[2], math.ceil(hi) + 1)
+        if xa >= xb:
+            continue
+        span[y, 0], span[y, 1] = min(span[y, 0], xa), max(span[y, 1], xb)
+        n_own += _round_row(k, y, xa, xb, g, w, tb, ib, te, ie, ae)
     return n_own
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def cast_view(ro, rd, w, kinds, params, rects, flat, pinhole, tb, ib, te, ie, ae, own):
+def cast_view(ro, rd, w, kinds, params, rects, flat, pinhole, tb, ib, te, ie, ae, own, span):
     """Depth-test every primitive against the pixels of its rectangle; keep per pixel the nearest opaque
     surface and the nearest partial one in front of it.
 
     ``ro``, ``rd`` (h·w, 3) ray points and unit directions, row by row; ``kinds`` (P,) int, ``params``
     (P, 8) float, ``rects`` (P, 4) int (x0, y0, x1, y1), exclusive ends, clipped to the view); ``flat``
-    (P, 13): a ball's or capsule's outline in the view (:func:`sim.scene.outlines`, :func:`_cast_round`), from the view's camera model
-    at its ends (the balls and tubes are small against their distance: between the ends of a 7 mm piece
-    the outline is straight to well under a pixel). A box or band is cast ray by ray. ``pinhole``: only
-    hits with t > 0 count. Outputs per pixel (h·w,), clean before the call (inf / −1 / inf / −1): base t
-    and primitive ``tb``, ``ib``, edge t, primitive and coverage ``te``, ``ie``, ``ae``; ``own`` (P,) counts
-    each primitive's covered pixels as if nothing else were there.
+    (P, 13): a ball's or capsule's outline in the view (:func:`sim.scene.outlines`, :func:`_cast_round`),
+    from the view's camera model at its ends (the balls and tubes are small against their distance:
+    between the ends of a 7 mm piece the outline is straight to well under a pixel). A box or band is
+    cast ray by ray. ``pinhole``: only hits with t > 0 count. Outputs per pixel (h·w,), clean before the
+    call (inf / −1 / inf / −1): base t and primitive ``tb``, ``ib``, edge t, primitive and coverage ``te``, ``ie``, ``ae``;
+    ``own`` (P,) counts each primitive's covered pixels as if nothing else were there; ``span`` (h, 2)
+    (x0, x1) per row, clean before the call (w, 0), is widened to hold every pixel written.
     """
     for k in range(len(kinds)):
         kind = kinds[k]
         p = params[k]
         if kind <= CAPSULE:  # a ball or a capsule
             r_mm = p[3] if kind == SPHERE else p[6]
-            own[k] = _cast_round(k, rects[k], flat[k], r_mm, w, tb, ib, te, ie, ae)
+            own[k] = _cast_round(k, rects[k], flat[k], r_mm, w, tb, ib, te, ie, ae, span)
             continue
         n_own = 0
         for y in range(rects[k, 1], rects[k, 3]):
+            if rects[k, 0] < rects[k, 2]:
+                span[y, 0], span[y, 1] = min(span[y, 0], rects[k, 0]), max(span[y, 1], rects[k, 2])
             for x in range(rects[k, 0], rects[k, 2]):
                 i = y * w + x
                 ox, oy, oz = ro[i, 0], ro[i, 1], ro[i, 2]
@@ -289,11 +323,14 @@ def cast_view(ro, rd, w, kinds, params, rects, flat, pinhole, tb, ib, te, ie, ae
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def wall_hit(ro, rd, rect, w, wall, pinhole, tw):
+def wall_hit(ro, rd, rect, w, wall, pinhole, tw, span):
     """The bottle's translucent wall: per pixel of ``rect`` the t (h·w,) where the ray first meets its side
-    or its lid (``wall``: centre x, y, radius, z0, z1), inf elsewhere (``tw`` set to inf before)."""
+    or its lid (``wall``: centre x, y, radius, z0, z1), inf elsewhere (``tw`` set to inf before); each
+    row's ``span`` (h, 2) widened to the rectangle."""
     cx, cy, r, z0, z1 = wall[0], wall[1], wall[2], wall[3], wall[4]
     for y in range(rect[1], rect[3]):
+        if rect[0] < rect[2]:
+            span[y, 0], span[y, 1] = min(span[y, 0], rect[0]), max(span[y, 1], rect[2])
         for x in range(rect[0], rect[2]):
             i = y * w + x
             ox, oy, oz = ro[i, 0], ro[i, 1], ro[i, 2]
@@ -397,19 +434,24 @@ def shade_view(
     flip_x,
     flip_y,
     lab,
-    box,
+    span,
 ):
     """Shade what :func:`cast_view` kept and write it into ``canvas`` (h, w, 3) uint8 (the view's region of
     the composite frame, mirrored by ``flip_x``/``flip_y``), and the labels ``lab`` (h, w) uint8 in
     flipped-view pixels. ``materials`` (M, 4): albedo B, G, R and gloss, per primitive's row of ``labels``
     (P, 2) (label value, material index); ``wall_rgba`` (4,): the wall's tint B, G, R and opacity, ``wall_label`` its label;
     ``light`` (5,): unit direction to the light (hand frame), ambient and diffuse gains. Pixels that show
-    nothing keep the canvas's background. Only the pixels of ``box`` (x0, y0, x1, y1), which holds every
-    rectangle cast, are looked at, and their buffers are reset after (inf / −1) for the next frame."""
+    nothing keep the canvas's background. Only the pixels of each row's ``span`` (h, 2) (x0, x1), which
+    holds every pixel cast, are looked at, and their buffers are reset after (inf / −1, the span w, 0)
+    for the next frame."""
     a_wall = wall_rgba[3]
-    for y in range(box[1], box[3]):
+    for y in range(h):
+        x0, x1 = span[y, 0], span[y, 1]
+        if x0 >= x1:
+            continue
+        span[y, 0], span[y, 1] = w, 0
         cy = h - 1 - y if flip_y else y
-        for x in range(box[0], box[2]):
+        for x in range(x0, x1):
             i = y * w + x
             k, e = ib[i], ie[i]
             tbi, tei, twi = tb[i], te[i], tw[i]
@@ -514,10 +556,12 @@ def warm_up() -> None:
     )
     flat = np.vstack([flat, np.zeros((2, 13))])
     light = np.array([0.0, 0.0, -1.0, 0.5, 0.5])
+    span = np.zeros((h, 2), np.int64)
+    span[:, 0] = w
     for pinhole in (False, True):
-        cast_view(ro, rd, w, kinds, params, rects, flat, pinhole, tb, ib, te, ie, ae, own)
+        cast_view(ro, rd, w, kinds, params, rects, flat, pinhole, tb, ib, te, ie, ae, own, span)
         tw = np.full(w * h, np.inf, np.float32)
-        wall_hit(ro, rd, rects[0], w, np.array([0.0, 0.0, 3.0, -5.0, 5.0]), pinhole, tw)
+        wall_hit(ro, rd, rects[0], w, np.array([0.0, 0.0, 3.0, -5.0, 5.0]), pinhole, tw, span)
     canvas = np.zeros((h + 2, w + 2, 3), np.uint8)[1:-1, 1:-1]  # a region of a frame, as in use
     lab = np.zeros((h, w), np.uint8)
     materials = np.ones((2, 4)) * 100.0
@@ -548,7 +592,7 @@ def warm_up() -> None:
         True,
         False,
         lab,
-        rects[0],
+        span,
     )
     count_labels(lab, rects[:1], np.array([11], np.int64), np.zeros(1, np.int64))
 

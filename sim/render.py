@@ -157,11 +157,14 @@ class _ViewBuffers:
     def __init__(self, view: View) -> None:
         w, h = view.size
         n = w * h
+        self.width = w
         # float32 and int32: half the memory the kernels stream through per pixel (float32 resolves the
         # ray distance, ~600 mm, to 0.1 µm)
         self.tb, self.te, self.tw = (np.empty(n, np.float32) for _ in range(3))
         self.ib, self.ie = np.empty(n, np.int32), np.empty(n, np.int32)
         self.ae = np.empty(n, np.float32)
+        # per row the columns [x0, x1) the kernels wrote, for shade_view to read and reset (w, 0: none)
+        self.span = np.empty((h, 2), np.int64)
         self.reset()
         self.flip_x = view.flip in ("horizontal", "both")
         self.flip_y = view.flip in ("vertical", "both")
@@ -173,6 +176,8 @@ class _ViewBuffers:
         self.tw.fill(np.inf)
         self.ib.fill(-1)
         self.ie.fill(-1)
+        self.span[:, 0] = self.width
+        self.span[:, 1] = 0
 
 
 class Renderer:
@@ -247,7 +252,9 @@ class Renderer:
         ro, rd = pixel_rays(view)
         own = np.zeros(len(scene.kinds), np.int64)
         args = (buf.tb, buf.ib, buf.te, buf.ie, buf.ae)
-        raycast.cast_view(ro, rd, w, scene.kinds, scene.params, rects, flat, buf.pinhole, *args, own)
+        raycast.cast_view(
+            ro, rd, w, scene.kinds, scene.params, rects, flat, buf.pinhole, *args, own, buf.span
+        )
         lit = np.empty((len(scene.kinds), 9))
         lit[:, :6] = round_lighting(view, scene, light)
         # the outline's constants :func:`sim.raycast._lit_round` would otherwise divide by per pixel
@@ -257,21 +264,14 @@ class Renderer:
         lit[:, 7] = 1.0 / np.maximum(flat[:, 4], 1e-6)
         lit[:, 8] = 1.0 / np.maximum(flat[:, 5], 1e-6) - lit[:, 7]
         mats = self._materials[scene.labels[:, 1]]
-        used = rects[rects[:, 2] > rects[:, 0]]
         if scene.wall is not None:
             wall_rect = self._wall_rect(view, scene.wall)
-            raycast.wall_hit(ro, rd, wall_rect, w, scene.wall, buf.pinhole, buf.tw)
-            used = np.vstack([used, wall_rect])
-        box = (
-            np.array([*used[:, :2].min(axis=0), *used[:, 2:].max(axis=0)], np.int64)
-            if len(used)
-            else np.zeros(4, np.int64)
-        )
+            raycast.wall_hit(ro, rd, wall_rect, w, scene.wall, buf.pinhole, buf.tw, buf.span)
         lab = np.zeros((h, w), np.uint8)
         canvas = img[y : y + h, x : x + w]
         raycast.shade_view(
             ro, rd, w, h, scene.kinds, scene.params, self._materials, scene.labels, *args, flat, lit, mats, buf.tw,
-            wall_rgba, LABEL_BOTTLE, light, canvas, buf.flip_x, buf.flip_y, lab, box,
+            wall_rgba, LABEL_BOTTLE, light, canvas, buf.flip_x, buf.flip_y, lab, buf.span,
         )  # fmt: skip
         balls = scene.balls
         seen = np.zeros(len(balls), np.int64)
