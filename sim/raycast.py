@@ -514,6 +514,32 @@ def reset(w, box, tb, ib, te, ie, tw):
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
+def bound_rects(uv, scale, hull_of, pad_mm, stretch, margin, w, h, rect):
+    """Per primitive its bounding rectangle ``rect`` (P, 4) int (x0, y0, x1, y1; ends exclusive, clipped
+    to the w × h view; all 0 when a point is not in view) from its slice [a, b) ``hull_of`` (P, 2) of
+    the hull's pixels ``uv`` (Q, 2), widened by its ``pad_mm`` (P,) at the least ``scale`` (Q,) mm per
+    pixel of the slice, times ``stretch``, plus ``margin`` px (:func:`sim.scene.view_rects`)."""
+    for p in range(len(hull_of)):
+        lo_u = lo_v = s = _INF
+        hi_u = hi_v = -_INF
+        bad = False
+        for q in range(hull_of[p, 0], hull_of[p, 1]):
+            u, v = uv[q, 0], uv[q, 1]
+            bad = bad or not (math.isfinite(u) and math.isfinite(v))
+            lo_u, hi_u = min(lo_u, u), max(hi_u, u)
+            lo_v, hi_v = min(lo_v, v), max(hi_v, v)
+            s = min(s, scale[q]) if not math.isnan(scale[q]) else scale[q]
+        pad = pad_mm[p] / max(s, 1e-9) * stretch + margin
+        if bad or not math.isfinite(pad):
+            rect[p, 0] = rect[p, 1] = rect[p, 2] = rect[p, 3] = 0
+            continue
+        rect[p, 0] = min(max(math.floor(lo_u - pad), 0), w)
+        rect[p, 1] = min(max(math.floor(lo_v - pad), 0), h)
+        rect[p, 2] = min(max(math.ceil(hi_u + pad) + 1, 0), w)
+        rect[p, 3] = min(max(math.ceil(hi_v + pad) + 1, 0), h)
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
 def count_labels(lab, rects, values, out):
     """Per rectangle ``rects`` (K, 4) (x0, y0, x1, y1), the pixels of ``lab`` (h, w) equal to ``values``
     (K,): how much of each ball is seen."""
@@ -595,6 +621,9 @@ def warm_up() -> None:
         span,
     )
     count_labels(lab, rects[:1], np.array([11], np.int64), np.zeros(1, np.int64))
+    uv = np.array([[1.0, 2.0], [3.0, np.nan]])
+    hull_of = np.array([[0, 1], [0, 2]], np.int64)
+    bound_rects(uv, np.ones(2), hull_of, np.ones(2), 1.12, 2.5, w, h, np.zeros((2, 4), np.int64))
 
 
 __all__ = [
@@ -602,6 +631,7 @@ __all__ = [
     "BOX",
     "CAPSULE",
     "SPHERE",
+    "bound_rects",
     "cast_view",
     "count_labels",
     "reset",

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from kinematics.model import HandModel, HandPose
+from sim import raycast
 from sim.raycast import BAND, BOX, CAPSULE, SPHERE
 from vision.outline import outline_shapes
 
@@ -154,24 +155,12 @@ def view_rects(view, points_uv: np.ndarray, scale: np.ndarray, scene: Scene) -> 
     scene's primitives in a view: ``points_uv`` (Q, 2) the hull's pixels and ``scale`` (Q,) mm per pixel
     there (``view.project``, ``view.mm_per_px_at``)."""
     w, h = view.size
-    # each primitive's slice [a, b) of the hull reduced at once: reduceat over the interleaved (a, b)
-    # pairs gives every slice at the even places (a row appended, as b may be the end)
-    idx = scene.hull_of.ravel()
-    uv = np.vstack([np.where(np.isfinite(points_uv), points_uv, np.nan), [[np.nan, np.nan]]])
-    lo = np.minimum.reduceat(uv, idx, axis=0)[::2]
-    hi = np.maximum.reduceat(uv, idx, axis=0)[::2]
-    s = np.minimum.reduceat(np.append(scale, np.inf), idx)[::2]
     # 12 %: an outline off the optical axis is an ellipse up to ~6 % longer than the scale says
-    pad = scene.pad_mm / np.maximum(s, 1e-9) * 1.12 + RECT_MARGIN_PX
-    rect = np.empty((len(idx) // 2, 4), np.int64)
-    bad = ~np.all(np.isfinite(lo) & np.isfinite(hi), axis=1)
-    lo = np.nan_to_num(lo, nan=0.0)
-    hi = np.nan_to_num(hi, nan=-1.0)
-    rect[:, 0] = np.clip(np.floor(lo[:, 0] - pad), 0, w)
-    rect[:, 1] = np.clip(np.floor(lo[:, 1] - pad), 0, h)
-    rect[:, 2] = np.clip(np.ceil(hi[:, 0] + pad) + 1, 0, w)
-    rect[:, 3] = np.clip(np.ceil(hi[:, 1] + pad) + 1, 0, h)
-    rect[bad] = 0
+    rect = np.empty((len(scene.hull_of), 4), np.int64)
+    raycast.bound_rects(
+        np.ascontiguousarray(points_uv, float), np.ascontiguousarray(scale, float), scene.hull_of,
+        np.ascontiguousarray(scene.pad_mm, float), 1.12, RECT_MARGIN_PX, w, h, rect,
+    )  # fmt: skip
     return rect
 
 
