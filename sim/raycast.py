@@ -205,13 +205,6 @@ def _round_row(k, y, xa, xb, g, w, tb, ib, te, ie, ae):
         t_axis = ta + s * dt
         old_b = tb[i]
         near = t_axis - 1.02 * r_mm  # the nearest its surface can be on this ray (2 % for k's interpolation)
-        if near >= old_b and near >= te[i]:
-            # something opaque is nearer than this piece can be: no depth or coverage to work out
-            # (the pixel still counts as the piece's own if it would cover half of it)
-            r = ra + s * dr
-            if d2 <= r * r:
-                n_own += 1
-            continue
         r = ra + s * dr
         inner = r - 0.5
         if d2 <= inner * inner:
@@ -220,6 +213,13 @@ def _round_row(k, y, xa, xb, g, w, tb, ib, te, ie, ae):
             cover = 0.5 + r - math.sqrt(d2)
             if cover <= 0.0:
                 continue
+        if near >= old_b:
+            # something opaque is nearer than this piece can be: no depth to work out, nothing kept (a
+            # partial surface behind the opaque one is never shown, whatever comes after), but the
+            # pixel still counts as the piece's own if it covers half of it
+            if cover >= 0.5:
+                n_own += 1
+            continue
         # the front surface's depth from the axis: √(r_mm² − d_mm²) = (r_mm / r) √(r² − d²)
         t = t_axis - (ka + s * dk) * math.sqrt(max(r * r - d2, 0.0))
         if cover >= 0.5:
