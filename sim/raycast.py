@@ -540,6 +540,73 @@ def bound_rects(uv, scale, hull_of, pad_mm, stretch, margin, w, h, rect):
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
+def outline_rows(uv, ends, inverse, rows, chained, offset, shape, rho, dist, out):
+    """The outline rows ``out`` (P, 13) of :func:`sim.scene.outlines` (zeroed before; a row that is not
+    finite is left zero): for each ball or capsule ``rows`` (m,) its ends ``ends`` (2m,) (hull points:
+    their pixels ``uv`` (Q, 2), ray distances ``dist`` (2m,) mm), their outlines (``offset`` (n, 2) px,
+    ``shape`` (n, 2, 2), ``rho`` (n,) px of the distinct points, ``inverse`` (2m,): which is each end's),
+    whether a chain continues through its start (``chained`` (P,)), the mean of its ends' maps and that
+    mean's largest stretch (1 / its smallest eigenvalue, at most 2)."""
+    m = len(rows)
+    for j in range(m):
+        p = rows[j]
+        ia, ib = inverse[j], inverse[m + j]
+        out[p, 0] = uv[ends[j], 0] + offset[ia, 0]
+        out[p, 1] = uv[ends[j], 1] + offset[ia, 1]
+        out[p, 2] = uv[ends[m + j], 0] + offset[ib, 0]
+        out[p, 3] = uv[ends[m + j], 1] + offset[ib, 1]
+        out[p, 4], out[p, 5] = rho[ia], rho[ib]
+        out[p, 6], out[p, 7] = dist[j], dist[m + j]
+        out[p, 8] = 0.0 if chained[p] else 1.0
+        s00 = 0.5 * (shape[ia, 0, 0] + shape[ib, 0, 0])
+        s01 = 0.5 * (shape[ia, 0, 1] + shape[ib, 0, 1])
+        s11 = 0.5 * (shape[ia, 1, 1] + shape[ib, 1, 1])
+        out[p, 9], out[p, 10], out[p, 11] = s00, s01, s11
+        tr, det = s00 + s11, s00 * s11 - s01 * s01
+        small = 0.5 * tr - math.sqrt(max(0.25 * tr * tr - det, 0.0))
+        out[p, 12] = 1.0 / max(small, 0.5)
+        for c in range(13):
+            if not math.isfinite(out[p, c]):
+                out[p, :] = 0.0
+                break
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _dot3(a0, a1, a2, b0, b1, b2):
+    return a0 * b0 + a1 * b1 + a2 * b2
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def pinhole_lighting(hull, hull_of, centre, u, lamp, out):
+    """:func:`sim.scene.round_lighting` of a pinhole view, ``out`` (P, 6): per primitive the lamp's
+    direction and the half vector's in its frame (x across the line of sight along ``u``, the view's
+    columns; y = sight × x; z toward the camera), the line of sight from the camera ``centre`` (3,) mm
+    to the middle of the primitive's first and last ``hull`` points (``hull_of`` (P, 2)); ``lamp`` (3,)
+    unit, toward the lamp."""
+    for p in range(len(hull_of)):
+        a, b = hull_of[p, 0], max(hull_of[p, 1] - 1, hull_of[p, 0])
+        d0 = 0.5 * (hull[a, 0] + hull[b, 0]) - centre[0]
+        d1 = 0.5 * (hull[a, 1] + hull[b, 1]) - centre[1]
+        d2 = 0.5 * (hull[a, 2] + hull[b, 2]) - centre[2]
+        n = math.sqrt(_dot3(d0, d1, d2, d0, d1, d2))
+        d0, d1, d2 = d0 / n, d1 / n, d2 / n
+        du = _dot3(d0, d1, d2, u[0], u[1], u[2])
+        x0, x1, x2 = u[0] - du * d0, u[1] - du * d1, u[2] - du * d2
+        n = math.sqrt(_dot3(x0, x1, x2, x0, x1, x2))
+        x0, x1, x2 = x0 / n, x1 / n, x2 / n
+        y0, y1, y2 = d1 * x2 - d2 * x1, d2 * x0 - d0 * x2, d0 * x1 - d1 * x0
+        h0, h1, h2 = lamp[0] - d0, lamp[1] - d1, lamp[2] - d2
+        n = max(math.sqrt(_dot3(h0, h1, h2, h0, h1, h2)), 1e-12)
+        h0, h1, h2 = h0 / n, h1 / n, h2 / n
+        out[p, 0] = _dot3(x0, x1, x2, lamp[0], lamp[1], lamp[2])
+        out[p, 1] = _dot3(y0, y1, y2, lamp[0], lamp[1], lamp[2])
+        out[p, 2] = -_dot3(d0, d1, d2, lamp[0], lamp[1], lamp[2])
+        out[p, 3] = _dot3(h0, h1, h2, x0, x1, x2)
+        out[p, 4] = _dot3(h0, h1, h2, y0, y1, y2)
+        out[p, 5] = -_dot3(h0, h1, h2, d0, d1, d2)
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
 def count_labels(lab, rects, values, out):
     """Per rectangle ``rects`` (K, 4) (x0, y0, x1, y1), the pixels of ``lab`` (h, w) equal to ``values``
     (K,): how much of each ball is seen."""
@@ -621,9 +688,24 @@ def warm_up() -> None:
         span,
     )
     count_labels(lab, rects[:1], np.array([11], np.int64), np.zeros(1, np.int64))
+    _warm_up_tables()
+
+
+def _warm_up_tables() -> None:
+    """Compile (or load) the per-view table kernels: rectangles, outline rows, pinhole lighting."""
     uv = np.array([[1.0, 2.0], [3.0, np.nan]])
     hull_of = np.array([[0, 1], [0, 2]], np.int64)
-    bound_rects(uv, np.ones(2), hull_of, np.ones(2), 1.12, 2.5, w, h, np.zeros((2, 4), np.int64))
+    bound_rects(uv, np.ones(2), hull_of, np.ones(2), 1.12, 2.5, 8, 8, np.zeros((2, 4), np.int64))
+    hull, axis = np.zeros((3, 3)), np.array([1.0, 0.0, 0.0])
+    pinhole_lighting(
+        hull, hull_of, np.array([0.0, 0.0, -50.0]), axis, np.array([0.0, 0.0, -1.0]), np.empty((2, 6))
+    )
+    two = np.array([0, 1], np.int64)
+    shape = np.tile(np.eye(2), (2, 1, 1))
+    none = np.zeros(2, np.bool_)
+    outline_rows(
+        uv, two, two, two[:1], none, np.zeros((2, 2)), shape, np.ones(2), np.ones(2), np.zeros((2, 13))
+    )
 
 
 __all__ = [
@@ -634,6 +716,8 @@ __all__ = [
     "bound_rects",
     "cast_view",
     "count_labels",
+    "outline_rows",
+    "pinhole_lighting",
     "reset",
     "shade_view",
     "wall_hit",

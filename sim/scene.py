@@ -178,37 +178,41 @@ def outlines(view, points_uv: np.ndarray, scene: Scene) -> np.ndarray:
     by its end balls' outlines and their tangents; one map per piece (the mean of its ends': a piece is
     a few mm long, the shape changes by far less than a pixel along it). An orthographic view's outlines
     are circles of ``radius / mm_per_px`` about the projected points."""
-    a, b = scene.hull_of[:, 0], scene.hull_of[:, 1] - 1
-    round_ = np.flatnonzero(scene.kinds <= CAPSULE)
-    out = np.zeros((len(a), 13))
-    ends = np.concatenate([a[round_], b[round_]])
-    r = np.concatenate([scene.pad_mm[round_]] * 2)
+    round_, ends, first, inverse = _outline_topology(scene)
     pts = scene.hull[ends]
-    # a chain's pieces share their ends: each hull point's outline once
-    key, inverse = np.unique(ends, return_inverse=True)
-    first = np.zeros(len(key), np.intp)
-    first[inverse] = np.arange(len(ends))
-    offset, shape, rho = (a[inverse] for a in outline_shapes(view, pts[first], r[first]))
-    m = len(round_)
-    uv = points_uv[ends] + offset
-    out[round_, 0:2] = uv[:m]
-    out[round_, 2:4] = uv[m:]
-    out[round_, 4] = rho[:m]
-    out[round_, 5] = rho[m:]
-    dist = view.distance(pts)
-    out[round_, 6] = dist[:m]
-    out[round_, 7] = dist[m:]
-    out[round_, 8] = ~scene.chained[round_]
-    mean = 0.5 * (shape[:m] + shape[m:])
-    out[round_, 9] = mean[:, 0, 0]
-    out[round_, 10] = mean[:, 0, 1]
-    out[round_, 11] = mean[:, 1, 1]
-    # the largest stretch of the map's inverse: 1 / its smallest eigenvalue
-    tr, det = mean[:, 0, 0] + mean[:, 1, 1], mean[:, 0, 0] * mean[:, 1, 1] - mean[:, 0, 1] ** 2
-    small = 0.5 * tr - np.sqrt(np.maximum(0.25 * tr * tr - det, 0.0))
-    out[round_, 12] = 1.0 / np.maximum(small, 0.5)
-    out[~np.isfinite(out).all(axis=1)] = 0.0
+    r = np.concatenate([scene.pad_mm[round_]] * 2)
+    offset, shape, rho = outline_shapes(view, pts[first], r[first])
+    out = np.zeros((len(scene.kinds), 13))
+    raycast.outline_rows(
+        np.ascontiguousarray(points_uv, float), ends, inverse, round_, scene.chained, offset, shape, rho,
+        view.distance(pts), out,
+    )  # fmt: skip
     return out
+
+
+#: per scene layout (the primitives' kinds and hull slices, the same every frame of a hand model):
+#: :func:`_outline_topology`'s arrays
+_TOPOLOGY: dict[bytes, tuple[np.ndarray, ...]] = {}
+
+
+def _outline_topology(scene: Scene) -> tuple[np.ndarray, ...]:
+    """The balls and capsules (m,), their ends' hull points (2m,) (all starts, then all ends), one place
+    in those of each distinct point (its outline is worked out once: a chain's pieces share their
+    ends) and where each end's point is among the distinct ones (2m,). Kept per layout."""
+    key = scene.kinds.tobytes() + scene.hull_of.tobytes()
+    got = _TOPOLOGY.get(key)
+    if got is None:
+        a, b = scene.hull_of[:, 0], scene.hull_of[:, 1] - 1
+        round_ = np.flatnonzero(scene.kinds <= CAPSULE)
+        ends = np.concatenate([a[round_], b[round_]])
+        distinct, inverse = np.unique(ends, return_inverse=True)
+        first = np.zeros(len(distinct), np.intp)
+        first[inverse] = np.arange(len(ends))
+        got = (round_.astype(np.int64), ends.astype(np.int64), first, inverse.astype(np.int64))
+        if len(_TOPOLOGY) > 16:
+            _TOPOLOGY.clear()
+        _TOPOLOGY[key] = got
+    return got
 
 
 def round_lighting(view, scene: Scene, light: np.ndarray) -> np.ndarray:
@@ -229,22 +233,10 @@ def round_lighting(view, scene: Scene, light: np.ndarray) -> np.ndarray:
         frame = np.stack([ex, np.cross(d, ex), -d])  # (3, 3) rows x, y, z
         row = np.concatenate([frame @ lamp, frame @ half])
         return np.tile(row, (len(scene.kinds), 1))
-    a, b = scene.hull_of[:, 0], np.maximum(scene.hull_of[:, 1] - 1, scene.hull_of[:, 0])
-    d = 0.5 * (scene.hull[a] + scene.hull[b]) - view.center  # (P, 3) toward each primitive's middle
-    d /= np.sqrt(np.einsum("ij,ij->i", d, d))[:, None]
-    ex = u[None] - (d @ u)[:, None] * d
-    ex /= np.sqrt(np.einsum("ij,ij->i", ex, ex))[:, None]
-    ey = np.empty_like(d)  # d × ex, written out (np.cross costs more than the rest here)
-    ey[:, 0] = d[:, 1] * ex[:, 2] - d[:, 2] * ex[:, 1]
-    ey[:, 1] = d[:, 2] * ex[:, 0] - d[:, 0] * ex[:, 2]
-    ey[:, 2] = d[:, 0] * ex[:, 1] - d[:, 1] * ex[:, 0]
-    half = lamp[None] - d
-    half /= np.maximum(np.sqrt(np.einsum("ij,ij->i", half, half)), 1e-12)[:, None]
-    out = np.empty((len(d), 6))
-    out[:, 0], out[:, 1], out[:, 2] = ex @ lamp, ey @ lamp, -(d @ lamp)
-    out[:, 3] = np.einsum("ij,ij->i", half, ex)
-    out[:, 4] = np.einsum("ij,ij->i", half, ey)
-    out[:, 5] = -np.einsum("ij,ij->i", half, d)
+    # compiled (sim.raycast.pinhole_lighting): a dozen numpy calls on (P, 3) arrays cost 0.2 ms a view;
+    # the sums in their order, where numpy's matrix products may differ in the last bit
+    out = np.empty((len(scene.kinds), 6))
+    raycast.pinhole_lighting(scene.hull, scene.hull_of, view.center, u, lamp, out)
     return out
 
 
