@@ -154,15 +154,13 @@ def _lit_round(x, y, flat, k, lit, mats, light):
     """The colour (B, G, R) floats of ball or capsule ``k`` at view pixel (``x``, ``y``), from the pixel's
     offset from its outline's axis (``flat`` row, :func:`_cast_round`): the normal in the primitive's own
     frame (across the line of sight along the view's columns and rows, and toward the camera), so no ray
-    is needed; ``lit`` (P, 9): the light's and the half vector's directions in that frame
-    (:func:`sim.scene.round_lighting`), then 1 / |m (b − a)|² of the outline's axis made round, 1 / r at a and its
-    change to b (px⁻¹); ``mats`` (P, 4) albedo B, G, R and gloss; ``light`` (5,): the
-    ambient and diffuse gains at 3, 4. Lambert with ambient light plus a Blinn highlight, as
-    :func:`_shade`."""
+    is needed; ``lit`` (P, 11): the light's and the half vector's directions in that frame
+    (:func:`sim.scene.round_lighting`), then the outline's constants (:func:`round_table`); ``mats``
+    (P, 4) albedo B, G, R and gloss; ``light`` (5,): the ambient and diffuse gains at 3, 4. Lambert with
+    ambient light plus a Blinn highlight, as :func:`_shade`."""
     au, av = flat[k, 0], flat[k, 1]
     m00, m01, m11 = flat[k, 9], flat[k, 10], flat[k, 11]  # the map that makes the outline round
-    iu, iv = flat[k, 2] - au, flat[k, 3] - av
-    eu, ev = m00 * iu + m01 * iv, m01 * iu + m11 * iv
+    eu, ev = lit[k, 9], lit[k, 10]  # the axis made round
     pu0, pv0 = x - au, y - av
     pu, pv = m00 * pu0 + m01 * pv0, m01 * pu0 + m11 * pv0
     sc = min(max((pu * eu + pv * ev) * lit[k, 6], 0.0), 1.0)
@@ -607,6 +605,21 @@ def pinhole_lighting(hull, hull_of, centre, u, lamp, out):
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
+def round_table(flat, lit):
+    """The outline constants :func:`_lit_round` would otherwise work out per pixel, into ``lit`` (P, 11)
+    columns 6..10 from ``flat`` (P, 13) (:func:`sim.scene.outlines`): 1 / |m (b − a)|² of the outline's
+    axis made round (0 for a ball), 1 / r at a and its change to b (px⁻¹), and the axis m (b − a) (px)."""
+    for k in range(len(flat)):
+        iu, iv = flat[k, 2] - flat[k, 0], flat[k, 3] - flat[k, 1]
+        eu, ev = flat[k, 9] * iu + flat[k, 10] * iv, flat[k, 10] * iu + flat[k, 11] * iv
+        ee = eu * eu + ev * ev
+        lit[k, 6] = 1.0 / max(ee, 1e-12) if ee > 1e-12 else 0.0
+        lit[k, 7] = 1.0 / max(flat[k, 4], 1e-6)
+        lit[k, 8] = 1.0 / max(flat[k, 5], 1e-6) - lit[k, 7]
+        lit[k, 9], lit[k, 10] = eu, ev
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
 def count_labels(lab, rects, values, out):
     """Per rectangle ``rects`` (K, 4) (x0, y0, x1, y1), the pixels of ``lab`` (h, w) equal to ``values``
     (K,): how much of each ball is seen."""
@@ -638,7 +651,7 @@ def warm_up() -> None:
     rects = np.array([[0, 0, w, h]] * 4, np.int64)
     tb, ib = np.full(w * h, np.inf, np.float32), np.full(w * h, -1, np.int32)
     te, ie, ae = np.full(w * h, np.inf, np.float32), np.full(w * h, -1, np.int32), np.zeros(w * h, np.float32)
-    lit = np.tile([0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 0.1, 0.5, 0.0], (4, 1))
+    lit = np.tile([0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 0.1, 0.5, 0.0, 1.0, 0.0], (4, 1))
     mats = np.ones((4, 4)) * 100.0
     own = np.zeros(4, np.int64)
     flat = np.array(
@@ -700,6 +713,7 @@ def _warm_up_tables() -> None:
     pinhole_lighting(
         hull, hull_of, np.array([0.0, 0.0, -50.0]), axis, np.array([0.0, 0.0, -1.0]), np.empty((2, 6))
     )
+    round_table(np.zeros((2, 13)), np.zeros((2, 11)))
     two = np.array([0, 1], np.int64)
     shape = np.tile(np.eye(2), (2, 1, 1))
     none = np.zeros(2, np.bool_)
@@ -719,6 +733,7 @@ __all__ = [
     "outline_rows",
     "pinhole_lighting",
     "reset",
+    "round_table",
     "shade_view",
     "wall_hit",
     "warm_up",

@@ -255,14 +255,10 @@ class Renderer:
         raycast.cast_view(
             ro, rd, w, scene.kinds, scene.params, rects, flat, buf.pinhole, *args, own, buf.span
         )
-        lit = np.empty((len(scene.kinds), 9))
+        lit = np.empty((len(scene.kinds), 11))
         lit[:, :6] = round_lighting(view, scene, light)
-        # the outline's constants :func:`sim.raycast._lit_round` would otherwise divide by per pixel
-        iu, iv = flat[:, 2] - flat[:, 0], flat[:, 3] - flat[:, 1]
-        ee = (flat[:, 9] * iu + flat[:, 10] * iv) ** 2 + (flat[:, 10] * iu + flat[:, 11] * iv) ** 2
-        lit[:, 6] = np.where(ee > 1e-12, 1.0 / np.maximum(ee, 1e-12), 0.0)
-        lit[:, 7] = 1.0 / np.maximum(flat[:, 4], 1e-6)
-        lit[:, 8] = 1.0 / np.maximum(flat[:, 5], 1e-6) - lit[:, 7]
+        # the outline's constants :func:`sim.raycast._lit_round` would otherwise work out per pixel
+        raycast.round_table(flat, lit)
         mats = self._materials[scene.labels[:, 1]]
         if scene.wall is not None:
             wall_rect = self._wall_rect(view, scene.wall)
