@@ -12,6 +12,7 @@ the view's own camera model, so the kernels test a primitive against the rays th
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -215,6 +216,19 @@ def _outline_topology(scene: Scene) -> tuple[np.ndarray, ...]:
     return got
 
 
+@lru_cache(maxsize=32)
+def _parallel_frame(view) -> np.ndarray:
+    """An orthographic view's frame (3, 3), rows x, y, z (hand frame): x across the line of sight along
+    the view's columns, y = sight × x, z toward the camera. Kept per view (it is the same every frame,
+    and its numpy calls cost more than the frame's lighting)."""
+    u, d = view.u_vec, view.look
+    ex = u - (d @ u) * d
+    ex /= np.linalg.norm(ex)
+    frame = np.stack([ex, np.cross(d, ex), -d])
+    frame.flags.writeable = False
+    return frame
+
+
 def round_lighting(view, scene: Scene, light: np.ndarray) -> np.ndarray:
     """Per primitive (P, 6): the directions toward the light and of the half vector (light + toward the
     camera) in the primitive's own frame, for :func:`sim.raycast._lit_round`: x across the line of sight
@@ -226,11 +240,9 @@ def round_lighting(view, scene: Scene, light: np.ndarray) -> np.ndarray:
     u = view.u_vec
     if view.model != "pinhole":  # parallel rays: one frame for every primitive
         d = view.look
-        ex = u - (d @ u) * d
-        ex /= np.linalg.norm(ex)
         half = lamp - d
         half /= max(np.linalg.norm(half), 1e-12)
-        frame = np.stack([ex, np.cross(d, ex), -d])  # (3, 3) rows x, y, z
+        frame = _parallel_frame(view)
         row = np.concatenate([frame @ lamp, frame @ half])
         return np.tile(row, (len(scene.kinds), 1))
     # compiled (sim.raycast.pinhole_lighting): a dozen numpy calls on (P, 3) arrays cost 0.2 ms a view;
