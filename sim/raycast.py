@@ -432,11 +432,14 @@ def shade_view(
     flip_x,
     flip_y,
     lab,
+    write_lab,
+    hist,
     span,
 ):
     """Shade what :func:`cast_view` kept and write it into ``canvas`` (h, w, 3) uint8 (the view's region of
-    the composite frame, mirrored by ``flip_x``/``flip_y``), and the labels ``lab`` (h, w) uint8 in
-    flipped-view pixels. ``materials`` (M, 4): albedo B, G, R and gloss, per primitive's row of ``labels``
+    the composite frame, mirrored by ``flip_x``/``flip_y``), and, with ``write_lab``, the labels ``lab``
+    (h, w) uint8 in flipped-view pixels (zero before); ``hist`` (256,) counts the pixels of each label
+    value (all but 0; how much of each ball is seen, whether or not ``lab`` is written). ``materials`` (M, 4): albedo B, G, R and gloss, per primitive's row of ``labels``
     (P, 2) (label value, material index); ``wall_rgba`` (4,): the wall's tint B, G, R and opacity, ``wall_label`` its label;
     ``light`` (5,): unit direction to the light (hand frame), ambient and diffuse gains. Pixels that show
     nothing keep the canvas's background. Only the pixels of each row's ``span`` (h, 2) (x0, x1), which
@@ -467,6 +470,7 @@ def shade_view(
             if (k >= 0 and kinds[k] > CAPSULE) or (has_edge and kinds[e] > CAPSULE):
                 ox, oy, oz = ro[i, 0], ro[i, 1], ro[i, 2]  # the ray, for the box's and band's shading
                 dx, dy, dz = rd[i, 0], rd[i, 1], rd[i, 2]
+            lv = 0
             if k >= 0:
                 if kinds[k] <= CAPSULE:  # from its outline, without the pixel's ray
                     c0, c1, c2 = _lit_round(x, y, flat, k, lit, mats, light)
@@ -474,7 +478,7 @@ def shade_view(
                     c0, c1, c2 = _shade(
                         kinds, params, k, materials, labels[k, 1], tbi, ox, oy, oz, dx, dy, dz, light
                     )
-                lab[y, x] = labels[k, 0]
+                lv = labels[k, 0]
             else:
                 c0, c1, c2 = float(canvas[cy, cx, 0]), float(canvas[cy, cx, 1]), float(canvas[cy, cx, 2])
             if has_edge:
@@ -487,12 +491,15 @@ def shade_view(
                 a = ae[i]
                 c0, c1, c2 = a * e0 + (1.0 - a) * c0, a * e1 + (1.0 - a) * c1, a * e2 + (1.0 - a) * c2
                 if a >= 0.5:
-                    lab[y, x] = labels[e, 0]
+                    lv = labels[e, 0]
             if wall:
                 c0 = a_wall * wall_rgba[0] + (1.0 - a_wall) * c0
                 c1 = a_wall * wall_rgba[1] + (1.0 - a_wall) * c1
                 c2 = a_wall * wall_rgba[2] + (1.0 - a_wall) * c2
-                lab[y, x] = wall_label
+                lv = wall_label
+            hist[lv] += 1
+            if write_lab:
+                lab[y, x] = lv
             canvas[cy, cx, 0] = _byte(c0)
             canvas[cy, cx, 1] = _byte(c1)
             canvas[cy, cx, 2] = _byte(c2)
@@ -698,6 +705,8 @@ def warm_up() -> None:
         True,
         False,
         lab,
+        True,
+        np.zeros(256, np.int64),
         span,
     )
     count_labels(lab, rects[:1], np.array([11], np.int64), np.zeros(1, np.int64))

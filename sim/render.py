@@ -227,7 +227,7 @@ class Renderer:
         share: dict[str, np.ndarray] = {}
         label_images: dict[str, np.ndarray] = {}
         for name, view in self.calib.views.items():
-            uv, share[name], lab = self._render_view(img, view, scene, light, wall)
+            uv, share[name], lab = self._render_view(img, view, scene, light, wall, labels)
             tips_px[name] = view.to_composite(uv)
             if labels:
                 label_images[name] = lab
@@ -240,10 +240,10 @@ class Renderer:
     # -- drawing --------------------------------------------------------------------------------
 
     def _render_view(
-        self, img: np.ndarray, view: View, scene, light: np.ndarray, wall_rgba: np.ndarray
+        self, img: np.ndarray, view: View, scene, light: np.ndarray, wall_rgba: np.ndarray, labels: bool
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Ray-cast one view into its region of ``img``: the tips' view pixels (6, 2), the balls' seen
-        shares (6,) and the label image (h, w)."""
+        shares (6,) and the label image (h, w) (with ``labels``; else (1, 1), unused)."""
         x, y, w, h = view.region
         uv = view.project(scene.hull)
         rects = view_rects(view, uv, view.mm_per_px_at(scene.hull), scene)
@@ -263,15 +263,16 @@ class Renderer:
         if scene.wall is not None:
             wall_rect = self._wall_rect(view, scene.wall)
             raycast.wall_hit(ro, rd, wall_rect, w, scene.wall, buf.pinhole, buf.tw, buf.span)
-        lab = np.zeros((h, w), np.uint8)
+        # the label image only when asked for: the balls' seen pixels are counted as they are shaded
+        lab = np.zeros((h, w) if labels else (1, 1), np.uint8)
+        hist = np.zeros(256, np.int64)
         canvas = img[y : y + h, x : x + w]
         raycast.shade_view(
             ro, rd, w, h, scene.kinds, scene.params, self._materials, scene.labels, *args, flat, lit, mats, buf.tw,
-            wall_rgba, LABEL_BOTTLE, light, canvas, buf.flip_x, buf.flip_y, lab, buf.span,
+            wall_rgba, LABEL_BOTTLE, light, canvas, buf.flip_x, buf.flip_y, lab, labels, hist, buf.span,
         )  # fmt: skip
         balls = scene.balls
-        seen = np.zeros(len(balls), np.int64)
-        raycast.count_labels(lab, rects[balls], scene.labels[balls, 0], seen)
+        seen = hist[scene.labels[balls, 0]]
         share = np.where(own[balls] > 0, seen / np.maximum(own[balls], 1), 0.0)
         return uv[: len(balls)], share, lab
 
