@@ -12,10 +12,12 @@ the view's own camera model, so the kernels test a primitive against the rays th
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
 from kinematics.model import HandModel, HandPose
+from sim import raycast
 from sim.raycast import BAND, BOX, CAPSULE, SPHERE
 from vision.outline import outline_shapes
 
@@ -154,24 +156,12 @@ def view_rects(view, points_uv: np.ndarray, scale: np.ndarray, scene: Scene) -> 
     scene's primitives in a view: ``points_uv`` (Q, 2) the hull's pixels and ``scale`` (Q,) mm per pixel
     there (``view.project``, ``view.mm_per_px_at``)."""
     w, h = view.size
-    # each primitive's slice [a, b) of the hull reduced at once: reduceat over the interleaved (a, b)
-    # pairs gives every slice at the even places (a row appended, as b may be the end)
-    idx = scene.hull_of.ravel()
-    uv = np.vstack([np.where(np.isfinite(points_uv), points_uv, np.nan), [[np.nan, np.nan]]])
-    lo = np.minimum.reduceat(uv, idx, axis=0)[::2]
-    hi = np.maximum.reduceat(uv, idx, axis=0)[::2]
-    s = np.minimum.reduceat(np.append(scale, np.inf), idx)[::2]
     # 12 %: an outline off the optical axis is an ellipse up to ~6 % longer than the scale says
-    pad = scene.pad_mm / np.maximum(s, 1e-9) * 1.12 + RECT_MARGIN_PX
-    rect = np.empty((len(idx) // 2, 4), np.int64)
-    bad = ~np.all(np.isfinite(lo) & np.isfinite(hi), axis=1)
-    lo = np.nan_to_num(lo, nan=0.0)
-    hi = np.nan_to_num(hi, nan=-1.0)
-    rect[:, 0] = np.clip(np.floor(lo[:, 0] - pad), 0, w)
-    rect[:, 1] = np.clip(np.floor(lo[:, 1] - pad), 0, h)
-    rect[:, 2] = np.clip(np.ceil(hi[:, 0] + pad) + 1, 0, w)
-    rect[:, 3] = np.clip(np.ceil(hi[:, 1] + pad) + 1, 0, h)
-    rect[bad] = 0
+    rect = np.empty((len(scene.hull_of), 4), np.int64)
+    raycast.bound_rects(
+        np.ascontiguousarray(points_uv, float), np.ascontiguousarray(scale, float), scene.hull_of,
+        np.ascontiguousarray(scene.pad_mm, float), 1.12, RECT_MARGIN_PX, w, h, rect,
+    )  # fmt: skip
     return rect
 
 
@@ -189,37 +179,54 @@ def outlines(view, points_uv: np.ndarray, scene: Scene) -> np.ndarray:
     by its end balls' outlines and their tangents; one map per piece (the mean of its ends': a piece is
     a few mm long, the shape changes by far less than a pixel along it). An orthographic view's outlines
     are circles of ``radius / mm_per_px`` about the projected points."""
-    a, b = scene.hull_of[:, 0], scene.hull_of[:, 1] - 1
-    round_ = np.flatnonzero(scene.kinds <= CAPSULE)
-    out = np.zeros((len(a), 13))
-    ends = np.concatenate([a[round_], b[round_]])
-    r = np.concatenate([scene.pad_mm[round_]] * 2)
+    round_, ends, first, inverse = _outline_topology(scene)
     pts = scene.hull[ends]
-    # a chain's pieces share their ends: each hull point's outline once
-    key, inverse = np.unique(ends, return_inverse=True)
-    first = np.zeros(len(key), np.intp)
-    first[inverse] = np.arange(len(ends))
-    offset, shape, rho = (a[inverse] for a in outline_shapes(view, pts[first], r[first]))
-    m = len(round_)
-    uv = points_uv[ends] + offset
-    out[round_, 0:2] = uv[:m]
-    out[round_, 2:4] = uv[m:]
-    out[round_, 4] = rho[:m]
-    out[round_, 5] = rho[m:]
-    dist = view.distance(pts)
-    out[round_, 6] = dist[:m]
-    out[round_, 7] = dist[m:]
-    out[round_, 8] = ~scene.chained[round_]
-    mean = 0.5 * (shape[:m] + shape[m:])
-    out[round_, 9] = mean[:, 0, 0]
-    out[round_, 10] = mean[:, 0, 1]
-    out[round_, 11] = mean[:, 1, 1]
-    # the largest stretch of the map's inverse: 1 / its smallest eigenvalue
-    tr, det = mean[:, 0, 0] + mean[:, 1, 1], mean[:, 0, 0] * mean[:, 1, 1] - mean[:, 0, 1] ** 2
-    small = 0.5 * tr - np.sqrt(np.maximum(0.25 * tr * tr - det, 0.0))
-    out[round_, 12] = 1.0 / np.maximum(small, 0.5)
-    out[~np.isfinite(out).all(axis=1)] = 0.0
+    r = np.concatenate([scene.pad_mm[round_]] * 2)
+    offset, shape, rho = outline_shapes(view, pts[first], r[first])
+    out = np.zeros((len(scene.kinds), 13))
+    raycast.outline_rows(
+        np.ascontiguousarray(points_uv, float), ends, inverse, round_, scene.chained, offset, shape, rho,
+        view.distance(pts), out,
+    )  # fmt: skip
     return out
+
+
+#: per scene layout (the primitives' kinds and hull slices, the same every frame of a hand model):
+#: :func:`_outline_topology`'s arrays
+_TOPOLOGY: dict[bytes, tuple[np.ndarray, ...]] = {}
+
+
+def _outline_topology(scene: Scene) -> tuple[np.ndarray, ...]:
+    """The balls and capsules (m,), their ends' hull points (2m,) (all starts, then all ends), one place
+    in those of each distinct point (its outline is worked out once: a chain's pieces share their
+    ends) and where each end's point is among the distinct ones (2m,). Kept per layout."""
+    key = scene.kinds.tobytes() + scene.hull_of.tobytes()
+    got = _TOPOLOGY.get(key)
+    if got is None:
+        a, b = scene.hull_of[:, 0], scene.hull_of[:, 1] - 1
+        round_ = np.flatnonzero(scene.kinds <= CAPSULE)
+        ends = np.concatenate([a[round_], b[round_]])
+        distinct, inverse = np.unique(ends, return_inverse=True)
+        first = np.zeros(len(distinct), np.intp)
+        first[inverse] = np.arange(len(ends))
+        got = (round_.astype(np.int64), ends.astype(np.int64), first, inverse.astype(np.int64))
+        if len(_TOPOLOGY) > 16:
+            _TOPOLOGY.clear()
+        _TOPOLOGY[key] = got
+    return got
+
+
+@lru_cache(maxsize=32)
+def _parallel_frame(view) -> np.ndarray:
+    """An orthographic view's frame (3, 3), rows x, y, z (hand frame): x across the line of sight along
+    the view's columns, y = sight × x, z toward the camera. Kept per view (it is the same every frame,
+    and its numpy calls cost more than the frame's lighting)."""
+    u, d = view.u_vec, view.look
+    ex = u - (d @ u) * d
+    ex /= np.linalg.norm(ex)
+    frame = np.stack([ex, np.cross(d, ex), -d])
+    frame.flags.writeable = False
+    return frame
 
 
 def round_lighting(view, scene: Scene, light: np.ndarray) -> np.ndarray:
@@ -233,29 +240,15 @@ def round_lighting(view, scene: Scene, light: np.ndarray) -> np.ndarray:
     u = view.u_vec
     if view.model != "pinhole":  # parallel rays: one frame for every primitive
         d = view.look
-        ex = u - (d @ u) * d
-        ex /= np.linalg.norm(ex)
         half = lamp - d
         half /= max(np.linalg.norm(half), 1e-12)
-        frame = np.stack([ex, np.cross(d, ex), -d])  # (3, 3) rows x, y, z
+        frame = _parallel_frame(view)
         row = np.concatenate([frame @ lamp, frame @ half])
         return np.tile(row, (len(scene.kinds), 1))
-    a, b = scene.hull_of[:, 0], np.maximum(scene.hull_of[:, 1] - 1, scene.hull_of[:, 0])
-    d = 0.5 * (scene.hull[a] + scene.hull[b]) - view.center  # (P, 3) toward each primitive's middle
-    d /= np.sqrt(np.einsum("ij,ij->i", d, d))[:, None]
-    ex = u[None] - (d @ u)[:, None] * d
-    ex /= np.sqrt(np.einsum("ij,ij->i", ex, ex))[:, None]
-    ey = np.empty_like(d)  # d × ex, written out (np.cross costs more than the rest here)
-    ey[:, 0] = d[:, 1] * ex[:, 2] - d[:, 2] * ex[:, 1]
-    ey[:, 1] = d[:, 2] * ex[:, 0] - d[:, 0] * ex[:, 2]
-    ey[:, 2] = d[:, 0] * ex[:, 1] - d[:, 1] * ex[:, 0]
-    half = lamp[None] - d
-    half /= np.maximum(np.sqrt(np.einsum("ij,ij->i", half, half)), 1e-12)[:, None]
-    out = np.empty((len(d), 6))
-    out[:, 0], out[:, 1], out[:, 2] = ex @ lamp, ey @ lamp, -(d @ lamp)
-    out[:, 3] = np.einsum("ij,ij->i", half, ex)
-    out[:, 4] = np.einsum("ij,ij->i", half, ey)
-    out[:, 5] = -np.einsum("ij,ij->i", half, d)
+    # compiled (sim.raycast.pinhole_lighting): a dozen numpy calls on (P, 3) arrays cost 0.2 ms a view;
+    # the sums in their order, where numpy's matrix products may differ in the last bit
+    out = np.empty((len(scene.kinds), 6))
+    raycast.pinhole_lighting(scene.hull, scene.hull_of, view.center, u, lamp, out)
     return out
 
 
