@@ -506,19 +506,6 @@ def shade_view(
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def reset(w, box, tb, ib, te, ie, tw):
-    """Clear the buffers (h·w,) of ``box`` (x0, y0, x1, y1): no hit there."""
-    for y in range(box[1], box[3]):
-        for x in range(box[0], box[2]):
-            i = y * w + x
-            tb[i] = _INF
-            te[i] = _INF
-            tw[i] = _INF
-            ib[i] = -1
-            ie[i] = -1
-
-
-@njit(cache=True, nogil=True, error_model="numpy")
 def bound_rects(uv, scale, hull_of, pad_mm, stretch, margin, w, h, rect):
     """Per primitive its bounding rectangle ``rect`` (P, 4) int (x0, y0, x1, y1; ends exclusive, clipped
     to the w × h view; all 0 when a point is not in view) from its slice [a, b) ``hull_of`` (P, 2) of
@@ -626,20 +613,6 @@ def round_table(flat, lit):
         lit[k, 9], lit[k, 10] = eu, ev
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
-def count_labels(lab, rects, values, out):
-    """Per rectangle ``rects`` (K, 4) (x0, y0, x1, y1), the pixels of ``lab`` (h, w) equal to ``values``
-    (K,): how much of each ball is seen."""
-    for k in range(len(values)):
-        n = 0
-        v = values[k]
-        for y in range(rects[k, 1], rects[k, 3]):
-            for x in range(rects[k, 0], rects[k, 2]):
-                if lab[y, x] == v:
-                    n += 1
-        out[k] = n
-
-
 def warm_up() -> None:
     """Compile (or load from the cache) every kernel now, on a tiny scene, instead of on the first frame."""
     w = h = 8
@@ -709,7 +682,6 @@ def warm_up() -> None:
         np.zeros(256, np.int64),
         span,
     )
-    count_labels(lab, rects[:1], np.array([11], np.int64), np.zeros(1, np.int64))
     _warm_up_tables()
 
 
@@ -738,10 +710,8 @@ __all__ = [
     "SPHERE",
     "bound_rects",
     "cast_view",
-    "count_labels",
     "outline_rows",
     "pinhole_lighting",
-    "reset",
     "round_table",
     "shade_view",
     "wall_hit",

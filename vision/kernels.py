@@ -755,22 +755,6 @@ def area_batch_kernel(
                 out[v, 2, oi, oc] = np.float32(min(max(np.rint(s0), 0.0), 255.0)) * scale
 
 
-@njit(cache=True, nogil=True)
-def _colour_at(image: np.ndarray, x: float, y: float, out: np.ndarray) -> bool:
-    """The colour (C,) of ``image`` (h, w, C) uint8 at ``x``, ``y`` px (bilinear, pixel centres at
-    integers) into ``out``; False (``out`` untouched) outside the image."""
-    h, w = image.shape[0], image.shape[1]
-    if not (0.0 <= x <= w - 1.0 and 0.0 <= y <= h - 1.0):
-        return False
-    x0, y0 = min(int(x), w - 2), min(int(y), h - 2)
-    fx, fy = x - x0, y - y0
-    for c in range(image.shape[2]):
-        top = image[y0, x0, c] + (float(image[y0, x0 + 1, c]) - image[y0, x0, c]) * fx
-        bottom = image[y0 + 1, x0, c] + (float(image[y0 + 1, x0 + 1, c]) - image[y0 + 1, x0, c]) * fx
-        out[c] = top + (bottom - top) * fy
-    return True
-
-
 #: edge_kernel's one signature: a view image of any layout (a frame's region, flipped or not, or the whole
 #: frame) and writable or not (a frame received from another process is read-only) converts to it, so one
 #: compiled version serves them all (compiled per layout, the four took four times the warm-up's time)
@@ -823,7 +807,7 @@ def edge_kernel(
         for k in range(n_samples):
             t = t0 + k * step
             x, y = px + t * nx, py + t * ny
-            # :func:`_colour_at`'s bilinear sample written out here: as a call taking a row of ``prof`` it
+            # the bilinear sample written out here: as a call taking a row of ``prof`` it
             # cost a third of the kernel's time (a ball's hundred points, eleven samples each)
             if not (0.0 <= x <= w - 1.0 and 0.0 <= y <= h - 1.0):
                 ok = False
