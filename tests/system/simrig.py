@@ -16,6 +16,10 @@ from __future__ import annotations
 
 from sim.process import ENDPOINT_NAMES, ROOT, SIM_TOML, SimProcess
 
+#: what a loaded host's scheduler may add to a reaction that the code bounds (s): the parallel test pass
+#: keeps both cores busy, and a woken thread can wait tens of milliseconds for one
+LOADED_HOST_S = 0.04
+
 SimRig = SimProcess
 
 __all__ = ["ENDPOINT_NAMES", "ROOT", "SIM_TOML", "SimRig"]

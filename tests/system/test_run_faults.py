@@ -22,7 +22,7 @@ from analysis.runfolder import read_events, read_run, read_samples
 from controller import RunnerState, TrialRunner, parse_trial
 from softhand.cli import main as softhand_main
 from tests.system.runhelp import rig_file, rrd_contents, softhand, wait_for
-from tests.system.simrig import SimRig
+from tests.system.simrig import LOADED_HOST_S, SimRig
 from tests.unit.test_controller_trial import bad_trials
 
 HOLD_F1 = """\
@@ -37,8 +37,7 @@ kind = "hold"
 duration_s = {hold}
 """
 
-#: what a loaded host's scheduler may add to the loop's reaction on top of its cycle (ms)
-LOADED_HOST_MS = 40.0
+LOADED_HOST_MS = LOADED_HOST_S * 1e3  # what a loaded host's scheduler may add to the loop's reaction
 
 
 def csv_rows(path: Path) -> int:

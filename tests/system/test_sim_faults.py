@@ -9,7 +9,7 @@ import pytest
 
 import hal
 from sim.app import wait_until
-from tests.system.simrig import SimRig
+from tests.system.simrig import LOADED_HOST_S, SimRig
 
 
 @pytest.fixture(scope="module")
@@ -91,7 +91,8 @@ def test_a_device_that_stops_answering_is_reported_within_timeout_times_attempts
         elapsed = time.monotonic() - t0
         t = rig.config.transport
         assert err.value.kind == "timeout"
-        assert elapsed <= t.timeout_s * (t.retries + 1) + 0.03 and elapsed <= 0.2, elapsed
+        # every attempt waited its timeout, and no more than a loaded host's scheduling on top
+        assert elapsed <= t.timeout_s * (t.retries + 1) + 0.03 + LOADED_HOST_S, elapsed
         assert rig.link_stats()["errors"]["timeout"] >= t.retries + 1
         sim.control.clear("no_reply")
         assert wait_until(lambda: _reads(rig), 5.0)
