@@ -222,14 +222,7 @@ def _round_row(k, y, xa, xb, g, w, tb, ib, te, ie, ae):
         t = t_axis - (ka + s * dk) * math.sqrt(max(r * r - d2, 0.0))
         if cover >= 0.5:
             n_own += 1
-        if cover >= 1.0:
-            if t < old_b:
-                tb[i] = t
-                ib[i] = k
-        elif t < te[i]:
-            te[i] = t
-            ie[i] = k
-            ae[i] = cover
+        _keep(i, t, cover, k, tb, ib, te, ie, ae)
     return n_own
 
 

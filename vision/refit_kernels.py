@@ -149,17 +149,24 @@ def inside_kernel(points, x0, y0, x1, y1):
 
 
 @njit(cache=True, nogil=True)
+def _pair_count(seg, pairs):
+    """How many pairs of detections the view pairs ``pairs`` (P, ≥2) make, view ``s`` holding
+    ``seg[s]:seg[s + 1]``: the most candidates they can give."""
+    total = 0
+    for q in range(len(pairs)):
+        a, b = pairs[q, 0], pairs[q, 1]
+        total += (seg[a + 1] - seg[a]) * (seg[b + 1] - seg[b])
+    return total
+
+
+@njit(cache=True, nogil=True)
 def pair_kernel(origins, dirs, seg, pairs, tol):
     """Midpoints (K, 3) mm of every pair of rays of two views that pass within ``tol`` mm
     (:meth:`vision.transmit_rays.RayTransmitter._pair_candidates`, whose numpy this is, operation by
     operation: its sums over three components run in order, as numpy's do): the rays ``origins``, ``dirs``
     (M, 3) stacked view by view (view ``s`` holds ``seg[s]:seg[s + 1]``), ``pairs`` (P, 2) the views paired,
     the midpoints in the order of the pairs, then of the first view's rays, then of the second's."""
-    total = 0
-    for q in range(len(pairs)):
-        a, b = pairs[q, 0], pairs[q, 1]
-        total += (seg[a + 1] - seg[a]) * (seg[b + 1] - seg[b])
-    out = np.empty((total, 3))
+    out = np.empty((_pair_count(seg, pairs), 3))
     n = 0
     for q in range(len(pairs)):
         a, b = pairs[q, 0], pairs[q, 1]
@@ -193,11 +200,7 @@ def axis_pair_kernel(full, seg, pairs, tol):
     (``pairs`` (P, 3): the two views and the axis they share) every two detections that agree within
     ``tol`` on it, their coordinates joined and the shared one averaged; in the order of the pairs, then
     of the first view's detections, then of the second's."""
-    total = 0
-    for q in range(len(pairs)):
-        a, b = pairs[q, 0], pairs[q, 1]
-        total += (seg[a + 1] - seg[a]) * (seg[b + 1] - seg[b])
-    out = np.empty((total, 3))
+    out = np.empty((_pair_count(seg, pairs), 3))
     n = 0
     for q in range(len(pairs)):
         a, b, shared = pairs[q, 0], pairs[q, 1], pairs[q, 2]
