@@ -39,7 +39,9 @@ def test_pressures_rise_and_settle_with_the_plant_dynamics(sim_rig: SimRig) -> N
         start = rig.read_pressures()
         assert np.all(np.abs(start.kpa) < 2.0)
         t0 = time.monotonic_ns()
-        seen = _settle(rig, STEP)
+        # settled to 1 kPa: the control cycle's read below is held to 2 (a channel creeping in from one side
+        # was 1.9 kPa off when settled to 2, and 2.0 off a read later)
+        seen = _settle(rig, STEP, tol=1.0)
         settle_s = (time.monotonic_ns() - t0) / 1e9
         # Not instantaneous: the valve and the compliance take time, and on the way the channel passes
         # through intermediate pressures.
