@@ -222,7 +222,16 @@ def _round_row(k, y, xa, xb, g, w, tb, ib, te, ie, ae):
         t = t_axis - (ka + s * dk) * math.sqrt(max(r * r - d2, 0.0))
         if cover >= 0.5:
             n_own += 1
-        _keep(i, t, cover, k, tb, ib, te, ie, ae)
+        # _keep's test written out with the depth read above: through _keep (inlined) the whole
+        # render took 33 ms a frame instead of 21 (`python -m benchmarks render`, pinhole)
+        if cover >= 1.0:
+            if t < old_b:
+                tb[i] = t
+                ib[i] = k
+        elif t < te[i]:
+            te[i] = t
+            ie[i] = k
+            ae[i] = cover
     return n_own
 
 
