@@ -13,9 +13,11 @@ bent at the wall (each starts at the point where it enters the water) and whose
 :meth:`~RefractedView.project` finds, per hand point, the point of the wall its light crosses (Snell's law in
 the plane of the wall's normal through the camera centre and the point: one unknown, solved by bisection and
 Newton). A point between the camera and the wall projects straight. Only the simulated camera draws through
-it; a reconstruction uses a plain pinhole calibration, the one `softhand calibrate` fits through the wall
-(what the pinhole model absorbs of the refraction, and what it cannot: the rays through a flat interface do
-not meet in one point).
+it (its rays, projections, distances and outlines all come from the view); a reconstruction uses a plain
+pinhole calibration, the one `softhand calibrate` fits through the wall (what the pinhole model absorbs of
+the refraction, and what it cannot: the rays through a flat interface do not meet in one point). Not for
+reconstruction: the transmit stage's compiled loops (:mod:`vision.refit_kernels`) take a pinhole view's R,
+t, K and distortion, and would see this view without its wall.
 """
 
 from __future__ import annotations
