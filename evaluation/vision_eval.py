@@ -181,7 +181,9 @@ def evaluate(
     report = {
         **conditions,
         "detector": detector,
-        "calib": str(calib_path or default_calib_path()),
+        # behind a wall the frames are drawn through the file's optics and the wall, and reconstructed with
+        # the calibration fitted through both
+        "calib": str(calib_path or default_calib_path()) + (WALL_FITTED if wall is not None else ""),
         "camera_models": sorted(calib.models),
         **errors[""].report(frames),
         "segmentation_iou": scorer.report() if scorer is not None else None,
@@ -198,7 +200,8 @@ def _with_also(
 ) -> dict[str, Any]:
     """``report`` with the further calibrations' figures under ``also``, each named by its file (the one
     fitted through a wall by the rig's)."""
-    paths = {k: str(p) for k, p in (also or {}).items()} | {k: report["calib"] for k in extra if k}
+    drawn = report["calib"].removesuffix(WALL_FITTED)
+    paths = {k: str(p) for k, p in (also or {}).items()} | {k: drawn for k in extra if k}
     if paths:
         report["also"] = {
             label: {
@@ -226,6 +229,8 @@ def _score(
         errors[label].add(result, truth.config, truth.pose)
 
 
+#: what ``report["calib"]`` adds to the file's name behind a wall
+WALL_FITTED = " behind a flat tank wall, reconstructed with the calibration fitted through it"
 #: ``report["also"]``'s label of the plain pinhole calibration on frames drawn through the wall
 WALL_IGNORED = "pinhole model, the wall ignored"
 

@@ -70,6 +70,7 @@ def test_eval_vision_through_a_tank_wall_reconstructs_with_the_calibration_fitte
     assert report["refraction"] is True and report["wall"]["index"] == pytest.approx(1.333)
     assert max(v["rms"] for v in report["wall"]["reprojection_px"].values()) < 0.3
     ignored = report["also"]["pinhole model, the wall ignored"]
+    assert "fitted through it" in report["calib"] and ignored["calib"].endswith("sim_pinhole.toml")
     assert "orthographic model" not in report["also"]
     # calibrated through the wall: a pinhole model takes it up; the wall ignored: millimetres off
     assert report["tip_error_mm"]["median"] < 0.3 < ignored["tip_error_mm"]["median"]
