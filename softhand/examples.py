@@ -72,6 +72,7 @@ EXAMPLES: dict[str, list[tuple[str, str]]] = {
     "eval-vision": [
         ("softhand eval-vision --frames 50", "accuracy on 50 random poses"),
         ("softhand eval-vision --detector learned --hard --json", "the learned detector, hard conditions"),
+        ("softhand eval-vision --refraction --occlusion --noise", "through a tank wall, fitted through it"),
     ],
     "tui": [
         ("softhand tui --sim", "the console on the simulated rig (started and stopped with it)"),
