@@ -15,6 +15,7 @@ import cv2
 import numpy as np
 
 from kinematics import FINGERS, HandConfig, HandModel
+from kinematics.workspace import WorkspaceDatabase
 from vision.calib import Calibration
 from vision.calibrate.bundle import BundleResult, adjust, build_problem, pack
 from vision.calibrate.errors import CalibrateError
@@ -135,8 +136,13 @@ def register_hand(fit: RigFit, base: Calibration, image: np.ndarray, refine: int
     reg = register(points, rest_tips(), list(FINGERS))
     board = dict(fit.poses)
     fit.poses, fit.frame, fit.registration = _in_hand_frame(board, reg), "hand", reg
+    if refine:
+        from vision.store import load_workspace  # lazy: the whole pipeline only for a registration
+
+        model = HandModel()
+        database = load_workspace(model)[0]
     for _ in range(refine):
-        better = _reconstructed_registration(fit, base, image, reg)
+        better = _reconstructed_registration(fit, base, image, reg, model, database)
         if better is None or better.rms_mm >= reg.rms_mm:
             break
         reg = better
@@ -155,16 +161,20 @@ def _in_hand_frame(poses: dict, reg: Registration) -> dict[str, tuple[np.ndarray
 
 
 def _reconstructed_registration(
-    fit: RigFit, base: Calibration, image: np.ndarray, reg: Registration
+    fit: RigFit,
+    base: Calibration,
+    image: np.ndarray,
+    reg: Registration,
+    model: HandModel,
+    database: WorkspaceDatabase,
 ) -> Registration | None:
-    """``reg`` corrected by the tips the reconstruction finds in ``image`` through ``fit`` (in the hand frame
-    of ``reg``) fitted to the rest tips; None when it finds fewer than three."""
+    """``reg`` corrected by the tips the reconstruction (``model`` and its workspace ``database``) finds in
+    ``image`` through ``fit`` (in the hand frame of ``reg``) fitted to the rest tips; None when it finds
+    fewer than three."""
     from vision.reconstruct import Reconstructor  # lazy: the whole pipeline only for a registration
-    from vision.store import load_workspace
 
-    model = HandModel()
     calib = replace(base, views=fit.views(base), camera=fit.camera)
-    found = Reconstructor(calib, model, load_workspace(model)[0]).reconstruct(image).tips_mm
+    found = Reconstructor(calib, model, database).reconstruct(image).tips_mm
     ok = np.isfinite(found).all(axis=1)
     if ok.sum() < 3:
         return None
