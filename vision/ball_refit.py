@@ -81,36 +81,63 @@ def _outline_points(
     return p if image is None else edge_points(image, p, seed)
 
 
-#: the band (px) about the fitted circle in which a partly seen ball's outline points count in the last
-#: fit (:func:`_arc_fit`); 0: no such fit
-ARC_BAND_PX = 0.8
+#: the band about the fitted circle in which a ball's outline points count in the last fit
+#: (:func:`_arc_fit`): from ``ARC_BAND_IN_PX`` inside the circle to ``ARC_BAND_OUT_PX`` outside it. What
+#: hides part of a ball only ever cuts its outline inside the circle, so the band is narrower inside where
+#: the points are placed on the image's edges (:func:`vision.ball_edge.edge_points`, a tenth of a pixel
+#: apart from the circle on a clean frame): a ball's own finger in front of its lower rim cuts the outline
+#: 0.8–1 px inside the circle over the finger's width (a side view of a bent finger, the ball 98 % seen),
+#: and a symmetric band counted those points (its centre 0.3 px up the finger, θ 0.4° low on the
+#: simulated rig's bent fingers). A mask's own outline (no image) runs through its edge pixels' centres,
+#: half a pixel either side of the circle, and keeps the symmetric band ``ARC_BAND_OUT_PX``.
+ARC_BAND_IN_PX = 0.4
+#: the last fit's Gauss–Newton steps at most: each step leaves out the cut points that the one before
+#: brought outside the band, so from the robust fit's centre (up to half a pixel off beside a cut rim)
+#: the fit needs four or five steps to settle, to a thousandth of a pixel
+ARC_STEPS = 8
+ARC_BAND_OUT_PX = 0.8
 
 
 def _arc_fit(
-    points: np.ndarray, centre: np.ndarray, radius: float, band: float, iters: int = 3
+    points: np.ndarray,
+    centre: np.ndarray,
+    radius: float,
+    band_in: float,
+    band_out: float,
+    iters: int = ARC_STEPS,
 ) -> np.ndarray:
-    """A fixed-radius circle's centre (2,) refitted to the outline points (N, 2) within ``band`` px of it,
-    all weighed alike (Gauss–Newton, ``iters`` steps). What hides part of a ball cuts its outline inside
-    the circle: near the ends of the visible arc the cut runs within a pixel or so of the circle, where
-    the robust fit's weights (1.5 px) still count it, and those points, all inside, push the centre toward
-    the arc (0.18 px median on the simulated rig's caps). Only the arc lies on the circle to a pixel.
+    """A fixed-radius circle's centre (2,) refitted to the outline points (N, 2) from ``band_in`` px
+    inside it to ``band_out`` px outside, all weighed alike (Gauss–Newton, ``iters`` steps). What hides
+    part of a ball cuts its outline inside the circle: near the ends of the visible arc of a cap, and
+    along the rim that a ball's own finger covers, the cut runs within a pixel or so of the circle, where
+    the robust fit's weights (1.5 px) still count it, and those points, all inside, push the centre away
+    from the cut (0.18 px median on the simulated rig's caps, 0.3 px on bent fingers' whole balls). Only
+    the arc lies on the circle to a few tenths of a pixel.
 
     The steps are compiled (:func:`vision.kernels.arc_fit_kernel`: a ball's 20-odd fits a frame paid
     numpy's per-call overhead, 0.3 ms each); an arc too short to fix both directions is finished here
     with lstsq's least-norm steps."""
     cx, cy, left = arc_fit_kernel(
-        np.ascontiguousarray(points, dtype=float), float(centre[0]), float(centre[1]), radius, band, iters
+        np.ascontiguousarray(points, dtype=float),
+        float(centre[0]),
+        float(centre[1]),
+        radius,
+        band_in,
+        band_out,
+        iters,
     )
-    return _arc_steps(points, np.array([cx, cy]), radius, band, left)
+    return _arc_steps(points, np.array([cx, cy]), radius, band_in, band_out, left)
 
 
-def _arc_steps(points: np.ndarray, c: np.ndarray, radius: float, band: float, left: int) -> np.ndarray:
+def _arc_steps(
+    points: np.ndarray, c: np.ndarray, radius: float, band_in: float, band_out: float, left: int
+) -> np.ndarray:
     """The last ``left`` steps of :func:`_arc_fit` from centre ``c`` (2,) px, by numpy: the arc too short
     for the kernel's normal equations."""
     for _ in range(left):
         d = points - c
         dist = np.hypot(d[:, 0], d[:, 1])
-        near = np.abs(dist - radius) < band
+        near = (dist - radius > -band_in) & (dist - radius < band_out)
         if near.sum() < 8:
             break
         u = d[near] / np.maximum(dist[near], 1e-9)[:, None]
@@ -215,9 +242,12 @@ def _round_outlines(
     return np.array(keep, dtype=np.intp), pts
 
 
-def _arc_fits(pts: list[np.ndarray], centres: np.ndarray, radius: np.ndarray, which: np.ndarray) -> None:
+def _arc_fits(
+    pts: list[np.ndarray], centres: np.ndarray, radius: np.ndarray, which: np.ndarray, band_in: float
+) -> None:
     """:func:`_arc_fit` of each fit ``which`` (S,) bool, in place in ``centres`` (S, 2) px: the outline
-    points ``pts`` (N_k, 2) px, the circles' ``radius`` (S,) px; every fit's kernel steps in one call
+    points ``pts`` (N_k, 2) px, the circles' ``radius`` (S,) px, the band from ``band_in`` px inside the
+    circle to :data:`ARC_BAND_OUT_PX` outside; every fit's kernel steps in one call
     (:func:`vision.refit_kernels.arcs_kernel`), numpy's for the few arcs too short for them."""
     idx = np.flatnonzero(which)
     if not len(idx):
@@ -225,10 +255,10 @@ def _arc_fits(pts: list[np.ndarray], centres: np.ndarray, radius: np.ndarray, wh
     bounds = np.zeros(len(pts) + 1, np.intp)
     np.cumsum([len(p) for p in pts], out=bounds[1:])
     left = np.zeros(len(idx), np.intp)
-    arcs_kernel(np.concatenate(pts), bounds, idx, centres, radius, ARC_BAND_PX, 3, left)
+    arcs_kernel(np.concatenate(pts), bounds, idx, centres, radius, band_in, ARC_BAND_OUT_PX, ARC_STEPS, left)
     for m in np.flatnonzero(left).tolist():
         j = int(idx[m])
-        centres[j] = _arc_steps(pts[j], centres[j].copy(), radius[j], ARC_BAND_PX, int(left[m]))
+        centres[j] = _arc_steps(pts[j], centres[j].copy(), radius[j], band_in, ARC_BAND_OUT_PX, int(left[m]))
 
 
 def refit_balls(
@@ -264,8 +294,13 @@ def refit_balls(
     if len(part):
         c2, s2 = fit_disks([pts[j] for j in part.tolist()], fit_r[part] + grow[part], centres[part])
         centres[part], support[part] = c2, s2
-    if ARC_BAND_PX:
-        _arc_fits(pts, centres, fit_r + np.where(support < whole_support, grow, 0.0), support < whole_support)
+    # on the image's edges every fit, whole balls too (their own finger can cover their rim:
+    # ARC_BAND_IN_PX); on a mask's pixel outline the partly seen balls
+    partial = support < whole_support
+    arc_r = fit_r + np.where(partial, grow, 0.0)
+    sharp = np.array([images is not None and images[k] is not None for k in keep.tolist()], np.bool_)
+    _arc_fits(pts, centres, arc_r, sharp, ARC_BAND_IN_PX)
+    _arc_fits(pts, centres, arc_r, partial & ~sharp, ARC_BAND_OUT_PX)
     # back from the round frame, every fit at once
     c = seeds + np.linalg.solve(pred.shape[keep], (centres - seeds)[..., None])[..., 0]
     shift = c - seeds

@@ -936,10 +936,10 @@ def outline_kernel(points, radius, rot, trans, k, dist, center, cos_a, sin_a, of
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def arc_fit_kernel(points, cx, cy, radius, band, iters):
+def arc_fit_kernel(points, cx, cy, radius, band_in, band_out, iters):
     """The Gauss–Newton steps of :func:`vision.ball_refit._arc_fit` (whose algorithm this is): a
-    fixed-``radius`` circle's centre (``cx``, ``cy``) px refitted to the outline points (N, 2) within
-    ``band`` px of it, ``iters`` steps at most. Returns the centre and the steps left when an arc too short
+    fixed-``radius`` circle's centre (``cx``, ``cy``) px refitted to the outline points (N, 2) from
+    ``band_in`` px inside it to ``band_out`` px outside, ``iters`` steps at most. Returns the centre and the steps left when an arc too short
     to fix both directions stopped it (0: done; the caller takes those by least squares)."""
     for it in range(iters):
         n = 0
@@ -948,7 +948,7 @@ def arc_fit_kernel(points, cx, cy, radius, band, iters):
             dx, dy = points[i, 0] - cx, points[i, 1] - cy
             dist = math.hypot(dx, dy)
             res = dist - radius
-            if abs(res) < band:
+            if -band_in < res < band_out:
                 d = max(dist, 1e-9)
                 ux, uy = dx / d, dy / d
                 n += 1
@@ -1086,7 +1086,7 @@ def warm_up() -> None:
     fixed.setflags(write=False)
     for image in (frame, frame[2:14, ::-1], fixed, fixed[2:14, ::-1]):
         edge_kernel(image, np.array([[6.0, 3.0]]), 6.0, 6.0, -2.0, 0.5, 11, 2, 40.0, 1.5)
-    arc_fit_kernel(pts, 10.2, 9.9, 5.0, 0.8, 3)
+    arc_fit_kernel(pts, 10.2, 9.9, 5.0, 0.4, 0.8, 3)
     ring = np.linspace(0.0, _TWO_PI, 4, endpoint=False)
     outline_kernel(
         np.array([[0.0, 0.0, 100.0]]), np.array([8.0]), np.eye(3), np.zeros(3), np.eye(3) * 500.0,

@@ -351,14 +351,20 @@ def growth_kernel(points, bounds, centres, radius, whole, band):
 
 
 @njit(cache=True, nogil=True)
-def arcs_kernel(points, bounds, which, centres, radius, band, iters, left):
+def arcs_kernel(points, bounds, which, centres, radius, band_in, band_out, iters, left):
     """:func:`vision.kernels.arc_fit_kernel` for each fit ``which[m]`` (K,), in place in ``centres``
     (S, 2) px: its points ``points[bounds[j]:bounds[j + 1]]`` (N, 2) px, its circle's ``radius[j]`` px;
     ``left[m]`` the steps left to numpy (:func:`vision.ball_refit._arc_fits`)."""
     for m in range(len(which)):
         j = which[m]
         cx, cy, n_left = arc_fit_kernel(
-            points[bounds[j] : bounds[j + 1]], centres[j, 0], centres[j, 1], radius[j], band, iters
+            points[bounds[j] : bounds[j + 1]],
+            centres[j, 0],
+            centres[j, 1],
+            radius[j],
+            band_in,
+            band_out,
+            iters,
         )
         centres[j, 0], centres[j, 1] = cx, cy
         left[m] = n_left
@@ -398,6 +404,7 @@ def warm_up() -> None:
         np.zeros(1, np.intp),
         np.zeros((1, 2)),
         np.array([5.0]),
+        0.4,
         0.8,
         3,
         np.zeros(1, np.intp),

@@ -83,6 +83,56 @@ def test_a_cap_is_refitted_to_its_centre_from_a_start_a_millimetre_off(pinhole):
     assert none is None
 
 
+def _rim_cut(
+    view, centre: np.ndarray, radius_mm: float, cut_px: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A whole ball in ``view`` with its lower rim covered by its finger in front, as a bent finger's side
+    view shows it: across the finger's width (7 of the ball's 8 mm) the outline runs ``cut_px`` inside the
+    circle. Returns the ball's mask (h, w) bool, an image of it (h, w, 3) uint8 (the ball's colour over
+    dark water, each pixel's share of ball from 4 × 4 rays: anti-aliased edges) and the centre's pixel."""
+    uv = view.project(centre)
+    _, _, r = projected_outline(view, centre, radius_mm)
+    width, height = view.size
+    x0, y0 = int(uv[0] - r - 4), int(uv[1] - r - 4)
+    n = int(2 * r + 8)
+    sub = (np.arange(4) + 0.5) / 4 - 0.5
+    ys, xs = np.mgrid[:n, :n]
+    sx = (x0 + xs)[..., None, None] + sub[None, None, None, :]
+    sy = (y0 + ys)[..., None, None] + sub[None, None, :, None]
+    sx, sy = np.broadcast_arrays(sx, sy)
+    o, d = view.rays(np.stack([sx.ravel(), sy.ravel()], axis=1))
+    w = centre - o
+    along = (w * d).sum(axis=1)
+    inside = ((w * w).sum(axis=1) - along**2 < radius_mm**2).reshape(sx.shape)
+    across, down = sx - uv[0], sy - uv[1]  # the finger comes from below (+v)
+    covered = (np.abs(across) < 7.0 / 8.0 * r) & (down > 0) & (down**2 > (r - cut_px) ** 2 - across**2)
+    share = (inside & ~covered).mean(axis=(2, 3))
+    full = np.zeros((height, width))
+    full[y0 : y0 + n, x0 : x0 + n] = share
+    ball, water = np.array([40.0, 60.0, 220.0]), np.array([118.0, 104.0, 52.0])
+    image = np.rint(full[..., None] * ball + (1.0 - full[..., None]) * water).astype(np.uint8)
+    return full >= 0.5, image, uv
+
+
+def test_a_ball_whose_own_finger_covers_its_rim_is_fitted_to_its_centre(pinhole, monkeypatch):
+    """A ball 98 % seen, its rim cut 0.9 px inside the circle over its finger's width: the last fit's
+    band is narrow inside the circle (nothing in front of a ball moves its outline outward), so the
+    centre lands within 0.08 px of the truth; with the band as wide inside as outside the cut points
+    count and pull it ~0.3 px away from the finger."""
+    import vision.ball_refit as ball_refit
+
+    view = pinhole.views["left"]
+    centre = np.array([20.0, -15.0, 70.0])
+    mask, image, uv = _rim_cut(view, centre, 8.0, 0.9)
+    start = centre + np.array([0.0, 0.3, 0.4])
+    (fit,) = refit_balls([(view, mask, start)], 8.0, max_shift_mm=1.5, images=[image])
+    assert fit is not None and fit.support > 0.9
+    assert np.hypot(*(fit.uv - uv)) < 0.08
+    monkeypatch.setattr(ball_refit, "ARC_BAND_IN_PX", ball_refit.ARC_BAND_OUT_PX)
+    (wide,) = refit_balls([(view, mask, start)], 8.0, max_shift_mm=1.5, images=[image])
+    assert wide is not None and wide.uv[1] - uv[1] < -0.15
+
+
 def test_the_simulated_camera_draws_each_ball_where_its_rays_meet_it(pinhole):
     """The ray-cast camera's label of a whole ball is the ball's exact silhouette (rays within its radius
     of its centre) but for a few anti-aliased edge pixels, in every view."""

@@ -247,13 +247,13 @@ def test_the_outline_kernel_is_the_projected_tangent_circle_of_every_view():
         np.testing.assert_allclose(rho[seen], ref[2][seen], rtol=1e-10)
 
 
-def _arc_fit_by_numpy(points, centre, radius, band, iters=3):
+def _arc_fit_by_numpy(points, centre, radius, band_in, band_out, iters=8):
     """vision.ball_refit._arc_fit as numpy computed it before its kernel (the reference)."""
     c = np.asarray(centre, float).copy()
     for _ in range(iters):
         d = points - c
         dist = np.hypot(d[:, 0], d[:, 1])
-        near = np.abs(dist - radius) < band
+        near = (dist - radius > -band_in) & (dist - radius < band_out)
         if near.sum() < 8:
             return c
         u = d[near] / np.maximum(dist[near], 1e-9)[:, None]
@@ -282,9 +282,10 @@ def test_the_arc_fit_kernel_takes_the_numpy_steps(span):
         pts = centre + (r + rng.normal(0.0, 0.3, 40))[:, None] * np.stack([np.cos(a), np.sin(a)], axis=1)
         start = centre + rng.normal(0.0, 0.4, 2)
         # the shortest arc is a point, fixing one direction only: the least-norm steps
-        np.testing.assert_allclose(
-            _arc_fit(pts, start, r, 0.8), _arc_fit_by_numpy(pts, start, r, 0.8), atol=1e-9
-        )
+        for bands in ((0.8, 0.8), (0.4, 0.8)):
+            np.testing.assert_allclose(
+                _arc_fit(pts, start, r, *bands), _arc_fit_by_numpy(pts, start, r, *bands), atol=1e-9
+            )
 
 
 def test_the_nearest_detection_kernel_picks_numpys_detections():
@@ -467,7 +468,7 @@ def test_the_axis_pair_kernel_is_numpys_candidates_to_the_bit():
 def test_the_batched_arc_fits_are_each_arc_fit_to_the_bit():
     """vision.ball_refit._arc_fits (one kernel call, numpy's steps for the short arcs) against _arc_fit
     fit by fit, over arcs from whole circles to a point, some fits left out."""
-    from vision.ball_refit import ARC_BAND_PX, _arc_fit, _arc_fits
+    from vision.ball_refit import ARC_BAND_IN_PX, ARC_BAND_OUT_PX, _arc_fit, _arc_fits
 
     rng = np.random.default_rng(8)
     pts, starts, radii = [], [], []
@@ -481,7 +482,9 @@ def test_the_batched_arc_fits_are_each_arc_fit_to_the_bit():
         radii.append(r)
     which = rng.random(len(pts)) < 0.8
     centres, radius = np.array(starts), np.array(radii)
-    _arc_fits(pts, centres, radius, which)
+    _arc_fits(pts, centres, radius, which, ARC_BAND_IN_PX)
     for j in range(len(pts)):
-        ref = _arc_fit(pts[j], starts[j], radius[j], ARC_BAND_PX) if which[j] else starts[j]
+        ref = (
+            _arc_fit(pts[j], starts[j], radius[j], ARC_BAND_IN_PX, ARC_BAND_OUT_PX) if which[j] else starts[j]
+        )
         np.testing.assert_array_equal(centres[j], ref)
