@@ -69,18 +69,6 @@ def _contour_points(mask: np.ndarray, uv: np.ndarray, reach: float) -> np.ndarra
     return inside_kernel(p, x0, y0, x1, y1)
 
 
-def _outline_points(
-    mask: np.ndarray, image: np.ndarray | None, seed: np.ndarray, r: float
-) -> np.ndarray | None:
-    """The outline points (N, 2) px of the mask near a ball predicted at ``seed`` (2,) px with radius ``r``
-    px, moved to the edges of ``image`` (h, w, 3) where given (:func:`vision.ball_edge.edge_points`);
-    None under 8 points."""
-    p = _contour_points(mask, seed, 1.5 * r + 3.0)
-    if p is None or len(p) < 8:
-        return None
-    return p if image is None else edge_points(image, p, seed)
-
-
 #: the band about the fitted circle in which a ball's outline points count in the last fit
 #: (:func:`_arc_fit`): from ``ARC_BAND_IN_PX`` inside the circle to ``ARC_BAND_OUT_PX`` outside it. What
 #: hides part of a ball only ever cuts its outline inside the circle, so the band is narrower inside where
@@ -224,22 +212,25 @@ def _round_outlines(
     requests: list[tuple[View, np.ndarray, np.ndarray]],
     images: list[np.ndarray | None] | None,
     pred: _Predicted,
-) -> tuple[np.ndarray, list[np.ndarray]]:
-    """The requests that have an outline (indices (K,)), and each one's outline points (N_k, 2) px made
-    round about its predicted centre (:func:`_outline_points`, then the outline's map)."""
+) -> tuple[np.ndarray, list[np.ndarray], list[np.ndarray]]:
+    """The requests that have an outline (indices (K,)), each one's outline points (N_k, 2) px made
+    round about its predicted centre (:func:`_outline_points`, then the outline's map), and which of
+    them (N_k,) bool were moved to the image's edge (none without an image)."""
     keep: list[int] = []
     pts: list[np.ndarray] = []
+    moved: list[np.ndarray] = []
     ok = np.isfinite(pred.seed).all(axis=1) & np.isfinite(pred.rho)
     for k in np.flatnonzero(ok).tolist():
         seed = pred.seed[k]
-        p = _outline_points(
-            requests[k][1], images[k] if images is not None else None, seed, float(pred.rho[k])
-        )
-        if p is None:
+        image = images[k] if images is not None else None
+        mask_pts = _contour_points(requests[k][1], seed, 1.5 * float(pred.rho[k]) + 3.0)
+        if mask_pts is None or len(mask_pts) < 8:
             continue
+        p = mask_pts if image is None else edge_points(image, mask_pts, seed)
         pts.append(seed + (p - seed) @ pred.shape[k])
+        moved.append((p != mask_pts).any(axis=1) if image is not None else np.zeros(len(p), np.bool_))
         keep.append(k)
-    return np.array(keep, dtype=np.intp), pts
+    return np.array(keep, dtype=np.intp), pts, moved
 
 
 def _arc_fits(
@@ -261,6 +252,62 @@ def _arc_fits(
         centres[j] = _arc_steps(pts[j], centres[j].copy(), radius[j], band_in, ARC_BAND_OUT_PX, int(left[m]))
 
 
+def _pulled(points: np.ndarray, moved: np.ndarray, seed: np.ndarray, grow: float) -> np.ndarray:
+    """The outline ``points`` (N, 2) px with those not ``moved`` (N,) bool to the image's edge taken
+    ``grow`` px in along the ray from ``seed`` (2,) px: a mask's outline that lies ``grow`` outside the
+    ball's, put on it. The same array when nothing is to move."""
+    if grow == 0.0 or moved.all():
+        return points
+    out = points.copy()
+    d = out[~moved] - seed
+    n = np.hypot(d[:, 0], d[:, 1])[:, None]
+    out[~moved] -= grow * d / np.maximum(n, 1e-9)
+    return out
+
+
+#: an outline point within this (px) of another predicted ball's outline in the same mask, and nearer
+#: it than its own ball's, is that ball's (:func:`_owned`)
+OWNED_PX = 1.0
+
+
+def _owned(
+    requests: list[tuple[View, np.ndarray, np.ndarray]],
+    keep: np.ndarray,
+    pts: list[np.ndarray],
+    moved: list[np.ndarray],
+    pred: _Predicted,
+    which: np.ndarray,
+) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """The outline points of each fit ``which`` (K,) bool without those another requested ball of the same
+    mask owns: within :data:`OWNED_PX` of its predicted outline and nearer it than to the fit's own.
+    Where two balls' blobs merge (a ball in front of another of its colour), the contour runs on from one
+    ball's outline onto the other's, and the last fit's band took the other's stretch near the junction
+    (at rest, F4's ball in the simulated rig's back view, its top against F3's, fitted 0.9 px up). The
+    other balls' outlines are taken in the fit's own round frame (the maps differ by a few per cent)."""
+    groups: dict[int, list[int]] = {}
+    for j, k in enumerate(keep.tolist()):
+        groups.setdefault(id(requests[k][1]), []).append(j)
+    pts, moved = list(pts), list(moved)
+    for members in groups.values():
+        if len(members) < 2:
+            continue
+        ks = keep[members]
+        for a, j in enumerate(members):
+            if not which[j]:
+                continue
+            k = int(keep[j])
+            others = np.delete(ks, a)
+            seed = pred.seed[k]
+            centres = seed + (pred.seed[others] - seed) @ pred.shape[k]
+            d = pts[j][:, None, :] - centres[None]
+            off_other = np.abs(np.hypot(d[..., 0], d[..., 1]) - (pred.rho[others] - 0.5)).min(axis=1)
+            own = np.abs(np.hypot(*(pts[j] - seed).T) - (pred.rho[k] - 0.5))
+            theirs = (off_other < OWNED_PX) & (off_other < own)
+            if theirs.any() and (~theirs).sum() >= 8:
+                pts[j], moved[j] = pts[j][~theirs], moved[j][~theirs]
+    return pts, moved
+
+
 def refit_balls(
     requests: list[tuple[View, np.ndarray, np.ndarray]],
     radius_mm: float,
@@ -273,32 +320,42 @@ def refit_balls(
     mask (h, w) bool in flipped-view px, ball centre (3,) mm hand frame)], the balls' ``radius_mm``.
 
     Every fit starts at the predicted outline centre with the model's outline radius less half a pixel
-    (the contour runs through the mask's edge pixels' centres); the balls fitted whole (support ≥
-    ``whole_support``) then measure how far this frame's outlines lie outside that circle (blur, the
-    threshold), and the others are fitted again with
-    it (per view: :func:`_outline_growth`). Where ``images`` gives a request's view image (h, w, 3) in
-    the mask's pixels, its outline points are first moved to the image's edge there
-    (:func:`vision.ball_edge.edge_points`). A fit under ``min_support``, or that moved more than ``max_shift_mm`` (at the ball) from the
-    prediction, gives None."""
+    (the contour runs through the mask's edge pixels' centres). Where ``images`` gives a request's view
+    image (h, w, 3) in the mask's pixels, its outline points are first moved to the image's edge there
+    (:func:`vision.ball_edge.edge_points`). The balls fitted whole (support ≥ ``whole_support``) then
+    measure how far the outlines that stayed on the mask lie outside that circle (blur, the threshold;
+    per view: :func:`_outline_growth`), and the others are fitted again with it: a request without an
+    image with its radius grown by as much, one with an image with only its points that stayed on the
+    mask moved in by as much (the points on the image's edge are on the circle already). The last fit
+    (:func:`_arc_fit`) takes the partly seen balls, and with an image every ball. A fit under
+    ``min_support``, or that moved more than ``max_shift_mm`` (at the ball) from the prediction, gives
+    None."""
     out: list[Refit | None] = [None] * len(requests)
     if not requests:
         return out
     pred = _predicted(requests, radius_mm, max_shift_mm)
-    keep, pts = _round_outlines(requests, images, pred)
+    keep, pts, moved = _round_outlines(requests, images, pred)
     if not len(keep):
         return out
     seeds, fit_r = pred.seed[keep], pred.rho[keep] - 0.5
-    centres, support = fit_disks(pts, fit_r, seeds)
-    grow = _outline_growth([requests[k][0].name for k in keep], pts, centres, fit_r, support >= whole_support)
-    part = np.flatnonzero((support < whole_support) & (grow != 0.0))
-    if len(part):
-        c2, s2 = fit_disks([pts[j] for j in part.tolist()], fit_r[part] + grow[part], centres[part])
-        centres[part], support[part] = c2, s2
-    # on the image's edges every fit, whole balls too (their own finger can cover their rim:
-    # ARC_BAND_IN_PX); on a mask's pixel outline the partly seen balls
-    partial = support < whole_support
-    arc_r = fit_r + np.where(partial, grow, 0.0)
     sharp = np.array([images is not None and images[k] is not None for k in keep.tolist()], np.bool_)
+    pts, moved = _owned(requests, keep, pts, moved, pred, sharp)
+    centres, support = fit_disks(pts, fit_r, seeds)
+    views = [requests[k][0].name for k in keep.tolist()]
+    grow = _outline_growth(
+        views, [p[~m] for p, m in zip(pts, moved, strict=True)], centres, fit_r, support >= whole_support
+    )
+    sharp = np.array([images is not None and images[k] is not None for k in keep.tolist()], np.bool_)
+    pts = [
+        _pulled(p, m, seeds[j], grow[j]) if sharp[j] else p
+        for j, (p, m) in enumerate(zip(pts, moved, strict=True))
+    ]
+    partial = support < whole_support
+    arc_r = fit_r + np.where(partial & ~sharp, grow, 0.0)  # the grown radius of the fits without an image
+    part = np.flatnonzero(partial & (grow != 0.0))
+    if len(part):
+        c2, s2 = fit_disks([pts[j] for j in part.tolist()], arc_r[part], centres[part])
+        centres[part], support[part] = c2, s2
     _arc_fits(pts, centres, arc_r, sharp, ARC_BAND_IN_PX)
     _arc_fits(pts, centres, arc_r, partial & ~sharp, ARC_BAND_OUT_PX)
     # back from the round frame, every fit at once

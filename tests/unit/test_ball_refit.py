@@ -133,6 +133,39 @@ def test_a_ball_whose_own_finger_covers_its_rim_is_fitted_to_its_centre(pinhole,
     assert wide is not None and wide.uv[1] - uv[1] < -0.15
 
 
+def test_a_contour_running_onto_another_balls_outline_is_left_to_that_ball(pinhole):
+    """Two balls of one mask 9 mm apart (their blobs merged: the contour runs from one ball's outline onto
+    the other's): each fit keeps the points on its own outline and leaves the other's to it, the points
+    near both (the junction) to the nearer one."""
+    from vision.ball_refit import OWNED_PX, _owned, _predicted
+
+    view = pinhole.views["left"]
+    lower, upper = np.array([20.0, -15.0, 70.0]), np.array([20.0, -15.0, 79.0])
+    mask = np.zeros(view.size[::-1], bool)
+    requests = [(view, mask, lower), (view, mask, upper)]
+    pred = _predicted(requests, 8.0, 1.0)
+    a = np.linspace(0.0, 2.0 * np.pi, 90, endpoint=False)
+    ring = np.stack([np.cos(a), np.sin(a)], axis=1)
+    # the merged blob's contour in each ball's round frame: the union's outline (each circle outside the other)
+    circles = [pred.seed[k] + (pred.rho[k] - 0.5) * ring for k in range(2)]
+    outline = np.concatenate(
+        [circles[0][np.hypot(*(circles[0] - pred.seed[1]).T) > pred.rho[1] - 0.5],
+         circles[1][np.hypot(*(circles[1] - pred.seed[0]).T) > pred.rho[0] - 0.5]]
+    )  # fmt: skip
+    pts = [outline.copy(), outline.copy()]
+    moved = [np.ones(len(outline), bool)] * 2
+    kept, _ = _owned(requests, np.array([0, 1]), pts, moved, pred, np.array([True, True]))
+    for k in range(2):
+        own = np.abs(np.hypot(*(kept[k] - pred.seed[k]).T) - (pred.rho[k] - 0.5))
+        other = np.abs(np.hypot(*(kept[k] - pred.seed[1 - k]).T) - (pred.rho[1 - k] - 0.5))
+        assert np.all(own < 1e-6)  # none of the other ball's outline left
+        assert np.all((other >= OWNED_PX) | (own <= other))
+        assert len(kept[k]) < len(outline) - 20
+    # a ball alone in its mask keeps every point
+    alone, _ = _owned(requests[:1], np.array([0]), pts[:1], moved[:1], pred, np.array([True]))
+    assert len(alone[0]) == len(outline)
+
+
 def test_the_simulated_camera_draws_each_ball_where_its_rays_meet_it(pinhole):
     """The ray-cast camera's label of a whole ball is the ball's exact silhouette (rays within its radius
     of its centre) but for a few anti-aliased edge pixels, in every view."""
