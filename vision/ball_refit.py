@@ -214,8 +214,9 @@ def _round_outlines(
     pred: _Predicted,
 ) -> tuple[np.ndarray, list[np.ndarray], list[np.ndarray]]:
     """The requests that have an outline (indices (K,)), each one's outline points (N_k, 2) px made
-    round about its predicted centre (:func:`_outline_points`, then the outline's map), and which of
-    them (N_k,) bool were moved to the image's edge (none without an image)."""
+    round about its predicted centre (the mask's contour within 1.5 radii and 3 px of it, moved to the
+    image's edge where there is an image: :func:`vision.ball_edge.edge_points`; then the outline's map),
+    and which of them (N_k,) bool were moved (none without an image). A request under 8 points has none."""
     keep: list[int] = []
     pts: list[np.ndarray] = []
     moved: list[np.ndarray] = []
@@ -345,7 +346,6 @@ def refit_balls(
     grow = _outline_growth(
         views, [p[~m] for p, m in zip(pts, moved, strict=True)], centres, fit_r, support >= whole_support
     )
-    sharp = np.array([images is not None and images[k] is not None for k in keep.tolist()], np.bool_)
     pts = [
         _pulled(p, m, seeds[j], grow[j]) if sharp[j] else p
         for j, (p, m) in enumerate(zip(pts, moved, strict=True))
