@@ -24,15 +24,19 @@ import numpy as np
 from vision.kernels import edge_kernel
 
 #: where along the ray (px from the mask's outline point, outward) the profile is sampled: the point runs
-#: through the centre of the mask's last pixel, half a pixel inside the edge the mask found
-PROFILE_PX = np.arange(-2.0, 3.0001, 0.5)
-#: how many samples at each end of :data:`PROFILE_PX` are averaged into the inside colour (2–2.5 px
-#: inside the mask's edge) and the outside colour (2–2.5 px beyond it)
+#: through the centre of the mask's last pixel, half a pixel inside the edge the mask found. The ends are
+#: 2.5–3 px either side of that edge: a JPEG's chroma (4:2:0, each 2 × 2 pixels' colour averaged, then
+#: smoothed back) spreads a colour edge over some 2 px either side, and ends 2–2.5 px from the edge took in
+#: the other side's colour, unevenly around a ball (60 random poses: θ median 0.057° raw, 0.131° on the same
+#: frames JPEG-coded at 90; with these ends 0.057° and 0.088°)
+PROFILE_PX = np.arange(-2.5, 3.5001, 0.5)
+#: how many samples at each end of :data:`PROFILE_PX` are averaged into the inside colour (2.5–3 px
+#: inside the mask's edge) and the outside colour (2.5–3 px beyond it)
 N_AVERAGED = 2
 #: the least difference (grey levels, Euclidean over BGR) between the two colours for a point to move
 MIN_CONTRAST = 40.0
-#: the farthest (px) a point moves
-MAX_SHIFT_PX = 1.5
+#: the farthest (px) a point moves (a JPEG's mask runs up to a pixel and a half into a bright finger)
+MAX_SHIFT_PX = 2.0
 # the profile's start and step (px) and its sample count as the kernel takes them, read once
 _T0, _STEP, _N_SAMPLES = float(PROFILE_PX[0]), float(PROFILE_PX[1] - PROFILE_PX[0]), len(PROFILE_PX)
 
