@@ -15,7 +15,13 @@ from sim.render import LABEL_FINGER, LABEL_MARKER, Bottle, Realism, Renderer
 from vision.calib import Calibration, sim_calib
 from vision.detect import ColourDetector, Detector
 from vision.errors import VisionError
-from vision.learned.detector import BOUNDARY_MODEL, TIPS_MODEL, LearnedDetector, LearnedViewDetections
+from vision.learned.detector import (
+    BOUNDARY_MODEL,
+    TIPS_MODEL,
+    LearnedDetector,
+    LearnedViewDetections,
+    ball_disks,
+)
 from vision.reconstruct import Reconstructor
 from vision.store import load_workspace
 
@@ -215,15 +221,32 @@ def test_fitted_balls_are_cut_out_of_the_body_as_disks() -> None:
     cv2.circle(blob, (50, 50), 20, 1, -1)  # the model's ball: a few pixels too big
     cv2.circle(blob, (100, 20), 8, 1, -1)  # a ball with no fitted tip stays as the model saw it
     fitted = [
-        TipDetection(np.array([50.25, 49.5]), 0.8, 0.0),
-        TipDetection(np.array([100.0, 20.0]), 0.0, 0.0),
+        TipDetection(np.array([50.25, 49.5]), 0.8, np.pi * 15.0**2),
+        TipDetection(np.array([100.0, 20.0]), 0.0, np.pi * 15.0**2),
     ]
-    out = LearnedDetector._markers(blob, fitted, 15.0)
+    out = ball_disks(blob, fitted)
     yy, xx = np.mgrid[0:100, 0:120]
     d = np.hypot(xx - 50.25, yy - 49.5)
     assert out[d < 14.0].all() and not out[(d > 16.0) & (d < 30.0)].any()
     assert out[20, 100] == 1 and out[20, 106] == 1
     assert blob[50, 68] == 1  # the input is left alone
+
+
+def test_each_fitted_ball_is_drawn_with_its_own_radius() -> None:
+    # in a pinhole view a ball's radius changes with its depth: each disk has the radius its tip was
+    # fitted with (its area), not the view's
+    from vision.detect import TipDetection
+
+    blob = np.zeros((100, 160), np.uint8)
+    fitted = [
+        TipDetection(np.array([40.0, 50.0]), 0.9, np.pi * 12.0**2),
+        TipDetection(np.array([110.0, 50.0]), 0.9, np.pi * 20.0**2),
+    ]
+    out = ball_disks(blob, fitted)
+    yy, xx = np.mgrid[0:100, 0:160]
+    for (cx, cy), r in (((40.0, 50.0), 12.0), ((110.0, 50.0), 20.0)):
+        d = np.hypot(xx - cx, yy - cy)
+        assert out[d < r - 1.0].all() and not out[(d > r + 1.0) & (d < r + 3.0)].any()
 
 
 def test_a_ball_overlapping_a_found_one_is_found_from_the_mask() -> None:

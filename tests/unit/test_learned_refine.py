@@ -245,3 +245,39 @@ def test_three_surrounding_colours_are_found_apart() -> None:
     for c in colours:  # each colour has a cluster within a few grey levels
         assert np.abs(got[0] - c).max(axis=1).min() < 4.0
     assert np.all(got[1] == 0.0)  # an empty window has no clusters
+
+
+def test_refine_balls_fits_each_ball_of_a_pinhole_view_with_its_own_radius() -> None:
+    # in a pinhole view a ball's radius changes with its depth: 1.25 and 0.88 times the view's radius
+    # at the hand's origin here; shaded balls (their rims darker) beside a finger, touching pairs included
+    from vision.learned.refine import refine_balls
+
+    nominal = 15.4
+    truths = np.array([(60.3, 70.6), (75.8, 64.25), (70.0, 60.9), (64.45, 68.1)])
+    seen_r = np.array([1.25, 1.25, 0.88, 0.88]) * nominal
+    scenes = [_shaded_ball_scene(c, r, 1) for c, r in zip(truths, seen_r, strict=True)]
+    args = ([s[0] for s in scenes], [s[1] for s in scenes], np.arange(4), truths + np.array([1.5, -1.2]))
+    ranges = np.tile([0.77 * nominal, 1.36 * nominal], (4, 1))
+    got = refine_balls(*args, np.full(4, nominal), radius_range=ranges)
+    assert got.ok.all()
+    assert (np.hypot(*(got.centres - truths).T) < 0.15).all()
+    np.testing.assert_allclose(got.radius, seen_r, atol=0.6)
+    # with the view's one radius the large balls' split and fit fall apart
+    plain = refine_balls(*args, np.full(4, nominal))
+    assert (np.hypot(*(plain.centres[:2] - truths[:2]).T) > 0.5).all()
+
+
+def test_refine_balls_writes_each_clean_windows_split_into_the_ball_masks() -> None:
+    from vision.learned.refine import refine_balls
+
+    r = 16.7
+    img, truth_mask = _ball_scene((60.3, 70.6), r, (40, 120, 240), (150, 110, 60), (200, 200, 200))
+    model = np.roll(cv2.dilate(truth_mask, np.ones((5, 5), np.uint8)), 2, axis=1)  # coarse: 2 px off
+    masks = [model > 0]
+    got = refine_balls([img], [model], np.zeros(1, int), np.array([[61.0, 70.0]]), np.full(1, r), masks=masks)
+    assert got.ok.all()
+    yy, xx = np.mgrid[0 : img.shape[0], 0 : img.shape[1]]
+    d = np.hypot(xx - 60.3, yy - 70.6)
+    # the ball's pixels from the frame's colours: whole inside, nothing a pixel beyond its edge
+    assert masks[0][d < r - 1.0].all() and not masks[0][(d > r + 1.0) & (d < r + 8.0)].any()
+    assert model[70, 60 + round(r) + 3] == 1  # the model's mask is left alone

@@ -20,13 +20,24 @@ exactly as it runs the colour detector. Per frame, all views go through each mod
    circle fit the colour detector uses (:func:`vision.detect.fit_disk`), which holds when part of the
    ball is hidden. First the frame's own colours around the keypoint are split into ball and
    surroundings at full resolution (:mod:`vision.learned.refine`, all tips of the frame in one batch);
-   where that split is not clean, the model's ball mask is fitted. Each fitted ball is then cut out of
-   the body as its disk (centre, marker radius, and one pixel around it) rather than as the model's
-   blob, whose edge wanders where the ball meets its finger, just where the finger's local axis is
-   measured;
+   where that split is not clean, the model's ball mask is fitted. In a pinhole view each ball has its
+   own radius (its depth's: 0.85–1.3 times the view's radius at the hand's origin on the simulated
+   rig), read off the model's mask and the split (:func:`vision.learned.refine.refine_balls`); fitted
+   with the view's one radius, the whole balls' first centres were 2.1 px off (median) rather than
+   0.13. Each fitted ball is then cut out of the body as its disk (centre, its radius, and one pixel
+   around it) rather than as the model's blob, whose edge wanders where the ball meets its finger,
+   just where the finger's local axis is measured;
 4. the thumbs' sides (where the model's coarse classes say F5 or F6) are snapped to the frame's own
    pixels within ``snap_px`` of the model's edges (:mod:`vision.learned.sides`): the model's S/2 sides
    put the thumbs' tip directions and slopes off by more than the colour detector's.
+
+Each view's detections hold, for the ball refit of the transmitter (:mod:`vision.ball_refit`, which
+fits every triangulated tip again with the outline its 3D position projects), the view's image and a
+full-resolution ball mask: the model's, with each refined tip's colour split written in around it. The
+refit then reads the balls' edges off the frame's pixels, as it does the colour detector's: the models
+find and label the balls, the image places them. Given the model's mask alone (its edges a pixel or two
+off) and no image, the refit had the tips 0.52 mm off in 3D (median) on pinhole frames, the colour
+detector's 0.04 (`softhand eval-vision --camera pinhole --detector learned`).
 
 Tips come out as :class:`LabelledTip` (a :class:`~vision.detect.TipDetection` that also names its finger);
 the transmitter still labels them by geometry, the model's label is kept for inspection.
@@ -44,9 +55,16 @@ import numpy as np
 
 from kinematics.names import FINGERS
 from vision.calib import Calibration
-from vision.detect import Detections, TipDetection, ViewDetections, disk_candidates, fit_disks
+from vision.detect import (
+    Detections,
+    TipDetection,
+    ViewDetections,
+    ball_radius_range,
+    disk_candidates,
+    fit_disks,
+)
 from vision.learned.preprocess import frame_batch, grid_to_view, sigmoid
-from vision.learned.refine import refine_tips
+from vision.learned.refine import refine_balls
 from vision.learned.refine import warm_up as warm_up_refine
 from vision.learned.runtime import ModelError, OnnxModel
 from vision.learned.sides import snap_sides
@@ -185,7 +203,7 @@ class LearnedDetector:
             np.log(e[:, 1:7].sum(axis=1)) - np.log(e[:, 0] + e[:, 7]), dtype=np.float32
         )
         lo_ball = np.ascontiguousarray(seg_out[:, N_CLASSES], dtype=np.float32)
-        crops, balls, fingers, radii = [], [], [], []
+        crops, balls, fingers, radii, ranges = [], [], [], [], []
         for k, name in enumerate(names):
             view = calib.views[name]
             # the logits to the view's resolution, bilinear (one plane at a time: OpenCV's
@@ -197,6 +215,7 @@ class LearnedDetector:
             fingers.append(cv2.resize(lo_finger[k], view.size, interpolation=cv2.INTER_LINEAR) > 0.0)
             crops.append(view.crop(frame))
             radii.append(calib.marker_radius_mm / view.mm_per_px)
+            ranges.append(ball_radius_range(view, calib) or (radii[-1], radii[-1]))
         coarse = lo_ball > 0.0 if self.missed_balls else None
         if self.snap_px:
             # the model's coarse cells: its palm (where the finger mask must not grow), and its thumbs
@@ -207,12 +226,24 @@ class LearnedDetector:
             f5, f6 = 1 + FINGERS.index("F5"), 1 + FINGERS.index("F6")
             thumbs = ((e[:, f5] == 1.0) | (e[:, f6] == 1.0)).view(np.uint8)
             near = [cv2.dilate(t, _AROUND).view(bool) for t in thumbs]
+        # the full-resolution ball masks the ball refit reads (vision.ball_refit): the model's, with
+        # each refined tip's colour split written in around it
+        masks = [b > 0 for b in balls]
+        sizes = [calib.views[n].size for n in names]
+        pinhole = any(calib.views[n].model == "pinhole" for n in names)
         tips = self._tips(
-            heat_out, balls, crops, np.array(radii), [calib.views[n].size for n in names], coarse
+            heat_out,
+            balls,
+            crops,
+            np.array(radii),
+            sizes,
+            coarse,
+            np.array(ranges) if pinhole else None,
+            masks,
         )
         views: dict[str, ViewDetections] = {}
         for k, name in enumerate(names):
-            marker = self._markers(balls[k], tips[k], radii[k]) if self.exact_balls else balls[k]
+            marker = ball_disks(balls[k], tips[k]) if self.exact_balls else balls[k]
             ball = marker > 0
             finger = fingers[k]
             if self.snap_px:
@@ -223,7 +254,7 @@ class LearnedDetector:
             # eval-vision --detector learned`)
             body = finger & ~cv2.dilate(marker, _AROUND).view(bool)
             cl = logits[k] if self.finger_labels else None
-            views[name] = LearnedViewDetections(name, tips[k], body, ball, class_logits=cl)
+            views[name] = LearnedViewDetections(name, tips[k], body, masks[k], crops[k], class_logits=cl)
         t4 = time.perf_counter()
         timings = {
             "preprocess_ms": (t1 - t0) * 1e3,
@@ -341,25 +372,6 @@ class LearnedDetector:
                         out.append(p)
         return np.array(out, float).reshape(-1, 2)
 
-    @staticmethod
-    def _markers(ball: np.ndarray, tips: list[TipDetection], radius: float) -> np.ndarray:
-        """The view's ball mask (h, w) uint8 with each fitted tip's ball drawn as its disk (centre and
-        marker radius) instead of the model's blob around it: the model's ball edge wanders by a pixel
-        or two where the ball meets its finger, which is where the finger's local axis starts."""
-        fitted = [t for t in tips if t.support > 0]
-        if not fitted:
-            return ball
-        out = ball.copy()
-        shift = 4  # cv2 drawing with 1/16 px centres
-        centres = [
-            (round(x * (1 << shift)), round(y * (1 << shift))) for x, y in (t.uv.tolist() for t in fitted)
-        ]
-        for c in centres:
-            cv2.circle(out, c, round(1.6 * radius * (1 << shift)), 0, -1, cv2.LINE_8, shift)
-        for c in centres:
-            cv2.circle(out, c, round(radius * (1 << shift)), 1, -1, cv2.LINE_8, shift)
-        return out
-
     def _tips(
         self,
         heat_out: np.ndarray,
@@ -368,14 +380,18 @@ class LearnedDetector:
         radii: np.ndarray,
         sizes: list[tuple[int, int]],
         coarse_balls: np.ndarray | None = None,
+        ranges: np.ndarray | None = None,
+        masks: list[np.ndarray] | None = None,
     ) -> list[list[TipDetection]]:
         """Keypoints of every view: ``heat_out`` (V, 8, G, G) the tips model's output (heat logits and
         offsets), per view its ball mask (h, w) uint8 and crop (h, w, 3) (flipped-view pixels), ball
-        radius (px) and size (w, h).
+        radius (px) and size (w, h); ``ranges`` (V, 2) px each view's range of ball radii where they
+        differ (pinhole views; None: one radius each), ``masks`` the views' full-resolution ball masks
+        (h, w) bool that the refinement writes its colour splits into (:func:`~vision.learned.refine.refine_balls`).
 
         Tips are the local maxima (3×3) of the strongest finger channel above ``threshold``: the model
         finds balls far more reliably than it names them, and the transmitter names them by geometry.
-        All peaks of the frame are refined at once (:func:`~vision.learned.refine.refine_tips`); where
+        All peaks of the frame are refined at once (:func:`~vision.learned.refine.refine_balls`); where
         a refinement is not clean (a crowded or washed-out ball) the model's own ball mask is fitted.
         """
         strongest = heat_out[:, :6].max(axis=1)  # logits: the sigmoid keeps the order of the peaks
@@ -394,7 +410,8 @@ class LearnedDetector:
         view_of = np.array(cand_view, int)
         uv = np.concatenate(cand_uv).reshape(n, 2)
         r = radii[view_of] if n else np.zeros(0)
-        final, support, ok = self._refined(crops, balls, view_of, uv, r)
+        r_range = ranges[view_of] if ranges is not None and n else None
+        final, support, ok, r = self._refined(crops, balls, view_of, uv, r, r_range, masks)
         _fit_ball_masks(balls, view_of, uv, r, final, support, ~ok)
         return self._one_tip_per_ball(
             len(balls), heat_out, strongest, view_of, cand_cell, uv, r, final, support, ok
@@ -429,20 +446,25 @@ class LearnedDetector:
         view_of: np.ndarray,
         uv: np.ndarray,
         r: np.ndarray,
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        r_range: np.ndarray | None = None,
+        masks: list[np.ndarray] | None = None,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The (n, 2) keypoints ``uv`` (px) refined on the pixels: the refined centres where the fit is clean
-        (the keypoints elsewhere), their (n,) support, and (n,) which are clean."""
+        (the keypoints elsewhere), their (n,) support, (n,) which are clean, and (n,) the ball radii (px)
+        they were fitted with (``r`` elsewhere). ``r_range`` and ``masks`` as
+        :func:`~vision.learned.refine.refine_balls` takes them."""
         n = len(view_of)
         final = uv.copy()
         support = np.zeros(n)
         if not (self.refine and n):
-            return final, support, np.zeros(n, bool)
-        fine, sup, ok = refine_tips(crops, balls, view_of, uv, r)
+            return final, support, np.zeros(n, bool), r
+        got = refine_balls(crops, balls, view_of, uv, r, radius_range=r_range, masks=masks)
+        fine, sup, ok = got.centres, got.support, got.ok
         # within a radius: a ball half hidden has its keypoint up to ~0.6 radii off its centre
-        # (refine_tips re-seeds the fit around it); a neighbouring ball lies farther
-        ok &= (sup >= 0.3) & (np.hypot(*(fine - uv).T) < r)
+        # (refine_balls re-seeds the fit around it); a neighbouring ball lies farther
+        ok &= (sup >= 0.3) & (np.hypot(*(fine - uv).T) < got.radius)
         final[ok], support[ok] = fine[ok], sup[ok]
-        return final, support, ok
+        return final, support, ok, np.where(ok, got.radius, r)
 
     @staticmethod
     def _one_tip_per_ball(
@@ -490,6 +512,26 @@ class LearnedDetector:
             out[k].append(LabelledTip(final[j], float(support[j]), float(np.pi * r[j] * r[j]), finger, score))
             taken[k].append((fx, fy))
         return out
+
+
+def ball_disks(ball: np.ndarray, tips: list[TipDetection]) -> np.ndarray:
+    """The view's ball mask (h, w) uint8 with each fitted tip's ball drawn as its disk (centre and
+    the radius it was fitted with, from its ``area_px``) instead of the model's blob around it: the
+    model's ball edge wanders by a pixel or two where the ball meets its finger, which is where the
+    finger's local axis starts."""
+    fitted = [t for t in tips if t.support > 0]
+    if not fitted:
+        return ball
+    out = ball.copy()
+    one = 1 << 4  # cv2 drawing with 1/16 px centres and radii
+    disks = [
+        ((round(t.uv[0] * one), round(t.uv[1] * one)), math.sqrt(t.area_px / math.pi) * one) for t in fitted
+    ]
+    for c, r in disks:
+        cv2.circle(out, c, round(1.6 * r), 0, -1, cv2.LINE_8, 4)
+    for c, r in disks:
+        cv2.circle(out, c, round(r), 1, -1, cv2.LINE_8, 4)
+    return out
 
 
 def _fit_ball_masks(

@@ -11,7 +11,10 @@ Because all the colours come from the frame, a colour cast, turbidity or a light
 together and the split still holds, where fixed HSV thresholds fail.
 
 The circle's radius is the one the frame's whole balls show (:func:`vision.detect.outline_offset`), and a
-whole ball's centre is its outline's centroid. The fit is local: where it finds little of the circle (a
+whole ball's centre is its outline's centroid. In a pinhole view the balls' radii differ with their
+depth, and each window is sized, split and fitted with its own ball's radius (:func:`refine_balls`'
+``radius_range``): the depth of the model's mask sizes the window and the colour rings, and a ball whose
+split outline is whole is fitted with its area's radius. The fit is local: where it finds little of the circle (a
 ball half hidden behind a finger, whose keypoint marks the middle of its visible part), it is tried
 again from six seeds around the keypoint on the same outline, which costs no second pass over the
 pixels.
@@ -23,6 +26,8 @@ together by :func:`vision.detect.fit_disks`.
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
@@ -416,6 +421,87 @@ def _retry_weak(
     support[take] = s6[better, best[better]]
 
 
+@njit(cache=True, nogil=True)
+def _deepest_kernel(
+    depth: np.ndarray, x0: int, y0: int, uv: np.ndarray, reach: np.ndarray, tips: np.ndarray, out: np.ndarray
+) -> None:
+    """For each tip of ``tips`` (n,) the largest of ``depth`` (h, w) (its pixel (0, 0) the view's
+    (``x0``, ``y0``)) within ``reach`` (T,) px of its ``uv`` (T, 2) view px, into ``out`` (T,) (0 where
+    none)."""
+    h, w = depth.shape
+    for t in tips:
+        best = 0.0
+        r = reach[t]
+        cx, cy = uv[t, 0] - x0, uv[t, 1] - y0
+        for y in range(max(0, int(cy - r)), min(h, int(cy + r) + 2)):
+            dy = y - cy
+            for x in range(max(0, int(cx - r)), min(w, int(cx + r) + 2)):
+                dx = x - cx
+                if dx * dx + dy * dy <= r * r and depth[y, x] > best:
+                    best = depth[y, x]
+        out[t] = best
+
+
+def _mask_radii(
+    balls: list[np.ndarray], view_of: np.ndarray, uv: np.ndarray, radius: np.ndarray, radius_range: np.ndarray
+) -> np.ndarray:
+    """Each tip's ball radius (T,) px as the model's ball mask shows it (``balls`` (h, w) uint8 per view,
+    flipped-view px): its deepest point (the distance to the mask's edge, :func:`cv2.distanceTransform`)
+    within a ``radius`` (T,) of the keypoint ``uv`` (T, 2) px of view ``view_of`` (T,), within
+    ``radius_range`` (T, 2) (lo, hi) px. A ball seen whole, or beside a neighbour it touches, is as deep
+    as its radius (to a pixel: the model's edges; its holes filled); a cap is shallower (the caller
+    lifts it). The keypoint of a ball can lie far off its centre (a second peak on it, a ball the peaks
+    missed), hence the reach.
+
+    It sizes the colour split's windows and rings (:func:`_surroundings`) before the split exists: a
+    ball of a pinhole view can be 1.3 times the view's radius at the hand's origin, and rings of that
+    radius sample its lit middle as its edge and its blurred edge as its surroundings."""
+    out = np.zeros(len(uv))
+    for k in set(view_of.tolist()):
+        tips = np.flatnonzero(view_of == k)
+        # the box of the view's keypoints and their reach, framed by a pixel of blank (the transform
+        # takes what lies beyond the image for the mask, not for its edge)
+        h, w = balls[k].shape
+        reach = 1.6 * radius_range[tips, 1].max() + 2.0
+        x0 = max(0, int(uv[tips, 0].min() - reach))
+        y0 = max(0, int(uv[tips, 1].min() - reach))
+        x1 = min(w, int(uv[tips, 0].max() + reach) + 2)
+        y1 = min(h, int(uv[tips, 1].max() + reach) + 2)
+        if x1 <= x0 or y1 <= y0:
+            continue
+        box = cv2.copyMakeBorder(balls[k][y0:y1, x0:x1], 1, 1, 1, 1, cv2.BORDER_CONSTANT, value=0)
+        # the mask's holes filled (a ball's highlight can read as not ball): the depth is to its outline
+        outlines, _ = cv2.findContours(box, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+        cv2.drawContours(box, outlines, -1, 1, -1)
+        # the 5×5 chamfer's distances are good to 2 % (a radius to a third of a pixel), at a fifth of
+        # the exact transform's cost
+        depth = cv2.distanceTransform(box, cv2.DIST_L2, 5)
+        _deepest_kernel(depth, x0 - 1, y0 - 1, uv, radius, tips, out)
+    return np.clip(out, radius_range[:, 0], radius_range[:, 1])
+
+
+def _ball_radii(
+    largest: np.ndarray, radius: np.ndarray, nominal: np.ndarray, radius_range: np.ndarray
+) -> np.ndarray:
+    """Each window's ball radius (T,) px to fit it with, where the balls' radii differ (within
+    ``radius_range`` (T, 2) (lo, hi) px): a ball whose split outline (``largest`` (T, 5), each window's
+    largest: area px², centroid, box width and height px; NaN where none) looks whole (its box the
+    diameter of its area's circle), the radius of its area (as the colour detector takes a whole
+    blob's, :func:`vision.detect.blob_radius`); any
+    other, the model mask's depth ``radius`` (T,) (:func:`_mask_radii`) but no less than ``nominal``
+    (T,), the view's radius at the hand's origin. A cap's depth falls short of its radius, and its
+    width, or a window's largest outline, can be two or three balls that overlap: fitted with those,
+    the caps' first centres were off by 2–5 px (median) rather than 1.1–1.2 px, and more tips were
+    paired wrongly (`softhand eval-vision --camera pinhole --detector learned`, 200 frames)."""
+    lo, hi = radius_range[:, 0], radius_range[:, 1]
+    area, _, _, bw, bh = largest.T
+    # the outline runs through its edge pixels' centres: its area is a circle's half a pixel smaller
+    outline_r = np.sqrt(area / np.pi)
+    with np.errstate(invalid="ignore"):
+        whole = looks_whole(area, bw, bh, outline_r)
+    return np.where(whole, np.clip(outline_r + 0.5, lo, hi), np.clip(np.maximum(radius, nominal), lo, hi))
+
+
 def _fit_outlines(
     local: np.ndarray,
     origin: np.ndarray,
@@ -423,27 +509,37 @@ def _fit_outlines(
     radius: np.ndarray,
     ok: np.ndarray,
     retry_below: float,
-) -> tuple[np.ndarray, np.ndarray]:
+    radius_range: np.ndarray | None = None,
+    nominal: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Circles fitted to the split windows' outlines ``local`` (T, side, side) uint8: centres (T, 2) view
-    px and support (T,); ``ok`` (T,) is narrowed in place to the windows with an outline."""
+    px, support (T,) and each ball's radius (T,) px (``radius``, or where the balls' radii differ
+    within ``radius_range``, :func:`_ball_radii`'s with the views' ``nominal`` radii; the circle fitted
+    was that less half a pixel, plus the outlines' offset where the balls share one radius); ``ok``
+    (T,) is narrowed in place to the windows with an outline."""
     t_n = len(uv)
+    least = radius if radius_range is None else radius_range[:, 0]
     # a whole ball's outline has about 5.6 points per radius pixel (8-connected steps round a circle)
-    points, ids, largest = _contours(local, origin, whole_len=int(4.5 * radius.min()))
+    points, ids, largest = _contours(local, origin, whole_len=int(4.5 * least.min()))
     counts = np.bincount(ids, minlength=t_n)
     ok &= counts > 0
     per_tip = np.split(points, np.cumsum(counts)[:-1])
+    if radius_range is not None:
+        radius = _ball_radii(largest, radius, nominal, radius_range)
     fit_r = radius - 0.5  # a mask's outline runs through its edge pixels' centres, half a pixel in
     centres, support = fit_disks(per_tip, fit_r, uv)
-    # the whole balls of the frame tell where its outlines really lie (outline_offset): the partial
-    # ones are fitted again with that radius
-    off = outline_offset(per_tip, centres, fit_r, np.where(ok, support, 0.0))
-    refit_partial(per_tip, centres, support, fit_r, off)
-    fit_r = fit_r + off
+    if radius_range is None:
+        # the whole balls of the frame tell where its outlines really lie (outline_offset): the partial
+        # ones are fitted again with that radius (where each ball has its own radius there is no
+        # common one to measure)
+        off = outline_offset(per_tip, centres, fit_r, np.where(ok, support, 0.0))
+        refit_partial(per_tip, centres, support, fit_r, off)
+        fit_r = fit_r + off
     # the fit is local, and a ball its finger or a neighbour half hides has its visible part's middle
     # (where a keypoint lands) up to ~0.6 radii from its centre: where the fit from the keypoint finds
     # little of the circle, it is tried again on the same outline from six points half a radius
     # around the keypoint, and the best supported fit kept
-    weak = np.flatnonzero(ok & (counts > 0) & ~(support >= retry_below))
+    weak = np.flatnonzero(ok & ~(support >= retry_below))
     if len(weak) and retry_below > 0:
         _retry_weak(per_tip, centres, support, fit_r, uv, radius, weak)
     # a whole ball is its outline's centroid, as the colour detector takes it: a circle fitted to the
@@ -452,7 +548,96 @@ def _fit_outlines(
     area, cx, cy, bw, bh = largest.T
     whole = ok & looks_whole(area, bw, bh, fit_r) & (np.hypot(cx - centres[:, 0], cy - centres[:, 1]) < 1.0)
     centres[whole] = np.stack([cx[whole], cy[whole]], axis=1)
-    return centres, support
+    return centres, support, radius
+
+
+@dataclass(frozen=True)
+class Refined:
+    """The full-resolution refinement of a frame's tips (:func:`refine_balls`), per tip (T of them):
+    ``centres`` (T, 2) view px, the fit's ``support`` (T,) 0..1, ``ok`` (T,) bool (a clean split and a
+    fit), and each ball's ``radius`` (T,) px: the one given, or where the balls' radii differ the one
+    its outline shows (:func:`_ball_radii`)."""
+
+    centres: np.ndarray
+    support: np.ndarray
+    ok: np.ndarray
+    radius: np.ndarray
+
+
+def _paste_splits(
+    masks: list[np.ndarray], local: np.ndarray, origin: np.ndarray, view_of: np.ndarray, ok: np.ndarray
+) -> None:
+    """Each clean window's colour split ``local`` (T, side, side) uint8 written into its view's ball mask
+    ``masks[view_of[t]]`` (h, w) bool at ``origin`` (T, 2) (x, y) view px, in place, window by window in
+    order (where two windows overlap, the later one's split stands: both split the same pixels by the
+    same kind of colours)."""
+    side = local.shape[1]
+    for t in np.flatnonzero(ok).tolist():
+        mask = masks[int(view_of[t])]
+        h, w = mask.shape
+        ox, oy = int(origin[t, 0]), int(origin[t, 1])
+        x0, y0, x1, y1 = max(0, ox), max(0, oy), min(w, ox + side), min(h, oy + side)
+        if x1 > x0 and y1 > y0:
+            mask[y0:y1, x0:x1] = local[t, y0 - oy : y1 - oy, x0 - ox : x1 - ox] > 0
+
+
+def refine_balls(
+    crops: list[np.ndarray],
+    balls: list[np.ndarray],
+    view_of: np.ndarray,
+    uv: np.ndarray,
+    radius: np.ndarray,
+    min_contrast: float = 12.0,
+    retry_below: float = 0.3,
+    radius_range: np.ndarray | None = None,
+    masks: list[np.ndarray] | None = None,
+) -> Refined:
+    """Sub-pixel ball centres near the model's tips, all tips of a frame at once.
+
+    ``crops`` (h, w, 3) uint8 and ``balls`` (h, w) uint8 (the model's ball mask at the same resolution)
+    per view, flipped-view pixels; per tip ``view_of`` (T,) the index of its view, ``uv`` (T, 2) its
+    coarse centre, ``radius`` (T,) the ball's radius in px. ``ok`` is False where the window has too
+    little colour contrast between ball and surroundings (``min_contrast`` grey levels), lies mostly
+    outside the view, or shows no contour. A fit with support under ``retry_below`` (0: never) is tried
+    again from six seeds half a radius around the coarse centre, and the best supported of the seven
+    kept: the centre may then lie up to about 0.6 radii from the coarse one (a half-hidden ball).
+
+    ``radius_range`` (T, 2) (lo, hi) px, where the balls' radii differ (a pinhole view: with depth):
+    each ball's window and rings are sized by the radius the model's mask shows (:func:`_mask_radii`),
+    and it is fitted with the radius its own outline shows, within its range (:func:`_ball_radii`);
+    None: every ball is ``radius``.
+    ``masks``, where given, are the views' full-resolution ball masks (h, w) bool, each clean window's
+    colour split written into them in place (:func:`_paste_splits`): the ball refit's outlines
+    (:mod:`vision.ball_refit`) then follow the frame's pixels near every tip, not the model's coarse edge.
+    """
+    t_n = len(uv)
+    uv = np.asarray(uv, float).reshape(t_n, 2)
+    radius = np.array(np.broadcast_to(np.asarray(radius, float), (t_n,)))
+    view_of = np.asarray(view_of, int)
+    if t_n == 0:
+        return Refined(uv.copy(), np.zeros(0), np.ones(0, bool), radius)
+    nominal = radius
+    if radius_range is not None:
+        # the windows and rings sized by the ball the model's mask shows, no smaller than 0.9 of the
+        # view's radius (a cap's depth falls short of its ball's radius)
+        depth = _mask_radii(balls, view_of, uv, radius, radius_range)
+        radius = np.clip(np.maximum(depth, 0.9 * nominal), radius_range[:, 0], radius_range[:, 1])
+    reach = int(np.ceil(1.6 * radius.max())) + 2
+    side = 2 * reach + 1
+    origin = uv.astype(int) - reach  # window pixel (0, 0) in view pixels (x, y)
+    win8, mask, valid = _windows(crops, balls, view_of, origin, side)
+    span = valid.any(axis=1).sum(axis=1), valid.any(axis=2).sum(axis=1)  # columns, rows in the view
+    ok = (span[0] >= 8) & (span[1] >= 8)
+    mu_in, outs, ok = _surroundings(win8, mask, valid, origin, uv, radius, ok, min_contrast)
+    affine, norms = _split_lines(mu_in, outs)
+    local = _split_kernel(win8, affine.astype(np.float32), norms.astype(np.float32), valid, ok)
+    if masks is not None:
+        _paste_splits(masks, local, origin, view_of, ok)
+    centres, support, fitted_r = _fit_outlines(
+        local, origin, uv, radius, ok, retry_below, radius_range, nominal
+    )
+    ok &= np.all(np.isfinite(centres), axis=1)
+    return Refined(centres, support, ok, fitted_r)
 
 
 def refine_tips(
@@ -464,32 +649,7 @@ def refine_tips(
     min_contrast: float = 12.0,
     retry_below: float = 0.3,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Sub-pixel ball centres near the model's tips, all tips of a frame at once.
-
-    ``crops`` (h, w, 3) uint8 and ``balls`` (h, w) uint8 (the model's ball mask at the same resolution)
-    per view, flipped-view pixels; per tip ``view_of`` (T,) the index of its view, ``uv`` (T, 2) its
-    coarse centre, ``radius`` (T,) the ball's radius in px. Returns centres (T, 2), contour support
-    (T,) 0..1 and ``ok`` (T,) bool: False where the window has too little colour contrast between ball
-    and surroundings (``min_contrast`` grey levels), lies mostly outside the view, or shows no contour.
-    A fit with support under ``retry_below`` (0: never) is tried again from six seeds half a radius
-    around the coarse centre, and the best supported of the seven kept: the centre may then lie up to
-    about 0.6 radii from the coarse one (a half-hidden ball).
-    """
-    t_n = len(uv)
-    uv = np.asarray(uv, float).reshape(t_n, 2)
-    radius = np.broadcast_to(np.asarray(radius, float), (t_n,))
-    view_of = np.asarray(view_of, int)
-    if t_n == 0:
-        return uv.copy(), np.zeros(0), np.ones(0, bool)
-    reach = int(np.ceil(1.6 * radius.max())) + 2
-    side = 2 * reach + 1
-    origin = uv.astype(int) - reach  # window pixel (0, 0) in view pixels (x, y)
-    win8, mask, valid = _windows(crops, balls, view_of, origin, side)
-    span = valid.any(axis=1).sum(axis=1), valid.any(axis=2).sum(axis=1)  # columns, rows in the view
-    ok = (span[0] >= 8) & (span[1] >= 8)
-    mu_in, outs, ok = _surroundings(win8, mask, valid, origin, uv, radius, ok, min_contrast)
-    affine, norms = _split_lines(mu_in, outs)
-    local = _split_kernel(win8, affine.astype(np.float32), norms.astype(np.float32), valid, ok)
-    centres, support = _fit_outlines(local, origin, uv, radius, ok, retry_below)
-    ok &= np.all(np.isfinite(centres), axis=1)
-    return centres, support, ok
+    """:func:`refine_balls` with one radius per ball given: the centres (T, 2) px, their support (T,)
+    and ``ok`` (T,) bool."""
+    got = refine_balls(crops, balls, view_of, uv, radius, min_contrast, retry_below)
+    return got.centres, got.support, got.ok
