@@ -301,8 +301,9 @@ def _contours(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Outer contours of every window's mask ``local`` (T, side, side) uint8 of at least ``min_len``
     points, in view pixels: points (N, 2) and the window each belongs to (N,); and per window the
-    area (px²), centroid x, y (view px) and box width, height (px) (T, 5) of its largest contour of
-    ``whole_len`` points or more (shorter ones cannot be a whole ball's), NaN where it has none.
+    area (px²), centroid x, y (view px), box width, height (px) and the spread (px) of its points'
+    distances from the centroid (T, 6) of its largest contour of ``whole_len`` points or more (shorter
+    ones cannot be a whole ball's), NaN where it has none.
 
     One cv2.findContours over the windows stacked with a blank row between them: a contour cannot
     cross the gap, and findContours treats the image edge as blank too, so each window's contours are
@@ -313,7 +314,8 @@ def _contours(
     stack[:, :side] = local
     cs, _ = cv2.findContours(stack.reshape(-1, side), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     pts, ids = [], []
-    largest = np.full((t_n, 5), np.nan)
+    largest = np.full((t_n, 6), np.nan)
+    kept: dict[int, np.ndarray] = {}  # each window's largest contour (N, 2) view px
     for c in cs:
         if len(c) < min_len:
             continue
@@ -323,9 +325,13 @@ def _contours(
         if m is not None and m["m00"] > 0 and not m["m00"] <= largest[t, 0]:
             _, _, bw, bh = cv2.boundingRect(c)
             cx, cy = m["m10"] / m["m00"] - shift[0], m["m01"] / m["m00"] - shift[1]
-            largest[t] = (m["m00"], cx, cy, bw, bh)
+            largest[t, :5] = (m["m00"], cx, cy, bw, bh)
+            kept[t] = c.reshape(-1, 2) - shift
         pts.append(c.reshape(-1, 2) - shift)
         ids.append(np.full(len(c), t))
+    for t, c in kept.items():
+        d = np.hypot(c[:, 0] - largest[t, 1], c[:, 1] - largest[t, 2])
+        largest[t, 5] = d.max() - d.min()
     if not pts:
         return np.zeros((0, 2)), np.zeros(0, int), largest
     order = np.argsort(np.concatenate(ids), kind="stable")
@@ -480,13 +486,20 @@ def _mask_radii(
     return np.clip(out, radius_range[:, 0], radius_range[:, 1])
 
 
+#: the most (px) a whole ball's outline points' distances from its centroid may spread where the balls'
+#: radii differ (:func:`_ball_radii`; the colour detector's test of a round blob): a split that leaks
+#: into a shaded finger beside the ball can still have a ball's area and box, and its centroid and area
+#: put the ball 2–3 px off
+ROUND_PX = 2.0
+
+
 def _ball_radii(
     largest: np.ndarray, radius: np.ndarray, nominal: np.ndarray, radius_range: np.ndarray
 ) -> np.ndarray:
     """Each window's ball radius (T,) px to fit it with, where the balls' radii differ (within
-    ``radius_range`` (T, 2) (lo, hi) px): a ball whose split outline (``largest`` (T, 5), each window's
-    largest: area px², centroid, box width and height px; NaN where none) looks whole (its box the
-    diameter of its area's circle), the radius of its area (as the colour detector takes a whole
+    ``radius_range`` (T, 2) (lo, hi) px): a ball whose split outline (``largest`` (T, 6), each window's
+    largest: area px², centroid, box width and height px, spread px; NaN where none) looks whole (its
+    box the diameter of its area's circle, its outline round about its centroid), the radius of its area (as the colour detector takes a whole
     blob's, :func:`vision.detect.blob_radius`); any
     other, the model mask's depth ``radius`` (T,) (:func:`_mask_radii`) but no less than ``nominal``
     (T,), the view's radius at the hand's origin. A cap's depth falls short of its radius, and its
@@ -494,11 +507,11 @@ def _ball_radii(
     the caps' first centres were off by 2–5 px (median) rather than 1.1–1.2 px, and more tips were
     paired wrongly (`softhand eval-vision --camera pinhole --detector learned`, 200 frames)."""
     lo, hi = radius_range[:, 0], radius_range[:, 1]
-    area, _, _, bw, bh = largest.T
+    area, _, _, bw, bh, spread = largest.T
     # the outline runs through its edge pixels' centres: its area is a circle's half a pixel smaller
     outline_r = np.sqrt(area / np.pi)
     with np.errstate(invalid="ignore"):
-        whole = looks_whole(area, bw, bh, outline_r)
+        whole = looks_whole(area, bw, bh, outline_r) & (spread < ROUND_PX)
     return np.where(whole, np.clip(outline_r + 0.5, lo, hi), np.clip(np.maximum(radius, nominal), lo, hi))
 
 
@@ -545,8 +558,11 @@ def _fit_outlines(
     # a whole ball is its outline's centroid, as the colour detector takes it: a circle fitted to the
     # outline's pixel steps wanders by a few hundredths of a pixel more (tips' median error in 3D
     # 0.048 → 0.047 mm over three seeds, `softhand eval-vision --detector learned`)
-    area, cx, cy, bw, bh = largest.T
+    area, cx, cy, bw, bh, spread = largest.T
     whole = ok & looks_whole(area, bw, bh, fit_r) & (np.hypot(cx - centres[:, 0], cy - centres[:, 1]) < 1.0)
+    if radius_range is not None:
+        with np.errstate(invalid="ignore"):
+            whole &= spread < ROUND_PX
     centres[whole] = np.stack([cx[whole], cy[whole]], axis=1)
     return centres, support, radius
 
