@@ -494,25 +494,38 @@ ROUND_PX = 2.0
 
 
 def _ball_radii(
-    largest: np.ndarray, radius: np.ndarray, nominal: np.ndarray, radius_range: np.ndarray
+    largest: np.ndarray,
+    radius: np.ndarray,
+    nominal: np.ndarray,
+    radius_range: np.ndarray,
+    view_of: np.ndarray,
 ) -> np.ndarray:
     """Each window's ball radius (T,) px to fit it with, where the balls' radii differ (within
     ``radius_range`` (T, 2) (lo, hi) px): a ball whose split outline (``largest`` (T, 6), each window's
     largest: area px², centroid, box width and height px, spread px; NaN where none) looks whole (its
     box the diameter of its area's circle, its outline round about its centroid), the radius of its area (as the colour detector takes a whole
     blob's, :func:`vision.detect.blob_radius`); any
-    other, the model mask's depth ``radius`` (T,) (:func:`_mask_radii`) but no less than ``nominal``
-    (T,), the view's radius at the hand's origin. A cap's depth falls short of its radius, and its
+    other, the model mask's depth ``radius`` (T,) (:func:`_mask_radii`) but no less than the median
+    radius of the whole balls of its view (``view_of`` (T,)), or without any, ``nominal`` (T,), the
+    view's radius at the hand's origin. A cap's depth falls short of its radius, and its
     width, or a window's largest outline, can be two or three balls that overlap: fitted with those,
     the caps' first centres were off by 2–5 px (median) rather than 1.1–1.2 px, and more tips were
-    paired wrongly (`softhand eval-vision --camera pinhole --detector learned`, 200 frames)."""
+    paired wrongly (`softhand eval-vision --camera pinhole --detector learned`, 200 frames); with the
+    view's whole balls' radius rather than the view's, θ's median error was 0.129° rather than
+    0.147°, its p95 1.19° rather than 1.41° (the caps cut out of the body with their own size)."""
     lo, hi = radius_range[:, 0], radius_range[:, 1]
     area, _, _, bw, bh, spread = largest.T
     # the outline runs through its edge pixels' centres: its area is a circle's half a pixel smaller
     outline_r = np.sqrt(area / np.pi)
     with np.errstate(invalid="ignore"):
         whole = looks_whole(area, bw, bh, outline_r) & (spread < ROUND_PX)
-    return np.where(whole, np.clip(outline_r + 0.5, lo, hi), np.clip(np.maximum(radius, nominal), lo, hi))
+    whole_r = np.clip(outline_r + 0.5, lo, hi)
+    # the hand is compact: a view's balls lie at about one depth, and its whole balls' radius is a
+    # better guess for its caps than the view's at the hand's origin (0.85–1.3 times off)
+    nominal = nominal.copy()
+    for k in set(view_of[whole].tolist()):
+        nominal[view_of == k] = np.median(whole_r[whole & (view_of == k)])
+    return np.where(whole, whole_r, np.clip(np.maximum(radius, nominal), lo, hi))
 
 
 def _fit_outlines(
@@ -524,10 +537,12 @@ def _fit_outlines(
     retry_below: float,
     radius_range: np.ndarray | None = None,
     nominal: np.ndarray | None = None,
+    view_of: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Circles fitted to the split windows' outlines ``local`` (T, side, side) uint8: centres (T, 2) view
     px, support (T,) and each ball's radius (T,) px (``radius``, or where the balls' radii differ
-    within ``radius_range``, :func:`_ball_radii`'s with the views' ``nominal`` radii; the circle fitted
+    within ``radius_range``, :func:`_ball_radii`'s with the views' ``nominal`` radii, ``view_of`` (T,)
+    each window's view; the circle fitted
     was that less half a pixel, plus the outlines' offset where the balls share one radius); ``ok``
     (T,) is narrowed in place to the windows with an outline."""
     t_n = len(uv)
@@ -538,7 +553,7 @@ def _fit_outlines(
     ok &= counts > 0
     per_tip = np.split(points, np.cumsum(counts)[:-1])
     if radius_range is not None:
-        radius = _ball_radii(largest, radius, nominal, radius_range)
+        radius = _ball_radii(largest, radius, nominal, radius_range, view_of)
     fit_r = radius - 0.5  # a mask's outline runs through its edge pixels' centres, half a pixel in
     centres, support = fit_disks(per_tip, fit_r, uv)
     if radius_range is None:
@@ -650,7 +665,7 @@ def refine_balls(
     if masks is not None:
         _paste_splits(masks, local, origin, view_of, ok)
     centres, support, fitted_r = _fit_outlines(
-        local, origin, uv, radius, ok, retry_below, radius_range, nominal
+        local, origin, uv, radius, ok, retry_below, radius_range, nominal, view_of
     )
     ok &= np.all(np.isfinite(centres), axis=1)
     return Refined(centres, support, ok, fitted_r)
