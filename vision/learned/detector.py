@@ -387,7 +387,8 @@ class LearnedDetector:
         offsets), per view its ball mask (h, w) uint8 and crop (h, w, 3) (flipped-view pixels), ball
         radius (px) and size (w, h); ``ranges`` (V, 2) px each view's range of ball radii where they
         differ (pinhole views; None: one radius each), ``masks`` the views' full-resolution ball masks
-        (h, w) bool that the refinement writes its colour splits into (:func:`~vision.learned.refine.refine_balls`).
+        (h, w) bool that the refinement writes its colour splits into
+        (:func:`~vision.learned.refine.refine_balls`).
 
         Tips are the local maxima (3×3) of the strongest finger channel above ``threshold``: the model
         finds balls far more reliably than it names them, and the transmitter names them by geometry.

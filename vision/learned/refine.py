@@ -14,9 +14,9 @@ The circle's radius is the one the frame's whole balls show (:func:`vision.detec
 whole ball's centre is its outline's centroid. In a pinhole view the balls' radii differ with their
 depth, and each window is sized, split and fitted with its own ball's radius (:func:`refine_balls`'
 ``radius_range``): the depth of the model's mask sizes the window and the colour rings, and a ball whose
-split outline is whole is fitted with its area's radius. The fit is local: where it finds little of the circle (a
-ball half hidden behind a finger, whose keypoint marks the middle of its visible part), it is tried
-again from six seeds around the keypoint on the same outline, which costs no second pass over the
+split outline is whole is fitted with its area's radius. The fit is local: where it finds little of the
+circle (a ball half hidden behind a finger, whose keypoint marks the middle of its visible part), it is
+tried again from six seeds around the keypoint on the same outline, which costs no second pass over the
 pixels.
 
 All tips of a frame are refined together (:func:`refine_tips`): their windows are stacked into one
@@ -503,12 +503,12 @@ def _ball_radii(
     """Each window's ball radius (T,) px to fit it with, where the balls' radii differ (within
     ``radius_range`` (T, 2) (lo, hi) px): a ball whose split outline (``largest`` (T, 6), each window's
     largest: area px², centroid, box width and height px, spread px; NaN where none) looks whole (its
-    box the diameter of its area's circle, its outline round about its centroid), the radius of its area (as the colour detector takes a whole
-    blob's, :func:`vision.detect.blob_radius`); any
-    other, the model mask's depth ``radius`` (T,) (:func:`_mask_radii`) but no less than the median
-    radius of the whole balls of its view (``view_of`` (T,)), or without any, ``nominal`` (T,), the
-    view's radius at the hand's origin. A cap's depth falls short of its radius, and its
-    width, or a window's largest outline, can be two or three balls that overlap: fitted with those,
+    box the diameter of its area's circle, its outline round about its centroid), the radius of its
+    area (as the colour detector takes a whole blob's, :func:`vision.detect.blob_radius`); any other,
+    the model mask's depth ``radius`` (T,) (:func:`_mask_radii`) but no less than the median radius of
+    the whole balls of its view (``view_of`` (T,)), or without any, ``nominal`` (T,), the view's radius
+    at the hand's origin. A cap's depth falls short of its radius, and its width, or a window's
+    largest outline, can be two or three balls that overlap: fitted with those,
     the caps' first centres were off by 2–5 px (median) rather than 1.1–1.2 px, and more tips were
     paired wrongly (`softhand eval-vision --camera pinhole --detector learned`, 200 frames); with the
     view's whole balls' radius rather than the view's, θ's median error was 0.129° rather than
