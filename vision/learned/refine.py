@@ -254,6 +254,16 @@ def warm_up() -> None:
     cv2.circle(crop, (24, 24), 8, (40, 120, 240), -1)
     cv2.circle(ball, (24, 24), 8, 1, -1)
     refine_tips([crop[::-1]], [ball], np.zeros(1, int), np.array([[24.5, 23.5]]), np.array([8.0]))
+    # and as a pinhole view's balls are refined (each its own radius: the mask's depth, its loop)
+    refine_balls(
+        [crop[::-1]],
+        [ball],
+        np.zeros(1, int),
+        np.array([[24.5, 23.5]]),
+        np.array([8.0]),
+        radius_range=np.array([[6.0, 10.0]]),
+        masks=[ball > 0],
+    )
 
 
 @njit(cache=True, nogil=True)
