@@ -30,9 +30,10 @@ from functools import cached_property
 
 import numpy as np
 
+from kinematics.names import FINGERS
 from vision.ball_refit import Refit, refit_balls, refit_tips
 from vision.calib import Calibration, View, ViewCalib
-from vision.detect import Detections
+from vision.detect import TIP_REACH_MM, Detections, TipDetection
 from vision.refit_kernels import nearest_kernel, pair_kernel
 from vision.transmit import Tip3D, TipPrior, Transmitter
 from vision.triangulate import pinhole_tables, ray_distances, ray_midpoints, refine_points
@@ -42,6 +43,9 @@ MIN_PAIR_ANGLE_DEG = 25.0
 #: a view farther than this (mm at the tip) from where the tip's other views put it is dropped from it
 #: after the refit (:meth:`RayTransmitter.transmit`), while three views or more remain
 OUTLIER_MM = 0.5
+#: a tip of two views farther than this (mm) from its finger's reachable tips is looked for again
+#: (:meth:`_Refitting._found_again`): half the mapping's residual limit (4 mm)
+DOUBT_MM = 2.0
 #: a ray within this cosine of a hand axis does not measure that axis (``axes_seen``)
 ALONG_AXIS_COS = 0.8
 
@@ -108,6 +112,36 @@ class _Refitting:
         weak = [f for f, t in tips.items() if len(t.views) == 2]
         if weak:
             tips.update(self._refined(self._recovered(weak, tips, det), det))
+        return self._found_again(tips, det)
+
+    def _found_again(self, tips: dict[str, Tip3D], det: Detections) -> dict[str, Tip3D]:
+        """``tips`` with the missing fingers' and the doubtful ones' (two views, farther than
+        :data:`DOUBT_MM` from what the finger can reach: a ghost of one true detection and another
+        ball's) looked for again from one view's detection (:func:`found_alone`); a doubtful tip is
+        replaced by what is found when that has more views or lies nearer the finger's reach."""
+        two = [f for f, t in tips.items() if len(t.views) == 2]
+        far = self.prior.finger_distances(two, np.array([tips[f].position for f in two]).reshape(-1, 3))
+        doubtful = {f for f, d in zip(two, far.tolist(), strict=True) if d > DOUBT_MM}
+        wanted = [f for f in FINGERS if f not in tips or f in doubtful]
+        if not wanted:
+            return tips
+        trusted = {f: t for f, t in tips.items() if f not in doubtful}
+        found = self._refined(found_alone(self, wanted, trusted, det), det)
+        if not found:
+            return tips
+        near = dict(
+            zip(
+                found,
+                self.prior.finger_distances(
+                    list(found), np.array([t.position for t in found.values()])
+                ).tolist(),
+                strict=True,
+            )
+        )
+        for f, t in found.items():
+            old = tips.get(f)
+            if old is None or len(t.views) > len(old.views) or near[f] < DOUBT_MM:
+                tips[f] = t
         return tips
 
     def _recovered(self, weak: list[str], tips: dict[str, Tip3D], det: Detections) -> dict[str, Tip3D]:
@@ -429,6 +463,180 @@ def _gather(table: _Rays, chosen: np.ndarray) -> tuple[np.ndarray, np.ndarray, n
 def _seen(dirs: np.ndarray, mask: np.ndarray) -> np.ndarray:
     """How many of the masked rays (n, S, 3) measure each hand axis (n, 3): those not along it."""
     return ((np.abs(dirs) < ALONG_AXIS_COS) & mask[..., None]).sum(axis=1)
+
+
+#: the step (mm) along a lone detection's ray at which :func:`found_alone` looks for its ball in the other
+#: views: under the refit's largest shift (half ``support_tol``), so one step lands near enough the ball
+ALONE_STEP_MM = 1.0
+
+
+def found_alone(
+    tx: _Refitting, missing: list[str], tips: dict[str, Tip3D], det: Detections
+) -> dict[str, Tip3D]:
+    """Tips of ``missing`` fingers (mm, hand frame) found from one view's detection and the other views'
+    ball masks.
+
+    A ball the first fits missed in all views but one (its blob merged with another ball's or with an
+    object of nearly its colour, its cap fitted with the wrong radius) has no pair of detections to
+    meet. Along the ray of each detection no tip explains, every :data:`ALONE_STEP_MM` where a missing
+    finger can reach (:func:`_alone_candidates`), the ball is fitted again in each view whose mask holds
+    something there (:func:`vision.ball_refit.refit_balls`, the outline the model projects, from the
+    predicted place): a place two views or more fit, the detection's own among them and none on
+    another tip's ball, is placed on its fits' rays, and per finger the one most views fit (within
+    2 · ``OUTLIER_MM`` of each other) becomes its tip, refitted in every view as any tip
+    (:func:`vision.ball_refit.refit_tips`). Nothing is looked for on a frame whose fingers were all
+    found."""
+    cands = _alone_candidates(tx, missing, tips, det)
+    if not cands:
+        return {}
+    requests = [(tx.calib.views[n], det.views[n].marker, p) for _, p, names in cands for n in names]
+    # the outlines moved to the image's edges (as refit_tips does): against an object of nearly the
+    # ball's colour the mask's outline strays, and one place is looked at, not many
+    images = [det.views[n].image for _, _, names in cands for n in names]
+    fits = iter(refit_balls(requests, tx.calib.marker_radius_mm, 0.5 * tx.support_tol, images=images))
+    taken = _balls_of_tips(tips, det)
+    keep, obs = [], []
+    for c, (f, p, names) in enumerate(cands):
+        got = [(tx.calib.views[n], fit) for n in names if (fit := next(fits)) is not None]
+        seen = [(v, fit) for v, fit in got if not _anothers(taken, f, v, fit.uv, p)]
+        # the lone detection's own view (first) must fit too: else the place is another ball's
+        if len(seen) >= 2 and seen[0][0].name == names[0]:
+            keep.append(c)
+            obs.append(seen)
+    if not keep:
+        return {}
+    placed, err_px = refine_points(
+        np.array([cands[c][1] for c in keep]), [[(v, fit.uv) for v, fit in o] for o in obs]
+    )
+    best: dict[str, tuple[tuple[int, float], int]] = {}
+    for j, (c, e, o) in enumerate(zip(keep, err_px, obs, strict=True)):
+        f = cands[c][0]
+        spread = 2.0 * max(float(e[m]) * float(v.mm_per_px_at(placed[j])) for m, (v, _) in enumerate(o))
+        key = (len(o), -spread)
+        if spread < 2 * OUTLIER_MM and (f not in best or key > best[f][0]):
+            best[f] = (key, j)
+    chosen = _apart_from({f: placed[j] for f, (_, j) in best.items()}, tips, 2.0 * tx.calib.marker_radius_mm)
+    found = {f: _tip_of_fits(f, placed[best[f][1]], obs[best[f][1]], det) for f in chosen}
+    # refitted at the placed tip as every tip; where that holds fewer than two views, the fits along the
+    # ray stand (refit_tips keeps a tip's detections then)
+    out = refit_tips(tx.calib, found, det, tx.support_tol)
+    return {
+        f: Tip3D(f, t.position, t.views, t.disagreement_mm, _axes_seen(tx.calib, t.views, t.position))
+        for f, t in out.items()
+    }
+
+
+def _tip_of_fits(f: str, p: np.ndarray, fits: list[tuple[View, Refit]], det: Detections) -> Tip3D:
+    """Finger ``f``'s tip at ``p`` (3,) mm on its ``fits`` [(view, refit)], each added to its view's
+    detections (``det``, in place)."""
+    views: dict[str, int] = {}
+    for view, fit in fits:
+        found = det.views[view.name].tips
+        found.append(TipDetection(fit.uv, fit.support, float(np.pi * fit.radius_px**2 * fit.support)))
+        views[view.name] = len(found) - 1
+    return Tip3D(f, p, views, math.inf, np.zeros(3))
+
+
+def _alone_candidates(
+    tx: _Refitting, missing: list[str], tips: dict[str, Tip3D], det: Detections
+) -> list[tuple[str, np.ndarray, list[str]]]:
+    """(finger, place (3,) mm, views [the detection's, then those whose ball mask holds something near
+    the place's projection]) along the rays of the detections no tip explains (none within a ball's
+    radius of a tip's detection in its view), every :data:`ALONE_STEP_MM` within the hand's reach
+    (:data:`vision.detect.TIP_REACH_MM` of its origin) and ``reach_tol`` of a missing finger's tips."""
+    taken = _balls_of_tips(tips, det)
+    cos_min = math.cos(math.radians(MIN_PAIR_ANGLE_DEG))
+    out: list[tuple[str, np.ndarray, list[str]]] = []
+    for name, vd in det.views.items():
+        view = tx.calib.views[name]
+        others = [
+            n
+            for n, v in tx.calib.views.items()
+            if n != name and det.views.get(n) is not None and det.views[n].marker is not None
+            and abs(float(v.look @ view.look)) < cos_min
+        ]  # fmt: skip
+        for t in vd.tips:
+            if not others or _near_taken(taken.get(name, []), t.uv, tx.calib.marker_radius_mm, view):
+                continue
+            pts = _ray_samples(view, t.uv)
+            if not len(pts):
+                continue
+            reach = tx.prior.distances(pts, max_mm=float(np.nextafter(tx.reach_tol, np.inf)))
+            rows = [FINGERS.index(f) for f in missing]
+            near = reach[rows] <= tx.reach_tol  # (m, M)
+            live = near.any(axis=0)
+            pts, near = pts[live], near[:, live]
+            hits = {
+                n: _mask_near(tx.calib.views[n], det.views[n].marker, pts, tx.calib.marker_radius_mm)
+                for n in others
+            }
+            for j in np.flatnonzero(np.any(list(hits.values()), axis=0)).tolist() if hits else []:
+                names = [name, *(n for n in others if hits[n][j])]
+                out += [(f, pts[j], names) for f, ok in zip(missing, near[:, j].tolist(), strict=True) if ok]
+    return out
+
+
+def _near_taken(taken: list[tuple[str, np.ndarray]], uv: np.ndarray, radius_mm: float, view: View) -> bool:
+    """Whether ``uv`` (2,) px lies within a ball's radius of a tip's detection (``taken`` of its view),
+    at the scale of the view's centre of the hand (the radius in px is only a guard against the same ball)."""
+    if not taken:
+        return False
+    tol = radius_mm / float(np.atleast_1d(view.mm_per_px_at(np.zeros((1, 3))))[0])
+    return any(float(np.hypot(*(q - uv))) <= tol for _, q in taken)
+
+
+def _ray_samples(view: View, uv: np.ndarray) -> np.ndarray:
+    """Points (M, 3) mm every :data:`ALONE_STEP_MM` along the ray of pixel ``uv`` (2,) px, inside the
+    sphere of :data:`vision.detect.TIP_REACH_MM` about the hand's origin (none if it misses it)."""
+    o, d = view.rays(np.asarray(uv, float)[None])
+    o, d = o[0], d[0]
+    b = float(o @ d)
+    disc = b * b - float(o @ o) + TIP_REACH_MM**2
+    if disc <= 0.0:
+        return np.zeros((0, 3))
+    s = np.arange(-b - math.sqrt(disc), -b + math.sqrt(disc), ALONE_STEP_MM)
+    s = s[s > 0.0] if view.model == "pinhole" else s  # a camera centre: only in front of it
+    return o[None] + s[:, None] * d[None]
+
+
+def _mask_near(view: View, mask: np.ndarray, pts: np.ndarray, radius_mm: float) -> np.ndarray:
+    """Per point (M, 3) mm, whether the ball ``mask`` (h, w) bool is set at its projection or half a
+    ball's radius from it on either side, across or down (a cap's centre may lie on its occluder), (M,)."""
+    uv = view.project(pts)
+    r = 0.5 * radius_mm / np.asarray(view.mm_per_px_at(pts), float)
+    h, w = mask.shape
+    hit = np.zeros(len(pts), np.bool_)
+    for du, dv in ((0, 0), (1, 0), (-1, 0), (0, 1), (0, -1)):
+        q = uv + np.stack([du * r, dv * r], axis=1)
+        ok = np.isfinite(q).all(axis=1)
+        u = np.where(ok, np.rint(q[:, 0]), -1).astype(np.intp)
+        v = np.where(ok, np.rint(q[:, 1]), -1).astype(np.intp)
+        inside = (u >= 0) & (u < w) & (v >= 0) & (v < h)
+        hit[inside] |= mask[v[inside], u[inside]]
+    return hit
+
+
+def _apart_from(best: dict[str, np.ndarray], tips: dict[str, Tip3D], min_mm: float) -> dict[str, np.ndarray]:
+    """``best`` (finger → place (3,) mm) without the places within ``min_mm`` of a found tip (the same ball)
+    and, of two fingers' places within it of each other, the one farther from its finger's tips dropped
+    later by the caller's refit; here the first kept (the fingers' order)."""
+    out: dict[str, np.ndarray] = {}
+    for f, p in best.items():
+        others = [t.position for t in tips.values()] + list(out.values())
+        if all(float(np.linalg.norm(p - q)) >= min_mm for q in others):
+            out[f] = p
+    return out
+
+
+def _axes_seen(calib: Calibration, views: dict[str, int], p: np.ndarray) -> np.ndarray:
+    """How many of ``views`` measure each hand axis (3,) at ``p`` (3,) mm: those whose line of sight there
+    is not along it (``ALONG_AXIS_COS``)."""
+    dirs = []
+    for name in views:
+        view = calib.views[name]
+        d = p - view.center if view.model == "pinhole" else view.look
+        dirs.append(d / max(float(np.linalg.norm(d)), 1e-12))
+    return (np.abs(np.array(dirs).reshape(-1, 3)) < ALONG_AXIS_COS).sum(axis=0)
 
 
 class OrthoTransmitter(_Refitting, Transmitter):
