@@ -33,7 +33,7 @@ import numpy as np
 from kinematics.names import FINGERS
 from vision.ball_refit import Refit, refit_balls, refit_tips
 from vision.calib import Calibration, View, ViewCalib
-from vision.detect import TIP_REACH_MM, Detections, TipDetection
+from vision.detect import TIP_REACH_MM, Detections, TipDetection, ViewDetections
 from vision.refit_kernels import nearest_kernel, pair_kernel
 from vision.transmit import Tip3D, TipPrior, Transmitter
 from vision.triangulate import pinhole_tables, ray_distances, ray_midpoints, refine_points
@@ -43,8 +43,8 @@ MIN_PAIR_ANGLE_DEG = 25.0
 #: a view farther than this (mm at the tip) from where the tip's other views put it is dropped from it
 #: after the refit (:meth:`RayTransmitter.transmit`), while three views or more remain
 OUTLIER_MM = 0.5
-#: a tip of two views farther than this (mm) from its finger's reachable tips is looked for again
-#: (:meth:`_Refitting._found_again`): half the mapping's residual limit (4 mm)
+#: a tip of two views farther than this (mm) from its finger's reachable tips is a ghost when one of as
+#: many views is found nearer (:meth:`_Refitting._found_again`): half the mapping's residual limit (4 mm)
 DOUBT_MM = 2.0
 #: a ray within this cosine of a hand axis does not measure that axis (``axes_seen``)
 ALONG_AXIS_COS = 0.8
@@ -115,34 +115,39 @@ class _Refitting:
         return self._found_again(tips, det)
 
     def _found_again(self, tips: dict[str, Tip3D], det: Detections) -> dict[str, Tip3D]:
-        """``tips`` with the missing fingers' and the doubtful ones' (two views, farther than
-        :data:`DOUBT_MM` from what the finger can reach: a ghost of one true detection and another
-        ball's) looked for again from one view's detection (:func:`found_alone`); a doubtful tip is
-        replaced by what is found when that has more views or lies nearer the finger's reach."""
+        """``tips`` with the missing fingers' and those of two views looked for again from one view's
+        detection (:func:`found_alone`). A tip of two views may be a ghost (one true detection and
+        another ball's; a finger given the nearest candidate where its ball is hidden): it is replaced
+        by what is found when that has more views, or when it lay farther than :data:`DOUBT_MM` from
+        what the finger can reach and what is found, of as many views, lies nearer."""
         two = [f for f, t in tips.items() if len(t.views) == 2]
-        far = self.prior.finger_distances(two, np.array([tips[f].position for f in two]).reshape(-1, 3))
-        doubtful = {f for f, d in zip(two, far.tolist(), strict=True) if d > DOUBT_MM}
-        wanted = [f for f in FINGERS if f not in tips or f in doubtful]
+        wanted = [f for f in FINGERS if f not in tips or f in two]
         if not wanted:
             return tips
-        trusted = {f: t for f, t in tips.items() if f not in doubtful}
-        found = self._refined(found_alone(self, wanted, trusted, det), det)
-        if not found:
-            return tips
-        near = dict(
-            zip(
-                found,
-                self.prior.finger_distances(
-                    list(found), np.array([t.position for t in found.values()])
-                ).tolist(),
-                strict=True,
-            )
-        )
+        far = self._reach_of({f: tips[f] for f in two})
+        # a tip of two views near its finger's reach gives way only to one of more views
+        need = {f: 3 if far.get(f, math.inf) <= DOUBT_MM else 2 for f in wanted}
+        trusted = {f: t for f, t in tips.items() if f not in far}
+        found = self._refined(found_alone(self, need, trusted, det), det)
+        now = self._reach_of({f: t for f, t in found.items() if f in far})
+        apart = 2.0 * self.calib.marker_radius_mm
         for f, t in found.items():
             old = tips.get(f)
-            if old is None or len(t.views) > len(old.views) or near[f] < DOUBT_MM:
+            better = old is None or len(t.views) > len(old.views) or far[f] > DOUBT_MM > now[f]
+            # another finger's tip of two views may hold that ball: the search did not trust it, but
+            # two fingers are never given one ball
+            if better and all(
+                np.linalg.norm(t.position - u.position) >= apart for g, u in tips.items() if g != f
+            ):
                 tips[f] = t
         return tips
+
+    def _reach_of(self, tips: dict[str, Tip3D]) -> dict[str, float]:
+        """Each tip's distance (mm) from its finger's reachable tips, in one query."""
+        if not tips:
+            return {}
+        d = self.prior.finger_distances(list(tips), np.array([t.position for t in tips.values()]))
+        return dict(zip(tips, d.tolist(), strict=True))
 
     def _recovered(self, weak: list[str], tips: dict[str, Tip3D], det: Detections) -> dict[str, Tip3D]:
         """Tips seen in two views only, placed again where three views or more see a ball.
@@ -466,59 +471,61 @@ def _seen(dirs: np.ndarray, mask: np.ndarray) -> np.ndarray:
 
 
 #: the step (mm) along a lone detection's ray at which :func:`found_alone` looks for its ball in the other
-#: views: under the refit's largest shift (half ``support_tol``), so one step lands near enough the ball
-ALONE_STEP_MM = 1.0
+#: views, and the farthest (mm at the ball) a fit there may move: a sample lies within half a step of the
+#: ball's centre along the ray, and the fit from it reaches the ball (half the steps of 1 mm and fits of
+#: at most 1 mm: the search is a tenth of a clean frame's transmit stage where a tip has two views)
+ALONE_STEP_MM = 2.0
+ALONE_SHIFT_MM = 1.5
 
 
 def found_alone(
-    tx: _Refitting, missing: list[str], tips: dict[str, Tip3D], det: Detections
+    tx: _Refitting, need: dict[str, int], tips: dict[str, Tip3D], det: Detections
 ) -> dict[str, Tip3D]:
-    """Tips of ``missing`` fingers (mm, hand frame) found from one view's detection and the other views'
-    ball masks.
+    """Tips (mm, hand frame) of the fingers of ``need`` (finger → the fewest views worth finding: 2 for a
+    missing finger, 3 to replace a tip of two views) found from one view's detection and the other
+    views' ball masks; ``tips`` the fingers' tips trusted as they are.
 
     A ball the first fits missed in all views but one (its blob merged with another ball's or with an
     object of nearly its colour, its cap fitted with the wrong radius) has no pair of detections to
-    meet. Along the ray of each detection no tip explains, every :data:`ALONE_STEP_MM` where a missing
-    finger can reach (:func:`_alone_candidates`), the ball is fitted again in each view whose mask holds
-    something there (:func:`vision.ball_refit.refit_balls`, the outline the model projects, from the
-    predicted place): a place two views or more fit, the detection's own among them and none on
-    another tip's ball, is placed on its fits' rays, and per finger the one most views fit (within
-    2 · ``OUTLIER_MM`` of each other) becomes its tip, refitted in every view as any tip
-    (:func:`vision.ball_refit.refit_tips`). Nothing is looked for on a frame whose fingers were all
-    found."""
-    cands = _alone_candidates(tx, missing, tips, det)
+    meet. Along the ray of each detection no trusted tip explains, every :data:`ALONE_STEP_MM` where a
+    finger looked for can reach (:func:`_alone_candidates`), the ball is fitted again in each other view
+    whose mask holds something there (:func:`vision.ball_refit.refit_balls`, the outline the model
+    projects, from the predicted place); a place where enough views fit, none on a trusted tip's ball,
+    is placed on the detection's ray and its fits' (:func:`vision.triangulate.refine_points`), and per
+    finger the one most views see (within 2 · ``OUTLIER_MM`` of each other) becomes its tip, refitted in
+    every view as any tip (:func:`vision.ball_refit.refit_tips`)."""
+    cands = _alone_candidates(tx, need, tips, det)
     if not cands:
         return {}
-    requests = [(tx.calib.views[n], det.views[n].marker, p) for _, p, names in cands for n in names]
-    # the outlines moved to the image's edges (as refit_tips does): against an object of nearly the
-    # ball's colour the mask's outline strays, and one place is looked at, not many
-    images = [det.views[n].image for _, _, names in cands for n in names]
-    fits = iter(refit_balls(requests, tx.calib.marker_radius_mm, 0.5 * tx.support_tol, images=images))
     taken = _balls_of_tips(tips, det)
+    others = _alone_fits(tx, [(p, names) for p, _, names, _ in cands], det, taken)
+    # then each place that enough other views fit in the detection's own view too: its ball's size there
+    # says how far along the ray it lies (a pinhole view's radius changes with depth), so the lone ray
+    # meets no ball at a wrong depth
+    least = [min(need[f] for f in c[3]) - 1 for c in cands]
+    ask = [c for c, o in enumerate(others) if len(o) >= least[c]]
+    own = _alone_fits(tx, [(cands[c][0], [cands[c][1][0]]) for c in ask], det, taken)
     keep, obs = [], []
-    for c, (f, p, names) in enumerate(cands):
-        got = [(tx.calib.views[n], fit) for n in names if (fit := next(fits)) is not None]
-        seen = [(v, fit) for v, fit in got if not _anothers(taken, f, v, fit.uv, p)]
-        # the lone detection's own view (first) must fit too: else the place is another ball's
-        if len(seen) >= 2 and seen[0][0].name == names[0]:
+    for c, o in zip(ask, own, strict=True):
+        if o:
             keep.append(c)
-            obs.append(seen)
+            obs.append(o + others[c])
     if not keep:
         return {}
     placed, err_px = refine_points(
-        np.array([cands[c][1] for c in keep]), [[(v, fit.uv) for v, fit in o] for o in obs]
+        np.array([cands[c][0] for c in keep]), [[(v, fit.uv) for v, fit in o] for o in obs]
     )
     best: dict[str, tuple[tuple[int, float], int]] = {}
     for j, (c, e, o) in enumerate(zip(keep, err_px, obs, strict=True)):
-        f = cands[c][0]
         spread = 2.0 * max(float(e[m]) * float(v.mm_per_px_at(placed[j])) for m, (v, _) in enumerate(o))
         key = (len(o), -spread)
-        if spread < 2 * OUTLIER_MM and (f not in best or key > best[f][0]):
-            best[f] = (key, j)
+        for f in cands[c][3]:
+            if spread < 2 * OUTLIER_MM and len(o) >= need[f] and (f not in best or key > best[f][0]):
+                best[f] = (key, j)
     chosen = _apart_from({f: placed[j] for f, (_, j) in best.items()}, tips, 2.0 * tx.calib.marker_radius_mm)
     found = {f: _tip_of_fits(f, placed[best[f][1]], obs[best[f][1]], det) for f in chosen}
-    # refitted at the placed tip as every tip; where that holds fewer than two views, the fits along the
-    # ray stand (refit_tips keeps a tip's detections then)
+    # refitted at the placed tip as every tip; where that holds fewer than two views, the detection
+    # and the fits along the ray stand (refit_tips keeps a tip's detections then)
     out = refit_tips(tx.calib, found, det, tx.support_tol)
     return {
         f: Tip3D(f, t.position, t.views, t.disagreement_mm, _axes_seen(tx.calib, t.views, t.position))
@@ -526,9 +533,28 @@ def found_alone(
     }
 
 
+def _alone_fits(
+    tx: _Refitting, places: list[tuple[np.ndarray, list[str]]], det: Detections, taken: dict
+) -> list[list[tuple[View, Refit]]]:
+    """Per place (point (3,) mm, views), the balls fitted there in those views
+    (:func:`vision.ball_refit.refit_balls`, shifts up to :data:`ALONE_SHIFT_MM`, the outlines moved to the
+    image's edges as :func:`vision.ball_refit.refit_tips` does: against an object of nearly the ball's
+    colour the mask's outline strays), but those on a ``taken`` ball (:func:`_balls_of_tips`: no
+    trusted tip is a finger looked for, so any of theirs is another's)."""
+    views = tx.calib.views
+    requests = [(views[n], det.views[n].marker, p) for p, names in places for n in names]
+    images = [det.views[n].image for _, names in places for n in names]
+    fits = iter(refit_balls(requests, tx.calib.marker_radius_mm, ALONE_SHIFT_MM, images=images))
+    out = []
+    for p, names in places:
+        got = [(views[n], fit) for n in names if (fit := next(fits)) is not None]
+        out.append([(v, fit) for v, fit in got if not _anothers(taken, "", v, fit.uv, p)])
+    return out
+
+
 def _tip_of_fits(f: str, p: np.ndarray, fits: list[tuple[View, Refit]], det: Detections) -> Tip3D:
-    """Finger ``f``'s tip at ``p`` (3,) mm on its ``fits`` [(view, refit)], each added to its view's
-    detections (``det``, in place)."""
+    """Finger ``f``'s tip at ``p`` (3,) mm on its balls' ``fits`` [(view, refit)], each added to its
+    view's detections (``det``, in place)."""
     views: dict[str, int] = {}
     for view, fit in fits:
         found = det.views[view.name].tips
@@ -538,41 +564,54 @@ def _tip_of_fits(f: str, p: np.ndarray, fits: list[tuple[View, Refit]], det: Det
 
 
 def _alone_candidates(
-    tx: _Refitting, missing: list[str], tips: dict[str, Tip3D], det: Detections
-) -> list[tuple[str, np.ndarray, list[str]]]:
-    """(finger, place (3,) mm, views [the detection's, then those whose ball mask holds something near
-    the place's projection]) along the rays of the detections no tip explains (none within a ball's
-    radius of a tip's detection in its view), every :data:`ALONE_STEP_MM` within the hand's reach
-    (:data:`vision.detect.TIP_REACH_MM` of its origin) and ``reach_tol`` of a missing finger's tips."""
+    tx: _Refitting, need: dict[str, int], tips: dict[str, Tip3D], det: Detections
+) -> list[tuple[np.ndarray, tuple[str, int], list[str], list[str]]]:
+    """(place (3,) mm, the detection (view, index) on whose ray it lies, the other views whose ball mask
+    holds something near its projection, off the trusted tips' balls, and the fingers of ``need`` that
+    reach it within ``reach_tol`` and need no more views) along the rays of the detections no tip
+    explains (none within a ball's radius of a tip's detection in its view), every
+    :data:`ALONE_STEP_MM` within the hand's reach (:data:`vision.detect.TIP_REACH_MM` of its origin).
+    Every ray's places are projected into each view at once (a projection per view, not per ray)."""
     taken = _balls_of_tips(tips, det)
-    cos_min = math.cos(math.radians(MIN_PAIR_ANGLE_DEG))
-    out: list[tuple[str, np.ndarray, list[str]]] = []
+    wanted = list(need)
+    bound = float(np.nextafter(tx.reach_tol, np.inf))
+    r_mm = tx.calib.marker_radius_mm
+    pts_all, seeds, owner = [], [], []
     for name, vd in det.views.items():
         view = tx.calib.views[name]
-        others = [
-            n
-            for n, v in tx.calib.views.items()
-            if n != name and det.views.get(n) is not None and det.views[n].marker is not None
-            and abs(float(v.look @ view.look)) < cos_min
-        ]  # fmt: skip
-        for t in vd.tips:
-            if not others or _near_taken(taken.get(name, []), t.uv, tx.calib.marker_radius_mm, view):
-                continue
-            pts = _ray_samples(view, t.uv)
-            if not len(pts):
-                continue
-            reach = tx.prior.distances(pts, max_mm=float(np.nextafter(tx.reach_tol, np.inf)))
-            rows = [FINGERS.index(f) for f in missing]
-            near = reach[rows] <= tx.reach_tol  # (m, M)
-            live = near.any(axis=0)
-            pts, near = pts[live], near[:, live]
-            hits = {
-                n: _mask_near(tx.calib.views[n], det.views[n].marker, pts, tx.calib.marker_radius_mm)
-                for n in others
-            }
-            for j in np.flatnonzero(np.any(list(hits.values()), axis=0)).tolist() if hits else []:
-                names = [name, *(n for n in others if hits[n][j])]
-                out += [(f, pts[j], names) for f, ok in zip(missing, near[:, j].tolist(), strict=True) if ok]
+        for k, t in enumerate(vd.tips):
+            if not _near_taken(taken.get(name, []), t.uv, r_mm, view):
+                owner += [len(seeds)] * len(pts := _ray_samples(view, t.uv))
+                pts_all.append(pts)
+                seeds.append((name, k))
+    if not seeds or not owner:
+        return []
+    pts, owner = np.concatenate(pts_all), np.array(owner)
+    # the fingers looked for only (each tree's bounded query: far points cost little)
+    reach = (
+        np.array([tx.prior.trees[f].query(pts, distance_upper_bound=bound)[0] for f in wanted])
+        <= tx.reach_tol
+    )
+    live = reach.any(axis=0)
+    pts, owner, reach = pts[live], owner[live], reach[:, live]
+    seed_look = np.array([tx.calib.views[n].look for n, _ in seeds]).reshape(-1, 3)[owner]
+    cos_min = math.cos(math.radians(MIN_PAIR_ANGLE_DEG))
+    names = [n for n, vd in det.views.items() if vd.marker is not None]
+    # per view: whether its mask holds something at each place, the view far enough from the ray's own
+    hits = np.array(
+        [
+            (np.abs(seed_look @ tx.calib.views[n].look) < cos_min)
+            & _mask_near(tx.calib.views[n], det.views[n], pts, r_mm, taken.get(n, []))
+            for n in names
+        ]
+    ).reshape(len(names), len(pts))
+    # the fingers each place would serve: in reach, and seen in as many views as they need
+    serve = reach & (1 + hits.sum(axis=0)[None] >= np.array([need[f] for f in wanted])[:, None])
+    out: list[tuple[np.ndarray, tuple[str, int], list[str], list[str]]] = []
+    for j in np.flatnonzero(serve.any(axis=0)).tolist():
+        seen = [n for n, hit in zip(names, hits[:, j].tolist(), strict=True) if hit]
+        fingers = [f for f, ok in zip(wanted, serve[:, j].tolist(), strict=True) if ok]
+        out.append((pts[j], seeds[owner[j]], seen, fingers))
     return out
 
 
@@ -599,11 +638,18 @@ def _ray_samples(view: View, uv: np.ndarray) -> np.ndarray:
     return o[None] + s[:, None] * d[None]
 
 
-def _mask_near(view: View, mask: np.ndarray, pts: np.ndarray, radius_mm: float) -> np.ndarray:
-    """Per point (M, 3) mm, whether the ball ``mask`` (h, w) bool is set at its projection or half a
-    ball's radius from it on either side, across or down (a cap's centre may lie on its occluder), (M,)."""
+def _mask_near(
+    view: View, vd: ViewDetections, pts: np.ndarray, radius_mm: float, taken: list[tuple[str, np.ndarray]]
+) -> np.ndarray:
+    """Per point (M, 3) mm, whether the view's ball mask (``vd.marker`` (h, w) bool) is set at its
+    projection or half a ball's radius from it on either side, across or down (a cap's centre may lie on
+    its occluder), and the projection is over :data:`TAKEN_MM` from every ``taken`` ball of the view
+    (a fit from there is another tip's), (M,)."""
+    mask = vd.marker
+    assert mask is not None
     uv = view.project(pts)
-    r = 0.5 * radius_mm / np.asarray(view.mm_per_px_at(pts), float)
+    scale = np.asarray(view.mm_per_px_at(pts), float)
+    r = 0.5 * radius_mm / scale
     h, w = mask.shape
     hit = np.zeros(len(pts), np.bool_)
     for du, dv in ((0, 0), (1, 0), (-1, 0), (0, 1), (0, -1)):
@@ -613,6 +659,8 @@ def _mask_near(view: View, mask: np.ndarray, pts: np.ndarray, radius_mm: float) 
         v = np.where(ok, np.rint(q[:, 1]), -1).astype(np.intp)
         inside = (u >= 0) & (u < w) & (v >= 0) & (v < h)
         hit[inside] |= mask[v[inside], u[inside]]
+    for _, q in taken:
+        hit &= np.hypot(*(uv - q).T) * scale > TAKEN_MM
     return hit
 
 

@@ -244,3 +244,44 @@ def test_the_seed_rows_are_each_views_projection_and_scale(rig):
             at = row_view == j
             np.testing.assert_array_equal(uv[at], v.project(points[at]))
             np.testing.assert_allclose(scale[at], v.mm_per_px_at(points[at]), rtol=1e-14)
+
+
+def test_a_ball_the_detector_found_in_one_view_only_is_found_again_in_the_others(rig):
+    """A ball whose first fits failed in every view but one (its blob merged with another ball's or an
+    object of its colour) has no pair of detections: its tip is looked for along the lone detection's
+    ray, fitted again in the views whose ball mask holds it, and found within a few tenths of a mm."""
+    calib, model, prior = rig
+    from sim.render import Realism
+    from vision.detect import ColourDetector
+
+    truth = Renderer(calib, model, Realism.none(), seed=3).render(
+        model.random_config(np.random.default_rng(5))
+    )
+    det = ColourDetector().detect(truth.image, calib)
+    i = FINGERS.index("F3")
+    # F3's detections dropped from every view but the one that shows its ball best; the masks stay
+    share = {n: float(truth.tips_share[n][i]) for n in calib.views}
+    keep = max(share, key=share.get)
+    dropped = 0
+    for name, vd in det.views.items():
+        uv = calib.views[name].from_composite(truth.tips_px[name])[i]
+        near = [t for t in vd.tips if np.hypot(*(t.uv - uv)) < 3.0]
+        if name != keep:
+            vd.tips = [t for t in vd.tips if all(t is not n for n in near)]
+            dropped += bool(near)
+        else:
+            assert near  # the one view's own detection is there
+    assert dropped >= 2 and sum(s >= 0.5 for s in share.values()) >= 3
+    tx = RayTransmitter(calib, prior)
+    tips = tx.transmit(det)
+    assert "F3" in tips and len(tips["F3"].views) >= 2
+    assert np.linalg.norm(tips["F3"].position - truth.pose.tips[i]) < 0.5
+    # without the search the finger is missing or given a ghost of other balls' detections
+    tx._found_again = lambda found, _det: found  # type: ignore[method-assign]
+    det2 = ColourDetector().detect(truth.image, calib)
+    for name, vd in det2.views.items():
+        uv = calib.views[name].from_composite(truth.tips_px[name])[i]
+        if name != keep:
+            vd.tips = [t for t in vd.tips if np.hypot(*(t.uv - uv)) >= 3.0]
+    ghost = tx.transmit(det2).get("F3")
+    assert ghost is None or np.linalg.norm(ghost.position - truth.pose.tips[i]) > 5.0
