@@ -134,11 +134,7 @@ class _Refitting:
         for f, t in found.items():
             old = tips.get(f)
             better = old is None or len(t.views) > len(old.views) or far[f] > DOUBT_MM > now[f]
-            # another finger's tip of two views may hold that ball: the search did not trust it, but
-            # two fingers are never given one ball
-            if better and all(
-                np.linalg.norm(t.position - u.position) >= apart for g, u in tips.items() if g != f
-            ):
+            if better and _apart(t, tips, apart):
                 tips[f] = t
         return tips
 
@@ -385,6 +381,15 @@ def _scale_at(view: View, p: np.ndarray) -> float:
     return float((p @ view.rotation.T + view.translation)[2] / (0.5 * (k[0, 0] + k[1, 1])))
 
 
+def _apart(tip: Tip3D, tips: dict[str, Tip3D], min_mm: float) -> bool:
+    """Whether ``tip`` lies at least ``min_mm`` from every other finger's of ``tips``: another finger's
+    tip of two views may hold the ball found (the search did not trust it), and two fingers are never
+    given one ball."""
+    return all(
+        np.linalg.norm(tip.position - t.position) >= min_mm for g, t in tips.items() if g != tip.finger
+    )
+
+
 def _balls_of_tips(tips: dict[str, Tip3D], det: Detections) -> dict[str, list[tuple[str, np.ndarray]]]:
     """Per view, the (finger, uv (2,) flipped-view px) of every tip's detection there."""
     out: dict[str, list[tuple[str, np.ndarray]]] = {}
@@ -515,13 +520,7 @@ def found_alone(
     placed, err_px = refine_points(
         np.array([cands[c][0] for c in keep]), [[(v, fit.uv) for v, fit in o] for o in obs]
     )
-    best: dict[str, tuple[tuple[int, float], int]] = {}
-    for j, (c, e, o) in enumerate(zip(keep, err_px, obs, strict=True)):
-        spread = 2.0 * max(float(e[m]) * float(v.mm_per_px_at(placed[j])) for m, (v, _) in enumerate(o))
-        key = (len(o), -spread)
-        for f in cands[c][3]:
-            if spread < 2 * OUTLIER_MM and len(o) >= need[f] and (f not in best or key > best[f][0]):
-                best[f] = (key, j)
+    best = _best_places([cands[c][3] for c in keep], placed, err_px, obs, need)
     chosen = _apart_from({f: placed[j] for f, (_, j) in best.items()}, tips, 2.0 * tx.calib.marker_radius_mm)
     found = {f: _tip_of_fits(f, placed[best[f][1]], obs[best[f][1]], det) for f in chosen}
     # refitted at the placed tip as every tip; where that holds fewer than two views, the detection
@@ -531,6 +530,28 @@ def found_alone(
         f: Tip3D(f, t.position, t.views, t.disagreement_mm, _axes_seen(tx.calib, t.views, t.position))
         for f, t in out.items()
     }
+
+
+def _best_places(
+    fingers: list[list[str]],
+    placed: np.ndarray,
+    err_px: list[np.ndarray],
+    obs: list[list[tuple[View, Refit]]],
+    need: dict[str, int],
+) -> dict[str, tuple[tuple[int, float], int]]:
+    """Per finger, the place (its key (views, −spread mm) and index into ``placed`` (n, 3) mm) seen in the
+    most views (``obs``), the least spread breaking ties, among the places it can hold (``fingers``) whose
+    views agree within 2 · ``OUTLIER_MM`` (``err_px`` per view, px) and number at least ``need[f]``."""
+    best: dict[str, tuple[tuple[int, float], int]] = {}
+    for j, (fs, e, o) in enumerate(zip(fingers, err_px, obs, strict=True)):
+        spread = 2.0 * max(float(e[m]) * float(v.mm_per_px_at(placed[j])) for m, (v, _) in enumerate(o))
+        key = (len(o), -spread)
+        if spread >= 2 * OUTLIER_MM:
+            continue
+        for f in fs:
+            if len(o) >= need[f] and (f not in best or key > best[f][0]):
+                best[f] = (key, j)
+    return best
 
 
 def _alone_fits(
