@@ -43,8 +43,9 @@ MIN_PAIR_ANGLE_DEG = 25.0
 #: a view farther than this (mm at the tip) from where the tip's other views put it is dropped from it
 #: after the refit (:meth:`RayTransmitter.transmit`), while three views or more remain
 OUTLIER_MM = 0.5
-#: a tip of two views farther than this (mm) from its finger's reachable tips is a ghost when one of as
-#: many views is found nearer (:meth:`_Refitting._found_again`): half the mapping's residual limit (4 mm)
+#: a tip of two views farther than this (mm) from its finger's reachable tips is looked for again, and
+#: gives way to one of as many views found nearer (:meth:`_Refitting._found_again`): half the mapping's
+#: residual limit (4 mm)
 DOUBT_MM = 2.0
 #: a ray within this cosine of a hand axis does not measure that axis (``axes_seen``)
 ALONG_AXIS_COS = 0.8
@@ -88,6 +89,13 @@ class _Refitting:
     reach_tol: float
     refit: bool
     _last_err: dict[str, dict[str, float]]
+    #: whether a tip of two views near its finger's reach is looked for again too (:meth:`_found_again`,
+    #: replaced where more views see its ball): off, for its cost. eval-vision --frames 200 --occlusion
+    #: --noise: bending outliers over 5 deg 57 -> 52, theta p95 4.83 -> 4.29 deg, the same rate; clean:
+    #: p95 0.96 -> 0.93 deg; but +3 ms a clean frame (benchmarks vision, pinhole: a quarter of its frames
+    #: hold such a tip, and each search fits a few dozen places); searched only within 6 mm of the tip,
+    #: +1.5 ms for one outlier fewer
+    search_near_pairs = False
 
     def _refit_pass(self, tips: dict[str, Tip3D], det: Detections) -> dict[str, Tip3D]:
         """Tips refined on their detections, then on their balls fitted again at the refined tips
@@ -115,16 +123,16 @@ class _Refitting:
         return self._found_again(tips, det)
 
     def _found_again(self, tips: dict[str, Tip3D], det: Detections) -> dict[str, Tip3D]:
-        """``tips`` with the missing fingers' and those of two views looked for again from one view's
-        detection (:func:`found_alone`). A tip of two views may be a ghost (one true detection and
-        another ball's; a finger given the nearest candidate where its ball is hidden): it is replaced
-        by what is found when that has more views, or when it lay farther than :data:`DOUBT_MM` from
-        what the finger can reach and what is found, of as many views, lies nearer."""
-        two = [f for f, t in tips.items() if len(t.views) == 2]
-        wanted = [f for f in FINGERS if f not in tips or f in two]
+        """``tips`` with the missing fingers' looked for again from one view's detection
+        (:func:`found_alone`), and those of two views farther than :data:`DOUBT_MM` from what the finger
+        can reach (all of two views with :attr:`search_near_pairs`). A tip of two views may be a ghost
+        (one true detection and another ball's; a finger given the nearest candidate where its ball is
+        hidden): it is replaced by what is found when that has more views, or when it lay far and what
+        is found, of as many views, lies nearer."""
+        far = self._doubtful(tips)
+        wanted = [f for f in FINGERS if f not in tips or f in far]
         if not wanted:
             return tips
-        far = self._reach_of({f: tips[f] for f in two})
         # a tip of two views near its finger's reach gives way only to one of more views
         need = {f: 3 if far.get(f, math.inf) <= DOUBT_MM else 2 for f in wanted}
         trusted = {f: t for f, t in tips.items() if f not in far}
@@ -137,6 +145,12 @@ class _Refitting:
             if better and _apart(t, tips, apart):
                 tips[f] = t
         return tips
+
+    def _doubtful(self, tips: dict[str, Tip3D]) -> dict[str, float]:
+        """The tips of two views looked for again, each with its distance (mm) from its finger's
+        reachable tips: those farther than :data:`DOUBT_MM` (all with :attr:`search_near_pairs`)."""
+        far = self._reach_of({f: t for f, t in tips.items() if len(t.views) == 2})
+        return far if self.search_near_pairs else {f: d for f, d in far.items() if d > DOUBT_MM}
 
     def _reach_of(self, tips: dict[str, Tip3D]) -> dict[str, float]:
         """Each tip's distance (mm) from its finger's reachable tips, in one query."""
@@ -476,11 +490,11 @@ def _seen(dirs: np.ndarray, mask: np.ndarray) -> np.ndarray:
 
 
 #: the step (mm) along a lone detection's ray at which :func:`found_alone` looks for its ball in the other
-#: views, and the farthest (mm at the ball) a fit there may move: a sample lies within half a step of the
-#: ball's centre along the ray, and the fit from it reaches the ball (half the steps of 1 mm and fits of
-#: at most 1 mm: the search is a tenth of a clean frame's transmit stage where a tip has two views)
-ALONE_STEP_MM = 2.0
-ALONE_SHIFT_MM = 1.5
+#: views, and the farthest (mm at the ball) a fit there may move (half ``support_tol``, as the refit of
+#: every tip): a sample lies within half a step of the ball's centre along the ray, and the fit from it
+#: reaches the ball
+ALONE_STEP_MM = 1.0
+ALONE_SHIFT_MM = 1.0
 
 
 def found_alone(

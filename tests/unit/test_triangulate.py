@@ -246,11 +246,9 @@ def test_the_seed_rows_are_each_views_projection_and_scale(rig):
             np.testing.assert_allclose(scale[at], v.mm_per_px_at(points[at]), rtol=1e-14)
 
 
-def test_a_ball_the_detector_found_in_one_view_only_is_found_again_in_the_others(rig):
-    """A ball whose first fits failed in every view but one (its blob merged with another ball's or an
-    object of its colour) has no pair of detections: its tip is looked for along the lone detection's
-    ray, fitted again in the views whose ball mask holds it, and found within a few tenths of a mm."""
-    calib, model, prior = rig
+def _one_view_only(calib, model, finger: str):
+    """A rendered frame's truth and its detections with ``finger``'s dropped from every view but the one
+    that shows its ball best (the masks keep the ball: the detector's fits failed there)."""
     from sim.render import Realism
     from vision.detect import ColourDetector
 
@@ -258,8 +256,7 @@ def test_a_ball_the_detector_found_in_one_view_only_is_found_again_in_the_others
         model.random_config(np.random.default_rng(5))
     )
     det = ColourDetector().detect(truth.image, calib)
-    i = FINGERS.index("F3")
-    # F3's detections dropped from every view but the one that shows its ball best; the masks stay
+    i = FINGERS.index(finger)
     share = {n: float(truth.tips_share[n][i]) for n in calib.views}
     keep = max(share, key=share.get)
     dropped = 0
@@ -272,16 +269,35 @@ def test_a_ball_the_detector_found_in_one_view_only_is_found_again_in_the_others
         else:
             assert near  # the one view's own detection is there
     assert dropped >= 2 and sum(s >= 0.5 for s in share.values()) >= 3
+    return truth, det
+
+
+def test_a_missing_fingers_ball_found_in_one_view_only_is_found_again_in_the_others(rig):
+    """A ball whose first fits failed in every view but one (its blob merged with another ball's or an
+    object of its colour) has no pair of detections: its tip is looked for along the lone detection's
+    ray, fitted again in the views whose ball mask holds it, and found within a few tenths of a mm."""
+    calib, model, prior = rig
+    truth, det = _one_view_only(calib, model, "F3")
     tx = RayTransmitter(calib, prior)
     tips = tx.transmit(det)
-    assert "F3" in tips and len(tips["F3"].views) >= 2
-    assert np.linalg.norm(tips["F3"].position - truth.pose.tips[i]) < 0.5
-    # without the search the finger is missing or given a ghost of other balls' detections
-    tx._found_again = lambda found, _det: found  # type: ignore[method-assign]
-    det2 = ColourDetector().detect(truth.image, calib)
-    for name, vd in det2.views.items():
-        uv = calib.views[name].from_composite(truth.tips_px[name])[i]
-        if name != keep:
-            vd.tips = [t for t in vd.tips if np.hypot(*(t.uv - uv)) >= 3.0]
-    ghost = tx.transmit(det2).get("F3")
-    assert ghost is None or np.linalg.norm(ghost.position - truth.pose.tips[i]) > 5.0
+    # the assignment gives the finger the nearest candidate it can reach (a ghost of other balls'
+    # detections, near its reach here): without it the finger is missing
+    ghost = tips.pop("F3", None)
+    assert ghost is None or np.linalg.norm(ghost.position - truth.pose.tips[2]) > 5.0
+    found = tx._found_again(tips, det)
+    assert "F3" in found and len(found["F3"].views) >= 2
+    assert np.linalg.norm(found["F3"].position - truth.pose.tips[2]) < 0.5
+
+
+def test_a_ghost_of_two_views_gives_way_to_its_ball_seen_in_more_with_the_near_pairs_searched(rig):
+    """With ``search_near_pairs`` a tip of two views near its finger's reach (the ghost the assignment
+    made) is looked for again and replaced by the ball more views see; without, it stays."""
+    calib, model, prior = rig
+    truth, det = _one_view_only(calib, model, "F3")
+    tx = RayTransmitter(calib, prior)
+    tx.search_near_pairs = True
+    tip = tx.transmit(det)["F3"]
+    assert len(tip.views) >= 3 and np.linalg.norm(tip.position - truth.pose.tips[2]) < 0.5
+    truth, det = _one_view_only(calib, model, "F3")
+    ghost = RayTransmitter(calib, prior).transmit(det).get("F3")
+    assert ghost is None or np.linalg.norm(ghost.position - truth.pose.tips[2]) > 5.0
