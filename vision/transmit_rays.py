@@ -30,9 +30,10 @@ from functools import cached_property
 
 import numpy as np
 
+from kinematics.names import FINGERS
 from vision.ball_refit import Refit, refit_balls, refit_tips
 from vision.calib import Calibration, View, ViewCalib
-from vision.detect import Detections
+from vision.detect import TIP_REACH_MM, Detections, TipDetection, ViewDetections
 from vision.refit_kernels import nearest_kernel, pair_kernel
 from vision.transmit import Tip3D, TipPrior, Transmitter
 from vision.triangulate import pinhole_tables, ray_distances, ray_midpoints, refine_points
@@ -42,6 +43,10 @@ MIN_PAIR_ANGLE_DEG = 25.0
 #: a view farther than this (mm at the tip) from where the tip's other views put it is dropped from it
 #: after the refit (:meth:`RayTransmitter.transmit`), while three views or more remain
 OUTLIER_MM = 0.5
+#: a tip of two views farther than this (mm) from its finger's reachable tips is looked for again, and
+#: gives way to one of as many views found nearer (:meth:`_Refitting._found_again`): half the mapping's
+#: residual limit (4 mm)
+DOUBT_MM = 2.0
 #: a ray within this cosine of a hand axis does not measure that axis (``axes_seen``)
 ALONG_AXIS_COS = 0.8
 
@@ -84,6 +89,13 @@ class _Refitting:
     reach_tol: float
     refit: bool
     _last_err: dict[str, dict[str, float]]
+    #: whether a tip of two views near its finger's reach is looked for again too (:meth:`_found_again`,
+    #: replaced where more views see its ball): off, for its cost. eval-vision --frames 200 --occlusion
+    #: --noise: bending outliers over 5 deg 57 -> 52, theta p95 4.83 -> 4.29 deg, the same rate; clean:
+    #: p95 0.96 -> 0.93 deg; but +3 ms a clean frame (benchmarks vision, pinhole: a quarter of its frames
+    #: hold such a tip, and each search fits a few dozen places); searched only within 6 mm of the tip,
+    #: +1.5 ms for one outlier fewer
+    search_near_pairs = False
 
     def _refit_pass(self, tips: dict[str, Tip3D], det: Detections) -> dict[str, Tip3D]:
         """Tips refined on their detections, then on their balls fitted again at the refined tips
@@ -108,7 +120,44 @@ class _Refitting:
         weak = [f for f, t in tips.items() if len(t.views) == 2]
         if weak:
             tips.update(self._refined(self._recovered(weak, tips, det), det))
+        return self._found_again(tips, det)
+
+    def _found_again(self, tips: dict[str, Tip3D], det: Detections) -> dict[str, Tip3D]:
+        """``tips`` with the missing fingers' looked for again from one view's detection
+        (:func:`found_alone`), and those of two views farther than :data:`DOUBT_MM` from what the finger
+        can reach (all of two views with :attr:`search_near_pairs`). A tip of two views may be a ghost
+        (one true detection and another ball's; a finger given the nearest candidate where its ball is
+        hidden): it is replaced by what is found when that has more views, or when it lay far and what
+        is found, of as many views, lies nearer."""
+        far = self._doubtful(tips)
+        wanted = [f for f in FINGERS if f not in tips or f in far]
+        if not wanted:
+            return tips
+        # a tip of two views near its finger's reach gives way only to one of more views
+        need = {f: 3 if far.get(f, math.inf) <= DOUBT_MM else 2 for f in wanted}
+        trusted = {f: t for f, t in tips.items() if f not in far}
+        found = self._refined(found_alone(self, need, trusted, det), det)
+        now = self._reach_of({f: t for f, t in found.items() if f in far})
+        apart = 2.0 * self.calib.marker_radius_mm
+        for f, t in found.items():
+            old = tips.get(f)
+            better = old is None or len(t.views) > len(old.views) or far[f] > DOUBT_MM > now[f]
+            if better and _apart(t, tips, apart):
+                tips[f] = t
         return tips
+
+    def _doubtful(self, tips: dict[str, Tip3D]) -> dict[str, float]:
+        """The tips of two views looked for again, each with its distance (mm) from its finger's
+        reachable tips: those farther than :data:`DOUBT_MM` (all with :attr:`search_near_pairs`)."""
+        far = self._reach_of({f: t for f, t in tips.items() if len(t.views) == 2})
+        return far if self.search_near_pairs else {f: d for f, d in far.items() if d > DOUBT_MM}
+
+    def _reach_of(self, tips: dict[str, Tip3D]) -> dict[str, float]:
+        """Each tip's distance (mm) from its finger's reachable tips, in one query."""
+        if not tips:
+            return {}
+        d = self.prior.finger_distances(list(tips), np.array([t.position for t in tips.values()]))
+        return dict(zip(tips, d.tolist(), strict=True))
 
     def _recovered(self, weak: list[str], tips: dict[str, Tip3D], det: Detections) -> dict[str, Tip3D]:
         """Tips seen in two views only, placed again where three views or more see a ball.
@@ -346,6 +395,15 @@ def _scale_at(view: View, p: np.ndarray) -> float:
     return float((p @ view.rotation.T + view.translation)[2] / (0.5 * (k[0, 0] + k[1, 1])))
 
 
+def _apart(tip: Tip3D, tips: dict[str, Tip3D], min_mm: float) -> bool:
+    """Whether ``tip`` lies at least ``min_mm`` from every other finger's of ``tips``: another finger's
+    tip of two views may hold the ball found (the search did not trust it), and two fingers are never
+    given one ball."""
+    return all(
+        np.linalg.norm(tip.position - t.position) >= min_mm for g, t in tips.items() if g != tip.finger
+    )
+
+
 def _balls_of_tips(tips: dict[str, Tip3D], det: Detections) -> dict[str, list[tuple[str, np.ndarray]]]:
     """Per view, the (finger, uv (2,) flipped-view px) of every tip's detection there."""
     out: dict[str, list[tuple[str, np.ndarray]]] = {}
@@ -429,6 +487,239 @@ def _gather(table: _Rays, chosen: np.ndarray) -> tuple[np.ndarray, np.ndarray, n
 def _seen(dirs: np.ndarray, mask: np.ndarray) -> np.ndarray:
     """How many of the masked rays (n, S, 3) measure each hand axis (n, 3): those not along it."""
     return ((np.abs(dirs) < ALONG_AXIS_COS) & mask[..., None]).sum(axis=1)
+
+
+#: the step (mm) along a lone detection's ray at which :func:`found_alone` looks for its ball in the other
+#: views, and the farthest (mm at the ball) a fit there may move (half ``support_tol``, as the refit of
+#: every tip): a sample lies within half a step of the ball's centre along the ray, and the fit from it
+#: reaches the ball
+ALONE_STEP_MM = 1.0
+ALONE_SHIFT_MM = 1.0
+
+
+def found_alone(
+    tx: _Refitting, need: dict[str, int], tips: dict[str, Tip3D], det: Detections
+) -> dict[str, Tip3D]:
+    """Tips (mm, hand frame) of the fingers of ``need`` (finger → the fewest views worth finding: 2 for a
+    missing finger, 3 to replace a tip of two views) found from one view's detection and the other
+    views' ball masks; ``tips`` the fingers' tips trusted as they are.
+
+    A ball the first fits missed in all views but one (its blob merged with another ball's or with an
+    object of nearly its colour, its cap fitted with the wrong radius) has no pair of detections to
+    meet. Along the ray of each detection no trusted tip explains, every :data:`ALONE_STEP_MM` where a
+    finger looked for can reach (:func:`_alone_candidates`), the ball is fitted again in each other view
+    whose mask holds something there (:func:`vision.ball_refit.refit_balls`, the outline the model
+    projects, from the predicted place); a place where enough views fit, none on a trusted tip's ball,
+    is placed on the detection's ray and its fits' (:func:`vision.triangulate.refine_points`), and per
+    finger the one most views see (within 2 · ``OUTLIER_MM`` of each other) becomes its tip, refitted in
+    every view as any tip (:func:`vision.ball_refit.refit_tips`)."""
+    cands = _alone_candidates(tx, need, tips, det)
+    if not cands:
+        return {}
+    taken = _balls_of_tips(tips, det)
+    others = _alone_fits(tx, [(p, names) for p, _, names, _ in cands], det, taken)
+    # then each place that enough other views fit in the detection's own view too: its ball's size there
+    # says how far along the ray it lies (a pinhole view's radius changes with depth), so the lone ray
+    # meets no ball at a wrong depth
+    least = [min(need[f] for f in c[3]) - 1 for c in cands]
+    ask = [c for c, o in enumerate(others) if len(o) >= least[c]]
+    own = _alone_fits(tx, [(cands[c][0], [cands[c][1][0]]) for c in ask], det, taken)
+    keep, obs = [], []
+    for c, o in zip(ask, own, strict=True):
+        if o:
+            keep.append(c)
+            obs.append(o + others[c])
+    if not keep:
+        return {}
+    placed, err_px = refine_points(
+        np.array([cands[c][0] for c in keep]), [[(v, fit.uv) for v, fit in o] for o in obs]
+    )
+    best = _best_places([cands[c][3] for c in keep], placed, err_px, obs, need)
+    chosen = _apart_from({f: placed[j] for f, (_, j) in best.items()}, tips, 2.0 * tx.calib.marker_radius_mm)
+    found = {f: _tip_of_fits(f, placed[best[f][1]], obs[best[f][1]], det) for f in chosen}
+    # refitted at the placed tip as every tip; where that holds fewer than two views, the detection
+    # and the fits along the ray stand (refit_tips keeps a tip's detections then)
+    out = refit_tips(tx.calib, found, det, tx.support_tol)
+    return {
+        f: Tip3D(f, t.position, t.views, t.disagreement_mm, _axes_seen(tx.calib, t.views, t.position))
+        for f, t in out.items()
+    }
+
+
+def _best_places(
+    fingers: list[list[str]],
+    placed: np.ndarray,
+    err_px: list[np.ndarray],
+    obs: list[list[tuple[View, Refit]]],
+    need: dict[str, int],
+) -> dict[str, tuple[tuple[int, float], int]]:
+    """Per finger, the place (its key (views, −spread mm) and index into ``placed`` (n, 3) mm) seen in the
+    most views (``obs``), the least spread breaking ties, among the places it can hold (``fingers``) whose
+    views agree within 2 · ``OUTLIER_MM`` (``err_px`` per view, px) and number at least ``need[f]``."""
+    best: dict[str, tuple[tuple[int, float], int]] = {}
+    for j, (fs, e, o) in enumerate(zip(fingers, err_px, obs, strict=True)):
+        spread = 2.0 * max(float(e[m]) * float(v.mm_per_px_at(placed[j])) for m, (v, _) in enumerate(o))
+        key = (len(o), -spread)
+        if spread >= 2 * OUTLIER_MM:
+            continue
+        for f in fs:
+            if len(o) >= need[f] and (f not in best or key > best[f][0]):
+                best[f] = (key, j)
+    return best
+
+
+def _alone_fits(
+    tx: _Refitting, places: list[tuple[np.ndarray, list[str]]], det: Detections, taken: dict
+) -> list[list[tuple[View, Refit]]]:
+    """Per place (point (3,) mm, views), the balls fitted there in those views
+    (:func:`vision.ball_refit.refit_balls`, shifts up to :data:`ALONE_SHIFT_MM`, the outlines moved to the
+    image's edges as :func:`vision.ball_refit.refit_tips` does: against an object of nearly the ball's
+    colour the mask's outline strays), but those on a ``taken`` ball (:func:`_balls_of_tips`: no
+    trusted tip is a finger looked for, so any of theirs is another's)."""
+    views = tx.calib.views
+    requests = [(views[n], det.views[n].marker, p) for p, names in places for n in names]
+    images = [det.views[n].image for _, names in places for n in names]
+    fits = iter(refit_balls(requests, tx.calib.marker_radius_mm, ALONE_SHIFT_MM, images=images))
+    out = []
+    for p, names in places:
+        got = [(views[n], fit) for n in names if (fit := next(fits)) is not None]
+        out.append([(v, fit) for v, fit in got if not _anothers(taken, "", v, fit.uv, p)])
+    return out
+
+
+def _tip_of_fits(f: str, p: np.ndarray, fits: list[tuple[View, Refit]], det: Detections) -> Tip3D:
+    """Finger ``f``'s tip at ``p`` (3,) mm on its balls' ``fits`` [(view, refit)], each added to its
+    view's detections (``det``, in place)."""
+    views: dict[str, int] = {}
+    for view, fit in fits:
+        found = det.views[view.name].tips
+        found.append(TipDetection(fit.uv, fit.support, float(np.pi * fit.radius_px**2 * fit.support)))
+        views[view.name] = len(found) - 1
+    return Tip3D(f, p, views, math.inf, np.zeros(3))
+
+
+def _alone_candidates(
+    tx: _Refitting, need: dict[str, int], tips: dict[str, Tip3D], det: Detections
+) -> list[tuple[np.ndarray, tuple[str, int], list[str], list[str]]]:
+    """(place (3,) mm, the detection (view, index) on whose ray it lies, the other views whose ball mask
+    holds something near its projection, off the trusted tips' balls, and the fingers of ``need`` that
+    reach it within ``reach_tol`` and need no more views) along the rays of the detections no tip
+    explains (none within a ball's radius of a tip's detection in its view), every
+    :data:`ALONE_STEP_MM` within the hand's reach (:data:`vision.detect.TIP_REACH_MM` of its origin).
+    Every ray's places are projected into each view at once (a projection per view, not per ray)."""
+    taken = _balls_of_tips(tips, det)
+    wanted = list(need)
+    bound = float(np.nextafter(tx.reach_tol, np.inf))
+    r_mm = tx.calib.marker_radius_mm
+    pts_all, seeds, owner = [], [], []
+    for name, vd in det.views.items():
+        view = tx.calib.views[name]
+        for k, t in enumerate(vd.tips):
+            if not _near_taken(taken.get(name, []), t.uv, r_mm, view):
+                owner += [len(seeds)] * len(pts := _ray_samples(view, t.uv))
+                pts_all.append(pts)
+                seeds.append((name, k))
+    if not seeds or not owner:
+        return []
+    pts, owner = np.concatenate(pts_all), np.array(owner)
+    # the fingers looked for only (each tree's bounded query: far points cost little)
+    reach = (
+        np.array([tx.prior.trees[f].query(pts, distance_upper_bound=bound)[0] for f in wanted])
+        <= tx.reach_tol
+    )
+    live = reach.any(axis=0)
+    pts, owner, reach = pts[live], owner[live], reach[:, live]
+    seed_look = np.array([tx.calib.views[n].look for n, _ in seeds]).reshape(-1, 3)[owner]
+    cos_min = math.cos(math.radians(MIN_PAIR_ANGLE_DEG))
+    names = [n for n, vd in det.views.items() if vd.marker is not None]
+    # per view: whether its mask holds something at each place, the view far enough from the ray's own
+    hits = np.array(
+        [
+            (np.abs(seed_look @ tx.calib.views[n].look) < cos_min)
+            & _mask_near(tx.calib.views[n], det.views[n], pts, r_mm, taken.get(n, []))
+            for n in names
+        ]
+    ).reshape(len(names), len(pts))
+    # the fingers each place would serve: in reach, and seen in as many views as they need
+    serve = reach & (1 + hits.sum(axis=0)[None] >= np.array([need[f] for f in wanted])[:, None])
+    out: list[tuple[np.ndarray, tuple[str, int], list[str], list[str]]] = []
+    for j in np.flatnonzero(serve.any(axis=0)).tolist():
+        seen = [n for n, hit in zip(names, hits[:, j].tolist(), strict=True) if hit]
+        fingers = [f for f, ok in zip(wanted, serve[:, j].tolist(), strict=True) if ok]
+        out.append((pts[j], seeds[owner[j]], seen, fingers))
+    return out
+
+
+def _near_taken(taken: list[tuple[str, np.ndarray]], uv: np.ndarray, radius_mm: float, view: View) -> bool:
+    """Whether ``uv`` (2,) px lies within a ball's radius of a tip's detection (``taken`` of its view),
+    at the scale of the view's centre of the hand (the radius in px is only a guard against the same ball)."""
+    if not taken:
+        return False
+    tol = radius_mm / float(np.atleast_1d(view.mm_per_px_at(np.zeros((1, 3))))[0])
+    return any(float(np.hypot(*(q - uv))) <= tol for _, q in taken)
+
+
+def _ray_samples(view: View, uv: np.ndarray) -> np.ndarray:
+    """Points (M, 3) mm every :data:`ALONE_STEP_MM` along the ray of pixel ``uv`` (2,) px, inside the
+    sphere of :data:`vision.detect.TIP_REACH_MM` about the hand's origin (none if it misses it)."""
+    o, d = view.rays(np.asarray(uv, float)[None])
+    o, d = o[0], d[0]
+    b = float(o @ d)
+    disc = b * b - float(o @ o) + TIP_REACH_MM**2
+    if disc <= 0.0:
+        return np.zeros((0, 3))
+    s = np.arange(-b - math.sqrt(disc), -b + math.sqrt(disc), ALONE_STEP_MM)
+    s = s[s > 0.0] if view.model == "pinhole" else s  # a camera centre: only in front of it
+    return o[None] + s[:, None] * d[None]
+
+
+def _mask_near(
+    view: View, vd: ViewDetections, pts: np.ndarray, radius_mm: float, taken: list[tuple[str, np.ndarray]]
+) -> np.ndarray:
+    """Per point (M, 3) mm, whether the view's ball mask (``vd.marker`` (h, w) bool) is set at its
+    projection or half a ball's radius from it on either side, across or down (a cap's centre may lie on
+    its occluder), and the projection is over :data:`TAKEN_MM` from every ``taken`` ball of the view
+    (a fit from there is another tip's), (M,)."""
+    mask = vd.marker
+    assert mask is not None
+    uv = view.project(pts)
+    scale = np.asarray(view.mm_per_px_at(pts), float)
+    r = 0.5 * radius_mm / scale
+    h, w = mask.shape
+    hit = np.zeros(len(pts), np.bool_)
+    for du, dv in ((0, 0), (1, 0), (-1, 0), (0, 1), (0, -1)):
+        q = uv + np.stack([du * r, dv * r], axis=1)
+        ok = np.isfinite(q).all(axis=1)
+        u = np.where(ok, np.rint(q[:, 0]), -1).astype(np.intp)
+        v = np.where(ok, np.rint(q[:, 1]), -1).astype(np.intp)
+        inside = (u >= 0) & (u < w) & (v >= 0) & (v < h)
+        hit[inside] |= mask[v[inside], u[inside]]
+    for _, q in taken:
+        hit &= np.hypot(*(uv - q).T) * scale > TAKEN_MM
+    return hit
+
+
+def _apart_from(best: dict[str, np.ndarray], tips: dict[str, Tip3D], min_mm: float) -> dict[str, np.ndarray]:
+    """``best`` (finger → place (3,) mm) without the places within ``min_mm`` of a found tip (the same ball)
+    and, of two fingers' places within it of each other, the one farther from its finger's tips dropped
+    later by the caller's refit; here the first kept (the fingers' order)."""
+    out: dict[str, np.ndarray] = {}
+    for f, p in best.items():
+        others = [t.position for t in tips.values()] + list(out.values())
+        if all(float(np.linalg.norm(p - q)) >= min_mm for q in others):
+            out[f] = p
+    return out
+
+
+def _axes_seen(calib: Calibration, views: dict[str, int], p: np.ndarray) -> np.ndarray:
+    """How many of ``views`` measure each hand axis (3,) at ``p`` (3,) mm: those whose line of sight there
+    is not along it (``ALONG_AXIS_COS``)."""
+    dirs = []
+    for name in views:
+        view = calib.views[name]
+        d = p - view.center if view.model == "pinhole" else view.look
+        dirs.append(d / max(float(np.linalg.norm(d)), 1e-12))
+    return (np.abs(np.array(dirs).reshape(-1, 3)) < ALONG_AXIS_COS).sum(axis=0)
 
 
 class OrthoTransmitter(_Refitting, Transmitter):
