@@ -31,7 +31,7 @@ from vision.calib import Calibration, View
 from vision.detect import Detections, TipDetection, fit_disks, median_offset
 from vision.kernels import arc_fit_kernel
 from vision.outline import outline_shapes
-from vision.refit_kernels import arcs_kernel, growth_kernel, inside_kernel, seed_rows_kernel
+from vision.refit_kernels import arcs_kernel, growth_kernel, inside_kernel, owned_kernel, seed_rows_kernel
 from vision.transmit import Tip3D
 from vision.triangulate import view_tables
 
@@ -285,28 +285,26 @@ def _owned(
     ball's outline onto the other's, and the last fit's band took the other's stretch near the junction
     (at rest, F4's ball in the simulated rig's back view, its top against F3's, fitted 0.9 px up). The
     other balls' outlines are taken in the fit's own round frame (the maps differ by a few per cent)."""
-    groups: dict[int, list[int]] = {}
+    group = np.empty(len(keep), np.intp)
+    ids: dict[int, int] = {}
     for j, k in enumerate(keep.tolist()):
-        groups.setdefault(id(requests[k][1]), []).append(j)
-    pts, moved = list(pts), list(moved)
-    for members in groups.values():
-        if len(members) < 2:
-            continue
-        ks = keep[members]
-        for a, j in enumerate(members):
-            if not which[j]:
-                continue
-            k = int(keep[j])
-            others = np.delete(ks, a)
-            seed = pred.seed[k]
-            centres = seed + (pred.seed[others] - seed) @ pred.shape[k]
-            d = pts[j][:, None, :] - centres[None]
-            off_other = np.abs(np.hypot(d[..., 0], d[..., 1]) - (pred.rho[others] - 0.5)).min(axis=1)
-            own = np.abs(np.hypot(*(pts[j] - seed).T) - (pred.rho[k] - 0.5))
-            theirs = (off_other < OWNED_PX) & (off_other < own)
-            if theirs.any() and (~theirs).sum() >= 8:
-                pts[j], moved[j] = pts[j][~theirs], moved[j][~theirs]
-    return pts, moved
+        group[j] = ids.setdefault(id(requests[k][1]), len(ids))
+    if len(ids) == len(keep) or not which.any():  # no mask holds two balls
+        return pts, moved
+    bounds = np.zeros(len(pts) + 1, np.intp)
+    np.cumsum([len(p) for p in pts], out=bounds[1:])
+    mine = np.ones(int(bounds[-1]), np.bool_)
+    # every fit in one compiled call (a pair of array calls per fit cost 2 ms a frame)
+    owned_kernel(
+        np.concatenate(pts), bounds, group, pred.seed[keep], np.ascontiguousarray(pred.shape[keep]),
+        pred.rho[keep], which, OWNED_PX, mine,
+    )  # fmt: skip
+    out_pts, out_moved = list(pts), list(moved)
+    for j in range(len(pts)):
+        m = mine[bounds[j] : bounds[j + 1]]
+        if not m.all():
+            out_pts[j], out_moved[j] = pts[j][m], moved[j][m]
+    return out_pts, out_moved
 
 
 def refit_balls(

@@ -370,6 +370,38 @@ def arcs_kernel(points, bounds, which, centres, radius, band_in, band_out, iters
         left[m] = n_left
 
 
+@njit(cache=True, nogil=True)
+def owned_kernel(points, bounds, group, seeds, shapes, rho, which, owned_px, keep):
+    """:func:`vision.ball_refit._owned` for every fit at once (its algorithm, its numpy's arithmetic): fit
+    ``j`` (S,) has the round-frame outline points ``points[bounds[j]:bounds[j + 1]]`` (P, 2) px about its
+    predicted outline centre ``seeds[j]`` (2,) px with the map ``shapes[j]`` (2, 2) and round radius
+    ``rho[j]`` px; the fits of one mask share ``group[j]``. For each fit ``which[j]``, ``keep`` (P,) bool
+    (all True before the call) is cleared at the points within ``owned_px`` of another fit's outline of the
+    group (its centre taken into fit j's round frame) and nearer it than fit j's, unless fewer than 8
+    points would be left."""
+    for j in range(len(seeds)):
+        if not which[j]:
+            continue
+        sx, sy = seeds[j, 0], seeds[j, 1]
+        rj = rho[j] - 0.5
+        cut = 0
+        for i in range(bounds[j], bounds[j + 1]):
+            px, py = points[i, 0], points[i, 1]
+            best = np.inf
+            for k in range(len(seeds)):
+                if k == j or group[k] != group[j]:
+                    continue
+                dx, dy = seeds[k, 0] - sx, seeds[k, 1] - sy
+                cx = sx + (dx * shapes[j, 0, 0] + dy * shapes[j, 1, 0])
+                cy = sy + (dx * shapes[j, 0, 1] + dy * shapes[j, 1, 1])
+                best = min(best, abs(math.hypot(px - cx, py - cy) - (rho[k] - 0.5)))
+            if best < owned_px and best < abs(math.hypot(px - sx, py - sy) - rj):
+                keep[i] = False
+                cut += 1
+        if bounds[j + 1] - bounds[j] - cut < 8:
+            keep[bounds[j] : bounds[j + 1]] = True
+
+
 def warm_up() -> None:
     """Compile (or load from the cache) every kernel now, on a tiny input, instead of on the first frame."""
     eye = np.eye(3)[None]
@@ -409,6 +441,10 @@ def warm_up() -> None:
         3,
         np.zeros(1, np.intp),
     )
+    owned_kernel(
+        ring, np.array([0, 12]), np.zeros(1, np.intp), np.zeros((1, 2)), np.eye(2)[None], np.array([5.0]),
+        np.ones(1, np.bool_), 1.0, np.ones(12, np.bool_),
+    )  # fmt: skip
     # a view's masks as the detector leaves them, whole arrays or views of a larger one: the one signature
     mask = np.zeros((8, 8), np.bool_)
     for a, b in ((mask, mask), (mask, mask[:, ::-1]), (mask[::-1], mask)):
@@ -423,6 +459,7 @@ __all__ = [
     "merge_kernel",
     "nearest_kernel",
     "open_water_kernel",
+    "owned_kernel",
     "pair_kernel",
     "project_rows_kernel",
     "seed_rows_kernel",

@@ -488,3 +488,51 @@ def test_the_batched_arc_fits_are_each_arc_fit_to_the_bit():
             _arc_fit(pts[j], starts[j], radius[j], ARC_BAND_IN_PX, ARC_BAND_OUT_PX) if which[j] else starts[j]
         )
         np.testing.assert_array_equal(centres[j], ref)
+
+
+def _owned_by_numpy(pts, group, seeds, shapes, rho, which, owned_px):
+    """vision.ball_refit._owned as numpy computed it before its kernel (the reference): each fit's points
+    kept (list of (N_k,) bool)."""
+    out = []
+    for j, p in enumerate(pts):
+        keep = np.ones(len(p), bool)
+        others = [k for k in range(len(pts)) if k != j and group[k] == group[j]]
+        if which[j] and others:
+            centres = seeds[j] + (seeds[others] - seeds[j]) @ shapes[j]
+            d = p[:, None, :] - centres[None]
+            off_other = np.abs(np.hypot(d[..., 0], d[..., 1]) - (rho[others] - 0.5)).min(axis=1)
+            own = np.abs(np.hypot(*(p - seeds[j]).T) - (rho[j] - 0.5))
+            theirs = (off_other < owned_px) & (off_other < own)
+            if (~theirs).sum() >= 8:
+                keep = ~theirs
+        out.append(keep)
+    return out
+
+
+def test_the_owned_kernel_keeps_numpys_points():
+    """vision.refit_kernels.owned_kernel against its numpy reference to the point, over random groups of
+    overlapping outlines (some fits left out, some masks holding one ball)."""
+    from vision.refit_kernels import owned_kernel
+
+    rng = np.random.default_rng(9)
+    for _ in range(20):
+        s = int(rng.integers(1, 7))
+        group = rng.integers(0, 3, s)
+        seeds = rng.uniform(20.0, 60.0, (s, 2))
+        shapes = np.eye(2) + rng.normal(0.0, 0.03, (s, 2, 2))
+        shapes = 0.5 * (shapes + shapes.transpose(0, 2, 1))
+        rho = rng.uniform(8.0, 20.0, s)
+        which = rng.random(s) < 0.8
+        pts = []
+        for j in range(s):
+            a = rng.uniform(0.0, 2.0 * np.pi, 60)
+            pts.append(
+                seeds[j]
+                + (rho[j] - 0.5 + rng.normal(0.0, 1.0, 60))[:, None] * np.stack([np.cos(a), np.sin(a)], 1)
+            )
+        bounds = np.zeros(s + 1, np.intp)
+        np.cumsum([len(p) for p in pts], out=bounds[1:])
+        keep = np.ones(int(bounds[-1]), np.bool_)
+        owned_kernel(np.concatenate(pts), bounds, group.astype(np.intp), seeds, shapes, rho, which, 1.0, keep)
+        ref = _owned_by_numpy(pts, group, seeds, shapes, rho, which, 1.0)
+        np.testing.assert_array_equal(keep, np.concatenate(ref))
