@@ -14,6 +14,7 @@ from sim.render import Renderer
 from vision.boundary import AxisRequest, combine_directions, combine_directions_many, local_axes
 from vision.calib import sim_calib
 from vision.reconstruct import Reconstructor
+from vision.transmit import Tip3D
 
 
 @pytest.fixture(scope="module")
@@ -244,3 +245,26 @@ def test_the_joint_prior_trees_answer_as_each_fingers_own(setup):
         rtol=0,
         atol=1e-9,
     )
+
+
+def test_crossed_labels_of_two_neighbours_are_put_back(setup):
+    """F2 and F3 bent 73° and 96° on a palm bent 22°: with their observations exchanged each tip is still
+    near a place its new finger can reach alone, but not both on the palm actuator they share, and the
+    mapping fails; the reconstruction maps the hand again with them exchanged back and explains all six."""
+    from kinematics.mapping import FingerObservation
+
+    _, model, recon, _ = setup
+    cfg = HandConfig.from_degrees(palm=(24.2, 22.2, -8.9), theta=(-58.3, 73.2, 96.1, -16.3, 61.2, 36.6))
+    pose = model.forward(cfg)
+    obs = {
+        f: FingerObservation(pose.tips[i], pose.tip_rotations[i][:, 2], None) for i, f in enumerate(FINGERS)
+    }
+    crossed = {**obs, "F2": obs["F3"], "F3": obs["F2"]}
+    fit = recon.mapper.map_hand(crossed)
+    assert not fit.ok
+    tips = {f: Tip3D(f, o.tip_mm, {}, 0.0, np.zeros(3)) for f, o in crossed.items()}
+    extras = {f: (o.direction, None) for f, o in crossed.items()}
+    fixed, tips2, _ = recon._uncrossed(fit, crossed, tips, extras)
+    assert fixed.ok
+    assert np.allclose(tips2["F2"].position, pose.tips[1]) and np.allclose(tips2["F3"].position, pose.tips[2])
+    assert np.degrees(np.abs(fixed.config.theta - cfg.theta)).max() < 0.5
