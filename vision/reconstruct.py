@@ -49,6 +49,35 @@ from vision.transmit import Tip3D, TipPrior, Transmitter
 from vision.transmit_rays import transmitter_for
 
 
+def _uncrossed(
+    mapper: HandMapper,
+    fit: HandFit,
+    obs: dict[str, FingerObservation],
+    tips: dict[str, Tip3D],
+    extras: dict[str, tuple[np.ndarray | None, float | None]],
+) -> tuple[HandFit, dict[str, Tip3D], dict[str, tuple[np.ndarray | None, float | None]]]:
+    """The hand (``mapper``) mapped again with a finger that the mapping could not explain given another
+    of its kind's observation in exchange, where that explains more fingers: two neighbours bent alike
+    whose labels crossed (each tip within its workspace alone, but not together on the palm actuator they
+    share: F2 holding F3's tip, F3 a place 5.5 mm from where it can be). Only on a frame that failed: a
+    fit that is ok comes back as it is."""
+    if fit.ok or len(obs) < 2:
+        return fit, tips, extras
+    bad = [f for f, ff in fit.fingers.items() if not ff.ok and f in obs]
+    best = (sum(ff.ok for ff in fit.fingers.values()), fit, tips, extras)
+    for f in bad:
+        for g in obs:
+            if g == f or (g in THUMBS) != (f in THUMBS):
+                continue
+            trial = {**obs, f: obs[g], g: obs[f]}
+            got = mapper.map_hand(trial)
+            n_ok = sum(ff.ok for ff in got.fingers.values())
+            if n_ok > best[0]:
+                swapped = {**tips, f: _relabel(tips[g], f), g: _relabel(tips[f], g)}
+                best = (n_ok, got, swapped, {**extras, f: extras[g], g: extras[f]})
+    return best[1], best[2], best[3]
+
+
 def _relabel(tip: Tip3D, finger: str) -> Tip3D:
     """``tip`` as finger ``finger``'s."""
     return Tip3D(finger, tip.position, tip.views, tip.disagreement_mm, tip.axes_seen)
@@ -263,37 +292,11 @@ class Reconstructor:
         timings["boundary_ms"] = (time.perf_counter() - t) * 1e3
         t = time.perf_counter()
         fit = self.mapper.map_hand(obs)
-        if not fit.ok and len(obs) > 1:
-            fit, tips, extras = self._uncrossed(fit, obs, tips, extras)
+        fit, tips, extras = _uncrossed(self.mapper, fit, obs, tips, extras)
         timings["mapping_ms"] = (time.perf_counter() - t) * 1e3
         result = self._assemble(index, fit, tips, extras, det, timings)
         timings["total_ms"] = sum(v for k, v in timings.items() if k != "total_ms")
         return result
-
-    def _uncrossed(
-        self,
-        fit: HandFit,
-        obs: dict[str, FingerObservation],
-        tips: dict[str, Tip3D],
-        extras: dict[str, tuple[np.ndarray | None, float | None]],
-    ) -> tuple[HandFit, dict[str, Tip3D], dict[str, tuple[np.ndarray | None, float | None]]]:
-        """The hand mapped again with a finger that the mapping could not explain given another of its kind's
-        observation in exchange, where that explains more fingers: two neighbours bent alike whose labels
-        crossed (each tip within its workspace alone, but not together on the palm actuator they share:
-        F2 holding F3's tip, F3 a place 5.5 mm from where it can be). Only on a frame that failed."""
-        bad = [f for f, ff in fit.fingers.items() if not ff.ok and f in obs]
-        best = (sum(ff.ok for ff in fit.fingers.values()), fit, tips, extras)
-        for f in bad:
-            for g in obs:
-                if g == f or (g in THUMBS) != (f in THUMBS):
-                    continue
-                trial = {**obs, f: obs[g], g: obs[f]}
-                got = self.mapper.map_hand(trial)
-                n_ok = sum(ff.ok for ff in got.fingers.values())
-                if n_ok > best[0]:
-                    swapped = {**tips, f: _relabel(tips[g], f), g: _relabel(tips[f], g)}
-                    best = (n_ok, got, swapped, {**extras, f: extras[g], g: extras[f]})
-        return best[1], best[2], best[3]
 
     # -- per finger ------------------------------------------------------------------------------
 

@@ -13,7 +13,7 @@ from kinematics.workspace import WorkspaceDatabase
 from sim.render import Renderer
 from vision.boundary import AxisRequest, combine_directions, combine_directions_many, local_axes
 from vision.calib import sim_calib
-from vision.reconstruct import Reconstructor
+from vision.reconstruct import Reconstructor, _uncrossed
 from vision.transmit import Tip3D
 
 
@@ -264,7 +264,7 @@ def test_crossed_labels_of_two_neighbours_are_put_back(setup):
     assert not fit.ok
     tips = {f: Tip3D(f, o.tip_mm, {}, 0.0, np.zeros(3)) for f, o in crossed.items()}
     extras = {f: (o.direction, None) for f, o in crossed.items()}
-    fixed, tips2, _ = recon._uncrossed(fit, crossed, tips, extras)
+    fixed, tips2, _ = _uncrossed(recon.mapper, fit, crossed, tips, extras)
     assert fixed.ok
     assert np.allclose(tips2["F2"].position, pose.tips[1]) and np.allclose(tips2["F3"].position, pose.tips[2])
     assert np.degrees(np.abs(fixed.config.theta - cfg.theta)).max() < 0.5
