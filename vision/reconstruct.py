@@ -56,18 +56,20 @@ def _uncrossed(
     tips: dict[str, Tip3D],
     extras: dict[str, tuple[np.ndarray | None, float | None]],
 ) -> tuple[HandFit, dict[str, Tip3D], dict[str, tuple[np.ndarray | None, float | None]]]:
-    """The hand (``mapper``) mapped again with a finger that the mapping could not explain given another
-    of its kind's observation in exchange, where that explains more fingers: two neighbours bent alike
-    whose labels crossed (each tip within its workspace alone, but not together on the palm actuator they
-    share: F2 holding F3's tip, F3 a place 5.5 mm from where it can be). Only on a frame that failed: a
-    fit that is ok comes back as it is."""
+    """The hand (``mapper``) mapped again with a finger that the mapping could not explain given a
+    neighbour of its kind's observation in exchange, where that explains more fingers: two neighbours
+    bent alike whose labels crossed (each tip within its workspace alone, but not together on the palm
+    actuator they share: F2 holding F3's tip, F3 a place 5.5 mm from where it can be). Only on a frame
+    that failed (a fit that is ok comes back as it is), two mappings at most per failing finger."""
     if fit.ok or len(obs) < 2:
         return fit, tips, extras
     bad = [f for f, ff in fit.fingers.items() if not ff.ok and f in obs]
     best = (sum(ff.ok for ff in fit.fingers.values()), fit, tips, extras)
     for f in bad:
-        for g in obs:
-            if g == f or (g in THUMBS) != (f in THUMBS):
+        i = FINGERS.index(f)
+        # its neighbours of its kind only: two or fewer mappings more per failing finger
+        for g in [FINGERS[j] for j in (i - 1, i + 1) if 0 <= j < len(FINGERS)]:
+            if g not in obs or (g in THUMBS) != (f in THUMBS):
                 continue
             trial = {**obs, f: obs[g], g: obs[f]}
             got = mapper.map_hand(trial)
