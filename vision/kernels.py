@@ -939,8 +939,9 @@ def outline_kernel(points, radius, rot, trans, k, dist, center, cos_a, sin_a, of
 def arc_fit_kernel(points, cx, cy, radius, band_in, band_out, iters):
     """The Gauss–Newton steps of :func:`vision.ball_refit._arc_fit` (whose algorithm this is): a
     fixed-``radius`` circle's centre (``cx``, ``cy``) px refitted to the outline points (N, 2) from
-    ``band_in`` px inside it to ``band_out`` px outside, ``iters`` steps at most. Returns the centre and the steps left when an arc too short
-    to fix both directions stopped it (0: done; the caller takes those by least squares)."""
+    ``band_in`` px inside it to ``band_out`` px outside, ``iters`` steps at most. Returns the centre and
+    the steps left when an arc too short to fix both directions stopped it (0: done; the caller takes
+    those by least squares)."""
     for it in range(iters):
         n = 0
         a = b = e = f = g = 0.0
