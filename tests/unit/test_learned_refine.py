@@ -6,7 +6,7 @@ import cv2
 import numpy as np
 import pytest
 
-from vision.learned.refine import _split_kernel, refine_tips
+from vision.learned.refine import _split_kernel, refine_balls
 
 pytestmark = pytest.mark.timeout(30)
 
@@ -32,7 +32,7 @@ def _ball_scene(centre: tuple[float, float], radius: float, ball_bgr, water_bgr,
     return img, mask
 
 
-def test_refine_tips_finds_ball_centres_to_a_tenth_of_a_pixel() -> None:
+def test_refine_balls_finds_ball_centres_to_a_tenth_of_a_pixel() -> None:
     r = 16.7
     truths = [(60.3, 70.6), (95.8, 64.25), (40.0, 30.9)]
     crops, balls = [], []
@@ -42,20 +42,20 @@ def test_refine_tips_finds_ball_centres_to_a_tenth_of_a_pixel() -> None:
         # the model's mask is coarse: shifted by a pixel and a bit small
         balls.append(np.roll(cv2.erode(mask, np.ones((3, 3), np.uint8)), 1, axis=1))
     coarse = np.array(truths) + np.array([1.5, -1.2])
-    centres, support, ok = refine_tips(crops, balls, np.arange(3), coarse, np.full(3, r))
-    assert ok.all()
-    np.testing.assert_allclose(centres, truths, atol=0.1)
-    assert (support > 0.6).all()
+    got = refine_balls(crops, balls, np.arange(3), coarse, np.full(3, r))
+    assert got.ok.all()
+    np.testing.assert_allclose(got.centres, truths, atol=0.1)
+    assert (got.support > 0.6).all()
 
 
-def test_refine_tips_refuses_a_ball_without_contrast() -> None:
+def test_refine_balls_refuses_a_ball_without_contrast() -> None:
     r = 16.7
     img, mask = _ball_scene((60.0, 70.0), r, (120, 120, 120), (124, 122, 118), (121, 119, 123))
-    _, _, ok = refine_tips([img], [mask], np.zeros(1, int), np.array([[60.0, 70.0]]), np.array([r]))
-    assert not ok[0]
+    got = refine_balls([img], [mask], np.zeros(1, int), np.array([[60.0, 70.0]]), np.array([r]))
+    assert not got.ok[0]
     # and a tip at the very corner of the view has no window to work in
-    _, _, ok = refine_tips([img], [mask], np.zeros(1, int), np.array([[-25.0, -25.0]]), np.array([r]))
-    assert not ok[0]
+    got = refine_balls([img], [mask], np.zeros(1, int), np.array([[-25.0, -25.0]]), np.array([r]))
+    assert not got.ok[0]
 
 
 def _shaded_ball_scene(centre, radius, finger_side: int, size=(160, 140)):
@@ -83,7 +83,7 @@ def _shaded_ball_scene(centre, radius, finger_side: int, size=(160, 140)):
     return img, (np.hypot(xx - centre[0], yy - centre[1]) < radius).astype(np.uint8)
 
 
-def test_refine_tips_centre_does_not_move_with_the_side_its_finger_leaves() -> None:
+def test_refine_balls_centre_does_not_move_with_the_side_its_finger_leaves() -> None:
     # split against the lit middle, the edge sat deeper in the ball on the water's side than on the
     # finger's, so every centre moved ~0.06 px toward its finger
     r = 16.7
@@ -91,15 +91,15 @@ def test_refine_tips_centre_does_not_move_with_the_side_its_finger_leaves() -> N
     shift = {}
     for side in (1, -1):
         scenes = [_shaded_ball_scene(c, r, side) for c in truths]
-        centres, _, ok = refine_tips(
+        got = refine_balls(
             [s[0] for s in scenes],
             [s[1] for s in scenes],
             np.arange(4),
             truths + np.array([0.8, -0.6]),
             np.full(4, r),
         )
-        assert ok.all()
-        shift[side] = float(np.mean(centres[:, 0] - truths[:, 0]))
+        assert got.ok.all()
+        shift[side] = float(np.mean(got.centres[:, 0] - truths[:, 0]))
     assert abs(shift[1] - shift[-1]) < 0.03
 
 
@@ -170,7 +170,7 @@ def _half_hidden_ball_scene(centre, radius, size=(160, 140)):
     return img, seen.astype(np.uint8)
 
 
-def test_refine_tips_finds_a_half_hidden_balls_centre_from_its_visible_parts_middle() -> None:
+def test_refine_balls_finds_a_half_hidden_balls_centre_from_its_visible_parts_middle() -> None:
     # the keypoint of a half-hidden ball sits in the middle of what is seen, ~0.55 radii above the
     # centre: the fixed-radius fit from there alone wanders off along the cap with little support
     r = 16.7
@@ -183,17 +183,17 @@ def test_refine_tips_finds_a_half_hidden_balls_centre_from_its_visible_parts_mid
     keypoints = np.array(seen_middle)
     assert (np.hypot(*(keypoints - truths).T) > 0.45 * r).all()
     args = ([s[0] for s in scenes], [s[1] for s in scenes], np.arange(3), keypoints, np.full(3, r))
-    centres, support, ok = refine_tips(*args)
-    assert ok.all()
-    np.testing.assert_allclose(centres, truths, atol=0.3)
-    assert (support >= 0.3).all()
+    got = refine_balls(*args)
+    assert got.ok.all()
+    np.testing.assert_allclose(got.centres, truths, atol=0.3)
+    assert (got.support >= 0.3).all()
     # without the re-seeding, the fits end far off the centres
-    plain, plain_support, _ = refine_tips(*args, retry_below=0.0)
-    assert (np.hypot(*(plain - truths).T) > 3.0).all()
-    assert (plain_support < 0.3).all()
+    plain = refine_balls(*args, retry_below=0.0)
+    assert (np.hypot(*(plain.centres - truths).T) > 3.0).all()
+    assert (plain.support < 0.3).all()
 
 
-def test_refine_tips_fits_half_hidden_balls_with_the_radius_the_whole_balls_show() -> None:
+def test_refine_balls_fits_half_hidden_balls_with_the_radius_the_whole_balls_show() -> None:
     # the balls look 0.6 px larger than the calibration says (blur, anti-aliasing): fitted with the
     # calibration's circle, a half-hidden ball's centre is pulled toward its visible cap
     r, seen_r = 16.7, 17.3
@@ -204,15 +204,15 @@ def test_refine_tips_fits_half_hidden_balls_with_the_radius_the_whole_balls_show
 
     def errors(batch: list, truths: list) -> np.ndarray:
         coarse = np.array(truths) + np.array([0.8, 0.8])
-        got, _, ok = refine_tips(
+        fit = refine_balls(
             [s[0] for s in batch],
             [s[1] for s in batch],
             np.arange(len(batch)),
             coarse,
             np.full(len(batch), r),
         )
-        assert ok.all()
-        return np.hypot(*(got - np.array(truths)).T)
+        assert fit.ok.all()
+        return np.hypot(*(fit.centres - np.array(truths)).T)
 
     # with whole balls in the frame, their outlines measure the radius the hidden ones are fitted with
     assert (errors(scenes, whole + hidden) < 0.2).all()

@@ -19,7 +19,7 @@ circle (a ball half hidden behind a finger, whose keypoint marks the middle of i
 tried again from six seeds around the keypoint on the same outline, which costs no second pass over the
 pixels.
 
-All tips of a frame are refined together (:func:`refine_tips`): their windows are stacked into one
+All tips of a frame are refined together (:func:`refine_balls`): their windows are stacked into one
 array and the per-pixel loops are compiled (numba, cached on disk; :func:`warm_up`), so the per-tip
 work is a handful of array operations shared by the ~30 tips of a frame; the circles are fitted
 together by :func:`vision.detect.fit_disks`.
@@ -253,7 +253,7 @@ def warm_up() -> None:
     ball = np.zeros((48, 48), np.uint8)
     cv2.circle(crop, (24, 24), 8, (40, 120, 240), -1)
     cv2.circle(ball, (24, 24), 8, 1, -1)
-    refine_tips([crop[::-1]], [ball], np.zeros(1, int), np.array([[24.5, 23.5]]), np.array([8.0]))
+    refine_balls([crop[::-1]], [ball], np.zeros(1, int), np.array([[24.5, 23.5]]), np.array([8.0]))
     # and as a pinhole view's balls are refined (each its own radius: the mask's depth, its loop)
     refine_balls(
         [crop[::-1]],
@@ -679,18 +679,3 @@ def refine_balls(
     )
     ok &= np.all(np.isfinite(centres), axis=1)
     return Refined(centres, support, ok, fitted_r)
-
-
-def refine_tips(
-    crops: list[np.ndarray],
-    balls: list[np.ndarray],
-    view_of: np.ndarray,
-    uv: np.ndarray,
-    radius: np.ndarray,
-    min_contrast: float = 12.0,
-    retry_below: float = 0.3,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """:func:`refine_balls` with one radius per ball given: the centres (T, 2) px, their support (T,)
-    and ``ok`` (T,) bool."""
-    got = refine_balls(crops, balls, view_of, uv, radius, min_contrast, retry_below)
-    return got.centres, got.support, got.ok
