@@ -79,11 +79,11 @@ def _contour_points(mask: np.ndarray, uv: np.ndarray, reach: float) -> np.ndarra
 #: simulated rig's bent fingers). A mask's own outline (no image) runs through its edge pixels' centres,
 #: half a pixel either side of the circle, and keeps the symmetric band ``ARC_BAND_OUT_PX``.
 ARC_BAND_IN_PX = 0.4
+ARC_BAND_OUT_PX = 0.8
 #: the last fit's Gauss–Newton steps at most: each step leaves out the cut points that the one before
 #: brought outside the band, so from the robust fit's centre (up to half a pixel off beside a cut rim)
 #: the fit needs four or five steps to settle, to a thousandth of a pixel
 ARC_STEPS = 8
-ARC_BAND_OUT_PX = 0.8
 
 
 def _arc_fit(
