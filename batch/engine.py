@@ -114,10 +114,20 @@ def _execute(todo: list[ChunkTask], opts: BatchOptions, done: Callable[[ChunkRes
         client = Client(opts.scheduler, timeout=30)
         cluster = None
     else:
-        # without a dashboard nothing reads the workers' statistical profiler, which samples every thread
-        # every 10 ms: off for our own cluster (5-15 % of a worker's CPU on short batches); a cluster given
-        # with --scheduler keeps its own configuration
-        with dask.config.set({"distributed.worker.profile.enabled": False}):
+        # Our own cluster's workers differ from Dask's defaults in two ways (a cluster given with --scheduler
+        # keeps its own configuration; docs/reconstruct.md says how to set the same there):
+        # - without a dashboard nothing reads the statistical profiler, which samples every thread every
+        #   10 ms: off (5-15 % of a worker's CPU on short batches);
+        # - the nanny sets MALLOC_TRIM_THRESHOLD_ in each worker's environment, and setting it turns off
+        #   glibc's moving mmap threshold: every image-sized array (a frame is 3.7 MB) is then mmapped and
+        #   unmapped again, each page faulted in zeroed. Unset (None), a worker needs 27 % less CPU a frame
+        #   (sys time 3.7 → 0.5 s over 300 frames). A chunk frees its frames as it goes: memory stays flat.
+        spawn_env = {"MALLOC_TRIM_THRESHOLD_": None}
+        quiet = {
+            "distributed.worker.profile.enabled": False,
+            "distributed.nanny.pre-spawn-environ": spawn_env,
+        }
+        with dask.config.set(quiet):
             cluster = LocalCluster(
                 n_workers=min(opts.workers, len(todo)),  # a worker without a chunk would only start up
                 threads_per_worker=1,

@@ -18,6 +18,7 @@ from sim.raw_run import write_raw_run
 FRAMES = 1000
 CHUNK = 50
 TARGET = 1.8
+ROUNDS = 2
 
 
 def _noop(x: int) -> int:
@@ -46,8 +47,11 @@ def _overhead_ms(workers: int, n: int = 200) -> float:
         return (time.perf_counter() - t) / n * 1e3
 
 
-def _one(run: Path, out: Path, workers: int) -> tuple[float, float, int]:
-    """(end-to-end s, first→last chunk s, chunks) of one batch."""
+def _one(run: Path, out: Path, workers: int) -> tuple[float, float]:
+    """(end-to-end s, steady frames/s) of one batch. The steady state starts when every
+    worker has finished its first chunk (its start-up paid) and ends with the last chunk: the chunks
+    finished between those two times are its work. (Counting from the very first chunk would credit ``w``
+    workers with chunks they ran before it: 5 % too fast for two workers and 20 chunks.)"""
     stamps: list[float] = []
     inputs = resolve_inputs([run], None)
     opts = BatchOptions(out, workers=workers, chunk_frames=CHUNK, rrd=False, fresh=True)
@@ -56,7 +60,7 @@ def _one(run: Path, out: Path, workers: int) -> tuple[float, float, int]:
     wall = time.perf_counter() - t
     assert report.frames == FRAMES, report.as_dict()
     done = stamps[1:]  # the first call is before any chunk
-    return wall, done[-1] - done[0], len(done)
+    return wall, (len(done) - workers) * CHUNK / (done[-1] - done[workers - 1])
 
 
 def run() -> list[str]:
@@ -65,17 +69,21 @@ def run() -> list[str]:
         t = time.perf_counter()
         write_raw_run(base / "run", FRAMES, seed=11)
         render_s = time.perf_counter() - t
-        w1, s1, n1 = _one(base / "run", base / "one", 1)
-        w2, s2, n2 = _one(base / "run", base / "two", 2)
+        # alternated, the best of ROUNDS each (as timeit's minimum): the machine is a VM whose two cores
+        # are sometimes slowed from outside for tens of seconds, which a single pass of each mistakes
+        # for a worse or better speed-up (1.5-2.3× seen in one afternoon)
+        runs: dict[int, list[tuple[float, float]]] = {1: [], 2: []}
+        for _ in range(ROUNDS):
+            runs[1].append(_one(base / "run", base / "one", 1))
+            runs[2].append(_one(base / "run", base / "two", 2))
+        w1, w2 = (min(wall for wall, _ in runs[w]) for w in (1, 2))
+        steady1, steady2 = (max(rate for _, rate in runs[w]) for w in (1, 2))
         same = (base / "one" / "frames.csv").read_bytes() == (base / "two" / "frames.csv").read_bytes()
         overhead = _overhead_ms(2)
-    # steady state: chunks 2..n completed over s seconds (the first chunk's completion is the start)
-    steady1 = (n1 - 1) * CHUNK / s1
-    steady2 = (n2 - 1) * CHUNK / s2
     e2e = w1 / w2
     steady = steady2 / steady1
     return [
-        f"{FRAMES} frames rendered and stored in {render_s:.1f} s; chunks of {CHUNK}",
+        f"{FRAMES} frames rendered and stored in {render_s:.1f} s; chunks of {CHUNK}; best of {ROUNDS} alternated runs",
         f"1 worker: {w1:.1f} s end to end ({FRAMES / w1:.1f} frames/s), steady {steady1:.1f} frames/s",
         f"2 workers: {w2:.1f} s end to end ({FRAMES / w2:.1f} frames/s, {FRAMES / w2 / 2:.1f} per worker), "
         f"steady {steady2:.1f} frames/s ({steady2 / 2:.1f} per worker)",
