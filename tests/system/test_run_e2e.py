@@ -132,11 +132,11 @@ def test_online_reconstruction_p95_bending_error_and_rate_within_target(e2e):
     assert cam["success_rate"] >= 0.99, (cam, summary["ground_truth"].get("failures"))
 
 
-@pytest.mark.timeout(200)
+@pytest.mark.timeout(260)
 def test_the_run_reconstructed_again_has_the_online_angles_and_its_dropped_frames(e2e, tmp_path):
     """``softhand reconstruct RUN`` on the run folder's raw camera stream: every frame the online
-    reconstruction did has the same angles to frames.csv's µ° (within 1e-6°), and the frames it dropped
-    while busy are reconstructed now."""
+    reconstruction did has the same angles to frames.csv's µ° (within 1e-6°), the frames it dropped
+    while busy are reconstructed now, and ``softhand compare`` of the two reports both."""
     run_dir, _, _ = e2e
     proc = softhand("reconstruct", str(run_dir), "--out", str(tmp_path), "--workers", "0", "--quiet")
     _, err = proc.communicate(timeout=150)
@@ -161,3 +161,18 @@ def test_the_run_reconstructed_again_has_the_online_angles_and_its_dropped_frame
     redone = [k for k in dropped if again[k]["ok"] == "1"]
     # clean simulated frames: what the online reconstruction had no time for is reconstructed now
     assert len(redone) >= 0.9 * len(dropped), (len(redone), len(dropped))
+    # and `softhand compare` says so: no angle moved, the dropped frames now reconstructed
+    cmp = softhand("compare", str(run_dir), str(tmp_path), "--out", str(tmp_path / "cmp"), "--json")
+    out, err = cmp.communicate(timeout=60)
+    assert cmp.returncode == 0, err[-3000:]
+    said = json.loads(out)
+    assert said["frames_compared"] == len(online) and said["ok_to_failed"] == []
+    assert sorted(said["failed_to_ok"]) == sorted(int(k) for k in redone)
+    for f in FINGERS:
+        theta = said["per_finger"][f]["theta_deg"]
+        assert theta["n"] > 0 and theta["max"] < 1e-6, (f, theta)
+    assert (tmp_path / "cmp" / "compare.html").stat().st_size > 0
+    rows, timelines, _ = rrd_contents(tmp_path / "cmp" / "compare.rrd")
+    assert "frame" in timelines
+    for side, table in (("a", online), ("b", again)):  # a row of θ per frame where F2 was reconstructed
+        assert rows[f"/{side}/theta_deg/F2"] == sum(table[k]["F2_ok"] == "1" for k in online), side
