@@ -14,11 +14,27 @@ from rich.progress import (
     BarColumn,
     MofNCompleteColumn,
     Progress,
+    ProgressColumn,
+    Task,
     TaskProgressColumn,
     TextColumn,
     TimeElapsedColumn,
     TimeRemainingColumn,
 )
+from rich.text import Text
+
+
+class RateColumn(ProgressColumn):
+    """The work's rate, ``{n} {unit}/s``, over rich's estimate window (the last 30 s); a dash before the
+    first two updates."""
+
+    def __init__(self, unit: str = "frames") -> None:
+        super().__init__()
+        self.unit = unit
+
+    def render(self, task: Task) -> Text:
+        speed = task.speed
+        return Text(f"{speed:.1f} {self.unit}/s" if speed is not None else f"– {self.unit}/s")
 
 
 def _terminal() -> Console:
@@ -39,13 +55,14 @@ def step_progress(console: Console | None = None) -> Progress:
 
 
 def frame_progress(console: Console | None = None, quiet: bool = False) -> Progress:
-    """A progress display for work counted in frames: description, bar, n/total, %, elapsed, ETA."""
+    """A progress display for work counted in frames: description, bar, n/total, %, frames/s, elapsed, ETA."""
     console = console or _terminal()
     return Progress(
         TextColumn("{task.description}"),
         BarColumn(),
         MofNCompleteColumn(),
         TaskProgressColumn(),
+        RateColumn(),
         TimeElapsedColumn(),
         TextColumn("ETA"),
         TimeRemainingColumn(),

@@ -9,7 +9,7 @@ from rich.console import Console
 
 from analysis.pipeline import STEPS, analyze_run
 from sim.synthetic_run import write_synthetic_run
-from softhand.progress import named_steps
+from softhand.progress import frame_progress, named_steps
 
 
 def _console(terminal: bool) -> tuple[Console, io.StringIO]:
@@ -35,3 +35,18 @@ def test_the_analysis_names_its_steps_in_order(tmp_path) -> None:
     seen: list[str] = []
     analyze_run(run, on_step=seen.append, plots=False)  # the steps, not the figures (drawn elsewhere)
     assert seen == list(STEPS)
+
+
+def test_frame_progress_shows_frames_their_rate_and_the_time_left() -> None:
+    clock = iter(float(t) for t in range(100))
+    console, out = _console(terminal=True)
+    with frame_progress(console) as progress:
+        progress.get_time = lambda: next(clock)  # one second per update: the rate is exact
+        task = progress.add_task("reconstruct 0/4 chunks", total=400)
+        for done in (100, 200, 300):
+            progress.update(task, completed=done, description=f"reconstruct {done // 100}/4 chunks")
+        progress.refresh()
+    text = out.getvalue()
+    assert "reconstruct 3/4 chunks" in text and "300/400" in text, text
+    assert "100.0 frames/s" in text, text
+    assert "ETA" in text and "0:00:01" in text, text
