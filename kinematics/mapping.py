@@ -443,19 +443,16 @@ class _HandProblem:
             c(m.finger_lengths[idx], float),
         )
         self.target = np.array([np.asarray(observations[f].tip_mm, float) for f in fingers])  # (k, 3)
-        dirs = [observations[f].direction for f in fingers]
+        # a direction the refinement gives no weight (a finger's refine_direction_scale_mm of 0) is left
+        # out of the residual: it chose the start in the lookup, and its rows would all be zero
+        weights = [mapper.refine_direction_scale_mm.get(f, mapper.direction_scale_mm) for f in fingers]
+        dirs = [observations[f].direction if w > 0 else None for f, w in zip(fingers, weights, strict=True)]
         self.dir_fingers = np.array([k for k, d in enumerate(dirs) if d is not None], dtype=np.intp)
         self.dir_target = np.array([np.asarray(d, float) for d in dirs if d is not None]).reshape(-1, 3)
         slopes = [observations[f].slope_rad if f in THUMBS else None for f in fingers]
         self.slope_k = np.array([k for k, s in enumerate(slopes) if s is not None], dtype=np.intp)
         self.slope_target = np.array([s for s in slopes if s is not None], dtype=float)
-        self.dir_scale = np.array(
-            [
-                mapper.refine_direction_scale_mm.get(fingers[k], mapper.direction_scale_mm)
-                for k in self.dir_fingers
-            ],
-            dtype=float,
-        )
+        self.dir_scale = np.array([weights[k] for k in self.dir_fingers], dtype=float)
         self.slope_scale = mapper.slope_scale_mm
         bounds = m.finger_bounds[idx]  # (k, 3, 2)
         palm_bounds = np.array([bounds[list(self.palm_of).index(a), 0] for a in range(self.n_palm)])

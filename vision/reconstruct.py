@@ -188,11 +188,10 @@ class Reconstructor:
     pose the refinement starts from (the position alone leaves θ/φ ambiguities of many grid steps), and
     ``long_direction_scale_mm`` / ``thumb_direction_scale_mm`` in the refinement itself. Image
     directions are good to a few degrees, tips to a twentieth of a millimetre, so once the start is in
-    the right basin the tips decide: with 5 mm the directions' errors were most of the bending error
-    (``eval-vision --frames 500``, colour: median 0.375° and p95 2.30° with 5 mm; 0.156° and 1.50° with
-    1 mm for F1–F4 and 2 mm for the thumbs, whose y–z positions pin them less; chosen on other frames,
-    seed 7). ``slope_scale_mm`` likewise for the thumbs' skeleton slope (a few degrees off where the thumb
-    is partly hidden; 1 mm, from 3).
+    the right basin the tips decide: F1–F4 take no weight from their directions in the refinement (a
+    near-straight finger's leans toward straight), the thumbs, whose y–z positions pin them less, 2 mm
+    (the figures: docs/simulated-camera.md, "The mapping"). ``slope_scale_mm`` likewise for the thumbs'
+    skeleton slope (a few degrees off where the thumb is partly hidden; 1 mm, from 3).
     """
 
     def __init__(
@@ -207,7 +206,7 @@ class Reconstructor:
         use_slopes: bool = True,
         direction_scale_mm: float = 5.0,
         slope_scale_mm: float = 1.0,
-        long_direction_scale_mm: float = 1.0,
+        long_direction_scale_mm: float = 0.0,
         thumb_direction_scale_mm: float = 2.0,
     ) -> None:
         self.calib = calib
