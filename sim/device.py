@@ -122,7 +122,16 @@ class SimRigDevice:
                     self._holding[c.setpoint_register + k] = w
 
     def _fed(self) -> None:
-        self.last_write_ns = self.clock()
+        now = self.clock()
+        deadline = self.watchdog_deadline_ns()
+        if deadline is not None and now > deadline:
+            # a write that comes after the deadline does not feed the watchdog: it has tripped at the
+            # deadline. A real module's watchdog fires while its I/O is hung; ours lives in the same
+            # process, so a stall between a request's sync and its write (SIGSTOP, a starved host)
+            # would otherwise let a write from before the stall, applied after it, feed a dead deadline
+            self.plant.advance_to(max(deadline, self.plant.t_ns))
+            self._trip(deadline)
+        self.last_write_ns = now
         self.writes += 1
         if self.on_change is not None:
             self.on_change()

@@ -65,6 +65,25 @@ def test_watchdog_trips_latches_and_clears(twin) -> None:
     assert np.allclose(rig.read_pressures().kpa, 80.0, atol=1.5)
 
 
+def test_a_write_after_the_deadline_finds_the_watchdog_tripped(twin) -> None:
+    """The module's request path syncs, then writes. A stall between the two past the watchdog's deadline
+    (a hung module, SIGSTOP in the system tests): the watchdog tripped at the deadline, and the write that
+    comes after it neither feeds it nor acts."""
+    rig, clock = twin
+    dev = rig.device
+    dev.set_watchdog(500)
+    dev.set_setpoints(np.full(9, 80.0))
+    first = dev.last_write_ns
+    clock.advance(0.3)
+    dev.advance()  # a request's sync, within the deadline
+    clock.advance(0.4)  # the stall, past it
+    dev.set_setpoints(np.full(9, 90.0))  # that request's write
+    assert dev.trips == 1 and dev.trip_ns - first == 500 * 1_000_000
+    clock.advance(0.5)
+    dev.advance()
+    assert dev.tripped and np.all(np.abs(dev.plant.state().pressure_kpa) < 2.0), "vented"
+
+
 def test_setpoints_outside_the_limits_are_refused_before_anything_moves(twin) -> None:
     rig, _ = twin
     with pytest.raises(hal.HalError, match=r"setpoint F3 = 200 kPa is outside \[-60, 150\] kPa"):
