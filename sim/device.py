@@ -88,11 +88,7 @@ class SimRigDevice:
         p.pump_failed = bool(self.faults.peek("pump_failure"))
         if not self.tripped and self.faults.peek("device_trip") and self.faults.take("device_trip"):
             self._trip(max(now, p.t_ns))  # the injected trip: as if the watchdog expired now
-        deadline = self.watchdog_deadline_ns()
-        if deadline is not None and now > deadline:
-            # the trip happened at the deadline, not when we noticed it
-            p.advance_to(max(deadline, p.t_ns))
-            self._trip(deadline)
+        self._expire(now)  # the trip happened at the deadline, not when we noticed it
         p.advance_to(now)
 
     def watchdog_deadline_ns(self) -> int | None:
@@ -121,16 +117,26 @@ class SimRigDevice:
                 for k, w in enumerate(encode(0.0, c.data_type, c.scale, c.offset, c.word_order)):
                     self._holding[c.setpoint_register + k] = w
 
-    def _fed(self) -> None:
-        now = self.clock()
+    def _expire(self, now: int) -> None:
+        """The watchdog's trip, at its deadline, if that passed before ``now`` unnoticed."""
         deadline = self.watchdog_deadline_ns()
         if deadline is not None and now > deadline:
-            # a write that comes after the deadline does not feed the watchdog: it has tripped at the
-            # deadline. A real module's watchdog fires while its I/O is hung; ours lives in the same
-            # process, so a stall between a request's sync and its write (SIGSTOP, a starved host)
-            # would otherwise let a write from before the stall, applied after it, feed a dead deadline
             self.plant.advance_to(max(deadline, self.plant.t_ns))
             self._trip(deadline)
+
+    def _restart(self) -> None:
+        """A write that (re)starts the watchdog's count (its timeout written, a trip cleared): a deadline
+        that passed before it trips first, with the old timeout; the count then starts now."""
+        self._expire(self.clock())
+        self.last_write_ns = self.clock()
+
+    def _fed(self) -> None:
+        now = self.clock()
+        # a write that comes after the deadline does not feed the watchdog: it has tripped at the
+        # deadline. A real module's watchdog fires while its I/O is hung; ours lives in the same process,
+        # so a stall between a request's sync and its write (SIGSTOP, a starved host) would otherwise let
+        # a write from before the stall, applied after it, feed a dead deadline
+        self._expire(now)
         self.last_write_ns = now
         self.writes += 1
         if self.on_change is not None:
@@ -159,10 +165,12 @@ class SimRigDevice:
         self._fed()
 
     def set_watchdog(self, ms: int) -> None:
+        self._restart()
         self.watchdog_ms = int(ms)
         self._fed()
 
     def clear_trip(self) -> None:
+        self._restart()
         if self.tripped:
             self.tripped = False
             self.plant.setpoint[:] = 0.0
@@ -215,6 +223,7 @@ class SimRigDevice:
         for k, word in enumerate(values):
             addr = address + k
             if addr == self.config.watchdog.register:
+                self._restart()
                 self.watchdog_ms = int(word)
                 known = True
             if addr in self._sp_addr:

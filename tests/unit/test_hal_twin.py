@@ -84,6 +84,30 @@ def test_a_write_after_the_deadline_finds_the_watchdog_tripped(twin) -> None:
     assert dev.tripped and np.all(np.abs(dev.plant.state().pressure_kpa) < 2.0), "vented"
 
 
+def test_arming_or_clearing_the_watchdog_starts_its_count_then(twin) -> None:
+    """Writing the timeout after a long while unarmed does not trip it at once, nor does clearing a trip
+    long after it latched: the count starts with that write (a deadline that passed before it still trips
+    first)."""
+    rig, clock = twin
+    dev = rig.device
+    dev.set_watchdog(0)
+    clock.advance(2.0)
+    dev.set_watchdog(500)
+    assert not dev.tripped
+    clock.advance(0.6)
+    dev.advance()
+    assert dev.tripped and dev.trips == 1
+    clock.advance(3.0)
+    dev.clear_trip()
+    assert not dev.tripped
+    clock.advance(0.4)
+    dev.advance()
+    assert not dev.tripped
+    clock.advance(0.2)
+    dev.advance()
+    assert dev.tripped and dev.trips == 2
+
+
 def test_setpoints_outside_the_limits_are_refused_before_anything_moves(twin) -> None:
     rig, _ = twin
     with pytest.raises(hal.HalError, match=r"setpoint F3 = 200 kPa is outside \[-60, 150\] kPa"):
