@@ -71,7 +71,7 @@ def run() -> list[str]:
         render_s = time.perf_counter() - t
         # alternated, the best of ROUNDS each (as timeit's minimum): the machine is a VM whose two cores
         # are sometimes slowed from outside for tens of seconds, which a single pass of each mistakes
-        # for a worse or better speed-up (1.5-2.3× seen in one afternoon)
+        # for a worse or better speed-up (1.5-2.3× seen within one morning)
         runs: dict[int, list[tuple[float, float]]] = {1: [], 2: []}
         for _ in range(ROUNDS):
             runs[1].append(_one(base / "run", base / "one", 1))
