@@ -125,10 +125,11 @@ class SimRigDevice:
             self._trip(deadline)
 
     def _restart(self) -> None:
-        """A write that (re)starts the watchdog's count (its timeout written, a trip cleared): a deadline
-        that passed before it trips first, with the old timeout; the count then starts now."""
-        self._expire(self.clock())
-        self.last_write_ns = self.clock()
+        """For a write that (re)starts the watchdog's count (its timeout written, a trip cleared): a
+        deadline that passed before it trips first, with the old timeout; the count then starts now."""
+        now = self.clock()
+        self._expire(now)
+        self.last_write_ns = now
 
     def _fed(self) -> None:
         now = self.clock()

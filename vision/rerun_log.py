@@ -161,8 +161,8 @@ class FrameLogger:
         return buf.tobytes() if ok else None
 
     def _log_detections(self, record: FrameRecord, calib: Calibration) -> None:
-        # one transform and one projection per view, not per tip: per tip, these took half the frame's
-        # logging time (some 2.5 of 5 ms a frame on the pinhole views)
+        # one transform and one projection per view, not per tip: per tip, they were some 3.5 of the
+        # 9.5 ms a frame's logging took (pinhole views, six fingers in four or five views each)
         pts = []
         for name, vd in record.detections.views.items():
             view = calib.views.get(name)
